@@ -1,0 +1,130 @@
+"""Equations of motion of the Hip-Actuated SLIP model, with the paper's equation numbers.
+
+Conventions (Ackerman & Seipel 2016, with its typos corrected)
+---------------------------------------------------------------
+* x forward, y up; the foot is the origin of the stance coordinates, so the
+  stance state is ``(X, y, vx, vy)`` with ``X = x - x_f``.
+* At touchdown the foot is placed ahead of the centre of mass:
+  ``x_f = x + l0 cos(beta)`` and ``y = l0 sin(beta)`` (eq 10), so the stance
+  starts at ``X = -l0 cos(beta)``.
+* The leg angle is ``theta = atan2(y, x_f - x)`` (eq 1 with ``x_f - x`` for
+  the printed ``x - x_f``): theta = beta at touchdown, 90 degrees at mid-stance.
+* Flight is ballistic, ``x'' = 0``, ``y'' = -g`` (eqs 12-13).
+
+Everything here is a symbolic CasADi expression; nothing is integrated here
+(see :mod:`hipslip_casadi.stride_map`).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+__all__ = ["stance_quantities", "stance_ode", "flight_to_touchdown"]
+
+
+def stance_quantities(state, torque, params, damping_model):
+    """Leg geometry, forces and powers during stance.
+
+    Parameters
+    ----------
+    state : casadi.SX or casadi.MX, shape (4,)
+        ``(X, y, vx, vy)``: position of the centre of mass relative to the
+        foot (m) and its velocity (m/s).
+    torque : casadi expression
+        Constant hip torque tau (N m), positive pushes the body forward.
+    params : sequence of casadi expressions
+        ``(m, g, k, c, l0, beta)`` in SI units.
+    damping_model : {"bilinear", "linear"}
+
+    Returns
+    -------
+    dict of casadi expressions
+        ``l`` leg length (eq 2), ``ldot`` (eq 3), ``theta`` (eq 1),
+        ``thetadot`` (eq 15), ``F_L`` axial leg force (eq 4), ``F_T`` torque
+        force (eq 7), ``F_x``/``F_y`` horizontal/vertical ground force (the
+        numerators of eqs 8-9; ``F_y = 0`` is the liftoff condition eq 11),
+        ``P_tau`` torque power (eq 14), ``P_damper`` power dissipated by the
+        damper (>= 0), ``E_spring`` elastic energy in the leg spring.
+    """
+    X, y, vx, vy = state[0], state[1], state[2], state[3]
+    m, g, k, c, l0, beta = params
+    l = ca.sqrt(X**2 + y**2)  # eq (2)
+    ldot = (X * vx + y * vy) / l  # eq (3), (x - x_f) = X
+    cos_t = -X / l  # cos(theta) = (x_f - x)/l
+    sin_t = y / l  # sin(theta) = y/l
+    theta = ca.atan2(y, -X)  # eq (1)
+    thetadot = (-X * vy + y * vx) / (X**2 + y**2)  # eq (15)
+    if damping_model == "bilinear":
+        F_damper = -c * ldot * (l0 - l)  # eq (4), "bilinear" damping term
+    elif damping_model == "linear":
+        F_damper = -c * ldot  # linear damping (Shen & Seipel 2012)
+    else:  # pragma: no cover - Parameters validates the name
+        raise ValueError(f"unknown damping model {damping_model!r}")
+    F_L = k * (l0 - l) + F_damper  # eq (4)
+    F_T = torque / l  # eq (7)
+    F_x = F_T * sin_t - F_L * cos_t  # numerator of eq (8)
+    F_y = F_L * sin_t + F_T * cos_t  # numerator of eq (9); eq (11) is F_y = 0
+    return {
+        "l": l,
+        "ldot": ldot,
+        "theta": theta,
+        "thetadot": thetadot,
+        "F_L": F_L,
+        "F_T": F_T,
+        "F_x": F_x,
+        "F_y": F_y,
+        "P_tau": torque * thetadot,  # eq (14)
+        "P_damper": -F_damper * ldot,
+        "E_spring": 0.5 * k * (l0 - l) ** 2,
+    }
+
+
+def stance_ode(state, torque, params, damping_model):
+    """Right-hand side of the stance equations (eqs 8-9) and the energy quadratures.
+
+    Returns
+    -------
+    rhs : casadi expression, shape (4,)
+        ``d(X, y, vx, vy)/dt``.
+    quad : casadi expression, shape (3,)
+        Integrands of positive torque work ``max(P_tau, 0)`` (eq 16 restricted
+        to positive power), net torque work ``P_tau`` and damper dissipation.
+    """
+    m, g = params[0], params[1]
+    q = stance_quantities(state, torque, params, damping_model)
+    ax = q["F_x"] / m  # eq (8)
+    ay = q["F_y"] / m - g  # eq (9)
+    rhs = ca.vertcat(state[2], state[3], ax, ay)
+    quad = ca.vertcat(ca.fmax(q["P_tau"], 0), q["P_tau"], q["P_damper"])
+    return rhs, quad
+
+
+def flight_to_touchdown(liftoff_state, gravity, touchdown_height):
+    """Closed-form ballistic flight (eqs 12-13) from liftoff to the next touchdown.
+
+    The next touchdown is the descending crossing of ``y = l0 sin(beta)`` (eq 10).
+
+    Parameters
+    ----------
+    liftoff_state : casadi expression, shape (4,)
+        ``(X, y, vx, vy)`` at liftoff, relative to the stance foot.
+    gravity, touchdown_height : casadi expressions
+        g (m/s^2) and l0 sin(beta) (m).
+
+    Returns
+    -------
+    dict
+        ``flight_time`` (s), ``vx``/``vy`` at the next touchdown (m/s),
+        ``dx`` horizontal distance travelled in flight (m), ``apex_height`` (m).
+        The flight time is NaN when the body never reaches touchdown height.
+    """
+    y, vx, vy = liftoff_state[1], liftoff_state[2], liftoff_state[3]
+    disc = vy**2 + 2 * gravity * (y - touchdown_height)
+    t_f = (vy + ca.sqrt(disc)) / gravity
+    return {
+        "flight_time": t_f,
+        "vx": vx,
+        "vy": vy - gravity * t_f,
+        "dx": vx * t_f,
+        "apex_height": y + ca.fmax(vy, 0) ** 2 / (2 * gravity),
+    }

@@ -1,0 +1,514 @@
+"""Periodic gaits: the root-finding problem, its solution by CasADi and its verification.
+
+A gait is the solution ``w = (tau, vx, vy, T_s)`` of four equations
+(:data:`hipslip_casadi.stride_map.RESIDUAL_NAMES`): the touchdown velocity
+repeats after one stride, the average forward speed (step length / stride
+time) equals the target, and the vertical ground force vanishes at the end of
+stance (liftoff, eq 11).
+
+Every returned :class:`GaitResult` has been verified here, independently of
+the solver's status: the residual is re-evaluated (NaN, above tolerance and
+non-convergence are distinct errors), the vertical force is checked positive
+through stance (liftoff is the *first* zero) and the flight is checked to
+clear the ground. Nothing unverified is returned.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import (
+    GaitNotFoundError,
+    InvalidGaitError,
+    NonConvergenceError,
+    ParameterError,
+    ResidualNaNError,
+    ResidualToleranceError,
+)
+from .parameters import Parameters, check_speed
+from .stride_map import RESIDUAL_NAMES, IntegratorSettings, get_stride_map
+
+__all__ = ["SolverOptions", "GaitGuess", "GaitResult", "solve_gait", "verify_gait", "reference_start"]
+
+_METHODS = ("kinsol", "newton")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How gaits are solved and verified.
+
+    Parameters
+    ----------
+    method : {"kinsol", "newton"}
+        CasADi rootfinder plugin. KINSOL (default) reports failure honestly;
+        ``newton`` reports its iteration count.
+    residual_tolerance : float
+        Acceptance threshold on the max-norm of the re-evaluated residual
+        (SI units: m/s and body weights). Default 1e-9.
+    rootfinder_tolerance : float
+        ``abstol`` given to the rootfinder; keep it above the integrator noise.
+    max_iter : int
+        Iteration limit of the rootfinder per solve.
+    integrator : IntegratorSettings
+        CVODES tolerances (default 1e-10, derivative grade).
+    verify_points : int
+        Number of stance intervals on which the vertical force is checked.
+    continuation_step : float
+        Largest step of the parameter continuation, in log-parameter units
+        (0.1 is about 10% per step); damping and landing angle step linearly
+        (c / 20,000 Ns/m^2 and beta in rad).
+    min_continuation_step : float
+        The continuation gives up when its step (fraction of the way) falls below this.
+    """
+
+    method: str = "kinsol"
+    residual_tolerance: float = 1e-9
+    rootfinder_tolerance: float = 1e-11
+    max_iter: int = 100
+    integrator: IntegratorSettings = IntegratorSettings()
+    verify_points: int = 400
+    continuation_step: float = 0.1
+    min_continuation_step: float = 1e-4
+
+    def __post_init__(self):
+        if self.method not in _METHODS:
+            raise ParameterError(f"method must be one of {', '.join(_METHODS)}, got {self.method!r}")
+        for name in ("residual_tolerance", "rootfinder_tolerance", "continuation_step", "min_continuation_step"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be a positive finite number, got {v!r}")
+        for name in ("max_iter", "verify_points"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 10):
+                raise ParameterError(f"{name} must be an integer >= 10, got {v!r}")
+
+
+@dataclass(frozen=True)
+class GaitGuess:
+    """A starting point for the gait solver.
+
+    Parameters
+    ----------
+    torque : float
+        Hip torque tau (N m).
+    vx, vy : float
+        Touchdown velocity (m/s); vy < 0 when descending.
+    stance_time : float
+        Stance duration (s), > 0.
+    """
+
+    torque: float
+    vx: float
+    vy: float
+    stance_time: float
+
+    def vector(self):
+        return np.array([self.torque, self.vx, self.vy, self.stance_time], float)
+
+
+@dataclass(frozen=True)
+class GaitResult:
+    """A verified periodic gait (SI units throughout).
+
+    Attributes
+    ----------
+    parameters : Parameters
+        The model parameters.
+    speed : float
+        Target (and achieved) average forward speed (m/s).
+    torque : float
+        Constant hip torque tau (N m).
+    touchdown_velocity : tuple of float
+        (vx, vy) at touchdown (m/s).
+    touchdown_speed : float
+        v0 = |(vx, vy)| (m/s), as the paper states it.
+    touchdown_angle : float
+        delta = atan2(vy, vx) (rad), negative below the horizontal.
+    stance_time, flight_time, stride_time : float
+        Durations (s); a stride is touchdown to touchdown.
+    step_length : float
+        Forward distance travelled in one stride (m).
+    liftoff_state : tuple of float
+        (x - x_f, y, vx, vy) at liftoff (m, m/s), relative to the foot.
+    liftoff_leg_length : float
+        l at liftoff (m), < l0: the spring is still compressed.
+    liftoff_leg_angle : float
+        theta at liftoff (rad).
+    peak_vertical_force : float
+        Maximum vertical ground force in stance (N), sampled on the verification grid.
+    positive_work : float
+        Positive torque work per stride, int max(tau thetadot, 0) dt (eqs 14-16), J.
+    positive_work_per_second, positive_work_per_metre : float
+        Positive work per stride divided by stride time (W) and by step length (J/m).
+    net_work : float
+        Net torque work per stride (J).
+    damper_dissipation : float
+        Energy dissipated by the damper in stance (J).
+    spring_energy_at_liftoff : float
+        Elastic energy left in the leg at liftoff, lost when the massless leg resets (J).
+    residual : float
+        Max-norm of the re-evaluated gait equations (m/s and body weights).
+    residual_vector : tuple of float
+        The four residuals, in the order of ``RESIDUAL_NAMES``.
+    solver : str
+        Rootfinder plugin.
+    status : str
+        Rootfinder return status of the final solve.
+    iterations : int or None
+        Newton iterations summed over the continuation steps (None when the
+        plugin, e.g. KINSOL, does not report them).
+    continuation_steps : int
+        Number of rootfinder solves (1 without continuation).
+    solve_time : float
+        Wall time of the solve and its verification (s).
+    """
+
+    parameters: Parameters
+    speed: float
+    torque: float
+    touchdown_velocity: tuple
+    touchdown_speed: float
+    touchdown_angle: float
+    stance_time: float
+    flight_time: float
+    stride_time: float
+    step_length: float
+    liftoff_state: tuple
+    liftoff_leg_length: float
+    liftoff_leg_angle: float
+    peak_vertical_force: float
+    positive_work: float
+    positive_work_per_second: float
+    positive_work_per_metre: float
+    net_work: float
+    damper_dissipation: float
+    spring_energy_at_liftoff: float
+    residual: float
+    residual_vector: tuple
+    solver: str
+    status: str
+    iterations: object
+    continuation_steps: int
+    solve_time: float = field(compare=False)
+
+    def unknowns(self):
+        """The solver's unknowns (tau, vx, vy, T_s) as an array."""
+        return np.array([self.torque, *self.touchdown_velocity, self.stance_time], float)
+
+    def guess(self):
+        """This gait as a :class:`GaitGuess`."""
+        return GaitGuess(self.torque, *self.touchdown_velocity, self.stance_time)
+
+    def to_dict(self):
+        """A JSON-able dict; parameters nested, tuples as lists."""
+        d = asdict(self)
+        d["parameters"] = self.parameters.to_dict()
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        return d
+
+
+# The reference start of each damping model: parameters, speed and a guess
+# from which the rootfinder converges directly. Other parameters are reached
+# from here by continuation.
+_REFERENCE = {
+    "bilinear": (Parameters(), 3.0, GaitGuess(210.0, 3.15, -0.73, 0.198)),
+    "linear": (Parameters(damping_model="linear", damping=1000.0), 3.0, GaitGuess(210.0, 3.15, -0.73, 0.198)),
+}
+
+
+def reference_start(damping_model="bilinear"):
+    """The (parameters, speed, guess) from which the default solve starts."""
+    return _REFERENCE[damping_model]
+
+
+class _Problem:
+    """The stride map and rootfinder for one damping model and option set."""
+
+    def __init__(self, damping_model, options):
+        self.options = options
+        self.stride_map = get_stride_map(damping_model, options.integrator)
+        G = self.stride_map.residual
+        # the rootfinder's parameter is (p[6], speed)
+        w = ca.MX.sym("w", 4)
+        pv = ca.MX.sym("pv", 7)
+        g = ca.Function("g", [w, pv], [G(w, pv[:6], pv[6])])
+        opts = {"abstol": options.rootfinder_tolerance, "max_iter": options.max_iter, "show_eval_warnings": False}
+        if options.method == "kinsol":
+            opts["disable_internal_warnings"] = True
+        self.rootfinder = ca.rootfinder("gait", options.method, g, opts)
+
+    def residual(self, w, p, speed):
+        return np.array(self.stride_map.residual(w, p, speed), float).ravel()
+
+    def solve(self, w0, p, speed):
+        """One rootfinder call; returns (w, residual, status, iterations) or raises NonConvergenceError."""
+        try:
+            w = np.array(self.rootfinder(np.asarray(w0, float), np.r_[p, speed]), float).ravel()
+        except RuntimeError as err:
+            msg = str(err).strip().splitlines()
+            reason = next((s for s in msg if "returned" in s or "failed" in s), msg[-1] if msg else "")
+            raise NonConvergenceError(
+                f"the {self.options.method} rootfinder failed ({reason.strip()[:160]}); "
+                "try another initial_guess, a smaller SolverOptions.continuation_step or method='newton'"
+            ) from None
+        stats = self.rootfinder.stats()
+        status = str(stats.get("return_status", "unknown"))
+        it = stats.get("iter_count")
+        if not np.all(np.isfinite(w)):
+            raise ResidualNaNError(f"the {self.options.method} rootfinder returned a non-finite point (status {status})")
+        try:
+            r = self.residual(w, p, speed)
+        except RuntimeError:
+            raise NonConvergenceError("the stance integration failed at the rootfinder's solution") from None
+        if not np.all(np.isfinite(r)):
+            raise ResidualNaNError(f"the residual is NaN at the rootfinder's solution (status {status})")
+        if not stats.get("success", False):
+            raise NonConvergenceError(
+                f"the {self.options.method} rootfinder did not converge (status {status}); "
+                "raise SolverOptions.max_iter or give a closer initial_guess",
+                best_residual=float(np.abs(r).max()),
+            )
+        return w, r, status, it
+
+
+@functools.lru_cache(maxsize=None)
+def _get_problem(damping_model, options):
+    return _Problem(damping_model, options)
+
+
+def _to_path(p, speed):
+    """Parameters mapped to the coordinates in which continuation steps are uniform."""
+    m, g, k, c, l0, beta = p
+    return np.array([math.log(m), math.log(g), math.log(k), c / 20000.0, math.log(l0), beta, math.log(speed)])
+
+
+def _from_path(s):
+    m, g, k, c, l0, beta, v = s
+    return np.array([math.exp(m), math.exp(g), math.exp(k), max(c * 20000.0, 0.0), math.exp(l0), beta]), math.exp(v)
+
+
+def _continue(problem, p_from, v_from, w_from, p_to, v_to):
+    """Natural-parameter continuation with a secant predictor and step control.
+
+    Returns (w, residual, status, iterations, steps).
+    """
+    opts = problem.options
+    s0, s1 = _to_path(p_from, v_from), _to_path(p_to, v_to)
+    dist = float(np.abs(s1 - s0).max())
+    if dist == 0.0:
+        w, r, status, it = problem.solve(w_from, p_to, v_to)
+        return w, r, status, it, 1
+    h_max = min(1.0, opts.continuation_step / dist)
+    h = h_max
+    lam, w = 0.0, np.asarray(w_from, float)
+    lam_prev = w_prev = None
+    total_it, steps, last_err, best = 0, 0, None, float("nan")
+    scale = np.array([10.0, 0.1, 0.1, 0.01])
+    while lam < 1.0:
+        lam_try = min(1.0, lam + h)
+        if w_prev is not None:
+            guess = w + (w - w_prev) * (lam_try - lam) / (lam - lam_prev)
+        else:
+            guess = w
+        p_try, v_try = _from_path(s0 + lam_try * (s1 - s0))
+        if lam_try == 1.0:
+            p_try, v_try = np.asarray(p_to, float), float(v_to)
+        try:
+            w_new, r, status, it = problem.solve(guess, p_try, v_try)
+            jump = np.abs(w_new - guess) / (np.abs(w) * 0.05 + scale)
+            if w_prev is not None and jump.max() > 1.0:
+                raise NonConvergenceError("continuation step jumped to another branch")
+            if w_new[3] <= 0:
+                raise NonConvergenceError("stance time became non-positive")
+        except GaitNotFoundError as err:
+            last_err = err
+            if err.best_residual == err.best_residual:
+                best = err.best_residual if best != best else min(best, err.best_residual)
+            h /= 2.0
+            if h < opts.min_continuation_step:
+                raise NonConvergenceError(
+                    f"continuation stalled at {100 * lam:.1f}% of the way from the start parameters "
+                    f"(last error: {last_err}); give an initial_guess closer to the target",
+                    tried=f"{steps} continuation steps with {opts.method}",
+                    best_residual=best,
+                ) from None
+            continue
+        steps += 1
+        total_it = None if it is None or total_it is None else total_it + int(it)
+        lam_prev, w_prev, lam, w = lam, w, lam_try, w_new
+        h = min(h * 1.5, h_max)
+    return w, r, status, total_it, steps
+
+
+def solve_gait(params=None, speed=3.0, *, initial_guess=None, options=None):
+    """Find and verify the periodic gait of the Hip-Actuated SLIP at a target speed.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        Model parameters; default :class:`Parameters()` (Table 1, k = 10 kN/m).
+    speed : float
+        Target average forward speed (m/s), default 3.
+    initial_guess : GaitResult, GaitGuess or None
+        * None: continue from the package's reference gait (nominal
+          parameters, 3 m/s) to ``params`` and ``speed``;
+        * a :class:`GaitResult` (a neighbouring gait): continue from its
+          parameters and speed, so the solution stays on its branch;
+        * a :class:`GaitGuess`: one direct rootfinder solve from it.
+    options : SolverOptions, optional
+
+    Returns
+    -------
+    GaitResult
+        A verified gait.
+
+    Raises
+    ------
+    ParameterError
+        Invalid input.
+    GaitNotFoundError
+        No verified gait (subclasses say why: NonConvergenceError,
+        ResidualNaNError, ResidualToleranceError, InvalidGaitError).
+    """
+    t_start = time.perf_counter()
+    params = Parameters() if params is None else params
+    if not isinstance(params, Parameters):
+        raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
+    speed = check_speed(speed)
+    options = SolverOptions() if options is None else options
+    if not isinstance(options, SolverOptions):
+        raise ParameterError(f"options must be a SolverOptions, got {type(options).__name__}")
+    problem = _get_problem(params.damping_model, options)
+    p = np.array(params.vector())
+    if isinstance(initial_guess, GaitGuess):
+        w, r, status, it = problem.solve(initial_guess.vector(), p, speed)
+        steps = 1
+    else:
+        if initial_guess is None:
+            ref_params, ref_speed, ref_guess = reference_start(params.damping_model)
+            w0, _, status, it0 = problem.solve(ref_guess.vector(), np.array(ref_params.vector()), ref_speed)
+            p0, v0 = np.array(ref_params.vector()), ref_speed
+        elif isinstance(initial_guess, GaitResult):
+            if initial_guess.parameters.damping_model != params.damping_model:
+                raise ParameterError(
+                    "initial_guess has damping_model "
+                    f"{initial_guess.parameters.damping_model!r} but params has {params.damping_model!r}; "
+                    "pass a GaitGuess to start across damping models"
+                )
+            w0, p0, v0, it0 = initial_guess.unknowns(), np.array(initial_guess.parameters.vector()), initial_guess.speed, 0
+        else:
+            raise ParameterError(
+                f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"
+            )
+        w, r, status, it, steps = _continue(problem, p0, v0, w0, p, speed)
+        if it is not None and it0 is not None:
+            it += int(it0)
+    return verify_gait(
+        params, speed, w, options=options, status=status, iterations=it, steps=steps, t_start=t_start
+    )
+
+
+def verify_gait(params, speed, unknowns, *, options=None, status="unverified", iterations=None, steps=0, t_start=None):
+    """Verify a candidate gait and build its :class:`GaitResult`.
+
+    Parameters
+    ----------
+    params : Parameters
+    speed : float
+        Target average speed (m/s).
+    unknowns : array_like, shape (4,)
+        (tau, vx, vy, T_s).
+
+    Raises
+    ------
+    ResidualNaNError, ResidualToleranceError, InvalidGaitError
+    """
+    t_start = time.perf_counter() if t_start is None else t_start
+    options = SolverOptions() if options is None else options
+    problem = _get_problem(params.damping_model, options)
+    sm = problem.stride_map
+    p = np.array(params.vector())
+    w = np.asarray(unknowns, float).ravel()
+    if w.shape != (4,):
+        raise ParameterError(f"unknowns must have 4 entries (tau, vx, vy, T_s), got {w.size}")
+    if not np.all(np.isfinite(w)):
+        raise ResidualNaNError("the candidate gait has non-finite unknowns")
+    if w[3] <= 0:
+        raise InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
+    try:
+        out = sm.evaluate(w, p, speed)
+    except RuntimeError:
+        raise ResidualNaNError("the stance integration failed at the candidate gait") from None
+    r = np.asarray(out["residual"], float)
+    if not np.all(np.isfinite(r)):
+        raise ResidualNaNError("the gait residual is NaN or infinite (the flight never reaches touchdown height?)")
+    rmax = float(np.abs(r).max())
+    if rmax > options.residual_tolerance:
+        worst = RESIDUAL_NAMES[int(np.argmax(np.abs(r)))]
+        raise ResidualToleranceError(
+            f"residual {rmax:.3g} exceeds residual_tolerance {options.residual_tolerance:g} "
+            f"(worst equation: {worst}); tighten SolverOptions.rootfinder_tolerance or the integrator tolerances",
+            best_residual=rmax,
+        )
+    traj = sm.stance_trajectory(w, p, options.verify_points)
+    Fy = traj["F_y"]
+    interior = Fy[1:-1]
+    if Fy[0] < 0 or np.any(interior <= 0):
+        i = 1 + int(np.argmax(interior <= 0)) if np.any(interior <= 0) else 0
+        raise InvalidGaitError(
+            f"the vertical ground force reaches zero at t = {traj['t'][i]:.4g} s, before the imposed liftoff "
+            f"at {w[3]:.4g} s: liftoff is not the first zero of eq (11)",
+            best_residual=rmax,
+        )
+    lo = out["liftoff_state"]
+    t_f = out["flight_time"]
+    y_td = params.touchdown_height
+    if not (t_f > 0):
+        raise InvalidGaitError(f"flight time {t_f:.3g} s is not positive", best_residual=rmax)
+    if lo[1] < y_td:
+        raise InvalidGaitError(
+            f"liftoff height {lo[1]:.4g} m is below the touchdown height l0 sin(beta) = {y_td:.4g} m: "
+            "the swing foot at the landing angle would be below the ground",
+            best_residual=rmax,
+        )
+    if not (out["next_velocity"][1] < 0):
+        raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
+    vx, vy = float(w[1]), float(w[2])
+    W = out["positive_work"]
+    return GaitResult(
+        parameters=params,
+        speed=float(speed),
+        torque=float(w[0]),
+        touchdown_velocity=(vx, vy),
+        touchdown_speed=math.hypot(vx, vy),
+        touchdown_angle=math.atan2(vy, vx),
+        stance_time=float(w[3]),
+        flight_time=float(t_f),
+        stride_time=float(out["stride_time"]),
+        step_length=float(out["step_length"]),
+        liftoff_state=tuple(float(v) for v in lo),
+        liftoff_leg_length=float(out["liftoff_leg_length"]),
+        liftoff_leg_angle=float(out["liftoff_leg_angle"]),
+        peak_vertical_force=float(Fy.max()),
+        positive_work=float(W),
+        positive_work_per_second=float(W / out["stride_time"]),
+        positive_work_per_metre=float(W / out["step_length"]),
+        net_work=float(out["net_work"]),
+        damper_dissipation=float(out["damper_dissipation"]),
+        spring_energy_at_liftoff=float(out["spring_energy"]),
+        residual=rmax,
+        residual_vector=tuple(float(v) for v in r),
+        solver=options.method,
+        status=status,
+        iterations=None if iterations is None else int(iterations),
+        continuation_steps=int(steps),
+        solve_time=time.perf_counter() - t_start,
+    )

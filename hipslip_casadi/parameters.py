@@ -1,0 +1,151 @@
+"""Model parameters of the Hip-Actuated SLIP (Ackerman & Seipel 2016, Table 1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+from .exceptions import ParameterError
+
+__all__ = [
+    "NOMINAL_MASS",
+    "NOMINAL_GRAVITY",
+    "DAMPING_MODELS",
+    "Parameters",
+    "check_speed",
+]
+
+#: Nominal body mass m0 of Table 1 and 2 (kg).
+NOMINAL_MASS = 63.3
+#: Nominal gravity g0 of Table 1 and 2 (m/s^2).
+NOMINAL_GRAVITY = 9.81
+#: Supported leg damping models: ``"bilinear"`` is eq (4), ``"linear"`` is F_L = k(l0 - l) - c l'.
+DAMPING_MODELS = ("bilinear", "linear")
+
+
+def _check_real(name, value, unit, *, low=None, high=None, low_open=True, high_open=True):
+    """Return ``value`` as float or raise ParameterError naming ``name`` and its range."""
+    lo = "-inf" if low is None else f"{low:g}"
+    hi = "inf" if high is None else f"{high:g}"
+    rng = f"{'(' if low_open or low is None else '['}{lo}, {hi}{')' if high_open or high is None else ']'}"
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a real number in {rng} {unit}, got {value!r}") from None
+    ok = math.isfinite(v)
+    if ok and low is not None:
+        ok = v > low if low_open else v >= low
+    if ok and high is not None:
+        ok = v < high if high_open else v <= high
+    if not ok:
+        raise ParameterError(f"{name} must be in {rng} {unit}, got {value!r}")
+    return v
+
+
+def check_speed(speed):
+    """Validate a target average running speed (m/s) and return it as float."""
+    return _check_real("speed", speed, "m/s", low=0.0, high=100.0)
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Physical parameters of the Hip-Actuated SLIP model (SI units).
+
+    Defaults are Table 1 of Ackerman & Seipel (2016) with the constant
+    stiffness k = 10 kN/m of their Table 2, setting A.
+
+    Parameters
+    ----------
+    mass : float
+        Body mass m (kg), > 0. Default 63.3.
+    gravity : float
+        Gravitational acceleration g (m/s^2), > 0. Default 9.81.
+    stiffness : float
+        Leg stiffness k (N/m), > 0. Default 10,000.
+    damping : float
+        Leg damping coefficient c, >= 0: Ns/m^2 for the bilinear model,
+        Ns/m for the linear model. Default 20,000 (bilinear).
+    leg_length : float
+        Rest leg length l0 (m), > 0. Default 1.
+    landing_angle : float
+        Leg landing angle beta (rad) from the horizontal, in (0, pi/2).
+        Default 65 degrees.
+    damping_model : {"bilinear", "linear"}
+        ``"bilinear"``: F_L = k(l0 - l) - c l' (l0 - l), eq (4);
+        ``"linear"``: F_L = k(l0 - l) - c l'.
+
+    Raises
+    ------
+    ParameterError
+        If a value is outside its range; the message names the parameter.
+    """
+
+    mass: float = NOMINAL_MASS
+    gravity: float = NOMINAL_GRAVITY
+    stiffness: float = 10_000.0
+    damping: float = 20_000.0
+    leg_length: float = 1.0
+    landing_angle: float = math.radians(65.0)
+    damping_model: str = "bilinear"
+
+    def __post_init__(self):
+        checks = {
+            "mass": ("kg", dict(low=0.0, high=1e5)),
+            "gravity": ("m/s^2", dict(low=0.0, high=1e3)),
+            "stiffness": ("N/m", dict(low=0.0, high=1e9)),
+            "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", dict(low=0.0, high=1e9, low_open=False)),
+            "leg_length": ("m", dict(low=0.0, high=100.0)),
+            "landing_angle": ("rad", dict(low=0.0, high=math.pi / 2)),
+        }
+        for name, (unit, rng) in checks.items():
+            object.__setattr__(self, name, _check_real(name, getattr(self, name), unit, **rng))
+        if self.damping_model not in DAMPING_MODELS:
+            raise ParameterError(
+                f"damping_model must be one of {', '.join(DAMPING_MODELS)}, got {self.damping_model!r}"
+            )
+
+    @classmethod
+    def from_relative_stiffness(cls, relative_stiffness, **kwargs):
+        """Build parameters with k = m g Krel / l0 (eq 6).
+
+        Parameters
+        ----------
+        relative_stiffness : float
+            Dimensionless relative leg stiffness Krel = k l0 / (m g) (eq 5), > 0.
+        **kwargs
+            Any other field of :class:`Parameters` except ``stiffness``.
+        """
+        if "stiffness" in kwargs:
+            raise ParameterError("give either stiffness or relative_stiffness, not both")
+        krel = _check_real("relative_stiffness", relative_stiffness, "(dimensionless)", low=0.0, high=1e6)
+        base = cls(**kwargs)  # validates mass, gravity, leg length
+        return replace(base, stiffness=base.mass * base.gravity * krel / base.leg_length)
+
+    @property
+    def relative_stiffness(self):
+        """Krel = k l0 / (m g) (eq 5), dimensionless."""
+        return self.stiffness * self.leg_length / (self.mass * self.gravity)
+
+    @property
+    def landing_angle_deg(self):
+        """Landing angle beta in degrees."""
+        return math.degrees(self.landing_angle)
+
+    @property
+    def touchdown_height(self):
+        """Centre-of-mass height at touchdown, y = l0 sin(beta) (eq 10), in m."""
+        return self.leg_length * math.sin(self.landing_angle)
+
+    def replace(self, **changes):
+        """Return a copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    def to_dict(self):
+        """The fields as a JSON-able dict (SI units, angle in rad)."""
+        return asdict(self)
+
+    def vector(self):
+        """Numeric parameter vector (m, g, k, c, l0, beta) fed to the CasADi functions."""
+        return [self.mass, self.gravity, self.stiffness, self.damping, self.leg_length, self.landing_angle]

@@ -1,0 +1,228 @@
+"""The touchdown-to-touchdown stride map as CasADi functions.
+
+The mode sequence is fixed (stance, then flight): the stance duration ``T_s``
+is an input, time is scaled by it (``t = T_s s``, ``s`` in [0, 1]) and CVODES
+integrates the stance equations of :mod:`hipslip_casadi.dynamics` over ``s``.
+Liftoff is not detected by an event: the gait solver imposes it as the
+equation ``F_y(T_s) = 0`` (eq 11) and then verifies that it is the *first* zero.
+Flight is closed form.
+
+Inputs shared by every function here
+
+* ``w = (tau, vx, vy, T_s)``: hip torque (N m), touchdown velocity (m/s) and
+  stance duration (s);
+* ``p = (m, g, k, c, l0, beta)``: :meth:`Parameters.vector`;
+* ``speed``: target average forward speed (m/s) (residual only).
+
+Functions are built once per damping model and integrator tolerance and cached.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import flight_to_touchdown, stance_ode, stance_quantities
+
+__all__ = ["IntegratorSettings", "StrideMap", "get_stride_map", "RESIDUAL_NAMES"]
+
+#: Names and units of the four gait equations, in order.
+RESIDUAL_NAMES = (
+    "vx periodicity (m/s)",
+    "vy periodicity (m/s)",
+    "average speed (m/s)",
+    "vertical force at liftoff (body weights)",
+)
+
+_STRIDE_OUTPUTS = (
+    "liftoff_state",
+    "positive_work",
+    "net_work",
+    "damper_dissipation",
+    "spring_energy",
+    "liftoff_vertical_force",
+    "liftoff_leg_length",
+    "liftoff_leg_angle",
+    "flight_time",
+    "next_velocity",
+    "step_length",
+    "stride_time",
+    "apex_height",
+    "residual",
+)
+
+
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """CVODES settings for the stance integration.
+
+    Parameters
+    ----------
+    reltol, abstol : float
+        Relative and absolute tolerances. The default 1e-10 gives
+        derivative-grade Jacobians (CVODES defaults of 1e-6 give ~1e-6 errors).
+    max_num_steps : int
+        Step limit per stance.
+    """
+
+    reltol: float = 1e-10
+    abstol: float = 1e-10
+    max_num_steps: int = 20000
+
+    def options(self):
+        return {
+            "reltol": self.reltol,
+            "abstol": self.abstol,
+            "max_num_steps": self.max_num_steps,
+            "disable_internal_warnings": True,
+            "show_eval_warnings": False,
+        }
+
+
+class StrideMap:
+    """CasADi functions of one stride for one damping model.
+
+    Attributes
+    ----------
+    residual : casadi.Function
+        ``(w[4], p[6], speed) -> r[4]``, the gait equations (see RESIDUAL_NAMES).
+    stride : casadi.Function
+        ``(w[4], p[6], speed) -> (liftoff_state, positive_work, ...)``: every
+        quantity of one stride, named as in ``_STRIDE_OUTPUTS``.
+    """
+
+    def __init__(self, damping_model="bilinear", settings=IntegratorSettings()):
+        self.damping_model = damping_model
+        self.settings = settings
+        z = ca.SX.sym("z", 4)
+        tau = ca.SX.sym("tau")
+        Ts = ca.SX.sym("T_s")
+        p = ca.SX.sym("p", 6)
+        pl = [p[i] for i in range(6)]
+        rhs, quad = stance_ode(z, tau, pl, damping_model)
+        dae = {"x": z, "p": ca.vertcat(tau, Ts, p), "ode": Ts * rhs, "quad": Ts * quad}
+        self._dae = dae
+        self._integrator = ca.integrator("stance", "cvodes", dae, 0.0, 1.0, settings.options())
+        q = stance_quantities(z, tau, pl, damping_model)
+        self._point_names = ("F_x", "F_y", "l", "ldot", "theta", "thetadot", "P_tau", "P_damper", "E_spring")
+        self.point = ca.Function(
+            "stance_point", [z, tau, p], [q[n] for n in self._point_names], ["z", "tau", "p"], list(self._point_names)
+        )
+        self.stride = self._build_stride()
+        self.residual = ca.Function(
+            "gait_residual",
+            self.stride.mx_in(),
+            [self.stride(*self.stride.mx_in())[-1]],
+            ["w", "p", "speed"],
+            ["r"],
+        )
+        self._grids = {}
+
+    def _build_stride(self):
+        w = ca.MX.sym("w", 4)
+        p = ca.MX.sym("p", 6)
+        speed = ca.MX.sym("speed")
+        tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
+        m, g, l0, beta = p[0], p[1], p[4], p[5]
+        z0 = ca.vertcat(-l0 * ca.cos(beta), l0 * ca.sin(beta), vx, vy)
+        sol = self._integrator(x0=z0, p=ca.vertcat(tau, Ts, p))
+        zf, qf = sol["xf"], sol["qf"]
+        lo = self.point(zf, tau, p)
+        lo = dict(zip(self._point_names, lo))
+        fl = flight_to_touchdown(zf, g, l0 * ca.sin(beta))
+        step = zf[0] - z0[0] + fl["dx"]
+        stride_time = Ts + fl["flight_time"]
+        residual = ca.vertcat(
+            fl["vx"] - vx,
+            fl["vy"] - vy,
+            step / stride_time - speed,
+            lo["F_y"] / (m * g),
+        )
+        outs = [
+            zf,
+            qf[0],
+            qf[1],
+            qf[2],
+            lo["E_spring"],
+            lo["F_y"],
+            lo["l"],
+            ca.atan2(zf[1], -zf[0]),
+            fl["flight_time"],
+            ca.vertcat(fl["vx"], fl["vy"]),
+            step,
+            stride_time,
+            fl["apex_height"],
+            residual,
+        ]
+        return ca.Function("stride", [w, p, speed], outs, ["w", "p", "speed"], list(_STRIDE_OUTPUTS))
+
+    def evaluate(self, w, p, speed):
+        """Evaluate every stride quantity numerically.
+
+        Returns
+        -------
+        dict of float or numpy.ndarray
+            Keys as in ``_STRIDE_OUTPUTS``; raises RuntimeError if CVODES fails.
+        """
+        out = self.stride(np.asarray(w, float), np.asarray(p, float), float(speed))
+        res = {}
+        for name, val in zip(_STRIDE_OUTPUTS, out):
+            arr = np.array(val, dtype=float).ravel()
+            res[name] = arr if arr.size > 1 else float(arr[0])
+        return res
+
+    def stance_grid_function(self, n):
+        """CasADi function ``(w, p) -> (t[n+1], z[4, n+1], F_y[n+1], ...)`` on a uniform grid.
+
+        The grid spans the stance from touchdown (index 0) to liftoff (index n).
+        """
+        if n not in self._grids:
+            grid = list(np.linspace(0.0, 1.0, n + 1)[1:])
+            integ = ca.integrator("stance_grid", "cvodes", self._dae, 0.0, grid, self.settings.options())
+            w = ca.MX.sym("w", 4)
+            p = ca.MX.sym("p", 6)
+            tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
+            l0, beta = p[4], p[5]
+            z0 = ca.vertcat(-l0 * ca.cos(beta), l0 * ca.sin(beta), vx, vy)
+            sol = integ(x0=z0, p=ca.vertcat(tau, Ts, p))
+            Z = ca.horzcat(z0, sol["xf"])
+            Q = ca.horzcat(ca.DM.zeros(3, 1), sol["qf"])
+            pts = self.point.map(n + 1)(Z, tau, ca.repmat(p, 1, n + 1))
+            t = Ts * ca.DM(np.linspace(0.0, 1.0, n + 1)).T
+            self._grids[n] = ca.Function(
+                f"stance_grid_{n}",
+                [w, p],
+                [t, Z, Q] + list(pts),
+                ["w", "p"],
+                ["t", "z", "quad"] + list(self._point_names),
+            )
+        return self._grids[n]
+
+    def stance_trajectory(self, w, p, n=200):
+        """Stance trajectory sampled at ``n + 1`` uniform times, as numpy arrays.
+
+        Returns
+        -------
+        dict
+            ``t`` (s), ``z`` (4 x n+1: X, y, vx, vy), ``quad`` (3 x n+1 running
+            positive work, net work, damper dissipation, J) and the stance
+            quantities ``F_x``, ``F_y``, ``l``, ``ldot``, ``theta``, ``thetadot``,
+            ``P_tau``, ``P_damper``, ``E_spring``.
+        """
+        f = self.stance_grid_function(int(n))
+        out = f(np.asarray(w, float), np.asarray(p, float))
+        names = f.name_out()
+        res = {}
+        for name, val in zip(names, out):
+            arr = np.array(val, dtype=float)
+            res[name] = arr if name in ("z", "quad") else arr.ravel()
+        return res
+
+
+@functools.lru_cache(maxsize=None)
+def get_stride_map(damping_model="bilinear", settings=IntegratorSettings()):
+    """The cached :class:`StrideMap` for a damping model and integrator settings."""
+    return StrideMap(damping_model, settings)

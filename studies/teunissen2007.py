@@ -1,0 +1,267 @@
+"""The Teunissen et al. (2007) conditions: Table 2 and Figures 3-5 of Ackerman & Seipel (2016).
+
+Ten mass/gravity conditions x four leg-stiffness settings at 3 m/s with
+c = 20,000 Ns/m^2 bilinear damping. "% positive mechanical work" is the
+positive torque work per stride relative to the 100/100 condition of the same
+setting.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from importlib import resources
+
+import numpy as np
+
+from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters
+from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.plotting import percent_work_figure
+from hipslip_casadi.study import Case, provenance, solve_cases
+
+SPEED = 3.0  # m/s
+DAMPING = 20_000.0  # Ns/m^2, bilinear
+#: The four stiffness settings: name -> (kind, value, key of the paper's columns).
+SETTINGS = {
+    "k=10kN/m": ("stiffness", 10_000.0, "k10"),
+    "k=15kN/m": ("stiffness", 15_000.0, "k15"),
+    "Krel=20": ("relative_stiffness", 20.0, "krel20"),
+    "Krel=25": ("relative_stiffness", 25.0, "krel25"),
+}
+#: Each condition is reached by continuation from its neighbour.
+WARM_FROM = {
+    "100/100": None,
+    "100/75": "100/100",
+    "100/50": "100/75",
+    "100/25": "100/50",
+    "110/110": "100/100",
+    "120/120": "110/110",
+    "130/130": "120/120",
+    "110/100": "100/100",
+    "120/100": "110/100",
+    "130/100": "120/100",
+}
+#: Figure groups: (file, title, x label, conditions, x values).
+FIGURES = [
+    ("fig3.png", "Reduced body weight", "% body weight", ["100/25", "100/50", "100/75", "100/100"], [25, 50, 75, 100]),
+    ("fig4.png", "Added body weight and mass", "% body mass and weight", ["100/100", "110/110", "120/120", "130/130"],
+     [100, 110, 120, 130]),
+    ("fig5.png", "Added mass alone", "% body mass (100% body weight)", ["100/100", "110/100", "120/100", "130/100"],
+     [100, 110, 120, 130]),
+]
+COLUMNS = [
+    "condition", "setting", "mass_factor", "gravity_factor", "mass", "gravity", "stiffness", "relative_stiffness",
+    "torque", "paper_torque", "torque_deviation_percent",
+    "positive_work", "percent_positive_work", "paper_percent_positive_work", "percent_work_deviation",
+    "experimental_metabolic_mean", "experimental_metabolic_sd",
+    "touchdown_vx", "touchdown_vy", "touchdown_speed", "touchdown_angle_deg",
+    "stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
+    "positive_work_per_second", "positive_work_per_metre", "damper_dissipation", "spring_energy_at_liftoff",
+    "residual",
+]
+
+
+def paper_table():
+    """Table 2 of the paper and the experimental data, one dict per condition."""
+    with resources.files("hipslip_casadi.studies").joinpath("teunissen2007_table2.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    return [{k: (v if k == "condition" else float(v)) for k, v in r.items()} for r in rows]
+
+
+def parameters(condition, setting):
+    """Model parameters of one condition (a row of :func:`paper_table`) and setting."""
+    kind, value, _ = SETTINGS[setting]
+    mass = NOMINAL_MASS * condition["mass_factor"]
+    gravity = NOMINAL_GRAVITY * condition["gravity_factor"]
+    if kind == "stiffness":
+        return Parameters(mass=mass, gravity=gravity, stiffness=value, damping=DAMPING)
+    return Parameters.from_relative_stiffness(value, mass=mass, gravity=gravity, damping=DAMPING)
+
+
+def cases():
+    """The 40 gaits, ordered so each is continued from its neighbour."""
+    table = paper_table()
+    out = []
+    for setting in SETTINGS:
+        for cond in table:
+            name = cond["condition"]
+            warm = WARM_FROM[name]
+            out.append(Case((name, setting), parameters(cond, setting), SPEED, None if warm is None else (warm, setting)))
+    return out
+
+
+def table_rows(gaits):
+    """One row per condition and setting, ours beside the paper's."""
+    rows = []
+    for cond in paper_table():
+        name = cond["condition"]
+        for setting, (_, _, col) in SETTINGS.items():
+            g = gaits[(name, setting)]
+            ref = gaits[("100/100", setting)]
+            pct = 100.0 * g.positive_work / ref.positive_work
+            p = g.parameters
+            paper_tau, paper_pct = cond[f"paper_torque_{col}"], cond[f"paper_work_{col}"]
+            rows.append({
+                "condition": name, "setting": setting,
+                "mass_factor": cond["mass_factor"], "gravity_factor": cond["gravity_factor"],
+                "mass": p.mass, "gravity": p.gravity, "stiffness": p.stiffness,
+                "relative_stiffness": p.relative_stiffness,
+                "torque": g.torque, "paper_torque": paper_tau,
+                "torque_deviation_percent": 100.0 * (g.torque - paper_tau) / paper_tau,
+                "positive_work": g.positive_work, "percent_positive_work": pct,
+                "paper_percent_positive_work": paper_pct, "percent_work_deviation": pct - paper_pct,
+                "experimental_metabolic_mean": cond["experimental_mean"],
+                "experimental_metabolic_sd": cond["experimental_sd"],
+                "touchdown_vx": g.touchdown_velocity[0], "touchdown_vy": g.touchdown_velocity[1],
+                "touchdown_speed": g.touchdown_speed, "touchdown_angle_deg": math.degrees(g.touchdown_angle),
+                "stance_time": g.stance_time, "flight_time": g.flight_time, "stride_time": g.stride_time,
+                "step_length": g.step_length, "peak_vertical_force": g.peak_vertical_force,
+                "positive_work_per_second": g.positive_work_per_second,
+                "positive_work_per_metre": g.positive_work_per_metre,
+                "damper_dissipation": g.damper_dissipation, "spring_energy_at_liftoff": g.spring_energy_at_liftoff,
+                "residual": g.residual,
+            })
+    return rows
+
+
+def zero_weight_extrapolation(rows, value="percent_positive_work"):
+    """Linear fit of % work against % body weight over 100/25-100/100, per setting.
+
+    Returns ``{setting: (intercept at 0% body weight, share of work for supporting body weight %)}``.
+    """
+    out = {}
+    for setting in SETTINGS:
+        pts = [(100.0 * r["gravity_factor"], r[value]) for r in rows
+               if r["setting"] == setting and r["mass_factor"] == 1.0]
+        x, y = np.array(pts).T
+        slope, intercept = np.polyfit(x, y, 1)
+        out[setting] = (float(intercept), float(100.0 - intercept))
+    return out
+
+
+def markdown_table(rows):
+    """Table 2's layout: per condition, torque and % work for each setting, ours vs the paper's."""
+    head = ["%BM/%BW"]
+    for s in SETTINGS:
+        head += [f"{s} k (kN/m)", f"{s} torque (N m) ours / paper", f"{s} % work ours / paper"]
+    head += ["% metabolic (exp.)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    by = {(r["condition"], r["setting"]): r for r in rows}
+    for cond in paper_table():
+        name = cond["condition"]
+        cells = [name]
+        for s in SETTINGS:
+            r = by[(name, s)]
+            cells += [f"{r['stiffness'] / 1000:.1f}", f"{r['torque']:.1f} / {r['paper_torque']:.0f}",
+                      f"{r['percent_positive_work']:.1f} / {r['paper_percent_positive_work']:g}"]
+        sd = cond["experimental_sd"]
+        cells.append(f"{cond['experimental_mean']:g}" + (f" ± {sd:g}" if sd else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def figures(rows):
+    """Figures 3-5 as matplotlib Figures keyed by file name."""
+    by = {(r["condition"], r["setting"]): r for r in rows}
+    figs = {}
+    for fname, title, xlabel, conds, x in FIGURES:
+        exp = ([by[(c, "Krel=20")]["experimental_metabolic_mean"] for c in conds],
+               [by[(c, "Krel=20")]["experimental_metabolic_sd"] for c in conds])
+        panels = []
+        for ptitle, settings in (("constant leg stiffness k", ["k=10kN/m", "k=15kN/m"]),
+                                 ("constant relative stiffness Krel", ["Krel=20", "Krel=25"])):
+            panels.append({
+                "title": ptitle, "x": x,
+                "series": {s: [by[(c, s)]["percent_positive_work"] for c in conds] for s in settings},
+                "paper": {s: [by[(c, s)]["paper_percent_positive_work"] for c in conds] for s in settings},
+                "experiment": exp,
+            })
+        figs[fname] = percent_work_figure(panels, xlabel=xlabel, title=f"{title}: % positive mechanical work, 3 m/s")
+    return figs
+
+
+def report(rows, gaits, prov):
+    """The Markdown report: largest deviations, the 0%-body-weight extrapolation, provenance."""
+    def worst(key):
+        r = max(rows, key=lambda r: abs(r[key]))
+        return r, r[key]
+
+    rt, dt = worst("torque_deviation_percent")
+    rw, dw = worst("percent_work_deviation")
+    ours = zero_weight_extrapolation(rows)
+    paper = zero_weight_extrapolation(rows, "paper_percent_positive_work")
+    nominal = gaits[("100/100", "k=10kN/m")]
+    lines = [
+        "# Teunissen (2007) conditions: reproduction of Ackerman & Seipel (2016), Table 2 and Figures 3-5",
+        "",
+        f"40 periodic gaits (10 mass/gravity conditions x 4 stiffness settings), {SPEED:g} m/s, "
+        f"c = {DAMPING:,.0f} Ns/m^2 bilinear damping, l0 = 1 m, beta = 65 deg. Every gait passed the residual "
+        f"check (largest residual {max(r['residual'] for r in rows):.1e}; m/s and body weights), the "
+        "first-zero liftoff check and the flight-clearance check.",
+        "",
+        "## Largest deviations from the paper",
+        "",
+        f"- Torque: {dt:+.2f}% at {rt['condition']}, {rt['setting']} "
+        f"(ours {rt['torque']:.1f} N m, paper {rt['paper_torque']:.0f} N m). "
+        f"Mean deviation {np.mean([r['torque_deviation_percent'] for r in rows]):+.2f}%.",
+        f"- % positive mechanical work: {dw:+.2f} percentage points at {rw['condition']}, {rw['setting']} "
+        f"(ours {rw['percent_positive_work']:.2f}, paper {rw['paper_percent_positive_work']:g}).",
+        "",
+        "Our torques are the exact fixed points of the stride map (touchdown state repeats, "
+        "step length / stride time = 3 m/s); the paper adjusted the torque stride to stride in simulation, "
+        "and its torques are mostly a few percent higher.",
+        "",
+        "## Supporting body weight (paper section 4.2)",
+        "",
+        "Linear fit of % positive work against % body weight over the 100/25-100/100 conditions, extrapolated "
+        "to 0% body weight; the share of positive work for supporting body weight is 100 minus the intercept.",
+        "",
+        "| setting | intercept at 0% BW (ours) | body-weight share (ours) | body-weight share (paper's Table 2) |",
+        "|---|---|---|---|",
+    ]
+    for s in SETTINGS:
+        lines.append(f"| {s} | {ours[s][0]:.1f}% | {ours[s][1]:.1f}% | {paper[s][1]:.1f}% |")
+    lines += [
+        "",
+        f"The paper states about 66-71% for Krel = 20-25; we find {ours['Krel=20'][1]:.1f}% and "
+        f"{ours['Krel=25'][1]:.1f}%.",
+        "",
+        "## Nominal gait (100/100, k = 10 kN/m)",
+        "",
+        f"torque {nominal.torque:.3f} N m, touchdown velocity ({nominal.touchdown_velocity[0]:.4f}, "
+        f"{nominal.touchdown_velocity[1]:.4f}) m/s, stance {nominal.stance_time:.4f} s, flight "
+        f"{nominal.flight_time:.4f} s, positive work {nominal.positive_work:.3f} J per stride, energy balance "
+        f"net work - (damper + spring at liftoff) = "
+        f"{nominal.net_work - nominal.damper_dissipation - nominal.spring_energy_at_liftoff:.2e} J.",
+        "",
+        "## Provenance",
+        "",
+        f"- hipslip-casadi {prov['hipslip_casadi']}, CasADi {prov['casadi']}, Python {prov['python']}",
+        f"- command: `{prov['command']}`",
+        "",
+        "Files: `table2.csv` (all columns), `table2.md` (Table 2 layout), `fig3.png`-`fig5.png`.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def run(out_dir="results/teunissen2007", *, options=None, progress=None, command=None):
+    """Solve the 40 gaits and write the tables, figures and report into ``out_dir``.
+
+    Nothing is written unless every gait is found and verified; each file is
+    written atomically.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    gaits = solve_cases(cases(), options=options, progress=progress)
+    rows = table_rows(gaits)
+    files = {
+        "table2.csv": csv_text(rows, COLUMNS),
+        "table2.md": "# Table 2: ours / paper\n\n" + markdown_table(rows),
+    }
+    for name, fig in figures(rows).items():
+        files[name] = figure_png_bytes(fig)
+    files["report.md"] = report(rows, gaits, provenance(command))
+    return write_files(out_dir, files)
