@@ -1,0 +1,151 @@
+"""The ``hipslip`` command line.
+
+Exit codes: 0 success; 1 no verified gait (the reason on one line); 2 invalid
+input (one line naming the parameter and its valid range).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from .exceptions import GaitNotFoundError, HipSlipError, ParameterError
+from .gait_solver import solve_gait
+from .parameters import DAMPING_MODELS, Parameters, _check_real, check_speed
+
+__all__ = ["main"]
+
+STUDIES = ("teunissen2007",)
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line and exit code 2."""
+
+    def error(self, message):
+        raise _UsageError(message)
+
+
+def _build_parser():
+    parser = _Parser(prog="hipslip", description="Hip-Actuated SLIP running model: periodic gaits and studies.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    sub.required = True
+    d = Parameters()
+    solve = sub.add_parser("solve", help="solve and verify one periodic gait")
+    solve.add_argument("--mass", metavar="KG", default=str(d.mass), help=f"body mass (default {d.mass:g})")
+    solve.add_argument("--gravity", metavar="M/S2", default=str(d.gravity), help=f"gravity (default {d.gravity:g})")
+    stiff = solve.add_mutually_exclusive_group()
+    stiff.add_argument("--stiffness", metavar="N/M", help=f"leg stiffness k (default {d.stiffness:g})")
+    stiff.add_argument("--relative-stiffness", metavar="KREL", help="relative stiffness Krel = k l0/(m g), eq 5")
+    solve.add_argument("--damping", metavar="NS/M2", default=str(d.damping),
+                       help=f"leg damping c (default {d.damping:g}; Ns/m for the linear model)")
+    solve.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
+    solve.add_argument("--landing-angle-deg", metavar="DEG", default="65", help="landing angle beta (default 65)")
+    solve.add_argument("--leg-length", metavar="M", default=str(d.leg_length), help="rest leg length l0 (default 1)")
+    solve.add_argument("--speed", metavar="M/S", default="3.0", help="target average speed (default 3)")
+    solve.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
+    study = sub.add_parser("study", help="run a study and write its tables, figures and report")
+    study.add_argument("name", help=f"one of {', '.join(STUDIES)}")
+    study.add_argument("--out", metavar="DIR", default=None, help="output folder (default results/NAME)")
+    return parser
+
+
+def _params_from_args(a):
+    beta_deg = _check_real("landing_angle_deg", a.landing_angle_deg, "deg", low=0.0, high=90.0)
+    common = dict(mass=a.mass, gravity=a.gravity, damping=a.damping, leg_length=a.leg_length,
+                  landing_angle=math.radians(beta_deg), damping_model=a.damping_model)
+    if a.relative_stiffness is not None:
+        return Parameters.from_relative_stiffness(a.relative_stiffness, **common)
+    if a.stiffness is not None:
+        common["stiffness"] = a.stiffness
+    return Parameters(**common)
+
+
+def _solve_json(gait):
+    d = gait.to_dict()
+    d["touchdown_angle_deg"] = math.degrees(gait.touchdown_angle)
+    d["relative_stiffness"] = gait.parameters.relative_stiffness
+    return d
+
+
+def _solve_text(g):
+    p = g.parameters
+    return "\n".join([
+        f"Hip-Actuated SLIP gait at {g.speed:g} m/s (verified, residual {g.residual:.1e})",
+        f"  parameters    m = {p.mass:g} kg, g = {p.gravity:g} m/s^2, k = {p.stiffness:g} N/m "
+        f"(Krel = {p.relative_stiffness:.2f}), c = {p.damping:g} ({p.damping_model}), l0 = {p.leg_length:g} m, "
+        f"beta = {p.landing_angle_deg:g} deg",
+        f"  torque        {g.torque:.4f} N m",
+        f"  touchdown     v = ({g.touchdown_velocity[0]:.4f}, {g.touchdown_velocity[1]:.4f}) m/s, "
+        f"v0 = {g.touchdown_speed:.4f} m/s, delta = {math.degrees(g.touchdown_angle):.3f} deg",
+        f"  times         stance {g.stance_time:.4f} s, flight {g.flight_time:.4f} s, stride {g.stride_time:.4f} s",
+        f"  step length   {g.step_length:.4f} m; peak vertical force {g.peak_vertical_force:.1f} N",
+        f"  positive work {g.positive_work:.4f} J/stride, {g.positive_work_per_second:.2f} W, "
+        f"{g.positive_work_per_metre:.3f} J/m",
+        f"  energy        damper {g.damper_dissipation:.4f} J, spring at liftoff {g.spring_energy_at_liftoff:.4f} J",
+        f"  solver        {g.solver} ({g.status}), {g.continuation_steps} solve(s), {1e3 * g.solve_time:.1f} ms",
+    ])
+
+
+def _progress_printer(stream):
+    if not stream.isatty():
+        return None
+
+    def progress(i, n, case, gait):
+        key = " ".join(str(k) for k in case.key) if isinstance(case.key, tuple) else str(case.key)
+        end = "\n" if i == n else ""
+        stream.write(f"\r[{i:3d}/{n}] {key:<24s} torque {gait.torque:8.2f} N m" + end)
+        stream.flush()
+
+    return progress
+
+
+def _run_study(a):
+    if a.name not in STUDIES:
+        raise ParameterError(f"study name must be one of {', '.join(STUDIES)}, got {a.name!r}")
+    out = a.out if a.out is not None else f"results/{a.name}"
+    from .studies import teunissen2007
+
+    command = "hipslip study " + a.name + ("" if a.out is None else f" --out {a.out}")
+    files = teunissen2007.run(out, progress=_progress_printer(sys.stderr), command=command)
+    for f in files:
+        print(f)
+
+
+def main(argv=None):
+    """Entry point of the ``hipslip`` console script; returns the exit code."""
+    parser = _build_parser()
+    try:
+        a = parser.parse_args(argv)
+        if a.command == "solve":
+            params = _params_from_args(a)
+            speed = check_speed(a.speed)
+            gait = solve_gait(params, speed)
+            print(json.dumps(_solve_json(gait)) if a.json else _solve_text(gait))
+        else:
+            _run_study(a)
+    except _UsageError as err:
+        print(f"hipslip: error: {err}", file=sys.stderr)
+        return 2
+    except ParameterError as err:
+        print(f"hipslip: invalid input: {err}", file=sys.stderr)
+        return 2
+    except GaitNotFoundError as err:
+        print(f"hipslip: no gait found: {err}", file=sys.stderr)
+        return 1
+    except HipSlipError as err:  # pragma: no cover - every error is one of the above
+        print(f"hipslip: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("hipslip: interrupted; no output file was left half-written", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
