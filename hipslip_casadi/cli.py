@@ -109,7 +109,7 @@ def _run_study(a):
     if a.name not in STUDIES:
         raise ParameterError(f"study name must be one of {', '.join(STUDIES)}, got {a.name!r}")
     out = a.out if a.out is not None else f"results/{a.name}"
-    from .studies import teunissen2007
+    from hipslip_studies import teunissen2007
 
     command = "hipslip study " + a.name + ("" if a.out is None else f" --out {a.out}")
     files = teunissen2007.run(out, progress=_progress_printer(sys.stderr), command=command)

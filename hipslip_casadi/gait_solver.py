@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
+from ._quiet import captured_stderr
 from .exceptions import (
     GaitNotFoundError,
     InvalidGaitError,
@@ -251,13 +252,11 @@ class _Problem:
     def solve(self, w0, p, speed):
         """One rootfinder call; returns (w, residual, status, iterations) or raises NonConvergenceError."""
         try:
-            w = np.array(self.rootfinder(np.asarray(w0, float), np.r_[p, speed]), float).ravel()
+            with captured_stderr() as captured:
+                w = np.array(self.rootfinder(np.asarray(w0, float), np.r_[p, speed]), float).ravel()
         except RuntimeError as err:
-            msg = str(err).strip().splitlines()
-            reason = next((s for s in msg if "returned" in s or "failed" in s), msg[-1] if msg else "")
             raise NonConvergenceError(
-                f"the {self.options.method} rootfinder failed ({reason.strip()[:160]}); "
-                "try another initial_guess, a smaller SolverOptions.continuation_step or method='newton'"
+                f"the {self.options.method} rootfinder failed: {_failure_reason(str(err), ''.join(captured))}"
             ) from None
         stats = self.rootfinder.stats()
         status = str(stats.get("return_status", "unknown"))
@@ -265,7 +264,8 @@ class _Problem:
         if not np.all(np.isfinite(w)):
             raise ResidualNaNError(f"the {self.options.method} rootfinder returned a non-finite point (status {status})")
         try:
-            r = self.residual(w, p, speed)
+            with captured_stderr():
+                r = self.residual(w, p, speed)
         except RuntimeError:
             raise NonConvergenceError("the stance integration failed at the rootfinder's solution") from None
         if not np.all(np.isfinite(r)):
@@ -279,9 +279,27 @@ class _Problem:
         return w, r, status, it
 
 
+def _failure_reason(message, captured):
+    """A one-line reason from CasADi's exception text and the captured C-level diagnostics."""
+    text = message + "\n" + captured
+    if "not-a-number" in text or "NaN detected" in text:
+        return "the residual became NaN during the iterations (a trial stride never returned to touchdown height)"
+    if "CV_TOO_MUCH_WORK" in text or "CV_CONV_FAILURE" in text or "CV_ERR_FAILURE" in text:
+        return "the stance integration failed at a trial point (stance time or velocity far from a gait)"
+    for flag in ("KIN_LINESEARCH_NONCONV", "KIN_MAXITER_REACHED", "KIN_MXNEWT_5X_EXCEEDED", "KIN_LSETUP_FAIL",
+                 "KIN_LSOLVE_FAIL", "KIN_SYSFUNC_FAIL", "KIN_LINESEARCH_BCFAIL"):
+        if flag in text:
+            return f"KINSOL stopped with {flag}"
+    last = [ln.strip() for ln in message.strip().splitlines() if ln.strip()]
+    return (last[-1] if last else "unknown error")[:200]
+
+
 @functools.lru_cache(maxsize=None)
 def _get_problem(damping_model, options):
     return _Problem(damping_model, options)
+
+
+_PATH_NAMES = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "speed")
 
 
 def _to_path(p, speed):
@@ -334,9 +352,16 @@ def _continue(problem, p_from, v_from, w_from, p_to, v_to):
                 best = err.best_residual if best != best else min(best, err.best_residual)
             h /= 2.0
             if h < opts.min_continuation_step:
+                here, v_here = _from_path(s0 + lam * (s1 - s0))
+                moving = [
+                    f"{name}={val:.6g}"
+                    for name, val, a, b in zip(_PATH_NAMES, [*here, v_here], s0, s1)
+                    if a != b
+                ]
                 raise NonConvergenceError(
-                    f"continuation stalled at {100 * lam:.1f}% of the way from the start parameters "
-                    f"(last error: {last_err}); give an initial_guess closer to the target",
+                    f"the gait family could not be followed past {', '.join(moving)} "
+                    f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family); "
+                    f"last error: {last_err}; start closer to the target with initial_guess",
                     tried=f"{steps} continuation steps with {opts.method}",
                     best_residual=best,
                 ) from None
@@ -444,7 +469,8 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
     if w[3] <= 0:
         raise InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
     try:
-        out = sm.evaluate(w, p, speed)
+        with captured_stderr():
+            out = sm.evaluate(w, p, speed)
     except RuntimeError:
         raise ResidualNaNError("the stance integration failed at the candidate gait") from None
     r = np.asarray(out["residual"], float)
@@ -458,7 +484,11 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
             f"(worst equation: {worst}); tighten SolverOptions.rootfinder_tolerance or the integrator tolerances",
             best_residual=rmax,
         )
-    traj = sm.stance_trajectory(w, p, options.verify_points)
+    try:
+        with captured_stderr():
+            traj = sm.stance_trajectory(w, p, options.verify_points)
+    except RuntimeError:  # pragma: no cover - the same integration succeeded just above
+        raise ResidualNaNError("the stance integration on the verification grid failed") from None
     Fy = traj["F_y"]
     interior = Fy[1:-1]
     if Fy[0] < 0 or np.any(interior <= 0):

@@ -1,0 +1,39 @@
+"""Capture what CasADi's C++ layer and SUNDIALS print to file descriptor 2.
+
+A failing CVODES or KINSOL call prints pages of diagnostics on stderr before
+CasADi raises. The solver catches those errors and raises its own, so the
+diagnostics are captured here and only a short reason reaches the user.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+
+__all__ = ["captured_stderr"]
+
+
+@contextlib.contextmanager
+def captured_stderr():
+    """Redirect fd 2 to a temporary file; yields a list that receives the captured text."""
+    box = []
+    try:
+        sys.stderr.flush()
+    except (AttributeError, ValueError):  # pragma: no cover - closed or replaced stderr
+        pass
+    try:
+        saved = os.dup(2)
+    except OSError:  # pragma: no cover - no fd 2 at all
+        yield box
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield box
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            box.append(tmp.read().decode("utf-8", errors="replace"))
