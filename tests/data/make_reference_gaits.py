@@ -1,0 +1,64 @@
+"""Regenerate tests/data/reference_gaits.json (the CI checks of fixed points).
+
+Run only when a change is *meant* to move the fixed points, and say why in the commit:
+    python3 tests/data/make_reference_gaits.py
+"""
+
+import json
+import math
+from pathlib import Path
+
+from hipslip_casadi import Parameters, solve_gait
+
+CASES = {
+    "nominal k=10kN/m": dict(params=dict(), speed=3.0),
+    "k=15kN/m 130/130": dict(params=dict(stiffness=15000.0, mass=63.3 * 1.3), speed=3.0),
+    "Krel=25 100/25": dict(krel=25.0, params=dict(gravity=9.81 * 0.25), speed=3.0),
+    "Krel=20 130/100": dict(krel=20.0, params=dict(mass=63.3 * 1.3, gravity=9.81 / 1.3), speed=3.0),
+    "linear c=1000 Ns/m": dict(params=dict(damping_model="linear", damping=1000.0), speed=3.0),
+    "beta=70deg 4 m/s": dict(params=dict(landing_angle=math.radians(70.0)), speed=4.0),
+}
+#: Tolerances: the solver converges to ~1e-12 and CVODES runs at 1e-10, so a
+#: relative change above 1e-7 is a real change of the model or the solver.
+TOLERANCES = {
+    "torque": {"rel": 1e-7},
+    "touchdown_vx": {"abs": 1e-8},
+    "touchdown_vy": {"abs": 1e-8},
+    "stance_time": {"abs": 1e-9},
+    "flight_time": {"abs": 1e-9},
+    "step_length": {"abs": 1e-8},
+    "positive_work": {"rel": 1e-7},
+    "peak_vertical_force": {"rel": 1e-5},
+}
+
+
+def build(spec):
+    if "krel" in spec:
+        return Parameters.from_relative_stiffness(spec["krel"], **spec["params"])
+    return Parameters(**spec["params"])
+
+
+def main():
+    out = {"tolerances": TOLERANCES, "cases": {}}
+    for name, spec in CASES.items():
+        g = solve_gait(build(spec), spec["speed"])
+        out["cases"][name] = {
+            "spec": spec,
+            "values": {
+                "torque": g.torque,
+                "touchdown_vx": g.touchdown_velocity[0],
+                "touchdown_vy": g.touchdown_velocity[1],
+                "stance_time": g.stance_time,
+                "flight_time": g.flight_time,
+                "step_length": g.step_length,
+                "positive_work": g.positive_work,
+                "peak_vertical_force": g.peak_vertical_force,
+            },
+        }
+    path = Path(__file__).with_name("reference_gaits.json")
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

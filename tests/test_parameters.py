@@ -1,0 +1,74 @@
+import math
+
+import pytest
+
+from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, ParameterError, Parameters
+from hipslip_casadi.exceptions import HipSlipError
+
+
+def test_defaults_are_table_1():
+    p = Parameters()
+    assert p.mass == 63.3 and p.gravity == 9.81
+    assert p.leg_length == 1.0 and p.damping == 20_000.0 and p.damping_model == "bilinear"
+    assert math.isclose(p.landing_angle_deg, 65.0)
+    assert p.stiffness == 10_000.0
+    assert math.isclose(p.touchdown_height, math.sin(math.radians(65)))
+
+
+def test_relative_stiffness_eq6():
+    p = Parameters.from_relative_stiffness(20, mass=NOMINAL_MASS, gravity=NOMINAL_GRAVITY)
+    # Table 2: Krel = 20 at 100/100 is k = 12.4 kN/m
+    assert p.stiffness == pytest.approx(63.3 * 9.81 * 20, rel=1e-12)
+    assert round(p.stiffness / 1000, 1) == 12.4
+    assert p.relative_stiffness == pytest.approx(20.0, rel=1e-12)
+    q = Parameters.from_relative_stiffness(25, mass=1.3 * NOMINAL_MASS, gravity=NOMINAL_GRAVITY / 1.3)
+    assert round(q.stiffness / 1000, 1) == 15.5
+
+
+def test_frozen():
+    p = Parameters()
+    with pytest.raises(AttributeError):
+        p.mass = 70.0
+    assert p.replace(mass=70.0).mass == 70.0
+
+
+@pytest.mark.parametrize(
+    "field, value, pattern",
+    [
+        ("mass", -1.0, r"mass must be in \(0, 100000\) kg"),
+        ("mass", 0.0, r"mass must be in \(0"),
+        ("gravity", float("nan"), r"gravity must be in \(0"),
+        ("stiffness", float("inf"), r"stiffness must be in \(0"),
+        ("damping", -5.0, r"damping must be in \[0"),
+        ("leg_length", 0.0, r"leg_length must be in \(0"),
+        ("landing_angle", 65.0, r"landing_angle must be in \(0, 1.5708\) rad"),
+        ("mass", "heavy", r"mass must be a real number"),
+        ("mass", True, r"mass must be a real number"),
+    ],
+)
+def test_invalid_values_name_parameter_and_range(field, value, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        Parameters(**{field: value})
+
+
+def test_parameter_error_is_a_value_error():
+    with pytest.raises(ValueError, match="mass"):
+        Parameters(mass=-1)
+    with pytest.raises(HipSlipError, match="mass"):
+        Parameters(mass=-1)
+
+
+def test_damping_model_name():
+    with pytest.raises(ParameterError, match="damping_model must be one of bilinear, linear"):
+        Parameters(damping_model="quadratic")
+
+
+def test_relative_stiffness_errors():
+    with pytest.raises(ParameterError, match="relative_stiffness must be in"):
+        Parameters.from_relative_stiffness(-3)
+    with pytest.raises(ParameterError, match="either stiffness or relative_stiffness"):
+        Parameters.from_relative_stiffness(20, stiffness=1000)
+
+
+def test_zero_damping_is_allowed():
+    assert Parameters(damping=0.0).damping == 0.0
