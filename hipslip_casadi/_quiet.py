@@ -8,6 +8,7 @@ diagnostics are captured here and only a short reason reaches the user.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import sys
 import tempfile
@@ -17,8 +18,23 @@ __all__ = ["captured_stderr"]
 
 @contextlib.contextmanager
 def captured_stderr():
-    """Redirect fd 2 to a temporary file; yields a list that receives the captured text."""
+    """Redirect fd 2 and ``sys.stderr`` (CasADi's Python bindings write there) while CasADi runs.
+
+    Yields a list that receives the captured text when the block ends.
+    """
     box = []
+    py_err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(py_err):
+            with _fd2_to_file(box):
+                yield box
+    finally:
+        box.append(py_err.getvalue())
+
+
+@contextlib.contextmanager
+def _fd2_to_file(box):
+    """Redirect file descriptor 2 to a temporary file."""
     try:
         sys.stderr.flush()
     except (AttributeError, ValueError):  # pragma: no cover - closed or replaced stderr
