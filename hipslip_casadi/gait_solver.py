@@ -249,8 +249,12 @@ class _Problem:
     def residual(self, w, p, speed):
         return np.array(self.stride_map.residual(w, p, speed), float).ravel()
 
-    def solve(self, w0, p, speed):
-        """One rootfinder call; returns (w, residual, status, iterations) or raises NonConvergenceError."""
+    def solve(self, w0, p, speed, check=True):
+        """One rootfinder call; returns (w, residual, status, iterations) or raises NonConvergenceError.
+
+        With ``check=False`` the residual is not re-evaluated here (returned as
+        None): use it only when :func:`verify_gait` follows.
+        """
         try:
             with captured_stderr() as captured:
                 w = np.array(self.rootfinder(np.asarray(w0, float), np.r_[p, speed]), float).ravel()
@@ -263,6 +267,13 @@ class _Problem:
         it = stats.get("iter_count")
         if not np.all(np.isfinite(w)):
             raise ResidualNaNError(f"the {self.options.method} rootfinder returned a non-finite point (status {status})")
+        if not check:
+            if not stats.get("success", False):
+                raise NonConvergenceError(
+                    f"the {self.options.method} rootfinder did not converge (status {status}); "
+                    "raise SolverOptions.max_iter or give a closer initial_guess"
+                )
+            return w, None, status, it
         try:
             with captured_stderr():
                 r = self.residual(w, p, speed)
@@ -322,7 +333,7 @@ def _continue(problem, p_from, v_from, w_from, p_to, v_to):
     s0, s1 = _to_path(p_from, v_from), _to_path(p_to, v_to)
     dist = float(np.abs(s1 - s0).max())
     if dist == 0.0:
-        w, r, status, it = problem.solve(w_from, p_to, v_to)
+        w, r, status, it = problem.solve(w_from, p_to, v_to, check=False)
         return w, r, status, it, 1
     h_max = min(1.0, opts.continuation_step / dist)
     h = h_max
@@ -340,7 +351,7 @@ def _continue(problem, p_from, v_from, w_from, p_to, v_to):
         if lam_try == 1.0:
             p_try, v_try = np.asarray(p_to, float), float(v_to)
         try:
-            w_new, r, status, it = problem.solve(guess, p_try, v_try)
+            w_new, r, status, it = problem.solve(guess, p_try, v_try, check=lam_try < 1.0)
             jump = np.abs(w_new - guess) / (np.abs(w) * 0.05 + scale)
             if w_prev is not None and jump.max() > 1.0:
                 raise NonConvergenceError("continuation step jumped to another branch")
@@ -414,7 +425,7 @@ def solve_gait(params=None, speed=3.0, *, initial_guess=None, options=None):
     problem = _get_problem(params.damping_model, options)
     p = np.array(params.vector())
     if isinstance(initial_guess, GaitGuess):
-        w, r, status, it = problem.solve(initial_guess.vector(), p, speed)
+        w, r, status, it = problem.solve(initial_guess.vector(), p, speed, check=False)
         steps = 1
     else:
         if initial_guess is None:

@@ -77,6 +77,16 @@ class IntegratorSettings:
             "reltol": self.reltol,
             "abstol": self.abstol,
             "max_num_steps": self.max_num_steps,
+            # sensitivities feed only the Newton Jacobian: not error-controlled (faster).
+            # Error control on the work quadratures makes the step sequence, and so
+            # the residual, noisy at the 1e-9 level: left off (the work integrals
+            # still agree with an independent RK4 to ~1e-8, tests/test_independent_integration.py)
+            "fsens_err_con": False,
+            "quad_err_con": False,
+            # the stance ODE is not stiff: Adams with functional iteration is ~2x
+            # faster than the BDF/Newton default at the same tolerance
+            "linear_multistep_method": "adams",
+            "nonlinear_solver_iteration": "functional",
             "disable_internal_warnings": True,
             "show_eval_warnings": False,
         }

@@ -63,7 +63,7 @@ COLUMNS = [
 
 def paper_table():
     """Table 2 of the paper and the experimental data, one dict per condition."""
-    with resources.files("hipslip_casadi.studies").joinpath("teunissen2007_table2.csv").open() as fh:
+    with resources.files("hipslip_studies").joinpath("teunissen2007_table2.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     return [{k: (v if k == "condition" else float(v)) for k, v in r.items()} for r in rows]
 

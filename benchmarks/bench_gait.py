@@ -1,0 +1,46 @@
+"""Speed figures of the gait solver (a script, not a test).
+
+    python3 benchmarks/bench_gait.py
+
+Prints the time to build the CasADi functions, of a warm-started gait (goal
+<= 10 ms) and of the 40-gait Teunissen table once the functions are built
+(goal <= 2 s).
+"""
+
+import statistics
+import time
+
+from hipslip_casadi import Parameters, solve_gait
+from hipslip_casadi.study import solve_cases
+from hipslip_studies import teunissen2007
+
+
+def main():
+    t0 = time.perf_counter()
+    nominal = solve_gait(Parameters())
+    print(f"first gait (builds the CasADi functions): {1e3 * (time.perf_counter() - t0):8.1f} ms")
+
+    times = []
+    for i in range(30):
+        p = Parameters(damping=20_000.0 - 50.0 * (i + 1))
+        t = time.perf_counter()
+        g = solve_gait(p, initial_guess=nominal)
+        times.append(time.perf_counter() - t)
+        assert g.continuation_steps == 1
+    print(f"warm-started gait (neighbour 0.25-7.5% away in c): median {1e3 * statistics.median(times):6.2f} ms, "
+          f"min {1e3 * min(times):6.2f} ms  (goal <= 10 ms)")
+
+    cases = teunissen2007.cases()
+    solve_cases(cases)  # builds everything the study needs
+    runs = []
+    for _ in range(3):
+        t = time.perf_counter()
+        gaits = solve_cases(cases)
+        runs.append(time.perf_counter() - t)
+    steps = sum(g.continuation_steps for g in gaits.values())
+    print(f"40-gait Teunissen table (functions built): best {min(runs):6.2f} s, "
+          f"{steps} rootfinder solves in all  (goal <= 2 s)")
+
+
+if __name__ == "__main__":
+    main()
