@@ -7,17 +7,40 @@ input (one line naming the parameter and its valid range).
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
+import pkgutil
 import sys
 
 from .exceptions import GaitNotFoundError, HipSlipError, ParameterError
 from .gait_solver import solve_gait
 from .parameters import DAMPING_MODELS, Parameters, _check_real, check_speed
 
-__all__ = ["main"]
+__all__ = ["main", "add_gait_arguments", "gait_inputs"]
 
-STUDIES = ("teunissen2007",)
+def _study_modules():
+    """Study modules of hipslip_studies, keyed by their NAME (e.g. "teunissen2007")."""
+    import hipslip_studies
+
+    found = {}
+    for info in pkgutil.iter_modules(hipslip_studies.__path__):
+        mod = importlib.import_module(f"hipslip_studies.{info.name}")
+        if hasattr(mod, "NAME") and hasattr(mod, "run"):
+            found[mod.NAME] = mod
+    return found
+
+
+def _command_modules():
+    """Sub-command modules of hipslip_casadi.commands, keyed by NAME."""
+    from . import commands
+
+    found = {}
+    for info in pkgutil.iter_modules(commands.__path__):
+        mod = importlib.import_module(f"{commands.__name__}.{info.name}")
+        if hasattr(mod, "NAME") and hasattr(mod, "run"):
+            found[mod.NAME] = mod
+    return found
 
 
 class _UsageError(Exception):
@@ -31,27 +54,39 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(message)
 
 
+def add_gait_arguments(parser):
+    """The gait-parameter options shared by every sub-command (as for ``hipslip solve``)."""
+    d = Parameters()
+    parser.add_argument("--mass", metavar="KG", default=str(d.mass), help=f"body mass (default {d.mass:g})")
+    parser.add_argument("--gravity", metavar="M/S2", default=str(d.gravity), help=f"gravity (default {d.gravity:g})")
+    stiff = parser.add_mutually_exclusive_group()
+    stiff.add_argument("--stiffness", metavar="N/M", help=f"leg stiffness k (default {d.stiffness:g})")
+    stiff.add_argument("--relative-stiffness", metavar="KREL", help="relative stiffness Krel = k l0/(m g), eq 5")
+    parser.add_argument("--damping", metavar="NS/M2", default=str(d.damping),
+                        help=f"leg damping c (default {d.damping:g}; Ns/m for the linear model)")
+    parser.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
+    parser.add_argument("--landing-angle-deg", metavar="DEG", default="65", help="landing angle beta (default 65)")
+    parser.add_argument("--leg-length", metavar="M", default=str(d.leg_length), help="rest leg length l0 (default 1)")
+    parser.add_argument("--speed", metavar="M/S", default="3.0", help="target average speed (default 3)")
+
+
+def gait_inputs(args):
+    """(Parameters, speed) from the options of :func:`add_gait_arguments`; raises ParameterError."""
+    return _params_from_args(args), check_speed(args.speed)
+
+
 def _build_parser():
     parser = _Parser(prog="hipslip", description="Hip-Actuated SLIP running model: periodic gaits and studies.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     sub.required = True
-    d = Parameters()
     solve = sub.add_parser("solve", help="solve and verify one periodic gait")
-    solve.add_argument("--mass", metavar="KG", default=str(d.mass), help=f"body mass (default {d.mass:g})")
-    solve.add_argument("--gravity", metavar="M/S2", default=str(d.gravity), help=f"gravity (default {d.gravity:g})")
-    stiff = solve.add_mutually_exclusive_group()
-    stiff.add_argument("--stiffness", metavar="N/M", help=f"leg stiffness k (default {d.stiffness:g})")
-    stiff.add_argument("--relative-stiffness", metavar="KREL", help="relative stiffness Krel = k l0/(m g), eq 5")
-    solve.add_argument("--damping", metavar="NS/M2", default=str(d.damping),
-                       help=f"leg damping c (default {d.damping:g}; Ns/m for the linear model)")
-    solve.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
-    solve.add_argument("--landing-angle-deg", metavar="DEG", default="65", help="landing angle beta (default 65)")
-    solve.add_argument("--leg-length", metavar="M", default=str(d.leg_length), help="rest leg length l0 (default 1)")
-    solve.add_argument("--speed", metavar="M/S", default="3.0", help="target average speed (default 3)")
+    add_gait_arguments(solve)
     solve.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     study = sub.add_parser("study", help="run a study and write its tables, figures and report")
-    study.add_argument("name", help=f"one of {', '.join(STUDIES)}")
+    study.add_argument("name", help=f"one of {', '.join(sorted(_study_modules()))}")
     study.add_argument("--out", metavar="DIR", default=None, help="output folder (default results/NAME)")
+    for name, mod in sorted(_command_modules().items()):
+        mod.add_arguments(sub.add_parser(name, help=mod.HELP))
     return parser
 
 
@@ -88,6 +123,8 @@ def _solve_text(g):
         f"  positive work {g.positive_work:.4f} J/stride, {g.positive_work_per_second:.2f} W, "
         f"{g.positive_work_per_metre:.3f} J/m",
         f"  energy        damper {g.damper_dissipation:.4f} J, spring at liftoff {g.spring_energy_at_liftoff:.4f} J",
+        f"  stability     max |multiplier| {g.max_multiplier:.4f} open loop ({'stable' if g.stable else 'unstable'}), "
+        f"{g.regulated_max_multiplier:.4f} regulated ({'stable' if g.regulated_stable else 'unstable'})",
         f"  solver        {g.solver} ({g.status}), {g.continuation_steps} solve(s), {1e3 * g.solve_time:.1f} ms",
     ])
 
@@ -106,13 +143,12 @@ def _progress_printer(stream):
 
 
 def _run_study(a):
-    if a.name not in STUDIES:
-        raise ParameterError(f"study name must be one of {', '.join(STUDIES)}, got {a.name!r}")
+    studies = _study_modules()
+    if a.name not in studies:
+        raise ParameterError(f"study name must be one of {', '.join(sorted(studies))}, got {a.name!r}")
     out = a.out if a.out is not None else f"results/{a.name}"
-    from hipslip_studies import teunissen2007
-
     command = "hipslip study " + a.name + ("" if a.out is None else f" --out {a.out}")
-    files = teunissen2007.run(out, progress=_progress_printer(sys.stderr), command=command)
+    files = studies[a.name].run(out, progress=_progress_printer(sys.stderr), command=command)
     for f in files:
         print(f)
 
@@ -123,12 +159,15 @@ def main(argv=None):
     try:
         a = parser.parse_args(argv)
         if a.command == "solve":
-            params = _params_from_args(a)
-            speed = check_speed(a.speed)
+            params, speed = gait_inputs(a)
             gait = solve_gait(params, speed)
             print(json.dumps(_solve_json(gait)) if a.json else _solve_text(gait))
-        else:
+        elif a.command == "study":
             _run_study(a)
+        else:
+            code = _command_modules()[a.command].run(a)
+            if code:
+                return int(code)
     except _UsageError as err:
         print(f"hipslip: error: {err}", file=sys.stderr)
         return 2

@@ -35,7 +35,7 @@ from .exceptions import (
 from .parameters import Parameters, check_speed
 from .stride_map import RESIDUAL_NAMES, IntegratorSettings, get_stride_map
 
-__all__ = ["SolverOptions", "GaitGuess", "GaitResult", "solve_gait", "verify_gait", "reference_start"]
+__all__ = ["SolverOptions", "GaitGuess", "GaitResult", "solve_gait", "verify_gait", "reference_start", "multipliers_of"]
 
 _METHODS = ("kinsol", "newton")
 
@@ -153,6 +153,17 @@ class GaitResult:
         Energy dissipated by the damper in stance (J).
     spring_energy_at_liftoff : float
         Elastic energy left in the leg at liftoff, lost when the massless leg resets (J).
+    floquet_multipliers : tuple of (float, float)
+        Eigenvalues (re, im) of the Jacobian of the touchdown-to-touchdown map
+        in (vx, vy) at fixed torque (open loop), largest modulus first, from
+        CasADi's exact sensitivities.
+    stable : bool
+        Every open-loop multiplier has modulus < 1.
+    regulated_multipliers : tuple of (float, float)
+        The same for the map in which the torque is re-solved every stride so
+        that the stride's average speed equals the target (the paper's regulation).
+    regulated_stable : bool
+        Every regulated multiplier has modulus < 1.
     residual : float
         Max-norm of the re-evaluated gait equations (m/s and body weights).
     residual_vector : tuple of float
@@ -190,6 +201,10 @@ class GaitResult:
     net_work: float
     damper_dissipation: float
     spring_energy_at_liftoff: float
+    floquet_multipliers: tuple
+    stable: bool
+    regulated_multipliers: tuple
+    regulated_stable: bool
     residual: float
     residual_vector: tuple
     solver: str
@@ -206,14 +221,31 @@ class GaitResult:
         """This gait as a :class:`GaitGuess`."""
         return GaitGuess(self.torque, *self.touchdown_velocity, self.stance_time)
 
+    @property
+    def max_multiplier(self):
+        """Largest modulus of the open-loop Floquet multipliers."""
+        return math.hypot(*self.floquet_multipliers[0])
+
+    @property
+    def regulated_max_multiplier(self):
+        """Largest modulus of the regulated-map multipliers."""
+        return math.hypot(*self.regulated_multipliers[0])
+
     def to_dict(self):
-        """A JSON-able dict; parameters nested, tuples as lists."""
+        """A JSON-able dict; parameters nested, tuples as lists, multipliers as [re, im] pairs."""
         d = asdict(self)
         d["parameters"] = self.parameters.to_dict()
         for k, v in d.items():
             if isinstance(v, tuple):
-                d[k] = list(v)
+                d[k] = [list(x) if isinstance(x, tuple) else x for x in v]
         return d
+
+
+def multipliers_of(M):
+    """Eigenvalues of a 2x2 map Jacobian as (re, im) pairs, largest modulus first."""
+    ev = np.linalg.eigvals(np.asarray(M, float))
+    ev = sorted(ev, key=lambda z: (-abs(z), -z.imag))
+    return tuple((float(z.real), float(z.imag)) for z in ev)
 
 
 # The reference start of each damping model: parameters, speed and a guess
@@ -522,6 +554,11 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
         )
     if not (out["next_velocity"][1] < 0):
         raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
+    with captured_stderr():
+        M_open, M_reg = sm.return_map_jacobians(w, p)
+    mult, mult_reg = multipliers_of(M_open), multipliers_of(M_reg)
+    if not all(math.isfinite(c) for z in mult + mult_reg for c in z):  # pragma: no cover - defensive
+        raise ResidualNaNError("the Floquet multipliers are not finite", best_residual=rmax)
     vx, vy = float(w[1]), float(w[2])
     W = out["positive_work"]
     return GaitResult(
@@ -545,6 +582,10 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
         net_work=float(out["net_work"]),
         damper_dissipation=float(out["damper_dissipation"]),
         spring_energy_at_liftoff=float(out["spring_energy"]),
+        floquet_multipliers=mult,
+        stable=bool(max(math.hypot(*z) for z in mult) < 1.0),
+        regulated_multipliers=mult_reg,
+        regulated_stable=bool(max(math.hypot(*z) for z in mult_reg) < 1.0),
         residual=rmax,
         residual_vector=tuple(float(v) for v in r),
         solver=options.method,

@@ -66,11 +66,16 @@ class IntegratorSettings:
         derivative-grade Jacobians (CVODES defaults of 1e-6 give ~1e-6 errors).
     max_num_steps : int
         Step limit per stance.
+    sensitivity_error_control : bool
+        Include the forward sensitivities in CVODES's error test. Off for the
+        gait solver (they only feed Newton's Jacobian); on for the functions
+        whose derivatives are results (Floquet multipliers, sensitivities).
     """
 
     reltol: float = 1e-10
     abstol: float = 1e-10
     max_num_steps: int = 20000
+    sensitivity_error_control: bool = False
 
     def options(self):
         return {
@@ -81,7 +86,7 @@ class IntegratorSettings:
             # Error control on the work quadratures makes the step sequence, and so
             # the residual, noisy at the 1e-9 level: left off (the work integrals
             # still agree with an independent RK4 to ~1e-8, tests/test_independent_integration.py)
-            "fsens_err_con": False,
+            "fsens_err_con": bool(self.sensitivity_error_control),
             "quad_err_con": False,
             # the stance ODE is not stiff: Adams with functional iteration is ~2x
             # faster than the BDF/Newton default at the same tolerance
@@ -102,6 +107,13 @@ class StrideMap:
     stride : casadi.Function
         ``(w[4], p[6], speed) -> (liftoff_state, positive_work, ...)``: every
         quantity of one stride, named as in ``_STRIDE_OUTPUTS``.
+    return_map_jacobians : casadi.Function
+        ``(w[4], p[6]) -> (M_open[2x2], M_regulated[2x2])``: Jacobians of the
+        touchdown-to-touchdown map in (vx, vy), by exact CVODES sensitivities.
+        ``M_open`` holds the torque fixed; ``M_regulated`` re-solves the torque
+        each stride so that the stride's average speed equals the target (the
+        paper's stride-to-stride regulation). In both the stance time follows
+        from the liftoff condition (eq 11) by the implicit function theorem.
     """
 
     def __init__(self, damping_model="bilinear", settings=IntegratorSettings()):
@@ -129,7 +141,25 @@ class StrideMap:
             ["w", "p", "speed"],
             ["r"],
         )
+        self.return_map_jacobians = self._build_return_map_jacobians()
         self._grids = {}
+
+    def _build_return_map_jacobians(self):
+        w = ca.MX.sym("w", 4)
+        p = ca.MX.sym("p", 6)
+        out = dict(zip(_STRIDE_OUTPUTS, self.stride(w, p, 0.0)))
+        m, g = p[0], p[1]
+        # next touchdown velocity P, liftoff condition H, stride average speed S
+        F = ca.vertcat(out["next_velocity"], out["liftoff_vertical_force"] / (m * g),
+                       out["step_length"] / out["stride_time"])
+        J = ca.jacobian(F, w)  # columns: tau, vx, vy, T_s
+        P_v, P_tau, P_T = J[0:2, 1:3], J[0:2, 0], J[0:2, 3]
+        H_v, H_tau, H_T = J[2, 1:3], J[2, 0], J[2, 3]
+        S_v, S_tau, S_T = J[3, 1:3], J[3, 0], J[3, 3]
+        M_open = P_v - ca.mtimes(P_T, H_v) / H_T
+        A = ca.vertcat(ca.horzcat(S_tau, S_T), ca.horzcat(H_tau, H_T))
+        M_reg = P_v - ca.mtimes(ca.horzcat(P_tau, P_T), ca.solve(A, ca.vertcat(S_v, H_v)))
+        return ca.Function("return_map_jacobians", [w, p], [M_open, M_reg], ["w", "p"], ["M_open", "M_regulated"])
 
     def _build_stride(self):
         w = ca.MX.sym("w", 4)

@@ -19,6 +19,7 @@ from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.plotting import percent_work_figure
 from hipslip_casadi.study import Case, provenance, solve_cases
 
+NAME = "teunissen2007"  # hipslip study teunissen2007
 SPEED = 3.0  # m/s
 DAMPING = 20_000.0  # Ns/m^2, bilinear
 #: The four stiffness settings: name -> (kind, value, key of the paper's columns).
@@ -57,6 +58,7 @@ COLUMNS = [
     "touchdown_vx", "touchdown_vy", "touchdown_speed", "touchdown_angle_deg",
     "stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
     "positive_work_per_second", "positive_work_per_metre", "damper_dissipation", "spring_energy_at_liftoff",
+    "max_multiplier", "stable", "regulated_max_multiplier", "regulated_stable",
     "residual",
 ]
 
@@ -119,6 +121,8 @@ def table_rows(gaits):
                 "positive_work_per_second": g.positive_work_per_second,
                 "positive_work_per_metre": g.positive_work_per_metre,
                 "damper_dissipation": g.damper_dissipation, "spring_energy_at_liftoff": g.spring_energy_at_liftoff,
+                "max_multiplier": g.max_multiplier, "stable": g.stable,
+                "regulated_max_multiplier": g.regulated_max_multiplier, "regulated_stable": g.regulated_stable,
                 "residual": g.residual,
             })
     return rows
