@@ -70,17 +70,18 @@ def paper_table():
     return [{k: (v if k == "condition" else float(v)) for k, v in r.items()} for r in rows]
 
 
-def parameters(condition, setting):
+def parameters(condition, setting, *, damping=DAMPING, damping_model="bilinear"):
     """Model parameters of one condition (a row of :func:`paper_table`) and setting."""
     kind, value, _ = SETTINGS[setting]
     mass = NOMINAL_MASS * condition["mass_factor"]
     gravity = NOMINAL_GRAVITY * condition["gravity_factor"]
+    common = dict(mass=mass, gravity=gravity, damping=damping, damping_model=damping_model)
     if kind == "stiffness":
-        return Parameters(mass=mass, gravity=gravity, stiffness=value, damping=DAMPING)
-    return Parameters.from_relative_stiffness(value, mass=mass, gravity=gravity, damping=DAMPING)
+        return Parameters(stiffness=value, **common)
+    return Parameters.from_relative_stiffness(value, **common)
 
 
-def cases():
+def cases(*, damping=DAMPING, damping_model="bilinear"):
     """The 40 gaits, ordered so each is continued from its neighbour."""
     table = paper_table()
     out = []
@@ -88,7 +89,8 @@ def cases():
         for cond in table:
             name = cond["condition"]
             warm = WARM_FROM[name]
-            out.append(Case((name, setting), parameters(cond, setting), SPEED, None if warm is None else (warm, setting)))
+            params = parameters(cond, setting, damping=damping, damping_model=damping_model)
+            out.append(Case((name, setting), params, SPEED, None if warm is None else (warm, setting)))
     return out
 
 

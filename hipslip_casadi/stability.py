@@ -1,0 +1,159 @@
+"""Stability boundaries along one model parameter (e.g. the lowest damping that keeps a gait stable)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .exceptions import GaitNotFoundError, ParameterError
+from .gait_solver import GaitResult, solve_gait
+
+__all__ = ["StabilityScan", "scan_stability"]
+
+_FIELDS = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle")
+
+
+@dataclass(frozen=True)
+class StabilityScan:
+    """Result of :func:`scan_stability` for one gait family.
+
+    Attributes
+    ----------
+    parameter : str
+        The Parameters field that was lowered.
+    values : tuple of float
+        Parameter values of the verified gaits of the scan, from the start downward
+        (bisection points included, sorted descending).
+    max_multiplier, regulated_max_multiplier : tuple of float
+        max |multiplier| of each gait, open loop and regulated.
+    open_loop_limit, regulated_limit : float
+        Lowest value of the parameter down to which every gait of the family
+        (from the start) is stable; located by bisection on max |multiplier| = 1
+        when stability is lost. NaN if the start itself is unstable.
+    open_loop_reason, regulated_reason : str
+        Why the stable range ends: ``"stability"`` (a multiplier leaves the unit
+        circle), ``"gait ends: ..."`` (no verified running gait below; the
+        solver's reason) or ``"floor"`` (still stable at the scan's lower end).
+    gait_limit : float
+        Lowest value at which a verified gait was found.
+    """
+
+    parameter: str
+    values: tuple
+    max_multiplier: tuple
+    regulated_max_multiplier: tuple
+    open_loop_limit: float
+    open_loop_reason: str
+    regulated_limit: float
+    regulated_reason: str
+    gait_limit: float
+
+
+def _solve(start, field, value, guess):
+    params = start.parameters.replace(**{field: value})
+    return solve_gait(params, start.speed, initial_guess=guess)
+
+
+def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1.0):
+    """Lower one parameter from a verified gait and locate where stability is lost.
+
+    The family is followed downward by continuation in steps of ``ratio``
+    (geometric); when the open-loop (or regulated) max |multiplier| crosses 1,
+    or the gait ceases to exist, the crossing is bisected to ``tolerance``.
+
+    Parameters
+    ----------
+    start : GaitResult
+        The gait to start from (its parameter value is the top of the scan).
+    parameter : str
+        A Parameters field: mass, gravity, stiffness, damping, leg_length, landing_angle.
+    floor : float
+        Lowest value to scan, > 0 and below the start value.
+    ratio : float
+        Step ratio in (0.5, 1).
+    tolerance : float
+        Absolute tolerance of the bisected limits (units of the parameter).
+
+    Returns
+    -------
+    StabilityScan
+    """
+    if not isinstance(start, GaitResult):
+        raise ParameterError("start must be a GaitResult (from solve_gait)")
+    if parameter not in _FIELDS:
+        raise ParameterError(f"parameter must be one of {', '.join(_FIELDS)}, got {parameter!r}")
+    top = getattr(start.parameters, parameter)
+    if not (isinstance(floor, (int, float)) and math.isfinite(floor) and 0 < floor < top):
+        raise ParameterError(f"floor must be in (0, {top:g}) (below the start's {parameter}), got {floor!r}")
+    if not (0.5 < ratio < 1):
+        raise ParameterError(f"ratio must be in (0.5, 1), got {ratio!r}")
+    if not (tolerance > 0):
+        raise ParameterError(f"tolerance must be > 0, got {tolerance!r}")
+
+    gaits = {top: start}
+
+    def record(value, gait):
+        gaits[value] = gait
+
+    def bisect(hi_val, hi_gait, lo_val, is_ok):
+        """Largest-interval bisection: hi is ok, lo is not; returns (limit, reason-of-failure at lo side)."""
+        reason = None
+        while hi_val - lo_val > tolerance:
+            mid = 0.5 * (hi_val + lo_val)
+            try:
+                g = _solve(start, parameter, mid, hi_gait)
+            except GaitNotFoundError as err:
+                reason = f"gait ends: {err}"
+                lo_val = mid
+                continue
+            record(mid, g)
+            if is_ok(g):
+                hi_val, hi_gait = mid, g
+            else:
+                lo_val = mid
+        return hi_val, reason
+
+    open_ok = lambda g: g.max_multiplier < 1.0  # noqa: E731
+    reg_ok = lambda g: g.regulated_max_multiplier < 1.0  # noqa: E731
+    limits = {}
+    prev_val, prev = top, start
+    for name, ok in (("open", open_ok), ("regulated", reg_ok)):
+        if not ok(start):
+            limits[name] = (math.nan, "start is unstable")
+    value = top
+    failure = None
+    while value > floor and len(limits) < 2:
+        value = max(value * ratio, floor)
+        try:
+            g = _solve(start, parameter, value, prev)
+        except GaitNotFoundError as err:
+            failure = (value, str(err))
+            break
+        record(value, g)
+        for name, ok in (("open", open_ok), ("regulated", reg_ok)):
+            if name not in limits and not ok(g):
+                lim, why = bisect(prev_val, prev, value, ok)
+                limits[name] = (lim, "stability" if why is None else why)
+        prev_val, prev = value, g
+    gait_limit = prev_val
+    if failure is not None:
+        lim, _ = bisect(prev_val, prev, failure[0], lambda g: True)
+        gait_limit = lim
+        for name in ("open", "regulated"):
+            if name not in limits:
+                limits[name] = (lim, f"gait ends: {failure[1]}")
+    for name in ("open", "regulated"):
+        if name not in limits:
+            limits[name] = (prev_val, "floor")
+    vals = sorted(gaits, reverse=True)
+    return StabilityScan(
+        parameter=parameter,
+        values=tuple(vals),
+        max_multiplier=tuple(gaits[v].max_multiplier for v in vals),
+        regulated_max_multiplier=tuple(gaits[v].regulated_max_multiplier for v in vals),
+        open_loop_limit=limits["open"][0],
+        open_loop_reason=limits["open"][1],
+        regulated_limit=limits["regulated"][0],
+        regulated_reason=limits["regulated"][1],
+        gait_limit=min(gait_limit, min(vals)),
+    )
