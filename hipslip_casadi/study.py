@@ -44,7 +44,7 @@ class Case:
         object.__setattr__(self, "speed", check_speed(self.speed))
 
 
-def solve_cases(cases, *, options=None, progress=None):
+def solve_cases(cases, *, options=None, progress=None, failures="raise"):
     """Solve every case in order, each continued from its ``warm_from`` neighbour.
 
     Parameters
@@ -53,18 +53,26 @@ def solve_cases(cases, *, options=None, progress=None):
         A case's ``warm_from`` must name an earlier case.
     options : SolverOptions, optional
     progress : callable, optional
-        Called as ``progress(i, n, case, gait)`` after each solve.
+        Called as ``progress(i, n, case, gait)`` after each solve (``gait`` is
+        the exception for a recorded failure).
+    failures : {"raise", "record"}
+        ``"raise"``: the first case without a verified gait raises.
+        ``"record"``: its value in the result is the :class:`GaitNotFoundError`
+        (never a gait), and cases warm-started from it start from the
+        package's reference gait instead.
 
     Returns
     -------
     dict
-        ``{case.key: GaitResult}`` in case order.
+        ``{case.key: GaitResult or GaitNotFoundError}`` in case order.
 
     Raises
     ------
     GaitNotFoundError
-        The first case without a verified gait; the message names it.
+        With ``failures="raise"``, the first case without a verified gait; the message names it.
     """
+    if failures not in ("raise", "record"):
+        raise ParameterError(f"failures must be 'raise' or 'record', got {failures!r}")
     results = {}
     n = len(cases)
     for i, case in enumerate(cases):
@@ -73,10 +81,15 @@ def solve_cases(cases, *, options=None, progress=None):
         if case.warm_from is not None and case.warm_from not in results:
             raise ParameterError(f"case {case.key!r} warm-starts from {case.warm_from!r}, which is not an earlier case")
         guess = results.get(case.warm_from)
+        if isinstance(guess, GaitNotFoundError):
+            guess = None
         try:
             gait = solve_gait(case.params, case.speed, initial_guess=guess, options=options)
         except GaitNotFoundError as err:
-            raise type(err)(f"case {case.key!r}: {err}") from None
+            failed = type(err)(f"case {case.key!r}: {err}")
+            if failures == "raise":
+                raise failed from None
+            gait = failed
         results[case.key] = gait
         if progress is not None:
             progress(i + 1, n, case, gait)

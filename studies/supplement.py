@@ -1,0 +1,231 @@
+"""Supplementary studies (paper sections 2.1 and 4.3): the Teunissen study under other damping.
+
+The 40 Teunissen cases are repeated with bilinear damping c = 14,000, 20,000
+and 30,000 Ns/m^2 and with the linear damping model, and the ground-force
+shapes of bilinear and linear damping are compared. The question: are the
+% positive work trends as insensitive to the damping model as the paper says?
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from hipslip_casadi import GaitNotFoundError, get_stride_map, solve_gait
+from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.plotting import percent_work_figure
+from hipslip_casadi.study import provenance, solve_cases
+from hipslip_studies import teunissen2007
+
+NAME = "supplement"
+#: Linear damping coefficient (Ns/m): the lowest round value at which all 40
+#: open-loop gaits are stable is 1,500 (1,000 leaves one case at |mu| = 1.003);
+#: 2,000 keeps a margin.
+LINEAR_DAMPING = 2000.0
+#: The variants: name -> (damping model, c).
+VARIANTS = {
+    "bilinear c=14000": ("bilinear", 14000.0),
+    "bilinear c=20000": ("bilinear", 20000.0),
+    "bilinear c=30000": ("bilinear", 30000.0),
+    f"linear c={LINEAR_DAMPING:.0f}": ("linear", LINEAR_DAMPING),
+}
+BASELINE = "bilinear c=20000"
+COLUMNS = ["variant", "damping_model", "damping", "condition", "setting", "status", "torque", "positive_work",
+           "percent_positive_work", "paper_percent_positive_work", "experimental_metabolic_mean",
+           "peak_vertical_force", "stance_time", "max_multiplier", "stable", "failure"]
+
+
+def solve_variants(*, options=None, progress=None):
+    """{variant: {(condition, setting): GaitResult or GaitNotFoundError}}."""
+    out = {}
+    for name, (model, c) in VARIANTS.items():
+        out[name] = solve_cases(teunissen2007.cases(damping=c, damping_model=model), options=options,
+                                progress=progress, failures="record")
+    return out
+
+
+def table_rows(variants):
+    paper = {r["condition"]: r for r in teunissen2007.paper_table()}
+    rows = []
+    for name, gaits in variants.items():
+        model, c = VARIANTS[name]
+        for (cond, setting), g in gaits.items():
+            col = teunissen2007.SETTINGS[setting][2]
+            ref = gaits[("100/100", setting)]
+            row = {"variant": name, "damping_model": model, "damping": c, "condition": cond, "setting": setting,
+                   "paper_percent_positive_work": paper[cond][f"paper_work_{col}"],
+                   "experimental_metabolic_mean": paper[cond]["experimental_mean"]}
+            if isinstance(g, GaitNotFoundError) or isinstance(ref, GaitNotFoundError):
+                row.update(status="no gait", failure=str(g if isinstance(g, GaitNotFoundError) else ref)[:300])
+                for k in ("torque", "positive_work", "percent_positive_work", "peak_vertical_force", "stance_time",
+                          "max_multiplier"):
+                    row[k] = math.nan
+                row["stable"] = ""
+            else:
+                row.update(status="ok", failure="", torque=g.torque, positive_work=g.positive_work,
+                           percent_positive_work=100.0 * g.positive_work / ref.positive_work,
+                           peak_vertical_force=g.peak_vertical_force, stance_time=g.stance_time,
+                           max_multiplier=g.max_multiplier, stable=g.stable)
+            rows.append(row)
+    return rows
+
+
+def percent_work_figures(rows):
+    """Figures 3-5 with every variant (panel A constant k: k = 10 kN/m; panel B constant Krel: Krel = 20)."""
+    by = {(r["variant"], r["condition"], r["setting"]): r for r in rows}
+    figs = {}
+    for fname, title, xlabel, conds, x in teunissen2007.FIGURES:
+        exp = ([by[(BASELINE, c, "Krel=20")]["experimental_metabolic_mean"] for c in conds],
+               [0.0 for _ in conds])
+        panels = []
+        for ptitle, setting in (("constant k = 10 kN/m", "k=10kN/m"), ("constant Krel = 20", "Krel=20")):
+            panels.append({
+                "title": ptitle, "x": x, "experiment": exp,
+                "series": {v: [by[(v, c, setting)]["percent_positive_work"] for c in conds] for v in VARIANTS},
+            })
+        figs["supplement_" + fname] = percent_work_figure(
+            panels, xlabel=xlabel, title=f"{title}: % positive work under four damping variants")
+    return figs
+
+
+def force_shape_figure(*, options=None):
+    """Vertical and horizontal ground force over stance, bilinear (c = 20,000) vs linear damping, nominal 100/100."""
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    ax_y, ax_x = fig.subplots(1, 2, sharex=True)
+    cond = teunissen2007.paper_table()[0]
+    for setting, ls in (("k=10kN/m", "-"), ("Krel=20", "--")):
+        for name in (BASELINE, f"linear c={LINEAR_DAMPING:.0f}"):
+            model, c = VARIANTS[name]
+            params = teunissen2007.parameters(cond, setting, damping=c, damping_model=model)
+            g = solve_gait(params, teunissen2007.SPEED, options=options)
+            traj = get_stride_map(model).stance_trajectory(g.unknowns(), params.vector(), 300)
+            bw = params.mass * params.gravity
+            s = traj["t"] / g.stance_time
+            label = f"{name}, {setting}"
+            ax_y.plot(s, traj["F_y"] / bw, ls, label=label)
+            ax_x.plot(s, traj["F_x"] / bw, ls, label=label)
+    ax_y.set_title("vertical ground force")
+    ax_x.set_title("horizontal ground force")
+    for ax in (ax_y, ax_x):
+        ax.set_xlabel("time / stance time")
+        ax.set_ylabel("force / body weight")
+        ax.grid(alpha=0.3)
+    ax_y.legend(fontsize=7)
+    fig.suptitle("Ground-force shapes at 100/100, 3 m/s: bilinear (eq 4) vs linear damping")
+    return fig
+
+
+def _cell(v):
+    return "–" if v != v else f"{v:.1f}"
+
+
+def _share(rows, variant, setting):
+    pts = [(100.0 * _gfac(r["condition"]), r["percent_positive_work"]) for r in rows
+           if r["variant"] == variant and r["setting"] == setting and r["condition"].startswith("100/")
+           and r["status"] == "ok"]
+    if len(pts) < 3:
+        return math.nan
+    x, y = np.array(pts).T
+    return float(100.0 - np.polyfit(x, y, 1)[1])
+
+
+def _gfac(cond):
+    m, w = cond.split("/")
+    return float(w) / float(m)
+
+
+def report(rows, prov):
+    ok = [r for r in rows if r["status"] == "ok"]
+    base = {(r["condition"], r["setting"]): r for r in ok if r["variant"] == BASELINE}
+    lines = [
+        "# Supplementary studies: the Teunissen study under other damping (paper §2.1, §4.3)",
+        "",
+        "The 40 cases (10 conditions x 4 stiffness settings, 3 m/s) with bilinear damping c = 14,000, 20,000 and "
+        f"30,000 Ns/m² and with linear damping c = {LINEAR_DAMPING:,.0f} Ns/m (the lowest round value at which all "
+        "40 open-loop gaits are stable is 1,500 Ns/m). % positive work is relative to the 100/100 condition of "
+        "the same variant and setting. Every number is from a verified gait.",
+        "",
+        "## Are the % work trends insensitive to the damping model?",
+        "",
+        "| variant | gaits found | stable (open loop) | largest difference from bilinear c=20000 (points) | "
+        "body-weight share, Krel=20 | body-weight share, Krel=25 |",
+        "|---|---|---|---|---|---|",
+    ]
+    verdict = []
+    for v in VARIANTS:
+        vr = [r for r in rows if r["variant"] == v]
+        vok = [r for r in vr if r["status"] == "ok"]
+        diffs = [(abs(r["percent_positive_work"] - base[(r["condition"], r["setting"])]["percent_positive_work"]), r)
+                 for r in vok if (r["condition"], r["setting"]) in base]
+        dmax, rmax = max(diffs, key=lambda t: t[0]) if diffs else (math.nan, None)
+        where = f" ({rmax['condition']}, {rmax['setting']})" if rmax is not None and dmax > 0 else ""
+        lines.append(f"| {v} | {len(vok)}/{len(vr)} | {sum(bool(r['stable']) for r in vok)} | {dmax:.2f}{where} | "
+                     f"{_share(rows, v, 'Krel=20'):.1f}% | {_share(rows, v, 'Krel=25'):.1f}% |")
+        if v != BASELINE:
+            verdict.append((v, dmax))
+    worst = max(verdict, key=lambda t: t[1])
+    cell = {(r["variant"], r["condition"], r["setting"]): r["percent_positive_work"] for r in rows}
+    lines += [
+        "",
+        "% positive work at the extreme conditions, beside the metabolic cost (Teunissen 2007):",
+        "",
+        "| variant | 100/25 k=10 | 100/25 Krel=20 | 100/25 Krel=25 | 130/130 k=10 | 130/130 Krel=25 |",
+        "|---|---|---|---|---|---|",
+    ]
+    for v in VARIANTS:
+        lines.append(f"| {v} | " + " | ".join(_cell(cell[(v, c, s)]) for c, s in (
+            ("100/25", "k=10kN/m"), ("100/25", "Krel=20"), ("100/25", "Krel=25"),
+            ("130/130", "k=10kN/m"), ("130/130", "Krel=25"))) + " |")
+    lines.append("| metabolic cost | 45 ± 2.7 | 45 ± 2.7 | 45 ± 2.7 | 138 ± 3.8 | 138 ± 3.8 |")
+    contrast = {v: cell[(v, "100/25", "k=10kN/m")] - cell[(v, "100/25", "Krel=20")] for v in VARIANTS}
+    # closer to the metabolic 45% at 100/25 with constant Krel than with constant k, in every variant?
+    keeps = all(abs(cell[(v, "100/25", "Krel=20")] - 45.0) < abs(cell[(v, "100/25", "k=10kN/m")] - 45.0)
+                for v in VARIANTS)
+    gap = max(VARIANTS, key=lambda v: abs(cell[(v, "100/25", "Krel=20")] - 45.0))
+    lines += [
+        "",
+        f"The largest change of any % work cell against the baseline is {worst[1]:.1f} percentage points "
+        f"({worst[0]}). The contrast the paper rests on, constant k minus constant Krel at 100/25, is "
+        + ", ".join(f"{d:.1f}" for d in contrast.values()) + " points for the four variants. "
+        + ("The trends are insensitive to the damping model in the paper's sense: every cell moves by less than "
+           "5 points." if worst[1] < 5.0 else
+           "So the % work values depend on the damping model and coefficient by more than the paper's "
+           "'relatively insensitive' suggests: the body-weight share of §4.2 moves from "
+           f"{min(_share(rows, v, 'Krel=20') for v in VARIANTS):.0f}% to "
+           f"{max(_share(rows, v, 'Krel=20') for v in VARIANTS):.0f}% (Krel = 20)"
+           + ("; the qualitative finding survives in every variant: at 100/25 constant Krel is closer to the "
+              "metabolic 45% than constant k, although with " + gap + " constant Krel still leaves "
+              f"{cell[(gap, '100/25', 'Krel=20')]:.0f}%." if keeps else
+              "; and the constant-k vs constant-Krel contrast is not robust across variants.")),
+        "",
+    ]
+    missing = [r for r in rows if r["status"] != "ok"]
+    if missing:
+        lines += ["## Cases without a running gait", "",
+                  "These rows of `supplement_table.csv` have status 'no gait' (and no numbers): the solver found no "
+                  "verified running gait on the family continued from its neighbour.", ""]
+        for r in missing:
+            lines.append(f"- {r['variant']}, {r['condition']}, {r['setting']}: {r['failure'][:160]}")
+        lines.append("")
+    lines += ["## Ground-force shapes", "",
+              "`force_shapes.png`: with linear damping the vertical force jumps at touchdown (the damper acts on the "
+              "landing velocity at full leg length), while bilinear damping starts from the torque term alone and "
+              "rises smoothly, closer to human force traces (Abraham et al. 2015).", "",
+              "## Provenance", "",
+              f"- hipslip-casadi {prov['hipslip_casadi']}, CasADi {prov['casadi']}, Python {prov['python']}",
+              f"- command: `{prov['command']}`", ""]
+    return "\n".join(lines) + "\n"
+
+
+def run(out_dir="results/supplement", *, options=None, progress=None, command=None):
+    """Solve the four variants and write tables, figures and the report (atomically, all or nothing)."""
+    variants = solve_variants(options=options, progress=progress)
+    rows = table_rows(variants)
+    files = {"supplement_table.csv": csv_text(rows, COLUMNS)}
+    for name, fig in percent_work_figures(rows).items():
+        files[name] = figure_png_bytes(fig)
+    files["force_shapes.png"] = figure_png_bytes(force_shape_figure(options=options))
+    files["report.md"] = report(rows, provenance(command))
+    return write_files(out_dir, files)
