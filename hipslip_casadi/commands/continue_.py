@@ -1,0 +1,166 @@
+"""``hipslip continue``: pseudo-arclength continuation of a gait family in one parameter.
+
+    hipslip continue --parameter speed --to 1.5 --stiffness 15000 --out results/continuation-example
+
+Starts from ``solve_gait(params, speed)`` for the gait options (as for
+``hipslip solve``), follows the family with
+:func:`hipslip_casadi.continuation.continue_gait` and writes, atomically and
+only after every gait is verified, ``continuation.csv`` (one row per point and
+per located special point), ``bifurcation.png`` (torque and positive work
+against the parameter; stable solid, unstable dashed, special points marked)
+and ``summary.json`` (special points, stop reason, provenance).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import shlex
+from pathlib import Path
+
+from ..continuation import (
+    CSV_COLUMNS,
+    PARAMETERS,
+    ContinuationOptions,
+    bifurcation_figure,
+    continue_gait,
+    parameter_value,
+    result_rows,
+)
+from ..exceptions import ParameterError
+from ..io import csv_text, figure_png_bytes, json_text, write_files
+from ..parameters import _check_real
+
+NAME = "continue"
+HELP = "follow a gait family in one parameter around folds (pseudo-arclength) and write a CSV and a bifurcation plot"
+
+#: CLI parameter names -> (Python parameter, factor from CLI units to SI, CLI unit, column name).
+CLI_PARAMETERS = {
+    "speed": ("speed", 1.0, "m/s", "speed"),
+    "gravity": ("gravity", 1.0, "m/s^2", "gravity"),
+    "mass": ("mass", 1.0, "kg", "mass"),
+    "stiffness": ("stiffness", 1.0, "N/m", "stiffness"),
+    "relative-stiffness": ("relative_stiffness", 1.0, "(dimensionless)", "relative_stiffness"),
+    "damping": ("damping", 1.0, "Ns/m^2 (bilinear) or Ns/m (linear)", "damping"),
+    "landing-angle-deg": ("landing_angle", math.pi / 180.0, "deg", "landing_angle_deg"),
+    "leg-length": ("leg_length", 1.0, "m", "leg_length"),
+}
+DEFAULT_OUT = "results/continuation"
+FILES = ("continuation.csv", "bifurcation.png", "summary.json")
+
+
+def add_arguments(parser):
+    from ..cli import add_gait_arguments
+
+    parser.add_argument("--parameter", metavar="NAME", required=True,
+                        help=f"continuation parameter: one of {', '.join(CLI_PARAMETERS)}")
+    parser.add_argument("--to", metavar="VALUE", required=True,
+                        help="end value of the parameter (its CLI unit: m/s, m/s^2, kg, N/m, -, Ns/m^2, deg, m)")
+    add_gait_arguments(parser)
+    parser.add_argument("--points", metavar="N", default="200", help="largest number of points (default 200)")
+    parser.add_argument("--step", metavar="DS", default="0.01",
+                        help="first arclength step, relative change (default 0.01)")
+    parser.add_argument("--max-step", metavar="DS", default=None,
+                        help=f"largest arclength step (default {ContinuationOptions().max_step:g})")
+    parser.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
+
+
+def _cli_parameter(text):
+    key = str(text).strip().lower().replace("_", "-")
+    if key == "landing-angle":
+        raise ParameterError("parameter landing-angle is given in degrees on the command line: use landing-angle-deg")
+    if key not in CLI_PARAMETERS:
+        close = difflib.get_close_matches(key, list(CLI_PARAMETERS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ParameterError(f"parameter must be one of {', '.join(CLI_PARAMETERS)}; got {text!r}{hint}")
+    return key
+
+
+def _command_line(args):
+    """The command as given (every option with its value), for the provenance record."""
+    parts = ["hipslip", "continue", "--parameter", args.parameter, "--to", args.to]
+    for opt in ("mass", "gravity", "stiffness", "relative_stiffness", "damping", "damping_model",
+                "landing_angle_deg", "leg_length", "speed", "points", "step", "max_step", "out"):
+        val = getattr(args, opt, None)
+        if val is not None:
+            parts += ["--" + opt.replace("_", "-"), str(val)]
+    return " ".join(shlex.quote(str(p)) for p in parts)
+
+
+def run(args):
+    from ..cli import gait_inputs
+    from ..gait_solver import solve_gait
+    from ..study import provenance
+
+    key = _cli_parameter(args.parameter)
+    name, factor, cli_unit, column = CLI_PARAMETERS[key]
+    si_unit, low, high, low_open = PARAMETERS[name]
+    to_cli = _check_real("to", args.to, cli_unit, low=low / factor, high=high / factor, low_open=low_open)
+    to = to_cli * factor
+    points = _check_real("points", args.points, "points", low=2, high=100_000, low_open=False)
+    if points != int(points):
+        raise ParameterError(f"points must be an integer in [2, 100000], got {args.points!r}")
+    step = _check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0)
+    options = ContinuationOptions()
+    if args.max_step is not None:
+        max_step = _check_real("max_step", args.max_step, "(scaled arclength)", low=options.min_step, high=1.0)
+        options = ContinuationOptions(max_step=max_step)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"output folder {str(out)!r} exists and is not a directory")
+    params, speed = gait_inputs(args)
+    start_value = parameter_value(params, speed, name)
+    if to == start_value:
+        raise ParameterError(f"to must differ from the start value {key} = {start_value / factor:g} {cli_unit}")
+
+    start = solve_gait(params, speed)
+    result = continue_gait(start, name, to, max_points=int(points), step=step, options=options)
+
+    value_factor = 1.0 / factor
+    rows = result_rows(result, value_factor=value_factor)
+    for r in rows:
+        r[column] = r.pop("value")
+    csv = csv_text(rows, [column, *CSV_COLUMNS])
+    fig = bifurcation_figure(result, value_factor=value_factor, xlabel=f"{key} ({cli_unit})",
+                             title=_title(result, params, speed, key))
+    summary = {
+        "parameter": key,
+        "unit": cli_unit,
+        "start_value": result.start_value * value_factor,
+        "target": result.target * value_factor,
+        "reached_target": result.reached_target,
+        "stop_reason": result.stop_reason,
+        "points": len(result.points),
+        "rejected_steps": result.rejected_steps,
+        "max_residual": max(p.gait.residual for p in result.points),
+        "all_points_verified": True,
+        "start_parameters": params.to_dict(),
+        "start_speed": speed,
+        "special_points": [
+            {"type": s.type, "value": s.parameter_value * value_factor, "torque": s.torque,
+             "positive_work": s.gait.positive_work, "arclength": s.arclength, "located": s.located,
+             "max_multiplier": s.gait.max_multiplier, "regulated_max_multiplier": s.gait.regulated_max_multiplier,
+             "between_points": list(s.interval), "description": s.description}
+            for s in result.special_points
+        ],
+        "wall_time_s": result.wall_time,
+        "provenance": provenance(_command_line(args)),
+    }
+    files = {FILES[0]: csv, FILES[1]: figure_png_bytes(fig), FILES[2]: json_text(summary)}
+    written = write_files(out, files)
+    print(f"{len(result.points)} verified gaits, {len(result.special_points)} special point(s); "
+          f"{result.stop_reason}")
+    for s in result.special_points:
+        print(f"  {s.type:28s} {key} = {s.parameter_value * value_factor:.8g} {cli_unit}, "
+              f"torque {s.torque:.6g} N m ({s.description})")
+    for path in written:
+        print(path)
+    return 0
+
+
+def _title(result, params, speed, key):
+    p = params
+    fixed = (f"m = {p.mass:g} kg, g = {p.gravity:g} m/s^2, k = {p.stiffness:g} N/m, c = {p.damping:g} "
+             f"({p.damping_model}), beta = {p.landing_angle_deg:g} deg, l0 = {p.leg_length:g} m, v = {speed:g} m/s")
+    return (f"Gait family in {key}: {len(result.points)} verified gaits, {len(result.folds)} fold(s)\n"
+            f"start: {fixed}")

@@ -1,0 +1,850 @@
+"""Pseudo-arclength continuation of gait families, with fold and bifurcation detection.
+
+A gait family in one parameter ``lambda`` (speed, gravity, mass, stiffness,
+relative stiffness, damping, landing angle or leg length) is the curve of
+solutions of the four gait equations ``R(w, lambda) = 0``,
+``w = (tau, vx, vy, T_s)`` (:mod:`hipslip_casadi.gait_solver`). The curve is
+followed in scaled coordinates
+
+    x = (tau / |tau_0|, vx / |vx_0|, vy / |vy_0|, T_s / T_s0, s),
+
+``s = ln(lambda)`` for the positive parameters and ``s = c / c_ref`` for the
+damping (which may be zero), so every coordinate measures a relative change.
+
+* tangent: the null vector of the 4 x 5 Jacobian ``[dR/dw dR/ds]`` (exact
+  CVODES forward sensitivities of a CasADi function built once per damping
+  model, integrator setting and parameter name), oriented by its dot product
+  with the previous tangent;
+* predictor: ``x + h t``; corrector: Newton on ``[R(x); t . (x - x_pred)] = 0``
+  with the CasADi Jacobian, judged by the re-evaluated residual only;
+* a step is rejected (and halved) when the corrector fails, the point fails
+  :func:`~hipslip_casadi.gait_solver.verify_gait`, the tangent turns by more
+  than ``max_tangent_angle`` or the new point is far from the prediction
+  (no branch jumping); it grows after easy steps;
+* every accepted point is a verified :class:`~hipslip_casadi.gait_solver.GaitResult`
+  (with its Floquet multipliers);
+* special points between consecutive points are detected by sign changes and
+  located on the curve by a safeguarded secant (Illinois) iteration, every
+  located point verified too: folds (the tangent's parameter component
+  ``ds/dsigma`` changes sign), stability changes (the largest multiplier
+  modulus crosses 1) and period doubling (a real multiplier through -1, i.e.
+  ``det(M + I)`` changes sign), for the open-loop multipliers and, labelled
+  ``regulated_...``, for the stride-to-stride regulated ones.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ._quiet import captured_stderr
+from .exceptions import GaitNotFoundError, InvalidGaitError, ParameterError
+from .gait_solver import GaitResult, SolverOptions, verify_gait
+from .parameters import Parameters, _check_real
+from .stride_map import get_stride_map
+
+__all__ = [
+    "PARAMETERS",
+    "ContinuationOptions",
+    "ContinuationPoint",
+    "SpecialPoint",
+    "ContinuationResult",
+    "ContinuationError",
+    "continue_gait",
+    "parameter_value",
+    "with_parameter",
+    "bifurcation_figure",
+    "result_rows",
+    "CSV_COLUMNS",
+]
+
+#: Continuation parameters: name -> (unit, low, high, low_open). Ranges are those of
+#: :class:`Parameters` (and of the target speed).
+PARAMETERS = {
+    "speed": ("m/s", 0.0, 100.0, True),
+    "gravity": ("m/s^2", 0.0, 1e3, True),
+    "mass": ("kg", 0.0, 1e5, True),
+    "stiffness": ("N/m", 0.0, 1e9, True),
+    "relative_stiffness": ("(dimensionless)", 0.0, 1e6, True),
+    "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", 0.0, 1e9, False),
+    "landing_angle": ("rad", 0.0, math.pi / 2, True),
+    "leg_length": ("m", 0.0, 100.0, True),
+}
+#: Index in Parameters.vector() of the parameters that are a field of it.
+_INDEX = {"mass": 0, "gravity": 1, "stiffness": 2, "damping": 3, "leg_length": 4, "landing_angle": 5}
+_LINEAR = ("damping",)  # scaled linearly (may be zero); every other parameter in log
+
+#: Special-point types.
+SPECIAL_TYPES = (
+    "fold",
+    "stability_change",
+    "period_doubling",
+    "regulated_stability_change",
+    "regulated_period_doubling",
+)
+
+
+class ContinuationError(GaitNotFoundError):
+    """Not a single continuation step succeeded from the start gait."""
+
+
+def _check_parameter_name(name):
+    if not isinstance(name, str) or name not in PARAMETERS:
+        valid = ", ".join(PARAMETERS)
+        hint = ""
+        if isinstance(name, str):
+            close = difflib.get_close_matches(name.replace("-", "_").lower(), list(PARAMETERS), n=1)
+            if close:
+                hint = f" (did you mean {close[0]!r}?)"
+        raise ParameterError(f"parameter must be one of {valid}; got {name!r}{hint}")
+    return name
+
+
+def parameter_value(params, speed, name):
+    """The value of continuation parameter ``name`` at (params, speed), SI units (angle in rad)."""
+    _check_parameter_name(name)
+    if name == "speed":
+        return float(speed)
+    if name == "relative_stiffness":
+        return float(params.relative_stiffness)
+    return float(getattr(params, name))
+
+
+def with_parameter(params, speed, name, value):
+    """``(Parameters, speed)`` with parameter ``name`` set to ``value`` (validated).
+
+    ``relative_stiffness`` sets k = m g Krel / l0 at the fixed m, g and l0 of ``params``.
+    """
+    _check_parameter_name(name)
+    unit, low, high, low_open = PARAMETERS[name]
+    value = _check_real(name, value, unit, low=low, high=high, low_open=low_open)
+    if name == "speed":
+        return params, value
+    if name == "relative_stiffness":
+        return params.replace(stiffness=params.mass * params.gravity * value / params.leg_length), float(speed)
+    return params.replace(**{name: value}), float(speed)
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Step control, corrector and detection settings of :func:`continue_gait`.
+
+    Lengths are in the scaled coordinates of the module docstring
+    (relative changes; 0.01 is about 1%).
+
+    Parameters
+    ----------
+    max_step : float
+        Largest arclength step. Default 0.05.
+    min_step : float
+        The continuation stops ("the family ends") when the step falls below this. Default 1e-6.
+    growth : float
+        Step growth factor after an easy step (corrector in <= 2 iterations), > 1. Default 1.5.
+    max_tangent_angle : float
+        Largest angle between consecutive tangents (rad); larger turns are rejected. Default 0.2.
+    max_corrector_distance : float
+        Largest distance from the prediction to the corrected point, as a fraction
+        of the step; farther points are rejected as possible branch jumps. Default 0.5.
+    newton_tolerance : float
+        The corrector stops when the max-norm of the re-evaluated gait residual
+        (m/s and body weights) is below this. Default 1e-11.
+    max_newton_iterations : int
+        Corrector iteration limit. Default 8.
+    locate : bool
+        Locate special points on the curve (else report the bracketing point
+        nearer the crossing). Default True.
+    locate_tolerance : float
+        Locating stops when the bracket (fraction of the step) is below this
+        or the test function is within it of zero. Default 1e-9.
+    regulated : bool
+        Also detect stability changes and period doubling of the regulated map. Default True.
+    solver : SolverOptions
+        Integrator settings and the verification standard (residual tolerance) of every point.
+    """
+
+    max_step: float = 0.05
+    min_step: float = 1e-6
+    growth: float = 1.5
+    max_tangent_angle: float = 0.2
+    max_corrector_distance: float = 0.5
+    newton_tolerance: float = 1e-11
+    max_newton_iterations: int = 8
+    locate: bool = True
+    locate_tolerance: float = 1e-9
+    regulated: bool = True
+    solver: SolverOptions = SolverOptions()
+
+    def __post_init__(self):
+        for name in ("max_step", "min_step", "max_tangent_angle", "max_corrector_distance", "newton_tolerance",
+                     "locate_tolerance"):
+            _check_real(name, getattr(self, name), "", low=0.0)
+        _check_real("growth", self.growth, "", low=1.0, high=10.0)
+        if self.min_step >= self.max_step:
+            raise ParameterError(f"min_step must be < max_step = {self.max_step:g}, got {self.min_step!r}")
+        if self.max_tangent_angle >= math.pi / 2:
+            raise ParameterError(f"max_tangent_angle must be in (0, pi/2) rad, got {self.max_tangent_angle!r}")
+        n = self.max_newton_iterations
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 100):
+            raise ParameterError(f"max_newton_iterations must be an integer in [1, 100], got {n!r}")
+        if not isinstance(self.solver, SolverOptions):
+            raise ParameterError(f"solver must be a SolverOptions, got {type(self.solver).__name__}")
+        for name in ("locate", "regulated"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class ContinuationPoint:
+    """One accepted point of a gait family.
+
+    Attributes
+    ----------
+    gait : GaitResult
+        The verified gait (its parameters and speed carry the parameter value).
+    parameter_value : float
+        The continuation parameter here (SI units, angles in rad).
+    arclength : float
+        Cumulative chord length from the start in the scaled coordinates (dimensionless).
+    tangent : tuple of float
+        Unit tangent (d/dsigma of the scaled coordinates, last entry the parameter's).
+    """
+
+    gait: GaitResult
+    parameter_value: float
+    arclength: float
+    tangent: tuple
+
+    @property
+    def torque(self):
+        """Hip torque tau (N m)."""
+        return self.gait.torque
+
+
+@dataclass(frozen=True)
+class SpecialPoint:
+    """A fold, stability change or period doubling located on the family.
+
+    Attributes
+    ----------
+    type : str
+        One of :data:`SPECIAL_TYPES`.
+    parameter_value : float
+        Parameter at the special point (SI units, angles in rad).
+    torque : float
+        Hip torque there (N m).
+    arclength : float
+        Arclength from the start (scaled coordinates), chord through the located point.
+    gait : GaitResult
+        The verified gait at the located point (or at the nearer bracketing point when not located).
+    interval : tuple of int
+        Indices (i, i + 1) of the accepted points that bracket it.
+    located : bool
+        True when the point was located to ``locate_tolerance``.
+    description : str
+        What crosses: e.g. "stable -> unstable, real multiplier through +1".
+    """
+
+    type: str
+    parameter_value: float
+    torque: float
+    arclength: float
+    gait: GaitResult
+    interval: tuple
+    located: bool
+    description: str
+
+
+@dataclass(frozen=True)
+class ContinuationResult:
+    """A followed gait family.
+
+    Attributes
+    ----------
+    parameter : str
+        Name of the continuation parameter (see :data:`PARAMETERS`).
+    unit : str
+        Its unit.
+    start_value, target : float
+        Start and requested end value of the parameter.
+    points : tuple of ContinuationPoint
+        Accepted points in order along the family, the start first; every gait verified.
+    special_points : tuple of SpecialPoint
+        In order of arclength.
+    reached_target : bool
+        The family reached ``target`` (the last point is at it).
+    stop_reason : str
+        Why the continuation stopped (target reached, max_points, or where and why the family ended).
+    rejected_steps : int
+        Steps rejected by the step control.
+    wall_time : float
+        Seconds.
+    """
+
+    parameter: str
+    unit: str
+    start_value: float
+    target: float
+    points: tuple
+    special_points: tuple
+    reached_target: bool
+    stop_reason: str
+    rejected_steps: int
+    wall_time: float = field(compare=False)
+
+    @property
+    def gaits(self):
+        """The verified gaits of the points, in order."""
+        return [p.gait for p in self.points]
+
+    @property
+    def parameter_values(self):
+        """Parameter values of the points (numpy array)."""
+        return np.array([p.parameter_value for p in self.points])
+
+    @property
+    def folds(self):
+        """The special points of type "fold"."""
+        return [s for s in self.special_points if s.type == "fold"]
+
+    def special(self, type_):
+        """The special points of one type."""
+        return [s for s in self.special_points if s.type == type_]
+
+
+# --------------------------------------------------------------------------- CasADi functions
+
+
+@functools.lru_cache(maxsize=None)
+def _family_function(damping_model, integrator, name):
+    """CasADi ``(w[4], lam, base[7]) -> (R[4], J[4x5])``; base = (Parameters.vector(), speed).
+
+    ``J = [dR/dw, dR/dlam]`` from CVODES forward sensitivities. Built once per
+    damping model, integrator setting and parameter name.
+    """
+    sm = get_stride_map(damping_model, integrator)
+    w = ca.MX.sym("w", 4)
+    lam = ca.MX.sym("lam")
+    base = ca.MX.sym("base", 7)
+    entries = [base[i] for i in range(7)]
+    if name == "speed":
+        entries[6] = lam
+    elif name == "relative_stiffness":
+        entries[2] = base[0] * base[1] * lam / base[4]
+    else:
+        entries[_INDEX[name]] = lam
+    p = ca.vertcat(*entries[:6])
+    r = sm.residual(w, p, entries[6])
+    J = ca.jacobian(r, ca.vertcat(w, lam))
+    return ca.Function(f"family_{name}", [w, lam, base], [r, J], ["w", "lam", "base"], ["R", "J"])
+
+
+class _StepFailed(Exception):
+    """A corrector or verification failure inside the continuation (a rejected step).
+
+    ``invalid`` is True when the point solves the gait equations but is not a
+    physical gait (InvalidGaitError): the family leaves the set of valid gaits.
+    """
+
+    def __init__(self, message, invalid=False):
+        super().__init__(message)
+        self.invalid = invalid
+
+
+class _Curve:
+    """The scaled problem for one start gait and parameter."""
+
+    def __init__(self, start, name, target, options):
+        self.name = name
+        self.options = options
+        self.params0 = start.parameters
+        self.speed0 = float(start.speed)
+        self.fun = _family_function(self.params0.damping_model, options.solver.integrator, name)
+        self.base = np.r_[self.params0.vector(), self.speed0]
+        w0 = start.unknowns()
+        self.wscale = np.maximum(np.abs(w0), 1e-3)
+        lam0 = parameter_value(self.params0, self.speed0, name)
+        self.linear = name in _LINEAR
+        self.cref = max(abs(lam0), abs(target)) if self.linear else 1.0
+        self.evaluations = 0
+
+    # scaled parameter <-> value
+    def s_of(self, lam):
+        return lam / self.cref if self.linear else math.log(lam)
+
+    def lam_of(self, s):
+        return s * self.cref if self.linear else math.exp(s)
+
+    def x_of(self, w, lam):
+        return np.r_[np.asarray(w, float) / self.wscale, self.s_of(lam)]
+
+    def split(self, x):
+        return x[:4] * self.wscale, self.lam_of(float(x[4]))
+
+    def evaluate(self, x):
+        """(R, J_scaled) at scaled x; raises _StepFailed."""
+        w, lam = self.split(x)
+        if not (np.all(np.isfinite(x)) and w[3] > 0):
+            raise _StepFailed("the corrector left the region of gaits (non-finite point or stance time <= 0)")
+        unit, low, high, low_open = PARAMETERS[self.name]
+        if not (lam > low if low_open else lam >= low) or not lam < high:
+            raise _StepFailed(f"{self.name} = {lam:.6g} is outside its range")
+        self.evaluations += 1
+        try:
+            with captured_stderr():
+                R, J = self.fun(w, lam, self.base)
+        except RuntimeError:
+            raise _StepFailed("the stance integration failed at a trial point") from None
+        R = np.array(R, float).ravel()
+        J = np.array(J, float)
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(J))):
+            raise _StepFailed("the residual is NaN at a trial point (no touchdown after liftoff)")
+        Js = J.copy()
+        Js[:, :4] *= self.wscale
+        Js[:, 4] *= self.cref if self.linear else lam
+        return R, Js
+
+    def correct(self, x_pred, normal, max_dist):
+        """Newton on [R(x); normal . (x - x_pred)] = 0. Returns (x, Js, iterations)."""
+        opts = self.options
+        x = np.array(x_pred, float)
+        last = None
+        for it in range(opts.max_newton_iterations + 1):
+            R, Js = self.evaluate(x)
+            rn = float(np.abs(R).max())
+            if rn <= opts.newton_tolerance or (last is not None and last <= 1e-12 and rn <= 1e-10):
+                return x, Js, it
+            if it == opts.max_newton_iterations:
+                break
+            A = np.vstack([Js, normal])
+            b = np.r_[R, normal @ (x - x_pred)]
+            try:
+                dx = np.linalg.solve(A, -b)
+            except np.linalg.LinAlgError:
+                raise _StepFailed("singular corrector matrix") from None
+            x = x + dx
+            last = float(np.abs(dx).max())
+            if np.linalg.norm(x - x_pred) > max_dist:
+                raise _StepFailed("the corrector moved too far from the prediction (possible branch jump)")
+        raise _StepFailed(f"the corrector did not converge in {opts.max_newton_iterations} iterations "
+                          f"(residual {rn:.2g})")
+
+    def gait_at(self, x):
+        """Verified GaitResult at scaled x; raises _StepFailed."""
+        w, lam = self.split(x)
+        try:
+            params, speed = with_parameter(self.params0, self.speed0, self.name, lam)
+            return verify_gait(params, speed, w, options=self.options.solver, status="continuation")
+        except (GaitNotFoundError, ParameterError) as err:
+            raise _StepFailed(f"the point failed verification: {err}",
+                              invalid=isinstance(err, InvalidGaitError)) from None
+
+    def gait_with_value(self, x, lam):
+        """Verified gait at the unknowns of x with the parameter exactly ``lam``."""
+        w, _ = self.split(x)
+        try:
+            params, speed = with_parameter(self.params0, self.speed0, self.name, lam)
+            return verify_gait(params, speed, w, options=self.options.solver, status="continuation")
+        except (GaitNotFoundError, ParameterError) as err:
+            raise _StepFailed(f"the point failed verification: {err}",
+                              invalid=isinstance(err, InvalidGaitError)) from None
+
+
+def _null_vector(Js, orient):
+    """Unit null vector of the 4 x 5 Jacobian, with a non-negative dot product with ``orient``."""
+    _, _, vt = np.linalg.svd(Js)
+    t = vt[-1]
+    if t @ orient < 0:
+        t = -t
+    return t
+
+
+# --------------------------------------------------------------------------- test functions
+
+
+def _char_values(mults):
+    """(chi(+1), chi(-1)) of the 2x2 map from its multipliers: chi(z) = z^2 - tr z + det."""
+    z1, z2 = (complex(*m) for m in mults)
+    tr = (z1 + z2).real
+    det = (z1 * z2).real
+    return 1.0 - tr + det, 1.0 + tr + det
+
+
+def _tests(gait, tangent, regulated):
+    """Test functions whose sign changes mark special points."""
+    out = {
+        "fold": float(tangent[4]),
+        "stability_change": gait.max_multiplier - 1.0,
+        "period_doubling": _char_values(gait.floquet_multipliers)[1],
+    }
+    if regulated:
+        out["regulated_stability_change"] = gait.regulated_max_multiplier - 1.0
+        out["regulated_period_doubling"] = _char_values(gait.regulated_multipliers)[1]
+    return out
+
+
+def _describe(type_, ga, gb, name):
+    if type_ == "fold":
+        return f"turning point in {name}"
+    if type_.endswith("stability_change"):
+        reg = type_.startswith("regulated")
+        sa = ga.regulated_stable if reg else ga.stable
+        mults_a = ga.regulated_multipliers if reg else ga.floquet_multipliers
+        mults_b = gb.regulated_multipliers if reg else gb.floquet_multipliers
+        how = ("stable -> unstable" if sa else "unstable -> stable")
+        pa, pb = _char_values(mults_a), _char_values(mults_b)
+        if pa[0] * pb[0] < 0:
+            via = "a real multiplier through +1"
+        elif pa[1] * pb[1] < 0:
+            via = "a real multiplier through -1"
+        else:
+            via = "a complex pair through the unit circle"
+        return f"{'regulated map ' if reg else ''}{how}, {via}"
+    reg = type_.startswith("regulated")
+    return f"{'regulated map: ' if reg else ''}a real multiplier through -1"
+
+
+# --------------------------------------------------------------------------- main routine
+
+
+def continue_gait(start, parameter, to, *, max_points=200, step=0.01, options=None):
+    """Follow the gait family of ``start`` in one parameter by pseudo-arclength continuation.
+
+    Parameters
+    ----------
+    start : GaitResult
+        A verified gait on the family (e.g. from :func:`solve_gait`); re-verified here.
+    parameter : str
+        One of :data:`PARAMETERS`: "speed" (m/s), "gravity" (m/s^2), "mass" (kg),
+        "stiffness" (N/m), "relative_stiffness" (Krel; k = m g Krel / l0 at fixed
+        m, g, l0), "damping" (Ns/m^2 bilinear, Ns/m linear), "landing_angle" (rad),
+        "leg_length" (m; k fixed).
+    to : float
+        Target value of the parameter (same units); must differ from the start's.
+    max_points : int
+        Largest number of points, the start included (>= 2). Default 200.
+    step : float
+        First arclength step in the scaled coordinates (relative change, 0.01 ~ 1%).
+        Default 0.01; the step then adapts between ``options.min_step`` and ``options.max_step``.
+    options : ContinuationOptions, optional
+
+    Returns
+    -------
+    ContinuationResult
+        Every point and special point verified. It stops at ``to``, at
+        ``max_points``, or where the family ends (``stop_reason`` says where and why).
+
+    Raises
+    ------
+    ParameterError
+        Invalid input (unknown parameter, ``to`` out of range or equal to the start).
+    ContinuationError
+        Not a single step succeeded from the start.
+    """
+    t_start = time.perf_counter()
+    options = ContinuationOptions() if options is None else options
+    if not isinstance(options, ContinuationOptions):
+        raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
+    if not isinstance(start, GaitResult):
+        raise ParameterError(f"start must be a GaitResult (e.g. from solve_gait), got {type(start).__name__}")
+    name = _check_parameter_name(parameter)
+    unit, low, high, low_open = PARAMETERS[name]
+    to = _check_real("to", to, unit, low=low, high=high, low_open=low_open)
+    lam0 = parameter_value(start.parameters, start.speed, name)
+    if to == lam0:
+        raise ParameterError(f"to must differ from the start value {name} = {lam0:g} {unit}")
+    if not (isinstance(max_points, int) and not isinstance(max_points, bool) and 2 <= max_points <= 100_000):
+        raise ParameterError(f"max_points must be an integer in [2, 100000], got {max_points!r}")
+    step = _check_real("step", step, "(scaled arclength)", low=0.0, high=1.0)
+    h = min(max(step, options.min_step * 2), options.max_step)
+
+    curve = _Curve(start, name, to, options)
+    s_to = curve.s_of(to)
+    x = curve.x_of(start.unknowns(), lam0)
+    try:
+        gait = curve.gait_at(x)
+        _, Js = curve.evaluate(x)
+    except _StepFailed as err:
+        raise ContinuationError(f"the start gait does not verify with these options: {err}") from None
+    direction = np.zeros(5)
+    direction[4] = 1.0 if s_to > x[4] else -1.0
+    t = _null_vector(Js, direction)
+    if abs(t[4]) < 1e-12:
+        t = t + 1e-6 * direction
+        t /= np.linalg.norm(t)
+    points = [ContinuationPoint(gait, lam0, 0.0, tuple(float(v) for v in t))]
+    xs = [x]
+    tests = [_tests(gait, t, options.regulated)]
+    specials = []
+    rejected = 0
+    last_failure = ""
+    reached = False
+    stop = None
+    while len(points) < max_points:
+        x_pred = x + h * t
+        try:
+            x_new, Js_new, iters = curve.correct(x_pred, t, options.max_corrector_distance * h)
+            t_new = _null_vector(Js_new, t)
+            angle = math.acos(min(1.0, abs(float(t_new @ t))))
+            if angle > options.max_tangent_angle:
+                raise _StepFailed(f"the tangent turned by {math.degrees(angle):.1f} deg")
+            gait_new = curve.gait_at(x_new)
+        except _StepFailed as err:
+            rejected += 1
+            last_failure = str(err)
+            h /= 2.0
+            if h < options.min_step:
+                here = f"{name} = {points[-1].parameter_value:.8g} {unit} (torque {points[-1].torque:.6g} N m)"
+                if err.invalid:
+                    stop = (f"the family ends at {here}: beyond it the solutions are not physical gaits "
+                            f"({last_failure.replace('the point failed verification: ', '')})")
+                else:
+                    stop = (f"the family could not be continued past {here}: step below {options.min_step:g}; "
+                            f"last failure: {last_failure}")
+                break
+            continue
+        # target crossed: the last point exactly at `to`
+        if (x_new[4] - s_to) * (x[4] - s_to) <= 0.0:
+            theta = (s_to - x[4]) / (x_new[4] - x[4])
+            guess = x + theta * (x_new - x)
+            guess[4] = s_to
+            e = np.zeros(5)
+            e[4] = 1.0
+            try:
+                x_end, Js_end, _ = curve.correct(guess, e, max(options.max_corrector_distance * h, 1e-3))
+                x_end[4] = s_to
+                gait_end = curve.gait_with_value(x_end, to)
+            except _StepFailed as err:  # pragma: no cover - the bracketing points are verified
+                rejected += 1
+                last_failure = str(err)
+                h /= 2.0
+                continue
+            x_new, gait_new = x_end, gait_end
+            t_new = _null_vector(Js_end, t)
+            reached = True
+        sigma = points[-1].arclength + float(np.linalg.norm(x_new - x))
+        lam_new = to if reached else curve.lam_of(float(x_new[4]))
+        points.append(ContinuationPoint(gait_new, lam_new, sigma, tuple(float(v) for v in t_new)))
+        xs.append(x_new)
+        tests.append(_tests(gait_new, t_new, options.regulated))
+        specials.extend(_detect(curve, len(points) - 2, points, xs, tests, options))
+        x, t = x_new, t_new
+        if reached:
+            stop = f"reached {name} = {to:g} {unit}"
+            break
+        if iters <= 2:
+            h = min(h * options.growth, options.max_step)
+        elif iters >= 5:
+            h = max(h / options.growth, options.min_step)
+    if stop is None:
+        stop = f"max_points = {max_points} reached at {name} = {points[-1].parameter_value:.8g} {unit}"
+    if len(points) == 1:
+        raise ContinuationError(
+            f"no continuation step succeeded from {name} = {lam0:g} {unit}",
+            tried=f"{rejected} steps down to {options.min_step:g}; last failure: {last_failure}",
+        )
+    specials.sort(key=lambda sp: sp.arclength)
+    return ContinuationResult(
+        parameter=name,
+        unit=unit,
+        start_value=lam0,
+        target=to,
+        points=tuple(points),
+        special_points=tuple(specials),
+        reached_target=reached,
+        stop_reason=stop,
+        rejected_steps=rejected,
+        wall_time=time.perf_counter() - t_start,
+    )
+
+
+def _detect(curve, i, points, xs, tests, options):
+    """Special points between accepted points i and i + 1."""
+    ta, tb = tests[i], tests[i + 1]
+    found = []
+    for type_ in SPECIAL_TYPES:
+        if type_ not in ta or type_ not in tb:
+            continue
+        fa, fb = ta[type_], tb[type_]
+        if not (fa * fb < 0.0 or (fb == 0.0 and fa != 0.0)):
+            continue
+        sp = _locate(curve, type_, i, points, xs, fa, fb, options)
+        found.append(sp)
+    return found
+
+
+def _test_value(type_, gait, tangent):
+    return _tests(gait, tangent, True)[type_]
+
+
+def _locate(curve, type_, i, points, xs, fa, fb, options):
+    """Locate the zero of one test function between points i and i + 1 (Illinois iteration)."""
+    xa, xb = xs[i], xs[i + 1]
+    pa, pb = points[i], points[i + 1]
+    chord = xb - xa
+    length = float(np.linalg.norm(chord))
+    d = chord / length
+    description = _describe(type_, pa.gait, pb.gait, curve.name)
+    # Illinois iteration on theta in [0, 1] (fraction of the chord): (a, fa_) and (b, fb_) bracket the zero
+    a, b, fa_, fb_ = 0.0, 1.0, fa, fb
+    best = None
+    located = False
+    if options.locate:
+        for _ in range(60):
+            theta = b - fb_ * (b - a) / (fb_ - fa_)
+            if not (min(a, b) < theta < max(a, b)):
+                theta = 0.5 * (a + b)
+            try:
+                x, Js, _ = curve.correct(xa + theta * chord, d, max(0.5 * length, 1e-6))
+                gait = curve.gait_at(x)
+            except _StepFailed:
+                break
+            f = _test_value(type_, gait, _null_vector(Js, d))
+            best = (x, gait, f)
+            if abs(f) <= options.locate_tolerance:
+                located = True
+                break
+            if f * fb_ < 0:
+                a, fa_ = b, fb_
+            else:
+                fa_ *= 0.5
+            b, fb_ = theta, f
+            if abs(b - a) <= options.locate_tolerance:
+                located = True
+                break
+    if best is None:
+        near_a = abs(fa) <= abs(fb)
+        gait = pa.gait if near_a else pb.gait
+        x = xa if near_a else xb
+        located = False
+    else:
+        x, gait, _ = best
+    lam = curve.lam_of(float(x[4]))
+    return SpecialPoint(
+        type=type_,
+        parameter_value=lam,
+        torque=gait.torque,
+        arclength=pa.arclength + float(np.linalg.norm(x - xa)),
+        gait=gait,
+        interval=(i, i + 1),
+        located=located,
+        description=description,
+    )
+
+
+# --------------------------------------------------------------------------- table and figure
+
+#: Columns of :func:`result_rows` (the parameter's own column comes first, named after it).
+CSV_COLUMNS = (
+    "point", "special_point", "arclength", "torque", "vx", "vy", "stance_time", "flight_time", "stride_time",
+    "step_length", "positive_work", "max_multiplier", "multiplier1_re", "multiplier1_im", "multiplier2_re",
+    "multiplier2_im", "stable", "regulated_max_multiplier", "regulated_multiplier1_re", "regulated_multiplier1_im",
+    "regulated_multiplier2_re", "regulated_multiplier2_im", "regulated_stable", "residual",
+)
+
+
+def _row(gait, value, arclength, point, label):
+    (m1r, m1i), (m2r, m2i) = gait.floquet_multipliers
+    (r1r, r1i), (r2r, r2i) = gait.regulated_multipliers
+    return {
+        "point": point, "special_point": label, "value": value, "arclength": arclength,
+        "torque": gait.torque, "vx": gait.touchdown_velocity[0], "vy": gait.touchdown_velocity[1],
+        "stance_time": gait.stance_time, "flight_time": gait.flight_time, "stride_time": gait.stride_time,
+        "step_length": gait.step_length, "positive_work": gait.positive_work,
+        "max_multiplier": gait.max_multiplier, "multiplier1_re": m1r, "multiplier1_im": m1i,
+        "multiplier2_re": m2r, "multiplier2_im": m2i, "stable": gait.stable,
+        "regulated_max_multiplier": gait.regulated_max_multiplier, "regulated_multiplier1_re": r1r,
+        "regulated_multiplier1_im": r1i, "regulated_multiplier2_re": r2r, "regulated_multiplier2_im": r2i,
+        "regulated_stable": gait.regulated_stable, "residual": gait.residual,
+    }
+
+
+def result_rows(result, *, value_factor=1.0):
+    """Rows (dicts, key ``"value"`` for the parameter times ``value_factor``) of every point and
+    located special point, in order of arclength; special points have an empty ``point`` and a
+    ``special_point`` label."""
+    rows = [(p.arclength, 0, _row(p.gait, p.parameter_value * value_factor, p.arclength, i, ""))
+            for i, p in enumerate(result.points)]
+    rows += [(s.arclength, 1, _row(s.gait, s.parameter_value * value_factor, s.arclength, None,
+                                   s.type if s.located else s.type + " (bracketed)"))
+             for s in result.special_points]
+    rows.sort(key=lambda r: (r[0], r[1]))
+    return [r[2] for r in rows]
+
+
+_MARKERS = {
+    "fold": ("o", "tab:red", "F"),
+    "stability_change": ("s", "tab:purple", "S"),
+    "period_doubling": ("D", "tab:orange", "PD"),
+    "regulated_stability_change": ("^", "tab:green", "S-reg"),
+    "regulated_period_doubling": ("v", "tab:olive", "PD-reg"),
+}
+
+
+def bifurcation_figure(result, *, value_factor=1.0, xlabel=None, title=None):
+    """Torque and positive work against the parameter: stable solid, unstable dashed, special points marked.
+
+    Parameters
+    ----------
+    result : ContinuationResult
+    value_factor : float
+        Multiplies the parameter on the x axis (e.g. 180/pi for degrees).
+    xlabel, title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    rows = result_rows(result, value_factor=value_factor)
+    fig = Figure(figsize=(10, 4.5), layout="constrained")
+    axes = fig.subplots(1, 2)
+    x = np.array([r["value"] for r in rows])
+    for ax, key, ylabel in ((axes[0], "torque", "hip torque tau (N m)"),
+                            (axes[1], "positive_work", "positive work per stride (J)")):
+        y = np.array([r[key] for r in rows])
+        _stability_lines(ax, x, y, rows)
+        seen = set()
+        for r in rows:
+            if not r["special_point"]:
+                continue
+            type_ = r["special_point"].split(" ")[0]
+            marker, color, short = _MARKERS[type_]
+            lab = None if type_ in seen else f"{short}: {type_.replace('_', ' ')}"
+            seen.add(type_)
+            ax.plot(r["value"], r[key], marker, color=color, mfc="none", ms=8, mew=1.5, label=lab, zorder=5)
+            ax.annotate(f"{short} {r['value']:.4g}", (r["value"], r[key]), textcoords="offset points",
+                        xytext=(6, 4), fontsize=7, color=color)
+        ax.set_xlabel(xlabel or f"{result.parameter} ({result.unit})")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(title or f"gait family in {result.parameter}: {len(result.points)} verified gaits, "
+                 f"{len(result.folds)} fold(s)")
+    return fig
+
+
+def _stability_lines(ax, x, y, rows):
+    """Polylines: solid where both ends are stable (open loop), dashed otherwise; a located
+    stability-change point takes the style of its other neighbour."""
+    styles = []
+    for a, b in zip(rows[:-1], rows[1:]):
+        sa = None if a["special_point"].startswith("stability_change") else a["stable"]
+        sb = None if b["special_point"].startswith("stability_change") else b["stable"]
+        known = [s for s in (sa, sb) if s is not None]
+        styles.append(bool(known) and all(known))
+    start = 0
+    labelled = set()
+    for k in range(1, len(styles) + 1):
+        if k == len(styles) or styles[k] != styles[start]:
+            stable = styles[start]
+            lab = None if stable in labelled else ("stable" if stable else "unstable (open loop)")
+            labelled.add(stable)
+            ax.plot(x[start:k + 1], y[start:k + 1], "-" if stable else "--", color="tab:blue", lw=1.5, label=lab)
+            start = k
