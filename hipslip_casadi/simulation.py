@@ -1,0 +1,609 @@
+"""Stride-by-stride simulation of the Hip-Actuated SLIP: the paper's method of finding gaits.
+
+Ackerman & Seipel (2016, section 2.1) found their gaits by simulating and
+"discretely adjusting the constant torque from stride to stride using a
+numerical solver to maintain a constant 3 m/s average running speed during
+each running cycle, defined here as one touchdown to the next touchdown".
+:func:`simulate` does that:
+
+* each stride starts at touchdown (eq 10) with a given velocity and a constant
+  torque; the stance is integrated on a time grid until the vertical ground
+  force (eq 11) first changes sign, and the liftoff time is then refined by a
+  safeguarded Newton iteration on the stride map's ``liftoff_vertical_force``,
+  so liftoff is the *first* zero of eq (11);
+* the flight to the next touchdown is closed form (eqs 12-13);
+* the torque is held (``regulator="none"``, open loop), re-solved before every
+  stride so that the stride's average speed (step length / stride time,
+  touchdown to touchdown) equals the target (``"solve"``, the paper's method),
+  or corrected after every stride, ``tau_{n+1} = tau_n + gain (target - speed_n)``
+  (``"proportional"``).
+
+A body that falls (no liftoff within ``SimulationOptions.max_stance_time``, the
+centre of mass reaching the ground, a flight that never comes back to
+touchdown height) stops the simulation with a :class:`BodyFellError` naming
+the stride.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass
+
+import casadi as ca
+import numpy as np
+
+from ._quiet import captured_stderr
+from .dynamics import stance_ode, stance_quantities
+from .exceptions import GaitNotFoundError, ParameterError
+from .parameters import Parameters, _check_real, check_speed
+from .stride_map import IntegratorSettings, get_stride_map
+
+__all__ = [
+    "REGULATORS",
+    "DEFAULT_GAIN",
+    "SimulationOptions",
+    "StrideRecord",
+    "Simulation",
+    "SimulationError",
+    "BodyFellError",
+    "RegulatorError",
+    "simulate",
+    "simulation_path",
+    "proportional_multipliers",
+    "stance_forces",
+    "STRIDE_COLUMNS",
+]
+
+#: Regulator names accepted by :func:`simulate`.
+REGULATORS = ("none", "solve", "proportional")
+#: Default gain of the proportional regulator, N m of torque per m/s of speed error.
+#: Near the Table 2 gaits the linearised closed loop (:func:`proportional_multipliers`)
+#: has its smallest max |multiplier| (0.75-0.95, bounded below by the open-loop
+#: multipliers) for gains of about 20-50 N m/(m/s); it grows with the gain beyond.
+DEFAULT_GAIN = 40.0
+
+#: Columns of :meth:`Simulation.rows` (and of the CLI's strides.csv), in order.
+STRIDE_COLUMNS = (
+    "stride", "torque", "touchdown_vx", "touchdown_vy", "stance_time", "flight_time", "stride_time",
+    "step_length", "average_speed", "positive_work", "net_work", "damper_dissipation",
+    "spring_energy_at_liftoff", "kinetic_energy_change", "apex_height", "next_touchdown_vx", "next_touchdown_vy",
+)
+
+
+class SimulationError(GaitNotFoundError):
+    """A simulated stride could not be completed.
+
+    Attributes
+    ----------
+    stride : int
+        Index (from 0) of the stride that failed.
+    """
+
+    def __init__(self, message, *, stride, **kwargs):
+        self.stride = int(stride)
+        super().__init__(f"stride {self.stride}: {message}", **kwargs)
+
+
+class BodyFellError(SimulationError):
+    """The body fell: no liftoff, the centre of mass hit the ground, or no next touchdown."""
+
+
+class RegulatorError(SimulationError):
+    """The ``"solve"`` regulator found no torque giving the target average speed."""
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Numerical settings of :func:`simulate`.
+
+    Parameters
+    ----------
+    integrator : IntegratorSettings
+        CVODES tolerances of the stance (shared with the stride map).
+    search_interval : float
+        Spacing of the time grid on which the first sign change of the
+        vertical ground force is searched (s), in (0, 0.05]. Default 2 ms.
+    chunk_points : int
+        Grid intervals integrated per call while searching (>= 5).
+    max_stance_time : float
+        A stance without liftoff after this long is a fall (s), > 0. Default 2 s.
+    liftoff_tolerance : float
+        Newton refinement of the liftoff time stops when the step is below
+        this (s), > 0. Default 1e-13 s.
+    speed_tolerance : float
+        The ``"solve"`` regulator stops when |average speed - target| is below
+        this (m/s), > 0. Default 1e-11 m/s.
+    max_iter : int
+        Iteration limit of the liftoff refinement and of the torque solve (>= 5).
+    """
+
+    integrator: IntegratorSettings = IntegratorSettings()
+    search_interval: float = 0.002
+    chunk_points: int = 50
+    max_stance_time: float = 2.0
+    liftoff_tolerance: float = 1e-13
+    speed_tolerance: float = 1e-11
+    max_iter: int = 50
+
+    def __post_init__(self):
+        if not isinstance(self.integrator, IntegratorSettings):
+            raise ParameterError(f"integrator must be an IntegratorSettings, got {type(self.integrator).__name__}")
+        _check_real("search_interval", self.search_interval, "s", low=0.0, high=0.05, high_open=False)
+        _check_real("max_stance_time", self.max_stance_time, "s", low=0.0, high=1e3)
+        _check_real("liftoff_tolerance", self.liftoff_tolerance, "s", low=0.0, high=1e-3)
+        _check_real("speed_tolerance", self.speed_tolerance, "m/s", low=0.0, high=1.0)
+        for name, low in (("chunk_points", 5), ("max_iter", 5)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ParameterError(f"{name} must be an integer >= {low}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class StrideRecord:
+    """One simulated stride, touchdown to touchdown (SI units).
+
+    Attributes
+    ----------
+    stride : int
+        Index from 0.
+    torque : float
+        Constant hip torque of this stride (N m).
+    touchdown_vx, touchdown_vy : float
+        Velocity at this stride's touchdown (m/s).
+    stance_time, flight_time, stride_time : float
+        Durations (s); liftoff is the first zero of eq (11).
+    step_length : float
+        Forward distance from this touchdown to the next (m).
+    average_speed : float
+        step_length / stride_time (m/s), the paper's per-stride speed.
+    positive_work, net_work, damper_dissipation : float
+        Positive and net torque work and damper dissipation in stance (J).
+    spring_energy_at_liftoff : float
+        Elastic energy left in the leg at liftoff, lost in flight (J).
+    kinetic_energy_change : float
+        Body kinetic energy at the next touchdown minus at this one (J); both
+        touchdowns are at the same height, so it equals
+        net_work - damper_dissipation - spring_energy_at_liftoff.
+    apex_height : float
+        Highest centre-of-mass height in flight (m).
+    liftoff_state : tuple of float
+        (x - x_f, y, vx, vy) at liftoff relative to the foot (m, m/s).
+    next_touchdown_vx, next_touchdown_vy : float
+        Velocity at the next touchdown (m/s).
+    """
+
+    stride: int
+    torque: float
+    touchdown_vx: float
+    touchdown_vy: float
+    stance_time: float
+    flight_time: float
+    stride_time: float
+    step_length: float
+    average_speed: float
+    positive_work: float
+    net_work: float
+    damper_dissipation: float
+    spring_energy_at_liftoff: float
+    kinetic_energy_change: float
+    apex_height: float
+    liftoff_state: tuple
+    next_touchdown_vx: float
+    next_touchdown_vy: float
+
+    def unknowns(self):
+        """(tau, vx, vy, T_s) of this stride, the stride map's ``w``."""
+        return np.array([self.torque, self.touchdown_vx, self.touchdown_vy, self.stance_time], float)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """The result of :func:`simulate`.
+
+    Attributes
+    ----------
+    parameters : Parameters
+    regulator : str
+        ``"none"``, ``"solve"`` or ``"proportional"``.
+    speed : float
+        Target average speed of the regulators (m/s).
+    gain : float
+        Gain of the proportional regulator (N m per m/s).
+    strides : tuple of StrideRecord
+    final_touchdown_velocity : tuple of float
+        (vx, vy) at the touchdown after the last stride (m/s).
+    next_torque : float
+        The torque the regulator would apply in the next stride (N m); for
+        ``"solve"`` the last solved torque.
+    """
+
+    parameters: Parameters
+    regulator: str
+    speed: float
+    gain: float
+    strides: tuple
+    final_touchdown_velocity: tuple
+    next_torque: float
+
+    @property
+    def torques(self):
+        """Torque per stride (N m) as an array."""
+        return np.array([s.torque for s in self.strides])
+
+    @property
+    def average_speeds(self):
+        """Average speed per stride (m/s) as an array."""
+        return np.array([s.average_speed for s in self.strides])
+
+    @property
+    def touchdown_velocities(self):
+        """(n_strides + 1) x 2 array of touchdown velocities, the final one included (m/s)."""
+        v = [(s.touchdown_vx, s.touchdown_vy) for s in self.strides]
+        return np.array(v + [self.final_touchdown_velocity])
+
+    def rows(self):
+        """One dict per stride with the keys :data:`STRIDE_COLUMNS`."""
+        return [{k: getattr(s, k) for k in STRIDE_COLUMNS} for s in self.strides]
+
+    def to_dict(self):
+        """JSON-able dict (parameters nested, strides as a list of dicts)."""
+        d = asdict(self)
+        d["parameters"] = self.parameters.to_dict()
+        d["strides"] = [{**{k: v for k, v in asdict(s).items()}, "liftoff_state": list(s.liftoff_state)}
+                        for s in self.strides]
+        d["final_touchdown_velocity"] = list(self.final_touchdown_velocity)
+        return d
+
+
+class _Engine:
+    """The CasADi functions of a simulation, built once per damping model and settings."""
+
+    def __init__(self, damping_model, settings, chunk_points):
+        self.stride_map = get_stride_map(damping_model, settings)
+        self.names = self.stride_map.stride.name_out()
+        z = ca.SX.sym("z", 4)
+        tau = ca.SX.sym("tau")
+        dt = ca.SX.sym("dt")
+        p = ca.SX.sym("p", 6)
+        pl = [p[i] for i in range(6)]
+        rhs, _ = stance_ode(z, tau, pl, damping_model)
+        q = stance_quantities(z, tau, pl, damping_model)
+        # vertical ground force (eq 11) and its rate along the stance trajectory
+        fy_rate = ca.jtimes(q["F_y"], z, rhs)
+        self.fy = ca.Function("fy", [z, tau, p], [q["F_y"], fy_rate])
+        grid = list(np.linspace(0.0, 1.0, chunk_points + 1)[1:])
+        dae = {"x": z, "p": ca.vertcat(tau, dt, p), "ode": dt * rhs}
+        integ = ca.integrator("stance_chunk", "cvodes", dae, 0.0, grid, settings.options())
+        Z0 = ca.MX.sym("z0", 4)
+        TAU = ca.MX.sym("tau")
+        DT = ca.MX.sym("dt")
+        P = ca.MX.sym("p", 6)
+        Z = integ(x0=Z0, p=ca.vertcat(TAU, DT, P))["xf"]
+        Fy = self.fy.map(chunk_points)(Z, TAU, ca.repmat(P, 1, chunk_points))[0]
+        self.chunk = ca.Function("stance_chunk", [Z0, TAU, DT, P], [Z, Fy])
+        # average speed S and liftoff force H with their gradients in w = (tau, vx, vy, T_s)
+        w = ca.MX.sym("w", 4)
+        pm = ca.MX.sym("p", 6)
+        out = dict(zip(self.names, self.stride_map.stride(w, pm, 0.0)))
+        S = out["step_length"] / out["stride_time"]
+        H = out["liftoff_vertical_force"]
+        self.speed_jacobian = ca.Function("speed_jacobian", [w, pm], [S, H, ca.jacobian(S, w), ca.jacobian(H, w)])
+        F = ca.vertcat(out["next_velocity"], S, H)
+        self.map_jacobian = ca.Function("map_jacobian", [w, pm], [ca.jacobian(F, w)])
+
+
+@functools.lru_cache(maxsize=None)
+def _engine(damping_model, settings, chunk_points):
+    return _Engine(damping_model, settings, chunk_points)
+
+
+def _evaluate(engine, w, p):
+    out = engine.stride_map.stride(np.asarray(w, float), p, 0.0)
+    res = {}
+    for name, val in zip(engine.names, out):
+        arr = np.array(val, dtype=float).ravel()
+        res[name] = arr if arr.size > 1 else float(arr[0])
+    return res
+
+
+def _liftoff(engine, options, tau, vx, vy, p, stride):
+    """Stance time of the first zero of eq (11) after touchdown, and the stride map's outputs there."""
+    m, g, l0, beta = p[0], p[1], p[4], p[5]
+    z = np.array([-l0 * math.cos(beta), l0 * math.sin(beta), vx, vy])
+    fy0 = float(engine.fy(z, tau, p)[0])
+    if not fy0 > 0:
+        raise BodyFellError(
+            f"the vertical ground force at touchdown is {fy0:.4g} N, not positive: no stance (torque {tau:.6g} N m)",
+            stride=stride)
+    n = options.chunk_points
+    dt = options.search_interval * n
+    t0, f_prev, t_prev = 0.0, fy0, 0.0
+    bracket = None
+    while bracket is None:
+        if t0 >= options.max_stance_time:
+            raise BodyFellError(
+                f"no liftoff within {options.max_stance_time:g} s of touchdown (the vertical ground force "
+                f"never reached zero; touchdown velocity ({vx:.4g}, {vy:.4g}) m/s, torque {tau:.6g} N m)",
+                stride=stride)
+        try:
+            with captured_stderr():
+                Z, Fy = engine.chunk(z, tau, dt, p)
+        except RuntimeError:
+            raise BodyFellError(
+                f"the stance integration failed {t0:.3g}-{t0 + dt:.3g} s after touchdown (the leg collapsed)",
+                stride=stride) from None
+        Z, Fy = np.array(Z, float), np.array(Fy, float).ravel()
+        if not np.all(np.isfinite(Z)):
+            raise BodyFellError(f"the stance state became non-finite {t0:.3g} s after touchdown", stride=stride)
+        times = t0 + options.search_interval * np.arange(1, n + 1)
+        low = Z[1] <= 0.05 * l0
+        neg = Fy <= 0
+        first = int(np.argmax(neg | low)) if np.any(neg | low) else None
+        if first is not None and low[first] and not neg[first]:
+            raise BodyFellError(f"the centre of mass reached the ground {times[first]:.3g} s after touchdown",
+                                stride=stride)
+        if first is not None:
+            ta = t_prev if first == 0 else times[first - 1]
+            fa = f_prev if first == 0 else Fy[first - 1]
+            bracket = (ta, fa, times[first], Fy[first])
+        else:
+            t0, t_prev, f_prev, z = times[-1], times[-1], Fy[-1], Z[:, -1]
+    ta, fa, tb, fb = bracket
+    T = ta + fa * (tb - ta) / (fa - fb) if fa != fb else tb
+    for _ in range(options.max_iter):
+        try:
+            with captured_stderr():
+                out = _evaluate(engine, [tau, vx, vy, T], p)
+        except RuntimeError:
+            raise BodyFellError(f"the stance integration to the liftoff at {T:.4g} s failed", stride=stride) from None
+        f, fdot = (float(v) for v in engine.fy(out["liftoff_state"], tau, p))
+        if f > 0:
+            ta = T
+        else:
+            tb = T
+        step = -f / fdot if fdot != 0 else math.inf
+        T_new = T + step
+        if not (ta < T_new < tb) or not math.isfinite(T_new):
+            T_new = 0.5 * (ta + tb)
+        if abs(T_new - T) <= options.liftoff_tolerance or abs(f) <= 1e-13 * m * g:
+            return T, out
+        T = T_new
+    return T, out
+
+
+def _stride(engine, options, tau, v, p, params, stride):
+    """Simulate one stride from touchdown velocity v with torque tau; returns a StrideRecord."""
+    vx, vy = float(v[0]), float(v[1])
+    T, out = _liftoff(engine, options, tau, vx, vy, p, stride)
+    lo = out["liftoff_state"]
+    y_td = params.touchdown_height
+    if lo[1] < y_td:
+        raise BodyFellError(
+            f"liftoff at height {lo[1]:.4g} m, below the touchdown height l0 sin(beta) = {y_td:.4g} m: "
+            "the swing leg at the landing angle would be in the ground", stride=stride)
+    tf = out["flight_time"]
+    nv = out["next_velocity"]
+    if not (math.isfinite(tf) and tf > 0 and math.isfinite(nv[1]) and nv[1] < 0):
+        raise BodyFellError("the flight never comes back down to touchdown height", stride=stride)
+    m = params.mass
+    dke = 0.5 * m * (nv[0] ** 2 + nv[1] ** 2 - vx**2 - vy**2)
+    return StrideRecord(
+        stride=int(stride), torque=float(tau), touchdown_vx=vx, touchdown_vy=vy,
+        stance_time=float(T), flight_time=float(tf), stride_time=float(out["stride_time"]),
+        step_length=float(out["step_length"]), average_speed=float(out["step_length"] / out["stride_time"]),
+        positive_work=float(out["positive_work"]), net_work=float(out["net_work"]),
+        damper_dissipation=float(out["damper_dissipation"]), spring_energy_at_liftoff=float(out["spring_energy"]),
+        kinetic_energy_change=float(dke), apex_height=float(out["apex_height"]),
+        liftoff_state=tuple(float(x) for x in lo), next_touchdown_vx=float(nv[0]), next_touchdown_vy=float(nv[1]),
+    )
+
+
+def _solve_torque(engine, options, tau0, v, p, params, speed, stride):
+    """The torque whose stride from v has average speed ``speed`` (Newton with the exact total derivative)."""
+    tau = float(tau0)
+    best = math.inf
+    rec = None
+    for _ in range(options.max_iter):
+        try:
+            rec = _stride(engine, options, tau, v, p, params, stride)
+        except BodyFellError as err:
+            if rec is None:
+                raise RegulatorError(f"no torque found: the stride at the first trial torque failed ({err})",
+                                     stride=stride) from None
+            tau = 0.5 * (tau + rec.torque)  # back off towards the last good trial
+            continue
+        err_speed = rec.average_speed - speed
+        best = min(best, abs(err_speed))
+        if abs(err_speed) <= options.speed_tolerance:
+            return rec
+        with captured_stderr():
+            S, H, dS, dH = (np.array(x, float).ravel() for x in engine.speed_jacobian(rec.unknowns(), p))
+        dSdtau = dS[0] - dS[3] * dH[0] / dH[3]  # liftoff time follows the torque (implicit function theorem)
+        if not (math.isfinite(dSdtau) and dSdtau != 0):
+            break
+        step = -err_speed / dSdtau
+        step = max(min(step, 0.5 * abs(tau) + 1.0), -(0.5 * abs(tau)))
+        if abs(step) <= 1e-13 * max(abs(tau), 1.0) and abs(err_speed) <= 100 * options.speed_tolerance:
+            return rec  # at the integrator's noise floor
+        tau = tau + step
+    raise RegulatorError(
+        f"no torque gives the target average speed {speed:g} m/s from touchdown velocity "
+        f"({v[0]:.4g}, {v[1]:.4g}) m/s", stride=stride, best_residual=best)
+
+
+def _check_inputs(params, n_strides, touchdown_velocity, torque, regulator, speed, gain, options):
+    if not isinstance(params, Parameters):
+        raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
+    if isinstance(n_strides, bool) or not isinstance(n_strides, (int, np.integer)) or not 1 <= n_strides <= 100000:
+        raise ParameterError(f"n_strides must be an integer in [1, 100000], got {n_strides!r}")
+    try:
+        tv = tuple(touchdown_velocity)
+    except TypeError:
+        tv = ()
+    if len(tv) != 2:
+        raise ParameterError(f"touchdown_velocity must be a pair (vx, vy) in m/s, got {touchdown_velocity!r}")
+    vx = _check_real("touchdown_vx", tv[0], "m/s", low=-100.0, high=100.0)
+    vy = _check_real("touchdown_vy", tv[1], "m/s (descending at touchdown)", low=-100.0, high=0.0)
+    tau = _check_real("torque", torque, "N m", low=0.0, high=1e5)
+    if regulator not in REGULATORS:
+        raise ParameterError(f"regulator must be one of {', '.join(REGULATORS)}, got {regulator!r}")
+    speed = check_speed(speed)
+    gain = DEFAULT_GAIN if gain is None else _check_real("gain", gain, "N m per m/s", low=0.0, high=1e6)
+    options = SimulationOptions() if options is None else options
+    if not isinstance(options, SimulationOptions):
+        raise ParameterError(f"options must be a SimulationOptions, got {type(options).__name__}")
+    return int(n_strides), (vx, vy), tau, speed, gain, options
+
+
+def simulate(params, n_strides, touchdown_velocity, torque, *, regulator="none", speed=3.0, gain=None,
+             options=None):
+    """Simulate ``n_strides`` strides of the Hip-Actuated SLIP from a touchdown.
+
+    Parameters
+    ----------
+    params : Parameters
+        Model parameters.
+    n_strides : int
+        Number of strides, in [1, 100000].
+    touchdown_velocity : (float, float)
+        (vx, vy) at the first touchdown (m/s); vy < 0.
+    torque : float
+        Torque of the first stride (N m), > 0: held for ``"none"``, the
+        starting guess of the first solve for ``"solve"``, the first torque
+        for ``"proportional"``.
+    regulator : {"none", "solve", "proportional"}
+        ``"none"``: torque held (open loop). ``"solve"``: before each stride
+        the torque (with its liftoff time) is solved so that this stride's
+        average speed, step length / stride time from touchdown to touchdown,
+        equals ``speed`` (the paper's method). ``"proportional"``:
+        ``tau_{n+1} = tau_n + gain (speed - average speed of stride n)``.
+    speed : float
+        Target average speed (m/s), in (0, 100). Default 3.
+    gain : float, optional
+        Proportional gain (N m per m/s), in (0, 1e6); default :data:`DEFAULT_GAIN`.
+    options : SimulationOptions, optional
+
+    Returns
+    -------
+    Simulation
+
+    Raises
+    ------
+    ParameterError
+        Invalid input (the message names the parameter and its range).
+    BodyFellError
+        A stride could not be completed (the message names the stride).
+    RegulatorError
+        The ``"solve"`` regulator found no torque for a stride.
+    """
+    n, v, tau, speed, gain, options = _check_inputs(params, n_strides, touchdown_velocity, torque, regulator,
+                                                    speed, gain, options)
+    engine = _engine(params.damping_model, options.integrator, options.chunk_points)
+    p = np.array(params.vector(), float)
+    strides = []
+    for i in range(n):
+        if regulator == "solve":
+            rec = _solve_torque(engine, options, tau, v, p, params, speed, i)
+        else:
+            rec = _stride(engine, options, tau, v, p, params, i)
+        strides.append(rec)
+        v = (rec.next_touchdown_vx, rec.next_touchdown_vy)
+        if regulator == "proportional":
+            tau = rec.torque + gain * (speed - rec.average_speed)
+            if not tau > 0:
+                raise RegulatorError(f"the proportional regulator drove the torque to {tau:.4g} N m (not positive); "
+                                     "lower the gain", stride=i)
+        else:
+            tau = rec.torque
+    return Simulation(parameters=params, regulator=regulator, speed=speed, gain=gain, strides=tuple(strides),
+                      final_touchdown_velocity=(float(v[0]), float(v[1])), next_torque=float(tau))
+
+
+def proportional_multipliers(gait, gain=None, *, options=None):
+    """Multipliers of the linearised stride-to-stride map with the proportional regulator.
+
+    The state is (vx, vy, tau) at touchdown; the map is the stride (liftoff
+    time from eq 11 by the implicit function theorem) followed by
+    ``tau' = tau + gain (target - S)``. At ``gain = 0`` they are the open-loop
+    multipliers and 1 (the torque is neutral). From exact CVODES sensitivities.
+
+    Parameters
+    ----------
+    gait : GaitResult
+        A periodic gait (the fixed point of the closed loop).
+    gain : float, optional
+        N m per m/s; default :data:`DEFAULT_GAIN`.
+
+    Returns
+    -------
+    tuple of (float, float)
+        The three multipliers as (re, im), largest modulus first.
+    """
+    from .gait_solver import GaitResult
+
+    if not isinstance(gait, GaitResult):
+        raise ParameterError(f"gait must be a GaitResult, got {type(gait).__name__}")
+    gain = DEFAULT_GAIN if gain is None else _check_real("gain", gain, "N m per m/s", low=0.0, high=1e6,
+                                                         low_open=False)
+    options = SimulationOptions() if options is None else options
+    engine = _engine(gait.parameters.damping_model, options.integrator, options.chunk_points)
+    with captured_stderr():
+        J = np.array(engine.map_jacobian(gait.unknowns(), np.array(gait.parameters.vector(), float)), float)
+    A = J[:3, :3] - np.outer(J[:3, 3], J[3, :3]) / J[3, 3]  # rows: next vx, vy, S; columns tau, vx, vy
+    M = np.zeros((3, 3))
+    M[:2, :2] = A[:2, 1:3]
+    M[:2, 2] = A[:2, 0]
+    M[2, :2] = -gain * A[2, 1:3]
+    M[2, 2] = 1.0 - gain * A[2, 0]
+    ev = sorted(np.linalg.eigvals(M), key=lambda z: (-abs(z), -z.imag))
+    return tuple((float(z.real), float(z.imag)) for z in ev)
+
+
+def stance_forces(params, record, n=200):
+    """Ground forces over the stance of one simulated stride.
+
+    Returns
+    -------
+    dict
+        ``t`` (s from touchdown), ``F_x`` and ``F_y`` horizontal and vertical
+        ground force (N), sampled at ``n + 1`` uniform times.
+    """
+    sm = get_stride_map(params.damping_model, IntegratorSettings())
+    with captured_stderr():
+        tr = sm.stance_trajectory(record.unknowns(), np.array(params.vector(), float), n)
+    return {"t": tr["t"], "F_x": tr["F_x"], "F_y": tr["F_y"]}
+
+
+def simulation_path(sim, *, stance_points=60, flight_points=30):
+    """Centre-of-mass path over all strides of a simulation.
+
+    Returns
+    -------
+    list of dict
+        Per stride: ``stance`` and ``flight`` dicts with ``x``, ``y`` (m) and
+        ``t`` (s from the first touchdown), and ``foot`` (x of the foot, m).
+        The first touchdown is at x = 0.
+    """
+    params = sim.parameters
+    sm = get_stride_map(params.damping_model, IntegratorSettings())
+    p = np.array(params.vector(), float)
+    g, l0, beta = params.gravity, params.leg_length, params.landing_angle
+    x_td, t_td, out = 0.0, 0.0, []
+    for rec in sim.strides:
+        with captured_stderr():
+            tr = sm.stance_trajectory(rec.unknowns(), p, stance_points)
+        foot = x_td + l0 * math.cos(beta)
+        xs, ys = foot + tr["z"][0], tr["z"][1]
+        lo = rec.liftoff_state
+        tf = np.linspace(0.0, rec.flight_time, flight_points + 1)
+        xf = foot + lo[0] + lo[2] * tf
+        yf = lo[1] + lo[3] * tf - 0.5 * g * tf**2
+        out.append({
+            "foot": foot,
+            "stance": {"t": t_td + tr["t"], "x": xs, "y": ys},
+            "flight": {"t": t_td + rec.stance_time + tf, "x": xf, "y": yf},
+        })
+        x_td += rec.step_length
+        t_td += rec.stride_time
+    return out
