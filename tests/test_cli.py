@@ -55,7 +55,7 @@ def test_solve_linear_and_angle(capsys):
         (["solve", "--stiffness", "1", "--relative-stiffness", "2"], r"not allowed with argument"),
         (["solve", "--relative-stiffness", "-2"], r"relative_stiffness must be in"),
         (["solve", "--bogus"], r"unrecognized arguments"),
-        (["study", "nope"], r"study name must be one of teunissen2007"),
+        (["study", "nope"], r"study name must be one of .*teunissen2007"),
         ([], r"required"),
     ],
 )
