@@ -82,6 +82,7 @@ class SimulationError(GaitNotFoundError):
 
     def __init__(self, message, *, stride, **kwargs):
         self.stride = int(stride)
+        self.reason = message
         super().__init__(f"stride {self.stride}: {message}", **kwargs)
 
 
@@ -409,8 +410,8 @@ def _solve_torque(engine, options, tau0, v, p, params, speed, stride):
             rec = _stride(engine, options, tau, v, p, params, stride)
         except BodyFellError as err:
             if rec is None:
-                raise RegulatorError(f"no torque found: the stride at the first trial torque failed ({err})",
-                                     stride=stride) from None
+                raise RegulatorError(f"no torque found: the stride at the first trial torque {tau:.6g} N m failed "
+                                     f"({err.reason})", stride=stride) from None
             tau = 0.5 * (tau + rec.torque)  # back off towards the last good trial
             continue
         err_speed = rec.average_speed - speed
@@ -561,7 +562,15 @@ def proportional_multipliers(gait, gain=None, *, options=None):
 
 
 def stance_forces(params, record, n=200):
-    """Ground forces over the stance of one simulated stride.
+    """Ground forces over the stance of one simulated stride (or of a gait).
+
+    Parameters
+    ----------
+    params : Parameters
+    record : StrideRecord or GaitResult
+        Anything with ``unknowns()`` returning (tau, vx, vy, T_s).
+    n : int
+        Number of intervals of the time grid.
 
     Returns
     -------
