@@ -141,7 +141,7 @@ class ContinuationOptions:
     Parameters
     ----------
     max_step : float
-        Largest arclength step. Default 0.05.
+        Largest arclength step. Default 0.02.
     min_step : float
         The continuation stops ("the family ends") when the step falls below this. Default 1e-6.
     growth : float
@@ -168,7 +168,7 @@ class ContinuationOptions:
         Integrator settings and the verification standard (residual tolerance) of every point.
     """
 
-    max_step: float = 0.05
+    max_step: float = 0.02
     min_step: float = 1e-6
     growth: float = 1.5
     max_tangent_angle: float = 0.2
@@ -567,7 +567,7 @@ def continue_gait(start, parameter, to, *, max_points=200, step=0.01, options=No
     s_to = curve.s_of(to)
     x = curve.x_of(start.unknowns(), lam0)
     try:
-        gait = curve.gait_at(x)
+        gait = curve.gait_with_value(x, lam0)
         _, Js = curve.evaluate(x)
     except _StepFailed as err:
         raise ContinuationError(f"the start gait does not verify with these options: {err}") from None
@@ -789,6 +789,9 @@ _MARKERS = {
 def bifurcation_figure(result, *, value_factor=1.0, xlabel=None, title=None):
     """Torque and positive work against the parameter: stable solid, unstable dashed, special points marked.
 
+    With special points a second row zooms on them (the x range of the special
+    points, widened by half of it on each side).
+
     Parameters
     ----------
     result : ContinuationResult
@@ -803,31 +806,60 @@ def bifurcation_figure(result, *, value_factor=1.0, xlabel=None, title=None):
     from matplotlib.figure import Figure
 
     rows = result_rows(result, value_factor=value_factor)
-    fig = Figure(figsize=(10, 4.5), layout="constrained")
-    axes = fig.subplots(1, 2)
     x = np.array([r["value"] for r in rows])
-    for ax, key, ylabel in ((axes[0], "torque", "hip torque tau (N m)"),
-                            (axes[1], "positive_work", "positive work per stride (J)")):
-        y = np.array([r[key] for r in rows])
-        _stability_lines(ax, x, y, rows)
-        seen = set()
-        for r in rows:
-            if not r["special_point"]:
-                continue
+    special = [r for r in rows if r["special_point"]]
+    nrows = 2 if special else 1
+    fig = Figure(figsize=(11, 4.3 * nrows), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(nrows, 2))
+    quantities = (("torque", "hip torque tau (N m)"), ("positive_work", "positive work per stride (J)"))
+    for row_axes, zoom in zip(axes, (False, True)):
+        for ax, (key, ylabel) in zip(row_axes, quantities):
+            y = np.array([r[key] for r in rows])
+            _stability_lines(ax, x, y, rows)
+            _mark_special(ax, special, key, annotate=zoom or nrows == 1)
+            ax.set_xlabel(xlabel or f"{result.parameter} ({result.unit})")
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+            if zoom:
+                xs = np.array([r["value"] for r in special])
+                span = max(float(xs.max() - xs.min()), 1e-3 * max(abs(float(xs.mean())), 1e-9))
+                lo, hi = float(xs.min()) - 0.5 * span, float(xs.max()) + 0.5 * span
+                inside = (x >= lo) & (x <= hi)
+                ys = y[inside]
+                pad = 0.08 * max(float(ys.max() - ys.min()), 1e-9 * max(abs(float(ys.mean())), 1.0))
+                ax.set_xlim(lo, hi)
+                ax.set_ylim(float(ys.min()) - pad, float(ys.max()) + pad)
+                ax.set_title("zoom on the special points", fontsize=9)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    fig.suptitle(title or f"gait family in {result.parameter}: {len(result.points)} verified gaits, "
+                 f"{len(result.folds)} fold(s)")
+    return fig
+
+
+def _mark_special(ax, special, key, annotate):
+    """Markers for the special points; one annotation per location (coincident points share it)."""
+    groups = []
+    for r in special:
+        for g in groups:
+            if abs(g[0]["value"] - r["value"]) <= 1e-7 * max(abs(r["value"]), 1e-12) and \
+                    abs(g[0][key] - r[key]) <= 1e-5 * max(abs(r[key]), 1.0):
+                g.append(r)
+                break
+        else:
+            groups.append([r])
+    seen = set()
+    for g in groups:
+        shorts = []
+        for r in g:
             type_ = r["special_point"].split(" ")[0]
             marker, color, short = _MARKERS[type_]
             lab = None if type_ in seen else f"{short}: {type_.replace('_', ' ')}"
             seen.add(type_)
             ax.plot(r["value"], r[key], marker, color=color, mfc="none", ms=8, mew=1.5, label=lab, zorder=5)
-            ax.annotate(f"{short} {r['value']:.4g}", (r["value"], r[key]), textcoords="offset points",
-                        xytext=(6, 4), fontsize=7, color=color)
-        ax.set_xlabel(xlabel or f"{result.parameter} ({result.unit})")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle(title or f"gait family in {result.parameter}: {len(result.points)} verified gaits, "
-                 f"{len(result.folds)} fold(s)")
-    return fig
+            shorts.append(short)
+        if annotate:
+            ax.annotate(f"{'+'.join(shorts)} {g[0]['value']:.6g}", (g[0]["value"], g[0][key]),
+                        textcoords="offset points", xytext=(7, -3), fontsize=7)
 
 
 def _stability_lines(ax, x, y, rows):

@@ -97,7 +97,7 @@ def run(args):
     si_unit, low, high, low_open = PARAMETERS[name]
     to_cli = _check_real("to", args.to, cli_unit, low=low / factor, high=high / factor, low_open=low_open)
     to = to_cli * factor
-    points = _check_real("points", args.points, "points", low=2, high=100_000, low_open=False)
+    points = _check_real("points", args.points, "points", low=2, high=100_000, low_open=False, high_open=False)
     if points != int(points):
         raise ParameterError(f"points must be an integer in [2, 100000], got {args.points!r}")
     step = _check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0)
