@@ -235,8 +235,10 @@ def report(sens, mech, prov):
         "",
         "- The tests (`tests/test_sensitivities.py`) compare torque, positive work, stride time, stance "
         "time, touchdown velocity, work per metre and both multipliers (open loop and regulated) against "
-        "central finite differences of re-solved gaits (relative steps 1e-4, CVODES at 1e-12) for every "
-        "parameter, for the nominal gait and Krel = 25 at 100/25: agreement within 1e-5 relative.",
+        "central finite differences of re-solved gaits (relative steps 1e-4, CVODES at 1e-13) for every "
+        "parameter, for the nominal gait and Krel = 25 at 100/25, and assert agreement within 1e-5 relative "
+        "(relative to max(|fd|, 0.01 |y/p|): below an elasticity of 0.01 the difference quotient's noise "
+        "dominates).",
         f"- Dimensional identities (scaling symmetries of the model, e.g. e_m + e_k + e_c = 1 for torque and "
         f"work, 0 for times and multipliers): largest violation over all {n} gaits and "
         f"{len(OUTPUT_NAMES)} outputs {worst_dim:.1e}.",
