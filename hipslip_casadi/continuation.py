@@ -154,6 +154,10 @@ class ContinuationOptions:
     newton_tolerance : float
         The corrector stops when the max-norm of the re-evaluated gait residual
         (m/s and body weights) is below this. Default 1e-11.
+    noise_tolerance : float
+        When Newton stagnates on the integrator's noise, its best iterate is
+        accepted if its residual is below this (then verified against
+        ``solver.residual_tolerance`` like every point); must be below that. Default 2e-10.
     max_newton_iterations : int
         Corrector iteration limit. Default 8.
     locate : bool
@@ -174,6 +178,7 @@ class ContinuationOptions:
     max_tangent_angle: float = 0.2
     max_corrector_distance: float = 0.5
     newton_tolerance: float = 1e-11
+    noise_tolerance: float = 2e-10
     max_newton_iterations: int = 8
     locate: bool = True
     locate_tolerance: float = 1e-9
@@ -181,19 +186,23 @@ class ContinuationOptions:
     solver: SolverOptions = SolverOptions()
 
     def __post_init__(self):
+        if not isinstance(self.solver, SolverOptions):
+            raise ParameterError(f"solver must be a SolverOptions, got {type(self.solver).__name__}")
         for name in ("max_step", "min_step", "max_tangent_angle", "max_corrector_distance", "newton_tolerance",
-                     "locate_tolerance"):
+                     "noise_tolerance", "locate_tolerance"):
             _check_real(name, getattr(self, name), "", low=0.0)
         _check_real("growth", self.growth, "", low=1.0, high=10.0)
         if self.min_step >= self.max_step:
             raise ParameterError(f"min_step must be < max_step = {self.max_step:g}, got {self.min_step!r}")
+        if not self.newton_tolerance <= self.noise_tolerance < self.solver.residual_tolerance:
+            raise ParameterError(
+                f"noise_tolerance must be in [newton_tolerance, solver.residual_tolerance) = "
+                f"[{self.newton_tolerance:g}, {self.solver.residual_tolerance:g}), got {self.noise_tolerance!r}")
         if self.max_tangent_angle >= math.pi / 2:
             raise ParameterError(f"max_tangent_angle must be in (0, pi/2) rad, got {self.max_tangent_angle!r}")
         n = self.max_newton_iterations
         if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 100):
             raise ParameterError(f"max_newton_iterations must be an integer in [1, 100], got {n!r}")
-        if not isinstance(self.solver, SolverOptions):
-            raise ParameterError(f"solver must be a SolverOptions, got {type(self.solver).__name__}")
         for name in ("locate", "regulated"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
@@ -410,17 +419,31 @@ class _Curve:
         return R, Js
 
     def correct(self, x_pred, normal, max_dist):
-        """Newton on [R(x); normal . (x - x_pred)] = 0. Returns (x, Js, iterations)."""
+        """Newton on [R(x); normal . (x - x_pred)] = 0. Returns (x, Js, iterations).
+
+        Converged when the re-evaluated residual is below ``newton_tolerance``.
+        The stride map carries integrator noise (CVODES step-sequence changes
+        move it by up to ~1e-8 in places), so when Newton stagnates the best
+        iterate is returned if its residual is below ``noise_tolerance``; it is
+        verified like every other point.
+        """
         opts = self.options
         x = np.array(x_pred, float)
-        last = None
+        best = None
+        rn_prev = math.inf
         for it in range(opts.max_newton_iterations + 1):
             R, Js = self.evaluate(x)
             rn = float(np.abs(R).max())
-            if rn <= opts.newton_tolerance or (last is not None and last <= 1e-12 and rn <= 1e-10):
+            if rn <= opts.newton_tolerance:
                 return x, Js, it
+            if it >= 1 and (best is None or rn < best[0]):  # iterates from it = 1 satisfy the plane equation
+                best = (rn, x, Js, it)
+            stagnating = it >= 2 and rn > 0.25 * rn_prev
+            if best is not None and best[0] <= opts.noise_tolerance and (stagnating or it == opts.max_newton_iterations):
+                return best[1], best[2], best[3]
             if it == opts.max_newton_iterations:
                 break
+            rn_prev = rn
             A = np.vstack([Js, normal])
             b = np.r_[R, normal @ (x - x_pred)]
             try:
@@ -428,7 +451,6 @@ class _Curve:
             except np.linalg.LinAlgError:
                 raise _StepFailed("singular corrector matrix") from None
             x = x + dx
-            last = float(np.abs(dx).max())
             if np.linalg.norm(x - x_pred) > max_dist:
                 raise _StepFailed("the corrector moved too far from the prediction (possible branch jump)")
         raise _StepFailed(f"the corrector did not converge in {opts.max_newton_iterations} iterations "

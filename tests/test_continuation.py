@@ -213,6 +213,8 @@ def test_errors(nominal):
         ContinuationOptions(min_step=0.1, max_step=0.01)
     with pytest.raises(ParameterError, match=r"max_newton_iterations must be an integer"):
         ContinuationOptions(max_newton_iterations=0)
+    with pytest.raises(ParameterError, match=r"noise_tolerance must be in \[newton_tolerance, solver.residual_"):
+        ContinuationOptions(noise_tolerance=1e-9)
     with pytest.raises(ParameterError, match=r"max_tangent_angle must be in"):
         ContinuationOptions(max_tangent_angle=2.0)
     assert set(PARAMETERS) >= {"speed", "gravity", "mass", "stiffness", "relative_stiffness", "damping",
@@ -221,7 +223,7 @@ def test_errors(nominal):
 
 def test_no_step_succeeds(nominal):
     # a corrector that can never meet its tolerance: every step is rejected
-    opts = ContinuationOptions(newton_tolerance=1e-300, max_newton_iterations=1, min_step=1e-3)
+    opts = ContinuationOptions(newton_tolerance=1e-300, noise_tolerance=1e-300, max_newton_iterations=1, min_step=1e-3)
     with pytest.raises(ContinuationError, match=r"no continuation step succeeded from mass = 63.3 kg") as info:
         continue_gait(nominal, "mass", 70.0, options=opts)
     assert isinstance(info.value, GaitNotFoundError)
