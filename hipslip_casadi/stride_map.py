@@ -67,9 +67,11 @@ class IntegratorSettings:
     max_num_steps : int
         Step limit per stance.
     sensitivity_error_control : bool
-        Include the forward sensitivities in CVODES's error test. Off for the
-        gait solver (they only feed Newton's Jacobian); on for the functions
-        whose derivatives are results (Floquet multipliers, sensitivities).
+        CVODES's ``fsens_err_con``: include the forward sensitivities in the
+        error test. Off by default (faster). Measured here: the return-map
+        Jacobians (Floquet multipliers) agree to ~1e-9 with it on or off, and
+        with a 1e-12 integrator, and match central finite differences to 1e-5
+        (tests/test_floquet.py).
     """
 
     reltol: float = 1e-10
