@@ -46,7 +46,7 @@ import numpy as np
 from ._quiet import captured_stderr
 from .exceptions import GaitNotFoundError, InvalidGaitError, ParameterError
 from .gait_solver import GaitResult, SolverOptions, verify_gait
-from .parameters import Parameters, _check_real
+from .parameters import _check_real
 from .stride_map import get_stride_map
 
 __all__ = [
@@ -577,6 +577,8 @@ def continue_gait(start, parameter, to, *, max_points=200, step=0.01, options=No
     name = _check_parameter_name(parameter)
     unit, low, high, low_open = PARAMETERS[name]
     to = _check_real("to", to, unit, low=low, high=high, low_open=low_open)
+    if name == "damping":  # the unit of the start's damping model
+        unit = "Ns/m^2" if start.parameters.damping_model == "bilinear" else "Ns/m"
     lam0 = parameter_value(start.parameters, start.speed, name)
     if to == lam0:
         raise ParameterError(f"to must differ from the start value {name} = {lam0:g} {unit}")

@@ -109,6 +109,8 @@ def run(args):
     if out.exists() and not out.is_dir():
         raise ParameterError(f"output folder {str(out)!r} exists and is not a directory")
     params, speed = gait_inputs(args)
+    if name == "damping":
+        cli_unit = "Ns/m^2" if params.damping_model == "bilinear" else "Ns/m"
     start_value = parameter_value(params, speed, name)
     if to == start_value:
         raise ParameterError(f"to must differ from the start value {key} = {start_value / factor:g} {cli_unit}")
