@@ -1,0 +1,872 @@
+"""A compiled fast path for periodic gaits: fixed-step stance, generated C code, Newton in Python.
+
+The CVODES path (:func:`hipslip_casadi.gait_solver.solve_gait`) stays the
+default and the reference. This module solves the *same* problem, with the
+same unknowns ``w = (tau, vx, vy, T_s)`` and the same four gait equations as
+:mod:`hipslip_casadi.stride_map` (vx, vy periodicity; step length / stride
+time - speed; F_y / (m g) at liftoff), but
+
+* the stance (eqs 8-9 of :func:`hipslip_casadi.dynamics.stance_ode`, with the
+  work quadratures) is integrated over the time-scaled stance ``s`` in [0, 1]
+  by ``steps`` fixed steps of Butcher's explicit 7-stage, 6th-order
+  Runge-Kutta method, built in CasADi SX. The forward sensitivities
+  ``d(X, y, vx, vy)/dw`` are propagated through every step by the exact
+  derivative of the discrete step (so Newton's Jacobian is exact for the
+  discrete map). One step is a CasADi Function wrapped by ``mapaccum``: the
+  generated C has one loop, not ``steps`` unrolled copies;
+* the flight is the closed form :func:`hipslip_casadi.dynamics.flight_to_touchdown`;
+* two functions, ``newton`` ``(w, p, speed) -> (r[4], J[4x4])`` and
+  ``details`` (every stride quantity, the vertical force at every node, ``r``
+  and ``J``), are generated as C by CasADi, compiled with a C compiler
+  (``gcc -O2 -fPIC -shared``) and loaded with :func:`casadi.external`. The
+  library is built once: cached in the process and on disk (see
+  :func:`cache_dir`), under a file name keyed by a hash of the generated
+  source, the CasADi version, the damping model and the compiler flags, and
+  built atomically (compiled to a temporary name, then ``os.replace``), so
+  worker processes and later runs load it without compiling;
+* Newton's method with a backtracking line search runs in Python on one
+  compiled call per iteration (through CasADi's low-overhead buffer
+  interface). Every returned gait is verified from the compiled functions,
+  independently of Newton's status (see :func:`verify_gait_fast`).
+
+If no compiler is available or compilation fails, :class:`CompilationError`
+is raised: nothing falls back silently to the CVODES path.
+
+With the default 40 steps the fixed point agrees with the CVODES path to
+better than 1e-7 relative in torque on the 40 Table 2 gaits (checked by
+``tests/test_fast_path.py``).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ._quiet import captured_stderr
+from .dynamics import flight_to_touchdown, stance_ode, stance_quantities
+from .exceptions import (
+    GaitNotFoundError,
+    HipSlipError,
+    InvalidGaitError,
+    NonConvergenceError,
+    ParameterError,
+    ResidualNaNError,
+    ResidualToleranceError,
+)
+from .gait_solver import GaitGuess, GaitResult, _from_path, _to_path, multipliers_of, reference_start
+from .parameters import DAMPING_MODELS, Parameters, check_speed
+from .stride_map import RESIDUAL_NAMES
+
+__all__ = [
+    "FastOptions",
+    "CompilationError",
+    "CompiledGaitFunctions",
+    "compiled_gait_functions",
+    "cache_dir",
+    "solve_gait_fast",
+    "verify_gait_fast",
+    "DETAIL_OUTPUTS",
+]
+
+#: Environment variable naming the folder of compiled libraries.
+CACHE_ENV = "HIPSLIP_CACHE_DIR"
+
+# Butcher's explicit 7-stage Runge-Kutta method of order 6 (Butcher 1964), exact rationals.
+_F = Fraction
+_RK_C = (_F(0), _F(1, 3), _F(2, 3), _F(1, 3), _F(1, 2), _F(1, 2), _F(1))
+_RK_A = (
+    (),
+    (_F(1, 3),),
+    (_F(0), _F(2, 3)),
+    (_F(1, 12), _F(1, 3), _F(-1, 12)),
+    (_F(-1, 16), _F(9, 8), _F(-3, 16), _F(-3, 8)),
+    (_F(0), _F(9, 8), _F(-3, 8), _F(-3, 4), _F(1, 2)),
+    (_F(9, 44), _F(-9, 11), _F(63, 44), _F(18, 11), _F(0), _F(-16, 11)),
+)
+_RK_B = (_F(11, 120), _F(0), _F(27, 40), _F(27, 40), _F(-4, 15), _F(-4, 15), _F(11, 120))
+
+_OPTIMIZATIONS = ("-O1", "-O2", "-O3")
+
+#: Outputs of the compiled ``details`` function, in order.
+DETAIL_OUTPUTS = (
+    "liftoff_state",
+    "positive_work",
+    "net_work",
+    "damper_dissipation",
+    "spring_energy",
+    "liftoff_vertical_force",
+    "liftoff_leg_length",
+    "liftoff_leg_angle",
+    "flight_time",
+    "next_velocity",
+    "step_length",
+    "stride_time",
+    "apex_height",
+    "residual",
+    "jacobian",
+    "node_vertical_force",
+    "node_vertical_force_rate",
+)
+
+
+class CompilationError(HipSlipError, RuntimeError):
+    """The fast path's C code could not be generated, compiled or loaded.
+
+    The message names what failed. The CVODES path,
+    :func:`hipslip_casadi.solve_gait`, needs no compiler and is the fallback.
+    """
+
+
+def _check_positive_int(name, value, low, high):
+    if isinstance(value, bool) or not isinstance(value, int) or not (low <= value <= high):
+        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class FastOptions:
+    """How the compiled fast path builds its code and solves gaits.
+
+    Parameters
+    ----------
+    steps : int
+        Fixed 6th-order Runge-Kutta steps over the stance, in [4, 2000].
+        Default 40 (torque within 1e-7 relative of the CVODES path on the
+        Table 2 gaits; the integration error falls as steps^-6).
+    residual_tolerance : float
+        Acceptance threshold on the max-norm of the re-evaluated residual
+        (m/s and body weights), default 1e-9 as in :class:`SolverOptions`.
+    newton_tolerance : float
+        Newton stops when the max-norm residual is below this, default 1e-12
+        (<= residual_tolerance).
+    max_iter : int
+        Newton iterations per solve, in [1, 1000]; default 50.
+    continuation_step : float
+        Largest continuation step in the log-parameter coordinates of
+        :func:`hipslip_casadi.solve_gait` (0.1 is about 10% per step).
+    min_continuation_step : float
+        The continuation gives up when its step (fraction of the way) falls below this.
+    cache_dir : str or None
+        Folder of the compiled libraries; None: ``$HIPSLIP_CACHE_DIR``, else
+        ``$XDG_CACHE_HOME/hipslip-casadi``, else ``~/.cache/hipslip-casadi``.
+    compiler : str
+        C compiler command (gcc-compatible flags), default ``"gcc"``.
+    optimization : {"-O1", "-O2", "-O3"}
+        Optimisation flag, default ``"-O2"``.
+
+    Raises
+    ------
+    ParameterError
+        A value outside its range (the message names it).
+    """
+
+    steps: int = 40
+    residual_tolerance: float = 1e-9
+    newton_tolerance: float = 1e-12
+    max_iter: int = 50
+    continuation_step: float = 0.1
+    min_continuation_step: float = 1e-4
+    cache_dir: object = None
+    compiler: str = "gcc"
+    optimization: str = "-O2"
+
+    def __post_init__(self):
+        _check_positive_int("steps", self.steps, 4, 2000)
+        _check_positive_int("max_iter", self.max_iter, 1, 1000)
+        for name in ("residual_tolerance", "newton_tolerance", "continuation_step", "min_continuation_step"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be a positive finite number, got {v!r}")
+        if self.newton_tolerance > self.residual_tolerance:
+            raise ParameterError(
+                f"newton_tolerance ({self.newton_tolerance:g}) must not exceed residual_tolerance "
+                f"({self.residual_tolerance:g})"
+            )
+        if self.cache_dir is not None and not isinstance(self.cache_dir, (str, os.PathLike)):
+            raise ParameterError(f"cache_dir must be a path or None, got {self.cache_dir!r}")
+        if not isinstance(self.compiler, str) or not self.compiler.strip():
+            raise ParameterError(f"compiler must be a non-empty command name, got {self.compiler!r}")
+        if self.optimization not in _OPTIMIZATIONS:
+            raise ParameterError(f"optimization must be one of {', '.join(_OPTIMIZATIONS)}, got {self.optimization!r}")
+
+
+def cache_dir(options=None):
+    """The folder where compiled libraries are cached (resolved now, absolute)."""
+    explicit = None if options is None else options.cache_dir
+    if explicit is not None:
+        return Path(explicit).expanduser().resolve()
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env).expanduser().resolve()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return (base / "hipslip-casadi").resolve()
+
+
+# ----------------------------------------------------------------------------------------------
+# symbolic functions
+
+
+def _rk_step_function(damping_model, steps):
+    """One Runge-Kutta step with sensitivities: ``(x[23], u[8]) -> (x_next[23], F_y_next)``.
+
+    ``x`` = (z[4], quadratures[3], vec(dz/dw)[16]) with ``w = (tau, vx, vy, T_s)``;
+    ``u`` = (tau, T_s, p[6]). Time is scaled by ``T_s`` so the step is ``1/steps`` in ``s``.
+    """
+    z = ca.SX.sym("z", 4)
+    q = ca.SX.sym("q", 3)
+    S = ca.SX.sym("S", 4, 4)
+    tau, Ts = ca.SX.sym("tau"), ca.SX.sym("T_s")
+    p = ca.SX.sym("p", 6)
+    pl = [p[i] for i in range(6)]
+    h = 1.0 / steps
+
+    def f(y):
+        rhs, quad = stance_ode(y[0:4], tau, pl, damping_model)
+        return Ts * ca.vertcat(rhs, quad)
+
+    y = ca.vertcat(z, q)
+    k = []
+    for i in range(len(_RK_B)):
+        yi = y
+        for j, a in enumerate(_RK_A[i]):
+            if a != 0:
+                yi = yi + (h * float(a)) * k[j]
+        k.append(f(yi))
+    y_next = y
+    for b, ki in zip(_RK_B, k):
+        if b != 0:
+            y_next = y_next + (h * float(b)) * ki
+    z_next = y_next[0:4]
+    A = ca.jacobian(z_next, z)
+    B = ca.jacobian(z_next, ca.vertcat(tau, Ts))
+    S_next = ca.mtimes(A, S) + ca.horzcat(B[:, 0], ca.SX.zeros(4, 2), B[:, 1])
+    x = ca.vertcat(z, q, ca.vec(S))
+    u = ca.vertcat(tau, Ts, p)
+    x_next = ca.vertcat(y_next, ca.vec(S_next))
+    return ca.Function(f"hipslip_rk6_step_{damping_model}", [x, u], [x_next, _node_force(z_next, tau, Ts, pl,
+                       damping_model)], ["x", "u"], ["x_next", "F_y"])
+
+
+def _node_force(z, tau, Ts, pl, damping_model):
+    """``(F_y, dF_y/ds)`` at a node: vertical ground force (N) and its rate along the scaled stance time."""
+    zs = ca.SX.sym("z", 4)
+    tau_s, Ts_s, ps = ca.SX.sym("tau"), ca.SX.sym("T_s"), ca.SX.sym("p", 6)
+    psl = [ps[i] for i in range(6)]
+    Fy = stance_quantities(zs, tau_s, psl, damping_model)["F_y"]
+    rhs, _ = stance_ode(zs, tau_s, psl, damping_model)
+    fun = ca.Function("node_force", [zs, tau_s, Ts_s, ps], [ca.vertcat(Fy, ca.jtimes(Fy, zs, Ts_s * rhs))])
+    return fun(z, tau, Ts, ca.vertcat(*pl))
+
+
+def _flight_function(damping_model):
+    """Closed-form flight and the gait equations: ``(z_lo[4], w[4], p[6], speed)`` -> quantities, SX."""
+    zf = ca.SX.sym("z_lo", 4)
+    w = ca.SX.sym("w", 4)
+    p = ca.SX.sym("p", 6)
+    speed = ca.SX.sym("speed")
+    pl = [p[i] for i in range(6)]
+    tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
+    m, g, l0, beta = p[0], p[1], p[4], p[5]
+    X0 = -l0 * ca.cos(beta)
+    lo = stance_quantities(zf, tau, pl, damping_model)
+    fl = flight_to_touchdown(zf, g, l0 * ca.sin(beta))
+    step = zf[0] - X0 + fl["dx"]
+    stride_time = Ts + fl["flight_time"]
+    r = ca.vertcat(fl["vx"] - vx, fl["vy"] - vy, step / stride_time - speed, lo["F_y"] / (m * g))
+    outs = {
+        "spring_energy": lo["E_spring"],
+        "liftoff_vertical_force": lo["F_y"],
+        "liftoff_leg_length": lo["l"],
+        "liftoff_leg_angle": ca.atan2(zf[1], -zf[0]),
+        "flight_time": fl["flight_time"],
+        "next_velocity": ca.vertcat(fl["vx"], fl["vy"]),
+        "step_length": step,
+        "stride_time": stride_time,
+        "apex_height": fl["apex_height"],
+        "residual": r,
+        "dr_dz": ca.jacobian(r, zf),
+        "dr_dw": ca.jacobian(r, w),
+    }
+    return ca.Function(
+        f"hipslip_flight_{damping_model}", [zf, w, p, speed], list(outs.values()), ["z_lo", "w", "p", "speed"],
+        list(outs),
+    )
+
+
+def _symbolic_functions(damping_model, steps):
+    """The ``newton`` and ``details`` CasADi functions (MX over the mapaccum'd step)."""
+    stepf = _rk_step_function(damping_model, steps)
+    stance = stepf.mapaccum(f"hipslip_stance_{damping_model}_{steps}", steps)
+    flight = _flight_function(damping_model)
+    w = ca.MX.sym("w", 4)
+    p = ca.MX.sym("p", 6)
+    speed = ca.MX.sym("speed")
+    tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
+    l0, beta = p[4], p[5]
+    z0 = ca.vertcat(-l0 * ca.cos(beta), l0 * ca.sin(beta), vx, vy)
+    S0 = ca.DM([[0, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]])
+    x0 = ca.vertcat(z0, ca.DM.zeros(3, 1), ca.vec(S0))
+    X, Fy = stance(x0, ca.vertcat(tau, Ts, p))
+    xf = X[:, -1]
+    zf, qf, Sf = xf[0:4], xf[4:7], ca.reshape(xf[7:23], 4, 4)
+    fo = dict(zip(flight.name_out(), flight(zf, w, p, speed)))
+    J = ca.mtimes(fo["dr_dz"], Sf) + fo["dr_dw"]
+    suffix = f"{damping_model}_{steps}"
+    newton = ca.Function(f"hipslip_newton_{suffix}", [w, p, speed], [fo["residual"], J], ["w", "p", "speed"],
+                         ["r", "J"])
+    Fy0 = _node_force(z0, tau, Ts, [p[i] for i in range(6)], damping_model)
+    values = {
+        "liftoff_state": zf,
+        "positive_work": qf[0],
+        "net_work": qf[1],
+        "damper_dissipation": qf[2],
+        **{n: fo[n] for n in DETAIL_OUTPUTS if n in fo},
+        "jacobian": J,
+        "node_vertical_force": ca.horzcat(Fy0, Fy)[0, :].T,
+        "node_vertical_force_rate": ca.horzcat(Fy0, Fy)[1, :].T,
+    }
+    details = ca.Function(f"hipslip_details_{suffix}", [w, p, speed], [values[n] for n in DETAIL_OUTPUTS],
+                          ["w", "p", "speed"], list(DETAIL_OUTPUTS))
+    return newton, details
+
+
+def _generate_source(damping_model, steps):
+    """The C source of both functions (deterministic for given inputs and CasADi version)."""
+    newton, details = _symbolic_functions(damping_model, steps)
+    cg = ca.CodeGenerator(f"hipslip_fast_{damping_model}_{steps}.c", {"with_header": False, "verbose": False})
+    cg.add(newton)
+    cg.add(details)
+    return cg.dump(), newton.name(), details.name()
+
+
+# ----------------------------------------------------------------------------------------------
+# compiled library
+
+
+class CompiledGaitFunctions:
+    """The loaded compiled functions of one damping model and step count.
+
+    Attributes
+    ----------
+    damping_model : str
+    steps : int
+    library_path : pathlib.Path
+        The shared library in the cache folder.
+    built : bool
+        True if this process compiled the library, False if it was loaded from the disk cache.
+    build_time : float
+        Wall time (s) to generate, (compile) and load.
+    newton, details : casadi.Function
+        The external functions ``(w, p, speed) -> (r, J)`` and ``-> DETAIL_OUTPUTS``.
+    """
+
+    def __init__(self, damping_model, steps, library_path, built, build_time, newton, details):
+        self.damping_model = damping_model
+        self.steps = steps
+        self.library_path = library_path
+        self.built = built
+        self.build_time = build_time
+        self.newton = newton
+        self.details = details
+        self._local = threading.local()
+
+    def _buffers(self):
+        """Per-thread input/output arrays bound to CasADi function buffers."""
+        b = getattr(self._local, "b", None)
+        if b is None:
+            b = {"w": np.zeros(4), "p": np.zeros(6), "speed": np.zeros(1), "r": np.zeros(4), "J": np.zeros(16)}
+            nbuf, nev = self.newton.buffer()
+            for i, key in enumerate(("w", "p", "speed")):
+                nbuf.set_arg(i, memoryview(b[key]))
+            nbuf.set_res(0, memoryview(b["r"]))
+            nbuf.set_res(1, memoryview(b["J"]))
+            out = {}
+            dbuf, dev = self.details.buffer()
+            for i, key in enumerate(("w", "p", "speed")):
+                dbuf.set_arg(i, memoryview(b[key]))
+            for i, name in enumerate(DETAIL_OUTPUTS):
+                out[name] = np.zeros(self.details.nnz_out(i))
+                dbuf.set_res(i, memoryview(out[name]))
+            b["details"] = out
+            b["nbuf"], b["nev"], b["dbuf"], b["dev"] = nbuf, nev, dbuf, dev
+            self._local.b = b
+        return b
+
+    def residual_jacobian(self, w, p, speed):
+        """Residual r[4] and Jacobian dr/dw[4x4] of the discrete gait equations (new arrays)."""
+        b = self._buffers()
+        b["w"][:] = w
+        b["p"][:] = p
+        b["speed"][0] = speed
+        b["nev"]()
+        return b["r"].copy(), b["J"].reshape(4, 4, order="F").copy()
+
+    def evaluate(self, w, p, speed):
+        """Every stride quantity of :data:`DETAIL_OUTPUTS` (floats or new arrays)."""
+        b = self._buffers()
+        b["w"][:] = w
+        b["p"][:] = p
+        b["speed"][0] = speed
+        b["dev"]()
+        res = {}
+        for name, arr in b["details"].items():
+            if name == "jacobian":
+                res[name] = arr.reshape(4, 4, order="F").copy()
+            elif arr.size == 1:
+                res[name] = float(arr[0])
+            else:
+                res[name] = arr.copy()
+        return res
+
+
+def _compile(source, library, compiler, optimization):
+    """Compile ``source`` into ``library`` atomically; raise CompilationError on any failure."""
+    exe = shutil.which(compiler)
+    if exe is None:
+        raise CompilationError(
+            f"C compiler {compiler!r} not found on PATH: the compiled fast path needs it "
+            "(install gcc or set FastOptions.compiler); the CVODES path, hipslip_casadi.solve_gait, "
+            "needs no compiler"
+        )
+    folder = library.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp_so = tempfile.mkstemp(prefix=library.stem + ".", suffix=".tmp.so", dir=folder)
+        os.close(fd)
+        src_fd, tmp_c = tempfile.mkstemp(prefix=library.stem + ".", suffix=".tmp.c", dir=folder)
+        with os.fdopen(src_fd, "w") as fh:
+            fh.write(source)
+    except OSError as err:
+        raise CompilationError(
+            f"cannot write to the fast-path cache folder {folder} ({err}); set FastOptions.cache_dir or "
+            f"${CACHE_ENV} to a writable folder, or use the CVODES path, hipslip_casadi.solve_gait"
+        ) from None
+    cmd = [exe, optimization, "-fPIC", "-shared", "-o", tmp_so, tmp_c, "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0:
+            tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
+            raise CompilationError(
+                f"compiling the fast-path C code failed ({' '.join(cmd[:4])} ... exit {proc.returncode}): "
+                f"{tail[:400]}; the CVODES path, hipslip_casadi.solve_gait, needs no compiler"
+            )
+        os.replace(tmp_c, library.with_suffix(".c"))
+        os.replace(tmp_so, library)
+    except (OSError, subprocess.SubprocessError) as err:
+        raise CompilationError(
+            f"running the C compiler {compiler!r} failed ({err}); the CVODES path, "
+            "hipslip_casadi.solve_gait, needs no compiler"
+        ) from None
+    finally:
+        for tmp in (tmp_so, tmp_c):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(damping_model, steps, folder, compiler, optimization):
+    t0 = time.perf_counter()
+    try:
+        source, newton_name, details_name = _generate_source(damping_model, steps)
+    except RuntimeError as err:  # pragma: no cover - CasADi failure
+        raise CompilationError(f"CasADi code generation of the fast path failed: {err}") from None
+    key = "\n".join([source, ca.__version__, damping_model, str(steps), compiler, optimization])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    library = Path(folder) / f"hipslip_fast_{damping_model}_{steps}_{digest}.so"
+    built = False
+    if not library.exists():
+        _compile(source, library, compiler, optimization)
+        built = True
+    try:
+        with captured_stderr():
+            newton = ca.external(newton_name, str(library))
+            details = ca.external(details_name, str(library))
+    except RuntimeError as err:
+        raise CompilationError(
+            f"loading the compiled fast-path library {library} failed ({str(err).strip().splitlines()[-1][:200]}); "
+            "delete it to rebuild, or use the CVODES path, hipslip_casadi.solve_gait"
+        ) from None
+    return CompiledGaitFunctions(damping_model, steps, library, built, time.perf_counter() - t0, newton, details)
+
+
+def compiled_gait_functions(damping_model="bilinear", options=None):
+    """The compiled functions for a damping model: built once per process and cached on disk.
+
+    Parameters
+    ----------
+    damping_model : {"bilinear", "linear"}
+    options : FastOptions, optional
+        Its ``steps``, ``cache_dir``, ``compiler`` and ``optimization`` select the library.
+
+    Returns
+    -------
+    CompiledGaitFunctions
+
+    Raises
+    ------
+    CompilationError
+        No compiler, compilation failed, the cache folder is not writable or the library cannot be loaded.
+    """
+    options = FastOptions() if options is None else options
+    if not isinstance(options, FastOptions):
+        raise ParameterError(f"options must be a FastOptions, got {type(options).__name__}")
+    if damping_model not in DAMPING_MODELS:
+        raise ParameterError(f"damping_model must be one of {', '.join(DAMPING_MODELS)}, got {damping_model!r}")
+    return _compiled(damping_model, options.steps, str(cache_dir(options)), options.compiler, options.optimization)
+
+
+# ----------------------------------------------------------------------------------------------
+# Newton, continuation, verification
+
+
+def _newton(funcs, w0, p, speed, options):
+    """Newton's method with backtracking on the residual 2-norm.
+
+    Returns (w, r, status, iterations); raises NonConvergenceError or ResidualNaNError.
+    """
+    w = np.array(w0, float)
+    r, J = funcs.residual_jacobian(w, p, speed)
+    if not np.all(np.isfinite(r)):
+        raise ResidualNaNError(
+            "the residual is NaN at the starting point (the trial stride never returns to touchdown height)"
+        )
+    rmax, rnorm = float(np.abs(r).max()), float(np.linalg.norm(r))
+    best = rmax
+    if rmax <= options.newton_tolerance:
+        return w, r, "converged", 0
+    for it in range(1, options.max_iter + 1):
+        if not np.all(np.isfinite(J)):
+            raise ResidualNaNError("the Jacobian is not finite", best_residual=best)
+        try:
+            dw = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError:
+            raise NonConvergenceError("the Jacobian of the gait equations is singular", best_residual=best) from None
+        lam = 1.0
+        while True:
+            wt = w + lam * dw
+            if wt[3] > 0:
+                rt, Jt = funcs.residual_jacobian(wt, p, speed)
+                if np.all(np.isfinite(rt)) and np.linalg.norm(rt) <= (1.0 - 1e-4 * lam) * rnorm:
+                    break
+            lam *= 0.5
+            if lam < 1e-3:
+                if rmax <= options.residual_tolerance:
+                    # no further decrease possible at round-off level; verification re-checks it
+                    return w, r, "stagnated below residual_tolerance", it - 1
+                raise NonConvergenceError(
+                    f"Newton's line search failed after {it} iterations (no decrease of the residual "
+                    "along the Newton direction)",
+                    best_residual=best,
+                )
+        w, r, J = wt, rt, Jt
+        rmax, rnorm = float(np.abs(r).max()), float(np.linalg.norm(r))
+        best = min(best, rmax)
+        if rmax <= options.newton_tolerance:
+            return w, r, "converged", it
+    raise NonConvergenceError(
+        f"Newton did not converge in {options.max_iter} iterations; raise FastOptions.max_iter or give a "
+        "closer initial_guess",
+        best_residual=best,
+    )
+
+
+def _reference_unknowns(funcs, options):
+    """The fast path's solution at the package's reference start of ``funcs.damping_model``."""
+    ref_params, ref_speed, ref_guess = reference_start(funcs.damping_model)
+    w, _, _, it = _newton(funcs, ref_guess.vector(), np.array(ref_params.vector()), ref_speed, options)
+    return ref_params, ref_speed, w, it
+
+
+def _continue(funcs, options, p_from, v_from, w_from, p_to, v_to):
+    """Natural-parameter continuation in the coordinates of solve_gait, secant predictor, step control.
+
+    Returns (w, status, iterations, steps).
+    """
+    s0, s1 = _to_path(p_from, v_from), _to_path(p_to, v_to)
+    dist = float(np.abs(s1 - s0).max())
+    if dist == 0.0:
+        w, _, status, it = _newton(funcs, w_from, p_to, v_to, options)
+        return w, status, it, 1
+    h_max = min(1.0, options.continuation_step / dist)
+    h = h_max
+    lam, w = 0.0, np.asarray(w_from, float)
+    lam_prev = w_prev = None
+    total_it, steps, last_err, best = 0, 0, None, float("nan")
+    scale = np.array([10.0, 0.1, 0.1, 0.01])
+    names = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "speed")
+    status = "converged"
+    while lam < 1.0:
+        lam_try = min(1.0, lam + h)
+        guess = w if w_prev is None else w + (w - w_prev) * (lam_try - lam) / (lam - lam_prev)
+        if lam_try == 1.0:
+            p_try, v_try = np.asarray(p_to, float), float(v_to)
+        else:
+            p_try, v_try = _from_path(s0 + lam_try * (s1 - s0))
+        try:
+            w_new, _, status, it = _newton(funcs, guess, p_try, v_try, options)
+            jump = np.abs(w_new - guess) / (np.abs(w) * 0.05 + scale)
+            if w_prev is not None and jump.max() > 1.0:
+                raise NonConvergenceError("continuation step jumped to another branch")
+        except GaitNotFoundError as err:
+            last_err = err
+            if err.best_residual == err.best_residual:
+                best = err.best_residual if best != best else min(best, err.best_residual)
+            h /= 2.0
+            if h < options.min_continuation_step:
+                here, v_here = _from_path(s0 + lam * (s1 - s0))
+                moving = [f"{n}={v:.6g}" for n, v, a, b in zip(names, [*here, v_here], s0, s1) if a != b]
+                raise NonConvergenceError(
+                    f"the gait family could not be followed past {', '.join(moving)} "
+                    f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family); "
+                    f"last error: {last_err}; start closer to the target with initial_guess",
+                    tried=f"{steps} continuation steps with the compiled Newton",
+                    best_residual=best,
+                ) from None
+            continue
+        steps += 1
+        total_it += int(it)
+        lam_prev, w_prev, lam, w = lam, w, lam_try, w_new
+        h = min(h * 1.5, h_max)
+    return w, status, total_it, steps
+
+
+def _peak(values, rates, steps):
+    """Maximum of the vertical force: the cubic Hermite interpolant of the node values and rates.
+
+    ``rates`` are d/ds on the scaled stance time s in [0, 1]; the nodes are ``1/steps`` apart.
+    The two intervals beside the largest node are searched.
+    """
+    i = int(np.argmax(values))
+    peak = float(values[i])
+    h = 1.0 / steps
+    for j in (i - 1, i):
+        if j < 0 or j + 1 >= len(values):
+            continue
+        y0, y1, d0, d1 = values[j], values[j + 1], h * rates[j], h * rates[j + 1]
+        a3, a2, a1 = 2 * y0 + d0 - 2 * y1 + d1, -3 * y0 - 2 * d0 + 3 * y1 - d1, d0
+        for u in np.roots([3 * a3, 2 * a2, a1]):
+            if abs(u.imag) < 1e-12 and 0.0 < u.real < 1.0:
+                u = u.real
+                peak = max(peak, float(((a3 * u + a2) * u + a1) * u + y0))
+    return peak
+
+
+def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverified", iterations=None, steps=0,
+                     t_start=None):
+    """Verify a candidate gait with the compiled functions and build its :class:`GaitResult`.
+
+    The checks are those of :func:`hipslip_casadi.verify_gait`, on the
+    discrete (fixed-step) stride map: the residual re-evaluated here is finite
+    and at most ``residual_tolerance``; the vertical ground force is >= 0 at
+    touchdown and > 0 at every interior node of the fixed-step grid (liftoff is
+    the first zero of eq 11); the flight time is positive, the liftoff height
+    is at least the touchdown height l0 sin(beta) and the next touchdown is
+    descending. The Floquet multipliers (open loop and regulated, as in
+    :class:`hipslip_casadi.stride_map.StrideMap`) come from the compiled
+    Jacobian; the peak vertical force from the nodes (parabolic refinement).
+
+    Parameters
+    ----------
+    params : Parameters
+    speed : float
+        Target average speed (m/s).
+    unknowns : array_like, shape (4,)
+        (tau, vx, vy, T_s) in N m, m/s, m/s, s.
+
+    Raises
+    ------
+    ParameterError, ResidualNaNError, ResidualToleranceError, InvalidGaitError, CompilationError
+    """
+    t_start = time.perf_counter() if t_start is None else t_start
+    options = FastOptions() if options is None else options
+    if not isinstance(params, Parameters):
+        raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
+    speed = check_speed(speed)
+    funcs = compiled_gait_functions(params.damping_model, options)
+    w = np.asarray(unknowns, float).ravel()
+    if w.shape != (4,):
+        raise ParameterError(f"unknowns must have 4 entries (tau, vx, vy, T_s), got {w.size}")
+    if not np.all(np.isfinite(w)):
+        raise ResidualNaNError("the candidate gait has non-finite unknowns")
+    if w[3] <= 0:
+        raise InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
+    p = np.array(params.vector())
+    out = funcs.evaluate(w, p, speed)
+    r = out["residual"]
+    if not np.all(np.isfinite(r)):
+        raise ResidualNaNError("the gait residual is NaN or infinite (the flight never reaches touchdown height?)")
+    rmax = float(np.abs(r).max())
+    if rmax > options.residual_tolerance:
+        worst = RESIDUAL_NAMES[int(np.argmax(np.abs(r)))]
+        raise ResidualToleranceError(
+            f"residual {rmax:.3g} exceeds residual_tolerance {options.residual_tolerance:g} "
+            f"(worst equation: {worst})",
+            best_residual=rmax,
+        )
+    Fy = out["node_vertical_force"]
+    interior = Fy[1:-1]
+    if not np.all(np.isfinite(Fy)) or Fy[0] < 0 or np.any(interior <= 0):
+        bad = ~(interior > 0)
+        i = 1 + int(np.argmax(bad)) if np.any(bad) else 0
+        raise InvalidGaitError(
+            f"the vertical ground force reaches zero at t = {w[3] * i / funcs.steps:.4g} s (node {i} of "
+            f"{funcs.steps}), before the imposed liftoff at {w[3]:.4g} s: liftoff is not the first zero of eq (11)",
+            best_residual=rmax,
+        )
+    lo = out["liftoff_state"]
+    t_f = out["flight_time"]
+    y_td = params.touchdown_height
+    if not (t_f > 0):
+        raise InvalidGaitError(f"flight time {t_f:.3g} s is not positive", best_residual=rmax)
+    if lo[1] < y_td:
+        raise InvalidGaitError(
+            f"liftoff height {lo[1]:.4g} m is below the touchdown height l0 sin(beta) = {y_td:.4g} m: "
+            "the swing foot at the landing angle would be below the ground",
+            best_residual=rmax,
+        )
+    if not (out["next_velocity"][1] < 0):
+        raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
+    M_open, M_reg = _return_map_jacobians(out["jacobian"])
+    if not (np.all(np.isfinite(M_open)) and np.all(np.isfinite(M_reg))):
+        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
+                               best_residual=rmax)
+    mult, mult_reg = multipliers_of(M_open), multipliers_of(M_reg)
+    vx, vy = float(w[1]), float(w[2])
+    W = out["positive_work"]
+    return GaitResult(
+        parameters=params,
+        speed=float(speed),
+        torque=float(w[0]),
+        touchdown_velocity=(vx, vy),
+        touchdown_speed=math.hypot(vx, vy),
+        touchdown_angle=math.atan2(vy, vx),
+        stance_time=float(w[3]),
+        flight_time=float(t_f),
+        stride_time=float(out["stride_time"]),
+        step_length=float(out["step_length"]),
+        liftoff_state=tuple(float(v) for v in lo),
+        liftoff_leg_length=float(out["liftoff_leg_length"]),
+        liftoff_leg_angle=float(out["liftoff_leg_angle"]),
+        peak_vertical_force=_peak(Fy, out["node_vertical_force_rate"], funcs.steps),
+        positive_work=float(W),
+        positive_work_per_second=float(W / out["stride_time"]),
+        positive_work_per_metre=float(W / out["step_length"]),
+        net_work=float(out["net_work"]),
+        damper_dissipation=float(out["damper_dissipation"]),
+        spring_energy_at_liftoff=float(out["spring_energy"]),
+        floquet_multipliers=mult,
+        stable=bool(max(math.hypot(*z) for z in mult) < 1.0),
+        regulated_multipliers=mult_reg,
+        regulated_stable=bool(max(math.hypot(*z) for z in mult_reg) < 1.0),
+        residual=rmax,
+        residual_vector=tuple(float(v) for v in r),
+        solver="compiled",
+        status=status,
+        iterations=None if iterations is None else int(iterations),
+        continuation_steps=int(steps),
+        solve_time=time.perf_counter() - t_start,
+    )
+
+
+def _return_map_jacobians(J):
+    """(M_open, M_regulated) from the residual Jacobian, as in StrideMap._build_return_map_jacobians.
+
+    Residual rows: (P - v) (2), S - speed, H; columns (tau, vx, vy, T_s); P is
+    the next touchdown velocity, S the stride's average speed, H the liftoff condition.
+    """
+    J = np.asarray(J, float)
+    P_v = J[0:2, 1:3] + np.eye(2)
+    P_tau, P_T = J[0:2, 0:1], J[0:2, 3:4]
+    S_v, S_tau, S_T = J[2:3, 1:3], J[2, 0], J[2, 3]
+    H_v, H_tau, H_T = J[3:4, 1:3], J[3, 0], J[3, 3]
+    with np.errstate(all="ignore"):
+        M_open = P_v - P_T @ H_v / H_T
+        A = np.array([[S_tau, S_T], [H_tau, H_T]])
+        try:
+            M_reg = P_v - np.hstack([P_tau, P_T]) @ np.linalg.solve(A, np.vstack([S_v, H_v]))
+        except np.linalg.LinAlgError:
+            M_reg = np.full((2, 2), np.nan)
+    return M_open, M_reg
+
+
+def solve_gait_fast(params=None, speed=3.0, *, initial_guess=None, options=None):
+    """Find and verify a periodic gait through the compiled fast path.
+
+    Mirrors :func:`hipslip_casadi.solve_gait` (same validation, guesses,
+    continuation and exceptions) with a fixed-step 6th-order stance and
+    generated C code; the CVODES path stays the reference.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        Model parameters; default :class:`Parameters()`.
+    speed : float
+        Target average forward speed (m/s), default 3.
+    initial_guess : GaitResult, GaitGuess or None
+        * None: continue from the reference gait (nominal parameters, 3 m/s);
+        * a :class:`GaitResult` (from either path): continue from its parameters and speed;
+        * a :class:`GaitGuess`: one direct Newton solve from it.
+    options : FastOptions, optional
+
+    Returns
+    -------
+    GaitResult
+        Verified by :func:`verify_gait_fast`; ``solver == "compiled"``.
+
+    Raises
+    ------
+    ParameterError
+        Invalid input.
+    GaitNotFoundError
+        No verified gait (NonConvergenceError, ResidualNaNError,
+        ResidualToleranceError, InvalidGaitError).
+    CompilationError
+        The C code could not be compiled or loaded (use :func:`hipslip_casadi.solve_gait`).
+    """
+    t_start = time.perf_counter()
+    params = Parameters() if params is None else params
+    if not isinstance(params, Parameters):
+        raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
+    speed = check_speed(speed)
+    options = FastOptions() if options is None else options
+    if not isinstance(options, FastOptions):
+        raise ParameterError(f"options must be a FastOptions, got {type(options).__name__}")
+    funcs = compiled_gait_functions(params.damping_model, options)
+    p = np.array(params.vector())
+    if isinstance(initial_guess, GaitGuess):
+        w, _, status, it = _newton(funcs, initial_guess.vector(), p, speed, options)
+        steps = 1
+    else:
+        if initial_guess is None:
+            ref_params, v0, w0, it0 = _reference_unknowns(funcs, options)
+            p0 = np.array(ref_params.vector())
+        elif isinstance(initial_guess, GaitResult):
+            if initial_guess.parameters.damping_model != params.damping_model:
+                raise ParameterError(
+                    "initial_guess has damping_model "
+                    f"{initial_guess.parameters.damping_model!r} but params has {params.damping_model!r}; "
+                    "pass a GaitGuess to start across damping models"
+                )
+            w0, p0, v0, it0 = initial_guess.unknowns(), np.array(initial_guess.parameters.vector()), \
+                initial_guess.speed, 0
+        else:
+            raise ParameterError(
+                f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"
+            )
+        w, status, it, steps = _continue(funcs, options, p0, v0, w0, p, speed)
+        it += int(it0)
+    return verify_gait_fast(params, speed, w, options=options, status=status, iterations=it, steps=steps,
+                            t_start=t_start)
