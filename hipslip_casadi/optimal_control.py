@@ -18,7 +18,8 @@ ballistic. Constraints:
 * the leg sweeps forward, theta' >= 0 at the same points (this makes the
   slack formulation of the work objectives exact, see below);
 * the liftoff height is at least the touchdown height l0 sin(beta) (the swing
-  leg at the landing angle clears the ground), flight time >= 0, vy <= 0;
+  leg at the landing angle clears the ground), flight time >= ``min_flight_time``
+  (default 0), vy <= 0;
 * |tau| <= torque bound, stance time within its bounds.
 
 Objectives (all exact at the discretisation level, no smoothing)
@@ -175,6 +176,11 @@ class OptimalGaitProblem:
         constant torque of the nominal gait).
     stance_time_bounds : tuple of float
         (lowest, highest) stance time (s), 0 < lowest < highest.
+    min_flight_time : float
+        Least flight time (s), >= 0. Default 0: the constraints as stated (a
+        periodic stance + ballistic flight); the positive-work optimum then
+        tends to give up the flight phase (flight time at this bound). A
+        positive value keeps a running gait with an aerial phase.
 
     Raises
     ------
@@ -189,6 +195,7 @@ class OptimalGaitProblem:
     objective: str = "positive-work"
     torque_bound: float = 1000.0
     stance_time_bounds: tuple = (0.02, 2.0)
+    min_flight_time: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.params, Parameters):
@@ -208,6 +215,8 @@ class OptimalGaitProblem:
         lo = _check_real("stance_time_bounds[0]", lo, "s", low=0.0, high=100.0)
         hi = _check_real("stance_time_bounds[1]", hi, "s", low=lo, high=100.0)
         object.__setattr__(self, "stance_time_bounds", (lo, hi))
+        object.__setattr__(self, "min_flight_time", _check_real(
+            "min_flight_time", self.min_flight_time, "s", low=0.0, high=10.0, low_open=False))
 
     @property
     def nodes(self):
@@ -224,7 +233,7 @@ class OptimalGaitProblem:
         return {
             "parameters": self.params.to_dict(), "speed": self.speed, "intervals": self.intervals,
             "profile": self.profile, "objective": self.objective, "torque_bound": self.torque_bound,
-            "stance_time_bounds": list(self.stance_time_bounds),
+            "stance_time_bounds": list(self.stance_time_bounds), "min_flight_time": self.min_flight_time,
         }
 
 
@@ -675,7 +684,7 @@ class _Transcription:
     def bounds(self, problem):
         lbx = np.full(self.nv, -np.inf)
         ubx = np.full(self.nv, np.inf)
-        lbx[0:4] = [0.0, -50.0, problem.stance_time_bounds[0], 0.0]
+        lbx[0:4] = [0.0, -50.0, problem.stance_time_bounds[0], problem.min_flight_time]
         ubx[0:4] = [50.0, 0.0, problem.stance_time_bounds[1], 10.0]
         b = problem.torque_bound / _TORQUE_SCALE
         if self.work:

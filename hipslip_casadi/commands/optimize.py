@@ -1,0 +1,77 @@
+"""``hipslip optimize``: the optimal hip-torque profile of one periodic gait.
+
+Exit 0 with the verified optimum; 1 when no verified optimum exists (infeasible,
+IPOPT not converged, re-simulation check failed), with the reason on one line;
+2 on invalid input.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ..cli import add_gait_arguments, gait_inputs
+from ..exceptions import ParameterError
+from ..optimal_control import OBJECTIVES, PROFILES, OptimalGaitProblem, solve_optimal_gait
+from ..parameters import _check_real
+
+NAME = "optimize"
+HELP = "optimise the hip-torque profile of a periodic gait (IPOPT, verified by re-simulation)"
+
+
+def add_arguments(parser):
+    add_gait_arguments(parser)
+    d = OptimalGaitProblem()
+    parser.add_argument("--intervals", metavar="N", default=str(d.intervals),
+                        help=f"number of stance intervals of the torque profile, 2-400 (default {d.intervals})")
+    parser.add_argument("--profile", default=d.profile, help=f"one of {', '.join(PROFILES)} (default {d.profile})")
+    parser.add_argument("--objective", default=d.objective,
+                        help=f"one of {', '.join(OBJECTIVES)} (default {d.objective})")
+    parser.add_argument("--torque-bound", metavar="NM", default=f"{d.torque_bound:g}",
+                        help=f"|tau| <= NM N m (default {d.torque_bound:g})")
+    parser.add_argument("--min-flight-time", metavar="S", default="0",
+                        help="least flight time in s (default 0: the optimum may give up the aerial phase)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
+
+
+def _problem(args):
+    params, speed = gait_inputs(args)
+    n = _check_real("intervals", args.intervals, "", low=2, high=400, low_open=False, high_open=False)
+    if n != int(n):
+        raise ParameterError(f"intervals must be an integer in [2, 400], got {args.intervals!r}")
+    bound = _check_real("torque_bound", args.torque_bound, "N m", low=0.0, high=1e5)
+    t_f = _check_real("min_flight_time", args.min_flight_time, "s", low=0.0, high=10.0, low_open=False)
+    return OptimalGaitProblem(params=params, speed=speed, intervals=int(n), profile=args.profile,
+                              objective=args.objective, torque_bound=bound, min_flight_time=t_f)
+
+
+def _text(g):
+    p = g.problem
+    tau = g.torque_profile.torque
+    const = ("" if g.constant_torque_positive_work is None else
+             f" (constant torque {g.constant_torque:.2f} N m: {g.constant_torque_positive_work:.4f} J, "
+             f"{100 * g.work_saving:.2f}% saved)")
+    nlp = "" if g.nlp_positive_work is None else f", {g.nlp_positive_work:.4f} J in the NLP"
+    return "\n".join([
+        f"Optimal hip torque ({p.objective}, {p.intervals} {p.profile} intervals, |tau| <= {p.torque_bound:g} N m) "
+        f"at {p.speed:g} m/s",
+        f"  positive work {g.positive_work:.4f} J/stride re-simulated{nlp}{const}",
+        f"  torque        {min(tau):.2f} .. {max(tau):.2f} N m; int tau^2 dt {g.torque_squared:.2f} N^2 m^2 s",
+        f"  touchdown     v = ({g.touchdown_velocity[0]:.4f}, {g.touchdown_velocity[1]:.4f}) m/s",
+        f"  times         stance {g.stance_time:.4f} s, flight {g.flight_time:.4f} s, stride {g.stride_time:.4f} s",
+        f"  verified      periodicity {g.periodicity_error:.1e} m/s, speed {g.speed_error:.1e} m/s, "
+        f"liftoff F_y {g.liftoff_force_error:.1e} BW, min F_y {g.min_vertical_force:.3g} N",
+        f"  IPOPT         {g.status}, {g.iterations} iterations, {g.ipopt_time:.2f} s (total {g.solve_time:.2f} s)",
+    ])
+
+
+def run(args):
+    problem = _problem(args)
+    g = solve_optimal_gait(problem)
+    if args.json:
+        d = g.to_dict()
+        d["touchdown_angle_deg"] = math.degrees(math.atan2(g.touchdown_velocity[1], g.touchdown_velocity[0]))
+        print(json.dumps(d))
+    else:
+        print(_text(g))
+    return 0
