@@ -308,11 +308,22 @@ class _Problem:
             return w, None, status, it
         try:
             with captured_stderr():
-                r = self.residual(w, p, speed)
+                out = self.stride_map.evaluate(w, p, speed)
         except RuntimeError:
             raise NonConvergenceError("the stance integration failed at the rootfinder's solution") from None
+        r = np.asarray(out["residual"], float)
         if not np.all(np.isfinite(r)):
             raise ResidualNaNError(f"the residual is NaN at the rootfinder's solution (status {status})")
+        # a continuation must not wander onto non-physical solutions of the equations
+        if not out["flight_time"] > 0:
+            raise InvalidGaitError(
+                f"the running gait ends here: flight time {out['flight_time']:.3g} s is not positive",
+                best_residual=float(np.abs(r).max()),
+            )
+        if out["liftoff_state"][1] < p[4] * math.sin(p[5]):
+            raise InvalidGaitError(
+                "the running gait ends here: liftoff below touchdown height", best_residual=float(np.abs(r).max())
+            )
         if not stats.get("success", False):
             raise NonConvergenceError(
                 f"the {self.options.method} rootfinder did not converge (status {status}); "

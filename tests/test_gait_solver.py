@@ -125,7 +125,8 @@ def test_kinsol_failure_is_non_convergence():
 
 
 def test_unreachable_speed_names_where_family_ends():
-    with pytest.raises(GaitNotFoundError, match=r"could not be followed past speed=2\.0\d*") as info:
+    # the k = 10 kN/m family ends near 2.63 m/s, where the flight phase vanishes
+    with pytest.raises(GaitNotFoundError, match=r"could not be followed past speed=2\.6[34]\d*.*flight time") as info:
         solve_gait(Parameters(), speed=1.0)
     assert "tried" in str(info.value)
     assert isinstance(info.value, RuntimeError)
