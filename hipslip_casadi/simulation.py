@@ -106,7 +106,8 @@ class SimulationOptions:
         Spacing of the time grid on which the first sign change of the
         vertical ground force is searched (s), in (0, 0.05]. Default 2 ms.
     chunk_points : int
-        Grid intervals integrated per call while searching (>= 5).
+        Grid intervals integrated per call while searching (>= 5); the
+        default 150 covers 0.3 s, a whole stance in one call.
     max_stance_time : float
         A stance without liftoff after this long is a fall (s), > 0. Default 2 s.
     liftoff_tolerance : float
@@ -114,17 +115,18 @@ class SimulationOptions:
         this (s), > 0. Default 1e-13 s.
     speed_tolerance : float
         The ``"solve"`` regulator stops when |average speed - target| is below
-        this (m/s), > 0. Default 1e-11 m/s.
+        this (m/s), > 0. Default 1e-10 m/s (the stride map's noise is ~1e-12 m/s;
+        1e-10 m/s is ~6e-8 N m of torque).
     max_iter : int
         Iteration limit of the liftoff refinement and of the torque solve (>= 5).
     """
 
     integrator: IntegratorSettings = IntegratorSettings()
     search_interval: float = 0.002
-    chunk_points: int = 50
+    chunk_points: int = 150
     max_stance_time: float = 2.0
     liftoff_tolerance: float = 1e-13
-    speed_tolerance: float = 1e-11
+    speed_tolerance: float = 1e-10
     max_iter: int = 50
 
     def __post_init__(self):
@@ -318,7 +320,6 @@ def _liftoff(engine, options, tau, vx, vy, p, stride):
             f"the vertical ground force at touchdown is {fy0:.4g} N, not positive: no stance (torque {tau:.6g} N m)",
             stride=stride)
     n = options.chunk_points
-    dt = options.search_interval * n
     t0, f_prev, t_prev = 0.0, fy0, 0.0
     bracket = None
     while bracket is None:
@@ -327,17 +328,21 @@ def _liftoff(engine, options, tau, vx, vy, p, stride):
                 f"no liftoff within {options.max_stance_time:g} s of touchdown (the vertical ground force "
                 f"never reached zero; touchdown velocity ({vx:.4g}, {vy:.4g}) m/s, torque {tau:.6g} N m)",
                 stride=stride)
-        try:
-            with captured_stderr():
-                Z, Fy = engine.chunk(z, tau, dt, p)
-        except RuntimeError:
-            raise BodyFellError(
-                f"the stance integration failed {t0:.3g}-{t0 + dt:.3g} s after touchdown (the leg collapsed)",
-                stride=stride) from None
-        Z, Fy = np.array(Z, float), np.array(Fy, float).ravel()
-        if not np.all(np.isfinite(Z)):
-            raise BodyFellError(f"the stance state became non-finite {t0:.3g} s after touchdown", stride=stride)
-        times = t0 + options.search_interval * np.arange(1, n + 1)
+        h = options.search_interval
+        while True:  # the stance equations may break down past liftoff: retry on a shorter, finer grid
+            try:
+                with captured_stderr():
+                    Z, Fy = engine.chunk(z, tau, h * n, p)
+                Z, Fy = np.array(Z, float), np.array(Fy, float).ravel()
+                if np.all(np.isfinite(Z)) and np.all(np.isfinite(Fy)):
+                    break
+            except RuntimeError:
+                pass
+            h /= 4.0
+            if h * n < 1e-4:
+                raise BodyFellError(
+                    f"the stance integration failed {t0:.3g} s after touchdown (the leg collapsed)", stride=stride)
+        times = t0 + h * np.arange(1, n + 1)
         low = Z[1] <= 0.05 * l0
         neg = Fy <= 0
         first = int(np.argmax(neg | low)) if np.any(neg | low) else None
@@ -400,37 +405,82 @@ def _stride(engine, options, tau, v, p, params, stride):
     )
 
 
-def _solve_torque(engine, options, tau0, v, p, params, speed, stride):
-    """The torque whose stride from v has average speed ``speed`` (Newton with the exact total derivative)."""
-    tau = float(tau0)
-    best = math.inf
-    rec = None
+def _quick_liftoff(engine, options, tau, vx, vy, p, T0):
+    """Newton on the liftoff time from a nearby guess T0; (T, average speed) or None if it does not settle.
+
+    Only a predictor inside the torque solve: the solved torque's stride is redone by :func:`_stride`,
+    which finds the first zero of eq (11) from touchdown.
+    """
+    T = T0
     for _ in range(options.max_iter):
         try:
-            rec = _stride(engine, options, tau, v, p, params, stride)
-        except BodyFellError as err:
-            if rec is None:
-                raise RegulatorError(f"no torque found: the stride at the first trial torque {tau:.6g} N m failed "
-                                     f"({err.reason})", stride=stride) from None
-            tau = 0.5 * (tau + rec.torque)  # back off towards the last good trial
-            continue
-        err_speed = rec.average_speed - speed
-        best = min(best, abs(err_speed))
-        if abs(err_speed) <= options.speed_tolerance:
-            return rec
-        with captured_stderr():
-            S, H, dS, dH = (np.array(x, float).ravel() for x in engine.speed_jacobian(rec.unknowns(), p))
-        dSdtau = dS[0] - dS[3] * dH[0] / dH[3]  # liftoff time follows the torque (implicit function theorem)
-        if not (math.isfinite(dSdtau) and dSdtau != 0):
+            with captured_stderr():
+                out = _evaluate(engine, [tau, vx, vy, T], p)
+        except RuntimeError:
+            return None
+        f, fdot = (float(v) for v in engine.fy(out["liftoff_state"], tau, p))
+        if not (math.isfinite(f) and math.isfinite(fdot) and fdot < 0):
+            return None
+        step = -f / fdot
+        T += step
+        if not 0 < T < options.max_stance_time:
+            return None
+        if abs(step) <= options.liftoff_tolerance:
+            S = out["step_length"] / out["stride_time"]
+            return (T, S) if math.isfinite(S) else None
+    return None
+
+
+def _solve_torque(engine, options, tau0, v, p, params, speed, stride, slope=None):
+    """The torque whose stride from v has average speed ``speed``; returns (StrideRecord, dS/dtau).
+
+    A secant iteration on the torque (the liftoff time re-solved by Newton at each trial); the solved
+    torque's stride is then simulated from touchdown by :func:`_stride` (first zero of eq 11) and its
+    average speed checked. If the stride at the starting torque fails (e.g. it lifts off below
+    touchdown height), torques 5%, 10%, 20%, 40% above and below are tried first.
+    """
+    rec, first_err = None, None
+    for f in (0.0, 0.05, -0.05, 0.1, -0.1, 0.2, -0.2, 0.4, -0.4):
+        try:
+            rec = _stride(engine, options, float(tau0) * (1.0 + f), v, p, params, stride)
             break
-        step = -err_speed / dSdtau
-        step = max(min(step, 0.5 * abs(tau) + 1.0), -(0.5 * abs(tau)))
-        if abs(step) <= 1e-13 * max(abs(tau), 1.0) and abs(err_speed) <= 100 * options.speed_tolerance:
-            return rec  # at the integrator's noise floor
-        tau = tau + step
-    raise RegulatorError(
-        f"no torque gives the target average speed {speed:g} m/s from touchdown velocity "
-        f"({v[0]:.4g}, {v[1]:.4g}) m/s", stride=stride, best_residual=best)
+        except BodyFellError as err:
+            first_err = first_err or err
+    if rec is None:
+        raise RegulatorError(f"no torque found: every stride with a trial torque within 40% of {tau0:.6g} N m "
+                             f"failed ({first_err.reason})", stride=stride)
+    if abs(rec.average_speed - speed) <= options.speed_tolerance:
+        return rec, slope
+    if slope is None or not (math.isfinite(slope) and slope != 0):
+        with captured_stderr():
+            _, _, dS, dH = (np.array(x, float).ravel() for x in engine.speed_jacobian(rec.unknowns(), p))
+        slope = dS[0] - dS[3] * dH[0] / dH[3]  # total dS/dtau, liftoff time by the implicit function theorem
+    ta, Sa, T = rec.torque, rec.average_speed, rec.stance_time
+    best = abs(Sa - speed)
+    tb = ta - (Sa - speed) / slope
+    for _ in range(options.max_iter):
+        q = _quick_liftoff(engine, options, tb, v[0], v[1], p, T)
+        if q is None:
+            try:
+                r = _stride(engine, options, tb, v, p, params, stride)
+                q = (r.stance_time, r.average_speed)
+            except BodyFellError:
+                tb = 0.5 * (ta + tb)  # back off towards the last good trial
+                continue
+        T, Sb = q
+        best = min(best, abs(Sb - speed))
+        if abs(Sb - speed) <= options.speed_tolerance or abs(tb - ta) <= 1e-11 * abs(tb):
+            break
+        if Sb != Sa:
+            slope = (Sb - Sa) / (tb - ta)
+        ta, Sa, tb = tb, Sb, tb - (Sb - speed) / slope
+    rec = _stride(engine, options, tb, v, p, params, stride)
+    if not abs(rec.average_speed - speed) <= 100 * options.speed_tolerance:
+        raise RegulatorError(
+            f"no torque gives the target average speed {speed:g} m/s from touchdown velocity "
+            f"({v[0]:.4g}, {v[1]:.4g}) m/s (closest {rec.average_speed:.6g} m/s at {rec.torque:.6g} N m)",
+            stride=stride, best_residual=best)
+    return rec, slope
 
 
 def _check_inputs(params, n_strides, touchdown_velocity, torque, regulator, speed, gain, options):
@@ -502,10 +552,10 @@ def simulate(params, n_strides, touchdown_velocity, torque, *, regulator="none",
                                                     speed, gain, options)
     engine = _engine(params.damping_model, options.integrator, options.chunk_points)
     p = np.array(params.vector(), float)
-    strides = []
+    strides, slope = [], None
     for i in range(n):
         if regulator == "solve":
-            rec = _solve_torque(engine, options, tau, v, p, params, speed, i)
+            rec, slope = _solve_torque(engine, options, tau, v, p, params, speed, i, slope)
         else:
             rec = _stride(engine, options, tau, v, p, params, i)
         strides.append(rec)

@@ -1,0 +1,224 @@
+"""Stride-by-stride simulation (the paper's method), its CLI, and the torque-gap investigation."""
+
+import csv
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from hipslip_casadi import Parameters, ParameterError, solve_gait
+from hipslip_casadi.cli import main
+from hipslip_casadi.simulation import (
+    BodyFellError,
+    RegulatorError,
+    SimulationOptions,
+    proportional_multipliers,
+    simulate,
+)
+
+
+@pytest.fixture(scope="module")
+def gait():
+    return solve_gait(Parameters())
+
+
+@pytest.fixture(scope="module")
+def perturbed_start(gait):
+    vx, vy = gait.touchdown_velocity
+    return (vx, 1.05 * vy), 1.05 * gait.torque
+
+
+@pytest.fixture(scope="module")
+def regulated(gait, perturbed_start):
+    v, tau = perturbed_start
+    return simulate(gait.parameters, 25, v, tau, regulator="solve", speed=3.0)
+
+
+def test_regulated_converges_to_fixed_point(gait, regulated):
+    """The paper's regulator from a perturbed start reaches the solver's fixed point."""
+    s = regulated.strides
+    assert abs(s[0].torque / gait.torque - 1) > 1e-2  # the start really is away from the fixed point
+    for rec in s:
+        assert rec.average_speed == pytest.approx(3.0, abs=1e-9)  # every stride regulated to 3 m/s
+    last = s[-1]
+    assert abs(last.torque / gait.torque - 1) < 1e-6
+    assert math.hypot(last.touchdown_vx - gait.touchdown_velocity[0],
+                      last.touchdown_vy - gait.touchdown_velocity[1]) < 1e-6
+    assert last.stance_time == pytest.approx(gait.stance_time, abs=1e-7)
+    assert last.positive_work == pytest.approx(gait.positive_work, rel=1e-6)
+    # it converges at the rate of the regulated multiplier (about -0.32): alternating, ratio matches
+    mu = gait.regulated_multipliers[0][0]
+    e = regulated.torques[:12] - gait.torque
+    ratios = e[4:12] / e[3:11]
+    assert np.all(ratios < 0)
+    assert np.median(ratios) == pytest.approx(mu, abs=0.02)
+
+
+def test_open_loop_from_fixed_point_stays(gait):
+    sim = simulate(gait.parameters, 8, gait.touchdown_velocity, gait.torque)
+    dev = np.abs(sim.touchdown_velocities - np.array(gait.touchdown_velocity)).max()
+    assert dev < 1e-7
+    assert np.all(np.abs(sim.average_speeds - 3.0) < 1e-7)
+    assert sim.strides[0].stance_time == pytest.approx(gait.stance_time, abs=1e-9)  # first zero of eq (11)
+    assert np.all(sim.torques == gait.torque)
+
+
+def test_open_loop_perturbed_converges_to_gait_at_same_torque(gait, perturbed_start):
+    """Open loop keeps the torque: it settles on the periodic gait of that torque, not at 3 m/s."""
+    v, tau = perturbed_start
+    sim = simulate(gait.parameters, 40, v, tau, regulator="none")
+    vel = sim.touchdown_velocities
+    assert np.abs(vel[-1] - vel[-2]).max() < 1e-8  # a periodic gait
+    assert abs(sim.strides[-1].average_speed - 3.0) > 0.02  # speed not controlled (5% more torque: faster)
+    # it is the solver's gait at that torque: solve for the speed that this torque gives
+    other = solve_gait(gait.parameters, speed=sim.strides[-1].average_speed, initial_guess=gait)
+    assert other.torque == pytest.approx(tau, rel=1e-7)
+    assert np.allclose(other.touchdown_velocity, vel[-1], atol=1e-7)
+
+
+def test_proportional_regulator_converges(gait, perturbed_start):
+    v, tau = perturbed_start
+    mult = proportional_multipliers(gait, 40.0)
+    rate = math.hypot(*mult[0])
+    assert rate < 0.8  # predicted by the linearised closed loop
+    assert math.hypot(*proportional_multipliers(gait, 0.0)[0]) == pytest.approx(1.0, abs=1e-9)  # torque neutral
+    sim = simulate(gait.parameters, 70, v, tau, regulator="proportional", gain=40.0)
+    assert abs(sim.strides[-1].torque / gait.torque - 1) < 1e-6
+    assert sim.strides[-1].average_speed == pytest.approx(3.0, abs=1e-6)
+    # the next torque follows the rule
+    s = sim.strides
+    assert s[1].torque == pytest.approx(s[0].torque + 40.0 * (3.0 - s[0].average_speed), rel=1e-14)
+    # the error shrinks at about the predicted rate
+    e = np.abs(sim.torques - gait.torque)
+    assert (e[60] / e[20]) ** (1 / 40) == pytest.approx(rate, abs=0.05)
+
+
+def test_energy_per_stride_is_kinetic_energy_change(regulated):
+    for rec in regulated.strides[:6]:
+        balance = rec.net_work - rec.damper_dissipation - rec.spring_energy_at_liftoff
+        assert balance == pytest.approx(rec.kinetic_energy_change, abs=1e-5)  # J; work ~130 J
+    assert abs(regulated.strides[0].kinetic_energy_change) > 1.0  # the transient really exchanges energy
+
+
+def test_liftoff_is_first_zero(gait, regulated):
+    from hipslip_casadi.simulation import stance_forces
+
+    rec = regulated.strides[0]
+    f = stance_forces(gait.parameters, rec, n=400)
+    assert np.all(f["F_y"][1:-1] > 0)
+    assert abs(f["F_y"][-1]) < 1e-6 * gait.parameters.mass * gait.parameters.gravity
+
+
+@pytest.mark.parametrize("kwargs, pattern", [
+    (dict(n_strides=0), r"n_strides must be an integer in \[1, 100000\]"),
+    (dict(n_strides=2.5), r"n_strides must be an integer"),
+    (dict(n_strides=True), r"n_strides must be an integer"),
+    (dict(regulator="pid"), r"regulator must be one of none, solve, proportional"),
+    (dict(gain=-1.0), r"gain must be in \(0, 1e\+06\) N m per m/s"),
+    (dict(speed=0.0), r"speed must be in \(0, 100\) m/s"),
+    (dict(torque=-5.0), r"torque must be in \(0, 100000\) N m"),
+    (dict(touchdown_velocity=(3.0, 0.5)), r"touchdown_vy must be in \(-100, 0\)"),
+    (dict(touchdown_velocity=(3.0,)), r"touchdown_velocity must be a pair"),
+    (dict(params="nominal"), r"params must be a hipslip_casadi.Parameters"),
+    (dict(options=1), r"options must be a SimulationOptions"),
+])
+def test_bad_inputs(gait, kwargs, pattern):
+    args = dict(params=gait.parameters, n_strides=3, touchdown_velocity=gait.touchdown_velocity,
+                torque=gait.torque)
+    args.update(kwargs)
+    with pytest.raises(ParameterError, match=pattern):
+        simulate(args.pop("params"), args.pop("n_strides"), args.pop("touchdown_velocity"), args.pop("torque"),
+                 **args)
+
+
+def test_bad_options():
+    with pytest.raises(ParameterError, match=r"search_interval must be in \(0, 0.05\]"):
+        SimulationOptions(search_interval=0.1)
+    with pytest.raises(ParameterError, match=r"chunk_points must be an integer >= 5"):
+        SimulationOptions(chunk_points=2)
+
+
+def test_falling_start(gait):
+    with pytest.raises(BodyFellError, match=r"stride 0: liftoff at height .* below the touchdown height"):
+        simulate(gait.parameters, 5, (3.0, -3.0), gait.torque)
+    with pytest.raises(RegulatorError, match=r"stride 0: no torque found"):
+        simulate(gait.parameters, 5, (3.0, -3.0), gait.torque, regulator="solve")
+    # a tiny torque on a slow, flat landing: the body never lifts off again in time
+    with pytest.raises(BodyFellError, match=r"stride 0: "):
+        simulate(gait.parameters, 3, (0.3, -0.05), 1.0, options=SimulationOptions(max_stance_time=0.5))
+
+
+def test_cli_simulate_writes_and_json(capsys, tmp_path):
+    out = tmp_path / "sim"
+    code = main(["simulate", "--strides", "6", "--out", str(out), "--json"])
+    stdout, _ = capsys.readouterr()
+    assert code == 0
+    rows = json.loads(stdout)
+    assert len(rows) == 6 and rows[0]["stride"] == 0
+    assert all(abs(r["average_speed"] - 3.0) < 1e-9 for r in rows)
+    assert sorted(p.name for p in out.iterdir()) == ["com_path.png", "ground_force.png", "simulation.json",
+                                                      "speed_torque.png", "strides.csv"]
+    with open(out / "strides.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert float(table[-1]["torque"]) == pytest.approx(rows[-1]["torque"], rel=1e-15)
+    summary = json.loads((out / "simulation.json").read_text())
+    assert summary["inputs"]["regulator"] == "solve"
+    assert summary["inputs"]["start_torque"] == pytest.approx(1.05 * summary["fixed_point"]["torque"], rel=1e-12)
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--strides", "0"], r"strides must be in \[1, 100000\]"),
+    (["--strides", "2.5"], r"strides must be an integer"),
+    (["--regulator", "pid"], r"regulator must be one of none, solve, proportional"),
+    (["--gain", "x"], r"gain must be a real number"),
+    (["--perturb", "0.9"], r"perturb must be in \[-0.5, 0.5\]"),
+    (["--touchdown-vx", "3"], r"give both --touchdown-vx and --touchdown-vy"),
+    (["--touchdown-vx", "3", "--touchdown-vy", "1"], r"touchdown_vy must be in \(-100, 0\)"),
+    (["--torque", "-1"], r"torque must be in \(0, 100000\) N m"),
+])
+def test_cli_bad_input(capsys, tmp_path, args, pattern):
+    out = tmp_path / "never"
+    code = main(["simulate", "--out", str(out), *args])
+    _, err = capsys.readouterr()
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and re.search(pattern, err)
+    assert not out.exists()
+
+
+def test_cli_fall_exit_1(capsys, tmp_path):
+    out = tmp_path / "never"
+    code = main(["simulate", "--touchdown-vx", "3", "--touchdown-vy", "-3", "--regulator", "none",
+                 "--out", str(out)])
+    _, err = capsys.readouterr()
+    assert code == 1 and "stride 0" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_torque_gap_section():
+    from hipslip_studies import teunissen2007 as T
+    from hipslip_studies.torque_gap import torque_gap_markdown, torque_gap_results
+    from hipslip_casadi.study import solve_cases
+
+    rows = T.table_rows(solve_cases(T.cases()))
+    res = torque_gap_results(rows)
+    base = res["definitions"]["stride"]
+    # the fixed-point line is the report's own numbers
+    dev = [r["torque_deviation_percent"] for r in rows]
+    assert base["torque_max"] == pytest.approx(dev[int(np.argmax(np.abs(dev)))], abs=1e-12)
+    assert base["torque_mean"] == pytest.approx(np.mean(dev), abs=1e-12)
+    # every definition's gaits verified
+    for name, d in res["definitions"].items():
+        assert d["residual_max"] <= 1e-9, name
+        assert d["n_cases"] >= 20, name
+    # the regulation converges: transients shrink with the number of strides
+    tr = res["transient"]["max_abs_percent"]
+    assert tr[10] < 0.05 * tr[1]
+    # the paper's torques, open loop, give the paper's % work closely, at speeds above 3 m/s on average
+    eq = res["equivalent"]["speed"]
+    assert abs(eq["work_max"]) < abs(base["work_max"])
+    assert eq["mean"] > 3.0
+    md = torque_gap_markdown(rows, results=res)
+    assert md.startswith("## Why the paper's torques are higher")
+    assert f"{base['torque_max']:+.2f}%" in md and "### Conclusion" in md
