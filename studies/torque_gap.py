@@ -56,10 +56,10 @@ PERTURB = 0.05
 DEFINITIONS = {
     "stride": ("touchdown to touchdown (paper's definition, our fixed point)", "step length / stride time"),
     "stance_mean_vx": ("mean horizontal velocity over stance", "(x_lo - x_td) / T_s"),
-    "stance_mean_speed": ("mean speed over stance", "∫|v| dt / T_s over stance"),
-    "stride_mean_speed": ("mean speed over the stride", "∫|v| dt / stride time"),
+    "stance_mean_speed": ("mean speed over stance", "∫ ‖v‖ dt / T_s over stance"),
+    "stride_mean_speed": ("mean speed over the stride", "∫ ‖v‖ dt / stride time"),
     "touchdown_vx": ("horizontal touchdown velocity (= flight vx = mean of vx at touchdown and liftoff)", "vx_td"),
-    "touchdown_speed": ("touchdown speed v0", "|v_td|"),
+    "touchdown_speed": ("touchdown speed v0", "‖v_td‖"),
     "liftoff_leg_force": ("stride average, liftoff read as leg force F_L = 0 instead of eq (11)",
                           "step length / stride time"),
 }
@@ -393,8 +393,9 @@ def torque_gap_markdown(rows=None, *, results=None):
         "same number on a periodic gait (each spans exactly one period), as does the distance between "
         "consecutive foot placements over the stride time; the horizontal velocity at liftoff, in flight, or "
         "averaged over touchdown and liftoff equals vx at touchdown (flight keeps vx, and the gait is periodic). "
-        "Cases without a gait under a measure have none that lifts off above touchdown height (or, for the "
-        "leg-force reading, none with the leg force positive through stance).",
+        "Where a measure has fewer than 40 cases, its solution there is not a gait (it lifts off below touchdown "
+        "height, or for the leg-force reading the force reaches zero before the imposed liftoff), and a setting "
+        "whose 100/100 case has none drops out of the comparison.",
         "",
         f"The closest measure is *{DEFINITIONS[best][0]}*: mean |torque deviation| "
         f"{d[best]['torque_mean_abs']:.2f}% against {base['torque_mean_abs']:.2f}% for the paper's own definition, "
