@@ -18,9 +18,9 @@ What is computed, for the 40 Table 2 cases (10 conditions x 4 stiffness settings
    equals vx at touchdown because flight keeps vx) are not solved separately.
 2. **Regulation.** The paper's regulator (torque re-solved each stride for
    3 m/s touchdown to touchdown, :func:`hipslip_casadi.simulation.simulate`
-   with ``regulator="solve"``) is run for every case from the nominal
-   (100/100) gait of its setting, and the torque read off after N strides is
-   compared with the fixed point.
+   with ``regulator="solve"``) is run for every case from its fixed point with
+   the torque and touchdown vy 5% higher, and the torque read off after N
+   strides is compared with the fixed point.
 3. **Equivalent parameters.** The open-loop periodic gait at the paper's
    torque: its stride-average speed, and the landing angle that would give the
    paper's torque at 3 m/s.
