@@ -66,7 +66,7 @@ from .exceptions import (
     ResidualNaNError,
     ResidualToleranceError,
 )
-from .gait_solver import GaitGuess, GaitResult, _from_path, _to_path, multipliers_of, reference_start
+from .gait_solver import GaitGuess, GaitResult, _from_path, _to_path, reference_start
 from .parameters import DAMPING_MODELS, Parameters, check_speed
 from .stride_map import RESIDUAL_NAMES
 
@@ -149,8 +149,8 @@ class FastOptions:
         Acceptance threshold on the max-norm of the re-evaluated residual
         (m/s and body weights), default 1e-9 as in :class:`SolverOptions`.
     newton_tolerance : float
-        Newton stops when the max-norm residual is below this, default 1e-12
-        (<= residual_tolerance).
+        Newton stops when the max-norm residual is below this, default 1e-11 (as the
+        rootfinder_tolerance of SolverOptions; <= residual_tolerance).
     max_iter : int
         Newton iterations per solve, in [1, 1000]; default 50.
     continuation_step : float
@@ -174,7 +174,7 @@ class FastOptions:
 
     steps: int = 40
     residual_tolerance: float = 1e-9
-    newton_tolerance: float = 1e-12
+    newton_tolerance: float = 1e-11
     max_iter: int = 50
     continuation_step: float = 0.1
     min_continuation_step: float = 1e-4
@@ -205,12 +205,16 @@ class FastOptions:
 def cache_dir(options=None):
     """The folder where compiled libraries are cached (resolved now, absolute)."""
     explicit = None if options is None else options.cache_dir
+    return _resolve_cache_dir(None if explicit is None else os.fspath(explicit), os.environ.get(CACHE_ENV),
+                              os.environ.get("XDG_CACHE_HOME"), os.environ.get("HOME"))
+
+
+@functools.lru_cache(maxsize=64)
+def _resolve_cache_dir(explicit, env, xdg, home):
     if explicit is not None:
         return Path(explicit).expanduser().resolve()
-    env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env).expanduser().resolve()
-    xdg = os.environ.get("XDG_CACHE_HOME")
     base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
     return (base / "hipslip-casadi").resolve()
 
@@ -219,11 +223,13 @@ def cache_dir(options=None):
 # symbolic functions
 
 
-def _rk_step_function(damping_model, steps):
-    """One Runge-Kutta step with sensitivities: ``(x[23], u[8]) -> (x_next[23], F_y_next)``.
+def _rk_step_function(damping_model, steps, detailed):
+    """One Runge-Kutta step with sensitivities, a CasADi SX Function ``(x, u) -> x_next [, node force]``.
 
-    ``x`` = (z[4], quadratures[3], vec(dz/dw)[16]) with ``w = (tau, vx, vy, T_s)``;
-    ``u`` = (tau, T_s, p[6]). Time is scaled by ``T_s`` so the step is ``1/steps`` in ``s``.
+    ``x`` = (z[4], vec(dz/dw)[16]) with ``w = (tau, vx, vy, T_s)``, and with
+    ``detailed`` also the work quadratures[3] after z, and a second output
+    ``(F_y, dF_y/ds)`` at the new node; ``u`` = (tau, T_s, p[6]). Time is
+    scaled by ``T_s``, so a step is ``1/steps`` of the stance.
     """
     z = ca.SX.sym("z", 4)
     q = ca.SX.sym("q", 3)
@@ -235,9 +241,9 @@ def _rk_step_function(damping_model, steps):
 
     def f(y):
         rhs, quad = stance_ode(y[0:4], tau, pl, damping_model)
-        return Ts * ca.vertcat(rhs, quad)
+        return Ts * (ca.vertcat(rhs, quad) if detailed else rhs)
 
-    y = ca.vertcat(z, q)
+    y = ca.vertcat(z, q) if detailed else z
     k = []
     for i in range(len(_RK_B)):
         yi = y
@@ -250,14 +256,19 @@ def _rk_step_function(damping_model, steps):
         if b != 0:
             y_next = y_next + (h * float(b)) * ki
     z_next = y_next[0:4]
+    # exact derivative of the discrete step, applied to the sensitivities
     A = ca.jacobian(z_next, z)
     B = ca.jacobian(z_next, ca.vertcat(tau, Ts))
     S_next = ca.mtimes(A, S) + ca.horzcat(B[:, 0], ca.SX.zeros(4, 2), B[:, 1])
-    x = ca.vertcat(z, q, ca.vec(S))
+    x = ca.vertcat(y, ca.vec(S))
     u = ca.vertcat(tau, Ts, p)
     x_next = ca.vertcat(y_next, ca.vec(S_next))
-    return ca.Function(f"hipslip_rk6_step_{damping_model}", [x, u], [x_next, _node_force(z_next, tau, Ts, pl,
-                       damping_model)], ["x", "u"], ["x_next", "F_y"])
+    kind = "detailed" if detailed else "lean"
+    if not detailed:
+        return ca.Function(f"hipslip_rk6_{kind}_{damping_model}", [x, u], [x_next], ["x", "u"], ["x_next"])
+    force = _node_force(z_next, tau, Ts, pl, damping_model)
+    return ca.Function(f"hipslip_rk6_{kind}_{damping_model}", [x, u], [x_next, force], ["x", "u"],
+                       ["x_next", "force"])
 
 
 def _node_force(z, tau, Ts, pl, damping_model):
@@ -307,27 +318,35 @@ def _flight_function(damping_model):
 
 
 def _symbolic_functions(damping_model, steps):
-    """The ``newton`` and ``details`` CasADi functions (MX over the mapaccum'd step)."""
-    stepf = _rk_step_function(damping_model, steps)
-    stance = stepf.mapaccum(f"hipslip_stance_{damping_model}_{steps}", steps)
+    """The ``newton`` and ``details`` CasADi functions (MX over the mapaccum'd steps)."""
     flight = _flight_function(damping_model)
     w = ca.MX.sym("w", 4)
     p = ca.MX.sym("p", 6)
     speed = ca.MX.sym("speed")
     tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
     l0, beta = p[4], p[5]
+    u = ca.vertcat(tau, Ts, p)
     z0 = ca.vertcat(-l0 * ca.cos(beta), l0 * ca.sin(beta), vx, vy)
-    S0 = ca.DM([[0, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]])
-    x0 = ca.vertcat(z0, ca.DM.zeros(3, 1), ca.vec(S0))
-    X, Fy = stance(x0, ca.vertcat(tau, Ts, p))
-    xf = X[:, -1]
-    zf, qf, Sf = xf[0:4], xf[4:7], ca.reshape(xf[7:23], 4, 4)
-    fo = dict(zip(flight.name_out(), flight(zf, w, p, speed)))
-    J = ca.mtimes(fo["dr_dz"], Sf) + fo["dr_dw"]
+    S0 = ca.vec(ca.DM([[0, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]))  # dz0/dw
     suffix = f"{damping_model}_{steps}"
-    newton = ca.Function(f"hipslip_newton_{suffix}", [w, p, speed], [fo["residual"], J], ["w", "p", "speed"],
-                         ["r", "J"])
-    Fy0 = _node_force(z0, tau, Ts, [p[i] for i in range(6)], damping_model)
+
+    # Newton: residual, Jacobian and the Newton step, from the lean stance (no quadratures, no node forces)
+    lean = _rk_step_function(damping_model, steps, detailed=False).mapaccum(f"hipslip_stance_lean_{suffix}", steps)
+    xf = lean(ca.vertcat(z0, S0), u)[:, -1]
+    fo = dict(zip(flight.name_out(), flight(xf[0:4], w, p, speed)))
+    J = ca.mtimes(fo["dr_dz"], ca.reshape(xf[4:20], 4, 4)) + fo["dr_dw"]
+    r = fo["residual"]
+    newton = ca.Function(f"hipslip_newton_{suffix}", [w, p, speed], [r, J, -ca.solve(J, r)], ["w", "p", "speed"],
+                         ["r", "J", "dw"])
+
+    # details: every stride quantity and the vertical force at the nodes
+    full = _rk_step_function(damping_model, steps, detailed=True).mapaccum(f"hipslip_stance_full_{suffix}", steps)
+    X, force = full(ca.vertcat(z0, ca.DM.zeros(3, 1), S0), u)
+    xf = X[:, -1]
+    zf, qf = xf[0:4], xf[4:7]
+    fo = dict(zip(flight.name_out(), flight(zf, w, p, speed)))
+    J = ca.mtimes(fo["dr_dz"], ca.reshape(xf[7:23], 4, 4)) + fo["dr_dw"]
+    force = ca.horzcat(_node_force(z0, tau, Ts, [p[i] for i in range(6)], damping_model), force)
     values = {
         "liftoff_state": zf,
         "positive_work": qf[0],
@@ -335,8 +354,8 @@ def _symbolic_functions(damping_model, steps):
         "damper_dissipation": qf[2],
         **{n: fo[n] for n in DETAIL_OUTPUTS if n in fo},
         "jacobian": J,
-        "node_vertical_force": ca.horzcat(Fy0, Fy)[0, :].T,
-        "node_vertical_force_rate": ca.horzcat(Fy0, Fy)[1, :].T,
+        "node_vertical_force": force[0, :].T,
+        "node_vertical_force_rate": force[1, :].T,
     }
     details = ca.Function(f"hipslip_details_{suffix}", [w, p, speed], [values[n] for n in DETAIL_OUTPUTS],
                           ["w", "p", "speed"], list(DETAIL_OUTPUTS))
@@ -387,12 +406,13 @@ class CompiledGaitFunctions:
         """Per-thread input/output arrays bound to CasADi function buffers."""
         b = getattr(self._local, "b", None)
         if b is None:
-            b = {"w": np.zeros(4), "p": np.zeros(6), "speed": np.zeros(1), "r": np.zeros(4), "J": np.zeros(16)}
+            b = {"w": np.zeros(4), "p": np.zeros(6), "speed": np.zeros(1), "r": np.zeros(4), "J": np.zeros(16),
+                 "dw": np.zeros(4)}
             nbuf, nev = self.newton.buffer()
             for i, key in enumerate(("w", "p", "speed")):
                 nbuf.set_arg(i, memoryview(b[key]))
-            nbuf.set_res(0, memoryview(b["r"]))
-            nbuf.set_res(1, memoryview(b["J"]))
+            for i, key in enumerate(("r", "J", "dw")):
+                nbuf.set_res(i, memoryview(b[key]))
             out = {}
             dbuf, dev = self.details.buffer()
             for i, key in enumerate(("w", "p", "speed")):
@@ -413,6 +433,15 @@ class CompiledGaitFunctions:
         b["speed"][0] = speed
         b["nev"]()
         return b["r"].copy(), b["J"].reshape(4, 4, order="F").copy()
+
+    def newton_step(self, w, p, speed):
+        """Residual r[4] and Newton step dw = -J^-1 r[4] (new arrays; dw is NaN/inf if J is singular)."""
+        b = self._buffers()
+        b["w"][:] = w
+        b["p"][:] = p
+        b["speed"][0] = speed
+        b["nev"]()
+        return b["r"].copy(), b["dw"].copy()
 
     def evaluate(self, w, p, speed):
         """Every stride quantity of :data:`DETAIL_OUTPUTS` (floats or new arrays)."""
@@ -525,7 +554,7 @@ def compiled_gait_functions(damping_model="bilinear", options=None):
         raise ParameterError(f"options must be a FastOptions, got {type(options).__name__}")
     if damping_model not in DAMPING_MODELS:
         raise ParameterError(f"damping_model must be one of {', '.join(DAMPING_MODELS)}, got {damping_model!r}")
-    return _compiled(damping_model, options.steps, str(cache_dir(options)), options.compiler, options.optimization)
+    return _compiled(damping_model, options.steps, cache_dir(options), options.compiler, options.optimization)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -536,43 +565,42 @@ def _newton(funcs, w0, p, speed, options):
     """Newton's method with backtracking on the residual 2-norm.
 
     Returns (w, r, status, iterations); raises NonConvergenceError or ResidualNaNError.
+    NaN is tested on the sum of squares (NaN and inf propagate through it).
     """
     w = np.array(w0, float)
-    r, J = funcs.residual_jacobian(w, p, speed)
-    if not np.all(np.isfinite(r)):
+    r, dw = funcs.newton_step(w, p, speed)
+    ss = float(r.dot(r))
+    if not math.isfinite(ss):
         raise ResidualNaNError(
             "the residual is NaN at the starting point (the trial stride never returns to touchdown height)"
         )
-    rmax, rnorm = float(np.abs(r).max()), float(np.linalg.norm(r))
+    rmax = float(np.abs(r).max())
     best = rmax
     if rmax <= options.newton_tolerance:
         return w, r, "converged", 0
     for it in range(1, options.max_iter + 1):
-        if not np.all(np.isfinite(J)):
-            raise ResidualNaNError("the Jacobian is not finite", best_residual=best)
-        try:
-            dw = np.linalg.solve(J, -r)
-        except np.linalg.LinAlgError:
-            raise NonConvergenceError("the Jacobian of the gait equations is singular", best_residual=best) from None
+        if not math.isfinite(float(dw.dot(dw))):
+            raise NonConvergenceError("the Jacobian of the gait equations is singular", best_residual=best)
         lam = 1.0
         while True:
             wt = w + lam * dw
             if wt[3] > 0:
-                rt, Jt = funcs.residual_jacobian(wt, p, speed)
-                if np.all(np.isfinite(rt)) and np.linalg.norm(rt) <= (1.0 - 1e-4 * lam) * rnorm:
+                rt, dwt = funcs.newton_step(wt, p, speed)
+                sst = float(rt.dot(rt))
+                if math.isfinite(sst) and sst <= (1.0 - 1e-4 * lam) ** 2 * ss:
                     break
             lam *= 0.5
             if lam < 1e-3:
                 if rmax <= options.residual_tolerance:
-                    # no further decrease possible at round-off level; verification re-checks it
+                    # no further decrease at round-off level; the verification re-checks the residual
                     return w, r, "stagnated below residual_tolerance", it - 1
                 raise NonConvergenceError(
                     f"Newton's line search failed after {it} iterations (no decrease of the residual "
                     "along the Newton direction)",
                     best_residual=best,
                 )
-        w, r, J = wt, rt, Jt
-        rmax, rnorm = float(np.abs(r).max()), float(np.linalg.norm(r))
+        w, r, dw, ss = wt, rt, dwt, sst
+        rmax = float(np.abs(r).max())
         best = min(best, rmax)
         if rmax <= options.newton_tolerance:
             return w, r, "converged", it
@@ -657,11 +685,40 @@ def _peak(values, rates, steps):
             continue
         y0, y1, d0, d1 = values[j], values[j + 1], h * rates[j], h * rates[j + 1]
         a3, a2, a1 = 2 * y0 + d0 - 2 * y1 + d1, -3 * y0 - 2 * d0 + 3 * y1 - d1, d0
-        for u in np.roots([3 * a3, 2 * a2, a1]):
-            if abs(u.imag) < 1e-12 and 0.0 < u.real < 1.0:
-                u = u.real
-                peak = max(peak, float(((a3 * u + a2) * u + a1) * u + y0))
+        for u in _unit_roots(3.0 * a3, 2.0 * a2, a1):
+            peak = max(peak, float(((a3 * u + a2) * u + a1) * u + y0))
     return peak
+
+
+def _unit_roots(a, b, c):
+    """Real roots in (0, 1) of a u^2 + b u + c."""
+    if a == 0.0:
+        roots = [-c / b] if b != 0.0 else []
+    else:
+        disc = b * b - 4.0 * a * c
+        if disc < 0.0:
+            return []
+        q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+        roots = [q / a] + ([c / q] if q != 0.0 else [])
+    return [u for u in roots if 0.0 < u < 1.0]
+
+
+def _multipliers_2x2(M):
+    """Eigenvalues of a 2x2 matrix as (re, im) pairs, largest modulus first (as multipliers_of), closed form."""
+    a, b, c, d = float(M[0][0]), float(M[0][1]), float(M[1][0]), float(M[1][1])
+    half_tr = 0.5 * (a + d)
+    disc = (0.5 * (a - d)) ** 2 + b * c
+    if disc >= 0.0:
+        root = math.sqrt(disc)
+        big = half_tr + math.copysign(root, half_tr) if half_tr != 0.0 else root
+        det = a * d - b * c
+        small = det / big if big != 0.0 else half_tr - root
+        ev = [complex(big), complex(small)]
+    else:
+        root = math.sqrt(-disc)
+        ev = [complex(half_tr, root), complex(half_tr, -root)]
+    ev = sorted(ev, key=lambda z: (-abs(z), -z.imag))
+    return tuple((float(z.real), float(z.imag)) for z in ev)
 
 
 def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverified", iterations=None, steps=0,
@@ -692,13 +749,23 @@ def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverifie
     """
     t_start = time.perf_counter() if t_start is None else t_start
     options = FastOptions() if options is None else options
+    if not isinstance(options, FastOptions):
+        raise ParameterError(f"options must be a FastOptions, got {type(options).__name__}")
     if not isinstance(params, Parameters):
         raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
     speed = check_speed(speed)
     funcs = compiled_gait_functions(params.damping_model, options)
-    w = np.asarray(unknowns, float).ravel()
+    try:
+        w = np.asarray(unknowns, float).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(f"unknowns must be 4 real numbers (tau, vx, vy, T_s), got {unknowns!r}") from None
     if w.shape != (4,):
         raise ParameterError(f"unknowns must have 4 entries (tau, vx, vy, T_s), got {w.size}")
+    return _verify(funcs, params, speed, w, options, status, iterations, steps, t_start)
+
+
+def _verify(funcs, params, speed, w, options, status, iterations, steps, t_start):
+    """verify_gait_fast on validated inputs (w a float array of 4)."""
     if not np.all(np.isfinite(w)):
         raise ResidualNaNError("the candidate gait has non-finite unknowns")
     if w[3] <= 0:
@@ -706,7 +773,7 @@ def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverifie
     p = np.array(params.vector())
     out = funcs.evaluate(w, p, speed)
     r = out["residual"]
-    if not np.all(np.isfinite(r)):
+    if not math.isfinite(float(r.dot(r))):
         raise ResidualNaNError("the gait residual is NaN or infinite (the flight never reaches touchdown height?)")
     rmax = float(np.abs(r).max())
     if rmax > options.residual_tolerance:
@@ -740,10 +807,10 @@ def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverifie
     if not (out["next_velocity"][1] < 0):
         raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
     M_open, M_reg = _return_map_jacobians(out["jacobian"])
-    if not (np.all(np.isfinite(M_open)) and np.all(np.isfinite(M_reg))):
+    if not all(math.isfinite(v) for M in (M_open, M_reg) for row in M for v in row):
         raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
                                best_residual=rmax)
-    mult, mult_reg = multipliers_of(M_open), multipliers_of(M_reg)
+    mult, mult_reg = _multipliers_2x2(M_open), _multipliers_2x2(M_reg)
     vx, vy = float(w[1]), float(w[2])
     W = out["positive_work"]
     return GaitResult(
@@ -782,23 +849,28 @@ def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverifie
 
 
 def _return_map_jacobians(J):
-    """(M_open, M_regulated) from the residual Jacobian, as in StrideMap._build_return_map_jacobians.
+    """(M_open, M_regulated) as 2x2 nested lists from the residual Jacobian.
 
-    Residual rows: (P - v) (2), S - speed, H; columns (tau, vx, vy, T_s); P is
-    the next touchdown velocity, S the stride's average speed, H the liftoff condition.
+    The definitions of StrideMap._build_return_map_jacobians: residual rows
+    (P - v) (2), S - speed, H; columns (tau, vx, vy, T_s); P is the next
+    touchdown velocity, S the stride's average speed, H the liftoff condition.
+    M_open = P_v - P_T H_v / H_T; M_reg = P_v - [P_tau P_T] A^-1 [S_v; H_v],
+    A = [[S_tau, S_T], [H_tau, H_T]]. NaN where a denominator vanishes.
     """
-    J = np.asarray(J, float)
-    P_v = J[0:2, 1:3] + np.eye(2)
-    P_tau, P_T = J[0:2, 0:1], J[0:2, 3:4]
-    S_v, S_tau, S_T = J[2:3, 1:3], J[2, 0], J[2, 3]
-    H_v, H_tau, H_T = J[3:4, 1:3], J[3, 0], J[3, 3]
-    with np.errstate(all="ignore"):
-        M_open = P_v - P_T @ H_v / H_T
-        A = np.array([[S_tau, S_T], [H_tau, H_T]])
-        try:
-            M_reg = P_v - np.hstack([P_tau, P_T]) @ np.linalg.solve(A, np.vstack([S_v, H_v]))
-        except np.linalg.LinAlgError:
-            M_reg = np.full((2, 2), np.nan)
+    J = [[float(v) for v in row] for row in J]
+    P_v = [[J[0][1] + 1.0, J[0][2]], [J[1][1], J[1][2] + 1.0]]
+    P_tau, P_T = (J[0][0], J[1][0]), (J[0][3], J[1][3])
+    S_v, S_tau, S_T = (J[2][1], J[2][2]), J[2][0], J[2][3]
+    H_v, H_tau, H_T = (J[3][1], J[3][2]), J[3][0], J[3][3]
+    nan = float("nan")
+    M_open = [[P_v[i][j] - (P_T[i] * H_v[j] / H_T if H_T != 0.0 else nan) for j in range(2)] for i in range(2)]
+    det = S_tau * H_T - S_T * H_tau
+    if det == 0.0:
+        return M_open, [[nan, nan], [nan, nan]]
+    # X = A^-1 [S_v; H_v] (2x2), rows for tau and T_s
+    X_tau = [(H_T * S_v[j] - S_T * H_v[j]) / det for j in range(2)]
+    X_T = [(-H_tau * S_v[j] + S_tau * H_v[j]) / det for j in range(2)]
+    M_reg = [[P_v[i][j] - P_tau[i] * X_tau[j] - P_T[i] * X_T[j] for j in range(2)] for i in range(2)]
     return M_open, M_reg
 
 
@@ -868,5 +940,4 @@ def solve_gait_fast(params=None, speed=3.0, *, initial_guess=None, options=None)
             )
         w, status, it, steps = _continue(funcs, options, p0, v0, w0, p, speed)
         it += int(it0)
-    return verify_gait_fast(params, speed, w, options=options, status=status, iterations=it, steps=steps,
-                            t_start=t_start)
+    return _verify(funcs, params, speed, w, options, status, it, steps, t_start)
