@@ -187,7 +187,8 @@ def figures(rows):
 
 
 def report(rows, gaits, prov):
-    """The Markdown report: largest deviations, the 0%-body-weight extrapolation, provenance."""
+    """The Markdown report: largest deviations, the 0%-body-weight extrapolation, the torque gap, provenance."""
+    from hipslip_studies.torque_gap import torque_gap_markdown  # it builds on this module
     def worst(key):
         r = max(rows, key=lambda r: abs(r[key]))
         return r, r[key]
@@ -215,7 +216,7 @@ def report(rows, gaits, prov):
         "",
         "Our torques are the exact fixed points of the stride map (touchdown state repeats, "
         "step length / stride time = 3 m/s); the paper adjusted the torque stride to stride in simulation, "
-        "and its torques are mostly a few percent higher.",
+        "and its torques are mostly a few percent higher: see the section on why, below.",
         "",
         "## Supporting body weight (paper section 4.2)",
         "",
@@ -239,6 +240,8 @@ def report(rows, gaits, prov):
         f"{nominal.flight_time:.4f} s, positive work {nominal.positive_work:.3f} J per stride, energy balance "
         f"net work - (damper + spring at liftoff) = "
         f"{nominal.net_work - nominal.damper_dissipation - nominal.spring_energy_at_liftoff:.2e} J.",
+        "",
+        torque_gap_markdown(rows).rstrip(),
         "",
         "## Provenance",
         "",
