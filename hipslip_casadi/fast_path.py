@@ -492,7 +492,9 @@ def _compile(source, library, compiler, optimization):
                 f"compiling the fast-path C code failed ({' '.join(cmd[:4])} ... exit {proc.returncode}): "
                 f"{tail[:400]}; the CVODES path, hipslip_casadi.solve_gait, needs no compiler"
             )
-        os.replace(tmp_c, library.with_suffix(".c"))
+        os.chmod(tmp_c, 0o644)
+        os.chmod(tmp_so, 0o755)
+        os.replace(tmp_c, library.with_suffix(".c"))  # kept beside the library for inspection
         os.replace(tmp_so, library)
     except (OSError, subprocess.SubprocessError) as err:
         raise CompilationError(
@@ -595,7 +597,7 @@ def _newton(funcs, w0, p, speed, options):
                     # no further decrease at round-off level; the verification re-checks the residual
                     return w, r, "stagnated below residual_tolerance", it - 1
                 raise NonConvergenceError(
-                    f"Newton's line search failed after {it} iterations (no decrease of the residual "
+                    f"Newton's line search failed in iteration {it} (no decrease of the residual "
                     "along the Newton direction)",
                     best_residual=best,
                 )

@@ -1,0 +1,292 @@
+"""The compiled fast path: cross-validated against the CVODES path, its disk cache, its failure paths."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hipslip_casadi import (
+    GaitGuess,
+    GaitNotFoundError,
+    HipSlipError,
+    InvalidGaitError,
+    NonConvergenceError,
+    ParameterError,
+    Parameters,
+    ResidualNaNError,
+    ResidualToleranceError,
+    solve_gait,
+)
+from hipslip_casadi.fast_path import (
+    CompilationError,
+    FastOptions,
+    _generate_source,
+    _multipliers_2x2,
+    compiled_gait_functions,
+    solve_gait_fast,
+    verify_gait_fast,
+)
+from hipslip_casadi.gait_solver import multipliers_of
+from hipslip_casadi.study import solve_cases
+from hipslip_studies import teunissen2007
+
+TORQUE_RTOL = 1e-7  # issue 5: on every Table 2 gait
+# the CVODES path's own error (1e-10 tolerances) is ~2e-8 relative; the fast path's (40 steps of a
+# 6th-order method) is smaller, so 1e-7 on the other quantities of the gait as well
+RTOL = 1e-7
+MULTIPLIER_ATOL = 1e-6  # derivatives: CVODES sensitivities are not error-controlled in the gait solver
+# the CVODES path takes the peak vertical force as the largest of 401 samples (it underestimates the
+# true peak by up to ~3e-5 relative); the fast path interpolates its nodes (cubic Hermite)
+PEAK_RTOL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("fast-cache")
+
+
+@pytest.fixture(scope="module")
+def options(cache):
+    return FastOptions(cache_dir=str(cache))
+
+
+@pytest.fixture(scope="module")
+def funcs(options):
+    return compiled_gait_functions("bilinear", options)
+
+
+@pytest.fixture(scope="module")
+def table(options, funcs):
+    """The 40 Table 2 gaits both ways, each warm-started from its neighbour (WARM_FROM)."""
+    cases = teunissen2007.cases()
+    cvodes = solve_cases(cases)
+    fast = {}
+    for case in cases:
+        fast[case.key] = solve_gait_fast(case.params, case.speed, initial_guess=fast.get(case.warm_from),
+                                         options=options)
+    return cases, cvodes, fast
+
+
+def test_torque_agrees_with_cvodes_on_every_table2_gait(table):
+    cases, cvodes, fast = table
+    assert len(cases) == 40
+    dev = {k: abs(fast[k].torque / cvodes[k].torque - 1.0) for k in cvodes}
+    worst = max(dev, key=dev.get)
+    assert dev[worst] <= TORQUE_RTOL, (worst, dev[worst])
+
+
+def test_every_fast_gait_is_verified_and_complete(table):
+    cases, cvodes, fast = table
+    for case in cases:
+        g, ref = fast[case.key], cvodes[case.key]
+        assert g.solver == "compiled"
+        assert g.status == "converged"
+        assert isinstance(g.iterations, int) and g.iterations >= 1
+        assert g.residual <= 1e-9
+        assert max(abs(v) for v in g.residual_vector) == pytest.approx(g.residual, rel=0, abs=0)
+        assert g.continuation_steps == ref.continuation_steps  # same warm starts, same continuation
+        assert g.parameters == case.params and g.speed == case.speed
+        d = g.to_dict()
+        assert json.loads(json.dumps(d))["solver"] == "compiled"
+        assert all(v is not None for v in d.values())
+
+
+def test_gait_quantities_agree_with_cvodes(table):
+    _, cvodes, fast = table
+    for key, ref in cvodes.items():
+        g = fast[key]
+        for name in ("stance_time", "flight_time", "stride_time", "step_length", "touchdown_speed",
+                     "positive_work", "net_work", "damper_dissipation", "spring_energy_at_liftoff",
+                     "liftoff_leg_length", "liftoff_leg_angle"):
+            assert getattr(g, name) == pytest.approx(getattr(ref, name), rel=RTOL), (key, name)
+        np.testing.assert_allclose(g.touchdown_velocity, ref.touchdown_velocity, rtol=RTOL)
+        np.testing.assert_allclose(g.liftoff_state, ref.liftoff_state, rtol=RTOL, atol=1e-8)  # m, m/s
+        np.testing.assert_allclose(g.floquet_multipliers, ref.floquet_multipliers, atol=MULTIPLIER_ATOL)
+        np.testing.assert_allclose(g.regulated_multipliers, ref.regulated_multipliers, atol=MULTIPLIER_ATOL)
+        assert (g.stable, g.regulated_stable) == (ref.stable, ref.regulated_stable)
+        assert g.peak_vertical_force == pytest.approx(ref.peak_vertical_force, rel=PEAK_RTOL)
+        # a sample cannot exceed the true peak; the interpolation error of 40 nodes is ~1e-6
+        assert g.peak_vertical_force >= ref.peak_vertical_force * (1 - 1e-5)
+
+
+def test_closed_form_multipliers_match_numpy():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        M = rng.normal(size=(2, 2))
+        np.testing.assert_allclose(_multipliers_2x2(M), multipliers_of(M), rtol=1e-12, atol=1e-14)
+    for M in ([[0.0, 0.0], [0.0, 0.0]], [[0.5, 1.0], [0.0, 0.5]], [[0.0, -0.3], [0.3, 0.0]]):
+        np.testing.assert_allclose(_multipliers_2x2(M), multipliers_of(M), rtol=1e-12, atol=1e-14)
+
+
+def test_default_start_and_cvodes_neighbour(options):
+    params = Parameters(stiffness=12_000.0, gravity=8.0)
+    ref = solve_gait(params)
+    g = solve_gait_fast(params, options=options)  # continued from the reference gait
+    assert g.torque == pytest.approx(ref.torque, rel=TORQUE_RTOL)
+    near = params.replace(damping=19_000.0)
+    g2 = solve_gait_fast(near, initial_guess=ref, options=options)  # a CVODES GaitResult as neighbour
+    assert g2.torque == pytest.approx(solve_gait(near, initial_guess=ref).torque, rel=TORQUE_RTOL)
+    g3 = solve_gait_fast(params, initial_guess=ref.guess(), options=options)
+    assert g3.continuation_steps == 1 and g3.torque == pytest.approx(g.torque, rel=1e-10)
+
+
+def test_linear_damping_model_agrees_with_cvodes(options):
+    params = Parameters(damping_model="linear", damping=1500.0)
+    ref = solve_gait(params)
+    g = solve_gait_fast(params, options=options)
+    assert g.torque == pytest.approx(ref.torque, rel=TORQUE_RTOL)
+    np.testing.assert_allclose(g.floquet_multipliers, ref.floquet_multipliers, atol=MULTIPLIER_ATOL)
+
+
+def test_generated_code_loops_over_the_steps():
+    """mapaccum: the C source does not grow with the number of steps (no unrolled copies)."""
+    short, _, _ = _generate_source("bilinear", 8)
+    long, _, _ = _generate_source("bilinear", 400)
+    assert len(long) < 1.1 * len(short)  # only constants and work sizes differ
+    assert "for (i=0;i<400;++i)" in long
+
+
+def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs):
+    assert funcs.built  # this module's cache folder started empty
+    lib = funcs.library_path
+    assert lib.parent == cache and lib.exists()
+    before = {p.name: p.stat().st_mtime_ns for p in cache.iterdir()}
+    assert not [n for n in before if ".tmp" in n]  # built atomically: no temporary left behind
+    code = (
+        "import json, sys\n"
+        "from hipslip_casadi.fast_path import FastOptions, compiled_gait_functions, solve_gait_fast\n"
+        "f = compiled_gait_functions('bilinear', FastOptions(cache_dir=sys.argv[1]))\n"
+        "g = solve_gait_fast(options=FastOptions(cache_dir=sys.argv[1]))\n"
+        "print(json.dumps({'built': f.built, 'path': str(f.library_path), 'torque': g.torque}))\n"
+    )
+    env = dict(os.environ, HIPSLIP_CACHE_DIR=str(cache / "not-this-one"))  # the explicit option wins
+    out = subprocess.run([sys.executable, "-c", code, str(cache)], capture_output=True, text=True, env=env,
+                         check=True, timeout=120)
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert info["built"] is False
+    assert info["path"] == str(lib)
+    assert {p.name: p.stat().st_mtime_ns for p in cache.iterdir()} == before  # compiler not invoked
+    assert not (cache / "not-this-one").exists()
+    assert compiled_gait_functions("bilinear", FastOptions(cache_dir=str(cache))) is funcs  # in-process cache
+
+
+def test_cache_dir_from_environment(tmp_path, monkeypatch, funcs):
+    monkeypatch.setenv("HIPSLIP_CACHE_DIR", str(tmp_path / "env-cache"))
+    from hipslip_casadi.fast_path import cache_dir
+
+    assert cache_dir(FastOptions()) == (tmp_path / "env-cache").resolve()
+    assert cache_dir(FastOptions(cache_dir=str(funcs.library_path.parent))) == funcs.library_path.parent
+
+
+def test_missing_compiler_raises_compilation_error(tmp_path):
+    opts = FastOptions(cache_dir=str(tmp_path / "c"), compiler="hipslip-no-such-compiler")
+    with pytest.raises(CompilationError, match="'hipslip-no-such-compiler' not found on PATH.*CVODES path"):
+        solve_gait_fast(options=opts)
+    assert issubclass(CompilationError, HipSlipError)
+    assert not (tmp_path / "c").exists() or not list((tmp_path / "c").iterdir())
+
+
+def test_failing_compiler_raises_compilation_error(tmp_path):
+    fake = tmp_path / "fakecc"
+    fake.write_text("#!/bin/sh\necho 'fakecc: error: boom' >&2\nexit 3\n")
+    fake.chmod(0o755)
+    opts = FastOptions(cache_dir=str(tmp_path / "c"), compiler=str(fake))
+    with pytest.raises(CompilationError, match=r"compiling the fast-path C code failed .*exit 3.*boom"):
+        compiled_gait_functions("bilinear", opts)
+    assert not list((tmp_path / "c").iterdir())  # nothing half-written left in the cache
+
+
+def test_unwritable_cache_raises_compilation_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(CompilationError, match="cannot write to the fast-path cache folder"):
+        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(blocker / "sub")))
+
+
+def test_corrupt_cached_library_raises_compilation_error(tmp_path, funcs):
+    folder = tmp_path / "c"
+    folder.mkdir()
+    (folder / funcs.library_path.name).write_bytes(b"not a shared library")
+    with pytest.raises(CompilationError, match="loading the compiled fast-path library .* delete it to rebuild"):
+        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder)))
+
+
+def test_nan_residual_raises(options):
+    # a stance of 0.5 s: the body never comes back up to touchdown height
+    with pytest.raises(ResidualNaNError, match="residual is NaN at the starting point"):
+        solve_gait_fast(initial_guess=GaitGuess(210.0, 3.15, -0.73, 0.5), options=options)
+
+
+def test_non_convergence_raises(options):
+    opts = FastOptions(cache_dir=options.cache_dir, max_iter=1)
+    with pytest.raises(NonConvergenceError, match="did not converge in 1 iterations") as err:
+        solve_gait_fast(initial_guess=GaitGuess(250.0, 3.3, -0.6, 0.21), options=opts)
+    assert err.value.best_residual > 1e-9
+
+
+def test_continuation_failure_names_where_it_stalled(options):
+    # the family of the reference gait ends near 2 m/s (the CVODES path stops there too)
+    with pytest.raises(NonConvergenceError, match=r"could not be followed past speed=2\.\d+ .*initial_guess"):
+        solve_gait_fast(Parameters(), speed=0.3, options=options)
+    with pytest.raises(GaitNotFoundError, match="could not be followed past speed="):
+        solve_gait(Parameters(), speed=0.3)
+
+
+def test_spurious_root_is_rejected_by_verification(options):
+    """From a long stance guess Newton finds a root whose liftoff is a later zero of eq (11)."""
+    with pytest.raises(InvalidGaitError, match="before the imposed liftoff .*not the first zero"):
+        solve_gait_fast(initial_guess=GaitGuess(210.0, 3.15, -0.73, 0.3), options=options)
+
+
+def test_verification_rejects_perturbed_points(table, options):
+    _, _, fast = table
+    g = fast[("100/100", "k=10kN/m")]
+    params, w = g.parameters, g.unknowns()
+    assert verify_gait_fast(params, 3.0, w, options=options).torque == g.torque
+    with pytest.raises(ResidualToleranceError, match="exceeds residual_tolerance"):
+        verify_gait_fast(params, 3.0, w + [1e-4, 0, 0, 0], options=options)
+    with pytest.raises(ResidualToleranceError, match="worst equation: vertical force at liftoff"):
+        verify_gait_fast(params, 3.0, w * [1, 1, 1, 1 + 1e-6], options=options)
+    loose = FastOptions(cache_dir=options.cache_dir, residual_tolerance=1.0)
+    with pytest.raises(InvalidGaitError, match="not the first zero of eq"):
+        verify_gait_fast(params, 3.0, w * [1, 1, 1, 1.1], options=loose)
+    with pytest.raises(InvalidGaitError, match="stance time must be positive"):
+        verify_gait_fast(params, 3.0, w * [1, 1, 1, -1], options=options)
+    with pytest.raises(ResidualNaNError, match="non-finite unknowns"):
+        verify_gait_fast(params, 3.0, [math.nan, *w[1:]], options=options)
+    with pytest.raises(ParameterError, match="unknowns must have 4 entries"):
+        verify_gait_fast(params, 3.0, w[:3], options=options)
+
+
+def test_input_validation(table, options):
+    _, _, fast = table
+    with pytest.raises(ParameterError, match="params must be a hipslip_casadi.Parameters"):
+        solve_gait_fast({"mass": 60}, options=options)
+    with pytest.raises(ParameterError, match=r"speed must be in \(0, 100\) m/s"):
+        solve_gait_fast(Parameters(), speed=-1.0, options=options)
+    with pytest.raises(ParameterError, match="options must be a FastOptions"):
+        solve_gait_fast(Parameters(), options={"steps": 40})
+    with pytest.raises(ParameterError, match="initial_guess must be None, a GaitResult or a GaitGuess"):
+        solve_gait_fast(Parameters(), initial_guess=[210, 3.1, -0.7, 0.2], options=options)
+    with pytest.raises(ParameterError, match="initial_guess has damping_model 'bilinear'"):
+        solve_gait_fast(Parameters(damping_model="linear", damping=1000.0),
+                        initial_guess=fast[("100/100", "k=10kN/m")], options=options)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"steps": 3}, r"steps must be an integer in \[4, 2000\]"),
+    ({"steps": 40.0}, "steps must be an integer"),
+    ({"max_iter": 0}, r"max_iter must be an integer in \[1, 1000\]"),
+    ({"residual_tolerance": -1e-9}, "residual_tolerance must be a positive finite number"),
+    ({"newton_tolerance": 1e-6}, "newton_tolerance .* must not exceed residual_tolerance"),
+    ({"optimization": "-O9"}, "optimization must be one of -O1, -O2, -O3"),
+    ({"compiler": ""}, "compiler must be a non-empty command name"),
+    ({"cache_dir": 5}, "cache_dir must be a path or None"),
+])
+def test_fast_options_validation(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        FastOptions(**kwargs)
