@@ -1188,8 +1188,8 @@ def heatmap_figure(spec, rows, ref_index, x, y, quantity):
     xs, ys = np.asarray(ax_x.display_values), np.asarray(ax_y.display_values)
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.subplots()
-    cmap = matplotlib.colormaps["viridis" if quantity == "percent_positive_work" else "RdYlBu_r"].copy()
-    cmap.set_bad("0.8")
+    cmap = matplotlib.colormaps["viridis" if quantity == "percent_positive_work" else "RdYlBu_r"]
+    cmap = cmap.with_extremes(bad="0.8")
     finite = Z[np.isfinite(Z)]
     norm = None
     if quantity == "max_multiplier" and finite.size and finite.min() < 1.0 < finite.max():
@@ -1200,14 +1200,13 @@ def heatmap_figure(spec, rows, ref_index, x, y, quantity):
     fig.colorbar(mesh, ax=ax, label=label)
     if quantity == "max_multiplier" and norm is not None and Z.shape[0] > 1 and Z.shape[1] > 1:
         ax.contour(xs, ys, np.ma.masked_invalid(Z), levels=[1.0], colors="k", linewidths=1.2)
-    ax.plot(xs[ref_index[ix]], ys[ref_index[iy]], "w*", ms=12, mec="k", label="reference point")
+    ax.plot(xs[ref_index[ix]], ys[ref_index[iy]], "w*", ms=12, mec="k")
     ax.set_xlabel(ax_x.label)
     ax.set_ylabel(ax_y.label)
     others = [f"{a.name} = {a.display_values[ref_index[k]]:g}" for k, a in enumerate(spec.axes) if k not in (ix, iy)]
     n_fail = int(np.isnan(Z).sum())
-    ax.set_title(f"{label}\n{len(finite)} verified gaits, {n_fail} without a gait (grey)"
-                 + (f"; {', '.join(others)}" if others else ""), fontsize=9)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{label}\n{len(finite)} verified gaits, {n_fail} without a gait (grey); star: reference point"
+                 + (f"\nat {', '.join(others)}" if others else ""), fontsize=9)
     return fig
 
 
@@ -1296,7 +1295,8 @@ def _report(spec, summary, rows, hm):
     for a in spec.axes:
         vals = a.display_values
         lines.append(f"| {a.label} | {len(vals)} | {vals[0]:g} | {vals[-1]:g} |")
-    fixed = ", ".join(f"{k} = {v:g}" for k, v in spec.fixed) or "the defaults of Parameters (Table 1) and 3 m/s"
+    fixed = ", ".join(f"landing_angle_deg = {math.degrees(v):g}" if k == "landing_angle" else f"{k} = {v:g}"
+                      for k, v in spec.fixed) or "the defaults of Parameters (Table 1) and 3 m/s"
     lines += ["", f"Fixed: {fixed}; damping model {spec.damping_model}. Lines of the continuation run along "
               f"{spec.axes[-1].name}.", "", "## Results", ""]
     text = f"{summary['points']} points: {summary['verified_gaits']} verified gaits"
@@ -1319,7 +1319,7 @@ def _report(spec, summary, rows, hm):
         hi = max(ok, key=lambda r: r["percent_positive_work"])
 
         def where(r):
-            return ", ".join(f"{a.name} = {a.display_values[r[f'i_{a.name}']]:g}" for a in spec.axes)
+            return ", ".join(f"{a.label} = {a.display_values[r[f'i_{a.name}']]:g}" for a in spec.axes)
 
         lines += [f"* lowest % positive work {lo['percent_positive_work']:.1f} at {where(lo)}",
                   f"* highest {hi['percent_positive_work']:.1f} at {where(hi)}"]

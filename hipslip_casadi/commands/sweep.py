@@ -1,0 +1,196 @@
+"""``hipslip sweep``: a grid of verified gaits over any parameters, in parallel, resumable.
+
+    hipslip sweep --grid relative_stiffness=10:30:21 --grid gravity=0.2g0:1.5g0:14 --workers 2
+    hipslip sweep --config examples/sweep_example.toml --out results/sweep-example
+
+See :mod:`hipslip_casadi.sweep` for the continuation order, the journal and
+the reference point of ``percent_positive_work``. Writes, atomically and only
+when every point is done, ``sweep.csv`` (one row per point), ``summary.json``
+(spec, reference point, provenance), ``report.md`` and the heatmaps
+``percent_positive_work.png`` and ``max_multiplier.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+
+from ..exceptions import ParameterError
+from ..parameters import _check_real
+
+NAME = "sweep"
+HELP = "solve a grid of gaits over any parameters (continuation along grid lines, --workers / --scheduler), resumable"
+DEFAULT_OUT = "results/sweep"
+
+DESCRIPTION = """\
+Solve and verify a gait at every point of a grid over any parameters, each
+continued from a grid neighbour, and write a tidy CSV, heatmaps of % positive
+work and max |Floquet multiplier|, a summary (with provenance) and a report.
+
+Grid axes (repeat --grid; the continuation lines run along the LAST one):
+  NAME=START:STOP:N   N evenly spaced values, START and STOP included
+  NAME=V1,V2,...      explicit values, swept in this order
+  NAME=V              one value
+NAME is one of: mass (kg), gravity (m/s^2), stiffness (N/m), relative_stiffness
+(Krel = k l0/(m g)), damping (Ns/m^2 bilinear, Ns/m linear), landing_angle_deg
+(deg), landing_angle (rad), leg_length (m), speed (m/s); '-' may replace '_'.
+Gravity values may be multiples of g0 = 9.81 m/s^2 (0.2g0), mass values of
+m0 = 63.3 kg (1.2m0). Parameters not swept take the gait options below
+(default Table 1, k = 10 kN/m, 3 m/s). With --relative-stiffness (or a
+relative_stiffness axis) k = m g Krel / l0 follows mass and gravity at every
+point; otherwise k is held fixed.
+
+Or give the whole sweep in a TOML file (--config; see examples/sweep_example.toml):
+  [grid]   relative_stiffness = "10:30:21"   gravity = "0.2g0:1.5g0:14"
+  [fixed]  speed = 3.0 ...        (overrides the gait options)
+  damping_model, backend, heatmap = ["X", "Y"], reference = {NAME = VALUE}
+
+% positive work = 100 W / W_ref, W_ref the positive work at the reference
+point: the grid point nearest the fixed parameters, or --reference.
+
+An interrupted sweep (Ctrl-C, kill, crash) resumes when the same command is
+run again: finished points are journaled in OUT/.partial/ and not recomputed.
+"""
+
+EPILOG = """\
+examples:
+  hipslip sweep --grid relative_stiffness=10:30:21 --grid gravity=0.2g0:1.5g0:14 --workers 2
+  hipslip sweep --grid mass=0.8m0:1.5m0:8 --grid gravity=0.5g0,1g0 --relative-stiffness 20
+  hipslip sweep --config examples/sweep_example.toml --out results/sweep-example
+  hipslip sweep --config big.toml --scheduler tcp://10.0.0.5:8786   # dask.distributed workers
+exit status: 0 done, 1 a worker or the cluster failed (finished points stay journaled),
+2 invalid input (one line naming the parameter and its valid range)."""
+
+
+def add_arguments(parser):
+    from ..cli import add_gait_arguments
+
+    parser.description = DESCRIPTION
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    src = parser.add_argument_group("the grid (give --grid options or --config)")
+    src.add_argument("--grid", metavar="NAME=SPEC", action="append", default=None,
+                     help="one grid axis: NAME=START:STOP:N, NAME=V1,V2,... or NAME=V (repeat for more axes)")
+    src.add_argument("--config", metavar="FILE.toml", default=None, help="the sweep as a TOML file")
+    gait = parser.add_argument_group("fixed gait parameters (for the parameters not swept)")
+    add_gait_arguments(gait)
+    out = parser.add_argument_group("output and execution")
+    out.add_argument("--reference", metavar="NAME=VALUE[,...]", default=None,
+                     help="grid values of the reference point of %% positive work (default: nearest the fixed "
+                          "parameters)")
+    out.add_argument("--heatmap", metavar="X,Y", default=None,
+                     help="axes of the heatmaps (default the first two); other axes at the reference point")
+    out.add_argument("--workers", metavar="N", default="1", help="worker processes (default 1: this process)")
+    out.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                     help="run on a dask.distributed cluster (tcp://host:8786); needs the dask extra")
+    out.add_argument("--backend", default=None,
+                     help="cvodes (default, the reference) or compiled (the generated-code fast path)")
+    out.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
+
+
+def _command_line(args):
+    """The command with every option and its value, for the provenance record."""
+    parts = ["hipslip", "sweep"]
+    for g in args.grid or []:
+        parts += ["--grid", g]
+    for opt in ("config", "mass", "gravity", "stiffness", "relative_stiffness", "damping", "damping_model",
+                "landing_angle_deg", "leg_length", "speed", "reference", "heatmap", "workers", "scheduler",
+                "backend", "out"):
+        val = getattr(args, opt, None)
+        if val is not None:
+            parts += ["--" + opt.replace("_", "-"), str(val)]
+    return " ".join(shlex.quote(str(p)) for p in parts)
+
+
+def build_spec(args):
+    """(SweepSpec, reference dict or None, heatmap axes or None) from the parsed options; ParameterError if invalid."""
+    import math
+
+    from ..cli import gait_inputs
+    from ..sweep import SweepSpec, load_config, parse_assignments, parse_axis
+
+    if args.config is not None and args.grid:
+        raise ParameterError("give the grid either with --grid or in --config, not both")
+    if args.config is None and not args.grid:
+        raise ParameterError("no grid: give --grid NAME=START:STOP:N (one per axis) or --config FILE.toml")
+    params, speed = gait_inputs(args)
+    fixed = {"mass": params.mass, "gravity": params.gravity, "damping": params.damping,
+             "leg_length": params.leg_length, "landing_angle": params.landing_angle, "speed": speed}
+    if args.relative_stiffness is not None:
+        fixed["relative_stiffness"] = params.relative_stiffness
+    else:
+        fixed["stiffness"] = params.stiffness
+    damping_model, backend, reference, heatmap = params.damping_model, "cvodes", None, None
+    if args.config is not None:
+        cfg = load_config(args.config)
+        axes = cfg["axes"]
+        file_fixed = dict(cfg["fixed"])
+        if "landing_angle_deg" in file_fixed:
+            file_fixed["landing_angle"] = math.radians(
+                _check_real("landing_angle_deg", file_fixed.pop("landing_angle_deg"), "deg", low=0.0, high=90.0))
+        if "stiffness" in file_fixed or "relative_stiffness" in file_fixed:
+            fixed.pop("stiffness", None)
+            fixed.pop("relative_stiffness", None)
+        fixed.update(file_fixed)
+        damping_model = cfg.get("damping_model", damping_model)
+        backend = cfg.get("backend", backend)
+        reference = cfg.get("reference")
+        heatmap = cfg.get("heatmap")
+    else:
+        axes = [parse_axis(g) for g in args.grid]
+    if args.backend is not None:
+        backend = args.backend
+    if args.reference is not None:
+        reference = parse_assignments(args.reference, "reference")
+    if args.heatmap is not None:
+        heatmap = [h.strip() for h in args.heatmap.split(",")]
+        if len(heatmap) != 2 or not all(heatmap):
+            raise ParameterError(f"heatmap must be two axis names X,Y, got {args.heatmap!r}")
+    spec = SweepSpec(tuple(axes), tuple(fixed.items()), damping_model=damping_model, backend=backend)
+    return spec, reference, heatmap
+
+
+def progress_bar(stream):
+    """A one-line progress bar on ``stream`` when it is a terminal, else None."""
+    if not stream.isatty():
+        return None
+    state = {"last": 0.0}
+
+    def progress(done, total, failed, elapsed):
+        now = time.monotonic()
+        if done < total and now - state["last"] < 0.1:
+            return
+        state["last"] = now
+        width = 30
+        filled = int(width * done / total)
+        rate = done / elapsed if elapsed > 0 else 0.0
+        stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} points, {failed} failed, "
+                     f"{elapsed:6.1f} s ({rate:.1f}/s)" + ("\n" if done == total else ""))
+        stream.flush()
+
+    return progress
+
+
+def run(args):
+    from ..sweep import journal_path, run_sweep
+
+    workers = _check_real("workers", args.workers, "processes", low=1, high=256, low_open=False, high_open=False)
+    if workers != int(workers):
+        raise ParameterError(f"workers must be an integer in [1, 256], got {args.workers!r}")
+    if args.scheduler is not None and int(workers) != 1:
+        raise ParameterError("give either --workers (local processes) or --scheduler (a Dask cluster), not both")
+    spec, reference, heatmap = build_spec(args)
+    try:
+        result = run_sweep(spec, args.out, workers=int(workers), scheduler=args.scheduler, reference=reference,
+                           heatmap=heatmap, progress=progress_bar(sys.stderr), command=_command_line(args))
+    except KeyboardInterrupt:
+        print(f"\nhipslip sweep: interrupted; finished points are kept in {journal_path(args.out)}: "
+              "rerun the same command to resume", file=sys.stderr)
+        raise
+    print(f"{spec.size} points: {spec.size - result.failed} verified gaits, {result.failed} without a gait; "
+          f"{result.resumed} resumed from the journal, {result.computed} computed, {result.wall_time:.1f} s")
+    for path in result.written:
+        print(path)
+    return 0

@@ -1,0 +1,366 @@
+"""hipslip sweep: grid parsing, continuation order, serial = processes = Dask, kill and resume, CLI errors."""
+
+import csv
+import io
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, ParameterError, get_stride_map
+from hipslip_casadi.cli import main
+from hipslip_casadi.commands.sweep import progress_bar
+from hipslip_casadi.sweep import (
+    Axis,
+    SweepSpec,
+    journal_path,
+    load_config,
+    parse_axis,
+    read_journal,
+    run_sweep,
+)
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "sweep_example.toml"
+# lines along relative_stiffness; the spine (Krel = 10) fails at 1.2 g0: no flight phase there
+SMALL = ("gravity=0.5g0:1.2g0:4", "relative_stiffness=10:30:3")
+# 54 points, about 1.5 s serial: long enough to be killed midway
+KILL_GRID = ("damping=15000:25000:6", "speed=2.6:3.4:9")
+
+
+def _spec(grid, **kw):
+    return SweepSpec(tuple(parse_axis(g) for g in grid), **kw)
+
+
+def _comparable(rows):
+    """The rows without the wall-time column (the only one that may differ between runs)."""
+    return [{k: v for k, v in r.items() if k != "solve_time"} for r in rows]
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    return run_sweep(_spec(SMALL), out, command="test serial"), out
+
+
+# --------------------------------------------------------------------------- the grid
+
+
+def test_parse_axis_forms():
+    a = parse_axis("relative-stiffness=10:30:5")
+    assert a.name == "relative_stiffness"
+    np.testing.assert_allclose(a.values, [10, 15, 20, 25, 30], rtol=0, atol=1e-12)
+    g = parse_axis("gravity=0.2g0:1.5g0:14")
+    assert g.relative and g.values[0] == 0.2 * NOMINAL_GRAVITY and g.values[-1] == 1.5 * NOMINAL_GRAVITY
+    np.testing.assert_allclose(g.display_values, np.linspace(0.2, 1.5, 14), rtol=1e-14)
+    assert parse_axis("mass=1m0,1.2m0").values == (NOMINAL_MASS, 1.2 * NOMINAL_MASS)
+    assert parse_axis("speed=3.4:2.6:3").values == pytest.approx((3.4, 3.0, 2.6), abs=1e-12)
+    assert parse_axis("Krel=20").values == (20.0,)
+    assert parse_axis({"start": 1, "stop": 2, "num": 3}, name="leg_length").values == (1.0, 1.5, 2.0)
+    assert parse_axis([60, "65"], name="landing-angle-deg").values == (60.0, 65.0)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("gravity", r"grid must be NAME=START:STOP:N"),
+    ("gravity=1:2", r"gravity: a range is START:STOP:N \(three fields\)"),
+    ("gravty=1:2:3", r"parameter must be one of mass, .*did you mean 'gravity'"),
+    ("gravity=-1:2:3", r"gravity must be in \(0, 1000\) m/s\^2"),
+    ("landing_angle_deg=60:95:3", r"landing_angle_deg must be in \(0, 90\) deg"),
+    ("mass=1:2:2.5", r"mass number of values N must be an integer in \[2, 10000\]"),
+    ("mass=1:2:1", r"mass number of values N must be in \[2, 10000\]"),
+    ("mass=2:2:3", r"START and STOP of a range must differ"),
+    ("mass=a,b", r"mass must be a real number in \(0, 100000\) kg \(or a multiple of m0"),
+    ("mass=1,1", r"grid values must be distinct"),
+    ("gravity=0.5g0:10:3", r"both with or both without the g0 suffix"),
+    ("damping=-5", r"damping must be in \[0, 1e\+09\) Ns/m\^2"),
+])
+def test_parse_axis_errors(text, match):
+    with pytest.raises(ParameterError, match=match):
+        parse_axis(text)
+
+
+def test_spec_validation_and_hash():
+    with pytest.raises(ParameterError, match="either stiffness or relative_stiffness"):
+        _spec(("stiffness=1e4:2e4:2", "krel=10:20:2"))
+    with pytest.raises(ParameterError, match="gravity is given more than once"):
+        _spec(("gravity=5:9:2", "gravity=1,2"))
+    with pytest.raises(ParameterError, match="backend must be one of cvodes, compiled"):
+        _spec(SMALL, backend="gpu")
+    with pytest.raises(ParameterError, match="damping_model must be one of bilinear, linear"):
+        _spec(SMALL, damping_model="quadratic")
+    a, b = _spec(SMALL), _spec(SMALL)
+    assert a.spec_hash() == b.spec_hash()
+    assert a.spec_hash() != _spec(SMALL, fixed={"speed": 3.1}).spec_hash()
+    assert a.spec_hash() != _spec(SMALL[::-1]).spec_hash()  # the line direction changes the warm starts
+
+
+def test_relative_stiffness_follows_mass_and_gravity_unless_stiffness_fixed():
+    spec = _spec(("mass=1m0,1.2m0", "gravity=0.5g0,1g0"), fixed={"relative_stiffness": 20})
+    p, _ = spec.point_inputs((1, 0))
+    assert p.relative_stiffness == pytest.approx(20, rel=1e-14)
+    assert p.stiffness == pytest.approx(20 * 1.2 * NOMINAL_MASS * 0.5 * NOMINAL_GRAVITY, rel=1e-14)
+    held = _spec(("mass=1m0,1.2m0",), fixed={"stiffness": 12_000})
+    assert held.point_inputs((1,))[0].stiffness == 12_000
+
+
+def test_example_config_parses():
+    cfg = load_config(EXAMPLE)
+    spec = SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()), damping_model=cfg["damping_model"])
+    assert spec.shape == (11, 14) and spec.names == ["relative_stiffness", "gravity"]
+    assert spec.reference_index(cfg["reference"]) == (5, 8)  # Krel 20, 1.0 g0
+    assert cfg["heatmap"] == ["relative_stiffness", "gravity"]
+
+
+# --------------------------------------------------------------------------- results
+
+
+def test_serial_rows_are_verified_and_complete(serial):
+    res, out = serial
+    spec = res.spec
+    rows = _csv(out / "sweep.csv")
+    assert [int(r["point"]) for r in rows] == list(range(spec.size)) == [r["point"] for r in res.rows]
+    sm = get_stride_map("bilinear")
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) == spec.size - 1 == spec.size - res.failed
+    for r in ok:  # every reported gait solves the gait equations at its grid parameters (independent re-evaluation)
+        p, speed = spec.point_inputs((int(r["i_gravity"]), int(r["i_relative_stiffness"])))
+        assert float(r["gravity"]) == p.gravity and float(r["relative_stiffness"]) == pytest.approx(
+            p.relative_stiffness, rel=1e-14)
+        w = [float(r[k]) for k in ("torque", "touchdown_vx", "touchdown_vy", "stance_time")]
+        assert np.abs(np.asarray(sm.residual(w, p.vector(), speed), float)).max() <= 1e-9
+        assert float(r["max_multiplier"]) == pytest.approx(
+            math.hypot(float(r["multiplier_1_re"]), float(r["multiplier_1_im"])), rel=1e-14)
+        assert float(r["stride_time"]) == pytest.approx(float(r["stance_time"]) + float(r["flight_time"]), rel=1e-12)
+    ref = [r for r in rows if (int(r["i_gravity"]), int(r["i_relative_stiffness"])) == res.reference]
+    assert res.reference == (2, 1)  # nearest 1 g0 (0.967 g0) and the Krel of k = 10 kN/m (16.1 -> 20)
+    assert float(ref[0]["percent_positive_work"]) == 100.0
+    for r in ok:
+        assert float(r["percent_positive_work"]) == pytest.approx(
+            100 * float(r["positive_work"]) / float(ref[0]["positive_work"]), rel=1e-12)
+    bad = [r for r in rows if r["status"] != "ok"]
+    assert bad[0]["gravity_factor"] == "1.2" and bad[0]["relative_stiffness"] == "10.0"
+    assert bad[0]["failure_type"] and "flight time" in bad[0]["failure_reason"] and bad[0]["torque"] == ""
+
+
+def test_continuation_order_and_restart_after_failure(serial):
+    res, _ = serial
+    warm = {r["point"]: r["warm_start"] for r in res.rows}
+    # lines along Krel (3 values); first points of the lines (spine) continue from the previous first point
+    assert warm[0] == "reference" and warm[1] == 0 and warm[2] == 1
+    assert warm[3] == 0 and warm[6] == 3 and warm[9] == 6
+    assert res.rows[9]["status"] == "failed"
+    # the point after the failed spine point restarts from the last success on its chain (point 6)
+    assert warm[10] == 6 and warm[11] == 10
+    assert res.rows[10]["status"] == "ok"
+
+
+def test_outputs_and_provenance(serial):
+    res, out = serial
+    assert {p.name for p in res.written} == {"sweep.csv", "summary.json", "report.md", "percent_positive_work.png",
+                                            "max_multiplier.png"}
+    assert not (out / ".partial").exists()
+    s = json.loads((out / "summary.json").read_text())
+    import casadi
+
+    import hipslip_casadi
+    assert s["provenance"]["casadi"] == casadi.__version__
+    assert s["provenance"]["hipslip_casadi"] == hipslip_casadi.__version__
+    assert s["provenance"]["command"] == "test serial"
+    assert s["points"] == 12 and s["failed"] == 1 and s["spec_hash"] == res.spec.spec_hash()
+    assert [a["name"] for a in s["spec"]["axes"]] == ["gravity", "relative_stiffness"]
+    assert s["max_residual"] <= 1e-9
+    assert (out / "percent_positive_work.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_two_workers_equal_serial(serial, tmp_path):
+    res, _ = serial
+    par = run_sweep(res.spec, tmp_path / "par", workers=2)
+    assert _comparable(par.rows) == _comparable(res.rows)
+
+
+def test_dask_local_cluster_equals_serial(serial, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    res, _ = serial
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        dask_res = run_sweep(res.spec, tmp_path / "dask", scheduler=cluster.scheduler_address)
+    assert dask_res.computed == res.spec.size
+    assert _comparable(dask_res.rows) == _comparable(res.rows)
+
+
+def test_compiled_backend_agrees_with_cvodes(serial, tmp_path):
+    pytest.importorskip("hipslip_casadi.fast_path")
+    res, _ = serial
+    spec = SweepSpec(res.spec.axes, res.spec.fixed, backend="compiled")
+    fast = run_sweep(spec, tmp_path / "fast")
+    for a, b in zip(res.rows, fast.rows):
+        assert a["status"] == b["status"]
+        if a["status"] == "ok":
+            assert b["torque"] == pytest.approx(a["torque"], rel=1e-7)
+
+
+def test_missing_fast_path_is_a_clear_error(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "hipslip_casadi.fast_path", None)  # import fails
+    assert main(["sweep", "--grid", "speed=3", "--backend", "compiled"]) == 2
+    err = capsys.readouterr().err
+    assert "backend 'compiled' needs hipslip_casadi.fast_path.solve_gait_fast" in err and err.count("\n") == 1
+    assert not Path("results").exists()
+
+
+# --------------------------------------------------------------------------- resume
+
+
+def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, capsys):
+    out = tmp_path / "kill"
+    args = ["sweep", *[x for g in KILL_GRID for x in ("--grid", g)], "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "hipslip_casadi.cli", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = journal_path(out)
+    deadline = time.monotonic() + 60
+    try:
+        while proc.poll() is None and time.monotonic() < deadline:
+            if journal.exists() and journal.read_bytes().count(b"\n") >= 6:  # header + >= 5 points
+                proc.send_signal(signal.SIGKILL)
+                break
+            time.sleep(0.005)
+    finally:
+        if proc.poll() is None and time.monotonic() >= deadline:
+            proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the sweep finished before it could be killed"
+    header, done = read_journal(journal)
+    n = 54
+    assert 5 <= len(done) < n and not (out / "sweep.csv").exists()
+
+    assert main(args) == 0
+    stdout = capsys.readouterr().out
+    assert f"{len(done)} resumed from the journal, {n - len(done)} computed" in stdout
+    rows = _csv(out / "sweep.csv")
+    assert sorted(int(r["point"]) for r in rows) == list(range(n))  # complete, no duplicates
+    by_id = {int(r["point"]): r for r in rows}
+    for pid, rec in done.items():  # journaled points were taken over, not recomputed (same wall time)
+        assert float(by_id[pid]["solve_time"]) == rec["solve_time"]
+        if rec["status"] == "ok":
+            assert float(by_id[pid]["torque"]) == rec["gait"]["torque"]
+    assert not journal.exists()
+    # nothing lost or changed: the same as an uninterrupted run
+    fresh = run_sweep(_spec(KILL_GRID), tmp_path / "fresh")
+    assert _comparable(_csv(out / "sweep.csv")) == _comparable(_csv(tmp_path / "fresh" / "sweep.csv"))
+    assert fresh.computed == n
+
+
+def test_interrupted_sweep_refuses_a_different_spec_and_drops_a_torn_line(tmp_path, capsys):
+    out = tmp_path / "int"
+    spec = _spec(("speed=2.9:3.1:3", "damping=19000,21000"))
+
+    def stop_after_3(done, total, failed, elapsed):
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, progress=stop_after_3)
+    journal = journal_path(out)
+    _, done = read_journal(journal)
+    assert sorted(done) == [0, 2, 4] and not (out / "sweep.csv").exists()  # the spine (first points) goes first
+
+    assert main(["sweep", "--grid", "speed=2.9:3.1:4", "--grid", "damping=19000,21000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "holds an unfinished different sweep" in err and err.count("\n") == 1
+    assert sorted(read_journal(journal)[1]) == [0, 2, 4]  # untouched
+
+    with open(journal, "ab") as fh:  # a torn last line (power cut in the middle of a write)
+        fh.write(b'{"type":"point","id":3,"status":"ok","gai')
+    res = run_sweep(spec, out)
+    assert (res.resumed, res.computed) == (3, 3)
+    assert [r["point"] for r in res.rows] == list(range(6))
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_sweep_writes_results(tmp_path, capsys):
+    out = tmp_path / "cli"
+    code = main(["sweep", "--grid", "mass=1m0,1.2m0", "--grid", "gravity=0.9g0,1g0", "--relative-stiffness", "20",
+                 "--heatmap", "gravity,mass", "--reference", "mass=1.2m0", "--out", str(out)])
+    assert code == 0
+    assert "4 points: 4 verified gaits, 0 without a gait" in capsys.readouterr().out
+    rows = _csv(out / "sweep.csv")
+    ref = [r for r in rows if r["mass_factor"] == "1.2" and r["gravity_factor"] == "1.0"]
+    assert float(ref[0]["percent_positive_work"]) == 100.0
+    assert all(float(r["relative_stiffness"]) == pytest.approx(20, rel=1e-12) for r in rows)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["heatmap_axes"] == ["gravity", "mass"]
+    assert "--relative-stiffness 20" in s["provenance"]["command"] and "--grid mass=1m0,1.2m0" in s["provenance"][
+        "command"]
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["sweep"], r"no grid: give --grid"),
+    (["sweep", "--grid", "gravity=1:2"], r"gravity: a range is START:STOP:N"),
+    (["sweep", "--grid", "stifness=1e4:2e4:3"], r"parameter must be one of .*did you mean 'stiffness'"),
+    (["sweep", "--grid", "speed=0:4:3"], r"speed must be in \(0, 100\) m/s, got 0"),
+    (["sweep", "--grid", "speed=3", "--workers", "0"], r"workers must be in \[1, 256\] processes"),
+    (["sweep", "--grid", "speed=3", "--workers", "2", "--scheduler", "tcp://x:1"], r"either --workers .* not both"),
+    (["sweep", "--grid", "speed=3", "--heatmap", "speed,mass"], r"mass is not an axis of this sweep"),
+    (["sweep", "--grid", "speed=3,4", "--reference", "speed=3.5"], r"reference speed must be one of the grid values"),
+    (["sweep", "--grid", "speed=3", "--mass", "-1"], r"mass must be in \(0, 100000\) kg"),
+    (["sweep", "--grid", "speed=3", "--config", "x.toml"], r"either with --grid or in --config, not both"),
+    (["sweep", "--config", "missing.toml"], r"config file 'missing.toml' does not exist"),
+    (["sweep", "--grid", "krel=1e4:1e5:2", "--mass", "1e4"], r"stiffness must be in \(0, 1e\+09\) N/m"),
+])
+def test_cli_errors_are_one_line_exit_2(argv, match, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    import re
+    assert re.search(match, err), err
+    assert not Path("results").exists()
+
+
+@pytest.mark.parametrize("text, match", [
+    ("[grid\nmass = 1", r"is not valid TOML"),
+    ("[fixed]\nmass = 63.3\n", r"needs a non-empty \[grid\] table"),
+    ("colour = 'red'\n[grid]\nmass = '60:70:2'\n", r"unknown key 'colour'"),
+    ("[grid]\nmass = '60:70:2'\n[fixed]\nstiffness = 1e4\nrelative_stiffness = 20\n",
+     r"fix either stiffness or relative_stiffness"),
+    ("heatmap = ['mass']\n[grid]\nmass = '60:70:2'\n", r"heatmap must be a list of two axis names"),
+    ("[grid]\nmass = {start = 60, stop = 70}\n", r"a grid table needs exactly the keys start, stop, num"),
+])
+def test_config_errors(text, match, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=match):
+        cfg = load_config(path)
+        SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()))
+
+
+def test_progress_bar_only_on_a_terminal():
+    assert progress_bar(io.StringIO()) is None
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    bar = progress_bar(tty)
+    bar(5, 10, 1, 2.0)
+    bar(10, 10, 1, 4.0)
+    text = tty.getvalue()
+    assert "5/10 points, 1 failed" in text and text.endswith("10/10 points, 1 failed,    4.0 s (2.5/s)\n")
+
+
+def test_axis_rejects_bad_values():
+    with pytest.raises(ParameterError, match=r"leg_length must be in \(0, 100\) m"):
+        Axis("leg_length", (1.0, 200.0))
+    with pytest.raises(ParameterError, match="needs 1 to 10000 grid values, got 0"):
+        Axis("mass", ())
