@@ -25,6 +25,8 @@ run by default, it is slow): the machine may be shared, so medians, not means.
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import json
 import os
 import statistics
 import subprocess
@@ -34,15 +36,23 @@ import time
 from pathlib import Path
 
 import casadi
+import scipy  # benchmark-only dependency (the "benchmark" extra)
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark module, not the package
+from hipslip_casadi import Parameters, __version__, solve_gait
+from hipslip_casadi.fast_path import FastOptions, compiled_gait_functions, solve_gait_fast
+from hipslip_studies import teunissen2007
 
-import scipy  # noqa: E402  (benchmark-only dependency)
-import scipy_reference  # noqa: E402
 
-from hipslip_casadi import Parameters, __version__, solve_gait  # noqa: E402
-from hipslip_casadi.fast_path import FastOptions, compiled_gait_functions, solve_gait_fast  # noqa: E402
-from hipslip_studies import teunissen2007  # noqa: E402
+def _load_reference():
+    """The sibling file benchmarks/scipy_reference.py (benchmarks/ is not a package)."""
+    path = Path(__file__).resolve().with_name("scipy_reference.py")
+    spec = importlib.util.spec_from_file_location("scipy_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+scipy_reference = _load_reference()
 
 _CHILD = """
 import json, sys, time
@@ -88,7 +98,7 @@ def main(argv=None):
         funcs = compiled_gait_functions("bilinear", opts)
         first = time.perf_counter() - t
         child = subprocess.run([sys.executable, "-c", _CHILD, cache], capture_output=True, text=True, check=True)
-        info = __import__("json").loads(child.stdout)
+        info = json.loads(child.stdout)
         print(f"\nbuild of the compiled code: first {first:.2f} s (built={funcs.built}: generate C, gcc "
               f"{opts.optimization}, load); a fresh process with the same cache: {1e3 * info['load']:.0f} ms "
               f"(built={info['built']}, after {1e3 * info['import']:.0f} ms of imports)")

@@ -15,9 +15,10 @@ time - speed; F_y / (m g) at liftoff), but
   discrete map). One step is a CasADi Function wrapped by ``mapaccum``: the
   generated C has one loop, not ``steps`` unrolled copies;
 * the flight is the closed form :func:`hipslip_casadi.dynamics.flight_to_touchdown`;
-* two functions, ``newton`` ``(w, p, speed) -> (r[4], J[4x4])`` and
-  ``details`` (every stride quantity, the vertical force at every node, ``r``
-  and ``J``), are generated as C by CasADi, compiled with a C compiler
+* two functions, ``newton`` ``(w, p, speed) -> (r[4], J[4x4], dw = -J^-1 r)``
+  (stance without the work quadratures) and ``details`` (every stride
+  quantity, the vertical force and its rate at every node, ``r`` and ``J``),
+  are generated as C by CasADi, compiled with a C compiler
   (``gcc -O2 -fPIC -shared``) and loaded with :func:`casadi.external`. The
   library is built once: cached in the process and on disk (see
   :func:`cache_dir`), under a file name keyed by a hash of the generated
@@ -30,7 +31,12 @@ time - speed; F_y / (m g) at liftoff), but
   independently of Newton's status (see :func:`verify_gait_fast`).
 
 If no compiler is available or compilation fails, :class:`CompilationError`
-is raised: nothing falls back silently to the CVODES path.
+is raised: nothing falls back silently to the CVODES path. (CasADi 3.8's
+``newton`` rootfinder cannot be code-generated, hence the Python loop; it
+costs about as much as the compiled calls it makes.)
+
+The compiled functions are not re-entrant per buffer: each thread gets its
+own buffers; processes each load the library.
 
 With the default 40 steps the fixed point agrees with the CVODES path to
 better than 1e-7 relative in torque on the 40 Table 2 gaits (checked by
@@ -336,6 +342,7 @@ def _symbolic_functions(damping_model, steps):
     fo = dict(zip(flight.name_out(), flight(xf[0:4], w, p, speed)))
     J = ca.mtimes(fo["dr_dz"], ca.reshape(xf[4:20], 4, 4)) + fo["dr_dw"]
     r = fo["residual"]
+    J = ca.densify(J)  # the buffers below are dense
     newton = ca.Function(f"hipslip_newton_{suffix}", [w, p, speed], [r, J, -ca.solve(J, r)], ["w", "p", "speed"],
                          ["r", "J", "dw"])
 
@@ -353,7 +360,7 @@ def _symbolic_functions(damping_model, steps):
         "net_work": qf[1],
         "damper_dissipation": qf[2],
         **{n: fo[n] for n in DETAIL_OUTPUTS if n in fo},
-        "jacobian": J,
+        "jacobian": ca.densify(J),
         "node_vertical_force": force[0, :].T,
         "node_vertical_force_rate": force[1, :].T,
     }
@@ -389,7 +396,7 @@ class CompiledGaitFunctions:
     build_time : float
         Wall time (s) to generate, (compile) and load.
     newton, details : casadi.Function
-        The external functions ``(w, p, speed) -> (r, J)`` and ``-> DETAIL_OUTPUTS``.
+        The external functions ``(w, p, speed) -> (r, J, dw)`` and ``-> DETAIL_OUTPUTS``.
     """
 
     def __init__(self, damping_model, steps, library_path, built, build_time, newton, details):
@@ -418,7 +425,9 @@ class CompiledGaitFunctions:
             for i, key in enumerate(("w", "p", "speed")):
                 dbuf.set_arg(i, memoryview(b[key]))
             for i, name in enumerate(DETAIL_OUTPUTS):
-                out[name] = np.zeros(self.details.nnz_out(i))
+                out[name] = np.zeros(self.details.numel_out(i))
+                if self.details.nnz_out(i) != out[name].size:  # pragma: no cover - densified when built
+                    raise CompilationError(f"the compiled output {name} is not dense; delete the library to rebuild")
                 dbuf.set_res(i, memoryview(out[name]))
             b["details"] = out
             b["nbuf"], b["nev"], b["dbuf"], b["dev"] = nbuf, nev, dbuf, dev

@@ -174,6 +174,24 @@ def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs):
     assert compiled_gait_functions("bilinear", FastOptions(cache_dir=str(cache))) is funcs  # in-process cache
 
 
+def test_concurrent_first_builds_are_atomic(tmp_path):
+    """Two processes building into the same empty cache both load a complete library."""
+    folder = tmp_path / "shared"
+    code = (
+        "import sys\n"
+        "from hipslip_casadi.fast_path import FastOptions, solve_gait_fast\n"
+        "print(repr(solve_gait_fast(options=FastOptions(cache_dir=sys.argv[1])).torque))\n"
+    )
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(folder)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-500:] for o in outs]
+    torques = {float(o[0].strip().splitlines()[-1]) for o in outs}
+    assert len(torques) == 1
+    names = sorted(p.name for p in folder.iterdir())
+    assert len(names) == 2 and names[0].endswith(".c") and names[1].endswith(".so"), names
+
+
 def test_cache_dir_from_environment(tmp_path, monkeypatch, funcs):
     monkeypatch.setenv("HIPSLIP_CACHE_DIR", str(tmp_path / "env-cache"))
     from hipslip_casadi.fast_path import cache_dir
