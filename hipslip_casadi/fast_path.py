@@ -480,39 +480,41 @@ def _compile(source, library, compiler, optimization):
             "needs no compiler"
         )
     folder = library.parent
+    tmp_so = tmp_c = None
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp_so = tempfile.mkstemp(prefix=library.stem + ".", suffix=".tmp.so", dir=folder)
-        os.close(fd)
-        src_fd, tmp_c = tempfile.mkstemp(prefix=library.stem + ".", suffix=".tmp.c", dir=folder)
-        with os.fdopen(src_fd, "w") as fh:
-            fh.write(source)
-    except OSError as err:
-        raise CompilationError(
-            f"cannot write to the fast-path cache folder {folder} ({err}); set FastOptions.cache_dir or "
-            f"${CACHE_ENV} to a writable folder, or use the CVODES path, hipslip_casadi.solve_gait"
-        ) from None
-    cmd = [exe, optimization, "-fPIC", "-shared", "-o", tmp_so, tmp_c, "-lm"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-        if proc.returncode != 0:
-            tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp_so = tempfile.mkstemp(prefix=library.stem + ".", suffix=".tmp.so", dir=folder)
+            os.close(fd)
+            src_fd, tmp_c = tempfile.mkstemp(prefix=library.stem + ".", suffix=".tmp.c", dir=folder)
+            with os.fdopen(src_fd, "w") as fh:
+                fh.write(source)
+        except OSError as err:
             raise CompilationError(
-                f"compiling the fast-path C code failed ({' '.join(cmd[:4])} ... exit {proc.returncode}): "
-                f"{tail[:400]}; the CVODES path, hipslip_casadi.solve_gait, needs no compiler"
-            )
-        os.chmod(tmp_c, 0o644)
-        os.chmod(tmp_so, 0o755)
-        os.replace(tmp_c, library.with_suffix(".c"))  # kept beside the library for inspection
-        os.replace(tmp_so, library)
-    except (OSError, subprocess.SubprocessError) as err:
-        raise CompilationError(
-            f"running the C compiler {compiler!r} failed ({err}); the CVODES path, "
-            "hipslip_casadi.solve_gait, needs no compiler"
-        ) from None
+                f"cannot write to the fast-path cache folder {folder} ({err}); set FastOptions.cache_dir or "
+                f"${CACHE_ENV} to a writable folder, or use the CVODES path, hipslip_casadi.solve_gait"
+            ) from None
+        cmd = [exe, optimization, "-fPIC", "-shared", "-o", tmp_so, tmp_c, "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+            if proc.returncode != 0:
+                tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
+                raise CompilationError(
+                    f"compiling the fast-path C code failed ({' '.join(cmd[:4])} ... exit {proc.returncode}): "
+                    f"{tail[:400]}; the CVODES path, hipslip_casadi.solve_gait, needs no compiler"
+                )
+            os.chmod(tmp_c, 0o644)
+            os.chmod(tmp_so, 0o755)
+            os.replace(tmp_c, library.with_suffix(".c"))  # kept beside the library for inspection
+            os.replace(tmp_so, library)  # atomic: a reader sees no library or a complete one
+        except (OSError, subprocess.SubprocessError) as err:
+            raise CompilationError(
+                f"running the C compiler {compiler!r} failed ({err}); the CVODES path, "
+                "hipslip_casadi.solve_gait, needs no compiler"
+            ) from None
     finally:
         for tmp in (tmp_so, tmp_c):
-            if os.path.exists(tmp):
+            if tmp is not None and os.path.exists(tmp):
                 os.unlink(tmp)
 
 
