@@ -36,7 +36,7 @@ COLUMNS = [
     "constant_torque", "constant_positive_work", "optimal_positive_work", "optimal_nlp_positive_work",
     "work_saving_percent", "percent_positive_work_constant", "percent_positive_work_optimal",
     "experimental_metabolic_mean", "experimental_metabolic_sd",
-    "optimal_peak_torque", "optimal_min_torque", "optimal_bound_active_fraction",
+    "optimal_peak_torque", "optimal_min_torque", "optimal_bound_active_fraction", "optimal_late_burst",
     "constant_stance_time", "optimal_stance_time", "constant_flight_time", "optimal_flight_time",
     "optimal_touchdown_vx", "optimal_touchdown_vy", "optimal_damper_dissipation",
     "optimal_spring_energy_at_liftoff", "optimal_negative_work",
@@ -95,6 +95,7 @@ def table_rows(gaits, optimal):
                 "experimental_metabolic_sd": cond["experimental_sd"],
                 "optimal_peak_torque": max(tau), "optimal_min_torque": min(tau),
                 "optimal_bound_active_fraction": _active_fraction(o),
+                "optimal_late_burst": bool(max(tau[len(tau) // 2:]) >= 0.5 * o.problem.torque_bound),
                 "constant_stance_time": g.stance_time, "optimal_stance_time": o.stance_time,
                 "constant_flight_time": g.flight_time, "optimal_flight_time": o.flight_time,
                 "optimal_touchdown_vx": o.touchdown_velocity[0], "optimal_touchdown_vy": o.touchdown_velocity[1],
@@ -211,13 +212,16 @@ def report(rows, mesh, sens, prov):
         f"{nominal['constant_positive_work']:.3f} J with the constant torque {nominal['constant_torque']:.1f} N m "
         f"({nominal['work_saving_percent']:.2f}% less). The optimal torque is bang-bang: at the bound "
         f"({nominal['optimal_bound_active_fraction'] * 100:.0f}% of the intervals) right after touchdown, then "
-        "about zero; the stance lengthens "
+        "about zero (a small step before liftoff); the stance lengthens "
         f"({nominal['constant_stance_time']:.4f} -> {nominal['optimal_stance_time']:.4f} s) and the flight phase "
         f"disappears ({nominal['constant_flight_time']:.4f} -> {nominal['optimal_flight_time']:.2e} s): with the "
-        "constraints as stated, a grounded-running stride (liftoff at touchdown height) is cheaper. "
-        "Flight times over all 40 optima: "
-        f"{min(r['optimal_flight_time'] for r in rows):.2e} to {max(r['optimal_flight_time'] for r in rows):.2e} s. "
-        "See `profiles.png`.",
+        "constraints as stated, a grounded-running stride (liftoff at touchdown height) is cheaper here. "
+        f"Over all 40 optima, {sum(r['optimal_flight_time'] < 1e-6 for r in rows)} have no flight phase "
+        f"(flight time < 1 us) and {sum(r['optimal_late_burst'] for r in rows)} add a second burst of torque late "
+        "in stance, a push-off before liftoff (mostly the stiffer legs, which keep a flight phase); flight times "
+        f"range from {min(r['optimal_flight_time'] for r in rows):.2e} to "
+        f"{max(r['optimal_flight_time'] for r in rows):.2e} s. See `profiles.png`. The optimum sits on the torque "
+        "bound, so its work depends on that bound (table below): the comparison across conditions uses one bound.",
         "",
         "Sensitivity of the nominal optimum:",
         "",
