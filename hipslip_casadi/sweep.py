@@ -633,6 +633,15 @@ def _solver(backend):
     return solve_gait_fast
 
 
+def _prepare_backend(spec):
+    """Import the backend's solver; for the compiled backend build (or load) its library once, here."""
+    _solver(spec.backend)
+    if spec.backend == "compiled":
+        from .fast_path import compiled_gait_functions
+
+        compiled_gait_functions(spec.damping_model)  # CompilationError (a HipSlipError) if it cannot be built
+
+
 def _solve_task(task):
     """Solve one grid point (runs in a worker process, a Dask worker or inline).
 
@@ -958,7 +967,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         raise ParameterError(f"output folder {str(out_dir)!r} exists and is not a directory")
     ref_index = spec.reference_index(reference)
     hm = _heatmap_axes(spec, heatmap)
-    _solver(spec.backend)  # fails early if the backend is missing
+    _prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
     plan = _plan(spec)
     inputs = {pid: spec.point_inputs(idx) for pid, idx in plan.index.items()}  # validates every point
     command = command if command is not None else "hipslip sweep (Python API)"
