@@ -17,6 +17,7 @@ from .exceptions import (  # noqa: E402
     ResidualNaNError,
     ResidualToleranceError,
 )
+from .fast_path import CompilationError, FastOptions, solve_gait_fast  # noqa: E402
 from .gait_solver import GaitGuess, GaitResult, SolverOptions, solve_gait, verify_gait  # noqa: E402
 from .parameters import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters  # noqa: E402
 from .stride_map import IntegratorSettings, get_stride_map  # noqa: E402
@@ -26,6 +27,9 @@ __all__ = [
     "NOMINAL_MASS",
     "NOMINAL_GRAVITY",
     "solve_gait",
+    "solve_gait_fast",
+    "FastOptions",
+    "CompilationError",
     "verify_gait",
     "GaitResult",
     "GaitGuess",

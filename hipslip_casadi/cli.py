@@ -81,6 +81,8 @@ def _build_parser():
     sub.required = True
     solve = sub.add_parser("solve", help="solve and verify one periodic gait")
     add_gait_arguments(solve)
+    solve.add_argument("--backend", default="cvodes",
+                       help="cvodes (the reference, default) or compiled (generated C code, ~30x faster)")
     solve.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     study = sub.add_parser("study", help="run a study and write its tables, figures and report")
     study.add_argument("name", help=f"one of {', '.join(sorted(_study_modules()))}")
@@ -160,7 +162,14 @@ def main(argv=None):
         a = parser.parse_args(argv)
         if a.command == "solve":
             params, speed = gait_inputs(a)
-            gait = solve_gait(params, speed)
+            if a.backend == "cvodes":
+                gait = solve_gait(params, speed)
+            elif a.backend == "compiled":
+                from .fast_path import solve_gait_fast
+
+                gait = solve_gait_fast(params, speed)
+            else:
+                raise ParameterError(f"backend must be one of cvodes, compiled, got {a.backend!r}")
             print(json.dumps(_solve_json(gait)) if a.json else _solve_text(gait))
         elif a.command == "study":
             _run_study(a)

@@ -63,18 +63,9 @@ import numpy as np
 
 from ._quiet import captured_stderr
 from .dynamics import flight_to_touchdown, stance_ode, stance_quantities
-from .exceptions import (
-    GaitNotFoundError,
-    HipSlipError,
-    InvalidGaitError,
-    NonConvergenceError,
-    ParameterError,
-    ResidualNaNError,
-    ResidualToleranceError,
-)
-from .gait_solver import GaitGuess, GaitResult, _from_path, _to_path, reference_start
+from .exceptions import HipSlipError, InvalidGaitError, NonConvergenceError, ParameterError, ResidualNaNError
+from .gait_solver import check_running, checked_result, find_unknowns
 from .parameters import DAMPING_MODELS, Parameters, check_speed
-from .stride_map import RESIDUAL_NAMES
 
 __all__ = [
     "FastOptions",
@@ -624,64 +615,21 @@ def _newton(funcs, w0, p, speed, options):
     )
 
 
-def _reference_unknowns(funcs, options):
-    """The fast path's solution at the package's reference start of ``funcs.damping_model``."""
-    ref_params, ref_speed, ref_guess = reference_start(funcs.damping_model)
-    w, _, _, it = _newton(funcs, ref_guess.vector(), np.array(ref_params.vector()), ref_speed, options)
-    return ref_params, ref_speed, w, it
+class _FastProblem:
+    """The compiled functions in the interface of gait_solver's continuation (see gait_solver._Problem)."""
 
+    label = "the compiled Newton"
 
-def _continue(funcs, options, p_from, v_from, w_from, p_to, v_to):
-    """Natural-parameter continuation in the coordinates of solve_gait, secant predictor, step control.
+    def __init__(self, funcs, options):
+        self.funcs = funcs
+        self.options = options
+        self.damping_model = funcs.damping_model
 
-    Returns (w, status, iterations, steps).
-    """
-    s0, s1 = _to_path(p_from, v_from), _to_path(p_to, v_to)
-    dist = float(np.abs(s1 - s0).max())
-    if dist == 0.0:
-        w, _, status, it = _newton(funcs, w_from, p_to, v_to, options)
-        return w, status, it, 1
-    h_max = min(1.0, options.continuation_step / dist)
-    h = h_max
-    lam, w = 0.0, np.asarray(w_from, float)
-    lam_prev = w_prev = None
-    total_it, steps, last_err, best = 0, 0, None, float("nan")
-    scale = np.array([10.0, 0.1, 0.1, 0.01])
-    names = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "speed")
-    status = "converged"
-    while lam < 1.0:
-        lam_try = min(1.0, lam + h)
-        guess = w if w_prev is None else w + (w - w_prev) * (lam_try - lam) / (lam - lam_prev)
-        if lam_try == 1.0:
-            p_try, v_try = np.asarray(p_to, float), float(v_to)
-        else:
-            p_try, v_try = _from_path(s0 + lam_try * (s1 - s0))
-        try:
-            w_new, _, status, it = _newton(funcs, guess, p_try, v_try, options)
-            jump = np.abs(w_new - guess) / (np.abs(w) * 0.05 + scale)
-            if w_prev is not None and jump.max() > 1.0:
-                raise NonConvergenceError("continuation step jumped to another branch")
-        except GaitNotFoundError as err:
-            last_err = err
-            if err.best_residual == err.best_residual:
-                best = err.best_residual if best != best else min(best, err.best_residual)
-            h /= 2.0
-            if h < options.min_continuation_step:
-                here, v_here = _from_path(s0 + lam * (s1 - s0))
-                moving = [f"{n}={v:.6g}" for n, v, a, b in zip(names, [*here, v_here], s0, s1) if a != b]
-                raise NonConvergenceError(
-                    f"the gait family could not be followed past {', '.join(moving)} "
-                    f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family); "
-                    f"last error: {last_err}; start closer to the target with initial_guess",
-                    tried=f"{steps} continuation steps with the compiled Newton",
-                    best_residual=best,
-                ) from None
-            continue
-        steps += 1
-        total_it += int(it)
-        lam_prev, w_prev, lam, w = lam, w, lam_try, w_new
-        h = min(h * 1.5, h_max)
-    return w, status, total_it, steps
+    def solve(self, w0, p, speed, check=True):
+        w, r, status, it = _newton(self.funcs, w0, p, speed, self.options)
+        if check:
+            check_running(self.funcs.evaluate(w, p, speed), p, r)
+        return w, r, status, it
 
 
 def _peak(values, rates, steps):
@@ -714,24 +662,6 @@ def _unit_roots(a, b, c):
         q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
         roots = [q / a] + ([c / q] if q != 0.0 else [])
     return [u for u in roots if 0.0 < u < 1.0]
-
-
-def _multipliers_2x2(M):
-    """Eigenvalues of a 2x2 matrix as (re, im) pairs, largest modulus first (as multipliers_of), closed form."""
-    a, b, c, d = float(M[0][0]), float(M[0][1]), float(M[1][0]), float(M[1][1])
-    half_tr = 0.5 * (a + d)
-    disc = (0.5 * (a - d)) ** 2 + b * c
-    if disc >= 0.0:
-        root = math.sqrt(disc)
-        big = half_tr + math.copysign(root, half_tr) if half_tr != 0.0 else root
-        det = a * d - b * c
-        small = det / big if big != 0.0 else half_tr - root
-        ev = [complex(big), complex(small)]
-    else:
-        root = math.sqrt(-disc)
-        ev = [complex(half_tr, root), complex(half_tr, -root)]
-    ev = sorted(ev, key=lambda z: (-abs(z), -z.imag))
-    return tuple((float(z.real), float(z.imag)) for z in ev)
 
 
 def verify_gait_fast(params, speed, unknowns, *, options=None, status="unverified", iterations=None, steps=0,
@@ -785,79 +715,13 @@ def _verify(funcs, params, speed, w, options, status, iterations, steps, t_start
         raise InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
     p = np.array(params.vector())
     out = funcs.evaluate(w, p, speed)
-    r = out["residual"]
-    if not math.isfinite(float(r.dot(r))):
-        raise ResidualNaNError("the gait residual is NaN or infinite (the flight never reaches touchdown height?)")
-    rmax = float(np.abs(r).max())
-    if rmax > options.residual_tolerance:
-        worst = RESIDUAL_NAMES[int(np.argmax(np.abs(r)))]
-        raise ResidualToleranceError(
-            f"residual {rmax:.3g} exceeds residual_tolerance {options.residual_tolerance:g} "
-            f"(worst equation: {worst})",
-            best_residual=rmax,
-        )
-    Fy = out["node_vertical_force"]
-    interior = Fy[1:-1]
-    if not np.all(np.isfinite(Fy)) or Fy[0] < 0 or np.any(interior <= 0):
-        bad = ~(interior > 0)
-        i = 1 + int(np.argmax(bad)) if np.any(bad) else 0
-        raise InvalidGaitError(
-            f"the vertical ground force reaches zero at t = {w[3] * i / funcs.steps:.4g} s (node {i} of "
-            f"{funcs.steps}), before the imposed liftoff at {w[3]:.4g} s: liftoff is not the first zero of eq (11)",
-            best_residual=rmax,
-        )
-    lo = out["liftoff_state"]
-    t_f = out["flight_time"]
-    y_td = params.touchdown_height
-    if not (t_f > 0):
-        raise InvalidGaitError(f"flight time {t_f:.3g} s is not positive", best_residual=rmax)
-    if lo[1] < y_td:
-        raise InvalidGaitError(
-            f"liftoff height {lo[1]:.4g} m is below the touchdown height l0 sin(beta) = {y_td:.4g} m: "
-            "the swing foot at the landing angle would be below the ground",
-            best_residual=rmax,
-        )
-    if not (out["next_velocity"][1] < 0):
-        raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
     M_open, M_reg = _return_map_jacobians(out["jacobian"])
-    if not all(math.isfinite(v) for M in (M_open, M_reg) for row in M for v in row):
-        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
-                               best_residual=rmax)
-    mult, mult_reg = _multipliers_2x2(M_open), _multipliers_2x2(M_reg)
-    vx, vy = float(w[1]), float(w[2])
-    W = out["positive_work"]
-    return GaitResult(
-        parameters=params,
-        speed=float(speed),
-        torque=float(w[0]),
-        touchdown_velocity=(vx, vy),
-        touchdown_speed=math.hypot(vx, vy),
-        touchdown_angle=math.atan2(vy, vx),
-        stance_time=float(w[3]),
-        flight_time=float(t_f),
-        stride_time=float(out["stride_time"]),
-        step_length=float(out["step_length"]),
-        liftoff_state=tuple(float(v) for v in lo),
-        liftoff_leg_length=float(out["liftoff_leg_length"]),
-        liftoff_leg_angle=float(out["liftoff_leg_angle"]),
-        peak_vertical_force=_peak(Fy, out["node_vertical_force_rate"], funcs.steps),
-        positive_work=float(W),
-        positive_work_per_second=float(W / out["stride_time"]),
-        positive_work_per_metre=float(W / out["step_length"]),
-        net_work=float(out["net_work"]),
-        damper_dissipation=float(out["damper_dissipation"]),
-        spring_energy_at_liftoff=float(out["spring_energy"]),
-        floquet_multipliers=mult,
-        stable=bool(max(math.hypot(*z) for z in mult) < 1.0),
-        regulated_multipliers=mult_reg,
-        regulated_stable=bool(max(math.hypot(*z) for z in mult_reg) < 1.0),
-        residual=rmax,
-        residual_vector=tuple(float(v) for v in r),
-        solver="compiled",
-        status=status,
-        iterations=None if iterations is None else int(iterations),
-        continuation_steps=int(steps),
-        solve_time=time.perf_counter() - t_start,
+    Fy = out["node_vertical_force"]
+    peak = _peak(Fy, out["node_vertical_force_rate"], funcs.steps) if np.all(np.isfinite(Fy)) else float("nan")
+    return checked_result(
+        params, speed, w, out, w[3] * np.arange(funcs.steps + 1) / funcs.steps, Fy, peak, M_open, M_reg,
+        tolerance=options.residual_tolerance, solver="compiled", status=status, iterations=iterations,
+        steps=steps, t_start=t_start,
     )
 
 
@@ -930,27 +794,5 @@ def solve_gait_fast(params=None, speed=3.0, *, initial_guess=None, options=None)
     if not isinstance(options, FastOptions):
         raise ParameterError(f"options must be a FastOptions, got {type(options).__name__}")
     funcs = compiled_gait_functions(params.damping_model, options)
-    p = np.array(params.vector())
-    if isinstance(initial_guess, GaitGuess):
-        w, _, status, it = _newton(funcs, initial_guess.vector(), p, speed, options)
-        steps = 1
-    else:
-        if initial_guess is None:
-            ref_params, v0, w0, it0 = _reference_unknowns(funcs, options)
-            p0 = np.array(ref_params.vector())
-        elif isinstance(initial_guess, GaitResult):
-            if initial_guess.parameters.damping_model != params.damping_model:
-                raise ParameterError(
-                    "initial_guess has damping_model "
-                    f"{initial_guess.parameters.damping_model!r} but params has {params.damping_model!r}; "
-                    "pass a GaitGuess to start across damping models"
-                )
-            w0, p0, v0, it0 = initial_guess.unknowns(), np.array(initial_guess.parameters.vector()), \
-                initial_guess.speed, 0
-        else:
-            raise ParameterError(
-                f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"
-            )
-        w, status, it, steps = _continue(funcs, options, p0, v0, w0, p, speed)
-        it += int(it0)
+    w, status, it, steps = find_unknowns(_FastProblem(funcs, options), params, speed, initial_guess)
     return _verify(funcs, params, speed, w, options, status, it, steps, t_start)

@@ -262,11 +262,36 @@ def reference_start(damping_model="bilinear"):
     return _REFERENCE[damping_model]
 
 
+def check_running(out, p, r):
+    """Raise InvalidGaitError if a solution of the gait equations has no real flight phase.
+
+    ``out`` holds the stride quantities (``flight_time``, ``liftoff_state``);
+    used on every continuation step, so a family is never followed onto
+    non-physical solutions.
+    """
+    if not out["flight_time"] > 0:
+        raise InvalidGaitError(
+            f"the running gait ends here: flight time {out['flight_time']:.3g} s is not positive",
+            best_residual=float(np.abs(r).max()),
+        )
+    if out["liftoff_state"][1] < p[4] * math.sin(p[5]):
+        raise InvalidGaitError(
+            "the running gait ends here: liftoff below touchdown height", best_residual=float(np.abs(r).max())
+        )
+
+
 class _Problem:
-    """The stride map and rootfinder for one damping model and option set."""
+    """The stride map and rootfinder for one damping model and option set.
+
+    The interface shared with the compiled fast path: ``options`` (with
+    ``continuation_step`` and ``min_continuation_step``), ``label`` and
+    ``solve(w0, p, speed, check)``.
+    """
 
     def __init__(self, damping_model, options):
         self.options = options
+        self.damping_model = damping_model
+        self.label = options.method
         self.stride_map = get_stride_map(damping_model, options.integrator)
         G = self.stride_map.residual
         # the rootfinder's parameter is (p[6], speed)
@@ -315,15 +340,7 @@ class _Problem:
         if not np.all(np.isfinite(r)):
             raise ResidualNaNError(f"the residual is NaN at the rootfinder's solution (status {status})")
         # a continuation must not wander onto non-physical solutions of the equations
-        if not out["flight_time"] > 0:
-            raise InvalidGaitError(
-                f"the running gait ends here: flight time {out['flight_time']:.3g} s is not positive",
-                best_residual=float(np.abs(r).max()),
-            )
-        if out["liftoff_state"][1] < p[4] * math.sin(p[5]):
-            raise InvalidGaitError(
-                "the running gait ends here: liftoff below touchdown height", best_residual=float(np.abs(r).max())
-            )
+        check_running(out, p, r)
         if not stats.get("success", False):
             raise NonConvergenceError(
                 f"the {self.options.method} rootfinder did not converge (status {status}); "
@@ -416,7 +433,7 @@ def _continue(problem, p_from, v_from, w_from, p_to, v_to):
                     f"the gait family could not be followed past {', '.join(moving)} "
                     f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family); "
                     f"last error: {last_err}; start closer to the target with initial_guess",
-                    tried=f"{steps} continuation steps with {opts.method}",
+                    tried=f"{steps} continuation steps with {problem.label}",
                     best_residual=best,
                 ) from None
             continue
@@ -466,33 +483,42 @@ def solve_gait(params=None, speed=3.0, *, initial_guess=None, options=None):
     if not isinstance(options, SolverOptions):
         raise ParameterError(f"options must be a SolverOptions, got {type(options).__name__}")
     problem = _get_problem(params.damping_model, options)
-    p = np.array(params.vector())
-    if isinstance(initial_guess, GaitGuess):
-        w, r, status, it = problem.solve(initial_guess.vector(), p, speed, check=False)
-        steps = 1
-    else:
-        if initial_guess is None:
-            ref_params, ref_speed, ref_guess = reference_start(params.damping_model)
-            w0, _, status, it0 = problem.solve(ref_guess.vector(), np.array(ref_params.vector()), ref_speed)
-            p0, v0 = np.array(ref_params.vector()), ref_speed
-        elif isinstance(initial_guess, GaitResult):
-            if initial_guess.parameters.damping_model != params.damping_model:
-                raise ParameterError(
-                    "initial_guess has damping_model "
-                    f"{initial_guess.parameters.damping_model!r} but params has {params.damping_model!r}; "
-                    "pass a GaitGuess to start across damping models"
-                )
-            w0, p0, v0, it0 = initial_guess.unknowns(), np.array(initial_guess.parameters.vector()), initial_guess.speed, 0
-        else:
-            raise ParameterError(
-                f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"
-            )
-        w, r, status, it, steps = _continue(problem, p0, v0, w0, p, speed)
-        if it is not None and it0 is not None:
-            it += int(it0)
+    w, status, it, steps = find_unknowns(problem, params, speed, initial_guess)
     return verify_gait(
         params, speed, w, options=options, status=status, iterations=it, steps=steps, t_start=t_start
     )
+
+
+def find_unknowns(problem, params, speed, initial_guess):
+    """The unknowns (tau, vx, vy, T_s) of a gait, before verification (shared with the fast path).
+
+    ``problem`` provides ``solve``, ``options``, ``label`` and ``damping_model``
+    (see :class:`_Problem`). Returns (w, status, iterations, rootfinder solves).
+    """
+    p = np.array(params.vector())
+    if isinstance(initial_guess, GaitGuess):
+        w, _, status, it = problem.solve(initial_guess.vector(), p, speed, check=False)
+        return w, status, it, 1
+    if initial_guess is None:
+        ref_params, ref_speed, ref_guess = reference_start(params.damping_model)
+        p0, v0 = np.array(ref_params.vector()), ref_speed
+        w0, _, status, it0 = problem.solve(ref_guess.vector(), p0, v0)
+    elif isinstance(initial_guess, GaitResult):
+        if initial_guess.parameters.damping_model != params.damping_model:
+            raise ParameterError(
+                "initial_guess has damping_model "
+                f"{initial_guess.parameters.damping_model!r} but params has {params.damping_model!r}; "
+                "pass a GaitGuess to start across damping models"
+            )
+        w0, p0, v0, it0 = initial_guess.unknowns(), np.array(initial_guess.parameters.vector()), initial_guess.speed, 0
+    else:
+        raise ParameterError(
+            f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"
+        )
+    w, _, status, it, steps = _continue(problem, p0, v0, w0, p, speed)
+    if it is not None and it0 is not None:
+        it += int(it0)
+    return w, status, it, steps
 
 
 def verify_gait(params, speed, unknowns, *, options=None, status="unverified", iterations=None, steps=0, t_start=None):
@@ -527,28 +553,59 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
             out = sm.evaluate(w, p, speed)
     except RuntimeError:
         raise ResidualNaNError("the stance integration failed at the candidate gait") from None
+    try:
+        with captured_stderr():
+            traj = sm.stance_trajectory(w, p, options.verify_points)
+            M_open, M_reg = sm.return_map_jacobians(w, p)
+    except RuntimeError:  # pragma: no cover - the same integration succeeded just above
+        raise ResidualNaNError("the stance integration on the verification grid failed") from None
+    return checked_result(
+        params, speed, w, out, traj["t"], traj["F_y"], float(traj["F_y"].max()), M_open, M_reg,
+        tolerance=options.residual_tolerance, solver=options.method, status=status, iterations=iterations,
+        steps=steps, t_start=t_start,
+    )
+
+
+def checked_result(params, speed, w, out, node_times, node_force, peak_force, M_open, M_reg, *, tolerance, solver,
+                   status, iterations, steps, t_start):
+    """Check an evaluated candidate gait and build its :class:`GaitResult` (shared with the fast path).
+
+    Parameters
+    ----------
+    out : dict
+        Stride quantities as from :meth:`StrideMap.evaluate` (residual,
+        liftoff_state, flight_time, next_velocity, stride_time, step_length,
+        liftoff_leg_length, liftoff_leg_angle, positive_work, net_work,
+        damper_dissipation, spring_energy).
+    node_times, node_force : array
+        Vertical ground force F_y (N) on a grid of the stance, touchdown first, liftoff last.
+    peak_force : float
+        Peak vertical force (N) estimated from that grid.
+    M_open, M_reg : array_like (2, 2)
+        Return-map Jacobians.
+
+    Raises
+    ------
+    ResidualNaNError, ResidualToleranceError, InvalidGaitError
+    """
     r = np.asarray(out["residual"], float)
     if not np.all(np.isfinite(r)):
         raise ResidualNaNError("the gait residual is NaN or infinite (the flight never reaches touchdown height?)")
     rmax = float(np.abs(r).max())
-    if rmax > options.residual_tolerance:
+    if rmax > tolerance:
         worst = RESIDUAL_NAMES[int(np.argmax(np.abs(r)))]
         raise ResidualToleranceError(
-            f"residual {rmax:.3g} exceeds residual_tolerance {options.residual_tolerance:g} "
-            f"(worst equation: {worst}); tighten SolverOptions.rootfinder_tolerance or the integrator tolerances",
+            f"residual {rmax:.3g} exceeds residual_tolerance {tolerance:g} "
+            f"(worst equation: {worst}); tighten the rootfinder tolerance or the integrator tolerances",
             best_residual=rmax,
         )
-    try:
-        with captured_stderr():
-            traj = sm.stance_trajectory(w, p, options.verify_points)
-    except RuntimeError:  # pragma: no cover - the same integration succeeded just above
-        raise ResidualNaNError("the stance integration on the verification grid failed") from None
-    Fy = traj["F_y"]
+    Fy = np.asarray(node_force, float)
     interior = Fy[1:-1]
-    if Fy[0] < 0 or np.any(interior <= 0):
-        i = 1 + int(np.argmax(interior <= 0)) if np.any(interior <= 0) else 0
+    if not np.all(np.isfinite(Fy)) or Fy[0] < 0 or np.any(~(interior > 0)):
+        bad = ~(interior > 0)
+        i = 1 + int(np.argmax(bad)) if np.any(bad) else 0
         raise InvalidGaitError(
-            f"the vertical ground force reaches zero at t = {traj['t'][i]:.4g} s, before the imposed liftoff "
+            f"the vertical ground force reaches zero at t = {node_times[i]:.4g} s, before the imposed liftoff "
             f"at {w[3]:.4g} s: liftoff is not the first zero of eq (11)",
             best_residual=rmax,
         )
@@ -565,11 +622,11 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
         )
     if not (out["next_velocity"][1] < 0):
         raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
-    with captured_stderr():
-        M_open, M_reg = sm.return_map_jacobians(w, p)
+    M_open, M_reg = np.asarray(M_open, float), np.asarray(M_reg, float)
+    if not (np.all(np.isfinite(M_open)) and np.all(np.isfinite(M_reg))):
+        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
+                               best_residual=rmax)
     mult, mult_reg = multipliers_of(M_open), multipliers_of(M_reg)
-    if not all(math.isfinite(c) for z in mult + mult_reg for c in z):  # pragma: no cover - defensive
-        raise ResidualNaNError("the Floquet multipliers are not finite", best_residual=rmax)
     vx, vy = float(w[1]), float(w[2])
     W = out["positive_work"]
     return GaitResult(
@@ -586,7 +643,7 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
         liftoff_state=tuple(float(v) for v in lo),
         liftoff_leg_length=float(out["liftoff_leg_length"]),
         liftoff_leg_angle=float(out["liftoff_leg_angle"]),
-        peak_vertical_force=float(Fy.max()),
+        peak_vertical_force=float(peak_force),
         positive_work=float(W),
         positive_work_per_second=float(W / out["stride_time"]),
         positive_work_per_metre=float(W / out["step_length"]),
@@ -599,7 +656,7 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
         regulated_stable=bool(max(math.hypot(*z) for z in mult_reg) < 1.0),
         residual=rmax,
         residual_vector=tuple(float(v) for v in r),
-        solver=options.method,
+        solver=solver,
         status=status,
         iterations=None if iterations is None else int(iterations),
         continuation_steps=int(steps),

@@ -56,6 +56,7 @@ def test_solve_linear_and_angle(capsys):
         (["solve", "--relative-stiffness", "-2"], r"relative_stiffness must be in"),
         (["solve", "--bogus"], r"unrecognized arguments"),
         (["study", "nope"], r"study name must be one of .*teunissen2007"),
+        (["solve", "--backend", "gpu"], r"backend must be one of cvodes, compiled"),
         ([], r"required"),
     ],
 )
@@ -102,3 +103,14 @@ def test_console_script_json(tmp_path):
     assert d["residual"] <= 1e-9
     bad = subprocess.run(cmd + ["solve", "--mass", "0"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_solve_compiled_backend_agrees(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("HIPSLIP_CACHE_DIR", str(tmp_path / "cache"))
+    code, out, _ = run(capsys, "solve", "--backend", "compiled", "--json")
+    assert code == 0
+    fast = json.loads(out)
+    code, out, _ = run(capsys, "solve", "--json")
+    ref = json.loads(out)
+    assert fast["solver"] == "compiled" and ref["solver"] == "kinsol"
+    assert fast["torque"] == pytest.approx(ref["torque"], rel=1e-7)

@@ -25,7 +25,6 @@ from hipslip_casadi.fast_path import (
     CompilationError,
     FastOptions,
     _generate_source,
-    _multipliers_2x2,
     compiled_gait_functions,
     solve_gait_fast,
     verify_gait_fast,
@@ -111,15 +110,6 @@ def test_gait_quantities_agree_with_cvodes(table):
         assert g.peak_vertical_force == pytest.approx(ref.peak_vertical_force, rel=PEAK_RTOL)
         # a sample cannot exceed the true peak; the interpolation error of 40 nodes is ~1e-6
         assert g.peak_vertical_force >= ref.peak_vertical_force * (1 - 1e-5)
-
-
-def test_closed_form_multipliers_match_numpy():
-    rng = np.random.default_rng(5)
-    for _ in range(200):
-        M = rng.normal(size=(2, 2))
-        np.testing.assert_allclose(_multipliers_2x2(M), multipliers_of(M), rtol=1e-12, atol=1e-14)
-    for M in ([[0.0, 0.0], [0.0, 0.0]], [[0.5, 1.0], [0.0, 0.5]], [[0.0, -0.3], [0.3, 0.0]]):
-        np.testing.assert_allclose(_multipliers_2x2(M), multipliers_of(M), rtol=1e-12, atol=1e-14)
 
 
 def test_default_start_and_cvodes_neighbour(options):
