@@ -100,7 +100,7 @@ _ALIASES = {"krel": "relative_stiffness", "beta": "landing_angle", "beta_deg": "
 _SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass": (("m0", NOMINAL_MASS),)}
 #: Largest number of values on one axis and of points in one sweep.
 MAX_AXIS_VALUES = 10_000
-MAX_POINTS = 1_000_000
+MAX_POINTS = 250_000  # the journal and the rows are held in memory (~3 kB a point)
 #: Solver backends: the CVODES reference path and the compiled fast path (hipslip_casadi.fast_path).
 BACKENDS = ("cvodes", "compiled")
 JOURNAL_FORMAT = 1
@@ -643,25 +643,60 @@ def _prepare_backend(spec):
 
 
 def _solve_task(task):
-    """Solve one grid point (runs in a worker process, a Dask worker or inline).
+    """Solve a run of grid points along one continuation chain (in a worker process, a Dask worker or inline).
 
-    ``task`` is (point id, Parameters, speed, warm GaitResult or None, backend).
-    Returns (record dict, GaitResult or None). A GaitNotFoundError is a
-    recorded failure; any other exception propagates and stops the sweep.
+    ``task`` is (points, warm GaitResult or None, its point id or None,
+    backend), ``points`` a list of (point id, Parameters, speed) in which each
+    point's predecessor is the one before it (the first one's is the warm
+    start's chain). Each point is continued from the last success so far (or
+    from the reference gait when there is none). Returns (entries, warm
+    GaitResult or None, its id or None) with one entry (id, ok, solve time,
+    journal line bytes) per point. A GaitNotFoundError is a recorded failure;
+    any other exception propagates and stops the sweep.
     """
-    pid, params, speed, warm, backend = task
+    points, warm, warm_id, backend = task
     solve = _solver(backend)
+    entries = []
     with _SOLVE_LOCK:
-        t0 = time.perf_counter()
-        try:
-            gait = solve(params, speed, initial_guess=warm)
-        except GaitNotFoundError as err:
-            return {"type": "point", "id": pid, "status": "failed", "failure_type": type(err).__name__,
-                    "failure_reason": str(err), "gait": None, "solve_time": time.perf_counter() - t0}, None
-    if not isinstance(gait, GaitResult):
-        raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a GaitResult")
-    return {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
-            "gait": gait.to_dict(), "solve_time": time.perf_counter() - t0}, gait
+        for pid, params, speed in points:
+            t0 = time.perf_counter()
+            try:
+                gait = solve(params, speed, initial_guess=warm)
+            except GaitNotFoundError as err:
+                rec = {"type": "point", "id": pid, "status": "failed", "failure_type": type(err).__name__,
+                       "failure_reason": str(err), "warm_start": warm_id, "gait": None}
+                gait = None
+            else:
+                if not isinstance(gait, GaitResult):
+                    raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a GaitResult")
+                rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                       "warm_start": warm_id, "gait": _gait_dict(gait)}
+            rec["solve_time"] = time.perf_counter() - t0
+            entries.append((pid, gait is not None, rec["solve_time"], _line(rec)))
+            if gait is not None:
+                warm, warm_id = gait, pid
+    return entries, warm, warm_id
+
+
+def _line(rec):
+    return (json.dumps(rec, separators=(",", ":")) + "\n").encode("utf-8")
+
+
+_GAIT_FIELDS = tuple(f.name for f in dataclasses.fields(GaitResult))
+_PARAMETER_FIELDS = tuple(f.name for f in dataclasses.fields(Parameters))
+
+
+def _gait_dict(g):
+    """:meth:`GaitResult.to_dict` without the deep copies of ``dataclasses.asdict`` (10x faster, same dict)."""
+    d = {}
+    for name in _GAIT_FIELDS:
+        v = getattr(g, name)
+        if name == "parameters":
+            v = {k: getattr(v, k) for k in _PARAMETER_FIELDS}
+        elif isinstance(v, tuple):
+            v = [list(x) if isinstance(x, tuple) else x for x in v]
+        d[name] = v
+    return d
 
 
 def _gait_from_dict(d):
@@ -776,14 +811,18 @@ class _Journal:
             raise ParameterError(f"another sweep is writing {str(self.path)!r} right now") from None
 
     def _write(self, rec):
-        data = (json.dumps(rec, separators=(",", ":"), allow_nan=True) + "\n").encode("utf-8")
+        self._write_bytes(_line(rec))
+
+    def _write_bytes(self, data):
+        """One ``write`` call: a killed process leaves whole lines (or a torn last one after a power cut)."""
         n = os.write(self.fd, data)
         if n != len(data):  # pragma: no cover - regular files write fully
             raise SweepError(f"short write to {str(self.path)!r}")
         self.dirty = True
 
-    def append(self, rec):
-        self._write(rec)
+    def append_bytes(self, data):
+        """Append complete journal lines; fsync at most every FSYNC_INTERVAL s (group commit)."""
+        self._write_bytes(data)
         if time.monotonic() - self.last_sync >= FSYNC_INTERVAL:
             self.sync()
 
@@ -985,8 +1024,9 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         computed = _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress, t_start)
     finally:
         journal.close()
+    _parse_new(records)
 
-    rows = sweep_rows(spec, plan, records, ref_index)
+    rows = sweep_rows(spec, plan, records, ref_index, inputs)
     files = _render(spec, rows, records, ref_index, hm, provenance(command), resumed, computed,
                     time.perf_counter() - t_start)
     written = write_files(out_dir, files)
@@ -1018,8 +1058,19 @@ def _remove_journal(path):
         pass
 
 
+#: A task solves consecutive points of one line, about this long (s), so that the parent's per-task
+#: cost (inter-process transfer, journal write) stays small against the solves: the fast path takes < 1 ms a point.
+TASK_SECONDS = 0.05
+MAX_TASK_POINTS = 256
+
+
 def _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress, t_start):
-    """Run every point not in ``records`` in dependency order; journal each as it finishes."""
+    """Run every point not in ``records`` in dependency order; journal each as its task finishes.
+
+    ``records`` holds the journaled points (parsed) on entry and gets the
+    new ones; ``gaits`` the GaitResults of the journaled successes. Returns
+    the number of points solved here.
+    """
     total = len(plan.order)
     todo = [pid for pid in plan.order if pid not in records]
     if not todo:
@@ -1046,6 +1097,13 @@ def _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress
     def priority(pid):
         return (0 if pid in plan.spine else 1, rank[pid])
 
+    def line_next(pid):
+        """The next point on pid's line (its child that is not a spine point), or None."""
+        for c in plan.children[pid]:
+            if c not in plan.spine:
+                return c
+        return None
+
     heap = [(priority(p), p) for p in todo if plan.pred[p] is None or plan.pred[p] in records]
     heapq.heapify(heap)
     if scheduler is not None:
@@ -1055,45 +1113,58 @@ def _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress
     else:
         ex = _Inline()
     done_q = queue.Queue()
-    in_flight = {}
-    computed = 0
+    in_flight = {}  # task number -> list of point ids
+    n_failed = _n_failed(records)
+    computed, task_no, time_sum = 0, 0, 0.0
     ok = False
     try:
         while heap or in_flight:
             while heap and len(in_flight) < ex.capacity:
                 _, pid = heapq.heappop(heap)
-                params, speed = inputs[pid]
+                chain = [pid]
+                if pid not in plan.spine:  # extend along the line: a run of consecutive points, one task
+                    size = 1 if computed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * computed / max(time_sum, 1e-9))))
+                    nxt = line_next(pid)
+                    while nxt is not None and nxt not in records and len(chain) < size:
+                        chain.append(nxt)
+                        nxt = line_next(nxt)
                 p = plan.pred[pid]
                 w_gait, w_id = carry(p) if p is not None else (None, None)
-                fut = ex.submit(_solve_task, (pid, params, speed, w_gait, plan.spec.backend))
-                in_flight[pid] = w_id
-                fut.add_done_callback(lambda f, pid=pid: done_q.put((pid, f)))
+                task = ([(q, *inputs[q]) for q in chain], w_gait, w_id, plan.spec.backend)
+                task_no += 1
+                in_flight[task_no] = chain
+                fut = ex.submit(_solve_task, task)
+                fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
             try:
-                pid, fut = done_q.get(timeout=FSYNC_INTERVAL)
+                n, fut = done_q.get(timeout=FSYNC_INTERVAL)
             except queue.Empty:
                 journal.sync()
                 continue
-            w_id = in_flight.pop(pid)
+            chain = in_flight.pop(n)
             try:
-                rec, gait = fut.result()
-            except (GaitNotFoundError, ParameterError, SweepError):
+                entries, w_gait, w_id = fut.result()
+            except (ParameterError, SweepError):
                 raise
             except Exception as err:
-                params, speed = inputs[pid]
                 raise SweepError(
-                    f"point {pid} {_point_text(plan, pid)} stopped the sweep with {type(err).__name__}: {err}; "
-                    f"the {len(records)} finished points are kept in {str(journal.path)!r}"
+                    f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
+                    f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
                 ) from err
-            rec["warm_start"] = w_id
-            journal.append(rec)
-            records[pid] = rec
-            gaits[pid] = gait
-            computed += 1
-            for c in plan.children[pid]:
+            if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
+                raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
+            journal.append_bytes(b"".join(e[3] for e in entries))
+            for pid, success, t, line in entries:
+                records[pid] = line  # parsed at the end
+                computed += 1
+                time_sum += t
+                n_failed += not success
+            last = chain[-1]
+            warm[last] = (w_gait, w_id)  # only the last point of a run has successors outside it
+            for c in plan.children[last]:
                 if c not in records:
                     heapq.heappush(heap, (priority(c), c))
             if progress is not None:
-                progress(len(records), total, _n_failed(records), time.perf_counter() - t_start)
+                progress(len(records), total, n_failed, time.perf_counter() - t_start)
         ok = True
     finally:
         ex.close(cancel=not ok)
@@ -1104,6 +1175,13 @@ def _n_failed(records):
     return sum(1 for r in records.values() if r["status"] != "ok")
 
 
+def _parse_new(records):
+    """Journal lines (bytes) of the points solved in this run, parsed in place."""
+    for pid, rec in records.items():
+        if isinstance(rec, bytes):
+            records[pid] = json.loads(rec)
+
+
 def _point_text(plan, pid):
     spec = plan.spec
     return "(" + ", ".join(f"{a.name}={a.values[i]:g}" for a, i in zip(spec.axes, plan.index[pid])) + ")"
@@ -1112,15 +1190,15 @@ def _point_text(plan, pid):
 # --------------------------------------------------------------------------- output
 
 
-def sweep_rows(spec, plan, records, ref_index):
-    """Tidy CSV rows, one per point by id (see :data:`CSV_COLUMNS`)."""
+def sweep_rows(spec, plan, records, ref_index, inputs=None):
+    """Tidy CSV rows, one per point by id (see :data:`CSV_COLUMNS`); ``inputs`` caches ``spec.point_inputs``."""
     ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
     ref = records.get(ref_id)
     w_ref = ref["gait"]["positive_work"] if ref is not None and ref["status"] == "ok" else float("nan")
     rows = []
     for pid in sorted(records):
         rec = records[pid]
-        params, speed = spec.point_inputs(plan.index[pid])
+        params, speed = inputs[pid] if inputs is not None else spec.point_inputs(plan.index[pid])
         row = {f"i_{a.name}": i for a, i in zip(spec.axes, plan.index[pid])}
         row.update({
             "point": pid, "line": plan.line[pid],
@@ -1201,13 +1279,19 @@ def heatmap_figure(spec, rows, ref_index, x, y, quantity):
     cmap = cmap.with_extremes(bad="0.8")
     finite = Z[np.isfinite(Z)]
     norm = None
-    if quantity == "max_multiplier" and finite.size and finite.min() < 1.0 < finite.max():
-        norm = colors.TwoSlopeNorm(vcenter=1.0, vmin=finite.min(), vmax=finite.max())
+    if quantity == "max_multiplier" and finite.size:  # the colour scale is anchored at |mu| = 1 (red: unstable side)
+        lo, hi = float(finite.min()), float(finite.max())
+        if lo < 1.0 < hi:
+            norm = colors.TwoSlopeNorm(vcenter=1.0, vmin=lo, vmax=hi)
+        elif hi <= 1.0:
+            norm = colors.Normalize(vmin=min(lo, 1.0 - 1e-6), vmax=1.0)
+        else:
+            norm = colors.Normalize(vmin=1.0, vmax=max(hi, 1.0 + 1e-6))
     mesh = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(Z), cmap=cmap, norm=norm, shading="flat")
     label = {"percent_positive_work": "% positive work (of the reference point)",
              "max_multiplier": "max |Floquet multiplier| (open loop)"}[quantity]
     fig.colorbar(mesh, ax=ax, label=label)
-    if quantity == "max_multiplier" and norm is not None and Z.shape[0] > 1 and Z.shape[1] > 1:
+    if quantity == "max_multiplier" and finite.size and finite.min() < 1.0 < finite.max() and min(Z.shape) > 1:
         ax.contour(xs, ys, np.ma.masked_invalid(Z), levels=[1.0], colors="k", linewidths=1.2)
     ax.plot(xs[ref_index[ix]], ys[ref_index[iy]], "w*", ms=12, mec="k")
     ax.set_xlabel(ax_x.label)

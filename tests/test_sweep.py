@@ -116,8 +116,8 @@ def test_relative_stiffness_follows_mass_and_gravity_unless_stiffness_fixed():
 def test_example_config_parses():
     cfg = load_config(EXAMPLE)
     spec = SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()), damping_model=cfg["damping_model"])
-    assert spec.shape == (11, 14) and spec.names == ["relative_stiffness", "gravity"]
-    assert spec.reference_index(cfg["reference"]) == (5, 8)  # Krel 20, 1.0 g0
+    assert spec.shape == (21, 27) and spec.names == ["relative_stiffness", "gravity"]
+    assert spec.reference_index(cfg["reference"]) == (10, 16)  # Krel 20, 1.0 g0
     assert cfg["heatmap"] == ["relative_stiffness", "gravity"]
 
 
@@ -162,6 +162,15 @@ def test_continuation_order_and_restart_after_failure(serial):
     # the point after the failed spine point restarts from the last success on its chain (point 6)
     assert warm[10] == 6 and warm[11] == 10
     assert res.rows[10]["status"] == "ok"
+
+
+def test_journal_gait_dict_round_trips_exactly(nominal_gait):
+    from hipslip_casadi.sweep import _gait_dict, _gait_from_dict, _line
+
+    d = _gait_dict(nominal_gait)
+    assert d == nominal_gait.to_dict()
+    back = _gait_from_dict(json.loads(_line(d)))
+    assert back == nominal_gait and back.unknowns().tolist() == nominal_gait.unknowns().tolist()
 
 
 def test_outputs_and_provenance(serial):
