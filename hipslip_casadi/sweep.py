@@ -859,13 +859,21 @@ class _Inline:
         pass
 
 
+def _worker_init():
+    """Worker processes leave Ctrl-C to the parent, which stops submitting and keeps the journal consistent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _Pool:
     """A ProcessPoolExecutor with the forkserver (POSIX) or spawn context."""
 
     def __init__(self, workers):
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        self.pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        self.pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                                           initializer=_worker_init)
         self.capacity = 2 * workers
 
     def submit(self, fn, arg):

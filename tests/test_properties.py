@@ -102,6 +102,10 @@ def test_solve_gait_returns_a_verified_gait_or_raises_gait_not_found(d):
 @given(gait_inputs)
 def test_compiled_fast_path_returns_a_verified_gait_or_raises_gait_not_found(d):
     fast_path = pytest.importorskip("hipslip_casadi.fast_path")
+    try:
+        fast_path.compiled_gait_functions("bilinear")
+    except fast_path.CompilationError as err:  # no C compiler on this machine
+        pytest.skip(f"the fast path cannot be compiled here: {err}")
     params = _params(d)
     try:
         gait = fast_path.solve_gait_fast(params, d["speed"])

@@ -207,8 +207,17 @@ def test_dask_local_cluster_equals_serial(serial, tmp_path):
     assert _comparable(dask_res.rows) == _comparable(res.rows)
 
 
+def _compiled_available():
+    fast_path = pytest.importorskip("hipslip_casadi.fast_path")
+    try:
+        fast_path.compiled_gait_functions("bilinear")
+    except fast_path.CompilationError as err:  # no C compiler on this machine
+        pytest.skip(f"the fast path cannot be compiled here: {err}")
+    return fast_path
+
+
 def test_compiled_backend_agrees_with_cvodes(serial, tmp_path):
-    pytest.importorskip("hipslip_casadi.fast_path")
+    _compiled_available()
     res, _ = serial
     spec = SweepSpec(res.spec.axes, res.spec.fixed, backend="compiled")
     fast = run_sweep(spec, tmp_path / "fast")
