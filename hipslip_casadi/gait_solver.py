@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -484,9 +484,21 @@ def solve_gait(params=None, speed=3.0, *, initial_guess=None, options=None):
         raise ParameterError(f"options must be a SolverOptions, got {type(options).__name__}")
     problem = _get_problem(params.damping_model, options)
     w, status, it, steps = find_unknowns(problem, params, speed, initial_guess)
-    return verify_gait(
-        params, speed, w, options=options, status=status, iterations=it, steps=steps, t_start=t_start
-    )
+    try:
+        return verify_gait(
+            params, speed, w, options=options, status=status, iterations=it, steps=steps, t_start=t_start
+        )
+    except ResidualToleranceError:
+        # The residual is limited by CVODES's noise (the rootfinder stagnated a few 1e-9 away):
+        # polish once with a 100x tighter integrator, and verify with that integrator.
+        tight = replace(options, integrator=replace(
+            options.integrator, reltol=options.integrator.reltol / 100, abstol=options.integrator.abstol / 100,
+            max_num_steps=options.integrator.max_num_steps * 5))
+        w, _, status, it2 = _get_problem(params.damping_model, tight).solve(w, np.array(params.vector()), speed,
+                                                                            check=False)
+        it = None if it is None or it2 is None else it + int(it2)
+        return verify_gait(params, speed, w, options=tight, status=f"{status} (polished with integrator "
+                           f"reltol {tight.integrator.reltol:g})", iterations=it, steps=steps + 1, t_start=t_start)
 
 
 def find_unknowns(problem, params, speed, initial_guess):

@@ -173,3 +173,34 @@ def test_continuation_follows_gravity_branch():
     g = solve_gait(p)
     assert g.continuation_steps > 1
     assert g.torque == pytest.approx(309.0, rel=0.05)  # paper, Table 2
+
+
+def test_noise_limited_residual_is_polished_with_a_tighter_integrator(monkeypatch):
+    """Where KINSOL stagnates on CVODES noise above the tolerance, the solve is polished, then verified."""
+    import hipslip_casadi.gait_solver as gs
+
+    real = gs.verify_gait
+    calls = []
+
+    def noisy_first(params, speed, w, *, options=None, **kw):
+        calls.append(options.integrator.reltol)
+        if len(calls) == 1:
+            raise ResidualToleranceError("residual 3e-09 exceeds residual_tolerance 1e-09", best_residual=3e-9)
+        return real(params, speed, w, options=options, **kw)
+
+    monkeypatch.setattr(gs, "verify_gait", noisy_first)
+    g = gs.solve_gait(Parameters(damping=19_000.0))
+    assert calls == [1e-10, 1e-12]
+    assert "polished" in g.status and g.residual <= 1e-9
+    assert g.torque == pytest.approx(solve_gait(Parameters(damping=19_000.0)).torque, rel=1e-7)
+
+
+def test_polish_that_still_fails_raises(monkeypatch):
+    import hipslip_casadi.gait_solver as gs
+
+    def always(*a, **k):
+        raise ResidualToleranceError("residual 3e-09 exceeds residual_tolerance 1e-09", best_residual=3e-9)
+
+    monkeypatch.setattr(gs, "verify_gait", always)
+    with pytest.raises(ResidualToleranceError, match="exceeds residual_tolerance"):
+        gs.solve_gait(Parameters(damping=19_000.0))
