@@ -66,6 +66,7 @@ from .dynamics import flight_to_touchdown, stance_ode, stance_quantities
 from .exceptions import HipSlipError, InvalidGaitError, NonConvergenceError, ParameterError, ResidualNaNError
 from .gait_solver import check_running, checked_result, find_unknowns
 from .parameters import DAMPING_MODELS, Parameters, check_speed
+from .stride_map import STRIDE_OUTPUTS
 
 __all__ = [
     "FastOptions",
@@ -98,25 +99,7 @@ _RK_B = (_F(11, 120), _F(0), _F(27, 40), _F(27, 40), _F(-4, 15), _F(-4, 15), _F(
 _OPTIMIZATIONS = ("-O1", "-O2", "-O3")
 
 #: Outputs of the compiled ``details`` function, in order.
-DETAIL_OUTPUTS = (
-    "liftoff_state",
-    "positive_work",
-    "net_work",
-    "damper_dissipation",
-    "spring_energy",
-    "liftoff_vertical_force",
-    "liftoff_leg_length",
-    "liftoff_leg_angle",
-    "flight_time",
-    "next_velocity",
-    "step_length",
-    "stride_time",
-    "apex_height",
-    "residual",
-    "jacobian",
-    "node_vertical_force",
-    "node_vertical_force_rate",
-)
+DETAIL_OUTPUTS = STRIDE_OUTPUTS + ("jacobian", "node_vertical_force", "node_vertical_force_rate")
 
 
 class CompilationError(HipSlipError, RuntimeError):

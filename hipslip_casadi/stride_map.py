@@ -27,7 +27,7 @@ import numpy as np
 
 from .dynamics import flight_to_touchdown, stance_ode, stance_quantities
 
-__all__ = ["IntegratorSettings", "StrideMap", "get_stride_map", "RESIDUAL_NAMES"]
+__all__ = ["IntegratorSettings", "StrideMap", "get_stride_map", "RESIDUAL_NAMES", "STRIDE_OUTPUTS"]
 
 #: Names and units of the four gait equations, in order.
 RESIDUAL_NAMES = (
@@ -37,7 +37,8 @@ RESIDUAL_NAMES = (
     "vertical force at liftoff (body weights)",
 )
 
-_STRIDE_OUTPUTS = (
+#: Named outputs of StrideMap.stride, in order.
+STRIDE_OUTPUTS = (
     "liftoff_state",
     "positive_work",
     "net_work",
@@ -108,7 +109,7 @@ class StrideMap:
         ``(w[4], p[6], speed) -> r[4]``, the gait equations (see RESIDUAL_NAMES).
     stride : casadi.Function
         ``(w[4], p[6], speed) -> (liftoff_state, positive_work, ...)``: every
-        quantity of one stride, named as in ``_STRIDE_OUTPUTS``.
+        quantity of one stride, named as in ``STRIDE_OUTPUTS``.
     return_map_jacobians : casadi.Function
         ``(w[4], p[6]) -> (M_open[2x2], M_regulated[2x2])``: Jacobians of the
         touchdown-to-touchdown map in (vx, vy), by exact CVODES sensitivities.
@@ -149,7 +150,7 @@ class StrideMap:
     def _build_return_map_jacobians(self):
         w = ca.MX.sym("w", 4)
         p = ca.MX.sym("p", 6)
-        out = dict(zip(_STRIDE_OUTPUTS, self.stride(w, p, 0.0)))
+        out = dict(zip(STRIDE_OUTPUTS, self.stride(w, p, 0.0)))
         m, g = p[0], p[1]
         # next touchdown velocity P, liftoff condition H, stride average speed S
         F = ca.vertcat(out["next_velocity"], out["liftoff_vertical_force"] / (m * g),
@@ -199,7 +200,7 @@ class StrideMap:
             fl["apex_height"],
             residual,
         ]
-        return ca.Function("stride", [w, p, speed], outs, ["w", "p", "speed"], list(_STRIDE_OUTPUTS))
+        return ca.Function("stride", [w, p, speed], outs, ["w", "p", "speed"], list(STRIDE_OUTPUTS))
 
     def evaluate(self, w, p, speed):
         """Evaluate every stride quantity numerically.
@@ -207,11 +208,11 @@ class StrideMap:
         Returns
         -------
         dict of float or numpy.ndarray
-            Keys as in ``_STRIDE_OUTPUTS``; raises RuntimeError if CVODES fails.
+            Keys as in ``STRIDE_OUTPUTS``; raises RuntimeError if CVODES fails.
         """
         out = self.stride(np.asarray(w, float), np.asarray(p, float), float(speed))
         res = {}
-        for name, val in zip(_STRIDE_OUTPUTS, out):
+        for name, val in zip(STRIDE_OUTPUTS, out):
             arr = np.array(val, dtype=float).ravel()
             res[name] = arr if arr.size > 1 else float(arr[0])
         return res
