@@ -30,6 +30,19 @@ def main():
     print(f"warm-started gait (neighbour 0.25-7.5% away in c): median {1e3 * statistics.median(times):6.2f} ms, "
           f"min {1e3 * min(times):6.2f} ms  (goal <= 10 ms)")
 
+    # issue 3: the Floquet multipliers (return-map Jacobians) add at most 50% to a gait solve
+    from hipslip_casadi import get_stride_map
+
+    sm = get_stride_map()
+    w, p = g.unknowns(), g.parameters.vector()
+    t = time.perf_counter()
+    for _ in range(30):
+        sm.return_map_jacobians(w, p)
+    t_mult = (time.perf_counter() - t) / 30
+    t_gait = statistics.median(times)
+    print(f"multipliers: {1e3 * t_mult:6.2f} ms per gait, {100 * t_mult / (t_gait - t_mult):5.1f}% on top of the "
+          f"rest of the solve  (goal <= 50%)")
+
     cases = teunissen2007.cases()
     solve_cases(cases)  # builds everything the study needs
     runs = []

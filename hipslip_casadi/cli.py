@@ -19,28 +19,28 @@ from .parameters import DAMPING_MODELS, Parameters, _check_real, check_speed
 
 __all__ = ["main", "add_gait_arguments", "gait_inputs"]
 
+def _modules_with_name(package):
+    """Modules of ``package`` that define ``NAME`` and ``run``, keyed by NAME."""
+    found = {}
+    for info in pkgutil.iter_modules(package.__path__):
+        mod = importlib.import_module(f"{package.__name__}.{info.name}")
+        if hasattr(mod, "NAME") and hasattr(mod, "run"):
+            found[mod.NAME] = mod
+    return found
+
+
 def _study_modules():
     """Study modules of hipslip_studies, keyed by their NAME (e.g. "teunissen2007")."""
     import hipslip_studies
 
-    found = {}
-    for info in pkgutil.iter_modules(hipslip_studies.__path__):
-        mod = importlib.import_module(f"hipslip_studies.{info.name}")
-        if hasattr(mod, "NAME") and hasattr(mod, "run"):
-            found[mod.NAME] = mod
-    return found
+    return _modules_with_name(hipslip_studies)
 
 
 def _command_modules():
     """Sub-command modules of hipslip_casadi.commands, keyed by NAME."""
     from . import commands
 
-    found = {}
-    for info in pkgutil.iter_modules(commands.__path__):
-        mod = importlib.import_module(f"{commands.__name__}.{info.name}")
-        if hasattr(mod, "NAME") and hasattr(mod, "run"):
-            found[mod.NAME] = mod
-    return found
+    return _modules_with_name(commands)
 
 
 class _UsageError(Exception):
