@@ -1,0 +1,84 @@
+"""Parameter sweeps: a grid of gaits, continued along grid lines, in parallel, resumable.
+
+A sweep is a rectangular grid over any gait parameters (:data:`AXES`): every
+combination of the axis values is one point, solved with
+:func:`hipslip_casadi.solve_gait` (or the compiled fast path) and verified.
+
+Continuation order
+    The grid is cut into *lines* along its **last** axis. Each line is swept
+    from its first value on, every point continued from its predecessor on
+    the line (``initial_guess=`` the neighbour's :class:`GaitResult`). The
+    first points of the lines form the *spine*: the lines are visited in
+    boustrophedon ("snake") order over the leading axes, so consecutive lines
+    are grid neighbours, and the first point of each line is continued from
+    the first point of the previous line. The very first point starts from
+    the package's reference gait. A point without a verified gait is recorded
+    (status ``"failed"``, with the reason) and the next point on its chain is
+    continued from the last success on that chain, or from the reference
+    gait when there is none. The warm start of every point therefore depends
+    only on the grid, never on the scheduling: serial, ``workers=N``
+    processes and a Dask cluster give the same results.
+
+Resumability
+    Each finished point is appended to ``DIR/.partial/journal.jsonl`` as one
+    JSON line, written by a single ``write`` call (a killed process leaves
+    either the whole line or nothing; a torn last line after a power cut is
+    dropped on resume) and flushed to disk with ``fsync`` at least every
+    0.1 s. The journal's first line holds the sweep's spec hash: rerunning
+    the same sweep continues from the journal, without recomputing a
+    journaled point and without duplicates; a different sweep in the same
+    folder is refused. The result files are rendered from the journal and
+    written atomically (:mod:`hipslip_casadi.io`) only once every point is
+    done; the journal is then removed.
+
+Percent positive work
+    ``percent_positive_work = 100 W / W_ref``, where ``W_ref`` is the
+    positive work per stride at the *reference point*: by default the grid
+    point whose every coordinate is the grid value closest (relatively) to
+    the sweep's fixed value of that parameter (the gait options, default
+    Table 1: 63.3 kg, 9.81 m/s^2, k = 10 kN/m, c = 20,000 Ns/m^2, 65 deg,
+    1 m, 3 m/s); ``reference=`` chooses other grid values.
+
+Layout
+    :mod:`.spec` (axes, :class:`SweepSpec`, grid parsing, TOML files),
+    :mod:`.journal` (the journal), :mod:`.executors` (the solve task and where
+    it runs), :mod:`.runner` (the plan and :func:`run_sweep`), :mod:`.outputs`
+    (rows, figures, summary, report), :mod:`.errors` (:class:`SweepError`).
+"""
+
+# re-exports: the public API below, plus the constants and the record helpers that tests and tools use
+from .errors import SweepError
+from .journal import FSYNC_INTERVAL, _gait_dict, _gait_from_dict, _line, journal_path, read_journal  # noqa: F401
+from .outputs import CSV_COLUMNS, heatmap_figure, sweep_rows
+from .runner import MAX_TASK_POINTS, TASK_SECONDS, SweepResult, run_sweep  # noqa: F401
+from .spec import (  # noqa: F401
+    AXES,
+    BACKENDS,
+    JOURNAL_FORMAT,
+    MAX_AXIS_VALUES,
+    MAX_POINTS,
+    Axis,
+    SweepSpec,
+    canonical_name,
+    load_config,
+    parse_assignments,
+    parse_axis,
+)
+
+__all__ = [
+    "AXES",
+    "BACKENDS",
+    "CSV_COLUMNS",
+    "Axis",
+    "SweepSpec",
+    "SweepError",
+    "SweepResult",
+    "parse_axis",
+    "parse_assignments",
+    "load_config",
+    "run_sweep",
+    "read_journal",
+    "journal_path",
+    "sweep_rows",
+    "heatmap_figure",
+]

@@ -1,0 +1,172 @@
+"""Where the points are solved: the task a worker runs on one continuation chain, and the executors.
+
+The executors run :func:`_solve_task` inline, in a process pool or on a
+dask.distributed cluster; the pool and Dask pickle the worker functions by
+module path, so they stay module-level here.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import threading
+import time
+
+from ..exceptions import GaitNotFoundError, ParameterError
+from ..gait_solver import GaitResult
+from .errors import SweepError
+from .journal import _gait_dict, _line, _worker_versions
+
+# --------------------------------------------------------------------------- solving one point
+
+_SOLVE_LOCK = threading.Lock()  # CasADi functions and captured_stderr are per process: one solve at a time
+
+
+def _solver(backend):
+    """The solve function of a backend (imports the fast path lazily)."""
+    if backend == "cvodes":
+        from ..gait_solver import solve_gait
+
+        return solve_gait
+    try:
+        from ..fast_path import solve_gait_fast
+    except ImportError as err:
+        raise ParameterError(
+            f"backend 'compiled' needs hipslip_casadi.fast_path.solve_gait_fast, which is not available "
+            f"({err}); use backend 'cvodes'"
+        ) from None
+    return solve_gait_fast
+
+
+def _prepare_backend(spec):
+    """Import the backend's solver; for the compiled backend build (or load) its library once, here."""
+    _solver(spec.backend)
+    if spec.backend == "compiled":
+        from ..fast_path import compiled_gait_functions
+
+        compiled_gait_functions(spec.damping_model)  # CompilationError (a HipSlipError) if it cannot be built
+
+
+def _solve_task(task):
+    """Solve a run of grid points along one continuation chain (in a worker process, a Dask worker or inline).
+
+    ``task`` is (points, warm GaitResult or None, its point id or None,
+    backend), ``points`` a list of (point id, Parameters, speed) in which each
+    point's predecessor is the one before it (the first one's is the warm
+    start's chain). Each point is continued from the last success so far (or
+    from the reference gait when there is none). Returns (entries, warm
+    GaitResult or None, its id or None) with one entry (id, ok, solve time,
+    journal line bytes) per point. A GaitNotFoundError is a recorded failure;
+    any other exception propagates and stops the sweep.
+    """
+    points, warm, warm_id, backend = task
+    solve = _solver(backend)
+    entries = []
+    with _SOLVE_LOCK:
+        for pid, params, speed in points:
+            t0 = time.perf_counter()
+            try:
+                gait = solve(params, speed, initial_guess=warm)
+            except GaitNotFoundError as err:
+                rec = {"type": "point", "id": pid, "status": "failed", "failure_type": type(err).__name__,
+                       "failure_reason": str(err), "warm_start": warm_id, "gait": None}
+                gait = None
+            else:
+                if not isinstance(gait, GaitResult):
+                    raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a GaitResult")
+                rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                       "warm_start": warm_id, "gait": _gait_dict(gait)}
+            rec["solve_time"] = time.perf_counter() - t0
+            entries.append((pid, gait is not None, rec["solve_time"], _line(rec)))
+            if gait is not None:
+                warm, warm_id = gait, pid
+    return entries, warm, warm_id
+
+
+# --------------------------------------------------------------------------- executors
+
+
+class _Inline:
+    """Runs tasks in this process, synchronously."""
+
+    capacity = 1
+
+    def submit(self, fn, arg):
+        fut = concurrent.futures.Future()
+        try:
+            fut.set_result(fn(arg))
+        except Exception as err:  # handed to the caller through the future
+            fut.set_exception(err)
+        return fut
+
+    def close(self, cancel=False):
+        pass
+
+
+def _worker_init():
+    """Worker processes leave Ctrl-C to the parent, which stops submitting and keeps the journal consistent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Pool:
+    """A ProcessPoolExecutor with the forkserver (POSIX) or spawn context."""
+
+    def __init__(self, workers):
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        self.pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                                           initializer=_worker_init)
+        self.capacity = 2 * workers
+
+    def submit(self, fn, arg):
+        return self.pool.submit(fn, arg)
+
+    def close(self, cancel=False):
+        self.pool.shutdown(wait=True, cancel_futures=cancel)
+
+
+class _Dask:
+    """A dask.distributed Client: an address (ours, closed at the end) or a Client given by the caller."""
+
+    def __init__(self, scheduler):
+        try:
+            import distributed
+        except ImportError:
+            raise ParameterError("scheduler needs dask.distributed: pip install 'hipslip-casadi[dask]' "
+                                 "(or pip install 'dask[distributed]')") from None
+        if isinstance(scheduler, distributed.Client):
+            self.client, self.own = scheduler, False
+        else:
+            try:
+                self.client = distributed.Client(str(scheduler), timeout="10s", set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise ParameterError(f"scheduler: cannot connect to {scheduler!r}: {err}") from None
+            self.own = True
+        try:
+            versions = self.client.run(_worker_versions)
+            threads = sum(self.client.nthreads().values())
+        except BaseException:
+            self.close()
+            raise
+        local = _worker_versions()
+        bad = {w: v for w, v in versions.items() if tuple(v) != local}
+        if not versions:
+            self.close()
+            raise SweepError(f"the Dask cluster at {scheduler!r} has no workers")
+        if bad:
+            self.close()
+            w, v = next(iter(bad.items()))
+            raise SweepError(f"Dask worker {w} runs hipslip_casadi {v[0]} / casadi {v[1]}, "
+                             f"this client {local[0]} / {local[1]}: install the same versions on every worker")
+        self.capacity = 2 * max(threads, 1)
+
+    def submit(self, fn, arg):
+        return self.client.submit(fn, arg, pure=False)
+
+    def close(self, cancel=False):
+        if self.own:
+            self.client.close()
+
+

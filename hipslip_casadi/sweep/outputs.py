@@ -1,0 +1,263 @@
+"""The results of a sweep: tidy CSV rows, heatmaps (or line plots), ``summary.json`` and ``report.md``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..parameters import NOMINAL_GRAVITY, NOMINAL_MASS
+
+
+_PARAM_COLUMNS = ["mass", "mass_factor", "gravity", "gravity_factor", "stiffness", "relative_stiffness",
+                  "damping", "damping_model", "leg_length", "landing_angle_deg", "speed"]
+_GAIT_COLUMNS = [
+    "torque", "touchdown_vx", "touchdown_vy", "touchdown_speed", "touchdown_angle_deg",
+    "stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
+    "positive_work", "percent_positive_work", "positive_work_per_second", "positive_work_per_metre",
+    "net_work", "damper_dissipation", "spring_energy_at_liftoff",
+    "max_multiplier", "multiplier_1_re", "multiplier_1_im", "multiplier_2_re", "multiplier_2_im", "stable",
+    "regulated_max_multiplier", "regulated_multiplier_1_re", "regulated_multiplier_1_im",
+    "regulated_multiplier_2_re", "regulated_multiplier_2_im", "regulated_stable",
+    "residual", "continuation_steps",
+]
+#: CSV columns after the per-axis index columns ``i_<axis>``.
+CSV_COLUMNS = ["point", "line", *_PARAM_COLUMNS, "status", "failure_type", "failure_reason", "warm_start",
+               *_GAIT_COLUMNS, "solve_time"]
+
+
+
+def sweep_rows(spec, plan, records, ref_index, inputs=None):
+    """Tidy CSV rows, one per point by id (see :data:`CSV_COLUMNS`); ``inputs`` caches ``spec.point_inputs``."""
+    ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
+    ref = records.get(ref_id)
+    w_ref = ref["gait"]["positive_work"] if ref is not None and ref["status"] == "ok" else float("nan")
+    rows = []
+    for pid in sorted(records):
+        rec = records[pid]
+        params, speed = inputs[pid] if inputs is not None else spec.point_inputs(plan.index[pid])
+        row = {f"i_{a.name}": i for a, i in zip(spec.axes, plan.index[pid])}
+        row.update({
+            "point": pid, "line": plan.line[pid],
+            "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
+            "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
+            "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
+            "damping": params.damping, "damping_model": params.damping_model, "leg_length": params.leg_length,
+            "landing_angle_deg": params.landing_angle_deg, "speed": speed,
+            "status": rec["status"], "failure_type": rec["failure_type"], "failure_reason": rec["failure_reason"],
+            "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
+            "solve_time": rec["solve_time"],
+        })
+        g = rec["gait"]
+        if g is not None:
+            mu, mr = g["floquet_multipliers"], g["regulated_multipliers"]
+            row.update({
+                "torque": g["torque"], "touchdown_vx": g["touchdown_velocity"][0],
+                "touchdown_vy": g["touchdown_velocity"][1], "touchdown_speed": g["touchdown_speed"],
+                "touchdown_angle_deg": math.degrees(g["touchdown_angle"]),
+                "percent_positive_work": 100.0 * g["positive_work"] / w_ref,
+                "max_multiplier": math.hypot(*mu[0]), "regulated_max_multiplier": math.hypot(*mr[0]),
+                "multiplier_1_re": mu[0][0], "multiplier_1_im": mu[0][1],
+                "multiplier_2_re": mu[1][0], "multiplier_2_im": mu[1][1],
+                "regulated_multiplier_1_re": mr[0][0], "regulated_multiplier_1_im": mr[0][1],
+                "regulated_multiplier_2_re": mr[1][0], "regulated_multiplier_2_im": mr[1][1],
+            })
+            for k in ("stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
+                      "positive_work", "positive_work_per_second", "positive_work_per_metre", "net_work",
+                      "damper_dissipation", "spring_energy_at_liftoff", "stable", "regulated_stable", "residual",
+                      "continuation_steps"):
+                row[k] = g[k]
+        rows.append(row)
+    return rows
+
+
+def _heatmap_axes(spec, heatmap):
+    if heatmap is None:
+        if len(spec.axes) < 2:
+            return None
+        return spec.axes[0].name, spec.axes[1].name
+    hm = [str(h) for h in heatmap]
+    if len(hm) != 2:
+        raise ParameterError(f"heatmap must name two axes X,Y, got {','.join(hm)!r}")
+    x, y = spec.axis(hm[0]).name, spec.axis(hm[1]).name
+    if x == y:
+        raise ParameterError(f"heatmap needs two different axes, got {x} twice")
+    return x, y
+
+
+def heatmap_figure(spec, rows, ref_index, x, y, quantity):
+    """A heatmap of ``quantity`` ("percent_positive_work" or "max_multiplier") over axes x and y.
+
+    Other axes are held at the reference point's values. Cells without a
+    verified gait are grey; the reference point is marked; for the
+    multipliers the |mu| = 1 stability boundary is drawn when it is crossed.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib
+    from matplotlib import colors
+    from matplotlib.figure import Figure
+
+    names = spec.names
+    ax_x, ax_y = spec.axis(x), spec.axis(y)
+    ix, iy = names.index(ax_x.name), names.index(ax_y.name)
+    Z = np.full((len(ax_y.values), len(ax_x.values)), np.nan)
+    for r in rows:
+        idx = [r[f"i_{n}"] for n in names]
+        if all(idx[k] == ref_index[k] for k in range(len(names)) if k not in (ix, iy)):
+            v = r.get(quantity)
+            Z[idx[iy], idx[ix]] = np.nan if v is None else float(v)
+    xs, ys = np.asarray(ax_x.display_values), np.asarray(ax_y.display_values)
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = fig.subplots()
+    cmap = matplotlib.colormaps["viridis" if quantity == "percent_positive_work" else "RdYlBu_r"]
+    cmap = cmap.with_extremes(bad="0.8")
+    finite = Z[np.isfinite(Z)]
+    norm = None
+    if quantity == "max_multiplier" and finite.size:  # the colour scale is anchored at |mu| = 1 (red: unstable side)
+        lo, hi = float(finite.min()), float(finite.max())
+        if lo < 1.0 < hi:
+            norm = colors.TwoSlopeNorm(vcenter=1.0, vmin=lo, vmax=hi)
+        elif hi <= 1.0:
+            norm = colors.Normalize(vmin=min(lo, 1.0 - 1e-6), vmax=1.0)
+        else:
+            norm = colors.Normalize(vmin=1.0, vmax=max(hi, 1.0 + 1e-6))
+    mesh = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(Z), cmap=cmap, norm=norm, shading="flat")
+    label = {"percent_positive_work": "% positive work (of the reference point)",
+             "max_multiplier": "max |Floquet multiplier| (open loop)"}[quantity]
+    fig.colorbar(mesh, ax=ax, label=label)
+    if quantity == "max_multiplier" and finite.size and finite.min() < 1.0 < finite.max() and min(Z.shape) > 1:
+        ax.contour(xs, ys, np.ma.masked_invalid(Z), levels=[1.0], colors="k", linewidths=1.2)
+    ax.plot(xs[ref_index[ix]], ys[ref_index[iy]], "w*", ms=12, mec="k")
+    ax.set_xlabel(ax_x.label)
+    ax.set_ylabel(ax_y.label)
+    others = [f"{a.name} = {a.display_values[ref_index[k]]:g}" for k, a in enumerate(spec.axes) if k not in (ix, iy)]
+    n_fail = int(np.isnan(Z).sum())
+    ax.set_title(f"{label}\n{len(finite)} verified gaits, {n_fail} without a gait (grey); star: reference point"
+                 + (f"\nat {', '.join(others)}" if others else ""), fontsize=9)
+    return fig
+
+
+def _line_figure(spec, rows, quantity):
+    from matplotlib.figure import Figure
+
+    a = spec.axes[0]
+    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+    ax = fig.subplots()
+    xs = a.display_values
+    ys = [np.nan if r.get(quantity) is None else float(r[quantity]) for r in sorted(rows, key=lambda r: r["point"])]
+    ax.plot(xs, ys, "-o")
+    ax.set_xlabel(a.label)
+    ax.set_ylabel(quantity.replace("_", " "))
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _edges(v):
+    """Cell edges around grid values (midpoints; the outer cells mirrored)."""
+    v = np.asarray(v, float)
+    if v.size == 1:
+        d = 0.5 * max(abs(v[0]), 1.0) * 0.1
+        return np.array([v[0] - d, v[0] + d])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def _render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
+    from ..io import csv_text, figure_png_bytes, json_text
+
+    columns = [f"i_{n}" for n in spec.names] + CSV_COLUMNS
+    files = {"sweep.csv": csv_text(rows, columns)}
+    ok = [r for r in rows if r["status"] == "ok"]
+    ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
+    ref_row = next(r for r in rows if r["point"] == ref_id)
+    reasons = {}
+    for r in rows:
+        if r["status"] != "ok":
+            reasons[r["failure_type"]] = reasons.get(r["failure_type"], 0) + 1
+    summary = {
+        "spec": spec.to_dict(),
+        "spec_hash": spec.spec_hash(),
+        "points": len(rows),
+        "verified_gaits": len(ok),
+        "failed": len(rows) - len(ok),
+        "failures_by_type": reasons,
+        "max_residual": max((r["residual"] for r in ok), default=None),
+        "all_gaits_verified": True,
+        "reference_point": {
+            "index": dict(zip(spec.names, ref_index)),
+            "values": {a.name: a.values[i] for a, i in zip(spec.axes, ref_index)},
+            "status": ref_row["status"],
+            "positive_work": ref_row.get("positive_work"),
+            "definition": "percent_positive_work = 100 W / W_ref; reference: the grid point nearest the fixed "
+                          "parameters unless chosen with reference",
+        },
+        "heatmap_axes": list(hm) if hm else None,
+        "continuation": "lines along the last axis, each continued from its first point; first points continued "
+                        "from the first point of the previous line (snake order); after a failure from the last "
+                        "success on the chain, else the reference gait",
+        "run": {"resumed_points": resumed, "computed_points": computed, "wall_time_s": wall},
+        "provenance": prov,
+    }
+    files["summary.json"] = json_text(summary)
+    if hm is not None:
+        for q in ("percent_positive_work", "max_multiplier"):
+            files[f"{q}.png"] = figure_png_bytes(heatmap_figure(spec, rows, ref_index, hm[0], hm[1], q))
+    elif len(spec.axes) == 1:
+        for q in ("percent_positive_work", "max_multiplier"):
+            files[f"{q}.png"] = figure_png_bytes(_line_figure(spec, rows, q))
+    files["report.md"] = _report(spec, summary, rows, hm)
+    return files
+
+
+def _report(spec, summary, rows, hm):
+    prov = summary["provenance"]
+    lines = [
+        "# Parameter sweep", "",
+        f"Command: `{prov['command']}`  ",
+        f"hipslip_casadi {prov['hipslip_casadi']}, CasADi {prov['casadi']}, Python {prov['python']}, "
+        f"{prov['date']}; backend {spec.backend}; spec hash `{summary['spec_hash'][:16]}`", "",
+        "## Grid", "",
+        "| axis | values | from | to |", "| --- | --- | --- | --- |",
+    ]
+    for a in spec.axes:
+        vals = a.display_values
+        lines.append(f"| {a.label} | {len(vals)} | {vals[0]:g} | {vals[-1]:g} |")
+    fixed = ", ".join(f"landing_angle_deg = {math.degrees(v):g}" if k == "landing_angle" else f"{k} = {v:g}"
+                      for k, v in spec.fixed) or "the defaults of Parameters (Table 1) and 3 m/s"
+    lines += ["", f"Fixed: {fixed}; damping model {spec.damping_model}. Lines of the continuation run along "
+              f"{spec.axes[-1].name}.", "", "## Results", ""]
+    text = f"{summary['points']} points: {summary['verified_gaits']} verified gaits"
+    if summary["max_residual"] is not None:
+        text += f" (max residual {summary['max_residual']:.2g})"
+    text += f", {summary['failed']} without a gait"
+    if summary["failures_by_type"]:
+        text += " (" + ", ".join(f"{k}: {v}" for k, v in summary["failures_by_type"].items()) + ")"
+    lines += [text + ".", ""]
+    ref = summary["reference_point"]
+    vals = ", ".join(f"{a.label} = {a.display_values[ref['index'][a.name]]:g}" for a in spec.axes)
+    if ref["positive_work"] is not None:
+        lines += [f"% positive work is relative to the reference point {vals} "
+                  f"(W_ref = {ref['positive_work']:.6g} J per stride).", ""]
+    else:
+        lines += [f"The reference point {vals} has no gait, so % positive work is empty.", ""]
+    ok = [r for r in rows if r["status"] == "ok"]
+    if ok and ref["positive_work"] is not None:
+        lo = min(ok, key=lambda r: r["percent_positive_work"])
+        hi = max(ok, key=lambda r: r["percent_positive_work"])
+
+        def where(r):
+            return ", ".join(f"{a.label} = {a.display_values[r[f'i_{a.name}']]:g}" for a in spec.axes)
+
+        lines += [f"* lowest % positive work {lo['percent_positive_work']:.1f} at {where(lo)}",
+                  f"* highest {hi['percent_positive_work']:.1f} at {where(hi)}"]
+    if ok:
+        lines += [f"* open-loop stable (max |mu| < 1): {sum(1 for r in ok if r['stable'])} of {len(ok)}; "
+                  f"regulated stable: {sum(1 for r in ok if r['regulated_stable'])} of {len(ok)}", ""]
+    if hm is not None or len(spec.axes) == 1:
+        lines += ["![% positive work](percent_positive_work.png)", "", "![max multiplier](max_multiplier.png)", ""]
+    lines += ["Files: `sweep.csv` (one row per point), `summary.json` (spec, reference point, provenance).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,316 @@
+"""Running a sweep: the continuation plan (lines, spine, snake order), task sizing and warm starts, :func:`run_sweep`."""
+
+from __future__ import annotations
+
+import heapq
+import json
+import queue
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from .errors import SweepError
+from .executors import _Dask, _Inline, _Pool, _prepare_backend, _solve_task
+from .journal import FSYNC_INTERVAL, _check_record, _gait_from_dict, _Journal, _remove_journal, journal_path
+from .outputs import _heatmap_axes, _render, sweep_rows
+from .spec import SweepSpec
+
+# --------------------------------------------------------------------------- the plan
+
+
+def _snake(shape):
+    """Index tuples of a grid in boustrophedon order: consecutive tuples differ by 1 in one index."""
+    if not shape:
+        return [()]
+    sub = _snake(shape[1:])
+    out = []
+    for i in range(shape[0]):
+        out.extend((i,) + s for s in (sub if i % 2 == 0 else sub[::-1]))
+    return out
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Point ids (flat C-order grid indices), their per-axis indices and continuation predecessors."""
+
+    spec: SweepSpec
+    order: tuple  # every point id, spine first in line order then along lines (a topological order)
+    pred: dict  # id -> predecessor id or None
+    children: dict
+    spine: frozenset
+    index: dict  # id -> per-axis index tuple
+    line: dict  # id -> line number (position of its line in snake order)
+
+
+def _plan(spec):
+    shape = spec.shape
+    lead, n_last = shape[:-1], shape[-1]
+    lines = _snake(lead)
+    pred, index, line, children = {}, {}, {}, {}
+    order, spine = [], []
+    prev_first = None
+    for li, lead_idx in enumerate(lines):
+        ids = [int(np.ravel_multi_index(lead_idx + (j,), shape)) for j in range(n_last)]
+        for j, pid in enumerate(ids):
+            index[pid] = lead_idx + (j,)
+            line[pid] = li
+            pred[pid] = p = prev_first if j == 0 else ids[j - 1]
+            children[pid] = []
+            if p is not None:
+                children[p].append(pid)
+        order.extend(ids)
+        spine.append(ids[0])
+        prev_first = ids[0]
+    return _Plan(spec, tuple(order), pred, children, frozenset(spine), index, line)
+
+
+# --------------------------------------------------------------------------- running
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    spec : SweepSpec
+    records : tuple of dict
+        One journal record per point, by point id.
+    rows : tuple of dict
+        The CSV rows, by point id.
+    reference : tuple of int
+        Per-axis index of the reference point of ``percent_positive_work``.
+    written : tuple of Path
+        Files written.
+    resumed : int
+        Points taken from an earlier run's journal (not recomputed).
+    computed : int
+        Points solved in this run.
+    failed : int
+        Points without a verified gait.
+    wall_time : float
+        Seconds of this run.
+    """
+
+    spec: SweepSpec
+    records: tuple
+    rows: tuple
+    reference: tuple
+    written: tuple
+    resumed: int
+    computed: int
+    failed: int
+    wall_time: float
+
+
+def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatmap=None, progress=None,
+              command=None):
+    """Solve every point of a sweep (resuming its journal) and write the results to ``out_dir``.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    out_dir : str or Path
+        Output folder; the journal lives in ``out_dir/.partial/`` until the end.
+    workers : int
+        Worker processes (1: in this process).
+    scheduler : str or distributed.Client, optional
+        Address of a dask.distributed scheduler (or a Client) to run the points
+        on instead; its workers need the same hipslip_casadi and CasADi versions.
+    reference : dict, optional
+        ``{axis: value}`` of the reference point (see :meth:`SweepSpec.reference_index`).
+    heatmap : (str, str), optional
+        x and y axes of the figures; default the first two axes.
+    progress : callable, optional
+        ``progress(done, total, failed, elapsed_s)`` after each point.
+    command : str, optional
+        The command line, for the provenance record.
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    ParameterError
+        Invalid input, or ``out_dir`` holds the journal of a different sweep.
+    SweepError
+        A worker or the cluster failed; the journal keeps every finished point.
+    """
+    from ..io import write_files
+    from ..study import provenance
+
+    t_start = time.perf_counter()
+    if not isinstance(spec, SweepSpec):
+        raise ParameterError(f"spec must be a SweepSpec, got {type(spec).__name__}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
+        raise ParameterError(f"workers must be an integer in [1, 256], got {workers!r}")
+    if scheduler is not None and workers != 1:
+        raise ParameterError("give either workers (local processes) or scheduler (a Dask cluster), not both")
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ParameterError(f"output folder {str(out_dir)!r} exists and is not a directory")
+    ref_index = spec.reference_index(reference)
+    hm = _heatmap_axes(spec, heatmap)
+    _prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
+    plan = _plan(spec)
+    inputs = {pid: spec.point_inputs(idx) for pid, idx in plan.index.items()}  # validates every point
+    command = command if command is not None else "hipslip sweep (Python API)"
+
+    journal = _Journal(journal_path(out_dir), spec, command)
+    records, gaits = {}, {}
+    try:
+        for pid, rec in journal.existing.items():
+            if pid not in plan.index:
+                raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid")
+            _check_record(rec, inputs[pid], journal.path)
+            records[pid] = rec
+            gaits[pid] = _gait_from_dict(rec["gait"]) if rec["status"] == "ok" else None
+        resumed = len(records)
+        computed = _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress, t_start)
+    finally:
+        journal.close()
+    _parse_new(records)
+
+    rows = sweep_rows(spec, plan, records, ref_index, inputs)
+    files = _render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
+                    time.perf_counter() - t_start)
+    written = write_files(out_dir, files)
+    _remove_journal(journal.path)
+    failed = _n_failed(records)
+    return SweepResult(spec, tuple(records[i] for i in sorted(records)), tuple(rows), ref_index, tuple(written),
+                       resumed, computed, failed, time.perf_counter() - t_start)
+
+
+#: A task solves consecutive points of one line, about this long (s), so that the parent's per-task
+#: cost (inter-process transfer, journal write) stays small against the solves: the fast path takes < 1 ms a point.
+TASK_SECONDS = 0.05
+MAX_TASK_POINTS = 256
+
+
+def _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress, t_start):
+    """Run every point not in ``records`` in dependency order; journal each as its task finishes.
+
+    ``records`` holds the journaled points (parsed) on entry and gets the
+    new ones; ``gaits`` the GaitResults of the journaled successes. Returns
+    the number of points solved here.
+    """
+    total = len(plan.order)
+    todo = [pid for pid in plan.order if pid not in records]
+    if not todo:
+        if progress is not None:
+            progress(total, total, _n_failed(records), time.perf_counter() - t_start)
+        return 0
+    warm = {}  # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id
+
+    def carry(pid):
+        """Warm start handed on by a finished point: the last success on its chain (memoised)."""
+        stack, p = [], pid
+        while p is not None and p not in warm:
+            stack.append(p)
+            p = plan.pred[p]
+        base = warm[p] if p is not None else (None, None)
+        for q in reversed(stack):
+            if gaits.get(q) is not None:
+                base = (gaits[q], q)
+            warm[q] = base
+        return warm[pid]
+
+    rank = {pid: k for k, pid in enumerate(plan.order)}
+
+    def priority(pid):
+        return (0 if pid in plan.spine else 1, rank[pid])
+
+    def line_next(pid):
+        """The next point on pid's line (its child that is not a spine point), or None."""
+        for c in plan.children[pid]:
+            if c not in plan.spine:
+                return c
+        return None
+
+    heap = [(priority(p), p) for p in todo if plan.pred[p] is None or plan.pred[p] in records]
+    heapq.heapify(heap)
+    if scheduler is not None:
+        ex = _Dask(scheduler)
+    elif workers > 1:
+        ex = _Pool(workers)
+    else:
+        ex = _Inline()
+    done_q = queue.Queue()
+    in_flight = {}  # task number -> list of point ids
+    n_failed = _n_failed(records)
+    computed, task_no, time_sum = 0, 0, 0.0
+    ok = False
+    try:
+        while heap or in_flight:
+            while heap and len(in_flight) < ex.capacity:
+                _, pid = heapq.heappop(heap)
+                chain = [pid]
+                if pid not in plan.spine:  # extend along the line: a run of consecutive points, one task
+                    size = 1 if computed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * computed / max(time_sum, 1e-9))))
+                    nxt = line_next(pid)
+                    while nxt is not None and nxt not in records and len(chain) < size:
+                        chain.append(nxt)
+                        nxt = line_next(nxt)
+                p = plan.pred[pid]
+                w_gait, w_id = carry(p) if p is not None else (None, None)
+                task = ([(q, *inputs[q]) for q in chain], w_gait, w_id, plan.spec.backend)
+                task_no += 1
+                in_flight[task_no] = chain
+                fut = ex.submit(_solve_task, task)
+                fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
+            try:
+                n, fut = done_q.get(timeout=FSYNC_INTERVAL)
+            except queue.Empty:
+                journal.sync()
+                continue
+            chain = in_flight.pop(n)
+            try:
+                entries, w_gait, w_id = fut.result()
+            except (ParameterError, SweepError):
+                raise
+            except Exception as err:
+                raise SweepError(
+                    f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
+                    f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
+                ) from err
+            if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
+                raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
+            journal.append_bytes(b"".join(e[3] for e in entries))
+            for pid, success, t, line in entries:
+                records[pid] = line  # parsed at the end
+                computed += 1
+                time_sum += t
+                n_failed += not success
+            last = chain[-1]
+            warm[last] = (w_gait, w_id)  # only the last point of a run has successors outside it
+            for c in plan.children[last]:
+                if c not in records:
+                    heapq.heappush(heap, (priority(c), c))
+            if progress is not None:
+                progress(len(records), total, n_failed, time.perf_counter() - t_start)
+        ok = True
+    finally:
+        ex.close(cancel=not ok)
+    return computed
+
+
+def _n_failed(records):
+    return sum(1 for r in records.values() if r["status"] != "ok")
+
+
+def _parse_new(records):
+    """Journal lines (bytes) of the points solved in this run, parsed in place."""
+    for pid, rec in records.items():
+        if isinstance(rec, bytes):
+            records[pid] = json.loads(rec)
+
+
+def _point_text(plan, pid):
+    spec = plan.spec
+    return "(" + ", ".join(f"{a.name}={a.values[i]:g}" for a, i in zip(spec.axes, plan.index[pid])) + ")"
+
+

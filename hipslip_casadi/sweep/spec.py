@@ -1,0 +1,471 @@
+"""What a sweep computes: the grid axes, :class:`SweepSpec`, grid and assignment parsing, TOML sweep files."""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..parameters import DAMPING_MODELS, NOMINAL_GRAVITY, NOMINAL_MASS, Parameters, _check_real, check_speed
+
+#: Sweepable parameters: name -> (unit, low, high, low_open). Ranges are those of :class:`Parameters`.
+AXES = {
+    "mass": ("kg", 0.0, 1e5, True),
+    "gravity": ("m/s^2", 0.0, 1e3, True),
+    "stiffness": ("N/m", 0.0, 1e9, True),
+    "relative_stiffness": ("(dimensionless)", 0.0, 1e6, True),
+    "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", 0.0, 1e9, False),
+    "landing_angle_deg": ("deg", 0.0, 90.0, True),
+    "landing_angle": ("rad", 0.0, math.pi / 2, True),
+    "leg_length": ("m", 0.0, 100.0, True),
+    "speed": ("m/s", 0.0, 100.0, True),
+}
+_ALIASES = {"krel": "relative_stiffness", "beta": "landing_angle", "beta_deg": "landing_angle_deg",
+            "l0": "leg_length", "k": "stiffness", "c": "damping", "m": "mass", "g": "gravity", "v": "speed"}
+#: Value suffixes: gravity in units of g0 = 9.81 m/s^2, mass in units of m0 = 63.3 kg.
+_SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass": (("m0", NOMINAL_MASS),)}
+#: Largest number of values on one axis and of points in one sweep.
+MAX_AXIS_VALUES = 10_000
+MAX_POINTS = 250_000  # the journal and the rows are held in memory (~3 kB a point)
+#: Solver backends: the CVODES reference path and the compiled fast path (hipslip_casadi.fast_path).
+BACKENDS = ("cvodes", "compiled")
+#: Version of the journal layout; part of :meth:`SweepSpec.spec_hash`.
+JOURNAL_FORMAT = 1
+
+
+def canonical_name(text):
+    """The canonical axis name of ``text`` (``relative-stiffness``, ``Krel`` ...) or ParameterError."""
+    key = str(text).strip().lower().replace("-", "_")
+    key = _ALIASES.get(key, key)
+    if key not in AXES:
+        close = difflib.get_close_matches(key, list(AXES), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ParameterError(f"parameter must be one of {', '.join(AXES)}; got {str(text)!r}{hint}")
+    return key
+
+
+def _value(name, v):
+    """One value of parameter ``name`` (a number or a string, gravity/mass with a g0/m0 suffix) in its unit.
+
+    Returns (value, relative) where relative says whether a g0/m0 suffix was used.
+    """
+    unit, low, high, low_open = AXES[name]
+    factor, relative, text = 1.0, False, v
+    if isinstance(v, str):
+        text = v.strip()
+        for suffix, f in _SUFFIXES.get(name, ()):
+            if text.lower().endswith(suffix) and text[: -len(suffix)].strip():
+                text, factor, relative = text[: -len(suffix)].strip(), f, True
+                break
+    try:
+        if isinstance(text, bool):
+            raise TypeError
+        number = float(text)
+    except (TypeError, ValueError):
+        suffix = {"gravity": " (or a multiple of g0 such as 0.5g0)", "mass": " (or a multiple of m0 such as 1.2m0)"}
+        raise ParameterError(
+            f"{name} must be a real number in {_range_text(name)} {unit}{suffix.get(name, '')}, got {v!r}"
+        ) from None
+    val = _check_real(name, number * factor, unit, low=low, high=high, low_open=low_open)
+    return val, relative
+
+
+def _range_text(name):
+    unit, low, high, low_open = AXES[name]
+    return f"{'(' if low_open else '['}{low:g}, {high:g})"
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a sweep grid.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`AXES` (``landing_angle_deg`` in degrees, ``landing_angle`` in rad).
+    values : tuple of float
+        Distinct values, in the parameter's unit (SI; degrees for ``landing_angle_deg``),
+        swept in this order.
+    relative : bool
+        The values were given as multiples of g0 (gravity) or m0 (mass); figures label them so.
+    """
+
+    name: str
+    values: tuple
+    relative: bool = False
+
+    def __post_init__(self):
+        name = canonical_name(self.name)
+        object.__setattr__(self, "name", name)
+        vals = tuple(_value(name, v)[0] for v in self.values)
+        if not 1 <= len(vals) <= MAX_AXIS_VALUES:
+            raise ParameterError(f"{name} needs 1 to {MAX_AXIS_VALUES} grid values, got {len(vals)}")
+        if len(set(vals)) != len(vals):
+            raise ParameterError(f"{name}: grid values must be distinct, got {list(vals)}")
+        object.__setattr__(self, "values", vals)
+        object.__setattr__(self, "relative", bool(self.relative) and name in _SUFFIXES)
+
+    @property
+    def label(self):
+        """Axis label for figures."""
+        if self.relative:
+            return f"{self.name} ({'g/g0' if self.name == 'gravity' else 'm/m0'})"
+        unit = AXES[self.name][0]
+        return self.name if unit.startswith("(") else f"{self.name} ({unit})"
+
+    @property
+    def display_values(self):
+        """The values as plotted (multiples of g0/m0 for a relative axis)."""
+        if not self.relative:
+            return list(self.values)
+        base = NOMINAL_GRAVITY if self.name == "gravity" else NOMINAL_MASS
+        return [v / base for v in self.values]
+
+
+def parse_axis(text, name=None):
+    """Parse a grid axis ``NAME=START:STOP:N``, ``NAME=V1,V2,...`` or ``NAME=V`` (or, with ``name``, just the values).
+
+    ``START:STOP:N`` is N evenly spaced values from START to STOP inclusive
+    (N >= 2, START != STOP; descending allowed). Gravity values may carry a
+    ``g0`` (or ``g``) suffix, mass values an ``m0`` suffix: ``0.2g0`` is
+    0.2 x 9.81 m/s^2. A value list may also be a TOML array (a Python list).
+
+    Returns
+    -------
+    Axis
+    """
+    if name is None:
+        text = str(text)
+        if "=" not in text:
+            raise ParameterError(
+                f"grid must be NAME=START:STOP:N, NAME=V1,V2,... or NAME=V (NAME one of {', '.join(AXES)}); "
+                f"got {text!r}"
+            )
+        name, _, spec = text.partition("=")
+    else:
+        spec = text
+    name = canonical_name(name)
+    if isinstance(spec, (list, tuple)):
+        parts = list(spec)
+        if not parts:
+            raise ParameterError(f"{name}: the list of grid values is empty")
+        vals = [_value(name, v) for v in parts]
+        return Axis(name, tuple(v for v, _ in vals), relative=all(r for _, r in vals))
+    if isinstance(spec, dict):
+        unknown = set(spec) - {"start", "stop", "num"}
+        if unknown or not {"start", "stop", "num"} <= set(spec):
+            raise ParameterError(f"{name}: a grid table needs exactly the keys start, stop, num; got {sorted(spec)}")
+        spec = f"{spec['start']}:{spec['stop']}:{spec['num']}"
+    if not isinstance(spec, (str, int, float)) or isinstance(spec, bool):
+        raise ParameterError(f"{name}: grid values must be 'START:STOP:N', a list or a number, got {spec!r}")
+    spec = str(spec).strip()
+    if ":" in spec:
+        parts = spec.split(":")
+        if len(parts) != 3:
+            raise ParameterError(f"{name}: a range is START:STOP:N (three fields), got {spec!r}")
+        (start, r0), (stop, r1) = _value(name, parts[0]), _value(name, parts[1])
+        n = _check_real(f"{name} number of values N", parts[2].strip(), "values", low=2, high=MAX_AXIS_VALUES,
+                        low_open=False, high_open=False)
+        if n != int(n):
+            raise ParameterError(f"{name} number of values N must be an integer in [2, {MAX_AXIS_VALUES}], "
+                                 f"got {parts[2].strip()!r}")
+        if start == stop:
+            raise ParameterError(f"{name}: START and STOP of a range must differ (for one value give {name}=V)")
+        if r0 != r1:
+            raise ParameterError(f"{name}: give START and STOP both with or both without the "
+                                 f"{'g0' if name == 'gravity' else 'm0'} suffix, got {spec!r}")
+        base = 1.0
+        if r0:
+            base = NOMINAL_GRAVITY if name == "gravity" else NOMINAL_MASS
+        values = np.linspace(start / base, stop / base, int(n)) * base
+        values[0], values[-1] = start, stop
+        return Axis(name, tuple(float(v) for v in values), relative=r0)
+    if not spec:
+        raise ParameterError(f"{name}: no grid values given")
+    vals = [_value(name, v) for v in spec.split(",")]
+    return Axis(name, tuple(v for v, _ in vals), relative=all(r for _, r in vals))
+
+
+def parse_assignments(text, what):
+    """Parse ``NAME=VALUE,NAME=VALUE`` (e.g. a reference point) into ``{canonical name: value}``."""
+    out = {}
+    for part in str(text).split(","):
+        if not part.strip():
+            continue
+        if "=" not in part:
+            raise ParameterError(f"{what} must be NAME=VALUE[,NAME=VALUE...], got {text!r}")
+        name, _, v = part.partition("=")
+        name = canonical_name(name)
+        if name in out:
+            raise ParameterError(f"{what}: {name} is given twice")
+        out[name] = _value(name, v)[0]
+    return out
+
+
+_FIXED_NAMES = ("mass", "gravity", "stiffness", "relative_stiffness", "damping", "leg_length", "landing_angle",
+                "speed")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep computes: the grid, the fixed parameters, the damping model and the backend.
+
+    Parameters
+    ----------
+    axes : tuple of Axis
+        The grid, in order; the lines of the continuation run along the last axis.
+    fixed : dict or tuple of (name, value)
+        Values of the parameters that are not swept, SI units (``landing_angle``
+        in rad, or ``landing_angle_deg`` in degrees): any of mass, gravity,
+        stiffness *or* relative_stiffness, damping, leg_length, landing_angle,
+        speed. Missing ones take the defaults of :class:`Parameters` and 3 m/s.
+        With ``relative_stiffness`` fixed (or swept), k = m g Krel / l0 follows
+        mass and gravity at every point (eq 6); with ``stiffness``, k is held.
+    damping_model : {"bilinear", "linear"}
+        Fixed for the whole sweep.
+    backend : {"cvodes", "compiled"}
+        ``"cvodes"``: :func:`hipslip_casadi.solve_gait` (the reference);
+        ``"compiled"``: ``hipslip_casadi.fast_path.solve_gait_fast``.
+
+    Raises
+    ------
+    ParameterError
+        An invalid grid, fixed value, combination or backend; the message names it.
+    """
+
+    axes: tuple
+    fixed: tuple = ()
+    damping_model: str = "bilinear"
+    backend: str = "cvodes"
+
+    def __post_init__(self):
+        axes = tuple(self.axes)
+        if not axes:
+            raise ParameterError("a sweep needs at least one grid axis")
+        for a in axes:
+            if not isinstance(a, Axis):
+                raise ParameterError(f"axes must be Axis objects, got {type(a).__name__}")
+        names = [a.name for a in axes]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ParameterError(f"grid parameter {dup[0]} is given more than once")
+        if {"stiffness", "relative_stiffness"} <= set(names):
+            raise ParameterError("sweep either stiffness or relative_stiffness, not both")
+        if {"landing_angle", "landing_angle_deg"} <= set(names):
+            raise ParameterError("sweep either landing_angle (rad) or landing_angle_deg, not both")
+        object.__setattr__(self, "axes", axes)
+        fixed = dict(self.fixed)
+        clean = {}
+        for key, v in fixed.items():
+            name = canonical_name(key)
+            if name == "landing_angle_deg":
+                name, v = "landing_angle", math.radians(_value("landing_angle_deg", v)[0])
+            if name in clean:
+                raise ParameterError(f"fixed parameter {name} is given twice")
+            clean[name] = _value(name, v)[0]
+        if {"stiffness", "relative_stiffness"} <= set(clean):
+            raise ParameterError("fix either stiffness or relative_stiffness, not both")
+        swept = {("landing_angle" if n == "landing_angle_deg" else n) for n in names}
+        if "stiffness" in swept or "relative_stiffness" in swept:
+            clean.pop("stiffness", None)
+            clean.pop("relative_stiffness", None)
+        for n in swept:
+            clean.pop(n, None)
+        object.__setattr__(self, "fixed", tuple((n, clean[n]) for n in _FIXED_NAMES if n in clean))
+        if self.damping_model not in DAMPING_MODELS:
+            raise ParameterError(f"damping_model must be one of {', '.join(DAMPING_MODELS)}, "
+                                 f"got {self.damping_model!r}")
+        if self.backend not in BACKENDS:
+            raise ParameterError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        n = 1
+        for a in axes:
+            n *= len(a.values)
+        if n > MAX_POINTS:
+            raise ParameterError(f"a sweep has at most {MAX_POINTS} points, this grid has {n}")
+
+    @property
+    def shape(self):
+        """Number of values per axis."""
+        return tuple(len(a.values) for a in self.axes)
+
+    @property
+    def size(self):
+        """Number of grid points."""
+        return int(np.prod(self.shape))
+
+    @property
+    def names(self):
+        return [a.name for a in self.axes]
+
+    def axis(self, name):
+        """The axis called ``name`` (any accepted spelling)."""
+        name = canonical_name(name)
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise ParameterError(f"{name} is not an axis of this sweep; the axes are {', '.join(self.names)}")
+
+    def base_values(self):
+        """The fixed parameters with defaults filled in: dict of SI values plus the stiffness kind."""
+        d = Parameters(damping_model=self.damping_model)
+        base = {"mass": d.mass, "gravity": d.gravity, "damping": d.damping, "leg_length": d.leg_length,
+                "landing_angle": d.landing_angle, "speed": 3.0}
+        fixed = dict(self.fixed)
+        base.update({k: v for k, v in fixed.items() if k not in ("stiffness", "relative_stiffness")})
+        if "relative_stiffness" in fixed:
+            base["relative_stiffness"] = fixed["relative_stiffness"]
+        else:
+            base["stiffness"] = fixed.get("stiffness", d.stiffness)
+        return base
+
+    def point_inputs(self, index):
+        """(Parameters, speed) of the grid point with per-axis ``index``; ParameterError if invalid."""
+        values = self.base_values()
+        for a, i in zip(self.axes, index):
+            name, v = a.name, a.values[i]
+            if name == "landing_angle_deg":
+                name, v = "landing_angle", math.radians(v)
+            if name in ("stiffness", "relative_stiffness"):
+                values.pop("stiffness", None)
+                values.pop("relative_stiffness", None)
+            values[name] = v
+        speed = check_speed(values.pop("speed"))
+        common = dict(mass=values["mass"], gravity=values["gravity"], damping=values["damping"],
+                      leg_length=values["leg_length"], landing_angle=values["landing_angle"],
+                      damping_model=self.damping_model)
+        if "relative_stiffness" in values:
+            return Parameters.from_relative_stiffness(values["relative_stiffness"], **common), speed
+        return Parameters(stiffness=values["stiffness"], **common), speed
+
+    def to_dict(self):
+        """JSON-able description (the basis of :meth:`spec_hash`)."""
+        return {
+            "axes": [{"name": a.name, "values": list(a.values), "relative": a.relative} for a in self.axes],
+            "fixed": dict(self.fixed),
+            "damping_model": self.damping_model,
+            "backend": self.backend,
+            "lines_along": self.axes[-1].name,
+        }
+
+    def spec_hash(self):
+        """SHA-256 of the canonical JSON of :meth:`to_dict` plus the journal format (hex)."""
+        text = json.dumps({"format": JOURNAL_FORMAT, **self.to_dict()}, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+    def reference_index(self, reference=None):
+        """Per-axis index of the reference point.
+
+        Parameters
+        ----------
+        reference : dict, optional
+            ``{axis name: value}`` for some axes; each value must be one of
+            the axis's grid values (relative 1e-9). Axes not named take the
+            grid value closest (relatively) to the sweep's fixed value.
+        """
+        reference = {canonical_name(k): v for k, v in (reference or {}).items()}
+        for k in reference:
+            self.axis(k)  # raises for a non-axis
+        base = self.base_values()
+        base["landing_angle_deg"] = math.degrees(base["landing_angle"])
+        if "stiffness" in base:
+            base["relative_stiffness"] = base["stiffness"] * base["leg_length"] / (base["mass"] * base["gravity"])
+        else:
+            base["stiffness"] = base["mass"] * base["gravity"] * base["relative_stiffness"] / base["leg_length"]
+        idx = []
+        for a in self.axes:
+            vals = np.asarray(a.values)
+            if a.name in reference:
+                v = float(reference[a.name])
+                hit = np.flatnonzero(np.abs(vals - v) <= 1e-9 * max(abs(v), 1e-12))
+                if hit.size == 0:
+                    shown = ", ".join(f"{x:g}" for x in a.display_values[:12])
+                    raise ParameterError(f"reference {a.name} must be one of the grid values ({shown}"
+                                         f"{', ...' if len(vals) > 12 else ''}), got {v:g}")
+                idx.append(int(hit[0]))
+            else:
+                target = base[a.name]
+                idx.append(int(np.argmin(np.abs(vals - target) / max(abs(target), 1e-12))))
+        return tuple(idx)
+
+
+def load_config(path):
+    """Read a sweep from a TOML file.
+
+    Layout (every key but ``[grid]`` optional)::
+
+        damping_model = "bilinear"
+        backend = "cvodes"
+        heatmap = ["relative_stiffness", "gravity"]      # x, y axes of the figures
+        reference = { relative_stiffness = 20, gravity = "1g0" }
+
+        [fixed]                  # parameters held fixed
+        mass = 63.3
+        speed = 3.0
+
+        [grid]                   # one entry per axis, lines along the last
+        relative_stiffness = "10:30:21"
+        gravity = "0.2g0:1.5g0:14"      # or [2.0, 4.9, 9.81] or {start = 2, stop = 10, num = 5}
+
+    Returns
+    -------
+    dict
+        ``axes`` (list of Axis), ``fixed`` (dict), and when given
+        ``damping_model``, ``backend``, ``heatmap`` (list of 2 names) and
+        ``reference`` (dict).
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        try:
+            import tomli as tomllib
+        except ModuleNotFoundError:
+            raise ParameterError("reading a TOML sweep file needs Python >= 3.11 or the tomli package "
+                                 "(pip install tomli); or give the grid with --grid") from None
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ParameterError(f"config file {str(path)!r} does not exist") from None
+    except OSError as err:
+        raise ParameterError(f"config file {str(path)!r} cannot be read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"config file {str(path)!r} is not valid TOML: {err}") from None
+    allowed = {"grid", "fixed", "damping_model", "backend", "heatmap", "reference"}
+    unknown = sorted(set(doc) - allowed)
+    if unknown:
+        raise ParameterError(f"config file {str(path)!r}: unknown key {unknown[0]!r}; "
+                             f"allowed: {', '.join(sorted(allowed))}")
+    grid = doc.get("grid")
+    if not isinstance(grid, dict) or not grid:
+        raise ParameterError(f"config file {str(path)!r} needs a non-empty [grid] table")
+    out = {"axes": [parse_axis(v, name=k) for k, v in grid.items()], "fixed": {}}
+    fixed = doc.get("fixed", {})
+    if not isinstance(fixed, dict):
+        raise ParameterError(f"config file {str(path)!r}: [fixed] must be a table")
+    for k, v in fixed.items():
+        out["fixed"][canonical_name(k)] = v
+    for key in ("damping_model", "backend"):
+        if key in doc:
+            if not isinstance(doc[key], str):
+                raise ParameterError(f"config file {str(path)!r}: {key} must be a string")
+            out[key] = doc[key]
+    if "heatmap" in doc:
+        hm = doc["heatmap"]
+        if not (isinstance(hm, list) and len(hm) == 2 and all(isinstance(h, str) for h in hm)):
+            raise ParameterError(f"config file {str(path)!r}: heatmap must be a list of two axis names")
+        out["heatmap"] = [canonical_name(h) for h in hm]
+    if "reference" in doc:
+        ref = doc["reference"]
+        if not isinstance(ref, dict):
+            raise ParameterError(f"config file {str(path)!r}: reference must be a table of axis = value")
+        out["reference"] = {canonical_name(k): _value(canonical_name(k), v)[0] for k, v in ref.items()}
+    return out
+
+
