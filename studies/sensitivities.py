@@ -252,7 +252,7 @@ def report(sens, mech, prov):
         nominal_table(s),
         "## What the elasticities say about the paper's mechanism",
         "",
-        f"Positive work per stride at the nominal gait is most sensitive to "
+        "Positive work per stride at the nominal gait is most sensitive to "
         + ", ".join(f"{LABELS[c]} ({eW[c]:+.2f})" for c in ranked[:3])
         + f". Its elasticity to gravity at constant k is {eW['gravity']:+.3f}; with the leg stiffness "
         f"following body weight (constant Krel, eq 6) it is {eW['gravity_at_constant_Krel']:+.3f}, of which "

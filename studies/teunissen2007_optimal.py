@@ -13,7 +13,6 @@ is optimal instead of constant (paper section 4.3)?
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -38,6 +37,7 @@ COLUMNS = [
     "experimental_metabolic_mean", "experimental_metabolic_sd",
     "optimal_peak_torque", "optimal_min_torque", "optimal_bound_active_fraction", "optimal_late_burst",
     "constant_stance_time", "optimal_stance_time", "constant_flight_time", "optimal_flight_time",
+    "constant_max_multiplier", "constant_stable", "constant_regulated_max_multiplier", "constant_regulated_stable",
     "optimal_touchdown_vx", "optimal_touchdown_vy", "optimal_damper_dissipation",
     "optimal_spring_energy_at_liftoff", "optimal_negative_work",
     "periodicity_error", "speed_error", "liftoff_force_error", "min_vertical_force",
@@ -98,6 +98,9 @@ def table_rows(gaits, optimal):
                 "optimal_late_burst": bool(max(tau[len(tau) // 2:]) >= 0.5 * o.problem.torque_bound),
                 "constant_stance_time": g.stance_time, "optimal_stance_time": o.stance_time,
                 "constant_flight_time": g.flight_time, "optimal_flight_time": o.flight_time,
+                "constant_max_multiplier": g.max_multiplier, "constant_stable": g.stable,
+                "constant_regulated_max_multiplier": g.regulated_max_multiplier,
+                "constant_regulated_stable": g.regulated_stable,
                 "optimal_touchdown_vx": o.touchdown_velocity[0], "optimal_touchdown_vy": o.touchdown_velocity[1],
                 "optimal_damper_dissipation": o.damper_dissipation,
                 "optimal_spring_energy_at_liftoff": o.spring_energy_at_liftoff,

@@ -29,7 +29,6 @@ from hipslip_casadi.fast_path import (
     solve_gait_fast,
     verify_gait_fast,
 )
-from hipslip_casadi.gait_solver import multipliers_of
 from hipslip_casadi.study import solve_cases
 from hipslip_studies import teunissen2007
 
