@@ -1,0 +1,148 @@
+"""Optimal hip-torque profiles: periodic-gait optimal control by direct multiple shooting and IPOPT.
+
+The problem statement is kept apart from how it is transcribed and solved, in
+the style of rockit:
+
+* :mod:`.problem`: the statement (:class:`OptimalGaitProblem`: constraints and
+  objectives), :class:`OptimizerOptions`, the result types
+  (:class:`TorqueProfile`, :class:`OptimalGait`) and the exceptions;
+* :mod:`.multiple_shooting`: the direct multiple-shooting NLP (exact slack
+  formulation of the work objectives), its cache, the warm start from the
+  constant-torque gait and the IPOPT solve;
+* :mod:`.verification`: the independent re-simulation (:func:`simulate_stride`)
+  every optimum must pass;
+* :func:`solve_optimal_gait` (here) ties them together.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from .multiple_shooting import (  # the two private names are re-exported for the tests
+    _get_transcription,
+    _nlp_parameters,
+    constant_torque_start,
+    solve_multiple_shooting,
+    warm_start_point,
+)
+from .problem import (
+    OBJECTIVES,
+    PROFILES,
+    TRANSCRIPTIONS,
+    OptimalGait,
+    OptimalGaitProblem,
+    OptimizationError,
+    OptimizationInfeasibleError,
+    OptimizationNotConvergedError,
+    OptimizerOptions,
+    OptimumVerificationError,
+    TorqueProfile,
+    _check_choice,
+)
+from .verification import simulate_stride, verify_optimum
+
+__all__ = [
+    "PROFILES",
+    "OBJECTIVES",
+    "TRANSCRIPTIONS",
+    "OptimalGaitProblem",
+    "OptimizerOptions",
+    "TorqueProfile",
+    "OptimalGait",
+    "OptimizationError",
+    "OptimizationInfeasibleError",
+    "OptimizationNotConvergedError",
+    "OptimumVerificationError",
+    "solve_optimal_gait",
+    "simulate_stride",
+    "constant_torque_start",
+]
+
+
+def solve_optimal_gait(problem, *, warm_start=None, transcription="multiple-shooting", options=None):
+    """Solve and verify the optimal periodic gait of an :class:`OptimalGaitProblem`.
+
+    Parameters
+    ----------
+    problem : OptimalGaitProblem
+    warm_start : None, GaitResult or OptimalGait
+        None: start from the constant-torque gait of the problem's parameters
+        (:func:`solve_gait`, continued from the reference gait); a
+        :class:`GaitResult`: that constant-torque gait (it must have the
+        problem's parameters and speed); an :class:`OptimalGait` with the same
+        intervals and profile: its optimum (e.g. a neighbouring case).
+    transcription : {"multiple-shooting"}
+    options : OptimizerOptions, optional
+
+    Returns
+    -------
+    OptimalGait
+        Verified by an independent re-simulation.
+
+    Raises
+    ------
+    ParameterError
+        Invalid input.
+    OptimizationInfeasibleError
+        IPOPT found the constraints infeasible (for example a torque bound too
+        small to reach the speed); the message has IPOPT's status.
+    OptimizationNotConvergedError
+        IPOPT stopped without converging.
+    OptimumVerificationError
+        The re-simulated optimum is not a valid periodic gait at the tolerance.
+    GaitNotFoundError
+        The constant-torque start gait was not found.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(problem, OptimalGaitProblem):
+        raise ParameterError(f"problem must be an OptimalGaitProblem, got {type(problem).__name__}")
+    _check_choice("transcription", transcription, TRANSCRIPTIONS)
+    options = OptimizerOptions() if options is None else options
+    if not isinstance(options, OptimizerOptions):
+        raise ParameterError(f"options must be an OptimizerOptions, got {type(options).__name__}")
+    const_gait, start = warm_start_point(problem, warm_start, options)
+    sol = solve_multiple_shooting(problem, start, options)
+    x, status, iters = sol["x"], sol["status"], sol["iterations"]
+    profile = TorqueProfile(
+        time=tuple(float(v) for v in np.linspace(0.0, x["Ts"], problem.intervals + 1)),
+        torque=tuple(float(v) for v in x["torque"]),
+        interpolation=problem.profile,
+    )
+    nlp_pos = sol["nlp_positive_work"]
+    sim = verify_optimum(problem, profile, (x["vx"], x["vy"]), nlp_pos, options, status, iters)
+    return OptimalGait(
+        problem=problem,
+        transcription=transcription,
+        torque_profile=profile,
+        touchdown_velocity=(float(x["vx"]), float(x["vy"])),
+        stance_time=float(x["Ts"]),
+        flight_time=sim["flight_time"],
+        stride_time=sim["stride_time"],
+        step_length=sim["step_length"],
+        liftoff_state=tuple(float(v) for v in sim["liftoff_state"]),
+        positive_work=sim["positive_work"],
+        nlp_positive_work=nlp_pos,
+        negative_work=sim["negative_work"],
+        net_work=sim["net_work"],
+        absolute_work=sim["absolute_work"],
+        torque_squared=sim["torque_squared"],
+        damper_dissipation=sim["damper_dissipation"],
+        spring_energy_at_liftoff=sim["spring_energy_at_liftoff"],
+        objective_value=sol["objective_value"],
+        constant_torque_positive_work=None if const_gait is None else const_gait.positive_work,
+        constant_torque=None if const_gait is None else const_gait.torque,
+        peak_vertical_force=sim["peak_vertical_force"],
+        min_vertical_force=sim["min_vertical_force"],
+        min_leg_angular_velocity=sim["min_leg_angular_velocity"],
+        periodicity_error=sim["periodicity_error"],
+        speed_error=sim["speed_error"],
+        liftoff_force_error=sim["liftoff_force_error"],
+        status=status,
+        iterations=iters,
+        ipopt_time=sol["ipopt_time"],
+        solve_time=time.perf_counter() - t_start,
+        _start=tuple(x.items()),
+    )

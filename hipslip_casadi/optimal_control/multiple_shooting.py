@@ -1,0 +1,381 @@
+"""Direct multiple-shooting transcription of :class:`OptimalGaitProblem` and its IPOPT solve.
+
+Objectives (all exact at the discretisation level, no smoothing)
+----------------------------------------------------------------
+The torque is written as tau = tau+ - tau- with both slack profiles >= 0,
+interpolated like tau (piecewise constant or linear). Since theta' >= 0, the
+powers p+ = tau+ theta' and p- = tau- theta' are >= 0 and tau theta' = p+ - p-
+(eq 14). CVODES integrates int p+ dt and int p- dt on every interval as
+smooth quadratures.
+
+* ``"positive-work"`` minimises int p+ dt. This is >= int max(tau theta', 0) dt
+  for any split, with equality when tau+ and tau- are not both positive
+  anywhere. For piecewise-constant torque an optimum always satisfies this
+  (lowering both slacks of an interval by their minimum keeps tau and lowers
+  the objective by that minimum times the interval's sweep angle > 0), so the
+  objective *is* the positive work of the discretised profile. For piecewise-
+  linear torque the objective is an upper bound, exact unless the torque
+  changes sign strictly inside an interval (the optimiser is penalised for
+  that, so crossings move to nodes). Either way the reported ``positive_work``
+  is the re-simulated int max(tau theta', 0) dt, and ``nlp_positive_work`` the
+  NLP's value beside it.
+* ``"absolute-work"`` minimises int (p+ + p-) dt = int |tau theta'| dt, by the
+  same argument.
+* ``"torque-squared"`` minimises int tau^2 dt, computed in closed form from the
+  node values (tau is the single control; no slack).
+
+Transcription
+-------------
+Direct multiple shooting: one CasADi CVODES integrator of one interval (the
+stance ODE of :func:`hipslip_casadi.dynamics.stance_ode` with the time-varying
+torque, time scaled to s in [0, 1]) is mapped over the N intervals. The node
+states, the per-interval objective contributions (lifted, so the objective is
+linear) and the flight time are NLP variables; the flight is the closed-form
+ballistic arc written as a polynomial equation in the flight time (no square
+root, so no NaN at infeasible trial points; the descending root is selected by
+vy <= 0). The NLP is built once per (damping model, N, profile, objective,
+options) and cached; (m, g, k, c, l0, beta, speed) are NLP parameters and the
+torque and stance-time bounds are variable bounds, so many cases reuse it.
+IPOPT (exact Hessian through CVODES sensitivities) solves it from the
+constant-torque gait of :func:`hipslip_casadi.solve_gait`, which is feasible.
+If that start exceeds the torque bound, a first NLP finds the smallest bound
+any gait of the discretisation needs (minimum peak torque): above the requested
+bound the problem is infeasible, otherwise its optimum is the start.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from .._quiet import captured_stderr
+from ..dynamics import stance_ode, stance_quantities
+from ..exceptions import ParameterError
+from ..gait_solver import GaitResult, solve_gait
+from ..stride_map import get_stride_map
+from ._stance import _point_function, _torque_at
+from .problem import OptimalGait, OptimizationInfeasibleError, OptimizationNotConvergedError, OptimizerOptions
+
+_TORQUE_SCALE = 100.0  # N m per NLP torque unit
+_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+_INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation")
+
+
+@functools.lru_cache(maxsize=None)
+def _interval_integrator(damping_model, check_points, with_quad, settings):
+    """CVODES over one interval in scaled time s in [0, 1].
+
+    p = (a+, b+, a-, b-, h, m, g, k, c, l0, beta): tau(s) = (a+ + (b+ - a+) s) - (a- + (b- - a-) s) N m,
+    interval length h (s). Output grid s = j / (check_points + 1), j = 1..check_points + 1.
+    Quadratures (if with_quad): int tau+ theta' dt, int tau- theta' dt (J).
+    """
+    z = ca.SX.sym("z", 4)
+    s = ca.SX.sym("s")
+    q = ca.SX.sym("q", 5)
+    p = ca.SX.sym("p", 6)
+    tp, tm = _torque_at(q[0], q[1], s), _torque_at(q[2], q[3], s)
+    h = q[4]
+    pl = [p[i] for i in range(6)]
+    rhs, _ = stance_ode(z, tp - tm, pl, damping_model)
+    dae = {"x": z, "t": s, "p": ca.vertcat(q, p), "ode": h * rhs}
+    if with_quad:
+        thd = stance_quantities(z, tp - tm, pl, damping_model)["thetadot"]
+        dae["quad"] = h * ca.vertcat(tp * thd, tm * thd)
+    grid = [j / (check_points + 1) for j in range(1, check_points + 2)]
+    return ca.integrator("opt_interval", "cvodes", dae, 0.0, grid, settings.options())
+
+
+class _Transcription:
+    """The multiple-shooting NLP of one (damping model, N, profile, objective, options) and its IPOPT solver."""
+
+    def __init__(self, damping_model, N, profile, objective, options):
+        self.N = N
+        self.linear = profile == "piecewise-linear"
+        self.nodes = N + 1 if self.linear else N
+        self.work = objective in ("positive-work", "absolute-work")
+        self.peak = objective == "peak-torque"  # internal: the smallest torque bound of a gait
+        self.nu = 2 if self.work else 1
+        M = options.check_points
+        # piecewise-constant torque: int tau+ theta' dt = tau+ (theta_end - theta_start) exactly, no quadrature
+        F = _interval_integrator(damping_model, M, self.work and self.linear, options.integrator)
+        pt = _point_function(damping_model)
+        # ---- variables: [vx, vy, T_s, t_f, U (nu x nodes), Z (4 x N), W (N, work objectives)]
+        self.i_U = 4
+        self.i_Z = self.i_U + self.nu * self.nodes
+        self.i_W = self.i_Z + 4 * N
+        self.nv = self.i_W + (N if self.work else 0) + (1 if self.peak else 0)
+        V = ca.MX.sym("V", self.nv)
+        P = ca.MX.sym("P", 7)
+        pp, speed = P[:6], P[6]
+        m, g, l0, beta = pp[0], pp[1], pp[4], pp[5]
+        mg = m * g
+        vx, vy, Ts, tf = V[0], V[1], V[2], V[3]
+        U = ca.reshape(V[self.i_U:self.i_Z], self.nu, self.nodes) * _TORQUE_SCALE
+        Z = ca.reshape(V[self.i_Z:self.i_Z + 4 * N], 4, N)
+        z0 = ca.vertcat(-l0 * ca.cos(beta), l0 * ca.sin(beta), vx, vy)
+        Zs = ca.horzcat(z0, Z[:, :N - 1])  # interval start states
+        A, B = (U[:, :N], U[:, 1:]) if self.linear else (U, U)
+        if self.work:
+            ap, bp, am, bm = A[0, :], B[0, :], A[1, :], B[1, :]
+        else:
+            ap, bp = A[0, :], B[0, :]
+            am = bm = ca.MX.zeros(1, N)
+        h = Ts / N
+        Q = ca.vertcat(ap, bp, am, bm, ca.repmat(h, 1, N), ca.repmat(pp, 1, N))
+        Fm = F.map(N, "serial") if options.parallel == "serial" else F.map(N, "thread", 2)
+        sol = Fm(x0=Zs, p=Q)
+        xf = sol["xf"]  # 4 x N (M + 1)
+        ends = xf[:, M::M + 1]
+        # ---- path points: interval starts (s = 0) and the output grid (s = j/(M+1)), not the liftoff point
+        grid = np.array([j / (M + 1) for j in range(1, M + 2)])
+        states, taus = [], []
+        for i in range(N):
+            states.append(Zs[:, i])
+            taus.append(ap[i] - am[i])
+            for j, sj in enumerate(grid):
+                if i == N - 1 and j == M:
+                    continue
+                states.append(xf[:, i * (M + 1) + j])
+                taus.append(_torque_at(ap[i], bp[i], sj) - _torque_at(am[i], bm[i], sj))
+        npts = len(states)
+        Fy, thd = pt.map(npts)(ca.horzcat(*states), ca.horzcat(*taus), ca.repmat(pp, 1, npts))
+        zl = Z[:, N - 1]
+        tau_end = bp[N - 1] - bm[N - 1]
+        Fy_lo, _ = pt(zl, tau_end, pp)
+        ytd = l0 * ca.sin(beta)
+        vy_next = zl[3] - g * tf
+        step = zl[0] - z0[0] + zl[2] * tf
+        blocks = [
+            ("continuity", ca.vec(ends - Z), 0.0, 0.0),
+        ]
+        if self.work:
+            if self.linear:
+                qf = sol["qf"][:, M::M + 1]  # 2 x N: int p+ dt, int p- dt per interval (J)
+            else:
+                sweep = ca.atan2(ends[1, :], -ends[0, :]) - ca.atan2(Zs[1, :], -Zs[0, :])  # theta_end - theta_start
+                qf = ca.vertcat(ap * sweep, am * sweep)
+            integrand = qf[0, :] if objective == "positive-work" else qf[0, :] + qf[1, :]
+            W = V[self.i_W:]
+            blocks.append(("objective", ca.vec(integrand) / (mg * l0) - W, 0.0, 0.0))
+            f = ca.sum1(W)
+            positive = ca.sum2(qf[0, :])
+        elif self.peak:
+            bnd = V[self.nv - 1]
+            tn = U[0, :] / _TORQUE_SCALE
+            blocks.append(("peak torque", ca.vertcat(ca.vec(bnd - tn), ca.vec(bnd + tn)), 0.0, np.inf))
+            f = bnd
+            positive = ca.DM(np.nan)
+        else:
+            f = h * ca.sum2(ap**2 + ap * bp + bp**2) / 3.0 / (mg**2 * l0**2 * ca.sqrt(l0 / g))
+            positive = ca.DM(np.nan)
+        blocks += [
+            ("periodicity", ca.vertcat(zl[2] - vx, vy_next - vy), 0.0, 0.0),
+            ("speed", step / (Ts + tf) - speed, 0.0, 0.0),
+            ("liftoff", Fy_lo / mg, 0.0, 0.0),
+            ("touchdown height", (zl[1] + zl[3] * tf - 0.5 * g * tf**2 - ytd) / l0, 0.0, 0.0),
+            ("vertical force", ca.vec(Fy) / mg, 0.0, np.inf),
+            ("leg angular velocity", ca.vec(thd), 0.0, np.inf),
+            ("liftoff height", (zl[1] - ytd) / l0, 0.0, np.inf),
+        ]
+        gs, lbg, ubg, self.slices = [], [], [], {}
+        k = 0
+        for name, expr, lo, hi in blocks:
+            n = expr.numel()
+            gs.append(ca.vec(expr))
+            lbg += [lo] * n
+            ubg += [hi] * n
+            self.slices[name] = slice(k, k + n)
+            k += n
+        gexpr = ca.vertcat(*gs)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        self.constraints = ca.Function("opt_constraints", [V, P], [gexpr, f], ["V", "P"], ["g", "f"])
+        if self.work:  # the lifted objective contributions of a start point (see pack)
+            self.integrands = ca.Function("opt_integrands", [V, P], [ca.vec(integrand) / (mg * l0)])
+        self.positive = ca.Function("opt_positive", [V, P], [positive])
+        ipopt = {
+            "print_level": 0, "sb": "yes", "tol": options.tolerance, "constr_viol_tol": options.constraint_tolerance,
+            "max_iter": options.max_iter, "mu_strategy": "adaptive", "acceptable_iter": 0,
+        }
+        self.solver = ca.nlpsol(
+            "optimal_gait", "ipopt", {"x": V, "p": P, "f": f, "g": gexpr},
+            {"ipopt": ipopt, "print_time": False, "error_on_fail": False},
+        )
+
+    def bounds(self, problem):
+        lbx = np.full(self.nv, -np.inf)
+        ubx = np.full(self.nv, np.inf)
+        lbx[0:4] = [0.0, -50.0, problem.stance_time_bounds[0], problem.min_flight_time]
+        ubx[0:4] = [50.0, 0.0, problem.stance_time_bounds[1], 10.0]
+        b = problem.torque_bound / _TORQUE_SCALE
+        if self.work:
+            lbx[self.i_U:self.i_Z], ubx[self.i_U:self.i_Z] = 0.0, b
+        elif self.peak:
+            lbx[self.nv - 1] = 0.0
+        else:
+            lbx[self.i_U:self.i_Z], ubx[self.i_U:self.i_Z] = -b, b
+        return lbx, ubx
+
+    def pack(self, vx, vy, Ts, tf, torque, Z, P):
+        """An NLP point from a touchdown velocity, stance/flight times, node torques and node states."""
+        V = np.zeros(self.nv)
+        V[0:4] = [vx, vy, Ts, tf]
+        tau = np.asarray(torque, float) / _TORQUE_SCALE
+        if self.work:
+            U = np.vstack([np.maximum(tau, 0.0), np.maximum(-tau, 0.0)])
+        else:
+            U = tau[None, :]
+        V[self.i_U:self.i_Z] = U.T.ravel()
+        V[self.i_Z:self.i_Z + 4 * self.N] = np.asarray(Z, float).T.ravel()
+        if self.work:
+            V[self.i_W:] = np.array(self.integrands(V, P), float).ravel()
+        if self.peak:
+            V[self.nv - 1] = np.abs(tau).max()
+        return V
+
+    def unpack(self, V):
+        """The start dict (vx, vy, Ts, tf, torque in N m, Z) of an NLP point."""
+        V = np.asarray(V, float).ravel()
+        U = V[self.i_U:self.i_Z].reshape(self.nodes, self.nu).T * _TORQUE_SCALE
+        torque = U[0] - U[1] if self.work else U[0]
+        Z = V[self.i_Z:self.i_Z + 4 * self.N].reshape(self.N, 4).T
+        return {"vx": V[0], "vy": V[1], "Ts": V[2], "tf": V[3], "torque": torque, "Z": Z}
+
+
+@functools.lru_cache(maxsize=None)
+def _get_transcription(damping_model, N, profile, objective, options):
+    """The cached :class:`_Transcription` (``objective`` may also be the internal ``"peak-torque"``)."""
+    return _Transcription(damping_model, N, profile, objective, options)
+
+
+def _nlp_parameters(problem):
+    """The NLP parameter vector (m, g, k, c, l0, beta, speed) of a problem."""
+    return np.r_[problem.params.vector(), problem.speed]
+
+
+def constant_torque_start(problem, gait=None, options=None):
+    """The constant-torque gait of ``problem`` (solved if not given) and the NLP start it gives.
+
+    Returns (GaitResult, dict of the NLP start: vx, vy, Ts, tf, torque, Z).
+    """
+    options = OptimizerOptions() if options is None else options
+    if gait is None:
+        gait = solve_gait(problem.params, problem.speed, options=options.constant_torque_options)
+    sm = get_stride_map(problem.params.damping_model, options.constant_torque_options.integrator)
+    with captured_stderr():
+        traj = sm.stance_trajectory(gait.unknowns(), problem.params.vector(), problem.intervals)
+    start = {
+        "vx": gait.touchdown_velocity[0], "vy": gait.touchdown_velocity[1], "Ts": gait.stance_time,
+        "tf": gait.flight_time, "torque": np.full(problem.nodes, gait.torque), "Z": traj["z"][:, 1:],
+    }
+    return gait, start
+
+
+def _run_ipopt(tr, problem, start, P, what):
+    """One IPOPT solve of a transcription from a start dict; returns (V, status, iterations, wall time)."""
+    lbx, ubx = tr.bounds(problem)
+    with captured_stderr():
+        V0 = np.clip(tr.pack(start["vx"], start["vy"], start["Ts"], start["tf"], start["torque"], start["Z"], P),
+                     lbx, ubx)
+        t0 = time.perf_counter()
+        sol = tr.solver(x0=V0, p=P, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
+        dt = time.perf_counter() - t0
+    stats = tr.solver.stats()
+    status = str(stats.get("return_status", "unknown"))
+    iters = int(stats.get("iter_count", -1))
+    V = np.array(sol["x"], float).ravel()
+    if status in _INFEASIBLE:
+        raise OptimizationInfeasibleError(
+            f"the optimal gait problem is infeasible ({what}): IPOPT status {status} after {iters} iterations; "
+            "no periodic gait satisfies the constraints (loosen the torque bound or the stance time bounds)",
+            status=status, iterations=iters,
+        )
+    if status not in _SUCCESS or not np.all(np.isfinite(V)):
+        raise OptimizationNotConvergedError(
+            f"IPOPT did not converge ({what}): status {status} after {iters} iterations",
+            status=status, iterations=iters,
+        )
+    return V, status, iters, dt
+
+
+def warm_start_point(problem, warm_start, options):
+    """The NLP start of ``problem`` from a ``warm_start`` of :func:`solve_optimal_gait`.
+
+    Returns (the constant-torque GaitResult started from, or None for an OptimalGait start; start dict).
+    """
+    if warm_start is None or isinstance(warm_start, GaitResult):
+        if isinstance(warm_start, GaitResult) and (warm_start.parameters != problem.params or
+                                                   warm_start.speed != problem.speed):
+            raise ParameterError("warm_start GaitResult must have the problem's parameters and speed")
+        return constant_torque_start(problem, warm_start, options)
+    if isinstance(warm_start, OptimalGait):
+        wp = warm_start.problem
+        if wp.intervals != problem.intervals or wp.profile != problem.profile:
+            raise ParameterError(
+                f"warm_start OptimalGait has {wp.intervals} {wp.profile} intervals, the problem "
+                f"{problem.intervals} {problem.profile}; start from a constant-torque gait instead"
+            )
+        return None, dict(warm_start._start)
+    raise ParameterError(
+        f"warm_start must be None, a GaitResult or an OptimalGait, got {type(warm_start).__name__}"
+    )
+
+
+def solve_multiple_shooting(problem, start, options):
+    """Solve the multiple-shooting NLP of ``problem`` from a start dict (vx, vy, Ts, tf, torque, Z).
+
+    A start beyond the torque bound first goes through the minimum-bound phase (see the module
+    docstring). Returns a dict: ``x`` (the optimum as a start dict, also the next warm start),
+    ``status``, ``iterations`` (of both phases), ``ipopt_time`` (s), ``objective_value`` (J, or
+    N^2 m^2 s for torque-squared) and ``nlp_positive_work`` (J, None for torque-squared).
+
+    Raises OptimizationInfeasibleError or OptimizationNotConvergedError.
+    """
+    params = problem.params
+    tr = _get_transcription(params.damping_model, problem.intervals, problem.profile, problem.objective, options)
+    P = _nlp_parameters(problem)
+    what = (f"{problem.objective}, {problem.intervals} {problem.profile} intervals, "
+            f"|tau| <= {problem.torque_bound:g} N m, {problem.speed:g} m/s")
+    t_ipopt, pre_iters = 0.0, 0
+    if np.abs(start["torque"]).max() > problem.torque_bound:
+        start, pre_iters, t_ipopt = _minimum_bound_start(problem, start, P, what, options)
+    V, status, iters, dt = _run_ipopt(tr, problem, start, P, what)
+    scale = params.mass * params.gravity * params.leg_length
+    f = float(tr.constraints(V, P)[1])
+    if tr.work:
+        objective_value = f * scale
+        with captured_stderr():
+            nlp_pos = float(tr.positive(V, P))
+    else:
+        objective_value = f * scale**2 * math.sqrt(params.leg_length / params.gravity)
+        nlp_pos = None
+    return {
+        "x": tr.unpack(V), "status": status, "iterations": iters + pre_iters, "ipopt_time": t_ipopt + dt,
+        "objective_value": objective_value, "nlp_positive_work": nlp_pos,
+    }
+
+
+def _minimum_bound_start(problem, start, P, what, options):
+    """The start violates the torque bound: first find the smallest bound any gait of this
+    discretisation needs (min max|tau|, started from the feasible constant-torque gait).
+    Above the requested bound, the request is infeasible; otherwise that gait is a feasible start.
+
+    Returns (start dict within the bound, IPOPT iterations, IPOPT wall time).
+    """
+    trp = _get_transcription(problem.params.damping_model, problem.intervals, problem.profile, "peak-torque",
+                             options)
+    Vp, status, iters, dt = _run_ipopt(trp, problem, start, P, f"smallest torque bound for {what}")
+    need = float(Vp[-1]) * _TORQUE_SCALE
+    if need > problem.torque_bound * (1.0 + 1e-6):
+        raise OptimizationInfeasibleError(
+            f"no periodic gait within |tau| <= {problem.torque_bound:g} N m at {problem.speed:g} m/s "
+            f"({problem.intervals} {problem.profile} intervals): the smallest torque bound that reaches it is "
+            f"{need:.4g} N m (IPOPT {status}, {iters} iterations, minimising the peak torque)",
+            status="Infeasible_Problem_Detected", iterations=iters,
+        )
+    start = trp.unpack(Vp)
+    start["torque"] = np.clip(start["torque"], -problem.torque_bound, problem.torque_bound)
+    return start, iters, dt

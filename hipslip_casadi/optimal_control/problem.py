@@ -1,0 +1,404 @@
+"""The statement of the optimal hip-torque gait problem, its options and its result.
+
+Nothing here knows how the problem is transcribed or solved
+(:mod:`.multiple_shooting`) or checked (:mod:`.verification`).
+
+Problem
+-------
+Over stance the hip torque tau(t) is piecewise constant or piecewise linear
+(continuous) on ``N`` intervals of equal length ``T_s / N``; the stance time
+``T_s`` is free, and so is the touchdown velocity (vx, vy). Flight is
+ballistic. Constraints:
+
+* periodic gait: the next touchdown velocity equals (vx, vy);
+* average speed: step length / stride time = target (m/s);
+* liftoff at the end of stance by eq (11): F_y(T_s) = 0;
+* the foot cannot pull: F_y >= 0 at every shooting node (both sides of a torque
+  jump) and at ``check_points`` interior points per interval (CVODES output grid);
+* the leg sweeps forward, theta' >= 0 at the same points (this makes the
+  slack formulation of the work objectives exact, see :mod:`.multiple_shooting`);
+* the liftoff height is at least the touchdown height l0 sin(beta) (the swing
+  leg at the landing angle clears the ground), flight time >= ``min_flight_time``
+  (default 0), vy <= 0;
+* |tau| <= torque bound, stance time within its bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..exceptions import GaitNotFoundError, InvalidGaitError, NonConvergenceError, ParameterError
+from ..gait_solver import SolverOptions
+from ..parameters import Parameters, _check_real, check_speed
+from ..stride_map import IntegratorSettings
+
+#: Torque interpolations over stance.
+PROFILES = ("piecewise-constant", "piecewise-linear")
+#: Objectives: positive torque work, int tau^2 dt, absolute torque work, per stride.
+OBJECTIVES = ("positive-work", "torque-squared", "absolute-work")
+#: Transcriptions of the optimal control problem.
+TRANSCRIPTIONS = ("multiple-shooting",)
+_PARALLEL = ("serial", "thread")
+
+
+class OptimizationError(GaitNotFoundError):
+    """No verified optimal gait. ``status`` is IPOPT's return status (or ``"verification"``)."""
+
+    def __init__(self, message, *, status="", iterations=None, **kwargs):
+        self.status = status
+        self.iterations = iterations
+        super().__init__(message, **kwargs)
+
+
+class OptimizationInfeasibleError(OptimizationError):
+    """IPOPT found no point satisfying the constraints (e.g. torque bounds too tight for the speed)."""
+
+
+class OptimizationNotConvergedError(OptimizationError, NonConvergenceError):
+    """IPOPT stopped without converging (iteration limit, NaN, ...)."""
+
+
+class OptimumVerificationError(OptimizationError, InvalidGaitError):
+    """IPOPT reported an optimum but its independent re-simulation is not a valid periodic gait."""
+
+
+def _check_choice(name, value, choices):
+    if value not in choices:
+        raise ParameterError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _check_int(name, value, low, high):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (low <= value <= high):
+        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class OptimalGaitProblem:
+    """The optimal control problem of one periodic gait (the statement, not its transcription).
+
+    Parameters
+    ----------
+    params : Parameters
+        Model parameters (SI units).
+    speed : float
+        Target average forward speed (m/s), step length / stride time.
+    intervals : int
+        Number N of equal stance intervals of the torque profile, 2-400.
+    profile : {"piecewise-constant", "piecewise-linear"}
+        Interpolation of the torque on the intervals (linear: continuous, N + 1 node values).
+    objective : {"positive-work", "torque-squared", "absolute-work"}
+        Minimised per stride: int max(tau theta', 0) dt (J), int tau^2 dt (N^2 m^2 s)
+        or int |tau theta'| dt (J).
+    torque_bound : float
+        |tau| <= torque_bound (N m), > 0. Default 1000 N m (about 5 times the
+        constant torque of the nominal gait).
+    stance_time_bounds : tuple of float
+        (lowest, highest) stance time (s), 0 < lowest < highest.
+    min_flight_time : float
+        Least flight time (s), >= 0. Default 0: the constraints as stated (a
+        periodic stance + ballistic flight); the positive-work optimum then
+        tends to give up the flight phase (flight time at this bound). A
+        positive value keeps a running gait with an aerial phase.
+
+    Raises
+    ------
+    ParameterError
+        A value outside its range; the message names it.
+    """
+
+    params: Parameters = Parameters()
+    speed: float = 3.0
+    intervals: int = 40
+    profile: str = "piecewise-constant"
+    objective: str = "positive-work"
+    torque_bound: float = 1000.0
+    stance_time_bounds: tuple = (0.02, 2.0)
+    min_flight_time: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.params, Parameters):
+            raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(self.params).__name__}")
+        object.__setattr__(self, "speed", check_speed(self.speed))
+        object.__setattr__(self, "intervals", _check_int("intervals", self.intervals, 2, 400))
+        _check_choice("profile", self.profile, PROFILES)
+        _check_choice("objective", self.objective, OBJECTIVES)
+        object.__setattr__(self, "torque_bound",
+                           _check_real("torque_bound", self.torque_bound, "N m", low=0.0, high=1e5))
+        try:
+            lo, hi = self.stance_time_bounds
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"stance_time_bounds must be a pair (lowest, highest) in s, got {self.stance_time_bounds!r}"
+            ) from None
+        lo = _check_real("stance_time_bounds[0]", lo, "s", low=0.0, high=100.0)
+        hi = _check_real("stance_time_bounds[1]", hi, "s", low=lo, high=100.0)
+        object.__setattr__(self, "stance_time_bounds", (lo, hi))
+        object.__setattr__(self, "min_flight_time", _check_real(
+            "min_flight_time", self.min_flight_time, "s", low=0.0, high=10.0, low_open=False))
+
+    @property
+    def nodes(self):
+        """Number of torque values: N (piecewise constant) or N + 1 (piecewise linear)."""
+        return self.intervals + (1 if self.profile == "piecewise-linear" else 0)
+
+    def replace(self, **changes):
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self):
+        return {
+            "parameters": self.params.to_dict(), "speed": self.speed, "intervals": self.intervals,
+            "profile": self.profile, "objective": self.objective, "torque_bound": self.torque_bound,
+            "stance_time_bounds": list(self.stance_time_bounds), "min_flight_time": self.min_flight_time,
+        }
+
+
+@dataclass(frozen=True)
+class OptimizerOptions:
+    """How the optimal control problem is transcribed, solved and verified.
+
+    Parameters
+    ----------
+    tolerance : float
+        IPOPT ``tol`` (scaled NLP error). Default 1e-9.
+    constraint_tolerance : float
+        IPOPT ``constr_viol_tol`` on the constraints (m, m/s, body weights). Default 1e-10.
+    max_iter : int
+        IPOPT iteration limit.
+    check_points : int
+        Interior points per interval, besides the nodes, where F_y >= 0 and theta' >= 0 are imposed (0-10).
+    integrator : IntegratorSettings
+        CVODES settings of the shooting intervals (default 1e-10, Adams).
+    verify_tolerance : float
+        Re-simulated periodicity and speed errors (m/s) and liftoff force (body weights) allowed. Default 1e-7.
+    verify_reltol : float
+        Tolerance of the independent re-simulation (BDF, error-controlled quadratures). Default 1e-12.
+    verify_points : int
+        Least number of fine-grid points over stance for the re-simulation checks.
+    parallel : {"serial", "thread"}
+        Evaluation of the N interval integrations (``"thread"`` uses 2 threads).
+    constant_torque_options : SolverOptions
+        Options of the constant-torque gait that starts the optimisation.
+    """
+
+    tolerance: float = 1e-9
+    constraint_tolerance: float = 1e-10
+    max_iter: int = 300
+    check_points: int = 2
+    integrator: IntegratorSettings = IntegratorSettings()
+    verify_tolerance: float = 1e-7
+    verify_reltol: float = 1e-12
+    verify_points: int = 400
+    parallel: str = "serial"
+    constant_torque_options: SolverOptions = SolverOptions()
+
+    def __post_init__(self):
+        for name in ("tolerance", "constraint_tolerance", "verify_tolerance", "verify_reltol"):
+            _check_real(name, getattr(self, name), "", low=0.0, high=1.0)
+        _check_int("max_iter", self.max_iter, 1, 100000)
+        _check_int("check_points", self.check_points, 0, 10)
+        _check_int("verify_points", self.verify_points, 10, 100000)
+        _check_choice("parallel", self.parallel, _PARALLEL)
+        if not isinstance(self.integrator, IntegratorSettings):
+            raise ParameterError("integrator must be an IntegratorSettings")
+        if not isinstance(self.constant_torque_options, SolverOptions):
+            raise ParameterError("constant_torque_options must be a SolverOptions")
+
+
+@dataclass(frozen=True)
+class TorqueProfile:
+    """Hip torque over stance.
+
+    Attributes
+    ----------
+    time : tuple of float
+        The N + 1 interval boundaries from touchdown (s), 0 to the stance time.
+    torque : tuple of float
+        N values (piecewise constant) or N + 1 node values (piecewise linear), N m.
+    interpolation : {"piecewise-constant", "piecewise-linear"}
+    """
+
+    time: tuple
+    torque: tuple
+    interpolation: str
+
+    def __post_init__(self):
+        _check_choice("interpolation", self.interpolation, PROFILES)
+        n = len(self.time) - 1
+        want = n + (1 if self.interpolation == "piecewise-linear" else 0)
+        if n < 1 or len(self.torque) != want:
+            raise ParameterError(
+                f"a {self.interpolation} profile on {n} intervals needs {want} torque values, got {len(self.torque)}"
+            )
+
+    @property
+    def intervals(self):
+        return len(self.time) - 1
+
+    @property
+    def stance_time(self):
+        return self.time[-1]
+
+    def interval_values(self):
+        """(start, end) torque of every interval (N m), arrays of length N."""
+        tau = np.asarray(self.torque, float)
+        if self.interpolation == "piecewise-linear":
+            return tau[:-1], tau[1:]
+        return tau, tau
+
+    def __call__(self, t):
+        """Torque (N m) at times ``t`` (s) from touchdown; at a jump, the value after it."""
+        t = np.asarray(t, float)
+        tt = np.asarray(self.time, float)
+        i = np.clip(np.searchsorted(tt, t, side="right") - 1, 0, self.intervals - 1)
+        a, b = self.interval_values()
+        s = (t - tt[i]) / (tt[i + 1] - tt[i])
+        return a[i] + (b[i] - a[i]) * s
+
+    def to_dict(self):
+        return {"time": list(self.time), "torque": list(self.torque), "interpolation": self.interpolation}
+
+
+@dataclass(frozen=True)
+class OptimalGait:
+    """A verified optimal periodic gait (SI units).
+
+    Attributes
+    ----------
+    problem : OptimalGaitProblem
+    transcription : str
+    torque_profile : TorqueProfile
+    touchdown_velocity : tuple of float
+        (vx, vy) at touchdown (m/s).
+    stance_time, flight_time, stride_time : float
+        s (re-simulated flight).
+    step_length : float
+        m.
+    liftoff_state : tuple of float
+        (x - x_f, y, vx, vy) at liftoff, re-simulated (m, m/s).
+    positive_work : float
+        Re-simulated int max(tau theta', 0) dt over stance (J per stride).
+    nlp_positive_work : float or None
+        The NLP's int p+ dt (J; None for the torque-squared objective, which has no slacks).
+    negative_work, net_work, absolute_work : float
+        Re-simulated int min(P, 0), int P and int |P| dt of the torque power P = tau theta' (J).
+    torque_squared : float
+        int tau^2 dt over stance (N^2 m^2 s).
+    damper_dissipation, spring_energy_at_liftoff : float
+        J, re-simulated.
+    objective_value : float
+        The NLP's optimal objective (J, or N^2 m^2 s for torque-squared).
+    constant_torque_positive_work : float or None
+        Positive work of the constant-torque gait the optimisation started from (J), if it started from one.
+    constant_torque : float or None
+        Its torque (N m).
+    peak_vertical_force, min_vertical_force : float
+        Largest F_y and smallest interior F_y (N) on the re-simulation grid.
+    min_leg_angular_velocity : float
+        Smallest theta' on the re-simulation grid (rad/s), > 0.
+    periodicity_error, speed_error : float
+        Max |next touchdown velocity - touchdown velocity| and |step / stride time - speed| (m/s), re-simulated.
+    liftoff_force_error : float
+        |F_y| at the end of stance, re-simulated (body weights).
+    status : str
+        IPOPT's return status.
+    iterations : int
+        IPOPT iterations.
+    ipopt_time : float
+        IPOPT wall time (s).
+    solve_time : float
+        Wall time of warm start, NLP solve and verification (s).
+    """
+
+    problem: OptimalGaitProblem
+    transcription: str
+    torque_profile: TorqueProfile
+    touchdown_velocity: tuple
+    stance_time: float
+    flight_time: float
+    stride_time: float
+    step_length: float
+    liftoff_state: tuple
+    positive_work: float
+    nlp_positive_work: object
+    negative_work: float
+    net_work: float
+    absolute_work: float
+    torque_squared: float
+    damper_dissipation: float
+    spring_energy_at_liftoff: float
+    objective_value: float
+    constant_torque_positive_work: object
+    constant_torque: object
+    peak_vertical_force: float
+    min_vertical_force: float
+    min_leg_angular_velocity: float
+    periodicity_error: float
+    speed_error: float
+    liftoff_force_error: float
+    status: str
+    iterations: int
+    ipopt_time: float = field(compare=False)
+    solve_time: float = field(compare=False)
+    _start: tuple = field(default=(), repr=False, compare=False)
+
+    @property
+    def parameters(self):
+        return self.problem.params
+
+    @property
+    def speed(self):
+        return self.problem.speed
+
+    @property
+    def work_saving(self):
+        """1 - positive work / constant-torque positive work (fraction), or None."""
+        if self.constant_torque_positive_work is None:
+            return None
+        return 1.0 - self.positive_work / self.constant_torque_positive_work
+
+    def to_dict(self):
+        """JSON-able dict: the issue's fields first, then the rest."""
+        return {
+            "positive_work": self.positive_work,
+            "stance_time": self.stance_time,
+            "flight_time": self.flight_time,
+            "touchdown_velocity": list(self.touchdown_velocity),
+            "torque_profile": self.torque_profile.to_dict(),
+            "problem": self.problem.to_dict(),
+            "transcription": self.transcription,
+            "stride_time": self.stride_time,
+            "step_length": self.step_length,
+            "liftoff_state": list(self.liftoff_state),
+            "nlp_positive_work": self.nlp_positive_work,
+            "negative_work": self.negative_work,
+            "net_work": self.net_work,
+            "absolute_work": self.absolute_work,
+            "torque_squared": self.torque_squared,
+            "damper_dissipation": self.damper_dissipation,
+            "spring_energy_at_liftoff": self.spring_energy_at_liftoff,
+            "objective_value": self.objective_value,
+            "constant_torque": self.constant_torque,
+            "constant_torque_positive_work": self.constant_torque_positive_work,
+            "peak_vertical_force": self.peak_vertical_force,
+            "min_vertical_force": self.min_vertical_force,
+            "min_leg_angular_velocity": self.min_leg_angular_velocity,
+            "status": self.status,
+            "iterations": self.iterations,
+            "ipopt_time": self.ipopt_time,
+            "solve_time": self.solve_time,
+            "verification": {
+                "periodicity_error": self.periodicity_error,
+                "speed_error": self.speed_error,
+                "liftoff_force_error": self.liftoff_force_error,
+                "min_vertical_force": self.min_vertical_force,
+                "min_leg_angular_velocity": self.min_leg_angular_velocity,
+                "positive_work_resimulated": self.positive_work,
+                "positive_work_nlp": self.nlp_positive_work,
+            },
+        }
