@@ -15,6 +15,7 @@ import sys
 
 from .exceptions import GaitNotFoundError, HipSlipError, ParameterError
 from .gait_solver import solve_gait
+from .io import check_output_dir
 from .parameters import DAMPING_MODELS, Parameters, _check_real, check_speed
 
 __all__ = ["main", "add_gait_arguments", "gait_inputs"]
@@ -149,6 +150,7 @@ def _run_study(a):
     if a.name not in studies:
         raise ParameterError(f"study name must be one of {', '.join(sorted(studies))}, got {a.name!r}")
     out = a.out if a.out is not None else f"results/{a.name}"
+    check_output_dir(out)  # before hours of work, not after
     command = "hipslip study " + a.name + ("" if a.out is None else f" --out {a.out}")
     files = studies[a.name].run(out, progress=_progress_printer(sys.stderr), command=command)
     for f in files:

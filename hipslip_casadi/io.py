@@ -17,7 +17,7 @@ from pathlib import Path
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "csv_text", "json_text", "figure_png_bytes", "write_files"]
+__all__ = ["check_output_dir", "atomic_write_bytes", "atomic_write_text", "csv_text", "json_text", "figure_png_bytes", "write_files"]
 
 
 def atomic_write_bytes(path, data):
@@ -78,17 +78,23 @@ def figure_png_bytes(fig, dpi=150):
     return buf.getvalue()
 
 
+def check_output_dir(out_dir):
+    """Raise ParameterError unless ``out_dir`` is a directory or does not exist yet (checked before any work)."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        from .exceptions import ParameterError
+
+        raise ParameterError(f"output folder {str(out_dir)!r} exists and is not a directory")
+    return out_dir
+
+
 def write_files(out_dir, files):
     """Write a mapping ``{name: bytes or str}`` into ``out_dir``, each file atomically.
 
     Everything is rendered before this is called, so a failed computation
     writes nothing.
     """
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        from .exceptions import ParameterError
-
-        raise ParameterError(f"output folder {str(out_dir)!r} exists and is not a directory")
+    out_dir = check_output_dir(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for name, data in files.items():

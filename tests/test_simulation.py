@@ -196,6 +196,7 @@ def test_cli_fall_exit_1(capsys, tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_torque_gap_section():
     from hipslip_studies import teunissen2007 as T
     from hipslip_studies.torque_gap import torque_gap_markdown, torque_gap_results

@@ -11,6 +11,9 @@ from hipslip_casadi.study import Case, solve_cases
 from hipslip_studies import supplement
 
 
+pytestmark = pytest.mark.slow  # runs a whole study
+
+
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     d = tmp_path_factory.mktemp("supplement")

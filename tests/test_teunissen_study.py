@@ -10,6 +10,9 @@ from hipslip_casadi import NonConvergenceError
 from hipslip_studies import teunissen2007
 
 
+pytestmark = pytest.mark.slow  # runs a whole study
+
+
 @pytest.fixture(scope="module")
 def study_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("teunissen2007")
