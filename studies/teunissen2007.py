@@ -166,23 +166,35 @@ def markdown_table(rows):
     return "\n".join(lines) + "\n"
 
 
-def figures(rows):
-    """Figures 3-5 as matplotlib Figures keyed by file name."""
+#: The two panels of Figures 3-5: (title, settings).
+PANELS = (("constant leg stiffness k", ["k=10kN/m", "k=15kN/m"]),
+          ("constant relative stiffness Krel", ["Krel=20", "Krel=25"]))
+
+
+def figures(rows, *, series=None, paper=True, title="% positive mechanical work, 3 m/s"):
+    """Figures 3-5 as matplotlib Figures keyed by file name.
+
+    ``series(by, setting, conds)`` returns ``{label: values}`` for one setting
+    (default: this study's % positive work, labelled by the setting); ``by``
+    maps (condition, setting) to a row holding the experimental columns.
+    """
+    if series is None:
+        def series(by, s, conds):
+            return {s: [by[(c, s)]["percent_positive_work"] for c in conds]}
     by = {(r["condition"], r["setting"]): r for r in rows}
     figs = {}
-    for fname, title, xlabel, conds, x in FIGURES:
+    for fname, ftitle, xlabel, conds, x in FIGURES:
         exp = ([by[(c, "Krel=20")]["experimental_metabolic_mean"] for c in conds],
                [by[(c, "Krel=20")]["experimental_metabolic_sd"] for c in conds])
         panels = []
-        for ptitle, settings in (("constant leg stiffness k", ["k=10kN/m", "k=15kN/m"]),
-                                 ("constant relative stiffness Krel", ["Krel=20", "Krel=25"])):
-            panels.append({
-                "title": ptitle, "x": x,
-                "series": {s: [by[(c, s)]["percent_positive_work"] for c in conds] for s in settings},
-                "paper": {s: [by[(c, s)]["paper_percent_positive_work"] for c in conds] for s in settings},
-                "experiment": exp,
-            })
-        figs[fname] = percent_work_figure(panels, xlabel=xlabel, title=f"{title}: % positive mechanical work, 3 m/s")
+        for ptitle, settings in PANELS:
+            panel = {"title": ptitle, "x": x, "experiment": exp, "series": {}}
+            for s in settings:
+                panel["series"].update(series(by, s, conds))
+            if paper:
+                panel["paper"] = {s: [by[(c, s)]["paper_percent_positive_work"] for c in conds] for s in settings}
+            panels.append(panel)
+        figs[fname] = percent_work_figure(panels, xlabel=xlabel, title=f"{ftitle}: {title}")
     return figs
 
 

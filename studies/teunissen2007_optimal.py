@@ -19,9 +19,9 @@ from matplotlib.figure import Figure
 
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.optimal_control import OptimalGaitProblem, solve_optimal_gait
-from hipslip_casadi.plotting import percent_work_figure
 from hipslip_casadi.study import provenance, solve_cases
-from hipslip_studies.teunissen2007 import FIGURES, SETTINGS, SPEED, cases, paper_table
+from hipslip_studies import teunissen2007
+from hipslip_studies.teunissen2007 import SETTINGS, SPEED, cases, paper_table
 
 NAME = "teunissen2007-optimal"  # hipslip study teunissen2007-optimal
 INTERVALS = 40
@@ -114,22 +114,12 @@ def table_rows(gaits, optimal):
 
 def figures(rows):
     """Figures 3-5 with both torque models, keyed by file name."""
-    by = {(r["condition"], r["setting"]): r for r in rows}
-    figs = {}
-    for fname, title, xlabel, conds, x in FIGURES:
-        exp = ([by[(c, "Krel=20")]["experimental_metabolic_mean"] for c in conds],
-               [by[(c, "Krel=20")]["experimental_metabolic_sd"] for c in conds])
-        panels = []
-        for ptitle, settings in (("constant leg stiffness k", ["k=10kN/m", "k=15kN/m"]),
-                                 ("constant relative stiffness Krel", ["Krel=20", "Krel=25"])):
-            series = {}
-            for s in settings:
-                series[f"{s}, constant torque"] = [by[(c, s)]["percent_positive_work_constant"] for c in conds]
-                series[f"{s}, optimal torque"] = [by[(c, s)]["percent_positive_work_optimal"] for c in conds]
-            panels.append({"title": ptitle, "x": x, "series": series, "experiment": exp})
-        figs[fname] = percent_work_figure(
-            panels, xlabel=xlabel, title=f"{title}: % positive work, constant vs optimal hip torque, {SPEED:g} m/s")
-    return figs
+    def both(by, s, conds):
+        return {f"{s}, constant torque": [by[(c, s)]["percent_positive_work_constant"] for c in conds],
+                f"{s}, optimal torque": [by[(c, s)]["percent_positive_work_optimal"] for c in conds]}
+
+    return teunissen2007.figures(rows, series=both, paper=False,
+                                 title=f"% positive work, constant vs optimal hip torque, {SPEED:g} m/s")
 
 
 def profiles_figure(optimal):
