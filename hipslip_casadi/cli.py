@@ -139,7 +139,8 @@ def _progress_printer(stream):
     def progress(i, n, case, gait):
         key = " ".join(str(k) for k in case.key) if isinstance(case.key, tuple) else str(case.key)
         end = "\n" if i == n else ""
-        stream.write(f"\r[{i:3d}/{n}] {key:<24s} torque {gait.torque:8.2f} N m" + end)
+        what = f"torque {gait.torque:8.2f} N m" if hasattr(gait, "torque") else "no gait (recorded)"
+        stream.write(f"\r[{i:3d}/{n}] {key:<24s} {what}" + end)
         stream.flush()
 
     return progress

@@ -82,8 +82,15 @@ class SolverOptions:
             raise ParameterError(f"method must be one of {', '.join(_METHODS)}, got {self.method!r}")
         for name in ("residual_tolerance", "rootfinder_tolerance", "continuation_step", "min_continuation_step"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"{name} must be a positive finite number, got {v!r}")
+        if self.rootfinder_tolerance > self.residual_tolerance:
+            raise ParameterError(
+                f"rootfinder_tolerance ({self.rootfinder_tolerance:g}) must not exceed residual_tolerance "
+                f"({self.residual_tolerance:g}): the rootfinder must converge below the acceptance threshold"
+            )
+        if not isinstance(self.integrator, IntegratorSettings):
+            raise ParameterError(f"integrator must be an IntegratorSettings, got {type(self.integrator).__name__}")
         for name in ("max_iter", "verify_points"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 10):
@@ -108,6 +115,14 @@ class GaitGuess:
     vx: float
     vy: float
     stance_time: float
+
+    def __post_init__(self):
+        from .parameters import _check_real
+
+        object.__setattr__(self, "torque", _check_real("torque", self.torque, "N m", low=-1e6, high=1e6))
+        object.__setattr__(self, "vx", _check_real("vx", self.vx, "m/s", low=-100.0, high=100.0))
+        object.__setattr__(self, "vy", _check_real("vy", self.vy, "m/s", low=-100.0, high=100.0))
+        object.__setattr__(self, "stance_time", _check_real("stance_time", self.stance_time, "s", low=0.0, high=100.0))
 
     def vector(self):
         return np.array([self.torque, self.vx, self.vy, self.stance_time], float)
@@ -549,11 +564,19 @@ def verify_gait(params, speed, unknowns, *, options=None, status="unverified", i
     ResidualNaNError, ResidualToleranceError, InvalidGaitError
     """
     t_start = time.perf_counter() if t_start is None else t_start
+    if not isinstance(params, Parameters):
+        raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
+    speed = check_speed(speed)
     options = SolverOptions() if options is None else options
+    if not isinstance(options, SolverOptions):
+        raise ParameterError(f"options must be a SolverOptions, got {type(options).__name__}")
     problem = _get_problem(params.damping_model, options)
     sm = problem.stride_map
     p = np.array(params.vector())
-    w = np.asarray(unknowns, float).ravel()
+    try:
+        w = np.asarray(unknowns, float).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(f"unknowns must be 4 real numbers (tau, vx, vy, T_s), got {unknowns!r}") from None
     if w.shape != (4,):
         raise ParameterError(f"unknowns must have 4 entries (tau, vx, vy, T_s), got {w.size}")
     if not np.all(np.isfinite(w)):

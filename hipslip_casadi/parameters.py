@@ -28,19 +28,21 @@ def _check_real(name, value, unit, *, low=None, high=None, low_open=True, high_o
     lo = "-inf" if low is None else f"{low:g}"
     hi = "inf" if high is None else f"{high:g}"
     rng = f"{'(' if low_open or low is None else '['}{lo}, {hi}{')' if high_open or high is None else ']'}"
+    if unit:
+        rng = f"{rng} {unit}"
     try:
         if isinstance(value, bool):
             raise TypeError
         v = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a real number in {rng} {unit}, got {value!r}") from None
+        raise ParameterError(f"{name} must be a real number in {rng}, got {value!r}") from None
     ok = math.isfinite(v)
     if ok and low is not None:
         ok = v > low if low_open else v >= low
     if ok and high is not None:
         ok = v < high if high_open else v <= high
     if not ok:
-        raise ParameterError(f"{name} must be in {rng} {unit}, got {value!r}")
+        raise ParameterError(f"{name} must be in {rng}, got {value!r}")
     return v
 
 

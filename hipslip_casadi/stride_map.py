@@ -80,6 +80,21 @@ class IntegratorSettings:
     max_num_steps: int = 20000
     sensitivity_error_control: bool = False
 
+    def __post_init__(self):
+        from .exceptions import ParameterError
+        from .parameters import _check_real
+
+        for name in ("reltol", "abstol"):
+            object.__setattr__(self, name, _check_real(name, getattr(self, name), "", low=0.0, high=1e-2))
+        if isinstance(self.max_num_steps, bool) or not isinstance(self.max_num_steps, int) or not (
+            100 <= self.max_num_steps <= 10**8
+        ):
+            raise ParameterError(f"max_num_steps must be an integer in [100, 1e8], got {self.max_num_steps!r}")
+        if not isinstance(self.sensitivity_error_control, bool):
+            raise ParameterError(
+                f"sensitivity_error_control must be True or False, got {self.sensitivity_error_control!r}"
+            )
+
     def options(self):
         return {
             "reltol": self.reltol,

@@ -86,7 +86,9 @@ def solve_cases(cases, *, options=None, progress=None, failures="raise"):
         try:
             gait = solve_gait(case.params, case.speed, initial_guess=guess, options=options)
         except GaitNotFoundError as err:
-            failed = type(err)(f"case {case.key!r}: {err}")
+            failed = GaitNotFoundError.__new__(type(err))
+            GaitNotFoundError.__init__(failed, f"case {case.key!r}: {err.args[0] if err.args else err}")
+            failed.tried, failed.best_residual = err.tried, err.best_residual
             if failures == "raise":
                 raise failed from None
             gait = failed

@@ -15,3 +15,17 @@ def nominal_gait():
 def _no_files_in_cwd(tmp_path, monkeypatch):
     """Run every test from its own temporary folder, so nothing lands in the checkout."""
     monkeypatch.chdir(tmp_path)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_code_cache(tmp_path_factory):
+    """The fast path's compiled code goes to a session folder, never to ~/.cache (subprocesses inherit it)."""
+    import os
+
+    old = os.environ.get("HIPSLIP_CACHE_DIR")
+    os.environ["HIPSLIP_CACHE_DIR"] = str(tmp_path_factory.mktemp("hipslip-cache"))
+    yield
+    if old is None:
+        os.environ.pop("HIPSLIP_CACHE_DIR", None)
+    else:
+        os.environ["HIPSLIP_CACHE_DIR"] = old

@@ -6,6 +6,7 @@ import pytest
 
 from hipslip_casadi import (
     GaitGuess,
+    IntegratorSettings,
     GaitNotFoundError,
     GaitResult,
     InvalidGaitError,
@@ -204,3 +205,47 @@ def test_polish_that_still_fails_raises(monkeypatch):
     monkeypatch.setattr(gs, "verify_gait", always)
     with pytest.raises(ResidualToleranceError, match="exceeds residual_tolerance"):
         gs.solve_gait(Parameters(damping=19_000.0))
+
+
+@pytest.mark.parametrize(
+    "make, pattern",
+    [
+        (lambda: IntegratorSettings(reltol=-1.0), r"reltol must be in \(0, 0.01\)"),
+        (lambda: IntegratorSettings(abstol=float("nan")), r"abstol must be in"),
+        (lambda: IntegratorSettings(max_num_steps=5), r"max_num_steps must be an integer in \[100"),
+        (lambda: SolverOptions(integrator="tight"), r"integrator must be an IntegratorSettings"),
+        (lambda: SolverOptions(residual_tolerance=True), r"residual_tolerance must be a positive finite number"),
+        (lambda: SolverOptions(rootfinder_tolerance=1e-6), r"rootfinder_tolerance .* must not exceed"),
+        (lambda: GaitGuess("a", 3.0, -0.7, 0.2), r"torque must be a real number"),
+        (lambda: GaitGuess(200.0, 3.0, -0.7, 0.0), r"stance_time must be in \(0, 100\) s"),
+        (lambda: GaitGuess(200.0, float("nan"), -0.7, 0.2), r"vx must be in"),
+    ],
+)
+def test_options_and_guess_validated_on_construction(make, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        make()
+
+
+@pytest.mark.parametrize(
+    "args, kwargs, pattern",
+    [
+        ((None, 3.0, [210.0, 3.15, -0.73, 0.2]), {}, r"params must be a hipslip_casadi.Parameters"),
+        ((Parameters(), "x", [210.0, 3.15, -0.73, 0.2]), {}, r"speed must be a real number"),
+        ((Parameters(), -3.0, [210.0, 3.15, -0.73, 0.2]), {}, r"speed must be in \(0, 100\) m/s"),
+        ((Parameters(), 3.0, [210.0, 3.15, -0.73, 0.2]), {"options": {}}, r"options must be a SolverOptions"),
+        ((Parameters(), 3.0, ["a", 1, 2, 3]), {}, r"unknowns must be 4 real numbers"),
+        ((Parameters(), 3.0, [1.0, 2.0]), {}, r"unknowns must have 4 entries"),
+    ],
+)
+def test_verify_gait_checks_its_inputs(args, kwargs, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        verify_gait(*args, **kwargs)
+
+
+def test_recorded_study_failure_keeps_what_was_tried():
+    from hipslip_casadi.study import Case, solve_cases
+
+    res = solve_cases([Case("slow", Parameters(), speed=1.0)], failures="record")
+    err = res["slow"]
+    assert isinstance(err, NonConvergenceError) and str(err).startswith("case 'slow': ")
+    assert "continuation steps" in err.tried and err.best_residual < 1e-9

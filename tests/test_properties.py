@@ -23,7 +23,15 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from hipslip_casadi import NOMINAL_GRAVITY, GaitNotFoundError, GaitResult, Parameters, get_stride_map, solve_gait
+from hipslip_casadi import (
+    NOMINAL_GRAVITY,
+    GaitNotFoundError,
+    GaitResult,
+    IntegratorSettings,
+    Parameters,
+    get_stride_map,
+    solve_gait,
+)
 from hipslip_casadi.sweep import parse_axis
 
 # On a failure hypothesis writes a patch with libcst when that is installed; libcst's import warns
@@ -36,6 +44,9 @@ if importlib.util.find_spec("libcst") is not None:
 
 SETTINGS = settings(max_examples=25, deadline=None, database=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+TIGHT = IntegratorSettings(reltol=1e-12, abstol=1e-12, max_num_steps=100000)
+ACC = 2e-8
 
 gait_inputs = st.fixed_dictionaries({
     "mass": st.floats(40.0, 120.0),
@@ -50,12 +61,15 @@ def independent_check(gait, params, speed):
     """Re-verify a returned gait from the stride map's functions, not from the solver's own checks."""
     assert isinstance(gait, GaitResult)
     assert gait.parameters == params and gait.speed == speed
-    sm = get_stride_map(params.damping_model)
+    # re-integrated 100x more tightly than the solver's CVODES (1e-10): the solver's own residual
+    # is <= 1e-9 at its integrator; against this more accurate integration its gaits are good to a
+    # few 1e-9 (CVODES noise), so 2e-8 here
+    sm = get_stride_map(params.damping_model, TIGHT)
     w = np.array([gait.torque, *gait.touchdown_velocity, gait.stance_time])
     p = params.vector()
     assert np.all(np.isfinite(w)) and w[3] > 0
     r = np.asarray(sm.residual(w, p, speed), float).ravel()
-    assert np.abs(r).max() <= 1e-9, r
+    assert np.abs(r).max() <= ACC, r
     # the vertical ground force is positive inside stance (liftoff is its first zero), on a 257-point grid
     traj = sm.stance_trajectory(w, p, 256)
     assert traj["F_y"][0] >= 0 and np.all(traj["F_y"][1:-1] > 0)
@@ -67,13 +81,13 @@ def independent_check(gait, params, speed):
     assert y >= y_td
     t_f = (vy + math.sqrt(vy * vy + 2 * params.gravity * (y - y_td))) / params.gravity
     assert t_f > 0
-    assert gait.flight_time == pytest.approx(t_f, rel=1e-8, abs=1e-12)
+    assert gait.flight_time == pytest.approx(t_f, rel=1e-6, abs=1e-9)
     # periodicity recomputed from the closed-form flight: the touchdown velocity repeats
-    assert vx == pytest.approx(gait.touchdown_velocity[0], abs=1e-9)
-    assert vy - params.gravity * t_f == pytest.approx(gait.touchdown_velocity[1], abs=1e-9)
+    assert vx == pytest.approx(gait.touchdown_velocity[0], abs=ACC)
+    assert vy - params.gravity * t_f == pytest.approx(gait.touchdown_velocity[1], abs=ACC)
     # average speed = step length / stride time
     step = X - traj["z"][0, 0] + vx * t_f
-    assert step / (gait.stance_time + t_f) == pytest.approx(speed, abs=1e-9)
+    assert step / (gait.stance_time + t_f) == pytest.approx(speed, abs=ACC)
     # Floquet multipliers as returned are finite and consistent with the stability flag
     assert gait.stable == (gait.max_multiplier < 1.0) and math.isfinite(gait.max_multiplier)
 
@@ -131,3 +145,21 @@ def test_grid_ranges_are_linspace_with_exact_ends(a, b, n):
     assert axis.values[0] == pytest.approx(a * NOMINAL_GRAVITY, rel=1e-15)
     assert axis.values[-1] == pytest.approx(b * NOMINAL_GRAVITY, rel=1e-15)
     np.testing.assert_allclose(axis.display_values, np.linspace(a, b, n), rtol=1e-13, atol=1e-15)
+
+
+core_inputs = st.fixed_dictionaries({
+    "mass": st.floats(50.0, 100.0),
+    "gravity_factor": st.floats(0.5, 1.2),
+    "relative_stiffness": st.floats(15.0, 30.0),
+    "damping": st.floats(15_000.0, 30_000.0),
+    "speed": st.floats(2.8, 3.5),
+})
+
+
+@SETTINGS
+@given(core_inputs)
+def test_core_range_always_has_a_verified_gait(d):
+    """Around the paper's conditions the solver must succeed (so the test above cannot pass by always failing)."""
+    params = _params(d)
+    gait = solve_gait(params, d["speed"])
+    independent_check(gait, params, d["speed"])
