@@ -34,7 +34,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from hipslip_casadi import IntegratorSettings, get_stride_map
+from hipslip_casadi import IntegratorSettings, Parameters, get_stride_map, verify_gait
 from hipslip_casadi._quiet import captured_stderr
 from hipslip_casadi.dynamics import flight_to_touchdown, stance_ode, stance_quantities
 from hipslip_casadi.exceptions import GaitNotFoundError, InvalidGaitError, ResidualToleranceError
@@ -305,11 +305,10 @@ def torque_gap_results(rows=None):
             if j == 5:
                 pv[5] = y[3]
             w = np.array([paper_tau, y[0], y[1], y[2]])
-            with captured_stderr():
-                out = fn.sm.evaluate(w, pv, spd)
-            if np.abs(out["residual"]).max() > TOLERANCE:  # pragma: no cover - the same residual as solved
-                raise ResidualToleranceError(f"{key}: equivalent gait does not verify")
-            eq[what][key] = (float(y[3]), float(out["positive_work"]))
+            params = Parameters(*pv, damping_model="bilinear")
+            # the full verification: residual, liftoff at the first zero of eq (11), flight clears the ground
+            gait = verify_gait(params, spd, w, status=f"equivalent {what} at the paper's torque")
+            eq[what][key] = (float(y[3]), gait.positive_work)
             if what == "speed":
                 # every speed measure on the gait at the paper's torque, and the band the torque's
                 # rounding to 1 N m leaves (slope between our 3 m/s gait and this one)
