@@ -1,6 +1,7 @@
 """Optimal hip-torque gaits: feasibility of the constant torque, re-simulation checks, CLI."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from hipslip_casadi.optimal_control import (
     OptimalGaitProblem,
     OptimizationInfeasibleError,
     OptimizerOptions,
+    OptimumVerificationError,
     TorqueProfile,
     _get_transcription,
     _nlp_parameters,
@@ -18,6 +20,7 @@ from hipslip_casadi.optimal_control import (
     simulate_stride,
     solve_optimal_gait,
 )
+from hipslip_casadi.optimal_control.verification import verify_optimum
 
 N = 12  # small meshes keep the tests fast
 
@@ -127,10 +130,65 @@ def test_mesh_refinement_lowers_work(nominal_const, nominal_opt):
     assert coarse.positive_work - fine.positive_work < 0.05 * fine.positive_work
 
 
-def test_infeasible_bound_raises():
-    with pytest.raises(OptimizationInfeasibleError, match=r"smallest torque bound that reaches it is \d"):
-        solve_optimal_gait(OptimalGaitProblem(intervals=N, torque_bound=10.0))
+def test_infeasible_bound_quotes_a_verified_bound(nominal_const):
+    """The quoted bound is re-simulated: a bound just above it gives a verified optimum within it."""
+    with pytest.raises(OptimizationInfeasibleError,
+                       match=r"the smallest bound found \(a local optimum, re-simulated\) is (\d+\.?\d*) N m") as ei:
+        solve_optimal_gait(OptimalGaitProblem(intervals=N, torque_bound=10.0), warm_start=nominal_const)
     assert issubclass(OptimizationInfeasibleError, GaitNotFoundError)
+    assert ei.value.status == "Infeasible_Problem_Detected"
+    quoted = float(re.search(r"re-simulated\) is (\S+) N m", str(ei.value)).group(1))
+    assert 10.0 < quoted <= nominal_const.torque * (1 + 1e-3)  # the constant torque is a feasible bound
+    bound = quoted * 1.002  # above the 4-digit rounding
+    o = solve_optimal_gait(OptimalGaitProblem(intervals=N, torque_bound=bound), warm_start=nominal_const)
+    assert max(abs(t) for t in o.torque_profile.torque) <= bound * (1 + 1e-7)
+    assert o.periodicity_error <= 1e-7 and o.speed_error <= 1e-7
+
+
+def test_infeasible_bound_without_verified_peak_quotes_no_number(nominal_const):
+    """If the minimum-peak-torque gait fails the re-simulation (here: an unreachable tolerance), no bound is quoted."""
+    options = OptimizerOptions(verify_tolerance=1e-16)
+    with pytest.raises(OptimizationInfeasibleError,
+                       match=r"^no periodic gait within \|tau\| <= 10 N m at 3 m/s \(12 piecewise-constant "
+                             r"intervals\): no feasible gait was found within the bound \(the minimum-peak-torque "
+                             r"optimum of IPOPT failed its independent re-simulation: .*is not periodic") as ei:
+        solve_optimal_gait(OptimalGaitProblem(intervals=N, torque_bound=10.0), warm_start=nominal_const,
+                           options=options)
+    assert "smallest bound" not in str(ei.value) and " N m (IPOPT" not in str(ei.value)
+    assert ei.value.status == "verification"
+
+
+def _verify(o, **changes):
+    return verify_optimum(o.problem.replace(**changes), o.torque_profile, o.touchdown_velocity,
+                          o.nlp_positive_work, OptimizerOptions(), o.status, o.iterations)
+
+
+def test_verification_checks_torque_bound(nominal_opt):
+    o = nominal_opt
+    peak = max(abs(t) for t in o.torque_profile.torque)
+    sim = _verify(o, torque_bound=peak)  # exactly at the bound: accepted
+    assert sim["positive_work"] == pytest.approx(o.positive_work, rel=1e-12)
+    with pytest.raises(OptimumVerificationError,
+                       match=r"torque profile exceeds the bound: max \|tau\| = [\d.]+ N m > "):
+        _verify(o, torque_bound=peak * (1 - 1e-5))
+    # a tampered profile: one interval's torque beyond the problem's bound
+    tau = list(o.torque_profile.torque)
+    tau[N // 2] = -1.01 * o.problem.torque_bound
+    bad = TorqueProfile(o.torque_profile.time, tuple(tau), o.torque_profile.interpolation)
+    with pytest.raises(OptimumVerificationError, match=r"max \|tau\| = 1010 N m > 1000 N m") as ei:
+        verify_optimum(o.problem, bad, o.touchdown_velocity, None, OptimizerOptions(), o.status, o.iterations)
+    assert ei.value.status == "verification"
+
+
+def test_verification_checks_min_flight_time(nominal_opt):
+    o = nominal_opt
+    assert o.flight_time >= 0.0
+    _verify(o, min_flight_time=o.flight_time)  # exactly at the least flight time: accepted
+    with pytest.raises(OptimumVerificationError,
+                       match=r"flight time of [-\d.e]+ s < the least flight time 0\.01\d* s"):
+        _verify(o, min_flight_time=o.flight_time + 0.01)
+    with pytest.raises(OptimumVerificationError, match="least flight time"):
+        _verify(o, min_flight_time=o.flight_time + 1e-6)  # beyond the 1e-7 s tolerance
 
 
 def test_invalid_problem():
@@ -158,8 +216,9 @@ def test_cli_json(capsys):
 
 
 @pytest.mark.parametrize("argv, code, pattern", [
-    (["optimize", "--intervals", "8", "--torque-bound", "10"], 1, "no gait found: no periodic gait within"),
-    (["optimize", "--intervals", "1"], 2, r"intervals must be in \[2, 400\]"),
+    (["optimize", "--intervals", "8", "--torque-bound", "10"], 1,
+     r"^hipslip: no gait found: no periodic gait within \|tau\| <= 10 N m at 3 m/s \(8 piecewise-constant "
+     r"intervals\): the smallest bound found \(a local optimum, re-simulated\) is \d+\.?\d* N m \(IPOPT "),
     (["optimize", "--intervals", "8.5"], 2, "intervals must be an integer"),
     (["optimize", "--objective", "speed"], 2, "objective must be one of"),
     (["optimize", "--torque-bound", "abc"], 2, "torque_bound must be a real number"),
@@ -168,4 +227,12 @@ def test_cli_failures_one_line(capsys, argv, code, pattern):
     assert main(argv) == code
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1
-    assert __import__("re").search(pattern, err)
+    assert re.search(pattern, err)
+
+
+@pytest.mark.parametrize("value", ["1", "401", "8.5", "abc", "nan", "inf", ""])
+def test_cli_intervals_message_exact(capsys, value):
+    assert main(["optimize", "--intervals", value]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == f"hipslip: invalid input: intervals must be an integer in [2, 400], got {value!r}\n"

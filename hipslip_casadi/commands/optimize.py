@@ -34,11 +34,20 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
 
 
+def _check_intervals(value):
+    """The --intervals string as an int in [2, 400]; raises ParameterError naming the range."""
+    try:
+        n = float(value)
+    except (TypeError, ValueError):
+        n = math.nan
+    if not (math.isfinite(n) and n == int(n) and 2 <= n <= 400):
+        raise ParameterError(f"intervals must be an integer in [2, 400], got {value!r}")
+    return int(n)
+
+
 def _problem(args):
     params, speed = gait_inputs(args)
-    n = _check_real("intervals", args.intervals, "", low=2, high=400, low_open=False, high_open=False)
-    if n != int(n):
-        raise ParameterError(f"intervals must be an integer in [2, 400], got {args.intervals!r}")
+    n = _check_intervals(args.intervals)
     bound = _check_real("torque_bound", args.torque_bound, "N m", low=0.0, high=1e5)
     t_f = _check_real("min_flight_time", args.min_flight_time, "s", low=0.0, high=10.0, low_open=False)
     return OptimalGaitProblem(params=params, speed=speed, intervals=int(n), profile=args.profile,

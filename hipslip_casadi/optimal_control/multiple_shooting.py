@@ -38,9 +38,11 @@ options) and cached; (m, g, k, c, l0, beta, speed) are NLP parameters and the
 torque and stance-time bounds are variable bounds, so many cases reuse it.
 IPOPT (exact Hessian through CVODES sensitivities) solves it from the
 constant-torque gait of :func:`hipslip_casadi.solve_gait`, which is feasible.
-If that start exceeds the torque bound, a first NLP finds the smallest bound
-any gait of the discretisation needs (minimum peak torque): above the requested
-bound the problem is infeasible, otherwise its optimum is the start.
+If that start exceeds the torque bound, a first NLP minimises the peak torque
+max |tau| of a gait of the discretisation (a local optimum, not known to be the
+global one): below the requested bound its optimum is the start; above it the
+request is reported infeasible, quoting that peak torque only once the gait has
+passed the independent re-simulation of :func:`.verification.verify_optimum`.
 """
 
 from __future__ import annotations
@@ -58,7 +60,15 @@ from ..exceptions import ParameterError
 from ..gait_solver import GaitResult, solve_gait
 from ..stride_map import get_stride_map
 from ._stance import _point_function, _torque_at
-from .problem import OptimalGait, OptimizationInfeasibleError, OptimizationNotConvergedError, OptimizerOptions
+from .problem import (
+    OptimalGait,
+    OptimizationInfeasibleError,
+    OptimizationNotConvergedError,
+    OptimizerOptions,
+    OptimumVerificationError,
+    TorqueProfile,
+)
+from .verification import verify_optimum
 
 _TORQUE_SCALE = 100.0  # N m per NLP torque unit
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -359,9 +369,11 @@ def solve_multiple_shooting(problem, start, options):
 
 
 def _minimum_bound_start(problem, start, P, what, options):
-    """The start violates the torque bound: first find the smallest bound any gait of this
-    discretisation needs (min max|tau|, started from the feasible constant-torque gait).
-    Above the requested bound, the request is infeasible; otherwise that gait is a feasible start.
+    """The start violates the torque bound: first minimise the peak torque max |tau| of a gait of
+    this discretisation (IPOPT from the feasible constant-torque gait; a local optimum).
+    Below the requested bound, that gait is a feasible start. Above it, the request is infeasible
+    (as far as IPOPT can tell); the peak torque is quoted only if that gait passes the independent
+    re-simulation (:func:`.verification.verify_optimum`).
 
     Returns (start dict within the bound, IPOPT iterations, IPOPT wall time).
     """
@@ -369,13 +381,29 @@ def _minimum_bound_start(problem, start, P, what, options):
                              options)
     Vp, status, iters, dt = _run_ipopt(trp, problem, start, P, f"smallest torque bound for {what}")
     need = float(Vp[-1]) * _TORQUE_SCALE
+    start = trp.unpack(Vp)
     if need > problem.torque_bound * (1.0 + 1e-6):
+        head = (f"no periodic gait within |tau| <= {problem.torque_bound:g} N m at {problem.speed:g} m/s "
+                f"({problem.intervals} {problem.profile} intervals)")
+        profile = TorqueProfile(
+            time=tuple(float(v) for v in np.linspace(0.0, start["Ts"], problem.intervals + 1)),
+            torque=tuple(float(v) for v in start["torque"]),
+            interpolation=problem.profile,
+        )
+        try:
+            verify_optimum(problem, profile, (start["vx"], start["vy"]), None, options, status, iters,
+                           torque_bound=need)
+        except OptimumVerificationError as err:
+            raise OptimizationInfeasibleError(
+                f"{head}: no feasible gait was found within the bound (the minimum-peak-torque optimum of "
+                f"IPOPT failed its independent re-simulation: {err})",
+                status="verification", iterations=iters,
+            ) from None
+        peak = float(np.abs(profile.torque).max())
         raise OptimizationInfeasibleError(
-            f"no periodic gait within |tau| <= {problem.torque_bound:g} N m at {problem.speed:g} m/s "
-            f"({problem.intervals} {problem.profile} intervals): the smallest torque bound that reaches it is "
-            f"{need:.4g} N m (IPOPT {status}, {iters} iterations, minimising the peak torque)",
+            f"{head}: the smallest bound found (a local optimum, re-simulated) is {peak:.4g} N m "
+            f"(IPOPT {status}, {iters} iterations, minimising the peak torque)",
             status="Infeasible_Problem_Detected", iterations=iters,
         )
-    start = trp.unpack(Vp)
     start["torque"] = np.clip(start["torque"], -problem.torque_bound, problem.torque_bound)
     return start, iters, dt

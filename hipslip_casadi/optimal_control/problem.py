@@ -175,7 +175,8 @@ class OptimizerOptions:
     integrator : IntegratorSettings
         CVODES settings of the shooting intervals (default 1e-10, Adams).
     verify_tolerance : float
-        Re-simulated periodicity and speed errors (m/s) and liftoff force (body weights) allowed. Default 1e-7.
+        Re-simulated periodicity and speed errors (m/s), liftoff force (body weights) and flight time
+        below ``min_flight_time`` (s) allowed. Default 1e-7.
     verify_reltol : float
         Tolerance of the independent re-simulation (BDF, error-controlled quadratures). Default 1e-12.
     verify_points : int

@@ -7,8 +7,10 @@ Adams, tolerance 1e-12, error-controlled quadratures, a fine output grid), then
 the flight of :func:`hipslip_casadi.dynamics.flight_to_touchdown`. The stride
 must be periodic and on speed within ``verify_tolerance`` (1e-7 m/s), satisfy
 eq (11) at the end of stance within 1e-7 body weights, keep F_y >= 0 and
-theta' > 0 on the fine grid, clear the ground, and its positive work must not
-exceed the NLP's (the slack objective is an upper bound). Otherwise an
+theta' > 0 on the fine grid, clear the ground with a flight time of at least
+the problem's ``min_flight_time`` (less ``verify_tolerance`` s), and its positive
+work must not exceed the NLP's (the slack objective is an upper bound); the
+profile must keep |tau| <= torque bound (relative slack 1e-7). Otherwise an
 :class:`OptimumVerificationError` is raised; nothing unverified is returned.
 """
 
@@ -24,6 +26,9 @@ from .._quiet import captured_stderr
 from ..dynamics import flight_to_touchdown, stance_ode, stance_quantities
 from ._stance import _point_function, _torque_at
 from .problem import OptimumVerificationError
+
+#: Relative slack of the |tau| <= torque bound check (IPOPT may relax variable bounds by ~1e-8).
+_TORQUE_TOLERANCE = 1e-7
 
 
 @functools.lru_cache(maxsize=None)
@@ -141,10 +146,34 @@ def simulate_stride(params, torque_profile, touchdown_velocity, *, points=400, r
     }
 
 
-def verify_optimum(problem, profile, v_td, nlp_pos, options, status, iters):
-    """Re-simulate the optimum and check it; returns the re-simulation dict with the check figures."""
+def verify_optimum(problem, profile, v_td, nlp_pos, options, status, iters, *, torque_bound=None):
+    """Re-simulate the optimum and check it; returns the re-simulation dict with the check figures.
+
+    Parameters
+    ----------
+    problem : OptimalGaitProblem
+        Its speed, ``min_flight_time`` (s) and ``torque_bound`` (N m) are checked.
+    profile : TorqueProfile
+    v_td : (float, float)
+        Touchdown velocity (m/s).
+    nlp_pos : float or None
+        The NLP's positive work (J), an upper bound of the re-simulated one; None: not checked.
+    options : OptimizerOptions
+    status : str
+        IPOPT's status (for the message).
+    iters : int
+        IPOPT's iterations (for the message).
+    torque_bound : float, optional
+        |tau| bound (N m) to check instead of ``problem.torque_bound``.
+
+    Raises
+    ------
+    OptimumVerificationError
+        A check fails; the message says which.
+    """
     params = problem.params
     tol = options.verify_tolerance
+    bound = problem.torque_bound if torque_bound is None else float(torque_bound)
 
     def fail(msg):
         raise OptimumVerificationError(
@@ -152,6 +181,14 @@ def verify_optimum(problem, profile, v_td, nlp_pos, options, status, iters):
             status="verification", iterations=iters,
         )
 
+    tau = np.asarray(profile.torque, float)
+    peak = float(np.abs(tau).max()) if np.all(np.isfinite(tau)) else math.inf
+    if not peak <= bound + _TORQUE_TOLERANCE * max(1.0, bound):
+        raise OptimumVerificationError(
+            f"IPOPT reported {status} after {iters} iterations but the torque profile exceeds the bound: "
+            f"max |tau| = {peak:.9g} N m > {bound:g} N m",
+            status="verification", iterations=iters,
+        )
     try:
         with captured_stderr():
             sim = simulate_stride(params, profile, v_td, points=options.verify_points, reltol=options.verify_reltol)
@@ -178,6 +215,9 @@ def verify_optimum(problem, profile, v_td, nlp_pos, options, status, iters):
         fail(f"swings the leg backwards (theta' = {sim['thetadot'].min():.3g} rad/s)")
     if sim["liftoff_state"][1] < params.touchdown_height - tol or not (sim["flight_time"] >= 0):
         fail("does not clear the ground in flight")
+    if sim["flight_time"] < problem.min_flight_time - tol:
+        fail(f"has a flight time of {sim['flight_time']:.9g} s < the least flight time "
+             f"{problem.min_flight_time:g} s (tolerance {tol:g} s)")
     if nlp_pos is not None and sim["positive_work"] > nlp_pos + 1e-6 * max(1.0, abs(nlp_pos)):
         fail(f"does more positive work ({sim['positive_work']:.9g} J) than the NLP's upper bound ({nlp_pos:.9g} J)")
     sim.update(
