@@ -172,7 +172,8 @@ def test_cli_simulate_writes_and_json(capsys, tmp_path):
     (["--strides", "0"], r"strides must be in \[1, 100000\]"),
     (["--strides", "2.5"], r"strides must be an integer"),
     (["--regulator", "pid"], r"regulator must be one of none, solve, proportional"),
-    (["--gain", "x"], r"gain must be a real number"),
+    (["--regulator", "proportional", "--gain", "x"], r"gain must be a real number"),
+    (["--gain", "5"], r"--gain applies only to --regulator proportional"),
     (["--perturb", "0.9"], r"perturb must be in \[-0.5, 0.5\]"),
     (["--touchdown-vx", "3"], r"give both --touchdown-vx and --touchdown-vy"),
     (["--touchdown-vx", "3", "--touchdown-vy", "1"], r"touchdown_vy must be in \(-100, 0\)"),
@@ -185,6 +186,14 @@ def test_cli_bad_input(capsys, tmp_path, args, pattern):
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and re.search(pattern, err)
     assert not out.exists()
+
+
+def test_cli_out_dir_is_a_file_checked_first(capsys, tmp_path):
+    f = tmp_path / "occupied"
+    f.write_text("x")
+    code = main(["simulate", "--strides", "100000", "--out", str(f)])  # would take minutes if it ran first
+    _, err = capsys.readouterr()
+    assert code == 2 and "exists and is not a directory" in err and f.read_text() == "x"
 
 
 def test_cli_fall_exit_1(capsys, tmp_path):

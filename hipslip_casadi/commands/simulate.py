@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from ..cli import add_gait_arguments, gait_inputs
 from ..exceptions import ParameterError
 from ..gait_solver import solve_gait
-from ..io import csv_text, figure_png_bytes, json_text, write_files
+from ..io import check_output_dir, csv_text, figure_png_bytes, json_text, write_files
 from ..parameters import _check_real
 from ..simulation import DEFAULT_GAIN, REGULATORS, STRIDE_COLUMNS, simulate, simulation_path, stance_forces
 from ..study import provenance
@@ -30,12 +30,13 @@ def add_arguments(parser):
     add_gait_arguments(parser)
     parser.add_argument("--strides", metavar="N", default="20", help="number of strides (default 20)")
     parser.add_argument("--torque", metavar="NM", default=None,
-                        help="torque of the first stride (default: the fixed point's, perturbed)")
+                        help="torque of the first stride with --regulator none or proportional; with solve, "
+                             "the first guess of the per-stride torque solve (default: the fixed point's, perturbed)")
     parser.add_argument("--touchdown-vx", metavar="M/S", default=None, help="first touchdown vx (with --touchdown-vy)")
     parser.add_argument("--touchdown-vy", metavar="M/S", default=None, help="first touchdown vy < 0 (with --touchdown-vx)")
     parser.add_argument("--regulator", default="solve",
                         help="none (torque held), solve (paper's method, default) or proportional")
-    parser.add_argument("--gain", metavar="G", default=str(DEFAULT_GAIN),
+    parser.add_argument("--gain", metavar="G", default=None,
                         help=f"proportional gain, N m per m/s (default {DEFAULT_GAIN:g})")
     parser.add_argument("--perturb", metavar="FRACTION", default="0.05",
                         help="relative perturbation of the fixed point's torque and touchdown vy for the "
@@ -52,7 +53,9 @@ def _inputs(args):
         raise ParameterError(f"strides must be an integer in [1, 100000], got {args.strides!r}")
     if args.regulator not in REGULATORS:
         raise ParameterError(f"regulator must be one of {', '.join(REGULATORS)}, got {args.regulator!r}")
-    gain = _check_real("gain", args.gain, "N m per m/s", low=0.0, high=1e6)
+    if args.gain is not None and args.regulator != "proportional":
+        raise ParameterError(f"--gain applies only to --regulator proportional (regulator is {args.regulator!r})")
+    gain = DEFAULT_GAIN if args.gain is None else _check_real("gain", args.gain, "N m per m/s", low=0.0, high=1e6)
     perturb = _check_real("perturb", args.perturb, "(relative)", low=-0.5, high=0.5, low_open=False,
                           high_open=False)
     torque = None if args.torque is None else _check_real("torque", args.torque, "N m", low=0.0, high=1e5)
@@ -62,6 +65,7 @@ def _inputs(args):
     if args.touchdown_vx is not None:
         v = (_check_real("touchdown_vx", args.touchdown_vx, "m/s", low=-100.0, high=100.0),
              _check_real("touchdown_vy", args.touchdown_vy, "m/s (descending at touchdown)", low=-100.0, high=0.0))
+    check_output_dir(args.out)  # before the simulation, not after
     return params, speed, int(strides), args.regulator, gain, perturb, torque, v
 
 
@@ -152,7 +156,8 @@ def run(args):
     last = sim.strides[-1]
     summary = {
         "inputs": {"parameters": params.to_dict(), "speed": speed, "strides": n, "regulator": regulator,
-                   "gain": gain, "perturb": perturb, "start_torque": torque, "start_touchdown_velocity": list(v)},
+                   "gain": gain, "perturb": perturb, "start_torque": torque, "start_touchdown_velocity": list(v),
+                   "first_stride_torque": sim.strides[0].torque},
         "fixed_point": {"torque": gait.torque, "touchdown_velocity": list(gait.touchdown_velocity),
                         "stance_time": gait.stance_time, "positive_work": gait.positive_work,
                         "residual": gait.residual, "floquet_multipliers": [list(z) for z in gait.floquet_multipliers],
