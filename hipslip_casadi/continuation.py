@@ -534,7 +534,7 @@ def _describe(type_, ga, gb, name):
 # --------------------------------------------------------------------------- main routine
 
 
-def continue_gait(start, parameter, to, *, max_points=200, step=0.01, options=None):
+def continue_gait(start, parameter, to, *, max_points=200, step=None, options=None):
     """Follow the gait family of ``start`` in one parameter by pseudo-arclength continuation.
 
     Parameters
@@ -550,9 +550,10 @@ def continue_gait(start, parameter, to, *, max_points=200, step=0.01, options=No
         Target value of the parameter (same units); must differ from the start's.
     max_points : int
         Largest number of points, the start included (>= 2). Default 200.
-    step : float
+    step : float, optional
         First arclength step in the scaled coordinates (relative change, 0.01 ~ 1%).
-        Default 0.01; the step then adapts between ``options.min_step`` and ``options.max_step``.
+        Default 0.01 (or ``options.max_step`` if smaller); a larger step than ``options.max_step`` is an
+        error. The step then adapts between ``options.min_step`` and ``options.max_step``.
     options : ContinuationOptions, optional
 
     Returns
@@ -584,8 +585,13 @@ def continue_gait(start, parameter, to, *, max_points=200, step=0.01, options=No
         raise ParameterError(f"to must differ from the start value {name} = {lam0:g} {unit}")
     if not (isinstance(max_points, int) and not isinstance(max_points, bool) and 2 <= max_points <= 100_000):
         raise ParameterError(f"max_points must be an integer in [2, 100000], got {max_points!r}")
+    if step is None:  # the default first step, never above the largest step
+        step = min(0.01, options.max_step)
     step = _check_real("step", step, "(scaled arclength)", low=0.0, high=1.0)
-    h = min(max(step, options.min_step * 2), options.max_step)
+    if step > options.max_step:
+        raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise max_step "
+                             "or lower step")
+    h = max(step, options.min_step * 2)
 
     curve = _Curve(start, name, to, options)
     s_to = curve.s_of(to)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from .exceptions import GaitNotFoundError, ParameterError
 from .gait_solver import GaitResult, solve_gait
+from .parameters import _check_real
 
 __all__ = ["StabilityScan", "scan_stability"]
 
@@ -49,12 +50,12 @@ class StabilityScan:
     gait_limit: float
 
 
-def _solve(start, field, value, guess):
+def _solve(start, field, value, guess, options):
     params = start.parameters.replace(**{field: value})
-    return solve_gait(params, start.speed, initial_guess=guess)
+    return solve_gait(params, start.speed, initial_guess=guess, options=options)
 
 
-def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1.0):
+def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1.0, options=None):
     """Lower one parameter from a verified gait and locate where stability is lost.
 
     The family is followed downward by continuation in steps of ``ratio``
@@ -72,7 +73,10 @@ def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1
     ratio : float
         Step ratio in (0.5, 1).
     tolerance : float
-        Absolute tolerance of the bisected limits (units of the parameter).
+        Absolute tolerance of the bisected limits, in the units of the parameter
+        (e.g. 1 Ns/m^2 for damping; choose about 1e-4 rad for the landing angle).
+    options : SolverOptions, optional
+        Used for every gait of the scan.
 
     Returns
     -------
@@ -83,12 +87,9 @@ def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1
     if parameter not in _FIELDS:
         raise ParameterError(f"parameter must be one of {', '.join(_FIELDS)}, got {parameter!r}")
     top = getattr(start.parameters, parameter)
-    if not (isinstance(floor, (int, float)) and math.isfinite(floor) and 0 < floor < top):
-        raise ParameterError(f"floor must be in (0, {top:g}) (below the start's {parameter}), got {floor!r}")
-    if not (0.5 < ratio < 1):
-        raise ParameterError(f"ratio must be in (0.5, 1), got {ratio!r}")
-    if not (tolerance > 0):
-        raise ParameterError(f"tolerance must be > 0, got {tolerance!r}")
+    floor = _check_real("floor", floor, f"(below the start's {parameter})", low=0.0, high=top)
+    ratio = _check_real("ratio", ratio, "", low=0.5, high=1.0)
+    tolerance = _check_real("tolerance", tolerance, f"(units of {parameter})", low=0.0, high=top)
 
     gaits = {top: start}
 
@@ -101,7 +102,7 @@ def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1
         while hi_val - lo_val > tolerance:
             mid = 0.5 * (hi_val + lo_val)
             try:
-                g = _solve(start, parameter, mid, hi_gait)
+                g = _solve(start, parameter, mid, hi_gait, options)
             except GaitNotFoundError as err:
                 reason = f"gait ends: {err}"
                 lo_val = mid
@@ -125,7 +126,7 @@ def scan_stability(start, parameter="damping", *, floor, ratio=0.95, tolerance=1
     while value > floor and len(limits) < 2:
         value = max(value * ratio, floor)
         try:
-            g = _solve(start, parameter, value, prev)
+            g = _solve(start, parameter, value, prev, options)
         except GaitNotFoundError as err:
             failure = (value, str(err))
             break

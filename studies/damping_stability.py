@@ -34,7 +34,8 @@ def scans(*, cases=None, options=None, progress=None):
     gaits = solve_cases(teunissen2007.cases() if cases is None else cases, options=options)
     out = {}
     for i, (key, gait) in enumerate(gaits.items()):
-        out[key] = (gait, scan_stability(gait, "damping", floor=FLOOR, ratio=RATIO, tolerance=TOLERANCE))
+        out[key] = (gait, scan_stability(gait, "damping", floor=FLOOR, ratio=RATIO, tolerance=TOLERANCE,
+                                            options=options))
         if progress is not None:
             progress(i + 1, len(gaits), _CaseKey(key), gait)
     return out

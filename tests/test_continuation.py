@@ -211,6 +211,8 @@ def test_errors(nominal):
         continue_gait(nominal, "mass", 70.0, step=0.0)
     with pytest.raises(ParameterError, match=r"min_step must be < max_step"):
         ContinuationOptions(min_step=0.1, max_step=0.01)
+    with pytest.raises(ParameterError, match=r"step \(0.5\) must not exceed max_step \(0.1\)"):
+        continue_gait(nominal, "mass", 70.0, step=0.5, options=ContinuationOptions(max_step=0.1))
     with pytest.raises(ParameterError, match=r"max_newton_iterations must be an integer"):
         ContinuationOptions(max_newton_iterations=0)
     with pytest.raises(ParameterError, match=r"noise_tolerance must be in \[newton_tolerance, solver.residual_"):

@@ -60,7 +60,8 @@ def test_gait_that_ceases_to_exist():
         (dict(parameter="speed", floor=1.0), r"parameter must be one of mass, gravity"),
         (dict(floor=30000.0), r"floor must be in \(0, 20000\)"),
         (dict(floor=100.0, ratio=1.5), r"ratio must be in \(0.5, 1\)"),
-        (dict(floor=100.0, tolerance=0.0), r"tolerance must be > 0"),
+        (dict(floor=100.0, tolerance=0.0), r"tolerance must be in \(0, 20000\) \(units of damping\)"),
+        (dict(floor=100.0, ratio="fast"), r"ratio must be a real number"),
     ],
 )
 def test_bad_input(nominal, kwargs, pattern):

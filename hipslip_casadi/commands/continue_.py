@@ -58,8 +58,8 @@ def add_arguments(parser):
                         help="end value of the parameter (its CLI unit: m/s, m/s^2, kg, N/m, -, Ns/m^2, deg, m)")
     add_gait_arguments(parser)
     parser.add_argument("--points", metavar="N", default="200", help="largest number of points (default 200)")
-    parser.add_argument("--step", metavar="DS", default="0.01",
-                        help="first arclength step, relative change (default 0.01)")
+    parser.add_argument("--step", metavar="DS", default=None,
+                        help="first arclength step, relative change (default 0.01, or --max-step if smaller)")
     parser.add_argument("--max-step", metavar="DS", default=None,
                         help=f"largest arclength step (default {ContinuationOptions().max_step:g})")
     parser.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
@@ -100,7 +100,7 @@ def run(args):
     points = _check_real("points", args.points, "points", low=2, high=100_000, low_open=False, high_open=False)
     if points != int(points):
         raise ParameterError(f"points must be an integer in [2, 100000], got {args.points!r}")
-    step = _check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0)
+    step = None if args.step is None else _check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0)
     options = ContinuationOptions()
     if args.max_step is not None:
         max_step = _check_real("max_step", args.max_step, "(scaled arclength)", low=options.min_step, high=1.0)
