@@ -1,9 +1,12 @@
 """hipslip sweep: grid parsing, continuation order, serial = processes = Dask, kill and resume, CLI errors."""
 
 import csv
+import gc
 import io
 import json
 import math
+import os
+import re
 import signal
 import subprocess
 import sys
@@ -29,8 +32,11 @@ from hipslip_casadi.sweep import (
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "sweep_example.toml"
 # lines along relative_stiffness; the spine (Krel = 10) fails at 1.2 g0: no flight phase there
 SMALL = ("gravity=0.5g0:1.2g0:4", "relative_stiffness=10:30:3")
-# 54 points, about 1.5 s serial: long enough to be killed midway
+# 54 points, about 1.5 s serial; the killed subprocess sleeps KILL_DELAY s a point (HIPSLIP_SWEEP_TEST_DELAY),
+# so after the first 2 journaled points it is busy for >= 52 x 0.1 s = 5 s more: it cannot finish before the kill
 KILL_GRID = ("damping=15000:25000:6", "speed=2.6:3.4:9")
+KILL_DELAY = "0.1"
+UNREACHABLE = "tcp://127.0.0.1:1"  # nothing listens on port 1
 
 
 def _spec(grid, **kw):
@@ -207,6 +213,55 @@ def test_dask_local_cluster_equals_serial(serial, tmp_path):
     assert _comparable(dask_res.rows) == _comparable(res.rows)
 
 
+@pytest.mark.parametrize("address, match", [
+    (UNREACHABLE, r"scheduler: cannot connect to 'tcp://127\.0\.0\.1:1': .*after 0\.5 s"),
+    ("bogus", r"scheduler: cannot connect to 'bogus': missing port number"),
+])
+def test_unusable_scheduler_is_one_line_and_writes_nothing(address, match, monkeypatch, capsys):
+    pytest.importorskip("distributed")
+    from hipslip_casadi.sweep import executors
+
+    monkeypatch.setattr(executors, "SCHEDULER_TIMEOUT", 0.5)
+    t0 = time.monotonic()
+    assert main(["sweep", "--grid", "mass=60", "--scheduler", address]) == 2
+    assert time.monotonic() - t0 < 5.0  # the short timeout applied (distributed's own default is 10 s)
+    gc.collect()  # an unclosed Client would complain here (an unraisable exception fails the test)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(match, err), err
+    assert not Path("results").exists()  # no journal, no .partial folder
+
+
+def test_bad_scheduler_address_exits_cleanly_in_a_subprocess():
+    """The real command: one line on stderr, no traceback from an unclosed Client at exit, nothing written."""
+    pytest.importorskip("distributed")
+    proc = subprocess.run([sys.executable, "-m", "hipslip_casadi.cli", "sweep", "--grid", "mass=60",
+                           "--scheduler", "bogus"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr == ("hipslip: invalid input: scheduler: cannot connect to 'bogus': "
+                           "missing port number in address 'bogus'\n"), proc.stderr
+    assert not Path("results").exists()
+
+
+def test_unreachable_scheduler_through_the_api(tmp_path):
+    pytest.importorskip("distributed")
+    out = tmp_path / "api"
+    with pytest.raises(ParameterError, match=r"cannot connect to 'tcp://127\.0\.0\.1:1'.*after 0\.3 s"):
+        run_sweep(_spec(("mass=60",)), out, scheduler=UNREACHABLE, scheduler_timeout=0.3)
+    assert not out.exists()
+    for bad in (0, -1.0, 601, True, "5"):
+        with pytest.raises(ParameterError, match=r"scheduler_timeout must be a number of seconds in \(0, 600\]"):
+            run_sweep(_spec(("mass=60",)), out, scheduler=UNREACHABLE, scheduler_timeout=bad)
+    assert not out.exists()
+
+
+def test_test_delay_variable_is_validated(tmp_path, monkeypatch):
+    monkeypatch.setenv("HIPSLIP_SWEEP_TEST_DELAY", "-1")
+    with pytest.raises(ParameterError,
+                       match=r"HIPSLIP_SWEEP_TEST_DELAY \(test only\) must be .* in \[0, 10\], got '-1'"):
+        run_sweep(_spec(("speed=3",)), tmp_path / "d")
+    assert not (tmp_path / "d").exists()
+
+
 def _compiled_available():
     fast_path = pytest.importorskip("hipslip_casadi.fast_path")
     try:
@@ -241,13 +296,14 @@ def test_missing_fast_path_is_a_clear_error(monkeypatch, capsys):
 def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, capsys):
     out = tmp_path / "kill"
     args = ["sweep", *[x for g in KILL_GRID for x in ("--grid", g)], "--out", str(out)]
-    proc = subprocess.Popen([sys.executable, "-m", "hipslip_casadi.cli", *args],
+    env = {**os.environ, "HIPSLIP_SWEEP_TEST_DELAY": KILL_DELAY}
+    proc = subprocess.Popen([sys.executable, "-m", "hipslip_casadi.cli", *args], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = journal_path(out)
     deadline = time.monotonic() + 60
     try:
         while proc.poll() is None and time.monotonic() < deadline:
-            if journal.exists() and journal.read_bytes().count(b"\n") >= 6:  # header + >= 5 points
+            if journal.exists() and journal.read_bytes().count(b"\n") >= 3:  # header + >= 2 points
                 proc.send_signal(signal.SIGKILL)
                 break
             time.sleep(0.005)
@@ -255,10 +311,11 @@ def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, cap
         if proc.poll() is None and time.monotonic() >= deadline:
             proc.kill()
         proc.wait()
-    assert proc.returncode == -signal.SIGKILL, "the sweep finished before it could be killed"
+    assert proc.returncode == -signal.SIGKILL, "the sweep finished (or failed) before it could be killed"
     header, done = read_journal(journal)
     n = 54
-    assert 5 <= len(done) < n and not (out / "sweep.csv").exists()
+    assert 2 <= len(done) < n and not (out / "sweep.csv").exists()
+    assert all(rec["solve_time"] >= float(KILL_DELAY) for rec in done.values())  # the delay was honoured
 
     assert main(args) == 0
     stdout = capsys.readouterr().out
@@ -277,16 +334,104 @@ def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, cap
     assert fresh.computed == n
 
 
-def test_interrupted_sweep_refuses_a_different_spec_and_drops_a_torn_line(tmp_path, capsys):
-    out = tmp_path / "int"
+_SELF_KILL = """
+import os, signal, sys
+from hipslip_casadi.sweep import SweepSpec, parse_axis, run_sweep
+
+def kill_after(done, total, failed, elapsed):
+    if done >= int(sys.argv[2]):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+run_sweep(SweepSpec(tuple(parse_axis(g) for g in sys.argv[3:])), sys.argv[1], progress=kill_after)
+"""
+
+
+def test_sweep_killed_at_a_known_point_resumes_to_the_serial_result(serial, tmp_path):
+    """Deterministic variant: the subprocess SIGKILLs itself right after its 4th journaled point."""
+    res, _ = serial
+    out = tmp_path / "selfkill"
+    proc = subprocess.run([sys.executable, "-c", _SELF_KILL, str(out), "4", *SMALL], capture_output=True,
+                          timeout=120)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
+    _, done = read_journal(journal_path(out))
+    assert 4 <= len(done) < res.spec.size and not (out / "sweep.csv").exists()
+    resumed = run_sweep(res.spec, out)
+    assert (resumed.resumed, resumed.computed) == (len(done), res.spec.size - len(done))
+    assert _comparable(resumed.rows) == _comparable(res.rows)
+    assert not journal_path(out).exists()
+
+
+def _interrupted(out, n_done=3):
+    """A sweep of 6 points stopped (Ctrl-C) after ``n_done`` points: its journal is left in ``out``."""
     spec = _spec(("speed=2.9:3.1:3", "damping=19000,21000"))
+
+    def stop(done, total, failed, elapsed):
+        if done == n_done:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, progress=stop)
+    return spec
+
+
+def test_journal_of_other_gait_code_is_not_resumed(tmp_path, capsys, monkeypatch):
+    from hipslip_casadi.commands import sweep as sweep_command
+    from hipslip_casadi.sweep import code_fingerprint
+
+    out = tmp_path / "fp"
+    argv = ["sweep", "--grid", "speed=2.9:3.1:3", "--grid", "damping=19000,21000", "--out", str(out)]
 
     def stop_after_3(done, total, failed, elapsed):
         if done == 3:
             raise KeyboardInterrupt
 
-    with pytest.raises(KeyboardInterrupt):
-        run_sweep(spec, out, progress=stop_after_3)
+    with monkeypatch.context() as m:  # the CLI run is interrupted (Ctrl-C) after 3 points
+        m.setattr(sweep_command, "progress_bar", lambda stream: stop_after_3)
+        assert main(argv) == 130
+    capsys.readouterr()
+    journal = journal_path(out)
+    header, done = read_journal(journal)
+    fp = code_fingerprint()
+    assert header["code_fingerprint"] == fp and len(fp) == 64 and int(fp, 16) >= 0
+    lines = journal.read_bytes().split(b"\n")
+    header["code_fingerprint"] = "0" * 64  # as if written by another commit
+    journal.write_bytes(b"\n".join([json.dumps(header).encode(), *lines[1:]]))
+    before = journal.read_bytes()
+    assert len(done) == 3 and main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert re.search(r"was computed by different gait code \(code fingerprint 000000000000, this code "
+                     + fp[:12] + r"\).*delete the \.partial folder or use a new --out", err), err
+    assert journal.read_bytes() == before and not (out / "sweep.csv").exists()  # untouched, nothing written
+
+    del header["code_fingerprint"]  # a journal of the code before the fingerprint existed
+    journal.write_bytes(b"\n".join([json.dumps(header).encode(), *lines[1:]]))
+    assert main(argv) == 2
+    assert "different gait code (code fingerprint None, this code" in capsys.readouterr().err
+    assert not (out / "sweep.csv").exists()
+
+
+def test_code_fingerprint_covers_the_sources_and_casadi(tmp_path):
+    from hipslip_casadi.sweep import GAIT_CODE
+    from hipslip_casadi.sweep.journal import _fingerprint
+
+    import hipslip_casadi
+    root = Path(hipslip_casadi.__file__).resolve().parent
+    assert all((root / name).is_file() for name in GAIT_CODE)
+    assert set(GAIT_CODE) == {"dynamics.py", "stride_map.py", "gait_solver.py", "fast_path.py", "parameters.py"}
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("x = 1\n")
+    b.write_text("y = 2\n")
+    base = _fingerprint([a, b], "3.8.2")
+    assert _fingerprint([a, b], "3.8.2") == base
+    assert _fingerprint([a, b], "3.7.0") != base  # another CasADi
+    b.write_text("y = 3\n")
+    assert _fingerprint([a, b], "3.8.2") != base  # one changed byte
+
+
+def test_interrupted_sweep_refuses_a_different_spec_and_drops_a_torn_line(tmp_path, capsys):
+    out = tmp_path / "int"
+    spec = _interrupted(out)
     journal = journal_path(out)
     _, done = read_journal(journal)
     assert sorted(done) == [0, 2, 4] and not (out / "sweep.csv").exists()  # the spine (first points) goes first

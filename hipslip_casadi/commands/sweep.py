@@ -52,6 +52,9 @@ point: the grid point nearest the fixed parameters, or --reference.
 
 An interrupted sweep (Ctrl-C, kill, crash) resumes when the same command is
 run again: finished points are journaled in OUT/.partial/ and not recomputed.
+A journal written by other gait code (another commit or CasADi version) is
+refused: delete OUT/.partial/ or use a new --out. --scheduler is connected to
+and checked (5 s timeout) before anything is written.
 """
 
 EPILOG = """\

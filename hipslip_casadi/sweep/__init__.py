@@ -24,12 +24,26 @@ Resumability
     JSON line, written by a single ``write`` call (a killed process leaves
     either the whole line or nothing; a torn last line after a power cut is
     dropped on resume) and flushed to disk with ``fsync`` at least every
-    0.1 s. The journal's first line holds the sweep's spec hash: rerunning
-    the same sweep continues from the journal, without recomputing a
-    journaled point and without duplicates; a different sweep in the same
-    folder is refused. The result files are rendered from the journal and
-    written atomically (:mod:`hipslip_casadi.io`) only once every point is
-    done; the journal is then removed.
+    0.1 s. The journal's first line holds the sweep's spec hash, the
+    hipslip_casadi and CasADi versions and the fingerprint of the gait code
+    (:func:`code_fingerprint`: a hash of the sources of ``dynamics``,
+    ``stride_map``, ``gait_solver``, ``fast_path`` and ``parameters`` and of
+    the CasADi version): rerunning the same sweep with the same code
+    continues from the journal, without recomputing a journaled point and
+    without duplicates; a different sweep in the same folder, or a journal
+    written by other code (whose points that code verified), is refused. The
+    result files are rendered from the journal and written atomically
+    (:mod:`hipslip_casadi.io`) only once every point is done; the journal is
+    then removed. A Dask scheduler is connected to and checked (workers
+    present, same versions and gait code) before the journal is created,
+    within ``scheduler_timeout`` (default 5 s): an unusable cluster writes
+    nothing.
+
+Testing
+    The environment variable ``HIPSLIP_SWEEP_TEST_DELAY`` (seconds, in
+    [0, 10]) adds a sleep to every point's solve. It exists for the tests
+    only (a subprocess sweep must still be running when the test kills it);
+    leave it unset.
 
 Percent positive work
     ``percent_positive_work = 100 W / W_ref``, where ``W_ref`` is the
@@ -48,7 +62,16 @@ Layout
 
 # re-exports: the public API below, plus the constants and the record helpers that tests and tools use
 from .errors import SweepError
-from .journal import FSYNC_INTERVAL, _gait_dict, _gait_from_dict, _line, journal_path, read_journal  # noqa: F401
+from .journal import (  # noqa: F401
+    FSYNC_INTERVAL,
+    GAIT_CODE,
+    _gait_dict,
+    _gait_from_dict,
+    _line,
+    code_fingerprint,
+    journal_path,
+    read_journal,
+)
 from .outputs import CSV_COLUMNS, heatmap_figure, sweep_rows
 from .runner import MAX_TASK_POINTS, TASK_SECONDS, SweepResult, run_sweep  # noqa: F401
 from .spec import (  # noqa: F401
@@ -79,6 +102,7 @@ __all__ = [
     "run_sweep",
     "read_journal",
     "journal_path",
+    "code_fingerprint",
     "sweep_rows",
     "heatmap_figure",
 ]

@@ -1,13 +1,17 @@
 """The resumable, append-only journal of a sweep: its records, writing with a lock and group commit, reading back.
 
 Each finished point is one JSON line (:func:`_line`) written by a single
-``write`` call; the first line is a header with the spec hash and the
-versions. :func:`read_journal` reads a journal back, dropping a torn last line.
+``write`` call; the first line is a header with the spec hash, the versions
+and the fingerprint of the gait code (:func:`code_fingerprint`): a journal is
+resumed only by the same code. :func:`read_journal` reads a journal back,
+dropping a torn last line.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import json
 import os
 import time
@@ -64,6 +68,42 @@ def _worker_versions():
     import casadi
 
     return __version__, casadi.__version__
+
+
+#: The modules whose code computes and verifies a gait (hipslip_casadi/<name>): their source is in the fingerprint.
+GAIT_CODE = ("dynamics.py", "stride_map.py", "gait_solver.py", "fast_path.py", "parameters.py")
+
+
+def _fingerprint(files, casadi_version):
+    """SHA-256 (hex) over the names and bytes of ``files`` (paths) and the CasADi version."""
+    h = hashlib.sha256()
+    h.update(f"casadi {casadi_version}\n".encode())
+    for path in files:
+        path = Path(path)
+        data = path.read_bytes()
+        h.update(f"{path.name} {len(data)}\n".encode())
+        h.update(data)
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint():
+    """Fingerprint of the code that computes the gaits: a hash of the :data:`GAIT_CODE` sources and the CasADi version.
+
+    Stored in the journal header; a journal written by other code (another
+    commit, an edited solver, another CasADi) is not resumed, because its
+    points were verified by that code. The package version alone does not
+    change between commits.
+    """
+    import casadi
+
+    root = Path(__file__).resolve().parents[1]
+    return _fingerprint([root / name for name in GAIT_CODE], casadi.__version__)
+
+
+def _worker_identity():
+    """(hipslip_casadi version, CasADi version, :func:`code_fingerprint`) of this process, compared on Dask workers."""
+    return (*_worker_versions(), code_fingerprint())
 
 
 # --------------------------------------------------------------------------- the journal
@@ -125,6 +165,13 @@ class _Journal:
                     f"{versions[0]} / casadi {versions[1]}, this is {local[0]} / {local[1]}; "
                     "finish it with those versions or delete the .partial folder"
                 )
+            fp = code_fingerprint()
+            if header.get("code_fingerprint") != fp:
+                raise ParameterError(
+                    f"the unfinished sweep in {str(self.path.parent)!r} was computed by different gait code "
+                    f"(code fingerprint {str(header.get('code_fingerprint'))[:12]}, this code {fp[:12]}), so its "
+                    "points cannot be resumed: delete the .partial folder or use a new --out"
+                )
         self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
         try:
             self._lock()
@@ -136,7 +183,8 @@ class _Journal:
                     os.ftruncate(self.fd, keep)
             else:
                 header = {"type": "header", "format": JOURNAL_FORMAT, "spec_hash": h, "spec": spec.to_dict(),
-                          "hipslip_casadi": local[0], "casadi": local[1], "command": command,
+                          "hipslip_casadi": local[0], "casadi": local[1], "code_fingerprint": code_fingerprint(),
+                          "command": command,
                           "created": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
                 self._write(header)
                 self.sync()

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..exceptions import ParameterError
 from .errors import SweepError
-from .executors import _Dask, _Inline, _Pool, _prepare_backend, _solve_task
+from .executors import _executor, _prepare_backend, _solve_task, _test_delay
 from .journal import FSYNC_INTERVAL, _check_record, _gait_from_dict, _Journal, _remove_journal, journal_path
 from .outputs import _heatmap_axes, _render, sweep_rows
 from .spec import SweepSpec
@@ -107,7 +107,7 @@ class SweepResult:
 
 
 def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatmap=None, progress=None,
-              command=None):
+              command=None, scheduler_timeout=None):
     """Solve every point of a sweep (resuming its journal) and write the results to ``out_dir``.
 
     Parameters
@@ -128,6 +128,11 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         ``progress(done, total, failed, elapsed_s)`` after each point.
     command : str, optional
         The command line, for the provenance record.
+    scheduler_timeout : float, optional
+        Seconds to wait for the scheduler at ``scheduler`` (an address), in (0, 600];
+        default :data:`hipslip_casadi.sweep.executors.SCHEDULER_TIMEOUT` (5 s). The
+        cluster is connected to and checked before anything is written: an
+        unreachable scheduler leaves no journal.
 
     Returns
     -------
@@ -136,7 +141,8 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     Raises
     ------
     ParameterError
-        Invalid input, or ``out_dir`` holds the journal of a different sweep.
+        Invalid input, an unreachable scheduler, or ``out_dir`` holds the journal of a
+        different sweep or one computed by different gait code.
     SweepError
         A worker or the cluster failed; the journal keeps every finished point.
     """
@@ -150,6 +156,11 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         raise ParameterError(f"workers must be an integer in [1, 256], got {workers!r}")
     if scheduler is not None and workers != 1:
         raise ParameterError("give either workers (local processes) or scheduler (a Dask cluster), not both")
+    if scheduler_timeout is not None:
+        if isinstance(scheduler_timeout, bool) or not isinstance(scheduler_timeout, (int, float)) or not (
+                0 < scheduler_timeout <= 600):
+            raise ParameterError(
+                f"scheduler_timeout must be a number of seconds in (0, 600], got {scheduler_timeout!r}")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ParameterError(f"output folder {str(out_dir)!r} exists and is not a directory")
@@ -159,20 +170,28 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     plan = _plan(spec)
     inputs = {pid: spec.point_inputs(idx) for pid, idx in plan.index.items()}  # validates every point
     command = command if command is not None else "hipslip sweep (Python API)"
+    delay = _test_delay()
 
-    journal = _Journal(journal_path(out_dir), spec, command)
-    records, gaits = {}, {}
+    # the scheduler is contacted and checked before the journal exists: a cluster failure writes nothing
+    ex = _executor(workers, scheduler, scheduler_timeout)
+    ok = False
     try:
-        for pid, rec in journal.existing.items():
-            if pid not in plan.index:
-                raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid")
-            _check_record(rec, inputs[pid], journal.path)
-            records[pid] = rec
-            gaits[pid] = _gait_from_dict(rec["gait"]) if rec["status"] == "ok" else None
-        resumed = len(records)
-        computed = _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress, t_start)
+        journal = _Journal(journal_path(out_dir), spec, command)
+        records, gaits = {}, {}
+        try:
+            for pid, rec in journal.existing.items():
+                if pid not in plan.index:
+                    raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid")
+                _check_record(rec, inputs[pid], journal.path)
+                records[pid] = rec
+                gaits[pid] = _gait_from_dict(rec["gait"]) if rec["status"] == "ok" else None
+            resumed = len(records)
+            computed = _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start)
+        finally:
+            journal.close()
+        ok = True
     finally:
-        journal.close()
+        ex.close(cancel=not ok)
     _parse_new(records)
 
     rows = sweep_rows(spec, plan, records, ref_index, inputs)
@@ -191,12 +210,12 @@ TASK_SECONDS = 0.05
 MAX_TASK_POINTS = 256
 
 
-def _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress, t_start):
-    """Run every point not in ``records`` in dependency order; journal each as its task finishes.
+def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start):
+    """Run every point not in ``records`` in dependency order on executor ``ex``; journal each as its task finishes.
 
     ``records`` holds the journaled points (parsed) on entry and gets the
-    new ones; ``gaits`` the GaitResults of the journaled successes. Returns
-    the number of points solved here.
+    new ones; ``gaits`` the GaitResults of the journaled successes; ``delay``
+    is the test-only sleep per point (s). Returns the number of points solved here.
     """
     total = len(plan.order)
     todo = [pid for pid in plan.order if pid not in records]
@@ -233,68 +252,57 @@ def _execute(plan, inputs, records, gaits, journal, workers, scheduler, progress
 
     heap = [(priority(p), p) for p in todo if plan.pred[p] is None or plan.pred[p] in records]
     heapq.heapify(heap)
-    if scheduler is not None:
-        ex = _Dask(scheduler)
-    elif workers > 1:
-        ex = _Pool(workers)
-    else:
-        ex = _Inline()
     done_q = queue.Queue()
     in_flight = {}  # task number -> list of point ids
     n_failed = _n_failed(records)
     computed, task_no, time_sum = 0, 0, 0.0
-    ok = False
-    try:
-        while heap or in_flight:
-            while heap and len(in_flight) < ex.capacity:
-                _, pid = heapq.heappop(heap)
-                chain = [pid]
-                if pid not in plan.spine:  # extend along the line: a run of consecutive points, one task
-                    size = 1 if computed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * computed / max(time_sum, 1e-9))))
-                    nxt = line_next(pid)
-                    while nxt is not None and nxt not in records and len(chain) < size:
-                        chain.append(nxt)
-                        nxt = line_next(nxt)
-                p = plan.pred[pid]
-                w_gait, w_id = carry(p) if p is not None else (None, None)
-                task = ([(q, *inputs[q]) for q in chain], w_gait, w_id, plan.spec.backend)
-                task_no += 1
-                in_flight[task_no] = chain
-                fut = ex.submit(_solve_task, task)
-                fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
-            try:
-                n, fut = done_q.get(timeout=FSYNC_INTERVAL)
-            except queue.Empty:
-                journal.sync()
-                continue
-            chain = in_flight.pop(n)
-            try:
-                entries, w_gait, w_id = fut.result()
-            except (ParameterError, SweepError):
-                raise
-            except Exception as err:
-                raise SweepError(
-                    f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
-                    f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
-                ) from err
-            if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
-                raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
-            journal.append_bytes(b"".join(e[3] for e in entries))
-            for pid, success, t, line in entries:
-                records[pid] = line  # parsed at the end
-                computed += 1
-                time_sum += t
-                n_failed += not success
-            last = chain[-1]
-            warm[last] = (w_gait, w_id)  # only the last point of a run has successors outside it
-            for c in plan.children[last]:
-                if c not in records:
-                    heapq.heappush(heap, (priority(c), c))
-            if progress is not None:
-                progress(len(records), total, n_failed, time.perf_counter() - t_start)
-        ok = True
-    finally:
-        ex.close(cancel=not ok)
+    while heap or in_flight:
+        while heap and len(in_flight) < ex.capacity:
+            _, pid = heapq.heappop(heap)
+            chain = [pid]
+            if pid not in plan.spine:  # extend along the line: a run of consecutive points, one task
+                size = 1 if computed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * computed / max(time_sum, 1e-9))))
+                nxt = line_next(pid)
+                while nxt is not None and nxt not in records and len(chain) < size:
+                    chain.append(nxt)
+                    nxt = line_next(nxt)
+            p = plan.pred[pid]
+            w_gait, w_id = carry(p) if p is not None else (None, None)
+            task = ([(q, *inputs[q]) for q in chain], w_gait, w_id, plan.spec.backend, delay)
+            task_no += 1
+            in_flight[task_no] = chain
+            fut = ex.submit(_solve_task, task)
+            fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
+        try:
+            n, fut = done_q.get(timeout=FSYNC_INTERVAL)
+        except queue.Empty:
+            journal.sync()
+            continue
+        chain = in_flight.pop(n)
+        try:
+            entries, w_gait, w_id = fut.result()
+        except (ParameterError, SweepError):
+            raise
+        except Exception as err:
+            raise SweepError(
+                f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
+                f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
+            ) from err
+        if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
+            raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
+        journal.append_bytes(b"".join(e[3] for e in entries))
+        for pid, success, t, line in entries:
+            records[pid] = line  # parsed at the end
+            computed += 1
+            time_sum += t
+            n_failed += not success
+        last = chain[-1]
+        warm[last] = (w_gait, w_id)  # only the last point of a run has successors outside it
+        for c in plan.children[last]:
+            if c not in records:
+                heapq.heappush(heap, (priority(c), c))
+        if progress is not None:
+            progress(len(records), total, n_failed, time.perf_counter() - t_start)
     return computed
 
 
