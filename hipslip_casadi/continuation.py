@@ -46,7 +46,7 @@ import numpy as np
 from ._quiet import captured_stderr
 from .exceptions import GaitNotFoundError, InvalidGaitError, ParameterError
 from .gait_solver import GaitResult, SolverOptions, verify_gait
-from .parameters import _check_real
+from .parameters import PARAMETER_RANGES, _check_real
 from .stride_map import get_stride_map
 
 __all__ = [
@@ -66,16 +66,8 @@ __all__ = [
 
 #: Continuation parameters: name -> (unit, low, high, low_open). Ranges are those of
 #: :class:`Parameters` (and of the target speed).
-PARAMETERS = {
-    "speed": ("m/s", 0.0, 100.0, True),
-    "gravity": ("m/s^2", 0.0, 1e3, True),
-    "mass": ("kg", 0.0, 1e5, True),
-    "stiffness": ("N/m", 0.0, 1e9, True),
-    "relative_stiffness": ("(dimensionless)", 0.0, 1e6, True),
-    "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", 0.0, 1e9, False),
-    "landing_angle": ("rad", 0.0, math.pi / 2, True),
-    "leg_length": ("m", 0.0, 100.0, True),
-}
+PARAMETERS = {name: PARAMETER_RANGES[name] for name in (
+    "speed", "gravity", "mass", "stiffness", "relative_stiffness", "damping", "landing_angle", "leg_length")}
 #: Index in Parameters.vector() of the parameters that are a field of it.
 _INDEX = {"mass": 0, "gravity": 1, "stiffness": 2, "damping": 3, "leg_length": 4, "landing_angle": 5}
 _LINEAR = ("damping",)  # scaled linearly (may be zero); every other parameter in log
@@ -458,13 +450,7 @@ class _Curve:
 
     def gait_at(self, x):
         """Verified GaitResult at scaled x; raises _StepFailed."""
-        w, lam = self.split(x)
-        try:
-            params, speed = with_parameter(self.params0, self.speed0, self.name, lam)
-            return verify_gait(params, speed, w, options=self.options.solver, status="continuation")
-        except (GaitNotFoundError, ParameterError) as err:
-            raise _StepFailed(f"the point failed verification: {err}",
-                              invalid=isinstance(err, InvalidGaitError)) from None
+        return self.gait_with_value(x, self.split(x)[1])
 
     def gait_with_value(self, x, lam):
         """Verified gait at the unknowns of x with the parameter exactly ``lam``."""

@@ -13,12 +13,26 @@ __all__ = [
     "DAMPING_MODELS",
     "Parameters",
     "check_speed",
+    "check_range",
+    "PARAMETER_RANGES",
 ]
 
 #: Nominal body mass m0 of Table 1 and 2 (kg).
 NOMINAL_MASS = 63.3
 #: Nominal gravity g0 of Table 1 and 2 (m/s^2).
 NOMINAL_GRAVITY = 9.81
+#: Valid range of every model input: name -> (unit, low, high, low_open); the high
+#: end is open. The single source for Parameters' validation, continuation and sweeps.
+PARAMETER_RANGES = {
+    "mass": ("kg", 0.0, 1e5, True),
+    "gravity": ("m/s^2", 0.0, 1e3, True),
+    "stiffness": ("N/m", 0.0, 1e9, True),
+    "relative_stiffness": ("(dimensionless)", 0.0, 1e6, True),
+    "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", 0.0, 1e9, False),
+    "leg_length": ("m", 0.0, 100.0, True),
+    "landing_angle": ("rad", 0.0, math.pi / 2, True),
+    "speed": ("m/s", 0.0, 100.0, True),
+}
 #: Supported leg damping models: ``"bilinear"`` is eq (4), ``"linear"`` is F_L = k(l0 - l) - c l'.
 DAMPING_MODELS = ("bilinear", "linear")
 
@@ -46,9 +60,15 @@ def _check_real(name, value, unit, *, low=None, high=None, low_open=True, high_o
     return v
 
 
+def check_range(name, value, label=None):
+    """Validate ``value`` against PARAMETER_RANGES[name]; the message names ``label`` (default ``name``)."""
+    unit, low, high, low_open = PARAMETER_RANGES[name]
+    return _check_real(label or name, value, unit, low=low, high=high, low_open=low_open)
+
+
 def check_speed(speed):
     """Validate a target average running speed (m/s) and return it as float."""
-    return _check_real("speed", speed, "m/s", low=0.0, high=100.0)
+    return check_range("speed", speed)
 
 
 @dataclass(frozen=True)
@@ -93,16 +113,8 @@ class Parameters:
     damping_model: str = "bilinear"
 
     def __post_init__(self):
-        checks = {
-            "mass": ("kg", dict(low=0.0, high=1e5)),
-            "gravity": ("m/s^2", dict(low=0.0, high=1e3)),
-            "stiffness": ("N/m", dict(low=0.0, high=1e9)),
-            "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", dict(low=0.0, high=1e9, low_open=False)),
-            "leg_length": ("m", dict(low=0.0, high=100.0)),
-            "landing_angle": ("rad", dict(low=0.0, high=math.pi / 2)),
-        }
-        for name, (unit, rng) in checks.items():
-            object.__setattr__(self, name, _check_real(name, getattr(self, name), unit, **rng))
+        for name in ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle"):
+            object.__setattr__(self, name, check_range(name, getattr(self, name)))
         if self.damping_model not in DAMPING_MODELS:
             raise ParameterError(
                 f"damping_model must be one of {', '.join(DAMPING_MODELS)}, got {self.damping_model!r}"
@@ -121,7 +133,7 @@ class Parameters:
         """
         if "stiffness" in kwargs:
             raise ParameterError("give either stiffness or relative_stiffness, not both")
-        krel = _check_real("relative_stiffness", relative_stiffness, "(dimensionless)", low=0.0, high=1e6)
+        krel = check_range("relative_stiffness", relative_stiffness)
         base = cls(**kwargs)  # validates mass, gravity, leg length
         return replace(base, stiffness=base.mass * base.gravity * krel / base.leg_length)
 

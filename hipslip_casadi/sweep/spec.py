@@ -12,20 +12,20 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ParameterError
-from ..parameters import DAMPING_MODELS, NOMINAL_GRAVITY, NOMINAL_MASS, Parameters, _check_real, check_speed
+from ..parameters import (
+    DAMPING_MODELS,
+    NOMINAL_GRAVITY,
+    NOMINAL_MASS,
+    PARAMETER_RANGES,
+    Parameters,
+    _check_real,
+    check_speed,
+)
 
 #: Sweepable parameters: name -> (unit, low, high, low_open). Ranges are those of :class:`Parameters`.
-AXES = {
-    "mass": ("kg", 0.0, 1e5, True),
-    "gravity": ("m/s^2", 0.0, 1e3, True),
-    "stiffness": ("N/m", 0.0, 1e9, True),
-    "relative_stiffness": ("(dimensionless)", 0.0, 1e6, True),
-    "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", 0.0, 1e9, False),
-    "landing_angle_deg": ("deg", 0.0, 90.0, True),
-    "landing_angle": ("rad", 0.0, math.pi / 2, True),
-    "leg_length": ("m", 0.0, 100.0, True),
-    "speed": ("m/s", 0.0, 100.0, True),
-}
+AXES = {**{name: PARAMETER_RANGES[name] for name in ("mass", "gravity", "stiffness", "relative_stiffness", "damping")},
+        "landing_angle_deg": ("deg", 0.0, 90.0, True),
+        **{name: PARAMETER_RANGES[name] for name in ("landing_angle", "leg_length", "speed")}}
 _ALIASES = {"krel": "relative_stiffness", "beta": "landing_angle", "beta_deg": "landing_angle_deg",
             "l0": "leg_length", "k": "stiffness", "c": "damping", "m": "mass", "g": "gravity", "v": "speed"}
 #: Value suffixes: gravity in units of g0 = 9.81 m/s^2, mass in units of m0 = 63.3 kg.
