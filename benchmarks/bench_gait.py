@@ -64,7 +64,8 @@ def warm_gait_and_floor(options=None, rounds=5):
     """The compiled warm gait (as above: 30 neighbours in c) and its floor, measured side by side.
 
     The floor: one residual+Jacobian call per Newton iteration plus the tangent's residual, and the
-    verification's two compiled evaluations (the details at N steps and at 2N for the step doubling).
+    verification's two compiled calls (the details at N steps, and the step doubling: the details at 2N with
+    the comparison and the dense check, in one call).
     Each round times the 30 gaits (their median) and then the three calls (the best of five short runs each),
     so that a change of the machine's load falls on both alike; the round with the median ratio is reported
     (the best-of for the calls and the median for the gaits make the ratio, if anything, too large). Returns a dict: ``warm`` (seconds per gait, all
@@ -76,6 +77,7 @@ def warm_gait_and_floor(options=None, rounds=5):
     fb = compiled_backend(options=options)
     nominal = solve_gait_fast(Parameters(), options=options)
     w, p0 = nominal.unknowns(), Parameters().vector()
+    coarse, weight = fb.funcs.evaluate(w, p0, 3.0), Parameters().mass * Parameters().gravity
 
     def per_call(f, n=50, repeats=5):  # the best of a few short runs: the call's own cost, not the machine's load
         best = math.inf
@@ -102,7 +104,8 @@ def warm_gait_and_floor(options=None, rounds=5):
         r = {"median": statistics.median(times), "iterations": statistics.mean(its),
              "t_nev": per_call(lambda: fb.funcs.newton_step(w, p0, 3.0)),
              "t_det": per_call(lambda: fb.funcs.evaluate(w, p0, 3.0)),
-             "t_fine": per_call(lambda: fb.fine.evaluate(w, p0, 3.0))}
+             "t_fine": per_call(lambda: fb.fine.step_doubling(w, p0, 3.0, coarse["residual"],
+                                                              coarse["node_liftoff_force"], weight))}
         r["floor"] = r["t_nev"] * (r["iterations"] + 1) + r["t_det"] + r["t_fine"]
         r["ratio"] = r["median"] / r["floor"]
         runs.append(r)
@@ -120,7 +123,7 @@ def compiled_floor():
     med, floor = r["median"], r["floor"]
     print(f"compiled warm gait (the round of median ratio of 5): median {1e3 * med:.3f} ms; its floor {1e6 * floor:.0f} us (residual+Jacobian "
           f"{1e6 * r['t_nev']:.0f} us x ({r['iterations']:.1f} Newton iterations + 1) + details "
-          f"{1e6 * r['t_det']:.0f} us + 2x-step details {1e6 * r['t_fine']:.0f} us): {med / floor:.2f}x its floor  "
+          f"{1e6 * r['t_det']:.0f} us + step doubling at 2x the steps {1e6 * r['t_fine']:.0f} us): {med / floor:.2f}x its floor  "
           f"(goal <= 2x: {'met' if med <= 2 * floor else 'not met'})")
 
 

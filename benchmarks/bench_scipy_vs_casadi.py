@@ -45,7 +45,7 @@ import scipy  # benchmark-only dependency (the "benchmark" extra)
 
 import hipslip_casadi.backends.cvodes as cvodes_module
 import hipslip_casadi.gait.verification as verification_module
-from hipslip_casadi import Parameters, SolverOptions, __version__, solve_gait
+from hipslip_casadi import SolverOptions, __version__, solve_gait
 from hipslip_casadi.backends.compiled import FastOptions, compiled_backend, compiled_gait_functions, solve_gait_fast
 from hipslip_casadi.backends.cvodes import cvodes_backend
 from hipslip_casadi.gait import GaitResult, ModelCheck
@@ -242,18 +242,15 @@ def split_times(cases, backends):
         finally:
             backend.evaluate, backend.model_check = real_eval, real_check
 
-    saved = (cvodes_module.find_unknowns, verification_module.return_map_jacobians,
-             verification_module.multipliers_of)
+    saved = (cvodes_module.find_unknowns, verification_module.return_map_multipliers)
     cvodes_module.find_unknowns = timed("solve", saved[0])
     cvodes_module.verify = verify
-    verification_module.return_map_jacobians = timed("multipliers", saved[1])
-    verification_module.multipliers_of = timed("multipliers", saved[2])
+    verification_module.return_map_multipliers = timed("multipliers", saved[1])
     try:
         run_sequence(cases, lambda case, warm: timed("total", solve_gait)(case.params, case.speed, initial_guess=warm),
                      backends)
     finally:
-        (cvodes_module.find_unknowns, verification_module.return_map_jacobians,
-         verification_module.multipliers_of) = saved
+        cvodes_module.find_unknowns, verification_module.return_map_multipliers = saved
         cvodes_module.verify = real_verify
     total = acc.pop("total")
     acc["rest"] = total - sum(acc.values())

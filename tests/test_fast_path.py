@@ -363,3 +363,43 @@ def test_compiled_dense_summary_is_the_dense_force_check(table, options):
                        dense_force_check(Fy, dFy).peak)
         suspects += got.suspect
     assert 0 < suspects < len(nodes)  # both outcomes were compared
+
+
+def test_compiled_step_doubling_is_its_numpy_statement(table, options):
+    """The step-doubling check in compiled code (backends/compiled/check.py) is the NumPy statement of its
+    formulas, bit for bit: on the Table 2 gaits and on perturbed candidates (residuals far from zero, a liftoff
+    force that does not vanish at the stance time), and non-finite input gives ``finite`` False."""
+    from hipslip_casadi.backends.compiled import STEP_DOUBLING_SAFETY, compiled_backend
+    from hipslip_casadi.gait import dense_force_check
+
+    cases, _, fast = table
+    fb = compiled_backend(options=options)
+    rng = np.random.default_rng(3)
+    compared = 0
+    for case in cases[::3]:
+        g = fast[case.key]
+        p = g.parameters.vector()
+        bw = g.parameters.mass * g.parameters.gravity
+        for scale in (0.0, 1e-6, 1e-3):
+            w = g.unknowns() * (1.0 + scale * rng.normal(size=4))
+            coarse = fb.funcs.evaluate(w, p, case.speed)
+            fine = fb.fine.evaluate(w, p, case.speed)
+            got = fb.fine.step_doubling(w, p, case.speed, coarse["residual"], coarse["node_liftoff_force"], bw)
+            r1, r2 = coarse["residual"][:3], fine["residual"][:3]
+            est = np.abs(r2) + STEP_DOUBLING_SAFETY * np.abs(r2 - r1) / 63.0
+            f2, d2 = fine["node_liftoff_force"] / bw, fine["node_liftoff_force_rate"] / bw
+            value_error = STEP_DOUBLING_SAFETY * float(np.abs(f2[::2] - coarse["node_liftoff_force"] / bw).max()) / 63.0
+            dense = dense_force_check(f2, d2, value_error=value_error)
+            peak_vertical = dense_force_check(fine["node_vertical_force"] / bw, fine["node_vertical_force_rate"] / bw).peak
+            assert got.finite
+            assert (got.first_force, got.last_rate, got.model_residual, got.liftoff_shift) == (
+                f2[0], d2[-1], est.max(), -f2[-1] / d2[-1] * w[3])
+            assert (got.suspect, got.min_interior, got.error_bound, got.peak, got.peak_vertical) == (
+                bool(dense.suspects.size), dense.min_interior, dense.error_bound, dense.peak, peak_vertical)
+            assert got.positive_work == fine["positive_work"] and got.residual == tuple(r2)
+            compared += 1
+    assert compared >= 9
+    g = fast[cases[0].key]
+    bad = fb.fine.step_doubling(g.unknowns(), g.parameters.vector(), cases[0].speed, np.array([np.nan, 0.0, 0.0]),
+                                np.zeros(fb.funcs.steps + 1), 1.0)
+    assert not bad.finite

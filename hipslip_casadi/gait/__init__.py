@@ -27,8 +27,10 @@ from .result import GaitGuess, GaitResult, ModelCheck
 from .return_map import (
     max_modulus,
     multipliers_of,
+    multipliers_of_maps,
     reduced_stride_jacobian,
     return_map_jacobians,
+    return_map_multipliers,
 )
 from .verification import (
     LIFTOFF_TOLERANCE,
@@ -44,7 +46,7 @@ from .verification import (
 __all__ = [
     "GaitEquations", "SpeedMeasure", "LiftoffRule", "STRIDE_AVERAGE", "VERTICAL_FORCE", "STRIDE_OUTPUTS",
     "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult",
-    "ModelCheck", "return_map_jacobians", "reduced_stride_jacobian", "multipliers_of", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
+    "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
     "own_residual_check", "verify",
 ]

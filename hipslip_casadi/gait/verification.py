@@ -56,7 +56,7 @@ from ..validation import check_int, check_real
 from .equations import VERTICAL_FORCE, GaitEquations
 from .integration import BufferedFunction, stance_integrator
 from .result import GaitResult, ModelCheck
-from .return_map import max_modulus, multipliers_of, return_map_jacobians
+from .return_map import max_modulus, return_map_multipliers
 
 __all__ = [
     "MODEL_TOLERANCE",
@@ -567,7 +567,7 @@ def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, sta
     """
     t_start = time.perf_counter() if t_start is None else t_start
     w = np.asarray(w, float).ravel()
-    if not np.all(np.isfinite(w)):
+    if not np.isfinite(w).all():
         raise ResidualNaNError("the candidate gait has non-finite unknowns")
     if w[3] <= 0:
         raise InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
@@ -587,14 +587,12 @@ def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, sta
         )
     if not (out["next_velocity"][1] < 0):
         raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
-    M_open, M_reg = return_map_jacobians(out["jacobian"])
-    if not np.all(np.isfinite(M_open)):
-        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
-                               best_residual=rmax)
-    mult = multipliers_of(M_open)
     # the regulated map does not exist where the torque does not move the speed measure (e.g. a measure of the
     # touchdown velocity alone): its multipliers are then NaN, and the gait is not called regulated-stable
-    mult_reg = multipliers_of(M_reg) if np.all(np.isfinite(M_reg)) else ((math.nan, math.nan),) * 2
+    mult, mult_reg = return_map_multipliers(out["jacobian"])
+    if math.isnan(mult[0][0]):
+        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
+                               best_residual=rmax)
     vx, vy = float(w[1]), float(w[2])
     W = out["positive_work"]
     r = np.asarray(out["residual"], float)
@@ -610,7 +608,7 @@ def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, sta
         flight_time=float(t_f),
         stride_time=float(out["stride_time"]),
         step_length=float(out["step_length"]),
-        liftoff_state=tuple(float(v) for v in out["liftoff_state"]),
+        liftoff_state=tuple(np.asarray(out["liftoff_state"], float).tolist()),
         liftoff_leg_length=float(out["liftoff_leg_length"]),
         liftoff_leg_angle=float(out["liftoff_leg_angle"]),
         peak_vertical_force=float(check.peak_vertical_force),
@@ -625,7 +623,7 @@ def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, sta
         regulated_multipliers=mult_reg,
         regulated_stable=bool(max_modulus(mult_reg) < 1.0),  # False for NaN
         residual=rmax,
-        residual_vector=tuple(float(v) for v in r),
+        residual_vector=tuple(r.tolist()),
         solver=backend.solver_label,
         status=status,
         iterations=None if iterations is None else int(iterations),

@@ -101,6 +101,8 @@ CORE_PARAMETERS: Tuple[ParameterSpec, ...] = (
     _core_spec("leg_length", "rest leg length l0"),
     _core_spec("landing_angle", "leg landing angle beta from the horizontal", step_scale=1.0),
 )
+#: How many params objects' vectors :meth:`GaitModel.vector` remembers (by identity).
+_VECTOR_MEMO_SIZE = 4
 #: Their names: a name test answers what ``spec in CORE_PARAMETERS`` did, without its dataclass comparisons
 #: (model.vector 5.9 -> 3.7 us, called 4 times a compiled warm gait).
 _CORE_NAMES = frozenset(s.name for s in CORE_PARAMETERS)
@@ -264,8 +266,23 @@ class GaitModel:
         params : Parameters
             Validated by :meth:`check`; the vector is in :attr:`parameter_names` order, SI units.
         """
+        # the vectors of the last few params objects (Parameters is immutable): a warm solve asks for its target's
+        # and its start's, a few times each
+        memo = self.__dict__.setdefault("_vector_memo", [])
+        for known, vec in memo:
+            if known is params:
+                return vec.copy()
         self.check(params)
-        return np.array([self.value(params, s.name) for s in self.parameter_specs], float)
+        vec = np.array([self.value(params, s.name) for s in self.parameter_specs], float)
+        memo.insert(0, (params, vec))
+        del memo[_VECTOR_MEMO_SIZE:]
+        return vec.copy()
+
+    def __getstate__(self) -> Dict[str, Any]:
+        """The instance's state without the memo of :meth:`vector` (it is a cache, not part of the model)."""
+        state = dict(self.__dict__)
+        state.pop("_vector_memo", None)
+        return state
 
     def with_value(self, params: Parameters, name: str, value: float) -> Parameters:
         """``params`` with one named parameter (core or the model's own) changed, validated.

@@ -15,10 +15,9 @@ is raised: nothing falls back silently to the CVODES backend.
 
 from __future__ import annotations
 
-import math
 from collections import OrderedDict
 from dataclasses import replace
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Optional
 
 import numpy as np
 
@@ -39,10 +38,8 @@ from .build import CompiledGaitFunctions, compiled_gait_functions
 from .newton import newton
 from .options import FastOptions
 
-__all__ = ["CompiledBackend", "compiled_backend", "solve_gait_fast", "verify_gait_fast", "STEP_DOUBLING_SAFETY"]
+__all__ = ["CompiledBackend", "compiled_backend", "solve_gait_fast", "verify_gait_fast"]
 
-#: Safety factor on the step-doubling error estimate of the compiled check.
-STEP_DOUBLING_SAFETY = 4.0
 
 
 class CompiledBackend:
@@ -73,7 +70,6 @@ class CompiledBackend:
         self.funcs: CompiledGaitFunctions = compiled_gait_functions(damping_model, options, equations=equations)
         self._fine: Optional[CompiledGaitFunctions] = None
         self._cache: "OrderedDict[Any, Dict[str, Any]]" = OrderedDict()
-        self._last_vector: Optional[Tuple[Parameters, np.ndarray]] = None
 
     @property
     def fine(self) -> CompiledGaitFunctions:
@@ -115,8 +111,8 @@ class CompiledBackend:
         w, p, speed
             As in :meth:`hipslip_casadi.backends.GaitBackend.evaluate` (unknowns, parameter vector, speed).
         jacobian : bool
-            Every quantity of :data:`~hipslip_casadi.backends.compiled.DETAIL_OUTPUTS` (copies of the memoised
-            ones); default False: ``residual`` and ``jacobian`` only.
+            Every quantity of :data:`~hipslip_casadi.backends.compiled.DETAIL_OUTPUTS` (a new dict of the memoised
+            values, its arrays read-only); default False: ``residual`` and ``jacobian`` only.
         residual_only : bool
             The lean evaluation (``residual`` and ``jacobian``) even with ``jacobian``; default False.
         """
@@ -128,21 +124,16 @@ class CompiledBackend:
         key = (w.tobytes(), p.tobytes(), float(speed))
         hit = self._cache.get(key)
         if hit is None:
-            hit = self.funcs.evaluate(w, p, speed)
+            hit = self.funcs.evaluate(w, p, speed)  # new arrays: frozen, they are shared by every later hit
+            for v in hit.values():
+                if isinstance(v, np.ndarray):
+                    v.flags.writeable = False
             self._cache[key] = hit
             if len(self._cache) > EVALUATION_CACHE_SIZE:
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(key)
-        return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in hit.items()}
-
-    def _vector(self, params: Parameters) -> np.ndarray:
-        """``model.vector(params)``, remembered for the last ``params`` object (frozen): the verification has just
-        made it for the same object, and it costs about 12 us (of a 0.45 ms warm gait)."""
-        last = self._last_vector
-        if last is None or last[0] is not params:
-            last = self._last_vector = (params, self.equations.model.vector(params))
-        return last[1]
+        return dict(hit)
 
     def clear_cache(self) -> None:
         """Forget the memoised evaluations (a benchmark that repeats a sequence times it afresh)."""
@@ -192,37 +183,25 @@ class CompiledBackend:
     def _step_doubling_check(self, params, speed, w, out):
         """The model check by step doubling in compiled code (see :func:`verify_gait_fast`); None if not conclusive."""
         o = self.options
-        p = self._vector(params)
-        out2 = self.fine.evaluate(w, p, speed, copy=False)  # read here, before the next call of the fine functions
-        r1 = np.asarray(out["residual"][:3], float)
-        r2 = out2["residual"][:3]
-        est = np.abs(r2) + STEP_DOUBLING_SAFETY * np.abs(r2 - r1) / 63.0
         bw = params.mass * params.gravity
-        f2 = out2["node_liftoff_force"] / bw
-        d2 = out2["node_liftoff_force_rate"] / bw
-        f1 = np.asarray(out["node_liftoff_force"], float) / bw
-        Fy = out2["node_vertical_force"] / bw
-        dFy = out2["node_vertical_force_rate"] / bw
-        if not (math.isfinite(float(est.sum() + f2.sum() + d2.sum())) and f2[0] >= 0):  # NaN and inf propagate
+        c = self.fine.step_doubling(w, self.equations.model.vector(params), speed, out["residual"],
+                                    out["node_liftoff_force"], bw)
+        if not (c.finite and c.first_force >= 0):
             return None
-        value_error = STEP_DOUBLING_SAFETY * float(np.abs(f2[::2] - f1).max()) / 63.0
-        # dense_force_check(f2, d2, value_error) and the peak of dense_force_check(Fy, dFy), in compiled code
-        dense = self.fine.dense_summary(f2, d2, Fy, dFy, value_error)
-        if dense.suspect or not d2[-1] < 0:
+        if c.suspect or not c.last_rate < 0:
             return None
-        shift = -f2[-1] / d2[-1] * w[3]
-        if est.max() > 0.1 * o.model_tolerance or abs(shift) > 0.1 * o.liftoff_tolerance:
+        if c.model_residual > 0.1 * o.model_tolerance or abs(c.liftoff_shift) > 0.1 * o.liftoff_tolerance:
             return None
-        peak = dense.peak if self.equations.liftoff_rule == VERTICAL_FORCE else dense.peak_vertical
+        peak = c.peak if self.equations.liftoff_rule == VERTICAL_FORCE else c.peak_vertical
         return ModelCheck(
             method=f"compiled RK6 step doubling ({self.funcs.steps} and {self.fine.steps} steps), dense Hermite check",
-            liftoff_time=float(w[3] + shift),
-            liftoff_shift=float(shift),
-            model_residual=float(est.max()),
-            model_residual_vector=tuple(float(v) for v in r2),
-            min_interior_force=dense.min_interior,
-            positive_work=float(out2["positive_work"][0]),
-            error_bound=dense.error_bound,
+            liftoff_time=float(w[3] + c.liftoff_shift),
+            liftoff_shift=c.liftoff_shift,
+            model_residual=c.model_residual,
+            model_residual_vector=c.residual,
+            min_interior_force=c.min_interior,
+            positive_work=c.positive_work,
+            error_bound=c.error_bound,
             peak_vertical_force=peak * bw,
         )
 

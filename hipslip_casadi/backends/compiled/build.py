@@ -67,6 +67,7 @@ from ...parameters import DAMPING_MODELS
 from ...quiet import captured_stderr
 from ...validation import check_choice, check_instance
 from .codegen import generate_source
+from .check import StepDoubling, step_doubling_name, step_doubling_of
 from .dense import DenseSummary, summary_name, summary_of
 from .options import CACHE_ENV, FastOptions
 from .statement import DETAIL_OUTPUTS, function_suffix
@@ -123,9 +124,13 @@ class CompiledGaitFunctions:
         The external functions ``(w, p, speed) -> (r, J, dw)`` and ``-> DETAIL_OUTPUTS``.
     summary : casadi.Function
         The external dense check of the stance nodes (:func:`.dense.summary_function`).
+    doubling : casadi.Function or None
+        The external step-doubling check against ``steps / 2`` steps (:func:`.check.step_doubling_function`);
+        None for an odd ``steps``.
     """
 
-    def __init__(self, equations, damping_model, steps, library_path, built, build_time, newton, details, summary):
+    def __init__(self, equations, damping_model, steps, library_path, built, build_time, newton, details, summary,
+                 doubling=None):
         self.equations = equations
         self.damping_model = damping_model
         self.steps = steps
@@ -135,6 +140,7 @@ class CompiledGaitFunctions:
         self.newton = newton
         self.details = details
         self.summary = summary
+        self.doubling = doubling
         self._local = threading.local()
 
     @property
@@ -162,6 +168,7 @@ class CompiledGaitFunctions:
                     raise CompilationError(f"the compiled output {name} is not dense; delete the library to rebuild")
                 dbuf.set_res(i, memoryview(out[name]))
             b["details"] = out
+            b["scalar_details"] = tuple(name for name, arr in out.items() if arr.size == 1 and name != "jacobian")
             sbuf, sev = self.summary.buffer()
             b["summary_in"] = [np.zeros(self.summary.nnz_in(i)) for i in range(self.summary.n_in())]
             b["summary"] = np.zeros(self.summary.nnz_out(0))
@@ -169,6 +176,14 @@ class CompiledGaitFunctions:
                 sbuf.set_arg(i, memoryview(arr))
             sbuf.set_res(0, memoryview(b["summary"]))
             b["sbuf"], b["sev"] = sbuf, sev
+            if self.doubling is not None:
+                kbuf, kev = self.doubling.buffer()
+                b["doubling_in"] = [np.zeros(self.doubling.nnz_in(i)) for i in range(3, 6)]
+                b["doubling"] = np.zeros(self.doubling.nnz_out(0))
+                for i, arr in enumerate([b["w"], b["p"], b["speed"], *b["doubling_in"]]):
+                    kbuf.set_arg(i, memoryview(arr))
+                kbuf.set_res(0, memoryview(b["doubling"]))
+                b["kbuf"], b["kev"] = kbuf, kev
             b["nbuf"], b["nev"], b["dbuf"], b["dev"] = nbuf, nev, dbuf, dev
             self._local.b = b
         return b
@@ -216,6 +231,34 @@ class CompiledGaitFunctions:
         b["sev"]()
         return summary_of(b["summary"])
 
+    def step_doubling(self, w, p, speed, coarse_residual, coarse_force, weight) -> StepDoubling:
+        """The step-doubling check of a ``steps / 2``-step evaluation at ``(w, p, speed)`` against these steps
+        (:func:`.check.step_doubling_function`, in compiled code); ValueError for an odd ``steps``.
+
+        Parameters
+        ----------
+        w, p, speed
+            As in :meth:`residual_jacobian`.
+        coarse_residual : array_like of 3 or more floats
+            The coarse evaluation's residual (its first three rows are read: periodicity and speed).
+        coarse_force : array_like of ``steps / 2 + 1`` floats
+            Its ``node_liftoff_force`` (N).
+        weight : float
+            m g (N): forces are compared in body weights.
+        """
+        if self.doubling is None:
+            raise ValueError(f"step doubling needs an even step count; these functions have {self.steps} steps")
+        b = self._buffers()
+        b["w"][:] = w
+        b["p"][:] = p
+        b["speed"][0] = speed
+        r1, f1, bw = b["doubling_in"]
+        r1[:] = coarse_residual[:3]
+        f1[:] = coarse_force
+        bw[0] = weight
+        b["kev"]()
+        return step_doubling_of(b["doubling"])
+
     def evaluate(self, w, p, speed, copy=True):
         """Every stride quantity of :data:`DETAIL_OUTPUTS` (floats or new arrays).
 
@@ -232,14 +275,10 @@ class CompiledGaitFunctions:
         b = self._call("dev", w, p, speed)
         if not copy:
             return b["details"]
-        res = {}
-        for name, arr in b["details"].items():
-            if name == "jacobian":
-                res[name] = arr.reshape(4, 4, order="F").copy()
-            elif arr.size == 1:
-                res[name] = float(arr[0])
-            else:
-                res[name] = arr.copy()
+        res = {name: arr.copy() for name, arr in b["details"].items()}
+        for name in b["scalar_details"]:
+            res[name] = float(res[name][0])
+        res["jacobian"] = res["jacobian"].reshape(4, 4, order="F")
         return res
 
 
@@ -499,13 +538,14 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
             newton = ca.external(newton_name, str(library))
             details = ca.external(details_name, str(library))
             summary = ca.external(summary_name(steps), str(library))
+            doubling = ca.external(step_doubling_name(steps), str(library)) if steps % 2 == 0 else None
     except RuntimeError as err:
         raise CompilationError(
             f"loading the compiled fast-path library {library} failed ({str(err).strip().splitlines()[-1][:200]}); "
             "delete it to rebuild, or use the CVODES path, hipslip_casadi.solve_gait"
         ) from None
     return CompiledGaitFunctions(equations, damping_model, steps, library, built, time.perf_counter() - t0, newton,
-                                 details, summary)
+                                 details, summary, doubling)
 
 
 def compiled_gait_functions(damping_model: str = "bilinear", options: "FastOptions | None" = None, *,

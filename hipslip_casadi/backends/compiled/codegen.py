@@ -7,6 +7,7 @@ from typing import Tuple
 import casadi as ca
 
 from ...gait import GaitEquations
+from .check import step_doubling_function
 from .dense import summary_function
 from .statement import function_suffix, symbolic_functions
 
@@ -17,7 +18,8 @@ def generate_source(equations: GaitEquations, damping_model: str, steps: int) ->
     """``(C source, newton function name, details function name)``, deterministic for given inputs and CasADi.
 
     The source also holds the dense check of the stance nodes, :func:`.dense.summary_function` (named
-    :func:`.dense.summary_name` of ``steps``).
+    :func:`.dense.summary_name` of ``steps``), and for an even ``steps`` the step-doubling check of a
+    ``steps / 2``-step evaluation against this one, :func:`.check.step_doubling_function`.
 
     Parameters
     ----------
@@ -34,4 +36,6 @@ def generate_source(equations: GaitEquations, damping_model: str, steps: int) ->
     cg.add(newton)
     cg.add(details)
     cg.add(summary_function(steps))
+    if steps % 2 == 0:
+        cg.add(step_doubling_function(details, steps))
     return cg.dump(), newton.name(), details.name()

@@ -20,7 +20,6 @@ node data (touchdown rising or not, dips below zero).
 from __future__ import annotations
 
 import functools
-import threading
 from typing import Any, NamedTuple, Tuple
 
 import casadi as ca

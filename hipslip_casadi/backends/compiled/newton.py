@@ -47,7 +47,7 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
         raise ResidualNaNError(
             "the residual is NaN at the starting point (the trial stride never returns to touchdown height)"
         )
-    rmax = float(np.abs(r).max())
+    rmax = max(map(abs, r.tolist()))  # r is finite here (its sum of squares is)
     best = rmax
     if rmax <= options.newton_tolerance:
         return w, r, "converged", 0
@@ -73,7 +73,7 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
                     best_residual=best,
                 )
         w, r, dw, ss = wt, rt, dwt, sst
-        rmax = float(np.abs(r).max())
+        rmax = max(map(abs, r.tolist()))
         best = min(best, rmax)
         if rmax <= options.newton_tolerance:
             return w, r, "converged", it
