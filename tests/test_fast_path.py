@@ -150,8 +150,8 @@ def test_linear_damping_model_agrees_with_cvodes(options):
 
 def test_generated_code_loops_over_the_steps():
     """mapaccum: the C source does not grow with the number of steps (no unrolled copies)."""
-    short, _, _ = generate_source(GaitEquations(), "bilinear", 8)
-    long, _, _ = generate_source(GaitEquations(), "bilinear", 400)
+    short, *_ = generate_source(GaitEquations(), "bilinear", 8)
+    long, *_ = generate_source(GaitEquations(), "bilinear", 400)
     assert len(long) < 1.1 * len(short)  # only constants and work sizes differ
     assert "for (i=0;i<400;++i)" in long
 

@@ -104,7 +104,8 @@ class CompiledBackend:
     def evaluate(self, w, p, speed, jacobian=False, residual_only=False):
         """With ``jacobian``: every stride quantity (the compiled details), memoised by the exact point (the
         verification's evaluation is the next warm start's first Jacobian); without: the residual and the
-        Jacobian only (the lean Newton function), also with ``residual_only``.
+        Jacobian only (the lean Newton function); with ``residual_only``: the residual alone (the stance without
+        sensitivities, a fifth of the work).
 
         Parameters
         ----------
@@ -114,9 +115,11 @@ class CompiledBackend:
             Every quantity of :data:`~hipslip_casadi.backends.compiled.DETAIL_OUTPUTS` (a new dict of the memoised
             values, its arrays read-only); default False: ``residual`` and ``jacobian`` only.
         residual_only : bool
-            The lean evaluation (``residual`` and ``jacobian``) even with ``jacobian``; default False.
+            ``residual`` only, even with ``jacobian``; default False.
         """
-        if residual_only or not jacobian:
+        if residual_only:
+            return {"residual": self.funcs.residual(w, p, speed)}
+        if not jacobian:
             r, J = self.funcs.residual_jacobian(w, p, speed)
             return {"residual": r, "jacobian": J}
         w = np.asarray(w, float).ravel()

@@ -127,10 +127,12 @@ class CompiledGaitFunctions:
     doubling : casadi.Function or None
         The external step-doubling check against ``steps / 2`` steps (:func:`.check.step_doubling_function`);
         None for an odd ``steps``.
+    residual_function : casadi.Function
+        The external ``(w, p, speed) -> r``: the residual alone, from the stance without sensitivities.
     """
 
     def __init__(self, equations, damping_model, steps, library_path, built, build_time, newton, details, summary,
-                 doubling=None):
+                 doubling, residual_function):
         self.equations = equations
         self.damping_model = damping_model
         self.steps = steps
@@ -141,6 +143,7 @@ class CompiledGaitFunctions:
         self.details = details
         self.summary = summary
         self.doubling = doubling
+        self.residual_function = residual_function
         self._local = threading.local()
 
     @property
@@ -158,6 +161,12 @@ class CompiledGaitFunctions:
                 nbuf.set_arg(i, memoryview(b[key]))
             for i, key in enumerate(("r", "J", "dw")):
                 nbuf.set_res(i, memoryview(b[key]))
+            rbuf, rev = self.residual_function.buffer()
+            for i, key in enumerate(("w", "p", "speed")):
+                rbuf.set_arg(i, memoryview(b[key]))
+            b["r_only"] = np.zeros(4)
+            rbuf.set_res(0, memoryview(b["r_only"]))
+            b["rbuf"], b["rev"] = rbuf, rev
             out = {}
             dbuf, dev = self.details.buffer()
             for i, key in enumerate(("w", "p", "speed")):
@@ -189,7 +198,8 @@ class CompiledGaitFunctions:
         return b
 
     def _call(self, which, w, p, speed):
-        """Evaluate the compiled ``which`` ("nev" newton or "dev" details) at (w, p, speed); its buffers."""
+        """Evaluate the compiled ``which`` ("nev" newton, "dev" details or "rev" residual) at (w, p, speed); its
+        buffers."""
         b = self._buffers()
         b["w"][:] = w
         b["p"][:] = p
@@ -208,6 +218,17 @@ class CompiledGaitFunctions:
         """
         b = self._call("nev", w, p, speed)
         return b["r"].copy(), b["J"].reshape(4, 4, order="F").copy()
+
+    def residual(self, w, p, speed):
+        """The residual r[4] of the discrete gait equations (a new array), without the Jacobian: about a fifth of
+        the work of :meth:`residual_jacobian`, the same values bit for bit.
+
+        Parameters
+        ----------
+        w, p, speed
+            As in :meth:`residual_jacobian`.
+        """
+        return self._call("rev", w, p, speed)["r_only"].copy()
 
     def newton_step(self, w, p, speed):
         """Residual r[4] and Newton step dw = -J^-1 r[4] (new arrays; dw is NaN/inf if J is singular).
@@ -509,7 +530,7 @@ def _label(equations):
 def _compiled(equations, damping_model, steps, folder, compiler, optimization):
     t0 = time.perf_counter()
     try:
-        source, newton_name, details_name = generate_source(equations, damping_model, steps)
+        source, newton_name, details_name, residual_name = generate_source(equations, damping_model, steps)
     except RuntimeError as err:  # pragma: no cover - CasADi failure
         raise CompilationError(f"CasADi code generation of the fast path failed: {err}") from None
     key = "\n".join([source, ca.__version__, damping_model, str(steps), compiler, optimization])
@@ -537,6 +558,7 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
         with captured_stderr():
             newton = ca.external(newton_name, str(library))
             details = ca.external(details_name, str(library))
+            residual = ca.external(residual_name, str(library))
             summary = ca.external(summary_name(steps), str(library))
             doubling = ca.external(step_doubling_name(steps), str(library)) if steps % 2 == 0 else None
     except RuntimeError as err:
@@ -545,7 +567,7 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
             "delete it to rebuild, or use the CVODES path, hipslip_casadi.solve_gait"
         ) from None
     return CompiledGaitFunctions(equations, damping_model, steps, library, built, time.perf_counter() - t0, newton,
-                                 details, summary, doubling)
+                                 details, summary, doubling, residual)
 
 
 def compiled_gait_functions(damping_model: str = "bilinear", options: "FastOptions | None" = None, *,

@@ -57,26 +57,27 @@ def step_doubling_name(steps: int) -> str:
     return f"hipslip_step_doubling_{steps}"
 
 
-def step_doubling_function(details: ca.Function, steps: int) -> ca.Function:
-    """The step-doubling comparison on the ``steps``-step ``details`` against a ``steps / 2``-step evaluation.
+def step_doubling_function(check: ca.Function, steps: int) -> ca.Function:
+    """The step-doubling comparison on the ``steps``-step ``check`` against a ``steps / 2``-step evaluation.
 
     ``(w, p, speed, r_coarse[3], f_coarse[steps/2 + 1], weight) -> check[14]``: the fields of
     :class:`StepDoubling` in order (the residual as three entries); ``weight`` is m g (N).
 
     Parameters
     ----------
-    details : casadi.Function
-        The ``details`` function of :func:`.statement.symbolic_functions` at ``steps`` steps.
+    check : casadi.Function
+        The ``check`` function of :func:`.statement.symbolic_functions` at ``steps`` steps (the outputs of
+        :data:`.statement.CHECK_OUTPUTS`).
     steps : int
         Its step count, even.
     """
     if steps % 2:
         raise ValueError(f"step doubling needs an even step count, got {steps}")
     w, speed, weight = ca.MX.sym("w", 4), ca.MX.sym("speed"), ca.MX.sym("weight")
-    p = ca.MX.sym("p", details.size1_in(1))
+    p = ca.MX.sym("p", check.size1_in(1))
     r1 = ca.MX.sym("r_coarse", 3)
     f1_raw = ca.MX.sym("f_coarse", steps // 2 + 1)
-    out = dict(zip(details.name_out(), details(w, p, speed)))
+    out = dict(zip(check.name_out(), check(w, p, speed)))
     r2 = out["residual"][:3]
     est = ca.fabs(r2) + STEP_DOUBLING_SAFETY * ca.fabs(r2 - r1) / 63.0
     f2 = out["node_liftoff_force"] / weight
@@ -89,8 +90,8 @@ def step_doubling_function(details: ca.Function, steps: int) -> ca.Function:
     value_error = STEP_DOUBLING_SAFETY * ca.mmax(ca.fabs(f2[::2] - f1)) / 63.0
     dense = summary_function(steps)(f2, d2, Fy, dFy, value_error)
     shift = -f2[-1] / d2[-1] * w[3]
-    check = ca.vertcat(finite, f2[0], d2[-1], ca.mmax(est), shift, dense, out["positive_work"], r2)
-    return ca.Function(step_doubling_name(steps), [w, p, speed, r1, f1_raw, weight], [ca.densify(check)],
+    values = ca.vertcat(finite, f2[0], d2[-1], ca.mmax(est), shift, dense, out["positive_work"], r2)
+    return ca.Function(step_doubling_name(steps), [w, p, speed, r1, f1_raw, weight], [ca.densify(values)],
                        ["w", "p", "speed", "r_coarse", "f_coarse", "weight"], ["check"])
 
 

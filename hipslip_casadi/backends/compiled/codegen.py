@@ -14,8 +14,8 @@ from .statement import function_suffix, symbolic_functions
 __all__ = ["generate_source"]
 
 
-def generate_source(equations: GaitEquations, damping_model: str, steps: int) -> Tuple[str, str, str]:
-    """``(C source, newton function name, details function name)``, deterministic for given inputs and CasADi.
+def generate_source(equations: GaitEquations, damping_model: str, steps: int) -> Tuple[str, str, str, str]:
+    """``(C source, newton, details and residual function names)``, deterministic for given inputs and CasADi.
 
     The source also holds the dense check of the stance nodes, :func:`.dense.summary_function` (named
     :func:`.dense.summary_name` of ``steps``), and for an even ``steps`` the step-doubling check of a
@@ -30,12 +30,13 @@ def generate_source(equations: GaitEquations, damping_model: str, steps: int) ->
     steps : int
         Runge-Kutta steps over the stance (:attr:`FastOptions.steps`, in [4, 1000] there).
     """
-    newton, details = symbolic_functions(equations, damping_model, steps)
+    newton, details, residual, check = symbolic_functions(equations, damping_model, steps)
     cg = ca.CodeGenerator(f"hipslip_fast_{function_suffix(equations, damping_model, steps)}.c",
                           {"with_header": False, "verbose": False})
     cg.add(newton)
     cg.add(details)
+    cg.add(residual)
     cg.add(summary_function(steps))
     if steps % 2 == 0:
-        cg.add(step_doubling_function(details, steps))
-    return cg.dump(), newton.name(), details.name()
+        cg.add(step_doubling_function(check, steps))
+    return cg.dump(), newton.name(), details.name(), residual.name()

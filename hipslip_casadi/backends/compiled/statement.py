@@ -10,14 +10,17 @@ the discrete map. One step is a CasADi Function wrapped by ``mapaccum``: the
 generated C has one loop, not ``steps`` unrolled copies. The rest of the stride
 is :meth:`~hipslip_casadi.gait.GaitEquations.stride_outputs`.
 
-Two functions of ``(w, p, speed)`` are stated here (and generated as C by
+Four functions of ``(w, p, speed)`` are stated here (and generated as C by
 :mod:`.codegen`):
 
 * ``newton`` -> ``(r[4], J[4x4], dw = -J^-1 r)`` from the lean stance (no
   quadratures, no node forces);
 * ``details`` -> :data:`DETAIL_OUTPUTS`: every stride quantity, the Jacobian,
   and at every node the liftoff force and the vertical force with their rates
-  along the scaled stance time (for the dense checks and the peak force).
+  along the scaled stance time (for the dense checks and the peak force);
+* ``residual`` -> ``r[4]`` and ``check`` -> :data:`CHECK_OUTPUTS`: the same values
+  from a stance without the sensitivities, for what needs no Jacobian (the
+  continuation's tangent; the step-doubling check at twice the steps).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import casadi as ca
 from ...exceptions import ParameterError
 from ...gait import STRIDE_OUTPUTS, GaitEquations
 
-__all__ = ["DETAIL_OUTPUTS", "symbolic_functions", "function_suffix", "rk6_step"]
+__all__ = ["DETAIL_OUTPUTS", "CHECK_OUTPUTS", "symbolic_functions", "function_suffix", "rk6_step"]
 
 # Butcher's explicit 7-stage Runge-Kutta method of order 6 (Butcher 1964), exact rationals.
 _F = Fraction
@@ -49,6 +52,9 @@ _RK_B = (_F(11, 120), _F(0), _F(27, 40), _F(27, 40), _F(-4, 15), _F(-4, 15), _F(
 #: Outputs of the compiled ``details`` function, in order.
 DETAIL_OUTPUTS = STRIDE_OUTPUTS + ("jacobian", "node_liftoff_force", "node_liftoff_force_rate",
                                    "node_vertical_force", "node_vertical_force_rate")
+#: Outputs of the compiled ``check`` function (what the step-doubling check reads), in order.
+CHECK_OUTPUTS = ("residual", "positive_work", "node_liftoff_force", "node_liftoff_force_rate",
+                 "node_vertical_force", "node_vertical_force_rate")
 
 
 def rk6_step(f: Any, y: Any, t: Any, h: Any) -> Any:
@@ -86,13 +92,16 @@ def function_suffix(equations: GaitEquations, damping_model: str, steps: int) ->
     return f"{name}_{damping_model}_{steps}"
 
 
-def _rk_step_function(equations: GaitEquations, damping_model: str, steps: int, detailed: bool) -> ca.Function:
-    """One Runge-Kutta step with sensitivities, a CasADi SX Function ``(x, u) -> x_next [, node forces]``.
+def _rk_step_function(equations: GaitEquations, damping_model: str, steps: int, detailed: bool,
+                      sensitivities: bool = True) -> ca.Function:
+    """One Runge-Kutta step, a CasADi SX Function ``(x, u) -> x_next [, node forces]``.
 
-    ``x`` = (z[4], vec(dz/dw)[16]) with ``w = (tau, vx, vy, T_s)``, and with
-    ``detailed`` also the work quadratures after z, and a second output
-    (liftoff force, its rate, F_y, its rate) at the new node; ``u`` = (tau, T_s,
-    p). Time is scaled by ``T_s``, so a step is ``1/steps`` of the stance.
+    ``x`` = (z[4], vec(dz/dw)[16]) with ``w = (tau, vx, vy, T_s)`` (without
+    ``sensitivities``: z only), and with ``detailed`` also the work quadratures
+    after z, and a second output (liftoff force, its rate, F_y, its rate) at the
+    new node; ``u`` = (tau, T_s, p). Time is scaled by ``T_s``, so a step is
+    ``1/steps`` of the stance. The state's own update is the same expression
+    with or without the sensitivities (the same bits).
     """
     dae = equations.stance_dae(damping_model)
     nq = equations.quadrature_count
@@ -113,13 +122,15 @@ def _rk_step_function(equations: GaitEquations, damping_model: str, steps: int, 
     y = ca.vertcat(z, q) if detailed else z
     y_next = rk6_step(f, y, 0.0, h)
     z_next = y_next[0:4]
-    # exact derivative of the discrete step, applied to the sensitivities
-    A = ca.jacobian(z_next, z)
-    B = ca.jacobian(z_next, ca.vertcat(tau, Ts))
-    S_next = ca.mtimes(A, S) + ca.horzcat(B[:, 0], ca.SX.zeros(4, 2), B[:, 1])
-    x = ca.vertcat(y, ca.vec(S))
-    x_next = ca.vertcat(y_next, ca.vec(S_next))
-    kind = "detailed" if detailed else "lean"
+    if sensitivities:  # exact derivative of the discrete step, applied to the sensitivities
+        A = ca.jacobian(z_next, z)
+        B = ca.jacobian(z_next, ca.vertcat(tau, Ts))
+        S_next = ca.mtimes(A, S) + ca.horzcat(B[:, 0], ca.SX.zeros(4, 2), B[:, 1])
+        x = ca.vertcat(y, ca.vec(S))
+        x_next = ca.vertcat(y_next, ca.vec(S_next))
+    else:
+        x, x_next = y, y_next
+    kind = ("detailed" if detailed else "lean") + ("" if sensitivities else "_values")
     suffix = function_suffix(equations, damping_model, steps)
     if not detailed:
         return ca.Function(f"hipslip_rk6_{kind}_{suffix}", [x, u], [x_next], ["x", "u"], ["x_next"])
@@ -154,8 +165,12 @@ def _flight_function(equations: GaitEquations, damping_model: str) -> ca.Functio
                        values, ["z_lo", "q_lo", "w", "p", "speed"], names + ["dr_dz", "dr_dw"])
 
 
-def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int) -> Tuple[Any, Any]:
-    """The ``newton`` and ``details`` CasADi functions (MX over the mapaccum'd steps).
+def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int) -> Tuple[Any, Any, Any, Any]:
+    """The ``newton``, ``details``, ``residual`` and ``check`` CasADi functions (MX over the mapaccum'd steps).
+
+    ``residual`` is ``newton``'s residual alone and ``check`` the outputs of ``details`` that the
+    step-doubling check reads (:data:`CHECK_OUTPUTS`), both from a stance without the sensitivities (about
+    a fifth of the work; the same values, bit for bit).
 
     Parameters
     ----------
@@ -218,4 +233,22 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     }
     details = ca.Function(f"hipslip_details_{suffix}", [w, p, speed], [values[n] for n in DETAIL_OUTPUTS],
                           ["w", "p", "speed"], list(DETAIL_OUTPUTS))
-    return newton, details
+
+    # the residual alone, and what the step-doubling check reads: the stance without the sensitivities
+    lean_values = _rk_step_function(equations, damping_model, steps, detailed=False, sensitivities=False).mapaccum(
+        f"hipslip_stance_lean_values_{suffix}", steps)
+    zf = lean_values(z0, u)[:, -1]
+    r = dict(zip(flight.name_out(), flight(zf, ca.DM.zeros(nq, 1), w, p, speed)))["residual"]
+    residual = ca.Function(f"hipslip_residual_{suffix}", [w, p, speed], [r], ["w", "p", "speed"], ["r"])
+    full_values = _rk_step_function(equations, damping_model, steps, detailed=True, sensitivities=False).mapaccum(
+        f"hipslip_stance_full_values_{suffix}", steps)
+    X, force = full_values(ca.vertcat(z0, ca.DM.zeros(nq, 1)), u)
+    zf, qf = X[0:4, -1], X[4:4 + nq, -1]
+    fo = dict(zip(flight.name_out(), flight(zf, qf, w, p, speed)))
+    force = ca.horzcat(_node_forces(equations, damping_model)(z0, tau, Ts, p), force)
+    values = {"residual": fo["residual"], "positive_work": qf[0], "node_liftoff_force": force[0, :].T,
+              "node_liftoff_force_rate": force[1, :].T, "node_vertical_force": force[2, :].T,
+              "node_vertical_force_rate": force[3, :].T}
+    check = ca.Function(f"hipslip_check_{suffix}", [w, p, speed], [values[n] for n in CHECK_OUTPUTS],
+                        ["w", "p", "speed"], list(CHECK_OUTPUTS))
+    return newton, details, residual, check
