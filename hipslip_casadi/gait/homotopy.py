@@ -122,7 +122,7 @@ def _tangent(backend: Any, p_from: np.ndarray, v_from: float, w_from: np.ndarray
         t = -np.linalg.solve(np.asarray(start["jacobian"], float), rate)
     except (GaitNotFoundError, np.linalg.LinAlgError):
         return None
-    return t if np.all(np.isfinite(t)) else None
+    return t if np.isfinite(t).all() else None
 
 
 def _direct(backend: Any, w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndarray, v_to: float):

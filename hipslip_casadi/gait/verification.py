@@ -500,10 +500,10 @@ def own_residual_check(residual: Any, tolerance: float, names: Sequence[str]) ->
     names : sequence of str
         The equations' names, in the order of ``residual``.
     """
-    r = np.asarray(residual, float)
-    if not np.all(np.isfinite(r)):
+    r = np.asarray(residual, float).ravel()
+    if not np.isfinite(r).all():
         raise ResidualNaNError("the gait residual is NaN or infinite (the flight never reaches touchdown height?)")
-    rmax = float(np.abs(r).max())
+    rmax = max(map(abs, r.tolist()))
     if rmax > tolerance:
         worst = names[int(np.argmax(np.abs(r)))]
         raise ResidualToleranceError(
