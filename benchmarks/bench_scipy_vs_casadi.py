@@ -43,7 +43,7 @@ from pathlib import Path
 import casadi
 import scipy  # benchmark-only dependency (the "benchmark" extra)
 
-import hipslip_casadi.backends.cvodes as cvodes_module
+import hipslip_casadi.backends as backends_module
 import hipslip_casadi.gait.verification as verification_module
 from hipslip_casadi import SolverOptions, __version__, solve_gait
 from hipslip_casadi.backends.compiled import FastOptions, compiled_backend, compiled_gait_functions, solve_gait_fast
@@ -126,10 +126,10 @@ def main(argv=None):
         print(f"warm-started fast gait (neighbour 0.25-7.5% away in c): median {1e3 * med:.3f} ms, "
               f"min {1e3 * min(warm):.3f} ms (goal <= 1 ms)")
         print(f"  its floor: residual+Jacobian {1e6 * t_nev:.0f} us x ({n_it:.1f} Newton iterations + 1) + the "
-              f"verification's details {1e6 * t_det:.0f} us and 2x-step details {1e6 * t_fine:.0f} us = "
+              f"verification's details {1e6 * t_det:.0f} us and step doubling at 2x the steps {1e6 * t_fine:.0f} us = "
               f"{1e6 * floor:.0f} us; the gait takes {med / floor:.1f}x its floor (goal <= 2x: "
-              f"{'met' if med <= 2 * floor else 'NOT met'}; the rest is Python: continuation bookkeeping, the dense "
-              f"force check, multipliers, GaitResult)")
+              f"{'met' if med <= 2 * floor else 'NOT met'}; the rest is Python: continuation bookkeeping, "
+              f"multipliers, GaitResult)")
 
         cases = teunissen2007.cases()
         kinsol_opts, ipopt_opts = SolverOptions(method="kinsol"), SolverOptions(method="ipopt")
@@ -232,7 +232,7 @@ def split_times(cases, backends):
                 acc[name] += time.perf_counter() - t
         return g
 
-    real_verify = cvodes_module.verify
+    real_verify = backends_module.verify  # the shared solve's (hipslip_casadi.backends.solve)
     real_eval, real_check = backend.evaluate, backend.model_check
 
     def verify(*a, **k):  # the parts of the verification, timed only inside it
@@ -242,16 +242,16 @@ def split_times(cases, backends):
         finally:
             backend.evaluate, backend.model_check = real_eval, real_check
 
-    saved = (cvodes_module.find_unknowns, verification_module.return_map_multipliers)
-    cvodes_module.find_unknowns = timed("solve", saved[0])
-    cvodes_module.verify = verify
+    saved = (backends_module.find_unknowns, verification_module.return_map_multipliers)
+    backends_module.find_unknowns = timed("solve", saved[0])
+    backends_module.verify = verify
     verification_module.return_map_multipliers = timed("multipliers", saved[1])
     try:
         run_sequence(cases, lambda case, warm: timed("total", solve_gait)(case.params, case.speed, initial_guess=warm),
                      backends)
     finally:
-        cvodes_module.find_unknowns, verification_module.return_map_multipliers = saved
-        cvodes_module.verify = real_verify
+        backends_module.find_unknowns, verification_module.return_map_multipliers = saved
+        backends_module.verify = real_verify
     total = acc.pop("total")
     acc["rest"] = total - sum(acc.values())
     return acc
