@@ -99,7 +99,7 @@ def split(backend):
         timed(compiled, "check_model_rules", "verify: CVODES hand-over")
     timed(executors, "gait_record", "journal: records")
     timed(executors, "record_line", "journal: records")
-    timed(spec.SweepSpec, "point_inputs", "parent: point inputs")
+    timed(spec.SweepSpec, "grid_inputs", "parent: point inputs")
     timed(runner, "render", "parent: CSV, heatmaps, report")
     executors._solver = solver
     try:

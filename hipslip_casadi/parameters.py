@@ -17,6 +17,7 @@ __all__ = [
     "Parameters",
     "check_speed",
     "check_range",
+    "stiffness_from_relative",
     "PARAMETER_RANGES",
 ]
 
@@ -68,6 +69,19 @@ def _extra_pairs(extra: Any) -> Tuple[Tuple[str, float], ...]:
             raise ParameterError(f"extra must not repeat the parameter {name!r}: give it as Parameters({name}=...)")
         pairs[name] = check_real(name, value)
     return tuple(sorted(pairs.items()))
+
+
+def stiffness_from_relative(relative_stiffness: float, mass: float, gravity: float, leg_length: float) -> float:
+    """Leg stiffness k = m g Krel / l0 (eq 6), in N/m, of valid values (nothing is checked here).
+
+    Parameters
+    ----------
+    relative_stiffness : float
+        Krel, dimensionless.
+    mass, gravity, leg_length : float
+        m (kg), g (m/s^2), l0 (m).
+    """
+    return mass * gravity * relative_stiffness / leg_length
 
 
 def check_speed(speed: Any) -> float:
@@ -147,7 +161,7 @@ class Parameters:
             raise ParameterError("give either stiffness or relative_stiffness, not both")
         krel = check_range("relative_stiffness", relative_stiffness)
         base = cls(**kwargs)  # validates mass, gravity, leg length
-        return replace(base, stiffness=base.mass * base.gravity * krel / base.leg_length)
+        return replace(base, stiffness=stiffness_from_relative(krel, base.mass, base.gravity, base.leg_length))
 
     @property
     def relative_stiffness(self):

@@ -120,6 +120,31 @@ def test_relative_stiffness_follows_mass_and_gravity_unless_stiffness_fixed():
     assert held.point_inputs((1,))[0].stiffness == 12_000
 
 
+def test_grid_inputs_are_the_parameters_of_each_point():
+    """SweepSpec.grid_inputs builds each point's Parameters once from the fixed values worked out once: bit for bit
+    the Parameters built directly (Krel through from_relative_stiffness, degrees through radians), and invalid ones
+    refused with Parameters' own message."""
+    from hipslip_casadi import Parameters
+    from hipslip_casadi.model import SwingLegRetraction
+
+    spec = _spec(("relative_stiffness=10,25", "landing_angle_deg=60,70", "mass=0.8m0,1.3m0"),
+                 fixed={"gravity": 5.0, "speed": 2.5, "damping": 1000.0}, damping_model="linear")
+    indices = [tuple(int(i) for i in ix) for ix in np.ndindex(*spec.shape)]
+    got = spec.grid_inputs(indices)
+    for ix, (p, speed) in zip(indices, got):
+        krel, deg, m = (a.values[i] for a, i in zip(spec.axes, ix))
+        want = Parameters.from_relative_stiffness(krel, mass=m, gravity=5.0, damping=1000.0, leg_length=1.0,
+                                                  landing_angle=math.radians(deg), damping_model="linear")
+        assert (p, speed) == (want, 2.5) and p.stiffness == want.stiffness
+        assert spec.point_inputs(ix) == (p, speed)
+    model = SwingLegRetraction()
+    swept = SweepSpec((Axis("retraction_rate", (-1.0, 2.0), model=model), parse_axis("stiffness=9000,11000")),
+                      model=model)
+    assert swept.grid_inputs([(1, 0)]) == [(Parameters(stiffness=9000.0, extra={"retraction_rate": 2.0}), 3.0)]
+    with pytest.raises(ParameterError, match=r"stiffness must be in \(0, 1e\+09\) N/m"):
+        _spec(("relative_stiffness=1e4,1e5",), fixed={"mass": 1e4}).grid_inputs([(0,), (1,)])
+
+
 def test_example_config_parses():
     cfg = load_config(EXAMPLE)
     spec = SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()), damping_model=cfg["damping_model"])

@@ -188,7 +188,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     out_dir = check_output_dir(out_dir)  # before any work: writable (a probe file), not "", not the current folder
     prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
     plan = _plan(spec)
-    inputs = {pid: spec.point_inputs(idx) for pid, idx in plan.index.items()}  # validates every point
+    inputs = dict(zip(plan.index, spec.grid_inputs(plan.index.values())))  # validates every point
     command = command if command is not None else "hipslip sweep (Python API)"
     delay = delay_from_environment()
 

@@ -22,6 +22,7 @@ from ..parameters import (
     PARAMETER_RANGES,
     Parameters,
     check_speed,
+    stiffness_from_relative,
 )
 from ..validation import check_real
 
@@ -393,23 +394,48 @@ class SweepSpec:
 
     def point_inputs(self, index):
         """(Parameters, speed) of the grid point with per-axis ``index``; ParameterError if invalid."""
-        values = self.base_values()
-        for a, i in zip(self.axes, index):
-            name, v = a.name, a.values[i]
-            if name == "landing_angle_deg":
-                name, v = "landing_angle", math.radians(v)
-            if name in ("stiffness", "relative_stiffness"):
-                values.pop("stiffness", None)
-                values.pop("relative_stiffness", None)
-            values[name] = v
-        speed = check_speed(values.pop("speed"))
-        extra = {sp.name: values[sp.name] for sp in self.model.extra_parameters if values.get(sp.name) is not None}
-        common = dict(mass=values["mass"], gravity=values["gravity"], damping=values["damping"],
-                      leg_length=values["leg_length"], landing_angle=values["landing_angle"],
-                      damping_model=self.damping_model, extra=extra)
-        if "relative_stiffness" in values:
-            return Parameters.from_relative_stiffness(values["relative_stiffness"], **common), speed
-        return Parameters(stiffness=values["stiffness"], **common), speed
+        return self.grid_inputs([index])[0]
+
+    def grid_inputs(self, indices):
+        """(Parameters, speed) of the grid point of each per-axis index in ``indices``, in order.
+
+        As :meth:`point_inputs` point by point, with the fixed values (:meth:`base_values`) worked out once and one
+        validated :class:`Parameters` built a point: every value but a stiffness k = m g Krel / l0 (eq 6) is a
+        checked axis or fixed value already, and the Parameters checks them all again, k included.
+
+        Parameters
+        ----------
+        indices : iterable of tuple of int
+            Per-axis indices of grid points.
+
+        Raises
+        ------
+        ParameterError
+            A point's parameters are invalid (a stiffness from Krel out of range); the message names it.
+        """
+        base = self.base_values()
+        relative = "relative_stiffness" in base or "relative_stiffness" in self.names
+        extra_names = [sp.name for sp in self.model.extra_parameters]
+        axes = []
+        for a in self.axes:
+            if a.name == "landing_angle_deg":
+                axes.append(("landing_angle", [math.radians(v) for v in a.values]))
+            else:
+                axes.append((a.name, a.values))
+        out = []
+        for index in indices:
+            values = dict(base)
+            for (name, vals), i in zip(axes, index):
+                values[name] = vals[i]
+            speed = check_speed(values["speed"])
+            extra = {n: values[n] for n in extra_names if values.get(n) is not None}
+            mass, gravity, leg_length = values["mass"], values["gravity"], values["leg_length"]
+            k = (stiffness_from_relative(values["relative_stiffness"], mass, gravity, leg_length) if relative
+                 else values["stiffness"])
+            out.append((Parameters(mass=mass, gravity=gravity, stiffness=k, damping=values["damping"],
+                                   leg_length=leg_length, landing_angle=values["landing_angle"],
+                                   damping_model=self.damping_model, extra=extra), speed))
+        return out
 
     def to_dict(self):
         """JSON-able description (the basis of :meth:`spec_hash`)."""
@@ -445,7 +471,8 @@ class SweepSpec:
         if "stiffness" in base:
             base["relative_stiffness"] = base["stiffness"] * base["leg_length"] / (base["mass"] * base["gravity"])
         else:
-            base["stiffness"] = base["mass"] * base["gravity"] * base["relative_stiffness"] / base["leg_length"]
+            base["stiffness"] = stiffness_from_relative(base["relative_stiffness"], base["mass"], base["gravity"],
+                                                        base["leg_length"])
         idx = []
         for a in self.axes:
             vals = np.asarray(a.values)
