@@ -156,6 +156,35 @@ def test_example_config_parses():
 # --------------------------------------------------------------------------- results
 
 
+def _same_json(a, b):
+    """``a == b`` with the same types throughout (a tuple is not a list, an np.float64 not a float)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same_json(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same_json(x, y) for x, y in zip(a, b))
+    return a == b or (a != a and b != b)
+
+
+@pytest.mark.parametrize("backend", ["cvodes", "compiled"])
+def test_task_records_are_their_journal_lines_parsed(backend):
+    """A worker hands the parent each point's record as a dict beside its sealed line (the parent keeps the dict,
+    without parsing the line again): the dict is the line parsed, key order and types included, for a verified
+    gait and a failure."""
+    from hipslip_casadi.sweep import parse_record_line
+    from hipslip_casadi.sweep.executors import solve_task
+
+    spec = _spec(SMALL, backend=backend)
+    chain = [(0, (0, 0)), (9, (3, 0))]  # 0.5 g0 has a gait, 1.2 g0 (Krel 10) has no flight phase
+    points = [(pid, *spec.point_inputs(ix)) for pid, ix in chain]
+    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False))
+    assert [(e[0], e[1]) for e in entries] == [(0, True), (9, False)]
+    for pid, ok, t, line, rec in entries:
+        parsed = parse_record_line(line)
+        assert _same_json(rec, parsed) and parsed["solve_time"] == t and rec["id"] == pid
+
+
 def test_serial_rows_are_verified_and_complete(serial):
     res, out = serial
     spec = res.spec

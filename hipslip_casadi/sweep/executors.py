@@ -119,7 +119,8 @@ def solve_task(task):
     continued from the last success so far (or from the reference gait when
     there is none); one whose predecessor failed, on the compiled path, with
     :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). Returns (entries, hand-overs) with one entry (id, ok, solve
-    time, sealed journal line) per point, and the warm start (GaitResult or None,
+    time, sealed journal line, the record it seals) per point (the record as a dict too: the parent keeps it without
+    parsing the line again; it holds JSON's types only, so it equals the line parsed), and the warm start (GaitResult or None,
     its id or None) after each point of ``hand-over ids`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -152,7 +153,7 @@ def solve_task(task):
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
             rec["solve_time"] = time.perf_counter() - t0
-            entries.append((pid, gait is not None, rec["solve_time"], record_line(rec)))
+            entries.append((pid, gait is not None, rec["solve_time"], record_line(rec), rec))
             if gait is not None:
                 warm, warm_id = gait, pid
             pred_failed = gait is None

@@ -22,7 +22,6 @@ from .journal import (
     Journal,
     check_record,
     journal_path,
-    parse_record_line,
     remove_journal,
 )
 from .outputs import heatmap_axes, preload_outputs, render, sweep_rows
@@ -325,10 +324,10 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
         if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
             raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
         journal.append_bytes(b"".join(e[3] for e in entries))
-        for pid, success, t, line in entries:
-            # parsed (its checksum checked) here, while the workers compute: at the end it was 0.44 s of
-            # the parent's serial tail on the 10,000-point sweep
-            records[pid] = parse_record_line(line)
+        for pid, success, t, _line, rec in entries:
+            # the record the worker sealed into the line, as a dict: parsing the line again cost the parent 22 us a
+            # point (the JSON decode and the checksum of bytes it has just been handed)
+            records[pid] = rec
             computed += 1
             time_sum += t
             n_failed += not success
