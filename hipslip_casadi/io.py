@@ -70,13 +70,37 @@ def _fmt(v):
     return "" if v is None else str(v)
 
 
+#: Cell types the csv module writes as :func:`_fmt` does (str as it is, int and bool by ``str``, None empty).
+_CSV_NATIVE = frozenset({str, int, bool, type(None)})
+
+
+def _cells(row, columns):
+    """The cells of one CSV row: the values, with those the csv module would not write as :func:`_fmt` converted.
+
+    The csv module writes a float by ``repr``, None as empty and anything else by ``str``; so only a NaN (written
+    empty here) and the types outside :data:`_CSV_NATIVE` (NumPy scalars, float subclasses) need :func:`_fmt`,
+    not each of the 10,000 x 52 cells of a sweep (measured: 0.56 s of _fmt calls for its table).
+    """
+    cells = [row.get(c) for c in columns]
+    for i, v in enumerate(cells):
+        t = type(v)
+        if t is float:
+            if v != v:
+                cells[i] = ""
+        elif t not in _CSV_NATIVE:
+            cells[i] = _fmt(v)
+    return cells
+
+
 def csv_text(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
-    """``rows`` (dicts) as CSV text with the given ``columns`` (their order; a missing or None value is empty)."""
+    """``rows`` (dicts) as CSV text with the given ``columns`` (their order; a missing or None value is empty).
+
+    A float is written by ``repr`` (a NaN empty), a NumPy scalar as its Python number, anything else by ``str``.
+    """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
-    for r in rows:
-        w.writerow([_fmt(r.get(c)) for c in columns])
+    w.writerows(_cells(r, columns) for r in rows)
     return buf.getvalue()
 
 
