@@ -180,6 +180,9 @@ class _Inline:
             fut.set_exception(err)
         return fut
 
+    def release(self):
+        pass
+
     def close(self, cancel=False):
         pass
 
@@ -259,15 +262,28 @@ class _Pool:
             self._lifeline_w.close()
             raise
         self.capacity = 2 * workers
+        self._manager = None
 
     def submit(self, fn, arg):
         return self.pool.submit(fn, arg)
+
+    def release(self):
+        """Take no more tasks and let the workers exit, without waiting for them (:meth:`close` waits).
+
+        Called once every point is done: the workers finish exiting while the parent renders the results
+        (measured on a 10-point sweep: close waited 0.1-0.16 s for a worker that was still starting up).
+        """
+        # the pool's manager thread joins the workers; shutdown(wait=False) forgets it, so it is kept to be joined
+        self._manager = getattr(self.pool, "_executor_manager_thread", None)
+        self.pool.shutdown(wait=False)
 
     def close(self, cancel=False):
         try:
             if cancel:  # stop the workers now: their running tasks are not journaled
                 self._lifeline_w.close()
             self.pool.shutdown(wait=True, cancel_futures=cancel)
+            if self._manager is not None:  # released: wait for the workers now
+                self._manager.join()
         finally:
             self._lifeline_w.close()
             self._lifeline_r.close()
@@ -382,6 +398,9 @@ class _Dask:
         self.futures.add(fut)
         fut.add_done_callback(self.futures.discard)
         return fut
+
+    def release(self):
+        pass
 
     def close(self, cancel=False):
         if cancel and self.futures:  # an interrupt or an error: the cluster stops our running tasks

@@ -214,13 +214,17 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
             journal.close()
         ok = True
     finally:
-        ex.close(cancel=not ok)  # on an interrupt or an error the workers are stopped at once
-
-    rows = sweep_rows(spec, plan, records, ref_index, inputs)
-    files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
-                   time.perf_counter() - t_start)
-    written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
-    remove_journal(journal.path)
+        if not ok:
+            ex.close(cancel=True)  # on an interrupt or an error the workers are stopped at once
+    try:
+        ex.release()  # every point is done: the workers exit while the results are rendered
+        rows = sweep_rows(spec, plan, records, ref_index, inputs)
+        files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
+                       time.perf_counter() - t_start)
+        written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
+        remove_journal(journal.path)
+    finally:
+        ex.close()
     failed = _n_failed(records)
     return SweepResult(spec, tuple(records[i] for i in sorted(records)), tuple(rows), ref_index, tuple(written),
                        resumed, computed, failed, time.perf_counter() - t_start)
