@@ -120,6 +120,31 @@ def test_relative_stiffness_follows_mass_and_gravity_unless_stiffness_fixed():
     assert held.point_inputs((1,))[0].stiffness == 12_000
 
 
+def test_grid_inputs_are_the_parameters_of_each_point():
+    """SweepSpec.grid_inputs builds each point's Parameters once from the fixed values worked out once: bit for bit
+    the Parameters built directly (Krel through from_relative_stiffness, degrees through radians), and invalid ones
+    refused with Parameters' own message."""
+    from hipslip_casadi import Parameters
+    from hipslip_casadi.model import SwingLegRetraction
+
+    spec = _spec(("relative_stiffness=10,25", "landing_angle_deg=60,70", "mass=0.8m0,1.3m0"),
+                 fixed={"gravity": 5.0, "speed": 2.5, "damping": 1000.0}, damping_model="linear")
+    indices = [tuple(int(i) for i in ix) for ix in np.ndindex(*spec.shape)]
+    got = spec.grid_inputs(indices)
+    for ix, (p, speed) in zip(indices, got):
+        krel, deg, m = (a.values[i] for a, i in zip(spec.axes, ix))
+        want = Parameters.from_relative_stiffness(krel, mass=m, gravity=5.0, damping=1000.0, leg_length=1.0,
+                                                  landing_angle=math.radians(deg), damping_model="linear")
+        assert (p, speed) == (want, 2.5) and p.stiffness == want.stiffness
+        assert spec.point_inputs(ix) == (p, speed)
+    model = SwingLegRetraction()
+    swept = SweepSpec((Axis("retraction_rate", (-1.0, 2.0), model=model), parse_axis("stiffness=9000,11000")),
+                      model=model)
+    assert swept.grid_inputs([(1, 0)]) == [(Parameters(stiffness=9000.0, extra={"retraction_rate": 2.0}), 3.0)]
+    with pytest.raises(ParameterError, match=r"stiffness must be in \(0, 1e\+09\) N/m"):
+        _spec(("relative_stiffness=1e4,1e5",), fixed={"mass": 1e4}).grid_inputs([(0,), (1,)])
+
+
 def test_example_config_parses():
     cfg = load_config(EXAMPLE)
     spec = SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()), damping_model=cfg["damping_model"])
@@ -129,6 +154,35 @@ def test_example_config_parses():
 
 
 # --------------------------------------------------------------------------- results
+
+
+def _same_json(a, b):
+    """``a == b`` with the same types throughout (a tuple is not a list, an np.float64 not a float)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same_json(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same_json(x, y) for x, y in zip(a, b))
+    return a == b or (a != a and b != b)
+
+
+@pytest.mark.parametrize("backend", ["cvodes", "compiled"])
+def test_task_records_are_their_journal_lines_parsed(backend):
+    """A worker hands the parent each point's record as a dict beside its sealed line (the parent keeps the dict,
+    without parsing the line again): the dict is the line parsed, key order and types included, for a verified
+    gait and a failure."""
+    from hipslip_casadi.sweep import parse_record_line
+    from hipslip_casadi.sweep.executors import solve_task
+
+    spec = _spec(SMALL, backend=backend)
+    chain = [(0, (0, 0)), (9, (3, 0))]  # 0.5 g0 has a gait, 1.2 g0 (Krel 10) has no flight phase
+    points = [(pid, *spec.point_inputs(ix)) for pid, ix in chain]
+    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False))
+    assert [(e[0], e[1]) for e in entries] == [(0, True), (9, False)]
+    for pid, ok, t, line, rec in entries:
+        parsed = parse_record_line(line)
+        assert _same_json(rec, parsed) and parsed["solve_time"] == t and rec["id"] == pid
 
 
 def test_serial_rows_are_verified_and_complete(serial):

@@ -119,7 +119,8 @@ def solve_task(task):
     continued from the last success so far (or from the reference gait when
     there is none); one whose predecessor failed, on the compiled path, with
     :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). Returns (entries, hand-overs) with one entry (id, ok, solve
-    time, sealed journal line) per point, and the warm start (GaitResult or None,
+    time, sealed journal line, the record it seals) per point (the record as a dict too: the parent keeps it without
+    parsing the line again; it holds JSON's types only, so it equals the line parsed), and the warm start (GaitResult or None,
     its id or None) after each point of ``hand-over ids`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -152,7 +153,7 @@ def solve_task(task):
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
             rec["solve_time"] = time.perf_counter() - t0
-            entries.append((pid, gait is not None, rec["solve_time"], record_line(rec)))
+            entries.append((pid, gait is not None, rec["solve_time"], record_line(rec), rec))
             if gait is not None:
                 warm, warm_id = gait, pid
             pred_failed = gait is None
@@ -178,6 +179,9 @@ class _Inline:
         except Exception as err:  # handed to the caller through the future
             fut.set_exception(err)
         return fut
+
+    def release(self):
+        pass
 
     def close(self, cancel=False):
         pass
@@ -258,15 +262,28 @@ class _Pool:
             self._lifeline_w.close()
             raise
         self.capacity = 2 * workers
+        self._manager = None
 
     def submit(self, fn, arg):
         return self.pool.submit(fn, arg)
+
+    def release(self):
+        """Take no more tasks and let the workers exit, without waiting for them (:meth:`close` waits).
+
+        Called once every point is done: the workers finish exiting while the parent renders the results
+        (measured on a 10-point sweep: close waited 0.1-0.16 s for a worker that was still starting up).
+        """
+        # the pool's manager thread joins the workers; shutdown(wait=False) forgets it, so it is kept to be joined
+        self._manager = getattr(self.pool, "_executor_manager_thread", None)
+        self.pool.shutdown(wait=False)
 
     def close(self, cancel=False):
         try:
             if cancel:  # stop the workers now: their running tasks are not journaled
                 self._lifeline_w.close()
             self.pool.shutdown(wait=True, cancel_futures=cancel)
+            if self._manager is not None:  # released: wait for the workers now
+                self._manager.join()
         finally:
             self._lifeline_w.close()
             self._lifeline_r.close()
@@ -381,6 +398,9 @@ class _Dask:
         self.futures.add(fut)
         fut.add_done_callback(self.futures.discard)
         return fut
+
+    def release(self):
+        pass
 
     def close(self, cancel=False):
         if cancel and self.futures:  # an interrupt or an error: the cluster stops our running tasks

@@ -22,7 +22,6 @@ from .journal import (
     Journal,
     check_record,
     journal_path,
-    parse_record_line,
     remove_journal,
 )
 from .outputs import heatmap_axes, preload_outputs, render, sweep_rows
@@ -188,7 +187,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     out_dir = check_output_dir(out_dir)  # before any work: writable (a probe file), not "", not the current folder
     prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
     plan = _plan(spec)
-    inputs = {pid: spec.point_inputs(idx) for pid, idx in plan.index.items()}  # validates every point
+    inputs = dict(zip(plan.index, spec.grid_inputs(plan.index.values())))  # validates every point
     command = command if command is not None else "hipslip sweep (Python API)"
     delay = delay_from_environment()
 
@@ -215,13 +214,17 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
             journal.close()
         ok = True
     finally:
-        ex.close(cancel=not ok)  # on an interrupt or an error the workers are stopped at once
-
-    rows = sweep_rows(spec, plan, records, ref_index, inputs)
-    files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
-                   time.perf_counter() - t_start)
-    written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
-    remove_journal(journal.path)
+        if not ok:
+            ex.close(cancel=True)  # on an interrupt or an error the workers are stopped at once
+    try:
+        ex.release()  # every point is done: the workers exit while the results are rendered
+        rows = sweep_rows(spec, plan, records, ref_index, inputs)
+        files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
+                       time.perf_counter() - t_start)
+        written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
+        remove_journal(journal.path)
+    finally:
+        ex.close()
     failed = _n_failed(records)
     return SweepResult(spec, tuple(records[i] for i in sorted(records)), tuple(rows), ref_index, tuple(written),
                        resumed, computed, failed, time.perf_counter() - t_start)
@@ -325,10 +328,10 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
         if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
             raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
         journal.append_bytes(b"".join(e[3] for e in entries))
-        for pid, success, t, line in entries:
-            # parsed (its checksum checked) here, while the workers compute: at the end it was 0.44 s of
-            # the parent's serial tail on the 10,000-point sweep
-            records[pid] = parse_record_line(line)
+        for pid, success, t, _line, rec in entries:
+            # the record the worker sealed into the line, as a dict: parsing the line again cost the parent 22 us a
+            # point (the JSON decode and the checksum of bytes it has just been handed)
+            records[pid] = rec
             computed += 1
             time_sum += t
             n_failed += not success
