@@ -37,6 +37,7 @@ __all__ = [
     "METABOLIC_UNCERTAINTY",
     "REGRESSION_SLOPE",
     "REGRESSION_INTERCEPT",
+    "REGRESSION_R_SQUARED",
     "EXPERIMENTAL_BODY_WEIGHT_SHARE",
     "REDUCED_WEIGHT_CONDITIONS",
     "ADDED_WEIGHT_AND_MASS_CONDITIONS",
@@ -57,6 +58,7 @@ METABOLIC_UNCERTAINTY = f"mean ± s.e.m., n = {RUNNERS} runners"
 #: = 0.73 x %BW + 26.18 (R^2 = 0.88).
 REGRESSION_SLOPE = 0.73
 REGRESSION_INTERCEPT = 26.18
+REGRESSION_R_SQUARED = 0.88
 #: Teunissen et al.'s own estimate of the share of the metabolic cost for supporting body weight
 #: (%, value and spread as the paper's section 4.2 quotes them).
 EXPERIMENTAL_BODY_WEIGHT_SHARE = (73.8, 6.1)

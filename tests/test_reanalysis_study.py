@@ -134,3 +134,23 @@ def test_study_bands_are_linearised_sensitivities(study):
         ratio = float(b["spread_sd_percent"]) / float(b["calibration_se_percent"])
         assert ratio == pytest.approx(reanalysis.STIFFNESS_SPREAD * k / se, rel=1e-9)
     assert all(math.isfinite(float(c["linearised_sd_percent"])) for c in _csv(study / "band_check.csv"))
+
+
+def test_report_says_of_the_band_check_what_its_table_shows(study):
+    """The sentence on the bands' curvature is decided by band_check.csv's numbers (not stated whatever they are)."""
+    from hipslip_studies.reanalysis.report_calibration import CURVED_STEP_ASYMMETRY
+
+    text = (study / "report.md").read_text()
+    checks = _csv(study / "band_check.csv")
+    if not checks:
+        pytest.skip("no band check in this configuration")
+
+    def lopsided(c):
+        m, p, lin = (float(c[k]) for k in ("minus_one_sd_percent", "plus_one_sd_percent", "linear_step_percent"))
+        return abs(abs(m) - abs(p)) / abs(lin)
+
+    worst = max(checks, key=lopsided)
+    curved = "the response is curved, most at " in text
+    assert curved == (lopsided(worst) > CURVED_STEP_ASYMMETRY)
+    assert curved != ("the response is close to linear" in text)
+    assert f"{float(worst['minus_one_sd_percent']):+.2f} / {float(worst['plus_one_sd_percent']):+.2f} points" in text

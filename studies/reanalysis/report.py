@@ -8,7 +8,12 @@ from __future__ import annotations
 from typing import List
 
 from hipslip_casadi.calibration import metabolic_target
-from hipslip_casadi.datasets import METABOLIC_UNCERTAINTY, REGRESSION_INTERCEPT, REGRESSION_SLOPE
+from hipslip_casadi.datasets import (
+    METABOLIC_UNCERTAINTY,
+    REGRESSION_INTERCEPT,
+    REGRESSION_R_SQUARED,
+    REGRESSION_SLOPE,
+)
 from hipslip_casadi.study import provenance_markdown
 from hipslip_studies.teunissen2007 import (
     EXPERIMENTAL_BODY_WEIGHT_SHARE,
@@ -59,11 +64,11 @@ def _normalisation_section(res: Results) -> List[str]:
     exp_slope = next(r["metabolic_slope"] for r in sm if r["figure"] == "fig3")
     lines += ["", f"Slope against % body weight (Fig. 3): the metabolic means give {exp_slope:.3f} %/%BW, "
               f"Teunissen et al.'s rolling-trolley regression {REGRESSION_SLOPE:g} (intercept "
-              f"{REGRESSION_INTERCEPT:g}, R² = 0.88). The model's:", ""]
+              f"{REGRESSION_INTERCEPT:g}, R² = {REGRESSION_R_SQUARED:g}). The model's:", ""]
     for n in res.config.normalisations:
         f3 = [r for r in sm if r["figure"] == "fig3" and r["normalisation"] == n and r["torque_model"] == "constant"]
         lines.append(f"- {n}: " + ", ".join(f"{r['setting']} {r['slope']:.3f} ({r['slope'] / REGRESSION_SLOPE:.2f} "
-                                             f"x 0.73)" for r in f3) + ".")
+                                             f"x {REGRESSION_SLOPE:g})" for r in f3) + ".")
     lines += ["", "### Which of the paper's conclusions survive", "",
               "A conclusion *holds* when it is true of every setting it names, *partly* when of some, *fails* when "
               "of none. The overall conclusion holds when some Krel setting follows all three figures while "

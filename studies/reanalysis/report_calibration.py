@@ -7,10 +7,13 @@ from __future__ import annotations
 import math
 from typing import List, Mapping
 
+from hipslip_casadi import Parameters
 from hipslip_casadi.calibration import (
     CHI2_95,
+    FREE_PARAMETERS,
     MECHANICS_ASSUMED_SE,
     MIN_P_VALUE,
+    VERIFY_TOLERANCE,
     Z95,
     CalibrationResult,
     metabolic_target,
@@ -21,6 +24,11 @@ from hipslip_studies import teunissen2007
 from .bands import BAND_CHECK_CONDITIONS, STIFFNESS_SPREAD
 from .calibration import SYNTHETIC, best, start_agreement
 from .config import Results
+
+
+#: The report calls the band's response curved when its -1 and +1 s.d. steps differ by more than this fraction
+#: of the linear step.
+CURVED_STEP_ASYMMETRY = 0.05
 
 
 def _fmt_values(values: Mapping[str, float]) -> str:
@@ -53,16 +61,24 @@ def _edge(v, sign, end):
     return f"{v:.2f}" if math.isfinite(v) else f"{sign} {end:.2f}"
 
 
+def _search_box() -> str:
+    """The calibration's search box as the report states it (from ``calibration.FREE_PARAMETERS``)."""
+    k, c, b = (FREE_PARAMETERS[n] for n in ("relative_stiffness", "damping", "landing_angle"))
+    return (f"Krel {k.low:g}-{k.high:g}, c {c.low:,.0f}-{c.high:,.0f} Ns/m², beta {math.degrees(b.low):.0f}-"
+            f"{math.degrees(b.high):.0f} deg")
+
+
 def calibration_section(res: Results) -> List[str]:
     lines = ["## 4. Calibration to the metabolic data (exact gradients)", "",
              "Weighted least squares, chi² = Σ ((model − mean) / s.e.m.)² over the nine conditions other than "
              "100/100 (`hipslip_casadi.calibration.calibrate`): the model's % work at shared parameters (Krel: "
              "k = m g Krel / l0 in every condition; or one k), gradients from the implicit-function-theorem "
              "sensitivities through every gait solve (no finite differences), Levenberg-Marquardt. Parameters not "
-             f"fitted are the paper's (c = {teunissen2007.DAMPING:,.0f} Ns/m², beta = 65 deg). Every optimum is "
-             "re-solved by a continuation of its own and must give the same predictions (to 1e-6 points). The 95% "
-             "intervals are ± 1.96 Gauss-Newton standard errors with the s.e.m. as the data's uncertainty.", ""]
-    lines += ["A best fit on the edge of the search box (Krel 2-200, c 1,000-100,000 Ns/m², beta 50-80 deg) or "
+             f"fitted are the paper's (c = {teunissen2007.DAMPING:,.0f} Ns/m², beta = "
+             f"{Parameters().landing_angle_deg:g} deg). Every optimum is re-solved by a continuation of its own and "
+             f"must give the same predictions (to {VERIFY_TOLERANCE:g} points). The 95% intervals are ± {Z95:.2f} "
+             "Gauss-Newton standard errors with the s.e.m. as the data's uncertainty.", ""]
+    lines += [f"A best fit on the edge of the search box ({_search_box()}) or "
               f"one that misses the data by far more than their s.e.m. (chi² test p < {MIN_P_VALUE:g}) is not a fit: "
               "`calibrate` raises `TargetOutOfReachError`, and the table gives its best point (in italics) and "
               "why.", "",
@@ -106,7 +122,7 @@ def calibration_section(res: Results) -> List[str]:
                   "chi² with Krel held and the other free parameters re-fitted (re-solved gaits), beside the "
                   "Gauss-Newton interval (`profile.csv`, `profile.png`):", "",
                   "| normalisation | fit | Krel | Gauss-Newton 95% | same, widened by the reduced chi² | profile 95% "
-                  "(chi² − min ≤ 3.84) | reduced chi² |", "|---|---|---|---|---|---|---|"]
+                  f"(chi² − min ≤ {CHI2_95:.2f}) | reduced chi² |", "|---|---|---|---|---|---|---|"]
         for n, label, r, prof in res.profiles:
             k = r.values["relative_stiffness"]
             lo, hi = r.confidence_intervals["relative_stiffness"]
@@ -117,7 +133,8 @@ def calibration_section(res: Results) -> List[str]:
             lines.append(f"| {n} | {label} | {k:.2f} | {lo:.2f}-{hi:.2f} | {k - w:.2f}-{k + w:.2f} | "
                          f"{_edge(plo, '<', scanned[0])} to {_edge(phi, '>', scanned[1])} | {r.reduced_chi_square:.2f} |")
         lines += ["", "Where the profile is not reached on a side within the scanned range, the table gives the "
-                  "range's end (chi² − min stays below 3.84 there). Where the reduced chi² is far above 1 the model "
+                  f"range's end (chi² − min stays below {CHI2_95:.2f} there). Where the reduced chi² is far above 1 "
+                  "the model "
                   "misses the data by more than their s.e.m., and neither interval says more than where the "
                   "least-bad fit lies.", ""]
     if res.beta_rows:
@@ -130,11 +147,14 @@ def calibration_section(res: Results) -> List[str]:
         ok = [b for b in res.beta_rows if math.isfinite(b["chi_square"])]
         if ok:
             lo, hi = min(ok, key=lambda b: b["chi_square"]), max(ok, key=lambda b: b["chi_square"])
+            change = hi["chi_square"] - lo["chi_square"]
+            verdict = (f"less than the {CHI2_95:.2f} of a 95% interval: the metabolic data do not determine beta "
+                       "together with Krel and c" if change < CHI2_95 else
+                       f"not less than the {CHI2_95:.2f} of a 95% interval: the metabolic data constrain beta "
+                       "together with Krel and c")
             lines += ["", f"Over beta = {min(b['landing_angle_deg'] for b in ok):g}-"
-                      f"{max(b['landing_angle_deg'] for b in ok):g} deg chi² changes by "
-                      f"{hi['chi_square'] - lo['chi_square']:.2f} (lowest at {lo['landing_angle_deg']:g} deg), less "
-                      f"than the {CHI2_95:.2f} of a 95% interval: the metabolic data do not determine beta "
-                      "together with Krel and c.", ""]
+                      f"{max(b['landing_angle_deg'] for b in ok):g} deg chi² changes by {change:.2f} (lowest at "
+                      f"{lo['landing_angle_deg']:g} deg), {verdict}.", ""]
     if res.mech_fits:
         lines += ["### Fit to the mechanics", "",
                   "Where the mechanics findings are quantitative: contact and aerial time at 100% of normal at "
@@ -181,12 +201,21 @@ def bands_section(res: Results) -> List[str]:
                      f"{c['ratio']:.2f} | ±{abs(c['linear_step_percent']):.2f} / {c['minus_one_sd_percent']:+.2f} / "
                      f"{c['plus_one_sd_percent']:+.2f} |")
     worst = max(res.band_checks, key=lambda c: abs(c["ratio"] - 1.0))
-    asym = max(res.band_checks, key=lambda c: abs(abs(c["minus_one_sd_percent"]) - abs(c["plus_one_sd_percent"])))
+
+    def lopsidedness(c: Mapping[str, float]) -> float:  # how much the -1 and +1 s.d. steps differ, per linear step
+        return abs(abs(c["minus_one_sd_percent"]) - abs(c["plus_one_sd_percent"])) / abs(c["linear_step_percent"])
+
+    asym = max(res.band_checks, key=lopsidedness)
+    lopsided = lopsidedness(asym)
+    steps = (f"{asym['condition']} ({asym['source']}: {asym['minus_one_sd_percent']:+.2f} / "
+             f"{asym['plus_one_sd_percent']:+.2f} points for −1 / +1 s.d. against ±{abs(asym['linear_step_percent']):.2f} "
+             "linear)")
+    curved = (f"the response is curved, most at {steps}, so the tails of a sampled distribution are wider on one "
+              "side than the linear band says" if lopsided > CURVED_STEP_ASYMMETRY else
+              f"the response is close to linear: the two ±1 s.d. steps differ by at most {100 * lopsided:.0f}% of the "
+              f"linear one, at {steps}")
     lines += ["", f"The linearised band is within {100 * abs(worst['ratio'] - 1):.0f}% of the sampled one (worst: "
-              f"{worst['source']}, {worst['condition']}); the response is curved, most at {asym['condition']} "
-              f"({asym['source']}: {asym['minus_one_sd_percent']:+.2f} / {asym['plus_one_sd_percent']:+.2f} points for "
-              f"−1 / +1 s.d. against ±{abs(asym['linear_step_percent']):.2f} linear), so the tails of a sampled "
-              "distribution are wider on one side than the linear band says.", ""]
+              f"{worst['source']}, {worst['condition']}); {curved}.", ""]
     for n, (label, r) in res.band_fits.items():
         rows = [b for b in res.band_rows if b["normalisation"] == n]
         widest = max(rows, key=lambda b: b["spread_sd_percent"])
