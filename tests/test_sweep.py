@@ -629,3 +629,21 @@ def test_axis_rejects_bad_values():
         Axis("leg_length", (1.0, 200.0))
     with pytest.raises(ParameterError, match="needs 1 to 10000 grid values, got 0"):
         Axis("mass", ())
+
+
+@pytest.mark.parametrize("key, value, expected_deg", [("landing_angle_deg", 60, 60.0), ("beta_deg", 60, 60.0),
+                                                      ("beta", math.radians(70.0), 70.0)])
+def test_a_config_fixes_the_landing_angle_by_any_of_its_names(key, value, expected_deg, tmp_path):
+    """A config's [fixed] landing angle (in degrees or rad, by its name or an alias) overrides the command line's,
+    converted once, by SweepSpec (an alias used to collide with the command line's value: 'given twice')."""
+    import argparse
+
+    from hipslip_casadi.commands import sweep as sweep_command
+
+    path = tmp_path / "s.toml"
+    path.write_text(f"[fixed]\n{key} = {value!r}\n[grid]\nrelative_stiffness = '15:25:3'\n")
+    parser = argparse.ArgumentParser()
+    sweep_command.add_arguments(parser)
+    spec, _, _ = sweep_command.build_spec(parser.parse_args(["--config", str(path), "--landing-angle-deg", "65"]))
+    (params, _), = spec.grid_inputs([(0,)])
+    assert math.degrees(params.landing_angle) == pytest.approx(expected_deg, abs=1e-12)

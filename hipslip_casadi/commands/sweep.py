@@ -18,7 +18,7 @@ import argparse
 import sys
 
 from ..exceptions import ParameterError
-from ..validation import check_count, check_real
+from ..validation import check_count
 
 DEFAULT_OUT = "results/sweep"
 
@@ -117,7 +117,6 @@ def build_spec(args):
     args : argparse.Namespace
         The parsed options of :func:`add_arguments`.
     """
-    import math
 
     from ..sweep import SweepSpec, load_config, parse_assignments, parse_axis
     from .arguments import gait_inputs
@@ -137,14 +136,12 @@ def build_spec(args):
     if args.config is not None:
         cfg = load_config(args.config)
         axes = cfg["axes"]
-        file_fixed = dict(cfg["fixed"])
-        if "landing_angle_deg" in file_fixed:
-            file_fixed["landing_angle"] = math.radians(
-                check_real("landing_angle_deg", file_fixed.pop("landing_angle_deg"), "deg", low=0.0, high=90.0,
-                           text=True))
-        if "stiffness" in file_fixed or "relative_stiffness" in file_fixed:
-            fixed.pop("stiffness", None)
-            fixed.pop("relative_stiffness", None)
+        file_fixed = dict(cfg["fixed"])  # as written (SweepSpec converts and checks them, landing_angle_deg too)
+        overridden = {"landing_angle" if n == "landing_angle_deg" else n for n in file_fixed}  # canonical names
+        if overridden & {"stiffness", "relative_stiffness"}:
+            overridden |= {"stiffness", "relative_stiffness"}
+        for name in overridden:  # the command line's value of a parameter the file fixes
+            fixed.pop(name, None)
         fixed.update(file_fixed)
         damping_model = cfg.get("damping_model", damping_model)
         backend = cfg.get("backend", backend)
