@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
+from .backends import BACKENDS
 from .exceptions import GaitNotFoundError, ParameterError, ReferenceMismatchError
 from .parameters import Parameters
 from .schema import parameters_from_record
@@ -56,7 +57,6 @@ DEFAULT_TOLERANCES: Dict[str, Dict[str, float]] = {
     "max_multiplier": {"abs": 1e-6},
 }
 
-BACKENDS = ("cvodes", "compiled")
 
 
 @dataclass

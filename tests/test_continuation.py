@@ -240,6 +240,21 @@ def _run(capsys, *args):
     return code, out, err
 
 
+def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path):
+    """hipslip continue --backend compiled: the family on the generated-code stance, every point verified by the
+    compiled check; its end gait is the CVODES one within the backends' agreement (1e-7 in the torque)."""
+    code, out, err = _run(capsys, "--parameter", "speed", "--to", "3.1", "--backend", "compiled", "--out", "fam")
+    assert code == 0, err
+    with open(tmp_path / "fam" / "continuation.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert float(rows[-1]["speed"]) == pytest.approx(3.1, abs=1e-12)
+    assert all(float(r["residual"]) <= 1e-9 for r in rows)
+    ref = solve_gait(Parameters(), 3.1)
+    assert float(rows[-1]["torque"]) == pytest.approx(ref.torque, rel=1e-7)
+    code, _, err = _run(capsys, "--parameter", "speed", "--to", "3.1", "--backend", "fast", "--out", "x")
+    assert code == 2 and "--backend must be one of cvodes, compiled, got 'fast'" in err
+    assert not (tmp_path / "x").exists()
+
 def test_cli_writes_csv_plot_summary(capsys, tmp_path):
     code, out, err = _run(capsys, "--parameter", "landing-angle-deg", "--to", "66", "--points", "30",
                           "--out", "fam")

@@ -12,11 +12,12 @@ import sys
 import time
 from typing import Any, Callable, Dict, Optional, TextIO, Tuple
 
+from ..backends import BACKENDS
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters, check_range
-from ..validation import check_real
+from ..validation import check_choice, check_real
 
-__all__ = ["add_gait_arguments", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
+__all__ = ["add_gait_arguments", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
            "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "PROGRESS",
            "ProgressState", "PROGRESS_INTERVAL", "LOGGER"]
 
@@ -71,6 +72,35 @@ def add_output_arguments(parser: argparse.ArgumentParser, default: Optional[str]
     parser.add_argument("--out", metavar="DIR", default=default, help=f"output folder of the {what} ({where})")
     parser.add_argument("--force", action="store_true",
                         help="replace the results in a non-empty --out (without it a non-empty folder is refused)")
+
+
+def add_backend_argument(parser: argparse.ArgumentParser, default: Optional[str] = "cvodes",
+                         what: str = "") -> None:
+    """Add ``--backend`` (one of :data:`hipslip_casadi.backends.BACKENDS`, checked by :func:`backend_choice`).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subparser.
+    default : str or None
+        Default ``"cvodes"``; None: the command decides, and ``what`` says how in the help.
+    what : str
+        The default in the help's words when ``default`` is None.
+    """
+    parser.add_argument("--backend", default=default, metavar="NAME",
+                        help=f"{' or '.join(BACKENDS)}: cvodes the reference, compiled generated C code (~30x "
+                             f"faster, needs gcc); default {what or default}")
+
+
+def backend_choice(value: str) -> str:
+    """``--backend``'s value, one of :data:`hipslip_casadi.backends.BACKENDS` (ParameterError otherwise).
+
+    Parameters
+    ----------
+    value : str
+        The option's text.
+    """
+    return check_choice("--backend", value, BACKENDS)
 
 
 def add_json_argument(parser: argparse.ArgumentParser, kind: str) -> None:

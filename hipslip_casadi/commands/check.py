@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 
-from .arguments import add_json_argument, command_line, print_json
+from .arguments import add_backend_argument, add_json_argument, backend_choice, command_line, print_json
 
 __all__ = ["add_arguments", "run"]
 
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="JSON files of gaits (hipslip solve --json, or a reference file with tolerances)")
     parser.add_argument("--name", metavar="NAME", action="append", default=None,
                         help="check only the gait of this name (repeat for more)")
-    parser.add_argument("--backend", default="cvodes", help="cvodes (the reference, default) or compiled")
+    add_backend_argument(parser)
     parser.add_argument("--update", action="store_true",
                         help="rewrite each file (atomically) with the values computed now; exit 0")
     add_json_argument(parser, "check")
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     """
     from ..testing import check_files, raise_if_moved
 
-    results = check_files(args.files, names=args.name, backend=args.backend, update=args.update,
+    results = check_files(args.files, names=args.name, backend=backend_choice(args.backend), update=args.update,
                           command=command_line(args))
     ok = all(r.ok for r in results)
     if args.json:

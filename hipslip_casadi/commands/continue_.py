@@ -3,7 +3,8 @@
     hipslip continue --parameter speed --to 1.5 --stiffness 15000 --out results/continuation-example
 
 Starts from ``solve_gait(params, speed)`` for the gait options (as for
-``hipslip solve``), follows the family with
+``hipslip solve``; with ``--backend compiled`` from ``solve_gait_fast`` and on
+the compiled backend throughout), follows the family with
 :func:`hipslip_casadi.continuation.continue_gait` and writes, atomically and
 only after every gait is verified, ``continuation.csv`` (one row per point and
 per located special point), ``bifurcation.png`` (torque and positive work
@@ -62,13 +63,14 @@ def add_arguments(parser):
     parser : argparse.ArgumentParser
         The ``hipslip continue`` subparser the options are added to.
     """
-    from .arguments import add_gait_arguments, add_json_argument, add_output_arguments
+    from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, add_output_arguments
 
     parser.add_argument("--parameter", metavar="NAME", required=True,
                         help=f"continuation parameter: one of {', '.join(CLI_PARAMETERS)}")
     parser.add_argument("--to", metavar="VALUE", required=True,
                         help="end value of the parameter (its CLI unit: m/s, m/s^2, kg, N/m, -, Ns/m^2, deg, m)")
     add_gait_arguments(parser)
+    add_backend_argument(parser)
     parser.add_argument("--points", metavar="N", default="200",
                         help=f"largest number of points, 2-{MAX_POINTS} (default 200)")
     parser.add_argument("--step", metavar="DS", default=None,
@@ -110,10 +112,9 @@ def run(args):
     args : argparse.Namespace
         The parsed options of :func:`add_arguments`.
     """
-    from ..backends.cvodes import solve_gait
     from ..schema import parameters_record
     from ..study import provenance
-    from .arguments import command_line, gait_inputs, print_json
+    from .arguments import backend_choice, command_line, gait_inputs, print_json
 
     key = _cli_parameter(args.parameter)
     name, factor, cli_unit, column = CLI_PARAMETERS[key]
@@ -123,11 +124,21 @@ def run(args):
     points = check_count("points", args.points, 2, MAX_POINTS, text=True)
     step = None if args.step is None else check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0,
                                                      text=True)
-    options = ContinuationOptions()
+    backend = backend_choice(args.backend)
+    if backend == "cvodes":
+        from ..backends.cvodes import SolverOptions, solve_gait
+
+        solver = SolverOptions()
+    else:
+        from ..backends.compiled import FastOptions
+        from ..backends.compiled import solve_gait_fast as solve_gait
+
+        solver = FastOptions()
+    options = ContinuationOptions(solver=solver)
     if args.max_step is not None:
         max_step = check_real("max_step", args.max_step, "(scaled arclength)", low=options.min_step, high=1.0,
                               text=True)
-        options = ContinuationOptions(max_step=max_step)
+        options = ContinuationOptions(max_step=max_step, solver=solver)
     if step is not None and step > options.max_step:  # continue_gait checks it too, but only after the start solve
         raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise --max-step "
                              "or lower --step")

@@ -7,7 +7,7 @@ import math
 
 from ..exceptions import ParameterError
 from ..validation import check_choice
-from .arguments import add_gait_arguments, add_json_argument, gait_inputs, print_json
+from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, backend_choice, gait_inputs, print_json
 
 __all__ = ["add_arguments", "run"]
 
@@ -21,8 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         The ``hipslip solve`` subparser the options are added to.
     """
     add_gait_arguments(parser)
-    parser.add_argument("--backend", default="cvodes",
-                        help="cvodes (the reference, default) or compiled (generated C code, ~30x faster)")
+    add_backend_argument(parser)
     parser.add_argument("--method", default=None,
                         help="how the CVODES backend solves: newton (default; Broyden updates between exact "
                              "Jacobians), kinsol, or ipopt (the equations as a bounded feasibility problem: "
@@ -60,20 +59,19 @@ def run(args: argparse.Namespace) -> int:
         The parsed options of :func:`add_arguments`.
     """
     params, speed = gait_inputs(args)
-    if args.method is not None and args.backend != "cvodes":
-        raise ParameterError(f"--method applies to the cvodes backend only, not to {args.backend!r}")
-    if args.backend == "cvodes":
+    backend = backend_choice(args.backend)
+    if args.method is not None and backend != "cvodes":
+        raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
+    if backend == "cvodes":
         from ..backends.cvodes import METHODS, SolverOptions, solve_gait
 
         if args.method is not None:
             check_choice("--method", args.method, METHODS)
         gait = solve_gait(params, speed, options=None if args.method is None else SolverOptions(method=args.method))
-    elif args.backend == "compiled":
+    else:
         from ..backends.compiled import solve_gait_fast
 
         gait = solve_gait_fast(params, speed)
-    else:
-        raise ParameterError(f"backend must be one of cvodes, compiled, got {args.backend!r}")
     if args.json:
         print_json("gait", gait.to_dict(), args)
     else:

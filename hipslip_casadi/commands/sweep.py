@@ -79,7 +79,7 @@ def add_arguments(parser):
     parser : argparse.ArgumentParser
         The ``hipslip sweep`` subparser the options (and its description and epilog) are added to.
     """
-    from .arguments import add_gait_arguments, add_json_argument, add_output_arguments
+    from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, add_output_arguments
 
     parser.description = DESCRIPTION
     parser.epilog = EPILOG
@@ -99,8 +99,7 @@ def add_arguments(parser):
     out.add_argument("--workers", metavar="N", default="1", help="worker processes (default 1: this process)")
     out.add_argument("--scheduler", metavar="ADDRESS", default=None,
                      help="run on a dask.distributed cluster (tcp://host:8786); needs the dask extra")
-    out.add_argument("--backend", default=None,
-                     help="cvodes (default, the reference) or compiled (the generated-code fast path)")
+    add_backend_argument(out, None, "the config's backend, else cvodes")
     add_output_arguments(out, DEFAULT_OUT, "sweep")
     add_json_argument(out, "sweep")
 
@@ -119,7 +118,7 @@ def build_spec(args):
     """
 
     from ..sweep import SweepSpec, load_config, parse_assignments, parse_axis
-    from .arguments import gait_inputs
+    from .arguments import backend_choice, gait_inputs
 
     if args.config is not None and args.grid:
         raise ParameterError("give the grid either with --grid or in --config, not both")
@@ -150,7 +149,7 @@ def build_spec(args):
     else:
         axes = [parse_axis(g) for g in args.grid]
     if args.backend is not None:
-        backend = args.backend
+        backend = backend_choice(args.backend)
     if args.reference is not None:
         reference = parse_assignments(args.reference, "reference")
     if args.heatmap is not None:

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..backends import BACKENDS
 from ..exceptions import ParameterError
 from ..gait.equations import equations_for
 from ..model import check_model, default_model
@@ -37,8 +38,6 @@ _SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass
 #: Largest number of values on one axis and of points in one sweep.
 MAX_AXIS_VALUES = 10_000
 MAX_POINTS = 250_000  # the journal and the rows are held in memory (~3 kB a point)
-#: Solver backends: the CVODES reference path and the compiled fast path (hipslip_casadi.backends.compiled).
-BACKENDS = ("cvodes", "compiled")
 #: Version of the journal layout; part of :meth:`SweepSpec.spec_hash`.
 JOURNAL_FORMAT = 2  # 2: every line sealed with its SHA-256
 
