@@ -66,8 +66,8 @@ from ...model import GaitModel
 from ...parameters import DAMPING_MODELS
 from ...quiet import captured_stderr
 from ...validation import check_choice, check_instance
-from .codegen import generate_source
 from .check import StepDoubling, step_doubling_name, step_doubling_of
+from .codegen import generate_source
 from .dense import DenseSummary, summary_name, summary_of
 from .options import CACHE_ENV, FastOptions
 from .statement import DETAIL_OUTPUTS, function_suffix
