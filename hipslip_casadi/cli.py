@@ -25,7 +25,6 @@ of studies and sweeps) goes through the ``hipslip_casadi`` logger to stderr:
 from __future__ import annotations
 
 import argparse
-import difflib
 import logging
 import os
 import re
@@ -46,6 +45,7 @@ from .exceptions import (
 )
 from .interrupts import check_interrupted, exit_code, handle_signals
 from .quiet import release_stderr
+from .validation import did_you_mean
 
 __all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES"]
 
@@ -163,9 +163,8 @@ def _run(argv):
     if command is None:
         unknown = next((arg for arg in argv if not arg.startswith("-")), None)
         if unknown is not None:
-            close = difflib.get_close_matches(unknown, list(COMMANDS), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise _UsageError(f"unknown command {unknown!r}: one of {', '.join(COMMANDS)}{hint}")
+            raise _UsageError(f"unknown command {unknown!r}: one of {', '.join(COMMANDS)}"
+                              f"{did_you_mean(unknown, COMMANDS)}")
     a = parser.parse_args(argv)
     a.argv = argv
     LOGGER.setLevel(logging.WARNING if a.quiet else logging.DEBUG if a.verbose else logging.INFO)

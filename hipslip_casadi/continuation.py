@@ -34,7 +34,6 @@ damping (which may be zero), so every coordinate measures a relative change.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import math
 import time
@@ -57,7 +56,7 @@ from .model import GaitModel, check_model, default_model
 from .parameters import PARAMETER_RANGES, Parameters
 from .quiet import captured_stderr
 from .schema import multiplier_record
-from .validation import check_bool, check_instance, check_int, check_real
+from .validation import check_bool, check_instance, check_int, check_real, did_you_mean
 
 __all__ = [
     "PARAMETERS",
@@ -119,13 +118,8 @@ SPECIAL_TYPES = (
 def _check_parameter_name(name, model=None):
     names = continuation_parameters(model)
     if not isinstance(name, str) or name not in names:
-        valid = ", ".join(names)
-        hint = ""
-        if isinstance(name, str):
-            close = difflib.get_close_matches(name.replace("-", "_").lower(), list(names), n=1)
-            if close:
-                hint = f" (did you mean {close[0]!r}?)"
-        raise ParameterError(f"parameter must be one of {valid}; got {name!r}{hint}")
+        hint = did_you_mean(name.replace("-", "_").lower(), names) if isinstance(name, str) else ""
+        raise ParameterError(f"parameter must be one of {', '.join(names)}; got {name!r}{hint}")
     return name
 
 

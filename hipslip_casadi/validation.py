@@ -9,6 +9,7 @@ where the caller says so (``text=True``: command-line and configuration values).
 
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
 from typing import Any, Iterable, Optional, Tuple, Type, TypeVar, Union
@@ -24,6 +25,7 @@ __all__ = [
     "check_instance",
     "check_count",
     "range_text",
+    "did_you_mean",
 ]
 
 T = TypeVar("T")
@@ -200,6 +202,22 @@ def check_choice(name: str, value: Any, choices: Iterable[str]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise ParameterError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
     return value
+
+
+def did_you_mean(text: Any, choices: Iterable[str]) -> str:
+    """`` (did you mean 'X'?)`` for the choice closest to ``text`` (difflib's), or ``""`` when none is close.
+
+    Parameters
+    ----------
+    text : object
+        What was given (no hint unless a str).
+    choices : iterable of str
+        The accepted names.
+    """
+    if not isinstance(text, str):
+        return ""
+    close = difflib.get_close_matches(text, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def check_instance(name: str, value: Any, kind: Union[Type[T], Tuple[type, ...]], what: str = "") -> T:

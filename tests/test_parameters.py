@@ -72,3 +72,13 @@ def test_relative_stiffness_errors():
 
 def test_zero_damping_is_allowed():
     assert Parameters(damping=0.0).damping == 0.0
+
+
+def test_did_you_mean_names_the_closest_choice_only_when_one_is_close():
+    from hipslip_casadi.validation import did_you_mean
+
+    names = ("stiffness", "relative_stiffness", "mass")
+    assert did_you_mean("stifness", names) == " (did you mean 'stiffness'?)"
+    assert did_you_mean("relative_stifness", names) == " (did you mean 'relative_stiffness'?)"
+    assert did_you_mean("colour", names) == ""
+    assert did_you_mean(3.0, names) == ""  # not text: no hint

@@ -19,7 +19,6 @@ and the command exits 1 with one line saying where it stopped and why.
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 
@@ -35,7 +34,7 @@ from ..exceptions import HipSlipError, IncompleteResultError, ParameterError
 from ..gait.options import GaitOptions
 from ..io import check_new_output, csv_text, figure_png_bytes, json_text, write_files
 from ..presentation import bifurcation_figure
-from ..validation import check_count, check_real
+from ..validation import check_count, check_real, did_you_mean
 
 #: CLI parameter names -> (Python parameter, factor from CLI units to SI, CLI unit, column name).
 CLI_PARAMETERS = {
@@ -86,9 +85,8 @@ def _cli_parameter(text):
     if key == "landing-angle":
         raise ParameterError("parameter landing-angle is given in degrees on the command line: use landing-angle-deg")
     if key not in CLI_PARAMETERS:
-        close = difflib.get_close_matches(key, list(CLI_PARAMETERS), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ParameterError(f"parameter must be one of {', '.join(CLI_PARAMETERS)}; got {text!r}{hint}")
+        raise ParameterError(f"parameter must be one of {', '.join(CLI_PARAMETERS)}; got {text!r}"
+                             f"{did_you_mean(key, CLI_PARAMETERS)}")
     return key
 
 

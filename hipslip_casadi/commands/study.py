@@ -8,10 +8,10 @@ Writes the study's tables, figures and report into ``--out`` (default
 from __future__ import annotations
 
 import argparse
-import difflib
 
 from ..exceptions import ParameterError
 from ..io import check_new_output
+from ..validation import did_you_mean
 from .arguments import add_json_argument, add_output_arguments, command_line, print_json, progress_printer
 
 __all__ = ["add_arguments", "run"]
@@ -43,9 +43,8 @@ def run(args: argparse.Namespace) -> int:
     from hipslip_studies import STUDIES, load
 
     if args.name not in STUDIES:
-        close = difflib.get_close_matches(args.name, list(STUDIES), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ParameterError(f"study name must be one of {', '.join(STUDIES)}, got {args.name!r}{hint}")
+        raise ParameterError(f"study name must be one of {', '.join(STUDIES)}, got {args.name!r}"
+                             f"{did_you_mean(args.name, STUDIES)}")
     out = args.out if args.out not in (None, "results/NAME") else f"results/{args.name}"
     check_new_output(out, force=args.force)  # before hours of work, not after
     files = load(args.name).run(out, progress=progress_printer(), command=command_line(args))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
@@ -25,7 +24,7 @@ from ..parameters import (
     check_speed,
     stiffness_from_relative,
 )
-from ..validation import check_real
+from ..validation import check_real, did_you_mean
 
 #: Sweepable parameters: name -> (unit, low, high, low_open). Ranges are those of :class:`Parameters`.
 AXES = {**{name: PARAMETER_RANGES[name] for name in ("mass", "gravity", "stiffness", "relative_stiffness", "damping")},
@@ -66,9 +65,8 @@ def canonical_name(text, model=None):
     key = str(text).strip().lower().replace("-", "_")
     key = _ALIASES.get(key, key)
     if key not in names:
-        close = difflib.get_close_matches(key, list(names), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ParameterError(f"parameter must be one of {', '.join(names)}; got {str(text)!r}{hint}")
+        raise ParameterError(f"parameter must be one of {', '.join(names)}; got {str(text)!r}"
+                             f"{did_you_mean(key, names)}")
     return key
 
 
