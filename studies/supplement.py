@@ -12,10 +12,10 @@ import math
 
 from matplotlib.figure import Figure
 
-from hipslip_casadi import GaitNotFoundError, get_stride_map, solve_gait
-from hipslip_casadi.quiet import captured_stderr
+from hipslip_casadi import GaitNotFoundError
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import PRINT_WIDTH, percent_work_figure, series_kwargs, setting_label, styled
+from hipslip_casadi.simulation import stance_forces
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies import teunissen2007
 
@@ -108,18 +108,23 @@ def percent_work_figures(rows):
 
 
 @styled
-def force_shape_figure(*, options=None):
-    """Vertical and horizontal ground force over stance, bilinear (c = 20,000) vs linear damping, nominal 100/100."""
+def force_shape_figure(variants):
+    """Vertical and horizontal ground force over stance, bilinear (c = 20,000) vs linear damping, nominal 100/100.
+
+    Parameters
+    ----------
+    variants : dict
+        :func:`solve_variants`' gaits (their 100/100 gaits are drawn; a variant without one raises its error).
+    """
     fig = Figure(figsize=(PRINT_WIDTH, 3.2), layout="constrained")
     ax_y, ax_x = fig.subplots(1, 2, sharex=True)
-    cond = teunissen2007.paper_table()[0]
     for setting in ("k=10kN/m", "Krel=20"):
         for i, name in enumerate((BASELINE, f"linear c={LINEAR_DAMPING:.0f}")):
-            model, c = VARIANTS[name]
-            params = teunissen2007.parameters(cond, setting, damping=c, damping_model=model)
-            g = solve_gait(params, teunissen2007.SPEED, options=options)
-            with captured_stderr():  # CVODES: an interrupt is raised as Interrupted, its diagnostics captured
-                traj = get_stride_map(model).stance_trajectory(g.unknowns(), params.vector(), 300)
+            g = variants[name][("100/100", setting)]
+            if isinstance(g, GaitNotFoundError):
+                raise g
+            params = g.parameters
+            traj = stance_forces(params, g, 300)
             bw = params.mass * params.gravity
             s = traj["t"] / g.stance_time
             kw = {**series_kwargs(setting, i), "marker": None}
@@ -246,6 +251,6 @@ def run(out_dir="results/supplement", *, options=None, progress=None, command=No
     files = {"supplement_table.csv": csv_text(rows, COLUMNS)}
     for name, fig in percent_work_figures(rows).items():
         files[name] = figure_png_bytes(fig)
-    files["force_shapes.png"] = figure_png_bytes(force_shape_figure(options=options))
+    files["force_shapes.png"] = figure_png_bytes(force_shape_figure(variants))
     files["report.md"] = report(rows, provenance(command))
     return write_files(out_dir, files)

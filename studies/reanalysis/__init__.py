@@ -116,7 +116,7 @@ def compute(config: Config = Config(), *, options=None, progress=None) -> Result
     if config.mechanics_fits:
         res.mech_fits = mechanics_fits(options)
     res.profiles = run_profiles(fits, config, options)
-    res.beta_rows = beta_profile(config, options)
+    res.beta_rows = beta_profile(config, fits, options)
     res.band_rows, res.band_checks, res.band_fits = run_bands(fits, config, options)
     if config.synthetic_check:
         res.synthetic = synthetic_check(options)

@@ -16,6 +16,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from hipslip_casadi import Parameters
 from hipslip_casadi.calibration import (
     FREE_PARAMETERS,
     CalibrationResult,
@@ -192,17 +193,25 @@ def profile_rows(profiles):
     return rows
 
 
-def beta_profile(config: Config, options=None):
-    """chi^2 per stride with beta held at 50-70 deg, Krel and c fitted (a valley, or a minimum?)."""
+def beta_profile(config: Config, records=(), options=None):
+    """chi^2 per stride with beta held at 50-70 deg, Krel and c fitted (a valley, or a minimum?).
+
+    At the paper's 65 deg it is the study's (Krel, c) fit per stride from the first start when ``records`` has
+    it (the same calibration: not made twice)."""
     if "per-stride" not in config.normalisations or not any(label == "Krel, c, beta" for label, _ in config.fits):
         return []
     target = metabolic_target()
-    rows, start = [], _start(("relative_stiffness", "damping"), 0)
+    free = ("relative_stiffness", "damping")
+    rows, start = [], _start(free, 0)
+    known = next((f.result for f in records if (f.normalisation, f.free, f.start) == ("per-stride", free, 0)
+                  and f.result is not None), None)
     for deg in (65.0, 62.5, 60.0, 57.5, 55.0, 52.5, 50.0):
         try:
-            r = calibrate(target, ("relative_stiffness", "damping"),
-                          start={**start, "landing_angle": math.radians(deg)}, normalisation="per-stride",
-                          options=options)
+            if math.radians(deg) == Parameters().landing_angle and known is not None:  # the paper's beta
+                r = known
+            else:
+                r = calibrate(target, free, start={**start, "landing_angle": math.radians(deg)},
+                              normalisation="per-stride", options=options)
         except CalibrationError as err:
             check_interrupted(str(err))
             rows.append({"landing_angle_deg": deg, "chi_square": math.nan, "relative_stiffness": math.nan,

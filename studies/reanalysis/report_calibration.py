@@ -76,7 +76,7 @@ def calibration_section(res: Results) -> List[str]:
              "sensitivities through every gait solve (no finite differences), Levenberg-Marquardt. Parameters not "
              f"fitted are the paper's (c = {teunissen2007.DAMPING:,.0f} Ns/m², beta = "
              f"{Parameters().landing_angle_deg:g} deg). Every optimum is re-solved by a continuation of its own and "
-             f"must give the same predictions (to {VERIFY_TOLERANCE:g} points). The 95% intervals are ± {Z95:.2f} "
+             f"must give the same predictions (to {f'{VERIFY_TOLERANCE:g}'.replace('e-0', 'e-')} points). The 95% intervals are ± {Z95:.2f} "
              "Gauss-Newton standard errors with the s.e.m. as the data's uncertainty.", ""]
     lines += [f"A best fit on the edge of the search box ({_search_box()}) or "
               f"one that misses the data by far more than their s.e.m. (chi² test p < {MIN_P_VALUE:g}) is not a fit: "
