@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -20,7 +21,7 @@ from .gait.result import GaitResult
 from .interrupts import check_interrupted
 from .parameters import Parameters, check_speed
 
-__all__ = ["Case", "solve_cases", "provenance", "provenance_markdown", "git_commit"]
+__all__ = ["Case", "solve_cases", "provenance", "provenance_markdown", "git_commit", "command_text"]
 
 
 @dataclass(frozen=True)
@@ -154,13 +155,24 @@ def _version(distribution: str) -> Optional[str]:
         return None
 
 
+def command_text(argv: Optional[Sequence[str]] = None) -> str:
+    """A command line as provenance records it: ``hipslip`` and its arguments, shell-quoted.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program's name; default the running process's (``sys.argv[1:]``).
+    """
+    return " ".join(["hipslip", *(shlex.quote(str(a)) for a in (sys.argv[1:] if argv is None else argv))])
+
+
 def provenance(command: Optional[str] = None) -> Dict[str, Any]:
     """Where a result comes from, for every JSON output and report (schema ``"provenance"``).
 
     Parameters
     ----------
     command : str, optional
-        The command line to record; default the running process's (``hipslip`` and its arguments).
+        The command line to record; default the running process's (:func:`command_text`).
 
     Returns
     -------
@@ -179,7 +191,7 @@ def provenance(command: Optional[str] = None) -> Dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "git_commit": git_commit(),
-        "command": command if command is not None else " ".join(["hipslip", *sys.argv[1:]]),
+        "command": command if command is not None else command_text(),
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 

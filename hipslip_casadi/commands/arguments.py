@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import shlex
 import sys
 import time
 from typing import Any, Callable, Dict, Optional, TextIO, Tuple
@@ -120,12 +119,11 @@ def add_logging_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def command_line(args: argparse.Namespace) -> str:
-    """The command line of the parsed ``args`` as given (``hipslip`` and its arguments, shell-quoted), for
-    provenance records."""
-    argv = getattr(args, "argv", None)
-    if argv is None:
-        argv = sys.argv[1:]
-    return " ".join(["hipslip", *(shlex.quote(str(a)) for a in argv)])
+    """The command line of the parsed ``args`` as given (:func:`hipslip_casadi.study.command_text` of their
+    ``argv``, else of the process's), for provenance records."""
+    from ..study import command_text
+
+    return command_text(getattr(args, "argv", None))
 
 
 def print_json(kind: str, obj: Dict[str, Any], args: argparse.Namespace) -> Dict[str, Any]:
