@@ -65,6 +65,7 @@ from .datasets import ADDED_MASS_CONDITIONS, METABOLIC_UNCERTAINTY, paper_table
 from .exceptions import CalibrationError, GaitNotFoundError, ParameterError, TargetOutOfReachError
 from .gait import GaitResult
 from .interrupts import check_interrupted
+from .mechanics import duty_factor, step_frequency
 from .parameters import Parameters, check_speed
 from .sensitivities import gait_sensitivities
 from .validation import check_choice, check_instance, check_int, check_real
@@ -421,10 +422,10 @@ class _Model:
         if quantity in ("stance_time", "flight_time", "stride_time"):
             return v(quantity), d(quantity)
         T, dT = v("stride_time"), d("stride_time")
-        if quantity == "step_frequency":
-            return 1.0 / T, None if dT is None else -dT / T ** 2
+        if quantity == "step_frequency":  # mechanics' definitions, differentiated by the chain rule
+            return step_frequency(T), None if dT is None else -dT / T ** 2
         S, dS = v("stance_time"), d("stance_time")  # duty factor
-        return S / (2.0 * T), None if dT is None else (dS * T - S * dT) / (2.0 * T ** 2)
+        return duty_factor(S, T), None if dT is None else (dS * T - S * dT) / (2.0 * T ** 2)
 
     def predict(self, gaits: Mapping[str, GaitResult], values: Mapping[str, float], free: Sequence[str],
                 jacobian: bool) -> Tuple[np.ndarray, Optional[np.ndarray]]:
