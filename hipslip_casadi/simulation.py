@@ -37,6 +37,7 @@ import numpy as np
 from .backends.cvodes import get_stride_map
 from .exceptions import BodyFellError, ParameterError, RegulatorError, SimulationError
 from .gait import (
+    STRIDE_AVERAGE,
     GaitEquations,
     GaitResult,
     IntegratorSettings,
@@ -74,6 +75,10 @@ REGULATORS = ("none", "solve", "proportional")
 #: has its smallest max |multiplier| (0.75-0.95, bounded below by the open-loop
 #: multipliers) for gains of about 20-50 N m/(m/s); it grows with the gain beyond.
 DEFAULT_GAIN = 40.0
+
+#: Relative torque step of the "solve" regulator's first secant point when its equations' speed measure is not
+#: the stride's average speed (the residual Jacobian then does not give dS/dtau).
+SLOPE_PROBE = 1e-3
 
 #: Columns of :meth:`Simulation.rows` (and of the CLI's strides.csv), in order: schema ``"stride"``.
 STRIDE_COLUMNS = (
@@ -435,11 +440,15 @@ def _solve_torque(engine, options, tau0, v, p, params, speed, stride, slope=None
     if abs(rec.average_speed - speed) <= options.speed_tolerance:
         return rec, slope
     if slope is None or not (math.isfinite(slope) and slope != 0):
-        _, J = engine.residual_jacobian(rec.unknowns(), p)
-        slope = reduced_stride_jacobian(J)[2, 0]  # total dS/dtau, liftoff time by the implicit function theorem
+        slope = None
+        if engine.equations.speed_measure == STRIDE_AVERAGE:  # then row 2 of the residual is the average speed
+            _, J = engine.residual_jacobian(rec.unknowns(), p)
+            s = float(reduced_stride_jacobian(J)[2, 0])  # total dS/dtau, liftoff time by the implicit function theorem
+            slope = s if math.isfinite(s) and s != 0 else None
     ta, Sa, T = rec.torque, rec.average_speed, rec.stance_time
     best = abs(Sa - speed)
-    tb = ta - (Sa - speed) / slope
+    # without a slope (another speed measure: its row is not the average speed's) a first secant point
+    tb = ta - (Sa - speed) / slope if slope is not None else ta * (1.0 + SLOPE_PROBE)
     for _ in range(options.max_iter):
         q = _quick_liftoff(engine, options, tb, v[0], v[1], p, T)
         if q is None:
@@ -455,6 +464,9 @@ def _solve_torque(engine, options, tau0, v, p, params, speed, stride, slope=None
             break
         if Sb != Sa:
             slope = (Sb - Sa) / (tb - ta)
+        elif slope is None:
+            raise RegulatorError(f"the average speed does not change with the torque near {ta:.6g} N m (the "
+                                 "regulator cannot solve for it)", stride=stride, best_residual=best)
         ta, Sa, tb = tb, Sb, tb - (Sb - speed) / slope
     rec = _stride(engine, options, tb, v, p, params, stride)
     if not abs(rec.average_speed - speed) <= 100 * options.speed_tolerance:

@@ -237,3 +237,25 @@ def test_torque_gap_section():
     md = torque_gap_markdown(gaits, results=res)
     assert md.startswith("## Why the paper's torques are higher")
     assert f"{base['torque_max']:+.2f}%" in md and "### Conclusion" in md
+
+
+def _touchdown_vx(stride, P):  # a speed measure's function is module-level (SpeedMeasure's rule)
+    return stride["touchdown_velocity"][0]
+
+
+def test_solve_regulator_with_equations_of_another_speed_measure():
+    """The "solve" regulator regulates the stride's average speed whatever the equations' speed measure: with a
+    measure of the touchdown velocity (whose Jacobian row says nothing of the torque) it used to divide by
+    that row's zero and fall (torque -inf); now it starts its secant from a probe and finds the same torques."""
+    from hipslip_casadi.gait import GaitEquations, SpeedMeasure
+
+    g = solve_gait(Parameters())
+    v = (g.touchdown_velocity[0] * 1.03, g.touchdown_velocity[1])
+    eq = GaitEquations(speed_measure=SpeedMeasure("touchdown_vx", "touchdown vx (m/s)", _touchdown_vx))
+    ref = simulate(Parameters(), 3, touchdown_velocity=v, torque=g.torque, regulator="solve", speed=3.0)
+    other = simulate(Parameters(), 3, touchdown_velocity=v, torque=g.torque, regulator="solve", speed=3.0,
+                     equations=eq)
+    tol = SimulationOptions().speed_tolerance
+    for a, b in zip(ref.strides, other.strides):
+        assert abs(b.average_speed - 3.0) <= 100 * tol
+        assert b.torque == pytest.approx(a.torque, rel=1e-8)
