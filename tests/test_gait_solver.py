@@ -251,19 +251,3 @@ def test_recorded_study_failure_keeps_what_was_tried():
     err = res["slow"]
     assert isinstance(err, NonConvergenceError) and str(err).startswith("case 'slow': ")
     assert "continuation steps" in err.tried and err.best_residual < 1e-9
-
-
-def test_iterations_count_the_cached_reference_gait_once():
-    """A solve from the model's reference gait reports the reference's Newton iterations only when it solved the
-    reference itself: a later solve that finds it cached counts its own iterations alone."""
-    from hipslip_casadi.gait.homotopy import forget_reference_gaits
-
-    params = Parameters(stiffness=12_000.0)
-    forget_reference_gaits()
-    first = solve_gait(params)
-    again = solve_gait(params)
-    forget_reference_gaits()
-    fresh = solve_gait(params)
-    assert again.torque == first.torque and again.continuation_steps == first.continuation_steps
-    assert fresh.iterations == first.iterations  # the reference solved again: counted again
-    assert 0 < again.iterations < first.iterations  # the cached reference's iterations are not counted twice

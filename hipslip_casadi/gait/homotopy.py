@@ -267,12 +267,9 @@ def find_unknowns(backend: Any, params: Parameters, speed: float,
         p0, v0 = model.vector(ref_params), ref_speed
         known = _REFERENCE.setdefault(backend, {})
         key = (p0.tobytes(), float(v0), tuple(float(v) for v in ref_guess))
-        solved_now = key not in known
-        if solved_now:
+        if key not in known:
             known[key] = backend.solve(np.array(ref_guess, float), p0, v0)
         w0, _, status, it0 = known[key]
-        if not solved_now:  # the reference's iterations count once, in the solve that made it
-            it0 = 0
     elif isinstance(initial_guess, GaitResult):
         if initial_guess.parameters.damping_model != params.damping_model:
             raise ParameterError(
