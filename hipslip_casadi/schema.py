@@ -459,7 +459,9 @@ define(
     F("solver", "", "str", "Rootfinder (kinsol, newton) or 'compiled'."),
     F("status", "", "str", "Solver status; in tables 'ok' or 'failed'."),
     F("iterations", "", "int?", "Newton iterations over the continuation steps (null when the solver does not "
-                                "report them); IPOPT iterations for an optimum."),
+                                "report them), those of the model's reference gait included when the solve "
+                                "started from it, solved again or not: the count describes the path, so a sweep "
+                                "reports the same serial or in parallel; IPOPT iterations for an optimum."),
     F("continuation_steps", "", "int", "Number of rootfinder solves of the continuation to this gait."),
     F("verification", "", "object", "The re-simulation under the model's own rules behind 'verified'.",
       schema="verification"),

@@ -251,3 +251,16 @@ def test_recorded_study_failure_keeps_what_was_tried():
     err = res["slow"]
     assert isinstance(err, NonConvergenceError) and str(err).startswith("case 'slow': ")
     assert "continuation steps" in err.tried and err.best_residual < 1e-9
+
+
+def test_iterations_describe_the_path_not_the_history_of_the_process():
+    """A solve from the model's reference gait counts the reference's iterations whether or not the reference was
+    cached by an earlier solve: the same call reports the same count (a sweep's rows are the same serial or in
+    parallel, whatever each worker solved before)."""
+    from hipslip_casadi.gait.homotopy import forget_reference_gaits
+
+    params = Parameters(stiffness=12_000.0)
+    forget_reference_gaits()
+    first = solve_gait(params)
+    again = solve_gait(params)
+    assert again.torque == first.torque and again.iterations == first.iterations
