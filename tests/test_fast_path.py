@@ -400,6 +400,49 @@ def test_compiled_step_doubling_is_its_numpy_statement(table, options):
             compared += 1
     assert compared >= 9
     g = fast[cases[0].key]
-    bad = fb.fine.step_doubling(g.unknowns(), g.parameters.vector(), cases[0].speed, np.array([np.nan, 0.0, 0.0]),
-                                np.zeros(fb.funcs.steps + 1), 1.0)
-    assert not bad.finite
+    w, p, v = g.unknowns(), g.parameters.vector(), cases[0].speed
+    coarse = fb.funcs.evaluate(w, p, v)
+    assert fb.fine.step_doubling(w, p, v, coarse["residual"], coarse["node_liftoff_force"], 1.0).finite
+    for r1, f1 in ((np.array([np.nan, 0.0, 0.0]), coarse["node_liftoff_force"]),
+                   (coarse["residual"], np.where(np.arange(fb.funcs.steps + 1) == 3, np.nan, coarse["node_liftoff_force"])),
+                   (coarse["residual"], np.full(fb.funcs.steps + 1, np.inf))):
+        assert not fb.fine.step_doubling(w, p, v, r1, f1, 1.0).finite  # a NaN anywhere it reads: not conclusive
+
+
+def test_residual_alone_is_the_newton_functions_residual(table, options):
+    """The residual from the stance without sensitivities is the Newton function's, bit for bit (the tangent's
+    rate is computed from it), at the Table 2 gaits and at perturbed candidates."""
+    from hipslip_casadi.backends.compiled import compiled_backend
+
+    cases, _, fast = table
+    funcs = compiled_backend(options=options).funcs
+    rng = np.random.default_rng(5)
+    for case in cases[::5]:
+        g = fast[case.key]
+        p = g.parameters.vector()
+        for scale in (0.0, 1e-4, 1e-2):
+            w = g.unknowns() * (1.0 + scale * rng.normal(size=4))
+            r, _ = funcs.residual_jacobian(w, p, case.speed)
+            assert np.array_equal(funcs.residual(w, p, case.speed), r)
+            assert np.array_equal(funcs.evaluate(w, p, case.speed)["residual"], r)
+
+
+def test_memoised_compiled_evaluation_is_shared_read_only(options):
+    """The compiled backend's memoised stride quantities are handed out read-only (shared by every later hit, so
+    a caller cannot change what the next warm start reads) and equal a fresh evaluation."""
+    from hipslip_casadi.backends.compiled import compiled_backend, solve_gait_fast
+
+    fb = compiled_backend(options=options)
+    g = solve_gait_fast(Parameters(), options=options)
+    w, p = g.unknowns(), Parameters().vector()
+    first = fb.evaluate(w, p, 3.0, jacobian=True)
+    again = fb.evaluate(w, p, 3.0, jacobian=True)
+    fresh = fb.funcs.evaluate(w, p, 3.0)
+    for name, value in fresh.items():
+        if isinstance(value, np.ndarray):
+            assert not first[name].flags.writeable and again[name] is first[name]
+            assert np.array_equal(first[name], value)
+        else:
+            assert first[name] == value
+    with pytest.raises(ValueError):
+        first["jacobian"][0, 0] = 0.0

@@ -198,8 +198,8 @@ class CompiledGaitFunctions:
         return b
 
     def _call(self, which, w, p, speed):
-        """Evaluate the compiled ``which`` ("nev" newton, "dev" details or "rev" residual) at (w, p, speed); its
-        buffers."""
+        """Evaluate the compiled ``which`` ("nev" newton, "dev" details, "rev" residual or "kev" step doubling, its
+        other inputs set) at (w, p, speed); its buffers."""
         b = self._buffers()
         b["w"][:] = w
         b["p"][:] = p
@@ -269,16 +269,11 @@ class CompiledGaitFunctions:
         """
         if self.doubling is None:
             raise ValueError(f"step doubling needs an even step count; these functions have {self.steps} steps")
-        b = self._buffers()
-        b["w"][:] = w
-        b["p"][:] = p
-        b["speed"][0] = speed
-        r1, f1, bw = b["doubling_in"]
+        r1, f1, bw = self._buffers()["doubling_in"]
         r1[:] = coarse_residual[:3]
         f1[:] = coarse_force
         bw[0] = weight
-        b["kev"]()
-        return step_doubling_of(b["doubling"])
+        return step_doubling_of(self._call("kev", w, p, speed)["doubling"])
 
     def evaluate(self, w, p, speed, copy=True):
         """Every stride quantity of :data:`DETAIL_OUTPUTS` (floats or new arrays).
@@ -533,10 +528,13 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
         source, newton_name, details_name, residual_name = generate_source(equations, damping_model, steps)
     except RuntimeError as err:  # pragma: no cover - CasADi failure
         raise CompilationError(f"CasADi code generation of the fast path failed: {err}") from None
-    key = "\n".join([source, ca.__version__, damping_model, str(steps), compiler, optimization])
+    # no contraction of a * b + c into one fused multiply-add: where a target has FMA in its base set (aarch64)
+    # the compiler would fuse a product in one function and not in another that shares it, and the functions
+    # without sensitivities would no longer give the same bits as those with them
+    flags = [optimization, "-ffp-contract=off", "-fPIC", "-shared"]
+    key = "\n".join([source, ca.__version__, damping_model, str(steps), compiler, *flags])
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     library = Path(folder) / f"hipslip_fast_{function_suffix(equations, damping_model, steps)}_{digest}.so"
-    flags = [optimization, "-fPIC", "-shared"]
     expected = {  # what identifies the library; _compile adds its size, sha256 and the compiler's version
         "format": _MANIFEST_FORMAT, "library": library.name, "casadi": ca.__version__,
         "source_sha256": hashlib.sha256(source.encode()).hexdigest(), "model": _label(equations),

@@ -5,7 +5,8 @@ The check under the model's own rules of a compiled candidate
 (:meth:`~hipslip_casadi.backends.compiled.CompiledBackend.model_check`) re-evaluates
 the stride with ``2N`` steps and compares it with the ``N``-step evaluation the
 verification already has. :func:`step_doubling_function` states that comparison,
-on the ``2N``-step library's ``details`` function, as one SX/MX function generated
+on the ``2N``-step library's ``check`` function (the stride without sensitivities:
+the same values as ``details``, bit for bit), as one MX function generated
 into that library (:func:`~hipslip_casadi.backends.compiled.generate_source`):
 
 * the error estimate of the finer residual (6th order: ``|r_2N - r_N| / 63``, times
@@ -85,7 +86,8 @@ def step_doubling_function(check: ca.Function, steps: int) -> ca.Function:
     f1 = f1_raw / weight
     Fy = out["node_vertical_force"] / weight
     dFy = out["node_vertical_force_rate"] / weight
-    total = ca.sum1(est) + ca.sum1(f2) + ca.sum1(d2)
+    # every input the check reads: NaN and inf propagate through the sum (mmax and mmin would skip a NaN)
+    total = ca.sum1(est) + ca.sum1(f2) + ca.sum1(d2) + ca.sum1(f1) + ca.sum1(Fy) + ca.sum1(dFy)
     finite = ca.fabs(total) < ca.inf  # False for NaN and inf
     value_error = STEP_DOUBLING_SAFETY * ca.mmax(ca.fabs(f2[::2] - f1)) / 63.0
     dense = summary_function(steps)(f2, d2, Fy, dFy, value_error)

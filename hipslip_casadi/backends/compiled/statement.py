@@ -149,6 +149,15 @@ def _node_forces(equations: GaitEquations, damping_model: str) -> ca.Function:
                                    Ts * out["F_y_rate"])])
 
 
+def _node_values(equations: GaitEquations, damping_model: str, z0: Any, tau: Any, Ts: Any, p: Any,
+                 force: Any) -> dict:
+    """The four node outputs (liftoff force, its rate, F_y, its rate) from the touchdown node and the steps' nodes
+    (``force``, the stepped stance's second output), as columns."""
+    force = ca.horzcat(_node_forces(equations, damping_model)(z0, tau, Ts, p), force)
+    return {"node_liftoff_force": force[0, :].T, "node_liftoff_force_rate": force[1, :].T,
+            "node_vertical_force": force[2, :].T, "node_vertical_force_rate": force[3, :].T}
+
+
 def _flight_function(equations: GaitEquations, damping_model: str) -> ca.Function:
     """The stride from the liftoff state: ``(z_lo, q_lo, w, p, speed)`` -> stride outputs, dr/dz, dr/dw (SX)."""
     zf = ca.SX.sym("z_lo", 4)
@@ -218,7 +227,6 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     zf, qf = xf[0:4], xf[4:4 + nq]
     fo = dict(zip(flight.name_out(), flight(zf, qf, w, p, speed)))
     J = ca.mtimes(fo["dr_dz"], ca.reshape(xf[4 + nq:20 + nq], 4, 4)) + fo["dr_dw"]
-    force = ca.horzcat(_node_forces(equations, damping_model)(z0, tau, Ts, p), force)
     values = {
         "liftoff_state": zf,
         "positive_work": qf[0],
@@ -226,10 +234,7 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
         "damper_dissipation": qf[2],
         **{n: fo[n] for n in DETAIL_OUTPUTS if n in fo},
         "jacobian": ca.densify(J),
-        "node_liftoff_force": force[0, :].T,
-        "node_liftoff_force_rate": force[1, :].T,
-        "node_vertical_force": force[2, :].T,
-        "node_vertical_force_rate": force[3, :].T,
+        **_node_values(equations, damping_model, z0, tau, Ts, p, force),
     }
     details = ca.Function(f"hipslip_details_{suffix}", [w, p, speed], [values[n] for n in DETAIL_OUTPUTS],
                           ["w", "p", "speed"], list(DETAIL_OUTPUTS))
@@ -245,10 +250,8 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     X, force = full_values(ca.vertcat(z0, ca.DM.zeros(nq, 1)), u)
     zf, qf = X[0:4, -1], X[4:4 + nq, -1]
     fo = dict(zip(flight.name_out(), flight(zf, qf, w, p, speed)))
-    force = ca.horzcat(_node_forces(equations, damping_model)(z0, tau, Ts, p), force)
-    values = {"residual": fo["residual"], "positive_work": qf[0], "node_liftoff_force": force[0, :].T,
-              "node_liftoff_force_rate": force[1, :].T, "node_vertical_force": force[2, :].T,
-              "node_vertical_force_rate": force[3, :].T}
+    values = {"residual": fo["residual"], "positive_work": qf[0],
+              **_node_values(equations, damping_model, z0, tau, Ts, p, force)}
     check = ca.Function(f"hipslip_check_{suffix}", [w, p, speed], [values[n] for n in CHECK_OUTPUTS],
                         ["w", "p", "speed"], list(CHECK_OUTPUTS))
     return newton, details, residual, check
