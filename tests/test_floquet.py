@@ -1,11 +1,12 @@
 """Floquet multipliers from CasADi's sensitivities against central finite differences of the map."""
 
 import json
+import math
 
 import numpy as np
 import pytest
 
-from hipslip_casadi import IntegratorSettings, Parameters, get_stride_map, solve_gait
+from hipslip_casadi import IntegratorSettings, ParameterError, Parameters, get_stride_map, solve_gait
 from hipslip_casadi.cli import main
 
 # Finite differences of a map evaluated with CVODES at 1e-13 and step 1e-4:
@@ -118,3 +119,49 @@ def test_low_damping_destabilises_nominal():
     assert nominal.stable and nominal.max_multiplier < 0.6
     assert not low.stable and low.max_multiplier > 1.1
     assert low.regulated_stable  # the stride-to-stride torque regulation stabilises it
+
+
+def _numpy_maps(J):
+    """The return maps as first written in NumPy (elementwise, in the same order): the statement the float-
+    arithmetic reduction of hipslip_casadi.gait.return_map is held to."""
+    J = np.asarray(J, float)
+    shift = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        A = (J[:3, :3] + shift) - np.outer(J[:3, 3], J[3, :3]) / J[3, 3] if J[3, 3] != 0.0 else np.full((3, 3), np.nan)
+        M_open = A[0:2, 1:3]
+        M_reg = M_open - np.outer(A[0:2, 0], A[2, 1:3]) / A[2, 0] if A[2, 0] != 0.0 else np.full((2, 2), np.nan)
+    return M_open, M_reg
+
+
+def _numpy_multipliers(M):
+    if not np.all(np.isfinite(M)):
+        return ((math.nan, math.nan),) * 2
+    ev = sorted(np.linalg.eigvals(M), key=lambda z: (-abs(z), -z.imag))
+    return tuple((float(z.real), float(z.imag)) for z in ev)
+
+
+def test_return_maps_and_multipliers_are_their_numpy_statement():
+    """gait.return_map_jacobians / return_map_multipliers (float arithmetic, both maps' eigenvalues in one LAPACK
+    call) are the NumPy statement bit for bit, NaN where a map does not exist; a J of another shape is refused."""
+    from hipslip_casadi.gait import return_map_jacobians, return_map_multipliers
+
+    rng = np.random.default_rng(7)
+    cases = [rng.normal(size=(4, 4)) * 10.0 ** rng.uniform(-6, 6) for _ in range(2000)]
+    for edit in ({(3, 3): 0.0}, {(3, 3): -0.0}, {(2, 0): 0.0, (2, 3): 0.0}, {(1, 2): math.nan}, {(0, 0): math.inf}):
+        J = rng.normal(size=(4, 4))
+        for ij, v in edit.items():
+            J[ij] = v
+        cases.append(J)
+    cases.append(np.eye(4))  # repeated eigenvalues
+    nan_regulated = 0
+    for J in cases:
+        want_open, want_reg = _numpy_maps(J)
+        got_open, got_reg = return_map_jacobians(J)
+        assert np.array_equal(got_open, want_open, equal_nan=True) and np.array_equal(got_reg, want_reg, equal_nan=True)
+        got = return_map_multipliers(J)
+        want = (_numpy_multipliers(want_open), _numpy_multipliers(want_reg))
+        assert repr(got) == repr(want)
+        nan_regulated += math.isnan(got[1][0][0]) and not math.isnan(got[0][0][0])
+    assert nan_regulated >= 1  # the regulated map's NaN path was compared
+    with pytest.raises(ParameterError, match=r"J must be the 4 x 4 Jacobian .* shape \(4,\)"):
+        return_map_multipliers(np.zeros(4))

@@ -25,6 +25,8 @@ from typing import Any, List, Tuple
 import casadi as ca
 import numpy as np
 
+from ..exceptions import ParameterError
+
 __all__ = ["reduced_stride_jacobian", "return_map_jacobians", "return_map_multipliers", "multipliers_of",
            "multipliers_of_maps", "max_modulus"]
 
@@ -38,9 +40,17 @@ def reduced_stride_jacobian(J: Any) -> Any:
     residual (numeric or CasADi); numeric NaN where ``H_T`` vanishes.
     """
     if not isinstance(J, (ca.SX, ca.MX)):
-        return np.array(_reduced_rows(np.asarray(J, float).tolist()), float)
+        return np.array(_reduced_rows(_numeric(J)), float)
     rows = _reduced_rows([[J[i, j] for j in range(4)] for i in range(4)], symbolic=True)
     return ca.vertcat(*[ca.horzcat(*row) for row in rows])
+
+
+def _numeric(J: Any) -> List[List[float]]:
+    """A numeric gait Jacobian as nested lists of floats; ParameterError unless it is 4 x 4."""
+    A = np.asarray(J, float)
+    if A.shape != (4, 4):
+        raise ParameterError(f"J must be the 4 x 4 Jacobian of the gait residual, got an array of shape {A.shape}")
+    return A.tolist()
 
 
 def _reduced_rows(J: List[List[Any]], symbolic: bool = False) -> List[List[Any]]:
@@ -81,7 +91,7 @@ def return_map_jacobians(J: Any) -> Tuple[Any, Any]:
 
 def _map_rows(J: Any) -> Tuple[List[List[float]], List[List[float]]]:
     """The numeric ``(M_open, M_regulated)`` of :func:`return_map_jacobians` as nested lists of floats."""
-    a = _reduced_rows(np.asarray(J, float).tolist())
+    a = _reduced_rows(_numeric(J))
     M_open = [a[0][1:3], a[1][1:3]]
     c = a[2][0]
     if c != 0.0:  # as M_open - np.outer(A[0:2, 0], A[2, 1:3]) / A[2, 0], element by element
