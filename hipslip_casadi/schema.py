@@ -515,6 +515,7 @@ define(
     F("stop_reason", "", "str", "Why the continuation stopped."),
     F("points", "", "int", "Number of points (verified gaits; of a sweep: grid points)."),
     F("rejected_steps", "", "int", "Continuation steps rejected by the step control."),
+    F("backend", "", "str", "The backend every point was solved and verified on: cvodes or compiled."),
     F("max_residual", "1", "float?", "Largest residual of the verified gaits (null when none)."),
     F("all_points_verified", "", "bool", "Every point is a verified gait: only verified gaits join a family, and "
                                          "each point's residual is re-checked against the residual tolerance "
@@ -673,7 +674,7 @@ register(Schema(
     "family", "hipslip continue --json (with rows), summary.json of hipslip continue",
     "A gait family followed in one parameter; its points are in continuation.csv (and in rows with --json).",
     use("kind", "parameter", "unit", "start_value", "target", "reached_target", "stop_reason", "points",
-        "rejected_steps", "max_residual", "all_points_verified", "start_parameters", "start_speed",
+        "rejected_steps", "backend", "max_residual", "all_points_verified", "start_parameters", "start_speed",
         "special_points", "wall_time", "files", "rows", "provenance", optional=("files", "rows"))))
 register(Schema(
     "optimal_problem", "optimum.problem", "The optimal control problem (OptimalGaitProblem).",

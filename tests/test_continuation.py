@@ -240,13 +240,28 @@ def _run(capsys, *args):
     return code, out, err
 
 
-def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path):
+def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path, monkeypatch):
     """hipslip continue --backend compiled: the family on the generated-code stance, every point verified by the
-    compiled check; its end gait is the CVODES one within the backends' agreement (1e-7 in the torque)."""
+    compiled check (counted here) and the summary says so; its end gait is the CVODES one within the backends'
+    agreement (1e-7 in the torque)."""
+    import hipslip_casadi.backends.compiled as compiled
+
+    checks = []
+    real = compiled.verify_gait_fast
+
+    def counted(*a, **k):
+        g = real(*a, **k)
+        checks.append(g.verification.method)
+        return g
+
+    monkeypatch.setattr(compiled, "verify_gait_fast", counted)
     code, out, err = _run(capsys, "--parameter", "speed", "--to", "3.1", "--backend", "compiled", "--out", "fam")
     assert code == 0, err
     with open(tmp_path / "fam" / "continuation.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
+    summary = json.loads((tmp_path / "fam" / "summary.json").read_text())
+    assert summary["backend"] == "compiled" and len(checks) >= len(rows) - 1
+    assert all(m.startswith("compiled RK6 step doubling") for m in checks)
     assert float(rows[-1]["speed"]) == pytest.approx(3.1, abs=1e-12)
     assert all(float(r["residual"]) <= 1e-9 for r in rows)
     ref = solve_gait(Parameters(), 3.1)

@@ -635,7 +635,7 @@ def test_axis_rejects_bad_values():
                                                       ("beta", math.radians(70.0), 70.0)])
 def test_a_config_fixes_the_landing_angle_by_any_of_its_names(key, value, expected_deg, tmp_path):
     """A config's [fixed] landing angle (in degrees or rad, by its name or an alias) overrides the command line's,
-    converted once, by SweepSpec (an alias used to collide with the command line's value: 'given twice')."""
+    converted once, by SweepSpec."""
     import argparse
 
     from hipslip_casadi.commands import sweep as sweep_command

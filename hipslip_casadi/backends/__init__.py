@@ -88,7 +88,8 @@ class GaitBackend(Protocol):
                  residual_only: bool = False) -> Dict[str, Any]:
         """The stride quantities of :data:`~hipslip_casadi.gait.STRIDE_OUTPUTS` (and ``jacobian``, dR/dw).
 
-        ``residual_only``: at least ``residual`` (the cheapest evaluation the backend has).
+        ``residual_only``: at least ``residual`` (the cheapest evaluation the backend has). The arrays may be
+        read-only (a backend's memoised evaluation is shared by every later request for the same point).
 
         Parameters
         ----------

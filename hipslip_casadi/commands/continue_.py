@@ -173,6 +173,7 @@ def run(args):
         "stop_reason": stop_reason,
         "points": len(result.points),
         "rejected_steps": result.rejected_steps,
+        "backend": backend,
         "max_residual": max(p.gait.residual for p in result.points),
         # every point is a verified gait; re-checked here on what the table holds
         "all_points_verified": all(math.isfinite(p.gait.residual)

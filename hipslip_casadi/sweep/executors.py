@@ -273,9 +273,12 @@ class _Pool:
         Called once every point is done: the workers finish exiting while the parent renders the results
         (measured on a 10-point sweep: close waited 0.1-0.16 s for a worker that was still starting up).
         """
-        # the pool's manager thread joins the workers; shutdown(wait=False) forgets it, so it is kept to be joined
+        # the pool's manager thread joins the workers; shutdown(wait=False) forgets it, so it is kept to be joined.
+        # It is a private attribute of concurrent.futures (CPython 3.9+): without it, nothing is released here and
+        # close() shuts the pool down and waits as before.
         self._manager = getattr(self.pool, "_executor_manager_thread", None)
-        self.pool.shutdown(wait=False)
+        if self._manager is not None:
+            self.pool.shutdown(wait=False)
 
     def close(self, cancel=False):
         try:
