@@ -53,7 +53,7 @@ from .exceptions import (
 )
 from .gait import GaitResult
 from .model import GaitModel, check_model, default_model
-from .parameters import PARAMETER_RANGES, Parameters
+from .parameters import PARAMETER_RANGES, Parameters, stiffness_from_relative
 from .quiet import captured_stderr
 from .schema import multiplier_record
 from .validation import check_bool, check_instance, check_int, check_real, did_you_mean
@@ -149,7 +149,8 @@ def with_parameter(params: Parameters, speed: float, name: str, value: float,
     if name == "speed":
         return params, value
     if name == "relative_stiffness":
-        return params.replace(stiffness=params.mass * params.gravity * value / params.leg_length), float(speed)
+        k = stiffness_from_relative(value, params.mass, params.gravity, params.leg_length)
+        return params.replace(stiffness=k), float(speed)
     return check_model(model).with_value(params, name, value), float(speed)
 
 
@@ -373,18 +374,24 @@ def _family_function(equations, damping_model, integrator, name):
     w = ca.MX.sym("w", 4)
     lam = ca.MX.sym("lam")
     base = ca.MX.sym("base", n + 1)
-    entries = [base[i] for i in range(n + 1)]
-    if name == "speed":
-        entries[n] = lam
-    elif name == "relative_stiffness":
-        P = model.symbols(base[:n])
-        entries[model.index("stiffness")] = P.mass * P.gravity * lam / P.leg_length
-    else:
-        entries[model.index(name)] = lam
+    entries = _set_parameter([base[i] for i in range(n + 1)], model, name, lam, model.symbols(base[:n]))
     p = ca.vertcat(*entries[:n])
     r = sm.residual(w, p, entries[n])
     J = ca.jacobian(r, ca.vertcat(w, lam))
     return ca.Function(f"family_{name}", [w, lam, base], [r, J], ["w", "lam", "base"], ["R", "J"])
+
+
+def _set_parameter(entries: Any, model: GaitModel, name: str, lam: Any, P: Any) -> Any:
+    """``entries`` (the model's parameter vector, then the speed: numbers or CasADi scalars) with the family's
+    parameter ``name`` set to ``lam``; ``relative_stiffness`` sets k = m g Krel / l0 (eq 6) from ``P``'s mass,
+    gravity and leg length (a Parameters or the symbols of ``entries``)."""
+    if name == "speed":
+        entries[model.size] = lam
+    elif name == "relative_stiffness":
+        entries[model.index("stiffness")] = stiffness_from_relative(lam, P.mass, P.gravity, P.leg_length)
+    else:
+        entries[model.index(name)] = lam
+    return entries
 
 
 class _StepFailed(Exception):
@@ -466,15 +473,8 @@ class _Curve:
 
     def inputs(self, lam):
         """The (model parameter vector, speed) of the family at parameter value ``lam`` (numbers)."""
-        entries = self.base.copy()
+        entries = _set_parameter(self.base.copy(), self.model, self.name, lam, self.params0)
         n = self.model.size
-        if self.name == "speed":
-            entries[n] = lam
-        elif self.name == "relative_stiffness":
-            P = self.params0
-            entries[self.model.index("stiffness")] = P.mass * P.gravity * lam / P.leg_length
-        else:
-            entries[self.model.index(self.name)] = lam
         return entries[:n], float(entries[n])
 
     def _compiled_evaluate(self, w, s):
