@@ -40,7 +40,8 @@ def test_memoised_evaluation_is_the_evaluation(nominal_gait):
     fresh = b.evaluate(w, p, 3.0, jacobian=True)
     for k in first:
         assert np.array_equal(first[k], again[k]) and np.array_equal(first[k], fresh[k])
-    again["residual"][0] = 1.0  # a caller's change does not reach the memo
+    with pytest.raises(ValueError):  # a caller cannot change what the memo hands the next one
+        again["residual"][0] = 1.0
     assert b.evaluate(w, p, 3.0, jacobian=True)["residual"][0] == first["residual"][0]
 
 

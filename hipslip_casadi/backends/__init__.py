@@ -18,6 +18,7 @@ touches nothing above or beside it.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from typing import Any, Dict, Optional, Protocol, Tuple, runtime_checkable
 
 import numpy as np
@@ -28,13 +29,72 @@ from ..gait.verification import check_unknowns
 from ..parameters import Parameters, check_speed
 from ..validation import check_instance
 
-__all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS", "EVALUATION_CACHE_SIZE"]
+__all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS", "EVALUATION_CACHE_SIZE",
+           "EvaluationMemo"]
 
 #: The backends' names, as the command line takes them.
 BACKENDS = ("cvodes", "compiled")
 #: Full evaluations (stride quantities and Jacobian) a backend memoises, keyed by the exact point: the
 #: verification's evaluation of a gait is then the first Jacobian of a solve started from it.
 EVALUATION_CACHE_SIZE = 256
+
+
+class EvaluationMemo:
+    """A backend's last :data:`EVALUATION_CACHE_SIZE` full evaluations, keyed by the exact point (w, p, speed).
+
+    The stride is a deterministic function of the point. Stored arrays are made read-only and shared: a hit
+    is a new dict of the same values, so no caller can change what the next one reads.
+    """
+
+    def __init__(self) -> None:
+        self._cache: "OrderedDict[Tuple[bytes, bytes, float], Dict[str, Any]]" = OrderedDict()
+
+    @staticmethod
+    def key(w: Any, p: Any, speed: float) -> Tuple[bytes, bytes, float]:
+        """The exact point as a key (the bytes of the float vectors and the speed).
+
+        Parameters
+        ----------
+        w, p, speed
+            The unknowns, the model's parameter vector and the target speed.
+        """
+        return np.asarray(w, float).ravel().tobytes(), np.asarray(p, float).ravel().tobytes(), float(speed)
+
+    def get(self, key: Tuple[bytes, bytes, float]) -> Optional[Dict[str, Any]]:
+        """The evaluation memoised at ``key`` (a new dict, its arrays read-only), or None.
+
+        Parameters
+        ----------
+        key : tuple
+            From :meth:`key`.
+        """
+        hit = self._cache.get(key)
+        if hit is None:
+            return None
+        self._cache.move_to_end(key)
+        return dict(hit)
+
+    def put(self, key: Tuple[bytes, bytes, float], out: Dict[str, Any]) -> Dict[str, Any]:
+        """Memoise ``out`` (arrays of its own: they are made read-only, not copied) and return it as :meth:`get`.
+
+        Parameters
+        ----------
+        key : tuple
+            From :meth:`key`.
+        out : dict
+            The evaluation's quantities (floats and arrays no one else holds).
+        """
+        for v in out.values():
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+        self._cache[key] = out
+        if len(self._cache) > EVALUATION_CACHE_SIZE:
+            self._cache.popitem(last=False)
+        return dict(out)
+
+    def clear(self) -> None:
+        """Forget every evaluation."""
+        self._cache.clear()
 
 
 @runtime_checkable

@@ -14,7 +14,6 @@ by :func:`hipslip_casadi.gait.verify`, with the CVODES re-simulation at 1e-12 of
 from __future__ import annotations
 
 import functools
-from collections import OrderedDict
 from dataclasses import dataclass, replace
 from typing import Any, Dict, Optional, Tuple
 
@@ -40,7 +39,7 @@ from ..model import GaitModel
 from ..parameters import Parameters
 from ..quiet import captured_stderr
 from ..validation import check_choice, check_instance, check_int
-from . import EVALUATION_CACHE_SIZE, solve, solve_inputs, verify_candidate
+from . import EvaluationMemo, solve, solve_inputs, verify_candidate
 from .ipopt import ipopt_solve, ipopt_solver
 from .quasi_newton import broyden_newton
 
@@ -341,7 +340,7 @@ class CvodesBackend:
             coarse = replace(coarse, reltol=INTERMEDIATE_INTEGRATOR_TOLERANCE,
                              abstol=max(coarse.abstol, INTERMEDIATE_INTEGRATOR_TOLERANCE))
         self._coarse_map = _stride_map(equations, damping_model, coarse)
-        self._cache: "OrderedDict[Any, Dict[str, Any]]" = OrderedDict()
+        self._memo = EvaluationMemo()
         self._rootfinder: Optional[ca.Function] = None
         self.last_matrix: Optional[np.ndarray] = None
         self._ipopt: Any = None
@@ -464,30 +463,22 @@ class CvodesBackend:
         ``residual_only``: the lean evaluation (``residual``, ``flight_time``, ``clearance``, and
         ``jacobian`` if asked), not memoised.
 
-        The stride is a deterministic function of (w, p, speed): the last
-        :data:`EVALUATION_CACHE_SIZE` full evaluations (with the Jacobian) are kept, so
-        the verification and the next warm start reuse what a solve computed.
+        The stride is a deterministic function of (w, p, speed): the last full evaluations
+        (with the Jacobian) are kept by an :class:`~hipslip_casadi.backends.EvaluationMemo`
+        (their arrays read-only), so the verification and the next warm start reuse what a
+        solve computed.
 
         ``w`` is (tau N m, vx m/s, vy m/s, T_s s), ``p`` the model's parameter vector (SI units),
         ``speed`` the target speed (m/s); ``jacobian`` (default False) adds dR/dw.
         """
         if jacobian and not residual_only:
-            hit = self._memo(w, p, speed)
+            hit = self._memo.get(self._memo.key(w, p, speed))
             if hit is not None:
                 return hit
         with captured_stderr():
             if residual_only:
                 return self._newton_evaluate(np.asarray(p, float), speed)(np.asarray(w, float), jacobian)
             return self._evaluate(w, p, speed, jacobian)
-
-    def _memo(self, w, p, speed):
-        """The memoised full evaluation at exactly (w, p, speed) (a copy), or None."""
-        key = (np.asarray(w, float).ravel().tobytes(), np.asarray(p, float).ravel().tobytes(), float(speed))
-        hit = self._cache.get(key)
-        if hit is None:
-            return None
-        self._cache.move_to_end(key)
-        return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in hit.items()}
 
     def _newton_evaluate(self, p, speed, coarse=False):
         """``(w, jacobian) -> dict``: the lean evaluation Newton's method iterates on (see :class:`StrideMap`)."""
@@ -510,25 +501,22 @@ class CvodesBackend:
 
     def _evaluate(self, w, p, speed, jacobian=False):
         """:meth:`evaluate` without capturing CasADi's diagnostics (the caller does)."""
-        w = np.asarray(w, float).ravel()
-        p = np.asarray(p, float).ravel()
-        key = (w.tobytes(), p.tobytes(), float(speed))
-        hit = self._memo(w, p, speed)
+        key = self._memo.key(w, p, speed)
+        hit = self._memo.get(key)
         if hit is not None:
             return hit
         try:
-            out = self.stride_map.evaluate(w, p, speed, jacobian=jacobian)
+            out = self.stride_map.evaluate(np.asarray(w, float).ravel(), np.asarray(p, float).ravel(), speed,
+                                           jacobian=jacobian)
         except RuntimeError:
             raise ResidualNaNError("the stance integration failed at the candidate gait") from None
-        if jacobian:
-            self._cache[key] = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in out.items()}
-            if len(self._cache) > EVALUATION_CACHE_SIZE:
-                self._cache.popitem(last=False)
+        if jacobian:  # copies: the stride map's arrays may be its buffers
+            return self._memo.put(key, {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in out.items()})
         return out
 
     def clear_cache(self) -> None:
         """Forget the memoised evaluations (a benchmark that repeats a sequence times it afresh)."""
-        self._cache.clear()
+        self._memo.clear()
 
     def polish(self, params: Parameters, speed: float, w: np.ndarray
                ) -> Tuple["CvodesBackend", np.ndarray, str, Optional[int]]:

@@ -15,7 +15,6 @@ is raised: nothing falls back silently to the CVODES backend.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import replace
 from typing import Any, Dict, Optional
 
@@ -33,7 +32,7 @@ from ...gait.equations import VERTICAL_FORCE, equations_for
 from ...model import GaitModel
 from ...parameters import Parameters
 from ...validation import check_instance
-from .. import EVALUATION_CACHE_SIZE, solve, solve_inputs, verify_candidate
+from .. import EvaluationMemo, solve, solve_inputs, verify_candidate
 from .build import CompiledGaitFunctions, compiled_gait_functions
 from .newton import newton
 from .options import FastOptions
@@ -69,7 +68,7 @@ class CompiledBackend:
         self.options = options
         self.funcs: CompiledGaitFunctions = compiled_gait_functions(damping_model, options, equations=equations)
         self._fine: Optional[CompiledGaitFunctions] = None
-        self._cache: "OrderedDict[Any, Dict[str, Any]]" = OrderedDict()
+        self._memo = EvaluationMemo()
 
     @property
     def fine(self) -> CompiledGaitFunctions:
@@ -122,25 +121,13 @@ class CompiledBackend:
         if not jacobian:
             r, J = self.funcs.residual_jacobian(w, p, speed)
             return {"residual": r, "jacobian": J}
-        w = np.asarray(w, float).ravel()
-        p = np.asarray(p, float).ravel()
-        key = (w.tobytes(), p.tobytes(), float(speed))
-        hit = self._cache.get(key)
-        if hit is None:
-            hit = self.funcs.evaluate(w, p, speed)  # new arrays: frozen, they are shared by every later hit
-            for v in hit.values():
-                if isinstance(v, np.ndarray):
-                    v.flags.writeable = False
-            self._cache[key] = hit
-            if len(self._cache) > EVALUATION_CACHE_SIZE:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(key)
-        return dict(hit)
+        key = self._memo.key(w, p, speed)
+        hit = self._memo.get(key)
+        return hit if hit is not None else self._memo.put(key, self.funcs.evaluate(w, p, speed))  # new arrays
 
     def clear_cache(self) -> None:
         """Forget the memoised evaluations (a benchmark that repeats a sequence times it afresh)."""
-        self._cache.clear()
+        self._memo.clear()
 
     def polish(self, params: Parameters, speed: float, w: np.ndarray) -> None:
         """None: the fixed-step stance has no integrator noise to polish away (its Newton converges to 1e-13).
