@@ -52,6 +52,10 @@ DEFAULT_OUT = "results/continuation"
 #: run takes about 2 minutes; 100,000 (the former limit) was half an hour that looked like a hang.
 MAX_POINTS = 10_000
 FILES = ("continuation.csv", "bifurcation.png", "summary.json")
+#: Stance steps of a family on the compiled backend (``--steps``): measured on the README's speed family, the
+#: 40-step discrete family is 1e-7 m/s off the model's near its fold and fails the check there
+#: (benchmarks/bench_continuation.py follows it with 80).
+COMPILED_FAMILY_STEPS = 80
 
 
 def add_arguments(parser):
@@ -70,6 +74,10 @@ def add_arguments(parser):
                         help="end value of the parameter (its CLI unit: m/s, m/s^2, kg, N/m, -, Ns/m^2, deg, m)")
     add_gait_arguments(parser)
     add_backend_argument(parser)
+    parser.add_argument("--steps", metavar="N", default=None,
+                        help=f"RK6 steps over the stance of the compiled backend, 4-1000 (default "
+                             f"{COMPILED_FAMILY_STEPS}: near a fold the 40-step discrete family is 1e-7 m/s off the "
+                             "model's and fails its check)")
     parser.add_argument("--points", metavar="N", default="200",
                         help=f"largest number of points, 2-{MAX_POINTS} (default 200)")
     parser.add_argument("--step", metavar="DS", default=None,
@@ -99,6 +107,7 @@ def _cli_text(text, name, si_unit, key, factor, cli_unit):
         return f"{key} = {float(m.group(1)) / factor:.8g} {cli_unit}"
 
     text = re.sub(rf"\b{re.escape(name)} = {_NUMBER} {re.escape(si_unit)}", value, text)
+    text = text.replace("FastOptions.steps", "--steps")
     return re.sub(r"\bmax_points = (\d+)", r"--points \1", text)
 
 
@@ -126,12 +135,17 @@ def run(args):
     if backend == "cvodes":
         from ..backends.cvodes import SolverOptions, solve_gait
 
+        if args.steps is not None:
+            raise ParameterError("--steps applies to the compiled backend only (--backend compiled)")
         solver = SolverOptions()
     else:
-        from ..backends.compiled import FastOptions
-        from ..backends.compiled import solve_gait_fast as solve_gait
+        from functools import partial
 
-        solver = FastOptions()
+        from ..backends.compiled import FastOptions, solve_gait_fast
+
+        steps = COMPILED_FAMILY_STEPS if args.steps is None else check_count("steps", args.steps, 4, 1000, text=True)
+        solver = FastOptions(steps=steps)
+        solve_gait = partial(solve_gait_fast, options=solver)
     options = ContinuationOptions(solver=solver)
     if args.max_step is not None:
         max_step = check_real("max_step", args.max_step, "(scaled arclength)", low=options.min_step, high=1.0,
