@@ -8,7 +8,7 @@ through its period doubling and fold near 2.03 m/s to the end of the family,
 every special point located), once the functions are built, best of 3:
 
 * on CVODES (``ContinuationOptions()``; goal <= 20 ms per verified point),
-* on the compiled backend (``ContinuationOptions(solver=FastOptions(steps=80))``;
+* on the compiled backend (``ContinuationOptions(solver=FastOptions(steps=COMPILED_STEPS))``;
   goal <= 5 ms per verified point). 80 steps: with the default 40 the discrete
   family's fixed points near the fold are 1e-7 m/s from the model's (the
   verification says so and the family stops there), with 80 they are within
@@ -22,7 +22,7 @@ import time
 
 from hipslip_casadi import Parameters, solve_gait
 from hipslip_casadi.backends.compiled import FastOptions, solve_gait_fast
-from hipslip_casadi.continuation import ContinuationOptions, continue_gait
+from hipslip_casadi.continuation import COMPILED_STEPS, ContinuationOptions, continue_gait
 from hipslip_casadi.gait import ModelCheck
 
 
@@ -53,9 +53,9 @@ def main():
     example = ContinuationOptions(max_step=0.005)
     best, res = _best(solve_gait(p, 3.0), "speed", 1.5, example, 400)
     _line("README example family (k = 15 kN/m, speed), CVODES", best, res, 20)
-    fast = ContinuationOptions(max_step=0.005, solver=FastOptions(steps=80))
+    fast = ContinuationOptions(max_step=0.005, solver=FastOptions(steps=COMPILED_STEPS))
     best, res = _best(solve_gait_fast(p, 3.0, options=fast.solver), "speed", 1.5, fast, 400)
-    _line("the same family, compiled (80 steps)", best, res, 5)
+    _line(f"the same family, compiled ({COMPILED_STEPS} steps)", best, res, 5)
     best, res = _best(solve_gait(Parameters(), 3.0), "gravity", 0.5, ContinuationOptions(max_step=0.01), 200,
                       step=0.01)
     _line("nominal gravity family, CVODES", best, res, 20)

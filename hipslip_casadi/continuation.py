@@ -60,6 +60,7 @@ from .validation import check_bool, check_instance, check_int, check_real, did_y
 
 __all__ = [
     "PARAMETERS",
+    "COMPILED_STEPS",
     "ContinuationOptions",
     "ContinuationPoint",
     "SpecialPoint",
@@ -90,6 +91,11 @@ def continuation_parameters(model: Optional[GaitModel] = None) -> dict:
 
 #: Continuation parameters of the paper's model: name -> (unit, low, high, low_open).
 PARAMETERS = continuation_parameters(default_model())
+#: Stance steps for a family on the compiled backend (``FastOptions(steps=COMPILED_STEPS)``; the command
+#: line's default): measured on the README's speed family (benchmarks/bench_continuation.py), the 40-step
+#: discrete family of ``FastOptions()`` is 1e-7 m/s off the model's near its fold and fails the check there,
+#: stopping at 2.0347 m/s before the family's end at 2.0334; with 80 it reaches the end.
+COMPILED_STEPS = 80
 
 
 def _linear(model: GaitModel, name: str) -> bool:

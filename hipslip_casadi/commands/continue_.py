@@ -23,6 +23,7 @@ import math
 import re
 
 from ..continuation import (
+    COMPILED_STEPS,
     CSV_COLUMNS,
     PARAMETERS,
     ContinuationOptions,
@@ -52,10 +53,6 @@ DEFAULT_OUT = "results/continuation"
 #: run takes about 2 minutes; 100,000 (the former limit) was half an hour that looked like a hang.
 MAX_POINTS = 10_000
 FILES = ("continuation.csv", "bifurcation.png", "summary.json")
-#: Stance steps of a family on the compiled backend (``--steps``): measured on the README's speed family, the
-#: 40-step discrete family is 1e-7 m/s off the model's near its fold and fails the check there
-#: (benchmarks/bench_continuation.py follows it with 80).
-COMPILED_FAMILY_STEPS = 80
 
 
 def add_arguments(parser):
@@ -76,7 +73,7 @@ def add_arguments(parser):
     add_backend_argument(parser)
     parser.add_argument("--steps", metavar="N", default=None,
                         help=f"RK6 steps over the stance of the compiled backend, 4-1000 (default "
-                             f"{COMPILED_FAMILY_STEPS}: near a fold the 40-step discrete family is 1e-7 m/s off the "
+                             f"{COMPILED_STEPS}: near a fold the 40-step discrete family is 1e-7 m/s off the "
                              "model's and fails its check)")
     parser.add_argument("--points", metavar="N", default="200",
                         help=f"largest number of points, 2-{MAX_POINTS} (default 200)")
@@ -143,7 +140,7 @@ def run(args):
 
         from ..backends.compiled import FastOptions, solve_gait_fast
 
-        steps = COMPILED_FAMILY_STEPS if args.steps is None else check_count("steps", args.steps, 4, 1000, text=True)
+        steps = COMPILED_STEPS if args.steps is None else check_count("steps", args.steps, 4, 1000, text=True)
         solver = FastOptions(steps=steps)
         solve_gait = partial(solve_gait_fast, options=solver)
     options = ContinuationOptions(solver=solver)
