@@ -427,6 +427,65 @@ def test_residual_alone_is_the_newton_functions_residual(table, options):
             assert np.array_equal(funcs.evaluate(w, p, case.speed)["residual"], r)
 
 
+def test_compiled_newton_takes_a_jacobian_only_where_it_steps(table, options):
+    """The compiled Newton evaluates a trial by the residual alone and takes the Jacobian only where it steps on:
+    ``iterations`` Newton calls for a converged solve that started unconverged (none at the converged iterate or
+    at a rejected trial), and the iterates of Newton's method with the Jacobian at every trial (the same
+    residual bit for bit, so the same accept/reject decisions and steps): the solution equals the one of that
+    loop, stated here with ``residual_jacobian`` and ``numpy.linalg.solve`` in place of the compiled step."""
+    from hipslip_casadi.backends.compiled import compiled_backend
+    from hipslip_casadi.backends.compiled.newton import newton
+
+    cases, _, fast = table
+    fb = compiled_backend(options=options)
+    funcs = fb.funcs
+
+    class Counting:
+        def __init__(self):
+            self.steps = 0
+
+        def newton_step(self, w, p, speed):
+            self.steps += 1
+            return funcs.newton_step(w, p, speed)
+
+        def residual(self, w, p, speed):
+            return funcs.residual(w, p, speed)
+
+    def full_newton(w, p, speed):  # the line search of newton.newton, every trial with its Jacobian
+        w = np.array(w, float)
+        r, J = funcs.residual_jacobian(w, p, speed)
+        ss = float(r @ r)
+        while np.abs(r).max() > options.newton_tolerance:
+            dw = np.linalg.solve(J, -r)
+            lam = 1.0
+            while True:
+                wt = w + lam * dw
+                if wt[3] > 0:
+                    rt, Jt = funcs.residual_jacobian(wt, p, speed)
+                    if float(rt @ rt) <= (1.0 - 1e-4 * lam) ** 2 * ss:
+                        break
+                lam *= 0.5
+                assert lam >= 1e-3
+            w, r, J, ss = wt, rt, Jt, float(rt @ rt)
+        return w
+
+    rng = np.random.default_rng(11)
+    solved = 0
+    for case in cases[::4]:
+        g = fast[case.key]
+        p = g.parameters.vector()
+        for scale in (1e-4, 1e-3, 2e-2):
+            w0 = g.unknowns() * (1.0 + scale * rng.normal(size=4))
+            counting = Counting()
+            w, r, status, it = newton(counting, w0, p, case.speed, options)
+            assert status == "converged" and it >= 1
+            assert counting.steps == it  # the start and each iterate stepped from; not the converged one
+            assert np.array_equal(r, funcs.residual(w, p, case.speed))
+            assert np.abs(w - full_newton(w0, p, case.speed)).max() <= 1e-10 * np.abs(w).max()
+            solved += 1
+    assert solved >= 6
+
+
 def test_memoised_compiled_evaluation_is_shared_read_only(options):
     """The compiled backend's memoised stride quantities are handed out read-only (shared by every later hit, so
     a caller cannot change what the next warm start reads) and equal a fresh evaluation."""

@@ -3,6 +3,16 @@
 CasADi 3.8's ``newton`` rootfinder cannot be code-generated, hence this loop in
 Python; it costs about as much as the compiled calls it makes (through
 CasADi's low-overhead buffer interface).
+
+A trial point is first evaluated by the residual alone (the stance without
+sensitivities, 7 us against 31 us for the residual, Jacobian and step,
+``benchmarks/bench_gait.py``): the Jacobian is computed only where the trial is
+accepted and not yet converged. The converged iterate and the rejected trials
+of the line search need no Jacobian; on the 10,000-point sweep of
+``benchmarks/bench_sweep.py`` 2.6 Newton calls and 3.6 residuals a point replaced
+3.8 Newton calls and 1 residual (the warm gait of ``bench_gait.py``: 298 -> 282 us). The iterates, and so the solution, are the same as with a
+Jacobian at every trial: the residual alone is the same values bit for bit
+(``tests/test_fast_path.py``).
 """
 
 from __future__ import annotations
@@ -29,7 +39,8 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
     Parameters
     ----------
     funcs : CompiledGaitFunctions
-        The loaded functions; only :meth:`~.build.CompiledGaitFunctions.newton_step` is called.
+        The loaded functions; :meth:`~.build.CompiledGaitFunctions.newton_step` and
+        :meth:`~.build.CompiledGaitFunctions.residual` are called.
     w0 : array_like of 4 floats
         The start (tau N m, vx m/s, vy m/s, T_s s); trial points with T_s <= 0 are not evaluated.
     p : array_like
@@ -58,7 +69,7 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
         while True:
             wt = w + lam * dw
             if wt[3] > 0:
-                rt, dwt = funcs.newton_step(wt, p, speed)
+                rt = funcs.residual(wt, p, speed)  # the residual alone: the Jacobian only if the trial is kept
                 sst = float(rt.dot(rt))
                 if math.isfinite(sst) and sst <= (1.0 - 1e-4 * lam) ** 2 * ss:
                     break
@@ -72,11 +83,12 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
                     "along the Newton direction)",
                     best_residual=best,
                 )
-        w, r, dw, ss = wt, rt, dwt, sst
+        w, r, ss = wt, rt, sst
         rmax = max(map(abs, r.tolist()))
         best = min(best, rmax)
         if rmax <= options.newton_tolerance:
             return w, r, "converged", it
+        _, dw = funcs.newton_step(w, p, speed)  # its residual is r, bit for bit
     raise NonConvergenceError(
         f"Newton did not converge in {options.max_iter} iterations; raise FastOptions.max_iter or give a "
         "closer initial_guess",
