@@ -84,24 +84,28 @@ def check_real(name: str, value: object, unit: str = "", *, low: Optional[float]
         ``value`` is not a real number (or numeric text with ``text=True``), not
         finite or outside the range.
     """
-    rng = range_text(low, high, unit, low_open=low_open, high_open=high_open)
-    try:
-        if isinstance(value, (bool, bytes, bytearray, memoryview)) or (isinstance(value, str) and not text):
-            raise TypeError
-        if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
-            raise TypeError
+    if type(value) is float:  # the common case, without the ABC checks (a Parameters checks six: 13 -> 4 us)
+        v = value
+    else:
         try:
-            v = float(value)  # type: ignore[arg-type]  # any object float() converts
-        except OverflowError:  # an int beyond the float range: a real number, out of range
-            v = math.inf
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a real number in {rng}, got {_shown(value)}") from None
+            if isinstance(value, (bool, bytes, bytearray, memoryview)) or (isinstance(value, str) and not text):
+                raise TypeError
+            if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
+                raise TypeError
+            try:
+                v = float(value)  # type: ignore[arg-type]  # any object float() converts
+            except OverflowError:  # an int beyond the float range: a real number, out of range
+                v = math.inf
+        except (TypeError, ValueError):
+            rng = range_text(low, high, unit, low_open=low_open, high_open=high_open)
+            raise ParameterError(f"{name} must be a real number in {rng}, got {_shown(value)}") from None
     ok = math.isfinite(v)
     if ok and low is not None:
         ok = v > low if low_open else v >= low
     if ok and high is not None:
         ok = v < high if high_open else v <= high
     if not ok:
+        rng = range_text(low, high, unit, low_open=low_open, high_open=high_open)
         raise ParameterError(f"{name} must be in {rng}, got {_shown(value)}")
     return v + 0.0  # -0.0 -> 0.0
 

@@ -72,6 +72,8 @@ def test_relative_stiffness_errors():
 
 def test_zero_damping_is_allowed():
     assert Parameters(damping=0.0).damping == 0.0
+    assert math.copysign(1.0, Parameters(damping=-0.0).damping) == 1.0  # -0 is stored as 0 (a float or an int)
+    assert math.copysign(1.0, Parameters(damping=-0).damping) == 1.0
 
 
 def test_did_you_mean_names_the_closest_choice_only_when_one_is_close():
