@@ -8,6 +8,7 @@ module path, so they stay module-level here.
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import math
 import multiprocessing
 import os
@@ -99,8 +100,13 @@ NEIGHBOUR_FAILED_NOTE = ("; its predecessor on the sweep's continuation chain fa
                          "steps of at least 1/16 of the way (solve it alone, e.g. hipslip solve, for a finer walk)")
 
 
+@functools.lru_cache(maxsize=None)
 def _neighbour_failed_options(backend):
-    """Extra solve arguments for a point whose predecessor failed: a coarser walk on the compiled path, else none."""
+    """Extra solve arguments for a point whose predecessor failed: a coarser walk on the compiled path, else none.
+
+    Made once a process (a task asked for them each time: a FastOptions validated, 1000 times on the 10,000-point
+    sweep); read only.
+    """
     if backend != "compiled":
         return {}
     from ..backends.compiled import FastOptions

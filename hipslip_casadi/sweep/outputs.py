@@ -165,6 +165,7 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
     ok = [r for r in rows if r["status"] == "ok"]
     ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
     ref_row = next(r for r in rows if r["point"] == ref_id)
+    tolerance = GaitOptions().residual_tolerance  # every backend's (the verification's): made once, not a row
     reasons = {}
     for r in rows:
         if r["status"] != "ok":
@@ -180,7 +181,7 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
         "max_residual": max((r["residual"] for r in ok), default=None),
         # a row is ok only with a verified gait; re-checked here on what the table holds
         "all_gaits_verified": all(r["residual"] is not None and math.isfinite(r["residual"])
-                                  and r["residual"] <= GaitOptions().residual_tolerance for r in ok),
+                                  and r["residual"] <= tolerance for r in ok),
         "reference_point": {
             "index": dict(zip(spec.names, ref_index)),
             "values": {a.name: a.values[i] for a, i in zip(spec.axes, ref_index)},
