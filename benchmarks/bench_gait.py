@@ -63,14 +63,16 @@ def main():
 def warm_gait_and_floor(options=None, rounds=5):
     """The compiled warm gait (as above: 30 neighbours in c) and its floor, measured side by side.
 
-    The floor: one residual+Jacobian call per Newton iteration plus the tangent's residual, and the
-    verification's two compiled calls (the details at N steps, and the step doubling: the details at 2N with
-    the comparison and the dense check, in one call).
-    Each round times the 30 gaits (their median) and then the three calls (the best of five short runs each),
-    so that a change of the machine's load falls on both alike; the round with the median ratio is reported
-    (the best-of for the calls and the median for the gaits make the ratio, if anything, too large). Returns a dict: ``warm`` (seconds per gait, all
-    rounds), ``median``, ``iterations`` (mean), ``t_nev``, ``t_det``, ``t_fine`` (seconds per call),
-    ``floor`` and ``ratio`` (of that round). Raises RuntimeError if a gait took more than one Newton solve.
+    The floor: the compiled calls the solve makes, each at its own cost -- the Newton function (residual,
+    Jacobian and step), the residual alone (the tangent's rate and each Newton trial), the verification's details
+    at N steps and the step doubling (the details at 2N with the comparison and the dense check, in one call).
+    The calls are counted on one untimed pass over the 30 gaits (``calls``: per gait, by function); each
+    round then times the 30 gaits (their median) and each call (the best of five short runs), so that a change
+    of the machine's load falls on both alike; the round with the median ratio is reported (the best-of for the
+    calls and the median for the gaits make the ratio, if anything, too large). Returns a dict: ``warm``
+    (seconds per gait, all rounds), ``median``, ``iterations`` (mean), ``calls``, ``cost`` (seconds per call, by
+    function), ``floor`` and ``ratio`` (of that round). Raises RuntimeError if a gait took more than one Newton
+    solve.
     """
     from hipslip_casadi.backends.compiled import compiled_backend, solve_gait_fast
 
@@ -78,6 +80,28 @@ def warm_gait_and_floor(options=None, rounds=5):
     nominal = solve_gait_fast(Parameters(), options=options)
     w, p0 = nominal.unknowns(), Parameters().vector()
     coarse, weight = fb.funcs.evaluate(w, p0, 3.0), Parameters().mass * Parameters().gravity
+    gaits = [Parameters(damping=20_000.0 - 50.0 * (i + 1)) for i in range(30)]
+    calls = {"newton_step": 0, "residual": 0, "evaluate": 0, "step_doubling": 0}
+
+    def counted(funcs, name):
+        real = getattr(funcs, name)
+
+        def call(*args, **kwargs):
+            calls[name] += 1
+            return real(*args, **kwargs)
+        return call
+
+    fb.clear_cache()
+    owners = {"newton_step": fb.funcs, "residual": fb.funcs, "evaluate": fb.funcs, "step_doubling": fb.fine}
+    for name, funcs in owners.items():  # instance attributes over the methods, for this pass only
+        setattr(funcs, name, counted(funcs, name))
+    try:
+        for p in gaits:
+            solve_gait_fast(p, initial_guess=nominal, options=options)
+    finally:
+        for name, funcs in owners.items():
+            delattr(funcs, name)
+    calls = {name: n / len(gaits) for name, n in calls.items()}
 
     def per_call(f, n=50, repeats=5):  # the best of a few short runs: the call's own cost, not the machine's load
         best = math.inf
@@ -92,8 +116,7 @@ def warm_gait_and_floor(options=None, rounds=5):
     for _ in range(rounds):
         fb.clear_cache()
         times, its = [], []
-        for i in range(30):
-            p = Parameters(damping=20_000.0 - 50.0 * (i + 1))
+        for p in gaits:
             t = time.perf_counter()
             g = solve_gait_fast(p, initial_guess=nominal, options=options)
             times.append(time.perf_counter() - t)
@@ -101,16 +124,29 @@ def warm_gait_and_floor(options=None, rounds=5):
             if g.continuation_steps != 1:
                 raise RuntimeError("the warm-start benchmark expects one Newton solve per gait")
         warm += times
-        r = {"median": statistics.median(times), "iterations": statistics.mean(its),
-             "t_nev": per_call(lambda: fb.funcs.newton_step(w, p0, 3.0)),
-             "t_det": per_call(lambda: fb.funcs.evaluate(w, p0, 3.0)),
-             "t_fine": per_call(lambda: fb.fine.step_doubling(w, p0, 3.0, coarse["residual"],
-                                                              coarse["node_liftoff_force"], weight))}
-        r["floor"] = r["t_nev"] * (r["iterations"] + 1) + r["t_det"] + r["t_fine"]
+        cost = {"newton_step": per_call(lambda: fb.funcs.newton_step(w, p0, 3.0)),
+                "residual": per_call(lambda: fb.funcs.residual(w, p0, 3.0)),
+                "evaluate": per_call(lambda: fb.funcs.evaluate(w, p0, 3.0)),
+                "step_doubling": per_call(lambda: fb.fine.step_doubling(w, p0, 3.0, coarse["residual"],
+                                                                        coarse["node_liftoff_force"], weight))}
+        r = {"median": statistics.median(times), "iterations": statistics.mean(its), "calls": calls, "cost": cost,
+             "floor": sum(calls[name] * cost[name] for name in calls)}
         r["ratio"] = r["median"] / r["floor"]
         runs.append(r)
     runs.sort(key=lambda r: r["ratio"])
     return dict(runs[len(runs) // 2], warm=warm)
+
+
+def floor_text(r):
+    """The floor of a :func:`warm_gait_and_floor` result and the warm gait's ratio to it, as printed."""
+    med, floor, calls, cost = r["median"], r["floor"], r["calls"], r["cost"]
+    labels = {"newton_step": "residual+Jacobian+step", "residual": "residual alone", "evaluate": "details",
+              "step_doubling": "step doubling at 2x the steps"}
+    terms = " + ".join(f"{labels[name]} {1e6 * cost[name]:.0f} us x {calls[name]:.2f}" for name in calls)
+    return (f"its floor, the compiled calls it makes a gait ({r['iterations']:.1f} Newton iterations), "
+            f"{1e6 * floor:.0f} us ({terms}): {med / floor:.2f}x its floor  "
+            f"(goal <= 2x: {'met' if med <= 2 * floor else 'not met'}; the rest is Python: continuation "
+            "bookkeeping, multipliers, GaitResult)")
 
 
 def compiled_floor():
@@ -120,11 +156,7 @@ def compiled_floor():
     except Exception as err:  # ImportError, CompilationError
         print(f"compiled fast path not available ({type(err).__name__}: {err})")
         return
-    med, floor = r["median"], r["floor"]
-    print(f"compiled warm gait (the round of median ratio of 5): median {1e3 * med:.3f} ms; its floor {1e6 * floor:.0f} us (residual+Jacobian "
-          f"{1e6 * r['t_nev']:.0f} us x ({r['iterations']:.1f} Newton iterations + 1) + details "
-          f"{1e6 * r['t_det']:.0f} us + step doubling at 2x the steps {1e6 * r['t_fine']:.0f} us): {med / floor:.2f}x its floor  "
-          f"(goal <= 2x: {'met' if med <= 2 * floor else 'not met'})")
+    print(f"compiled warm gait (the round of median ratio of 5): median {1e3 * r['median']:.3f} ms; {floor_text(r)}")
 
 
 if __name__ == "__main__":

@@ -121,15 +121,10 @@ def main(argv=None):
 
         # a warm-started gait and its floor, measured as benchmarks/bench_gait.py does
         floor_run = bench_gait.warm_gait_and_floor(opts)
-        warm, n_it, floor, med = floor_run["warm"], floor_run["iterations"], floor_run["floor"], floor_run["median"]
-        t_nev, t_det, t_fine = floor_run["t_nev"], floor_run["t_det"], floor_run["t_fine"]
+        warm, med = floor_run["warm"], floor_run["median"]
         print(f"warm-started fast gait (neighbour 0.25-7.5% away in c): median {1e3 * med:.3f} ms, "
               f"min {1e3 * min(warm):.3f} ms (goal <= 1 ms)")
-        print(f"  its floor: residual+Jacobian {1e6 * t_nev:.0f} us x ({n_it:.1f} Newton iterations + 1) + the "
-              f"verification's details {1e6 * t_det:.0f} us and step doubling at 2x the steps {1e6 * t_fine:.0f} us = "
-              f"{1e6 * floor:.0f} us; the gait takes {med / floor:.1f}x its floor (goal <= 2x: "
-              f"{'met' if med <= 2 * floor else 'NOT met'}; the rest is Python: continuation bookkeeping, "
-              f"multipliers, GaitResult)")
+        print(f"  {bench_gait.floor_text(floor_run)}")
 
         cases = teunissen2007.cases()
         kinsol_opts, ipopt_opts = SolverOptions(method="kinsol"), SolverOptions(method="ipopt")
