@@ -16,7 +16,9 @@ the sum of what the workers do), with the time split by where it goes: the
 continuation and Newton solves of the verified points, their verification (the
 compiled step-doubling check, the CVODES hand-over, the rest: evaluation,
 multipliers, GaitResult), the points without a gait, the journal records, and
-the parent's share (point inputs, the files written).
+the parent's share (point inputs, the files written); on the compiled path also
+the time in the compiled calls themselves, and what the goal leaves for the
+points on two workers once the parent's serial work is done against what they take.
 """
 
 import argparse
@@ -31,6 +33,8 @@ from hipslip_casadi.cli import main as hipslip
 
 GRID = ["relative_stiffness=10:30:25", "gravity=0.2g0:1.5g0:20", "mass=0.8m0:1.5m0:20"]
 GOAL_S = 3.0
+#: The compiled functions a solve calls (CompiledGaitFunctions methods), timed and counted in the split.
+COMPILED_CALLS = ("newton_step", "residual", "evaluate", "step_doubling")
 
 
 def default_backend():
@@ -71,6 +75,16 @@ def split(backend):
 
         setattr(owner, name, wrapper)
 
+    def counted(owner, name, counter):
+        real = getattr(owner, name)
+        saved.append((owner, name, real))
+
+        def wrapper(*a, **kw):
+            counter[name] += 1
+            return real(*a, **kw)
+
+        setattr(owner, name, wrapper)
+
     real_solver = executors._solver
 
     def solver(name):
@@ -95,8 +109,13 @@ def split(backend):
     if backend == "compiled":
         from hipslip_casadi.backends.compiled import backend as compiled
 
+        from hipslip_casadi.backends.compiled import build
+
         timed(compiled.CompiledBackend, "_step_doubling_check", "verify: compiled step doubling")
         timed(compiled, "check_model_rules", "verify: CVODES hand-over")
+        for name in COMPILED_CALLS:  # the generated C code itself (through CasADi's buffer interface)
+            timed(build.CompiledGaitFunctions, name, "compiled calls")
+            counted(build.CompiledGaitFunctions, name, count)
     timed(executors, "gait_record", "journal: records")
     timed(executors, "record_line", "journal: records")
     timed(spec.SweepSpec, "grid_inputs", "parent: point inputs")
@@ -165,6 +184,18 @@ def main():
     other = inline - ok - failed - sum(seconds[p] for p in ("journal: records", "parent: point inputs",
                                                              "parent: CSV, heatmaps, report"))
     print(f"  {'other (plan, journal writes, start-up, the sweep loop)':56s} {other:6.2f} s")
+    if "compiled calls" not in seconds:
+        return
+    c, handover = seconds["compiled calls"], seconds["verify: CVODES hand-over"]
+    calls = ", ".join(f"{name} {count[name] / 1e4:.2f}" for name in COMPILED_CALLS)
+    print(f"  {'(all points) in the compiled calls (C, buffers set)':56s} {c:6.2f} s  (calls a point: {calls})")
+    serial = seconds["parent: point inputs"] + seconds["parent: CSV, heatmaps, report"] + other
+    budget = 2 * (GOAL_S - serial)
+    python = ok + failed + seconds["journal: records"] - c - handover
+    print(f"what {GOAL_S:g} s on 2 workers leaves for the points: 2 x ({GOAL_S:g} s - {serial:.2f} s of the parent's "
+          f"serial work, measured inline) = {budget:.2f} CPU-s; they take {c:.2f} s in the compiled calls, {handover:.2f} s in "
+          f"the CVODES hand-over and {python:.2f} s of Python (continuation, verification, GaitResult, journal "
+          f"records), {c + handover + python:.2f} s in all")
 
 
 if __name__ == "__main__":
