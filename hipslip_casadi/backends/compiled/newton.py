@@ -10,8 +10,9 @@ sensitivities, 7 us against 31 us for the residual, Jacobian and step,
 accepted and not yet converged. The converged iterate and the rejected trials
 of the line search need no Jacobian; on the 10,000-point sweep of
 ``benchmarks/bench_sweep.py`` 2.6 Newton calls and 3.6 residuals a point replaced
-3.8 Newton calls and 1 residual (the warm gait of ``bench_gait.py``: 298 -> 282 us). The iterates, and so the solution, are the same as with a
-Jacobian at every trial: the residual alone is the same values bit for bit
+3.8 Newton calls and 1 residual (the warm gait of ``bench_gait.py``: 298 -> 282
+us of CPU). The iterates, and so the solution, are the same as with a Jacobian
+at every trial: the residual alone is the same values bit for bit
 (``tests/test_fast_path.py``).
 """
 
