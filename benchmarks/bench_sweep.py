@@ -62,26 +62,19 @@ def split(backend):
     seconds, count = collections.Counter(), collections.Counter()
     saved = []
 
-    def timed(owner, name, part):
+    def timed(owner, name, part, counted=False):
+        """Time owner.name into seconds[part] (and count its calls by name in ``count``)."""
         real = getattr(owner, name)
         saved.append((owner, name, real))
 
         def wrapper(*a, **kw):
+            if counted:
+                count[name] += 1
             t = time.perf_counter()
             try:
                 return real(*a, **kw)
             finally:
                 seconds[part] += time.perf_counter() - t
-
-        setattr(owner, name, wrapper)
-
-    def counted(owner, name, counter):
-        real = getattr(owner, name)
-        saved.append((owner, name, real))
-
-        def wrapper(*a, **kw):
-            counter[name] += 1
-            return real(*a, **kw)
 
         setattr(owner, name, wrapper)
 
@@ -114,8 +107,7 @@ def split(backend):
         timed(compiled.CompiledBackend, "_step_doubling_check", "verify: compiled step doubling")
         timed(compiled, "check_model_rules", "verify: CVODES hand-over")
         for name in COMPILED_CALLS:  # the generated C code itself (through CasADi's buffer interface)
-            timed(build.CompiledGaitFunctions, name, "compiled calls")
-            counted(build.CompiledGaitFunctions, name, count)
+            timed(build.CompiledGaitFunctions, name, "compiled calls", counted=True)
     timed(executors, "gait_record", "journal: records")
     timed(executors, "record_line", "journal: records")
     timed(spec.SweepSpec, "grid_inputs", "parent: point inputs")
