@@ -17,8 +17,13 @@ continuation and Newton solves of the verified points, their verification (the
 compiled step-doubling check, the CVODES hand-over, the rest: evaluation,
 multipliers, GaitResult), the points without a gait, the journal records, and
 the parent's share (point inputs, the files written); on the compiled path also
-the time in the compiled calls themselves, and what the goal leaves for the
-points on two workers once the parent's serial work is done against what they take.
+the time in the compiled calls themselves, what the goal leaves for the
+points on two workers once the parent's serial work is done against what they
+take, the floor of this design (the parent's serial work plus half of the
+compiled calls, the CVODES hand-over and the journal records: what two workers
+would take with no other Python at all), and for the gaits the compiled check
+hands to the CVODES re-simulation how its step-doubling estimate compares with
+the model residual the re-simulation finds.
 """
 
 import argparse
@@ -54,16 +59,22 @@ def _argv(backend, workers, out):
 
 
 def split(backend):
-    """The sweep inline in this process with its time split by where it goes: (seconds by part, points by kind)."""
+    """The sweep inline in this process with its time split by where it goes.
+
+    Returns (wall s, seconds by part, calls and points by kind, hand-over evidence): the last is, for every
+    gait the compiled check handed to the CVODES re-simulation, (the step-doubling estimate of its model
+    residual, the re-simulation's model residual), empty on the CVODES path.
+    """
     import hipslip_casadi.backends as backends
     from hipslip_casadi.exceptions import GaitNotFoundError
     from hipslip_casadi.sweep import executors, runner, spec
 
     seconds, count = collections.Counter(), collections.Counter()
-    saved = []
+    saved, handed, last = [], [], {}
 
-    def timed(owner, name, part, counted=False):
-        """Time owner.name into seconds[part] (and count its calls by name in ``count``)."""
+    def timed(owner, name, part, counted=False, seen=None):
+        """Time owner.name into seconds[part] (and count its calls by name in ``count``; pass each result to
+        ``seen``)."""
         real = getattr(owner, name)
         saved.append((owner, name, real))
 
@@ -72,9 +83,12 @@ def split(backend):
                 count[name] += 1
             t = time.perf_counter()
             try:
-                return real(*a, **kw)
+                out = real(*a, **kw)
             finally:
                 seconds[part] += time.perf_counter() - t
+            if seen is not None:
+                seen(out)
+            return out
 
         setattr(owner, name, wrapper)
 
@@ -105,9 +119,12 @@ def split(backend):
         from hipslip_casadi.backends.compiled import build
 
         timed(compiled.CompiledBackend, "_step_doubling_check", "verify: compiled step doubling")
-        timed(compiled, "check_model_rules", "verify: CVODES hand-over")
+        # a hand-over's estimate is that of the step doubling just before it (the same gait)
+        timed(compiled, "check_model_rules", "verify: CVODES hand-over",
+              seen=lambda check: handed.append((last["step_doubling"].model_residual, check.model_residual)))
         for name in COMPILED_CALLS:  # the generated C code itself (through CasADi's buffer interface)
-            timed(build.CompiledGaitFunctions, name, "compiled calls", counted=True)
+            timed(build.CompiledGaitFunctions, name, "compiled calls", counted=True,
+                  seen=(lambda out, name=name: last.__setitem__(name, out)))
     timed(executors, "gait_record", "journal: records")
     timed(executors, "record_line", "journal: records")
     timed(spec.SweepSpec, "grid_inputs", "parent: point inputs")
@@ -125,7 +142,7 @@ def split(backend):
             setattr(owner, name, real)
     if code != 0:
         raise SystemExit(f"hipslip sweep (inline) failed with exit code {code}")
-    return wall, seconds, count
+    return wall, seconds, count, handed
 
 
 def main():
@@ -155,7 +172,7 @@ def main():
           f"included: {verdict})")
     if a.no_split:
         return
-    inline, seconds, count = split(backend)
+    inline, seconds, count, handed = split(backend)
     print(f"where the time goes (the same sweep inline in this process, {inline:.1f} s wall, "
           f"{count['ok']} verified points, {count['failed']} without a gait):")
     ok, failed = seconds["verified points (whole solve)"], seconds["points without a gait (whole solve)"]
@@ -188,6 +205,23 @@ def main():
           f"serial work, measured inline) = {budget:.2f} CPU-s; they take {c:.2f} s in the compiled calls, {handover:.2f} s in "
           f"the CVODES hand-over and {python:.2f} s of Python (continuation, verification, GaitResult, journal "
           f"records), {c + handover + python:.2f} s in all")
+    records = seconds["journal: records"]
+    floor = serial + (c + handover + records) / 2
+    print(f"the floor of this design on 2 workers: the parent's serial {serial:.2f} s + (compiled calls {c:.2f} + "
+          f"hand-over {handover:.2f} + journal records {records:.2f}) / 2 = {floor:.2f} s before any continuation, "
+          f"verification or GaitResult Python and the workers' start-up; {GOAL_S:g} s leaves "
+          f"{max(0.0, 2 * (GOAL_S - floor)):.2f} CPU-s ({1e6 * max(0.0, 2 * (GOAL_S - floor)) / 1e4:.0f} us a point) "
+          f"for them, against {python - records:.2f} s now")
+    if handed:
+        from hipslip_casadi.backends.compiled import FastOptions
+
+        tol = FastOptions().model_tolerance
+        est = [e for e, _ in handed]
+        ratio = [m / e for e, m in handed]
+        print(f"the {len(handed)} gaits handed to the CVODES re-simulation (the step-doubling estimate of their model "
+              f"residual above {0.1 * tol:g} = a tenth of model_tolerance): estimate {min(est) / tol:.3f}-"
+              f"{max(est) / tol:.3f} of model_tolerance, the re-simulated model residual {min(ratio):.3f}-"
+              f"{max(ratio):.3f} of the estimate")
 
 
 if __name__ == "__main__":
