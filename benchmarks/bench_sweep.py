@@ -70,7 +70,7 @@ def split(backend):
     from hipslip_casadi.sweep import executors, runner, spec
 
     seconds, count = collections.Counter(), collections.Counter()
-    saved, handed, last = [], [], {}
+    saved, handed, doublings = [], [], []
 
     def timed(owner, name, part, counted=False, seen=None):
         """Time owner.name into seconds[part] (and count its calls by name in ``count``; pass each result to
@@ -121,10 +121,10 @@ def split(backend):
         timed(compiled.CompiledBackend, "_step_doubling_check", "verify: compiled step doubling")
         # a hand-over's estimate is that of the step doubling just before it (the same gait)
         timed(compiled, "check_model_rules", "verify: CVODES hand-over",
-              seen=lambda check: handed.append((last["step_doubling"].model_residual, check.model_residual)))
+              seen=lambda check: handed.append((doublings[-1].model_residual, check.model_residual)))
         for name in COMPILED_CALLS:  # the generated C code itself (through CasADi's buffer interface)
             timed(build.CompiledGaitFunctions, name, "compiled calls", counted=True,
-                  seen=(lambda out, name=name: last.__setitem__(name, out)))
+                  seen=doublings.append if name == "step_doubling" else None)
     timed(executors, "gait_record", "journal: records")
     timed(executors, "record_line", "journal: records")
     timed(spec.SweepSpec, "grid_inputs", "parent: point inputs")
@@ -207,19 +207,23 @@ def main():
           f"records), {c + handover + python:.2f} s in all")
     records = seconds["journal: records"]
     floor = serial + (c + handover + records) / 2
+    left = max(0.0, 2 * (GOAL_S - floor))
+    points = count["ok"] + count["failed"]
     print(f"the floor of this design on 2 workers: the parent's serial {serial:.2f} s + (compiled calls {c:.2f} + "
           f"hand-over {handover:.2f} + journal records {records:.2f}) / 2 = {floor:.2f} s before any continuation, "
           f"verification or GaitResult Python and the workers' start-up; {GOAL_S:g} s leaves "
-          f"{max(0.0, 2 * (GOAL_S - floor)):.2f} CPU-s ({1e6 * max(0.0, 2 * (GOAL_S - floor)) / 1e4:.0f} us a point) "
+          f"{left:.2f} CPU-s ({1e6 * left / points:.0f} us a point) "
           f"for them, against {python - records:.2f} s now")
     if handed:
         from hipslip_casadi.backends.compiled import FastOptions
+        from hipslip_casadi.backends.compiled.backend import STEP_DOUBLING_MARGIN
 
         tol = FastOptions().model_tolerance
         est = [e for e, _ in handed]
         ratio = [m / e for e, m in handed]
         print(f"the {len(handed)} gaits handed to the CVODES re-simulation (the step-doubling estimate of their model "
-              f"residual above {0.1 * tol:g} = a tenth of model_tolerance): estimate {min(est) / tol:.3f}-"
+              f"residual above {STEP_DOUBLING_MARGIN * tol:g} = {STEP_DOUBLING_MARGIN:g} of model_tolerance): "
+              f"estimate {min(est) / tol:.3f}-"
               f"{max(est) / tol:.3f} of model_tolerance, the re-simulated model residual {min(ratio):.3f}-"
               f"{max(ratio):.3f} of the estimate")
 

@@ -37,7 +37,12 @@ from .build import CompiledGaitFunctions, compiled_gait_functions
 from .newton import newton
 from .options import FastOptions
 
-__all__ = ["CompiledBackend", "compiled_backend", "solve_gait_fast", "verify_gait_fast"]
+__all__ = ["CompiledBackend", "compiled_backend", "solve_gait_fast", "verify_gait_fast", "STEP_DOUBLING_MARGIN"]
+
+#: The step-doubling check decides alone only if its estimated model residual and liftoff shift are at most this
+#: fraction of ``model_tolerance`` and ``liftoff_tolerance``; above it the CVODES re-simulation decides.
+#: ``benchmarks/bench_sweep.py`` prints, for the gaits handed over, the estimate against what CVODES finds.
+STEP_DOUBLING_MARGIN = 0.1
 
 
 
@@ -180,7 +185,8 @@ class CompiledBackend:
             return None
         if c.suspect or not c.last_rate < 0:
             return None
-        if c.model_residual > 0.1 * o.model_tolerance or abs(c.liftoff_shift) > 0.1 * o.liftoff_tolerance:
+        margin = STEP_DOUBLING_MARGIN
+        if c.model_residual > margin * o.model_tolerance or abs(c.liftoff_shift) > margin * o.liftoff_tolerance:
             return None
         peak = c.peak if self.equations.liftoff_rule == VERTICAL_FORCE else c.peak_vertical
         return ModelCheck(
@@ -287,8 +293,8 @@ def verify_gait_fast(params: Parameters, speed: float, unknowns: Any, *, options
       dense Hermite check of the liftoff force
       (:func:`~hipslip_casadi.gait.dense_force_check`) runs on the finer nodes
       with that error added to its bound. The gait passes here if the estimated
-      model residual is at most a tenth of ``model_tolerance``, the liftoff
-      beside the stance time within a tenth of ``liftoff_tolerance`` and the force
+      model residual is at most :data:`STEP_DOUBLING_MARGIN` (a tenth) of ``model_tolerance``, the liftoff
+      beside the stance time within that fraction of ``liftoff_tolerance`` and the force
       certified positive inside stance;
     * otherwise (a thin margin or a large discretisation error) by the CVODES
       event-located re-simulation, :func:`~hipslip_casadi.gait.check_model_rules`.
