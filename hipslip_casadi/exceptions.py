@@ -30,6 +30,7 @@ __all__ = [
     "OptimumLiftoffError",
     "SweepError",
     "ReferenceMismatchError",
+    "ReferenceFileError",
     "CalibrationError",
     "TargetOutOfReachError",
 ]
@@ -229,6 +230,37 @@ class ReferenceMismatchError(HipSlipError, AssertionError):
 
     def __init__(self, message, *, moved=()):
         self.moved = list(moved)
+        super().__init__(message)
+
+
+class ReferenceFileError(ParameterError):
+    """A file of stored gaits cannot be checked (``hipslip check``): a key the check reads is missing or damaged.
+
+    A :class:`ParameterError` (a ValueError; exit 2 on the command line), raised while the files are read,
+    before any gait is solved. The message names the file, the gait or case, the key, what the file holds
+    there and what is expected.
+
+    Attributes
+    ----------
+    file : str
+        The file.
+    name : str
+        The gait or case (``""`` for the file as a whole).
+    key : str
+        Where in it, dotted (``"torque"``, ``"parameters.mass"``, ``"spec.speed"``, ``"values.torque"``).
+
+    Parameters
+    ----------
+    message : str
+        The whole one-line message.
+    file, name, key : str
+        Stored as the attributes of the same names.
+    """
+
+    def __init__(self, message, *, file="", name="", key=""):
+        self.file = file
+        self.name = name
+        self.key = key
         super().__init__(message)
 
 

@@ -122,14 +122,16 @@ def jsonable(obj: Any) -> Any:
 
 
 def read_json(path: PathLike) -> Any:
-    """The JSON value in the file ``path``; ParameterError (one line naming the file) when it cannot be read or
-    is not JSON.
+    """The JSON value in the file ``path``; ParameterError (one line naming the file) when it cannot be read, is
+    not JSON, or nests its arrays and objects deeper than Python's parser can follow (about a thousand levels).
 
     Parameters
     ----------
     path : str or os.PathLike
         The file.
     """
+    import sys
+
     from .exceptions import ParameterError
 
     try:
@@ -138,6 +140,9 @@ def read_json(path: PathLike) -> Any:
         raise ParameterError(f"cannot read {str(path)!r} ({err.strerror or type(err).__name__})") from None
     except ValueError as err:
         raise ParameterError(f"{str(path)!r} is not JSON ({err})") from None
+    except RecursionError:
+        raise ParameterError(f"{str(path)!r} nests its arrays or objects too deeply to be read "
+                             f"(Python's limit is about {sys.getrecursionlimit()} levels)") from None
 
 
 def json_text(obj: Any, *, indent: Optional[int] = 2) -> str:

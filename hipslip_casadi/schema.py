@@ -39,7 +39,8 @@ from .parameters import Parameters
 
 __all__ = [
     "Field", "Schema", "VOCABULARY", "SCHEMAS", "define", "register", "use", "schema", "problems",
-    "check", "markdown", "parameters_record", "parameters_from_record", "multiplier_record", "KINDS",
+    "check", "markdown", "parameters_record", "parameters_from_record", "describe_value",
+    "finite_number", "multiplier_record", "KINDS",
 ]
 
 #: Value kinds of a field: a JSON type (``?``: or null). ``"list"`` holds numbers or pairs of numbers,
@@ -209,6 +210,24 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def finite_number(v: Any) -> Optional[float]:
+    """``v`` as a float when it is a finite JSON number; None for anything else (a bool, text, null, NaN,
+    infinity, an integer beyond the float range).
+
+    Parameters
+    ----------
+    v : object
+        A value of a parsed JSON document.
+    """
+    if not _is_number(v):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
 def _kind_ok(kind: str, v: Any) -> bool:
     if v is None:
         return kind.endswith("?")
@@ -337,34 +356,105 @@ def parameters_record(p: Parameters) -> Dict[str, Any]:
     return d
 
 
-def parameters_from_record(d: Dict[str, Any]) -> Parameters:
+def describe_value(v: Any) -> str:
+    """A JSON value in a few words for a one-line message: ``null``, ``true``, ``-1.5``, ``NaN``, ``the text
+    'abc'``, ``a list of 3 items``, ``an object of 2 keys``.
+
+    Never the contents of a list or object, nor all the digits of a huge integer, so that a deep or huge
+    value still gives a short line.
+
+    Parameters
+    ----------
+    v : object
+        A value of a parsed JSON document.
+    """
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        bits = v.bit_length()
+        return repr(v) if bits <= 64 else f"the integer {float(v):.6g}" if bits <= 1024 else \
+            "an integer beyond the float range"
+    if isinstance(v, float):
+        return "NaN" if v != v else ("-" if v < 0 else "") + "Infinity" if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        text = repr(v)
+        return "the text " + (text if len(text) <= 40 else f"{text[:36]}...' ({len(v)} characters)")
+    if isinstance(v, (list, tuple)):
+        return f"a list of {len(v)} item{'s' if len(v) != 1 else ''}"
+    if isinstance(v, dict):
+        return f"an object of {len(v)} key{'s' if len(v) != 1 else ''}"
+    return f"a {type(v).__name__}"
+
+
+#: The parameters a saved gait must record (:func:`parameters_from_record` with ``complete=True``), and the
+#: landing angle in one of its forms. ``relative_stiffness`` is derived; ``extra`` is written only when set
+#: (a model's own parameter left out is its documented default).
+_RECORDED = ("mass", "gravity", "stiffness", "damping", "damping_model", "leg_length")
+_LANDING_ANGLE = ("landing_angle_rad", "landing_angle_deg", "landing_angle")
+
+
+def parameters_from_record(d: Dict[str, Any], *, complete: bool = False) -> Parameters:
     """The :class:`~hipslip_casadi.parameters.Parameters` of a ``parameters`` object ``d``.
 
     Reads ``landing_angle_rad`` (exact) or, without it, ``landing_angle_deg``;
     also the older form of :meth:`Parameters.to_dict` (``landing_angle`` in rad).
-    ``relative_stiffness`` is derived and not read. Raises ParameterError
-    (a ValueError) for a bad object.
+    ``relative_stiffness`` is derived and not read, but must agree with the
+    stiffness when given. Raises ParameterError (a ValueError) for a bad object:
+    an unknown key, a value of the wrong kind (text for a number), a value out of
+    its range, or two forms of one value that disagree.
+
+    Parameters
+    ----------
+    d : dict
+        The object (schema ``"parameters"``).
+    complete : bool
+        Every parameter :func:`parameters_record` writes must be present (mass, gravity, stiffness,
+        damping, damping_model, leg_length and the landing angle), as in a saved gait: none is
+        defaulted. Default False: a missing one takes the default of :class:`Parameters`.
     """
     from .exceptions import ParameterError
 
     if not isinstance(d, dict):
-        raise ParameterError(f"parameters must be a JSON object, got {type(d).__name__}")
+        raise ParameterError(f"parameters: expected an object, found {describe_value(d)}")
+    fields = schema("parameters")
+    for k, v in d.items():
+        f = fields.field(k) if isinstance(k, str) else None
+        kind = "float" if k == "landing_angle" else f.kind if f is not None else None
+        if kind is None:
+            raise ParameterError(f"parameters: unknown key {describe_value(k).removeprefix('the text ')} (known: "
+                                 f"{', '.join(fields.keys)})")
+        if not _kind_ok(kind, v) or (kind == "float" and finite_number(v) is None):
+            unit = f.unit if f is not None else "rad"
+            what = {"float": "a finite number" + (f" ({unit})" if unit != "1" else ""), "str": "text",
+                    "object": "an object {name: number}"}[kind]
+            raise ParameterError(f"parameters.{k}: expected {what}, found {describe_value(v)}")
+    if complete:
+        missing = [k for k in _RECORDED if k not in d] + ([] if any(k in d for k in _LANDING_ANGLE)
+                                                          else ["landing_angle_rad"])
+        if missing:
+            raise ParameterError(f"parameters: {', '.join(missing)} {'is' if len(missing) == 1 else 'are'} missing "
+                                 "(expected every parameter: a saved gait records them all, none is defaulted)")
     values = {k: v for k, v in d.items() if k not in ("relative_stiffness", "landing_angle_deg", "landing_angle_rad")}
     if "landing_angle_rad" in d:
         values["landing_angle"] = d["landing_angle_rad"]
         deg: Any = d.get("landing_angle_deg")
-        if _is_number(deg) and _is_number(d["landing_angle_rad"]) and \
-                not math.isclose(math.radians(deg), d["landing_angle_rad"], rel_tol=1e-12, abs_tol=1e-15):
-            raise ParameterError(f"landing_angle_deg ({deg!r}) and landing_angle_rad ({d['landing_angle_rad']!r}) "
-                                 "disagree: edit both, or remove one")
+        if deg is not None and not math.isclose(math.radians(deg), d["landing_angle_rad"], rel_tol=1e-12,
+                                                abs_tol=1e-15):
+            raise ParameterError(f"parameters: landing_angle_deg ({deg!r}) and landing_angle_rad "
+                                 f"({d['landing_angle_rad']!r}) disagree: edit both, or remove one")
     elif "landing_angle_deg" in d:
-        if not _is_number(d["landing_angle_deg"]):
-            raise ParameterError(f"landing_angle_deg must be a number, got {d['landing_angle_deg']!r}")
         values["landing_angle"] = math.radians(d["landing_angle_deg"])
     try:
-        return Parameters(**values)
-    except TypeError as err:
-        raise ParameterError(f"not a parameters object ({err})") from None
+        p = Parameters(**values)
+    except ParameterError as err:  # a value out of its range
+        raise ParameterError(f"parameters: {err}") from None
+    krel = d.get("relative_stiffness")
+    if krel is not None and not math.isclose(krel, p.relative_stiffness, rel_tol=1e-9):
+        raise ParameterError(f"parameters: relative_stiffness ({krel!r}) disagrees with the stiffness "
+                             f"(k l0 / (m g) = {p.relative_stiffness!r}): edit both, or remove relative_stiffness")
+    return p
 
 
 def multiplier_record(prefix: str, multipliers: Iterable[Sequence[float]]) -> Dict[str, float]:

@@ -28,6 +28,7 @@ schema (:mod:`hipslip_casadi.schema`).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
@@ -35,9 +36,10 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 from .backends import BACKENDS
-from .exceptions import GaitNotFoundError, ParameterError, ReferenceMismatchError
-from .parameters import Parameters
-from .schema import parameters_from_record
+from .exceptions import GaitNotFoundError, ParameterError, ReferenceFileError, ReferenceMismatchError
+from .gait import STRIDE_AVERAGE, VERTICAL_FORCE
+from .parameters import Parameters, check_speed
+from .schema import describe_value, finite_number, parameters_from_record, schema
 from .validation import check_choice
 
 __all__ = ["DEFAULT_TOLERANCES", "GaitCheck", "check_gaits", "check_files", "raise_if_moved"]
@@ -127,55 +129,181 @@ class _Case:
     whole: bool  # holder is a whole gait object (rewritten entirely)
 
 
-def _check_tolerances(tol: Any, path: str) -> Dict[str, Dict[str, float]]:
+_MISSING = object()  # a key the file does not have
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Where in a file a value is read: the file and the gait or case (``what`` "gait", "case" or "" for the file)."""
+
+    file: str
+    what: str = ""
+    name: str = ""
+
+    def error(self, key: str, message: str) -> ReferenceFileError:
+        at = f"{self.file}, {self.what} {_quoted(self.name)}" if self.what else self.file
+        return ReferenceFileError(" ".join(f"{at}: {message}".splitlines()), file=self.file, name=self.name, key=key)
+
+    def bad(self, key: str, value: Any, expected: str) -> ReferenceFileError:
+        found = "nothing (the key is missing)" if value is _MISSING else describe_value(value)
+        return self.error(key, f"{key}: expected {expected}, found {found}")
+
+    def number(self, key: str, value: Any, expected: str = "a finite number") -> float:
+        x = finite_number(value)
+        if x is None:
+            raise self.bad(key, value, expected)
+        return x
+
+    def keys(self, key: str, d: Dict[str, Any], known: Sequence[str]) -> None:
+        unknown = [k for k in d if k not in known]
+        if unknown:
+            raise self.error(key, f"{key}: unknown key {_quoted(unknown[0])} (expected only {', '.join(known)})")
+
+
+def _quoted(text: Any) -> str:
+    """``repr(text)``, shortened for a one-line message."""
+    return describe_value(text).removeprefix("the text ")
+
+
+def _quantities() -> Tuple[str, ...]:
+    """What a tolerance may name: the numbers of the ``gait`` schema a re-solve recomputes (not the target
+    speed, an input, nor the solve time)."""
+    return tuple(f.key for f in schema("gait").fields
+                 if f.kind == "float" and f.pattern is None and f.key not in ("speed", "solve_time"))
+
+
+def _check_tolerances(tol: Any, at: _Where) -> Dict[str, Dict[str, float]]:
     if not isinstance(tol, dict) or not tol:
-        raise ParameterError(f"{path}: tolerances must be an object {{quantity: {{'rel': r, 'abs': a}}}}")
+        raise at.bad("tolerances", tol, "an object {quantity: {'rel': r, 'abs': a}}")
+    known = _quantities()
+    at.keys("tolerances", tol, known)
     for q, t in tol.items():
         if not (isinstance(t, dict) and t and set(t) <= {"rel", "abs"}
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0 for v in t.values())):
-            raise ParameterError(f"{path}: tolerance of {q} must be {{'rel': r, 'abs': a}} with r, a >= 0, got {t!r}")
+                and all(finite_number(v) is not None and v >= 0 for v in t.values())):
+            raise at.bad(f"tolerances.{q}", t, "{'rel': r, 'abs': a} with finite r, a >= 0")
     return tol
 
 
-def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -> _Case:
+def _model(at: _Where, g: Dict[str, Any]) -> Any:
     from .model import model_from_dict
 
-    if not isinstance(g, dict) or "parameters" not in g or "speed" not in g:
-        raise ParameterError(f"{path}, {name!r}: not a gait saved by hipslip solve --json (no parameters and speed)")
-    stored = {q: g[q] for q in tol if isinstance(g.get(q), (int, float)) and not isinstance(g.get(q), bool)}
-    if not stored:
-        raise ParameterError(f"{path}, {name!r}: none of the quantities {', '.join(tol)} is stored")
-    return _Case(name, parameters_from_record(g["parameters"]), float(g["speed"]), model_from_dict(g.get("model")),
-                 stored, g, True)
+    if "model" not in g:
+        return model_from_dict(None)
+    d = g["model"]
+    if not (isinstance(d, dict) and isinstance(d.get("name"), str)):
+        raise at.bad("model", d, "an object {'name': ..., options} (GaitModel.to_dict)")
+    try:
+        return model_from_dict(d)
+    except ParameterError as err:
+        raise at.error("model", f"model: {err}") from None
+    except (TypeError, ValueError) as err:
+        options = ", ".join(_quoted(k) for k in d if k != "name")
+        raise at.error("model", f"model: {_quoted(d['name'])} does not take the options {options} ({err})") from None
+
+
+def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -> _Case:
+    at = _Where(path, "gait", name)
+    if not isinstance(g, dict):
+        raise at.error("", f"expected a gait object (hipslip solve --json), found {describe_value(g)}")
+    if "parameters" not in g and "speed" not in g:
+        raise at.error("", "not a gait saved by hipslip solve --json (no parameters and speed)")
+    if g.get("kind", "gait") != "gait":
+        raise at.bad("kind", g["kind"], "'gait' (an object of hipslip solve --json)")
+    if "parameters" not in g:
+        raise at.bad("parameters", _MISSING, "the gait's parameters object")
+    try:
+        params = parameters_from_record(g["parameters"], complete=True)
+    except ParameterError as err:
+        raise at.error("parameters", str(err)) from None
+    speed = _speed(at, "speed", g.get("speed", _MISSING))
+    for hook, default in (("speed_measure", STRIDE_AVERAGE.name), ("liftoff_rule", VERTICAL_FORCE.name)):
+        if hook in g and g[hook] != default:
+            raise at.bad(hook, g[hook], f"{default!r} (a gait of another {hook.replace('_', ' ')} cannot be "
+                                        "re-solved from its file)")
+    model = _model(at, g)
+    try:
+        model.check(params)
+    except ParameterError as err:
+        raise at.error("parameters.extra", f"parameters.extra: {err}") from None
+    stored = {q: at.number(q, g.get(q, _MISSING)) for q in tol}
+    return _Case(name, params, speed, model, stored, g, True)
+
+
+def _speed(at: _Where, key: str, v: Any) -> float:
+    try:
+        return check_speed(at.number(key, v, "a finite number (m/s)"))
+    except ReferenceFileError:
+        raise
+    except ParameterError as err:
+        raise at.error(key, f"{key}: {err}") from None
+
+
+#: The keys of a reference case's ``spec``: ``params`` (keyword arguments of Parameters; one left out takes
+#: its documented default) and ``speed`` are required, ``krel`` optional.
+_SPEC_KEYS = ("params", "speed", "krel")
+_PARAMETER_FIELDS = tuple(f.name for f in dataclasses.fields(Parameters))
 
 
 def _spec_case(name: str, c: Any, tol: Dict[str, Dict[str, float]], path: str) -> _Case:
+    at = _Where(path, "case", name)
+    if not isinstance(c, dict):
+        raise at.error("", f"expected an object {{'spec': ..., 'values': ...}}, found {describe_value(c)}")
+    at.keys("case", c, ("spec", "values"))
+    spec, values = c.get("spec", _MISSING), c.get("values", _MISSING)
+    if not isinstance(spec, dict):
+        raise at.bad("spec", spec, "an object {'params': {...}, 'speed': v} (and optionally 'krel')")
+    at.keys("spec", spec, _SPEC_KEYS)
+    kwargs = spec.get("params", _MISSING)
+    if not isinstance(kwargs, dict):
+        raise at.bad("spec.params", kwargs, "an object of Parameters keyword arguments ({} for Table 1)")
+    at.keys("spec.params", kwargs, _PARAMETER_FIELDS)
+    for k, v in kwargs.items():
+        if k == "damping_model" and not isinstance(v, str):
+            raise at.bad(f"spec.params.{k}", v, "text")
+        if k == "extra" and not isinstance(v, dict):
+            raise at.bad(f"spec.params.{k}", v, "an object {name: number}")
+        if k not in ("damping_model", "extra"):
+            at.number(f"spec.params.{k}", v)
+    speed = _speed(at, "spec.speed", spec.get("speed", _MISSING))
     try:
-        spec, values = c["spec"], c["values"]
-        kwargs = dict(spec.get("params", {}))
-        params = (Parameters.from_relative_stiffness(spec["krel"], **kwargs) if "krel" in spec
-                  else Parameters(**kwargs))
-        speed = float(spec["speed"])
-    except (KeyError, TypeError) as err:
-        raise ParameterError(f"{path}, case {name!r}: needs spec (params, speed) and values ({err})") from None
+        if "krel" in spec:
+            params = Parameters.from_relative_stiffness(at.number("spec.krel", spec["krel"]), **kwargs)
+        else:
+            params = Parameters(**kwargs)
+    except ReferenceFileError:
+        raise
+    except ParameterError as err:
+        raise at.error("spec.params", f"spec.params: {err}") from None
+    model = _model(at, {})  # a reference case is of the paper's model
+    try:
+        model.check(params)
+    except ParameterError as err:
+        raise at.error("spec.params.extra", f"spec.params.extra: {err}") from None
+    if not isinstance(values, dict):
+        raise at.bad("values", values, "an object {quantity: number}")
     unknown = sorted(set(values) - set(tol))
     if unknown:
-        raise ParameterError(f"{path}, case {name!r}: no tolerance for {', '.join(unknown)}")
-    return _Case(name, params, speed, None, dict(values), values, False)
+        raise at.error("values", f"values: no tolerance for {', '.join(map(_quoted, unknown))}")
+    stored = {q: at.number(f"values.{q}", values.get(q, _MISSING)) for q in tol}
+    return _Case(name, params, speed, model, stored, values, False)
 
 
 def _read(path: Union[str, "os.PathLike[str]"]) -> Tuple[Any, List[_Case]]:
     from .io import read_json
 
     shown = str(path)
+    at = _Where(shown)
     data = read_json(path)
     tol = DEFAULT_TOLERANCES
     if isinstance(data, dict) and "tolerances" in data:
-        tol = _check_tolerances(data["tolerances"], shown)
-    if isinstance(data, dict) and isinstance(data.get("cases"), dict):
-        cases = [_spec_case(n, c, tol, shown) for n, c in data["cases"].items()]
-    elif isinstance(data, dict) and isinstance(data.get("gaits"), dict):
-        cases = [_gait_case(n, g, tol, shown) for n, g in data["gaits"].items()]
+        tol = _check_tolerances(data["tolerances"], at)
+    if isinstance(data, dict) and ("cases" in data or "gaits" in data):
+        form = "cases" if "cases" in data else "gaits"
+        at.keys("the file", data, (form, "tolerances"))
+        if not isinstance(data[form], dict) or not data[form]:
+            raise at.bad(form, data[form], "an object {name: %s, ...}" % ("case" if form == "cases" else "gait"))
+        read = _spec_case if form == "cases" else _gait_case
+        cases = [read(n, c, tol, shown) for n, c in data[form].items()]
     elif isinstance(data, list):
         cases = [_gait_case(f"gait {i + 1}", g, tol, shown) for i, g in enumerate(data)]
     elif isinstance(data, dict):

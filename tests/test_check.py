@@ -81,7 +81,7 @@ def test_a_reference_file_with_cases_and_tolerances(tmp_path):
            "cases": {"nominal": {"spec": {"params": {}, "speed": 3.0},
                                  "values": {"torque": 210.24103445397856, "touchdown_vy": -0.7278289205002705}},
                      "krel": {"spec": {"krel": 25.0, "params": {"gravity": 9.81 * 0.25}, "speed": 3.0},
-                              "values": {"torque": 1.0}}}}
+                              "values": {"torque": 1.0, "touchdown_vy": -0.7}}}}
     path = tmp_path / "ref.json"
     path.write_text(json.dumps(ref))
     assert check_gaits(path, names=["nominal"])[0].checked == ["torque", "touchdown_vy"]
@@ -111,7 +111,7 @@ def test_a_gait_without_a_solution_now_exits_1(capsys, stored):
 
 @pytest.mark.parametrize("content, pattern", [
     ("not json", "is not JSON"),
-    ('{"tolerances": {"torque": {"rel": -1}}, "cases": {}}', "tolerance of torque"),
+    ('{"tolerances": {"torque": {"rel": -1}}, "cases": {}}', "tolerances.torque: expected"),
     ('{"mass": 1}', "not a gait saved by hipslip solve --json"),
     ('[]', "holds no gait"),
 ])
