@@ -20,9 +20,36 @@ The files it reads:
   (keyword arguments of :class:`~hipslip_casadi.Parameters`, SI units, angles in rad),
   ``speed`` and optionally ``krel`` (then :meth:`Parameters.from_relative_stiffness`).
 
-Tolerances are ``{quantity: {"rel": r, "abs": a}}`` (as :func:`math.isclose`);
-without them :data:`DEFAULT_TOLERANCES`. Quantities are keys of the ``gait``
-schema (:mod:`hipslip_casadi.schema`).
+Tolerances are ``{quantity: {"rel": r, "abs": a}}`` (as :func:`math.isclose`, finite,
+>= 0); without them :data:`DEFAULT_TOLERANCES`. Quantities are numbers of the ``gait``
+schema (:mod:`hipslip_casadi.schema`) other than the target speed and the solve time.
+
+Every file is read strictly, before any gait is solved; a damaged one raises
+:class:`~hipslip_casadi.exceptions.ReferenceFileError` (a ParameterError: exit 2, one
+line naming the file, the gait or case, the key, what it holds and what is expected):
+
+* every quantity of the tolerances (the core quantities, the keys of
+  :data:`DEFAULT_TOLERANCES`, when the file gives none) is present in every gait,
+  and in every case's ``values``, as a finite number (not null, text, a list, NaN or
+  an integer beyond the float range); a case's ``values`` hold no other key;
+* ``speed`` is a number (not the text ``"3"``) in the range of speeds;
+* a gait's ``parameters`` are complete: mass, gravity, stiffness, damping,
+  damping_model, leg_length and the landing angle (``landing_angle_rad`` or
+  ``landing_angle_deg``), as ``hipslip solve --json`` writes them; a missing one is
+  an error, not a default. ``relative_stiffness`` is derived (it must agree when
+  given) and ``extra`` is written only when set (a model's own parameter left out
+  takes that model's default);
+* ``model`` is a registered model with options it takes, ``speed_measure`` and
+  ``liftoff_rule`` (absent for the paper's) are the paper's: a gait of another one
+  cannot be re-solved from its file; ``kind``, when present, is ``"gait"``;
+* a case's ``spec`` holds ``params``, ``speed`` and optionally ``krel`` and nothing
+  else. ``params`` are keyword arguments of :class:`~hipslip_casadi.Parameters`, and
+  one left out takes its documented default (Table 1, k = 10 kN/m; ``{}`` is the
+  nominal gait) -- the reference format's one default; with ``krel`` no stiffness;
+* a reference file (``"cases"``) or a ``{"gaits": ...}`` file holds no key beside
+  ``"tolerances"`` (a misspelt ``"tolerance"`` is refused, not ignored).
+
+A readable gait that moved, or that has no solution now, is exit 1 (:class:`ReferenceMismatchError`).
 """
 
 from __future__ import annotations

@@ -7,8 +7,11 @@
 The files and tolerances are described in :mod:`hipslip_casadi.testing` (a gait of
 ``hipslip solve --json``, a list of them, or a reference file with tolerances).
 Exit 0 when nothing moved; 1 when a quantity moved beyond its tolerance or a gait
-is not found now (one line naming each; stdout lists them); 2 for an unreadable
-file. ``--update`` rewrites each file atomically with the current values and exits 0.
+is not found now (one line naming each; stdout lists them); 2 for a file that cannot
+be read or is damaged (a quantity missing, null or not a number, a parameter missing,
+an unknown key, model or speed measure: one line naming the file, the gait, the key,
+what it holds and what is expected), found before any gait is solved. ``--update``
+rewrites each file atomically with the current values and exits 0.
 """
 
 from __future__ import annotations
