@@ -184,7 +184,8 @@ class _Where:
     def keys(self, key: str, d: Dict[str, Any], known: Sequence[str]) -> None:
         unknown = [k for k in d if k not in known]
         if unknown:
-            raise self.error(key, f"{key}: unknown key {_quoted(unknown[0])} (expected only {', '.join(known)})")
+            where = f"{key}: unknown key" if key else "unknown top-level key"
+            raise self.error(key, f"{where} {_quoted(unknown[0])} (expected only {', '.join(known)})")
 
 
 def _quoted(text: Any) -> str:
@@ -261,8 +262,8 @@ def _speed(at: _Where, key: str, v: Any) -> float:
         return check_speed(at.number(key, v, "a finite number (m/s)"))
     except ReferenceFileError:
         raise
-    except ParameterError as err:
-        raise at.error(key, f"{key}: {err}") from None
+    except ParameterError as err:  # out of range; the message names the speed
+        raise at.error(key, str(err) if key == "speed" else f"{key}: {err}") from None
 
 
 #: The keys of a reference case's ``spec``: ``params`` (keyword arguments of Parameters; one left out takes
@@ -326,7 +327,7 @@ def _read(path: Union[str, "os.PathLike[str]"]) -> Tuple[Any, List[_Case]]:
         tol = _check_tolerances(data["tolerances"], at)
     if isinstance(data, dict) and ("cases" in data or "gaits" in data):
         form = "cases" if "cases" in data else "gaits"
-        at.keys("the file", data, (form, "tolerances"))
+        at.keys("", data, (form, "tolerances"))
         if not isinstance(data[form], dict) or not data[form]:
             raise at.bad(form, data[form], "an object {name: %s, ...}" % ("case" if form == "cases" else "gait"))
         read = _spec_case if form == "cases" else _gait_case

@@ -253,7 +253,7 @@ def test_a_reference_file_is_strict_but_its_params_default_as_documented(tmp_pat
     name = next(iter(ref["cases"]))
     assert ref["cases"][name]["spec"]["params"] == {}  # Table 1 (Parameters' documented defaults)
     for edit, named in [
-        (lambda d: d.update(tolerance=d.pop("tolerances")), "unknown key 'tolerance'"),
+        (lambda d: d.update(tolerance=d.pop("tolerances")), "unknown top-level key 'tolerance'"),
         (lambda d: d["tolerances"].update(torqe={"rel": 1e-7}), "tolerances: unknown key 'torqe'"),
         (lambda d: d["cases"][name]["values"].pop("torque"), "values.torque: expected a finite number, found no"),
         (lambda d: d["cases"][name]["spec"].pop("params"), "spec.params: expected an object"),
