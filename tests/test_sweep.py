@@ -261,8 +261,11 @@ def test_two_workers_equal_serial(serial, tmp_path):
 def test_dask_local_cluster_equals_serial(serial, tmp_path):
     distributed = pytest.importorskip("distributed")
     res, _ = serial
+    # the scheduler always serves HTTP (health, metrics); dashboard_address=None means its default port 8787,
+    # which another program may hold (a warning, an error under filterwarnings=error): a port the OS picks, on
+    # the loopback interface, and no dashboard on it
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False}) as cluster:
         dask_res = run_sweep(res.spec, tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert dask_res.computed == res.spec.size
     assert _comparable(dask_res.rows) == _comparable(res.rows)
