@@ -591,6 +591,14 @@ def test_cli_errors_are_one_line_exit_2(argv, match, capsys):
      r"fix either stiffness or relative_stiffness"),
     ("heatmap = ['mass']\n[grid]\nmass = '60:70:2'\n", r"heatmap must be a list of two axis names"),
     ("[grid]\nmass = {start = 60, stop = 70}\n", r"a grid table needs exactly the keys start, stop, num"),
+    # a swept parameter that [fixed] also gives, by any of its names: refused, not run with the fixed value ignored
+    ("[grid]\nmass = '60:70:2'\n[fixed]\nmass = 65\n",
+     r"\[grid\] sweeps mass \(as 'mass'\) and \[fixed\] gives 'mass' = 65: the grid would override it"),
+    ("[grid]\nm = '60:70:2'\n[fixed]\nMass = 65\n", r"\[grid\] sweeps mass \(as 'm'\) and \[fixed\] gives 'Mass'"),
+    ("[grid]\nbeta_deg = '60:70:2'\n[fixed]\nbeta = 1.1\n",
+     r"sweeps landing_angle_deg .* gives 'beta' = 1\.1: the grid would override landing_angle, which "),
+    ("[grid]\nkrel = '15:25:2'\n[fixed]\nk = 12000\n", r"sweeps relative_stiffness .* gives 'k' = 12000"),
+    ("[grid]\nspeed = '2.8:3.2:2'\n[fixed]\nm = 60\nmass = 70\n", r"\[fixed\] gives mass twice"),
 ])
 def test_config_errors(text, match, tmp_path):
     path = tmp_path / "s.toml"
@@ -650,3 +658,12 @@ def test_a_config_fixes_the_landing_angle_by_any_of_its_names(key, value, expect
     spec, _, _ = sweep_command.build_spec(parser.parse_args(["--config", str(path), "--landing-angle-deg", "65"]))
     (params, _), = spec.grid_inputs([(0,)])
     assert math.degrees(params.landing_angle) == pytest.approx(expected_deg, abs=1e-12)
+
+
+def test_a_config_that_sweeps_and_fixes_one_parameter_exits_2_naming_it(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text("[grid]\nmass = '60:70:2'\nspeed = '2.9:3.1:2'\n[fixed]\nm = 65\n")
+    assert main(["sweep", "--config", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[grid] sweeps mass (as 'mass') and [fixed] gives 'm' = 65" in err, err
+    assert not (tmp_path / "out").exists()

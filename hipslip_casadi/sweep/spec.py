@@ -487,6 +487,12 @@ class SweepSpec:
         return tuple(idx)
 
 
+def _quantity(name):
+    """The physical quantity a sweep parameter sets: the landing angle in degrees or rad is one, and so are the
+    stiffness and the relative stiffness (k = m g Krel / l0, eq 6); any other parameter is its own."""
+    return {"landing_angle_deg": "landing_angle", "relative_stiffness": "stiffness"}.get(name, name)
+
+
 def load_config(path):
     """Read a sweep from a TOML file (ParameterError if it is missing, unreadable, not TOML or has an unknown key).
 
@@ -504,6 +510,12 @@ def load_config(path):
         [grid]                   # one entry per axis, lines along the last
         relative_stiffness = "10:30:21"
         gravity = "0.2g0:1.5g0:14"      # or [2.0, 4.9, 9.81] or {start = 2, stop = 10, num = 5}
+
+    A parameter may be in ``[grid]`` or in ``[fixed]``, not in both, by any of
+    its names (``m`` and ``mass``; ``beta`` and ``landing_angle_deg``;
+    ``stiffness`` and ``relative_stiffness``, which eq 6 ties together): the
+    grid would override the fixed value, so the file is refused instead of run
+    with it ignored. ``[fixed]`` names each parameter once.
 
     Parameters
     ----------
@@ -553,8 +565,19 @@ def load_config(path):
     fixed = doc.get("fixed", {})
     if not isinstance(fixed, dict):
         raise ParameterError(f"config file {str(path)!r}: [fixed] must be a table")
+    swept = {_quantity(a.name): (a.name, k) for a, k in zip(out["axes"], grid)}
     for k, v in fixed.items():
-        out["fixed"][canonical_name(k)] = v
+        name = canonical_name(k)
+        if name in out["fixed"]:
+            raise ParameterError(f"config file {str(path)!r}: [fixed] gives {name} twice ({k!r} and another name)")
+        q = _quantity(name)
+        if q in swept:
+            axis, key = swept[q]
+            same = "it" if axis == name else f"{name}, which {axis} determines"
+            raise ParameterError(
+                f"config file {str(path)!r}: [grid] sweeps {axis} (as {key!r}) and [fixed] gives {k!r} = {v!r}: "
+                f"the grid would override {same}; remove it from one of the tables")
+        out["fixed"][name] = v
     for key in ("damping_model", "backend"):
         if key in doc:
             if not isinstance(doc[key], str):
