@@ -178,9 +178,10 @@ def test_task_records_are_their_journal_lines_parsed(backend):
     spec = _spec(SMALL, backend=backend)
     chain = [(0, (0, 0)), (9, (3, 0))]  # 0.5 g0 has a gait, 1.2 g0 (Krel 10) has no flight phase
     points = [(pid, *spec.point_inputs(ix)) for pid, ix in chain]
-    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False))
+    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False, {}))
     assert [(e[0], e[1]) for e in entries] == [(0, True), (9, False)]
-    for pid, ok, t, line, rec in entries:
+    for pid, ok, t, line, rec, reverified in entries:
+        assert not reverified
         parsed = parse_record_line(line)
         assert _same_json(rec, parsed) and parsed["solve_time"] == t and rec["id"] == pid
 
@@ -406,14 +407,14 @@ def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, cap
 
     assert main(args) == 0
     stdout = capsys.readouterr().out
-    assert f"{len(done)} resumed from the journal, {n - len(done)} computed" in stdout
+    gaits = {pid: rec for pid, rec in done.items() if rec["status"] == "ok"}  # journaled failures are solved again
+    assert f"{len(gaits)} resumed from the journal, {n - len(gaits)} computed," in stdout
     rows = _csv(out / "sweep.csv")
     assert sorted(int(r["point"]) for r in rows) == list(range(n))  # complete, no duplicates
     by_id = {int(r["point"]): r for r in rows}
-    for pid, rec in done.items():  # journaled points were taken over, not recomputed (same wall time)
+    for pid, rec in gaits.items():  # journaled gaits were verified again, not solved again (the same solve time)
         assert float(by_id[pid]["solve_time"]) == rec["solve_time"]
-        if rec["status"] == "ok":
-            assert float(by_id[pid]["torque"]) == rec["gait"]["torque"]
+        assert float(by_id[pid]["torque"]) == rec["gait"]["torque"]
     assert not journal.exists()
     # nothing lost or changed: the same as an uninterrupted run
     fresh = run_sweep(_spec(KILL_GRID), tmp_path / "fresh")
@@ -443,7 +444,8 @@ def test_sweep_killed_at_a_known_point_resumes_to_the_serial_result(serial, tmp_
     _, done = read_journal(journal_path(out))
     assert 4 <= len(done) < res.spec.size and not (out / "sweep.csv").exists()
     resumed = run_sweep(res.spec, out)
-    assert (resumed.resumed, resumed.computed) == (len(done), res.spec.size - len(done))
+    n_ok = sum(rec["status"] == "ok" for rec in done.values())  # the journaled failures are solved again
+    assert (resumed.resumed, resumed.computed, resumed.rejected) == (n_ok, res.spec.size - n_ok, 0)
     assert _comparable(resumed.rows) == _comparable(res.rows)
     assert not journal_path(out).exists()
 

@@ -347,6 +347,73 @@ def test_a_sealed_record_that_does_not_belong_to_the_grid_is_refused(case, make,
     assert "delete" in err and not (out / "sweep.csv").exists()
 
 
+# --------------------------------------------------------------------------- a record edited and resealed (issue 18)
+
+
+def _published(out):
+    """The rows of ``out/sweep.csv`` without the wall time (all a resumed sweep may change)."""
+    with open(out / "sweep.csv", newline="") as fh:
+        return [{k: v for k, v in row.items() if k != "solve_time"} for row in csv.DictReader(fh)]
+
+
+@pytest.fixture(scope="module")
+def fresh_tiny(tmp_path_factory):
+    """The published rows of the 6-point sweep of :func:`interrupted_journal` run from start to end at once."""
+    out = tmp_path_factory.mktemp("fresh") / "out"
+    assert main(_argv(TINY_GRID, out)) == 0
+    return _published(out)
+
+
+def _verification_changed(gait, **changes):
+    return {"verification": {**gait["verification"], **changes}}
+
+
+# every edit the checksum cannot see: the line is sealed again exactly as the package seals it (record_line).
+# (edit of the gait, journaled gaits that fail their verification again and are solved again)
+RESEALED_EDITS = {
+    "torque + 1 N m": (lambda g: {"torque": g["torque"] + 1.0}, 1),
+    "a NaN torque": (lambda g: {"torque": float("nan")}, 1),
+    "positive work doubled": (lambda g: {"positive_work": 2 * g["positive_work"]}, 0),
+    "stable flipped": (lambda g: {"stable": not g["stable"], "regulated_stable": not g["regulated_stable"]}, 0),
+    "model residual 0.5": (lambda g: _verification_changed(g, model_residual=0.5), 0),
+    "a stance time of 0": (lambda g: {"stance_time": 0.0}, 1),
+}
+
+
+@pytest.mark.parametrize("case", list(RESEALED_EDITS))
+def test_a_resealed_edit_of_a_journaled_gait_is_never_published(case, interrupted_journal, fresh_tiny, tmp_path,
+                                                                capsys):
+    """The checksum is no signature: anyone can seal an edited record again. A resumed sweep verifies every
+    journaled gait again at its own parameters and publishes what the verification builds (or solves the point
+    again when the candidate does not pass): the published rows are those of a sweep that was never
+    interrupted, never the edit."""
+    base, lines = interrupted_journal
+    out = tmp_path / "int"
+    shutil.copytree(base, out)
+    edit, rejected = RESEALED_EDITS[case]
+    rec = _record(lines)
+    rec["gait"] = {**rec["gait"], **edit(rec["gait"])}
+    journal_path(out).write_bytes(b"\n".join([lines[0], record_line(rec).rstrip(b"\n"), *lines[2:]]) + b"\n")
+    assert main(_argv(TINY_GRID, out)) == 0
+    note = " (1 journaled gait failed its verification again and was solved again)" if rejected else ""
+    assert f"{3 - rejected} resumed from the journal, {3 + rejected} computed{note}, " in capsys.readouterr().out
+    assert _published(out) == fresh_tiny
+
+
+def test_an_edited_failure_record_is_solved_again(interrupted_journal, fresh_tiny, tmp_path, capsys):
+    """A journaled failure proves nothing that can be checked: it is solved again, so a gait edited into a
+    failure (and sealed again) is not published as one."""
+    base, lines = interrupted_journal
+    out = tmp_path / "int"
+    shutil.copytree(base, out)
+    rec = {**_record(lines), "status": "failed", "failure_type": "NonConvergenceError", "failure_reason": "edited",
+           "gait": None}
+    journal_path(out).write_bytes(b"\n".join([lines[0], record_line(rec).rstrip(b"\n"), *lines[2:]]) + b"\n")
+    assert main(_argv(TINY_GRID, out)) == 0
+    assert "6 verified gaits, 0 without a gait; 2 resumed from the journal, 4 computed, " in capsys.readouterr().out
+    assert _published(out) == fresh_tiny
+
+
 def test_journal_format_is_checked(interrupted_journal, tmp_path, capsys):
     base, lines = interrupted_journal
     out = tmp_path / "int"

@@ -52,9 +52,11 @@ The output folder is checked writable before any work; a folder that holds
 results already is refused unless --force (a folder holding only the journal
 of an unfinished sweep is resumed without it). An interrupted sweep
 (Ctrl-C, kill, crash) resumes when the same command is run again: finished
-points are journaled in OUT/.partial/ (every line with its checksum) and not
-recomputed. A journal written by other gait code (another commit or CasADi
-version), or one that fails its checksums (edited or damaged), is refused:
+points are journaled in OUT/.partial/ (every line with its checksum); on
+resume each journaled gait is verified again (not solved again) and published
+as that verification rebuilds it; one that fails it, and a journaled failure,
+is solved again. A journal written by other gait code (another commit or
+CasADi version), or one that fails its checksums (damaged), is refused:
 delete OUT/.partial/ or use a new --out. --scheduler is connected to and
 checked (5 s timeout; the Dask handshake 10 s) before anything is written.
 """
@@ -238,8 +240,12 @@ def run(args):
         summary = json.loads(next(p for p in result.written if p.name == "summary.json").read_text())
         print_json("sweep", {**summary, "files": [str(p) for p in result.written], "rows": list(result.rows)}, args)
     else:
+        n = result.rejected
+        rejected = (f" ({n} journaled gait{'s' if n != 1 else ''} failed {'their' if n != 1 else 'its'} "
+                    f"verification again and {'were' if n != 1 else 'was'} solved again)") if n else ""
         print(f"{spec.size} points: {n_ok} verified gaits, {result.failed} without a gait; "
-              f"{result.resumed} resumed from the journal, {result.computed} computed, {result.wall_time:.1f} s")
+              f"{result.resumed} resumed from the journal, {result.computed} computed{rejected}, "
+              f"{result.wall_time:.1f} s")
         for path in result.written:
             print(path)
     if n_ok == 0:

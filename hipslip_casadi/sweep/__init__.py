@@ -32,9 +32,19 @@ Resumability
     (:func:`code_fingerprint`: a hash of the sources of ``dynamics``,
     ``parameters`` and the ``model``, ``gait`` and ``backends`` packages, and
     of the CasADi version): rerunning the same sweep with the same code
-    continues from the journal, without recomputing a journaled point and
-    without duplicates; a different sweep in the same folder, or a journal
-    written by other code (whose points that code verified), is refused. The
+    continues from the journal, without duplicates; a different sweep in the
+    same folder, or a journal written by other code, is refused. A journal is
+    a cache of candidates, never of results: on resume every journaled gait is
+    verified again, at the point's parameters from the spec, with the sweep's
+    backend, and what is published is the GaitResult that verification builds
+    (none of the record's numbers; the solver's own report -- status,
+    iterations, continuation steps, solve time -- is carried over, as
+    :func:`~hipslip_casadi.gait.verify` records any solver's report without
+    trusting it). A journaled gait that does not pass, and a journaled
+    failure (nothing about it can be checked), is solved again from the
+    point's warm start on its chain, as in a sweep never interrupted: a
+    resumed sweep publishes what a fresh one would. The verification costs a
+    fraction of a solve (``benchmarks/bench_resume.py`` prints the ratio). The
     result files are rendered from the journal and swapped into place as one
     set (:func:`hipslip_casadi.io.write_files`) only once every point is
     done; the journal is then removed.
@@ -44,8 +54,12 @@ Integrity
     (:data:`CHECKSUM_KEY`). On resume a line that fails its checksum, is not
     a well-formed record (a bare number, a point without an id or a gait, a
     non-integer id, a duplicate ...) or does not belong to the grid makes the
-    sweep refuse the journal with one line ("journal ... is corrupted"), so
-    a record edited on disk is never published nor used as a warm start.
+    sweep refuse the journal with one line ("journal ... is corrupted"). The
+    checksum is unkeyed: it catches damage (a flipped bit, a line spliced by
+    an editor without care) but anyone can seal an edited line again, so it
+    is not what keeps an edit out of the results: the verification on resume
+    is (a resealed edit of a gait's numbers is rebuilt by it, or fails it and
+    the point is solved again).
 
 Interrupts and workers
     SIGINT and SIGTERM stop a sweep promptly: the running tasks are

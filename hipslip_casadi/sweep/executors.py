@@ -8,6 +8,7 @@ module path, so they stay module-level here.
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import functools
 import math
 import multiprocessing
@@ -61,6 +62,66 @@ def _solver(backend):
             f"({err}); use backend 'cvodes'"
         ) from None
     return solve_gait_fast
+
+
+def _verifier(backend):
+    """The verification of a candidate with a backend (:func:`hipslip_casadi.backends.verify_candidate` through
+    the backend's ``verify_gait``): the check every solve of that backend ends with."""
+    if backend == "cvodes":
+        from ..backends.cvodes import verify_gait
+
+        return verify_gait
+    from ..backends.compiled import verify_gait_fast
+
+    return verify_gait_fast
+
+
+def journal_candidate(rec):
+    """What a journaled point hands on to its re-verification: None for a failure, else (unknowns, solver report).
+
+    The unknowns are the record's (tau, vx, vy, T_s), a candidate to verify; the solver report (status,
+    iterations, continuation steps, solve time) says how that candidate was found: :func:`~hipslip_casadi.gait.verify`
+    records such a report without trusting it, and a report of the wrong kind is replaced by "none given"
+    (status ``"unverified"``, no iterations, 0 steps, solve time 0). Nothing else of the record is read.
+
+    Parameters
+    ----------
+    rec : dict
+        A point record of a journal (:func:`~hipslip_casadi.sweep.read_journal`, well-formed).
+    """
+    if rec["status"] != "ok":
+        return None
+    g = rec["gait"]
+    w = (g["torque"], *g["touchdown_velocity"], g["stance_time"])
+
+    def count(v):
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+    status = g["status"] if isinstance(g["status"], str) else "unverified"
+    iterations = g["iterations"] if count(g["iterations"]) else None
+    steps = g["continuation_steps"] if count(g["continuation_steps"]) else 0
+    t = rec["solve_time"]
+    t = float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < math.inf else 0.0
+    return w, (status, iterations, steps, t)
+
+
+def _reverified(verify, candidate, params, speed, equations):
+    """The GaitResult the verification builds from a journaled candidate at this point's parameters, or None.
+
+    ``params`` and ``speed`` are the sweep's (its spec), never the record's; every number of the result is
+    the verification's, only the solver report is the record's (:func:`journal_candidate`). A candidate that
+    does not pass (an edited or damaged record, a gait whose residual only a polish brought below
+    tolerance) gives None: the point is solved again.
+    """
+    w, (status, iterations, steps, solve_time) = candidate
+    try:
+        gait = verify(params, speed, w, equations=equations, status=status, iterations=iterations, steps=steps)
+    except GaitNotFoundError as err:
+        check_interrupted(str(err))
+        return None
+    except ParameterError:  # unknowns that are not a candidate (non-finite, a stance time <= 0)
+        return None
+    return dataclasses.replace(gait, solve_time=solve_time)
 
 
 def prepare_backend(spec) -> None:
@@ -119,14 +180,20 @@ def solve_task(task):
 
     ``task`` is (points, warm GaitResult or None, its point id or None,
     backend, test delay in s per point (0 but in tests), gait equations, hand-over ids, whether the first
-    point's predecessor failed), ``points`` a list
+    point's predecessor failed, journaled points), ``points`` a list
     of (point id, Parameters, speed) in which each point's predecessor is the
-    one before it (the first one's is the warm start's chain). Each point is
+    one before it (the first one's is the warm start's chain), ``journaled points`` a dict
+    {point id: :func:`journal_candidate`} of the points an earlier run journaled. Each point is
     continued from the last success so far (or from the reference gait when
     there is none); one whose predecessor failed, on the compiled path, with
-    :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). Returns (entries, hand-overs) with one entry (id, ok, solve
-    time, sealed journal line, the record it seals) per point (the record as a dict too: the parent keeps it without
-    parsing the line again; it holds JSON's types only, so it equals the line parsed), and the warm start (GaitResult or None,
+    :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). A journaled gait is verified
+    again instead, at the sweep's parameters (:func:`_reverified`): the journal is a cache of candidates,
+    never of results; one that does not pass, and a journaled failure, is solved as if it were not
+    journaled, so a resumed sweep publishes what a fresh one would. Returns (entries, hand-overs) with one
+    entry (id, ok, seconds the task spent on it, sealed journal line, the record it seals, whether it is a
+    journaled gait verified again) per point (the record as a dict too: the parent keeps it without
+    parsing the line again; it holds JSON's types only, so it equals the line parsed; the line is None for
+    a journaled point: the journal has its line), and the warm start (GaitResult or None,
     its id or None) after each point of ``hand-over ids`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -135,13 +202,24 @@ def solve_task(task):
     is raised and nothing of the task is returned, so an interrupt is never
     journaled as a failure. Any other exception propagates and stops the sweep.
     """
-    points, warm, warm_id, backend, delay, equations, handover, pred_failed = task
+    points, warm, warm_id, backend, delay, equations, handover, pred_failed, journaled = task
     solve = _solver(backend)
+    verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
     coarse = _neighbour_failed_options(backend)
     entries, handed = [], {}
     with _SOLVE_LOCK:
         for pid, params, speed in points:
             t0 = time.perf_counter()
+            candidate = journaled.get(pid)
+            gait = None if candidate is None else _reverified(verify, candidate, params, speed, equations)
+            if gait is not None:
+                rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                       "warm_start": warm_id, "gait": gait_record(gait), "solve_time": gait.solve_time}
+                entries.append((pid, True, time.perf_counter() - t0, None, rec, True))
+                warm, warm_id, pred_failed = gait, pid, False
+                if pid in handover:
+                    handed[pid] = (warm, warm_id)
+                continue
             if delay:
                 time.sleep(delay)
             extra = coarse if pred_failed else {}
@@ -159,7 +237,8 @@ def solve_task(task):
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
             rec["solve_time"] = time.perf_counter() - t0
-            entries.append((pid, gait is not None, rec["solve_time"], record_line(rec), rec))
+            entries.append((pid, gait is not None, rec["solve_time"], None if pid in journaled else record_line(rec),
+                            rec, False))
             if gait is not None:
                 warm, warm_id = gait, pid
             pred_failed = gait is None

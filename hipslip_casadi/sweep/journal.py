@@ -5,8 +5,11 @@ single ``write`` call; the first line is a header with the spec hash, the
 versions and the fingerprint of the gait code (:func:`code_fingerprint`): a
 journal is resumed only by the same code. Every line is *sealed*: it ends in
 the SHA-256 of the rest of the line (:func:`parse_record_line` checks it), so
-a record edited or damaged on disk (a changed torque, a flipped bit) is never
-published or used as a warm start. :func:`read_journal` reads a journal back,
+a record damaged on disk (a flipped bit, a careless edit) is refused. The seal
+is unkeyed, a checksum and not a signature: an edited line sealed again reads
+back. What keeps such an edit out of the results is that a record is only a
+candidate: the runner verifies every journaled gait again before it publishes
+it (:mod:`hipslip_casadi.sweep`, "Resumability"). :func:`read_journal` reads a journal back,
 dropping a torn last line; any other line that is not a sealed, well-formed
 record makes it refuse the journal with one "corrupted" message.
 """
@@ -47,7 +50,8 @@ def record_line(rec: dict) -> bytes:
     """A journal line: ``rec`` as compact JSON, sealed with the SHA-256 of that JSON, and a newline.
 
     The checksum is the last key, ``"sha256"``, over the bytes of the JSON of
-    ``rec`` without it; :func:`parse_record_line` verifies it.
+    ``rec`` without it; :func:`parse_record_line` verifies it. It detects
+    damage, not a deliberate edit (anyone can compute it).
     """
     if not (isinstance(rec, dict) and rec and CHECKSUM_KEY not in rec):
         raise ValueError("a journal record is a non-empty dict without a checksum key")
@@ -516,7 +520,10 @@ class Journal:
 
 
 def check_record(rec, inputs, path):
-    """A journaled record must belong to this point (same parameters and speed) and be a verified gait.
+    """A journaled record must belong to this point (same parameters and speed) and claim a verified gait.
+
+    A record that does not is refused with the whole journal (it is not this sweep's); one that does is
+    still only a candidate, verified again before it is published.
 
     A success must have the point's exact parameters and speed and a residual at most the default
     ``residual_tolerance`` (1e-9); a failure is accepted as it is. ParameterError otherwise.

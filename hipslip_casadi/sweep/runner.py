@@ -13,6 +13,7 @@ import numpy as np
 from ..exceptions import ParameterError, SweepError
 from .executors import (
     delay_from_environment,
+    journal_candidate,
     make_executor,
     prepare_backend,
     solve_task,
@@ -95,13 +96,18 @@ class SweepResult:
     written : tuple of Path
         Files written.
     resumed : int
-        Points taken from an earlier run's journal (not recomputed).
+        Gaits of an earlier run's journal that passed their verification again (not solved again: published
+        as this run's verification rebuilt them).
     computed : int
-        Points solved in this run.
+        Points solved in this run: those not journaled, the journaled failures and the journaled gaits that
+        failed their verification again.
     failed : int
         Points without a verified gait.
     wall_time : float
         Seconds of this run.
+    rejected : int
+        Journaled gaits that failed their verification again (a record edited or damaged on disk, or a gait
+        whose residual only a polish brought below tolerance), solved again; default 0.
     """
 
     spec: SweepSpec
@@ -113,6 +119,7 @@ class SweepResult:
     computed: int
     failed: int
     wall_time: float
+    rejected: int = 0
 
 
 def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatmap=None, progress=None,
@@ -199,17 +206,16 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     ok = False
     try:
         journal = Journal(journal_path(out_dir), spec, command)
-        records, gaits = {}, {}
+        records, journaled = {}, {}
         try:
             for pid, rec in journal.existing.items():
                 if pid not in plan.index:
                     raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid; "
                                          "delete its .partial folder to start over")
                 check_record(rec, inputs[pid], journal.path)
-                records[pid] = rec
-                gaits[pid] = journal.existing_gaits[pid]
-            resumed = len(records)
-            computed = _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start)
+                journaled[pid] = journal_candidate(rec)
+            resumed, computed, rejected = _execute(plan, inputs, records, journaled, journal, ex, delay, progress,
+                                                   t_start)
         finally:
             journal.close()
         ok = True
@@ -227,7 +233,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         ex.close()
     failed = _n_failed(records)
     return SweepResult(spec, tuple(records[i] for i in sorted(records)), tuple(rows), ref_index, tuple(written),
-                       resumed, computed, failed, time.perf_counter() - t_start)
+                       resumed, computed, failed, time.perf_counter() - t_start, rejected)
 
 
 #: A task solves consecutive points of one line, about this long (s), so that the parent's per-task
@@ -238,33 +244,21 @@ MAX_TASK_POINTS = 256
 SPINE_TASK_DIVISOR = 4
 
 
-def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start):
-    """Run every point not in ``records`` in dependency order on executor ``ex``; journal each as its task finishes.
+def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_start):
+    """Run every point in dependency order on executor ``ex``; journal each new one as its task finishes.
 
-    ``records`` holds the journaled points (parsed) on entry and gets the
-    new ones; ``gaits`` the GaitResults of the journaled successes; ``delay``
-    is the test-only sleep per point (s). Returns the number of points solved here.
+    ``records`` (empty on entry) gets every point's record; ``journaled`` holds
+    :func:`~hipslip_casadi.sweep.executors.journal_candidate` of each point an earlier run journaled: its gait is
+    verified again where the point's task runs (a failure, or a gait that does not pass, is solved), and
+    nothing of it is journaled again. ``delay`` is the test-only sleep per point (s). Returns (journaled gaits
+    verified again, points solved, journaled gaits that failed their verification).
     """
     total = len(plan.order)
-    todo = [pid for pid in plan.order if pid not in records]
-    if not todo:
-        if progress is not None:
-            progress(total, total, _n_failed(records), time.perf_counter() - t_start)
-        return 0
-    warm = {}  # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id
-
-    def carry(pid):
-        """Warm start handed on by a finished point: the last success on its chain (memoised)."""
-        stack, p = [], pid
-        while p is not None and p not in warm:
-            stack.append(p)
-            p = plan.pred[p]
-        base = warm[p] if p is not None else (None, None)
-        for q in reversed(stack):
-            if gaits.get(q) is not None:
-                base = (gaits[q], q)
-            warm[q] = base
-        return warm[pid]
+    todo = list(plan.order)
+    # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id, handed on by the
+    # task that ran id for each point with successors outside its task (a task is only started after its first
+    # point's predecessor, so its warm start is here)
+    warm = {}
 
     rank = {pid: k for k, pid in enumerate(plan.order)}
 
@@ -284,8 +278,8 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
     heapq.heapify(heap)
     done_q = queue.Queue()
     in_flight = {}  # task number -> list of point ids
-    n_failed = _n_failed(records)
-    computed, task_no, time_sum = 0, 0, 0.0
+    n_failed = 0
+    resumed, computed, task_no, n_timed, time_sum = 0, 0, 0, 0, 0.0  # n_timed points took time_sum s in tasks
     while heap or in_flight:
         while heap and len(in_flight) < ex.capacity:
             _, pid = heapq.heappop(heap)
@@ -294,7 +288,7 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
             # parallel executors: one task a spine point made the spine a chain of 500 round trips, each queued
             # behind the line tasks in flight (measured: 11.1 -> 8.8 s wall on the 10,000-point sweep, 2
             # workers); inline (capacity 1) there is no queue, and a spine point stays a task of its own
-            size = 1 if computed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * computed / max(time_sum, 1e-9))))
+            size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
             if pid in plan.spine:
                 size = max(1, size // SPINE_TASK_DIVISOR) if ex.capacity > 1 else 1
             nxt = chain_next(pid)
@@ -302,10 +296,11 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
                 chain.append(nxt)
                 nxt = chain_next(nxt)
             p = plan.pred[pid]
-            w_gait, w_id = carry(p) if p is not None else (None, None)
+            w_gait, w_id = warm[p] if p is not None else (None, None)
             handover = frozenset(chain[:-1]) if pid in plan.spine else frozenset()  # spine points start lines
             task = ([(q, *inputs[q]) for q in chain], w_gait, w_id, plan.spec.backend, delay, plan.spec.equations,
-                    handover, p is not None and w_id != p)  # the warm start is not the predecessor: it failed
+                    handover, p is not None and w_id != p,  # the warm start is not the predecessor: it failed
+                    {q: journaled[q] for q in chain if q in journaled})
             task_no += 1
             in_flight[task_no] = chain
             fut = ex.submit(solve_task, task)
@@ -327,12 +322,16 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
             ) from err
         if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
             raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
-        journal.append_bytes(b"".join(e[3] for e in entries))
-        for pid, success, t, _line, rec in entries:
+        new_lines = b"".join(e[3] for e in entries if e[3] is not None)
+        if new_lines:
+            journal.append_bytes(new_lines)
+        for pid, success, t, _line, rec, reverified in entries:
             # the record the worker sealed into the line, as a dict: parsing the line again cost the parent 22 us a
             # point (the JSON decode and the checksum of bytes it has just been handed)
             records[pid] = rec
-            computed += 1
+            resumed += reverified
+            computed += not reverified
+            n_timed += 1
             time_sum += t
             n_failed += not success
         for q, handed_warm in handed.items():  # the points of the run with successors outside it
@@ -342,7 +341,8 @@ def _execute(plan, inputs, records, gaits, journal, ex, delay, progress, t_start
                     heapq.heappush(heap, (priority(c), c))
         if progress is not None:
             progress(len(records), total, n_failed, time.perf_counter() - t_start)
-    return computed
+    rejected = sum(1 for pid, c in journaled.items() if c is not None) - resumed
+    return resumed, computed, rejected
 
 
 def _n_failed(records):
