@@ -179,8 +179,10 @@ def test_an_interrupt_during_a_solve_is_not_journaled_as_a_failure(tmp_path, mon
 def test_workers_exit_when_the_parent_is_killed(tmp_path):
     out = tmp_path / "orphans"
     env = {**os.environ, "HIPSLIP_SWEEP_TEST_DELAY": "0.2"}  # the workers are busy when the parent dies
-    proc = subprocess.Popen([*CLI, *_argv(CLEAN_GRID, out, "--workers", "2")], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    stderr = tmp_path / "stderr"  # also that of the workers and multiprocessing's resource tracker
+    with open(stderr, "wb") as err:
+        proc = subprocess.Popen([*CLI, *_argv(CLEAN_GRID, out, "--workers", "2")], env=env,
+                                stdout=subprocess.DEVNULL, stderr=err)
     try:
         _wait_for_points(proc, journal_path(out), 1)
         children = _descendants(proc.pid)
@@ -196,6 +198,39 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
         time.sleep(0.02)
     assert not _running(children), "processes left running after the parent was killed"
     assert read_journal(journal_path(out))[1]  # the journal survives for the resume
+    # the workers unlink the pool's named semaphores the parent could not: the resource tracker finds nothing
+    # left to clean up, and warns of nothing ("There appear to be 5 leaked semaphore objects" before)
+    assert stderr.read_text() == ""
+
+
+@pytest.mark.skipif(not LINUX_PROC, reason="reads the process table from /proc")
+def test_a_killed_worker_is_a_lost_worker_not_a_failed_point_and_the_sweep_resumes(tmp_path, capsys):
+    grid = ("damping=18000:24000:4", "speed=2.8:3.4:5")  # 20 points, each 0.3 s longer: busy at the kill
+    out = tmp_path / "lost"
+    env = {**os.environ, "HIPSLIP_SWEEP_TEST_DELAY": "0.3"}
+    proc = subprocess.Popen([*CLI, *_argv(grid, out, "--workers", "2")], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_points(proc, journal_path(out), 1)
+        table = _process_table()
+        workers = {pid for pid in _descendants(proc.pid) if table.get(pid, (proc.pid,))[0] != proc.pid}
+        assert workers  # the forkserver's children (the forkserver and the resource tracker are the sweep's)
+        os.kill(min(workers), signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, err
+    assert err.count("\n") == 1 and re.fullmatch(
+        r"hipslip: error: a worker process of the sweep was lost \(killed or crashed: .*\); no point failed: the "
+        r"\d+ points the workers held \(point [\d, ]+(and \d+ more)?\) are solved when the same command is run "
+        r"again, and the \d+ finished points are kept in '.*journal\.jsonl'\n", err), err
+    _, done = read_journal(journal_path(out))
+    assert done and all(rec["status"] == "ok" for rec in done.values())  # nothing journaled as a failure
+    assert main(_argv(grid, out)) == 0
+    assert f"20 points: 20 verified gaits, 0 without a gait; {len(done)} resumed from the journal, " \
+        f"{20 - len(done)} computed" in capsys.readouterr().out
 
 
 # --------------------------------------------------------------------------- corrupted journals (item 4)

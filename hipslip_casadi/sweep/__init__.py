@@ -69,7 +69,11 @@ Interrupts and workers
     failure). Worker processes ignore SIGINT (the terminal sends it to the
     whole group; the parent stops them) and watch a pipe held by the parent:
     when the parent ends, even by SIGKILL, they exit, and with them the
-    forkserver and multiprocessing's resource tracker.
+    forkserver and multiprocessing's resource tracker, after unlinking the
+    pool's named semaphores (no "leaked semaphore" warning). A worker process
+    that dies (killed, out of memory) stops the sweep with SweepError "a
+    worker process of the sweep was lost": no point is blamed or journaled
+    as failed, and the points it held are solved on resume.
 
 Dask
     A scheduler address is probed first: connecting and distributed's comm

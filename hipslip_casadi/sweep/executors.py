@@ -277,7 +277,7 @@ class _Inline:
 PARENT_CHECK_INTERVAL = 1.0
 
 
-def _worker_init(lifeline, parent_pid):
+def _worker_init(lifeline, parent_pid, semaphores=(), started=None):
     """Set up a worker process: signals, and exit as soon as the sweep's parent is gone.
 
     Ctrl-C (SIGINT, sent to the whole process group by a terminal) is left to
@@ -289,11 +289,21 @@ def _worker_init(lifeline, parent_pid):
     thread then ends this process (``os._exit``), so no worker outlives its
     sweep. With the forkserver, a worker's parent process is the forkserver,
     not the sweep: ``os.getppid()`` would not tell.
+
+    ``semaphores`` are the names of the pool's named semaphores (its queues' locks, :func:`_semaphore_names`).
+    The parent unlinks them when it exits; a parent killed (SIGKILL) cannot, and multiprocessing's resource
+    tracker then unlinks them and warns of "leaked semaphore objects" on the terminal. A worker that sees
+    its parent gone does the parent's part instead (:func:`_release_semaphores`), once every worker of the
+    pool has opened them: ``started`` is (read end, write end, number of workers) of a pipe into which
+    each worker writes one byte here, after it opened them (a worker starting while its names are
+    unlinked could not). Bytes never read: how many are in the pipe is how many workers started.
     """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if started is not None:
+        os.write(started[1].fileno(), b"w")
 
     def watch():
         try:
@@ -302,9 +312,66 @@ def _worker_init(lifeline, parent_pid):
                     break
         except (EOFError, OSError):
             pass
+        # a parent that stops us on purpose is alive, and unlinks them itself when it exits
+        if semaphores and started is not None and not _pid_alive(parent_pid) and _unread(started[0]) >= started[2]:
+            _release_semaphores(semaphores)
         os._exit(1)  # the parent is gone (or stopped us): nobody will read a result
 
     threading.Thread(target=watch, name="hipslip-sweep-lifeline", daemon=True).start()
+
+
+def _semaphore_names(pool):
+    """Names of the named semaphores of a ProcessPoolExecutor (the locks of its call and result queues).
+
+    Read from private attributes of concurrent.futures and multiprocessing (CPython 3.9+: ``_call_queue``,
+    ``_result_queue``, ``SemLock._semlock``); an empty tuple where they are not (nothing is then released).
+    """
+    from multiprocessing.synchronize import SemLock
+
+    names = []
+    for q in (getattr(pool, "_call_queue", None), getattr(pool, "_result_queue", None)):
+        for v in vars(q).values() if q is not None else ():
+            name = getattr(getattr(v, "_semlock", None), "name", None) if isinstance(v, SemLock) else None
+            if isinstance(name, str):
+                names.append(name)
+    return tuple(names)
+
+
+def _unread(conn):
+    """Bytes waiting in the pipe of ``conn`` (FIONREAD; 0 where it cannot be asked)."""
+    try:
+        import array
+        import fcntl
+        import termios
+
+        n = array.array("i", [0])
+        fcntl.ioctl(conn.fileno(), termios.FIONREAD, n, True)
+        return n[0]
+    except (ImportError, OSError):  # pragma: no cover - not POSIX
+        return 0
+
+
+def _release_semaphores(names):
+    """Unlink the named semaphores ``names`` and unregister them from the resource tracker, as their creator
+    does at its exit (``multiprocessing.synchronize.SemLock._cleanup``).
+
+    Each name is unlinked by one process only (the kernel's ``sem_unlink`` succeeds once), and only that
+    process unregisters it: every worker of a killed parent may call this.
+    """
+    try:
+        from _multiprocessing import sem_unlink
+        from multiprocessing import resource_tracker
+    except ImportError:  # pragma: no cover - no POSIX semaphores
+        return
+    for name in names:
+        try:
+            sem_unlink(name)
+        except OSError:  # unlinked already, by another worker
+            continue
+        try:
+            resource_tracker.unregister(name, "semaphore")
+        except Exception:  # pragma: no cover - no tracker left: nothing warns either
+            pass
 
 
 def _pid_alive(pid):
@@ -328,7 +395,11 @@ class _Pool:
     The parent holds the write end of a *lifeline* pipe whose read end every
     worker watches (:func:`_worker_init`): if the parent is killed, the
     workers exit, and with them the forkserver and multiprocessing's resource
-    tracker (they live as long as a process holds their pipes). On an
+    tracker (they live as long as a process holds their pipes); they unlink
+    the pool's named semaphores first, which the killed parent could not, so
+    the tracker has nothing to warn about (a parent killed while a worker is
+    still starting is the exception: the names stay for that worker, and the
+    tracker unlinks them and warns). On an
     interrupt or an error, :meth:`close` with ``cancel=True`` closes the
     lifeline first, so the workers stop at once rather than after their
     running tasks.
@@ -338,13 +409,16 @@ class _Pool:
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         self._lifeline_r, self._lifeline_w = ctx.Pipe(duplex=False)
+        self._started = ctx.Pipe(duplex=False)  # each worker writes a byte once started (see _worker_init)
+        semaphores = []  # filled below, before any worker starts (a worker gets its initargs when it starts)
         try:
             self.pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                initargs=(self._lifeline_r, os.getpid()))
+                initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers)))
+            semaphores.extend(_semaphore_names(self.pool))
         except BaseException:
-            self._lifeline_r.close()
-            self._lifeline_w.close()
+            for conn in (self._lifeline_r, self._lifeline_w, *self._started):
+                conn.close()
             raise
         self.capacity = 2 * workers
         self._manager = None
@@ -373,8 +447,8 @@ class _Pool:
             if self._manager is not None:  # released: wait for the workers now
                 self._manager.join()
         finally:
-            self._lifeline_w.close()
-            self._lifeline_r.close()
+            for conn in (self._lifeline_w, self._lifeline_r, *self._started):
+                conn.close()
 
 
 def _check_scheduler_answers(address, timeout):

@@ -6,6 +6,7 @@ import heapq
 import queue
 import threading
 import time
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import numpy as np
@@ -315,6 +316,13 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             entries, handed = fut.result()
         except (ParameterError, SweepError, KeyboardInterrupt):  # an Interrupted (or Ctrl-C) stays an interrupt
             raise
+        except BrokenProcessPool as err:  # a worker process died (killed, out of memory): no point failed
+            held = sorted(q for c in [chain, *in_flight.values()] for q in c)
+            raise SweepError(
+                f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
+                f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command is run "
+                f"again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
+            ) from err
         except Exception as err:
             raise SweepError(
                 f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
@@ -347,6 +355,12 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
 
 def _n_failed(records):
     return sum(1 for r in records.values() if r["status"] != "ok")
+
+
+def _ids_text(ids, shown=8):
+    """Point ids for a message: the first ``shown`` of them, then how many more."""
+    more = len(ids) - shown
+    return ", ".join(map(str, ids[:shown])) + (f" and {more} more" if more > 0 else "")
 
 
 def _point_text(plan, pid):
