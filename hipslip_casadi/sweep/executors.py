@@ -359,9 +359,11 @@ def _release_semaphores(names):
     process unregisters it: every worker of a killed parent may call this.
     """
     try:
-        from _multiprocessing import sem_unlink
-        from multiprocessing import resource_tracker
-    except ImportError:  # pragma: no cover - no POSIX semaphores
+        from multiprocessing import resource_tracker, synchronize
+    except ImportError:  # pragma: no cover - no semaphores
+        return
+    sem_unlink = getattr(synchronize, "sem_unlink", None)  # _multiprocessing's, on POSIX
+    if sem_unlink is None:  # pragma: no cover - not POSIX
         return
     for name in names:
         try:
