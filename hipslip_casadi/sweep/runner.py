@@ -289,7 +289,8 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             # parallel executors: one task a spine point made the spine a chain of 500 round trips, each queued
             # behind the line tasks in flight (measured: 11.1 -> 8.8 s wall on the 10,000-point sweep, 2
             # workers); inline (capacity 1) there is no queue, and a spine point stays a task of its own
-            size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
+            size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS,
+                                                  max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
             if pid in plan.spine:
                 size = max(1, size // SPINE_TASK_DIVISOR) if ex.capacity > 1 else 1
             nxt = chain_next(pid)
@@ -320,8 +321,8 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             held = sorted(q for c in [chain, *in_flight.values()] for q in c)
             raise SweepError(
                 f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
-                f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command is run "
-                f"again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
+                f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command "
+                f"is run again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
             ) from err
         except Exception as err:
             raise SweepError(
