@@ -199,8 +199,10 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
     assert not _running(children), "processes left running after the parent was killed"
     assert read_journal(journal_path(out))[1]  # the journal survives for the resume
     # the workers unlink the pool's named semaphores the parent could not: the resource tracker finds nothing
-    # left to clean up, and warns of nothing ("There appear to be 5 leaked semaphore objects" before)
-    assert stderr.read_text() == ""
+    # left to clean up, and warns of nothing ("There appear to be 5 leaked semaphore objects" before); only the
+    # parent's progress lines may be there (logged every 5 s when stderr is not a terminal: a slow start)
+    text = stderr.read_text()
+    assert all(line.startswith("hipslip: [") for line in text.splitlines()), text
 
 
 @pytest.mark.skipif(not LINUX_PROC, reason="reads the process table from /proc")
