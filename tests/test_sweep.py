@@ -178,9 +178,10 @@ def test_task_records_are_their_journal_lines_parsed(backend):
     spec = _spec(SMALL, backend=backend)
     chain = [(0, (0, 0)), (9, (3, 0))]  # 0.5 g0 has a gait, 1.2 g0 (Krel 10) has no flight phase
     points = [(pid, *spec.point_inputs(ix)) for pid, ix in chain]
-    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False))
+    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False, {}))
     assert [(e[0], e[1]) for e in entries] == [(0, True), (9, False)]
-    for pid, ok, t, line, rec in entries:
+    for pid, ok, t, line, rec, reverified in entries:
+        assert not reverified
         parsed = parse_record_line(line)
         assert _same_json(rec, parsed) and parsed["solve_time"] == t and rec["id"] == pid
 
@@ -261,8 +262,11 @@ def test_two_workers_equal_serial(serial, tmp_path):
 def test_dask_local_cluster_equals_serial(serial, tmp_path):
     distributed = pytest.importorskip("distributed")
     res, _ = serial
+    # the scheduler always serves HTTP (health, metrics); dashboard_address=None means its default port 8787,
+    # which another program may hold (a warning, an error under filterwarnings=error): a port the OS picks, on
+    # the loopback interface, and no dashboard on it
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False}) as cluster:
         dask_res = run_sweep(res.spec, tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert dask_res.computed == res.spec.size
     assert _comparable(dask_res.rows) == _comparable(res.rows)
@@ -403,14 +407,14 @@ def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, cap
 
     assert main(args) == 0
     stdout = capsys.readouterr().out
-    assert f"{len(done)} resumed from the journal, {n - len(done)} computed" in stdout
+    gaits = {pid: rec for pid, rec in done.items() if rec["status"] == "ok"}  # journaled failures are solved again
+    assert f"{len(gaits)} resumed from the journal, {n - len(gaits)} computed," in stdout
     rows = _csv(out / "sweep.csv")
     assert sorted(int(r["point"]) for r in rows) == list(range(n))  # complete, no duplicates
     by_id = {int(r["point"]): r for r in rows}
-    for pid, rec in done.items():  # journaled points were taken over, not recomputed (same wall time)
+    for pid, rec in gaits.items():  # journaled gaits were verified again, not solved again (the same solve time)
         assert float(by_id[pid]["solve_time"]) == rec["solve_time"]
-        if rec["status"] == "ok":
-            assert float(by_id[pid]["torque"]) == rec["gait"]["torque"]
+        assert float(by_id[pid]["torque"]) == rec["gait"]["torque"]
     assert not journal.exists()
     # nothing lost or changed: the same as an uninterrupted run
     fresh = run_sweep(_spec(KILL_GRID), tmp_path / "fresh")
@@ -440,7 +444,8 @@ def test_sweep_killed_at_a_known_point_resumes_to_the_serial_result(serial, tmp_
     _, done = read_journal(journal_path(out))
     assert 4 <= len(done) < res.spec.size and not (out / "sweep.csv").exists()
     resumed = run_sweep(res.spec, out)
-    assert (resumed.resumed, resumed.computed) == (len(done), res.spec.size - len(done))
+    n_ok = sum(rec["status"] == "ok" for rec in done.values())  # the journaled failures are solved again
+    assert (resumed.resumed, resumed.computed, resumed.rejected) == (n_ok, res.spec.size - n_ok, 0)
     assert _comparable(resumed.rows) == _comparable(res.rows)
     assert not journal_path(out).exists()
 
@@ -588,6 +593,14 @@ def test_cli_errors_are_one_line_exit_2(argv, match, capsys):
      r"fix either stiffness or relative_stiffness"),
     ("heatmap = ['mass']\n[grid]\nmass = '60:70:2'\n", r"heatmap must be a list of two axis names"),
     ("[grid]\nmass = {start = 60, stop = 70}\n", r"a grid table needs exactly the keys start, stop, num"),
+    # a swept parameter that [fixed] also gives, by any of its names: refused, not run with the fixed value ignored
+    ("[grid]\nmass = '60:70:2'\n[fixed]\nmass = 65\n",
+     r"\[grid\] sweeps mass \(as 'mass'\) and \[fixed\] gives 'mass' = 65: the grid would override it"),
+    ("[grid]\nm = '60:70:2'\n[fixed]\nMass = 65\n", r"\[grid\] sweeps mass \(as 'm'\) and \[fixed\] gives 'Mass'"),
+    ("[grid]\nbeta_deg = '60:70:2'\n[fixed]\nbeta = 1.1\n",
+     r"sweeps landing_angle_deg .* gives 'beta' = 1\.1: the grid would override landing_angle, which "),
+    ("[grid]\nkrel = '15:25:2'\n[fixed]\nk = 12000\n", r"sweeps relative_stiffness .* gives 'k' = 12000"),
+    ("[grid]\nspeed = '2.8:3.2:2'\n[fixed]\nm = 60\nmass = 70\n", r"\[fixed\] gives mass twice"),
 ])
 def test_config_errors(text, match, tmp_path):
     path = tmp_path / "s.toml"
@@ -647,3 +660,12 @@ def test_a_config_fixes_the_landing_angle_by_any_of_its_names(key, value, expect
     spec, _, _ = sweep_command.build_spec(parser.parse_args(["--config", str(path), "--landing-angle-deg", "65"]))
     (params, _), = spec.grid_inputs([(0,)])
     assert math.degrees(params.landing_angle) == pytest.approx(expected_deg, abs=1e-12)
+
+
+def test_a_config_that_sweeps_and_fixes_one_parameter_exits_2_naming_it(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text("[grid]\nmass = '60:70:2'\nspeed = '2.9:3.1:2'\n[fixed]\nm = 65\n")
+    assert main(["sweep", "--config", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[grid] sweeps mass (as 'mass') and [fixed] gives 'm' = 65" in err, err
+    assert not (tmp_path / "out").exists()

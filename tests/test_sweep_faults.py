@@ -179,8 +179,10 @@ def test_an_interrupt_during_a_solve_is_not_journaled_as_a_failure(tmp_path, mon
 def test_workers_exit_when_the_parent_is_killed(tmp_path):
     out = tmp_path / "orphans"
     env = {**os.environ, "HIPSLIP_SWEEP_TEST_DELAY": "0.2"}  # the workers are busy when the parent dies
-    proc = subprocess.Popen([*CLI, *_argv(CLEAN_GRID, out, "--workers", "2")], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    stderr = tmp_path / "stderr"  # also that of the workers and multiprocessing's resource tracker
+    with open(stderr, "wb") as err:
+        proc = subprocess.Popen([*CLI, *_argv(CLEAN_GRID, out, "--workers", "2")], env=env,
+                                stdout=subprocess.DEVNULL, stderr=err)
     try:
         _wait_for_points(proc, journal_path(out), 1)
         children = _descendants(proc.pid)
@@ -196,6 +198,41 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
         time.sleep(0.02)
     assert not _running(children), "processes left running after the parent was killed"
     assert read_journal(journal_path(out))[1]  # the journal survives for the resume
+    # the workers unlink the pool's named semaphores the parent could not: the resource tracker finds nothing
+    # left to clean up, and warns of nothing ("There appear to be 5 leaked semaphore objects" before); only the
+    # parent's progress lines may be there (logged every 5 s when stderr is not a terminal: a slow start)
+    text = stderr.read_text()
+    assert all(line.startswith("hipslip: [") for line in text.splitlines()), text
+
+
+@pytest.mark.skipif(not LINUX_PROC, reason="reads the process table from /proc")
+def test_a_killed_worker_is_a_lost_worker_not_a_failed_point_and_the_sweep_resumes(tmp_path, capsys):
+    grid = ("damping=18000:24000:4", "speed=2.8:3.4:5")  # 20 points, each 0.3 s longer: busy at the kill
+    out = tmp_path / "lost"
+    env = {**os.environ, "HIPSLIP_SWEEP_TEST_DELAY": "0.3"}
+    proc = subprocess.Popen([*CLI, *_argv(grid, out, "--workers", "2")], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_points(proc, journal_path(out), 1)
+        table = _process_table()
+        workers = {pid for pid in _descendants(proc.pid) if table.get(pid, (proc.pid,))[0] != proc.pid}
+        assert workers  # the forkserver's children (the forkserver and the resource tracker are the sweep's)
+        os.kill(min(workers), signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, err
+    assert err.count("\n") == 1 and re.fullmatch(
+        r"hipslip: error: a worker process of the sweep was lost \(killed or crashed: .*\); no point failed: the "
+        r"\d+ points the workers held \(point [\d, ]+(and \d+ more)?\) are solved when the same command is run "
+        r"again, and the \d+ finished points are kept in '.*journal\.jsonl'\n", err), err
+    _, done = read_journal(journal_path(out))
+    assert done and all(rec["status"] == "ok" for rec in done.values())  # nothing journaled as a failure
+    assert main(_argv(grid, out)) == 0
+    assert f"20 points: 20 verified gaits, 0 without a gait; {len(done)} resumed from the journal, " \
+        f"{20 - len(done)} computed" in capsys.readouterr().out
 
 
 # --------------------------------------------------------------------------- corrupted journals (item 4)
@@ -345,6 +382,73 @@ def test_a_sealed_record_that_does_not_belong_to_the_grid_is_refused(case, make,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and re.search(match, err), err
     assert "delete" in err and not (out / "sweep.csv").exists()
+
+
+# --------------------------------------------------------------------------- a record edited and resealed (issue 18)
+
+
+def _published(out):
+    """The rows of ``out/sweep.csv`` without the wall time (all a resumed sweep may change)."""
+    with open(out / "sweep.csv", newline="") as fh:
+        return [{k: v for k, v in row.items() if k != "solve_time"} for row in csv.DictReader(fh)]
+
+
+@pytest.fixture(scope="module")
+def fresh_tiny(tmp_path_factory):
+    """The published rows of the 6-point sweep of :func:`interrupted_journal` run from start to end at once."""
+    out = tmp_path_factory.mktemp("fresh") / "out"
+    assert main(_argv(TINY_GRID, out)) == 0
+    return _published(out)
+
+
+def _verification_changed(gait, **changes):
+    return {"verification": {**gait["verification"], **changes}}
+
+
+# every edit the checksum cannot see: the line is sealed again exactly as the package seals it (record_line).
+# (edit of the gait, journaled gaits that fail their verification again and are solved again)
+RESEALED_EDITS = {
+    "torque + 1 N m": (lambda g: {"torque": g["torque"] + 1.0}, 1),
+    "a NaN torque": (lambda g: {"torque": float("nan")}, 1),
+    "positive work doubled": (lambda g: {"positive_work": 2 * g["positive_work"]}, 0),
+    "stable flipped": (lambda g: {"stable": not g["stable"], "regulated_stable": not g["regulated_stable"]}, 0),
+    "model residual 0.5": (lambda g: _verification_changed(g, model_residual=0.5), 0),
+    "a stance time of 0": (lambda g: {"stance_time": 0.0}, 1),
+}
+
+
+@pytest.mark.parametrize("case", list(RESEALED_EDITS))
+def test_a_resealed_edit_of_a_journaled_gait_is_never_published(case, interrupted_journal, fresh_tiny, tmp_path,
+                                                                capsys):
+    """The checksum is no signature: anyone can seal an edited record again. A resumed sweep verifies every
+    journaled gait again at its own parameters and publishes what the verification builds (or solves the point
+    again when the candidate does not pass): the published rows are those of a sweep that was never
+    interrupted, never the edit."""
+    base, lines = interrupted_journal
+    out = tmp_path / "int"
+    shutil.copytree(base, out)
+    edit, rejected = RESEALED_EDITS[case]
+    rec = _record(lines)
+    rec["gait"] = {**rec["gait"], **edit(rec["gait"])}
+    journal_path(out).write_bytes(b"\n".join([lines[0], record_line(rec).rstrip(b"\n"), *lines[2:]]) + b"\n")
+    assert main(_argv(TINY_GRID, out)) == 0
+    note = " (1 journaled gait failed its verification again and was solved again)" if rejected else ""
+    assert f"{3 - rejected} resumed from the journal, {3 + rejected} computed{note}, " in capsys.readouterr().out
+    assert _published(out) == fresh_tiny
+
+
+def test_an_edited_failure_record_is_solved_again(interrupted_journal, fresh_tiny, tmp_path, capsys):
+    """A journaled failure proves nothing that can be checked: it is solved again, so a gait edited into a
+    failure (and sealed again) is not published as one."""
+    base, lines = interrupted_journal
+    out = tmp_path / "int"
+    shutil.copytree(base, out)
+    rec = {**_record(lines), "status": "failed", "failure_type": "NonConvergenceError", "failure_reason": "edited",
+           "gait": None}
+    journal_path(out).write_bytes(b"\n".join([lines[0], record_line(rec).rstrip(b"\n"), *lines[2:]]) + b"\n")
+    assert main(_argv(TINY_GRID, out)) == 0
+    assert "6 verified gaits, 0 without a gait; 2 resumed from the journal, 4 computed, " in capsys.readouterr().out
+    assert _published(out) == fresh_tiny
 
 
 def test_journal_format_is_checked(interrupted_journal, tmp_path, capsys):

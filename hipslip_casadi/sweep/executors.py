@@ -8,6 +8,7 @@ module path, so they stay module-level here.
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import functools
 import math
 import multiprocessing
@@ -61,6 +62,66 @@ def _solver(backend):
             f"({err}); use backend 'cvodes'"
         ) from None
     return solve_gait_fast
+
+
+def _verifier(backend):
+    """The verification of a candidate with a backend (:func:`hipslip_casadi.backends.verify_candidate` through
+    the backend's ``verify_gait``): the check every solve of that backend ends with."""
+    if backend == "cvodes":
+        from ..backends.cvodes import verify_gait
+
+        return verify_gait
+    from ..backends.compiled import verify_gait_fast
+
+    return verify_gait_fast
+
+
+def journal_candidate(rec):
+    """What a journaled point hands on to its re-verification: None for a failure, else (unknowns, solver report).
+
+    The unknowns are the record's (tau, vx, vy, T_s), a candidate to verify; the solver report (status,
+    iterations, continuation steps, solve time) says how that candidate was found: :func:`~hipslip_casadi.gait.verify`
+    records such a report without trusting it, and a report of the wrong kind is replaced by "none given"
+    (status ``"unverified"``, no iterations, 0 steps, solve time 0). Nothing else of the record is read.
+
+    Parameters
+    ----------
+    rec : dict
+        A point record of a journal (:func:`~hipslip_casadi.sweep.read_journal`, well-formed).
+    """
+    if rec["status"] != "ok":
+        return None
+    g = rec["gait"]
+    w = (g["torque"], *g["touchdown_velocity"], g["stance_time"])
+
+    def count(v):
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+    status = g["status"] if isinstance(g["status"], str) else "unverified"
+    iterations = g["iterations"] if count(g["iterations"]) else None
+    steps = g["continuation_steps"] if count(g["continuation_steps"]) else 0
+    t = rec["solve_time"]
+    t = float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < math.inf else 0.0
+    return w, (status, iterations, steps, t)
+
+
+def _reverified(verify, candidate, params, speed, equations):
+    """The GaitResult the verification builds from a journaled candidate at this point's parameters, or None.
+
+    ``params`` and ``speed`` are the sweep's (its spec), never the record's; every number of the result is
+    the verification's, only the solver report is the record's (:func:`journal_candidate`). A candidate that
+    does not pass (an edited or damaged record, a gait whose residual only a polish brought below
+    tolerance) gives None: the point is solved again.
+    """
+    w, (status, iterations, steps, solve_time) = candidate
+    try:
+        gait = verify(params, speed, w, equations=equations, status=status, iterations=iterations, steps=steps)
+    except GaitNotFoundError as err:
+        check_interrupted(str(err))
+        return None
+    except ParameterError:  # unknowns that are not a candidate (non-finite, a stance time <= 0)
+        return None
+    return dataclasses.replace(gait, solve_time=solve_time)
 
 
 def prepare_backend(spec) -> None:
@@ -119,14 +180,20 @@ def solve_task(task):
 
     ``task`` is (points, warm GaitResult or None, its point id or None,
     backend, test delay in s per point (0 but in tests), gait equations, hand-over ids, whether the first
-    point's predecessor failed), ``points`` a list
+    point's predecessor failed, journaled points), ``points`` a list
     of (point id, Parameters, speed) in which each point's predecessor is the
-    one before it (the first one's is the warm start's chain). Each point is
+    one before it (the first one's is the warm start's chain), ``journaled points`` a dict
+    {point id: :func:`journal_candidate`} of the points an earlier run journaled. Each point is
     continued from the last success so far (or from the reference gait when
     there is none); one whose predecessor failed, on the compiled path, with
-    :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). Returns (entries, hand-overs) with one entry (id, ok, solve
-    time, sealed journal line, the record it seals) per point (the record as a dict too: the parent keeps it without
-    parsing the line again; it holds JSON's types only, so it equals the line parsed), and the warm start (GaitResult or None,
+    :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). A journaled gait is verified
+    again instead, at the sweep's parameters (:func:`_reverified`): the journal is a cache of candidates,
+    never of results; one that does not pass, and a journaled failure, is solved as if it were not
+    journaled, so a resumed sweep publishes what a fresh one would. Returns (entries, hand-overs) with one
+    entry (id, ok, seconds the task spent on it, sealed journal line, the record it seals, whether it is a
+    journaled gait verified again) per point (the record as a dict too: the parent keeps it without
+    parsing the line again; it holds JSON's types only, so it equals the line parsed; the line is None for
+    a journaled point: the journal has its line), and the warm start (GaitResult or None,
     its id or None) after each point of ``hand-over ids`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -135,13 +202,24 @@ def solve_task(task):
     is raised and nothing of the task is returned, so an interrupt is never
     journaled as a failure. Any other exception propagates and stops the sweep.
     """
-    points, warm, warm_id, backend, delay, equations, handover, pred_failed = task
+    points, warm, warm_id, backend, delay, equations, handover, pred_failed, journaled = task
     solve = _solver(backend)
+    verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
     coarse = _neighbour_failed_options(backend)
     entries, handed = [], {}
     with _SOLVE_LOCK:
         for pid, params, speed in points:
             t0 = time.perf_counter()
+            candidate = journaled.get(pid)
+            gait = None if candidate is None else _reverified(verify, candidate, params, speed, equations)
+            if gait is not None:
+                rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                       "warm_start": warm_id, "gait": gait_record(gait), "solve_time": gait.solve_time}
+                entries.append((pid, True, time.perf_counter() - t0, None, rec, True))
+                warm, warm_id, pred_failed = gait, pid, False
+                if pid in handover:
+                    handed[pid] = (warm, warm_id)
+                continue
             if delay:
                 time.sleep(delay)
             extra = coarse if pred_failed else {}
@@ -159,7 +237,8 @@ def solve_task(task):
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
             rec["solve_time"] = time.perf_counter() - t0
-            entries.append((pid, gait is not None, rec["solve_time"], record_line(rec), rec))
+            entries.append((pid, gait is not None, rec["solve_time"], None if pid in journaled else record_line(rec),
+                            rec, False))
             if gait is not None:
                 warm, warm_id = gait, pid
             pred_failed = gait is None
@@ -198,7 +277,7 @@ class _Inline:
 PARENT_CHECK_INTERVAL = 1.0
 
 
-def _worker_init(lifeline, parent_pid):
+def _worker_init(lifeline, parent_pid, semaphores=(), started=None):
     """Set up a worker process: signals, and exit as soon as the sweep's parent is gone.
 
     Ctrl-C (SIGINT, sent to the whole process group by a terminal) is left to
@@ -210,11 +289,21 @@ def _worker_init(lifeline, parent_pid):
     thread then ends this process (``os._exit``), so no worker outlives its
     sweep. With the forkserver, a worker's parent process is the forkserver,
     not the sweep: ``os.getppid()`` would not tell.
+
+    ``semaphores`` are the names of the pool's named semaphores (its queues' locks, :func:`_semaphore_names`).
+    The parent unlinks them when it exits; a parent killed (SIGKILL) cannot, and multiprocessing's resource
+    tracker then unlinks them and warns of "leaked semaphore objects" on the terminal. A worker that sees
+    its parent gone does the parent's part instead (:func:`_release_semaphores`), once every worker of the
+    pool has opened them: ``started`` is (read end, write end, number of workers) of a pipe into which
+    each worker writes one byte here, after it opened them (a worker starting while its names are
+    unlinked could not). Bytes never read: how many are in the pipe is how many workers started.
     """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if started is not None:
+        os.write(started[1].fileno(), b"w")
 
     def watch():
         try:
@@ -223,9 +312,68 @@ def _worker_init(lifeline, parent_pid):
                     break
         except (EOFError, OSError):
             pass
+        # a parent that stops us on purpose is alive, and unlinks them itself when it exits
+        if semaphores and started is not None and not _pid_alive(parent_pid) and _unread(started[0]) >= started[2]:
+            _release_semaphores(semaphores)
         os._exit(1)  # the parent is gone (or stopped us): nobody will read a result
 
     threading.Thread(target=watch, name="hipslip-sweep-lifeline", daemon=True).start()
+
+
+def _semaphore_names(pool):
+    """Names of the named semaphores of a ProcessPoolExecutor (the locks of its call and result queues).
+
+    Read from private attributes of concurrent.futures and multiprocessing (CPython 3.9+: ``_call_queue``,
+    ``_result_queue``, ``SemLock._semlock``); an empty tuple where they are not (nothing is then released).
+    """
+    from multiprocessing.synchronize import SemLock
+
+    names = []
+    for q in (getattr(pool, "_call_queue", None), getattr(pool, "_result_queue", None)):
+        for v in vars(q).values() if q is not None else ():
+            name = getattr(getattr(v, "_semlock", None), "name", None) if isinstance(v, SemLock) else None
+            if isinstance(name, str):
+                names.append(name)
+    return tuple(names)
+
+
+def _unread(conn):
+    """Bytes waiting in the pipe of ``conn`` (FIONREAD; 0 where it cannot be asked)."""
+    try:
+        import array
+        import fcntl
+        import termios
+
+        n = array.array("i", [0])
+        fcntl.ioctl(conn.fileno(), termios.FIONREAD, n, True)
+        return n[0]
+    except (ImportError, OSError):  # pragma: no cover - not POSIX
+        return 0
+
+
+def _release_semaphores(names):
+    """Unlink the named semaphores ``names`` and unregister them from the resource tracker, as their creator
+    does at its exit (``multiprocessing.synchronize.SemLock._cleanup``).
+
+    Each name is unlinked by one process only (the kernel's ``sem_unlink`` succeeds once), and only that
+    process unregisters it: every worker of a killed parent may call this.
+    """
+    try:
+        from multiprocessing import resource_tracker, synchronize
+    except ImportError:  # pragma: no cover - no semaphores
+        return
+    sem_unlink = getattr(synchronize, "sem_unlink", None)  # _multiprocessing's, on POSIX
+    if sem_unlink is None:  # pragma: no cover - not POSIX
+        return
+    for name in names:
+        try:
+            sem_unlink(name)
+        except OSError:  # unlinked already, by another worker
+            continue
+        try:
+            resource_tracker.unregister(name, "semaphore")
+        except Exception:  # pragma: no cover - no tracker left: nothing warns either
+            pass
 
 
 def _pid_alive(pid):
@@ -249,7 +397,11 @@ class _Pool:
     The parent holds the write end of a *lifeline* pipe whose read end every
     worker watches (:func:`_worker_init`): if the parent is killed, the
     workers exit, and with them the forkserver and multiprocessing's resource
-    tracker (they live as long as a process holds their pipes). On an
+    tracker (they live as long as a process holds their pipes); they unlink
+    the pool's named semaphores first, which the killed parent could not, so
+    the tracker has nothing to warn about (a parent killed while a worker is
+    still starting is the exception: the names stay for that worker, and the
+    tracker unlinks them and warns). On an
     interrupt or an error, :meth:`close` with ``cancel=True`` closes the
     lifeline first, so the workers stop at once rather than after their
     running tasks.
@@ -259,13 +411,16 @@ class _Pool:
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         self._lifeline_r, self._lifeline_w = ctx.Pipe(duplex=False)
+        self._started = ctx.Pipe(duplex=False)  # each worker writes a byte once started (see _worker_init)
+        semaphores = []  # filled below, before any worker starts (a worker gets its initargs when it starts)
         try:
             self.pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                initargs=(self._lifeline_r, os.getpid()))
+                initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers)))
+            semaphores.extend(_semaphore_names(self.pool))
         except BaseException:
-            self._lifeline_r.close()
-            self._lifeline_w.close()
+            for conn in (self._lifeline_r, self._lifeline_w, *self._started):
+                conn.close()
             raise
         self.capacity = 2 * workers
         self._manager = None
@@ -294,8 +449,8 @@ class _Pool:
             if self._manager is not None:  # released: wait for the workers now
                 self._manager.join()
         finally:
-            self._lifeline_w.close()
-            self._lifeline_r.close()
+            for conn in (self._lifeline_w, self._lifeline_r, *self._started):
+                conn.close()
 
 
 def _check_scheduler_answers(address, timeout):
