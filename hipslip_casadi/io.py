@@ -197,8 +197,20 @@ def _recover(out_dir):
             continue
         if kind == "retired" and not out_dir.exists():
             os.replace(path, out_dir)
+        elif path.is_symlink():  # a retired link (left by versions that renamed a symlinked folder away)
+            path.unlink()
         else:
             shutil.rmtree(path, ignore_errors=True)
+
+
+def _real_folder(path):
+    """``path`` (absolute) with its symbolic links resolved: the folder a result set is really swapped into.
+
+    The staging and retired folders of :func:`write_files` are made beside this
+    one, on its file system; renaming a symlinked ``path`` itself would replace
+    the link by a real folder and leave the link's target without the results.
+    """
+    return Path(os.path.realpath(path))
 
 
 def check_output_dir(out_dir: PathLike) -> Path:
@@ -208,14 +220,17 @@ def check_output_dir(out_dir: PathLike) -> Path:
     removed, so an unwritable place (under a regular file, read-only, no
     permission, a full disk) is reported before hours of work rather than
     after. Debris of an earlier write that was killed is cleaned up (see
-    :func:`write_files`).
+    :func:`write_files`). A symbolic link to a folder is checked as that
+    folder, which receives the results (:func:`write_files` writes into the
+    link's target and leaves the link as it is).
 
     Raises
     ------
     ParameterError
-        ``out_dir`` is empty, exists and is not a folder, holds sub-folders
-        (a result folder holds files only: ``.`` or a home folder is refused),
-        or cannot be written; the message names the folder and the reason.
+        ``out_dir`` is empty, exists and is not a folder, is a symbolic link
+        to nothing, holds sub-folders (a result folder holds files only:
+        ``.`` or a home folder is refused), is or holds the current folder, or
+        cannot be written; the message names the folder and the reason.
     """
     from .exceptions import ParameterError
 
@@ -225,24 +240,29 @@ def check_output_dir(out_dir: PathLike) -> Path:
         raise ParameterError("output folder must not be empty (give a folder name, e.g. results/NAME)")
     shown = str(out_dir)
     out_dir = Path(os.path.abspath(out_dir))
-    if out_dir.exists() and not out_dir.is_dir():
+    real = _real_folder(out_dir)
+    if out_dir.is_symlink() and not real.exists():
+        raise ParameterError(f"output folder {shown!r} is a symbolic link to {str(real)!r}, which does not exist; "
+                             "create that folder or give another --out")
+    if real.exists() and not real.is_dir():
         raise ParameterError(f"output folder {shown!r} exists and is not a directory")
-    if out_dir == Path(os.path.abspath(os.getcwd())) or out_dir in Path(os.path.abspath(os.getcwd())).parents:
+    cwd = _real_folder(Path(os.getcwd()))
+    if real == cwd or real in cwd.parents:
         raise ParameterError(f"output folder {shown!r} is the current folder or holds it; give a folder for the results")
     created = []  # folders made for the probe, removed again: a failed run leaves nothing behind
     try:
-        _recover(out_dir)
-        for folder in reversed([out_dir, *out_dir.parents]):
+        _recover(real)
+        for folder in reversed([real, *real.parents]):
             if not folder.exists():
                 folder.mkdir()
                 created.append(folder)
-        nested = sorted(e.name for e in out_dir.iterdir() if e.is_dir() and e.name not in KEPT_FOLDERS)
+        nested = sorted(e.name for e in real.iterdir() if e.is_dir() and e.name not in KEPT_FOLDERS)
         if nested:
             raise ParameterError(
                 f"output folder {shown!r} holds sub-folders ({', '.join(nested[:3])}); a result folder "
                 "holds files only: give a new or empty folder"
             )
-        fd, probe = tempfile.mkstemp(prefix=".probe.", suffix=".tmp", dir=out_dir)
+        fd, probe = tempfile.mkstemp(prefix=".probe.", suffix=".tmp", dir=real)
         try:
             os.write(fd, b"hipslip write probe\n")
             os.fsync(fd)
@@ -323,14 +343,16 @@ def write_files(out_dir: PathLike, files: Mapping[str, Union[bytes, str]]) -> Li
     as it was; a kill is cleaned up by the next :func:`check_output_dir`.
     Everything is rendered before this is called, so a failed computation
     writes nothing. An OSError while writing (a full disk) is raised again
-    naming ``out_dir`` rather than the staging file.
+    naming ``out_dir`` rather than the staging file. A symbolic link
+    ``out_dir`` stays a link: the set is swapped into the folder it points to.
 
     Returns
     -------
     list of Path
-        The written files, in the order given.
+        The written files, in the order given (under ``out_dir`` as given, made absolute).
     """
-    out_dir = check_output_dir(out_dir)
+    shown = check_output_dir(out_dir)
+    out_dir = _real_folder(shown)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tag = f"{os.getpid()}-{os.urandom(4).hex()}"
     staging = out_dir.parent / f".{out_dir.name}.staging-{tag}"
@@ -358,11 +380,11 @@ def write_files(out_dir: PathLike, files: Mapping[str, Union[bytes, str]]) -> Li
         if retired.exists() and not out_dir.exists():
             os.replace(retired, out_dir)
         if isinstance(err, OSError) and err.errno is not None:  # name the result folder, not the staging file
-            raise OSError(err.errno, err.strerror, str(out_dir)) from err
+            raise OSError(err.errno, err.strerror, str(shown)) from err
         raise
     shutil.rmtree(retired, ignore_errors=True)
     _fsync_dir(out_dir.parent)
-    return [out_dir / name for name in files]
+    return [shown / name for name in files]
 
 
 def _write_synced(path, data):

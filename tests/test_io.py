@@ -54,6 +54,44 @@ def test_a_kill_between_the_renames_is_recovered(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["r"] and (out / "x.csv").read_text() == "old\n"
 
 
+def test_a_symlinked_folder_receives_the_set_in_its_target_and_no_debris(tmp_path):
+    """A symlinked output folder (``--out link --force``) writes into the folder it points to: the link stays a
+    link, the set lands in its target (files there that the set does not replace kept), nothing is left beside."""
+    target = tmp_path / "store" / "target"
+    write_files(target, {"x.csv": "old\n", "old_only.md": "keep me\n"})
+    (tmp_path / "link").symlink_to(target, target_is_directory=True)
+    written = write_files(tmp_path / "link", {"x.csv": "new\n"})
+    assert (tmp_path / "link").is_symlink() and os.readlink(tmp_path / "link") == str(target)
+    assert (target / "x.csv").read_text() == "new\n" and (target / "old_only.md").read_text() == "keep me\n"
+    assert written == [tmp_path / "link" / "x.csv"]
+    assert sorted(os.listdir(tmp_path)) == ["link", "store"] and sorted(os.listdir(tmp_path / "store")) == ["target"]
+
+
+def test_a_retired_link_left_by_a_dead_write_is_removed(tmp_path):
+    """What older versions left beside a symlinked folder they replaced: a ``.NAME.retired-PID-...`` link."""
+    (tmp_path / "target").mkdir()
+    write_files(tmp_path / "r", {"x.csv": "1\n"})
+    dead = 2**22 + 12345  # above the default pid_max: no such process
+    (tmp_path / f".r.retired-{dead}-abcd").symlink_to(tmp_path / "target")
+    check_output_dir(tmp_path / "r")
+    assert sorted(os.listdir(tmp_path)) == ["r", "target"]
+
+
+def test_a_dangling_symlink_is_refused_naming_it(tmp_path):
+    (tmp_path / "link").symlink_to(tmp_path / "nowhere" / "target")
+    with pytest.raises(ParameterError, match="symbolic link to .*nowhere.* which does not exist"):
+        check_output_dir(tmp_path / "link")
+    assert sorted(os.listdir(tmp_path)) == ["link"]
+
+
+def test_a_symlink_to_the_current_folder_is_refused(tmp_path, monkeypatch):
+    (tmp_path / "work").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "work")
+    monkeypatch.chdir(tmp_path / "work")
+    with pytest.raises(ParameterError, match="current folder"):
+        check_output_dir(tmp_path / "link")
+
+
 @pytest.mark.parametrize("bad, reason", [
     ("", "must not be empty"),
     ("file", "is not a directory"),
