@@ -5,6 +5,8 @@ Each check returns the value in its canonical type or raises
 the input and its valid range or choices. A real number is anything :func:`float` converts that is not text, a bool or
 complex (int, float, NumPy scalars, Fraction, Decimal); text is a number only
 where the caller says so (``text=True``: command-line and configuration values).
+A NumPy scalar or 0-d array is checked as the Python value it holds (``np.bool_``
+as a bool, ``np.array(2.5)`` as 2.5); an array with dimensions is never a scalar.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import difflib
 import math
 import numbers
 from typing import Any, Iterable, Optional, Tuple, Type, TypeVar, Union
+
+import numpy as np
 
 from .exceptions import ParameterError
 
@@ -50,7 +54,20 @@ def range_text(low: Optional[float], high: Optional[float], unit: str = "", *, l
     return f"{text} {unit}" if unit else text
 
 
+def _python_value(value: Any) -> Any:
+    """The Python value of a NumPy scalar or 0-d array (``np.bool_(True)`` -> True), anything else as it is.
+
+    So a NumPy value passes or fails a check as the Python value it holds does: NumPy's bool is no
+    ``bool`` (nor a ``numbers`` type), and ``float()`` converts a bool, a 0-d array of text and, in older
+    NumPy, an array of one element.
+    """
+    if isinstance(value, (np.generic, np.ndarray)) and np.ndim(value) == 0:
+        return value.item()  # an np.longdouble stays itself (no Python type holds it): a numbers.Real
+    return value
+
+
 def _is_real(value: Any) -> bool:
+    value = _python_value(value)
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
@@ -59,7 +76,10 @@ def check_real(name: str, value: object, unit: str = "", *, low: Optional[float]
     """Return ``value`` as a float in the range, or raise ParameterError naming ``name`` and the range.
 
     A real number is an int, a float or anything else :func:`float` converts
-    that is not text, a bool or complex (numpy scalars, Fraction, Decimal).
+    that is not text, a bool or complex (numpy scalars, Fraction, Decimal); a
+    NumPy scalar or 0-d array is checked as the Python value it holds, an array
+    with dimensions is refused. An object whose conversion raises is refused
+    (the message names the error).
     Text (``"63"``, ``b"63"``) is not a real number in the Python API; the
     command line converts its arguments with ``text=True``, which also accepts
     a ``str`` holding a decimal number (never bytes). ``-0`` is returned as ``0.0``.
@@ -87,18 +107,24 @@ def check_real(name: str, value: object, unit: str = "", *, low: Optional[float]
     if type(value) is float:  # the common case, without the ABC checks (a Parameters checks six: 13 -> 4 us)
         v = value
     else:
+        held = _python_value(value)
+        failed = ""
         try:
-            if isinstance(value, (bool, bytes, bytearray, memoryview)) or (isinstance(value, str) and not text):
+            if isinstance(held, (bool, bytes, bytearray, memoryview, np.ndarray)) or (isinstance(held, str) and not text):
                 raise TypeError
-            if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
+            if isinstance(held, numbers.Complex) and not isinstance(held, numbers.Real):
                 raise TypeError
             try:
-                v = float(value)  # type: ignore[arg-type]  # any object float() converts
+                v = float(held)  # type: ignore[arg-type]  # any object float() converts
             except OverflowError:  # an int beyond the float range: a real number, out of range
                 v = math.inf
         except (TypeError, ValueError):
+            failed = " "  # not a number: the message says so
+        except Exception as err:  # a broken __float__: the parameter is named, not a traceback from inside
+            failed = f" (float() raised {type(err).__name__}: {err})"
+        if failed:
             rng = range_text(low, high, unit, low_open=low_open, high_open=high_open)
-            raise ParameterError(f"{name} must be a real number in {rng}, got {_shown(value)}") from None
+            raise ParameterError(f"{name} must be a real number in {rng}, got {_shown(value)}{failed.rstrip()}") from None
     ok = math.isfinite(v)
     if ok and low is not None:
         ok = v > low if low_open else v >= low
@@ -139,8 +165,8 @@ def _shown(value, limit=60):
     """``repr(value)`` for one-line messages, shortened beyond ``limit`` characters."""
     try:
         text = repr(value)
-    except ValueError:  # an int too long to print (sys.get_int_max_str_digits)
-        return "an integer too long to print"
+    except Exception:  # an int too long to print (sys.get_int_max_str_digits), or a broken __repr__
+        return "an integer too long to print" if isinstance(value, int) else f"a {type(value).__name__}"
     return text if len(text) <= limit else f"{text[:limit - 3]}... ({len(text)} characters)"
 
 
@@ -154,9 +180,10 @@ def check_positive(name: str, value: Any) -> float:
     value : object
         A real number (not a bool) > 0 and finite; text is refused.
     """
-    if not _is_real(value) or not (math.isfinite(float(value)) and float(value) > 0):
-        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
-    return float(value)
+    held = _python_value(value)
+    if not _is_real(held) or not (math.isfinite(float(held)) and float(held) > 0):
+        raise ParameterError(f"{name} must be a positive finite number, got {_shown(value)}")
+    return float(held)
 
 
 def check_int(name: str, value: Any, low: int, high: int) -> int:
@@ -171,9 +198,10 @@ def check_int(name: str, value: Any, low: int, high: int) -> int:
     low, high : int
         The range, both ends included.
     """
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not low <= int(value) <= high:
-        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-    return int(value)
+    held = _python_value(value)
+    if isinstance(held, bool) or not isinstance(held, numbers.Integral) or not low <= int(held) <= high:
+        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {_shown(value)}")
+    return int(held)
 
 
 def check_bool(name: str, value: Any) -> bool:
@@ -185,9 +213,10 @@ def check_bool(name: str, value: Any) -> bool:
         The input's name, used in the message.
     value : object
     """
-    if not isinstance(value, bool):
-        raise ParameterError(f"{name} must be True or False, got {value!r}")
-    return value
+    held = _python_value(value)
+    if not isinstance(held, bool):
+        raise ParameterError(f"{name} must be True or False, got {_shown(value)}")
+    return held
 
 
 def check_choice(name: str, value: Any, choices: Iterable[str]) -> str:

@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, ParameterError, Parameters
@@ -84,3 +85,45 @@ def test_did_you_mean_names_the_closest_choice_only_when_one_is_close():
     assert did_you_mean("relative_stifness", names) == " (did you mean 'relative_stiffness'?)"
     assert did_you_mean("colour", names) == ""
     assert did_you_mean(3.0, names) == ""  # not text: no hint
+
+
+@pytest.mark.parametrize("value, accepted", [
+    (np.float64(70.0), True), (np.int64(70), True), (np.array(70.0), True), (np.array(70), True),
+    (np.bool_(True), False), (np.array(True), False), (np.array("70"), False), (np.array(70 + 0j), False),
+    (np.array([70.0]), False), (np.zeros((1, 1)) + 70.0, False), (np.complex128(70), False),
+])
+def test_numpy_scalars_and_0d_arrays_are_checked_as_their_python_values(value, accepted):
+    """A NumPy bool is refused as a Python bool is, a 0-d array is its element; an array of one element is no number."""
+    if accepted:
+        assert Parameters(mass=value).mass == 70.0 and type(Parameters(mass=value).mass) is float
+    else:
+        with pytest.raises(ParameterError, match=r"^mass must be a real number in \(0, 100000\) kg, got "):
+            Parameters(mass=value)
+
+
+def test_a_value_whose_float_conversion_fails_is_a_parameter_error_naming_the_parameter():
+    class Broken:
+        def __float__(self):
+            raise RuntimeError("no float today")
+
+        def __repr__(self):
+            raise RuntimeError("no repr either")
+
+    with pytest.raises(ParameterError, match=r"^damping must be a real number in \[0, .*, got a Broken "
+                                             r"\(float\(\) raised RuntimeError: no float today\)$"):
+        Parameters(damping=Broken())
+
+
+def test_the_other_checks_treat_numpy_values_as_their_python_values():
+    from hipslip_casadi.validation import check_bool, check_int, check_positive
+
+    assert check_bool("flag", np.bool_(False)) is False and check_bool("flag", np.array(True)) is True
+    assert check_int("n", np.array(3), 0, 5) == 3 and type(check_int("n", np.int32(3), 0, 5)) is int
+    assert check_positive("x", np.array(2.5)) == 2.5
+    for bad in (np.bool_(True), np.array(True), np.array([3])):
+        with pytest.raises(ParameterError, match="^n must be an integer"):
+            check_int("n", bad, 0, 5)
+        with pytest.raises(ParameterError, match="^x must be a positive finite number"):
+            check_positive("x", bad)
+    with pytest.raises(ParameterError, match="^flag must be True or False"):
+        check_bool("flag", np.array([True]))
