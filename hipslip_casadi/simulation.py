@@ -62,6 +62,7 @@ __all__ = [
     "BodyFellError",
     "RegulatorError",
     "simulate",
+    "check_touchdown_velocity",
     "simulation_path",
     "proportional_multipliers",
     "stance_forces",
@@ -477,19 +478,11 @@ def _solve_torque(engine, options, tau0, v, p, params, speed, stride, slope=None
     return rec, slope
 
 
-def _check_inputs(params, n_strides, touchdown_velocity, torque, regulator, speed, gain, options):
+def _check_inputs(params, n_strides, torque, regulator, speed, gain, options):
     if not isinstance(params, Parameters):
         raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
     if isinstance(n_strides, bool) or not isinstance(n_strides, (int, np.integer)) or not 1 <= n_strides <= 100000:
         raise ParameterError(f"n_strides must be an integer in [1, 100000], got {n_strides!r}")
-    try:
-        tv = tuple(touchdown_velocity)
-    except TypeError:
-        tv = ()
-    if len(tv) != 2:
-        raise ParameterError(f"touchdown_velocity must be a pair (vx, vy) in m/s, got {touchdown_velocity!r}")
-    vx = check_real("touchdown_vx", tv[0], "m/s", low=-100.0, high=100.0)
-    vy = check_real("touchdown_vy", tv[1], "m/s (descending at touchdown)", low=-100.0, high=0.0)
     tau = check_real("torque", torque, "N m", low=0.0, high=1e5)
     if regulator not in REGULATORS:
         raise ParameterError(f"regulator must be one of {', '.join(REGULATORS)}, got {regulator!r}")
@@ -498,7 +491,54 @@ def _check_inputs(params, n_strides, touchdown_velocity, torque, regulator, spee
     options = SimulationOptions() if options is None else options
     if not isinstance(options, SimulationOptions):
         raise ParameterError(f"options must be a SimulationOptions, got {type(options).__name__}")
-    return int(n_strides), (vx, vy), tau, speed, gain, options
+    return int(n_strides), tau, speed, gain, options
+
+
+def check_touchdown_velocity(params: Parameters, touchdown_velocity: Tuple[Any, Any], *,
+                             model: Optional[GaitModel] = None, text: bool = False) -> Tuple[float, float]:
+    """``(vx, vy)`` as floats if a stance can start from this touchdown; else ParameterError naming the range.
+
+    Each component must be in (-100, 100) m/s, vy < 0 (descending), and the leg must start its stance
+    compressing: eq (3) at the model's touchdown state, l' = (X vx + y vy) / l0 < 0 with the foot ahead at
+    (X, y) = (-l0 cos(beta), l0 sin(beta)), i.e. ``vx > vy tan(beta)`` (beta the touchdown angle of the leg:
+    the landing angle, for the paper's model). A leg lengthening at touchdown would need the foot to pull on
+    the ground (the spring in tension past l0): no stance of the model starts there, so this is an invalid
+    start rather than a stride that fails.
+
+    Parameters
+    ----------
+    params : Parameters
+        The model parameters (the leg length and landing angle set the touchdown geometry).
+    touchdown_velocity : (float, float)
+        (vx, vy) at touchdown (m/s).
+    model : GaitModel, optional
+        The model whose touchdown state is used; default the paper's.
+    text : bool
+        Accept numeric text (command-line values), as :func:`hipslip_casadi.validation.check_real`.
+
+    Raises
+    ------
+    ParameterError
+        Not a pair, a component out of range, or the leg not compressing at touchdown (the message names
+        touchdown_vx, its valid range for this vy and the rule).
+    """
+    try:
+        tv = tuple(touchdown_velocity)
+    except TypeError:
+        tv = ()
+    if len(tv) != 2:
+        raise ParameterError(f"touchdown_velocity must be a pair (vx, vy) in m/s, got {touchdown_velocity!r}")
+    vx = check_real("touchdown_vx", tv[0], "m/s", low=-100.0, high=100.0, text=text)
+    vy = check_real("touchdown_vy", tv[1], "m/s (descending at touchdown)", low=-100.0, high=0.0, text=text)
+    model = default_model() if model is None else model
+    X, y = model.touchdown_state_value(vx, vy, model.vector(params))[:2]
+    if not X * vx + y * vy < 0:  # the numerator of eq (3): the leg is not compressing at touchdown
+        beta = math.degrees(math.atan2(y, -X))
+        low = y * vy / -X if X < 0 else math.inf
+        raise ParameterError(
+            f"touchdown_vx must be in ({low:.4g}, 100) m/s with touchdown_vy {vy:g} m/s, got {vx:g}: the leg must "
+            f"compress at touchdown, vx > vy tan(beta) at the leg's touchdown angle beta = {beta:.4g} deg")
+    return vx, vy
 
 
 def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float, float], torque: float, *,
@@ -514,7 +554,8 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
     n_strides : int
         Number of strides, in [1, 100000].
     touchdown_velocity : (float, float)
-        (vx, vy) at the first touchdown (m/s); vy < 0.
+        (vx, vy) at the first touchdown (m/s); vy < 0 and the leg compressing, vx > vy tan(beta)
+        (:func:`check_touchdown_velocity`).
     torque : float
         Torque of the first stride (N m), > 0: held for ``"none"``, the
         starting guess of the first solve for ``"solve"``, the first torque
@@ -547,10 +588,10 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
     RegulatorError
         The ``"solve"`` regulator found no torque for a stride.
     """
-    n, v, tau, speed, gain, options = _check_inputs(params, n_strides, touchdown_velocity, torque, regulator,
-                                                    speed, gain, options)
+    n, tau, speed, gain, options = _check_inputs(params, n_strides, torque, regulator, speed, gain, options)
     equations = equations_for(model, equations)
     equations.model.check(params)
+    v = check_touchdown_velocity(params, touchdown_velocity, model=equations.model)
     engine = _engine(equations, params.damping_model, options.integrator, options.chunk_points)
     p = equations.model.vector(params)
     strides, slope = [], None

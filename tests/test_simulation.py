@@ -121,6 +121,8 @@ def test_liftoff_is_first_zero(gait, regulated):
     (dict(torque=-5.0), r"torque must be in \(0, 100000\) N m"),
     (dict(touchdown_velocity=(3.0, 0.5)), r"touchdown_vy must be in \(-100, 0\)"),
     (dict(touchdown_velocity=(3.0,)), r"touchdown_velocity must be a pair"),
+    (dict(touchdown_velocity=(-3.0, -0.5)), r"^touchdown_vx must be in \(-1.072, 100\) m/s with touchdown_vy -0.5 "
+                                             r"m/s, got -3: the leg must compress at touchdown"),
     (dict(params="nominal"), r"params must be a hipslip_casadi.Parameters"),
     (dict(options=1), r"options must be a SimulationOptions"),
 ])
@@ -131,6 +133,24 @@ def test_bad_inputs(gait, kwargs, pattern):
     with pytest.raises(ParameterError, match=pattern):
         simulate(args.pop("params"), args.pop("n_strides"), args.pop("touchdown_velocity"), args.pop("torque"),
                  **args)
+
+
+def test_a_start_is_valid_exactly_when_the_leg_compresses_at_touchdown():
+    """The bound on vx is vy tan(beta) at the leg's touchdown angle: beta0 for the paper's model, beta0 - omega vy / g
+    with swing-leg retraction (written here from the model's definition, not from the package's code)."""
+    from hipslip_casadi.model import SwingLegRetraction
+    from hipslip_casadi.simulation import check_touchdown_velocity
+
+    p = Parameters()
+    vy = -0.5
+    for model, beta in ((None, p.landing_angle), (SwingLegRetraction(), p.landing_angle - 2.0 * vy / p.gravity)):
+        params = p.with_extra("retraction_rate", 2.0) if model is not None else p
+        bound = vy * math.tan(beta)
+        assert check_touchdown_velocity(params, (bound + 1e-9, vy), model=model) == (bound + 1e-9, vy)
+        with pytest.raises(ParameterError, match=rf"touchdown_vx must be in \({bound:.4g}, 100\) m/s .* "
+                                                 rf"beta = {math.degrees(beta):.4g} deg"):
+            check_touchdown_velocity(params, (bound - 1e-9, vy), model=model)
+    assert check_touchdown_velocity(p, ("3", "-0.7"), text=True) == (3.0, -0.7)
 
 
 def test_bad_options():
@@ -181,8 +201,16 @@ def test_cli_simulate_writes_and_json(capsys, tmp_path):
     (["--touchdown-vx", "3"], r"give both --touchdown-vx and --touchdown-vy"),
     (["--touchdown-vx", "3", "--touchdown-vy", "1"], r"touchdown_vy must be in \(-100, 0\)"),
     (["--torque", "-1"], r"torque must be in \(0, 100000\) N m"),
+    (["--touchdown-vx", "-3", "--touchdown-vy", "-0.5"], r"touchdown_vx must be in \(-1.072, 100\) m/s with "
+                                                         r"touchdown_vy -0.5 m/s, got -3: the leg must compress"),
 ])
-def test_cli_bad_input(capsys, tmp_path, args, pattern):
+def test_cli_bad_input(capsys, tmp_path, monkeypatch, args, pattern):
+    import hipslip_casadi.commands.simulate as command
+
+    def no_work(*a, **k):
+        raise AssertionError("the fixed point was solved before the input was checked")
+
+    monkeypatch.setattr(command, "solve_gait", no_work)
     out = tmp_path / "never"
     code = main(["simulate", "--out", str(out), *args])
     _, err = capsys.readouterr()

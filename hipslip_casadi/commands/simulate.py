@@ -20,6 +20,7 @@ from ..simulation import (
     DEFAULT_GAIN,
     REGULATORS,
     STRIDE_COLUMNS,
+    check_touchdown_velocity,
     simulate,
     simulation_path,
     stance_forces,
@@ -50,7 +51,8 @@ def add_arguments(parser):
     parser.add_argument("--torque", metavar="NM", default=None,
                         help="torque of the first stride with --regulator none or proportional; with solve, "
                              "the first guess of the per-stride torque solve (default: the fixed point's, perturbed)")
-    parser.add_argument("--touchdown-vx", metavar="M/S", default=None, help="first touchdown vx (with --touchdown-vy)")
+    parser.add_argument("--touchdown-vx", metavar="M/S", default=None,
+                        help="first touchdown vx (with --touchdown-vy); > vy tan(beta): the leg compresses")
     parser.add_argument("--touchdown-vy", metavar="M/S", default=None, help="first touchdown vy < 0 (with --touchdown-vx)")
     parser.add_argument("--regulator", default="solve",
                         help="none (torque held), solve (paper's method, default) or proportional")
@@ -78,10 +80,8 @@ def _inputs(args):
     if (args.touchdown_vx is None) != (args.touchdown_vy is None):
         raise ParameterError("give both --touchdown-vx and --touchdown-vy, or neither")
     v = None
-    if args.touchdown_vx is not None:
-        v = (check_real("touchdown_vx", args.touchdown_vx, "m/s", low=-100.0, high=100.0, text=True),
-             check_real("touchdown_vy", args.touchdown_vy, "m/s (descending at touchdown)", low=-100.0, high=0.0,
-                        text=True))
+    if args.touchdown_vx is not None:  # before the fixed point's solve: an invalid start exits 2 at once
+        v = check_touchdown_velocity(params, (args.touchdown_vx, args.touchdown_vy), text=True)
     if args.out is not None:
         check_new_output(args.out, force=args.force)  # before the simulation, not after
     return params, speed, strides, args.regulator, gain, perturb, torque, v
