@@ -129,6 +129,13 @@ def _edit_manifest(lib, **changes):
     man.write_text(json.dumps(dict(json.loads(man.read_text()), **changes)))
 
 
+def _truncate_and_rewrite_manifest(lib):
+    """Damage the manifest cannot show: the library truncated and its manifest rewritten to match it."""
+    _truncate(lib)
+    data = lib.read_bytes()
+    _edit_manifest(lib, size=len(data), sha256=hashlib.sha256(data).hexdigest())
+
+
 DAMAGE = {
     "truncated library": (_truncate, "bytes but its manifest says"),
     "flipped bytes": (_flip_bytes, "does not match the sha256 in its manifest"),
@@ -140,6 +147,8 @@ DAMAGE = {
                                      "does not match the sha256 in its manifest"),
     "manifest of other code": (lambda lib: _edit_manifest(lib, source_sha256="0" * 64),
                                "has a manifest written for other code"),
+    "truncated library, manifest rewritten to match": (_truncate_and_rewrite_manifest,
+                                                       "could not be loaded in a child process ("),
 }
 
 
@@ -191,6 +200,49 @@ def test_concurrent_loads_of_a_damaged_cache_rebuild_once(cached, fakecc, refere
     assert fakecc.builds() == 1
     assert {i["torque"] for i in infos} == {reference[1]}
     assert sum("rebuilding it" in o[1] for o in outs) == 1
+
+
+def test_a_library_file_is_loaded_in_a_child_once_and_again_after_any_change(cached, fakecc, monkeypatch, caplog):
+    """The child's load is recorded against the file's identity (its ctime among it), which a manifest
+    rewritten to match a damaged library does not restore; a library built here needs no child."""
+    from hipslip_casadi.backends.compiled import build
+    from hipslip_casadi.gait.equations import equations_for
+
+    folder, lib = cached
+    children = []
+    real = build._load_problem
+    monkeypatch.setattr(build, "_load_problem", lambda library, names: children.append(library) or real(library, names))
+    opts = FastOptions(cache_dir=str(folder), compiler=str(fakecc))
+
+    def load():  # a fresh process's load, without the process's own cache of loaded libraries
+        return build._compiled.__wrapped__(equations_for(None, None), "bilinear", opts.steps, build.cache_dir(opts),
+                                           opts.compiler, opts.optimization)
+
+    assert load().built is False and children == [lib]  # a copied file: loaded in a child first
+    assert load().built is False and children == [lib]  # the same file: not again
+    _truncate_and_rewrite_manifest(lib)  # the manifest still records the identity of the whole file
+    with caplog.at_level("WARNING", logger="hipslip_casadi.backends.compiled.build"):
+        assert load().built is True and fakecc.builds() == 1
+    assert children == [lib, lib, lib]  # loaded in a child (it crashed there), again under the lock, rebuilt
+    assert "could not be loaded in a child process (" in caplog.records[0].getMessage()
+    assert load().built is False and children == [lib, lib, lib]  # built here: no child needed
+
+
+@pytest.mark.parametrize("which", [".so", ".json", ".c"])
+def test_a_folder_in_place_of_a_cached_file_is_reported_as_such(cached, fakecc, which):
+    """Not removed (it may hold someone's files), not mistaken for a compiler failure: one line naming it."""
+    folder, lib = cached
+    target = lib.with_suffix(which)
+    target.unlink()
+    target.mkdir()
+    (target / "keep").write_text("mine")
+    with pytest.raises(CompilationError) as err:
+        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
+    msg = str(err.value)
+    assert "\n" not in msg and "compiler" not in msg and "gcc" not in msg
+    assert msg.startswith(f"the cached fast-path {'library' if which == '.so' else 'file'} {target} is a folder; "
+                          "remove it (it is rebuilt), or set FastOptions.cache_dir")
+    assert fakecc.builds() == 0 and (target / "keep").read_text() == "mine"
 
 
 # ----------------------------------------------------------------------------------------------

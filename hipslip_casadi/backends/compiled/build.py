@@ -23,11 +23,41 @@ bytes a Segmentation fault), so a library is loaded only
   where the code is. A missing folder is created with mode 0700; one that
   cannot be created, read or written is a one-line CompilationError;
 * if its size and sha256 match its manifest and the manifest names the same
-  code and flags. A library that does not match, or has no manifest, is
-  rebuilt (with a warning on the ``hipslip_casadi.fast_path`` logger, which
-  prints one line on stderr when the application configured no logging),
-  never loaded. The check costs about 0.1 ms (hashing the 120 kB library),
-  against about 40 ms of code generation in a warm load.
+  code and flags (this finds a library damaged or replaced after its build:
+  about 0.3 ms, hashing the 160 kB library); and
+* if a child process has loaded this very file and resolved its functions
+  (``dlopen`` and ``dlsym``, as the loading here does) and exited normally.
+  The manifest lives in the same folder as the library, so a manifest
+  rewritten to match a damaged library (a tool or a person "repairing" the
+  cache by recomputing the size and sha256) passes the first check; the
+  child's load is not fooled by anything written in the folder: a library
+  that would crash this process when loaded (a truncated file is a Bus
+  error) crashes the child instead, and is rebuilt. "This very file" is the
+  library's identity (device, inode, size, modification and inode-change
+  times), recorded in the manifest (``loaded``) when a child loaded the file
+  or this package built it: the inode-change time (ctime) is kept by the
+  kernel, changes with every write, truncation, chmod or replacement of the
+  file, and cannot be set back through the file system, so a damaged
+  library no longer matches the identity recorded before the damage, whatever
+  else the manifest says. The child check therefore runs once per library
+  file, not on every load (about 20 ms when it runs; a warm load reads the
+  manifest, stats and hashes the library: under 1 ms, against about 150 ms
+  of code generation and loading).
+
+  What this protects against: any damage or replacement after the check (a
+  full disk, a partial copy or restore, an edit, a rewritten manifest) that
+  makes loading crash or fail. Not against the folder's owner deliberately
+  writing the new identity into the manifest of a library that loads but
+  whose code was altered (who can run code as that user anyway: only the
+  owner can write the folder, see above); such functions could compute
+  wrong values or crash when called, and the gaits they give are still
+  checked by the verification.
+
+A library that fails either check, or has no manifest, is rebuilt (with a
+warning on the ``hipslip_casadi.fast_path`` logger, which prints one line
+on stderr when the application configured no logging), never loaded. A
+folder (or anything but a file) where the library, its source or its
+manifest belongs is not removed: it is reported as such, in one line.
 
 The compiled functions are not re-entrant per buffer: each thread gets its
 own buffers; processes each load the library.
@@ -42,8 +72,10 @@ import json
 import logging
 import os
 import shutil
+import signal
 import stat
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -361,8 +393,15 @@ def _manifest_path(library):
     return library.with_suffix(".json")
 
 
+def _identity(st):
+    """What the manifest's ``loaded`` records of a library file: it changes with any change of the file (the
+    ctime cannot be set back), see the module docstring."""
+    return [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
+
+
 def _library_problem(library, expected):
-    """Why ``library`` must not be loaded; ``None`` if it matches its manifest, ``""`` if there is none yet.
+    """``(problem, manifest, identity)``: why ``library`` must not be loaded (``None`` if it matches its
+    manifest, ``""`` if there is none yet), the manifest read and the library's :func:`_identity`.
 
     ``expected`` holds the manifest entries that identify the library (the
     code and how it is compiled); the manifest's size and sha256 must then
@@ -372,39 +411,113 @@ def _library_problem(library, expected):
     try:
         st = os.lstat(library)
     except FileNotFoundError:
-        return ""
+        return "", None, None
     if not stat.S_ISREG(st.st_mode):
-        return "is not a regular file"
+        return "is not a regular file", None, None
     if st.st_uid not in (os.geteuid(), 0) or st.st_mode & 0o022:
-        return "is owned or writable by another user"
+        return "is owned or writable by another user", None, None
     try:
         with open(_manifest_path(library), "rb") as fh:
             raw = fh.read(1 << 16)
     except FileNotFoundError:
-        return "has no manifest (built by an older version, or the build was interrupted)"
+        return "has no manifest (built by an older version, or the build was interrupted)", None, None
     try:
         manifest = json.loads(raw)
     except (ValueError, RecursionError):  # UnicodeDecodeError is a ValueError
-        return "has a manifest that is not valid JSON"
+        return "has a manifest that is not valid JSON", None, None
     if not isinstance(manifest, dict) or any(manifest.get(k) != v for k, v in expected.items()):
-        return "has a manifest written for other code or damaged"
+        return "has a manifest written for other code or damaged", None, None
     if manifest.get("size") != st.st_size:
-        return f"is {st.st_size} bytes but its manifest says {manifest.get('size')!r} (truncated or damaged)"
+        return (f"is {st.st_size} bytes but its manifest says {manifest.get('size')!r} (truncated or damaged)",
+                None, None)
     with open(library, "rb") as fh:
         digest = hashlib.sha256(fh.read()).hexdigest()
     if manifest.get("sha256") != digest:
-        return "does not match the sha256 in its manifest (damaged)"
+        return "does not match the sha256 in its manifest (damaged)", None, None
+    return None, manifest, _identity(st)
+
+
+def _record_loaded(library, manifest, identity, locked):
+    """Write ``identity`` into the manifest as ``loaded`` (the child loaded this file), if the library and its
+    manifest are still those checked: under the folder lock (taken here unless ``locked``: a second ``flock``
+    of the folder by this process would wait for the first), so a concurrent rebuild's manifest is not
+    overwritten. Nothing happens where it cannot be written (the check then runs again next time)."""
+    with contextlib.nullcontext() if locked else _folder_lock(library.parent):
+        try:
+            if _identity(os.lstat(library)) != identity or json.loads(_manifest_path(library).read_bytes()) != manifest:
+                return
+            _write_atomically(_manifest_path(library),
+                              (json.dumps(dict(manifest, loaded=identity), indent=1) + "\n").encode())
+        except (OSError, ValueError):
+            pass
+
+
+#: The child process's load of a library (argv: the library, then its function names): dlopen with RTLD_NOW
+#: and dlsym, as ``casadi.external`` does; a missing symbol is an OSError (exit 1 with its message).
+_LOAD_CHECK = "import _ctypes, sys; h = _ctypes.dlopen(sys.argv[1], 2); [_ctypes.dlsym(h, n) for n in sys.argv[2:]]"
+
+
+def _load_problem(library, names):
+    """Why ``library`` must not be loaded here: loading it in a child process crashed or failed; None if it loaded.
+
+    The child is this Python in isolated mode (``-I -S``: no site packages, about 20 ms), see the module
+    docstring for what it protects against.
+    """
+    try:
+        proc = subprocess.run([sys.executable, "-I", "-S", "-c", _LOAD_CHECK, str(library), *names],
+                              capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.SubprocessError) as err:
+        return f"could not be loaded in a child process ({err})"
+    if proc.returncode == 0:
+        return None
+    if proc.returncode < 0:
+        try:
+            how = f"it died of {signal.Signals(-proc.returncode).name}"
+        except ValueError:
+            how = f"it died of signal {-proc.returncode}"
+    else:
+        lines = proc.stderr.strip().splitlines()
+        how = lines[-1][:200] if lines else f"exit {proc.returncode}"
+    return f"could not be loaded in a child process ({how}) although it matches its manifest"
+
+
+def _not_a_file(library):
+    """One line naming what is where the library, its C source or its manifest belongs, if it is not a file.
+
+    A folder there is not removed (it may hold someone's files), nor is anything else that is not a file or a
+    symbolic link (which a rebuild replaces).
+    """
+    for path in (library, library.with_suffix(".c"), _manifest_path(library)):
+        try:
+            mode = os.lstat(path).st_mode
+        except FileNotFoundError:
+            continue
+        if stat.S_ISREG(mode) or stat.S_ISLNK(mode):
+            continue
+        what = "a folder" if stat.S_ISDIR(mode) else "not a file"
+        return (f"the cached fast-path {'library' if path == library else 'file'} {path} is {what}; remove it "
+                f"(it is rebuilt), or {_CACHE_ADVICE}")
     return None
 
 
-def _checked_library(library, expected):
-    """:func:`_library_problem`, an unreadable cache folder reported as one line."""
+def _checked_library(library, expected, names, locked=False):
+    """:func:`_library_problem`, then :func:`_load_problem` if it found none and no child loaded this file yet;
+    an unreadable cache folder, or a folder in a file's place, reported as one line (CompilationError).
+    ``locked``: this process holds the folder lock."""
     try:
-        return _library_problem(library, expected)
+        blocked = _not_a_file(library)
+        problem, manifest, identity = (None, None, None) if blocked else _library_problem(library, expected)
     except OSError as err:
         raise CompilationError(
             f"cannot read the fast-path cache folder {library.parent} ({_reason(err)}); {_CACHE_ADVICE}"
         ) from None
+    if blocked:
+        raise CompilationError(blocked)
+    if problem is None and manifest.get("loaded") != identity:  # a file no child has loaded yet
+        problem = _load_problem(library, names)
+        if problem is None:
+            _record_loaded(library, manifest, identity, locked)
+    return problem
 
 
 @contextlib.contextmanager
@@ -497,6 +610,8 @@ def _compile(source, library, compiler, flags, manifest):
             os.chmod(tmp_so, 0o755)
             os.replace(tmp_c, library.with_suffix(".c"))  # kept beside the library for inspection
             os.replace(tmp_so, library)  # atomic: a reader sees no library or a complete one
+            # the compiler's own output, read whole above: recorded as loaded, no child needs to load it
+            manifest["loaded"] = _identity(os.lstat(library))
             _write_atomically(_manifest_path(library), (json.dumps(manifest, indent=1) + "\n").encode())
         except (OSError, subprocess.SubprocessError) as err:
             raise CompilationError(
@@ -541,11 +656,14 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
         "damping_model": damping_model,
         "steps": steps, "compiler": compiler, "flags": flags,
     }
+    names = [newton_name, details_name, residual_name, summary_name(steps)]
+    if steps % 2 == 0:
+        names.append(step_doubling_name(steps))
     _check_cache_folder(library.parent)
     built = False
-    if _checked_library(library, expected) is not None:
+    if _checked_library(library, expected, names) is not None:
         with _folder_lock(library.parent):
-            problem = _checked_library(library, expected)  # another process may have built it meanwhile
+            problem = _checked_library(library, expected, names, locked=True)  # another process may have built it
             if problem is not None:
                 if problem:
                     _log.warning("hipslip-casadi: the cached fast-path library %s %s; rebuilding it", library,
@@ -554,18 +672,14 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
                 built = True
     try:
         with captured_stderr():
-            newton = ca.external(newton_name, str(library))
-            details = ca.external(details_name, str(library))
-            residual = ca.external(residual_name, str(library))
-            summary = ca.external(summary_name(steps), str(library))
-            doubling = ca.external(step_doubling_name(steps), str(library)) if steps % 2 == 0 else None
+            newton, details, residual, summary, *doubling = (ca.external(n, str(library)) for n in names)
     except RuntimeError as err:
         raise CompilationError(
             f"loading the compiled fast-path library {library} failed ({str(err).strip().splitlines()[-1][:200]}); "
             "delete it to rebuild, or use the CVODES path, hipslip_casadi.solve_gait"
         ) from None
     return CompiledGaitFunctions(equations, damping_model, steps, library, built, time.perf_counter() - t0, newton,
-                                 details, summary, doubling, residual)
+                                 details, summary, doubling[0] if doubling else None, residual)
 
 
 def compiled_gait_functions(damping_model: str = "bilinear", options: "FastOptions | None" = None, *,
