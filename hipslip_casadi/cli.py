@@ -19,7 +19,10 @@ and the documentation show):
 
 What the package reports (continuation progress, cache rebuilds, progress lines
 of studies and sweeps) goes through the ``hipslip_casadi`` logger to stderr:
-``--quiet`` keeps warnings only, ``--verbose`` adds debug messages.
+``--quiet`` keeps warnings only, ``--verbose`` adds debug messages. Progress
+records (the log's INFO level) start with :data:`PROGRESS_PREFIX`: they are
+log lines, which a long run prints however it ends (every few seconds off a
+terminal), not part of the one line on stderr of an exit code.
 """
 
 from __future__ import annotations
@@ -47,25 +50,29 @@ from .interrupts import check_interrupted, exit_code, handle_signals
 from .quiet import release_stderr
 from .validation import did_you_mean
 
-__all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES"]
+__all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX"]
 
 #: Exit code when standard output was closed by its reader: 128 + SIGPIPE, what the shell
 #: reports for a program killed by SIGPIPE (Python ignores SIGPIPE and raises BrokenPipeError).
 EXIT_BROKEN_PIPE = 128 + 13
 
+#: How a progress record (the package's log at INFO level) starts on stderr, telling it from the one line of an
+#: exit code (``hipslip: error: ...``, ``hipslip: no gait found: ...``) and from warnings (``hipslip: warning: ...``).
+PROGRESS_PREFIX = "hipslip: progress: "
+
 #: The exit codes of every command: code -> (meaning, what stderr shows). The docs' table is made from it.
 EXIT_CODES = {
     0: ("complete: every result verified and written (check: no stored quantity moved beyond its tolerance)",
-        "nothing (progress lines unless --quiet)"),
+        "nothing but progress lines (hipslip: progress: ..., none with --quiet)"),
     1: ("no verified result, or the target not reached (continue stopped at a fold or at --points: the verified "
         "part of the family is written), or check found a quantity that moved beyond its tolerance",
-        "one line saying why"),
+        "one line saying why (after any progress lines)"),
     2: ("invalid input, found before any work: a value out of its range or not a number, an unknown option or "
         "name, an unwritable --out, a non-empty --out without --force, an argument that is not UTF-8",
         "one line naming the input and its valid range"),
     130: ("interrupted by SIGINT (Ctrl-C): nothing is recorded as a result and no partial set of files is left "
-          "(a sweep keeps its journal)", "one line"),
-    143: ("interrupted by SIGTERM, as for 130", "one line"),
+          "(a sweep keeps its journal)", "one line (after any progress lines)"),
+    143: ("interrupted by SIGTERM, as for 130", "one line (after any progress lines)"),
     141: ("standard output closed by its reader (hipslip solve --json | head -c 300): stops quietly, as a program "
           "killed by SIGPIPE", "nothing"),
 }
@@ -117,8 +124,9 @@ class _Format(logging.Formatter):
         msg = record.getMessage()
         if msg.startswith("hipslip-casadi: "):
             msg = msg[len("hipslip-casadi: "):]
-        level = "" if record.levelno == logging.INFO else f"{record.levelname.lower()}: "
-        return f"hipslip: {level}{msg}"
+        if record.levelno == logging.INFO:  # the package logs only progress at INFO
+            return PROGRESS_PREFIX + msg
+        return f"hipslip: {record.levelname.lower()}: {msg}"
 
 
 def _command_of(argv: List[str]) -> Optional[str]:

@@ -129,11 +129,21 @@ def _edit_manifest(lib, **changes):
     man.write_text(json.dumps(dict(json.loads(man.read_text()), **changes)))
 
 
+def _rewrite_manifest_to_match(lib):
+    data = lib.read_bytes()
+    _edit_manifest(lib, size=len(data), sha256=hashlib.sha256(data).hexdigest())
+
+
 def _truncate_and_rewrite_manifest(lib):
     """Damage the manifest cannot show: the library truncated and its manifest rewritten to match it."""
     _truncate(lib)
-    data = lib.read_bytes()
-    _edit_manifest(lib, size=len(data), sha256=hashlib.sha256(data).hexdigest())
+    _rewrite_manifest_to_match(lib)
+
+
+def _garbage_and_rewrite_manifest(lib):
+    """A file that is no library at all, its manifest rewritten to match (dlopen fails, no crash)."""
+    lib.write_bytes(b"not a shared library")
+    _rewrite_manifest_to_match(lib)
 
 
 DAMAGE = {
@@ -149,6 +159,8 @@ DAMAGE = {
                                "has a manifest written for other code"),
     "truncated library, manifest rewritten to match": (_truncate_and_rewrite_manifest,
                                                        "could not be loaded in a child process ("),
+    "garbage library, manifest rewritten to match": (_garbage_and_rewrite_manifest,
+                                                     "could not be loaded in a child process ("),
 }
 
 

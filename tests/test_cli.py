@@ -173,7 +173,7 @@ def test_the_log_goes_to_stderr_with_quiet_and_verbose(capsys, monkeypatch):
     monkeypatch.setattr(hipslip_studies, "STUDIES", {"fake": "fake"})
     monkeypatch.setattr(hipslip_studies, "load", {"fake": types.SimpleNamespace(run=study)}.__getitem__)
     assert main(["study", "fake", "--out", "a"]) == 0
-    assert capsys.readouterr().err == "hipslip: a progress line\nhipslip: warning: a warning\n"
+    assert capsys.readouterr().err == "hipslip: progress: a progress line\nhipslip: warning: a warning\n"
     assert main(["study", "fake", "--out", "b", "--quiet"]) == 0
     assert capsys.readouterr().err == "hipslip: warning: a warning\n"
     assert main(["study", "fake", "--out", "c", "--verbose"]) == 0
@@ -203,8 +203,8 @@ def test_progress_lines_are_logged_when_stderr_is_not_a_terminal(capsys, monkeyp
     assert main(["study", "fake", "--out", "a"]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err and err.splitlines() == [
-        "hipslip: [  1/2] 100/50 k=10kN/m          torque   201.00 N m",
-        "hipslip: [  2/2] 100/50 k=10kN/m          torque   202.00 N m"]
+        "hipslip: progress: [  1/2] 100/50 k=10kN/m          torque   201.00 N m",
+        "hipslip: progress: [  2/2] 100/50 k=10kN/m          torque   202.00 N m"]
     assert main(["study", "fake", "--out", "b", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
 

@@ -1,6 +1,5 @@
 """The compiled fast path: cross-validated against the CVODES path, its disk cache, its failure paths."""
 
-import hashlib
 import json
 import math
 import os
@@ -234,22 +233,6 @@ def test_unwritable_cache_raises_compilation_error(tmp_path):
     blocker.write_text("not a folder")
     with pytest.raises(CompilationError, match="cannot create the fast-path cache folder"):
         compiled_gait_functions("bilinear", FastOptions(cache_dir=str(blocker / "sub")))
-
-
-def test_unloadable_library_matching_its_manifest_raises_compilation_error(tmp_path, funcs):
-    """A library that matches its manifest but does not load (both rewritten): CompilationError, not a crash.
-
-    (A library that does not match its manifest is rebuilt, never loaded: tests/test_cache_integrity.py.)
-    """
-    folder = tmp_path / "c"
-    folder.mkdir(mode=0o700)
-    garbage = b"not a shared library"
-    manifest = json.loads(funcs.manifest_path.read_text())
-    manifest.update(size=len(garbage), sha256=hashlib.sha256(garbage).hexdigest())
-    (folder / funcs.library_path.name).write_bytes(garbage)
-    (folder / funcs.manifest_path.name).write_text(json.dumps(manifest))
-    with pytest.raises(CompilationError, match="loading the compiled fast-path library .* delete it to rebuild"):
-        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder)))
 
 
 def test_nan_residual_raises(options):

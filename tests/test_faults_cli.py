@@ -25,7 +25,7 @@ import pytest
 
 import hipslip_casadi.io as hio
 from hipslip_casadi import ParameterError, Parameters, SolverOptions
-from hipslip_casadi.cli import EXIT_BROKEN_PIPE, main
+from hipslip_casadi.cli import EXIT_BROKEN_PIPE, PROGRESS_PREFIX, main
 from hipslip_casadi.commands.continue_ import MAX_POINTS
 from hipslip_casadi.commands.simulate import MAX_STRIDES
 from hipslip_casadi.interrupts import Interrupted, handle_signals
@@ -73,10 +73,28 @@ def debris(folder):
 
 
 def one_line(err):
+    """The one line on stderr of a failure, after any progress records (log lines, which a run slower than the
+    progress interval prints whatever its outcome): the contract does not depend on the machine's speed."""
     lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("hipslip: ") and "Traceback" not in err
-    return lines[0]
+    progress = 0
+    while progress < len(lines) and lines[progress].startswith(PROGRESS_PREFIX):
+        progress += 1
+    assert len(lines) == progress + 1, err
+    assert lines[-1].startswith("hipslip: ") and not lines[-1].startswith(PROGRESS_PREFIX) and "Traceback" not in err
+    return lines[-1]
+
+
+def test_a_failure_after_progress_records_is_still_one_line(capfd, monkeypatch):
+    """A continuation slower than the progress interval (every solve, here) logs progress before its error line:
+    the error is still one line, and the records say what they are."""
+    from hipslip_casadi.gait import homotopy
+
+    monkeypatch.setattr(homotopy, "PROGRESS_INTERVAL", 0.0)
+    assert main(["solve", "--speed", "1.0"]) == 1
+    err = capfd.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) > 1 and all(ln.startswith(PROGRESS_PREFIX + "continuation with ") for ln in lines[:-1])
+    assert one_line(err).startswith("hipslip: no gait found: ")
 
 
 # ------------------------------------------------------------------ the exit-code rule, command by command
