@@ -55,7 +55,7 @@ class FakeCompiler:
 
 
 @pytest.fixture(scope="module")
-def reference():
+def reference(c_compiler):
     """The libraries gcc built (the session cache): 40 steps (the solve) and 80 (its check); the gait solved."""
     lib40 = compiled_gait_functions("bilinear").library_path
     lib80 = compiled_gait_functions("bilinear", FastOptions(steps=80)).library_path
@@ -334,7 +334,9 @@ def _obey_permission_bits():
     (0o000, "cannot read the fast-path cache folder {} (Permission denied); set FastOptions.cache_dir"),
     (0o500, "cannot write to the fast-path cache folder {} (Permission denied); set FastOptions.cache_dir"),
 ], ids=["unreadable", "read-only"])
-def test_unusable_folder_is_one_line_and_exit_1(tmp_path, mode, message):
+def test_unusable_folder_is_one_line_and_exit_1(tmp_path, request, mode, message):
+    if mode == 0o500:  # read-only: found when the compiler's output is written, after the compiler is found
+        request.getfixturevalue("c_compiler")
     kwargs = {}
     if os.geteuid() == 0:
         try:  # can this process drop capabilities? (a container may not allow it)

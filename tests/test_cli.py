@@ -105,7 +105,7 @@ def test_console_script_json(tmp_path):
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
-def test_solve_compiled_backend_agrees(capsys, tmp_path, monkeypatch):
+def test_solve_compiled_backend_agrees(capsys, tmp_path, monkeypatch, c_compiler):
     monkeypatch.setenv("HIPSLIP_CACHE_DIR", str(tmp_path / "cache"))
     code, out, _ = run(capsys, "solve", "--backend", "compiled", "--json")
     assert code == 0

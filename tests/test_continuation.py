@@ -240,7 +240,7 @@ def _run(capsys, *args):
     return code, out, err
 
 
-def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path, monkeypatch):
+def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path, monkeypatch, c_compiler):
     """hipslip continue --backend compiled: the family on the generated-code stance, every point verified by the
     compiled check (counted here) and the summary says so; its end gait is the CVODES one within the backends'
     agreement (1e-7 in the torque)."""

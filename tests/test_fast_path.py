@@ -44,7 +44,8 @@ PEAK_RTOL = 1e-4
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
+def cache(tmp_path_factory, c_compiler):
+    """This module's cache folder; every fixture that builds comes from it, so it skips where no C compiler works."""
     return tmp_path_factory.mktemp("fast-cache")
 
 
@@ -179,7 +180,7 @@ def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs):
     assert compiled_gait_functions("bilinear", FastOptions(cache_dir=str(cache))) is funcs  # in-process cache
 
 
-def test_concurrent_first_builds_are_atomic(tmp_path):
+def test_concurrent_first_builds_are_atomic(tmp_path, c_compiler):
     """Two processes building into the same empty cache both load a complete library."""
     folder = tmp_path / "shared"
     code = (

@@ -188,7 +188,7 @@ def test_optimizer_stance_option_validated():
         OptimizerOptions(stance_steps=5)
 
 
-def test_family_followed_on_the_compiled_backend_is_the_cvodes_family():
+def test_family_followed_on_the_compiled_backend_is_the_cvodes_family(c_compiler):
     """continue_gait on the compiled backend (dR/dlambda by a central difference of the discrete map): the same
     family as on CVODES, every point verified by the compiled check, tangents equal to the CVODES ones."""
     from hipslip_casadi.backends.compiled import FastOptions, solve_gait_fast

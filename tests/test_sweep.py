@@ -168,7 +168,9 @@ def _same_json(a, b):
 
 
 @pytest.mark.parametrize("backend", ["cvodes", "compiled"])
-def test_task_records_are_their_journal_lines_parsed(backend):
+def test_task_records_are_their_journal_lines_parsed(backend, request):
+    if backend == "compiled":
+        request.getfixturevalue("c_compiler")  # skips where no C compiler works
     """A worker hands the parent each point's record as a dict beside its sealed line (the parent keeps the dict,
     without parsing the line again): the dict is the line parsed, key order and types included, for a verified
     gait and a failure."""
