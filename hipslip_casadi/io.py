@@ -203,7 +203,7 @@ def _recover(out_dir):
             shutil.rmtree(path, ignore_errors=True)
 
 
-def _real_folder(path):
+def _real_folder(path: Path) -> Path:
     """``path`` (absolute) with its symbolic links resolved: the folder a result set is really swapped into.
 
     The staging and retired folders of :func:`write_files` are made beside this
