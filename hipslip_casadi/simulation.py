@@ -50,7 +50,7 @@ from .model import GaitModel, default_model
 from .parameters import Parameters, check_speed
 from .quiet import captured_stderr
 from .schema import parameters_record
-from .validation import check_instance, check_int, check_real
+from .validation import check_instance, check_int, check_real, range_text
 
 __all__ = [
     "REGULATORS",
@@ -499,9 +499,9 @@ def check_touchdown_velocity(params: Parameters, touchdown_velocity: Tuple[Any, 
     """``(vx, vy)`` as floats if a stance can start from this touchdown; else ParameterError naming the range.
 
     Each component must be in (-100, 100) m/s, vy < 0 (descending), and the leg must start its stance
-    compressing: eq (3) at the model's touchdown state, l' = (X vx + y vy) / l0 < 0 with the foot ahead at
-    (X, y) = (-l0 cos(beta), l0 sin(beta)), i.e. ``vx > vy tan(beta)`` (beta the touchdown angle of the leg:
-    the landing angle, for the paper's model). A leg lengthening at touchdown would need the foot to pull on
+    compressing: eq (3) at the model's touchdown state, l' = (X vx + y vy) / l0 < 0 with the foot at
+    (X, y) = (-l0 cos(beta), l0 sin(beta)), i.e. ``vx cos(beta) > vy sin(beta)``, ``vx > vy tan(beta)`` for a
+    foot ahead of the body (beta the touchdown angle of the leg: the landing angle, for the paper's model). A leg lengthening at touchdown would need the foot to pull on
     the ground (the spring in tension past l0): no stance of the model starts there, so this is an invalid
     start rather than a stride that fails.
 
@@ -534,10 +534,12 @@ def check_touchdown_velocity(params: Parameters, touchdown_velocity: Tuple[Any, 
     X, y = model.touchdown_state_value(vx, vy, model.vector(params))[:2]
     if not X * vx + y * vy < 0:  # the numerator of eq (3): the leg is not compressing at touchdown
         beta = math.degrees(math.atan2(y, -X))
-        low = y * vy / -X if X < 0 else math.inf
-        raise ParameterError(
-            f"touchdown_vx must be in ({low:.4g}, 100) m/s with touchdown_vy {vy:g} m/s, got {vx:g}: the leg must "
-            f"compress at touchdown, vx > vy tan(beta) at the leg's touchdown angle beta = {beta:.4g} deg")
+        rule = f"the leg must compress at touchdown, vx cos(beta) > vy sin(beta) at its touchdown angle beta = {beta:.4g} deg"
+        if X == 0:  # a vertical leg: vx does not change its length
+            raise ParameterError(f"no touchdown_vx compresses the leg with touchdown_vy {vy:g} m/s: {rule}")
+        bound = -y * vy / X  # where X vx + y vy = 0: a lower bound with the foot ahead (X < 0), else upper
+        rng = range_text(bound, 100.0, "m/s") if X < 0 else range_text(-100.0, bound, "m/s")
+        raise ParameterError(f"touchdown_vx must be in {rng} with touchdown_vy {vy:g} m/s, got {vx:g}: {rule}")
     return vx, vy
 
 

@@ -108,7 +108,7 @@ def check_real(name: str, value: object, unit: str = "", *, low: Optional[float]
         v = value
     else:
         held = _python_value(value)
-        failed = ""
+        why: Optional[str] = None  # set when value is not a real number: what float() raised, if that says more
         try:
             if isinstance(held, (bool, bytes, bytearray, memoryview, np.ndarray)) or (isinstance(held, str) and not text):
                 raise TypeError
@@ -119,12 +119,12 @@ def check_real(name: str, value: object, unit: str = "", *, low: Optional[float]
             except OverflowError:  # an int beyond the float range: a real number, out of range
                 v = math.inf
         except (TypeError, ValueError):
-            failed = " "  # not a number: the message says so
+            why = ""
         except Exception as err:  # a broken __float__: the parameter is named, not a traceback from inside
-            failed = f" (float() raised {type(err).__name__}: {err})"
-        if failed:
+            why = f" (float() raised {type(err).__name__}: {err})"
+        if why is not None:
             rng = range_text(low, high, unit, low_open=low_open, high_open=high_open)
-            raise ParameterError(f"{name} must be a real number in {rng}, got {_shown(value)}{failed.rstrip()}") from None
+            raise ParameterError(f"{name} must be a real number in {rng}, got {_shown(value)}{why}") from None
     ok = math.isfinite(v)
     if ok and low is not None:
         ok = v > low if low_open else v >= low

@@ -121,7 +121,7 @@ def test_liftoff_is_first_zero(gait, regulated):
     (dict(torque=-5.0), r"torque must be in \(0, 100000\) N m"),
     (dict(touchdown_velocity=(3.0, 0.5)), r"touchdown_vy must be in \(-100, 0\)"),
     (dict(touchdown_velocity=(3.0,)), r"touchdown_velocity must be a pair"),
-    (dict(touchdown_velocity=(-3.0, -0.5)), r"^touchdown_vx must be in \(-1.072, 100\) m/s with touchdown_vy -0.5 "
+    (dict(touchdown_velocity=(-3.0, -0.5)), r"^touchdown_vx must be in \(-1.07225, 100\) m/s with touchdown_vy -0.5 "
                                              r"m/s, got -3: the leg must compress at touchdown"),
     (dict(params="nominal"), r"params must be a hipslip_casadi.Parameters"),
     (dict(options=1), r"options must be a SimulationOptions"),
@@ -147,7 +147,7 @@ def test_a_start_is_valid_exactly_when_the_leg_compresses_at_touchdown():
         params = p.with_extra("retraction_rate", 2.0) if model is not None else p
         bound = vy * math.tan(beta)
         assert check_touchdown_velocity(params, (bound + 1e-9, vy), model=model) == (bound + 1e-9, vy)
-        with pytest.raises(ParameterError, match=rf"touchdown_vx must be in \({bound:.4g}, 100\) m/s .* "
+        with pytest.raises(ParameterError, match=rf"touchdown_vx must be in \({bound:g}, 100\) m/s .* "
                                                  rf"beta = {math.degrees(beta):.4g} deg"):
             check_touchdown_velocity(params, (bound - 1e-9, vy), model=model)
     assert check_touchdown_velocity(p, ("3", "-0.7"), text=True) == (3.0, -0.7)
@@ -201,7 +201,7 @@ def test_cli_simulate_writes_and_json(capsys, tmp_path):
     (["--touchdown-vx", "3"], r"give both --touchdown-vx and --touchdown-vy"),
     (["--touchdown-vx", "3", "--touchdown-vy", "1"], r"touchdown_vy must be in \(-100, 0\)"),
     (["--torque", "-1"], r"torque must be in \(0, 100000\) N m"),
-    (["--touchdown-vx", "-3", "--touchdown-vy", "-0.5"], r"touchdown_vx must be in \(-1.072, 100\) m/s with "
+    (["--touchdown-vx", "-3", "--touchdown-vy", "-0.5"], r"touchdown_vx must be in \(-1.07225, 100\) m/s with "
                                                          r"touchdown_vy -0.5 m/s, got -3: the leg must compress"),
 ])
 def test_cli_bad_input(capsys, tmp_path, monkeypatch, args, pattern):
