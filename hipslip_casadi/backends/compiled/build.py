@@ -44,14 +44,15 @@ bytes a Segmentation fault), so a library is loaded only
   manifest, stats and hashes the library: under 1 ms, against about 150 ms
   of code generation and loading).
 
-  What this protects against: any damage or replacement after the check (a
-  full disk, a partial copy or restore, an edit, a rewritten manifest) that
-  makes loading crash or fail. Not against the folder's owner deliberately
-  writing the new identity into the manifest of a library that loads but
-  whose code was altered (who can run code as that user anyway: only the
-  owner can write the folder, see above); such functions could compute
-  wrong values or crash when called, and the gaits they give are still
-  checked by the verification.
+  What this protects against: any damage or replacement of the library (a
+  full disk, a partial copy or restore, an edit), with its manifest
+  rewritten to match or not, that makes loading crash or fail. Not against
+  someone who also writes the damaged file's new identity into the manifest
+  on purpose (only the folder's owner can, see above, who can run any code
+  as that user anyway); nor against altered code that loads and crashes or
+  computes wrong values only when called (a child load does not run the
+  functions): the size and sha256 find such damage unless the manifest was
+  rewritten, and every gait the functions give is still verified.
 
 A library that fails either check, or has no manifest, is rebuilt (with a
 warning on the ``hipslip_casadi.fast_path`` logger, which prints one line
