@@ -54,7 +54,7 @@ bytes a Segmentation fault), so a library is loaded only
   functions): the size and sha256 find such damage unless the manifest was
   rewritten, and every gait the functions give is still verified.
 
-A library that fails either check, or has no manifest, is rebuilt (with a
+A library that fails a check, or has no manifest, is rebuilt (with a
 warning on the ``hipslip_casadi.fast_path`` logger, which prints one line
 on stderr when the application configured no logging), never loaded. A
 folder (or anything but a file) where the library, its source or its
