@@ -110,6 +110,30 @@ class Model:
         k4 = self.rhs(s + h * k3)
         return s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
+    def angular_velocity(self, s):
+        return self.forces(s[0], s[1], s[2], s[3])[2]
+
+    def step(self, s, h):
+        """One RK4 step of length h, split where the leg's angular velocity changes sign inside it.
+
+        max(tau thetadot, 0) has a kink there: a step across it is only 2nd-order accurate. The crossing
+        is located by bisection on the length of the first part (to 1e-15 s), so each part integrates a
+        smooth integrand.
+        """
+        s_new = self.rk4(s, h)
+        sign = self.angular_velocity(s) > 0
+        if (self.angular_velocity(s_new) > 0) == sign:
+            return s_new
+        a, b = 0.0, h
+        while b - a > 1e-15:
+            mid = 0.5 * (a + b)
+            if (self.angular_velocity(self.rk4(s, mid)) > 0) == sign:
+                a = mid
+            else:
+                b = mid
+        dt = 0.5 * (a + b)
+        return self.rk4(self.rk4(s, dt), h - dt)
+
     def touchdown_state(self, vx, vy):
         return np.array(
             [-self.l0 * math.cos(self.beta), self.l0 * math.sin(self.beta), vx, vy, 0.0, 0.0, 0.0]
@@ -133,7 +157,7 @@ def integrate_stance(model: Model, vx, vy, h, t_max=2.0):
     t = 0.0
     ts, Fs = [0.0], [F0]
     while True:
-        s_new = model.rk4(s, h)
+        s_new = model.step(s, h)
         F_new = model.vertical_force(s_new)
         if F_new <= 0.0:
             break
@@ -145,12 +169,12 @@ def integrate_stance(model: Model, vx, vy, h, t_max=2.0):
     a, b = 0.0, h
     while b - a > 1e-15:
         mid = 0.5 * (a + b)
-        if model.vertical_force(model.rk4(s, mid)) > 0.0:
+        if model.vertical_force(model.step(s, mid)) > 0.0:
             a = mid
         else:
             b = mid
     dt = 0.5 * (a + b)
-    s_lo = model.rk4(s, dt)
+    s_lo = model.step(s, dt)
     ts.append(t + dt)
     Fs.append(model.vertical_force(s_lo))
     return t + dt, s_lo, np.array(ts), np.array(Fs)
@@ -343,3 +367,69 @@ def test_peak_vertical_force(case):
     assert -1e-6 <= diff <= bound * 1.05 + 1e-6, (diff, bound)
     # the two independent refinements also agree with each other
     assert coarse["peak_vertical_force"] == pytest.approx(fine["peak_vertical_force"], rel=1e-8)
+
+
+# --------------------------------------------------------------------------
+# issue 18: where the leg's angular velocity changes sign in stance
+# --------------------------------------------------------------------------
+
+#: Gaits whose leg rotates backwards after touchdown (thetadot < 0, then > 0): the hip power tau thetadot
+#: changes sign, and max(P, 0) has a kink. The first is the issue's set (high torque).
+SIGN_CHANGE_CONDITIONS = {
+    "issue18_high_torque": (Parameters(mass=95.36, gravity=12.73, stiffness=28649.0, damping=1199.0,
+                                       landing_angle=math.radians(56.25)), 2.159),
+    "issue18_linear": (Parameters(mass=95.36, gravity=12.73, stiffness=28649.0, damping=300.0,
+                                  landing_angle=math.radians(56.25), damping_model="linear"), 2.159),
+    "steep_k20000": (Parameters(stiffness=20000.0, damping=2000.0, landing_angle=math.radians(55)), 2.0),
+}
+#: The must-show of issue 18: the published positive work agrees with the independent integration to this.
+TOL_SIGN_CHANGE_WORK_REL = 1e-7
+
+
+def _fast_solver():
+    from hipslip_casadi import CompilationError, solve_gait_fast
+    from hipslip_casadi.backends.compiled import compiled_backend
+
+    try:
+        compiled_backend("bilinear")
+        compiled_backend("linear")
+    except CompilationError as err:
+        pytest.skip(f"no working C compiler for the compiled backend: {err}")
+    return solve_gait_fast
+
+
+@pytest.fixture(scope="module", params=list(SIGN_CHANGE_CONDITIONS), ids=list(SIGN_CHANGE_CONDITIONS))
+def sign_change(request):
+    params, speed = SIGN_CHANGE_CONDITIONS[request.param]
+    gait = solve_gait(params, speed=speed)
+    model = Model(params, gait.torque)
+    vx, vy = gait.touchdown_velocity
+    s0 = model.touchdown_state(vx, vy)
+    td = model.angular_velocity(s0)
+    coarse = independent_stride(params, gait, H)
+    fine = independent_stride(params, gait, H / 2)
+    return params, speed, gait, coarse, fine, td
+
+
+def test_sign_change_sets_have_a_sign_change(sign_change):
+    """The sets do what they are for: the leg rotates backwards at touchdown and forwards at liftoff."""
+    params, speed, gait, coarse, fine, td = sign_change
+    model = Model(params, gait.torque)
+    assert td < 0 < model.angular_velocity(fine["liftoff_state"])
+    # step halving: the split RK4 reference is converged far below the comparison
+    for key in ("positive_work", "net_work", "damper_dissipation"):
+        assert abs(coarse[key] - fine[key]) / 15 < TOL_SIGN_CHANGE_WORK_REL / 100 * abs(fine[key]), key
+
+
+@pytest.mark.parametrize("backend", ["cvodes", "compiled"])
+def test_positive_work_where_the_leg_angular_velocity_changes_sign(sign_change, backend):
+    """Issue 18: the published positive work (and net work, dissipation) is the independent integration's."""
+    params, speed, gait, coarse, fine, td = sign_change
+    if backend == "compiled":
+        gait = _fast_solver()(params, speed, initial_guess=gait)
+        # the compiled gait is its own (40-step) solution: the reference re-integrates it
+        fine = independent_stride(params, gait, H / 2)
+    for key in ("positive_work", "net_work", "damper_dissipation"):
+        assert getattr(gait, key) == pytest.approx(fine[key], rel=TOL_SIGN_CHANGE_WORK_REL), key
+    assert gait.verification.positive_work == pytest.approx(fine["positive_work"], rel=TOL_SIGN_CHANGE_WORK_REL)
+    assert gait.positive_work_per_second == gait.positive_work / gait.stride_time

@@ -539,12 +539,13 @@ class CvodesBackend:
         Parameters
         ----------
         params, speed, w, out
-            As in :meth:`hipslip_casadi.backends.GaitBackend.model_check`; ``out`` is unused here (the check
-            integrates anew).
+            As in :meth:`hipslip_casadi.backends.GaitBackend.model_check`; the check integrates anew, and
+            compares the work quadratures of ``out`` with its own (``stride`` of the check).
         """
         o = self.options
         return check_model_rules(params, speed, w, equations=self.equations, verify_points=o.verify_points,
-                                 model_tolerance=o.model_tolerance, liftoff_tolerance=o.liftoff_tolerance)
+                                 model_tolerance=o.model_tolerance, liftoff_tolerance=o.liftoff_tolerance,
+                                 stride=out)
 
 
 def failure_reason(message: str, captured: str) -> str:

@@ -35,12 +35,14 @@ from .return_map import (
 from .verification import (
     LIFTOFF_TOLERANCE,
     MODEL_TOLERANCE,
+    WORK_TOLERANCE,
     check_model_rules,
     check_running,
     dense_force_check,
     hermite_extrema,
     own_residual_check,
     verify,
+    works_agree,
 )
 
 __all__ = [
@@ -48,5 +50,5 @@ __all__ = [
     "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult",
     "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
-    "own_residual_check", "verify",
+    "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree",
 ]

@@ -215,6 +215,24 @@ class GaitEquations:
                            [H, ca.jtimes(H, z, rhs), rhs, ca.jtimes(q["F_y"], z, rhs)] + [q[n] for n in names],
                            ["z", "tau", "p"], ["liftoff_force", "liftoff_force_rate", "rhs", "F_y_rate", *names])
 
+    def work_integrands(self, damping_model: str, z: Any, tau: Any, p: Any) -> Any:
+        """``(P, dP/dt, D, dD/dt)`` at a stance state (SX or MX, shape (4,)): the integrands (W) of the net work
+        and of the damper dissipation (:data:`QUADRATURES` rows 1 and 2) and their rates along the stance.
+
+        ``P`` is the hip power: the positive work's integrand is ``max(P, 0)``, smooth except where ``P``
+        changes sign, which the verification locates from ``P`` and its rate.
+
+        Parameters
+        ----------
+        damping_model : {"bilinear", "linear"}
+            The leg damping law passed to the model's stance.
+        z, tau, p
+            The stance state (X, y, vx, vy) (m, m/s), the hip torque (N m) and the model's parameter vector.
+        """
+        rhs, quad = self.model.stance_ode(z, tau, self.model.symbols(p), damping_model)
+        P, D = quad[1], quad[2]
+        return ca.vertcat(P, ca.jtimes(P, z, rhs), D, ca.jtimes(D, z, rhs))
+
     #: Output names of :meth:`point_function`, in order.
     POINT_OUTPUTS = ("liftoff_force", "liftoff_force_rate", "rhs", "F_y_rate", "F_x", "F_y", "F_L", "l", "ldot",
                      "theta", "thetadot", "P_tau", "P_damper", "E_spring")

@@ -39,7 +39,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Optional, Sequence, Tuple
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
@@ -61,6 +61,9 @@ from .return_map import max_modulus, return_map_multipliers
 __all__ = [
     "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE",
+    "WORK_TOLERANCE",
+    "works_agree",
+    "node_quadrature",
     "CHECK_INTEGRATOR",
     "check_model_rules",
     "hermite_extrema",
@@ -80,6 +83,13 @@ MODEL_TOLERANCE = 1e-7
 #: 1.6e-8 s was measured with a model residual of 4e-8 m/s): the residual re-evaluated at the
 #: located liftoff is the decisive test; 1e-6 s bounds the change of the work by ~1e-5 relative.
 LIFTOFF_TOLERANCE = 1e-6
+#: Bound on the disagreement of a solver's work quadratures (positive work, net work, damper dissipation, at the
+#: stance time) with the verification's, relative to the larger of the two and the energy scale m g l0
+#: (:func:`works_agree`). Measured on the 40 Table 2 gaits: the CVODES solve (1e-10, quadratures not
+#: error-controlled) agrees with the check to MEASURED_CVODES, the compiled 40-step stance with its 80-step
+#: re-evaluation to MEASURED_COMPILED; where the hip power changes sign in stance the solvers' fixed or
+#: uncontrolled steps across the kink of max(P, 0) were 1e-6 to 1.2e-4 off (issue 18).
+WORK_TOLERANCE = 1e-7
 #: The check's own integrator: another discretisation than the solver's (Adams at 1e-10 without error control on
 #: the quadratures): a 100x tighter tolerance with the quadratures under error control, so another step sequence
 #: and order. Adams, not BDF (the check's first method), because it is as accurate at half the cost, measured on
@@ -221,8 +231,12 @@ class _Check:
         z, tau = ca.SX.sym("z", 4), ca.SX.sym("tau")
         ps = equations.model.symbolic_vector(ca.SX)
         q = dict(zip(self.point.name_out(), self.point(z, tau, ps)))
+        # the work integrands (W) and their rates d/dt: the hip power P (the net work's; the positive work's is
+        # max(P, 0)) and the damper's power (:meth:`GaitEquations.work_integrands`)
+        powers = equations.work_integrands(damping_model, z, tau, ps)
+        self.power = ca.Function("check_power", [z, tau, ps], [powers[0], powers[1]])
         used = ca.Function("check_point", [z, tau, ps], [ca.vertcat(q["liftoff_force"], q["liftoff_force_rate"],
-                                                                   q["F_y"], q["F_y_rate"])])
+                                                                   q["F_y"], q["F_y_rate"], powers)])
         w = ca.MX.sym("w", 4)
         p = equations.model.symbolic_vector(ca.MX)
         z0 = equations.touchdown(w, p)
@@ -249,16 +263,129 @@ class _Check:
         out = self.point(z, tau, p)
         return float(out[0]), float(out[1]), np.array(out[2], float).ravel()
 
+    def power_at(self, z, tau, p):
+        """(hip power W, its rate W/s) at a stance state."""
+        out = self.power(z, tau, p)
+        return float(out[0]), float(out[1])
+
 
 @functools.lru_cache(maxsize=None)
 def _check_functions(equations: GaitEquations, damping_model: str, intervals: int) -> _Check:
     return _Check(equations, damping_model, intervals)
 
 
+def works_agree(solved: float, verified: float, energy_scale: float) -> bool:
+    """Whether a solver's work quadrature agrees with the verification's within :data:`WORK_TOLERANCE`.
+
+    Parameters
+    ----------
+    solved, verified : float
+        The two values (J).
+    energy_scale : float
+        The model's energy scale m g l0 (J): the tolerance is relative to the largest of the three (a net work
+        near zero is compared on that scale).
+    """
+    return abs(solved - verified) <= WORK_TOLERANCE * max(abs(solved), abs(verified), energy_scale)
+
+
+def node_quadrature(values: np.ndarray, rates: np.ndarray, duration: float) -> float:
+    """The integral over a uniform grid of a smooth integrand from its node values and rates (J for powers).
+
+    The corrected trapezoidal rule (the integral of the cubic Hermite interpolant): the trapezoids plus
+    ``h^2/12 (f'(0) - f'(T))``; its error is ``h^4/720 |f^(3)(T) - f^(3)(0)|`` to leading order, far below
+    the integration error of the nodes on the check's 400 intervals.
+
+    Parameters
+    ----------
+    values, rates : ndarray, shape (n + 1,)
+        The integrand and its rate d/dt (per s) at ``n + 1`` uniform nodes from 0 to ``duration``.
+    duration : float
+        The length of the grid (s).
+    """
+    h = duration / (values.size - 1)
+    return float(h * (values.sum() - 0.5 * (values[0] + values[-1])) + h * h / 12.0 * (rates[0] - rates[-1]))
+
+
+def _power_crossings(fn, Z, P, dP, tau, Ts, p, s_end):
+    """The sign changes of the hip power P in (0, s_end) of the scaled stance time: [(s, z, sign before)].
+
+    ``P`` and ``dP`` (its rate along s) are given at the nodes of the dense grid. Candidates are the
+    intervals whose nodes differ in sign, or whose cubic Hermite interpolant takes the other sign between
+    nodes of one sign (then the exact power at the interpolant's extremum decides, and two crossings are
+    bracketed); each is located by safeguarded Newton iterations on the exact power, integrated from the
+    interval's first node.
+    """
+    n = P.size - 1
+    h = 1.0 / n
+    pos = P > 0
+    lo, lo_at, hi, hi_at = hermite_extrema(P, dP, h)
+    brackets = []  # (node, a, b, sign of P at a)
+    for i in np.flatnonzero((pos[:-1] != pos[1:]) | (pos[:-1] & (lo < 0)) | (~pos[:-1] & (hi > 0))):
+        a, b = i * h, (i + 1) * h
+        if a >= s_end:
+            break
+        sign = 1.0 if pos[i] else -1.0
+        if pos[i] != pos[i + 1]:
+            brackets.append((i, a, b, sign))
+            continue
+        u = float(lo_at[i] if pos[i] else hi_at[i])
+        z_m, _ = fn.state_at(Z[:, i], tau, u * h * Ts, p)
+        if (fn.power_at(z_m, tau, p)[0] > 0) != pos[i]:  # a dip to the other sign: two crossings
+            brackets += [(i, a, (i + u) * h, sign), (i, (i + u) * h, b, -sign)]
+    crossings = []
+    for i, a, b, sign in brackets:
+        def phi(s, z_i=Z[:, i], s_i=i * h, sign=sign):
+            z, _ = fn.state_at(z_i, tau, (s - s_i) * Ts, p)
+            value, rate = fn.power_at(z, tau, p)
+            return sign * value, sign * Ts * rate, z
+
+        s, z = safeguarded_newton(phi, 0.5 * (a + b), a, b, xtol=1e-13)
+        if s < s_end:
+            crossings.append((s, z, sign))
+    return crossings
+
+
+def _split_positive_work(fn, z0, tau, Ts, p, crossings, s_end):
+    """The positive work to ``s_end`` integrated piecewise between the sign changes of the hip power (J).
+
+    On each piece ``max(P, 0)`` is smooth (P itself, or 0: not integrated), so the error-controlled
+    quadrature of each piece holds the check's tolerance.
+    """
+    starts = [(0.0, z0, crossings[0][2] > 0)] + [(s, z, sign < 0) for s, z, sign in crossings]
+    ends = [s for s, _, _ in crossings] + [s_end]
+    work = 0.0
+    for (a, z_a, positive), b in zip(starts, ends):
+        if positive and b > a:
+            work += float(fn.state_at(z_a, tau, (b - a) * Ts, p)[1][0])
+    return work
+
+
+def _check_works(stride, Q_end, F, Ts, energy_scale, split):
+    """Raise ResidualToleranceError unless the solver's work quadratures at ``T_s`` agree with the check's.
+
+    The net work and the damper dissipation (smooth integrands) against the corrected trapezoidal rule on the
+    check's nodes (:func:`node_quadrature`); the positive work against the check's error-controlled
+    integration, unless ``split`` (the hip power changes sign: the solver's integration of max(P, 0) crossed a
+    kink, and the check's split value replaces it).
+    """
+    verified = {"net_work": node_quadrature(F[4], F[5], Ts),
+                "damper_dissipation": node_quadrature(F[6], F[7], Ts)}
+    if not split:
+        verified["positive_work"] = float(Q_end)
+    for name, value in verified.items():
+        solved = float(stride[name])
+        if not works_agree(solved, value, energy_scale):
+            raise ResidualToleranceError(
+                f"the solver's {name.replace('_', ' ')} {solved:.10g} J disagrees with the check's {value:.10g} J "
+                f"(WORK_TOLERANCE {WORK_TOLERANCE:g} of max(|W|, m g l0)): its stance integration is not accurate "
+                "enough here", best_residual=abs(solved - value))
+
+
 def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
                       equations: Optional[GaitEquations] = None, verify_points: int = 400,
                       model_tolerance: float = MODEL_TOLERANCE,
-                      liftoff_tolerance: float = LIFTOFF_TOLERANCE) -> ModelCheck:
+                      liftoff_tolerance: float = LIFTOFF_TOLERANCE,
+                      stride: Optional[Mapping[str, Any]] = None) -> ModelCheck:
     """Re-simulate a candidate stride with liftoff at the first zero of the liftoff force; accept it or raise.
 
     Parameters
@@ -276,10 +403,15 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
         Bound on the re-evaluated periodicity and speed residuals (m/s), in (0, 1).
     liftoff_tolerance : float
         Bound on |located liftoff - T_s| (s), in (0, 1).
+    stride : mapping, optional
+        The solving backend's ``positive_work``, ``net_work`` and ``damper_dissipation`` at ``T_s`` (J):
+        compared with the check's where their integrands are smooth (:func:`works_agree`); None: not compared.
 
     Returns
     -------
     ModelCheck
+        Its ``positive_work`` is integrated with error control to the located liftoff, piecewise between the
+        sign changes of the hip power where it has any (the kinks of max(P, 0), located on the dense grid).
 
     Raises
     ------
@@ -287,7 +419,8 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
         The force reaches zero before ``T_s`` (liftoff is not its first zero),
         is negative at touchdown, or does not cross zero at ``T_s``.
     ResidualToleranceError
-        The re-simulated stride is not periodic, or not at the speed, within ``model_tolerance``.
+        The re-simulated stride is not periodic, or not at the speed, within ``model_tolerance``; or a work
+        quadrature of ``stride`` disagrees with the check's.
     ResidualNaNError
         The re-simulation failed or produced non-finite values.
     """
@@ -386,17 +519,23 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
             "is not accurate enough here",
             best_residual=rmax,
         )
+    # the positive work: split at the sign changes of the hip power (the kinks of its integrand max(P, 0))
+    crossings = _power_crossings(fn, Z, F[4], Ts * F[5], tau, Ts, p, s_lo)
+    work = _split_positive_work(fn, z0, tau, Ts, p, crossings, s_lo) if crossings else float(q_lo[0])
+    if stride is not None:
+        _check_works(stride, Q[0, -1], F, Ts, bw * params.leg_length, bool(crossings))
+    split = f", positive work split at {len(crossings)} sign changes of the hip power" if crossings else ""
     # the largest vertical force; for the paper's rule it is the liftoff force, whose interpolant is dense's
     vertical = equations.liftoff_rule == VERTICAL_FORCE and not (f[0] >= 0 and d[0] > 0)
     peak = dense.peak if vertical else float(hermite_extrema(Fy, dFy, 1.0 / n)[2].max())
     return ModelCheck(
-        method=f"CVODES Adams 1e-12, {n}-interval dense Hermite check, Newton-located liftoff",
+        method=f"CVODES Adams 1e-12, {n}-interval dense Hermite check, Newton-located liftoff{split}",
         liftoff_time=float(T_lo),
         liftoff_shift=float(shift),
         model_residual=rmax,
         model_residual_vector=tuple(float(v) for v in r),
         min_interior_force=float(min_interior),
-        positive_work=float(q_lo[0]),
+        positive_work=work,
         error_bound=dense.error_bound,
         peak_vertical_force=peak * bw,
     )
@@ -594,7 +733,12 @@ def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, sta
         raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
                                best_residual=rmax)
     vx, vy = float(w[1]), float(w[2])
-    W = out["positive_work"]
+    # the solver's positive work where it agrees with the check's (the model check compared it, and the net work
+    # and the damper dissipation, where their integrands are smooth); else the check's, integrated piecewise
+    # between the sign changes of the hip power, where the solver's integration crossed a kink of max(P, 0)
+    W = float(out["positive_work"])
+    if not works_agree(W, check.positive_work, params.mass * params.gravity * params.leg_length):
+        W = float(check.positive_work)
     r = np.asarray(out["residual"], float)
     return GaitResult(
         parameters=params,

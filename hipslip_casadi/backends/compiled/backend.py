@@ -27,6 +27,7 @@ from ...gait import (
     ModelCheck,
     check_model_rules,
     check_running,
+    works_agree,
 )
 from ...gait.equations import VERTICAL_FORCE, equations_for
 from ...model import GaitModel
@@ -168,7 +169,8 @@ class CompiledBackend:
         o = self.options
         try:
             return check_model_rules(params, speed, w, equations=self.equations, verify_points=o.verify_points,
-                                     model_tolerance=o.model_tolerance, liftoff_tolerance=o.liftoff_tolerance)
+                                     model_tolerance=o.model_tolerance, liftoff_tolerance=o.liftoff_tolerance,
+                                     stride=out)
         except ResidualToleranceError as err:
             raise ResidualToleranceError(
                 f"{err.args[0]}; the {o.steps}-step compiled stance is too coarse for these parameters: "
@@ -188,6 +190,15 @@ class CompiledBackend:
         margin = STEP_DOUBLING_MARGIN
         if c.model_residual > margin * o.model_tolerance or abs(c.liftoff_shift) > margin * o.liftoff_tolerance:
             return None
+        # the fixed steps cross the kink of max(P, 0) where the hip power changes sign: the CVODES check splits
+        # the positive work there; elsewhere the works of the N steps must agree with those of the 2N
+        if c.power_may_change_sign:
+            return None
+        scale = bw * params.leg_length
+        for name, verified in (("positive_work", c.positive_work), ("net_work", c.net_work),
+                               ("damper_dissipation", c.damper_dissipation)):
+            if not works_agree(out[name], verified, scale):
+                return None
         peak = c.peak if self.equations.liftoff_rule == VERTICAL_FORCE else c.peak_vertical
         return ModelCheck(
             method=f"compiled RK6 step doubling ({self.funcs.steps} and {self.fine.steps} steps), dense Hermite check",
@@ -294,10 +305,14 @@ def verify_gait_fast(params: Parameters, speed: float, unknowns: Any, *, options
       (:func:`~hipslip_casadi.gait.dense_force_check`) runs on the finer nodes
       with that error added to its bound. The gait passes here if the estimated
       model residual is at most :data:`STEP_DOUBLING_MARGIN` (a tenth) of ``model_tolerance``, the liftoff
-      beside the stance time within that fraction of ``liftoff_tolerance`` and the force
-      certified positive inside stance;
-    * otherwise (a thin margin or a large discretisation error) by the CVODES
-      event-located re-simulation, :func:`~hipslip_casadi.gait.check_model_rules`.
+      beside the stance time within that fraction of ``liftoff_tolerance``, the force
+      certified positive inside stance, the hip power of one sign (the Hermite interpolant of its
+      nodes: else ``max(P, 0)`` has a kink the fixed steps cross) and the work quadratures of the
+      ``N`` steps within :data:`~hipslip_casadi.gait.verification.WORK_TOLERANCE` of those of the ``2N``;
+    * otherwise (a thin margin, a large discretisation error or a sign change of the hip power) by the
+      CVODES event-located re-simulation, :func:`~hipslip_casadi.gait.check_model_rules`, which also
+      compares the work quadratures with its own and splits the positive work at the power's sign changes
+      (the gait then reports the check's positive work).
 
     Parameters
     ----------

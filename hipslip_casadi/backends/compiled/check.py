@@ -14,7 +14,9 @@ into that library (:func:`~hipslip_casadi.backends.compiled.generate_source`):
 * the node values in body weights, their value error (the same estimate on the
   liftoff force at the common nodes), and the dense Hermite check of the liftoff
   force and the peak of the vertical force (:func:`.dense.summary_function`);
-* the liftoff beside the stance time (one Newton step on the last node).
+* the liftoff beside the stance time (one Newton step on the last node);
+* the work quadratures at twice the steps, and whether the hip power may change sign in stance (its cubic
+  Hermite interpolant on the nodes takes both signs: max(P, 0) then has a kink the fixed steps cross).
 
 It replaced the same arithmetic in NumPy (about 25 us of a 0.4 ms warm gait in
 per-operation overhead); ``tests/test_fast_path.py::test_compiled_step_doubling_is_its_numpy_statement``
@@ -28,7 +30,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from .dense import summary_function
+from .dense import interval_extrema, summary_function
 
 __all__ = ["STEP_DOUBLING_SAFETY", "StepDoubling", "step_doubling_function", "step_doubling_name", "step_doubling_of"]
 
@@ -51,6 +53,9 @@ class StepDoubling(NamedTuple):
     peak_vertical: float  #: largest interpolated vertical force
     positive_work: float  #: J, 2N steps
     residual: tuple  #: the 2N-step residual's first three rows
+    power_may_change_sign: bool  #: the Hermite interpolant of the hip power on the nodes takes both signs
+    net_work: float  #: J, 2N steps
+    damper_dissipation: float  #: J, 2N steps
 
 
 def step_doubling_name(steps: int) -> str:
@@ -61,7 +66,7 @@ def step_doubling_name(steps: int) -> str:
 def step_doubling_function(check: ca.Function, steps: int) -> ca.Function:
     """The step-doubling comparison on the ``steps``-step ``check`` against a ``steps / 2``-step evaluation.
 
-    ``(w, p, speed, r_coarse[3], f_coarse[steps/2 + 1], weight) -> check[14]``: the fields of
+    ``(w, p, speed, r_coarse[3], f_coarse[steps/2 + 1], weight) -> check[17]``: the fields of
     :class:`StepDoubling` in order (the residual as three entries); ``weight`` is m g (N).
 
     Parameters
@@ -92,7 +97,12 @@ def step_doubling_function(check: ca.Function, steps: int) -> ca.Function:
     value_error = STEP_DOUBLING_SAFETY * ca.mmax(ca.fabs(f2[::2] - f1)) / 63.0
     dense = summary_function(steps)(f2, d2, Fy, dFy, value_error)
     shift = -f2[-1] / d2[-1] * w[3]
-    values = ca.vertcat(finite, f2[0], d2[-1], ca.mmax(est), shift, dense, out["positive_work"], r2)
+    # the fixed steps integrate max(P, 0) across a kink where the hip power changes sign: the CVODES check
+    # then splits the positive work there (the interpolant taking both signs hands over, conservatively)
+    lo, hi = interval_extrema(out["node_power"], out["node_power_rate"], 1.0 / steps, steps)
+    sign_change = ca.logic_and(ca.mmin(lo) < 0, ca.mmax(hi) > 0)
+    values = ca.vertcat(finite, f2[0], d2[-1], ca.mmax(est), shift, dense, out["positive_work"], r2, sign_change,
+                        out["net_work"], out["damper_dissipation"])
     return ca.Function(step_doubling_name(steps), [w, p, speed, r1, f1_raw, weight], [ca.densify(values)],
                        ["w", "p", "speed", "r_coarse", "f_coarse", "weight"], ["check"])
 
@@ -102,9 +112,9 @@ def step_doubling_of(out: Any) -> StepDoubling:
 
     Parameters
     ----------
-    out : array_like of 14 floats
+    out : array_like of 17 floats
         The output of :func:`step_doubling_function`.
     """
     v = np.asarray(out, float).tolist()
     return StepDoubling(bool(v[0]), v[1], v[2], v[3], v[4], bool(v[5]), v[6], v[7], v[8], v[9], v[10],
-                        tuple(v[11:14]))
+                        tuple(v[11:14]), bool(v[14]), v[15], v[16])

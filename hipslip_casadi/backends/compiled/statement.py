@@ -53,8 +53,9 @@ _RK_B = (_F(11, 120), _F(0), _F(27, 40), _F(27, 40), _F(-4, 15), _F(-4, 15), _F(
 DETAIL_OUTPUTS = STRIDE_OUTPUTS + ("jacobian", "node_liftoff_force", "node_liftoff_force_rate",
                                    "node_vertical_force", "node_vertical_force_rate")
 #: Outputs of the compiled ``check`` function (what the step-doubling check reads), in order.
-CHECK_OUTPUTS = ("residual", "positive_work", "node_liftoff_force", "node_liftoff_force_rate",
-                 "node_vertical_force", "node_vertical_force_rate")
+CHECK_OUTPUTS = ("residual", "positive_work", "net_work", "damper_dissipation", "node_liftoff_force",
+                 "node_liftoff_force_rate", "node_vertical_force", "node_vertical_force_rate", "node_power",
+                 "node_power_rate")
 
 
 def rk6_step(f: Any, y: Any, t: Any, h: Any) -> Any:
@@ -250,7 +251,13 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     X, force = full_values(ca.vertcat(z0, ca.DM.zeros(nq, 1)), u)
     zf, qf = X[0:4, -1], X[4:4 + nq, -1]
     fo = dict(zip(flight.name_out(), flight(zf, qf, w, p, speed)))
-    values = {"residual": fo["residual"], "positive_work": qf[0],
+    # the hip power at the nodes (and its rate along s): where it may change sign, max(P, 0) has a kink
+    zs, taus = ca.SX.sym("z", 4), ca.SX.sym("tau")
+    ps = equations.model.symbolic_vector(ca.SX)
+    power = ca.Function("node_power", [zs, taus, ps], [equations.work_integrands(damping_model, zs, taus, ps)[:2]])
+    nodes = power.map(steps + 1)(ca.horzcat(z0, X[0:4, :]), tau, ca.repmat(p, 1, steps + 1))
+    values = {"residual": fo["residual"], "positive_work": qf[0], "net_work": qf[1], "damper_dissipation": qf[2],
+              "node_power": nodes[0, :].T, "node_power_rate": Ts * nodes[1, :].T,
               **_node_values(equations, damping_model, z0, tau, Ts, p, force)}
     check = ca.Function(f"hipslip_check_{suffix}", [w, p, speed], [values[n] for n in CHECK_OUTPUTS],
                         ["w", "p", "speed"], list(CHECK_OUTPUTS))
