@@ -120,3 +120,39 @@ def test_safeguarded_newton_returns_a_point_with_its_own_data():
     for n in (1, 2, 3):
         x, data = safeguarded_newton(phi, 0.9, 0.0, 1.0, xtol=1e-14, max_iter=n)
         assert data == x and abs(x - 0.3) > 1e-6  # stopped early, point and data still together
+
+
+def test_node_quadrature_is_exact_for_a_cubic():
+    # the corrected trapezoidal rule integrates the cubic Hermite interpolant: exact for a cubic
+    from hipslip_casadi.gait.verification import node_quadrature
+
+    t = np.linspace(0.0, 0.3, 7)
+    f, df = 2 * t**3 - t**2 + 5, 6 * t**2 - 2 * t
+    assert node_quadrature(f, df, 0.3) == pytest.approx(0.5 * 0.3**4 - 0.3**3 / 3 + 5 * 0.3, rel=1e-14)
+
+
+def test_solver_work_that_disagrees_with_the_check_is_a_failure(nominal):
+    """Issue 18: a work quadrature of the solve beyond WORK_TOLERANCE of the check's is never published."""
+    from hipslip_casadi.gait import WORK_TOLERANCE
+
+    p, v, w = nominal.parameters, nominal.speed, nominal.unknowns()
+    stride = {"positive_work": nominal.positive_work, "net_work": nominal.net_work,
+              "damper_dissipation": nominal.damper_dissipation}
+    check_model_rules(p, v, w, stride=stride)  # the solve's own values pass
+    scale = p.mass * p.gravity * p.leg_length
+    for name in stride:
+        wrong = dict(stride, **{name: stride[name] + 3 * WORK_TOLERANCE * max(abs(stride[name]), scale)})
+        with pytest.raises(ResidualToleranceError, match=name.replace("_", " ")):
+            check_model_rules(p, v, w, stride=wrong)
+
+
+def test_table2_like_gait_publishes_the_solvers_checked_work(nominal):
+    """Without a sign change of the hip power the published work is the solver's own (checked), bit for bit,
+    and within WORK_TOLERANCE of the check's error-controlled value."""
+    from hipslip_casadi.backends.cvodes import cvodes_backend
+
+    backend = cvodes_backend()
+    out = backend.evaluate(nominal.unknowns(), nominal.parameters.vector(), nominal.speed, jacobian=True)
+    assert nominal.positive_work == out["positive_work"] and nominal.net_work == out["net_work"]
+    assert "split" not in nominal.verification.method
+    assert nominal.positive_work == pytest.approx(nominal.verification.positive_work, rel=1e-8)

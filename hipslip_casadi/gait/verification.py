@@ -13,7 +13,12 @@ integrate the stance with their own discretisation (CVODES Adams at 1e-10, or
    force (eq 11 by default) wherever it falls, and periodicity and speed,
    re-evaluated at that liftoff, hold within ``model_tolerance``;
 3. it is a running gait: positive flight time, the swing foot clear of the
-   ground at liftoff, a descending next touchdown, finite Floquet multipliers.
+   ground at liftoff, a descending next touchdown, finite Floquet multipliers;
+4. the solver's work quadratures agree with the check's within :data:`WORK_TOLERANCE`
+   where their integrands are smooth (``stride`` of :func:`check_model_rules`); where the
+   hip power P changes sign in stance, ``max(P, 0)`` has a kink the solvers' steps cross,
+   and the gait reports the check's positive work, integrated piecewise between the sign
+   changes (located on the dense grid, then by Newton's method on the exact power).
 
 :func:`check_model_rules` re-simulates the stance with CVODES at
 ``reltol = abstol = 1e-12`` (:data:`CHECK_INTEGRATOR`) with dense output on ``verify_points`` intervals; the
@@ -86,9 +91,10 @@ LIFTOFF_TOLERANCE = 1e-6
 #: Bound on the disagreement of a solver's work quadratures (positive work, net work, damper dissipation, at the
 #: stance time) with the verification's, relative to the larger of the two and the energy scale m g l0
 #: (:func:`works_agree`). Measured on the 40 Table 2 gaits: the CVODES solve (1e-10, quadratures not
-#: error-controlled) agrees with the check to MEASURED_CVODES, the compiled 40-step stance with its 80-step
-#: re-evaluation to MEASURED_COMPILED; where the hip power changes sign in stance the solvers' fixed or
-#: uncontrolled steps across the kink of max(P, 0) were 1e-6 to 1.2e-4 off (issue 18).
+#: error-controlled) agrees with the check to 1.1e-8 on that scale (the damper dissipation, 3.3e-8 of its value:
+#: the solve's own error; the check's node quadrature of it is within 9e-10 of CVODES at 1e-13), the compiled
+#: 40-step stance with its 80-step re-evaluation to 2.1e-9; where the hip power changes sign in stance the
+#: solvers' fixed or uncontrolled steps across the kink of max(P, 0) were 1e-6 to 1.2e-4 off (issue 18).
 WORK_TOLERANCE = 1e-7
 #: The check's own integrator: another discretisation than the solver's (Adams at 1e-10 without error control on
 #: the quadratures): a 100x tighter tolerance with the quadratures under error control, so another step sequence
@@ -317,6 +323,11 @@ def _power_crossings(fn, Z, P, dP, tau, Ts, p, s_end):
     """
     n = P.size - 1
     h = 1.0 / n
+    # the cubic Hermite interpolant of an interval is within 4/27 (|d0| + |d1|) h of its nodes' range (the
+    # derivative basis functions are at most 4/27): where that certifies one sign throughout, nothing to split
+    slack = (4.0 / 27.0 * h) * (np.abs(dP[:-1]) + np.abs(dP[1:]))
+    if (np.minimum(P[:-1], P[1:]) - slack).min() > 0 or (np.maximum(P[:-1], P[1:]) + slack).max() < 0:
+        return []
     pos = P > 0
     lo, lo_at, hi, hi_at = hermite_extrema(P, dP, h)
     brackets = []  # (node, a, b, sign of P at a)
