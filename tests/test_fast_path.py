@@ -505,3 +505,33 @@ def test_memoised_compiled_evaluation_is_shared_read_only(options):
             assert first[name] == value
     with pytest.raises(ValueError):
         first["jacobian"][0, 0] = 0.0
+
+
+def test_step_doubling_sees_a_sign_change_of_the_hip_power(table, options):
+    """Issue 18: the step-doubling check reads the 2N-step works (those of the fine stance, bit for bit) and
+    flags a hip power whose node interpolant takes both signs -- none of the Table 2 gaits, the issue's set --
+    which the compiled backend then hands to the CVODES check (it splits the positive work there)."""
+    from hipslip_casadi.backends.compiled import compiled_backend
+
+    cases, _, fast = table
+    fb = compiled_backend(options=options)
+    for case in cases[::5]:
+        g = fast[case.key]
+        w, p = g.unknowns(), g.parameters.vector()
+        coarse = fb.funcs.evaluate(w, p, case.speed)
+        fine = fb.fine.evaluate(w, p, case.speed)
+        bw = g.parameters.mass * g.parameters.gravity
+        got = fb.fine.step_doubling(w, p, case.speed, coarse["residual"], coarse["node_liftoff_force"], bw)
+        assert (got.net_work, got.damper_dissipation) == (fine["net_work"], fine["damper_dissipation"])
+        assert not got.power_may_change_sign
+        assert g.positive_work == coarse["positive_work"]  # checked against the 2N steps, published as solved
+    params = Parameters(mass=95.36, gravity=12.73, stiffness=28649.0, damping=1199.0,
+                        landing_angle=math.radians(56.25))
+    g = solve_gait_fast(params, 2.159, options=options)
+    w, p = g.unknowns(), params.vector()
+    coarse = fb.funcs.evaluate(w, p, 2.159)
+    got = fb.fine.step_doubling(w, p, 2.159, coarse["residual"], coarse["node_liftoff_force"],
+                                params.mass * params.gravity)
+    assert got.power_may_change_sign
+    assert "split at 1 sign change of the hip power" in g.verification.method
+    assert g.positive_work == g.verification.positive_work != coarse["positive_work"]

@@ -535,7 +535,8 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
     work = _split_positive_work(fn, z0, tau, Ts, p, crossings, s_lo) if crossings else float(q_lo[0])
     if stride is not None:
         _check_works(stride, Q[0, -1], F, Ts, bw * params.leg_length, bool(crossings))
-    split = f", positive work split at {len(crossings)} sign changes of the hip power" if crossings else ""
+    split = (f", positive work split at {len(crossings)} sign change{'s' * (len(crossings) > 1)} of the hip power"
+             if crossings else "")
     # the largest vertical force; for the paper's rule it is the liftoff force, whose interpolant is dense's
     vertical = equations.liftoff_rule == VERTICAL_FORCE and not (f[0] >= 0 and d[0] > 0)
     peak = dense.peak if vertical else float(hermite_extrema(Fy, dFy, 1.0 / n)[2].max())
@@ -744,11 +745,12 @@ def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, sta
         raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
                                best_residual=rmax)
     vx, vy = float(w[1]), float(w[2])
-    # the solver's positive work where it agrees with the check's (the model check compared it, and the net work
-    # and the damper dissipation, where their integrands are smooth); else the check's, integrated piecewise
-    # between the sign changes of the hip power, where the solver's integration crossed a kink of max(P, 0)
+    # the solver's positive work where it is within WORK_TOLERANCE of the check's, relative to the work itself
+    # (the model check compared it, and the net work and the damper dissipation, where their integrands are
+    # smooth); else the check's, integrated piecewise between the sign changes of the hip power, where the
+    # solver's integration crossed a kink of max(P, 0)
     W = float(out["positive_work"])
-    if not works_agree(W, check.positive_work, params.mass * params.gravity * params.leg_length):
+    if not works_agree(W, check.positive_work, 0.0):
         W = float(check.positive_work)
     r = np.asarray(out["residual"], float)
     return GaitResult(
