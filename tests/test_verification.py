@@ -156,3 +156,27 @@ def test_table2_like_gait_publishes_the_solvers_checked_work(nominal):
     assert nominal.positive_work == out["positive_work"] and nominal.net_work == out["net_work"]
     assert "split" not in nominal.verification.method
     assert nominal.positive_work == pytest.approx(nominal.verification.positive_work, rel=1e-8)
+
+
+def test_a_dip_of_the_power_between_nodes_of_one_sign_is_two_crossings():
+    """Nodes of one sign whose interpolant dips to the other: the exact power at the dip decides, and both
+    crossings are located (on a stand-in stance whose state is the time and whose power is a parabola)."""
+    from hipslip_casadi.gait.verification import _power_crossings
+
+    def power(t):
+        return (t - 0.301) * (t - 0.309), 2 * t - 0.61
+
+    class Stance:
+        def state_at(self, z, tau, T, p):
+            return np.array([z[0] + T]), None
+
+        def power_at(self, z, tau, p):
+            return power(float(z[0]))
+
+    t = np.linspace(0.0, 1.0, 11)
+    P, dP = power(t)
+    assert (P > 0).all()
+    found = _power_crossings(Stance(), t[None, :], P, dP, 1.0, 1.0, None, 1.0)
+    assert [s for s, _, _ in found] == [pytest.approx(0.301, abs=1e-12), pytest.approx(0.309, abs=1e-12)]
+    assert [sign for _, _, sign in found] == [1.0, -1.0]
+    assert _power_crossings(Stance(), t[None, :], P + 1e-4, dP, 1.0, 1.0, None, 1.0) == []  # no dip: none

@@ -184,6 +184,9 @@ class GaitBackend(Protocol):
     def model_check(self, params: Parameters, speed: float, w: np.ndarray, out: Dict[str, Any]) -> ModelCheck:
         """The candidate's check under the model's own rules, by another discretisation than the solve's.
 
+        It also compares the work quadratures of ``out`` with its own where their integrands are smooth
+        (:func:`~hipslip_casadi.gait.works_agree`), raising (or handing over) on a disagreement.
+
         Parameters
         ----------
         params : Parameters

@@ -39,7 +39,8 @@ class ModelCheck:
         Smallest vertical ground force inside stance, excluding the last node
         interval before liftoff (body weights), from the dense check.
     positive_work : float
-        Positive torque work of the re-simulated stance (J).
+        Positive torque work of the re-simulated stance to the located liftoff (J), integrated with error
+        control, piecewise between the sign changes of the hip power where it has any.
     error_bound : float
         Bound on the dense interpolation error of the force (body weights).
     peak_vertical_force : float
@@ -140,13 +141,15 @@ class GaitResult:
         Maximum vertical ground force in stance (N), the maximum of the dense
         interpolant of the event-located re-simulation.
     positive_work : float
-        Positive torque work per stride, int max(tau thetadot, 0) dt (eqs 14-16), J.
+        Positive torque work per stride, int max(tau thetadot, 0) dt (eqs 14-16), J: the solver's within
+        :data:`~hipslip_casadi.gait.verification.WORK_TOLERANCE` (relative) of ``verification.positive_work``,
+        else that (where the hip power changes sign in stance).
     positive_work_per_second, positive_work_per_metre : float
         Positive work per stride divided by stride time (W) and by step length (J/m).
     net_work : float
-        Net torque work per stride (J).
+        Net torque work per stride (J), the solver's, checked by the verification.
     damper_dissipation : float
-        Energy dissipated by the damper in stance (J).
+        Energy dissipated by the damper in stance (J), the solver's, checked by the verification.
     spring_energy_at_liftoff : float
         Elastic energy left in the leg at liftoff, lost when the massless leg resets (J).
     floquet_multipliers : tuple of (float, float)
