@@ -39,7 +39,7 @@ class DenseSummary(NamedTuple):
     peak_vertical: float  #: largest interpolated vertical force
 
 
-def _interval_extrema() -> ca.Function:
+def _interval_extrema_function() -> ca.Function:
     """Minimum and maximum of the cubic Hermite interpolant on one interval (hermite_extrema's arithmetic).
 
     ``(y0, y1, d0, d1, u0) -> (lo, hi)`` with the rates ``d`` already times the spacing and ``u0`` the first
@@ -80,7 +80,7 @@ def interval_extrema(values: Any, rates: Any, h: float, n: int) -> Tuple[Any, An
     """
     open_start = ca.if_else(ca.logic_and(values[0] >= 0, rates[0] > 0), 1.0, 0.0)
     u0 = ca.vertcat(open_start, ca.MX.zeros(n - 1, 1))
-    lo, hi = _interval_extrema().map(n)(values[:-1].T, values[1:].T, (h * rates[:-1]).T, (h * rates[1:]).T, u0.T)
+    lo, hi = _interval_extrema_function().map(n)(values[:-1].T, values[1:].T, (h * rates[:-1]).T, (h * rates[1:]).T, u0.T)
     return lo.T, hi.T
 
 
