@@ -16,7 +16,8 @@ into that library (:func:`~hipslip_casadi.backends.compiled.generate_source`):
   force and the peak of the vertical force (:func:`.dense.summary_function`);
 * the liftoff beside the stance time (one Newton step on the last node);
 * the work quadratures at twice the steps, and whether the hip power may change sign in stance (its cubic
-  Hermite interpolant on the nodes takes both signs: max(P, 0) then has a kink the fixed steps cross).
+  Hermite interpolant on the nodes is not certified of one sign: max(P, 0) may have a kink the fixed steps
+  cross).
 
 It replaced the same arithmetic in NumPy (about 25 us of a 0.4 ms warm gait in
 per-operation overhead); ``tests/test_fast_path.py::test_compiled_step_doubling_is_its_numpy_statement``
@@ -30,7 +31,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from .dense import interval_extrema, summary_function
+from .dense import summary_function
 
 __all__ = ["STEP_DOUBLING_SAFETY", "StepDoubling", "step_doubling_function", "step_doubling_name", "step_doubling_of"]
 
@@ -53,7 +54,7 @@ class StepDoubling(NamedTuple):
     peak_vertical: float  #: largest interpolated vertical force
     positive_work: float  #: J, 2N steps
     residual: tuple  #: the 2N-step residual's first three rows
-    power_may_change_sign: bool  #: the Hermite interpolant of the hip power on the nodes takes both signs
+    power_may_change_sign: bool  #: the hip power is not certified of one sign on the nodes' interpolant
     net_work: float  #: J, 2N steps
     damper_dissipation: float  #: J, 2N steps
 
@@ -98,9 +99,12 @@ def step_doubling_function(check: ca.Function, steps: int) -> ca.Function:
     dense = summary_function(steps)(f2, d2, Fy, dFy, value_error)
     shift = -f2[-1] / d2[-1] * w[3]
     # the fixed steps integrate max(P, 0) across a kink where the hip power changes sign: the CVODES check
-    # then splits the positive work there (the interpolant taking both signs hands over, conservatively)
-    lo, hi = interval_extrema(out["node_power"], out["node_power_rate"], 1.0 / steps, steps)
-    sign_change = ca.logic_and(ca.mmin(lo) < 0, ca.mmax(hi) > 0)
+    # then splits the positive work there. One sign is certified as by the CVODES check (the cubic Hermite
+    # interpolant of an interval is within 4/27 (|d0| + |d1|) h of its nodes' range); without that, hand over
+    P, dP = out["node_power"], out["node_power_rate"]
+    slack = (4.0 / 27.0 / steps) * (ca.fabs(dP[:-1]) + ca.fabs(dP[1:]))
+    one_sign = ca.logic_or(ca.mmin(ca.fmin(P[:-1], P[1:]) - slack) > 0, ca.mmax(ca.fmax(P[:-1], P[1:]) + slack) < 0)
+    sign_change = ca.logic_not(one_sign)
     values = ca.vertcat(finite, f2[0], d2[-1], ca.mmax(est), shift, dense, out["positive_work"], r2, sign_change,
                         out["net_work"], out["damper_dissipation"])
     return ca.Function(step_doubling_name(steps), [w, p, speed, r1, f1_raw, weight], [ca.densify(values)],

@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 
-__all__ = ["DenseSummary", "interval_extrema", "summary_function", "summary_name", "summary_of"]
+__all__ = ["DenseSummary", "summary_function", "summary_name", "summary_of"]
 
 
 class DenseSummary(NamedTuple):
@@ -39,7 +39,7 @@ class DenseSummary(NamedTuple):
     peak_vertical: float  #: largest interpolated vertical force
 
 
-def _interval_extrema_function() -> ca.Function:
+def _interval_extrema() -> ca.Function:
     """Minimum and maximum of the cubic Hermite interpolant on one interval (hermite_extrema's arithmetic).
 
     ``(y0, y1, d0, d1, u0) -> (lo, hi)`` with the rates ``d`` already times the spacing and ``u0`` the first
@@ -65,22 +65,11 @@ def _interval_extrema_function() -> ca.Function:
     return ca.Function("hipslip_hermite_interval", [y0, y1, d0, d1, u0], [lo, hi])
 
 
-def interval_extrema(values: Any, rates: Any, h: float, n: int) -> Tuple[Any, Any]:
-    """Per interval the cubic Hermite interpolant's minimum and maximum (MX, one loop in the generated code).
-
-    Parameters
-    ----------
-    values, rates : casadi.MX, shape (n + 1,)
-        Node values and rates along a uniform grid of spacing ``h`` (the first node is left out of the first
-        interval's candidates where it is non-negative and rising, as in :func:`~hipslip_casadi.gait.dense_force_check`).
-    h : float
-        The spacing.
-    n : int
-        The intervals.
-    """
+def _extrema(values: Any, rates: Any, h: float, n: int) -> Tuple[Any, Any]:
+    """Per interval the interpolant's minimum and maximum (MX, one loop in the generated code)."""
     open_start = ca.if_else(ca.logic_and(values[0] >= 0, rates[0] > 0), 1.0, 0.0)
     u0 = ca.vertcat(open_start, ca.MX.zeros(n - 1, 1))
-    lo, hi = _interval_extrema_function().map(n)(values[:-1].T, values[1:].T, (h * rates[:-1]).T, (h * rates[1:]).T, u0.T)
+    lo, hi = _interval_extrema().map(n)(values[:-1].T, values[1:].T, (h * rates[:-1]).T, (h * rates[1:]).T, u0.T)
     return lo.T, hi.T
 
 
@@ -99,7 +88,7 @@ def summary_function(steps: int) -> ca.Function:
     h = 1.0 / n
     f, d, Fy, dFy = (ca.MX.sym(s, n + 1) for s in ("f", "d", "Fy", "dFy"))
     value_error = ca.MX.sym("value_error")
-    lo, hi = interval_extrema(f, d, h, n)
+    lo, hi = _extrema(f, d, h, n)
     diff = d
     for _ in range(3):  # np.diff(d, 3): three first differences, in its order
         diff = diff[1:] - diff[:-1]
@@ -108,7 +97,7 @@ def summary_function(steps: int) -> ca.Function:
     eps = float(np.finfo(float).eps)
     err = 4.0 * h**4 / 384.0 * d3 + 64 * eps * ca.fmax(1.0, ca.fabs(f[:-1])) + value_error
     suspect = ca.mmin(lo[:-1] - err[:-1]) <= 0.0
-    _, hi_y = interval_extrema(Fy, dFy, h, n)
+    _, hi_y = _extrema(Fy, dFy, h, n)
     out = ca.vertcat(suspect, ca.mmin(lo[:-1]), ca.mmax(err), ca.mmax(hi), ca.mmax(hi_y))
     return ca.Function(summary_name(steps), [f, d, Fy, dFy, value_error], [ca.densify(out)],
                        ["f", "d", "Fy", "dFy", "value_error"], ["summary"])
