@@ -535,3 +535,21 @@ def test_step_doubling_sees_a_sign_change_of_the_hip_power(table, options):
     assert got.power_may_change_sign
     assert "split at 1 sign change of the hip power" in g.verification.method
     assert g.positive_work == g.verification.positive_work != coarse["positive_work"]
+
+
+def test_compiled_work_that_disagrees_is_handed_over_and_then_a_failure(options):
+    """Issue 18: a compiled work quadrature beyond WORK_TOLERANCE of the 2N-step one is not decided by step
+    doubling: the CVODES check compares it with its own and refuses the gait (never a published number)."""
+    from hipslip_casadi.backends.compiled import compiled_backend
+    from hipslip_casadi.gait import WORK_TOLERANCE
+
+    fb = compiled_backend(options=options)
+    params = Parameters()
+    g = solve_gait_fast(params, 3.0, options=options)
+    w, p = g.unknowns(), params.vector()
+    out = dict(fb.evaluate(w, p, 3.0, jacobian=True))
+    assert fb.model_check(params, 3.0, w, out).method.startswith("compiled RK6 step doubling")
+    scale = params.mass * params.gravity * params.leg_length
+    out["damper_dissipation"] += 3 * WORK_TOLERANCE * max(out["damper_dissipation"], scale)
+    with pytest.raises(ResidualToleranceError, match="damper dissipation .* compiled stance is too coarse"):
+        fb.model_check(params, 3.0, w, out)
