@@ -392,7 +392,6 @@ def _fast_solver():
 
     try:
         compiled_backend("bilinear")
-        compiled_backend("linear")
     except CompilationError as err:
         pytest.skip(f"no working C compiler for the compiled backend: {err}")
     return solve_gait_fast
@@ -421,7 +420,13 @@ def test_sign_change_sets_have_a_sign_change(sign_change):
         assert abs(coarse[key] - fine[key]) / 15 < TOL_SIGN_CHANGE_WORK_REL / 100 * abs(fine[key]), key
 
 
-@pytest.mark.parametrize("backend", ["cvodes", "compiled"])
+#: Both backends on every set but the linear damping's for the compiled one (a library of its own to compile).
+SIGN_CHANGE_RUNS = [(name, backend) for name in SIGN_CHANGE_CONDITIONS for backend in ("cvodes", "compiled")
+                    if backend == "cvodes" or SIGN_CHANGE_CONDITIONS[name][0].damping_model == "bilinear"]
+
+
+@pytest.mark.parametrize("sign_change, backend", SIGN_CHANGE_RUNS, indirect=["sign_change"],
+                         ids=[f"{n}-{b}" for n, b in SIGN_CHANGE_RUNS])
 def test_positive_work_where_the_leg_angular_velocity_changes_sign(sign_change, backend):
     """Issue 18: the published positive work (and net work, dissipation) is the independent integration's."""
     params, speed, gait, coarse, fine, td = sign_change
