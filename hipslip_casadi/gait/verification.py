@@ -371,13 +371,13 @@ def _split_positive_work(fn, z0, tau, Ts, p, crossings, s_end):
     return work
 
 
-def _check_works(stride, Q_end, F, Ts, energy_scale, split):
+def _check_works(stride, Q_end, F, Ts, energy_scale, split, best_residual):
     """Raise ResidualToleranceError unless the solver's work quadratures at ``T_s`` agree with the check's.
 
     The net work and the damper dissipation (smooth integrands) against the corrected trapezoidal rule on the
     check's nodes (:func:`node_quadrature`); the positive work against the check's error-controlled
     integration, unless ``split`` (the hip power changes sign: the solver's integration of max(P, 0) crossed a
-    kink, and the check's split value replaces it).
+    kink, and the check's split value replaces it). ``best_residual`` is the error's (the model residual, m/s).
     """
     verified = {"net_work": node_quadrature(F[4], F[5], Ts),
                 "damper_dissipation": node_quadrature(F[6], F[7], Ts)}
@@ -389,7 +389,7 @@ def _check_works(stride, Q_end, F, Ts, energy_scale, split):
             raise ResidualToleranceError(
                 f"the solver's {name.replace('_', ' ')} {solved:.10g} J disagrees with the check's {value:.10g} J "
                 f"(WORK_TOLERANCE {WORK_TOLERANCE:g} of max(|W|, m g l0)): its stance integration is not accurate "
-                "enough here", best_residual=abs(solved - value))
+                "enough here", best_residual=best_residual)
 
 
 def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
@@ -534,7 +534,7 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
     crossings = _power_crossings(fn, Z, F[4], Ts * F[5], tau, Ts, p, s_lo)
     work = _split_positive_work(fn, z0, tau, Ts, p, crossings, s_lo) if crossings else float(q_lo[0])
     if stride is not None:
-        _check_works(stride, Q[0, -1], F, Ts, bw * params.leg_length, bool(crossings))
+        _check_works(stride, Q[0, -1], F, Ts, bw * params.leg_length, bool(crossings), rmax)
     split = (f", positive work split at {len(crossings)} sign change{'s' * (len(crossings) > 1)} of the hip power"
              if crossings else "")
     # the largest vertical force; for the paper's rule it is the liftoff force, whose interpolant is dense's
