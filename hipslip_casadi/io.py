@@ -4,8 +4,9 @@ A reader (or a crash) never sees a half-written table, nor a mixture of an old
 and a new result set: :func:`write_files` swaps a complete set into place.
 :func:`check_output_dir` checks, before any work, that the folder can be written;
 :func:`check_new_output` also refuses a non-empty folder unless told to replace it.
-The loaders (a gait, a table, a family, a sweep, a study folder) are in
-:mod:`hipslip_casadi.loaders` and re-exported here.
+It is a ground-floor utility (analyses, studies and commands write through it) and
+imports nothing above the exceptions; the loaders, which rebuild gaits and sweeps,
+are above the analyses in :mod:`hipslip_casadi.loaders`.
 """
 
 from __future__ import annotations
@@ -420,12 +421,3 @@ def _fsync_dir(path):
     finally:
         os.close(fd)
 
-
-def __getattr__(name):
-    """The loaders of :mod:`hipslip_casadi.loaders`, imported when first used (they import the gait layer)."""
-    if name in ("load_gait", "load_gaits", "read_table", "load_family", "load_sweep", "load_study", "SavedFamily",
-                "SavedSweep", "SavedStudy"):
-        from . import loaders
-
-        return getattr(loaders, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

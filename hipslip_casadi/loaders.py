@@ -5,7 +5,7 @@ Every loader reads what the package writes (the keys and units of
 float or int, flags as bool, an empty CSV cell as None. pandas is not needed;
 ``pandas.DataFrame(read_table(path))`` makes a frame of any table.
 
->>> from hipslip_casadi.io import load_gait, load_sweep          # doctest: +SKIP
+>>> from hipslip_casadi.loaders import load_gait, load_sweep     # doctest: +SKIP
 >>> gait = load_gait("gait.json")                                 # a GaitResult (hipslip solve --json > gait.json)
 >>> sweep = load_sweep("results/sweep-example")                   # SavedSweep: spec, rows, summary
 """

@@ -722,7 +722,7 @@ register(Schema(
         "positive_work", "error_bound", "peak_vertical_force")))
 register(Schema(
     "gait", "hipslip solve --json, GaitResult.to_dict(), simulation.json fixed_point",
-    "One verified periodic gait. GaitResult.from_dict (and hipslip_casadi.io.load_gait) read it back; "
+    "One verified periodic gait. GaitResult.from_dict (and hipslip_casadi.loaders.load_gait) read it back; "
     "`hipslip check` re-solves it.",
     use("kind", "parameters", "model", "speed_measure", "liftoff_rule", *_GAIT_KEYS, "provenance",
         optional=("kind", "provenance"))))

@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import functools
-import os
-import platform
-import shlex
-import subprocess
-import sys
-import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Union
+from typing import Callable, Dict, Optional, Sequence, Union
 
 
-from . import __version__
 from .backends.cvodes import SolverOptions, solve_gait
 from .exceptions import GaitNotFoundError, ParameterError
 from .gait.result import GaitResult
 from .interrupts import check_interrupted
 from .parameters import Parameters, check_speed
+# the provenance lives on the ground floor (hipslip_casadi.provenance); its names stay importable from here
+from .provenance import command_text, git_commit, provenance, provenance_markdown  # noqa: F401
 
 __all__ = ["Case", "solve_cases", "provenance", "provenance_markdown", "git_commit", "command_text"]
 
@@ -112,106 +105,3 @@ def solve_cases(cases: Sequence[Case], *, options: Optional[SolverOptions] = Non
         if progress is not None:
             progress(i + 1, n, case, gait)
     return results
-
-
-@functools.lru_cache(maxsize=None)
-def git_commit(root: Optional[Path] = None) -> Optional[str]:
-    """The commit of the git checkout the package runs from (``-dirty`` appended when tracked files changed).
-
-    The generated ``results/`` do not count: regenerating them study by study changes them, not the code
-    that made them.
-
-    None when the package is not run from a checkout (an installed copy) or git is not there.
-
-    Parameters
-    ----------
-    root : pathlib.Path, optional
-        The checkout; default the one this package is imported from.
-    """
-    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
-    if not (root / ".git").exists():
-        return None
-    try:
-        def git(*args):
-            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=5,
-                                  env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"})
-
-        head = git("rev-parse", "HEAD")
-        if head.returncode != 0:
-            return None
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results")
-        return head.stdout.strip() + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def _version(distribution: str) -> Optional[str]:
-    """The installed version of ``distribution`` without importing it (None when it is not installed)."""
-    from importlib import metadata
-
-    try:
-        return metadata.version(distribution)
-    except metadata.PackageNotFoundError:
-        return None
-
-
-def command_text(argv: Optional[Sequence[str]] = None) -> str:
-    """A command line as provenance records it: ``hipslip`` and its arguments, shell-quoted.
-
-    Parameters
-    ----------
-    argv : sequence of str, optional
-        The arguments after the program's name; default the running process's (``sys.argv[1:]``).
-    """
-    return " ".join(["hipslip", *(shlex.quote(str(a)) for a in (sys.argv[1:] if argv is None else argv))])
-
-
-def provenance(command: Optional[str] = None) -> Dict[str, Any]:
-    """Where a result comes from, for every JSON output and report (schema ``"provenance"``).
-
-    Parameters
-    ----------
-    command : str, optional
-        The command line to record; default the running process's (:func:`command_text`).
-
-    Returns
-    -------
-    dict
-        The package, CasADi, NumPy, matplotlib and Python versions, the platform,
-        the git commit (when run from a checkout, else None), the command and
-        the UTC date (ISO 8601).
-    """
-    import numpy
-
-    return {
-        "hipslip_casadi": __version__,
-        "casadi": _version("casadi"),
-        "numpy": numpy.__version__,
-        "matplotlib": _version("matplotlib"),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "git_commit": git_commit(),
-        "command": command if command is not None else command_text(),
-        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
-
-
-def provenance_markdown(prov: Dict[str, Any]) -> List[str]:
-    """The lines of a report's provenance block (Markdown list items) of :func:`provenance`'s dict.
-
-    Parameters
-    ----------
-    prov : dict
-        A :func:`provenance` dict.
-
-    Returns
-    -------
-    list of str
-    """
-    return [
-        f"- hipslip-casadi {prov.get('hipslip_casadi')}, CasADi {prov.get('casadi')}, NumPy {prov.get('numpy')}, "
-        f"matplotlib {prov.get('matplotlib')}, Python {prov.get('python')} ({prov.get('platform')})",
-        f"- git commit: {prov.get('git_commit') or 'not run from a git checkout'}",
-        f"- command: `{prov.get('command')}`",
-        f"- date (UTC): {prov.get('date')}",
-    ]

@@ -425,7 +425,7 @@ def _update(data: Any, case: _Case, result: GaitCheck, command: Optional[str]) -
     if not case.whole:
         data["cases"][case.name]["values"] = {q: result.current[q] for q in case.stored}
         return
-    from .study import provenance
+    from .provenance import provenance
 
     g = {**({"kind": "gait"} if "kind" in case.holder else {}), **result.current}
     if "provenance" in case.holder:

@@ -15,7 +15,7 @@ import pytest
 
 from hipslip_casadi import GaitResult, Parameters, schema
 from hipslip_casadi.cli import main
-from hipslip_casadi.io import load_family, load_gait, load_study, load_sweep, read_table
+from hipslip_casadi.loaders import load_family, load_gait, load_study, load_sweep, read_table
 
 
 def _json(capsys, *argv):

@@ -119,9 +119,9 @@ def add_logging_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def command_line(args: argparse.Namespace) -> str:
-    """The command line of the parsed ``args`` as given (:func:`hipslip_casadi.study.command_text` of their
+    """The command line of the parsed ``args`` as given (:func:`hipslip_casadi.provenance.command_text` of their
     ``argv``, else of the process's), for provenance records."""
-    from ..study import command_text
+    from ..provenance import command_text
 
     return command_text(getattr(args, "argv", None))
 
@@ -133,7 +133,7 @@ def print_json(kind: str, obj: Dict[str, Any], args: argparse.Namespace) -> Dict
     printed dict.
     """
     from ..io import json_text
-    from ..study import provenance
+    from ..provenance import provenance
 
     d = {"kind": kind, **obj}
     if "provenance" not in d:

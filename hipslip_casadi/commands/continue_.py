@@ -117,7 +117,7 @@ def run(args):
         The parsed options of :func:`add_arguments`.
     """
     from ..schema import parameters_record
-    from ..study import provenance
+    from ..provenance import provenance
     from .arguments import backend_choice, command_line, gait_inputs, print_json
 
     key = _cli_parameter(args.parameter)

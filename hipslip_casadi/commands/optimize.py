@@ -16,7 +16,7 @@ from ..optimal_control import (
 )
 from ..validation import check_count, check_real
 from ..io import check_new_output, json_text, write_files
-from ..study import provenance
+from ..provenance import provenance
 from .arguments import (
     add_gait_arguments,
     add_json_argument,

@@ -25,7 +25,7 @@ from ..simulation import (
     simulation_path,
     stance_forces,
 )
-from ..study import provenance
+from ..provenance import provenance
 from ..validation import check_choice, check_count, check_real
 from .arguments import (
     add_gait_arguments,

@@ -151,7 +151,7 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
     hm : (str, str) or None
         The heatmap axes (:func:`heatmap_axes`); None for a one-axis sweep.
     prov : dict
-        The provenance record (:func:`hipslip_casadi.study.provenance`).
+        The provenance record (:func:`hipslip_casadi.provenance.provenance`).
     resumed, computed : int
         Points taken from the journal and solved in this run (recorded in the summary).
     wall : float
@@ -209,7 +209,7 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
 
 
 def _report(spec, summary, rows, hm):
-    from ..study import provenance_markdown
+    from ..provenance import provenance_markdown
 
     lines = [
         "# Parameter sweep", "",

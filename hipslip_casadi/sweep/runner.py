@@ -176,7 +176,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         journal keeps every finished point and nothing was journaled because of the interrupt.
     """
     from ..io import check_output_dir, write_files
-    from ..study import provenance
+    from ..provenance import provenance
 
     t_start = time.perf_counter()
     if not isinstance(spec, SweepSpec):

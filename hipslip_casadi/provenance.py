@@ -1,0 +1,131 @@
+"""Where a result comes from: the provenance record of every JSON output and report.
+
+On the ground floor (it imports nothing of the package but its version), so that analyses,
+studies and commands all record the same provenance without importing each other.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence
+
+__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text"]
+
+
+def _package_version() -> str:
+    """The package's version (:data:`hipslip_casadi.__version__`).
+
+    Read from the package object, which Python imports before any of its modules: an import of the package
+    (``from . import __version__``) would reach every layer from this, the lowest.
+    """
+    return sys.modules[__package__].__version__
+
+
+@functools.lru_cache(maxsize=None)
+def git_commit(root: Optional[Path] = None) -> Optional[str]:
+    """The commit of the git checkout the package runs from (``-dirty`` appended when tracked files changed).
+
+    The generated ``results/`` do not count: regenerating them study by study changes them, not the code
+    that made them.
+
+    None when the package is not run from a checkout (an installed copy) or git is not there.
+
+    Parameters
+    ----------
+    root : pathlib.Path, optional
+        The checkout; default the one this package is imported from.
+    """
+    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
+    if not (root / ".git").exists():
+        return None
+    try:
+        def git(*args):
+            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=5,
+                                  env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"})
+
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return None
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results")
+        return head.stdout.strip() + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _version(distribution: str) -> Optional[str]:
+    """The installed version of ``distribution`` without importing it (None when it is not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def command_text(argv: Optional[Sequence[str]] = None) -> str:
+    """A command line as provenance records it: ``hipslip`` and its arguments, shell-quoted.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program's name; default the running process's (``sys.argv[1:]``).
+    """
+    return " ".join(["hipslip", *(shlex.quote(str(a)) for a in (sys.argv[1:] if argv is None else argv))])
+
+
+def provenance(command: Optional[str] = None) -> Dict[str, Any]:
+    """Where a result comes from, for every JSON output and report (schema ``"provenance"``).
+
+    Parameters
+    ----------
+    command : str, optional
+        The command line to record; default the running process's (:func:`command_text`).
+
+    Returns
+    -------
+    dict
+        The package, CasADi, NumPy, matplotlib and Python versions, the platform,
+        the git commit (when run from a checkout, else None), the command and
+        the UTC date (ISO 8601).
+    """
+    import numpy
+
+    return {
+        "hipslip_casadi": _package_version(),
+        "casadi": _version("casadi"),
+        "numpy": numpy.__version__,
+        "matplotlib": _version("matplotlib"),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "git_commit": git_commit(),
+        "command": command if command is not None else command_text(),
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def provenance_markdown(prov: Dict[str, Any]) -> List[str]:
+    """The lines of a report's provenance block (Markdown list items) of :func:`provenance`'s dict.
+
+    Parameters
+    ----------
+    prov : dict
+        A :func:`provenance` dict.
+
+    Returns
+    -------
+    list of str
+    """
+    return [
+        f"- hipslip-casadi {prov.get('hipslip_casadi')}, CasADi {prov.get('casadi')}, NumPy {prov.get('numpy')}, "
+        f"matplotlib {prov.get('matplotlib')}, Python {prov.get('python')} ({prov.get('platform')})",
+        f"- git commit: {prov.get('git_commit') or 'not run from a git checkout'}",
+        f"- command: `{prov.get('command')}`",
+        f"- date (UTC): {prov.get('date')}",
+    ]
