@@ -11,10 +11,11 @@ from .exceptions import GaitNotFoundError, ParameterError
 from .gait.result import GaitResult
 from .interrupts import check_interrupted
 from .parameters import Parameters, check_speed
-# the provenance lives on the ground floor (hipslip_casadi.provenance); its names stay importable from here
+# the provenance lives on the ground floor (hipslip_casadi.provenance, documented there); its names stay
+# importable from here
 from .provenance import command_text, git_commit, provenance, provenance_markdown  # noqa: F401
 
-__all__ = ["Case", "solve_cases", "provenance", "provenance_markdown", "git_commit", "command_text"]
+__all__ = ["Case", "solve_cases"]
 
 
 @dataclass(frozen=True)

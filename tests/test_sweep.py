@@ -175,12 +175,12 @@ def test_task_records_are_their_journal_lines_parsed(backend, request):
     without parsing the line again): the dict is the line parsed, key order and types included, for a verified
     gait and a failure."""
     from hipslip_casadi.sweep import parse_record_line
-    from hipslip_casadi.sweep.executors import solve_task
+    from hipslip_casadi.sweep.executors import SweepTask, solve_task
 
     spec = _spec(SMALL, backend=backend)
     chain = [(0, (0, 0)), (9, (3, 0))]  # 0.5 g0 has a gait, 1.2 g0 (Krel 10) has no flight phase
     points = [(pid, *spec.point_inputs(ix)) for pid, ix in chain]
-    entries, _ = solve_task((points, None, None, backend, 0.0, spec.equations, frozenset(), False, {}))
+    entries, _ = solve_task(SweepTask(tuple(points), None, None, backend, spec.equations))
     assert [(e[0], e[1]) for e in entries] == [(0, True), (9, False)]
     for pid, ok, t, line, rec, reverified in entries:
         assert not reverified

@@ -15,9 +15,11 @@ import multiprocessing
 import os
 import threading
 import time
+from typing import Mapping, Optional, Tuple
 
 from ..exceptions import GaitNotFoundError, ParameterError, SweepError
-from ..gait import GaitResult
+from ..gait import GaitEquations, GaitResult
+from ..parameters import Parameters
 from ..interrupts import check_interrupted
 from .journal import gait_record, record_line, worker_identity
 
@@ -175,15 +177,49 @@ def _neighbour_failed_options(backend):
     return {"options": FastOptions(min_continuation_step=NEIGHBOUR_FAILED_MIN_STEP)}
 
 
-def solve_task(task):
+@dataclasses.dataclass(frozen=True)
+class SweepTask:
+    """What a worker needs to solve one run of grid points (pickled to worker processes and Dask workers).
+
+    Parameters
+    ----------
+    points : tuple of (int, Parameters, float)
+        (point id, parameters, speed) of each point, each point's predecessor the one before it (the first
+        one's is the warm start's chain).
+    warm : GaitResult or None
+        The gait the first point is continued from; None: the package's reference gait.
+    warm_id : int or None
+        The point id of ``warm`` (None with it).
+    backend : str
+        The backend that solves (a name of :data:`hipslip_casadi.backends.BACKENDS`).
+    equations : GaitEquations
+        The gait equations of the sweep.
+    delay : float
+        Test-only sleep per point (s, :data:`TEST_DELAY_ENV`); default 0.
+    handover : frozenset of int
+        The points whose warm start is handed back (they have successors outside the run); default none.
+    predecessor_failed : bool
+        Whether the first point's predecessor failed (``warm`` is then an earlier success or None); default False.
+    journaled : mapping
+        ``{point id: journal_candidate(record)}`` of the points an earlier run journaled; default none.
+    """
+
+    points: Tuple[Tuple[int, Parameters, float], ...]
+    warm: Optional[GaitResult]
+    warm_id: Optional[int]
+    backend: str
+    equations: GaitEquations
+    delay: float = 0.0
+    handover: frozenset = frozenset()
+    predecessor_failed: bool = False
+    journaled: Mapping[int, object] = dataclasses.field(default_factory=dict)
+
+
+def solve_task(task: SweepTask):
     """Solve a run of grid points along one continuation chain (in a worker process, a Dask worker or inline).
 
-    ``task`` is (points, warm GaitResult or None, its point id or None,
-    backend, test delay in s per point (0 but in tests), gait equations, hand-over ids, whether the first
-    point's predecessor failed, journaled points), ``points`` a list
-    of (point id, Parameters, speed) in which each point's predecessor is the
-    one before it (the first one's is the warm start's chain), ``journaled points`` a dict
-    {point id: :func:`journal_candidate`} of the points an earlier run journaled. Each point is
+    ``task`` is a :class:`SweepTask`: its points are solved in order, each continued from the last
+    success so far. Each point is
     continued from the last success so far (or from the reference gait when
     there is none); one whose predecessor failed, on the compiled path, with
     :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). A journaled gait is verified
@@ -194,7 +230,7 @@ def solve_task(task):
     journaled gait verified again) per point (the record as a dict too: the parent keeps it without
     parsing the line again; it holds JSON's types only, so it equals the line parsed; the line is None for
     a journaled point: the journal has its line), and the warm start (GaitResult or None,
-    its id or None) after each point of ``hand-over ids`` and after the last point,
+    its id or None) after each point of ``task.handover`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
     (a signal arrived during the solve, or CasADi's reason names a
@@ -202,11 +238,13 @@ def solve_task(task):
     is raised and nothing of the task is returned, so an interrupt is never
     journaled as a failure. Any other exception propagates and stops the sweep.
     """
-    points, warm, warm_id, backend, delay, equations, handover, pred_failed, journaled = task
+    warm, warm_id, backend, equations, handover = task.warm, task.warm_id, task.backend, task.equations, task.handover
+    pred_failed, journaled, delay, points = task.predecessor_failed, task.journaled, task.delay, task.points
     solve = _solver(backend)
     verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
     coarse = _neighbour_failed_options(backend)
-    entries, handed = [], {}
+    entries: list = []  # (id, ok, seconds, sealed line or None, record, verified again) per point
+    handed: dict = {}  # point id -> (GaitResult or None, its id or None)
     with _SOLVE_LOCK:
         for pid, params, speed in points:
             t0 = time.perf_counter()

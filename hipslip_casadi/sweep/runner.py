@@ -13,6 +13,7 @@ import numpy as np
 
 from ..exceptions import ParameterError, SweepError
 from .executors import (
+    SweepTask,
     delay_from_environment,
     journal_candidate,
     make_executor,
@@ -300,9 +301,11 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             p = plan.pred[pid]
             w_gait, w_id = warm[p] if p is not None else (None, None)
             handover = frozenset(chain[:-1]) if pid in plan.spine else frozenset()  # spine points start lines
-            task = ([(q, *inputs[q]) for q in chain], w_gait, w_id, plan.spec.backend, delay, plan.spec.equations,
-                    handover, p is not None and w_id != p,  # the warm start is not the predecessor: it failed
-                    {q: journaled[q] for q in chain if q in journaled})
+            task = SweepTask(points=tuple((q, *inputs[q]) for q in chain), warm=w_gait, warm_id=w_id,
+                             backend=plan.spec.backend, equations=plan.spec.equations, delay=delay, handover=handover,
+                             # the warm start is not the predecessor: it failed
+                             predecessor_failed=p is not None and w_id != p,
+                             journaled={q: journaled[q] for q in chain if q in journaled})
             task_no += 1
             in_flight[task_no] = chain
             fut = ex.submit(solve_task, task)
