@@ -1,4 +1,4 @@
-"""Sphinx configuration of the hipslip-casadi documentation (built in the test suite with -W)."""
+"""Sphinx configuration of the hipslip-casadi documentation (built in the test suite with -n: docs/known-warnings.txt)."""
 
 import os
 import sys
@@ -33,10 +33,21 @@ napoleon_numpy_docstring = True
 napoleon_use_rtype = False
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
-autodoc_default_options = {"members": True, "show-inheritance": False}
-# type names in numpydoc parameter lines are text ("float", "GaitResult"), not cross-references
-nitpicky = False
-suppress_warnings = ["ref.python"]
+# every documented public name of a module, in __all__ or not: docstrings refer to module constants
+autodoc_default_options = {"members": True, "ignore-module-all": True, "show-inheritance": False}
+# every cross-reference must resolve (the suite builds with -n -W: tests/test_docs.py)
+nitpicky = True
+# Plain type words of numpydoc and of other libraries (no intersphinx: the build runs offline). Never the
+# package's own names: those must resolve to an entry of api.md.
+nitpick_ignore_regex = [
+    # a numpydoc type line read word by word: "optional", a choice {"a", "b"}, a size "4", a shape "(n, p)"
+    ("py:class", r'optional|\{.*|.*\}|"[^"]*"|\d+|\d+ floats|more floats|\d+ str|n|p|n \+ 1'),
+    ("py:class", r"array_like|ndarray|complex ndarray|sequence|mapping|iterable|callable|hashable|path"),
+    # other libraries' names (no intersphinx: the build runs offline)
+    ("py:class", r"(numpy|os|pathlib|re|casadi|ca|casadi\.casadi|matplotlib\.figure|distributed|collections\.abc)\.\w+"),
+    ("py:class", r"Path|Figure|casadi expressions?|numpy"),
+    ("py:func", r"float|len|isinstance|(math|time)\.\w+"),
+]
 
 html_theme = "alabaster"
 html_title = f"hipslip-casadi {release}"

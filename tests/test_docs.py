@@ -27,12 +27,35 @@ def _sphinx_available():
     return True
 
 
+def _warning(line):
+    """One warning of the build without its file and line: 'OBJECT: LEVEL: message'."""
+    m = re.search(r"(WARNING|ERROR|CRITICAL): (.*)$", line)
+    if not m:
+        return None
+    where = line[:m.start()]
+    obj = re.search(r"docstring of ([\w.]+)", where)
+    return f"{obj.group(1) if obj else where.split(':')[0].rsplit('/', 1)[-1]}: {m.group(1)}: {m.group(2)}"
+
+
+#: The warnings the nitpicky build still gives (docstring defects, listed one per line); see the file's head.
+KNOWN_WARNINGS = ROOT / "docs" / "known-warnings.txt"
+
+
 @pytest.mark.skipif(not _sphinx_available(), reason="sphinx and myst-parser (the test extra) are not installed")
-def test_docs_build_with_warnings_as_errors(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-                           str(ROOT / "docs"), str(tmp_path / "html")], capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path)
+def test_docs_build_nitpicky_with_warnings_as_errors(tmp_path):
+    """``sphinx -n`` (every cross-reference must resolve) where each warning is an error, except the
+    docstring defects listed in docs/known-warnings.txt; a listed warning that is gone fails too (delete
+    its line), so the list only shrinks towards a plain ``-n -W`` build."""
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-n", "--keep-going", "-q", "-b", "html",
+                           "-w", str(tmp_path / "warnings.txt"), str(ROOT / "docs"), str(tmp_path / "html")],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    got = {w for w in map(_warning, (tmp_path / "warnings.txt").read_text().splitlines()) if w}
+    known = {line for line in KNOWN_WARNINGS.read_text().splitlines() if line and not line.startswith("#")}
+    assert not got - known, "new warnings:\n" + "\n".join(sorted(got - known))
+    assert not known - got, "fixed (delete from docs/known-warnings.txt):\n" + "\n".join(sorted(known - got))
+    conf = (ROOT / "docs" / "conf.py").read_text()
+    assert re.search(r"^nitpicky = True$", conf, re.M) and "suppress_warnings" not in conf
     html = {p.name: p.read_text(encoding="utf-8") for p in (tmp_path / "html").glob("*.html")}
     assert {"index.html", "tutorial.html", "schema.html", "exit-codes.html", "api.html", "model.html",
             "architecture.html", "getting-started.html"} <= set(html)

@@ -36,7 +36,76 @@ def _plain_bars(app, what, name, obj, options, lines):
             lines[i] = line.replace("\\|", "|").replace("|", "\\|")
 
 
+def _no_inline_attribute_type(app, what, name, obj, options, lines):
+    """Napoleon reads the first line of an attribute's docstring as ``type: text`` (a Google-style
+    convention): "The exit codes: 0 ..." became the type "The exit codes" and lost its words. The
+    package writes numpydoc, where that line is prose: an empty comment in front keeps it prose."""
+    if what in ("attribute", "data", "property") and lines and ":" in lines[0]:
+        lines[:0] = ["..", ""]
+
+
+def _candidates(target, module, cls=None):
+    """Full names a docstring's short or re-exported name may mean, nearest first: ``dense`` in
+    ``hipslip_casadi.backends.compiled`` is ``hipslip_casadi.backends.compiled.dense``;
+    ``hipslip_casadi.solve_gait`` (a re-export) is where the function is defined."""
+    import importlib
+
+    target = target.lstrip(".~").removesuffix("()")
+    parts = (module or "").split(".")
+    names = ([f"{module}.{cls}.{target}"] if module and cls else []) + [".".join(parts[:i] + [target]) for i in range(len(parts), 0, -1)] + [target]
+    for name in list(names):
+        if not name.startswith("hipslip_casadi."):
+            continue
+        head, *tail = name.split(".")
+        obj = importlib.import_module(head)
+        for i, attr in enumerate(tail):  # the defining module and name of the longest importable prefix
+            if not hasattr(obj, attr):
+                try:
+                    obj = importlib.import_module(".".join([head, *tail[:i + 1]]))
+                    continue
+                except ImportError:
+                    break
+            obj = getattr(obj, attr)
+            home = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
+            if all(isinstance(h, str) for h in home) and "<" not in home[1]:
+                names.append(".".join([*home, *tail[i + 1:]]))
+    return names
+
+
+def _in_submodules(target, module, domain):
+    """``AXES`` in the docstring of the package ``hipslip_casadi.sweep`` (or of a module in it) is the
+    one documented ``hipslip_casadi.sweep.<submodule>.AXES``, when exactly one submodule has it."""
+    parts = (module or "").split(".")
+    for i in range(len(parts), 1, -1):
+        found = {name for name in domain.objects
+                 if name.startswith(".".join(parts[:i]) + ".") and name.endswith("." + target)
+                 and name.count(".") == i + target.count(".") + 1}
+        if len(found) == 1:
+            return found.pop()
+    return None
+
+
+def _resolve_package_name(app, env, node, contnode):
+    """A reference of the package's docstrings to one of its own objects by a short, relative or
+    re-exported name resolves to that object's entry in the API reference (and only to one that is
+    documented there: a name without an entry stays a warning, which -n -W makes an error)."""
+    if node.get("refdomain") != "py":
+        return None
+    domain = env.get_domain("py")
+    names = _candidates(node["reftarget"], node.get("py:module"), node.get("py:class"))
+    names.append(_in_submodules(node["reftarget"].lstrip(".~"), node.get("py:module"), domain))
+    for name in filter(None, names):
+        for objtype in ("obj",) if node["reftype"] != "mod" else ("mod",):
+            found = domain.resolve_xref(env, node["refdoc"], app.builder, objtype, name, node, contnode)
+            anchor = found.get("refid") or found.get("refuri", "").rpartition("#")[2] if found is not None else ""
+            if anchor == name:  # that very object, not the fuzzy search's nearest ``*.name``
+                return found
+    return None
+
+
 def setup(app):
+    app.connect("missing-reference", _resolve_package_name)
+    app.connect("autodoc-process-docstring", _no_inline_attribute_type, priority=400)  # before napoleon (500)
     app.connect("source-read", _fill)
     app.connect("autodoc-process-docstring", _plain_bars)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
