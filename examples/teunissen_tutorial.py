@@ -8,8 +8,9 @@ torque and the positive mechanical work relative to 100/100 (Table 2, Figs 3-5).
     python examples/teunissen_tutorial.py                 # all 10 conditions: Table 2 (40 gaits) and Fig 3
     python examples/teunissen_tutorial.py --fig3-only     # the 4 conditions of Fig 3 (16 gaits, a few seconds)
 
-The test suite runs ``main(FIG3_CONDITIONS)`` (tests/test_docs.py); the full run
-is what ``hipslip study teunissen2007`` does.
+docs/tutorial.md shows this file block by block; the test suite runs those blocks as
+the page shows them, ending in ``main(FIG3_CONDITIONS)`` (tests/test_docs.py). The full
+run is what ``hipslip study teunissen2007`` does.
 """
 
 from __future__ import annotations

@@ -75,21 +75,48 @@ def test_docs_build_nitpicky_with_warnings_as_errors(tmp_path):
     assert {f"{c}.html" for c in COMMANDS} <= howto
 
 
-def test_tutorial_code_runs_and_reproduces_fig_3():
-    """The tutorial's script on the four conditions of Fig 3 (16 gaits); the docs state that subset."""
-    sys.path.insert(0, str(ROOT / "examples"))
-    try:
-        tutorial = importlib.import_module("teunissen_tutorial")
-    finally:
-        sys.path.remove(str(ROOT / "examples"))
-    rows = tutorial.main(tutorial.FIG3_CONDITIONS, out="fig3.png")
+def _page_code(page):
+    """The Python a Markdown page shows, in order: its ``literalinclude`` blocks (read with Sphinx's
+    ``start-at``/``start-after``/``end-before`` rules) and its ``python`` code blocks."""
+    text = page.read_text(encoding="utf-8")
+    code = []
+    for m in re.finditer(r"^```\{literalinclude\} (\S+)\n((?::[^\n]*\n)*)```|^```python\n(.*?)^```", text, re.M | re.S):
+        if m.group(3) is not None:
+            code.append(m.group(3))
+            continue
+        options = dict(re.findall(r"^:([\w-]+): *(.*)$", m.group(2), re.M))
+        options = {k: v.strip().strip('"') for k, v in options.items()}
+        lines = (page.parent / m.group(1)).read_text(encoding="utf-8").splitlines(keepends=True)
+        for key in ("start-at", "start-after"):
+            if key in options:
+                i = next(i for i, line in enumerate(lines) if options[key] in line)
+                lines = lines[i + (key == "start-after"):]
+        if "end-before" in options:
+            lines = lines[:next(i for i, line in enumerate(lines) if options["end-before"] in line)]
+        code.append("".join(lines))
+    return code
+
+
+def test_tutorial_page_code_runs_as_shown_and_reproduces_fig_3(tmp_path, monkeypatch, capsys):
+    """The tutorial's code exactly as the page shows it (imports, the four steps, ``main`` and the
+    call on the four conditions of Fig 3: 16 gaits), pasted in order into a fresh namespace."""
+    page = ROOT / "docs" / "tutorial.md"
+    blocks = _page_code(page)
+    assert len(blocks) == 7 and blocks[0].startswith("from __future__") and "import" in blocks[0]
+    script = (ROOT / "examples" / "teunissen_tutorial.py").read_text(encoding="utf-8")
+    assert all(b in script for b in blocks[:-1])  # every literalinclude found its text
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "tutorial_page"}
+    exec(compile("".join(blocks), str(page), "exec"), namespace)
+    rows = namespace["rows"]
     assert len(rows) == 16 and Path("fig3.png").stat().st_size > 10_000
+    assert "wrote fig3.png" in capsys.readouterr().out
     for r in rows:
         assert abs(r["percent_positive_work"] - r["paper_percent_positive_work"]) < 1.5, r
         assert abs(r["torque"] / r["paper_torque"] - 1) < 0.06, r  # the few-percent torque gap of the report
     nominal = [r for r in rows if r["condition"] == "100/100"]
     assert all(r["percent_positive_work"] == 100.0 for r in nominal)
-    assert "FIG3_CONDITIONS" in (ROOT / "docs" / "tutorial.md").read_text()
+    assert not re.search(r"^%", page.read_text(encoding="utf-8"), re.M)  # MyST reads such a line as a comment
 
 
 def test_sweep_example_config_runs(tmp_path, capsys):
