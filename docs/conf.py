@@ -35,7 +35,8 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 # every documented public name of a module, in __all__ or not: docstrings refer to module constants
 autodoc_default_options = {"members": True, "ignore-module-all": True, "show-inheritance": False}
-# every cross-reference must resolve (the suite builds with -n -W: tests/test_docs.py)
+# every cross-reference must resolve (tests/test_docs.py builds with -n; the warnings left, docstring
+# defects, are listed in docs/known-warnings.txt and may only shrink)
 nitpicky = True
 # Plain type words of numpydoc and of other libraries (no intersphinx: the build runs offline). Never the
 # package's own names: those must resolve to an entry of api.md.
@@ -49,6 +50,7 @@ nitpick_ignore_regex = [
     ("py:func", r"float|len|isinstance|(math|time)\.\w+"),
 ]
 
-html_theme = "alabaster"
+html_theme = "furo"
 html_title = f"hipslip-casadi {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["wide.css"]  # a text column wide enough for the examples' 100-column code

@@ -23,8 +23,9 @@ from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters, solve_gait
 from hipslip_casadi.datasets import paper_table
 
 # --- 1. The model of each condition: Table 1 with mass and gravity scaled ----------------------------------
-# Four stiffness settings: k held at 10 or 15 kN/m, or Krel = k l0 / (m g) held at 20 or 25 (eq 5), so that
-# k follows the body weight. Bilinear damping c = 20,000 Ns/m^2 (eq 4), landing angle 65 deg, 3 m/s.
+# Four stiffness settings: k held at 10 or 15 kN/m, or Krel = k l0 / (m g) held at 20 or 25
+# (eq 5), so that k follows the body weight. Bilinear damping c = 20,000 Ns/m^2 (eq 4), landing
+# angle 65 deg, 3 m/s.
 SETTINGS = {"k=10kN/m": ("stiffness", 10_000.0), "k=15kN/m": ("stiffness", 15_000.0),
             "Krel=20": ("relative_stiffness", 20.0), "Krel=25": ("relative_stiffness", 25.0)}
 SPEED = 3.0
@@ -35,8 +36,8 @@ FIG3_CONDITIONS = ("100/100", "100/75", "100/50", "100/25")
 def parameters(condition: dict, setting: str) -> Parameters:
     """The model parameters of one condition (a row of the paper's table) and stiffness setting."""
     kind, value = SETTINGS[setting]
-    common = dict(mass=NOMINAL_MASS * condition["mass_factor"], gravity=NOMINAL_GRAVITY * condition["gravity_factor"],
-                  damping=20_000.0)
+    common = dict(mass=NOMINAL_MASS * condition["mass_factor"],
+                  gravity=NOMINAL_GRAVITY * condition["gravity_factor"], damping=20_000.0)
     if kind == "stiffness":
         return Parameters(stiffness=value, **common)
     return Parameters.from_relative_stiffness(value, **common)
@@ -76,7 +77,8 @@ def print_table(rows: list) -> None:
     """Table 2 as text: ours / the paper's."""
     print(f"{'condition':9s} {'setting':9s} {'torque N m':>18s} {'% positive work':>18s}")
     for r in rows:
-        print(f"{r['condition']:9s} {r['setting']:9s} {r['torque']:8.1f} / {r['paper_torque']:7.1f} "
+        print(f"{r['condition']:9s} {r['setting']:9s} "
+              f"{r['torque']:8.1f} / {r['paper_torque']:7.1f} "
               f"{r['percent_positive_work']:8.1f} / {r['paper_percent_positive_work']:7.1f}")
 
 
@@ -89,14 +91,17 @@ def figure_3(rows: list):
     ax = fig.subplots()
     weight = {"100/25": 25, "100/50": 50, "100/75": 75, "100/100": 100}
     for setting, marker in zip(SETTINGS, "osD^"):
-        mine = sorted((weight[r["condition"]], r) for r in rows if r["setting"] == setting and r["condition"] in weight)
+        mine = sorted((weight[r["condition"]], r) for r in rows
+                      if r["setting"] == setting and r["condition"] in weight)
         x = [w for w, _ in mine]
-        ax.plot(x, [r["percent_positive_work"] for _, r in mine], marker=marker, label=f"model, {setting}")
+        ax.plot(x, [r["percent_positive_work"] for _, r in mine], marker=marker,
+                label=f"model, {setting}")
         ax.plot(x, [r["paper_percent_positive_work"] for _, r in mine], "x", color="k", ms=7,
                 label="paper (Table 2)" if setting == "k=10kN/m" else None, zorder=5)
     exp = sorted((weight[r["condition"]], r["experimental_metabolic_mean"]) for r in rows
                  if r["setting"] == "k=10kN/m" and r["condition"] in weight)
-    ax.plot([w for w, _ in exp], [m for _, m in exp], "k--", label="Teunissen et al. (2007), metabolic")
+    ax.plot([w for w, _ in exp], [m for _, m in exp], "k--",
+            label="Teunissen et al. (2007), metabolic")
     ax.set_xlabel("body weight (% of normal)")
     ax.set_ylabel("positive mechanical work (% of 100/100)")
     ax.legend(fontsize=8)
