@@ -119,6 +119,52 @@ def test_tutorial_page_code_runs_as_shown_and_reproduces_fig_3(tmp_path, monkeyp
     assert not re.search(r"^%", page.read_text(encoding="utf-8"), re.M)  # MyST reads such a line as a comment
 
 
+#: The marker of a how-to block the suite runs as written.
+RUN_MARKER = "<!-- run by tests/test_docs.py, line by line in an empty folder -->"
+
+
+def _marked_commands():
+    """(page, line) of every command in a marked block of the how-to pages."""
+    for page in sorted((ROOT / "docs" / "howto").glob("*.md")):
+        for block in re.findall(re.escape(RUN_MARKER) + r"\n```bash\n(.*?)^```", page.read_text(), re.M | re.S):
+            yield from ((page.name, line) for line in block.splitlines() if line.strip())
+
+
+def test_howto_pages_mark_blocks_that_run():
+    pages = {page for page, _ in _marked_commands()}
+    assert {"solve.md", "simulate.md", "continue.md", "optimize.md", "check.md"} <= pages, pages
+
+
+@pytest.mark.parametrize("page", sorted({page for page, _ in _marked_commands()}))
+def test_howto_commands_run_as_written(page, tmp_path, monkeypatch, capsys):
+    """Every line of a page's marked block, in one empty folder, in order: ``hipslip ARGS`` through the
+    CLI's main (a ``> FILE`` redirect and a ``*`` glob done as a shell would), ``mkdir -p DIR``; each
+    exits 0, or the code its comment states (``# exit 1: ...``)."""
+    import glob
+    import shlex
+
+    from hipslip_casadi.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    for _, line in (c for c in _marked_commands() if c[0] == page):
+        command, _, comment = line.partition("#")
+        expected = int(m.group(1)) if (m := re.match(r"\s*exit (\d+)", comment)) else 0
+        words = shlex.split(command)
+        out = None
+        if ">" in words:
+            words, out = words[:words.index(">")], words[words.index(">") + 1]
+        if words[:2] == ["mkdir", "-p"]:
+            Path(words[2]).mkdir(parents=True, exist_ok=True)
+            continue
+        assert words[0] == "hipslip", line
+        argv = [w for word in words[1:] for w in (sorted(glob.glob(word)) if "*" in word else [word])]
+        capsys.readouterr()
+        assert main(argv) == expected, f"{page}: {line}"
+        if out is not None:
+            Path(out).write_text(capsys.readouterr().out)
+            assert Path(out).stat().st_size > 0
+
+
 def test_sweep_example_config_runs(tmp_path, capsys):
     """examples/sweep_example.toml through the CLI, its grid shrunk to 3 x 3 (everything else as written)."""
     from hipslip_casadi import schema
