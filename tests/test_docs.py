@@ -58,7 +58,10 @@ def test_docs_build_nitpicky_with_warnings_as_errors(tmp_path):
     assert re.search(r"^nitpicky = True$", conf, re.M) and "suppress_warnings" not in conf
     html = {p.name: p.read_text(encoding="utf-8") for p in (tmp_path / "html").glob("*.html")}
     assert {"index.html", "tutorial.html", "schema.html", "exit-codes.html", "api.html", "model.html",
-            "architecture.html", "getting-started.html"} <= set(html)
+            "architecture.html", "getting-started.html", "examples.html"} <= set(html)
+    # the examples page shows the committed figures (copied into the site)
+    assert html["examples.html"].count("<img") >= 5
+    assert {"fig3.png", "bifurcation.png"} <= {p.name for p in (tmp_path / "html" / "_images").iterdir()}
     # the generated pages: every schema and every exit code, and the API from the docstrings
     from hipslip_casadi import schema
     from hipslip_casadi.cli import EXIT_CODES
