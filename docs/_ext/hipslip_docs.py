@@ -48,27 +48,17 @@ def _candidates(target, module, cls=None):
     """Full names a docstring's short or re-exported name may mean, nearest first: ``dense`` in
     ``hipslip_casadi.backends.compiled`` is ``hipslip_casadi.backends.compiled.dense``;
     ``hipslip_casadi.solve_gait`` (a re-export) is where the function is defined."""
-    import importlib
-
     target = target.lstrip(".~").removesuffix("()")
     parts = (module or "").split(".")
-    names = ([f"{module}.{cls}.{target}"] if module and cls else []) + [".".join(parts[:i] + [target]) for i in range(len(parts), 0, -1)] + [target]
-    for name in list(names):
-        if not name.startswith("hipslip_casadi."):
-            continue
-        head, *tail = name.split(".")
-        obj = importlib.import_module(head)
-        for i, attr in enumerate(tail):  # the defining module and name of the longest importable prefix
-            if not hasattr(obj, attr):
-                try:
-                    obj = importlib.import_module(".".join([head, *tail[:i + 1]]))
-                    continue
-                except ImportError:
-                    break
-            obj = getattr(obj, attr)
+    names = [f"{module}.{cls}.{target}"] if module and cls else []
+    names += [".".join(parts[:i] + [target]) for i in range(len(parts), 0, -1)] + [target]
+    for name in list(names):  # the defining module and name of each prefix that is a re-export
+        parts = name.split(".")
+        for i in range(2, len(parts) + 1):
+            obj = _import(".".join(parts[:i]))
             home = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
             if all(isinstance(h, str) for h in home) and "<" not in home[1]:
-                names.append(".".join([*home, *tail[i + 1:]]))
+                names.append(".".join([*home, *parts[i:]]))
     return names
 
 
@@ -94,13 +84,46 @@ def _resolve_package_name(app, env, node, contnode):
     domain = env.get_domain("py")
     names = _candidates(node["reftarget"], node.get("py:module"), node.get("py:class"))
     names.append(_in_submodules(node["reftarget"].lstrip(".~"), node.get("py:module"), domain))
+    objtype = "mod" if node["reftype"] == "mod" else "obj"
     for name in filter(None, names):
-        for objtype in ("obj",) if node["reftype"] != "mod" else ("mod",):
-            found = domain.resolve_xref(env, node["refdoc"], app.builder, objtype, name, node, contnode)
-            anchor = found.get("refid") or found.get("refuri", "").rpartition("#")[2] if found is not None else ""
-            if anchor == name:  # that very object, not the fuzzy search's nearest ``*.name``
-                return found
+        found = _exact(app, env, domain, node, contnode, objtype, name)
+        if found is not None:
+            return found
+    if node["reftype"] == "attr":  # a field of a documented dataclass: its entry describes the field
+        for name in filter(None, names):
+            owner, _, field = name.rpartition(".")
+            cls = _import(owner)
+            if field in getattr(cls, "__dataclass_fields__", ()):
+                found = _exact(app, env, domain, node, contnode, "class", owner)
+                if found is not None:
+                    return found
     return None
+
+
+def _exact(app, env, domain, node, contnode, objtype, name):
+    """The reference to the documented object ``name`` itself (not the fuzzy search's nearest ``*.name``)."""
+    found = domain.resolve_xref(env, node["refdoc"], app.builder, objtype, name, node, contnode)
+    anchor = found.get("refid") or found.get("refuri", "").rpartition("#")[2] if found is not None else ""
+    return found if anchor == name else None
+
+
+def _import(name):
+    """The object of a dotted name of the package, or None."""
+    import importlib
+
+    head, *tail = name.split(".")
+    if head != "hipslip_casadi":
+        return None
+    obj = importlib.import_module(head)
+    for i, attr in enumerate(tail):
+        if hasattr(obj, attr):
+            obj = getattr(obj, attr)
+            continue
+        try:
+            obj = importlib.import_module(".".join([head, *tail[:i + 1]]))
+        except ImportError:
+            return None
+    return obj
 
 
 def setup(app):
