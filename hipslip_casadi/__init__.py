@@ -29,6 +29,8 @@ from .gait import (  # noqa: E402
 )
 from .model import GaitModel, HipSlip, SwingLegRetraction  # noqa: E402
 from .parameters import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters  # noqa: E402
+from . import verdicts  # noqa: E402
+from .verdicts import Verdict, follow_verdict, round_half_even  # noqa: E402
 
 __all__ = [
     "Parameters",
@@ -50,6 +52,10 @@ __all__ = [
     "SolverOptions",
     "IntegratorSettings",
     "get_stride_map",
+    "verdicts",
+    "Verdict",
+    "follow_verdict",
+    "round_half_even",
     "__version__",
     *exceptions.__all__,
 ]

@@ -67,6 +67,7 @@ from .gait import GaitResult
 from .interrupts import check_interrupted
 from .mechanics import duty_factor, step_frequency
 from .parameters import Parameters, check_speed
+from .verdicts import Z95  # the normal quantile of a two-sided 95% interval (one definition, in verdicts)
 from .sensitivities import gait_sensitivities
 from .validation import check_choice, check_instance, check_int, check_real
 
@@ -145,8 +146,6 @@ QUANTITIES = ("work", "stance_time", "flight_time", "stride_time", "duty_factor"
 VERIFY_TOLERANCE = 1e-6
 #: chi^2 - chi^2_min of the 95% profile-likelihood interval of one parameter (the chi^2(1) quantile 3.8415).
 CHI2_95 = 3.841458820694124
-#: The normal quantile of a two-sided 95% interval.
-Z95 = 1.959963984540054
 #: Levenberg-Marquardt: the largest step in u per iteration (ln units, rad), the damping's start and its limit.
 MAX_STEP = 0.5
 LAMBDA_START = 1e-3
@@ -1033,8 +1032,9 @@ class ProfileLikelihood:
     level : float
         The interval's chi^2 - chi^2_min (default :data:`CHI2_95`).
     interval : (float, float)
-        Where chi^2 - chi^2_min crosses ``level``, by linear interpolation between the held values;
-        NaN on a side where the scan never crosses it.
+        Where chi^2 - chi^2_min crosses ``level``: by root-finding on the profile between the held values
+        that bracket it (:func:`profile_likelihood`'s ``edge_tolerance``), or by linear interpolation
+        between them; NaN on a side where the scan never crosses it.
     """
 
     parameter: str
@@ -1053,7 +1053,7 @@ class ProfileLikelihood:
 
 
 def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequence[float], *,
-                       level: float = CHI2_95, max_iterations: int = 60,
+                       level: float = CHI2_95, max_iterations: int = 60, edge_tolerance: Optional[float] = 1e-3,
                        options: Optional[SolverOptions] = None) -> ProfileLikelihood:
     """The profile likelihood of one fitted parameter: chi^2 with it held, the other free ones re-fitted.
 
@@ -1072,6 +1072,10 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
         chi^2 - chi^2_min of the interval, > 0; default :data:`CHI2_95` (95%, one parameter).
     max_iterations : int
         Levenberg-Marquardt iterations at most per re-fit of the other free parameters, 1 to 10,000; default 60.
+    edge_tolerance : float or None
+        Each edge of the interval is found by root-finding on the profile between the two held values that
+        bracket it (regula falsi, Illinois), to this width of the bracket in the parameter (SI, > 0; default
+        1e-3). None: linear interpolation between the held values (the edge then carries the grid's error).
     options : SolverOptions, optional
         For every gait solve (default ``SolverOptions()``).
 
@@ -1088,27 +1092,33 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
         raise ParameterError("values must hold at least one value")
     level = check_real("level", level, low=0.0)
     max_iterations = check_int("max_iterations", max_iterations, 1, 10_000)
+    if edge_tolerance is not None:
+        edge_tolerance = check_real("edge_tolerance", edge_tolerance, spec.unit, low=0.0)
     others = tuple(n for n in result.free if n != parameter)
     model = _Model(result.target, result.base, result.speed, result.normalisation, options)
     opt = result.values[parameter]
+
+    def refit(v, start, gaits):
+        """(chi^2, re-fitted others, gaits) with the parameter held at v, continued from (start, gaits)."""
+        fixed = {**result.fixed, **{parameter: v}}
+        if others:
+            fit = _Fit(model, others, fixed)
+            u0 = np.array([_Fit.to_u(FREE_PARAMETERS[n], start[n]) for n in others])
+            u, gaits, _, _, _, _, c2, _, _ = fit.run(u0, gaits=gaits, max_iterations=max_iterations,
+                                                     step_tolerance=1e-8)
+            return float(c2), {n: fit.values(u)[n] for n in others}, gaits
+        gaits = model.solve(fixed, gaits)
+        pred, _ = model.predict(gaits, fixed, (), False)
+        return float(np.sum(((pred - model.target.values) / model.target.uncertainties) ** 2)), {}, gaits
+
     chi: Dict[float, float] = {}
     fitted: Dict[float, Dict[str, float]] = {}
+    starts: Dict[float, tuple] = {opt: (dict(result.values), dict(result.gaits))}  # continuation points
     for side in (sorted([v for v in held if v >= opt]), sorted([v for v in held if v < opt], reverse=True)):
         gaits, start = dict(result.gaits), dict(result.values)
         for v in side:
-            fixed = {**result.fixed, **{parameter: v}}
             try:
-                if others:
-                    fit = _Fit(model, others, fixed)
-                    u0 = np.array([_Fit.to_u(FREE_PARAMETERS[n], start[n]) for n in others])
-                    u, gaits, _, _, _, _, c2, _, _ = fit.run(u0, gaits=gaits, max_iterations=max_iterations,
-                                                             step_tolerance=1e-8)
-                    got = {n: fit.values(u)[n] for n in others}
-                else:
-                    gaits = model.solve(fixed, gaits)
-                    pred, _ = model.predict(gaits, fixed, (), False)
-                    c2 = float(np.sum(((pred - model.target.values) / model.target.uncertainties) ** 2))
-                    got = {}
+                c2, got, gaits = refit(v, start, gaits)
             except (GaitNotFoundError, CalibrationError) as err:
                 check_interrupted(str(err))
                 for rest in side[side.index(v):]:
@@ -1116,27 +1126,85 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
                 break
             chi[v], fitted[v] = c2, got
             start = {**start, **got}
+            starts[v] = (dict(start), dict(gaits))
     xs = np.array(held)
     cs = np.array([chi[v] for v in held])
+    interval = _crossings(xs, cs, opt, result.chi_square, level)
+    if edge_tolerance is not None:
+        interval = tuple(_refine_edge(refit, starts, bracket, result.chi_square, level, edge_tolerance)
+                         if bracket is not None else math.nan
+                         for bracket in _brackets(xs, cs, opt, result.chi_square, level))
     return ProfileLikelihood(parameter, xs, cs, tuple(fitted[v] for v in held), opt, result.chi_square, level,
-                             _crossings(xs, cs, opt, result.chi_square, level))
+                             (interval[0], interval[1]))
 
 
-def _crossings(xs, cs, opt, cmin, level):
-    """Where chi^2 - cmin rises through ``level`` on each side of the optimum (linear interpolation)."""
+def _brackets(xs, cs, opt, cmin, level):
+    """Per side of the optimum (lower, upper): the held values ((x_in, c_in), (x_out, c_out)) between which
+    chi^2 - cmin first rises through ``level``, or None where the scan never crosses it."""
     out = []
     for side in (-1, 1):
         pts = [(opt, cmin)] + sorted([(x, c) for x, c in zip(xs, cs) if (x - opt) * side > 0],
                                      key=lambda p: abs(p[0] - opt))
-        found = math.nan
+        found = None
         for (x0, c0), (x1, c1) in zip(pts, pts[1:]):
             if not math.isfinite(c1):
                 break
             if c1 - cmin >= level:
-                found = x0 + (x1 - x0) * (level - (c0 - cmin)) / (c1 - c0)
+                found = ((float(x0), float(c0)), (float(x1), float(c1)))
                 break
         out.append(found)
+    return out
+
+
+def _crossings(xs, cs, opt, cmin, level):
+    """Where chi^2 - cmin rises through ``level`` on each side of the optimum, by linear interpolation
+    between the held values (NaN on a side that never crosses it)."""
+    out = []
+    for b in _brackets(xs, cs, opt, cmin, level):
+        if b is None:
+            out.append(math.nan)
+            continue
+        (x0, c0), (x1, c1) = b
+        out.append(x0 + (x1 - x0) * (level - (c0 - cmin)) / (c1 - c0))
     return (out[0], out[1])
+
+
+def _refine_edge(refit, starts, bracket, cmin, level, tolerance):
+    """The root of chi^2(v) - cmin - level inside ``bracket`` (see :func:`_brackets`) to ``tolerance`` in v:
+    regula falsi with the Illinois modification, falling back to bisection when it stalls, every new point
+    re-fitted from the nearest point already fitted (``starts``: {v: (values, gaits)})."""
+    (xa, ca), (xb, cb) = bracket
+    fa, fb = ca - cmin - level, cb - cmin - level  # fa < 0 <= fb
+    side = 0
+    for _ in range(60):
+        if abs(xb - xa) <= tolerance:
+            break
+        x = xb - fb * (xb - xa) / (fb - fa) if fb != fa else 0.5 * (xa + xb)
+        # keep the step off the ends (slow convergence of a one-sided regula falsi): bisect if too close
+        width = abs(xb - xa)
+        if not (min(xa, xb) + 0.01 * width < x < max(xa, xb) - 0.01 * width):
+            x = 0.5 * (xa + xb)
+        near = min(starts, key=lambda v: abs(v - x))
+        start, gaits = starts[near]
+        try:
+            c, got, gaits = refit(x, start, gaits)
+        except (GaitNotFoundError, CalibrationError) as err:
+            check_interrupted(str(err))
+            break  # keep the bracket found so far
+        starts[x] = ({**start, **got}, dict(gaits))
+        f = c - cmin - level
+        if f >= 0:
+            xb, fb = x, f
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        else:
+            xa, fa = x, f
+            if side == -1:
+                fb *= 0.5
+            side = -1
+    # the final bracket is within tolerance: its linear interpolation
+    return xa + (xb - xa) * (-fa) / (fb - fa) if fb != fa else 0.5 * (xa + xb)
 
 
 # ------------------------------------------------------------------------------------------- chi-square tail

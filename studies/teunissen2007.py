@@ -10,6 +10,7 @@ setting. The paper's table and the measured data are the package's
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 from collections.abc import Mapping
 
 import numpy as np
@@ -24,7 +25,7 @@ from hipslip_casadi.datasets import (  # the measured data (re-exported: the stu
     paper_table,
 )
 from hipslip_casadi.body_weight import body_weight_polynomial
-from hipslip_casadi.body_weight import body_weight_share as polynomial_body_weight_share
+from hipslip_casadi.verdicts import round_half_even
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import KREL, percent_work_figure
 from hipslip_casadi.study import Case, provenance, provenance_markdown, solve_cases
@@ -174,7 +175,19 @@ def body_weight_share(values: Mapping[str, float]) -> float:
         finite (a case without a gait): a share from fewer points is a different fit.
     """
     points = _reduced_weight_points(values)
-    return math.nan if points is None else polynomial_body_weight_share(*points, degree=1)
+    return math.nan if points is None else _exact_line_share(*points)
+
+
+def _exact_line_share(x, y):
+    """:func:`hipslip_casadi.body_weight.body_weight_share` of degree 1, in exact rational arithmetic on the
+    stored numbers (each float read as its shortest decimal): the share of decimal inputs (Table 2's one-decimal
+    % work) is then their exact share, the float nearest it, in every run, so rounding it for a report cannot
+    depend on a summation order (Table 2's k = 15 kN/m share is 20.85 exactly, a tie at the printed digit)."""
+    xs, ys = [Fraction(repr(float(v))) for v in x], [Fraction(repr(float(v))) for v in y]
+    xm, ym = sum(xs) / len(xs), sum(ys) / len(ys)
+    slope = sum((a - xm) * (b - ym) for a, b in zip(xs, ys)) / sum((a - xm) ** 2 for a in xs)
+    intercept = ym - slope * xm
+    return float(100 * (1 - intercept / ys[xs.index(100)]))
 
 
 def _reduced_weight_points(values):
@@ -385,11 +398,13 @@ def report(rows, gaits, prov, damping=None):
         "|---|---|---|---|",
     ]
     for s in SETTINGS:
-        lines.append(f"| {s} | {100.0 - ours[s]:.1f}% | {ours[s]:.1f}% | {paper[s]:.1f}% |")
+        lines.append(f"| {s} | {round_half_even(100.0 - ours[s])}% | {round_half_even(ours[s])}% | "
+                     f"{round_half_even(paper[s])}% |")
     lines += [
         "",
-        f"The paper states about 66-71% for Krel = 20-25; we find {ours['Krel=20']:.1f}% and "
-        f"{ours['Krel=25']:.1f}%. The same extrapolation of the mean metabolic cost gives {metabolic:.1f}% "
+        f"The paper states about 66-71% for Krel = 20-25; we find {round_half_even(ours['Krel=20'])}% and "
+        f"{round_half_even(ours['Krel=25'])}%. The same extrapolation of the mean metabolic cost gives "
+        f"{round_half_even(metabolic)}% "
         f"(Teunissen et al.'s own estimate, quoted in the paper: {exp_share:g} ± {exp_spread:g}%).",
         "",
         "## Nominal gait (100/100, k = 10 kN/m)",
