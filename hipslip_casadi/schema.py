@@ -978,7 +978,11 @@ define(
                                                          "the least-squares line's value at 0 % body weight "
                                                          "(Teunissen et al.'s reading)."),
     F("body_weight_share_quadratic_percent", "%", "float?", "The same from a least-squares quadratic."),
-    F("follows", "", "bool", "The model is within 2 s.e.m. of the data at every compared condition."),
+    F("rms_normalised_low", "1", "float", "Lower end of its 95% interval (propagated from the s.e.m.: "
+                                          "RMS - 1.96 / sqrt(n), at least 0; hipslip_casadi.verdicts)."),
+    F("rms_normalised_high", "1", "float", "Upper end of its 95% interval (RMS + 1.96 / sqrt(n))."),
+    F("follows", "", "str", "The verdict of hipslip_casadi.verdicts.follow_verdict: holds (the interval at or "
+                            "below 2), fails (above 2) or borderline (2 inside it)."),
     F("conclusion", "", "str", "Short name of one of the paper's conclusions."),
     F("statement", "", "str", "The conclusion as the paper states it."),
     F("true_for", "", "str", "The settings for which it holds under this normalisation and torque model."),
@@ -1075,8 +1079,9 @@ _study_table("reanalysis", "normalisation_summary.csv", "How closely each normal
              "figure, setting and torque model.",
              "figure", "setting", "torque_model", "normalisation", "rms_difference_percent",
              "largest_difference_percent", "largest_difference_condition", "within_1_sem_count",
-             "within_2_sem_count", "compared_count", "rms_normalised_difference", "slope", "metabolic_slope",
-             "body_weight_share_linear_percent", "body_weight_share_quadratic_percent", "follows")
+             "within_2_sem_count", "compared_count", "rms_normalised_difference", "rms_normalised_low",
+             "rms_normalised_high", "slope", "metabolic_slope", "body_weight_share_linear_percent",
+             "body_weight_share_quadratic_percent", "follows")
 _study_table("reanalysis", "conclusions.csv", "The paper's conclusions, re-tested under each normalisation and "
              "torque model.",
              "normalisation", "torque_model", "conclusion", "statement", "status", "true_for", "evidence")

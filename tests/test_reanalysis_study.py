@@ -28,13 +28,15 @@ def test_quadratic_share_beside_the_linear_one():
         {"100/100": 1.0})  # NaN without the four conditions
 
 
-def _rows(krel_offset, k_value):
-    """Normalisation rows whose % work is the metabolic mean + offset (Krel) or a constant (k), every normalisation."""
+def _rows(krel_offset, k_value, krel_sems=0.0):
+    """Normalisation rows whose % work is the metabolic mean + offset + krel_sems s.e.m. (Krel) or a constant (k),
+    every normalisation."""
     rows = []
     for c in paper_table():
         for s in SETTINGS:
             v = 100.0 if c["condition"] == "100/100" else (
-                c["experimental_mean"] + krel_offset if s.startswith("Krel") else k_value)
+                c["experimental_mean"] + krel_offset + krel_sems * c["experimental_sem"] if s.startswith("Krel")
+                else k_value)
             rows.append({"condition": c["condition"], "setting": s, "torque_model": "constant",
                          "metabolic_mean_percent": c["experimental_mean"], "metabolic_sem_percent": c["experimental_sem"],
                          "per_stride_percent": v, "per_second_percent": v, "per_metre_percent": v})
@@ -46,7 +48,7 @@ def test_summary_and_conclusions_on_constructed_data():
     with Krel 15 points off everywhere, the Krel conclusions fail."""
     summary = reanalysis.normalisation_summary(_rows(0.0, 95.0), ("per-stride",))
     by = {(r["figure"], r["setting"]): r for r in summary}
-    assert by[("fig3", "Krel=20")]["rms_difference_percent"] == 0.0 and by[("fig3", "Krel=20")]["follows"]
+    assert by[("fig3", "Krel=20")]["rms_difference_percent"] == 0.0 and by[("fig3", "Krel=20")]["follows"] == "holds"
     assert by[("fig3", "Krel=25")]["within_1_sem_count"] == 3
     assert by[("fig3", "Krel=20")]["body_weight_share_linear_percent"] == pytest.approx(
         body_weight_share({c["condition"]: c["experimental_mean"] for c in paper_table()}))
@@ -59,6 +61,23 @@ def test_summary_and_conclusions_on_constructed_data():
     assert conc["overall"]["status"] == "holds" and conc["overall"]["true_for"] == "Krel=20, Krel=25"
     off = reanalysis.paper_conclusions(reanalysis.normalisation_summary(_rows(15.0, 95.0), ("per-stride",)))
     assert {r["conclusion"]: r["status"] for r in off}["overall"] == "fails"
+
+
+def test_a_verdict_at_the_limit_is_borderline_and_so_is_the_conclusion_resting_on_it():
+    """Krel 2 s.e.m. above the data at every condition: RMS 2.00 against 2, its 95% interval 0.87-3.13 contains
+    the limit: the Krel verdicts are borderline, the Krel conclusions and the overall one too (the k verdicts
+    fail, as before); the evidence carries the statistic, its interval and the outcome."""
+    summary = reanalysis.normalisation_summary(_rows(0.0, 95.0, krel_sems=2.0), ("per-stride",))
+    by = {(r["figure"], r["setting"]): r for r in summary}
+    r = by[("fig4", "Krel=20")]
+    assert r["rms_normalised_difference"] == pytest.approx(2.0) and r["follows"] == "borderline"
+    assert r["rms_normalised_low"] == pytest.approx(2 - 1.96 / math.sqrt(3), abs=1e-3)
+    assert by[("fig3", "k=10kN/m")]["follows"] == "fails"
+    conc = {c["conclusion"]: c for c in reanalysis.paper_conclusions(summary)}
+    assert conc["fig4_krel"]["status"] == "borderline" and conc["fig4_krel"]["true_for"] == ""
+    assert conc["fig3_k"]["status"] == "holds"
+    assert conc["overall"]["status"] == "borderline"
+    assert "RMS 2.00 s.e.m. (95%: 0.87-3.13) against 2: borderline" in conc["fig4_krel"]["evidence"]
 
 
 def _scan(limit, reason="stability"):

@@ -4,8 +4,9 @@ the paper's conclusions survive each.
 
 Table 2's % work is work per stride; the metabolic cost is a rate. Each normalisation is compared over a
 figure's three conditions other than 100/100 (which is 100% by definition) with the measured mean and
-s.e.m.; a setting *follows* a figure's data when the RMS of (model - mean) / s.e.m. is at most
-:data:`FOLLOW_LIMIT`.
+s.e.m.; whether a setting *follows* a figure's data is the package's one rule,
+:func:`hipslip_casadi.verdicts.follow_verdict` (holds, fails or borderline: the RMS of (model - mean) / s.e.m.
+against :data:`~hipslip_casadi.verdicts.FOLLOW_LIMIT`, with the statistic's own 95% interval).
 """
 
 from __future__ import annotations
@@ -17,6 +18,16 @@ import numpy as np
 
 from hipslip_casadi.body_weight import body_weight_share as polynomial_body_weight_share
 from hipslip_casadi.calibration import NORMALISATIONS
+from hipslip_casadi.verdicts import (
+    BORDERLINE,
+    FAILS,
+    FOLLOW_LIMIT,
+    HOLDS,
+    combine_all,
+    combine_any,
+    follow_verdict,
+    round_half_even,
+)
 from hipslip_studies.teunissen2007 import (
     EXPERIMENTAL_BODY_WEIGHT_SHARE,
     FIGURES,
@@ -26,9 +37,6 @@ from hipslip_studies.teunissen2007 import (
     paper_table,
 )
 
-#: A setting *follows* the data of a figure when the RMS over its three non-reference conditions of
-#: (model - mean) / s.e.m. is at most this: on average within two standard errors of the mean.
-FOLLOW_LIMIT = 2.0
 #: The hip torque of the gaits compared: the paper's constant torque, and the optimal torque profile
 #: (``hipslip_studies.teunissen2007_optimal``), in this order in every table.
 TORQUE_MODELS = ("constant", "optimal")
@@ -91,9 +99,9 @@ def quadratic_body_weight_share(values: Mapping[str, float]) -> float:
 
 SUMMARY_COLUMNS = ["figure", "setting", "torque_model", "normalisation", "rms_difference_percent",
                    "largest_difference_percent", "largest_difference_condition", "within_1_sem_count",
-                   "within_2_sem_count", "compared_count", "rms_normalised_difference", "slope",
-                   "metabolic_slope", "body_weight_share_linear_percent", "body_weight_share_quadratic_percent",
-                   "follows"]
+                   "within_2_sem_count", "compared_count", "rms_normalised_difference", "rms_normalised_low",
+                   "rms_normalised_high", "slope", "metabolic_slope", "body_weight_share_linear_percent",
+                   "body_weight_share_quadratic_percent", "follows"]
 
 
 def slope(x, y):
@@ -106,7 +114,8 @@ def normalisation_summary(rows, normalisations=tuple(NORMALISATIONS)):
 
     Compared over the figure's three conditions other than 100/100 (100% by definition): RMS and largest
     difference (percentage points), conditions within 1 and 2 s.e.m., the RMS of the differences in
-    s.e.m. (:data:`FOLLOW_LIMIT`), the slope against the figure's x axis (% body weight for Figs 3-4,
+    s.e.m. with its 95% interval and the verdict (``follows``: holds, fails or borderline, by
+    :func:`~hipslip_casadi.verdicts.follow_verdict` against :data:`FOLLOW_LIMIT`), the slope against the figure's x axis (% body weight for Figs 3-4,
     % body mass for Fig 5, all four conditions) beside the metabolic data's, and for Fig 3 the
     body-weight shares (linear: :func:`teunissen2007.body_weight_share`; quadratic).
     """
@@ -124,20 +133,22 @@ def normalisation_summary(rows, normalisations=tuple(NORMALISATIONS)):
                     sem = {c: by[(c, setting, model)]["metabolic_sem_percent"] for c in conds}
                     d = {c: y[c] - exp[c] for c in compared}
                     z = np.array([d[c] / sem[c] for c in compared])
+                    v = follow_verdict(y, exp, sem, conds)
                     worst = max(compared, key=lambda c: abs(d[c]))
                     fig3 = fname == "fig3.png"
                     out.append({
                         "figure": fname[:-4], "setting": setting, "torque_model": model, "normalisation": n,
-                        "rms_difference_percent": float(np.sqrt(np.mean([v * v for v in d.values()]))),
+                        "rms_difference_percent": v.rms_points,
                         "largest_difference_percent": d[worst], "largest_difference_condition": worst,
                         "within_1_sem_count": int(np.sum(np.abs(z) <= 1.0)),
                         "within_2_sem_count": int(np.sum(np.abs(z) <= 2.0)), "compared_count": len(compared),
-                        "rms_normalised_difference": float(np.sqrt(np.mean(z * z))),
+                        "rms_normalised_difference": v.statistic, "rms_normalised_low": v.low,
+                        "rms_normalised_high": v.high,
                         "slope": slope(xs, [y[c] for c in conds]),
                         "metabolic_slope": slope(xs, [exp[c] for c in conds]),
                         "body_weight_share_linear_percent": body_weight_share(y) if fig3 else math.nan,
                         "body_weight_share_quadratic_percent": quadratic_body_weight_share(y) if fig3 else math.nan,
-                        "follows": bool(np.sqrt(np.mean(z * z)) <= FOLLOW_LIMIT),
+                        "follows": v.outcome,
                     })
     return out
 
@@ -159,16 +170,37 @@ CONCLUSIONS = (
 CONCLUSION_COLUMNS = ["normalisation", "torque_model", "conclusion", "statement", "status", "true_for", "evidence"]
 
 
-def _status(true_for, settings):
-    return "holds" if len(true_for) == len(settings) else "partly" if true_for else "fails"
+def _status(agree):
+    """A conclusion's status from its settings' three-valued agreement (True, False, None = borderline)."""
+    if all(a is True for a in agree):
+        return HOLDS
+    if all(a is False for a in agree):
+        return FAILS
+    return BORDERLINE if not any(a is False for a in agree) else "partly"
+
+
+def _negate(v):
+    return None if v is None else not v
+
+
+def _evidence(r):
+    """A summary row's verdict as the reports state it: statistic, interval, limit, outcome, points."""
+    return (f"RMS {r['rms_normalised_difference']:.2f} s.e.m. (95%: {r['rms_normalised_low']:.2f}-"
+            f"{r['rms_normalised_high']:.2f}) against {FOLLOW_LIMIT:g}: {r['follows']} "
+            f"({r['rms_difference_percent']:.1f} points)")
 
 
 def paper_conclusions(summary):
     """Each of the paper's conclusions, per normalisation and torque model, with the numbers behind it.
 
-    The overall conclusion ("constant Krel explains the metabolic data, constant k does not") holds when
-    some Krel setting follows the data of all three figures while neither k setting follows Fig. 3 or 4;
-    its ``true_for`` names those Krel settings.
+    A setting agrees with a conclusion when the verdict of :func:`~hipslip_casadi.verdicts.follow_verdict`
+    (holds / fails) is what the conclusion says; a borderline verdict neither agrees nor disagrees. A
+    conclusion *holds* when every setting it names agrees, *fails* when every one disagrees, is
+    *borderline* when none disagrees but some are borderline, and holds *partly* otherwise; ``true_for``
+    names the settings that agree. The overall conclusion ("constant Krel explains the metabolic data,
+    constant k does not") holds when some Krel setting follows the data of all three figures while neither k
+    setting follows Fig. 3 or 4, fails when that is excluded, and is borderline otherwise (three-valued logic
+    over the verdicts); its ``true_for`` names the Krel settings that follow all three.
     """
     by = {(r["figure"], r["setting"], r["torque_model"], r["normalisation"]): r for r in summary}
     out = []
@@ -177,29 +209,32 @@ def paper_conclusions(summary):
     lo, hi = EXPERIMENTAL_BODY_WEIGHT_SHARE[0] - EXPERIMENTAL_BODY_WEIGHT_SHARE[1], sum(EXPERIMENTAL_BODY_WEIGHT_SHARE)
     for n, model in combos:
         def follows(fig, s):
-            return by[(fig, s, model, n)]["follows"]
+            return {HOLDS: True, FAILS: False}.get(by[(fig, s, model, n)]["follows"])
 
         for key, statement, fig, settings, expect in CONCLUSIONS:
-            true_for = [s for s in settings if follows(fig, s) == expect]
+            agree = [follows(fig, s) if expect else _negate(follows(fig, s)) for s in settings]
             out.append({"normalisation": n, "torque_model": model, "conclusion": key, "statement": statement,
-                        "status": _status(true_for, settings), "true_for": ", ".join(true_for),
-                        "evidence": "; ".join(f"{s}: RMS {by[(fig, s, model, n)]['rms_normalised_difference']:.1f} "
-                                              f"s.e.m. ({by[(fig, s, model, n)]['rms_difference_percent']:.1f} points)"
-                                              for s in settings)})
+                        "status": _status(agree), "true_for": ", ".join(s for s, a in zip(settings, agree) if a),
+                        "evidence": "; ".join(f"{s}: {_evidence(by[(fig, s, model, n)])}" for s in settings)})
         shares = {s: by[("fig3", s, model, n)]["body_weight_share_linear_percent"] for s in KREL_SETTINGS}
-        true_for = [s for s, v in shares.items() if lo <= v <= hi]
+        agree = [lo <= v <= hi for v in shares.values()]
         out.append({"normalisation": n, "torque_model": model, "conclusion": "share",
                     "statement": f"§4.2: the body-weight share with constant Krel (paper: 66-71%) lies within "
                                  f"Teunissen et al.'s {EXPERIMENTAL_BODY_WEIGHT_SHARE[0]:g} ± "
                                  f"{EXPERIMENTAL_BODY_WEIGHT_SHARE[1]:g}%",
-                    "status": _status(true_for, KREL_SETTINGS), "true_for": ", ".join(true_for),
-                    "evidence": "; ".join(f"{s}: {v:.1f}%" for s, v in shares.items())})
-        k_fail = all(not follows(f, s) for f in ("fig3", "fig4") for s in K_SETTINGS)
-        krel_ok = [s for s in KREL_SETTINGS if all(follows(f, s) for f in ("fig3", "fig4", "fig5"))]
+                    "status": _status(agree), "true_for": ", ".join(s for s, a in zip(shares, agree) if a),
+                    "evidence": "; ".join(f"{s}: {round_half_even(v)}%" for s, v in shares.items())})
+        k_fail = combine_all([_negate(follows(f, s)) for f in ("fig3", "fig4") for s in K_SETTINGS])
+        krel = {s: combine_all([follows(f, s) for f in ("fig3", "fig4", "fig5")]) for s in KREL_SETTINGS}
+        overall = combine_all([k_fail, combine_any(list(krel.values()))])
+        krel_ok = [s for s, v in krel.items() if v]
+        maybe = [s for s, v in krel.items() if v is None]
+        k_text = {True: "both k settings fail Figs 3-4", False: "a k setting follows Fig. 3 or 4",
+                  None: "the k settings' verdicts on Figs 3-4 include a borderline one"}[k_fail]
         out.append({"normalisation": n, "torque_model": model, "conclusion": "overall",
                     "statement": "The conclusion: constant Krel explains the metabolic data (Figs 3-5), "
                                  "constant k does not",
-                    "status": "holds" if k_fail and krel_ok else "fails", "true_for": ", ".join(krel_ok),
-                    "evidence": f"Krel settings following Figs 3-5: {', '.join(krel_ok) or 'none'}; both k settings "
-                                f"{'fail' if k_fail else 'do not both fail'} Figs 3-4"})
+                    "status": {True: HOLDS, False: FAILS, None: BORDERLINE}[overall], "true_for": ", ".join(krel_ok),
+                    "evidence": f"Krel settings following Figs 3-5: {', '.join(krel_ok) or 'none'}"
+                                + (f" (borderline: {', '.join(maybe)})" if maybe else "") + f"; {k_text}"})
     return out

@@ -26,12 +26,25 @@ from hipslip_studies.teunissen2007 import (
 from .calibration import best
 from .config import Results
 from .mechanics import NO_CHANGE_PERCENT, SUBSTANTIALLY
-from .normalisation import FOLLOW_LIMIT, KREL_SETTINGS, TORQUE_MODELS, quadratic_body_weight_share
+from hipslip_casadi.verdicts import FOLLOW_LIMIT, Z95, round_half_even
+
+from .normalisation import KREL_SETTINGS, TORQUE_MODELS, quadratic_body_weight_share
 from .report_calibration import bands_section, calibration_section
 
 
 def _yes(b):
     return "yes" if b else "**no**"
+
+
+def _outcome(o):
+    """A verdict's outcome as the tables show it (holds plain, the others in bold)."""
+    return o if o == "holds" else f"**{o}**"
+
+
+def _overall(o):
+    """The overall conclusion's status as a sentence."""
+    return {"holds": f"survives, for {o['true_for']}", "fails": "**does not survive**",
+            "borderline": "**is borderline** (a verdict it rests on is borderline)"}[o["status"]]
 
 
 def _normalisation_section(res: Results) -> List[str]:
@@ -40,8 +53,13 @@ def _normalisation_section(res: Results) -> List[str]:
              "Table 2's % positive work is work **per stride** relative to 100/100; the metabolic cost is a "
              "**rate** (net metabolic power). Per second the work is divided by the stride time, per metre by the "
              "step length. Compared over each figure's three conditions other than 100/100 (which is 100% by "
-             f"definition): the data are {METABOLIC_UNCERTAINTY}. A setting *follows* a figure's data when the RMS "
-             f"of (model − mean) / s.e.m. is at most {FOLLOW_LIMIT:g}.", ""]
+             f"definition): the data are {METABOLIC_UNCERTAINTY}. Whether a setting *follows* a figure's data is the "
+             "package's one rule (`hipslip_casadi.verdicts.follow_verdict`, which the optimal-torque study uses "
+             "too): the statistic is the RMS of (model − mean) / s.e.m. over the informative conditions; its "
+             f"95% interval, propagated from the s.e.m. of the means, is RMS ± {Z95:.2f} / √n (± "
+             f"{Z95 / 3 ** 0.5:.2f} for a figure's three conditions); the verdict *holds* when the whole interval "
+             f"is at or below {FOLLOW_LIMIT:g}, *fails* when it is above, and is *borderline* when {FOLLOW_LIMIT:g} "
+             "lies inside it (the data cannot tell).", ""]
     st = [r for r in res.norm_rows if r["torque_model"] == "constant" and r["setting"] == "k=10kN/m"]
     t = {r["condition"]: r["stride_time"] for r in st}
     lines += [f"Stride time, k = 10 kN/m: {t['100/100']:.3f} s at 100/100, {t['100/25']:.3f} s at 100/25 "
@@ -51,15 +69,16 @@ def _normalisation_section(res: Results) -> List[str]:
         lines += [f"Per metre equals per second here (largest difference {d:.1e} points): every gait runs at "
                   f"{SPEED:g} m/s, so the step length is {SPEED:g} m/s times the stride time.", ""]
     lines += ["| figure | setting | torque | normalisation | RMS diff. (points) | largest diff. (points) | within "
-              "1 / 2 s.e.m. | RMS in s.e.m. | follows | slope (model / data) | BW share linear / quadratic |",
+              "1 / 2 s.e.m. | RMS in s.e.m. (95%) | follows | slope (model / data) | BW share linear / quadratic |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sm:
-        share = (f"{r['body_weight_share_linear_percent']:.1f}% / {r['body_weight_share_quadratic_percent']:.1f}%"
-                 if r["figure"] == "fig3" else "")
+        share = (f"{round_half_even(r['body_weight_share_linear_percent'])}% / "
+                 f"{round_half_even(r['body_weight_share_quadratic_percent'])}%" if r["figure"] == "fig3" else "")
         lines.append(f"| {r['figure']} | {r['setting']} | {r['torque_model']} | {r['normalisation']} | "
                      f"{r['rms_difference_percent']:.1f} | {r['largest_difference_percent']:+.1f} "
                      f"({r['largest_difference_condition']}) | {r['within_1_sem_count']} / {r['within_2_sem_count']} "
-                     f"of {r['compared_count']} | {r['rms_normalised_difference']:.1f} | {_yes(r['follows'])} | "
+                     f"of {r['compared_count']} | {r['rms_normalised_difference']:.2f} ({r['rms_normalised_low']:.2f}-"
+                     f"{r['rms_normalised_high']:.2f}) | {_outcome(r['follows'])} | "
                      f"{r['slope']:.3f} / {r['metabolic_slope']:.3f} | {share} |")
     exp_slope = next(r["metabolic_slope"] for r in sm if r["figure"] == "fig3")
     lines += ["", f"Slope against % body weight (Fig. 3): the metabolic means give {exp_slope:.3f} %/%BW, "
@@ -70,9 +89,12 @@ def _normalisation_section(res: Results) -> List[str]:
         lines.append(f"- {n}: " + ", ".join(f"{r['setting']} {r['slope']:.3f} ({r['slope'] / REGRESSION_SLOPE:.2f} "
                                              f"x {REGRESSION_SLOPE:g})" for r in f3) + ".")
     lines += ["", "### Which of the paper's conclusions survive", "",
-              "A conclusion *holds* when it is true of every setting it names, *partly* when of some, *fails* when "
-              "of none. The overall conclusion holds when some Krel setting follows all three figures while "
-              "neither k setting follows Fig. 3 or 4.", "",
+              "A setting agrees with a conclusion when its verdict (above) is what the conclusion says; a "
+              "borderline verdict neither agrees nor disagrees. A conclusion *holds* when every setting it names "
+              "agrees, *fails* when every one disagrees, is *borderline* when none disagrees but some are "
+              "borderline, and holds *partly* otherwise. The overall conclusion holds when some Krel setting "
+              "follows all three figures while neither k setting follows Fig. 3 or 4, fails when the verdicts "
+              "exclude that, and is borderline otherwise.", "",
               "| normalisation | torque | conclusion | status | true for | numbers |", "|---|---|---|---|---|---|"]
     for c in res.conclusions:
         status = c["status"] if c["status"] == "holds" else f"**{c['status']}**"
@@ -84,11 +106,11 @@ def _normalisation_section(res: Results) -> List[str]:
             cs = {c["conclusion"]: c for c in res.conclusions if c["normalisation"] == n and c["torque_model"] == model}
             part = {st: [c["statement"].split(":")[0] + (f" ({c['true_for']})" if st == "partly" else "")
                          for k, c in cs.items() if c["status"] == st and k != "overall"]
-                    for st in ("holds", "partly", "fails")}
+                    for st in ("holds", "partly", "borderline", "fails")}
             o = cs["overall"]
-            lines.append(f"- **{n}, {model} torque**: the overall conclusion "
-                         + (f"survives, for {o['true_for']}" if o["status"] == "holds" else "**does not survive**")
+            lines.append(f"- **{n}, {model} torque**: the overall conclusion {_overall(o)}"
                          + f" (holds: {', '.join(part['holds']) or 'none'}; partly: {', '.join(part['partly']) or 'none'}"
+                         f"; borderline: {', '.join(part['borderline']) or 'none'}"
                          f"; fails: {', '.join(part['fails']) or 'none'}).")
     lines.append("")
     return lines
@@ -108,13 +130,13 @@ def _low_section(res: Results) -> List[str]:
               "solved, extended to 0% | linear | quadratic |", "|---|---|---|---|---|---|---|---|"]
     for r in res.low_summary:
         lines.append(f"| {r['setting']} | {r['normalisation']} | {r['lowest_body_weight_percent']:g}% | "
-                     f"{r['at_lowest_percent']:.1f}% | {r['body_weight_share_solved_percent']:.1f}% | "
-                     f"{r['body_weight_share_solved_extended_percent']:.1f}% | "
-                     f"{r['body_weight_share_linear_percent']:.1f}% | {r['body_weight_share_quadratic_percent']:.1f}% |")
+                     f"{r['at_lowest_percent']:.1f}% | {round_half_even(r['body_weight_share_solved_percent'])}% | "
+                     f"{round_half_even(r['body_weight_share_solved_extended_percent'])}% | "
+                     f"{round_half_even(r['body_weight_share_linear_percent'])}% | {round_half_even(r['body_weight_share_quadratic_percent'])}% |")
     met = {c["condition"]: c["experimental_mean"] for c in paper_table()}
     flight = max(r["flight_time"] for r in res.low_rows)
-    lines += ["", f"The metabolic means give {body_weight_share(met):.1f}% (linear) and "
-              f"{quadratic_body_weight_share(met):.1f}% (quadratic); Teunissen et al. quote "
+    lines += ["", f"The metabolic means give {round_half_even(body_weight_share(met))}% (linear) and "
+              f"{round_half_even(quadratic_body_weight_share(met))}% (quadratic); Teunissen et al. quote "
               f"{EXPERIMENTAL_BODY_WEIGHT_SHARE[0]:g} ± {EXPERIMENTAL_BODY_WEIGHT_SHARE[1]:g}% (the paper does not say "
               f"what the ± is). At the lowest body weights the flights last up to {flight:.1f} s: a gait of the "
               "model, not of a runner.", ""]
@@ -161,9 +183,7 @@ def _summary_section(res: Results) -> List[str]:
         f3 = [r for r in res.summary if r["figure"] == "fig3" and r["normalisation"] == n
               and r["torque_model"] == "constant"]
         rms = {r["setting"]: r["rms_difference_percent"] for r in f3}
-        verdict = "the paper's conclusion " + "; ".join(
-            f"with {m} torque " + (f"survives, for {o[m]['true_for']}" if o[m]["status"] == "holds"
-                                   else "**does not survive**") for m in models)
+        verdict = "the paper's conclusion " + "; ".join(f"with {m} torque {_overall(o[m])}" for m in models)
         krel_fit = next((best(f) for f in res.fits if f.normalisation == n and f.label == "Krel" and f.start == 0), None)
         k_fit = next((best(f) for f in res.fits if f.normalisation == n and f.label == "k" and f.start == 0), None)
         fit_text = ""
@@ -175,7 +195,7 @@ def _summary_section(res: Results) -> List[str]:
     share = [r for r in res.low_summary if r["normalisation"] == "per-stride" and r["setting"] in KREL_SETTINGS]
     if share:
         def shares(key):
-            return " / ".join(f"{r[key]:.1f}%" for r in share)
+            return " / ".join(f"{round_half_even(r[key])}%" for r in share)
 
         lines.append(f"- Body-weight share per stride, {' / '.join(r['setting'] for r in share)}: "
                      f"{shares('body_weight_share_solved_percent')} from the curve solved down to "
