@@ -1046,6 +1046,15 @@ define(
                                                   "(percentage points)."),
     F("sampled_sd_percent", "%", "float", "Standard deviation of the sampled predictions (percentage points)."),
     F("ratio", "1", "float", "sampled_half_width_percent / linearised_sd_percent."),
+    F("ratio_low", "1", "float", "Lower end of the ratio's bootstrap 95% interval over the draws."),
+    F("ratio_high", "1", "float", "Upper end of the ratio's bootstrap 95% interval over the draws."),
+    F("linear_draws_ratio", "1", "float", "The same ratio of the same draws pushed through the linear model "
+                                          "(its departure from 1 is sampling noise alone)."),
+    F("linear_draws_ratio_low", "1", "float", "Lower end of its bootstrap 95% interval."),
+    F("linear_draws_ratio_high", "1", "float", "Upper end of its bootstrap 95% interval."),
+    F("paired_ratio", "1", "float", "Solved over linear-model half-width of the same draws (1: no curvature)."),
+    F("paired_ratio_low", "1", "float", "Lower end of its bootstrap 95% interval."),
+    F("paired_ratio_high", "1", "float", "Upper end of its bootstrap 95% interval."),
     F("linear_step_percent", "%", "float", "The linearised change of the prediction one standard deviation along "
                                            "the dominant direction (percentage points)."),
     F("minus_one_sd_percent", "%", "float", "The re-solved change one standard deviation down that direction."),
@@ -1141,8 +1150,9 @@ _study_table("reanalysis", "bands.csv", "The calibrated predictions with their u
              "spread_sd_percent", "metabolic_mean_percent", "metabolic_sem_percent")
 _study_table("reanalysis", "band_check.csv", "The linearised bands checked against re-solved samples.",
              "normalisation", "source", "condition", "linearised_sd_percent", "sampled_half_width_percent",
-             "sampled_sd_percent", "ratio", "linear_step_percent", "minus_one_sd_percent", "plus_one_sd_percent",
-             "samples")
+             "sampled_sd_percent", "ratio", "ratio_low", "ratio_high", "linear_draws_ratio", "linear_draws_ratio_low",
+             "linear_draws_ratio_high", "paired_ratio", "paired_ratio_low", "paired_ratio_high",
+             "linear_step_percent", "minus_one_sd_percent", "plus_one_sd_percent", "samples")
 register(Schema(
     "calibration_point", "calibration.points", "One target point against the fitted model.",
     use("condition", "quantity", "value_percent", "uncertainty_percent", "prediction_percent",

@@ -25,9 +25,17 @@ from matplotlib.patches import Patch
 
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import PRINT_WIDTH, setting_label, setting_style, styled
-from hipslip_casadi.optimal_control import OptimalGaitProblem, OptimumLiftoffError, solve_optimal_gait
+from hipslip_casadi.optimal_control import (
+    OptimalGaitProblem,
+    OptimizerOptions,
+    OptimumLiftoffError,
+    simulate_stride,
+    solve_optimal_gait,
+)
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
+from hipslip_casadi.verdicts import FOLLOW_LIMIT, Z95, round_half_even
 from hipslip_studies import teunissen2007
+from hipslip_studies.reanalysis.normalisation import normalisation_summary, paper_conclusions
 from hipslip_studies.teunissen2007 import SETTINGS, SPEED, cases, paper_table
 
 INTERVALS = 40
@@ -66,6 +74,45 @@ def _active_fraction(opt):
     """Share of stance time with |tau| within 0.1% of the bound."""
     tau = np.abs(np.asarray(opt.torque_profile.torque))
     return float(np.mean(tau >= 0.999 * opt.problem.torque_bound))
+
+
+def force_noise(opt, options=None):
+    """The largest change of F_y (N) that the solver's tolerance can produce: the torque of an optimum is
+    determined to about sqrt(IPOPT's tol) of its scale (the bound; an objective converged to tol leaves the
+    variables uncertain by its square root), and a torque change dtau moves F_y by at most dtau / l (the
+    leg's tangential force), l >= the shortest leg in stance (bounded below by half the rest length).
+    Far above the re-simulation's own noise (CVODES at 1e-12 relative)."""
+    options = OptimizerOptions() if options is None else options
+    return math.sqrt(options.tolerance) * opt.problem.torque_bound / (0.5 * opt.parameters.leg_length)
+
+
+def stance_force_minima(opt, noise):
+    """The local minima of F_y strictly inside stance (N) that exceed the solver's noise: the optimum
+    re-simulated interval by interval (:func:`~hipslip_casadi.optimal_control.simulate_stride`, liftoff at
+    the first zero of eq (11)); a minimum of the fine grid counts when its prominence (the smaller rise to
+    the highest point on either side before the force falls below it again, touchdown and liftoff being
+    the lowest) exceeds ``noise`` (:func:`force_noise`). A torque step of IPOPT's noise on a falling force
+    makes a step of that size, which the re-simulation's jump rule reads as a minimum; it does not count here.
+
+    Returns
+    -------
+    list of (float, float)
+        (F_y at the minimum, its prominence), N, in stance order.
+    """
+    sim = simulate_stride(opt.parameters, opt.torque_profile, opt.touchdown_velocity)
+    F = np.asarray(sim["F_y"], float)
+    out = []
+    for i in range(1, len(F) - 1):
+        if not (F[i] <= F[i - 1] and F[i] <= F[i + 1] and (F[i] < F[i - 1] or F[i] < F[i + 1])):
+            continue
+        rise = []
+        for side in (F[i - 1::-1], F[i + 1:]):
+            lower = np.flatnonzero(side < F[i])
+            seg = side[:lower[0]] if lower.size else side
+            rise.append(float(seg.max()) - float(F[i]))
+        if min(rise) > noise:
+            out.append((float(F[i]), min(rise)))
+    return out
 
 
 def solve_all(options=None, progress=None):
@@ -185,8 +232,25 @@ def profiles_figure(optimal, gaits):
 
 
 def _rms(rows, setting, key):
-    d = [r[key] - r["experimental_metabolic_mean"] for r in rows if r["setting"] == setting]
+    """RMS of % work minus % metabolic cost over the informative conditions (100/100 is 100% in both by
+    definition and is left out, as in :func:`hipslip_casadi.verdicts.follow_verdict`)."""
+    d = [r[key] - r["experimental_metabolic_mean"] for r in rows if r["setting"] == setting
+         and r["condition"] != "100/100"]
     return float(np.sqrt(np.mean(np.square(d))))
+
+
+def verdict_rows(rows):
+    """The table's % work as rows of the re-analysis' normalisation table (per stride, both torque models),
+    so that its summary and the paper's conclusions come from the same functions and the same rule
+    (:func:`hipslip_studies.reanalysis.normalisation.normalisation_summary`, ``paper_conclusions``)."""
+    out = []
+    for r in rows:
+        for model in ("constant", "optimal"):
+            out.append({"condition": r["condition"], "setting": r["setting"], "torque_model": model,
+                        "metabolic_mean_percent": r["experimental_metabolic_mean"],
+                        "metabolic_sem_percent": r["experimental_metabolic_sem"],
+                        "per_stride_percent": r[f"percent_positive_work_{model}"]})
+    return out
 
 
 def _zero_weight(rows, setting, key):
@@ -227,7 +291,39 @@ def mesh_rows(params, gait, options):
     return out
 
 
-def report(rows, mesh, sens, prov):
+def _status_phrase(status):
+    return "is borderline" if status == "borderline" else status
+
+
+def _minima_sentence(rows, minima):
+    """The count of stance-force minima above the solver's noise (:func:`stance_force_minima`), beside the
+    re-simulation's jump rule (``min_vertical_force``), with the cases the rule counts and this does not."""
+    noise = {k: n for k, (n, _) in minima.items()}
+    real = {k: [(f, p) for f, p in ms if p > noise[k]] for k, (_, ms) in minima.items()}
+    rejected = [p for k, (_, ms) in minima.items() for f, p in ms if p <= noise[k]]
+    counted = [p for ms in real.values() for _, p in ms]
+    by = {(r["condition"], r["setting"]): r for r in rows}
+    jump = [k for k, r in by.items() if r["min_vertical_force"] == r["min_vertical_force"]]
+    lowest = min(((f / (by[k]["mass"] * by[k]["gravity"]), k) for k, ms in real.items() for f, _ in ms),
+                 default=(math.nan, None))
+    only_jump = [k for k in jump if not real[k]]
+    named = ", ".join(f"{c} {s} ({by[(c, s)]['min_vertical_force']:.4g} N)" for c, s in only_jump)
+    return (f"In {sum(bool(v) for v in real.values())} of {len(rows)} optima the vertical force has a local minimum "
+            "inside stance that stands out of the solver's noise (re-simulated interval by interval, its rise to "
+            f"either side larger than {max(noise.values()):.2g} N: sqrt(IPOPT tol) x the torque bound / (l0 / 2), the "
+            "force a torque change at the optimum's precision can make); the lowest is "
+            f"{lowest[0]:.4g} body weights"
+            + (f" ({lowest[1][0]} {lowest[1][1]})" if lowest[1] else "")
+            + f". The counted minima rise by at least {min(counted, default=math.nan):.2g} N, the node steps left out "
+            f"by at most {max(rejected, default=math.nan):.2g} N. The re-simulation's jump rule "
+            f"(`min_vertical_force` in `table.csv`) counts {len(jump)}: in "
+            f"{len(only_jump)} of them ({named or 'none'}) its minimum is a step of the torque's node-to-node noise "
+            "on a falling force, and the force is monotone from its peak to liftoff.")
+
+
+def report(rows, mesh, sens, prov, minima=None):
+    """The report. ``minima``: {case key: (force noise N, [(F_y, prominence) of every local minimum])}, from
+    :func:`force_noise` and :func:`stance_force_minima` with no threshold; None: the jump rule's count only."""
     nominal = next(r for r in rows if r["condition"] == "100/100" and r["setting"] == "k=10kN/m")
     savings = [r["work_saving_percent"] for r in rows]
     dips = [r["min_vertical_force"] / (r["mass"] * r["gravity"]) for r in rows if r["min_vertical_force"] == r["min_vertical_force"]]
@@ -251,9 +347,12 @@ def report(rows, mesh, sens, prov):
         f"{max(r['liftoff_time_error'] for r in rows):.1e} s (required <= 1e-7 s). At the located liftoff: largest "
         f"periodicity error {max(r['periodicity_error'] for r in rows):.1e} m/s, speed error "
         f"{max(r['speed_error'] for r in rows):.1e} m/s, liftoff force {max(r['liftoff_force_error'] for r in rows):.1e} "
-        f"body weights (all required <= 1e-7). In {len(dips)} of {len(rows)} optima the vertical force has a local "
-        f"minimum inside stance; the lowest is {min(dips, default=math.nan):.5g} body weights (the NLP imposes "
-        f">= {FORCE_MARGIN:g} at its check points; between them the force can be slightly lower).",
+        f"body weights (all required <= 1e-7). "
+        + (_minima_sentence(rows, minima) if minima is not None else
+           f"In {len(dips)} of {len(rows)} optima the vertical force has a local minimum inside stance by the "
+           f"re-simulation's jump rule; the lowest is {min(dips, default=math.nan):.5g} body weights.")
+        + f" (The NLP imposes F_y >= {FORCE_MARGIN:g} body weights at its check points; between them the force can "
+        "be slightly lower.)",
         f"- Re-simulated vs NLP positive work: largest difference "
         f"{max(abs(r['optimal_positive_work'] - r['optimal_nlp_positive_work']) for r in rows):.2e} J.",
         f"- Optimal <= constant-torque positive work in every case: "
@@ -295,31 +394,48 @@ def report(rows, mesh, sens, prov):
         "## Does constant Krel still explain the metabolic trends?",
         "",
         "RMS difference between % positive work (relative to 100/100 of the same setting and torque model) and "
-        "the % metabolic cost of Teunissen et al. over the 10 conditions, and the share of positive work for "
-        "supporting body weight (linear fit over 100/25-100/100 extrapolated to 0% body weight; the experiment "
-        "gives 73.8 ± 6.1%):",
+        "the % metabolic cost of Teunissen et al. over the 9 informative conditions (100/100 is 100% in both by "
+        "definition), the verdict per figure by the package's one rule (`hipslip_casadi.verdicts.follow_verdict`, "
+        "the re-analysis' too: RMS of (model − mean) / s.e.m. over the figure's three informative conditions, "
+        f"its 95% interval ± {Z95 / math.sqrt(3):.2f}, holds / fails / borderline against {FOLLOW_LIMIT:g}), and the "
+        "share of positive work for supporting body weight (linear fit over 100/25-100/100 extrapolated to 0% "
+        "body weight; the experiment gives 73.8 ± 6.1%):",
         "",
-        "| setting | RMS constant torque (points) | RMS optimal torque (points) | BW share constant | BW share optimal |",
-        "|---|---|---|---|---|",
+        "| setting | RMS constant torque (points) | RMS optimal torque (points) | Figs 3 / 4 / 5, constant torque | "
+        "Figs 3 / 4 / 5, optimal torque | BW share constant | BW share optimal |",
+        "|---|---|---|---|---|---|---|",
     ]
-    verdict = {}
+    summary = normalisation_summary(verdict_rows(rows), ("per-stride",))
+    by = {(v["figure"], v["setting"], v["torque_model"]): v for v in summary}
+
+    def figs(s, model):
+        return " / ".join(f"{by[(f, s, model)]['follows']} ({by[(f, s, model)]['rms_normalised_difference']:.2f})"
+                          for f in ("fig3", "fig4", "fig5"))
+
     for s in SETTINGS:
         rc, ro = _rms(rows, s, "percent_positive_work_constant"), _rms(rows, s, "percent_positive_work_optimal")
         bc, bo = _zero_weight(rows, s, "percent_positive_work_constant"), _zero_weight(rows, s, "percent_positive_work_optimal")
-        verdict[s] = (rc, ro, bc, bo)
-        lines.append(f"| {s} | {rc:.1f} | {ro:.1f} | {bc:.1f}% | {bo:.1f}% |")
-    k_opt = max(verdict[s][1] for s in SETTINGS if s.startswith("k="))
-    krel_opt = max(verdict[s][1] for s in SETTINGS if s.startswith("Krel"))
-    holds = krel_opt < min(verdict[s][1] for s in SETTINGS if s.startswith("k="))
+        lines.append(f"| {s} | {rc:.1f} | {ro:.1f} | {figs(s, 'constant')} | {figs(s, 'optimal')} | "
+                     f"{round_half_even(bc)}% | {round_half_even(bo)}% |")
+    conclusions = paper_conclusions(summary)
+    lines += ["", "The paper's conclusions (section 4.3 asks whether they survive the optimal torque), each with the "
+              "verdicts it rests on:", ""]
+    for model in ("constant", "optimal"):
+        for c in conclusions:
+            if c["torque_model"] == model and c["conclusion"] != "share":
+                lines.append(f"- {model} torque, {c['statement']}: **{c['status']}**"
+                             + (f" (true for {c['true_for']})" if c["true_for"] and c["status"] != "holds" else "")
+                             + f". {c['evidence']}.")
+    overall = {c["torque_model"]: c for c in conclusions if c["conclusion"] == "overall"}
+    o = overall["optimal"]
+    answer = {"holds": "**Yes.**", "fails": "**No.**", "borderline": "**Borderline.**"}[o["status"]]
     lines += [
         "",
-        ("**Yes.** " if holds else "**No.** ") +
-        f"Under the optimal torque the constant-Krel settings follow the metabolic data "
-        f"(RMS at most {krel_opt:.1f} points) {'far better than' if holds else 'no better than'} the "
-        f"constant-k settings (RMS up to {k_opt:.1f} points), as with the constant torque: the trends come from "
-        "how the leg stiffness scales with body weight, not from the torque model, which is what the paper's "
-        "section 4.3 says. The optimal torque lowers the work in every condition by a similar fraction, so the "
-        "% changes move little (figures `fig3.png`-`fig5.png`, both torque models).",
+        f"{answer} Under the optimal torque the overall conclusion {_status_phrase(o['status'])} (with the constant "
+        f"torque it {_status_phrase(overall['constant']['status'])}); {o['evidence']}. The optimal torque lowers the work in every condition "
+        "by a similar fraction, so the % changes move little (figures `fig3.png`-`fig5.png`, both torque models). "
+        "The re-analysis (`results/reanalysis/report.md`, per stride) states the same verdicts: both are drawn from "
+        "these numbers by the same functions.",
         "",
         "## Mesh convergence of the nominal optimum (100/100, k = 10 kN/m)",
         "",
@@ -409,5 +525,6 @@ def run(out_dir="results/teunissen2007-optimal", *, options=None, progress=None,
     for name, fig in figures(rows).items():
         files[name] = figure_png_bytes(fig)
     files["profiles.png"] = figure_png_bytes(profiles_figure(optimal, gaits))
-    files["report.md"] = report(rows, mesh, sens, provenance(command))
+    minima = {k: (force_noise(o, options), stance_force_minima(o, 0.0)) for k, o in optimal.items()}
+    files["report.md"] = report(rows, mesh, sens, provenance(command), minima)
     return write_files(out_dir, files)

@@ -9,6 +9,7 @@ import pytest
 
 import hipslip_casadi.backends.cvodes as gait_solver
 from hipslip_casadi import NonConvergenceError
+from hipslip_casadi.verdicts import round_half_even
 from hipslip_studies import teunissen2007
 
 
@@ -88,11 +89,14 @@ def test_report_gives_deviations_and_extrapolation(study_dir, rows):
     # paper section 4.2: supporting body weight is about 66-71% of the positive work for Krel 20-25
     assert 64.0 < ours["Krel=20"] < 69.0
     assert 69.0 < ours["Krel=25"] < 74.0
-    for s in teunissen2007.SETTINGS:  # the table quotes the function's output
-        assert f"| {s} | {100 - ours[s]:.1f}% | {ours[s]:.1f}% | {paper[s]:.1f}% |" in text
-    assert f"we find {ours['Krel=20']:.1f}% and {ours['Krel=25']:.1f}%" in text
+    r1 = round_half_even
+    for s in teunissen2007.SETTINGS:  # the table quotes the function's output, rounded once, half-even
+        assert f"| {s} | {r1(100 - ours[s])}% | {r1(ours[s])}% | {r1(paper[s])}% |" in text
+    # Table 2's own k = 15 share is 20.85 exactly: a tie at the printed digit, half-even 20.8 in every run
+    assert paper["k=15kN/m"] == 20.85 and "| 20.8% |\n| Krel=20" in text
+    assert f"we find {r1(ours['Krel=20'])}% and {r1(ours['Krel=25'])}%" in text
     metabolic = teunissen2007.body_weight_share({r["condition"]: r["experimental_metabolic_mean"] for r in data})
-    assert f"mean metabolic cost gives {metabolic:.1f}%" in text
+    assert f"mean metabolic cost gives {r1(metabolic)}%" in text
     md = (study_dir / "table2.md").read_text()
     assert md.count("\n| 1") == 10  # ten condition rows
 

@@ -120,6 +120,9 @@ def compute(config: Config = Config(), *, options=None, progress=None) -> Result
     res.band_rows, res.band_checks, res.band_fits = run_bands(fits, config, options)
     if config.synthetic_check:
         res.synthetic = synthetic_check(options)
+    if optimal:  # the optima's stance-force minima above the solver's noise (the closing note counts them)
+        res.force_minima = {k: (teunissen2007_optimal.force_noise(o), teunissen2007_optimal.stance_force_minima(
+            o, teunissen2007_optimal.force_noise(o))) for k, o in optimal.items()}
     return res
 
 

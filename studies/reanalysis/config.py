@@ -29,7 +29,7 @@ class Config:
     fits: Tuple[Tuple[str, Tuple[str, ...]], ...] = FITS
     starts: int = 2
     profile_points: int = 15
-    band_samples: int = 48
+    band_samples: int = 500
     low_body_weights: Tuple[float, ...] = LOW_BODY_WEIGHTS
     mechanics_fits: bool = True
     synthetic_check: bool = True
@@ -62,3 +62,4 @@ class Results:
     band_checks: list = field(default_factory=list)
     band_fits: dict = field(default_factory=dict)
     synthetic: Optional[tuple] = None
+    force_minima: dict = field(default_factory=dict)

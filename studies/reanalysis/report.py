@@ -214,6 +214,57 @@ def _summary_section(res: Results) -> List[str]:
     return lines
 
 
+def _closing_note(res: Results) -> List[str]:
+    """What became of each finding of the statistical review (issue 21), with this run's numbers."""
+    by = {(r["figure"], r["setting"], r["torque_model"], r["normalisation"]): r for r in res.summary}
+    lines = ["## Closing note: the statistical review's findings", ""]
+    if res.band_checks:
+        ok = [c for c in res.band_checks if c["paired_ratio"] == c["paired_ratio"]]
+        if ok:
+            lines.append(f"- *Bands*: sampled 68% half-widths of 1.16-1.26 times the linearised s.d. from 48 draws were "
+                         "read as curvature. Now "
+                         f"{res.config.band_samples} draws, each ratio with its bootstrap 95% interval, the same draws "
+                         f"through the linear model beside them (ratios {min(c['linear_draws_ratio'] for c in ok):.2f}-"
+                         f"{max(c['linear_draws_ratio'] for c in ok):.2f}) and the paired ratio solved / linear "
+                         f"({min(c['paired_ratio'] for c in ok):.2f}-{max(c['paired_ratio'] for c in ok):.2f}); "
+                         "section 5 says what their intervals support.")
+    lines.append("- *An assumption without a source*: the 20% stiffness spread has none at hand; section 5 says so "
+                 "and shows the band at 10 / 20 / 30%; the speed held and the search box are sourced or stated as "
+                 "ours there.")
+    key = ("fig4", "Krel=20", "optimal", "per-stride")
+    if key in by:
+        r = by[key]
+        lines.append(f"- *Borderline verdicts stated as verdicts*: \"Fig. 4B holds with optimal torque\" rested on RMS "
+                     f"{r['rms_normalised_difference']:.4f} s.e.m. against 2. Every verdict is now "
+                     "`hipslip_casadi.verdicts.follow_verdict`, with the statistic's 95% interval "
+                     f"({r['rms_normalised_low']:.2f}-{r['rms_normalised_high']:.2f} here): {r['follows']}.")
+    key = ("fig3", "Krel=20", "optimal", "per-stride")
+    if key in by:
+        r = by[key]
+        lines.append("- *Two studies, two rules*: the optimal-torque study now takes its RMS over the 9 informative "
+                     "conditions (not 10 with 100/100, zero by definition) and states its verdicts through the same "
+                     "functions as this report (Krel = 20, Fig. 3, optimal torque: "
+                     f"{r['rms_normalised_difference']:.2f} s.e.m., {r['follows']}, in both); a test compares the two "
+                     "reports.")
+    if res.force_minima:
+        real = {k: v for k, (_, v) in res.force_minima.items()}
+        named = [("100/100", "k=10kN/m"), ("120/100", "k=15kN/m")]
+        lines.append(f"- *\"In 40 of 40 optima the vertical force has a local minimum inside stance\"*: a minimum now counts "
+                     "only when it stands out of the solver's noise (re-simulated interval by interval; rise > "
+                     f"{max(n for n, _ in res.force_minima.values()):.2g} N): {sum(bool(v) for v in real.values())} of "
+                     f"{len(real)} optima; "
+                     + ", ".join(f"{c} {s}: {'a minimum' if real.get((c, s)) else 'none'}" for c, s in named)
+                     + " (`results/teunissen2007-optimal/report.md`).")
+    if res.profiles:
+        lines.append("- *Profile-likelihood intervals*: the edges were interpolated linearly on the scan's grid; "
+                     "they are now found by root-finding on the profile to 1e-3 (section 4; tested against a fine "
+                     "scan).")
+    lines += ["- *A verdict at the rounding digit*: reported shares are rounded once, half-even, from the stored "
+              "number (`hipslip_casadi.verdicts.round_half_even`), and the Teunissen study computes the share in "
+              "exact arithmetic: Table 2's k = 15 share, 20.85 exactly, prints 20.8 in every run.", ""]
+    return lines
+
+
 def markdown(res: Results, prov) -> str:
     """The report (``report.md``) of the results ``res`` with the provenance ``prov``."""
     lines = ["# Re-analysis of Ackerman & Seipel (2016): normalisation, low body weight, mechanics, calibration", "",
@@ -226,6 +277,7 @@ def markdown(res: Results, prov) -> str:
     lines += _mechanics_section(res)
     lines += calibration_section(res)
     lines += bands_section(res)
+    lines += _closing_note(res)
     lines += ["## Provenance", "", *provenance_markdown(prov), "",
               "Files: " + ", ".join(f"`{f}`" for f in _FILES) + "."]
     return "\n".join(lines) + "\n"

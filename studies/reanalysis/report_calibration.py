@@ -21,7 +21,7 @@ from hipslip_casadi.calibration import (
 from hipslip_casadi.datasets import RUNNERS
 from hipslip_studies import teunissen2007
 
-from .bands import BAND_CHECK_CONDITIONS, STIFFNESS_SPREAD
+from .bands import BAND_CHECK_CONDITIONS, BOOTSTRAP_RESAMPLES, STIFFNESS_SPREAD, STIFFNESS_SPREADS
 from .calibration import SYNTHETIC, best, start_agreement
 from .config import Results
 
@@ -122,7 +122,8 @@ def calibration_section(res: Results) -> List[str]:
                   "chi² with Krel held and the other free parameters re-fitted (re-solved gaits), beside the "
                   "Gauss-Newton interval (`profile.csv`, `profile.png`):", "",
                   "| normalisation | fit | Krel | Gauss-Newton 95% | same, widened by the reduced chi² | profile 95% "
-                  f"(chi² − min ≤ {CHI2_95:.2f}) | reduced chi² |", "|---|---|---|---|---|---|---|"]
+                  f"(chi² − min ≤ {CHI2_95:.2f}; edges by root-finding on the profile, to 1e-3) | reduced chi² |",
+                  "|---|---|---|---|---|---|---|"]
         for n, label, r, prof in res.profiles:
             k = r.values["relative_stiffness"]
             lo, hi = r.confidence_intervals["relative_stiffness"]
@@ -132,6 +133,10 @@ def calibration_section(res: Results) -> List[str]:
             scanned = (prof.values.min(), prof.values.max())
             lines.append(f"| {n} | {label} | {k:.2f} | {lo:.2f}-{hi:.2f} | {k - w:.2f}-{k + w:.2f} | "
                          f"{_edge(plo, '<', scanned[0])} to {_edge(phi, '>', scanned[1])} | {r.reduced_chi_square:.2f} |")
+        lines += ["", f"The profile is scanned at {res.config.profile_points} points; each edge is then found by "
+                  "root-finding on the profile between the two points that bracket it (Illinois regula falsi, every "
+                  "new point re-fitted), to 1e-3 in Krel, instead of the straight line between them, whose error "
+                  "is the profile's curvature over the grid's spacing."]
         lines += ["", "Where the profile is not reached on a side within the scanned range, the table gives the "
                   f"range's end (chi² − min stays below {CHI2_95:.2f} there). Where the reduced chi² is far above 1 "
                   "the model "
@@ -190,17 +195,45 @@ def bands_section(res: Results) -> List[str]:
              "`bands.png`). Checked against sampling at "
              f"{', '.join(BAND_CHECK_CONDITIONS)} (`band_check.csv`): the parameters drawn from the normal "
              f"distribution of the band ({res.config.band_samples} draws, every gait solved), the half-width of the "
-             "central 68% of the solved predictions beside the linearised s.d. (and the sample s.d., which the tails "
-             "inflate); and the parameters moved by ± 1 s.d. along the covariance's leading direction, solved, "
-             "beside the linear change J·step.", "",
-             "| normalisation | source | condition | linearised s.d. | sampled 68% half-width (s.d.) | ratio | "
-             "± 1 s.d. step: linear / solved − / solved + |", "|---|---|---|---|---|---|---|"]
+             "central 68% of the solved predictions over the linearised s.d. (the ratio; the sample s.d. beside it, "
+             "which the tails inflate), with its bootstrap 95% interval over the draws "
+             f"({BOOTSTRAP_RESAMPLES} resamples); the same draws pushed through the *linear* model (J times the "
+             "draw's offset), whose ratio departs from 1 by sampling noise alone; and the paired ratio solved / "
+             "linear over the same draws, from which the draws' scatter cancels (1: no curvature). Beside them the "
+             "parameters moved by ± 1 s.d. along the covariance's leading direction, solved, against the linear "
+             "change J·step.", "",
+             "| normalisation | source | condition | linearised s.d. | sampled 68% half-width (s.d.) | ratio (95%) | "
+             "linear draws' ratio (95%) | paired solved / linear (95%) | ± 1 s.d. step: linear / solved − / "
+             "solved + |", "|---|---|---|---|---|---|---|---|---|"]
+
+    def ci(c, key):
+        return f"{c[key]:.2f} ({c[key + '_low']:.2f}-{c[key + '_high']:.2f})"
+
     for c in res.band_checks:
         lines.append(f"| {c['normalisation']} | {c['source']} | {c['condition']} | {c['linearised_sd_percent']:.2f} | "
                      f"{c['sampled_half_width_percent']:.2f} ({c['sampled_sd_percent']:.2f}, n = {c['samples']}) | "
-                     f"{c['ratio']:.2f} | ±{abs(c['linear_step_percent']):.2f} / {c['minus_one_sd_percent']:+.2f} / "
+                     f"{ci(c, 'ratio')} | {ci(c, 'linear_draws_ratio')} | {ci(c, 'paired_ratio')} | "
+                     f"±{abs(c['linear_step_percent']):.2f} / {c['minus_one_sd_percent']:+.2f} / "
                      f"{c['plus_one_sd_percent']:+.2f} |")
-    worst = max(res.band_checks, key=lambda c: abs(c["ratio"] - 1.0))
+    ok = [c for c in res.band_checks if math.isfinite(c["paired_ratio"])]
+    if ok:
+        lo_r, hi_r = min(c["ratio"] for c in ok), max(c["ratio"] for c in ok)
+        lo_l, hi_l = min(c["linear_draws_ratio"] for c in ok), max(c["linear_draws_ratio"] for c in ok)
+        resolved = [c for c in ok if not c["paired_ratio_low"] <= 1.0 <= c["paired_ratio_high"]]
+        span = (f"The sampled 68% half-width is {lo_r:.2f}-{hi_r:.2f} times the linearised s.d.; the same draws "
+                f"through the linear model give {lo_l:.2f}-{hi_l:.2f}, the sampling noise of "
+                f"{res.config.band_samples} draws. ")
+        if resolved:
+            w = max(resolved, key=lambda c: abs(c["paired_ratio"] - 1.0))
+            verdict = (f"The paired ratio's 95% interval excludes 1 at {len(resolved)} of {len(ok)} checks (most at "
+                       f"{w['source']}, {w['condition']}: {ci(w, 'paired_ratio')}): there the solved band differs "
+                       "from the linear one by more than the draws' noise, the curvature of the response.")
+        else:
+            verdict = (f"Every paired ratio's 95% interval contains 1 ({min(c['paired_ratio'] for c in ok):.2f}-"
+                       f"{max(c['paired_ratio'] for c in ok):.2f}): at {res.config.band_samples} draws no difference "
+                       "between the solved and the linearised 68% band is resolved; the linearised band is not "
+                       "too narrow.")
+        lines += ["", span + verdict]
 
     def lopsidedness(c: Mapping[str, float]) -> float:  # how much the -1 and +1 s.d. steps differ, per linear step
         return abs(abs(c["minus_one_sd_percent"]) - abs(c["plus_one_sd_percent"])) / abs(c["linear_step_percent"])
@@ -210,17 +243,32 @@ def bands_section(res: Results) -> List[str]:
     steps = (f"{asym['condition']} ({asym['source']}: {asym['minus_one_sd_percent']:+.2f} / "
              f"{asym['plus_one_sd_percent']:+.2f} points for −1 / +1 s.d. against ±{abs(asym['linear_step_percent']):.2f} "
              "linear)")
-    curved = (f"the response is curved, most at {steps}, so the tails of a sampled distribution are wider on one "
-              "side than the linear band says" if lopsided > CURVED_STEP_ASYMMETRY else
+    curved = (f"the response is curved, most at {steps}: the solved distribution is skewed (one tail longer) even "
+              "where its central 68% is as wide as the linear band" if lopsided > CURVED_STEP_ASYMMETRY else
               f"the response is close to linear: the two ±1 s.d. steps differ by at most {100 * lopsided:.0f}% of the "
               f"linear one, at {steps}")
-    lines += ["", f"The linearised band is within {100 * abs(worst['ratio'] - 1):.0f}% of the sampled one (worst: "
-              f"{worst['source']}, {worst['condition']}); {curved}.", ""]
+    lines += ["", f"Along the leading direction {curved}.", ""]
+    spreads = " / ".join(f"{100 * f:g}%" for f in STIFFNESS_SPREADS)
     for n, (label, r) in res.band_fits.items():
         rows = [b for b in res.band_rows if b["normalisation"] == n]
         widest = max(rows, key=lambda b: b["spread_sd_percent"])
-        lines.append(f"- {n} ({label}): the calibration band is at most ±{Z95 * max(b['calibration_se_percent'] for b in rows):.1f} "
-                     f"points (95%); the stiffness spread moves one runner's curve by up to "
-                     f"±{widest['spread_sd_percent']:.1f} points (1 s.d., at {widest['condition']}).")
-    lines.append("")
+        cal = Z95 * max(b["calibration_se_percent"] for b in rows)
+        sem = min(b["metabolic_sem_percent"] for b in rows if b["condition"] != "100/100")
+        at = {f: widest["spread_sd_percent"] * f / STIFFNESS_SPREAD for f in STIFFNESS_SPREADS}
+        lines.append(f"- {n} ({label}): the calibration band is at most ±{cal:.1f} points (95%); a stiffness spread "
+                     f"of {spreads} moves one runner's curve by up to "
+                     + " / ".join(f"±{v:.1f}" for v in at.values())
+                     + f" points (1 s.d., at {widest['condition']}; the linearised band is proportional to the "
+                     f"spread), the mean of {RUNNERS} runners by "
+                     + " / ".join(f"±{v / math.sqrt(RUNNERS):.1f}" for v in at.values())
+                     + f" points, against the data's smallest s.e.m. of {sem:.1f} points.")
+    lines += ["", "Assumed constants of this report and where they come from:", "",
+              f"- the stiffness spread ({100 * STIFFNESS_SPREAD:g}% s.d. of Krel between runners): our assumption; no "
+              "measurement of runners' spread of leg stiffness under these conditions is at hand, so the band is "
+              f"shown at {spreads} above (and the sampled check made at {100 * STIFFNESS_SPREAD:g}%);",
+              f"- the speed held ({teunissen2007.SPEED:g} m/s): Teunissen et al. (2007)'s treadmill speed, as the "
+              "paper's Table 1 gives it (target running speed, 3 m/s, Teunissen et al., 2007);",
+              f"- the search box ({_search_box()}): our choice, not a measurement; a best fit on its edge is reported "
+              "as out of reach (section 4), not as a fit, so no interval or band here rests on where the box ends.",
+              ""]
     return lines
