@@ -85,10 +85,16 @@ def test_synthetic_target_recovered_with_three_parameters():
     assert np.all(np.isfinite(r.covariance)) and np.all(np.linalg.eigvalsh(r.covariance) > 0)
 
 
-def test_two_starts_reach_the_same_optimum_and_the_profile_agrees():
+@pytest.fixture(scope="module")
+def krel_fit():
+    """Krel alone on the real means of the three conditions of TARGET, from Krel = 15."""
+    return calibrate(TARGET, ["relative_stiffness"], start={"relative_stiffness": 15.0})
+
+
+def test_two_starts_reach_the_same_optimum_and_the_profile_agrees(krel_fit):
     """Krel alone on the real means of three conditions: starts 15 and 40 give one optimum; its chi^2 is the
     profile's minimum, and the profile's 95% interval contains it and lies within a factor 2 of Gauss-Newton's."""
-    a = calibrate(TARGET, ["relative_stiffness"], start={"relative_stiffness": 15.0})
+    a = krel_fit
     b = calibrate(TARGET, ["relative_stiffness"], start={"relative_stiffness": 40.0})
     assert a.values["relative_stiffness"] == pytest.approx(b.values["relative_stiffness"], rel=1e-6)
     assert a.chi_square == pytest.approx(b.chi_square, rel=1e-9)
@@ -103,6 +109,25 @@ def test_two_starts_reach_the_same_optimum_and_the_profile_agrees():
     assert prof.level == CHI2_95
     with pytest.raises(ParameterError, match=r"max_iterations must be an integer in \[1, 10000\]"):
         profile_likelihood(a, "relative_stiffness", [k], max_iterations=0)
+
+
+def test_profile_edges_by_root_finding_match_a_fine_scan(krel_fit):
+    """Krel alone on three conditions: the profile's 95% edges from a 5-point grid are within 1e-3 of where a fine
+    scan of chi^2 (1e-3 apart, solved independently by predict) crosses chi^2_min + 3.84; the linear interpolation
+    on the grid is not (it misses the upper edge by about 0.1)."""
+    a = krel_fit
+    k, se = a.values["relative_stiffness"], a.standard_errors["relative_stiffness"]
+    grid = [k - 3 * se, k - 1.5 * se, k, k + 1.5 * se, k + 3 * se]
+    prof = profile_likelihood(a, "relative_stiffness", grid)
+    linear = profile_likelihood(a, "relative_stiffness", grid, edge_tolerance=None)
+    for edge, rough in zip(prof.interval, linear.interval):
+        xs = np.round(edge, 3) + 1e-3 * np.arange(-3, 4)
+        c = np.array([np.sum(((predict(TARGET, {"relative_stiffness": x}, gaits=a.gaits).values - TARGET.values)
+                              / TARGET.uncertainties) ** 2) for x in xs]) - a.chi_square - prof.level
+        j = int(np.flatnonzero(np.sign(c[:-1]) != np.sign(c[1:]))[0])
+        fine = xs[j] - c[j] * (xs[j + 1] - xs[j]) / (c[j + 1] - c[j])
+        assert abs(edge - fine) <= 1e-3
+    assert abs(linear.interval[1] - prof.interval[1]) > 1e-2
 
 
 def test_target_out_of_reach_gives_a_clear_message_and_no_fit():

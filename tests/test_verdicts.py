@@ -1,5 +1,6 @@
 """The verdict rule (hipslip_casadi.verdicts): follows / fails / borderline with the statistic's interval, the
-rounding of reported values, and profile-likelihood edges found by root-finding (against a fine scan)."""
+rounding of reported values, and the published reports' verdicts against each other. (The profile-likelihood
+edges by root-finding are tested in test_calibration.py, on its fit.)"""
 
 import math
 from decimal import Decimal
@@ -8,7 +9,6 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from hipslip_casadi.calibration import calibrate, predict, profile_likelihood
 from hipslip_casadi.datasets import REDUCED_WEIGHT_CONDITIONS, paper_table
 from hipslip_casadi.verdicts import (
     BORDERLINE,
@@ -21,8 +21,6 @@ from hipslip_casadi.verdicts import (
     follow_verdict,
     round_half_even,
 )
-
-from test_calibration import TARGET
 
 CONDS = ("100/100", "110/100", "120/100", "130/100")
 MEAN = {"100/100": 100.0, "110/100": 103.0, "120/100": 101.0, "130/100": 104.0}
@@ -109,20 +107,47 @@ def test_the_k15_share_of_table_2_is_computed_exactly():
     assert round_half_even(share) == "20.8"
 
 
-def test_profile_edges_by_root_finding_match_a_fine_scan():
-    """Krel alone on three conditions: the profile's 95% edges from a 5-point grid are within 1e-3 of where a fine
-    scan of chi^2 (1e-3 apart, solved independently by predict) crosses chi^2_min + 3.84; the linear interpolation
-    on the grid is not (it misses the upper edge by about 0.1)."""
-    a = calibrate(TARGET, ["relative_stiffness"], start={"relative_stiffness": 15.0})
-    k, se = a.values["relative_stiffness"], a.standard_errors["relative_stiffness"]
-    grid = [k - 3 * se, k - 1.5 * se, k, k + 1.5 * se, k + 3 * se]
-    prof = profile_likelihood(a, "relative_stiffness", grid)
-    linear = profile_likelihood(a, "relative_stiffness", grid, edge_tolerance=None)
-    for edge, rough in zip(prof.interval, linear.interval):
-        xs = np.round(edge, 3) + 1e-3 * np.arange(-3, 4)
-        c = np.array([np.sum(((predict(TARGET, {"relative_stiffness": x}, gaits=a.gaits).values - TARGET.values)
-                              / TARGET.uncertainties) ** 2) for x in xs]) - a.chi_square - prof.level
-        j = int(np.flatnonzero(np.sign(c[:-1]) != np.sign(c[1:]))[0])
-        fine = xs[j] - c[j] * (xs[j + 1] - xs[j]) / (c[j + 1] - c[j])
-        assert abs(edge - fine) <= 1e-3
-    assert abs(linear.interval[1] - prof.interval[1]) > 1e-2
+def test_the_published_reports_state_the_same_verdicts():
+    """results/reanalysis (per stride) and results/teunissen2007-optimal state each of the paper's conclusions,
+    for both torque models, with the same status and the same evidence (statistic, interval, outcome): both are
+    drawn by the same rule from the same optima, and neither report contradicts the other."""
+    import csv
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    conclusions, optimal = root / "reanalysis" / "conclusions.csv", root / "teunissen2007-optimal" / "report.md"
+    if not (conclusions.exists() and optimal.exists()):
+        pytest.skip("the published results are not in this checkout")
+    text = optimal.read_text()
+    with open(conclusions, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["normalisation"] == "per-stride" and r["conclusion"] != "share"]
+    assert {r["torque_model"] for r in rows} == {"constant", "optimal"}
+    for r in rows:
+        assert f"- {r['torque_model']} torque, {r['statement']}: **{r['status']}**" in text, r["conclusion"]
+        assert r["evidence"] in text, r["conclusion"]
+    reanalysis = (root / "reanalysis" / "report.md").read_text()
+    for r in rows:
+        assert r["statement"] in reanalysis and r["evidence"] in reanalysis
+
+
+def test_stance_force_minima_above_the_solver_noise():
+    """The nominal optimum on 12 intervals: the re-simulation's jump rule reports a minimum of F_y at a node where
+    the torque steps by IPOPT's noise (tens of N, on a falling force); re-simulated interval by interval, that
+    step rises by less than 1e-5 N, four decades under the noise bound, and is not counted, while the dip in
+    mid-stance (a rise of tens of N to either side) is."""
+    from hipslip_casadi import solve_gait
+    from hipslip_casadi.optimal_control import solve_optimal_gait
+    from hipslip_studies import teunissen2007_optimal as opt_study
+    from hipslip_studies.teunissen2007 import cases
+
+    case = next(c for c in cases() if c.key == ("100/100", "k=10kN/m"))
+    gait = solve_gait(case.params, speed=case.speed)
+    o = solve_optimal_gait(opt_study._problem(case.params, intervals=12), warm_start=gait)
+    noise = opt_study.force_noise(o)
+    assert 0.01 < noise < 0.1  # sqrt(1e-9) x 1000 N m / 0.5 m
+    every = opt_study.stance_force_minima(o, 0.0)
+    counted = opt_study.stance_force_minima(o, noise)
+    assert counted and all(p > 10.0 for _, p in counted)
+    assert max(p for _, p in every if p <= noise) < 1e-5
+    assert o.min_vertical_force not in [f for f, _ in counted]  # the jump rule's minimum is a noise step
+    assert any(abs(f - o.min_vertical_force) < 1e-6 for f, _ in every)
