@@ -132,15 +132,26 @@ def follow_verdict(model: Mapping[str, float], mean: Mapping[str, float], sem: M
 
 
 def combine_all(outcomes: Sequence[Optional[bool]]) -> Optional[bool]:
-    """Three-valued AND of verdicts' :attr:`Verdict.follows` (True, False, None = borderline): False if any is
-    False, True if all are True, else None."""
+    """Three-valued AND of verdicts: False if any is False, True if all are True, else None.
+
+    Parameters
+    ----------
+    outcomes : sequence of bool or None
+        Verdicts' :attr:`Verdict.follows` (True, False, None = borderline), or their negations.
+    """
     if any(o is False for o in outcomes):
         return False
     return True if all(o is True for o in outcomes) else None
 
 
 def combine_any(outcomes: Sequence[Optional[bool]]) -> Optional[bool]:
-    """Three-valued OR: True if any is True, False if all are False, else None."""
+    """Three-valued OR of verdicts: True if any is True, False if all are False, else None.
+
+    Parameters
+    ----------
+    outcomes : sequence of bool or None
+        As in :func:`combine_all`.
+    """
     if any(o is True for o in outcomes):
         return True
     return False if all(o is False for o in outcomes) else None
