@@ -366,6 +366,7 @@ def report(rows, gaits, prov, damping=None):
     paper = body_weight_shares(rows, "paper_percent_positive_work")
     metabolic = body_weight_share({r["condition"]: r["experimental_metabolic_mean"] for r in rows})
     exp_share, exp_spread = EXPERIMENTAL_BODY_WEIGHT_SHARE
+    ties = [s for s in SETTINGS if repr(paper[s]).split(".")[-1][1:] == "5"]  # x.y5: halfway at one decimal
     nominal = gaits[("100/100", "k=10kN/m")]
     lines = [
         "# Teunissen (2007) conditions: reproduction of Ackerman & Seipel (2016), Table 2 and Figures 3-5",
@@ -405,7 +406,10 @@ def report(rows, gaits, prov, damping=None):
         f"The paper states about 66-71% for Krel = 20-25; we find {round_half_even(ours['Krel=20'])}% and "
         f"{round_half_even(ours['Krel=25'])}%. The same extrapolation of the mean metabolic cost gives "
         f"{round_half_even(metabolic)}% "
-        f"(Teunissen et al.'s own estimate, quoted in the paper: {exp_share:g} ± {exp_spread:g}%).",
+        f"(Teunissen et al.'s own estimate, quoted in the paper: {exp_share:g} ± {exp_spread:g}%). Every share is "
+        "computed in exact arithmetic on the stored numbers and rounded once, half to even"
+        + (f": from the paper's Table 2, {', '.join(f'{s} ({paper[s]:g})' for s in ties)} are exactly halfway at the "
+           "printed digit" if ties else "") + ".",
         "",
         "## Nominal gait (100/100, k = 10 kN/m)",
         "",

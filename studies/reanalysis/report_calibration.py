@@ -225,9 +225,12 @@ def bands_section(res: Results) -> List[str]:
                 f"{res.config.band_samples} draws. ")
         if resolved:
             w = max(resolved, key=lambda c: abs(c["paired_ratio"] - 1.0))
+            size = max(abs(c["paired_ratio"] - 1.0) for c in ok)
             verdict = (f"The paired ratio's 95% interval excludes 1 at {len(resolved)} of {len(ok)} checks (most at "
                        f"{w['source']}, {w['condition']}: {ci(w, 'paired_ratio')}): there the solved band differs "
-                       "from the linear one by more than the draws' noise, the curvature of the response.")
+                       "from the linear one by more than the draws' noise, the curvature of the response; nowhere "
+                       f"by more than {100 * size:.0f}% of its width, so the linearised band is neither too narrow "
+                       "nor too wide by more than that.")
         else:
             verdict = (f"Every paired ratio's 95% interval contains 1 ({min(c['paired_ratio'] for c in ok):.2f}-"
                        f"{max(c['paired_ratio'] for c in ok):.2f}): at {res.config.band_samples} draws no difference "
