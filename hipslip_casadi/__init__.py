@@ -16,10 +16,12 @@ the command line on top.
 __version__ = "0.1.0"
 
 from . import exceptions  # noqa: E402
+from .backends import backend_for, solve_gait, verify_gait  # noqa: E402
 from .backends.compiled import FastOptions, solve_gait_fast, verify_gait_fast  # noqa: E402
-from .backends.cvodes import SolverOptions, get_stride_map, solve_gait, verify_gait  # noqa: E402
+from .backends.cvodes import SolverOptions, get_stride_map  # noqa: E402
 from .exceptions import *  # noqa: E402,F401,F403 - every error of the package, named in exceptions.__all__
 from .gait import (  # noqa: E402
+    GaitBackend,
     GaitEquations,
     GaitGuess,
     GaitResult,
@@ -42,6 +44,8 @@ __all__ = [
     "LiftoffRule",
     "solve_gait",
     "verify_gait",
+    "backend_for",
+    "GaitBackend",
     "solve_gait_fast",
     "verify_gait_fast",
     "FastOptions",

@@ -60,10 +60,11 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from .backends.cvodes import SolverOptions, solve_gait
+from .backends import BackendSpec, solve_gait
+from .backends.cvodes import SolverOptions
 from .datasets import ADDED_MASS_CONDITIONS, METABOLIC_UNCERTAINTY, paper_table
 from .exceptions import CalibrationError, GaitNotFoundError, ParameterError, TargetOutOfReachError
-from .gait import GaitResult
+from .gait import GaitOptions, GaitResult
 from .interrupts import check_interrupted
 from .mechanics import duty_factor, step_frequency
 from .parameters import Parameters, check_speed
@@ -368,8 +369,9 @@ class _Model:
     """The target's conditions at shared parameters: solve them, predict the points and their Jacobian."""
 
     def __init__(self, target: CalibrationTarget, base: Parameters, speed: float, normalisation: str,
-                 options: Optional[SolverOptions]):
+                 options: Optional[SolverOptions], backend: BackendSpec = None):
         self.target = target
+        self.backend = backend
         self.base = base
         self.speed = speed
         self.output = NORMALISATIONS[normalisation]
@@ -402,7 +404,7 @@ class _Model:
                 guess = gaits[min(gaits, key=lambda n: _distance(self.conditions[n], factors))]
             try:
                 gaits[name] = solve_gait(self.parameters(values, factors), self.speed, initial_guess=guess,
-                                         options=self.options)
+                                         options=self.options, backend=self.backend)
             except GaitNotFoundError as err:
                 check_interrupted(str(err))
                 err.condition = name
@@ -497,7 +499,8 @@ class Prediction:
 
 def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base: Optional[Parameters] = None,
             speed: float = 3.0, normalisation: str = "per-stride", jacobian: bool = False,
-            gaits: Optional[Mapping[str, GaitResult]] = None, options: Optional[SolverOptions] = None) -> Prediction:
+            gaits: Optional[Mapping[str, GaitResult]] = None, options: Optional[SolverOptions] = None,
+            backend: BackendSpec = None) -> Prediction:
     """The model's values of a target's points at ``parameters`` (and their exact Jacobian).
 
     Parameters
@@ -518,6 +521,9 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     gaits : mapping, optional
         ``{condition: GaitResult}`` to continue from (e.g. a previous prediction's).
     options : SolverOptions, optional
+    backend : str, GaitBackend or callable, optional
+        The backend of every gait solve (:func:`hipslip_casadi.backend_for`; default the one ``options``
+        select, CVODES); the derivatives stay :func:`~hipslip_casadi.sensitivities.gait_sensitivities`'s.
 
     Returns
     -------
@@ -533,7 +539,7 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     check_instance("target", target, CalibrationTarget)
     values = _check_values(parameters, "parameters")
     base = Parameters() if base is None else check_instance("base", base, Parameters)
-    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options)
+    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options, backend)
     solved = model.solve(values, gaits)
     pred, J = model.predict(solved, values, tuple(values), jacobian)
     return Prediction(pred, J, tuple(values), values, solved)
@@ -872,7 +878,7 @@ def _check_free(free) -> Tuple[str, ...]:
     return free
 
 
-def _setup(target, free, start, base, speed, normalisation, options):
+def _setup(target, free, start, base, speed, normalisation, options, backend=None):
     check_instance("target", target, CalibrationTarget)
     free = _check_free(free)
     start = _check_values({} if start is None else start)
@@ -880,7 +886,7 @@ def _setup(target, free, start, base, speed, normalisation, options):
     speed = check_speed(speed)
     normalisation = _check_normalisation(normalisation)
     if options is not None:
-        check_instance("options", options, SolverOptions)
+        check_instance("options", options, GaitOptions, "SolverOptions or FastOptions")  # backend_for picks
     if len(target.points) < len(free):
         raise ParameterError(f"the target has {len(target.points)} point(s), fewer than the {len(free)} free "
                              "parameters")
@@ -892,7 +898,7 @@ def _setup(target, free, start, base, speed, normalisation, options):
                 "damping": base.damping, "landing_angle": base.landing_angle}
     values = {n: start.get(n, defaults[n]) for n in (law, "damping", "landing_angle")}
     values = _check_values(values, "start")  # base's values must lie in the search box too
-    model = _Model(target, base, speed, normalisation, options)
+    model = _Model(target, base, speed, normalisation, options, backend)
     fixed = {n: v for n, v in values.items() if n not in free}
     return model, free, values, fixed
 
@@ -900,7 +906,8 @@ def _setup(target, free, start, base, speed, normalisation, options):
 def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffness",), *,
               start: Optional[Mapping[str, float]] = None, base: Optional[Parameters] = None, speed: float = 3.0,
               normalisation: str = "per-stride", max_iterations: int = 100, step_tolerance: float = 1e-9,
-              min_p_value: float = MIN_P_VALUE, options: Optional[SolverOptions] = None) -> CalibrationResult:
+              min_p_value: float = MIN_P_VALUE, options: Optional[SolverOptions] = None,
+              backend: BackendSpec = None) -> CalibrationResult:
     """Fit free parameters of the model to a target by weighted least squares, with exact gradients.
 
     Parameters
@@ -930,6 +937,8 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
         the uncertainties the target's, misses the target: TargetOutOfReachError. 0 accepts any fit.
     options : SolverOptions, optional
         For every gait solve.
+    backend : str, GaitBackend or callable, optional
+        As in :func:`predict`.
 
     Returns
     -------
@@ -955,7 +964,7 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
     >>> fit.values, fit.confidence_intervals                            # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options)
+    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options, backend)
     max_iterations = check_int("max_iterations", max_iterations, 1, 10_000)
     step_tolerance = check_real("step_tolerance", step_tolerance, low=0.0, high=1.0)
     min_p_value = check_real("min_p_value", min_p_value, low=0.0, high=1.0, low_open=False)

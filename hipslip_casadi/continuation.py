@@ -43,15 +43,15 @@ from typing import Any, Dict, List, Optional, Tuple
 import casadi as ca
 import numpy as np
 
-from .backends.compiled.options import FastOptions
-from .backends.cvodes import SolverOptions, get_stride_map, verify_gait
+from .backends import BackendSpec, backend_for, verify_gait
+from .backends.cvodes import SolverOptions
 from .exceptions import (
     ContinuationError,
     GaitNotFoundError,
     InvalidGaitError,
     ParameterError,
 )
-from .gait import GaitResult
+from .gait import GaitOptions, GaitResult
 from .model import GaitModel, check_model, default_model
 from .parameters import PARAMETER_RANGES, Parameters, stiffness_from_relative
 from .quiet import captured_stderr
@@ -223,7 +223,7 @@ class ContinuationOptions:
     solver: SolverOptions = SolverOptions()
 
     def __post_init__(self):
-        check_instance("solver", self.solver, (SolverOptions, FastOptions), "SolverOptions or FastOptions")
+        check_instance("solver", self.solver, GaitOptions, "SolverOptions or FastOptions")
         for name in ("max_step", "min_step", "max_tangent_angle", "max_corrector_distance", "newton_tolerance",
                      "noise_tolerance", "locate_tolerance"):
             check_real(name, getattr(self, name), "", low=0.0)
@@ -368,21 +368,20 @@ class ContinuationResult:
 
 
 @functools.lru_cache(maxsize=None)
-def _family_function(equations, damping_model, integrator, name):
+def _family_function(backend, residual, name):
     """CasADi ``(w[4], lam, base) -> (R[4], J[4x5])``; base = (model parameter vector, speed).
 
-    ``J = [dR/dw, dR/dlam]`` from CVODES forward sensitivities. Built once per
-    gait equations, damping model, integrator setting and parameter name.
+    ``J = [dR/dw, dR/dlam]`` by differentiating the backend's ``residual`` function (CVODES: forward
+    sensitivities). Built once per backend and parameter name.
     """
-    model = equations.model
-    sm = get_stride_map(damping_model, integrator, equations=equations)
+    model = backend.equations.model
     n = model.size
     w = ca.MX.sym("w", 4)
     lam = ca.MX.sym("lam")
     base = ca.MX.sym("base", n + 1)
     entries = _set_parameter([base[i] for i in range(n + 1)], model, name, lam, model.symbols(base[:n]))
     p = ca.vertcat(*entries[:n])
-    r = sm.residual(w, p, entries[n])
+    r = residual(w, p, entries[n])
     J = ca.jacobian(r, ca.vertcat(w, lam))
     return ca.Function(f"family_{name}", [w, lam, base], [r, J], ["w", "lam", "base"], ["R", "J"])
 
@@ -415,20 +414,19 @@ class _StepFailed(Exception):
 class _Curve:
     """The scaled problem for one start gait and parameter."""
 
-    def __init__(self, start, name, target, options):
+    def __init__(self, start, name, target, options, backend):
         self.name = name
         self.options = options
         self.params0 = start.parameters
         self.speed0 = float(start.speed)
         self.equations = start.equations
         self.model = start.model
-        self.compiled = isinstance(options.solver, FastOptions)
-        if self.compiled:
-            from .backends.compiled import compiled_gait_functions
-
-            self.funcs = compiled_gait_functions(self.params0.damping_model, options.solver, equations=self.equations)
-        else:
-            self.fun = _family_function(self.equations, self.params0.damping_model, options.solver.integrator, name)
+        self.backend = backend
+        residual = backend.residual_function()
+        # without a differentiable residual (the compiled discrete map) dR/dlambda is a central difference
+        self.compiled = residual is None
+        if not self.compiled:
+            self.fun = _family_function(backend, residual, name)
         self.base = np.r_[self.model.vector(self.params0), self.speed0]
         w0 = start.unknowns()
         self.wscale = np.maximum(np.abs(w0), 1e-3)
@@ -486,11 +484,12 @@ class _Curve:
     def _compiled_evaluate(self, w, s):
         """(R, [dR/dw, dR/ds]) of the compiled discrete map at unknowns w and scaled parameter s."""
         p, v = self.inputs(self.lam_of(s))
-        R, Jw = self.funcs.residual_jacobian(w, p, v)
+        out = self.backend.evaluate(w, p, v)
+        R, Jw = out["residual"], out["jacobian"]
         rates = []
         for ds in (LAMBDA_STEP, -LAMBDA_STEP):
             pd, vd = self.inputs(self.lam_of(s + ds))
-            rates.append(self.funcs.residual_jacobian(w, pd, vd)[0])
+            rates.append(self.backend.evaluate(w, pd, vd)["residual"])
         return R, np.column_stack([Jw, (rates[0] - rates[1]) / (2.0 * LAMBDA_STEP)])
 
     def correct(self, x_pred, normal, max_dist):
@@ -540,13 +539,7 @@ class _Curve:
         w, _ = self.split(x)
         try:
             params, speed = with_parameter(self.params0, self.speed0, self.name, lam, self.model)
-            if self.compiled:
-                from .backends.compiled import verify_gait_fast
-
-                return verify_gait_fast(params, speed, w, options=self.options.solver, status="continuation",
-                                        equations=self.equations)
-            return verify_gait(params, speed, w, options=self.options.solver, status="continuation",
-                               equations=self.equations)
+            return verify_gait(params, speed, w, status="continuation", backend=self.backend)
         except (GaitNotFoundError, ParameterError) as err:
             raise _StepFailed(f"the point failed verification: {err}",
                               invalid=isinstance(err, InvalidGaitError)) from None
@@ -610,7 +603,8 @@ def _describe(type_, ga, gb, name):
 
 
 def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: int = 200,
-                  step: Optional[float] = None, options: Optional[ContinuationOptions] = None) -> ContinuationResult:
+                  step: Optional[float] = None, options: Optional[ContinuationOptions] = None,
+                  backend: BackendSpec = None) -> ContinuationResult:
     """Follow the gait family of ``start`` in one parameter by pseudo-arclength continuation.
 
     Parameters
@@ -631,6 +625,9 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
         Default 0.01 (or ``options.max_step`` if smaller); a larger step than ``options.max_step`` is an
         error. The step then adapts between ``options.min_step`` and ``options.max_step``.
     options : ContinuationOptions, optional
+    backend : str, GaitBackend or callable, optional
+        The backend the family is followed and verified on (:func:`hipslip_casadi.backend_for`); default the
+        one ``options.solver`` selects (its tolerances are the points' standard either way).
 
     Returns
     -------
@@ -669,7 +666,8 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
                              "or lower step")
     h = max(step, options.min_step * 2)
 
-    curve = _Curve(start, name, to, options)
+    curve = _Curve(start, name, to, options, backend_for(backend, damping_model=start.parameters.damping_model,
+                                                         options=options.solver, equations=start.equations))
     s_to = curve.s_of(to)
     x = curve.x_of(start.unknowns(), lam0)
     try:

@@ -50,9 +50,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .backends.cvodes import get_stride_map
+from .backends import BackendSpec, backend_for
+from .backends.cvodes import SolverOptions
 from .exceptions import ParameterError, SensitivityError, SingularGaitJacobianError
-from .gait import GaitEquations, GaitResult, IntegratorSettings, return_map_jacobians
+from .gait import GaitBackend, GaitResult, IntegratorSettings, return_map_jacobians
 from .model import CORE_PARAMETERS
 from .parameters import PARAMETER_RANGES
 from .quiet import captured_stderr
@@ -131,19 +132,19 @@ RESIDUAL_LIMIT = 1e-8
 
 
 @functools.lru_cache(maxsize=None)
-def _functions(equations: GaitEquations, damping_model: str):
-    """The CasADi Functions of the sensitivities for one set of gait equations and damping model (built once).
+def _functions(backend: GaitBackend):
+    """The CasADi Functions of the sensitivities on one backend's differentiable stride (built once).
 
     ``first(w, p, speed) -> (R, dR/dw, dR/dq, Y, dY/dw, dY/dq)`` and
     ``second(w, p) -> (vec M, d vec M/dw, d vec M/dq)`` with ``vec M`` the
     column-major entries of (M_open, M_regulated) and q = (p, speed).
     """
-    sm = get_stride_map(damping_model, SENSITIVITY_SETTINGS, equations=equations)
+    stride = backend.stride_function()
     w = ca.MX.sym("w", 4)
-    p = equations.model.symbolic_vector(ca.MX)
+    p = backend.equations.model.symbolic_vector(ca.MX)
     speed = ca.MX.sym("speed")
     q = ca.vertcat(p, speed)
-    out = dict(zip(sm.stride.name_out(), sm.stride(w, p, speed)))
+    out = dict(zip(stride.name_out(), stride(w, p, speed)))
     R = out["residual"]
     W, T, L = out["positive_work"], out["stride_time"], out["step_length"]
     Y = ca.vertcat(w[0], w[1], w[2], w[3], out["flight_time"], T, L, W, W / T, W / L)
@@ -407,13 +408,16 @@ def _json_float(v):
     return v if math.isfinite(v) else None
 
 
-def gait_sensitivities(gait: GaitResult) -> "Sensitivities":
+def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sensitivities":
     """Exact derivatives and elasticities of a gait with respect to its seven parameters.
 
     Parameters
     ----------
     gait : GaitResult
         A verified gait from :func:`hipslip_casadi.solve_gait`.
+    backend : str, SolverOptions, GaitBackend or callable, optional
+        Whose differentiable stride (:meth:`~hipslip_casadi.gait.GaitBackend.stride_function`) is differentiated
+        (:func:`hipslip_casadi.backend_for`); default CVODES at :data:`SENSITIVITY_SETTINGS`.
 
     Returns
     -------
@@ -438,7 +442,10 @@ def gait_sensitivities(gait: GaitResult) -> "Sensitivities":
     t0 = time.perf_counter()
     if not isinstance(gait, GaitResult):
         raise ParameterError(f"gait must be a hipslip_casadi.GaitResult, got {type(gait).__name__}")
-    first, second = _functions(gait.equations, gait.parameters.damping_model)
+    if backend is None:  # derivative-grade CVODES
+        backend = SolverOptions(integrator=SENSITIVITY_SETTINGS)
+    first, second = _functions(backend_for(backend, damping_model=gait.parameters.damping_model,
+                                           equations=gait.equations))
     w = gait.unknowns()
     p = gait.model.vector(gait.parameters)
     speed = float(gait.speed)

@@ -31,10 +31,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
 
-import casadi as ca
 import numpy as np
 
-from .backends.cvodes import get_stride_map
+from .backends import BackendSpec, backend_for
+from .backends.cvodes import SolverOptions
 from .exceptions import BodyFellError, ParameterError, RegulatorError, SimulationError
 from .gait import (
     STRIDE_AVERAGE,
@@ -42,10 +42,9 @@ from .gait import (
     GaitResult,
     IntegratorSettings,
     reduced_stride_jacobian,
-    stance_integrator,
 )
 from .gait.equations import equations_for
-from .gait.verification import safeguarded_newton
+from .gait.liftoff import LiftoffSearch
 from .model import GaitModel, default_model
 from .parameters import Parameters, check_speed
 from .quiet import captured_stderr
@@ -265,24 +264,17 @@ class Simulation:
 
 
 class _Engine:
-    """The CasADi functions of a simulation, built once per gait equations, damping model and settings."""
+    """What a simulation asks of its backend (:func:`hipslip_casadi.backend_for`): the first-zero liftoff, the
+    stride at a liftoff time, the Jacobian of the gait equations, and the liftoff force at a state."""
 
-    def __init__(self, equations, damping_model, settings, chunk_points):
-        self.equations = equations
-        self.stride_map = get_stride_map(damping_model, settings, equations=equations)
-        point = equations.point_function(damping_model)
+    def __init__(self, backend, options):
+        self.backend = backend
+        self.equations = backend.equations
+        self.search = LiftoffSearch(interval=options.search_interval, points=options.chunk_points,
+                                    max_time=options.max_stance_time, tolerance=options.liftoff_tolerance,
+                                    max_iter=options.max_iter)
         # the liftoff force (eq 11 by default) and its rate along the stance trajectory: point outputs 0 and 1
-        self.point = point
-        grid = list(np.linspace(0.0, 1.0, chunk_points + 1)[1:])
-        integ = stance_integrator(equations, damping_model, settings.options(), grid, quadratures=(),
-                                  name="stance_chunk")
-        Z0 = ca.MX.sym("z0", 4)
-        TAU = ca.MX.sym("tau")
-        DT = ca.MX.sym("dt")
-        P = equations.model.symbolic_vector(ca.MX)
-        Z = integ(x0=Z0, p=ca.vertcat(TAU, DT, P))["xf"]
-        Fy = point.map(chunk_points)(Z, TAU, ca.repmat(P, 1, chunk_points))[0]
-        self.chunk = ca.Function("stance_chunk", [Z0, TAU, DT, P], [Z, Fy])
+        self.point = _point_function(backend.equations, backend.damping_model)
 
     def force(self, z, tau, p):
         """(liftoff force N, its rate N/s) at a stance state."""
@@ -293,79 +285,32 @@ class _Engine:
         """(residual, Jacobian dR/dw) of the gait equations at unknowns ``w`` with target speed 0 (so that row 2 of
         the residual is the speed measure itself); :func:`~hipslip_casadi.gait.reduced_stride_jacobian` reduces
         the Jacobian."""
-        with captured_stderr():
-            r, J = self.stride_map.jacobian(np.asarray(w, float), p, 0.0)
-        return np.array(r, float).ravel(), np.array(J, float)
+        out = self.backend.evaluate(np.asarray(w, float), p, 0.0, jacobian=True)
+        return np.array(out["residual"], float).ravel(), np.array(out["jacobian"], float)
 
 
 @functools.lru_cache(maxsize=None)
-def _engine(equations, damping_model, settings, chunk_points):
-    return _Engine(equations, damping_model, settings, chunk_points)
+def _point_function(equations, damping_model):
+    return equations.point_function(damping_model)
+
+
+def _engine(backend, options, damping_model, equations):
+    """The engine of a backend spec (default CVODES with the options' integrator settings)."""
+    spec = SolverOptions(integrator=options.integrator) if backend is None else backend
+    return _Engine(backend_for(spec, damping_model=damping_model, equations=equations), options)
 
 
 def _evaluate(engine, w, p):
-    return engine.stride_map.evaluate(w, p, 0.0)
+    return engine.backend.evaluate(w, p, 0.0)
 
 
 def _liftoff(engine, options, tau, vx, vy, p, stride):
-    """Stance time of the first zero of the liftoff force (eq 11) after touchdown, and the stride's outputs there."""
-    P = engine.equations.model.symbols(p)  # the numeric vector read by name
-    m, g, l0 = P.mass, P.gravity, P.leg_length
-    z = engine.equations.model.touchdown_state_value(vx, vy, p)
-    fy0 = engine.force(z, tau, p)[0]
-    if not fy0 > 0:
-        raise BodyFellError(
-            f"the vertical ground force at touchdown is {fy0:.4g} N, not positive: no stance (torque {tau:.6g} N m)",
-            stride=stride)
-    n = options.chunk_points
-    t0, f_prev, t_prev = 0.0, fy0, 0.0
-    bracket = None
-    while bracket is None:
-        if t0 >= options.max_stance_time:
-            raise BodyFellError(
-                f"no liftoff within {options.max_stance_time:g} s of touchdown (the vertical ground force "
-                f"never reached zero; touchdown velocity ({vx:.4g}, {vy:.4g}) m/s, torque {tau:.6g} N m)",
-                stride=stride)
-        h = options.search_interval
-        while True:  # the stance equations may break down past liftoff: retry on a shorter, finer grid
-            try:
-                with captured_stderr():
-                    Z, Fy = engine.chunk(z, tau, h * n, p)
-                Z, Fy = np.array(Z, float), np.array(Fy, float).ravel()
-                if np.all(np.isfinite(Z)) and np.all(np.isfinite(Fy)):
-                    break
-            except RuntimeError:
-                pass
-            h /= 4.0
-            if h * n < 1e-4:
-                raise BodyFellError(
-                    f"the stance integration failed {t0:.3g} s after touchdown (the leg collapsed)", stride=stride)
-        times = t0 + h * np.arange(1, n + 1)
-        low = Z[1] <= 0.05 * l0
-        neg = Fy <= 0
-        first = int(np.argmax(neg | low)) if np.any(neg | low) else None
-        if first is not None and low[first] and not neg[first]:
-            raise BodyFellError(f"the centre of mass reached the ground {times[first]:.3g} s after touchdown",
-                                stride=stride)
-        if first is not None:
-            ta = t_prev if first == 0 else times[first - 1]
-            fa = f_prev if first == 0 else Fy[first - 1]
-            bracket = (ta, fa, times[first], Fy[first])
-        else:
-            t0, t_prev, f_prev, z = times[-1], times[-1], Fy[-1], Z[:, -1]
-    ta, fa, tb, fb = bracket
-
-    def phi(T):
-        try:
-            with captured_stderr():
-                out = _evaluate(engine, [tau, vx, vy, T], p)
-        except RuntimeError:
-            raise BodyFellError(f"the stance integration to the liftoff at {T:.4g} s failed", stride=stride) from None
-        return (*engine.force(out["liftoff_state"], tau, p), out)
-
-    T0 = ta + fa * (tb - ta) / (fa - fb) if fa != fb else tb
-    return safeguarded_newton(phi, T0, ta, tb, xtol=options.liftoff_tolerance, ftol=1e-13 * m * g,
-                              max_iter=options.max_iter)
+    """Stance time of the first zero of the liftoff force (eq 11) after touchdown, and the stride's outputs there
+    (the backend's :meth:`~hipslip_casadi.gait.GaitBackend.locate_liftoff`)."""
+    try:
+        return engine.backend.locate_liftoff(tau, vx, vy, p, engine.search)
+    except BodyFellError as err:
+        raise BodyFellError(err.reason, stride=stride) from None
 
 
 def _stride(engine, options, tau, v, p, params, stride):
@@ -546,7 +491,7 @@ def check_touchdown_velocity(params: Parameters, touchdown_velocity: Tuple[Any, 
 def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float, float], torque: float, *,
              regulator: str = "none", speed: float = 3.0, gain: Optional[float] = None,
              options: Optional[SimulationOptions] = None, model: Optional[GaitModel] = None,
-             equations: Optional[GaitEquations] = None) -> Simulation:
+             equations: Optional[GaitEquations] = None, backend: BackendSpec = None) -> Simulation:
     """Simulate ``n_strides`` strides of the Hip-Actuated SLIP from a touchdown.
 
     Parameters
@@ -576,6 +521,9 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
     model : GaitModel, optional
         The model (default the paper's); ``equations`` its gait equations with
         another speed measure or liftoff rule (the regulators use them).
+    backend : str, GaitBackend or callable, optional
+        Whose first-zero liftoff (:meth:`~hipslip_casadi.gait.GaitBackend.locate_liftoff`) and stride the
+        simulation uses (:func:`hipslip_casadi.backend_for`); default CVODES with ``options.integrator``.
 
     Returns
     -------
@@ -594,7 +542,7 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
     equations = equations_for(model, equations)
     equations.model.check(params)
     v = check_touchdown_velocity(params, touchdown_velocity, model=equations.model)
-    engine = _engine(equations, params.damping_model, options.integrator, options.chunk_points)
+    engine = _engine(backend, options, params.damping_model, equations)
     p = equations.model.vector(params)
     strides, slope = [], None
     for i in range(n):
@@ -617,7 +565,8 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
 
 
 def proportional_multipliers(gait: GaitResult, gain: Optional[float] = None, *,
-                             options: Optional[SimulationOptions] = None) -> Tuple[Tuple[float, float], ...]:
+                             options: Optional[SimulationOptions] = None, backend: BackendSpec = None
+                             ) -> Tuple[Tuple[float, float], ...]:
     """Multipliers of the linearised stride-to-stride map with the proportional regulator.
 
     The state is (vx, vy, tau) at touchdown; the map is the stride (liftoff
@@ -633,6 +582,8 @@ def proportional_multipliers(gait: GaitResult, gain: Optional[float] = None, *,
         N m per m/s; default :data:`DEFAULT_GAIN`.
     options : SimulationOptions, optional
         The integrator settings of the stride map (default ``SimulationOptions()``).
+    backend : str, GaitBackend or callable, optional
+        As in :func:`simulate`.
 
     Returns
     -------
@@ -643,7 +594,7 @@ def proportional_multipliers(gait: GaitResult, gain: Optional[float] = None, *,
     gain = DEFAULT_GAIN if gain is None else check_real("gain", gain, "N m per m/s", low=0.0, high=1e6,
                                                          low_open=False)
     options = SimulationOptions() if options is None else options
-    engine = _engine(gait.equations, gait.parameters.damping_model, options.integrator, options.chunk_points)
+    engine = _engine(backend, options, gait.parameters.damping_model, gait.equations)
     _, J = engine.residual_jacobian(gait.unknowns(), gait.model.vector(gait.parameters))
     A = reduced_stride_jacobian(J)  # rows: next vx, vy, S; columns tau, vx, vy
     M = np.zeros((3, 3))
@@ -656,7 +607,7 @@ def proportional_multipliers(gait: GaitResult, gain: Optional[float] = None, *,
 
 
 def stance_forces(params: Parameters, record: Any, n: int = 200, *,
-                  model: Optional[GaitModel] = None) -> Dict[str, np.ndarray]:
+                  model: Optional[GaitModel] = None, backend: BackendSpec = None) -> Dict[str, np.ndarray]:
     """Ground forces over the stance of one simulated stride (or of a gait).
 
     Parameters
@@ -668,6 +619,8 @@ def stance_forces(params: Parameters, record: Any, n: int = 200, *,
         Number of intervals of the time grid.
     model : GaitModel, optional
         The model (default the record's, with the record's gait equations if it has them, else the paper's).
+    backend : str, GaitBackend or callable, optional
+        Whose :meth:`~hipslip_casadi.gait.GaitBackend.stance_trajectory` is sampled; default CVODES.
 
     Returns
     -------
@@ -677,13 +630,13 @@ def stance_forces(params: Parameters, record: Any, n: int = 200, *,
     """
     equations = getattr(record, "equations", None) if model is None else None
     model = getattr(record, "model", None) if model is None else model
-    sm = get_stride_map(params.damping_model, IntegratorSettings(), model=model, equations=equations)
-    with captured_stderr():
-        tr = sm.stance_trajectory(record.unknowns(), sm.equations.model.vector(params), n)
+    b = backend_for(backend, damping_model=params.damping_model, model=model, equations=equations)
+    tr = b.stance_trajectory(record.unknowns(), b.equations.model.vector(params), n)
     return {"t": tr["t"], "F_x": tr["F_x"], "F_y": tr["F_y"]}
 
 
-def simulation_path(sim: Simulation, *, stance_points: int = 60, flight_points: int = 30) -> List[Dict[str, Any]]:
+def simulation_path(sim: Simulation, *, stance_points: int = 60, flight_points: int = 30,
+                    backend: BackendSpec = None) -> List[Dict[str, Any]]:
     """Centre-of-mass path over all strides of a simulation.
 
     Parameters
@@ -692,6 +645,8 @@ def simulation_path(sim: Simulation, *, stance_points: int = 60, flight_points: 
         The simulation.
     stance_points, flight_points : int
         Samples per stance and per flight.
+    backend : str, GaitBackend or callable, optional
+        Whose :meth:`~hipslip_casadi.gait.GaitBackend.stance_trajectory` is sampled; default CVODES.
 
     Returns
     -------
@@ -701,13 +656,12 @@ def simulation_path(sim: Simulation, *, stance_points: int = 60, flight_points: 
         The first touchdown is at x = 0.
     """
     params = sim.parameters
-    sm = get_stride_map(params.damping_model, IntegratorSettings(), equations=sim.equations)
-    p = sm.equations.model.vector(params)
+    b = backend_for(backend, damping_model=params.damping_model, equations=sim.equations)
+    p = b.equations.model.vector(params)
     g = params.gravity
     x_td, t_td, out = 0.0, 0.0, []
     for rec in sim.strides:
-        with captured_stderr():
-            tr = sm.stance_trajectory(rec.unknowns(), p, stance_points)
+        tr = b.stance_trajectory(rec.unknowns(), p, stance_points)
         foot = x_td - tr["z"][0, 0]  # the touchdown state is X = x - x_f
         xs, ys = foot + tr["z"][0], tr["z"][1]
         lo = rec.liftoff_state

@@ -6,8 +6,9 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Union
 
+from .backends import BackendSpec, backend_for, solve_gait
 from .backends.compiled.options import FastOptions
-from .backends.cvodes import SolverOptions, solve_gait
+from .backends.cvodes import SolverOptions
 from .exceptions import GaitNotFoundError, ParameterError
 from .gait import GaitResult
 from .interrupts import check_interrupted
@@ -52,17 +53,15 @@ class StabilityScan:
     gait_limit: float
 
 
-def _solve(start, name, value, guess, options):
+def _solve(start, name, value, guess, options, backend):
     params = start.model.with_value(start.parameters, name, value)
-    solve = solve_gait
-    if isinstance(options, FastOptions):  # the compiled backend
-        from .backends.compiled import solve_gait_fast as solve
-    return solve(params, start.speed, initial_guess=guess, options=options, equations=start.equations)
+    return solve_gait(params, start.speed, initial_guess=guess, options=options, equations=start.equations,
+                      backend=backend)
 
 
 def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: float, ratio: float = 0.95,
-                   tolerance: float = 1.0, options: Optional[Union[SolverOptions, FastOptions]] = None
-                   ) -> StabilityScan:
+                   tolerance: float = 1.0, options: Optional[Union[SolverOptions, FastOptions]] = None,
+                   backend: BackendSpec = None) -> StabilityScan:
     """Lower one parameter from a verified gait and locate where stability is lost.
 
     The family is followed downward by continuation in steps of ``ratio``
@@ -86,6 +85,8 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
     options : SolverOptions or FastOptions, optional
         Used for every gait of the scan; a :class:`~hipslip_casadi.FastOptions` scans with
         the compiled backend (default: the CVODES backend with :class:`SolverOptions()`).
+    backend : str, GaitBackend or callable, optional
+        The backend of every solve (:func:`hipslip_casadi.backend_for`); default the one ``options`` select.
 
     Returns
     -------
@@ -99,6 +100,8 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
     floor = check_real("floor", floor, f"(below the start's {parameter})", low=0.0, high=top)
     ratio = check_real("ratio", ratio, "", low=0.5, high=1.0)
     tolerance = check_real("tolerance", tolerance, f"(units of {parameter})", low=0.0, high=top)
+    backend = backend_for(backend, damping_model=start.parameters.damping_model, options=options,
+                          equations=start.equations)
 
     gaits = {top: start}
 
@@ -111,7 +114,7 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
         while hi_val - lo_val > tolerance:
             mid = 0.5 * (hi_val + lo_val)
             try:
-                g = _solve(start, parameter, mid, hi_gait, options)
+                g = _solve(start, parameter, mid, hi_gait, options, backend)
             except GaitNotFoundError as err:
                 check_interrupted(str(err))  # an interrupt is not where the family ends
                 reason = f"gait ends: {err}"
@@ -136,7 +139,7 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
     while value > floor and len(limits) < 2:
         value = max(value * ratio, floor)
         try:
-            g = _solve(start, parameter, value, prev, options)
+            g = _solve(start, parameter, value, prev, options, backend)
         except GaitNotFoundError as err:
             check_interrupted(str(err))  # an interrupt is not where the family ends
             failure = (value, str(err))

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
-from .backends import BACKENDS
+from .backends import BackendSpec, backend_names, solve_gait
 from .exceptions import GaitNotFoundError, ParameterError, ReferenceFileError, ReferenceMismatchError
 from .gait import STRIDE_AVERAGE, VERTICAL_FORCE
 from .parameters import Parameters, check_speed
@@ -346,17 +346,11 @@ def _read(path: Union[str, "os.PathLike[str]"]) -> Tuple[Any, List[_Case]]:
 # --------------------------------------------------------------------------- checking
 
 
-def _solve(case: _Case, backend: str):
-    if backend == "compiled":
-        from .backends.compiled import solve_gait_fast
-
-        return solve_gait_fast(case.params, case.speed, model=case.model)
-    from .backends.cvodes import solve_gait
-
-    return solve_gait(case.params, case.speed, model=case.model)
+def _solve(case: _Case, backend: BackendSpec):
+    return solve_gait(case.params, case.speed, model=case.model, backend=backend)
 
 
-def _check_one(path: str, case: _Case, tol: Dict[str, Dict[str, float]], backend: str) -> GaitCheck:
+def _check_one(path: str, case: _Case, tol: Dict[str, Dict[str, float]], backend: BackendSpec) -> GaitCheck:
     result = GaitCheck(path, case.name, checked=sorted(case.stored))
     try:
         gait = _solve(case, backend)
@@ -372,7 +366,7 @@ def _check_one(path: str, case: _Case, tol: Dict[str, Dict[str, float]], backend
 
 
 def check_files(paths: Sequence[Union[str, "os.PathLike[str]"]], *, names: Optional[Sequence[str]] = None,
-                backend: str = "cvodes", update: bool = False,
+                backend: BackendSpec = "cvodes", update: bool = False,
                 command: Optional[str] = None) -> List[GaitCheck]:
     """Re-solve every gait stored in ``paths``; with ``update``, rewrite each file (atomically) with the
     current values.
@@ -383,8 +377,8 @@ def check_files(paths: Sequence[Union[str, "os.PathLike[str]"]], *, names: Optio
         The files (see the module docstring for their forms).
     names : sequence of str, optional
         Check only the gaits of these names (ParameterError if one is not in any file).
-    backend : {"cvodes", "compiled"}
-        The solver of the re-solve (default the reference, CVODES).
+    backend : str, GaitBackend or callable
+        The backend of the re-solve (:func:`hipslip_casadi.backend_for`; default the reference, ``"cvodes"``).
     update : bool
         Rewrite every file with the values computed now (tolerances kept; a gait object is replaced
         by the new ``hipslip solve --json`` object, with a new provenance).
@@ -398,7 +392,8 @@ def check_files(paths: Sequence[Union[str, "os.PathLike[str]"]], *, names: Optio
     """
     from .io import atomic_write_text, json_text
 
-    check_choice("backend", backend, BACKENDS)
+    if isinstance(backend, str):
+        check_choice("backend", backend, backend_names())
     read = [(str(p), *_read(p)) for p in paths]  # every file read (and checked) before any solve
     if names is not None:
         known = {c.name for _, _, cases in read for c in cases}
@@ -440,7 +435,7 @@ def _update(data: Any, case: _Case, result: GaitCheck, command: Optional[str]) -
 
 
 def check_gaits(path: Union[str, "os.PathLike[str]"], *, names: Optional[Sequence[str]] = None,
-                backend: str = "cvodes") -> List[GaitCheck]:
+                backend: BackendSpec = "cvodes") -> List[GaitCheck]:
     """Re-solve the gaits stored in ``path`` and fail if one moved: the pytest helper of ``hipslip check``.
 
     Parameters
@@ -449,8 +444,8 @@ def check_gaits(path: Union[str, "os.PathLike[str]"], *, names: Optional[Sequenc
         A file of gaits (see the module docstring).
     names : sequence of str, optional
         Only these gaits of the file.
-    backend : {"cvodes", "compiled"}
-        The solver of the re-solve.
+    backend : str, GaitBackend or callable
+        The backend of the re-solve, as in :func:`check_files`.
 
     Returns
     -------

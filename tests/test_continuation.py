@@ -244,17 +244,17 @@ def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path, monkey
     """hipslip continue --backend compiled: the family on the generated-code stance, every point verified by the
     compiled check (counted here) and the summary says so; its end gait is the CVODES one within the backends'
     agreement (1e-7 in the torque)."""
-    import hipslip_casadi.backends.compiled as compiled
+    from hipslip_casadi.backends.compiled import CompiledBackend
 
     checks = []
-    real = compiled.verify_gait_fast
+    real = CompiledBackend.model_check
 
-    def counted(*a, **k):
-        g = real(*a, **k)
-        checks.append(g.verification.method)
-        return g
+    def counted(self, *a, **k):
+        check = real(self, *a, **k)
+        checks.append(check.method)
+        return check
 
-    monkeypatch.setattr(compiled, "verify_gait_fast", counted)
+    monkeypatch.setattr(CompiledBackend, "model_check", counted)
     code, out, err = _run(capsys, "--parameter", "speed", "--to", "3.1", "--backend", "compiled", "--out", "fam")
     assert code == 0, err
     with open(tmp_path / "fam" / "continuation.csv", newline="") as fh:

@@ -178,7 +178,7 @@ def test_continuation_follows_gravity_branch():
 
 def test_noise_limited_residual_is_polished_with_a_tighter_integrator(monkeypatch):
     """Where KINSOL stagnates on CVODES noise above the tolerance, the solve is polished, then verified."""
-    import hipslip_casadi.backends as shared  # the shared solve verifies and polishes
+    import hipslip_casadi.gait.backend as shared  # the shared solve verifies and polishes
     import hipslip_casadi.backends.cvodes as gs
 
     real = shared.verify
@@ -198,7 +198,7 @@ def test_noise_limited_residual_is_polished_with_a_tighter_integrator(monkeypatc
 
 
 def test_polish_that_still_fails_raises(monkeypatch):
-    import hipslip_casadi.backends as shared
+    import hipslip_casadi.gait.backend as shared
     import hipslip_casadi.backends.cvodes as gs
 
     def always(*a, **k):

@@ -376,7 +376,7 @@ def test_missing_fast_path_is_a_clear_error(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "hipslip_casadi.backends.compiled", None)  # import fails
     assert main(["sweep", "--grid", "speed=3", "--backend", "compiled"]) == 2
     err = capsys.readouterr().err
-    assert "backend 'compiled' needs hipslip_casadi.backends.compiled.solve_gait_fast" in err and err.count("\n") == 1
+    assert "backend 'compiled' is not available" in err and "use backend 'cvodes'" in err and err.count("\n") == 1
     assert not Path("results").exists()
 
 

@@ -1,264 +1,212 @@
-"""Backends: how the gait equations are solved. Two behind one interface, :class:`GaitBackend`.
+"""Backends: how the gait equations are solved, behind the gait layer's :class:`~hipslip_casadi.gait.GaitBackend`.
 
 * :mod:`.cvodes` -- the reference: CVODES (adaptive, 1e-10) and Newton's method (or KINSOL, or IPOPT);
 * :mod:`.compiled` -- the fast path: a fixed-step Runge-Kutta stance in generated C and Newton's method.
 
 A backend is built for one :class:`~hipslip_casadi.gait.GaitEquations`, damping
-model and option set. What it provides is small -- one solve of the equations,
-one evaluation of a stride (with its Jacobian), and its check under the model's
-rules -- and everything else is shared: the continuation to a target
-(:func:`hipslip_casadi.gait.find_unknowns`), the verification
-(:func:`hipslip_casadi.gait.verify`), the Floquet multipliers
-(:func:`hipslip_casadi.gait.return_map_jacobians`). :func:`solve` runs them.
+model and option set. What it provides is small (the protocol,
+:mod:`hipslip_casadi.gait.backend`) and everything else is shared: the
+continuation to a target (:func:`hipslip_casadi.gait.find_unknowns`), the
+verification (:func:`hipslip_casadi.gait.verify`), the Floquet multipliers
+(:func:`hipslip_casadi.gait.return_map_jacobians`).
 
-A new backend implements :class:`GaitBackend` in a module of its own here and
-touches nothing above or beside it.
+The one door: :func:`backend_for` turns a backend name (``"cvodes"``,
+``"compiled"`` or one registered by another package under the entry-point group
+:data:`ENTRY_POINT_GROUP`), an options object (:class:`~hipslip_casadi.SolverOptions`
+or :class:`~hipslip_casadi.FastOptions`), a factory or a backend object into a
+backend; :func:`solve_gait` and :func:`verify_gait` and every analysis take
+their backend from it, so a new backend touches nothing above it.
 """
 
 from __future__ import annotations
 
-import time
-from collections import OrderedDict
-from typing import Any, Dict, Optional, Protocol, Tuple, runtime_checkable
+import importlib
+from typing import Any, Callable, Dict, Optional, Tuple, Union
 
-import numpy as np
-
-from ..exceptions import ResidualToleranceError
-from ..gait import GaitEquations, GaitResult, ModelCheck, find_unknowns, verify
-from ..gait.verification import check_unknowns
-from ..parameters import Parameters, check_speed
-from ..validation import check_instance
+from ..exceptions import ParameterError
+from ..gait import GaitEquations, GaitOptions, GaitResult
+from ..gait.backend import (
+    EVALUATION_CACHE_SIZE,
+    EvaluationMemo,
+    GaitBackend,
+    solve,
+    solve_inputs,
+    verify_candidate,
+)
+from ..model import GaitModel
+from ..parameters import Parameters
 
 __all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS", "EVALUATION_CACHE_SIZE",
-           "EvaluationMemo"]
+           "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for", "backend_names", "solve_gait",
+           "verify_gait"]
 
-#: The backends' names, as the command line takes them.
+#: The built-in backends' names, as the command line takes them.
 BACKENDS = ("cvodes", "compiled")
-#: Full evaluations (stride quantities and Jacobian) a backend memoises, keyed by the exact point: the
-#: verification's evaluation of a gait is then the first Jacobian of a solve started from it.
-EVALUATION_CACHE_SIZE = 256
+#: The entry-point group under which another package registers a backend factory by name: the factory is called
+#: as ``factory(damping_model, options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
+ENTRY_POINT_GROUP = "hipslip_casadi.backends"
+#: The built-in factories (module, name): found without installation metadata.
+_BUILT_IN = {"cvodes": ("hipslip_casadi.backends.cvodes", "cvodes_backend"),
+             "compiled": ("hipslip_casadi.backends.compiled", "compiled_backend")}
+
+#: What :func:`backend_for` takes.
+BackendSpec = Union[None, str, GaitOptions, GaitBackend, Callable[..., GaitBackend]]
 
 
-class EvaluationMemo:
-    """A backend's last :data:`EVALUATION_CACHE_SIZE` full evaluations, keyed by the exact point (w, p, speed).
+def _entry_points() -> Dict[str, Any]:
+    from importlib.metadata import entry_points
 
-    The stride is a deterministic function of the point. Stored arrays are made read-only and shared: a hit
-    is a new dict of the same values, so no caller can change what the next one reads.
-    """
-
-    def __init__(self) -> None:
-        self._cache: "OrderedDict[Tuple[bytes, bytes, float], Dict[str, Any]]" = OrderedDict()
-
-    @staticmethod
-    def key(w: Any, p: Any, speed: float) -> Tuple[bytes, bytes, float]:
-        """The exact point as a key (the bytes of the float vectors and the speed).
-
-        Parameters
-        ----------
-        w, p, speed
-            The unknowns, the model's parameter vector and the target speed.
-        """
-        return np.asarray(w, float).ravel().tobytes(), np.asarray(p, float).ravel().tobytes(), float(speed)
-
-    def get(self, key: Tuple[bytes, bytes, float]) -> Optional[Dict[str, Any]]:
-        """The evaluation memoised at ``key`` (a new dict, its arrays read-only), or None.
-
-        Parameters
-        ----------
-        key : tuple
-            From :meth:`key`.
-        """
-        hit = self._cache.get(key)
-        if hit is None:
-            return None
-        self._cache.move_to_end(key)
-        return dict(hit)
-
-    def put(self, key: Tuple[bytes, bytes, float], out: Dict[str, Any]) -> Dict[str, Any]:
-        """Memoise ``out`` (arrays of its own: they are made read-only, not copied) and return it as :meth:`get`.
-
-        Parameters
-        ----------
-        key : tuple
-            From :meth:`key`.
-        out : dict
-            The evaluation's quantities (floats and arrays no one else holds).
-        """
-        for v in out.values():
-            if isinstance(v, np.ndarray):
-                v.flags.writeable = False
-        self._cache[key] = out
-        if len(self._cache) > EVALUATION_CACHE_SIZE:
-            self._cache.popitem(last=False)
-        return dict(out)
-
-    def clear(self) -> None:
-        """Forget every evaluation."""
-        self._cache.clear()
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
-@runtime_checkable
-class GaitBackend(Protocol):
-    """What a backend provides (see the module docstring).
-
-    Attributes
-    ----------
-    name : str
-        ``"cvodes"`` or ``"compiled"``.
-    label : str
-        What it is called in messages (``"kinsol"``, ``"the compiled Newton"``).
-    solver_label : str
-        What a :class:`GaitResult` records as its ``solver``.
-    equations : GaitEquations
-    damping_model : str
-    options
-        A :class:`~hipslip_casadi.gait.GaitOptions` subclass (tolerances and continuation steps).
-    """
-
-    name: str
-    label: str
-    solver_label: str
-    equations: GaitEquations
-    damping_model: str
-    options: Any
-
-    def solve(self, w0: np.ndarray, p: np.ndarray, speed: float, check: bool = True,
-              tolerance: Optional[float] = None) -> Tuple[np.ndarray, Optional[np.ndarray], str, Optional[int]]:
-        """One solve of the gait equations from ``w0``: ``(w, residual or None, status, iterations)``.
-
-        With ``check`` the solution is re-evaluated and checked to be a running gait
-        (:func:`hipslip_casadi.gait.check_running`); raises GaitNotFoundError. ``tolerance``:
-        a looser convergence threshold than the options' (the continuation's intermediate points), for a
-        backend whose ``quick_intermediate`` is True (others solve to their own tolerance).
-
-        Parameters
-        ----------
-        w0 : ndarray of 4 floats
-            The start (tau N m, vx m/s, vy m/s, T_s s).
-        p : ndarray
-            The model's parameter vector (:meth:`~hipslip_casadi.model.GaitModel.vector`, SI units).
-        speed : float
-            The target speed (m/s).
-        check, tolerance
-            Above; defaults True and None (the options' tolerance).
-        """
-        ...
-
-    def evaluate(self, w: np.ndarray, p: np.ndarray, speed: float, jacobian: bool = False,
-                 residual_only: bool = False) -> Dict[str, Any]:
-        """The stride quantities of :data:`~hipslip_casadi.gait.STRIDE_OUTPUTS` (and ``jacobian``, dR/dw).
-
-        ``residual_only``: at least ``residual`` (the cheapest evaluation the backend has). The arrays may be
-        read-only (a backend's memoised evaluation is shared by every later request for the same point).
-
-        Parameters
-        ----------
-        w : ndarray of 4 floats
-            The unknowns (tau N m, vx m/s, vy m/s, T_s s).
-        p : ndarray
-            The model's parameter vector (SI units).
-        speed : float
-            The target speed (m/s).
-        jacobian, residual_only : bool
-            Above; both default False.
-        """
-        ...
-
-    def polish(self, params: Parameters, speed: float, w: np.ndarray
-               ) -> Optional[Tuple["GaitBackend", np.ndarray, str, Optional[int]]]:
-        """A second solve for a candidate whose residual the verification found above tolerance, when the
-        backend's own noise may be the cause: ``(the backend to verify with, w, status, iterations)``, or None
-        (no polish: the verification's error stands).
-
-        Parameters
-        ----------
-        params : Parameters
-            The gait's parameters.
-        speed : float
-            The target speed (m/s).
-        w : ndarray of 4 floats
-            The candidate (tau N m, vx m/s, vy m/s, T_s s).
-        """
-        ...
-
-    def model_check(self, params: Parameters, speed: float, w: np.ndarray, out: Dict[str, Any]) -> ModelCheck:
-        """The candidate's check under the model's own rules, by another discretisation than the solve's.
-
-        It also compares the work quadratures of ``out`` with its own where their integrands are smooth
-        (:func:`~hipslip_casadi.gait.works_agree`), raising (or handing over) on a disagreement.
-
-        Parameters
-        ----------
-        params : Parameters
-            The gait's parameters.
-        speed : float
-            The target speed (m/s).
-        w : ndarray of 4 floats
-            The candidate (tau N m, vx m/s, vy m/s, T_s s).
-        out : dict
-            The backend's own stride quantities at ``w`` (:meth:`evaluate` with the Jacobian).
-        """
-        ...
+def backend_names() -> Tuple[str, ...]:
+    """The backends a name can select: the built-in ones, then those registered under :data:`ENTRY_POINT_GROUP`."""
+    return BACKENDS + tuple(sorted(n for n in _entry_points() if n not in BACKENDS))
 
 
-def solve_inputs(params: Optional[Parameters], speed: Any) -> Tuple[Parameters, float]:
-    """The parameters (default :class:`Parameters()`) and target speed of a solve, validated.
+def _factory(name: str) -> Callable[..., GaitBackend]:
+    if name in _BUILT_IN:
+        module, attr = _BUILT_IN[name]
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except ImportError as err:
+            raise ParameterError(f"backend {name!r} is not available ({err}); use backend 'cvodes'") from None
+    found = _entry_points().get(name)
+    if found is None:
+        raise ParameterError(f"backend must be one of {', '.join(backend_names())} (or a backend object), "
+                             f"got {name!r}")
+    return found.load()
+
+
+def _options_backend(options: GaitOptions) -> str:
+    from .compiled.options import FastOptions
+    from .cvodes import SolverOptions
+
+    if isinstance(options, SolverOptions):
+        return "cvodes"
+    if isinstance(options, FastOptions):
+        return "compiled"
+    raise ParameterError(f"options of type {type(options).__name__} select no backend; give backend= as well")
+
+
+def backend_for(spec: BackendSpec = None, *, damping_model: str = "bilinear", options: Optional[GaitOptions] = None,
+                model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> GaitBackend:
+    """The backend of a name, options object, factory or backend object (the one place a backend is chosen).
 
     Parameters
     ----------
-    params : Parameters or None
-        None: ``Parameters()``; anything else than a Parameters raises ParameterError.
-    speed : float
-        Target speed (m/s), in (0, 100).
+    spec : None, str, GaitOptions, GaitBackend or callable
+        * None: the backend of ``options`` (the CVODES reference if ``options`` is None or not a backend's);
+        * a name: ``"cvodes"``, ``"compiled"`` or one registered under :data:`ENTRY_POINT_GROUP`;
+        * an options object: :class:`~hipslip_casadi.SolverOptions` selects CVODES,
+          :class:`~hipslip_casadi.FastOptions` the compiled backend (with those options);
+        * an object implementing :class:`GaitBackend`: itself (its damping model must be ``damping_model``);
+        * any other callable: a factory, called as ``spec(damping_model, options, model=, equations=)``.
+    damping_model : {"bilinear", "linear"}
+        The leg damping law of the gaits it solves; default ``"bilinear"``.
+    options : GaitOptions, optional
+        The backend's options (default its own); with a name or a factory.
+    model : GaitModel, optional
+        The model (default the paper's).
+    equations : GaitEquations, optional
+        Gait equations with a non-default speed measure or liftoff rule; at most one of ``model`` and this.
+
+    Raises
+    ------
+    ParameterError
+        An unknown name, options that select no backend, or a backend object of another damping model.
     """
-    params = Parameters() if params is None else check_instance("params", params, Parameters,
-                                                                "hipslip_casadi.Parameters")
-    return params, check_speed(speed)
+    if spec is None:  # options that are not a backend's are refused by the reference's own check
+        spec = options if isinstance(options, GaitOptions) else "cvodes"
+    if isinstance(spec, GaitOptions):
+        options, spec = spec, _options_backend(spec)
+    if isinstance(spec, str):
+        spec = _factory(spec)
+    elif isinstance(spec, GaitBackend):
+        if spec.damping_model != damping_model:
+            raise ParameterError(f"backend is built for damping model {spec.damping_model!r}, not {damping_model!r}")
+        return spec
+    elif not callable(spec):
+        raise ParameterError(f"backend must be a name ({', '.join(backend_names())}), options, a GaitBackend or a "
+                             f"factory, got {type(spec).__name__}")
+    backend = spec(damping_model, options, model=model, equations=equations)
+    if not isinstance(backend, GaitBackend):
+        raise ParameterError(f"backend factory {spec!r} returned {type(backend).__name__}, not a GaitBackend")
+    return backend
 
 
-def solve(backend: GaitBackend, params: Parameters, speed: float, initial_guess: Any = None) -> GaitResult:
-    """Find and verify a gait with ``backend``: continuation to the target, then :func:`~hipslip_casadi.gait.verify`
-    (after the backend's :meth:`~GaitBackend.polish` when the residual is above tolerance and it has one).
+def solve_gait(params: Optional[Parameters] = None, speed: float = 3.0, *, initial_guess: Any = None,
+               options: Optional[GaitOptions] = None, model: Optional[GaitModel] = None,
+               equations: Optional[GaitEquations] = None, backend: BackendSpec = None) -> GaitResult:
+    """Find and verify the periodic gait of a model at a target speed, on any backend.
 
     Parameters
     ----------
-    backend : GaitBackend
-        The backend that solves.
-    params : Parameters
-        The target parameters (validated by the backend's model).
+    params : Parameters, optional
+        Model parameters; default :class:`Parameters()` (Table 1, k = 10 kN/m).
     speed : float
-        The target speed (m/s), already validated (:func:`solve_inputs`).
-    initial_guess : None, GaitResult or GaitGuess
-        Where to start (:func:`hipslip_casadi.gait.find_unknowns`); default None: the model's reference gait.
+        Target speed (m/s), in (0, 100); default 3.
+    initial_guess : GaitResult, GaitGuess or None
+        * None: continue from the model's reference gait (the paper's nominal
+          parameters at 3 m/s) to ``params`` and ``speed``;
+        * a :class:`GaitResult` (a neighbouring gait of the same model): continue
+          from its parameters and speed, so the solution stays on its branch;
+        * a :class:`GaitGuess`: one direct rootfinder solve from it.
+    options : SolverOptions or FastOptions, optional
+        The backend's options; without ``backend`` their type selects it. Default the backend's own.
+    model : GaitModel, optional
+        The model (default the paper's, :class:`hipslip_casadi.model.HipSlip`).
+    equations : GaitEquations, optional
+        The gait equations with a non-default speed measure or liftoff rule (it names its model).
+    backend : str, GaitBackend or callable, optional
+        As for :func:`backend_for`: ``"cvodes"`` (the reference, the default), ``"compiled"``, a registered
+        name, a backend object or a factory.
+
+    Returns
+    -------
+    GaitResult
+        A verified gait.
+
+    Raises
+    ------
+    ParameterError
+        Invalid input.
+    GaitNotFoundError
+        No verified gait (subclasses say why: NonConvergenceError,
+        ResidualNaNError, ResidualToleranceError, InvalidGaitError).
+    CompilationError
+        The compiled backend's C code could not be compiled or loaded.
     """
-    t_start = time.perf_counter()
-    backend.equations.model.check(params)
-    w, status, it, steps = find_unknowns(backend, params, speed, initial_guess)
-    try:
-        return verify(backend, params, speed, w, status=status, iterations=it, steps=steps, t_start=t_start)
-    except ResidualToleranceError:
-        polished = backend.polish(params, speed, w)
-        if polished is None:
-            raise
-        checker, w, status, it2 = polished
-        it = None if it is None or it2 is None else it + int(it2)
-        return verify(checker, params, speed, w, status=status, iterations=it, steps=steps + 1, t_start=t_start)
+    params, speed = solve_inputs(params, speed)
+    chosen = backend_for(backend, damping_model=params.damping_model, options=options, model=model,
+                         equations=equations)
+    return solve(chosen, params, speed, initial_guess)
 
 
-def verify_candidate(backend: GaitBackend, params: Parameters, speed: Any, unknowns: Any, **kw: Any) -> GaitResult:
-    """Verify a candidate (tau, vx, vy, T_s) with ``backend`` (inputs validated); ``kw`` go to ``verify``.
+def verify_gait(params: Parameters, speed: float, unknowns: Any, *, options: Optional[GaitOptions] = None,
+                model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None,
+                status: str = "unverified", iterations: Optional[int] = None, steps: int = 0,
+                t_start: Optional[float] = None, backend: BackendSpec = None) -> GaitResult:
+    """Verify a candidate gait (tau, vx, vy, T_s) with a backend and build its :class:`GaitResult`.
 
     Parameters
     ----------
-    backend : GaitBackend
-        The backend whose evaluation and check are used.
-    params : Parameters
-        The gait's parameters.
-    speed : float
-        The target speed (m/s), in (0, 100).
-    unknowns : array_like of 4 floats
-        The candidate: hip torque (N m), touchdown velocity vx, vy (m/s), stance time (s).
+    params, speed, unknowns
+        The gait's parameters, the target speed (m/s, in (0, 100)) and the candidate (tau N m, vx m/s,
+        vy m/s, T_s s), as for :func:`verify_candidate`.
+    options : SolverOptions or FastOptions, optional
+        As in :func:`solve_gait` (its tolerances are the acceptance thresholds).
+    model, equations, backend
+        As in :func:`solve_gait`.
+    status, iterations, steps, t_start
+        What the solve that found the candidate reports, recorded in the result (as in
+        :func:`hipslip_casadi.gait.verify`); default ``"unverified"``, None, 0, now.
+
+    Raises
+    ------
+    ParameterError, ResidualNaNError, ResidualToleranceError, InvalidGaitError, CompilationError
     """
-    params = check_instance("params", params, Parameters, "hipslip_casadi.Parameters")
-    backend.equations.model.check(params)
-    return verify(backend, params, check_speed(speed), check_unknowns(unknowns), **kw)
+    damping_model = getattr(params, "damping_model", "bilinear")  # params itself is checked by verify_candidate
+    chosen = backend_for(backend, damping_model=damping_model, options=options, model=model, equations=equations)
+    return verify_candidate(chosen, params, speed, unknowns, status=status, iterations=iterations, steps=steps,
+                            t_start=t_start)

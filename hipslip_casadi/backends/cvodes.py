@@ -39,7 +39,8 @@ from ..model import GaitModel
 from ..parameters import Parameters
 from ..quiet import captured_stderr
 from ..validation import check_choice, check_instance, check_int
-from . import EvaluationMemo, solve, solve_inputs, verify_candidate
+from ..gait.backend import EvaluationMemo
+from ..gait.liftoff import LiftoffSearch, first_liftoff
 from .ipopt import ipopt_solve, ipopt_solver
 from .quasi_newton import broyden_newton
 
@@ -175,7 +176,7 @@ class StrideMap:
         self._short = BufferedFunction(ca.Function("stride_short", [w, p, speed], [short]))
         self._short_jacobian = BufferedFunction(ca.Function("stride_short_jacobian", [w, p, speed],
                                                             [ca.vertcat(short, ca.vec(J))]))
-        self._grids: Dict[int, ca.Function] = {}
+        self._grids: Dict[Any, ca.Function] = {}
 
     def stride_expressions(self, w: Any, p: Any, speed: Any, lean: bool = False) -> Dict[str, Any]:
         """The stride's named quantities as CasADi MX expressions of ``w``, ``p`` and ``speed``.
@@ -259,6 +260,24 @@ class StrideMap:
                                          ["t", "z", "quad"] + list(self.point.name_out()))
         return self._grids[n]
 
+    def chunk_function(self, points: int) -> ca.Function:
+        """CasADi function ``(z0, tau, duration, p) -> (Z[4, points], F[points])``: the stance from a state over
+        ``duration`` at ``points`` uniform times after it, and the liftoff force there (point output 0)."""
+        key = ("chunk", int(points))
+        if key not in self._grids:
+            eq = self.equations
+            grid = list(np.linspace(0.0, 1.0, points + 1)[1:])
+            integ = stance_integrator(eq, self.damping_model, self.settings.options(), grid, quadratures=(),
+                                      name="stance_chunk")
+            Z0 = ca.MX.sym("z0", 4)
+            TAU = ca.MX.sym("tau")
+            DT = ca.MX.sym("dt")
+            P = eq.model.symbolic_vector(ca.MX)
+            Z = integ(x0=Z0, p=ca.vertcat(TAU, DT, P))["xf"]
+            F = self.point.map(points)(Z, TAU, ca.repmat(P, 1, points))[0]
+            self._grids[key] = ca.Function("stance_chunk", [Z0, TAU, DT, P], [Z, F])
+        return self._grids[key]
+
     def stance_trajectory(self, w: Any, p: Any, n: int = 200) -> Dict[str, np.ndarray]:
         """Stance trajectory sampled at ``n + 1`` uniform times, as numpy arrays.
 
@@ -334,6 +353,8 @@ class CvodesBackend:
         self.solver_label = options.method
         #: Newton solves a looser ``tolerance`` (a walk's intermediate points) on a coarser integration
         self.quick_intermediate = options.method == "newton"
+        #: the reference backend: its gaits are the published ones
+        self.reference = True
         self.stride_map = _stride_map(equations, damping_model, options.integrator)
         coarse = options.integrator
         if coarse.reltol < INTERMEDIATE_INTEGRATOR_TOLERANCE:
@@ -548,6 +569,57 @@ class CvodesBackend:
                                  stride=out)
 
 
+    def stance_trajectory(self, w: Any, p: Any, n: int = 200) -> Dict[str, np.ndarray]:
+        """The stance on ``n + 1`` uniform times (:meth:`StrideMap.stance_trajectory` of this integration).
+
+        Parameters
+        ----------
+        w, p, n
+            As in :meth:`hipslip_casadi.gait.GaitBackend.stance_trajectory`.
+        """
+        with captured_stderr():
+            return self.stride_map.stance_trajectory(w, p, n)
+
+    def locate_liftoff(self, tau: float, vx: float, vy: float, p: Any, search: LiftoffSearch
+                       ) -> Tuple[float, Dict[str, Any]]:
+        """The first-zero liftoff of a free stance (:func:`~hipslip_casadi.gait.liftoff.first_liftoff`),
+        the stance integrated by CVODES in chunks of ``search.points`` grid times.
+
+        Parameters
+        ----------
+        tau, vx, vy, p, search
+            As in :meth:`hipslip_casadi.gait.GaitBackend.locate_liftoff`.
+        """
+        chunk = self.stride_map.chunk_function(search.points)
+        point = self.stride_map.point
+
+        def run(z, tau, duration, p):
+            with captured_stderr():
+                Z, F = chunk(z, tau, duration, p)
+            return np.array(Z, float), np.array(F, float).ravel()
+
+        def evaluate(w):
+            with captured_stderr():
+                return self.stride_map.evaluate(w, p, 0.0)
+
+        def force(z, tau, p):
+            out = point(z, tau, p)
+            return float(out[0]), float(out[1])
+
+        return first_liftoff(self.equations, run, evaluate, force, tau, vx, vy, p, search)
+
+    def prepare(self) -> None:
+        """Nothing to build ahead: the CasADi functions are built with the backend."""
+
+    def residual_function(self) -> ca.Function:
+        """The CVODES gait equations ``(w, p, speed) -> r`` (:attr:`StrideMap.residual`), differentiable."""
+        return self.stride_map.residual
+
+    def stride_function(self) -> ca.Function:
+        """The CVODES stride ``(w, p, speed) -> STRIDE_OUTPUTS`` (:attr:`StrideMap.stride`), differentiable."""
+        return self.stride_map.stride
+
+
 def failure_reason(message: str, captured: str) -> str:
     """A one-line reason from CasADi's exception text and the captured C-level diagnostics."""
     text = message + "\n" + captured
@@ -591,68 +663,31 @@ def cvodes_backend(damping_model: str = "bilinear", options: Optional[SolverOpti
 def solve_gait(params: Optional[Parameters] = None, speed: float = 3.0, *, initial_guess: Any = None,
                options: Optional[SolverOptions] = None, model: Optional[GaitModel] = None,
                equations: Optional[GaitEquations] = None) -> GaitResult:
-    """Find and verify the periodic gait of a model at a target speed (the CVODES reference backend).
+    """:func:`hipslip_casadi.solve_gait` on the CVODES backend (kept for its callers; the one door is that).
 
     Parameters
     ----------
-    params : Parameters, optional
-        Model parameters; default :class:`Parameters()` (Table 1, k = 10 kN/m).
-    speed : float
-        Target speed (m/s), in (0, 100); default 3.
-    initial_guess : GaitResult, GaitGuess or None
-        * None: continue from the model's reference gait (the paper's nominal
-          parameters at 3 m/s) to ``params`` and ``speed``;
-        * a :class:`GaitResult` (a neighbouring gait of the same model): continue
-          from its parameters and speed, so the solution stays on its branch;
-        * a :class:`GaitGuess`: one direct rootfinder solve from it.
-    options : SolverOptions, optional
-        Default ``SolverOptions()``.
-    model : GaitModel, optional
-        The model (default the paper's, :class:`hipslip_casadi.model.HipSlip`).
-    equations : GaitEquations, optional
-        The gait equations with a non-default speed measure or liftoff rule (it names its model).
-
-    Returns
-    -------
-    GaitResult
-        A verified gait.
-
-    Raises
-    ------
-    ParameterError
-        Invalid input.
-    GaitNotFoundError
-        No verified gait (subclasses say why: NonConvergenceError,
-        ResidualNaNError, ResidualToleranceError, InvalidGaitError).
+    params, speed, initial_guess, options, model, equations
+        As in :func:`hipslip_casadi.solve_gait` (``options`` a :class:`SolverOptions`).
     """
-    params, speed = solve_inputs(params, speed)
-    return solve(cvodes_backend(params.damping_model, options, model=model, equations=equations), params, speed,
-                 initial_guess)
+    from . import solve_gait as solve_any
+
+    return solve_any(params, speed, initial_guess=initial_guess, options=options, model=model, equations=equations,
+                     backend="cvodes")
 
 
 def verify_gait(params: Parameters, speed: float, unknowns: Any, *, options: Optional[SolverOptions] = None,
                 model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None,
                 status: str = "unverified", iterations: Optional[int] = None, steps: int = 0,
                 t_start: Optional[float] = None) -> GaitResult:
-    """Verify a candidate gait (tau, vx, vy, T_s) with the CVODES backend and build its :class:`GaitResult`.
+    """:func:`hipslip_casadi.verify_gait` on the CVODES backend (kept for its callers; the one door is that).
 
     Parameters
     ----------
-    params, speed, unknowns
-        The gait's parameters, the target speed (m/s, in (0, 100)) and the candidate (tau N m, vx m/s,
-        vy m/s, T_s s), as for :func:`hipslip_casadi.backends.verify_candidate`.
-    options : SolverOptions, optional
-        Default ``SolverOptions()`` (its tolerances are the acceptance thresholds).
-    model, equations
-        As in :func:`solve_gait`.
-    status, iterations, steps, t_start
-        What the solve that found the candidate reports, recorded in the result (as in
-        :func:`hipslip_casadi.gait.verify`); default ``"unverified"``, None, 0, now.
-
-    Raises
-    ------
-    ParameterError, ResidualNaNError, ResidualToleranceError, InvalidGaitError
+    params, speed, unknowns, options, model, equations, status, iterations, steps, t_start
+        As in :func:`hipslip_casadi.verify_gait` (``options`` a :class:`SolverOptions`).
     """
-    damping_model = getattr(params, "damping_model", "bilinear")  # params itself is checked by verify_candidate
-    return verify_candidate(cvodes_backend(damping_model, options, model=model, equations=equations), params, speed,
-                            unknowns, status=status, iterations=iterations, steps=steps, t_start=t_start)
+    from . import verify_gait as verify_any
+
+    return verify_any(params, speed, unknowns, options=options, model=model, equations=equations, status=status,
+                      iterations=iterations, steps=steps, t_start=t_start, backend="cvodes")

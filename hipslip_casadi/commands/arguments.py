@@ -12,9 +12,10 @@ import time
 from typing import Any, Callable, Dict, Optional, TextIO, Tuple
 
 from ..backends import BACKENDS
+from ..exceptions import ParameterError
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters, check_range
-from ..validation import check_choice, check_real
+from ..validation import check_choice, check_count, check_real
 
 __all__ = ["add_gait_arguments", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
            "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "PROGRESS",
@@ -100,6 +101,41 @@ def backend_choice(value: str) -> str:
         The option's text.
     """
     return check_choice("--backend", value, BACKENDS)
+
+
+def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = None,
+                    default_steps: Optional[int] = None) -> Any:
+    """The options of ``--backend``'s backend from the flags that belong to one backend (the CLI's choices).
+
+    ``--method`` (KINSOL, Newton, IPOPT) is the CVODES backend's, ``--steps`` (RK6 steps over the stance) the
+    compiled backend's; either given for the other backend is a ParameterError.
+
+    Parameters
+    ----------
+    backend : str
+        From :func:`backend_choice`.
+    method : str, optional
+        ``--method``'s value (None: not given).
+    steps : str or int, optional
+        ``--steps``'s value (None: not given), 4-1000.
+    default_steps : int, optional
+        The compiled backend's steps when ``--steps`` is not given (None: ``FastOptions()``'s).
+    """
+    if backend == "cvodes":
+        from ..backends.cvodes import METHODS, SolverOptions
+
+        if steps is not None:
+            raise ParameterError("--steps applies to the compiled backend only (--backend compiled)")
+        if method is None:
+            return SolverOptions()
+        return SolverOptions(method=check_choice("--method", method, METHODS))
+    if method is not None:
+        raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
+    from ..backends.compiled import FastOptions
+
+    if steps is None and default_steps is None:
+        return FastOptions()
+    return FastOptions(steps=default_steps if steps is None else check_count("steps", steps, 4, 1000, text=True))
 
 
 def add_json_argument(parser: argparse.ArgumentParser, kind: str) -> None:

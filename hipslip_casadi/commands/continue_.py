@@ -3,7 +3,7 @@
     hipslip continue --parameter speed --to 1.5 --stiffness 15000 --out results/continuation-example
 
 Starts from ``solve_gait(params, speed)`` for the gait options (as for
-``hipslip solve``; with ``--backend compiled`` from ``solve_gait_fast`` and on
+``hipslip solve``; with ``--backend compiled`` from ``solve_gait(..., backend="compiled")`` and on
 the compiled backend throughout), follows the family with
 :func:`hipslip_casadi.continuation.continue_gait` and writes, atomically and
 only after every gait is verified, ``continuation.csv`` (one row per point and
@@ -118,7 +118,8 @@ def run(args):
     """
     from ..schema import parameters_record
     from ..study import provenance
-    from .arguments import backend_choice, command_line, gait_inputs, print_json
+    from ..backends import solve_gait
+    from .arguments import backend_choice, backend_options, command_line, gait_inputs, print_json
 
     key = _cli_parameter(args.parameter)
     name, factor, cli_unit, column = CLI_PARAMETERS[key]
@@ -129,20 +130,7 @@ def run(args):
     step = None if args.step is None else check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0,
                                                      text=True)
     backend = backend_choice(args.backend)
-    if backend == "cvodes":
-        from ..backends.cvodes import SolverOptions, solve_gait
-
-        if args.steps is not None:
-            raise ParameterError("--steps applies to the compiled backend only (--backend compiled)")
-        solver = SolverOptions()
-    else:
-        from functools import partial
-
-        from ..backends.compiled import FastOptions, solve_gait_fast
-
-        steps = COMPILED_STEPS if args.steps is None else check_count("steps", args.steps, 4, 1000, text=True)
-        solver = FastOptions(steps=steps)
-        solve_gait = partial(solve_gait_fast, options=solver)
+    solver = backend_options(backend, steps=args.steps, default_steps=COMPILED_STEPS)
     options = ContinuationOptions(solver=solver)
     if args.max_step is not None:
         max_step = check_real("max_step", args.max_step, "(scaled arclength)", low=options.min_step, high=1.0,
@@ -159,9 +147,9 @@ def run(args):
         raise ParameterError(f"to must differ from the start value {key} = {start_value / factor:g} {cli_unit}")
     out = check_new_output(args.out, force=args.force)  # before the continuation, not after
 
-    start = solve_gait(params, speed)
+    start = solve_gait(params, speed, options=solver, backend=backend)
     try:
-        result = continue_gait(start, name, to, max_points=points, step=step, options=options)
+        result = continue_gait(start, name, to, max_points=points, step=step, options=options, backend=backend)
     except HipSlipError as err:  # the message in command-line units and words
         err.args = (_cli_text(str(err), name, si_unit, key, factor, cli_unit),)
         raise

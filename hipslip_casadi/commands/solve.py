@@ -5,9 +5,16 @@ from __future__ import annotations
 import argparse
 import math
 
-from ..exceptions import ParameterError
-from ..validation import check_choice
-from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, backend_choice, gait_inputs, print_json
+from ..backends import solve_gait
+from .arguments import (
+    add_backend_argument,
+    add_gait_arguments,
+    add_json_argument,
+    backend_choice,
+    backend_options,
+    gait_inputs,
+    print_json,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -60,18 +67,7 @@ def run(args: argparse.Namespace) -> int:
     """
     params, speed = gait_inputs(args)
     backend = backend_choice(args.backend)
-    if args.method is not None and backend != "cvodes":
-        raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
-    if backend == "cvodes":
-        from ..backends.cvodes import METHODS, SolverOptions, solve_gait
-
-        if args.method is not None:
-            check_choice("--method", args.method, METHODS)
-        gait = solve_gait(params, speed, options=None if args.method is None else SolverOptions(method=args.method))
-    else:
-        from ..backends.compiled import solve_gait_fast
-
-        gait = solve_gait_fast(params, speed)
+    gait = solve_gait(params, speed, options=backend_options(backend, method=args.method), backend=backend)
     if args.json:
         print_json("gait", gait.to_dict(), args)
     else:

@@ -7,7 +7,9 @@
 * :mod:`.verification` -- the check under the model's own rules and :func:`verify`;
 * :mod:`.return_map` -- the Floquet multipliers from the Jacobian of the gait equations;
 * :mod:`.homotopy` -- the continuation from a known gait to a target;
-* :mod:`.options` -- :class:`GaitOptions`, what every backend's options share.
+* :mod:`.options` -- :class:`GaitOptions`, what every backend's options share;
+* :mod:`.liftoff` -- :func:`first_liftoff`, the first-zero liftoff of a free stance (every backend's);
+* :mod:`.backend` -- :class:`GaitBackend`, the protocol a backend implements, and the shared solve.
 """
 
 from .equations import (
@@ -32,6 +34,7 @@ from .return_map import (
     return_map_jacobians,
     return_map_multipliers,
 )
+from .liftoff import LiftoffSearch, first_liftoff
 from .verification import (
     LIFTOFF_TOLERANCE,
     MODEL_TOLERANCE,
@@ -44,11 +47,12 @@ from .verification import (
     verify,
     works_agree,
 )
+from .backend import GaitBackend  # noqa: E402 - after the modules it builds on
 
 __all__ = [
     "GaitEquations", "SpeedMeasure", "LiftoffRule", "STRIDE_AVERAGE", "VERTICAL_FORCE", "STRIDE_OUTPUTS",
     "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult",
     "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
-    "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree",
+    "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "LiftoffSearch", "first_liftoff", "GaitBackend",
 ]

@@ -37,7 +37,7 @@ import logging
 import math
 import time
 import weakref
-from typing import Any, Dict, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -46,6 +46,9 @@ from ..model import GaitModel
 from ..parameters import Parameters
 from ..validation import check_int
 from .result import GaitGuess, GaitResult
+
+if TYPE_CHECKING:  # the protocol module imports this one
+    from .backend import GaitBackend
 
 __all__ = ["find_unknowns", "check_continuation_limit", "PROGRESS_INTERVAL", "TANGENT_PREDICTOR",
            "INTERMEDIATE_TOLERANCE", "forget_reference_gaits"]
@@ -106,7 +109,7 @@ def _jump(w_new: np.ndarray, guess: np.ndarray, w: np.ndarray) -> float:
     return float((np.abs(w_new - guess) / (np.abs(w) * 0.05 + _JUMP_SCALE)).max())
 
 
-def _tangent(backend: Any, p_from: np.ndarray, v_from: float, w_from: np.ndarray, s0: np.ndarray,
+def _tangent(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: np.ndarray, s0: np.ndarray,
              s1: np.ndarray) -> Optional[np.ndarray]:
     """``dw/dlambda`` at the start (lambda in [0, 1] from s0 to s1), or None where it cannot be had.
 
@@ -125,7 +128,7 @@ def _tangent(backend: Any, p_from: np.ndarray, v_from: float, w_from: np.ndarray
     return t if np.isfinite(t).all() else None
 
 
-def _direct(backend: Any, w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndarray, v_to: float):
+def _direct(backend: "GaitBackend", w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndarray, v_to: float):
     """The one step to the target from the tangent predictor; (w, r, status, it) or None if rejected."""
     guess = np.asarray(w_from, float) + tangent
     if not guess[3] > 0:
@@ -139,7 +142,7 @@ def _direct(backend: Any, w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndar
     return w, r, status, it
 
 
-def _continue(backend: Any, p_from: np.ndarray, v_from: float, w_from: np.ndarray, p_to: np.ndarray,
+def _continue(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: np.ndarray, p_to: np.ndarray,
               v_to: float):
     """Natural-parameter continuation: the first step from the tangent predictor, then a secant predictor.
 
@@ -199,10 +202,10 @@ def _continue(backend: Any, p_from: np.ndarray, v_from: float, w_from: np.ndarra
                     w_new, r, status, it = backend.solve(guess, p_try, v_try, check=True,
                                                          tolerance=INTERMEDIATE_TOLERANCE, **kw)
                 except (NonConvergenceError, InvalidGaitError):  # stalled or not running: the full solve decides
-                    if not getattr(backend, "quick_intermediate", False):
+                    if not backend.quick_intermediate:
                         raise  # the backend's solve was the full one already
                     w_new, r, status, it = backend.solve(guess, p_try, v_try, check=True)
-                matrix = getattr(backend, "last_matrix", None)
+                matrix = backend.last_matrix
             else:
                 w_new, r, status, it = backend.solve(guess, p_try, v_try, check=False)
             if w_prev is not None and _jump(w_new, guess, w) > 1.0:
@@ -236,7 +239,7 @@ def _continue(backend: Any, p_from: np.ndarray, v_from: float, w_from: np.ndarra
     return w, r, status, total_it, steps
 
 
-def find_unknowns(backend: Any, params: Parameters, speed: float,
+def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
                   initial_guess: Optional[Any]) -> Tuple[np.ndarray, str, Optional[int], int]:
     """The unknowns (tau, vx, vy, T_s) of a gait, before verification (every backend).
 

@@ -44,7 +44,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
@@ -62,6 +62,9 @@ from .equations import VERTICAL_FORCE, GaitEquations
 from .integration import BufferedFunction, stance_integrator
 from .result import GaitResult, ModelCheck
 from .return_map import max_modulus, return_map_multipliers
+
+if TYPE_CHECKING:  # the protocol module imports this one
+    from .backend import GaitBackend
 
 __all__ = [
     "MODEL_TOLERANCE",
@@ -686,7 +689,7 @@ def check_running(out: dict, r: Any) -> None:
         raise InvalidGaitError("the running gait ends here: liftoff below touchdown height", best_residual=best)
 
 
-def verify(backend: Any, params: Parameters, speed: float, w: np.ndarray, *, status: str = "unverified",
+def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarray, *, status: str = "unverified",
            iterations: Optional[int] = None, steps: int = 0, t_start: Optional[float] = None) -> GaitResult:
     """Verify a candidate gait solved by ``backend`` and build its :class:`GaitResult` (every backend's gaits).
 

@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from ..backends.compiled.statement import rk6_step
-from ..backends.cvodes import get_stride_map, solve_gait
+from ..backends import backend_for, solve_gait
 from ..exceptions import (
     OptimizationInfeasibleError,
     OptimizationNotConvergedError,
@@ -338,13 +338,11 @@ def constant_torque_start(problem, gait=None, options=None):
         The transcription, IPOPT and verification settings; None: ``OptimizerOptions()``.
     """
     options = OptimizerOptions() if options is None else options
-    if gait is None:
-        gait = solve_gait(problem.params, problem.speed, options=options.constant_torque_options,
+    backend = backend_for(options.constant_torque_options, damping_model=problem.params.damping_model,
                           model=problem.model)
-    sm = get_stride_map(problem.params.damping_model, options.constant_torque_options.integrator,
-                        model=problem.model)
-    with captured_stderr():
-        traj = sm.stance_trajectory(gait.unknowns(), problem.model.vector(problem.params), problem.intervals)
+    if gait is None:
+        gait = solve_gait(problem.params, problem.speed, model=problem.model, backend=backend)
+    traj = backend.stance_trajectory(gait.unknowns(), problem.model.vector(problem.params), problem.intervals)
     start = {
         "vx": gait.touchdown_velocity[0], "vy": gait.touchdown_velocity[1], "Ts": gait.stance_time,
         "tf": gait.flight_time, "torque": np.full(problem.nodes, gait.torque), "Z": traj["z"][:, 1:],

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..backends.cvodes import SolverOptions
 from ..exceptions import ParameterError
-from ..gait import IntegratorSettings
+from ..gait import GaitOptions, IntegratorSettings
 from ..model import GaitModel, check_model, default_model
 from ..schema import parameters_record
 from ..parameters import Parameters, check_speed
@@ -210,8 +210,9 @@ class OptimizerOptions:
         Least number of fine-grid points over stance for the re-simulation checks.
     parallel : {"serial", "thread"}
         Evaluation of the N interval integrations (``"thread"`` uses 2 threads).
-    constant_torque_options : SolverOptions
-        Options of the constant-torque gait that starts the optimisation.
+    constant_torque_options : SolverOptions or FastOptions
+        Options of the constant-torque gait that starts the optimisation; their backend
+        (:func:`hipslip_casadi.backend_for`) solves it and gives its stance as the NLP's start.
     """
 
     tolerance: float = 1e-9
@@ -238,8 +239,8 @@ class OptimizerOptions:
         check_int("stance_steps", self.stance_steps, 20, 10000)
         if not isinstance(self.integrator, IntegratorSettings):
             raise ParameterError("integrator must be an IntegratorSettings")
-        if not isinstance(self.constant_torque_options, SolverOptions):
-            raise ParameterError("constant_torque_options must be a SolverOptions")
+        if not isinstance(self.constant_torque_options, GaitOptions):  # a backend's: backend_for picks it
+            raise ParameterError("constant_torque_options must be a SolverOptions or FastOptions")
 
 
 @dataclass(frozen=True)

@@ -49,31 +49,19 @@ _SOLVE_LOCK = threading.Lock()  # CasADi functions and captured_stderr are per p
 
 
 def _solver(backend):
-    """The solve function of a backend (imports the fast path lazily)."""
-    if backend == "cvodes":
-        from ..backends.cvodes import solve_gait
+    """The solve of a backend (its name; in this process also an object): :func:`hipslip_casadi.solve_gait` with
+    the backend of :func:`hipslip_casadi.backend_for`."""
+    from ..backends import solve_gait
 
-        return solve_gait
-    try:
-        from ..backends.compiled import solve_gait_fast
-    except ImportError as err:
-        raise ParameterError(
-            f"backend 'compiled' needs hipslip_casadi.backends.compiled.solve_gait_fast, which is not available "
-            f"({err}); use backend 'cvodes'"
-        ) from None
-    return solve_gait_fast
+    return functools.partial(solve_gait, backend=backend)
 
 
 def _verifier(backend):
-    """The verification of a candidate with a backend (:func:`hipslip_casadi.backends.verify_candidate` through
-    the backend's ``verify_gait``): the check every solve of that backend ends with."""
-    if backend == "cvodes":
-        from ..backends.cvodes import verify_gait
+    """The verification of a candidate with a backend (:func:`hipslip_casadi.backends.verify_gait`): the check
+    every solve of that backend ends with."""
+    from ..backends import verify_gait
 
-        return verify_gait
-    from ..backends.compiled import verify_gait_fast
-
-    return verify_gait_fast
+    return functools.partial(verify_gait, backend=backend)
 
 
 def journal_candidate(rec):
@@ -139,12 +127,10 @@ def prepare_backend(spec) -> None:
     CompilationError
         Its library (and that of its step-doubling check) cannot be built or loaded.
     """
-    _solver(spec.backend)
-    if spec.backend == "compiled":
-        from ..backends.compiled import compiled_backend
+    from ..backends import backend_for
 
-        # the solve's library and its check's (CompilationError, a HipSlipError, if they cannot be built)
-        compiled_backend(spec.damping_model, equations=spec.equations).fine
+    # e.g. the compiled solve's library and its check's (CompilationError, a HipSlipError, if they cannot be built)
+    backend_for(spec.backend, damping_model=spec.damping_model, equations=spec.equations).prepare()
 
 
 #: Smallest continuation step (fraction of the way) of a compiled-path point whose predecessor on its chain
@@ -162,17 +148,19 @@ NEIGHBOUR_FAILED_NOTE = ("; its predecessor on the sweep's continuation chain fa
 
 
 @functools.lru_cache(maxsize=None)
-def _neighbour_failed_options(backend):
-    """Extra solve arguments for a point whose predecessor failed: a coarser walk on the compiled path, else none.
+def _neighbour_failed_options(backend, damping_model, equations):
+    """Extra solve arguments for a point whose predecessor failed: a coarser walk on a fast backend, none on the
+    reference (:attr:`~hipslip_casadi.gait.GaitBackend.reference`).
 
-    Made once a process (a task asked for them each time: a FastOptions validated, 1000 times on the 10,000-point
+    Made once a process (a task asked for them each time: options validated, 1000 times on the 10,000-point
     sweep); read only.
     """
-    if backend != "compiled":
-        return {}
-    from ..backends.compiled import FastOptions
+    from ..backends import backend_for
 
-    return {"options": FastOptions(min_continuation_step=NEIGHBOUR_FAILED_MIN_STEP)}
+    b = backend_for(backend, damping_model=damping_model, equations=equations)
+    if b.reference:
+        return {}
+    return {"options": dataclasses.replace(b.options, min_continuation_step=NEIGHBOUR_FAILED_MIN_STEP)}
 
 
 def solve_task(task):
@@ -205,7 +193,6 @@ def solve_task(task):
     points, warm, warm_id, backend, delay, equations, handover, pred_failed, journaled = task
     solve = _solver(backend)
     verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
-    coarse = _neighbour_failed_options(backend)
     entries, handed = [], {}
     with _SOLVE_LOCK:
         for pid, params, speed in points:
@@ -222,7 +209,7 @@ def solve_task(task):
                 continue
             if delay:
                 time.sleep(delay)
-            extra = coarse if pred_failed else {}
+            extra = _neighbour_failed_options(backend, params.damping_model, equations) if pred_failed else {}
             try:
                 gait = solve(params, speed, initial_guess=warm, equations=equations, **extra)
             except GaitNotFoundError as err:

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..backends import BACKENDS
+from ..backends import BACKENDS, backend_names  # noqa: F401 - BACKENDS re-exported by the sweep package
 from ..exceptions import ParameterError
 from ..gait.equations import equations_for
 from ..model import check_model, default_model
@@ -279,9 +279,11 @@ class SweepSpec:
         follows mass and gravity at every point (eq 6); with ``stiffness``, k is held.
     damping_model : {"bilinear", "linear"}
         Fixed for the whole sweep; default ``"bilinear"`` (eq 4).
-    backend : {"cvodes", "compiled"}
-        ``"cvodes"`` (default): :func:`hipslip_casadi.solve_gait` (the reference);
-        ``"compiled"``: ``hipslip_casadi.backends.compiled.solve_gait_fast``.
+    backend : str
+        The name of the backend of every point (:func:`hipslip_casadi.backend_for`): ``"cvodes"`` (default,
+        the reference), ``"compiled"`` or one registered under the entry-point group
+        ``hipslip_casadi.backends`` (a name, not an object: the spec is journaled and the workers, other
+        processes, find the backend by it).
     model : GaitModel, optional
         The model (default the paper's); its own parameters may be swept or fixed
         like the others (missing ones take their defaults).
@@ -340,8 +342,8 @@ class SweepSpec:
         if self.damping_model not in DAMPING_MODELS:
             raise ParameterError(f"damping_model must be one of {', '.join(DAMPING_MODELS)}, "
                                  f"got {self.damping_model!r}")
-        if self.backend not in BACKENDS:
-            raise ParameterError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        if self.backend not in backend_names():
+            raise ParameterError(f"backend must be one of {', '.join(backend_names())}, got {self.backend!r}")
         n = 1
         for a in axes:
             n *= len(a.values)

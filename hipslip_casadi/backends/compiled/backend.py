@@ -16,7 +16,7 @@ is raised: nothing falls back silently to the CVODES backend.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -33,7 +33,8 @@ from ...gait.equations import VERTICAL_FORCE, equations_for
 from ...model import GaitModel
 from ...parameters import Parameters
 from ...validation import check_instance
-from .. import EvaluationMemo, solve, solve_inputs, verify_candidate
+from ...gait.backend import EvaluationMemo
+from ...gait.liftoff import LiftoffSearch
 from .build import CompiledGaitFunctions, compiled_gait_functions
 from .newton import newton
 from .options import FastOptions
@@ -67,6 +68,12 @@ class CompiledBackend:
     name = "compiled"
     label = "the compiled Newton"
     solver_label = "compiled"
+    #: its Newton always converges to its own tolerance (a few microseconds an iteration)
+    quick_intermediate = False
+    #: a fast path: the CVODES backend is the reference
+    reference = False
+    #: no Newton matrix is handed on between solves
+    last_matrix = None
 
     def __init__(self, equations: GaitEquations, damping_model: str, options: FastOptions) -> None:
         self.equations = equations
@@ -213,6 +220,49 @@ class CompiledBackend:
         )
 
 
+    def _reference(self) -> Any:
+        """The CVODES backend of the same equations and damping model (default options): the continuous stance
+        this backend's fixed steps approximate."""
+        from ..cvodes import cvodes_backend
+
+        return cvodes_backend(self.damping_model, equations=self.equations)
+
+    def stance_trajectory(self, w: Any, p: Any, n: int = 200) -> Dict[str, np.ndarray]:
+        """The stance on ``n + 1`` uniform times, by the CVODES reference (the continuous stance, not the steps).
+
+        Parameters
+        ----------
+        w, p, n
+            As in :meth:`hipslip_casadi.gait.GaitBackend.stance_trajectory`.
+        """
+        return self._reference().stance_trajectory(w, p, n)
+
+    def locate_liftoff(self, tau: float, vx: float, vy: float, p: Any, search: LiftoffSearch
+                       ) -> Tuple[float, Dict[str, Any]]:
+        """The first-zero liftoff of a free stance, by the CVODES reference (a free stance has no fixed
+        stance time to lay the steps on).
+
+        Parameters
+        ----------
+        tau, vx, vy, p, search
+            As in :meth:`hipslip_casadi.gait.GaitBackend.locate_liftoff`.
+        """
+        return self._reference().locate_liftoff(tau, vx, vy, p, search)
+
+    def prepare(self) -> None:
+        """Build (or load) the library of the step-doubling check too (the solve's is built with the backend)."""
+        self.fine
+
+    def residual_function(self) -> None:
+        """None: the generated code has no symbolic derivatives (a family's ``dR/dlambda`` on this discrete map
+        is a difference of :meth:`evaluate`)."""
+        return None
+
+    def stride_function(self) -> Any:
+        """The CVODES reference's differentiable stride (the generated C code has no symbolic derivatives)."""
+        return self._reference().stride_function()
+
+
 _BACKENDS: Dict[Any, CompiledBackend] = {}
 #: FastOptions() made once: validating it on every solve cost 10 us of a 0.5 ms warm gait.
 _DEFAULT_OPTIONS = FastOptions()
@@ -247,7 +297,7 @@ def compiled_backend(damping_model: str = "bilinear", options: Optional[FastOpti
 def solve_gait_fast(params: Optional[Parameters] = None, speed: float = 3.0, *, initial_guess: Any = None,
                     options: Optional[FastOptions] = None, model: Optional[GaitModel] = None,
                     equations: Optional[GaitEquations] = None) -> GaitResult:
-    """Find and verify a periodic gait with the compiled backend.
+    """Find and verify a periodic gait with the compiled backend: ``hipslip_casadi.solve_gait(..., backend="compiled")``.
 
     Mirrors :func:`hipslip_casadi.solve_gait` (same validation, guesses,
     continuation, verification and exceptions) with a fixed-step 6th-order
@@ -280,16 +330,18 @@ def solve_gait_fast(params: Optional[Parameters] = None, speed: float = 3.0, *, 
     CompilationError
         The C code could not be compiled or loaded (use :func:`hipslip_casadi.solve_gait`).
     """
-    params, speed = solve_inputs(params, speed)
-    return solve(compiled_backend(params.damping_model, options, model=model, equations=equations), params, speed,
-                 initial_guess)
+    from .. import solve_gait
+
+    return solve_gait(params, speed, initial_guess=initial_guess, options=options, model=model, equations=equations,
+                      backend="compiled")
 
 
 def verify_gait_fast(params: Parameters, speed: float, unknowns: Any, *, options: Optional[FastOptions] = None,
                      model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None,
                      status: str = "unverified", iterations: Optional[int] = None, steps: int = 0,
                      t_start: Optional[float] = None) -> GaitResult:
-    """Verify a candidate gait with the compiled backend and build its :class:`GaitResult`.
+    """Verify a candidate gait with the compiled backend and build its :class:`GaitResult`:
+    ``hipslip_casadi.verify_gait(..., backend="compiled")``.
 
     The checks are those of :func:`hipslip_casadi.gait.verify`: the residual of
     the discrete (fixed-step) gait equations re-evaluated here is finite and at
@@ -328,6 +380,7 @@ def verify_gait_fast(params: Parameters, speed: float, unknowns: Any, *, options
     ------
     ParameterError, ResidualNaNError, ResidualToleranceError, InvalidGaitError, CompilationError
     """
-    damping_model = getattr(params, "damping_model", "bilinear")  # params itself is checked by verify_candidate
-    return verify_candidate(compiled_backend(damping_model, options, model=model, equations=equations), params, speed,
-                            unknowns, status=status, iterations=iterations, steps=steps, t_start=t_start)
+    from .. import verify_gait
+
+    return verify_gait(params, speed, unknowns, options=options, model=model, equations=equations, status=status,
+                       iterations=iterations, steps=steps, t_start=t_start, backend="compiled")
