@@ -46,6 +46,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -53,7 +54,7 @@ import numpy as np
 from .backends import BackendSpec, backend_for
 from .backends.cvodes import SolverOptions
 from .exceptions import ParameterError, SensitivityError, SingularGaitJacobianError
-from .gait import GaitBackend, GaitResult, IntegratorSettings, return_map_jacobians
+from .gait import GaitResult, IntegratorSettings, return_map_jacobians
 from .model import CORE_PARAMETERS
 from .parameters import PARAMETER_RANGES
 from .quiet import captured_stderr
@@ -132,7 +133,7 @@ RESIDUAL_LIMIT = 1e-8
 
 
 @functools.lru_cache(maxsize=None)
-def _functions(backend: GaitBackend):
+def _functions(backend):
     """The CasADi Functions of the sensitivities on one backend's differentiable stride (built once).
 
     ``first(w, p, speed) -> (R, dR/dw, dR/dq, Y, dY/dw, dY/dq)`` and
@@ -444,8 +445,8 @@ def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sen
         raise ParameterError(f"gait must be a hipslip_casadi.GaitResult, got {type(gait).__name__}")
     if backend is None:  # derivative-grade CVODES
         backend = SolverOptions(integrator=SENSITIVITY_SETTINGS)
-    first, second = _functions(backend_for(backend, damping_model=gait.parameters.damping_model,
-                                           equations=gait.equations))
+    chosen: Any = backend_for(backend, damping_model=gait.parameters.damping_model, equations=gait.equations)
+    first, second = _functions(chosen)
     w = gait.unknowns()
     p = gait.model.vector(gait.parameters)
     speed = float(gait.speed)

@@ -52,36 +52,23 @@ class Counting:
     def last_matrix(self):
         return self.inner.last_matrix
 
-    def _call(self, member, *args, **kwargs):
+
+#: The protocol's methods, each counted on the way to the wrapped backend.
+METHODS = ("solve", "evaluate", "polish", "model_check", "stance_trajectory", "locate_liftoff", "prepare",
+           "residual_function", "stride_function")
+
+
+def _counted(member):
+    def call(self, *args, **kwargs):
         self.calls[member] += 1
         return getattr(self.inner, member)(*args, **kwargs)
 
-    def solve(self, *args, **kwargs):
-        return self._call("solve", *args, **kwargs)
+    call.__name__ = member
+    return call
 
-    def evaluate(self, *args, **kwargs):
-        return self._call("evaluate", *args, **kwargs)
 
-    def polish(self, *args, **kwargs):
-        return self._call("polish", *args, **kwargs)
-
-    def model_check(self, *args, **kwargs):
-        return self._call("model_check", *args, **kwargs)
-
-    def stance_trajectory(self, *args, **kwargs):
-        return self._call("stance_trajectory", *args, **kwargs)
-
-    def locate_liftoff(self, *args, **kwargs):
-        return self._call("locate_liftoff", *args, **kwargs)
-
-    def prepare(self):
-        return self._call("prepare")
-
-    def residual_function(self):
-        return self._call("residual_function")
-
-    def stride_function(self):
-        return self._call("stride_function")
+for _member in METHODS:
+    setattr(Counting, _member, _counted(_member))
 
 
 _MADE = {}

@@ -133,9 +133,9 @@ def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = 
         raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
     from ..backends.compiled import FastOptions
 
-    if steps is None and default_steps is None:
-        return FastOptions()
-    return FastOptions(steps=default_steps if steps is None else check_count("steps", steps, 4, 1000, text=True))
+    if steps is None:
+        return FastOptions() if default_steps is None else FastOptions(steps=default_steps)
+    return FastOptions(steps=check_count("steps", steps, 4, 1000, text=True))
 
 
 def add_json_argument(parser: argparse.ArgumentParser, kind: str) -> None:

@@ -201,12 +201,8 @@ class GaitBackend(Protocol):
 
         Parameters
         ----------
-        params : Parameters
-            The gait's parameters.
-        speed : float
-            The target speed (m/s).
-        w : ndarray of 4 floats
-            The candidate (tau N m, vx m/s, vy m/s, T_s s).
+        params, speed, w
+            As in :meth:`polish`: the gait's parameters, the target speed (m/s) and the candidate.
         out : dict
             The backend's own stride quantities at ``w`` (:meth:`evaluate` with the Jacobian).
         """
