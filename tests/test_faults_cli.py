@@ -413,14 +413,14 @@ def test_undecodable_argument_of_a_real_command_line(tmp_path):
 
 def _forbid_computing(monkeypatch):
     """Any solve fails the test: what is checked here must be checked before computing."""
-    from hipslip_casadi import study
+    from hipslip_casadi import backends, study
     from hipslip_casadi.backends import cvodes
     from hipslip_casadi.commands import simulate
 
     def computing(*args, **kwargs):
         raise AssertionError("computed before the input was checked")
 
-    for mod in (cvodes, study, simulate):
+    for mod in (backends, cvodes, study, simulate):
         monkeypatch.setattr(mod, "solve_gait", computing)
 
 
