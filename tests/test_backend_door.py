@@ -171,14 +171,20 @@ def test_calibration(counting, gait):
     assert result.values["relative_stiffness"] == pytest.approx(16.0, rel=1e-4)
 
 
-def test_check_gaits(counting, tmp_path):
+def test_check_gaits_and_the_command_line(counting, registered, tmp_path):
+    """check_gaits with the object; ``hipslip solve`` and ``hipslip check`` with the registered name."""
     out = io.StringIO()
     with redirect_stdout(out):
-        assert main(["solve", "--json"]) == 0
+        assert main(["solve", "--json", "--backend", registered]) == 0
+    by_name = counting_factory("bilinear", None)
+    assert by_name.calls["model_check"] == 1
     path = tmp_path / "gait.json"
     path.write_text(out.getvalue())
     assert check_gaits(path, backend=counting)[0].ok
     assert counting.calls["model_check"] == 1
+    with redirect_stdout(io.StringIO()):
+        assert main(["check", str(path), "--backend", registered]) == 0
+    assert by_name.calls["model_check"] == 2
 
 
 def _code_tokens(path):

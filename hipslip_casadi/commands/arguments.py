@@ -11,7 +11,7 @@ import sys
 import time
 from typing import Any, Callable, Dict, Optional, TextIO, Tuple
 
-from ..backends import BACKENDS
+from ..backends import BACKENDS, backend_names
 from ..exceptions import ParameterError
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters, check_range
@@ -89,18 +89,20 @@ def add_backend_argument(parser: argparse.ArgumentParser, default: Optional[str]
     """
     parser.add_argument("--backend", default=default, metavar="NAME",
                         help=f"{' or '.join(BACKENDS)}: cvodes the reference, compiled generated C code (~30x "
-                             f"faster, needs gcc); default {what or default}")
+                             f"faster, needs gcc), or the name of one another package registers under the "
+                             f"entry-point group hipslip_casadi.backends; default {what or default}")
 
 
 def backend_choice(value: str) -> str:
-    """``--backend``'s value, one of :data:`hipslip_casadi.backends.BACKENDS` (ParameterError otherwise).
+    """``--backend``'s value, one of :func:`hipslip_casadi.backends.backend_names` (ParameterError otherwise):
+    the built-in backends and those registered under the entry-point group ``hipslip_casadi.backends``.
 
     Parameters
     ----------
     value : str
         The option's text.
     """
-    return check_choice("--backend", value, BACKENDS)
+    return check_choice("--backend", value, backend_names())
 
 
 def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = None,
@@ -108,7 +110,8 @@ def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = 
     """The options of ``--backend``'s backend from the flags that belong to one backend (the CLI's choices).
 
     ``--method`` (KINSOL, Newton, IPOPT) is the CVODES backend's, ``--steps`` (RK6 steps over the stance) the
-    compiled backend's; either given for the other backend is a ParameterError.
+    compiled backend's; either given for another backend is a ParameterError. A registered backend has no
+    flags of its own here: its options are None (its own default).
 
     Parameters
     ----------
@@ -131,6 +134,10 @@ def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = 
         return SolverOptions(method=check_choice("--method", method, METHODS))
     if method is not None:
         raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
+    if backend != "compiled":
+        if steps is not None:
+            raise ParameterError(f"--steps applies to the compiled backend only, not to {backend!r}")
+        return None
     from ..backends.compiled import FastOptions
 
     if steps is None:

@@ -131,11 +131,12 @@ def run(args):
                                                      text=True)
     backend = backend_choice(args.backend)
     solver = backend_options(backend, steps=args.steps, default_steps=COMPILED_STEPS)
-    options = ContinuationOptions(solver=solver)
+    own = {} if solver is None else {"solver": solver}  # a registered backend: ContinuationOptions' tolerances
+    options = ContinuationOptions(**own)
     if args.max_step is not None:
         max_step = check_real("max_step", args.max_step, "(scaled arclength)", low=options.min_step, high=1.0,
                               text=True)
-        options = ContinuationOptions(max_step=max_step, solver=solver)
+        options = ContinuationOptions(max_step=max_step, **own)
     if step is not None and step > options.max_step:  # continue_gait checks it too, but only after the start solve
         raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise --max-step "
                              "or lower --step")
