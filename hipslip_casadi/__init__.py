@@ -10,7 +10,10 @@ Layers, bottom up: :mod:`.parameters` and :mod:`.validation`; the model
 verification (:mod:`.gait`); the backends (:mod:`.backends`); the analyses
 (:mod:`.stability`, :mod:`.sensitivities`, :mod:`.simulation`,
 :mod:`.continuation`, :mod:`.optimal_control`, :mod:`.sweep`); presentation and
-the command line on top.
+the command line on top. A backend is chosen in one place,
+:func:`backend_for` (a name, options, a factory or an object implementing
+:class:`GaitBackend`); ``solve_gait``, ``verify_gait`` and every analysis take
+``backend=``.
 """
 
 __version__ = "0.1.0"
