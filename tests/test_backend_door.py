@@ -224,7 +224,7 @@ def _choices(path):
     return found
 
 
-def test_backends_are_chosen_only_at_the_door():
+def test_backends_are_chosen_only_at_the_door(tmp_path):
     """A grep: backend names compared and FastOptions/SolverOptions type tests appear only in the lookup and the
     CLI's choices (the check fails on the code before the door: stability.py tested ``FastOptions``)."""
     offenders = []
@@ -234,6 +234,11 @@ def test_backends_are_chosen_only_at_the_door():
             continue
         offenders += [f"{rel}:{line}: {text}" for line, text in _choices(path)]
     assert offenders == []
-    # the check sees what it looks for
-    assert _choices(PACKAGE / "backends" / "__init__.py") and _choices(PACKAGE / "commands" / "arguments.py")
+    # the check sees what it looks for, and not a name in a message
+    assert _choices(PACKAGE / "commands" / "arguments.py")
+    sample = tmp_path / "sample.py"
+    sample.write_text('if isinstance(options, FastOptions):\n    pass\nif "compiled" != name:\n    pass\n'
+                      'x = getattr(backend, "quick_intermediate", False)\nmessage = "use \'cvodes\' or SolverOptions"\n'
+                      'check_instance("solver", solver, GaitOptions, "SolverOptions or FastOptions")\n')
+    assert [line for line, _ in _choices(sample)] == [1, 3, 5]
 

@@ -79,14 +79,10 @@ def _factory(name: str) -> Callable[..., GaitBackend]:
 
 
 def _options_backend(options: GaitOptions) -> str:
-    from .compiled.options import FastOptions
-    from .cvodes import SolverOptions
-
-    if isinstance(options, SolverOptions):
-        return "cvodes"
-    if isinstance(options, FastOptions):
-        return "compiled"
-    raise ParameterError(f"options of type {type(options).__name__} select no backend; give backend= as well")
+    """The backend an options object configures (its class's ``backend_name``)."""
+    if options.backend_name is None:
+        raise ParameterError(f"options of type {type(options).__name__} select no backend; give backend= as well")
+    return options.backend_name
 
 
 def backend_for(spec: BackendSpec = None, *, damping_model: str = "bilinear", options: Optional[GaitOptions] = None,

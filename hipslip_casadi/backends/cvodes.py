@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, replace
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, ClassVar, Dict, Optional, Tuple
 
 import casadi as ca
 import numpy as np
@@ -94,6 +94,8 @@ class SolverOptions(GaitOptions):
         The acceptance thresholds and continuation steps of :class:`~hipslip_casadi.gait.GaitOptions` (meaning,
         ranges and defaults there).
     """
+
+    backend_name: ClassVar[Optional[str]] = "cvodes"
 
     method: str = "newton"
     rootfinder_tolerance: float = 1e-11

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar, Optional
 
 from ..exceptions import ParameterError
 from ..validation import check_int, check_positive, check_real
@@ -41,8 +42,12 @@ class GaitOptions:
         The continuation gives up after this many solves, in [1, 1e6]; default 2000
         (a solve across the whole documented range takes < 100; progress is logged
         every few seconds on the ``hipslip_casadi`` logger).
+
+    A subclass names the backend it configures in the class attribute ``backend_name`` (None here: these
+    options alone select no backend); :func:`hipslip_casadi.backend_for` reads it.
     """
 
+    backend_name: ClassVar[Optional[str]] = None
     residual_tolerance: float = 1e-9
     model_tolerance: float = MODEL_TOLERANCE
     liftoff_tolerance: float = LIFTOFF_TOLERANCE

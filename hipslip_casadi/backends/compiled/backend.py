@@ -221,11 +221,12 @@ class CompiledBackend:
 
 
     def _reference(self) -> Any:
-        """The CVODES backend of the same equations and damping model (default options): the continuous stance
-        this backend's fixed steps approximate."""
-        from ..cvodes import cvodes_backend
+        """The reference backend of the same equations and damping model (default options), found through the
+        lookup (the backends share only :mod:`hipslip_casadi.backends`): the continuous stance this backend's
+        fixed steps approximate."""
+        from .. import backend_for
 
-        return cvodes_backend(self.damping_model, equations=self.equations)
+        return backend_for(REFERENCE, damping_model=self.damping_model, equations=self.equations)
 
     def stance_trajectory(self, w: Any, p: Any, n: int = 200) -> Dict[str, np.ndarray]:
         """The stance on ``n + 1`` uniform times, by the CVODES reference (the continuous stance, not the steps).
@@ -262,6 +263,9 @@ class CompiledBackend:
         """The CVODES reference's differentiable stride (the generated C code has no symbolic derivatives)."""
         return self._reference().stride_function()
 
+
+#: The backend whose continuous stance this one's fixed steps approximate (its trajectories and free liftoffs).
+REFERENCE = "cvodes"
 
 _BACKENDS: Dict[Any, CompiledBackend] = {}
 #: FastOptions() made once: validating it on every solve cost 10 us of a 0.5 ms warm gait.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar, Optional
 
 from ...exceptions import ParameterError
 from ...gait import GaitOptions
@@ -51,6 +51,8 @@ class FastOptions(GaitOptions):
     ParameterError
         A value outside its range (the message names it).
     """
+
+    backend_name: ClassVar[Optional[str]] = "compiled"
 
     steps: int = 40
     newton_tolerance: float = 1e-11
