@@ -117,8 +117,8 @@ def run(args):
         The parsed options of :func:`add_arguments`.
     """
     from ..schema import parameters_record
-    from ..study import provenance
     from ..backends import solve_gait
+    from ..provenance import provenance
     from .arguments import backend_choice, backend_options, command_line, gait_inputs, print_json
 
     key = _cli_parameter(args.parameter)
