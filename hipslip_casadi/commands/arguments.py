@@ -11,10 +11,11 @@ import sys
 import time
 from typing import Any, Callable, Dict, Optional, TextIO, Tuple
 
-from ..backends import BACKENDS
+from ..backends import BACKENDS, backend_names
+from ..exceptions import ParameterError
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters, check_range
-from ..validation import check_choice, check_real
+from ..validation import check_choice, check_count, check_real
 
 __all__ = ["add_gait_arguments", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
            "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "PROGRESS",
@@ -88,18 +89,60 @@ def add_backend_argument(parser: argparse.ArgumentParser, default: Optional[str]
     """
     parser.add_argument("--backend", default=default, metavar="NAME",
                         help=f"{' or '.join(BACKENDS)}: cvodes the reference, compiled generated C code (~30x "
-                             f"faster, needs gcc); default {what or default}")
+                             f"faster, needs gcc), or the name of one another package registers under the "
+                             f"entry-point group hipslip_casadi.backends; default {what or default}")
 
 
 def backend_choice(value: str) -> str:
-    """``--backend``'s value, one of :data:`hipslip_casadi.backends.BACKENDS` (ParameterError otherwise).
+    """``--backend``'s value, one of :func:`hipslip_casadi.backends.backend_names` (ParameterError otherwise):
+    the built-in backends and those registered under the entry-point group ``hipslip_casadi.backends``.
 
     Parameters
     ----------
     value : str
         The option's text.
     """
-    return check_choice("--backend", value, BACKENDS)
+    return check_choice("--backend", value, backend_names())
+
+
+def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = None,
+                    default_steps: Optional[int] = None) -> Any:
+    """The options of ``--backend``'s backend from the flags that belong to one backend (the CLI's choices).
+
+    ``--method`` (KINSOL, Newton, IPOPT) is the CVODES backend's, ``--steps`` (RK6 steps over the stance) the
+    compiled backend's; either given for another backend is a ParameterError. A registered backend has no
+    flags of its own here: its options are None (its own default).
+
+    Parameters
+    ----------
+    backend : str
+        From :func:`backend_choice`.
+    method : str, optional
+        ``--method``'s value (None: not given).
+    steps : str or int, optional
+        ``--steps``'s value (None: not given), 4-1000.
+    default_steps : int, optional
+        The compiled backend's steps when ``--steps`` is not given (None: ``FastOptions()``'s).
+    """
+    if backend == "cvodes":
+        from ..backends.cvodes import METHODS, SolverOptions
+
+        if steps is not None:
+            raise ParameterError("--steps applies to the compiled backend only (--backend compiled)")
+        if method is None:
+            return SolverOptions()
+        return SolverOptions(method=check_choice("--method", method, METHODS))
+    if method is not None:
+        raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
+    if backend != "compiled":
+        if steps is not None:
+            raise ParameterError(f"--steps applies to the compiled backend only, not to {backend!r}")
+        return None
+    from ..backends.compiled import FastOptions
+
+    if steps is None:
+        return FastOptions() if default_steps is None else FastOptions(steps=default_steps)
+    return FastOptions(steps=check_count("steps", steps, 4, 1000, text=True))
 
 
 def add_json_argument(parser: argparse.ArgumentParser, kind: str) -> None:
