@@ -60,13 +60,15 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from .backends.cvodes import SolverOptions, solve_gait
+from .backends import BackendSpec, solve_gait
+from .backends.cvodes import SolverOptions
 from .datasets import ADDED_MASS_CONDITIONS, METABOLIC_UNCERTAINTY, paper_table
 from .exceptions import CalibrationError, GaitNotFoundError, ParameterError, TargetOutOfReachError
-from .gait import GaitResult
+from .gait import GaitOptions, GaitResult
 from .interrupts import check_interrupted
 from .mechanics import duty_factor, step_frequency
 from .parameters import Parameters, check_speed
+from .verdicts import Z95  # the normal quantile of a two-sided 95% interval (one definition, in verdicts)
 from .sensitivities import gait_sensitivities
 from .validation import check_choice, check_instance, check_int, check_real
 
@@ -145,8 +147,6 @@ QUANTITIES = ("work", "stance_time", "flight_time", "stride_time", "duty_factor"
 VERIFY_TOLERANCE = 1e-6
 #: chi^2 - chi^2_min of the 95% profile-likelihood interval of one parameter (the chi^2(1) quantile 3.8415).
 CHI2_95 = 3.841458820694124
-#: The normal quantile of a two-sided 95% interval.
-Z95 = 1.959963984540054
 #: Levenberg-Marquardt: the largest step in u per iteration (ln units, rad), the damping's start and its limit.
 MAX_STEP = 0.5
 LAMBDA_START = 1e-3
@@ -368,8 +368,9 @@ class _Model:
     """The target's conditions at shared parameters: solve them, predict the points and their Jacobian."""
 
     def __init__(self, target: CalibrationTarget, base: Parameters, speed: float, normalisation: str,
-                 options: Optional[SolverOptions]):
+                 options: Optional[SolverOptions], backend: BackendSpec = None):
         self.target = target
+        self.backend = backend
         self.base = base
         self.speed = speed
         self.output = NORMALISATIONS[normalisation]
@@ -402,7 +403,7 @@ class _Model:
                 guess = gaits[min(gaits, key=lambda n: _distance(self.conditions[n], factors))]
             try:
                 gaits[name] = solve_gait(self.parameters(values, factors), self.speed, initial_guess=guess,
-                                         options=self.options)
+                                         options=self.options, backend=self.backend)
             except GaitNotFoundError as err:
                 check_interrupted(str(err))
                 err.condition = name
@@ -497,7 +498,8 @@ class Prediction:
 
 def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base: Optional[Parameters] = None,
             speed: float = 3.0, normalisation: str = "per-stride", jacobian: bool = False,
-            gaits: Optional[Mapping[str, GaitResult]] = None, options: Optional[SolverOptions] = None) -> Prediction:
+            gaits: Optional[Mapping[str, GaitResult]] = None, options: Optional[SolverOptions] = None,
+            backend: BackendSpec = None) -> Prediction:
     """The model's values of a target's points at ``parameters`` (and their exact Jacobian).
 
     Parameters
@@ -518,6 +520,9 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     gaits : mapping, optional
         ``{condition: GaitResult}`` to continue from (e.g. a previous prediction's).
     options : SolverOptions, optional
+    backend : str, GaitBackend or callable, optional
+        The backend of every gait solve (:func:`hipslip_casadi.backend_for`; default the one ``options``
+        select, CVODES); the derivatives stay :func:`~hipslip_casadi.sensitivities.gait_sensitivities`'s.
 
     Returns
     -------
@@ -533,7 +538,7 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     check_instance("target", target, CalibrationTarget)
     values = _check_values(parameters, "parameters")
     base = Parameters() if base is None else check_instance("base", base, Parameters)
-    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options)
+    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options, backend)
     solved = model.solve(values, gaits)
     pred, J = model.predict(solved, values, tuple(values), jacobian)
     return Prediction(pred, J, tuple(values), values, solved)
@@ -872,7 +877,7 @@ def _check_free(free) -> Tuple[str, ...]:
     return free
 
 
-def _setup(target, free, start, base, speed, normalisation, options):
+def _setup(target, free, start, base, speed, normalisation, options, backend=None):
     check_instance("target", target, CalibrationTarget)
     free = _check_free(free)
     start = _check_values({} if start is None else start)
@@ -880,7 +885,7 @@ def _setup(target, free, start, base, speed, normalisation, options):
     speed = check_speed(speed)
     normalisation = _check_normalisation(normalisation)
     if options is not None:
-        check_instance("options", options, SolverOptions)
+        check_instance("options", options, GaitOptions, "SolverOptions or FastOptions")  # backend_for picks
     if len(target.points) < len(free):
         raise ParameterError(f"the target has {len(target.points)} point(s), fewer than the {len(free)} free "
                              "parameters")
@@ -892,7 +897,7 @@ def _setup(target, free, start, base, speed, normalisation, options):
                 "damping": base.damping, "landing_angle": base.landing_angle}
     values = {n: start.get(n, defaults[n]) for n in (law, "damping", "landing_angle")}
     values = _check_values(values, "start")  # base's values must lie in the search box too
-    model = _Model(target, base, speed, normalisation, options)
+    model = _Model(target, base, speed, normalisation, options, backend)
     fixed = {n: v for n, v in values.items() if n not in free}
     return model, free, values, fixed
 
@@ -900,7 +905,8 @@ def _setup(target, free, start, base, speed, normalisation, options):
 def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffness",), *,
               start: Optional[Mapping[str, float]] = None, base: Optional[Parameters] = None, speed: float = 3.0,
               normalisation: str = "per-stride", max_iterations: int = 100, step_tolerance: float = 1e-9,
-              min_p_value: float = MIN_P_VALUE, options: Optional[SolverOptions] = None) -> CalibrationResult:
+              min_p_value: float = MIN_P_VALUE, options: Optional[SolverOptions] = None,
+              backend: BackendSpec = None) -> CalibrationResult:
     """Fit free parameters of the model to a target by weighted least squares, with exact gradients.
 
     Parameters
@@ -930,6 +936,8 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
         the uncertainties the target's, misses the target: TargetOutOfReachError. 0 accepts any fit.
     options : SolverOptions, optional
         For every gait solve.
+    backend : str, GaitBackend or callable, optional
+        As in :func:`predict`.
 
     Returns
     -------
@@ -955,7 +963,7 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
     >>> fit.values, fit.confidence_intervals                            # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options)
+    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options, backend)
     max_iterations = check_int("max_iterations", max_iterations, 1, 10_000)
     step_tolerance = check_real("step_tolerance", step_tolerance, low=0.0, high=1.0)
     min_p_value = check_real("min_p_value", min_p_value, low=0.0, high=1.0, low_open=False)
@@ -1033,8 +1041,9 @@ class ProfileLikelihood:
     level : float
         The interval's chi^2 - chi^2_min (default :data:`CHI2_95`).
     interval : (float, float)
-        Where chi^2 - chi^2_min crosses ``level``, by linear interpolation between the held values;
-        NaN on a side where the scan never crosses it.
+        Where chi^2 - chi^2_min crosses ``level``: by root-finding on the profile between the held values
+        that bracket it (:func:`profile_likelihood`'s ``edge_tolerance``), or by linear interpolation
+        between them; NaN on a side where the scan never crosses it.
     """
 
     parameter: str
@@ -1053,7 +1062,7 @@ class ProfileLikelihood:
 
 
 def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequence[float], *,
-                       level: float = CHI2_95, max_iterations: int = 60,
+                       level: float = CHI2_95, max_iterations: int = 60, edge_tolerance: Optional[float] = 1e-3,
                        options: Optional[SolverOptions] = None) -> ProfileLikelihood:
     """The profile likelihood of one fitted parameter: chi^2 with it held, the other free ones re-fitted.
 
@@ -1072,6 +1081,10 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
         chi^2 - chi^2_min of the interval, > 0; default :data:`CHI2_95` (95%, one parameter).
     max_iterations : int
         Levenberg-Marquardt iterations at most per re-fit of the other free parameters, 1 to 10,000; default 60.
+    edge_tolerance : float or None
+        Each edge of the interval is found by root-finding on the profile between the two held values that
+        bracket it (regula falsi, Illinois), to this width of the bracket in the parameter (SI, > 0; default
+        1e-3). None: linear interpolation between the held values (the edge then carries the grid's error).
     options : SolverOptions, optional
         For every gait solve (default ``SolverOptions()``).
 
@@ -1088,27 +1101,33 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
         raise ParameterError("values must hold at least one value")
     level = check_real("level", level, low=0.0)
     max_iterations = check_int("max_iterations", max_iterations, 1, 10_000)
+    if edge_tolerance is not None:
+        edge_tolerance = check_real("edge_tolerance", edge_tolerance, spec.unit, low=0.0)
     others = tuple(n for n in result.free if n != parameter)
     model = _Model(result.target, result.base, result.speed, result.normalisation, options)
     opt = result.values[parameter]
+
+    def refit(v, start, gaits):
+        """(chi^2, re-fitted others, gaits) with the parameter held at v, continued from (start, gaits)."""
+        fixed = {**result.fixed, **{parameter: v}}
+        if others:
+            fit = _Fit(model, others, fixed)
+            u0 = np.array([_Fit.to_u(FREE_PARAMETERS[n], start[n]) for n in others])
+            u, gaits, _, _, _, _, c2, _, _ = fit.run(u0, gaits=gaits, max_iterations=max_iterations,
+                                                     step_tolerance=1e-8)
+            return float(c2), {n: fit.values(u)[n] for n in others}, gaits
+        gaits = model.solve(fixed, gaits)
+        pred, _ = model.predict(gaits, fixed, (), False)
+        return float(np.sum(((pred - model.target.values) / model.target.uncertainties) ** 2)), {}, gaits
+
     chi: Dict[float, float] = {}
     fitted: Dict[float, Dict[str, float]] = {}
+    starts: Dict[float, tuple] = {opt: (dict(result.values), dict(result.gaits))}  # continuation points
     for side in (sorted([v for v in held if v >= opt]), sorted([v for v in held if v < opt], reverse=True)):
         gaits, start = dict(result.gaits), dict(result.values)
         for v in side:
-            fixed = {**result.fixed, **{parameter: v}}
             try:
-                if others:
-                    fit = _Fit(model, others, fixed)
-                    u0 = np.array([_Fit.to_u(FREE_PARAMETERS[n], start[n]) for n in others])
-                    u, gaits, _, _, _, _, c2, _, _ = fit.run(u0, gaits=gaits, max_iterations=max_iterations,
-                                                             step_tolerance=1e-8)
-                    got = {n: fit.values(u)[n] for n in others}
-                else:
-                    gaits = model.solve(fixed, gaits)
-                    pred, _ = model.predict(gaits, fixed, (), False)
-                    c2 = float(np.sum(((pred - model.target.values) / model.target.uncertainties) ** 2))
-                    got = {}
+                c2, got, gaits = refit(v, start, gaits)
             except (GaitNotFoundError, CalibrationError) as err:
                 check_interrupted(str(err))
                 for rest in side[side.index(v):]:
@@ -1116,27 +1135,85 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
                 break
             chi[v], fitted[v] = c2, got
             start = {**start, **got}
+            starts[v] = (dict(start), dict(gaits))
     xs = np.array(held)
     cs = np.array([chi[v] for v in held])
+    interval = _crossings(xs, cs, opt, result.chi_square, level)
+    if edge_tolerance is not None:
+        interval = tuple(_refine_edge(refit, starts, bracket, result.chi_square, level, edge_tolerance)
+                         if bracket is not None else math.nan
+                         for bracket in _brackets(xs, cs, opt, result.chi_square, level))
     return ProfileLikelihood(parameter, xs, cs, tuple(fitted[v] for v in held), opt, result.chi_square, level,
-                             _crossings(xs, cs, opt, result.chi_square, level))
+                             (interval[0], interval[1]))
 
 
-def _crossings(xs, cs, opt, cmin, level):
-    """Where chi^2 - cmin rises through ``level`` on each side of the optimum (linear interpolation)."""
+def _brackets(xs, cs, opt, cmin, level):
+    """Per side of the optimum (lower, upper): the held values ((x_in, c_in), (x_out, c_out)) between which
+    chi^2 - cmin first rises through ``level``, or None where the scan never crosses it."""
     out = []
     for side in (-1, 1):
         pts = [(opt, cmin)] + sorted([(x, c) for x, c in zip(xs, cs) if (x - opt) * side > 0],
                                      key=lambda p: abs(p[0] - opt))
-        found = math.nan
+        found = None
         for (x0, c0), (x1, c1) in zip(pts, pts[1:]):
             if not math.isfinite(c1):
                 break
             if c1 - cmin >= level:
-                found = x0 + (x1 - x0) * (level - (c0 - cmin)) / (c1 - c0)
+                found = ((float(x0), float(c0)), (float(x1), float(c1)))
                 break
         out.append(found)
+    return out
+
+
+def _crossings(xs, cs, opt, cmin, level):
+    """Where chi^2 - cmin rises through ``level`` on each side of the optimum, by linear interpolation
+    between the held values (NaN on a side that never crosses it)."""
+    out = []
+    for b in _brackets(xs, cs, opt, cmin, level):
+        if b is None:
+            out.append(math.nan)
+            continue
+        (x0, c0), (x1, c1) = b
+        out.append(x0 + (x1 - x0) * (level - (c0 - cmin)) / (c1 - c0))
     return (out[0], out[1])
+
+
+def _refine_edge(refit, starts, bracket, cmin, level, tolerance):
+    """The root of chi^2(v) - cmin - level inside ``bracket`` (see :func:`_brackets`) to ``tolerance`` in v:
+    regula falsi with the Illinois modification, falling back to bisection when it stalls, every new point
+    re-fitted from the nearest point already fitted (``starts``: {v: (values, gaits)})."""
+    (xa, ca), (xb, cb) = bracket
+    fa, fb = ca - cmin - level, cb - cmin - level  # fa < 0 <= fb
+    side = 0
+    for _ in range(60):
+        if abs(xb - xa) <= tolerance:
+            break
+        x = xb - fb * (xb - xa) / (fb - fa) if fb != fa else 0.5 * (xa + xb)
+        # keep the step off the ends (slow convergence of a one-sided regula falsi): bisect if too close
+        width = abs(xb - xa)
+        if not (min(xa, xb) + 0.01 * width < x < max(xa, xb) - 0.01 * width):
+            x = 0.5 * (xa + xb)
+        near = min(starts, key=lambda v: abs(v - x))
+        start, gaits = starts[near]
+        try:
+            c, got, gaits = refit(x, start, gaits)
+        except (GaitNotFoundError, CalibrationError) as err:
+            check_interrupted(str(err))
+            break  # keep the bracket found so far
+        starts[x] = ({**start, **got}, dict(gaits))
+        f = c - cmin - level
+        if f >= 0:
+            xb, fb = x, f
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        else:
+            xa, fa = x, f
+            if side == -1:
+                fb *= 0.5
+            side = -1
+    # the final bracket is within tolerance: its linear interpolation
+    return xa + (xb - xa) * (-fa) / (fb - fa) if fb != fa else 0.5 * (xa + xb)
 
 
 # ------------------------------------------------------------------------------------------- chi-square tail

@@ -978,7 +978,11 @@ define(
                                                          "the least-squares line's value at 0 % body weight "
                                                          "(Teunissen et al.'s reading)."),
     F("body_weight_share_quadratic_percent", "%", "float?", "The same from a least-squares quadratic."),
-    F("follows", "", "bool", "The model is within 2 s.e.m. of the data at every compared condition."),
+    F("rms_normalised_low", "1", "float", "Lower end of its 95% interval (propagated from the s.e.m.: "
+                                          "RMS - 1.96 / sqrt(n), at least 0; hipslip_casadi.verdicts)."),
+    F("rms_normalised_high", "1", "float", "Upper end of its 95% interval (RMS + 1.96 / sqrt(n))."),
+    F("follows", "", "str", "The verdict of hipslip_casadi.verdicts.follow_verdict: holds (the interval at or "
+                            "below 2), fails (above 2) or borderline (2 inside it)."),
     F("conclusion", "", "str", "Short name of one of the paper's conclusions."),
     F("statement", "", "str", "The conclusion as the paper states it."),
     F("true_for", "", "str", "The settings for which it holds under this normalisation and torque model."),
@@ -1042,6 +1046,15 @@ define(
                                                   "(percentage points)."),
     F("sampled_sd_percent", "%", "float", "Standard deviation of the sampled predictions (percentage points)."),
     F("ratio", "1", "float", "sampled_half_width_percent / linearised_sd_percent."),
+    F("ratio_low", "1", "float", "Lower end of the ratio's bootstrap 95% interval over the draws."),
+    F("ratio_high", "1", "float", "Upper end of the ratio's bootstrap 95% interval over the draws."),
+    F("linear_draws_ratio", "1", "float", "The same ratio of the same draws pushed through the linear model "
+                                          "(its departure from 1 is sampling noise alone)."),
+    F("linear_draws_ratio_low", "1", "float", "Lower end of its bootstrap 95% interval."),
+    F("linear_draws_ratio_high", "1", "float", "Upper end of its bootstrap 95% interval."),
+    F("paired_ratio", "1", "float", "Solved over linear-model half-width of the same draws (1: no curvature)."),
+    F("paired_ratio_low", "1", "float", "Lower end of its bootstrap 95% interval."),
+    F("paired_ratio_high", "1", "float", "Upper end of its bootstrap 95% interval."),
     F("linear_step_percent", "%", "float", "The linearised change of the prediction one standard deviation along "
                                            "the dominant direction (percentage points)."),
     F("minus_one_sd_percent", "%", "float", "The re-solved change one standard deviation down that direction."),
@@ -1075,8 +1088,9 @@ _study_table("reanalysis", "normalisation_summary.csv", "How closely each normal
              "figure, setting and torque model.",
              "figure", "setting", "torque_model", "normalisation", "rms_difference_percent",
              "largest_difference_percent", "largest_difference_condition", "within_1_sem_count",
-             "within_2_sem_count", "compared_count", "rms_normalised_difference", "slope", "metabolic_slope",
-             "body_weight_share_linear_percent", "body_weight_share_quadratic_percent", "follows")
+             "within_2_sem_count", "compared_count", "rms_normalised_difference", "rms_normalised_low",
+             "rms_normalised_high", "slope", "metabolic_slope", "body_weight_share_linear_percent",
+             "body_weight_share_quadratic_percent", "follows")
 _study_table("reanalysis", "conclusions.csv", "The paper's conclusions, re-tested under each normalisation and "
              "torque model.",
              "normalisation", "torque_model", "conclusion", "statement", "status", "true_for", "evidence")
@@ -1136,8 +1150,9 @@ _study_table("reanalysis", "bands.csv", "The calibrated predictions with their u
              "spread_sd_percent", "metabolic_mean_percent", "metabolic_sem_percent")
 _study_table("reanalysis", "band_check.csv", "The linearised bands checked against re-solved samples.",
              "normalisation", "source", "condition", "linearised_sd_percent", "sampled_half_width_percent",
-             "sampled_sd_percent", "ratio", "linear_step_percent", "minus_one_sd_percent", "plus_one_sd_percent",
-             "samples")
+             "sampled_sd_percent", "ratio", "ratio_low", "ratio_high", "linear_draws_ratio", "linear_draws_ratio_low",
+             "linear_draws_ratio_high", "paired_ratio", "paired_ratio_low", "paired_ratio_high",
+             "linear_step_percent", "minus_one_sd_percent", "plus_one_sd_percent", "samples")
 register(Schema(
     "calibration_point", "calibration.points", "One target point against the fitted model.",
     use("condition", "quantity", "value_percent", "uncertainty_percent", "prediction_percent",
