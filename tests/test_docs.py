@@ -27,15 +27,41 @@ def _sphinx_available():
     return True
 
 
+def _warning(line):
+    """One warning of the build without its file and line: 'OBJECT: LEVEL: message'."""
+    m = re.search(r"(WARNING|ERROR|CRITICAL): (.*)$", line)
+    if not m:
+        return None
+    where = line[:m.start()]
+    obj = re.search(r"docstring of ([\w.]+)", where)
+    return f"{obj.group(1) if obj else where.split(':')[0].rsplit('/', 1)[-1]}: {m.group(1)}: {m.group(2)}"
+
+
+#: The warnings the nitpicky build still gives (docstring defects, listed one per line); see the file's head.
+KNOWN_WARNINGS = ROOT / "docs" / "known-warnings.txt"
+
+
 @pytest.mark.skipif(not _sphinx_available(), reason="sphinx and myst-parser (the test extra) are not installed")
-def test_docs_build_with_warnings_as_errors(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-                           str(ROOT / "docs"), str(tmp_path / "html")], capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path)
+def test_docs_build_nitpicky_with_warnings_as_errors(tmp_path):
+    """``sphinx -n`` (every cross-reference must resolve) where each warning is an error, except the
+    docstring defects listed in docs/known-warnings.txt; a listed warning that is gone fails too (delete
+    its line), so the list only shrinks towards a plain ``-n -W`` build."""
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-n", "--keep-going", "-q", "-b", "html",
+                           "-w", str(tmp_path / "warnings.txt"), str(ROOT / "docs"), str(tmp_path / "html")],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    got = {w for w in map(_warning, (tmp_path / "warnings.txt").read_text().splitlines()) if w}
+    known = {line for line in KNOWN_WARNINGS.read_text().splitlines() if line and not line.startswith("#")}
+    assert not got - known, "new warnings:\n" + "\n".join(sorted(got - known))
+    assert not known - got, "fixed (delete from docs/known-warnings.txt):\n" + "\n".join(sorted(known - got))
+    conf = (ROOT / "docs" / "conf.py").read_text()
+    assert re.search(r"^nitpicky = True$", conf, re.M) and "suppress_warnings" not in conf
     html = {p.name: p.read_text(encoding="utf-8") for p in (tmp_path / "html").glob("*.html")}
     assert {"index.html", "tutorial.html", "schema.html", "exit-codes.html", "api.html", "model.html",
-            "architecture.html", "getting-started.html"} <= set(html)
+            "architecture.html", "getting-started.html", "examples.html"} <= set(html)
+    # the examples page shows the committed figures (copied into the site)
+    assert html["examples.html"].count("<img") >= 5
+    assert {"fig3.png", "bifurcation.png"} <= {p.name for p in (tmp_path / "html" / "_images").iterdir()}
     # the generated pages: every schema and every exit code, and the API from the docstrings
     from hipslip_casadi import schema
     from hipslip_casadi.cli import EXIT_CODES
@@ -52,21 +78,94 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
     assert {f"{c}.html" for c in COMMANDS} <= howto
 
 
-def test_tutorial_code_runs_and_reproduces_fig_3():
-    """The tutorial's script on the four conditions of Fig 3 (16 gaits); the docs state that subset."""
-    sys.path.insert(0, str(ROOT / "examples"))
-    try:
-        tutorial = importlib.import_module("teunissen_tutorial")
-    finally:
-        sys.path.remove(str(ROOT / "examples"))
-    rows = tutorial.main(tutorial.FIG3_CONDITIONS, out="fig3.png")
+def _page_code(page):
+    """The Python a Markdown page shows, in order: its ``literalinclude`` blocks (read with Sphinx's
+    ``start-at``/``start-after``/``end-before`` rules) and its ``python`` code blocks."""
+    text = page.read_text(encoding="utf-8")
+    code = []
+    for m in re.finditer(r"^```\{literalinclude\} (\S+)\n((?::[^\n]*\n)*)```|^```python\n(.*?)^```", text, re.M | re.S):
+        if m.group(3) is not None:
+            code.append(m.group(3))
+            continue
+        options = dict(re.findall(r"^:([\w-]+): *(.*)$", m.group(2), re.M))
+        options = {k: v.strip().strip('"') for k, v in options.items()}
+        lines = (page.parent / m.group(1)).read_text(encoding="utf-8").splitlines(keepends=True)
+        for key in ("start-at", "start-after"):
+            if key in options:
+                i = next(i for i, line in enumerate(lines) if options[key] in line)
+                lines = lines[i + (key == "start-after"):]
+        if "end-before" in options:
+            lines = lines[:next(i for i, line in enumerate(lines) if options["end-before"] in line)]
+        code.append("".join(lines))
+    return code
+
+
+def test_tutorial_page_code_runs_as_shown_and_reproduces_fig_3(tmp_path, monkeypatch, capsys):
+    """The tutorial's code exactly as the page shows it (imports, the four steps, ``main`` and the
+    call on the four conditions of Fig 3: 16 gaits), pasted in order into a fresh namespace."""
+    page = ROOT / "docs" / "tutorial.md"
+    blocks = _page_code(page)
+    assert len(blocks) == 7 and blocks[0].startswith("from __future__") and "import" in blocks[0]
+    script = (ROOT / "examples" / "teunissen_tutorial.py").read_text(encoding="utf-8")
+    assert all(b in script for b in blocks[:-1])  # every literalinclude found its text
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "tutorial_page"}
+    exec(compile("".join(blocks), str(page), "exec"), namespace)
+    rows = namespace["rows"]
     assert len(rows) == 16 and Path("fig3.png").stat().st_size > 10_000
+    assert "wrote fig3.png" in capsys.readouterr().out
     for r in rows:
         assert abs(r["percent_positive_work"] - r["paper_percent_positive_work"]) < 1.5, r
         assert abs(r["torque"] / r["paper_torque"] - 1) < 0.06, r  # the few-percent torque gap of the report
     nominal = [r for r in rows if r["condition"] == "100/100"]
     assert all(r["percent_positive_work"] == 100.0 for r in nominal)
-    assert "FIG3_CONDITIONS" in (ROOT / "docs" / "tutorial.md").read_text()
+    assert not re.search(r"^%", page.read_text(encoding="utf-8"), re.M)  # MyST reads such a line as a comment
+
+
+#: The marker of a how-to block the suite runs as written.
+RUN_MARKER = "<!-- run by tests/test_docs.py, line by line in an empty folder -->"
+
+
+def _marked_commands():
+    """(page, line) of every command in a marked block of the how-to pages."""
+    for page in sorted((ROOT / "docs" / "howto").glob("*.md")):
+        for block in re.findall(re.escape(RUN_MARKER) + r"\n```bash\n(.*?)^```", page.read_text(), re.M | re.S):
+            yield from ((page.name, line) for line in block.splitlines() if line.strip())
+
+
+def test_howto_pages_mark_blocks_that_run():
+    pages = {page for page, _ in _marked_commands()}
+    assert {"solve.md", "simulate.md", "continue.md", "optimize.md", "check.md"} <= pages, pages
+
+
+@pytest.mark.parametrize("page", sorted({page for page, _ in _marked_commands()}))
+def test_howto_commands_run_as_written(page, tmp_path, monkeypatch, capsys):
+    """Every line of a page's marked block, in one empty folder, in order: ``hipslip ARGS`` through the
+    CLI's main (a ``> FILE`` redirect and a ``*`` glob done as a shell would), ``mkdir -p DIR``; each
+    exits 0, or the code its comment states (``# exit 1: ...``)."""
+    import glob
+    import shlex
+
+    from hipslip_casadi.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    for _, line in (c for c in _marked_commands() if c[0] == page):
+        command, _, comment = line.partition("#")
+        expected = int(m.group(1)) if (m := re.match(r"\s*exit (\d+)", comment)) else 0
+        words = shlex.split(command)
+        out = None
+        if ">" in words:
+            words, out = words[:words.index(">")], words[words.index(">") + 1]
+        if words[:2] == ["mkdir", "-p"]:
+            Path(words[2]).mkdir(parents=True, exist_ok=True)
+            continue
+        assert words[0] == "hipslip", line
+        argv = [w for word in words[1:] for w in (sorted(glob.glob(word)) if "*" in word else [word])]
+        capsys.readouterr()
+        assert main(argv) == expected, f"{page}: {line}"
+        if out is not None:
+            Path(out).write_text(capsys.readouterr().out)
+            assert Path(out).stat().st_size > 0
 
 
 def test_sweep_example_config_runs(tmp_path, capsys):
