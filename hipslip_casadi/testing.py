@@ -39,7 +39,11 @@ line naming the file, the gait or case, the key, what it holds and what is expec
   an error, not a default. ``relative_stiffness`` is derived (it must agree when
   given) and ``extra`` is written only when set (a model's own parameter left out
   takes that model's default);
-* ``model`` is a registered model with options it takes, ``speed_measure`` and
+* ``model`` is a model that can be loaded, with options it takes: from its
+  ``source`` when recorded (a registered name, or ``path/to/file.py:Class`` with a
+  relative path looked up in the current folder, then in the JSON file's folder),
+  else from its registered ``name``; one that cannot be loaded is an error naming
+  the model and why. ``speed_measure`` and
   ``liftoff_rule`` (absent for the paper's) are the paper's: a gait of another one
   cannot be re-solved from its file; ``kind``, when present, is ``"gait"``;
 * a case's ``spec`` holds ``params``, ``speed`` and optionally ``krel`` and nothing
@@ -212,7 +216,7 @@ def _check_tolerances(tol: Any, at: _Where) -> Dict[str, Dict[str, float]]:
     return tol
 
 
-def _model(at: _Where, g: Dict[str, Any]) -> Any:
+def _model(at: _Where, g: Dict[str, Any], path: Optional[str] = None) -> Any:
     from .model import model_from_dict
 
     if "model" not in g:
@@ -221,7 +225,7 @@ def _model(at: _Where, g: Dict[str, Any]) -> Any:
     if not (isinstance(d, dict) and isinstance(d.get("name"), str)):
         raise at.bad("model", d, "an object {'name': ..., options} (GaitModel.to_dict)")
     try:
-        return model_from_dict(d)
+        return model_from_dict(d, folder=None if path is None else os.path.dirname(os.path.abspath(path)))
     except ParameterError as err:
         raise at.error("model", f"model: {err}") from None
     except (TypeError, ValueError) as err:
@@ -248,7 +252,7 @@ def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -
         if hook in g and g[hook] != default:
             raise at.bad(hook, g[hook], f"{default!r} (a gait of another {hook.replace('_', ' ')} cannot be "
                                         "re-solved from its file)")
-    model = _model(at, g)
+    model = _model(at, g, path)
     try:
         model.check(params)
     except ParameterError as err:

@@ -13,11 +13,12 @@ from typing import Any, Callable, Dict, Optional, TextIO, Tuple
 
 from ..backends import BACKENDS, backend_names
 from ..exceptions import ParameterError
+from ..model import GaitModel, default_model, model_for
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters, check_range
-from ..validation import check_choice, check_count, check_real
+from ..validation import check_choice, check_count, check_real, did_you_mean
 
-__all__ = ["add_gait_arguments", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
+__all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "model_settings", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
            "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "PROGRESS",
            "ProgressState", "PROGRESS_INTERVAL", "LOGGER"]
 
@@ -39,15 +40,75 @@ def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--landing-angle-deg", metavar="DEG", default="65", help="landing angle beta (default 65)")
     parser.add_argument("--leg-length", metavar="M", default=str(d.leg_length), help="rest leg length l0 (default 1)")
     parser.add_argument("--speed", metavar="M/S", default="3.0", help="target average speed (default 3)")
+    add_model_arguments(parser)
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--model NAME|FILE.py:CLASS`` and the repeatable ``--set NAME=VALUE`` (the model's own parameters)
+    to ``parser`` (read by :func:`model_from_args` and :func:`params_from_args`)."""
+    parser.add_argument("--model", metavar="NAME|FILE.py:CLASS", default=None,
+                        help="the gait model: a registered name (hip-slip, the default, swing-leg-retraction, or "
+                             "one another package registers under the entry-point group hipslip_casadi.models) or "
+                             "path/to/file.py:Class (a GaitModel subclass in that file)")
+    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=None, dest="model_set",
+                        help="a parameter of the model's own (e.g. retraction_rate=0.5 for swing-leg-retraction), "
+                             "in its unit; repeat for more")
+
+
+def model_from_args(a: argparse.Namespace) -> GaitModel:
+    """The model of ``--model`` (the paper's without it), loaded once per parsed ``a``; ParameterError
+    naming what was tried when it cannot be found."""
+    cached = getattr(a, "_model", None)
+    if cached is None:
+        spec = getattr(a, "model", None)
+        cached = default_model() if spec is None else model_for(spec)
+        a._model = cached
+    return cached
+
+
+def model_settings(a: argparse.Namespace, model: GaitModel) -> Dict[str, float]:
+    """The model's own parameters of ``--set NAME=VALUE`` (repeatable) as numbers, each name and value checked
+    by ``model``'s :class:`~hipslip_casadi.model.ParameterSpec` (ParameterError naming it and its range).
+
+    Parameters
+    ----------
+    a : argparse.Namespace
+        The parsed options of :func:`add_model_arguments`.
+    model : GaitModel
+        The model of ``--model``.
+    """
+    own = {spec.name: spec for spec in model.extra_parameters}
+    values: Dict[str, float] = {}
+    for item in getattr(a, "model_set", None) or ():
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(f"--set takes NAME=VALUE, got {item!r}")
+        if name not in own:
+            core = name in {s.name for s in model.parameter_specs}
+            raise ParameterError(
+                f"--set {name}: " + (f"{name} has its own option (--{name.replace('_', '-')})" if core else
+                                     f"{model.name} has no parameter {name!r}{did_you_mean(name, own)}")
+                + (f"; its own parameters: {', '.join(own)}" if own else
+                   f"; {model.name} has no parameters beyond the six of every model"))
+        if name in values:
+            raise ParameterError(f"--set {name} is given twice")
+        spec = own[name]
+        values[name] = check_real(name, text.strip(), spec.unit, low=spec.low, high=spec.high,
+                                  low_open=spec.low_open, text=True)
+    return values
 
 
 def params_from_args(a: argparse.Namespace) -> Parameters:
     """The :class:`Parameters` of the parsed options ``a`` of :func:`add_gait_arguments` (text converted, ranges
-    named)."""
+    named; ``--set`` of the model of ``--model`` in ``extra``)."""
     beta_deg = check_real("landing_angle_deg", a.landing_angle_deg, "deg", low=0.0, high=90.0, text=True)
     common: Dict[str, Any] = {name: check_range(name, getattr(a, name), text=True)
                               for name in ("mass", "gravity", "damping", "leg_length")}
     common.update(landing_angle=math.radians(beta_deg), damping_model=a.damping_model)
+    extra = model_settings(a, model_from_args(a))
+    if extra:
+        common["extra"] = extra
     if a.relative_stiffness is not None:
         krel = check_range("relative_stiffness", a.relative_stiffness, text=True)
         return Parameters.from_relative_stiffness(krel, **common)

@@ -6,6 +6,7 @@ import argparse
 import math
 
 from ..backends import solve_gait
+from ..model import default_model
 from .arguments import (
     add_backend_argument,
     add_gait_arguments,
@@ -13,6 +14,7 @@ from .arguments import (
     backend_choice,
     backend_options,
     gait_inputs,
+    model_from_args,
     print_json,
 )
 
@@ -36,10 +38,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_argument(parser, "gait")
 
 
+def _title(g):
+    """The model's name (the paper's model by its name) and its own parameters."""
+    if g.model == default_model():
+        return "Hip-Actuated SLIP"
+    own = ", ".join(f"{s.name} = {g.model.value(g.parameters, s.name):g} {s.unit}" for s in g.model.extra_parameters)
+    return f"{g.model.name} model" + (f" ({own})" if own else "")
+
+
 def _solve_text(g):
     p = g.parameters
     return "\n".join([
-        f"Hip-Actuated SLIP gait at {g.speed:g} m/s (verified, residual {g.residual:.1e})",
+        f"{_title(g)} gait at {g.speed:g} m/s (verified, residual {g.residual:.1e})",
         f"  parameters    m = {p.mass:g} kg, g = {p.gravity:g} m/s^2, k = {p.stiffness:g} N/m "
         f"(Krel = {p.relative_stiffness:.2f}), c = {p.damping:g} ({p.damping_model}), l0 = {p.leg_length:g} m, "
         f"beta = {p.landing_angle_deg:g} deg",
@@ -67,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     """
     params, speed = gait_inputs(args)
     backend = backend_choice(args.backend)
-    gait = solve_gait(params, speed, options=backend_options(backend, method=args.method), backend=backend)
+    gait = solve_gait(params, speed, options=backend_options(backend, method=args.method), backend=backend,
+                      model=model_from_args(args))
     if args.json:
         print_json("gait", gait.to_dict(), args)
     else:

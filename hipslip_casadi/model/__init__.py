@@ -7,16 +7,20 @@
 
 ``default_model()`` is the paper's. A model not in the package is a subclass
 (``examples/progressive_spring.py``); :func:`register_model` makes it known to
-:func:`model_from_dict`, which rebuilds the model stored with a result.
+:func:`model_from_dict`, which rebuilds the model stored with a result, and
+:func:`model_for` finds one by a registered name (the package's, this process's
+or another package's entry point under ``hipslip_casadi.models``) or by
+``path/to/file.py:Class`` (:mod:`hipslip_casadi.model.registry`).
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional, Type
+from typing import Any, Optional
 
 from ..exceptions import ParameterError
 from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, SymbolicParameters
 from .hipslip import HipSlip
+from .registry import ENTRY_POINT_GROUP, model_class, model_for, register_model, registered_models
 from .retraction import SwingLegRetraction
 
 __all__ = [
@@ -28,21 +32,15 @@ __all__ = [
     "CORE_PARAMETERS",
     "default_model",
     "register_model",
+    "registered_models",
+    "model_class",
+    "model_for",
+    "ENTRY_POINT_GROUP",
     "model_from_dict",
     "check_model",
 ]
 
-_REGISTRY: Dict[str, Type[GaitModel]] = {}
 _DEFAULT = HipSlip()
-
-
-def register_model(cls: Type[GaitModel]) -> Type[GaitModel]:
-    """Make a model class known by its ``name`` to :func:`model_from_dict` (usable as a class decorator)."""
-    if not (isinstance(cls, type) and issubclass(cls, GaitModel)):
-        raise ParameterError(f"register_model takes a GaitModel subclass, got {cls!r}")
-    _REGISTRY[cls.name] = cls
-    return cls
-
 
 for _cls in (HipSlip, SwingLegRetraction):
     register_model(_cls)
@@ -62,22 +60,27 @@ def check_model(model: Optional[GaitModel]) -> GaitModel:
     return model
 
 
-def model_from_dict(d: Any) -> GaitModel:
-    """The model stored with a result (:meth:`GaitModel.to_dict`), from the registered model classes.
+def model_from_dict(d: Any, *, folder: Optional[str] = None) -> GaitModel:
+    """The model stored with a result (:meth:`GaitModel.to_dict`): from its ``source`` when recorded, else
+    from its registered name (:func:`model_for`).
 
     Parameters
     ----------
     d : dict or None
-        ``{"name": ..., **options}`` as :meth:`GaitModel.to_dict` writes it; None: the paper's model.
-        An unregistered name raises ParameterError.
+        ``{"name": ..., **options, "source": ...}`` as :meth:`GaitModel.to_dict` writes it; None: the paper's
+        model. A model that cannot be found or loaded raises ParameterError naming it and why.
+    folder : str, optional
+        Where a relative file ``source`` is also looked for, after the current folder (the result file's
+        folder).
     """
     if d is None:
         return _DEFAULT
-    if not isinstance(d, dict) or "name" not in d:
+    if not isinstance(d, dict) or not isinstance(d.get("name"), str):
         raise ParameterError(f"a stored model is a dict with a 'name', got {d!r}")
-    try:
-        cls = _REGISTRY[d["name"]]
-    except KeyError:
-        raise ParameterError(f"unknown model {d['name']!r} (known: {', '.join(sorted(_REGISTRY))}); register its "
-                             "class with hipslip_casadi.model.register_model") from None
-    return cls(**{k: v for k, v in d.items() if k != "name"})
+    options = {k: v for k, v in d.items() if k not in ("name", "source")}
+    source = d.get("source")
+    model = model_for(source if source is not None else d["name"], folder=folder, **options)
+    if model.name != d["name"]:
+        raise ParameterError(f"model {source!r} is {model.name!r}, not the stored {d['name']!r}")
+    model.source = source  # as stored: a result read back writes what it was written with
+    return model

@@ -30,7 +30,7 @@ to change only the leg law) and override what differs; see
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Dict, Iterable, Tuple
+from typing import Any, ClassVar, Dict, Iterable, Optional, Tuple
 
 import casadi as ca
 import numpy as np
@@ -152,6 +152,10 @@ class GaitModel:
     name: ClassVar[str] = "abstract"
     #: The model's own parameters beyond CORE_PARAMETERS, in vector order.
     extra_parameters: ClassVar[Tuple[ParameterSpec, ...]] = ()
+    #: Where the model came from, as given (a registered name or ``path/to/file.py:Class``, set by
+    #: :func:`hipslip_casadi.model.model_for`); None: built in Python. Stored with results, not part of
+    #: :meth:`key`.
+    source: Optional[str] = None
 
     # ------------------------------------------------------------------ identity
 
@@ -174,8 +178,8 @@ class GaitModel:
         return f"{type(self).__name__}({args})"
 
     def to_dict(self) -> Dict[str, Any]:
-        """The model as stored with results: its name and options."""
-        return {"name": self.name, **self.options()}
+        """The model as stored with results: its name, options and (when known) its ``source``."""
+        return {"name": self.name, **self.options(), **({"source": self.source} if self.source else {})}
 
     # ------------------------------------------------------------------ parameters
 
