@@ -67,6 +67,7 @@ from .exceptions import CalibrationError, GaitNotFoundError, ParameterError, Tar
 from .gait import GaitOptions, GaitResult
 from .interrupts import check_interrupted
 from .mechanics import duty_factor, step_frequency
+from .model import GaitModel, check_model, default_model
 from .parameters import Parameters, check_speed
 from .verdicts import Z95  # the normal quantile of a two-sided 95% interval (one definition, in verdicts)
 from .sensitivities import gait_sensitivities
@@ -368,8 +369,10 @@ class _Model:
     """The target's conditions at shared parameters: solve them, predict the points and their Jacobian."""
 
     def __init__(self, target: CalibrationTarget, base: Parameters, speed: float, normalisation: str,
-                 options: Optional[SolverOptions], backend: BackendSpec = None):
+                 options: Optional[SolverOptions], backend: BackendSpec = None, gait_model: Optional[GaitModel] = None):
         self.target = target
+        self.gait_model = check_model(gait_model)
+        self.gait_model.check(base)  # its own parameters (base.extra) known and in range, before any solve
         self.backend = backend
         self.base = base
         self.speed = speed
@@ -383,7 +386,7 @@ class _Model:
         common: Dict[str, Any] = dict(mass=self.base.mass * mf, gravity=self.base.gravity * gf, leg_length=self.base.leg_length,
                       damping=values.get("damping", self.base.damping),
                       landing_angle=values.get("landing_angle", self.base.landing_angle),
-                      damping_model=self.base.damping_model)
+                      damping_model=self.base.damping_model, extra=self.base.extra)
         if "relative_stiffness" in values:
             return Parameters.from_relative_stiffness(values["relative_stiffness"], **common)
         return Parameters(stiffness=values.get("stiffness", self.base.stiffness), **common)
@@ -403,7 +406,7 @@ class _Model:
                 guess = gaits[min(gaits, key=lambda n: _distance(self.conditions[n], factors))]
             try:
                 gaits[name] = solve_gait(self.parameters(values, factors), self.speed, initial_guess=guess,
-                                         options=self.options, backend=self.backend)
+                                         options=self.options, backend=self.backend, model=self.gait_model)
             except GaitNotFoundError as err:
                 check_interrupted(str(err))
                 err.condition = name
@@ -499,7 +502,7 @@ class Prediction:
 def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base: Optional[Parameters] = None,
             speed: float = 3.0, normalisation: str = "per-stride", jacobian: bool = False,
             gaits: Optional[Mapping[str, GaitResult]] = None, options: Optional[SolverOptions] = None,
-            backend: BackendSpec = None) -> Prediction:
+            backend: BackendSpec = None, model: Optional[GaitModel] = None) -> Prediction:
     """The model's values of a target's points at ``parameters`` (and their exact Jacobian).
 
     Parameters
@@ -523,6 +526,8 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     backend : str, GaitBackend or callable, optional
         The backend of every gait solve (:func:`hipslip_casadi.backend_for`; default the one ``options``
         select, CVODES); the derivatives stay :func:`~hipslip_casadi.sensitivities.gait_sensitivities`'s.
+    model : GaitModel, optional
+        The gait model of every solve (default the paper's); its own parameters are ``base.extra`` (held).
 
     Returns
     -------
@@ -538,7 +543,8 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     check_instance("target", target, CalibrationTarget)
     values = _check_values(parameters, "parameters")
     base = Parameters() if base is None else check_instance("base", base, Parameters)
-    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options, backend)
+    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options, backend,
+                   gait_model=model)
     solved = model.solve(values, gaits)
     pred, J = model.predict(solved, values, tuple(values), jacobian)
     return Prediction(pred, J, tuple(values), values, solved)
@@ -693,7 +699,15 @@ class CalibrationResult:
         }
         if "landing_angle" in self.parameters:
             d["landing_angle_deg"] = math.degrees(self.parameters["landing_angle"])
+        if self.model != default_model():
+            d["model"] = self.model.to_dict()
+            d["model_parameters"] = {s.name: self.model.value(self.base, s.name) for s in self.model.extra_parameters}
         return d
+
+    @property
+    def model(self) -> GaitModel:
+        """The gait model of the fit (its gaits')."""
+        return next(iter(self.gaits.values())).model
 
 
 def _json_float(v):
@@ -877,7 +891,7 @@ def _check_free(free) -> Tuple[str, ...]:
     return free
 
 
-def _setup(target, free, start, base, speed, normalisation, options, backend=None):
+def _setup(target, free, start, base, speed, normalisation, options, backend=None, gait_model=None):
     check_instance("target", target, CalibrationTarget)
     free = _check_free(free)
     start = _check_values({} if start is None else start)
@@ -897,7 +911,7 @@ def _setup(target, free, start, base, speed, normalisation, options, backend=Non
                 "damping": base.damping, "landing_angle": base.landing_angle}
     values = {n: start.get(n, defaults[n]) for n in (law, "damping", "landing_angle")}
     values = _check_values(values, "start")  # base's values must lie in the search box too
-    model = _Model(target, base, speed, normalisation, options, backend)
+    model = _Model(target, base, speed, normalisation, options, backend, gait_model)
     fixed = {n: v for n, v in values.items() if n not in free}
     return model, free, values, fixed
 
@@ -906,7 +920,7 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
               start: Optional[Mapping[str, float]] = None, base: Optional[Parameters] = None, speed: float = 3.0,
               normalisation: str = "per-stride", max_iterations: int = 100, step_tolerance: float = 1e-9,
               min_p_value: float = MIN_P_VALUE, options: Optional[SolverOptions] = None,
-              backend: BackendSpec = None) -> CalibrationResult:
+              backend: BackendSpec = None, model: Optional[GaitModel] = None) -> CalibrationResult:
     """Fit free parameters of the model to a target by weighted least squares, with exact gradients.
 
     Parameters
@@ -938,6 +952,9 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
         For every gait solve.
     backend : str, GaitBackend or callable, optional
         As in :func:`predict`.
+    model : GaitModel, optional
+        The gait model of every solve (default the paper's); its own parameters are held at ``base.extra``
+        (their defaults when not given).
 
     Returns
     -------
@@ -963,7 +980,7 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
     >>> fit.values, fit.confidence_intervals                            # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options, backend)
+    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options, backend, model)
     max_iterations = check_int("max_iterations", max_iterations, 1, 10_000)
     step_tolerance = check_real("step_tolerance", step_tolerance, low=0.0, high=1.0)
     min_p_value = check_real("min_p_value", min_p_value, low=0.0, high=1.0, low_open=False)
@@ -1104,7 +1121,8 @@ def profile_likelihood(result: CalibrationResult, parameter: str, values: Sequen
     if edge_tolerance is not None:
         edge_tolerance = check_real("edge_tolerance", edge_tolerance, spec.unit, low=0.0)
     others = tuple(n for n in result.free if n != parameter)
-    model = _Model(result.target, result.base, result.speed, result.normalisation, options)
+    model = _Model(result.target, result.base, result.speed, result.normalisation, options,
+                   gait_model=result.model)
     opt = result.values[parameter]
 
     def refit(v, start, gaits):

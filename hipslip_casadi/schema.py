@@ -500,7 +500,9 @@ define(
     F("landing_angle_rad", "rad", "float", "The landing angle beta in rad: the exact value loaders read."),
     F("extra", "", "object", "The model's own parameters by name (units: the model's parameter_specs).",
       optional=True),
-    F("model", "", "object", "The gait model when it is not the paper's (GaitModel.to_dict).", optional=True),
+    F("model", "", "object", "The gait model when it is not the paper's (GaitModel.to_dict): its 'name', its "
+      "options and, when it was named by text, its 'source' (a registered name or path/to/file.py:Class, as given; "
+      "hipslip check loads it from there).", optional=True),
     F("speed_measure", "", "str", "The speed measure when it is not the paper's.", optional=True),
     F("liftoff_rule", "", "str", "The liftoff rule when it is not the paper's (eq 11).", optional=True),
     F("mass_factor", "1", "float", "Body mass relative to m0 = 63.3 kg."),
@@ -1169,4 +1171,6 @@ register(Schema(
         F("start", "", "object", "The starting value of every free parameter, by name."),
         F("iterations", "", "int", "Levenberg-Marquardt iterations."), "evaluations",
         "verification_difference_percent", "max_gait_residual", "speed", "compute_time", "landing_angle_deg",
-        "provenance", optional=("landing_angle_deg",))))
+        "model", F("model_parameters", "", "object", "The model's own parameters the fit held, by name (units: "
+                   "the model's parameter_specs); only with 'model'.", optional=True),
+        "provenance", optional=("landing_angle_deg", "model"))))

@@ -13,7 +13,8 @@ import math
 from ..calibration import FREE_PARAMETERS, NORMALISATIONS, TARGETS, calibrate
 from ..exceptions import ParameterError
 from ..validation import check_choice, check_real
-from .arguments import add_json_argument, print_json
+from ..parameters import Parameters
+from .arguments import add_json_argument, add_model_arguments, model_from_args, model_settings, print_json
 
 __all__ = ["add_arguments", "run"]
 
@@ -37,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start", metavar="NAME=VALUE,...", default="",
                         help="start values of the free parameters and values of the held ones (SI; the landing "
                              "angle as landing_angle_deg); default the paper's (c = 20,000, beta = 65 deg)")
+    add_model_arguments(parser)
     add_json_argument(parser, "calibration")
 
 
@@ -106,7 +108,10 @@ def run(args: argparse.Namespace) -> int:
     name = check_choice("target (--to)", args.to, TARGETS)
     normalisation = check_choice("normalisation", args.normalisation, NORMALISATIONS)
     start = _start(args.start)
-    r = calibrate(TARGETS[name](), args.free, start=start or None, normalisation=normalisation)
+    model = model_from_args(args)
+    own = model_settings(args, model)  # the model's own parameters, held through the fit
+    r = calibrate(TARGETS[name](), args.free, start=start or None, normalisation=normalisation,
+                  base=Parameters(extra=own) if own else None, model=model)
     if args.json:
         print_json("calibration", r.to_dict(), args)
     else:

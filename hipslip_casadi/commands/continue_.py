@@ -119,7 +119,7 @@ def run(args):
     from ..schema import parameters_record
     from ..backends import solve_gait
     from ..provenance import provenance
-    from .arguments import backend_choice, backend_options, command_line, gait_inputs, print_json
+    from .arguments import backend_choice, backend_options, command_line, gait_inputs, model_from_args, print_json
 
     key = _cli_parameter(args.parameter)
     name, factor, cli_unit, column = CLI_PARAMETERS[key]
@@ -143,12 +143,13 @@ def run(args):
     params, speed = gait_inputs(args)
     if name == "damping":
         cli_unit = "Ns/m^2" if params.damping_model == "bilinear" else "Ns/m"
-    start_value = parameter_value(params, speed, name)
+    model = model_from_args(args)
+    start_value = parameter_value(params, speed, name, model)
     if to == start_value:
         raise ParameterError(f"to must differ from the start value {key} = {start_value / factor:g} {cli_unit}")
     out = check_new_output(args.out, force=args.force)  # before the continuation, not after
 
-    start = solve_gait(params, speed, options=solver, backend=backend)
+    start = solve_gait(params, speed, options=solver, backend=backend, model=model)
     try:
         result = continue_gait(start, name, to, max_points=points, step=step, options=options, backend=backend)
     except HipSlipError as err:  # the message in command-line units and words

@@ -23,6 +23,7 @@ from .arguments import (
     add_output_arguments,
     command_line,
     gait_inputs,
+    model_from_args,
     print_json,
 )
 
@@ -52,7 +53,8 @@ def _problem(args):
     bound = check_real("torque_bound", args.torque_bound, "N m", low=0.0, high=1e5, text=True)
     t_f = check_real("min_flight_time", args.min_flight_time, "s", low=0.0, high=10.0, low_open=False, text=True)
     return OptimalGaitProblem(params=params, speed=speed, intervals=n, profile=args.profile,
-                              objective=args.objective, torque_bound=bound, min_flight_time=t_f)
+                              objective=args.objective, torque_bound=bound, min_flight_time=t_f,
+                              model=model_from_args(args))
 
 
 def _text(g):

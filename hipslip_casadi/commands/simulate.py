@@ -33,6 +33,7 @@ from .arguments import (
     add_output_arguments,
     command_line,
     gait_inputs,
+    model_from_args,
     print_json,
 )
 
@@ -96,12 +97,13 @@ def run(args):
         The parsed options of :func:`add_arguments`.
     """
     params, speed, n, regulator, gain, perturb, torque, v = _inputs(args)
-    gait = solve_gait(params, speed)
+    model = model_from_args(args)
+    gait = solve_gait(params, speed, model=model)
     if torque is None:
         torque = gait.torque * (1.0 + perturb)
     if v is None:
         v = (gait.touchdown_velocity[0], gait.touchdown_velocity[1] * (1.0 + perturb))
-    sim = simulate(params, n, v, torque, regulator=regulator, speed=speed, gain=gain)
+    sim = simulate(params, n, v, torque, regulator=regulator, speed=speed, gain=gain, model=model)
     last = sim.strides[-1]
     summary = {
         "kind": "simulation",
@@ -122,8 +124,8 @@ def run(args):
         from ..presentation.figures import force_figure, path_figure, speed_torque_figure
 
         path = simulation_path(sim)
-        forces = stance_forces(params, sim.strides[-1])
-        gait_forces = stance_forces(params, gait)
+        forces = stance_forces(params, sim.strides[-1], model=model)
+        gait_forces = stance_forces(params, gait, model=model)
         figs = {
             "com_path.png": path_figure(sim, path),
             "ground_force.png": force_figure(sim, forces, gait_forces),

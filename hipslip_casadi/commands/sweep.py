@@ -120,22 +120,24 @@ def build_spec(args):
     """
 
     from ..sweep import SweepSpec, load_config, parse_assignments, parse_axis
-    from .arguments import backend_choice, gait_inputs
+    from .arguments import backend_choice, gait_inputs, model_from_args
 
     if args.config is not None and args.grid:
         raise ParameterError("give the grid either with --grid or in --config, not both")
     if args.config is None and not args.grid:
         raise ParameterError("no grid: give --grid NAME=START:STOP:N (one per axis) or --config FILE.toml")
     params, speed = gait_inputs(args)
+    model = model_from_args(args)
     fixed = {"mass": params.mass, "gravity": params.gravity, "damping": params.damping,
              "leg_length": params.leg_length, "landing_angle": params.landing_angle, "speed": speed}
     if args.relative_stiffness is not None:
         fixed["relative_stiffness"] = params.relative_stiffness
     else:
         fixed["stiffness"] = params.stiffness
+    fixed.update(params.extra)  # --set: the model's own parameters not swept
     damping_model, backend, reference, heatmap = params.damping_model, "cvodes", None, None
     if args.config is not None:
-        cfg = load_config(args.config)
+        cfg = load_config(args.config, model)
         axes = cfg["axes"]
         file_fixed = dict(cfg["fixed"])  # as written (SweepSpec converts and checks them, landing_angle_deg too)
         overridden = {"landing_angle" if n == "landing_angle_deg" else n for n in file_fixed}  # canonical names
@@ -149,16 +151,18 @@ def build_spec(args):
         reference = cfg.get("reference")
         heatmap = cfg.get("heatmap")
     else:
-        axes = [parse_axis(g) for g in args.grid]
+        axes = [parse_axis(g, model=model) for g in args.grid]
     if args.backend is not None:
         backend = backend_choice(args.backend)
     if args.reference is not None:
-        reference = parse_assignments(args.reference, "reference")
+        reference = parse_assignments(args.reference, "reference", model)
     if args.heatmap is not None:
         heatmap = [h.strip() for h in args.heatmap.split(",")]
         if len(heatmap) != 2 or not all(heatmap):
             raise ParameterError(f"heatmap must be two axis names X,Y, got {args.heatmap!r}")
-    spec = SweepSpec(tuple(axes), tuple(fixed.items()), damping_model=damping_model, backend=backend)
+    for a in axes:  # a swept model parameter is not also fixed by --set
+        fixed.pop(a.name, None)
+    spec = SweepSpec(tuple(axes), tuple(fixed.items()), damping_model=damping_model, backend=backend, model=model)
     return spec, reference, heatmap
 
 

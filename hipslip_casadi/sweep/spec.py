@@ -154,7 +154,7 @@ class Axis:
         return [v / base for v in self.values]
 
 
-def parse_axis(text, name=None):
+def parse_axis(text, name=None, model=None):
     """Parse a grid axis ``NAME=START:STOP:N``, ``NAME=V1,V2,...`` or ``NAME=V`` (or, with ``name``, just the values).
 
     ``START:STOP:N`` is N evenly spaced values from START to STOP inclusive
@@ -171,6 +171,8 @@ def parse_axis(text, name=None):
         START and STOP both carry the g0/m0 suffix or neither; every value must be in the parameter's range.
     name : str, optional
         The parameter's name (a TOML ``[grid]`` key); default None: it is read from ``text``.
+    model : GaitModel, optional
+        Whose own parameters NAME may also be (``hardening_length=0.1:0.4:4``); default the paper's model.
 
     Returns
     -------
@@ -186,13 +188,13 @@ def parse_axis(text, name=None):
         name, _, spec = text.partition("=")
     else:
         spec = text
-    name = canonical_name(name)
+    name = canonical_name(name, model)
     if isinstance(spec, (list, tuple)):
         parts = list(spec)
         if not parts:
             raise ParameterError(f"{name}: the list of grid values is empty")
-        vals = [_value(name, v) for v in parts]
-        return Axis(name, tuple(v for v, _ in vals), relative=all(r for _, r in vals))
+        vals = [_value(name, v, model) for v in parts]
+        return Axis(name, tuple(v for v, _ in vals), relative=all(r for _, r in vals), model=model)
     if isinstance(spec, dict):
         unknown = set(spec) - {"start", "stop", "num"}
         if unknown or not {"start", "stop", "num"} <= set(spec):
@@ -205,7 +207,7 @@ def parse_axis(text, name=None):
         parts = spec.split(":")
         if len(parts) != 3:
             raise ParameterError(f"{name}: a range is START:STOP:N (three fields), got {spec!r}")
-        (start, r0), (stop, r1) = _value(name, parts[0]), _value(name, parts[1])
+        (start, r0), (stop, r1) = _value(name, parts[0], model), _value(name, parts[1], model)
         n = check_real(f"{name} number of values N", parts[2].strip(), "values", low=2, high=MAX_AXIS_VALUES,
                         low_open=False, high_open=False, text=True)
         if n != int(n):
@@ -221,14 +223,14 @@ def parse_axis(text, name=None):
             base = NOMINAL_GRAVITY if name == "gravity" else NOMINAL_MASS
         values = np.linspace(start / base, stop / base, int(n)) * base
         values[0], values[-1] = start, stop
-        return Axis(name, tuple(float(v) for v in values), relative=r0)
+        return Axis(name, tuple(float(v) for v in values), relative=r0, model=model)
     if not spec:
         raise ParameterError(f"{name}: no grid values given")
-    vals = [_value(name, v) for v in spec.split(",")]
-    return Axis(name, tuple(v for v, _ in vals), relative=all(r for _, r in vals))
+    vals = [_value(name, v, model) for v in spec.split(",")]
+    return Axis(name, tuple(v for v, _ in vals), relative=all(r for _, r in vals), model=model)
 
 
-def parse_assignments(text, what):
+def parse_assignments(text, what, model=None):
     """Parse ``NAME=VALUE,NAME=VALUE`` (e.g. a reference point) into ``{canonical name: value}``.
 
     Parameters
@@ -239,6 +241,8 @@ def parse_assignments(text, what):
         items are skipped.
     what : str
         What the assignments are (``"reference"``), named in the error messages.
+    model : GaitModel, optional
+        Whose own parameters a NAME may also be; default the paper's model.
     """
     out = {}
     for part in str(text).split(","):
@@ -247,10 +251,10 @@ def parse_assignments(text, what):
         if "=" not in part:
             raise ParameterError(f"{what} must be NAME=VALUE[,NAME=VALUE...], got {text!r}")
         name, _, v = part.partition("=")
-        name = canonical_name(name)
+        name = canonical_name(name, model)
         if name in out:
             raise ParameterError(f"{what}: {name} is given twice")
-        out[name] = _value(name, v)[0]
+        out[name] = _value(name, v, model)[0]
     return out
 
 
@@ -495,7 +499,7 @@ def _quantity(name):
     return {"landing_angle_deg": "landing_angle", "relative_stiffness": "stiffness"}.get(name, name)
 
 
-def load_config(path):
+def load_config(path, model=None):
     """Read a sweep from a TOML file (ParameterError if it is missing, unreadable, not TOML or has an unknown key).
 
     Layout (every key but ``[grid]`` optional)::
@@ -523,6 +527,8 @@ def load_config(path):
     ----------
     path : str or Path
         The TOML file (UTF-8). Needs Python >= 3.11 or the tomli package.
+    model : GaitModel, optional
+        Whose own parameters the tables may also name; default the paper's model.
 
     Returns
     -------
@@ -563,13 +569,13 @@ def load_config(path):
     grid = doc.get("grid")
     if not isinstance(grid, dict) or not grid:
         raise ParameterError(f"config file {str(path)!r} needs a non-empty [grid] table")
-    out = {"axes": [parse_axis(v, name=k) for k, v in grid.items()], "fixed": {}}
+    out = {"axes": [parse_axis(v, name=k, model=model) for k, v in grid.items()], "fixed": {}}
     fixed = doc.get("fixed", {})
     if not isinstance(fixed, dict):
         raise ParameterError(f"config file {str(path)!r}: [fixed] must be a table")
     swept = {_quantity(a.name): (a.name, k) for a, k in zip(out["axes"], grid)}
     for k, v in fixed.items():
-        name = canonical_name(k)
+        name = canonical_name(k, model)
         if name in out["fixed"]:
             raise ParameterError(f"config file {str(path)!r}: [fixed] gives {name} twice ({k!r} and another name)")
         q = _quantity(name)
@@ -589,12 +595,12 @@ def load_config(path):
         hm = doc["heatmap"]
         if not (isinstance(hm, list) and len(hm) == 2 and all(isinstance(h, str) for h in hm)):
             raise ParameterError(f"config file {str(path)!r}: heatmap must be a list of two axis names")
-        out["heatmap"] = [canonical_name(h) for h in hm]
+        out["heatmap"] = [canonical_name(h, model) for h in hm]
     if "reference" in doc:
         ref = doc["reference"]
         if not isinstance(ref, dict):
             raise ParameterError(f"config file {str(path)!r}: reference must be a table of axis = value")
-        out["reference"] = {canonical_name(k): _value(canonical_name(k), v)[0] for k, v in ref.items()}
+        out["reference"] = {canonical_name(k, model): _value(canonical_name(k, model), v, model)[0] for k, v in ref.items()}
     return out
 
 
