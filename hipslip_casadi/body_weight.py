@@ -22,6 +22,7 @@ from .backends.cvodes import SolverOptions, solve_gait
 from .exceptions import GaitNotFoundError, ParameterError
 from .gait import GaitResult
 from .interrupts import check_interrupted
+from .model import GaitModel, check_model
 from .parameters import Parameters, check_speed
 from .validation import check_count, check_instance, check_real
 
@@ -181,7 +182,8 @@ class BodyWeightCurve:
 
 def solve_body_weight_curve(parameters_at: Callable[[float], Parameters], body_weights: Sequence[float],
                             start: GaitResult, *, speed: Optional[float] = None,
-                            options: Optional[SolverOptions] = None) -> BodyWeightCurve:
+                            options: Optional[SolverOptions] = None,
+                            model: Optional[GaitModel] = None) -> BodyWeightCurve:
     """Solve the model at decreasing body weights, each gait continued from the one above, while gaits exist.
 
     The first (highest) body weight is continued from ``start``. The curve ends at
@@ -202,6 +204,9 @@ def solve_body_weight_curve(parameters_at: Callable[[float], Parameters], body_w
         Target speed (m/s); default ``start``'s.
     options : SolverOptions, optional
         For every solve.
+    model : GaitModel, optional
+        The gait model of every solve; default ``start``'s (a start of another model is refused: the
+        curve continues it).
 
     Returns
     -------
@@ -212,13 +217,16 @@ def solve_body_weight_curve(parameters_at: Callable[[float], Parameters], body_w
         raise ParameterError(f"parameters_at must be a function of the body weight, got {parameters_at!r}")
     levels = sorted((check_real("body_weights", b, "%", low=0.0, high=1e4) for b in body_weights), reverse=True)
     speed = start.speed if speed is None else check_speed(speed)
+    model = start.model if model is None else check_model(model)
+    if model != start.model:
+        raise ParameterError(f"start is a gait of {start.model!r}, not of the curve's model {model!r}")
     solved: List[float] = []
     gaits: List[GaitResult] = []
     guess = start
     for bw in levels:
         params = check_instance(f"parameters_at({bw:g})", parameters_at(bw), Parameters)
         try:
-            guess = solve_gait(params, speed, initial_guess=guess, options=options)
+            guess = solve_gait(params, speed, initial_guess=guess, options=options, model=model)
         except GaitNotFoundError as err:
             check_interrupted(str(err))  # an interrupt is not where the gaits end
             return BodyWeightCurve(tuple(solved), tuple(gaits), err, bw)

@@ -10,6 +10,7 @@ from .backends.cvodes import SolverOptions, solve_gait
 from .exceptions import GaitNotFoundError, ParameterError
 from .gait.result import GaitResult
 from .interrupts import check_interrupted
+from .model import GaitModel, check_model
 from .parameters import Parameters, check_speed
 # the provenance lives on the ground floor (hipslip_casadi.provenance, documented there); its names stay
 # importable from here
@@ -47,7 +48,8 @@ class Case:
 
 def solve_cases(cases: Sequence[Case], *, options: Optional[SolverOptions] = None,
                 progress: Optional[Callable[[int, int, Case, Union[GaitResult, GaitNotFoundError]], None]] = None,
-                failures: str = "raise") -> Dict[object, Union[GaitResult, GaitNotFoundError]]:
+                failures: str = "raise", model: Optional[GaitModel] = None
+                ) -> Dict[object, Union[GaitResult, GaitNotFoundError]]:
     """Solve every case in order, each continued from its ``warm_from`` neighbour.
 
     Parameters
@@ -65,6 +67,9 @@ def solve_cases(cases: Sequence[Case], *, options: Optional[SolverOptions] = Non
         package's reference gait instead. An interrupt (SIGINT, SIGTERM) is
         never recorded: it stops the study with
         :class:`~hipslip_casadi.interrupts.Interrupted`.
+    model : GaitModel, optional
+        The gait model of every case (default the paper's); a case's ``params`` give its own parameters
+        in ``extra``.
 
     Returns
     -------
@@ -81,6 +86,7 @@ def solve_cases(cases: Sequence[Case], *, options: Optional[SolverOptions] = Non
     """
     if failures not in ("raise", "record"):
         raise ParameterError(f"failures must be 'raise' or 'record', got {failures!r}")
+    model = check_model(model)
     results: Dict[object, Union[GaitResult, GaitNotFoundError]] = {}
     n = len(cases)
     for i, case in enumerate(cases):
@@ -93,7 +99,7 @@ def solve_cases(cases: Sequence[Case], *, options: Optional[SolverOptions] = Non
             guess = None
         gait: Union[GaitResult, GaitNotFoundError]
         try:
-            gait = solve_gait(case.params, case.speed, initial_guess=guess, options=options)
+            gait = solve_gait(case.params, case.speed, initial_guess=guess, options=options, model=model)
         except GaitNotFoundError as err:
             check_interrupted(str(err))  # an interrupt is never recorded as a failed case: the study stops
             failed = GaitNotFoundError.__new__(type(err))
