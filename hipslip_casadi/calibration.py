@@ -543,10 +543,10 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
     check_instance("target", target, CalibrationTarget)
     values = _check_values(parameters, "parameters")
     base = Parameters() if base is None else check_instance("base", base, Parameters)
-    model = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options, backend,
-                   gait_model=model)
-    solved = model.solve(values, gaits)
-    pred, J = model.predict(solved, values, tuple(values), jacobian)
+    predictor = _Model(target, base, check_speed(speed), _check_normalisation(normalisation), options, backend,
+                       gait_model=model)
+    solved = predictor.solve(values, gaits)
+    pred, J = predictor.predict(solved, values, tuple(values), jacobian)
     return Prediction(pred, J, tuple(values), values, solved)
 
 
@@ -980,11 +980,11 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
     >>> fit.values, fit.confidence_intervals                            # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    model, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options, backend, model)
+    predictor, free, values, fixed = _setup(target, free, start, base, speed, normalisation, options, backend, model)
     max_iterations = check_int("max_iterations", max_iterations, 1, 10_000)
     step_tolerance = check_real("step_tolerance", step_tolerance, low=0.0, high=1.0)
     min_p_value = check_real("min_p_value", min_p_value, low=0.0, high=1.0, low_open=False)
-    fit = _Fit(model, tuple(free), fixed)
+    fit = _Fit(predictor, tuple(free), fixed)
     u0 = np.array([_Fit.to_u(FREE_PARAMETERS[n], values[n]) for n in free])
     u, gaits, pred, J, r, Ju, chi2, it, history = fit.run(u0, max_iterations=max_iterations,
                                                           step_tolerance=step_tolerance)

@@ -108,7 +108,7 @@ def params_from_args(a: argparse.Namespace) -> Parameters:
     common.update(landing_angle=math.radians(beta_deg), damping_model=a.damping_model)
     extra = model_settings(a, model_from_args(a))
     if extra:
-        common["extra"] = extra
+        common["extra"] = tuple(extra.items())
     if a.relative_stiffness is not None:
         krel = check_range("relative_stiffness", a.relative_stiffness, text=True)
         return Parameters.from_relative_stiffness(krel, **common)

@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     own = model_settings(args, model)  # the model's own parameters, held through the fit
     r = calibrate(TARGETS[name](), args.free, start=start or None, normalisation=normalisation,
-                  base=Parameters(extra=own) if own else None, model=model)
+                  base=Parameters(extra=tuple(own.items())) if own else None, model=model)
     if args.json:
         print_json("calibration", r.to_dict(), args)
     else:
