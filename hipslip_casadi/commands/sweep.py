@@ -33,7 +33,9 @@ Grid axes (repeat --grid; the continuation lines run along the LAST one):
   NAME=V              one value
 NAME is one of: mass (kg), gravity (m/s^2), stiffness (N/m), relative_stiffness
 (Krel = k l0/(m g)), damping (Ns/m^2 bilinear, Ns/m linear), landing_angle_deg
-(deg), landing_angle (rad), leg_length (m), speed (m/s); '-' may replace '_'.
+(deg), landing_angle (rad), leg_length (m), speed (m/s), or a parameter of the
+--model's own (--model examples/progressive_spring.py:ProgressiveSpring --grid
+hardening_length=0.1:0.4:4; --set fixes one not swept); '-' may replace '_'.
 Gravity values may be multiples of g0 = 9.81 m/s^2 (0.2g0), mass values of
 m0 = 63.3 kg (1.2m0). Parameters not swept take the gait options below
 (default Table 1, k = 10 kN/m, 3 m/s). With --relative-stiffness (or a
