@@ -169,3 +169,18 @@ def test_model_for_names_and_instances(clone):
     with pytest.raises(ParameterError, match="not the stored 'other'"):
         model_from_dict({"name": "other", "source": FILE_MODEL})
     assert math.isfinite(a.value(Parameters(), "hardening_length"))
+
+
+def test_a_file_model_pickles_into_a_fresh_process(clone):
+    """A sweep's worker processes receive the model pickled: one loaded from a file is rebuilt there from the
+    file (its module exists only in the process that loaded it)."""
+    import pickle
+    import subprocess
+    import sys
+
+    model = model_for(FILE_MODEL)
+    code = ("import pickle, sys; m = pickle.loads(sys.stdin.buffer.read()); "
+            "print(type(m).__name__, m.source, m.value(__import__('hipslip_casadi').Parameters(), 'hardening_length'))")
+    done = subprocess.run([sys.executable, "-c", code], input=pickle.dumps(model), capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr.decode()
+    assert done.stdout.decode().split() == ["ProgressiveSpring", FILE_MODEL, "0.2"]

@@ -19,11 +19,12 @@ model again. A relative file path is looked up in the current folder, then in th
 
 from __future__ import annotations
 
+import copyreg
 import hashlib
 import importlib.util
 import os
 import sys
-from typing import Any, Dict, Optional, Sequence, Type
+from typing import Any, Dict, Optional, Sequence, Tuple, Type
 
 from ..exceptions import ParameterError
 from ..validation import did_you_mean
@@ -98,12 +99,28 @@ def _from_file(spec: str, folder: Optional[str]) -> Type[GaitModel]:
             del sys.modules[mod_name]
             raise ParameterError(f"model {spec!r}: loading {found!r} failed ({type(err).__name__}: {err})") from None
         _FILES[real] = module
+        for obj in list(vars(module).values()):  # its models pickle by file path (sweep workers load the file)
+            if isinstance(obj, type) and issubclass(obj, GaitModel) and obj.__module__ == mod_name:
+                copyreg.pickle(obj, _reduce_file_model)
     if not hasattr(module, name):
         classes = sorted(k for k, v in vars(module).items() if isinstance(v, type) and issubclass(v, GaitModel)
                          and v.__module__ == module.__name__)
         raise ParameterError(f"model {spec!r}: {found!r} defines no {name!r}{did_you_mean(name, classes)}"
                              + (f" (its models: {', '.join(classes)})" if classes else " (it defines no GaitModel)"))
     return _checked_class(getattr(module, name), repr(spec))
+
+
+def _reduce_file_model(model: GaitModel) -> Tuple[Any, ...]:
+    """Pickle a model of a file loaded by :func:`_from_file` as (file, class, options, source): another process
+    (a sweep worker) has no module of that name until it loads the file."""
+    path = sys.modules[type(model).__module__].__file__
+    return _rebuild_file_model, (path, type(model).__qualname__, model.options(), model.source)
+
+
+def _rebuild_file_model(path: str, name: str, options: Dict[str, Any], source: Optional[str]) -> GaitModel:
+    model = _from_file(f"{path}:{name}", None)(**options)
+    model.source = source
+    return model
 
 
 def model_class(spec: str, *, folder: Optional[str] = None) -> Type[GaitModel]:
