@@ -501,8 +501,8 @@ define(
     F("extra", "", "object", "The model's own parameters by name (units: the model's parameter_specs).",
       optional=True),
     F("model", "", "object", "The gait model when it is not the paper's (GaitModel.to_dict): its 'name', its "
-      "options and, when it was named by text, its 'source' (a registered name or path/to/file.py:Class, as given; "
-      "hipslip check loads it from there).", optional=True),
+      "options and, when its name does not find it again, its 'source' (path/to/file.py:Class or an entry point's "
+      "name, as given; hipslip check loads it from there).", optional=True),
     F("speed_measure", "", "str", "The speed measure when it is not the paper's.", optional=True),
     F("liftoff_rule", "", "str", "The liftoff rule when it is not the paper's (eq 11).", optional=True),
     F("mass_factor", "1", "float", "Body mass relative to m0 = 63.3 kg."),

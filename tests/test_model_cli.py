@@ -129,7 +129,7 @@ def test_optimize_and_simulate_with_a_registered_model(capsys):
                          "--intervals", "6", "--json")
     assert code == 0, err
     d = json.loads(out)
-    assert d["problem"]["model"]["name"] == "swing-leg-retraction"
+    assert d["problem"]["model"] == {"name": "swing-leg-retraction"}  # its name finds it again: no source
     assert d["problem"]["parameters"]["extra"] == {"retraction_rate": 0.5}
 
     code, out, err = run(capsys, "simulate", "--model", "swing-leg-retraction", "--set", "retraction_rate=0.5",

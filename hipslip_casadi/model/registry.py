@@ -11,9 +11,10 @@
   subclass in it.
 
 The text is the model's *source*: :func:`model_for` records it on the model it
-builds (:attr:`GaitModel.source`), and a saved gait stores it with the model's
-name and options (:meth:`GaitModel.to_dict`), so ``hipslip check`` can load the
-model again. A relative file path is looked up in the current folder, then in the
+builds (:attr:`GaitModel.source`) when the model's name does not find it again
+(a file, an entry point named otherwise than its model), and a saved gait stores
+it with the model's name and options (:meth:`GaitModel.to_dict`), so ``hipslip
+check`` can load the model again. A relative file path is looked up in the current folder, then in the
 ``folder`` given (``hipslip check`` gives the JSON file's folder).
 """
 
@@ -154,7 +155,12 @@ def model_class(spec: str, *, folder: Optional[str] = None) -> Type[GaitModel]:
 
 
 def model_for(spec: Any, *, folder: Optional[str] = None, **options: Any) -> GaitModel:
-    """The model ``spec`` names, built with ``options``, its source recorded (:attr:`GaitModel.source`).
+    """The model ``spec`` names, built with ``options``, its source recorded (:attr:`GaitModel.source`) unless
+    the model's own name is the source (a name stored with a result finds it again).
+
+    The source is metadata, not part of the model's :meth:`~GaitModel.key`: the backends' caches share the
+    equations of equal models, so a gait of a file model records the spelling of its path first solved in
+    the process.
 
     Parameters
     ----------
@@ -174,5 +180,6 @@ def model_for(spec: Any, *, folder: Optional[str] = None, **options: Any) -> Gai
         model = cls(**options)
     except TypeError as err:
         raise ParameterError(f"{spec!r} does not take the options {', '.join(map(repr, options))} ({err})") from None
-    model.source = spec
+    if _ALIASES.get(spec, spec) != model.name:  # a file, or an entry point named otherwise than its model
+        model.source = spec
     return model
