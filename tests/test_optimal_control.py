@@ -420,3 +420,36 @@ def test_richardson_extrapolation():
         assert p == pytest.approx(order, rel=1e-9) and limit == pytest.approx(114.2, rel=1e-12)
     assert all(math.isnan(v) for v in richardson(1.0, 2.0, 4.0))  # differences growing
     assert all(math.isnan(v) for v in richardson(1.0, 0.5, 0.6))  # oscillating
+
+
+def _flight_of(model, params, z_lo):
+    """The flight of ``model`` from a liftoff state, evaluated numerically (flight time, next vx, vy)."""
+    import casadi as ca
+
+    fl = model.flight(ca.DM(z_lo), model.symbols(ca.DM(model.vector(params))))
+    return float(fl["flight_time"]), float(fl["vx"]), float(fl["vy"])
+
+
+def test_optimum_of_another_model_uses_its_own_flight():
+    """Swing-leg retraction (0.5 rad/s): the NLP's constraints and the re-simulation use the model's flight.
+
+    The optimum's flight time and next touchdown are those of the model's flight from its liftoff, which
+    repeat the touchdown velocity; the paper's flight (fixed landing angle) from the same liftoff lands
+    elsewhere, so an NLP written with the paper's flight would not have found this gait.
+    """
+    from hipslip_casadi.model import SwingLegRetraction
+
+    model = SwingLegRetraction()
+    params = Parameters(extra={"retraction_rate": 0.5})
+    gait = solve_gait(params, 3.0, model=model)
+    opt = solve_optimal_gait(OptimalGaitProblem(params=params, intervals=N, model=model), warm_start=gait)
+    assert opt.problem.model == model
+    tf, vx, vy = _flight_of(model, params, opt.liftoff_state)
+    assert opt.flight_time == pytest.approx(tf, abs=1e-12)
+    np.testing.assert_allclose((vx, vy), opt.touchdown_velocity, rtol=0, atol=1e-7)  # periodic under its flight
+    assert opt.positive_work < gait.positive_work
+    tf_paper, _, vy_paper = _flight_of(HipSlip(), params.replace(extra={}), opt.liftoff_state)
+    assert abs(tf_paper - tf) > 1e-3 and abs(vy_paper - opt.touchdown_velocity[1]) > 1e-3
+    # the NLP's own stride: its flight-time variable is the model's flight time from its last node
+    start = dict(opt.nlp_start)
+    assert start["tf"] == pytest.approx(_flight_of(model, params, start["Z"][:, -1])[0], abs=1e-9)

@@ -30,10 +30,12 @@ Direct multiple shooting: one CasADi CVODES integrator of one interval (the
 stance ODE of :func:`hipslip_casadi.dynamics.stance_ode` with the time-varying
 torque, time scaled to s in [0, 1]) is mapped over the N intervals. The node
 states, the per-interval objective contributions (lifted, so the objective is
-linear) and the flight time are NLP variables; the flight is the closed-form
-ballistic arc written as a polynomial equation in the flight time (no square
-root, so no NaN at infeasible trial points; the descending root is selected by
-vy <= 0). The NLP is built once per (damping model, N, profile, objective,
+linear) and the flight time are NLP variables. The periodicity, speed and
+liftoff constraints are the gait equations of the model
+(:meth:`~hipslip_casadi.gait.GaitEquations.stride_outputs`, through its
+``completion_function``) at the last node's state: the model's own flight,
+speed measure and liftoff rule; the flight-time variable (bounded below by the
+least flight time) equals the flight time of the model's flight. The NLP is built once per (damping model, N, profile, objective,
 options) and cached; the model's parameters and the speed are NLP parameters, the
 torque and stance-time bounds are variable bounds and the vertical-force
 margin a constraint bound, so many cases reuse it.
@@ -55,7 +57,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..backends.compiled.statement import rk6_step
+from ..gait.runge_kutta import rk6_step
 from ..backends import backend_for, solve_gait
 from ..exceptions import (
     OptimizationInfeasibleError,
@@ -64,6 +66,7 @@ from ..exceptions import (
     ParameterError,
 )
 from ..gait import GaitResult
+from ..gait.equations import equations_for
 from ..quiet import captured_stderr
 from .problem import (
     OptimalGait,
@@ -106,7 +109,7 @@ def _interval_integrator(model, damping_model, check_points, with_quad, settings
 def _interval_rk6(model, damping_model, check_points, with_quad, steps_per_cell):
     """The interval of :func:`_interval_integrator` by fixed RK6 steps, in CasADi SX (same inputs and outputs).
 
-    ``steps_per_cell`` steps of :func:`~hipslip_casadi.backends.compiled.statement.rk6_step` on each of the
+    ``steps_per_cell`` steps of :func:`~hipslip_casadi.gait.runge_kutta.rk6_step` on each of the
     ``check_points + 1`` cells of the output grid; the torque is evaluated at the stages' times.
     """
     n = model.size
@@ -202,9 +205,14 @@ class _Transcription:
         Fy, thd = pt.map(npts)(ca.horzcat(*states), ca.horzcat(*taus), ca.repmat(pp, 1, npts))
         zl = Z[:, N - 1]
         tau_end = bp[N - 1] - bm[N - 1]
-        Fy_lo, _ = pt(zl, tau_end, pp)
-        vy_next = zl[3] - g * tf
-        step = zl[0] - z0[0] + zl[2] * tf
+        # the stride from the last node's state, by the gait equations (the model's flight, speed measure and
+        # liftoff rule): the residual reads no stance quadrature under a measure without a stance integrand
+        equations = equations_for(model)
+        if equations.speed_measure.stance_integrand is not None:  # pragma: no cover - no model's default has one
+            raise ParameterError(f"optimal control does not integrate the speed measure {equations.speed_measure.name}")
+        stride = equations.completion_function(damping_model)
+        residual, clearance, flight_time, _ = stride(zl, ca.MX.zeros(equations.quadrature_count),
+                                                     ca.vertcat(tau_end, vx, vy, Ts), pp, speed)
         blocks = [
             ("continuity", ca.vec(ends - Z), 0.0, 0.0),
         ]
@@ -229,13 +237,13 @@ class _Transcription:
             f = h * ca.sum2(ap**2 + ap * bp + bp**2) / 3.0 / (mg**2 * l0**2 * ca.sqrt(l0 / g))
             positive = ca.DM(np.nan)
         blocks += [
-            ("periodicity", ca.vertcat(zl[2] - vx, vy_next - vy), 0.0, 0.0),
-            ("speed", step / (Ts + tf) - speed, 0.0, 0.0),
-            ("liftoff", Fy_lo / mg, 0.0, 0.0),
-            ("touchdown height", model.touchdown_gap(zl, tf, PP) / l0, 0.0, 0.0),
+            ("periodicity", residual[0:2], 0.0, 0.0),
+            ("speed", residual[2], 0.0, 0.0),
+            ("liftoff", residual[3], 0.0, 0.0),
+            ("flight time", (tf - flight_time) / ca.sqrt(l0 / g), 0.0, 0.0),
             ("vertical force", ca.vec(Fy) / mg, 0.0, np.inf),
             ("leg angular velocity", ca.vec(thd), 0.0, np.inf),
-            ("liftoff height", model.liftoff_clearance(zl, PP) / l0, 0.0, np.inf),
+            ("liftoff height", clearance / l0, 0.0, np.inf),
         ]
         gs, lbg, ubg, self.slices = [], [], [], {}
         k = 0

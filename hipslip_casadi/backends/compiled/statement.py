@@ -26,28 +26,15 @@ Four functions of ``(w, p, speed)`` are stated here (and generated as C by
 from __future__ import annotations
 
 import re
-from fractions import Fraction
 from typing import Any, Tuple
 
 import casadi as ca
 
 from ...exceptions import ParameterError
 from ...gait import STRIDE_OUTPUTS, GaitEquations
+from ...gait.runge_kutta import rk6_step
 
-__all__ = ["DETAIL_OUTPUTS", "CHECK_OUTPUTS", "symbolic_functions", "function_suffix", "rk6_step"]
-
-# Butcher's explicit 7-stage Runge-Kutta method of order 6 (Butcher 1964), exact rationals.
-_F = Fraction
-_RK_A = (
-    (),
-    (_F(1, 3),),
-    (_F(0), _F(2, 3)),
-    (_F(1, 12), _F(1, 3), _F(-1, 12)),
-    (_F(-1, 16), _F(9, 8), _F(-3, 16), _F(-3, 8)),
-    (_F(0), _F(9, 8), _F(-3, 8), _F(-3, 4), _F(1, 2)),
-    (_F(9, 44), _F(-9, 11), _F(63, 44), _F(18, 11), _F(0), _F(-16, 11)),
-)
-_RK_B = (_F(11, 120), _F(0), _F(27, 40), _F(27, 40), _F(-4, 15), _F(-4, 15), _F(11, 120))
+__all__ = ["DETAIL_OUTPUTS", "CHECK_OUTPUTS", "symbolic_functions", "function_suffix"]
 
 #: Outputs of the compiled ``details`` function, in order.
 DETAIL_OUTPUTS = STRIDE_OUTPUTS + ("jacobian", "node_liftoff_force", "node_liftoff_force_rate",
@@ -56,25 +43,6 @@ DETAIL_OUTPUTS = STRIDE_OUTPUTS + ("jacobian", "node_liftoff_force", "node_lifto
 CHECK_OUTPUTS = ("residual", "positive_work", "net_work", "damper_dissipation", "node_liftoff_force",
                  "node_liftoff_force_rate", "node_vertical_force", "node_vertical_force_rate", "node_power",
                  "node_power_rate")
-
-
-def rk6_step(f: Any, y: Any, t: Any, h: Any) -> Any:
-    """One step of Butcher's 6th-order method from ``(t, y)`` with step ``h``; ``f(y, t)`` is the right-hand side.
-
-    Used by the compiled stance and by the optimal control's fixed-step intervals (symbolic or numeric).
-    """
-    k: list = []
-    for i in range(len(_RK_B)):
-        yi = y
-        for j, a in enumerate(_RK_A[i]):
-            if a != 0:
-                yi = yi + (h * float(a)) * k[j]
-        k.append(f(yi, t + h * float(sum(_RK_A[i]))))
-    y_next = y
-    for b, ki in zip(_RK_B, k):
-        if b != 0:
-            y_next = y_next + (h * float(b)) * ki
-    return y_next
 
 
 def function_suffix(equations: GaitEquations, damping_model: str, steps: int) -> str:
