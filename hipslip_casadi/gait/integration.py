@@ -81,7 +81,7 @@ class IntegratorSettings:
 
 def stance_integrator(equations: GaitEquations, damping_model: str, options: Dict[str, Any],
                       grid: Optional[Sequence[float]] = None, *, quadratures: Optional[Sequence[int]] = None,
-                      name: str = "stance") -> ca.Function:
+                      name: str = "stance", torque: str = "constant") -> ca.Function:
     """A CVODES integrator of the scaled stance DAE (:meth:`GaitEquations.stance_dae`), built once and cached.
 
     Parameters
@@ -98,10 +98,19 @@ def stance_integrator(equations: GaitEquations, damping_model: str, options: Dic
         integrates only those it uses.
     name : str
         The CasADi function's name (part of the cache key); default ``"stance"``.
+    torque : {"constant", "linear", "linear-split"}
+        ``"constant"`` (default): the DAE's parameters ``p = (tau, T_s, model parameters)``.
+        ``"linear"``: a torque linear in the scaled time, ``tau(s) = a + (b - a) s``, with
+        ``p = (a, b, T_s, model parameters)`` (the optimal control's re-simulation).
+        ``"linear-split"``: ``tau = tau+ - tau-``, both linear in s, ``p = (a+, b+, a-, b-, T_s, model
+        parameters)``, and two more quadrature rows after the DAE's, ``int tau+ theta' dt`` and
+        ``int tau- theta' dt`` (the smooth work of the optimal control's slack torques).
     """
+    if torque not in ("constant", "linear", "linear-split"):
+        raise ValueError(f"torque must be 'constant', 'linear' or 'linear-split', got {torque!r}")
     rows = None if quadratures is None else tuple(int(i) for i in quadratures)
     key = (equations, damping_model, tuple(sorted((k, _hashable(v)) for k, v in options.items())),
-           None if grid is None else tuple(float(s) for s in grid), rows, name)
+           None if grid is None else tuple(float(s) for s in grid), rows, name, torque)
     return _cached_integrator(key)
 
 
@@ -111,13 +120,27 @@ def _hashable(v: Any) -> Any:
 
 @functools.lru_cache(maxsize=None)
 def _cached_integrator(key: Any) -> ca.Function:
-    equations, damping_model, options, grid, rows, name = key
+    equations, damping_model, options, grid, rows, name, torque = key
     dae = equations.stance_dae(damping_model)
-    problem = {"x": dae["x"], "p": dae["p"], "ode": dae["ode"]}
+    ode, quad = dae["ode"], dae["quad"]
+    problem = {"x": dae["x"], "p": dae["p"]}
+    if torque == "linear":  # tau(s) = a + (b - a) s in the scaled time s
+        a, b, s = ca.SX.sym("a"), ca.SX.sym("b"), ca.SX.sym("s")
+        ode, quad = (ca.substitute(e, dae["tau"], a + (b - a) * s) for e in (ode, quad))
+        problem.update(t=s, p=ca.vertcat(a, b, dae["T_s"], dae["params"]))
+    elif torque == "linear-split":  # tau(s) = tau+(s) - tau-(s), each a + (b - a) s
+        q, s = ca.SX.sym("q", 4), ca.SX.sym("s")
+        tp, tm = q[0] + (q[1] - q[0]) * s, q[2] + (q[3] - q[2]) * s
+        model = equations.model
+        thd = model.stance_quantities(dae["z"], dae["tau"], model.symbols(dae["params"]), damping_model)["thetadot"]
+        quad = ca.vertcat(quad, dae["T_s"] * tp * thd, dae["T_s"] * tm * thd)
+        ode, quad = (ca.substitute(e, dae["tau"], tp - tm) for e in (ode, quad))
+        problem.update(t=s, p=ca.vertcat(q, dae["T_s"], dae["params"]))
+    problem["ode"] = ode
     if rows is None:
-        problem["quad"] = dae["quad"]
+        problem["quad"] = quad
     elif rows:
-        problem["quad"] = ca.vertcat(*[dae["quad"][i] for i in rows])
+        problem["quad"] = ca.vertcat(*[quad[i] for i in rows])
     opts = {k: (list(v) if isinstance(v, tuple) else v) for k, v in options}
     return ca.integrator(name, "cvodes", problem, 0.0, list(grid) if grid is not None else 1.0, opts)
 

@@ -563,7 +563,7 @@ def _force_name(equations: GaitEquations) -> str:
 
 def safeguarded_newton(phi: Callable[[float], Tuple[float, float, Any]], x: float, lo: Optional[float] = None,
                        hi: Optional[float] = None, *, xtol: float, ftol: float = 0.0,
-                       max_iter: int = 30) -> Tuple[float, Any]:
+                       max_iter: int = 30, close_bracket: bool = False) -> Tuple[float, Any]:
     """Newton's method on ``phi(x) -> (value, derivative, data)``, kept inside a bracket by bisection.
 
     With a bracket ``[lo, hi]`` of a falling zero (positive at ``lo``), a positive
@@ -571,6 +571,11 @@ def safeguarded_newton(phi: Callable[[float], Tuple[float, float, Any]], x: floa
     is replaced by its midpoint. Stops when the step is at most ``xtol`` or
     ``|value| <= ftol``. Returns ``(x, data)`` of the last evaluation (also when ``max_iter`` ends it:
     the point and its data always belong together; the caller checks the point).
+
+    With ``close_bracket`` (a bracket needed) it stops instead when the bracket is at most ``xtol``
+    wide, a converged step is taken ``xtol / 2`` past the zero so the bracket closes, and it returns
+    the last evaluation on the ``hi`` side (value <= 0; ``hi`` itself if none was), so a located zero
+    of a force less a threshold is at or below the threshold.
 
     Parameters
     ----------
@@ -582,12 +587,18 @@ def safeguarded_newton(phi: Callable[[float], Tuple[float, float, Any]], x: floa
         The bracket (value positive at ``lo``); None: that end is unknown until a value of its sign is met
         (neither: plain Newton steps).
     xtol : float
-        Stop when a step is at most this.
+        Stop when a step (or, with ``close_bracket``, the bracket) is at most this.
     ftol : float
-        Stop when ``|value|`` is at most this; default 0 (steps only).
+        Stop when ``|value|`` is at most this; default 0 (steps only). Not used with ``close_bracket``.
     max_iter : int
         Most evaluations of ``phi``; default 30. Reaching it returns the last point evaluated.
+    close_bracket : bool
+        Refine the bracket to ``xtol`` and return its ``hi`` side (see above); default False.
     """
+    if close_bracket:
+        if lo is None or hi is None:
+            raise ValueError("close_bracket needs a bracket [lo, hi]")
+        return _close_bracket(phi, x, lo, hi, xtol, max_iter)
     data = None
     x_done = x
     for _ in range(max_iter):
@@ -605,6 +616,29 @@ def safeguarded_newton(phi: Callable[[float], Tuple[float, float, Any]], x: floa
             return x, data
         x = x_new
     return x_done, data
+
+
+def _close_bracket(phi: Callable[[float], Tuple[float, float, Any]], x: float, lo: float, hi: float, xtol: float,
+                   max_iter: int) -> Tuple[float, Any]:
+    """:func:`safeguarded_newton` with ``close_bracket``."""
+    best = None
+    for _ in range(max_iter):
+        v, d, data = phi(x)
+        low_side = v > 0
+        if low_side:
+            lo = x
+        else:
+            hi, best = x, (x, data)
+        if hi - lo <= xtol:
+            break
+        step = v / d if d != 0 and math.isfinite(d) else math.inf
+        if abs(step) <= 0.5 * xtol:  # converged: step just past the zero to close the bracket
+            step -= 0.5 * xtol if low_side else -0.5 * xtol
+        x_new = x - step
+        x = x_new if lo < x_new < hi else 0.5 * (lo + hi)
+    if best is None:  # every trial fell on the lo side: the zero is at hi
+        best = (hi, phi(hi)[2])
+    return best
 
 
 def _newton_zero(fn, z0, tau, Ts, p, bw, s, lo=None, hi=None):

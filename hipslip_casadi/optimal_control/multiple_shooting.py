@@ -27,8 +27,10 @@ smooth quadratures.
 Transcription
 -------------
 Direct multiple shooting: one CasADi CVODES integrator of one interval (the
-stance ODE of :func:`hipslip_casadi.dynamics.stance_ode` with the time-varying
-torque, time scaled to s in [0, 1]) is mapped over the N intervals. The node
+gait layer's :func:`~hipslip_casadi.gait.integration.stance_integrator` of the
+model's stance DAE with the time-varying torque, time scaled to s in [0, 1];
+or fixed steps of :func:`~hipslip_casadi.gait.runge_kutta.rk6_step`) is mapped
+over the N intervals. The node
 states, the per-interval objective contributions (lifted, so the objective is
 linear) and the flight time are NLP variables. The periodicity, speed and
 liftoff constraints are the gait equations of the model
@@ -67,6 +69,7 @@ from ..exceptions import (
 )
 from ..gait import GaitResult
 from ..gait.equations import equations_for
+from ..gait.integration import stance_integrator
 from ..quiet import captured_stderr
 from .problem import (
     OptimalGait,
@@ -81,28 +84,19 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation")
 
 
-@functools.lru_cache(maxsize=None)
 def _interval_integrator(model, damping_model, check_points, with_quad, settings):
-    """CVODES over one interval in scaled time s in [0, 1].
+    """CVODES over one interval in scaled time s in [0, 1]: the gait layer's
+    :func:`~hipslip_casadi.gait.integration.stance_integrator` with a split linear torque.
 
     p = (a+, b+, a-, b-, h, model parameters): tau(s) = (a+ + (b+ - a+) s) - (a- + (b- - a-) s) N m,
     interval length h (s). Output grid s = j / (check_points + 1), j = 1..check_points + 1.
     Quadratures (if with_quad): int tau+ theta' dt, int tau- theta' dt (J).
     """
-    z = ca.SX.sym("z", 4)
-    s = ca.SX.sym("s")
-    q = ca.SX.sym("q", 5)
-    p = model.symbolic_vector(ca.SX)
-    P = model.symbols(p)
-    tp, tm = torque_at(q[0], q[1], s), torque_at(q[2], q[3], s)
-    h = q[4]
-    rhs, _ = model.stance_ode(z, tp - tm, P, damping_model)
-    dae = {"x": z, "t": s, "p": ca.vertcat(q, p), "ode": h * rhs}
-    if with_quad:
-        thd = model.stance_quantities(z, tp - tm, P, damping_model)["thetadot"]
-        dae["quad"] = h * ca.vertcat(tp * thd, tm * thd)
+    equations = equations_for(model)
+    n = equations.quadrature_count
     grid = [j / (check_points + 1) for j in range(1, check_points + 2)]
-    return ca.integrator("opt_interval", "cvodes", dae, 0.0, grid, settings.options())
+    return stance_integrator(equations, damping_model, settings.options(), grid,
+                             quadratures=(n, n + 1) if with_quad else (), name="opt_interval", torque="linear-split")
 
 
 @functools.lru_cache(maxsize=None)

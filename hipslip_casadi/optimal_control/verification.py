@@ -51,6 +51,9 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import OptimumLiftoffError, OptimumVerificationError
+from ..gait.equations import equations_for
+from ..gait.integration import stance_integrator
+from ..gait.verification import safeguarded_newton
 from ..model import check_model
 from ..quiet import captured_stderr
 from .stance import torque_at
@@ -109,61 +112,48 @@ def _force_function(model, damping_model):
 def _verify_integrator(model, damping_model, points, reltol):
     """The independent re-simulation integrator of one interval (BDF/Newton, error-controlled quadratures).
 
-    p = (a, b, h, model parameters): tau(s) = a + (b - a) s over a time span h (s). Output grid
-    s = j / points, j = 1..points. Quadratures: int max(P, 0), int P, int |P|, int P_damper, int tau^2 dt.
-    With points = 1 it integrates one arbitrary sub-span (the event refinement).
+    :func:`~hipslip_casadi.gait.integration.stance_integrator` of the model's gait equations with a linear
+    torque: p = (a, b, h, model parameters), tau(s) = a + (b - a) s over a time span h (s). Output grid
+    s = j / points, j = 1..points. Quadratures: int max(P, 0), int P, int |P| (= 2 int max(P, 0) - int P),
+    int P_damper and int tau^2 dt (in closed form). With points = 1 it integrates one arbitrary sub-span
+    (the event refinement).
     """
-    z = ca.SX.sym("z", 4)
-    s = ca.SX.sym("s")
-    q = ca.SX.sym("q", 3)
-    p = model.symbolic_vector(ca.SX)
-    Pn = model.symbols(p)
-    tau = torque_at(q[0], q[1], s)
-    h = q[2]
-    rhs, _ = model.stance_ode(z, tau, Pn, damping_model)
-    sq = model.stance_quantities(z, tau, Pn, damping_model)
-    P = sq["P_tau"]
-    quad = ca.vertcat(ca.fmax(P, 0), P, ca.fabs(P), sq["P_damper"], tau**2)
-    dae = {"x": z, "t": s, "p": ca.vertcat(q, p), "ode": h * rhs, "quad": h * quad}
     opts = {
         "reltol": reltol, "abstol": reltol, "max_num_steps": 200000, "quad_err_con": True,
         "linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton",
         "disable_internal_warnings": True, "show_eval_warnings": False,
     }
     grid = [j / points for j in range(1, points + 1)]
-    return ca.integrator("opt_verify", "cvodes", dae, 0.0, grid, opts)
+    F = stance_integrator(equations_for(model), damping_model, opts, grid, quadratures=(0, 1, 2),
+                          name="opt_verify", torque="linear")
+    x0 = ca.MX.sym("x0", 4)
+    p = ca.MX.sym("p", 3 + model.size)
+    sol = F(x0=x0, p=p)
+    q = sol["qf"]
+    a, b, h = p[0], p[1], p[2]
+    sg = ca.DM(grid).T
+    tau2 = h * (a**2 * sg + a * (b - a) * sg**2 + (b - a) ** 2 * sg**3 / 3)  # int_0^s h tau(s)^2 ds
+    qf = ca.vertcat(q[0, :], q[1, :], 2 * q[0, :] - q[1, :], q[2, :], tau2)
+    return ca.Function("opt_verify", [x0, p], [sol["xf"], qf], ["x0", "p"], ["xf", "qf"])
 
 
 def _newton_root(phi, lo, hi, v_lo):
-    """A root of ``phi`` in [lo, hi] (``phi(lo)`` has the sign of ``v_lo`` != 0, ``phi(hi)`` not):
-    Newton's method safeguarded by bisection, to ``_TIME_RESOLUTION``.
+    """A root of ``phi`` in [lo, hi] (``phi(lo)`` has the sign of ``v_lo`` != 0, ``phi(hi)`` not), to
+    ``_TIME_RESOLUTION``, by the gait layer's safeguarded Newton iteration
+    (:func:`~hipslip_casadi.gait.verification.safeguarded_newton` with ``close_bracket``), from the midpoint.
 
     ``phi(t)`` returns (value, derivative, data); returns (t, data) of the last evaluation on the
     ``hi`` side of the root (value 0 or of the other sign than at ``lo``), so a located zero of
     ``F_y - eps`` has ``F_y <= eps``.
     """
     s_lo = math.copysign(1.0, v_lo)
-    t = 0.5 * (lo + hi)
-    best = None
-    for _ in range(100):
+
+    def signed(t):
         v, d, data = phi(t)
-        low_side = v * s_lo > 0
-        if low_side:
-            lo = t
-        else:
-            hi, best = t, (t, data)
-        if hi - lo <= _TIME_RESOLUTION:
-            break
-        step = v / d if d != 0 and math.isfinite(d) else math.inf
-        if abs(step) <= 0.5 * _TIME_RESOLUTION:  # converged: step just past the root to close the bracket
-            step -= 0.5 * _TIME_RESOLUTION if low_side else -0.5 * _TIME_RESOLUTION
-        tn = t - step
-        if not (lo < tn < hi):
-            tn = 0.5 * (lo + hi)
-        t = tn
-    if best is None:  # every trial fell on the lo side: the root is at hi
-        best = (hi, phi(hi)[2])
-    return best
+        return s_lo * v, s_lo * d, data
+
+    return safeguarded_newton(signed, 0.5 * (lo + hi), lo, hi, xtol=_TIME_RESOLUTION, max_iter=100,
+                              close_bracket=True)
 
 
 def _scan_interval(i, T, Z, Q, Fy, Fd, at, eps):
