@@ -31,3 +31,19 @@ def test_step_doubling_liftoff_is_the_gait_layers_first_zero(c_compiler, params)
         assert got.finite
         assert w[3] + got.liftoff_shift == pytest.approx(t_first, abs=2e-6 if shift else 1e-8)
         assert abs(got.liftoff_shift + shift) < 1e-5 if shift else True
+
+
+def test_closed_bracket_ends_on_the_zeros_far_side():
+    """safeguarded_newton(close_bracket=True), the re-simulation's refinement: the bracket closes to the given
+    width around the zero and the point returned is on its far side (value <= 0), from either end's side."""
+    import math
+
+    from hipslip_casadi.gait.verification import safeguarded_newton
+
+    root = math.sqrt(2.0)
+    for start in (1.01, 1.9):
+        x, data = safeguarded_newton(lambda x: (2.0 - x * x, -2.0 * x, x), start, 1.0, 2.0, xtol=1e-12,
+                                     max_iter=100, close_bracket=True)
+        assert x == data and 2.0 - x * x <= 0.0 and -1e-15 <= x - root <= 1e-12
+    with pytest.raises(ValueError, match="bracket"):
+        safeguarded_newton(lambda x: (x, 1.0, None), 0.0, xtol=1e-12, close_bracket=True)

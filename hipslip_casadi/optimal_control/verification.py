@@ -25,9 +25,11 @@ force error (a force within it cannot be told from zero). The assumption is
 that no cell holds two extrema of ``F_y`` (a cell is <= 1/400 of stance,
 the force varies on the time scale sqrt(m/k) of the leg).
 
-The flight is then the closed-form arc of
-:func:`hipslip_casadi.dynamics.flight_to_touchdown` from the LOCATED liftoff,
-and periodicity, speed and work are evaluated there. :func:`verify_optimum`
+The flight is then the model's own (:meth:`~hipslip_casadi.model.GaitModel.flight`)
+from the LOCATED liftoff, and work, periodicity and speed are evaluated there
+(the last two by the gait equations' residual,
+:meth:`~hipslip_casadi.gait.GaitEquations.completion_function`: the model's
+flight and speed measure). :func:`verify_optimum`
 rejects an optimum whose located liftoff precedes its stance time by more
 than ``verify_tolerance`` s (:class:`OptimumLiftoffError`, which quotes the
 event-located stride); the located stride must be periodic and on speed
@@ -393,8 +395,17 @@ def verify_optimum(problem: OptimalGaitProblem, profile: TorqueProfile, v_td: Tu
     except RuntimeError:
         fail("the re-simulated stride could not be integrated (CVODES failed)")
     mg = params.mass * params.gravity
-    per = float(np.abs(sim["next_velocity"] - np.asarray(v_td)).max())
-    spd = float(abs(sim["step_length"] / sim["stride_time"] - problem.speed))
+    # periodicity and speed of the located stride by the gait equations (the model's flight and speed measure)
+    equations = equations_for(problem.model)
+    q_lo = [sim["positive_work"], sim["net_work"], sim["damper_dissipation"]]
+    if equations.quadrature_count != len(q_lo):  # pragma: no cover - no model's default measure integrates
+        fail(f"the speed measure {equations.speed_measure.name} needs a stance quadrature the re-simulation lacks")
+    tau_lo = float(sim["tau"][-1]) if len(sim["tau"]) else 0.0  # the torque at the located liftoff
+    res = np.array(equations.completion_function(params.damping_model)(
+        sim["liftoff_state"], q_lo, [tau_lo, v_td[0], v_td[1], sim["liftoff_time"]], problem.model.vector(params),
+        problem.speed)[0], float).ravel()
+    per = float(np.abs(res[:2]).max())
+    spd = float(abs(res[2]))
     residual = max(per, spd)  # NaN stays NaN
     early = profile.stance_time - sim["liftoff_time"]
     if early > tol:
