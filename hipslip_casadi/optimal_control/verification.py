@@ -94,7 +94,9 @@ def _flight_function(model):
 def _force_function(model, damping_model):
     """(z[4], tau, tau', p) -> (F_y, dF_y/dt, d^2F_y/dt^2, theta', E_spring) along the stance flow.
 
-    The torque is linear in time on an interval (tau'' = 0); the derivatives follow eqs (8)-(9).
+    ``F_y`` is the force of the model's liftoff rule (its gait equations'; the vertical force, eq 11, for
+    every model's default). The torque is linear in time on an interval (tau'' = 0); the derivatives
+    follow eqs (8)-(9).
     """
     z = ca.SX.sym("z", 4)
     tau = ca.SX.sym("tau")
@@ -103,7 +105,7 @@ def _force_function(model, damping_model):
     P = model.symbols(p)
     rhs, _ = model.stance_ode(z, tau, P, damping_model)
     q = model.stance_quantities(z, tau, P, damping_model)
-    F = q["F_y"]
+    F = equations_for(model).liftoff_rule.force(q)
     Fd = ca.jtimes(F, z, rhs) + ca.jacobian(F, tau) * taud
     Fdd = ca.jtimes(Fd, z, rhs) + ca.jacobian(Fd, tau) * taud
     return ca.Function("opt_force", [z, tau, taud, p], [F, Fd, Fdd, q["thetadot"], q["E_spring"]],
