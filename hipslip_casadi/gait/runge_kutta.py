@@ -31,9 +31,16 @@ def rk6_step(f: Any, y: Any, t: Any, h: Any) -> Any:
     ----------
     f : callable
         ``f(y, t)``: the right-hand side.
-    y : state (CasADi expression or array)
-    t : time of ``y``
-    h : step
+    y : casadi.SX, casadi.MX or ndarray
+        The state at ``t``.
+    t : float or casadi.SX
+        The time of ``y``.
+    h : float or casadi.SX
+        The step.
+
+    Returns
+    -------
+    The state at ``t + h`` (of the type of ``y``).
     """
     k: list = []
     for i in range(len(_RK_B)):
