@@ -202,7 +202,7 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
     # left to clean up, and warns of nothing ("There appear to be 5 leaked semaphore objects" before); only the
     # parent's progress lines may be there (logged every 5 s when stderr is not a terminal: a slow start)
     text = stderr.read_text()
-    assert all(line.startswith("hipslip: [") for line in text.splitlines()), text
+    assert all(line.startswith(("hipslip: [", "hipslip: progress: [")) for line in text.splitlines()), text
 
 
 @pytest.mark.skipif(not LINUX_PROC, reason="reads the process table from /proc")

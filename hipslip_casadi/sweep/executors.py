@@ -424,9 +424,9 @@ class _Pool:
     workers exit, and with them the forkserver and multiprocessing's resource
     tracker (they live as long as a process holds their pipes); they unlink
     the pool's named semaphores first, which the killed parent could not, so
-    the tracker has nothing to warn about (a parent killed while a worker is
-    still starting is the exception: the names stay for that worker, and the
-    tracker unlinks them and warns). On an
+    the tracker has nothing to warn about (every worker is started, and its
+    start awaited, before the pool takes a task: only a parent killed during
+    that start leaves the names to the tracker, which then warns). On an
     interrupt or an error, :meth:`close` with ``cancel=True`` closes the
     lifeline first, so the workers stop at once rather than after their
     running tasks.
@@ -443,12 +443,34 @@ class _Pool:
                 max_workers=workers, mp_context=ctx, initializer=_worker_init,
                 initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers)))
             semaphores.extend(_semaphore_names(self.pool))
+            self._start_every_worker(workers)
         except BaseException:
             for conn in (self._lifeline_r, self._lifeline_w, *self._started):
                 conn.close()
             raise
         self.capacity = 2 * workers
         self._manager = None
+
+    #: Seconds the pool waits for its workers to start before it takes tasks (then it goes on without).
+    START_TIMEOUT = 120.0
+
+    def _start_every_worker(self, workers):
+        """Start every worker now and wait until each has run :func:`_worker_init` (its byte in the pipe).
+
+        The pool starts a worker a submitted task while none is idle, so without this the second worker
+        would start only with the second task: a parent killed then, while that worker was starting,
+        left its semaphore names to the resource tracker, which warned of them. After this, only a kill
+        during the pool's own start can. A worker that fails to start ends the wait (the pool is broken:
+        the first real task says so); where the pipe cannot be asked how many bytes it holds, no wait.
+        """
+        probes = [self.pool.submit(int) for _ in range(workers)]
+        if not hasattr(os, "fork"):  # pragma: no cover - not POSIX: no FIONREAD to ask the pipe
+            return
+        deadline = time.monotonic() + self.START_TIMEOUT
+        while _unread(self._started[0]) < workers and time.monotonic() < deadline:
+            if any(f.done() and f.exception() is not None for f in probes):
+                return
+            time.sleep(0.005)
 
     def submit(self, fn, arg):
         return self.pool.submit(fn, arg)
