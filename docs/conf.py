@@ -45,7 +45,7 @@ nitpick_ignore_regex = [
     ("py:class", r'optional|\{.*|.*\}|"[^"]*"|\d+|\d+ floats|more floats|\d+ str|n|p|n \+ 1'),
     ("py:class", r"array_like|ndarray|complex ndarray|sequence|mapping|iterable|callable|hashable|path"),
     # other libraries' names (no intersphinx: the build runs offline)
-    ("py:class", r"(numpy|np|os|pathlib|re|casadi|ca|casadi\.casadi|matplotlib\.figure|distributed|collections\.abc)\.\w+"),
+    ("py:class", r"(numpy|np|os|pathlib|re|types|casadi|ca|casadi\.casadi|matplotlib\.figure|distributed|collections\.abc|pandas|xarray)\.\w+"),
     ("py:class", r"Path|Figure|Decimal|Fraction|casadi expressions?|numpy"),
     ("py:func", r"float|len|isinstance|(math|time)\.\w+"),
 ]

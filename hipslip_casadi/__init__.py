@@ -31,8 +31,10 @@ from .gait import (  # noqa: E402
     IntegratorSettings,
     LiftoffRule,
     SpeedMeasure,
+    gaits_to_pandas,
 )
 from .model import GaitModel, HipSlip, SwingLegRetraction  # noqa: E402
+from .provenance import show_versions  # noqa: E402
 from .parameters import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters  # noqa: E402
 from . import verdicts  # noqa: E402
 from .verdicts import Verdict, follow_verdict, round_half_even  # noqa: E402
@@ -56,6 +58,8 @@ __all__ = [
     "FastOptions",
     "GaitResult",
     "GaitGuess",
+    "gaits_to_pandas",
+    "show_versions",
     "SolverOptions",
     "IntegratorSettings",
     "get_stride_map",

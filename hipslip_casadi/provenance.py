@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
-__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text"]
+__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text", "show_versions", "versions"]
 
 
 def _package_version() -> str:
@@ -129,3 +129,36 @@ def provenance_markdown(prov: Dict[str, Any]) -> List[str]:
         f"- command: `{prov.get('command')}`",
         f"- date (UTC): {prov.get('date')}",
     ]
+
+
+#: The distributions :func:`versions` reports: the package's dependencies, then its optional ones.
+_REPORTED = ("casadi", "numpy", "matplotlib", "pandas", "xarray", "dask", "distributed", "scipy", "jsonschema",
+             "sphinx", "pytest")
+
+
+def versions() -> Dict[str, Optional[str]]:
+    """What :func:`show_versions` prints, as a dict: the package's version and git commit, Python, the
+    platform, a C compiler on PATH (the compiled backend's need) and the installed version of each
+    dependency and optional dependency (None when it is not installed).
+    """
+    import shutil
+
+    compiler = next((c for c in ("gcc", "cc", "clang") if shutil.which(c)), None)
+    return {
+        "hipslip_casadi": _package_version(),
+        "git_commit": git_commit(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "c_compiler": compiler,
+        **{name: _version(name) for name in _REPORTED},
+    }
+
+
+def show_versions() -> None:
+    """Print the versions of the package, Python, the platform, a C compiler and every dependency, one per
+    line: what a bug report should carry (``python -c "import hipslip_casadi; hipslip_casadi.show_versions()"``).
+    """
+    info = versions()
+    width = max(len(k) for k in info)
+    for key, value in info.items():
+        print(f"{key:<{width}}  {value if value is not None else '(not installed)' if key in _REPORTED else '-'}")

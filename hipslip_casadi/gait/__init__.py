@@ -25,7 +25,7 @@ from .equations import (
 from .homotopy import find_unknowns
 from .integration import BufferedFunction, IntegratorSettings, stance_integrator
 from .options import GaitOptions
-from .result import GaitGuess, GaitResult, ModelCheck
+from .result import GaitGuess, GaitResult, ModelCheck, gaits_to_pandas
 from .return_map import (
     max_modulus,
     multipliers_of,
@@ -51,7 +51,7 @@ from .backend import GaitBackend  # noqa: E402 - after the modules it builds on
 
 __all__ = [
     "GaitEquations", "SpeedMeasure", "LiftoffRule", "STRIDE_AVERAGE", "VERTICAL_FORCE", "STRIDE_OUTPUTS",
-    "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult",
+    "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult", "gaits_to_pandas",
     "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
     "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "LiftoffSearch", "first_liftoff", "GaitBackend",

@@ -3,20 +3,22 @@
 
 from __future__ import annotations
 
+import html
 import math
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Any, Iterable, Optional
 
 import numpy as np
 
 from ..exceptions import ParameterError
+from ..frames import records_frame
 from ..model import GaitModel, default_model, model_from_dict
 from ..parameters import Parameters
 from ..schema import multiplier_record, parameters_from_record, parameters_record
 from ..validation import check_real
 from .equations import STRIDE_AVERAGE, VERTICAL_FORCE, GaitEquations
 
-__all__ = ["GaitGuess", "GaitResult", "ModelCheck"]
+__all__ = ["GaitGuess", "GaitResult", "ModelCheck", "gaits_to_pandas"]
 
 
 @dataclass(frozen=True)
@@ -242,6 +244,37 @@ class GaitResult:
         """Largest modulus of the regulated-map multipliers."""
         return math.hypot(*self.regulated_multipliers[0])
 
+    def _summary(self) -> list:
+        """(label, value text) pairs of the gait's main quantities, for its repr and notebook display."""
+        p = self.parameters
+        return [("model", self.model.name), ("speed", f"{self.speed:.6g} m/s"), ("torque", f"{self.torque:.6g} N m"),
+                ("mass, gravity", f"{p.mass:.6g} kg, {p.gravity:.6g} m/s^2"),
+                ("stiffness (Krel)", f"{p.stiffness:.6g} N/m ({p.relative_stiffness:.4g})"),
+                ("damping", f"{p.damping:.6g} ({p.damping_model})"),
+                ("landing angle", f"{math.degrees(p.landing_angle):.6g} deg"),
+                ("stance, flight", f"{self.stance_time:.4g} s, {self.flight_time:.4g} s"),
+                ("positive work", f"{self.positive_work:.6g} J ({self.positive_work_per_second:.5g} W)"),
+                ("peak vertical force", f"{self.peak_vertical_force:.5g} N"),
+                ("stable", f"{self.stable} (max multiplier {self.max_multiplier:.3g})"),
+                ("verified", f"residual {self.residual:.1e}, re-simulated {self.verification.model_residual:.1e}")]
+
+    def __repr__(self) -> str:
+        """One line: the model, speed, torque, the main energetics and the verification."""
+        return (f"GaitResult({self.model.name}, speed={self.speed:.6g} m/s, torque={self.torque:.6g} N m, "
+                f"stance={self.stance_time:.4g} s, flight={self.flight_time:.4g} s, "
+                f"positive_work={self.positive_work:.6g} J, stable={self.stable}, "
+                f"verified: residual {self.residual:.1e})")
+
+    def _repr_html_(self) -> str:
+        """A small table for a notebook (Jupyter calls this to display the gait)."""
+        rows = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
+                       for k, v in self._summary())
+        return f"<table><caption>GaitResult (a verified periodic gait)</caption>{rows}</table>"
+
+    def to_pandas(self) -> Any:
+        """The gait as a one-row pandas DataFrame (:func:`gaits_to_pandas`; needs pandas)."""
+        return gaits_to_pandas([self])
+
     def to_dict(self) -> dict:
         """The gait as a JSON-able dict: schema ``"gait"`` of :mod:`hipslip_casadi.schema` (the keys of
         ``hipslip solve --json``).
@@ -324,6 +357,20 @@ class GaitResult:
                 raise
             what = f"key {err} is missing" if isinstance(err, KeyError) else f"{type(err).__name__}: {err}"
             raise ParameterError(f"not a saved gait ({what})") from None
+
+
+def gaits_to_pandas(gaits: Iterable[GaitResult]) -> Any:
+    """Gaits as a pandas DataFrame: a row per gait, the columns of :meth:`GaitResult.to_dict` (schema
+    ``"gait"``) flattened by :func:`hipslip_casadi.frames.records_frame` (the parameters as columns, the
+    verification as ``verification_*``), typed (``stable`` is bool), the units in ``attrs["units"]``.
+
+    Needs pandas (``pip install "hipslip-casadi[data]"``).
+
+    Parameters
+    ----------
+    gaits : iterable of GaitResult
+    """
+    return records_frame((g.to_dict() for g in gaits), "gait")
 
 
 #: GaitResult fields that to_dict writes under their own name (in order) or, for the multipliers, as pairs.
