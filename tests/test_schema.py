@@ -11,9 +11,11 @@ import math
 import types
 from pathlib import Path
 
+import jsonschema
 import pytest
 
 from hipslip_casadi import GaitResult, Parameters, schema
+from hipslip_casadi.json_schema import json_schema
 from hipslip_casadi.cli import main
 from hipslip_casadi.loaders import load_family, load_gait, load_study, load_sweep, read_table
 
@@ -33,6 +35,8 @@ def _header(path):
 def _assert_matches(name, obj, dynamic=()):
     found = schema.problems(name, obj, dynamic=dynamic)
     assert found == [], "\n".join(found)
+    if isinstance(obj, dict):  # and the exported JSON Schema accepts it (what a downstream project validates with)
+        jsonschema.validate(obj, json_schema(name), cls=jsonschema.Draft202012Validator)
 
 
 # ------------------------------------------------------------------ the registry itself
