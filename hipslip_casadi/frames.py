@@ -9,8 +9,11 @@ Each column has the dtype of its schema kind: ``bool`` for flags (``stable``), `
 that may be missing, ``float64`` for numbers; ``frame.attrs["units"]`` maps each column to its unit
 (``"N m"``, ``"m/s"``, ``"1"`` for dimensionless, ``""`` for text and flags).
 
-pandas is an optional dependency (``pip install "hipslip-casadi[data]"``): it is imported when a frame
-is asked for, and its absence is an ImportError saying how to install it.
+:func:`grid_dataset` turns the rows of a rectangular grid (a sweep) into an :class:`xarray.Dataset` whose
+dimensions are the swept axes (coordinates with their units) and whose variables are the columns.
+
+pandas and xarray are optional dependencies (``pip install "hipslip-casadi[data]"``): each is imported
+when a frame or a dataset is asked for, and its absence is an ImportError saying how to install it.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from .schema import Field, Schema, schema
 
-__all__ = ["require", "flatten_record", "records_frame", "DATA_EXTRA"]
+__all__ = ["require", "flatten_record", "records_frame", "grid_dataset", "DATA_EXTRA"]
 
 #: The optional dependency group that brings pandas and xarray.
 DATA_EXTRA = "data"
@@ -57,7 +60,7 @@ def _nested_schema(field: Optional[Field]) -> Optional[Schema]:
 
 
 def flatten_record(record: Mapping[str, Any], record_schema: Optional[Schema] = None,
-                   prefix: str = "") -> Tuple[Dict[str, Any], Dict[str, Tuple[str, str]]]:
+                   prefix: str = "", dynamic: Sequence[str] = ()) -> Tuple[Dict[str, Any], Dict[str, Tuple[str, str]]]:
     """A record as one flat row, and each column's (unit, kind) from its schema.
 
     ``parameters`` is flattened without a prefix (its keys are the parameters' names, and ``extra``'s
@@ -73,6 +76,9 @@ def flatten_record(record: Mapping[str, Any], record_schema: Optional[Schema] = 
         Its schema, for units and kinds; unknown columns get unit ``""`` and no kind.
     prefix : str
         Prefix of the column names (used for nested objects).
+    dynamic : sequence of str
+        The names a whole-key placeholder of the schema stands for (a family's continued parameter, a
+        model's own parameters), as for :func:`hipslip_casadi.schema.problems`.
 
     Returns
     -------
@@ -86,7 +92,7 @@ def flatten_record(record: Mapping[str, Any], record_schema: Optional[Schema] = 
     for key, value in record.items():
         if key in ("provenance", "kind"):
             continue
-        field = record_schema.field(key) if record_schema is not None else None
+        field = record_schema.field(key, dynamic) if record_schema is not None else None
         if isinstance(value, Mapping):
             inner = "" if key in ("parameters", "extra") else f"{prefix}{key}_"
             sub_row, sub_columns = flatten_record(value, _nested_schema(field), inner if key != "extra" else prefix)
@@ -115,7 +121,8 @@ def _typed(pd: ModuleType, values: List[Any], kind: str) -> Any:
     return pd.array(values, dtype=dtype) if dtype is not None else values
 
 
-def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[str] = None) -> Any:
+def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[str] = None,
+                  dynamic: Sequence[str] = ()) -> Any:
     """A pandas DataFrame of records of one schema: a row per record, typed columns, units in ``attrs``.
 
     Parameters
@@ -125,6 +132,8 @@ def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[st
         (None for text).
     schema_name : str, optional
         Their schema's name (``"gait"``, ``"sweep_row"`` ...), which gives each column its dtype and unit.
+    dynamic : sequence of str
+        As for :func:`flatten_record`.
 
     Returns
     -------
@@ -136,7 +145,7 @@ def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[st
     rows: List[Dict[str, Any]] = []
     columns: Dict[str, Tuple[str, str]] = {}
     for record in records:
-        row, cols = flatten_record(record, record_schema)
+        row, cols = flatten_record(record, record_schema, dynamic=dynamic)
         rows.append(row)
         for name, info in cols.items():
             columns.setdefault(name, info)
@@ -147,3 +156,69 @@ def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[st
         frame.attrs["schema"] = schema_name
     return frame
 
+
+
+def grid_dataset(rows: Sequence[Mapping[str, Any]], axes: Sequence[Tuple[str, Sequence[float], str]],
+                 schema_name: str, dynamic: Sequence[str] = (), attrs: Optional[Mapping[str, Any]] = None) -> Any:
+    """An xarray Dataset of the rows of a rectangular grid: one dimension per axis, one variable per column.
+
+    Each row carries its grid position as ``i_{axis}`` columns (as ``sweep.csv`` does). A flag or a count
+    with a value at every point is a bool or int64 variable; a point without a value is NaN (a number),
+    None (text) or, for a flag, makes the variable a float of 1/0/NaN (said in its ``attrs["note"]``). Units are in each variable's and coordinate's ``attrs["units"]``. Needs
+    xarray.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        The grid's rows (flat records of schema ``schema_name``).
+    axes : sequence of (str, sequence of float, str)
+        Each axis's name, values (its coordinate) and unit, in grid order.
+    schema_name : str
+        The rows' schema (dtypes and units of the variables).
+    dynamic : sequence of str
+        As for :func:`flatten_record`.
+    attrs : mapping, optional
+        The dataset's attributes (for example the sweep's spec hash and provenance, as JSON text).
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    xr = require("xarray")
+    import numpy as np
+
+    record_schema = schema(schema_name)
+    names = [name for name, _, _ in axes]
+    shape = tuple(len(values) for _, values, _ in axes)
+    index_keys = {f"i_{name}" for name in names}
+    positions = [tuple(int(row[f"i_{name}"]) for name in names) for row in rows]
+    columns: Dict[str, Tuple[str, str]] = {}
+    flat = []
+    for row in rows:
+        values, cols = flatten_record(row, record_schema, dynamic=dynamic)
+        flat.append(values)
+        for key, info in cols.items():
+            columns.setdefault(key, info)
+    variables: Dict[str, Any] = {}
+    for key, (unit, kind) in columns.items():
+        if key in index_keys or key in names:
+            continue
+        var_attrs: Dict[str, Any] = {"units": unit}
+        cells = [values.get(key) for values in flat]
+        complete = len(rows) == int(np.prod(shape)) and all(c is not None for c in cells)
+        if kind.startswith("bool") and complete:
+            data = np.zeros(shape, bool)
+        elif kind.startswith("int") and complete:
+            data = np.zeros(shape, np.int64)
+        elif kind.startswith(("float", "int", "bool")):
+            data = np.full(shape, np.nan)
+            if kind.startswith("bool"):
+                var_attrs["note"] = "1 true, 0 false, NaN where the point has no value"
+        else:
+            data = np.full(shape, None, object)
+        for position, cell in zip(positions, cells):
+            if cell is not None:
+                data[position] = cell
+        variables[key] = (names, data, var_attrs)
+    coords = {name: (name, np.asarray(values, float), {"units": unit}) for name, values, unit in axes}
+    return xr.Dataset(variables, coords=coords, attrs=dict(attrs or {}))

@@ -22,6 +22,7 @@ import numpy as np
 
 from . import schema as _schema
 from .exceptions import ParameterError
+from .frames import grid_dataset, records_frame
 from .gait import GaitResult
 from .io import read_json
 from .validation import check_choice
@@ -198,6 +199,13 @@ class SavedFamily:
         """Quantity ``key`` at every point, as an array (NaN where empty)."""
         return np.array([np.nan if r[key] is None else r[key] for r in self.points], float)
 
+    def to_pandas(self) -> Any:
+        """continuation.csv as a pandas DataFrame (every row, the special points included: the column
+        ``special_point`` tells them), typed columns, units in ``attrs["units"]`` (needs pandas)."""
+        frame = records_frame(self.rows, "family_point", dynamic=(self.parameter,))
+        frame.attrs["units"][self.parameter] = self.summary.get("unit", "")
+        return frame
+
 
 def _column_name(parameter: str) -> str:
     return parameter.replace("-", "_")
@@ -255,6 +263,31 @@ class SavedSweep:
             if v is not None:
                 out[tuple(r[f"i_{a.name}"] for a in self.spec.axes)] = float(v)
         return out
+
+    def to_pandas(self) -> Any:
+        """sweep.csv as a pandas DataFrame: a row per point, typed columns (``stable`` is bool where every
+        point has a value), units in ``attrs["units"]`` (needs pandas)."""
+        return records_frame(self.rows, "sweep_row", dynamic=self._model_parameters())
+
+    def to_xarray(self) -> Any:
+        """The sweep as an xarray Dataset: one dimension per swept axis (named after it, its values as the
+        coordinate with their unit), one variable per column of sweep.csv, the spec hash and the provenance
+        as attributes (needs xarray)."""
+        import json
+
+        from .sweep.spec import sweep_parameters
+
+        row_schema, ranges = _schema.schema("sweep_row"), sweep_parameters(self.spec.model)
+        # an axis's unit as its column states it (a model's own parameter: as the model states it)
+        columns = {a.name: row_schema.field(a.name) for a in self.spec.axes}
+        axes = [(a.name, a.values, f.unit if (f := columns[a.name]) is not None else ranges[a.name][0])
+                for a in self.spec.axes]
+        attrs = {"spec_hash": self.summary.get("spec_hash", ""),
+                 "provenance": json.dumps(self.summary.get("provenance", {}))}
+        return grid_dataset(self.rows, axes, "sweep_row", dynamic=self._model_parameters(), attrs=attrs)
+
+    def _model_parameters(self) -> tuple:
+        return tuple(sp.name for sp in self.spec.model.extra_parameters)
 
 
 def load_sweep(folder: PathLike) -> SavedSweep:
@@ -315,6 +348,18 @@ class SavedStudy:
     tables: Dict[str, List[Dict[str, Any]]]
     report: str
     files: List[str]
+
+    def to_pandas(self, table: str) -> Any:
+        """The study's table ``table`` (a file name, ``"table2.csv"``) as a pandas DataFrame, typed by its
+        schema, units in ``attrs["units"]`` (needs pandas).
+
+        Parameters
+        ----------
+        table : str
+            One of :attr:`tables`.
+        """
+        check_choice("table", table, sorted(self.tables))
+        return records_frame(self.tables[table], f"study:{self.name}/{table}")
 
 
 def load_study(folder: PathLike, name: Optional[str] = None) -> SavedStudy:

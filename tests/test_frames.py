@@ -4,10 +4,14 @@ notebook display, show_versions."""
 import importlib
 import math
 from importlib import metadata
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from hipslip_casadi import GaitResult, Parameters, SwingLegRetraction, gaits_to_pandas, show_versions, solve_gait
+from hipslip_casadi import (GaitResult, ParameterError, Parameters, SwingLegRetraction, gaits_to_pandas,
+                            show_versions, solve_gait)
+from hipslip_casadi.loaders import load_family, load_study, load_sweep
 from hipslip_casadi.frames import records_frame, require
 from hipslip_casadi.schema import schema
 
@@ -92,3 +96,65 @@ def test_show_versions_names_the_installed_versions(capsys):
     assert lines["casadi"].strip() == metadata.version("casadi")
     assert lines["numpy"].strip() == metadata.version("numpy")
     assert lines["pandas"].strip() == metadata.version("pandas")
+
+
+# ------------------------------------------------------------------ saved results (the committed examples)
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+
+
+def test_sweep_to_xarray_has_the_axes_as_dimensions_with_units():
+    pytest.importorskip("xarray", reason="xarray is an optional dependency (the test extras install it)")
+    sweep = load_sweep(RESULTS / "sweep-example")
+    ds = sweep.to_xarray()
+    names = [a.name for a in sweep.spec.axes]
+    assert list(ds.sizes) == names and tuple(ds.sizes.values()) == sweep.spec.shape
+    for axis in sweep.spec.axes:
+        assert ds[axis.name].values.tolist() == list(axis.values)
+        assert ds[axis.name].attrs["units"] == schema("sweep_row").field(axis.name).unit
+    assert ds["torque"].attrs["units"] == "N m" and ds["point"].dtype == "int64"
+    grid = sweep.grid("torque")
+    assert np.array_equal(ds["torque"].values, grid, equal_nan=True)
+    ok = [r for r in sweep.rows if r["status"] == "ok"]
+    r = ok[len(ok) // 2]
+    cell = ds.isel({a.name: r[f"i_{a.name}"] for a in sweep.spec.axes})
+    assert cell["positive_work"].item() == r["positive_work"] and cell["status"].item() == "ok"
+    if len(ok) < len(sweep.rows):  # a point without a gait: its flag is NaN, not a made-up False
+        assert ds["stable"].dtype == float and "NaN" in ds["stable"].attrs["note"]
+    assert ds.attrs["spec_hash"] == sweep.summary["spec_hash"]
+
+
+def test_sweep_family_and_study_tables_to_pandas():
+    sweep = load_sweep(RESULTS / "sweep-example")
+    frame = sweep.to_pandas()
+    assert len(frame) == len(sweep.rows) and frame["torque"].dtype == "float64"
+    assert str(frame["stable"].dtype) in ("bool", "boolean") and frame.attrs["units"]["gravity"] == "m/s^2"
+    assert frame["torque"].tolist() == pytest.approx([r["torque"] if r["torque"] is not None else math.nan
+                                                      for r in sweep.rows], nan_ok=True, rel=0, abs=0)
+    family = load_family(RESULTS / "continuation-example")
+    fam = family.to_pandas()
+    assert len(fam) == len(family.rows) and fam.attrs["units"][family.parameter] == family.summary["unit"]
+    located = [r["special_point"] for r in family.rows if r["special_point"]]
+    assert located and fam["special_point"].dropna().tolist() == located
+    study = load_study(RESULTS / "teunissen2007")
+    table = study.to_pandas("table2.csv")
+    assert len(table) == len(study.tables["table2.csv"]) and table.attrs["units"]["torque"] == "N m"
+    with pytest.raises(ParameterError, match="table"):
+        study.to_pandas("nope.csv")
+
+
+def test_the_data_how_to_runs_as_shown(tmp_path, monkeypatch, capsys):
+    """docs/howto/data.md's code, pasted in order, from the repository's root (its committed results/)."""
+    pytest.importorskip("xarray", reason="xarray is an optional dependency (the test extras install it)")
+    pytest.importorskip("jsonschema", reason="jsonschema is in the test extras")
+    import re
+
+    page = RESULTS.parent / "docs" / "howto" / "data.md"
+    blocks = re.findall(r"^```python\n(.*?)^```", page.read_text(encoding="utf-8"), re.M | re.S)
+    assert len(blocks) == 2
+    monkeypatch.chdir(RESULTS.parent)
+    namespace = {"__name__": "data_page"}
+    code = "".join(blocks).replace('write_json_schemas("json-schemas")', f'write_json_schemas({str(tmp_path)!r})')
+    exec(compile(code, str(page), "exec"), namespace)
+    assert len(namespace["written"]) >= 10 and namespace["gaits"]["stable"].dtype == bool
+    assert "m/s^2" in capsys.readouterr().out
