@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
-__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text", "show_versions", "versions"]
+__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text", "show_versions", "versions",
+           "BUILD_COMMIT_FILE"]
 
 
 def _package_version() -> str:
@@ -28,6 +29,18 @@ def _package_version() -> str:
     return sys.modules[__package__].__version__
 
 
+#: The file in which a build of the package records the commit it was built from (``setup.py``'s build step).
+BUILD_COMMIT_FILE = "_build_commit.txt"
+
+
+def _recorded_commit(path: Path) -> Optional[str]:
+    try:
+        text = path.read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return text if text and len(text) <= 80 and all(c in "0123456789abcdef-dirty" for c in text) else None
+
+
 @functools.lru_cache(maxsize=None)
 def git_commit(root: Optional[Path] = None) -> Optional[str]:
     """The commit of the git checkout the package runs from (``-dirty`` appended when tracked files changed).
@@ -35,14 +48,19 @@ def git_commit(root: Optional[Path] = None) -> Optional[str]:
     The generated ``results/`` do not count: regenerating them study by study changes them, not the code
     that made them.
 
-    None when the package is not run from a checkout (an installed copy) or git is not there.
+    An installed copy (``pip install .``, not editable) has no checkout: it answers with the commit its build
+    recorded (``_build_commit.txt`` beside this module, written by the build step in ``setup.py``), None when it
+    recorded none (built outside a checkout) or git is not there.
 
     Parameters
     ----------
     root : pathlib.Path, optional
         The checkout; default the one this package is imported from.
     """
-    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
+    here = Path(__file__).resolve().parent
+    if root is None and not (here.parent / ".git").exists():
+        return _recorded_commit(here / BUILD_COMMIT_FILE)
+    root = here.parent if root is None else Path(root)
     if not (root / ".git").exists():
         return None
     try:
