@@ -22,7 +22,8 @@ read by :func:`paper_table`:
 ===========================  ================================================================
 
 The calibration targets made from these data are in :mod:`hipslip_casadi.calibration`
-(:func:`~hipslip_casadi.calibration.metabolic_target`, :data:`~hipslip_casadi.calibration.TARGETS`).
+(:func:`~hipslip_casadi.calibration.measured.metabolic_target`,
+:data:`~hipslip_casadi.calibration.measured.TARGETS`).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from hipslip_casadi import IntegratorSettings, SolverOptions, schema
+from hipslip_casadi import IntegratorSettings, Parameters, SolverOptions, schema
 from hipslip_casadi.calibration import (
     CHI2_95,
     MECHANICS_ASSUMED_SE,
@@ -32,6 +32,7 @@ from hipslip_casadi.calibration import (
 from hipslip_casadi.cli import exit_status, main
 from hipslip_casadi.datasets import METABOLIC_UNCERTAINTY, paper_table
 from hipslip_casadi.exceptions import CalibrationError, ParameterError, TargetOutOfReachError
+from hipslip_casadi.model import SwingLegRetraction
 
 #: Three Teunissen conditions, one per figure, with the experiment's s.e.m. (values replaced per test).
 POINTS = (
@@ -128,6 +129,23 @@ def test_profile_edges_by_root_finding_match_a_fine_scan(krel_fit):
         fine = xs[j] - c[j] * (xs[j + 1] - xs[j]) / (c[j + 1] - c[j])
         assert abs(edge - fine) <= 1e-3
     assert abs(linear.interval[1] - prof.interval[1]) > 1e-2
+
+
+def test_a_model_of_its_own_reaches_every_solve():
+    """predict and calibrate with another model (swing-leg retraction at a rate of its own): every gait is solved
+    with that model and its parameter, which moves the prediction; the fit recovers the value that made the
+    target and records the model; the model's parameter out of its range is named before any solve."""
+    model, base = SwingLegRetraction(), Parameters(extra=(("retraction_rate", 0.5),))
+    target = CalibrationTarget("one point", POINTS[:1], "test")
+    own = predict(target, {"relative_stiffness": 20.0}, base=base, model=model)
+    assert [(g.model, g.parameters.extra_value("retraction_rate")) for g in own.gaits.values()] == [(model, 0.5)] * 2
+    assert abs(own.values[0] - predict(target, {"relative_stiffness": 20.0}).values[0]) > 0.01
+    fit = calibrate(target.with_values(own.values), start={"relative_stiffness": 18.0}, base=base, model=model)
+    assert fit.values["relative_stiffness"] == pytest.approx(20.0, rel=1e-4)
+    d = fit.to_dict()
+    assert d["model"]["name"] == "swing-leg-retraction" and d["model_parameters"] == {"retraction_rate": 0.5}
+    with pytest.raises(ParameterError, match="retraction_rate"):
+        predict(target, {"relative_stiffness": 20.0}, base=Parameters(extra=(("retraction_rate", 25.0),)), model=model)
 
 
 def test_target_out_of_reach_gives_a_clear_message_and_no_fit():
@@ -234,7 +252,7 @@ def test_cli_calibrate_interrupted(tmp_path, signum):
     proc = subprocess.Popen([sys.executable, "-m", "hipslip_casadi.cli", "calibrate", "--to", "teunissen2007",
                              "--free", "relative_stiffness,damping,landing_angle"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)  # past the imports, inside the fit (about 5 s)
+    time.sleep(2.0)  # past the imports, inside the three-parameter fit
     assert proc.poll() is None, "the fit ended before the signal"
     proc.send_signal(signum)
     out, err = proc.communicate(timeout=20)
