@@ -430,26 +430,48 @@ def _flight_of(model, params, z_lo):
     return float(fl["flight_time"]), float(fl["vx"]), float(fl["vy"])
 
 
-def test_optimum_of_another_model_uses_its_own_flight():
-    """Swing-leg retraction (0.5 rad/s): the NLP's constraints and the re-simulation use the model's flight.
+class HeadwindDrag(HipSlip):
+    """The paper's model with air drag in flight, linearised (a headwind): dvx/dt = -c vx, the vertical motion
+    ballistic, so the flight time is the paper's and the velocity and distance at touchdown are not."""
 
-    The optimum's flight time and next touchdown are those of the model's flight from its liftoff, which
-    repeat the touchdown velocity; the paper's flight (fixed landing angle) from the same liftoff lands
-    elsewhere, so an NLP written with the paper's flight would not have found this gait.
+    name = "hip-slip-headwind-drag"
+    DRAG_RATE = 0.1  # c (1/s): 0.3 m/s^2 at 3 m/s, 24 N on the 80 kg body
+
+    def flight(self, z_lo, P):
+        import casadi as ca
+
+        fl = super().flight(z_lo, P)
+        decay = ca.exp(-self.DRAG_RATE * fl["flight_time"])
+        return {**fl, "vx": z_lo[2] * decay, "dx": z_lo[2] * (1 - decay) / self.DRAG_RATE}
+
+
+def test_optimum_of_another_model_uses_its_own_flight(nominal_const):
+    """A model whose flight is not the paper's (drag slows the body in flight): the NLP's constraints and the
+    re-simulation use the model's flight.
+
+    With a least flight time of 0.05 s (the paper's optimum of this mesh has next to no flight, where any
+    flight law is the same), the optimum is periodic under the drag flight from its event-located liftoff,
+    does more work than the paper model's optimum of the same problem, and is not periodic under the
+    ballistic flight. (An NLP written with the ballistic flight finds a stride the re-simulation puts
+    0.015 m/s from periodic: this test fails on it.)
     """
-    from hipslip_casadi.model import SwingLegRetraction
-
-    model = SwingLegRetraction()
-    params = Parameters(extra={"retraction_rate": 0.5})
-    gait = solve_gait(params, 3.0, model=model)
-    opt = solve_optimal_gait(OptimalGaitProblem(params=params, intervals=N, model=model), warm_start=gait)
+    model = HeadwindDrag()
+    params = Parameters()
+    problem = OptimalGaitProblem(params=params, intervals=N, model=model, min_flight_time=0.05)
+    opt = solve_optimal_gait(problem, warm_start=solve_gait(params, 3.0, model=model))
     assert opt.problem.model == model
+    assert opt.periodicity_error <= 1e-7 and opt.liftoff_time_error <= OptimizerOptions().verify_tolerance
     tf, vx, vy = _flight_of(model, params, opt.liftoff_state)
-    assert opt.flight_time == pytest.approx(tf, abs=1e-12)
+    assert opt.flight_time == pytest.approx(tf, abs=1e-12) and tf >= 0.05 - 1e-7
     np.testing.assert_allclose((vx, vy), opt.touchdown_velocity, rtol=0, atol=1e-7)  # periodic under its flight
-    assert opt.positive_work < gait.positive_work
-    tf_paper, _, vy_paper = _flight_of(HipSlip(), params.replace(extra={}), opt.liftoff_state)
-    assert abs(tf_paper - tf) > 1e-3 and abs(vy_paper - opt.touchdown_velocity[1]) > 1e-3
+    # the same profile re-simulated with the paper's (ballistic) flight: far from periodic
+    ballistic = simulate_stride(params, opt.torque_profile, opt.touchdown_velocity)
+    np.testing.assert_allclose(ballistic["liftoff_state"], opt.liftoff_state, rtol=0, atol=1e-12)  # same stance
+    assert ballistic["next_velocity"][0] - opt.touchdown_velocity[0] > 1e-2
+    # the paper model's optimum of the same problem is another gait, with less work
+    paper = solve_optimal_gait(problem.replace(model=HipSlip()), warm_start=nominal_const)
+    assert opt.positive_work > paper.positive_work + 1.0
+    assert abs(opt.touchdown_velocity[0] - paper.touchdown_velocity[0]) > 5e-3
     # the NLP's own stride: its flight-time variable is the model's flight time from its last node
     start = dict(opt.nlp_start)
     assert start["tf"] == pytest.approx(_flight_of(model, params, start["Z"][:, -1])[0], abs=1e-9)

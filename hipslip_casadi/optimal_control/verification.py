@@ -6,7 +6,8 @@ velocity, with a separate CVODES integrator (BDF/Newton instead of the NLP's
 Adams, tolerance 1e-12, error-controlled quadratures, a fine output grid).
 Under the model's own rules the stance ends at the FIRST zero of eq (11), not
 where the profile ends, so the liftoff is located by event location on that
-pass:
+pass, by the gait layer's search for the first zero
+(:func:`~hipslip_casadi.gait.liftoff.first_zero`) on each interval's grid:
 
 * on every cell of the fine grid (at most 1/400 of stance; cells never straddle
   a node, where the torque may jump) a zero is bracketed by a sign change of
@@ -55,7 +56,7 @@ import numpy as np
 from ..exceptions import OptimumLiftoffError, OptimumVerificationError
 from ..gait.equations import equations_for
 from ..gait.integration import stance_integrator
-from ..gait.verification import safeguarded_newton
+from ..gait.liftoff import ZeroRefinement, first_zero
 from ..model import check_model
 from ..quiet import captured_stderr
 from .stance import torque_at
@@ -77,6 +78,9 @@ _TORQUE_TOLERANCE = 1e-7
 ZERO_FORCE = 1e-9
 #: Newton refinement of a located zero or minimum stops at this bracket width (s).
 _TIME_RESOLUTION = 1e-12
+#: The refinement of a zero or minimum of F_y: the bracket closed to ``_TIME_RESOLUTION`` from its midpoint, so a
+#: located zero of ``F_y - eps`` has ``F_y <= eps``.
+_REFINEMENT = ZeroRefinement(xtol=_TIME_RESOLUTION, max_iter=100, close_bracket=True, start="midpoint")
 #: Relative agreement of the re-simulated and the NLP's positive work when the NLP's value is exact.
 _WORK_TOLERANCE = 1e-6
 
@@ -141,57 +145,26 @@ def _verify_integrator(model, damping_model, points, reltol):
     return ca.Function("opt_verify", [x0, p], [sol["xf"], qf], ["x0", "p"], ["xf", "qf"])
 
 
-def _newton_root(phi, lo, hi, v_lo):
-    """A root of ``phi`` in [lo, hi] (``phi(lo)`` has the sign of ``v_lo`` != 0, ``phi(hi)`` not), to
-    ``_TIME_RESOLUTION``, by the gait layer's safeguarded Newton iteration
-    (:func:`~hipslip_casadi.gait.verification.safeguarded_newton` with ``close_bracket``), from the midpoint.
-
-    ``phi(t)`` returns (value, derivative, data); returns (t, data) of the last evaluation on the
-    ``hi`` side of the root (value 0 or of the other sign than at ``lo``), so a located zero of
-    ``F_y - eps`` has ``F_y <= eps``.
-    """
-    s_lo = math.copysign(1.0, v_lo)
-
-    def signed(t):
-        v, d, data = phi(t)
-        return s_lo * v, s_lo * d, data
-
-    return safeguarded_newton(signed, 0.5 * (lo + hi), lo, hi, xtol=_TIME_RESOLUTION, max_iter=100,
-                              close_bracket=True)
-
-
 def _scan_interval(i, T, Z, Q, Fy, Fd, at, eps):
     """Event location of eq (11) on interval ``i``'s grid.
 
     ``T``, ``Z``, ``Q``, ``Fy``, ``Fd``: grid times, states, cumulative quadratures, F_y and dF_y/dt of the
-    interval (index 0 its start, after any torque jump). ``at(t, c)`` evaluates (F_y, dF_y/dt,
+    interval (index 0 its start, after any torque jump). ``at(c, t)`` evaluates (F_y, dF_y/dt,
     d^2F_y/dt^2, (t, z, quadratures)) at time t of cell c. Returns (number of grid points before the
     liftoff, (t, z, quadratures) at the first zero or None, F_y at the minima located inside cells
-    before it, N).
+    before it, N). Inside the interval the zero is the gait layer's first zero
+    (:func:`~hipslip_casadi.gait.liftoff.first_zero`) of ``F_y - eps``, minima inside cells included.
     """
-    minima = []
     if i == 0:  # touchdown: the stance never starts unless the force rises from >= 0
         if Fy[0] < -eps or (Fy[0] <= eps and Fd[0] <= 0):
-            return 1, (T[0], Z[:, 0], Q[:, 0]), minima
+            return 1, (T[0], Z[:, 0], Q[:, 0]), []
     elif Fy[0] <= eps:  # the torque jumps at the node and the foot leaves the ground there
-        return 0, (T[0], Z[:, 0], Q[:, 0]), minima
-    for c in range(len(T) - 1):  # the cell [T[c], T[c + 1]]
-        hi = None
-        if Fy[c + 1] <= eps:
-            hi = T[c + 1]
-        elif Fd[c] < 0 <= Fd[c + 1]:  # a minimum of F_y inside the cell (or at its end): locate it, test it
-            tm, rm = _newton_root(lambda t: (lambda r: (r[1], r[2], r))(at(t, c)), T[c], T[c + 1], Fd[c])
-            if rm[0] <= eps:
-                hi = tm
-            else:
-                minima.append(rm[0])
-        if hi is None:
-            continue
-        if Fy[c] <= eps:  # only at touchdown: a force rising from zero that falls back within the cell
-            return c + 1, (T[c], Z[:, c], Q[:, c]), minima
-        _, r = _newton_root(lambda t: (lambda r: (r[0] - eps, r[1], r))(at(t, c)), T[c], hi, Fy[c] - eps)
-        return c + 1, r[3], minima
-    return len(T), None, minima
+        return 0, (T[0], Z[:, 0], Q[:, 0]), []
+    found, minima = first_zero(T, Fy, at, _REFINEMENT, threshold=eps, rates=Fd)
+    if found is None:
+        return len(T), None, minima
+    c, _, event = found
+    return c + 1, event, minima
 
 
 def _stride_after(z_lo, q, z_td, t_lo, flight, force, p):
@@ -207,6 +180,78 @@ def _stride_after(z_lo, q, z_td, t_lo, flight, force, p):
     }
 
 
+class _Pass:
+    """The sequential re-simulation of one profile: its CasADi functions, grid and torque (see
+    :func:`simulate_stride`)."""
+
+    def __init__(self, params, torque_profile, points, reltol, model):
+        N = torque_profile.intervals
+        self.K = K = max(4, math.ceil(points / N))
+        self.Fgrid = _verify_integrator(model, params.damping_model, K, float(reltol))
+        self.Fspan = _verify_integrator(model, params.damping_model, 1, float(reltol))
+        self.force = _force_function(model, params.damping_model)
+        self.flight = _flight_function(model)
+        self.p = model.vector(params)
+        self.eps = ZERO_FORCE * params.mass * params.gravity
+        self.a, self.b = torque_profile.interval_values()
+        self.tt = np.asarray(torque_profile.time, float)
+        self.grid = np.arange(0, K + 1) / K
+
+    def interval(self, i, z, quad):
+        """Interval ``i`` from state ``z`` with cumulative quadratures ``quad``, on its fine grid:
+        (T, Z, Q, tau, F_y, dF_y/dt, theta') at the grid points, the interval's start included."""
+        a, b, p, K = self.a, self.b, self.p, self.K
+        h = self.tt[i + 1] - self.tt[i]
+        taud = (b[i] - a[i]) / h
+        sol = self.Fgrid(x0=z, p=np.r_[a[i], b[i], h, p])
+        Z = np.column_stack([z, np.array(sol["xf"], float)])
+        Q = quad[:, None] + np.column_stack([np.zeros(5), np.array(sol["qf"], float)])
+        T = self.tt[i] + h * self.grid
+        tau = a[i] + (b[i] - a[i]) * self.grid
+        Fy, Fd, _, thd, _ = (np.array(v, float).ravel()
+                             for v in self.force.map(K + 1)(Z, tau[None, :], taud, np.tile(p[:, None], (1, K + 1))))
+        return T, Z, Q, tau, Fy, Fd, thd
+
+    def torque(self, i, t):
+        """The torque (N m) at time ``t`` of interval ``i`` and its rate (N m/s)."""
+        h = self.tt[i + 1] - self.tt[i]
+        return torque_at(self.a[i], self.b[i], (t - self.tt[i]) / h), (self.b[i] - self.a[i]) / h
+
+    def exact(self, i, T, Z, Q, tau):
+        """``at(c, t)`` of :func:`_scan_interval` on interval ``i``: integrated from the start ``T[c]`` of cell c."""
+        def at(c, t):
+            """(F_y, dF_y/dt, d^2F_y/dt^2, (t, z, quadratures)) at time t of cell c, integrated from T[c]."""
+            tau_t, taud = self.torque(i, t)
+            if t == T[c]:
+                zt, qt = Z[:, c], Q[:, c]
+            else:
+                r = self.Fspan(x0=Z[:, c], p=np.r_[tau[c], tau_t, t - T[c], self.p])
+                zt = np.array(r["xf"], float).ravel()
+                qt = Q[:, c] + np.array(r["qf"], float).ravel()
+            f, fd, fdd, _, _ = (float(v) for v in self.force(zt, tau_t, taud, self.p))
+            return f, fd, fdd, (t, zt, qt)
+        return at
+
+    def at_event(self, i, te, ze):
+        """(tau, F_y, theta') at the located liftoff ``(te, ze)`` in interval ``i``."""
+        tau_e, taud = self.torque(i, te)
+        fe, _, _, thde, _ = (float(v) for v in self.force(ze, tau_e, taud, self.p))
+        return tau_e, fe, thde
+
+
+def _node_minimum(F_left, dF_left, F_right, dF_right):
+    """F_y at a minimum at a node where the torque jumps (the lower side's value), or None.
+
+    ``F_left, dF_left``: F_y and dF_y/dt at the end of the previous interval; ``F_right, dF_right``: at the
+    start of the next.
+    """
+    if F_right <= F_left and dF_right >= 0:
+        return F_right
+    if F_left < F_right and dF_left <= 0:
+        return F_left
+    return None
+
+
 def simulate_stride(params: Parameters, torque_profile: TorqueProfile, touchdown_velocity: Tuple[float, float], *,
                     points: int = 400, reltol: float = 1e-12, model: Optional[GaitModel] = None) -> Dict[str, Any]:
     """Simulate one stride with a time-varying torque, independently of any NLP, liftoff by eq (11).
@@ -216,7 +261,7 @@ def simulate_stride(params: Parameters, torque_profile: TorqueProfile, touchdown
     whole profile; the liftoff is the FIRST zero of the vertical force
     (eq 11), located by event location (see the module docstring), or the
     profile's end if the force stays positive until then. The flight is the
-    closed-form arc from that liftoff to the next touchdown.
+    model's own from that liftoff to the next touchdown.
 
     Parameters
     ----------
@@ -254,83 +299,46 @@ def simulate_stride(params: Parameters, torque_profile: TorqueProfile, touchdown
     RuntimeError
         If CVODES fails.
     """
-    N = torque_profile.intervals
-    K = max(4, math.ceil(points / N))
     model = check_model(model)
-    Fgrid = _verify_integrator(model, params.damping_model, K, float(reltol))
-    Fspan = _verify_integrator(model, params.damping_model, 1, float(reltol))
-    force = _force_function(model, params.damping_model)
-    flight = _flight_function(model)
-    p = model.vector(params)
-    eps = ZERO_FORCE * params.mass * params.gravity
-    a, b = torque_profile.interval_values()
-    tt = np.asarray(torque_profile.time, float)
-    z = model.touchdown_state_value(*touchdown_velocity, p)
+    run = _Pass(params, torque_profile, points, reltol, model)
+    z = model.touchdown_state_value(*touchdown_velocity, run.p)
     z_td = z.copy()
-    grid = np.arange(0, K + 1) / K
     quad = np.zeros(5)
     keep: Dict[str, List[Any]] = {"t": [], "z": [], "tau": [], "F_y": [], "thetadot": []}
     minima = []  # F_y at the local minima inside stance
     left: Optional[Tuple[float, float]] = None  # (F_y, dF_y/dt) at the end of the previous interval, before a torque jump
     event: Optional[Tuple[float, np.ndarray, np.ndarray]] = None  # (t, z, cumulative quadratures) at the located liftoff
 
-    for i in range(N):
-        h = tt[i + 1] - tt[i]
-        taud = (b[i] - a[i]) / h
-        sol = Fgrid(x0=z, p=np.r_[a[i], b[i], h, p])
-        Z = np.column_stack([z, np.array(sol["xf"], float)])
-        Q = quad[:, None] + np.column_stack([np.zeros(5), np.array(sol["qf"], float)])
-        T = tt[i] + h * grid
-        tau = a[i] + (b[i] - a[i]) * grid
-        Fy, Fd, _, thd, _ = (np.array(v, float).ravel()
-                             for v in force.map(K + 1)(Z, tau[None, :], taud, np.tile(p[:, None], (1, K + 1))))
+    for i in range(torque_profile.intervals):
+        T, Z, Q, tau, Fy, Fd, thd = run.interval(i, z, quad)
         quad, z = Q[:, -1], Z[:, -1]
         if event is not None:  # the rest of the profile only for profile_end
             continue
-        if i > 0 and Fy[0] > eps:  # a minimum of F_y at the node, on the lower side of a torque jump
+        if i > 0 and Fy[0] > run.eps:  # a minimum of F_y at the node, on the lower side of a torque jump
             assert left is not None  # set at the end of every interval
-            F_left, dF_left = left
-            if Fy[0] <= F_left and Fd[0] >= 0:
-                minima.append(Fy[0])
-            elif F_left < Fy[0] and dF_left <= 0:
-                minima.append(F_left)
+            node = _node_minimum(*left, Fy[0], Fd[0])
+            if node is not None:
+                minima.append(node)
         left = (Fy[-1], Fd[-1])
-
-        def at(t, c, i=i, h=h, taud=taud, Z=Z, Q=Q, T=T, tau=tau):
-            """(F_y, dF_y/dt, d^2F_y/dt^2, (t, z, quadratures)) at time t of cell c, integrated from T[c]."""
-            tau_t = torque_at(a[i], b[i], (t - tt[i]) / h)
-            if t == T[c]:
-                zt, qt = Z[:, c], Q[:, c]
-            else:
-                r = Fspan(x0=Z[:, c], p=np.r_[tau[c], tau_t, t - T[c], p])
-                zt = np.array(r["xf"], float).ravel()
-                qt = Q[:, c] + np.array(r["qf"], float).ravel()
-            f, fd, fdd, _, _ = (float(v) for v in force(zt, tau_t, taud, p))
-            return f, fd, fdd, (t, zt, qt)
-
-        n, event, found = _scan_interval(i, T, Z, Q, Fy, Fd, at, eps)
+        n, event, found = _scan_interval(i, T, Z, Q, Fy, Fd, run.exact(i, T, Z, Q, tau), run.eps)
         minima += found
         for key, v in (("t", T), ("z", Z.T), ("tau", tau), ("F_y", Fy), ("thetadot", thd)):
             keep[key].extend(v[:n])
-        if event is not None:
-            te, ze, _ = event
-            if not keep["t"] or te > keep["t"][-1]:  # the located liftoff closes the stride's grid
-                tau_e = torque_at(a[i], b[i], (te - tt[i]) / h)
-                fe, _, _, thde, _ = (float(v) for v in force(ze, tau_e, taud, p))
-                for key, v in (("t", te), ("z", ze), ("tau", tau_e), ("F_y", fe), ("thetadot", thde)):
-                    keep[key].append(v)
-    end = _stride_after(z, quad, z_td, tt[-1], flight, force, p)
-    end["F_y"] = float(force(z, b[-1], 0.0, p)[0])
-    located = event is not None
-    t_lo, z_lo, q_lo = event if event is not None else (tt[-1], z, quad)
+        if event is not None and (not keep["t"] or event[0] > keep["t"][-1]):
+            te, ze, _ = event  # the located liftoff closes the stride's grid
+            for key, v in zip(("t", "z", "tau", "F_y", "thetadot"), (te, ze, *run.at_event(i, te, ze))):
+                keep[key].append(v)
+    end = _stride_after(z, quad, z_td, run.tt[-1], run.flight, run.force, run.p)
+    end["F_y"] = float(run.force(z, run.b[-1], 0.0, run.p)[0])
+    t_lo, z_lo, q_lo = event if event is not None else (run.tt[-1], z, quad)
     out = {
-        "liftoff_time": float(t_lo), "liftoff_located": located,
+        "liftoff_time": float(t_lo), "liftoff_located": event is not None,
         "t": np.asarray(keep["t"], float), "z": np.asarray(keep["z"], float).T,
         "tau": np.asarray(keep["tau"], float), "F_y": np.asarray(keep["F_y"], float),
         "thetadot": np.asarray(keep["thetadot"], float), "min_vertical_force": float(min(minima, default=math.nan)),
         "profile_end": end,
     }
-    out.update(_stride_after(z_lo, q_lo, z_td, t_lo, flight, force, p))
+    out.update(_stride_after(z_lo, q_lo, z_td, t_lo, run.flight, run.force, run.p))
     return out
 
 
@@ -373,7 +381,6 @@ def verify_optimum(problem: OptimalGaitProblem, profile: TorqueProfile, v_td: Tu
     OptimumVerificationError
         Another check fails; the message says which.
     """
-    params = problem.params
     tol = options.verify_tolerance
     bound = problem.torque_bound if torque_bound is None else float(torque_bound)
     head = f"IPOPT reported {status} after {iters} iterations but"
@@ -392,12 +399,27 @@ def verify_optimum(problem: OptimalGaitProblem, profile: TorqueProfile, v_td: Tu
         fail(f"the torque profile exceeds the bound: max |tau| = {peak:.9g} N m > {bound:g} N m")
     try:
         with captured_stderr():
-            sim = simulate_stride(params, profile, v_td, points=options.verify_points, reltol=options.verify_reltol,
-                                  model=problem.model)
+            sim = simulate_stride(problem.params, profile, v_td, points=options.verify_points,
+                                  reltol=options.verify_reltol, model=problem.model)
     except RuntimeError:
         fail("the re-simulated stride could not be integrated (CVODES failed)")
-    mg = params.mass * params.gravity
-    # periodicity and speed of the located stride by the gait equations (the model's flight and speed measure)
+    per, spd = _located_residual(problem, sim, v_td, fail)
+    residual = max(per, spd)  # NaN stays NaN
+    early = profile.stance_time - sim["liftoff_time"]
+    if early > tol:
+        _fail_early_liftoff(sim, profile, early, per, spd, residual, tol, fail)
+    lof = _check_located_stride(problem, profile, sim, per, spd, residual, nlp_pos, tol, fail)
+    sim.update(
+        periodicity_error=per, speed_error=spd, liftoff_force_error=float(lof), liftoff_time_error=float(early),
+        peak_vertical_force=float(sim["F_y"].max()), min_leg_angular_velocity=float(sim["thetadot"].min()),
+    )
+    return sim
+
+
+def _located_residual(problem, sim, v_td, fail):
+    """(periodicity error, speed error) of the located stride by the gait equations (the model's flight and
+    speed measure), m/s; NaN if its flight never returns to touchdown height."""
+    params = problem.params
     equations = equations_for(problem.model)
     q_lo = [sim["positive_work"], sim["net_work"], sim["damper_dissipation"]]
     if equations.quadrature_count != len(q_lo):  # pragma: no cover - no model's default measure integrates
@@ -406,26 +428,32 @@ def verify_optimum(problem: OptimalGaitProblem, profile: TorqueProfile, v_td: Tu
     res = np.array(equations.completion_function(params.damping_model)(
         sim["liftoff_state"], q_lo, [tau_lo, v_td[0], v_td[1], sim["liftoff_time"]], problem.model.vector(params),
         problem.speed)[0], float).ravel()
-    per = float(np.abs(res[:2]).max())
-    spd = float(abs(res[2]))
-    residual = max(per, spd)  # NaN stays NaN
-    early = profile.stance_time - sim["liftoff_time"]
-    if early > tol:
-        end = sim["profile_end"]
-        work = (f"{sim['positive_work']:.6g} J of positive work against {end['positive_work']:.6g} J to the "
-                f"profile's end ({100 * (1 - sim['positive_work'] / end['positive_work']):.3g}% less)"
-                if end["positive_work"] > 0 else f"{sim['positive_work']:.6g} J of positive work")
-        stride = (f"is {per:.3g} m/s from periodic, misses the speed by {spd:.3g} m/s and does {work}"
-                  if math.isfinite(residual) else f"never returns to touchdown height in flight and does {work}")
-        fail(f"under eq (11) the re-simulated stance ends at the first zero of the vertical force, "
-             f"t = {sim['liftoff_time']:.9g} s, {early:.3g} s ({100 * early / profile.stance_time:.3g}%) before the "
-             f"optimum's liftoff at {profile.stance_time:.9g} s (tolerance {tol:g} s); that event-located stride "
-             f"{stride}", residual, OptimumLiftoffError, liftoff_time=sim["liftoff_time"],
-             stance_time=profile.stance_time)
+    return float(np.abs(res[:2]).max()), float(abs(res[2]))
+
+
+def _fail_early_liftoff(sim, profile, early, per, spd, residual, tol, fail):
+    """Raise OptimumLiftoffError: the located liftoff is ``early`` s before the profile's end; the message
+    quotes the event-located stride."""
+    end = sim["profile_end"]
+    work = (f"{sim['positive_work']:.6g} J of positive work against {end['positive_work']:.6g} J to the "
+            f"profile's end ({100 * (1 - sim['positive_work'] / end['positive_work']):.3g}% less)"
+            if end["positive_work"] > 0 else f"{sim['positive_work']:.6g} J of positive work")
+    stride = (f"is {per:.3g} m/s from periodic, misses the speed by {spd:.3g} m/s and does {work}"
+              if math.isfinite(residual) else f"never returns to touchdown height in flight and does {work}")
+    fail(f"under eq (11) the re-simulated stance ends at the first zero of the vertical force, "
+         f"t = {sim['liftoff_time']:.9g} s, {early:.3g} s ({100 * early / profile.stance_time:.3g}%) before the "
+         f"optimum's liftoff at {profile.stance_time:.9g} s (tolerance {tol:g} s); that event-located stride "
+         f"{stride}", residual, OptimumLiftoffError, liftoff_time=sim["liftoff_time"],
+         stance_time=profile.stance_time)
+
+
+def _check_located_stride(problem, profile, sim, per, spd, residual, nlp_pos, tol, fail):
+    """The checks of the event-located stride (periodic, on speed, eq (11) at liftoff, theta' > 0, flight,
+    positive work against the NLP's); returns |F_y| at liftoff in body weights."""
     scalars = [sim[k] for k in ("positive_work", "flight_time", "step_length")] + list(sim["next_velocity"])
     if not np.all(np.isfinite(scalars)) or not np.all(np.isfinite(sim["F_y"])):
         fail("the re-simulated stride is not finite (the flight never returns to touchdown height)")
-    lof = abs(sim["F_y"][-1]) / mg
+    lof = abs(sim["F_y"][-1]) / (problem.params.mass * problem.params.gravity)
     if per > tol:
         fail(f"the re-simulated stride is not periodic: touchdown velocity changes by {per:.3g} m/s > {tol:g}",
              residual)
@@ -443,15 +471,16 @@ def verify_optimum(problem: OptimalGaitProblem, profile: TorqueProfile, v_td: Tu
         fail(f"the re-simulated stride has a flight time of {sim['flight_time']:.9g} s < the least flight time "
              f"{problem.min_flight_time:g} s (tolerance {tol:g} s)", residual)
     if nlp_pos is not None:
-        slack = _WORK_TOLERANCE * max(1.0, abs(nlp_pos))
-        if sim["positive_work"] > nlp_pos + slack:
-            fail(f"the re-simulated stride does more positive work ({sim['positive_work']:.9g} J) than the NLP's "
-                 f"upper bound ({nlp_pos:.9g} J)", residual)
-        if profile.interpolation == "piecewise-constant" and sim["positive_work"] < nlp_pos - slack:
-            fail(f"the re-simulated stride does less positive work ({sim['positive_work']:.9g} J) than the NLP's "
-                 f"exact value ({nlp_pos:.9g} J) beyond {_WORK_TOLERANCE:g} relative", residual)
-    sim.update(
-        periodicity_error=per, speed_error=spd, liftoff_force_error=float(lof), liftoff_time_error=float(early),
-        peak_vertical_force=float(sim["F_y"].max()), min_leg_angular_velocity=float(sim["thetadot"].min()),
-    )
-    return sim
+        _check_work(sim, profile, nlp_pos, residual, fail)
+    return lof
+
+
+def _check_work(sim, profile, nlp_pos, residual, fail):
+    """The re-simulated positive work is at most the NLP's upper bound, and equals it where it is exact."""
+    slack = _WORK_TOLERANCE * max(1.0, abs(nlp_pos))
+    if sim["positive_work"] > nlp_pos + slack:
+        fail(f"the re-simulated stride does more positive work ({sim['positive_work']:.9g} J) than the NLP's "
+             f"upper bound ({nlp_pos:.9g} J)", residual)
+    if profile.interpolation == "piecewise-constant" and sim["positive_work"] < nlp_pos - slack:
+        fail(f"the re-simulated stride does less positive work ({sim['positive_work']:.9g} J) than the NLP's "
+             f"exact value ({nlp_pos:.9g} J) beyond {_WORK_TOLERANCE:g} relative", residual)
