@@ -442,74 +442,133 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
     check_real("model_tolerance", model_tolerance, low=0.0, high=1.0)
     check_real("liftoff_tolerance", liftoff_tolerance, "s", low=0.0, high=1.0)
     check_int("verify_points", verify_points, 10, 100000)
-    w = np.asarray(unknowns, float).ravel()
-    p = equations.model.vector(params)
-    tau, Ts = float(w[0]), float(w[3])
-    bw = params.mass * params.gravity
-    fn = _check_functions(equations, params.damping_model, verify_points)
-    n = fn.intervals
-    try:
-        with captured_stderr():
-            Z, Q, F, rhs_end = fn.nodes(w, p)
-    except RuntimeError:
-        raise ResidualNaNError("the event-located re-simulation of the stance failed") from None
-    z0 = Z[:, 0]
-    Q = Q.reshape(len(fn.rows), -1)
-    # the liftoff force along the scaled stance time s: dF/ds = T_s dF/dt
-    f = F[0] / bw
-    d = Ts * F[1] / bw
-    Fy = F[2] / bw
-    dFy = Ts * F[3] / bw
-    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(d)) and np.all(np.isfinite(Z))):
-        raise ResidualNaNError("the event-located re-simulation of the stance is not finite")
-    if f[0] < 0:
-        raise InvalidGaitError(f"the liftoff force is negative at touchdown ({f[0] * bw:.4g} N): "
-                               "the foot would leave the ground at once")
-    dense = dense_force_check(f, d)
-    min_interior = dense.min_interior
-    located = None
+    st = _CheckedStance(params, equations, unknowns, verify_points)
+    dense = dense_force_check(st.f, st.d)
+    located, min_interior = _zero_before_imposed(st, dense)
+    if located is not None:
+        _raise_early_liftoff(st, located, speed)
+    s_lo, z_lo, q_lo = _liftoff_beside_imposed(st)
+    T_lo = s_lo * st.Ts
+    r, rmax = _located_residual(st, z_lo, q_lo, T_lo, speed, model_tolerance, liftoff_tolerance)
+    # the positive work: split at the sign changes of the hip power (the kinks of its integrand max(P, 0))
+    fn, F, Ts = st.fn, st.F, st.Ts
+    crossings = _power_crossings(fn, st.Z, F[4], Ts * F[5], st.tau, Ts, st.p, s_lo)
+    work = _split_positive_work(fn, st.z0, st.tau, Ts, st.p, crossings, s_lo) if crossings else float(q_lo[0])
+    if stride is not None:
+        _check_works(stride, st.Q[0, -1], F, Ts, st.bw * params.leg_length, bool(crossings), rmax)
+    split = (f", positive work split at {len(crossings)} sign change{'s' * (len(crossings) > 1)} of the hip power"
+             if crossings else "")
+    return ModelCheck(
+        method=f"CVODES Adams 1e-12, {st.n}-interval dense Hermite check, Newton-located liftoff{split}",
+        liftoff_time=float(T_lo),
+        liftoff_shift=float(T_lo - Ts),
+        model_residual=rmax,
+        model_residual_vector=tuple(float(v) for v in r),
+        min_interior_force=float(min_interior),
+        positive_work=work,
+        error_bound=dense.error_bound,
+        peak_vertical_force=_peak_vertical_force(st, dense) * st.bw,
+    )
+
+
+class _CheckedStance:
+    """The check's integration of a candidate's stance on its dense grid (:func:`check_model_rules`).
+
+    ``Z``, ``Q``, ``F``: node states, quadratures and point quantities (liftoff force, vertical force, their
+    rates, the work integrands and their rates); ``f``, ``d``: the liftoff force (body weights) and its rate
+    along the scaled stance time s = t / T_s; ``Fy``, ``dFy``: the vertical force likewise.
+    Raises ResidualNaNError if the integration fails or is not finite, InvalidGaitError if the liftoff force
+    is negative at touchdown.
+    """
+
+    def __init__(self, params, equations, unknowns, verify_points):
+        self.equations = equations
+        self.w = w = np.asarray(unknowns, float).ravel()
+        self.p = p = equations.model.vector(params)
+        self.tau, self.Ts = float(w[0]), float(w[3])
+        self.bw = bw = params.mass * params.gravity
+        self.fn = fn = _check_functions(equations, params.damping_model, verify_points)
+        self.n = fn.intervals
+        try:
+            with captured_stderr():
+                Z, Q, F, self.rhs_end = fn.nodes(w, p)
+        except RuntimeError:
+            raise ResidualNaNError("the event-located re-simulation of the stance failed") from None
+        self.Z, self.F, self.z0 = Z, F, Z[:, 0]
+        self.Q = Q.reshape(len(fn.rows), -1)
+        # the liftoff force along the scaled stance time s: dF/ds = T_s dF/dt
+        self.f, self.d = F[0] / bw, self.Ts * F[1] / bw
+        self.Fy, self.dFy = F[2] / bw, self.Ts * F[3] / bw
+        if not (np.all(np.isfinite(self.f)) and np.all(np.isfinite(self.d)) and np.all(np.isfinite(Z))):
+            raise ResidualNaNError("the event-located re-simulation of the stance is not finite")
+        if self.f[0] < 0:
+            raise InvalidGaitError(f"the liftoff force is negative at touchdown ({self.f[0] * bw:.4g} N): "
+                                   "the foot would leave the ground at once")
+
+    def force_after(self, s):
+        """The liftoff force (body weights) after the scaled stance time ``s`` (one integration)."""
+        z, _ = self.fn.state_at(self.z0, self.tau, s * self.Ts, self.p)
+        return self.fn.force_at(z, self.tau, self.p)[0] / self.bw
+
+
+def _zero_before_imposed(st, dense):
+    """The first zero of the liftoff force before ``T_s``, (s, z, quadratures) or None, and the smallest force
+    inside stance (body weights): the dense check's suspect intervals are resolved on the exact force."""
+    n, min_interior = st.n, dense.min_interior
     for i in dense.suspects:
         s_min = (i + dense.lo_at[i]) / n
-        z_min, _ = fn.state_at(z0, tau, s_min * Ts, p)
-        f_min = fn.force_at(z_min, tau, p)[0] / bw
+        f_min = st.force_after(s_min)
         min_interior = min(min_interior, f_min)
         if f_min <= 0.0:
-            located = _bracketed_zero(fn, z0, tau, Ts, p, bw, i / n, s_min)
-            break
-    if located is None and n > 1 and dense.lo_at[-1] < 1.0 and dense.lo[-1] < -dense.error_bound:
+            return _bracketed_zero(st.fn, st.z0, st.tau, st.Ts, st.p, st.bw, i / n, s_min), min_interior
+    if n > 1 and dense.lo_at[-1] < 1.0 and dense.lo[-1] < -dense.error_bound:
         # the last interval ends at the imposed liftoff (F = 0 there): a dip below zero inside it is an earlier zero
         s_min = (n - 1 + dense.lo_at[-1]) / n
-        z_min, _ = fn.state_at(z0, tau, s_min * Ts, p)
-        if fn.force_at(z_min, tau, p)[0] < 0.0 and f[-2] > 0:
-            located = _bracketed_zero(fn, z0, tau, Ts, p, bw, (n - 1) / n, s_min)
-    if located is not None:
-        s_lo, z_lo, q_lo = located
-        T_lo = s_lo * Ts
-        r = np.array(fn.completion(z_lo, q_lo, np.r_[w[:3], T_lo], p, speed)[0], float).ravel()[:3]
-        rmax = float(np.abs(r).max()) if np.all(np.isfinite(r)) else float("nan")
-        raise InvalidGaitError(
-            f"under the model's rule liftoff is at t = {T_lo:.6g} s, the first zero of the {_force_name(equations)}, "
-            f"before the imposed liftoff at {Ts:.6g} s; re-simulated from there the stride is {rmax:.3g} m/s from "
-            "periodic",
-            best_residual=rmax,
-        )
-    # the first zero beside T_s
-    zN, fN, dN = Z[:, -1], f[-1], d[-1]
+        if st.force_after(s_min) < 0.0 and st.f[-2] > 0:
+            return _bracketed_zero(st.fn, st.z0, st.tau, st.Ts, st.p, st.bw, (n - 1) / n, s_min), min_interior
+    return None, min_interior
+
+
+def _raise_early_liftoff(st, located, speed):
+    """InvalidGaitError: the liftoff force reaches zero at ``located`` (s, z, quadratures), before ``T_s``."""
+    s_lo, z_lo, q_lo = located
+    T_lo = s_lo * st.Ts
+    r = np.array(st.fn.completion(z_lo, q_lo, np.r_[st.w[:3], T_lo], st.p, speed)[0], float).ravel()[:3]
+    rmax = float(np.abs(r).max()) if np.all(np.isfinite(r)) else float("nan")
+    raise InvalidGaitError(
+        f"under the model's rule liftoff is at t = {T_lo:.6g} s, the first zero of the {_force_name(st.equations)}, "
+        f"before the imposed liftoff at {st.Ts:.6g} s; re-simulated from there the stride is {rmax:.3g} m/s from "
+        "periodic",
+        best_residual=rmax,
+    )
+
+
+def _liftoff_beside_imposed(st):
+    """The zero of the liftoff force beside ``T_s`` (no earlier one): (s, z, quadratures), s the scaled stance
+    time; from the force and its rate at ``T_s`` for a round-off shift, else by Newton's method on the exact
+    force."""
+    Ts, fN, dN = st.Ts, st.f[-1], st.d[-1]
     if not dN < 0:
         raise InvalidGaitError(
-            f"the {_force_name(equations)} is not falling at the imposed liftoff (rate {dN * bw / Ts:.3g} N/s): "
-            "liftoff is not a zero crossing"
+            f"the {_force_name(st.equations)} is not falling at the imposed liftoff (rate {dN * st.bw / Ts:.3g} "
+            "N/s): liftoff is not a zero crossing"
         )
     delta = -fN / dN  # in units of the scaled stance time
     if abs(delta) * Ts > 1e-7:  # not a round-off shift: locate it with exact evaluations
-        s_lo, z_lo, q_lo = _newton_zero(fn, z0, tau, Ts, p, bw, 1.0 + delta)
+        s_lo, z_lo, q_lo = _newton_zero(st.fn, st.z0, st.tau, Ts, st.p, st.bw, 1.0 + delta)
     else:
         s_lo = 1.0 + delta
-        rhs = rhs_end
-        z_lo = zN + delta * Ts * rhs
-        q_lo = fn.quadratures(Q[:, -1])
-    T_lo = s_lo * Ts
-    comp = fn.completion(z_lo, q_lo, np.r_[w[:3], T_lo], p, speed)
+        z_lo = st.Z[:, -1] + delta * Ts * st.rhs_end
+        q_lo = st.fn.quadratures(st.Q[:, -1])
+    return s_lo, z_lo, q_lo
+
+
+def _located_residual(st, z_lo, q_lo, T_lo, speed, model_tolerance, liftoff_tolerance):
+    """The gait equations re-evaluated at the located liftoff: (residual, its max-norm); raises unless the
+    liftoff is within ``liftoff_tolerance`` of ``T_s``, the model's touchdown condition holds and the stride is
+    periodic and on speed within ``model_tolerance``."""
+    Ts, equations = st.Ts, st.equations
+    comp = st.fn.completion(z_lo, q_lo, np.r_[st.w[:3], T_lo], st.p, speed)
     r = np.array(comp[0], float).ravel()[:3]
     event = float(comp[3])
     if not (np.all(np.isfinite(r)) and math.isfinite(event)):
@@ -533,27 +592,15 @@ def check_model_rules(params: Parameters, speed: float, unknowns: Any, *,
             "is not accurate enough here",
             best_residual=rmax,
         )
-    # the positive work: split at the sign changes of the hip power (the kinks of its integrand max(P, 0))
-    crossings = _power_crossings(fn, Z, F[4], Ts * F[5], tau, Ts, p, s_lo)
-    work = _split_positive_work(fn, z0, tau, Ts, p, crossings, s_lo) if crossings else float(q_lo[0])
-    if stride is not None:
-        _check_works(stride, Q[0, -1], F, Ts, bw * params.leg_length, bool(crossings), rmax)
-    split = (f", positive work split at {len(crossings)} sign change{'s' * (len(crossings) > 1)} of the hip power"
-             if crossings else "")
-    # the largest vertical force; for the paper's rule it is the liftoff force, whose interpolant is dense's
-    vertical = equations.liftoff_rule == VERTICAL_FORCE and not (f[0] >= 0 and d[0] > 0)
-    peak = dense.peak if vertical else float(hermite_extrema(Fy, dFy, 1.0 / n)[2].max())
-    return ModelCheck(
-        method=f"CVODES Adams 1e-12, {n}-interval dense Hermite check, Newton-located liftoff{split}",
-        liftoff_time=float(T_lo),
-        liftoff_shift=float(shift),
-        model_residual=rmax,
-        model_residual_vector=tuple(float(v) for v in r),
-        min_interior_force=float(min_interior),
-        positive_work=work,
-        error_bound=dense.error_bound,
-        peak_vertical_force=peak * bw,
-    )
+    return r, rmax
+
+
+def _peak_vertical_force(st, dense):
+    """The largest vertical force (body weights); for the paper's rule it is the liftoff force, whose
+    interpolant is the dense check's."""
+    f, d = st.f, st.d
+    vertical = st.equations.liftoff_rule == VERTICAL_FORCE and not (f[0] >= 0 and d[0] > 0)
+    return dense.peak if vertical else float(hermite_extrema(st.Fy, st.dFy, 1.0 / st.n)[2].max())
 
 
 def _force_name(equations: GaitEquations) -> str:
@@ -764,6 +811,27 @@ def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarr
     out = backend.evaluate(w, p, speed, jacobian=True)
     rmax = own_residual_check(out["residual"], backend.options.residual_tolerance, equations.residual_names)
     check = backend.model_check(params, speed, w, out)
+    _check_flight(out, rmax)
+    # the regulated map does not exist where the torque does not move the speed measure (e.g. a measure of the
+    # touchdown velocity alone): its multipliers are then NaN, and the gait is not called regulated-stable
+    mult, mult_reg = return_map_multipliers(out["jacobian"])
+    if math.isnan(mult[0][0]):
+        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
+                               best_residual=rmax)
+    # the solver's positive work where it is within WORK_TOLERANCE of the check's, relative to the work itself
+    # (the model check compared it, and the net work and the damper dissipation, where their integrands are
+    # smooth); else the check's, integrated piecewise between the sign changes of the hip power, where the
+    # solver's integration crossed a kink of max(P, 0)
+    W = float(out["positive_work"])
+    if not works_agree(W, check.positive_work, 0.0):
+        W = float(check.positive_work)
+    return _gait_result(backend, params, speed, w, out, check, W, (mult, mult_reg), rmax, status, iterations,
+                        steps, t_start)
+
+
+def _check_flight(out: Mapping[str, Any], rmax: float) -> None:
+    """Raise InvalidGaitError unless the stride has a flight: positive flight time, the swing foot clear of
+    the ground at liftoff, a descending next touchdown."""
     t_f = out["flight_time"]
     if not (t_f > 0):
         raise InvalidGaitError(f"flight time {t_f:.3g} s is not positive", best_residual=rmax)
@@ -775,31 +843,25 @@ def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarr
         )
     if not (out["next_velocity"][1] < 0):
         raise InvalidGaitError("the next touchdown is not descending", best_residual=rmax)
-    # the regulated map does not exist where the torque does not move the speed measure (e.g. a measure of the
-    # touchdown velocity alone): its multipliers are then NaN, and the gait is not called regulated-stable
-    mult, mult_reg = return_map_multipliers(out["jacobian"])
-    if math.isnan(mult[0][0]):
-        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
-                               best_residual=rmax)
+
+
+def _gait_result(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarray, out: Mapping[str, Any],
+                 check: ModelCheck, W: float, multipliers: Tuple[Any, Any], rmax: float, status: str,
+                 iterations: Optional[int], steps: int, t_start: float) -> GaitResult:
+    """The :class:`GaitResult` of a verified candidate (:func:`verify`), with positive work ``W`` (J)."""
+    mult, mult_reg = multipliers
     vx, vy = float(w[1]), float(w[2])
-    # the solver's positive work where it is within WORK_TOLERANCE of the check's, relative to the work itself
-    # (the model check compared it, and the net work and the damper dissipation, where their integrands are
-    # smooth); else the check's, integrated piecewise between the sign changes of the hip power, where the
-    # solver's integration crossed a kink of max(P, 0)
-    W = float(out["positive_work"])
-    if not works_agree(W, check.positive_work, 0.0):
-        W = float(check.positive_work)
     r = np.asarray(out["residual"], float)
     return GaitResult(
         parameters=params,
-        equations=equations,
+        equations=backend.equations,
         speed=float(speed),
         torque=float(w[0]),
         touchdown_velocity=(vx, vy),
         touchdown_speed=math.hypot(vx, vy),
         touchdown_angle=math.atan2(vy, vx),
         stance_time=float(w[3]),
-        flight_time=float(t_f),
+        flight_time=float(out["flight_time"]),
         stride_time=float(out["stride_time"]),
         step_length=float(out["step_length"]),
         liftoff_state=tuple(np.asarray(out["liftoff_state"], float).tolist()),

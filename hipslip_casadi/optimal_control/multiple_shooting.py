@@ -133,6 +133,32 @@ def _interval_rk6(model, damping_model, check_points, with_quad, steps_per_cell)
     return ca.Function("opt_interval_rk6", [z, pq], [ca.horzcat(*xs), ca.horzcat(*qs)], ["x0", "p"], ["xf", "qf"])
 
 
+def _stride_residual(model, damping_model, zl, tau_end, vx, vy, Ts, pp, speed):
+    """(residual, clearance, flight time) of the stride from the last node's state ``zl``: the gait equations'
+    completion (the model's flight, speed measure and liftoff rule); the residual reads no stance quadrature
+    under a measure without a stance integrand."""
+    equations = equations_for(model)
+    if equations.speed_measure.stance_integrand is not None:  # pragma: no cover - no model's default has one
+        raise ParameterError(f"optimal control does not integrate the speed measure {equations.speed_measure.name}")
+    stride = equations.completion_function(damping_model)
+    residual, clearance, flight_time, _ = stride(zl, ca.MX.zeros(equations.quadrature_count),
+                                                 ca.vertcat(tau_end, vx, vy, Ts), pp, speed)
+    return residual, clearance, flight_time
+
+
+def _ipopt_solver(V, P, f, gexpr, options):
+    """IPOPT on the NLP (exact Hessian; the MX graph is not expanded: the RK6 intervals are SX functions
+    already, and expanding the whole NLP is much slower to build for no faster iteration)."""
+    ipopt = {
+        "print_level": 0, "sb": "yes", "tol": options.tolerance, "constr_viol_tol": options.constraint_tolerance,
+        "max_iter": options.max_iter, "mu_strategy": "adaptive", "acceptable_iter": 0,
+    }
+    return ca.nlpsol(
+        "optimal_gait", "ipopt", {"x": V, "p": P, "f": f, "g": gexpr},
+        {"ipopt": ipopt, "print_time": False, "error_on_fail": False, "expand": False},
+    )
+
+
 class _Transcription:
     """The multiple-shooting NLP of one (model, damping model, N, profile, objective, options) and its IPOPT solver."""
 
@@ -144,13 +170,6 @@ class _Transcription:
         self.peak = objective == "peak-torque"  # internal: the smallest torque bound of a gait
         self.nu = 2 if self.work else 1
         M = options.check_points
-        # piecewise-constant torque: int tau+ theta' dt = tau+ (theta_end - theta_start) exactly, no quadrature
-        if options.stance == "rk6":
-            F = _interval_rk6(model, damping_model, M, self.work and self.linear,
-                              max(1, math.ceil(options.stance_steps / (N * (M + 1)))))
-        else:
-            F = _interval_integrator(model, damping_model, M, self.work and self.linear, options.integrator)
-        pt = point_function(model, damping_model)
         # ---- variables: [vx, vy, T_s, t_f, U (nu x nodes), Z (4 x N), W (N, work objectives)]
         self.i_U = 4
         self.i_Z = self.i_U + self.nu * self.nodes
@@ -161,28 +180,63 @@ class _Transcription:
         P = ca.MX.sym("P", n + 1)
         pp, speed = P[:n], P[n]
         PP = model.symbols(pp)
-        m, g, l0 = PP.mass, PP.gravity, PP.leg_length
-        mg = m * g
         vx, vy, Ts, tf = V[0], V[1], V[2], V[3]
         U = ca.reshape(V[self.i_U:self.i_Z], self.nu, self.nodes) * _TORQUE_SCALE
         Z = ca.reshape(V[self.i_Z:self.i_Z + 4 * N], 4, N)
-        z0 = model.touchdown_state(vx, vy, PP)
-        Zs = ca.horzcat(z0, Z[:, :N - 1])  # interval start states
+        Zs = ca.horzcat(model.touchdown_state(vx, vy, PP), Z[:, :N - 1])  # interval start states
         A, B = (U[:, :N], U[:, 1:]) if self.linear else (U, U)
         if self.work:
             ap, bp, am, bm = A[0, :], B[0, :], A[1, :], B[1, :]
         else:
             ap, bp = A[0, :], B[0, :]
             am = bm = ca.MX.zeros(1, N)
+        torque = (ap, bp, am, bm)
         h = Ts / N
-        Q = ca.vertcat(ap, bp, am, bm, ca.repmat(h, 1, N), ca.repmat(pp, 1, N))
+        F = self._interval_function(model, damping_model, options)
         Fm = F.map(N, "serial") if options.parallel == "serial" else F.map(N, "thread", 2)
-        sol = Fm(x0=Zs, p=Q)
+        sol = Fm(x0=Zs, p=ca.vertcat(ap, bp, am, bm, ca.repmat(h, 1, N), ca.repmat(pp, 1, N)))
         xf = sol["xf"]  # 4 x N (M + 1)
         ends = xf[:, M::M + 1]
-        # ---- path points: interval starts (s = 0) and the output grid (s = j/(M+1)), not the liftoff point
+        Fy, thd = self._path_points(model, damping_model, Zs, xf, torque, pp, M)
+        # the stride from the last node's state, by the gait equations (the model's flight, speed measure and
+        # liftoff rule)
+        residual, clearance, flight_time = _stride_residual(model, damping_model, Z[:, N - 1], bp[N - 1] - bm[N - 1],
+                                                            vx, vy, Ts, pp, speed)
+        blocks = [("continuity", ca.vec(ends - Z), 0.0, 0.0)]
+        f, positive, integrand = self._objective(objective, V, U, torque, Zs, ends, sol["qf"], h, PP, M, blocks)
+        m, g, l0 = PP.mass, PP.gravity, PP.leg_length
+        blocks += [
+            ("periodicity", residual[0:2], 0.0, 0.0),
+            ("speed", residual[2], 0.0, 0.0),
+            ("liftoff", residual[3], 0.0, 0.0),
+            ("flight time", (tf - flight_time) / ca.sqrt(l0 / g), 0.0, 0.0),
+            ("vertical force", ca.vec(Fy) / (m * g), 0.0, np.inf),
+            ("leg angular velocity", ca.vec(thd), 0.0, np.inf),
+            ("liftoff height", clearance / l0, 0.0, np.inf),
+        ]
+        gexpr = self._stack(blocks)
+        self.constraints = ca.Function("opt_constraints", [V, P], [gexpr, f], ["V", "P"], ["g", "f"])
+        if self.work:  # the lifted objective contributions of a start point (see pack)
+            self.integrands = ca.Function("opt_integrands", [V, P], [integrand])
+        self.positive = ca.Function("opt_positive", [V, P], [positive])
+        self.solver = _ipopt_solver(V, P, f, gexpr, options)
+
+    def _interval_function(self, model, damping_model, options):
+        """The stance of one interval: CVODES or fixed RK6 steps (``options.stance``)."""
+        M = options.check_points
+        # piecewise-constant torque: int tau+ theta' dt = tau+ (theta_end - theta_start) exactly, no quadrature
+        if options.stance == "rk6":
+            return _interval_rk6(model, damping_model, M, self.work and self.linear,
+                                 max(1, math.ceil(options.stance_steps / (self.N * (M + 1)))))
+        return _interval_integrator(model, damping_model, M, self.work and self.linear, options.integrator)
+
+    def _path_points(self, model, damping_model, Zs, xf, torque, pp, M):
+        """(F_y, theta') at the path points: interval starts (s = 0) and the output grid (s = j/(M+1)), not the
+        liftoff point; sets :attr:`margin_weights` (0 at touchdown, 1 inside stance, 1 - s over the last
+        interval: a ramp to the liftoff)."""
+        ap, bp, am, bm = torque
+        N = self.N
         grid = np.array([j / (M + 1) for j in range(1, M + 2)])
-        # margin weights: 0 at touchdown, 1 inside stance, 1 - s over the last interval (a ramp to the liftoff)
         states, taus, weights = [], [], []
         for i in range(N):
             states.append(Zs[:, i])
@@ -196,49 +250,36 @@ class _Transcription:
                 weights.append(1.0 if i < N - 1 else 1.0 - sj)
         self.margin_weights = np.array(weights)
         npts = len(states)
-        Fy, thd = pt.map(npts)(ca.horzcat(*states), ca.horzcat(*taus), ca.repmat(pp, 1, npts))
-        zl = Z[:, N - 1]
-        tau_end = bp[N - 1] - bm[N - 1]
-        # the stride from the last node's state, by the gait equations (the model's flight, speed measure and
-        # liftoff rule): the residual reads no stance quadrature under a measure without a stance integrand
-        equations = equations_for(model)
-        if equations.speed_measure.stance_integrand is not None:  # pragma: no cover - no model's default has one
-            raise ParameterError(f"optimal control does not integrate the speed measure {equations.speed_measure.name}")
-        stride = equations.completion_function(damping_model)
-        residual, clearance, flight_time, _ = stride(zl, ca.MX.zeros(equations.quadrature_count),
-                                                     ca.vertcat(tau_end, vx, vy, Ts), pp, speed)
-        blocks = [
-            ("continuity", ca.vec(ends - Z), 0.0, 0.0),
-        ]
+        pt = point_function(model, damping_model)
+        return pt.map(npts)(ca.horzcat(*states), ca.horzcat(*taus), ca.repmat(pp, 1, npts))
+
+    def _objective(self, objective, V, U, torque, Zs, ends, qf_all, h, PP, M, blocks):
+        """(objective f, the NLP's positive work, the lifted objective contributions or None); appends the
+        objective's constraint block to ``blocks``."""
+        ap, bp, am, bm = torque
+        m, g, l0 = PP.mass, PP.gravity, PP.leg_length
+        mg = m * g
         if self.work:
             if self.linear:
-                qf = sol["qf"][:, M::M + 1]  # 2 x N: int p+ dt, int p- dt per interval (J)
+                qf = qf_all[:, M::M + 1]  # 2 x N: int p+ dt, int p- dt per interval (J)
             else:
                 sweep = ca.atan2(ends[1, :], -ends[0, :]) - ca.atan2(Zs[1, :], -Zs[0, :])  # theta_end - theta_start
                 qf = ca.vertcat(ap * sweep, am * sweep)
             integrand = qf[0, :] if objective == "positive-work" else qf[0, :] + qf[1, :]
             W = V[self.i_W:]
             blocks.append(("objective", ca.vec(integrand) / (mg * l0) - W, 0.0, 0.0))
-            f = ca.sum1(W)
-            positive = ca.sum2(qf[0, :])
-        elif self.peak:
+            return ca.sum1(W), ca.sum2(qf[0, :]), ca.vec(integrand) / (mg * l0)
+        if self.peak:
             bnd = V[self.nv - 1]
             tn = U[0, :] / _TORQUE_SCALE
             blocks.append(("peak torque", ca.vertcat(ca.vec(bnd - tn), ca.vec(bnd + tn)), 0.0, np.inf))
-            f = bnd
-            positive = ca.DM(np.nan)
-        else:
-            f = h * ca.sum2(ap**2 + ap * bp + bp**2) / 3.0 / (mg**2 * l0**2 * ca.sqrt(l0 / g))
-            positive = ca.DM(np.nan)
-        blocks += [
-            ("periodicity", residual[0:2], 0.0, 0.0),
-            ("speed", residual[2], 0.0, 0.0),
-            ("liftoff", residual[3], 0.0, 0.0),
-            ("flight time", (tf - flight_time) / ca.sqrt(l0 / g), 0.0, 0.0),
-            ("vertical force", ca.vec(Fy) / mg, 0.0, np.inf),
-            ("leg angular velocity", ca.vec(thd), 0.0, np.inf),
-            ("liftoff height", clearance / l0, 0.0, np.inf),
-        ]
+            return bnd, ca.DM(np.nan), None
+        f = h * ca.sum2(ap**2 + ap * bp + bp**2) / 3.0 / (mg**2 * l0**2 * ca.sqrt(l0 / g))
+        return f, ca.DM(np.nan), None
+
+    def _stack(self, blocks):
+        """The constraint vector of ``(name, expression, lower, upper)`` blocks; sets :attr:`lbg`, :attr:`ubg`
+        and :attr:`slices` (each block's rows by name)."""
         gs, lbg, ubg, self.slices = [], [], [], {}
         k = 0
         for name, expr, lo, hi in blocks:
@@ -248,22 +289,8 @@ class _Transcription:
             ubg += [hi] * n
             self.slices[name] = slice(k, k + n)
             k += n
-        gexpr = ca.vertcat(*gs)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
-        self.constraints = ca.Function("opt_constraints", [V, P], [gexpr, f], ["V", "P"], ["g", "f"])
-        if self.work:  # the lifted objective contributions of a start point (see pack)
-            self.integrands = ca.Function("opt_integrands", [V, P], [ca.vec(integrand) / (mg * l0)])
-        self.positive = ca.Function("opt_positive", [V, P], [positive])
-        ipopt = {
-            "print_level": 0, "sb": "yes", "tol": options.tolerance, "constr_viol_tol": options.constraint_tolerance,
-            "max_iter": options.max_iter, "mu_strategy": "adaptive", "acceptable_iter": 0,
-        }
-        # the RK6 intervals are SX functions already: expanding the whole NLP (expand=True) was measured as fast
-        # per iteration and 4x slower to build (3.7 s against 0.9 s for N = 40), so the MX map is kept
-        self.solver = ca.nlpsol(
-            "optimal_gait", "ipopt", {"x": V, "p": P, "f": f, "g": gexpr},
-            {"ipopt": ipopt, "print_time": False, "error_on_fail": False, "expand": False},
-        )
+        return ca.vertcat(*gs)
 
     def bounds(self, problem):
         lbx = np.full(self.nv, -np.inf)
