@@ -46,7 +46,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Tuple
 
 import casadi as ca
 import numpy as np
@@ -446,19 +446,10 @@ def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sen
     if backend is None:  # derivative-grade CVODES
         backend = SolverOptions(integrator=SENSITIVITY_SETTINGS)
     chosen: Any = backend_for(backend, damping_model=gait.parameters.damping_model, equations=gait.equations)
-    first, second = _functions(chosen)
     w = gait.unknowns()
     p = gait.model.vector(gait.parameters)
     speed = float(gait.speed)
-    try:
-        with captured_stderr():
-            R, R_w, R_q, Y, Y_w, Y_q = (np.array(x, float) for x in first(w, p, speed))
-            vM, vM_w, vM_q = (np.array(x, float) for x in second(w, p, speed))
-    except RuntimeError:
-        raise SensitivityError("the stance integration failed while computing the sensitivities") from None
-    R, Y, vM = R.ravel(), Y.ravel(), vM.ravel()
-    if not all(np.all(np.isfinite(x)) for x in (R, R_w, R_q, Y, Y_w, Y_q, vM, vM_w, vM_q)):
-        raise SensitivityError("the sensitivities are not finite (the stride integration returned NaN)")
+    R, R_w, R_q, Y, Y_w, Y_q, vM, vM_w, vM_q = _stride_derivatives(chosen, w, p, speed)
     residual = float(np.abs(R).max())
     if residual > RESIDUAL_LIMIT:
         raise ParameterError(
@@ -468,12 +459,8 @@ def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sen
     dw, cond = _ift(R_w, R_q, w)
     dY = Y_q + Y_w @ dw
     dvM = vM_q + vM_w @ dw  # (8, 7)
-    results = []
-    for k in (0, 1):
-        M = vM[4 * k:4 * k + 4].reshape(2, 2, order="F")
-        dM = dvM[4 * k:4 * k + 4].reshape(2, 2, -1, order="F")
-        results.append((dM, *_eigen_derivatives(M, dM)))
-    (dM_o, mu_o, dmu_o, dmod_o, dmax_o, simple_o), (dM_r, mu_r, dmu_r, dmod_r, dmax_r, simple_r) = results
+    (dM_o, mu_o, dmu_o, dmod_o, dmax_o, simple_o), (dM_r, mu_r, dmu_r, dmod_r, dmax_r, simple_r) = (
+        _map_derivatives(vM, dvM, k) for k in (0, 1))
     values = np.r_[Y, abs(mu_o[0]), abs(mu_r[0])]
     derivs = np.vstack([dY, dmax_o, dmax_r])
     q = np.r_[p, speed]
@@ -501,3 +488,27 @@ def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sen
         residual=residual,
         compute_time=time.perf_counter() - t0,
     )
+
+
+def _stride_derivatives(backend: Any, w: np.ndarray, p: np.ndarray, speed: float) -> Tuple[np.ndarray, ...]:
+    """The residual, outputs and return-map Jacobians with their first derivatives in (w, q), at the gait:
+    (R, R_w, R_q, Y, Y_w, Y_q, vec M, its w and q derivatives); SensitivityError if not finite."""
+    first, second = _functions(backend)
+    try:
+        with captured_stderr():
+            R, R_w, R_q, Y, Y_w, Y_q = (np.array(x, float) for x in first(w, p, speed))
+            vM, vM_w, vM_q = (np.array(x, float) for x in second(w, p, speed))
+    except RuntimeError:
+        raise SensitivityError("the stance integration failed while computing the sensitivities") from None
+    R, Y, vM = R.ravel(), Y.ravel(), vM.ravel()
+    if not all(np.all(np.isfinite(x)) for x in (R, R_w, R_q, Y, Y_w, Y_q, vM, vM_w, vM_q)):
+        raise SensitivityError("the sensitivities are not finite (the stride integration returned NaN)")
+    return R, R_w, R_q, Y, Y_w, Y_q, vM, vM_w, vM_q
+
+
+def _map_derivatives(vM: np.ndarray, dvM: np.ndarray, k: int) -> Tuple[Any, ...]:
+    """The return map ``k`` (0 open loop, 1 regulated) from its vec and its derivatives: (dM, then
+    :func:`_eigen_derivatives`' multipliers, their derivatives, the moduli's, the largest modulus's, simple)."""
+    M = vM[4 * k:4 * k + 4].reshape(2, 2, order="F")
+    dM = dvM[4 * k:4 * k + 4].reshape(2, 2, -1, order="F")
+    return (dM, *_eigen_derivatives(M, dM))

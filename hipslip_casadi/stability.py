@@ -53,10 +53,75 @@ class StabilityScan:
     gait_limit: float
 
 
-def _solve(start, name, value, guess, options, backend):
-    params = start.model.with_value(start.parameters, name, value)
-    return solve_gait(params, start.speed, initial_guess=guess, options=options, equations=start.equations,
-                      backend=backend)
+def _open_ok(g):
+    return g.max_multiplier < 1.0
+
+
+def _regulated_ok(g):
+    return g.regulated_max_multiplier < 1.0
+
+
+_CRITERIA = (("open", _open_ok), ("regulated", _regulated_ok))
+
+
+class _Scan:
+    """The gaits of one scan, by parameter value, and how they are solved and bisected."""
+
+    def __init__(self, start, parameter, tolerance, options, backend):
+        self.start, self.parameter, self.tolerance = start, parameter, tolerance
+        self.options, self.backend = options, backend
+        self.gaits = {start.model.value(start.parameters, parameter): start}
+
+    def solve(self, value, guess):
+        """The verified gait at ``value`` of the parameter, from ``guess``, recorded (or GaitNotFoundError)."""
+        start = self.start
+        params = start.model.with_value(start.parameters, self.parameter, value)
+        g = solve_gait(params, start.speed, initial_guess=guess, options=self.options, equations=start.equations,
+                       backend=self.backend)
+        self.gaits[value] = g
+        return g
+
+    def bisect(self, hi_val, hi_gait, lo_val, is_ok):
+        """Largest-interval bisection: hi is ok, lo is not; returns (limit, reason-of-failure at lo side)."""
+        reason = None
+        while hi_val - lo_val > self.tolerance:
+            mid = 0.5 * (hi_val + lo_val)
+            try:
+                g = self.solve(mid, hi_gait)
+            except GaitNotFoundError as err:
+                check_interrupted(str(err))  # an interrupt is not where the family ends
+                reason = f"gait ends: {err}"
+                lo_val = mid
+                continue
+            if is_ok(g):
+                hi_val, hi_gait = mid, g
+            else:
+                lo_val = mid
+        return hi_val, reason
+
+    def descend(self, top, floor, ratio):
+        """Follow the family down from ``top`` in steps of ``ratio`` until both limits are found, the gait
+        ends or ``floor`` is reached: (limits found, last value and gait, (value, reason) of the failure or
+        None)."""
+        limits = {}
+        prev_val, prev = top, self.start
+        for name, ok in _CRITERIA:
+            if not ok(self.start):
+                limits[name] = (math.nan, "start is unstable")
+        value = top
+        while value > floor and len(limits) < 2:
+            value = max(value * ratio, floor)
+            try:
+                g = self.solve(value, prev)
+            except GaitNotFoundError as err:
+                check_interrupted(str(err))  # an interrupt is not where the family ends
+                return limits, prev_val, prev, (value, str(err))
+            for name, ok in _CRITERIA:
+                if name not in limits and not ok(g):
+                    lim, why = self.bisect(prev_val, prev, value, ok)
+                    limits[name] = (lim, "stability" if why is None else why)
+            prev_val, prev = value, g
+        return limits, prev_val, prev, None
 
 
 def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: float, ratio: float = 0.95,
@@ -103,56 +168,11 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
     backend = backend_for(backend, damping_model=start.parameters.damping_model, options=options,
                           equations=start.equations)
 
-    gaits = {top: start}
-
-    def record(value, gait):
-        gaits[value] = gait
-
-    def bisect(hi_val, hi_gait, lo_val, is_ok):
-        """Largest-interval bisection: hi is ok, lo is not; returns (limit, reason-of-failure at lo side)."""
-        reason = None
-        while hi_val - lo_val > tolerance:
-            mid = 0.5 * (hi_val + lo_val)
-            try:
-                g = _solve(start, parameter, mid, hi_gait, options, backend)
-            except GaitNotFoundError as err:
-                check_interrupted(str(err))  # an interrupt is not where the family ends
-                reason = f"gait ends: {err}"
-                lo_val = mid
-                continue
-            record(mid, g)
-            if is_ok(g):
-                hi_val, hi_gait = mid, g
-            else:
-                lo_val = mid
-        return hi_val, reason
-
-    open_ok = lambda g: g.max_multiplier < 1.0  # noqa: E731
-    reg_ok = lambda g: g.regulated_max_multiplier < 1.0  # noqa: E731
-    limits = {}
-    prev_val, prev = top, start
-    for name, ok in (("open", open_ok), ("regulated", reg_ok)):
-        if not ok(start):
-            limits[name] = (math.nan, "start is unstable")
-    value = top
-    failure = None
-    while value > floor and len(limits) < 2:
-        value = max(value * ratio, floor)
-        try:
-            g = _solve(start, parameter, value, prev, options, backend)
-        except GaitNotFoundError as err:
-            check_interrupted(str(err))  # an interrupt is not where the family ends
-            failure = (value, str(err))
-            break
-        record(value, g)
-        for name, ok in (("open", open_ok), ("regulated", reg_ok)):
-            if name not in limits and not ok(g):
-                lim, why = bisect(prev_val, prev, value, ok)
-                limits[name] = (lim, "stability" if why is None else why)
-        prev_val, prev = value, g
+    scan = _Scan(start, parameter, tolerance, options, backend)
+    limits, prev_val, prev, failure = scan.descend(top, floor, ratio)
     gait_limit = prev_val
     if failure is not None:
-        lim, _ = bisect(prev_val, prev, failure[0], lambda g: True)
+        lim, _ = scan.bisect(prev_val, prev, failure[0], lambda g: True)
         gait_limit = lim
         for name in ("open", "regulated"):
             if name not in limits:
@@ -160,6 +180,7 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
     for name in ("open", "regulated"):
         if name not in limits:
             limits[name] = (prev_val, "floor")
+    gaits = scan.gaits
     vals = sorted(gaits, reverse=True)
     return StabilityScan(
         parameter=parameter,

@@ -101,11 +101,11 @@ LIFTOFF_TOLERANCE = 1e-6
 WORK_TOLERANCE = 1e-7
 #: The check's own integrator: another discretisation than the solver's (Adams at 1e-10 without error control on
 #: the quadratures): a 100x tighter tolerance with the quadratures under error control, so another step sequence
-#: and order. Adams, not BDF (the check's first method), because it is as accurate at half the cost, measured on
+#: and order. Adams, not BDF (the check's first method), because it is as accurate and cheaper, measured on
 #: the 40 Table 2 gaits against a BDF re-simulation at 1e-14: model residual within 1.2e-10 (BDF at 1e-12:
 #: 1.4e-10), liftoff time 4e-12 s (1.2e-11 s), positive work 7e-12 relative (2e-11), peak force 4e-11 relative
 #: (5e-11); on gaits of a deliberately coarse solver (integrator 1e-7, model residuals 1.7e-7 to 3.6e-6) both
-#: checks see the same residuals to 1.2e-10 (Adams) and 1.4e-10 (BDF); 0.6 ms against 1.25 ms an integration
+#: checks see the same residuals to 1.2e-10 (Adams) and 1.4e-10 (BDF)
 #: (tests/test_speed.py::test_check_integrator_is_as_accurate_as_bdf).
 CHECK_INTEGRATOR = {
     "reltol": 1e-12,

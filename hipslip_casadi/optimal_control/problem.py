@@ -193,7 +193,7 @@ class OptimizerOptions:
         backend's method; at least ``stance_steps`` steps over the stance, and at least one
         per check-point cell), so the NLP is expanded to SX and IPOPT gets exact Hessians
         cheaply; ``"cvodes"``: CVODES with ``integrator`` (exact Hessians through
-        second-order sensitivities, ~10x slower). Either way the optimum is verified by the
+        second-order sensitivities, much slower). Either way the optimum is verified by the
         independent event-located CVODES re-simulation.
     stance_steps : int
         Least number of RK6 steps over the stance (``stance="rk6"``), in [20, 10000]. Default

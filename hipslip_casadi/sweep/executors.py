@@ -137,10 +137,9 @@ def prepare_backend(spec) -> None:
 
 #: Smallest continuation step (fraction of the way) of a compiled-path point whose predecessor on its chain
 #: failed (default 1e-4): it is continued from a farther success, across the region where the predecessor
-#: failed, and its walk gives up there after a few halvings instead of some fourteen. Measured on the
-#: 10,000-point sweep of benchmarks/bench_sweep.py: of the 944 points after a failed predecessor the 10 that
-#: have a gait needed no halving at all; with this step the statuses and numbers of all 10,000 points are
-#: identical and the 956 failures cost 0.7 s instead of 2.6 s (1/32: 0.9 s, 1/8: 0.5 s, also identical).
+#: failed, and its walk gives up there after a few halvings instead of some fourteen. On the 10,000-point
+#: sweep of benchmarks/bench_sweep.py the 10 points after a failed predecessor that have a gait needed no
+#: halving at all, and with this step the statuses and numbers of all 10,000 points are identical.
 #: The CVODES path, the reference, keeps the fine walk (tests/test_sweep.py compares the two across the end
 #: of the running region).
 NEIGHBOUR_FAILED_MIN_STEP = 1.0 / 16.0
@@ -479,7 +478,7 @@ class _Pool:
         """Take no more tasks and let the workers exit, without waiting for them (:meth:`close` waits).
 
         Called once every point is done: the workers finish exiting while the parent renders the results
-        (measured on a 10-point sweep: close waited 0.1-0.16 s for a worker that was still starting up).
+        (close would wait for a worker still starting up).
         """
         # the pool's manager thread joins the workers; shutdown(wait=False) forgets it, so it is kept to be joined.
         # It is a private attribute of concurrent.futures (CPython 3.9+): without it, nothing is released here and

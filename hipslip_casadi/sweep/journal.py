@@ -104,7 +104,7 @@ def gait_record(g: GaitResult) -> dict:
     schema's, for users): it holds every field exactly, so a resumed sweep rebuilds the same
     GaitResult. The ``equations`` are left out (the sweep's, stated once in its spec), the
     parameters are a dict (``extra`` only when given), the verification its ``to_dict``.
-    Built field by field, without the deep copies of ``dataclasses.asdict`` (10x faster).
+    Built field by field, without the deep copies of ``dataclasses.asdict`` (one record a point).
     """
     d = {}
     for name in _GAIT_FIELDS:

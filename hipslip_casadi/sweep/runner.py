@@ -180,17 +180,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     from ..provenance import provenance
 
     t_start = time.perf_counter()
-    if not isinstance(spec, SweepSpec):
-        raise ParameterError(f"spec must be a SweepSpec, got {type(spec).__name__}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
-        raise ParameterError(f"workers must be an integer in [1, 256], got {workers!r}")
-    if scheduler is not None and workers != 1:
-        raise ParameterError("give either workers (local processes) or scheduler (a Dask cluster), not both")
-    if scheduler_timeout is not None:
-        if isinstance(scheduler_timeout, bool) or not isinstance(scheduler_timeout, (int, float)) or not (
-                0 < scheduler_timeout <= 600):
-            raise ParameterError(
-                f"scheduler_timeout must be a number of seconds in (0, 600], got {scheduler_timeout!r}")
+    _check_run_arguments(spec, workers, scheduler, scheduler_timeout)
     ref_index = spec.reference_index(reference)
     hm = heatmap_axes(spec, heatmap)
     out_dir = check_output_dir(out_dir)  # before any work: writable (a probe file), not "", not the current folder
@@ -202,20 +192,14 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
 
     # the scheduler is contacted and checked before the journal exists: a cluster failure writes nothing
     ex = make_executor(workers, scheduler, scheduler_timeout)
-    # the figures' modules are imported while the points are solved (measured on the 10,000-point sweep with
-    # 2 workers: 0.3-0.5 s of imports in the parent's serial tail otherwise)
+    # the figures' modules are imported while the points are solved, not in the parent's serial tail
     threading.Thread(target=preload_outputs, name="hipslip-sweep-preload", daemon=True).start()
     ok = False
     try:
         journal = Journal(journal_path(out_dir), spec, command)
-        records, journaled = {}, {}
+        records = {}
         try:
-            for pid, rec in journal.existing.items():
-                if pid not in plan.index:
-                    raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid; "
-                                         "delete its .partial folder to start over")
-                check_record(rec, inputs[pid], journal.path)
-                journaled[pid] = journal_candidate(rec)
+            journaled = _journaled(journal, plan, inputs)
             resumed, computed, rejected = _execute(plan, inputs, records, journaled, journal, ex, delay, progress,
                                                    t_start)
         finally:
@@ -238,12 +222,119 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
                        resumed, computed, failed, time.perf_counter() - t_start, rejected)
 
 
+def _check_run_arguments(spec, workers, scheduler, scheduler_timeout):
+    """ParameterError unless :func:`run_sweep`'s spec, workers, scheduler and scheduler_timeout are valid."""
+    if not isinstance(spec, SweepSpec):
+        raise ParameterError(f"spec must be a SweepSpec, got {type(spec).__name__}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
+        raise ParameterError(f"workers must be an integer in [1, 256], got {workers!r}")
+    if scheduler is not None and workers != 1:
+        raise ParameterError("give either workers (local processes) or scheduler (a Dask cluster), not both")
+    if scheduler_timeout is not None:
+        if isinstance(scheduler_timeout, bool) or not isinstance(scheduler_timeout, (int, float)) or not (
+                0 < scheduler_timeout <= 600):
+            raise ParameterError(
+                f"scheduler_timeout must be a number of seconds in (0, 600], got {scheduler_timeout!r}")
+
+
+def _journaled(journal, plan, inputs):
+    """The points an earlier run journaled, checked against the grid and their inputs:
+    ``{id: journal_candidate(record)}`` (ParameterError for a point outside the grid or a record that does not
+    match)."""
+    journaled = {}
+    for pid, rec in journal.existing.items():
+        if pid not in plan.index:
+            raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid; "
+                                 "delete its .partial folder to start over")
+        check_record(rec, inputs[pid], journal.path)
+        journaled[pid] = journal_candidate(rec)
+    return journaled
+
+
 #: A task solves consecutive points of one line, about this long (s), so that the parent's per-task
-#: cost (inter-process transfer, journal write) stays small against the solves: the fast path takes < 1 ms a point.
+#: cost (inter-process transfer, journal write) stays small against the solves of the fast path.
 TASK_SECONDS = 0.05
 MAX_TASK_POINTS = 256
 #: A spine task is this many times shorter than a line task: its points release the lines behind it.
 SPINE_TASK_DIVISOR = 4
+
+
+class _Tasks:
+    """Which points run next, and as what tasks: chains of consecutive points along a line (or the spine),
+    sized from the points' measured solve times, with the warm start handed on by the task before."""
+
+    def __init__(self, plan, inputs, journaled, delay):
+        self.plan, self.inputs, self.journaled, self.delay = plan, inputs, journaled, delay
+        self.rank = {pid: k for k, pid in enumerate(plan.order)}
+        # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id, handed on
+        # by the task that ran id for each point with successors outside its task (a task is only started after
+        # its first point's predecessor, so its warm start is here)
+        self.warm = {}
+
+    def priority(self, pid):
+        return (0 if pid in self.plan.spine else 1, self.rank[pid])
+
+    def chain_next(self, pid):
+        """The next point of pid's kind: on its line (its child that is not a spine point) or, for a spine
+        point, the next spine point; None at the end."""
+        on_spine = pid in self.plan.spine
+        for c in self.plan.children[pid]:
+            if (c in self.plan.spine) == on_spine:
+                return c
+        return None
+
+    def chain(self, pid, records, n_timed, time_sum, capacity):
+        """The run of consecutive points from ``pid`` that one task solves."""
+        # extend along the line (or the spine): a run of consecutive points, one task. The spine too, on
+        # parallel executors: one task a spine point made the spine a chain of round trips, each queued
+        # behind the line tasks in flight; inline (capacity 1) there is no queue, and a spine point stays a
+        # task of its own
+        size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
+        if pid in self.plan.spine:
+            size = max(1, size // SPINE_TASK_DIVISOR) if capacity > 1 else 1
+        chain = [pid]
+        nxt = self.chain_next(pid)
+        while nxt is not None and nxt not in records and len(chain) < size:
+            chain.append(nxt)
+            nxt = self.chain_next(nxt)
+        return chain
+
+    def task(self, chain):
+        """The :class:`~hipslip_casadi.sweep.executors.SweepTask` of ``chain``."""
+        plan, pid = self.plan, chain[0]
+        p = plan.pred[pid]
+        w_gait, w_id = self.warm[p] if p is not None else (None, None)
+        handover = frozenset(chain[:-1]) if pid in plan.spine else frozenset()  # spine points start lines
+        return SweepTask(points=tuple((q, *self.inputs[q]) for q in chain), warm=w_gait, warm_id=w_id,
+                         backend=plan.spec.backend, equations=plan.spec.equations, delay=self.delay,
+                         handover=handover,
+                         # the warm start is not the predecessor: it failed
+                         predecessor_failed=p is not None and w_id != p,
+                         journaled={q: self.journaled[q] for q in chain if q in self.journaled})
+
+
+def _task_result(fut, chain, in_flight, records, journal, plan):
+    """(entries, handed warm starts) of a finished task; its failure as a SweepError (an interrupt and a
+    ParameterError or SweepError of its own stay what they are)."""
+    try:
+        entries, handed = fut.result()
+    except (ParameterError, SweepError, KeyboardInterrupt):  # an Interrupted (or Ctrl-C) stays an interrupt
+        raise
+    except BrokenProcessPool as err:  # a worker process died (killed, out of memory): no point failed
+        held = sorted(q for c in [chain, *in_flight.values()] for q in c)
+        raise SweepError(
+            f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
+            f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command "
+            f"is run again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
+        ) from err
+    except Exception as err:
+        raise SweepError(
+            f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
+            f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
+        ) from err
+    if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
+        raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
+    return entries, handed
 
 
 def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_start):
@@ -256,27 +347,8 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
     verified again, points solved, journaled gaits that failed their verification).
     """
     total = len(plan.order)
-    todo = list(plan.order)
-    # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id, handed on by the
-    # task that ran id for each point with successors outside its task (a task is only started after its first
-    # point's predecessor, so its warm start is here)
-    warm = {}
-
-    rank = {pid: k for k, pid in enumerate(plan.order)}
-
-    def priority(pid):
-        return (0 if pid in plan.spine else 1, rank[pid])
-
-    def chain_next(pid):
-        """The next point of pid's kind: on its line (its child that is not a spine point) or, for a spine
-        point, the next spine point; None at the end."""
-        on_spine = pid in plan.spine
-        for c in plan.children[pid]:
-            if (c in plan.spine) == on_spine:
-                return c
-        return None
-
-    heap = [(priority(p), p) for p in todo if plan.pred[p] is None or plan.pred[p] in records]
+    tasks = _Tasks(plan, inputs, journaled, delay)
+    heap = [(tasks.priority(p), p) for p in plan.order if plan.pred[p] is None or plan.pred[p] in records]
     heapq.heapify(heap)
     done_q = queue.Queue()
     in_flight = {}  # task number -> list of point ids
@@ -285,30 +357,10 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
     while heap or in_flight:
         while heap and len(in_flight) < ex.capacity:
             _, pid = heapq.heappop(heap)
-            chain = [pid]
-            # extend along the line (or the spine): a run of consecutive points, one task. The spine too, on
-            # parallel executors: one task a spine point made the spine a chain of 500 round trips, each queued
-            # behind the line tasks in flight (measured: 11.1 -> 8.8 s wall on the 10,000-point sweep, 2
-            # workers); inline (capacity 1) there is no queue, and a spine point stays a task of its own
-            size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS,
-                                                  max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
-            if pid in plan.spine:
-                size = max(1, size // SPINE_TASK_DIVISOR) if ex.capacity > 1 else 1
-            nxt = chain_next(pid)
-            while nxt is not None and nxt not in records and len(chain) < size:
-                chain.append(nxt)
-                nxt = chain_next(nxt)
-            p = plan.pred[pid]
-            w_gait, w_id = warm[p] if p is not None else (None, None)
-            handover = frozenset(chain[:-1]) if pid in plan.spine else frozenset()  # spine points start lines
-            task = SweepTask(points=tuple((q, *inputs[q]) for q in chain), warm=w_gait, warm_id=w_id,
-                             backend=plan.spec.backend, equations=plan.spec.equations, delay=delay, handover=handover,
-                             # the warm start is not the predecessor: it failed
-                             predecessor_failed=p is not None and w_id != p,
-                             journaled={q: journaled[q] for q in chain if q in journaled})
+            chain = tasks.chain(pid, records, n_timed, time_sum, ex.capacity)
             task_no += 1
             in_flight[task_no] = chain
-            fut = ex.submit(solve_task, task)
+            fut = ex.submit(solve_task, tasks.task(chain))
             fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
         try:
             n, fut = done_q.get(timeout=FSYNC_INTERVAL)
@@ -316,41 +368,22 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             journal.sync()
             continue
         chain = in_flight.pop(n)
-        try:
-            entries, handed = fut.result()
-        except (ParameterError, SweepError, KeyboardInterrupt):  # an Interrupted (or Ctrl-C) stays an interrupt
-            raise
-        except BrokenProcessPool as err:  # a worker process died (killed, out of memory): no point failed
-            held = sorted(q for c in [chain, *in_flight.values()] for q in c)
-            raise SweepError(
-                f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
-                f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command "
-                f"is run again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
-            ) from err
-        except Exception as err:
-            raise SweepError(
-                f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
-                f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
-            ) from err
-        if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
-            raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
+        entries, handed = _task_result(fut, chain, in_flight, records, journal, plan)
         new_lines = b"".join(e[3] for e in entries if e[3] is not None)
         if new_lines:
             journal.append_bytes(new_lines)
         for pid, success, t, _line, rec, reverified in entries:
-            # the record the worker sealed into the line, as a dict: parsing the line again cost the parent 22 us a
-            # point (the JSON decode and the checksum of bytes it has just been handed)
-            records[pid] = rec
+            records[pid] = rec  # the record the worker sealed into the line, as a dict (not parsed again)
             resumed += reverified
             computed += not reverified
             n_timed += 1
             time_sum += t
             n_failed += not success
         for q, handed_warm in handed.items():  # the points of the run with successors outside it
-            warm[q] = handed_warm
+            tasks.warm[q] = handed_warm
             for c in plan.children[q]:
                 if c not in records and c not in chain:
-                    heapq.heappush(heap, (priority(c), c))
+                    heapq.heappush(heap, (tasks.priority(c), c))
         if progress is not None:
             progress(len(records), total, n_failed, time.perf_counter() - t_start)
     rejected = sum(1 for pid, c in journaled.items() if c is not None) - resumed
