@@ -205,6 +205,47 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
     assert all(line.startswith(("hipslip: [", "hipslip: progress: [")) for line in text.splitlines()), text
 
 
+def test_a_pool_broken_before_it_takes_a_task_is_a_lost_worker(tmp_path, monkeypatch):
+    """A worker killed between two tasks breaks the pool before the next task is submitted: the pool's submit
+    raises BrokenProcessPool, which is the same lost worker (a SweepError naming the points held, the finished
+    points journaled), not a traceback."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from hipslip_casadi.exceptions import SweepError
+    from hipslip_casadi.sweep import runner
+
+    class Breaks:
+        """Runs tasks in this process, one at a time; its third submit finds the pool broken."""
+
+        capacity = 1
+        submitted = 0
+
+        def submit(self, fn, arg):
+            Breaks.submitted += 1
+            if Breaks.submitted == 3:
+                raise BrokenProcessPool("A child process terminated abruptly")
+            fut = Future()
+            fut.set_result(fn(arg))
+            return fut
+
+        def release(self):
+            pass
+
+        def close(self, cancel=False):
+            pass
+
+    monkeypatch.setattr(runner, "make_executor", lambda *args: Breaks())
+    out = tmp_path / "broken"
+    with pytest.raises(SweepError, match=r"a worker process of the sweep was lost \(killed or crashed: A child "
+                                         r"process terminated abruptly\); no point failed: the 1 points the workers "
+                                         r"held \(point \d+\) are solved when the same command is run again, and the "
+                                         r"2 finished points are kept in '.*journal\.jsonl'"):
+        run_sweep(_spec(TINY_GRID), out)
+    _, done = read_journal(journal_path(out))
+    assert len(done) == 2
+
+
 @pytest.mark.skipif(not LINUX_PROC, reason="reads the process table from /proc")
 def test_a_killed_worker_is_a_lost_worker_not_a_failed_point_and_the_sweep_resumes(tmp_path, capsys):
     grid = ("damping=18000:24000:4", "speed=2.8:3.4:5")  # 20 points, each 0.3 s longer: busy at the kill

@@ -313,6 +313,16 @@ class _Tasks:
                          journaled={q: self.journaled[q] for q in chain if q in self.journaled})
 
 
+def _lost_worker(err, chains, records, journal):
+    """The SweepError of a worker process lost while the points of ``chains`` were held."""
+    held = sorted(q for c in chains for q in c)
+    return SweepError(
+        f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
+        f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command "
+        f"is run again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
+    )
+
+
 def _task_result(fut, chain, in_flight, records, journal, plan):
     """(entries, handed warm starts) of a finished task; its failure as a SweepError (an interrupt and a
     ParameterError or SweepError of its own stay what they are)."""
@@ -321,12 +331,7 @@ def _task_result(fut, chain, in_flight, records, journal, plan):
     except (ParameterError, SweepError, KeyboardInterrupt):  # an Interrupted (or Ctrl-C) stays an interrupt
         raise
     except BrokenProcessPool as err:  # a worker process died (killed, out of memory): no point failed
-        held = sorted(q for c in [chain, *in_flight.values()] for q in c)
-        raise SweepError(
-            f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
-            f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command "
-            f"is run again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
-        ) from err
+        raise _lost_worker(err, [chain, *in_flight.values()], records, journal) from err
     except Exception as err:
         raise SweepError(
             f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
@@ -360,7 +365,10 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             chain = tasks.chain(pid, records, n_timed, time_sum, ex.capacity)
             task_no += 1
             in_flight[task_no] = chain
-            fut = ex.submit(solve_task, tasks.task(chain))
+            try:
+                fut = ex.submit(solve_task, tasks.task(chain))
+            except BrokenProcessPool as err:  # a worker died before the pool took this task
+                raise _lost_worker(err, in_flight.values(), records, journal) from err
             fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
         try:
             n, fut = done_q.get(timeout=FSYNC_INTERVAL)
