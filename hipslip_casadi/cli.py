@@ -30,11 +30,10 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import re
 import signal
 import sys
 import warnings
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 from . import __version__
 from .commands import COMMANDS, load
@@ -45,12 +44,13 @@ from .exceptions import (
     IncompleteResultError,
     ParameterError,
     ReferenceMismatchError,
+    RemedyKind,
 )
 from .interrupts import check_interrupted, exit_code, handle_signals
 from .quiet import release_stderr
 from .validation import did_you_mean
 
-__all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX"]
+__all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX", "REMEDY_WORDS"]
 
 #: Exit code when standard output was closed by its reader: 128 + SIGPIPE, what the shell
 #: reports for a program killed by SIGPIPE (Python ignores SIGPIPE and raises BrokenPipeError).
@@ -77,16 +77,16 @@ EXIT_CODES = {
           "killed by SIGPIPE", "nothing"),
 }
 
-#: Python names in the package's messages and what a command-line user does instead.
-_CLI_WORDS = (
-    (re.compile(r"start closer to the target with initial_guess"),
-     "start closer to the target (change one parameter at a time, or follow the family with hipslip continue)"),
-    (re.compile(r"raise SolverOptions\.max_iter or give a closer initial_guess"),
-     "start closer to the target (change one parameter at a time, or follow the family with hipslip continue)"),
-    (re.compile(r"give a closer initial_guess"), "start closer to the target"),
-    (re.compile(r"\binitial_guess\b"), "the starting gait"),
-)
-_BEST_RESIDUAL = re.compile(r"; best residual [-+0-9.eEinfa]+")
+_CLOSER_START = ("start closer to the target (change one parameter at a time, or follow the family with "
+                 "hipslip continue)")
+#: What a command-line user does for each kind of :class:`~hipslip_casadi.exceptions.Remedy` (the command line
+#: has no option for the solver's iterations: a closer start is its remedy for those too).
+REMEDY_WORDS: Dict[RemedyKind, str] = {
+    "closer_start": _CLOSER_START,
+    "raise_max_iter": _CLOSER_START,
+    "other_method": "start closer to the target or choose another --method",
+    "finer_steps": "use --backend cvodes or more --steps",
+}
 
 
 class _UsageError(Exception):
@@ -180,16 +180,35 @@ def _run(argv):
 
 
 def cli_message(err: BaseException) -> str:
-    """The message of ``err`` in command-line words: no Python argument names, one best residual (the lowest)."""
-    text = str(err)
-    for pattern, words in _CLI_WORDS:
-        text = pattern.sub(words, text)
-    if isinstance(err, GaitNotFoundError):
-        text = _BEST_RESIDUAL.sub("", text)
-        best = getattr(err, "best_residual", float("nan"))
-        if best == best:
-            text += f"; best residual {best:.3g}"
-    return text
+    """The message of ``err`` in command-line words, composed from its type and fields (never from its text).
+
+    A :class:`GaitNotFoundError` is its summary, its last error (so composed, without the advice the line
+    gives anyway and without a best residual), its remedy in :data:`REMEDY_WORDS`, what was tried and one
+    best residual (its own, the lowest); any other error is its message.
+
+    Parameters
+    ----------
+    err : BaseException
+        The error.
+    """
+    if not isinstance(err, GaitNotFoundError):
+        return str(err)
+    return _gait_failure(err)
+
+
+def _gait_failure(err: GaitNotFoundError, within: Optional[str] = None) -> str:
+    """``err`` in command-line words; ``within``: the advice of the failure it is the last error of."""
+    advice = REMEDY_WORDS[err.remedy.kind] if err.remedy is not None else ""
+    parts = [err.summary]
+    if err.last_error is not None:
+        parts.append("last error: " + _gait_failure(err.last_error, within=advice))
+    if advice and advice != within:
+        parts.append(advice)
+    if err.tried:
+        parts.append(f"tried: {err.tried}")
+    if within is None and err.best_residual == err.best_residual:  # not NaN
+        parts.append(f"best residual {err.best_residual:.3g}")
+    return "; ".join(parts)
 
 
 def exit_status(err: BaseException) -> Optional[tuple[int, str]]:

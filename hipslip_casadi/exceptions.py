@@ -5,9 +5,13 @@ so callers can catch either the package's own error or the built-in one
 (``except ValueError`` catches a :class:`ParameterError`).
 """
 
-from typing import Optional
+from dataclasses import dataclass
+from typing import Literal, Optional
 
 __all__ = [
+    "Remedy",
+    "RemedyKind",
+    "PYTHON_REMEDIES",
     "HipSlipError",
     "ParameterError",
     "GaitNotFoundError",
@@ -44,39 +48,130 @@ class ParameterError(HipSlipError, ValueError):
     """An input is outside its valid range; the message names it and the range."""
 
 
+#: What to try after a failed solve, by kind:
+#:
+#: - ``"closer_start"``: start closer to the target (a neighbouring gait, one parameter changed at a time);
+#: - ``"raise_max_iter"``: allow the solver more iterations (:attr:`Remedy.option`, which was
+#:   :attr:`Remedy.value`), or start closer;
+#: - ``"other_method"``: start closer, or solve with another method;
+#: - ``"finer_steps"``: the compiled backend's fixed-step stance is too coarse: use the CVODES backend or
+#:   more steps (:attr:`Remedy.option`, which was :attr:`Remedy.value`).
+RemedyKind = Literal["closer_start", "raise_max_iter", "other_method", "finer_steps"]
+
+
+@dataclass(frozen=True)
+class Remedy:
+    """What to try after a failed solve, as data: each reader words it for its user.
+
+    ``str(error)`` words it for a Python caller (naming ``initial_guess`` and the options' fields,
+    see :data:`PYTHON_REMEDIES`); the command line words it for a command-line user.
+
+    Parameters
+    ----------
+    kind : RemedyKind
+        What to try (see :data:`RemedyKind`).
+    option : str
+        The options field to change, in Python words (``"SolverOptions.max_iter"``); default ``""`` (none).
+    value : int or None
+        That option's value in the failed solve; default None (not given).
+    """
+
+    kind: RemedyKind
+    option: str = ""
+    value: Optional[int] = None
+
+
+#: The Python caller's words for each :data:`RemedyKind` (``{option}`` is :attr:`Remedy.option`).
+PYTHON_REMEDIES = {
+    "closer_start": "start closer to the target with initial_guess",
+    "raise_max_iter": "raise {option} or give a closer initial_guess",
+    "other_method": "give a closer initial_guess or another method",
+    "finer_steps": "use the CVODES backend (solve_gait) or more {option}",
+}
+
+
 class GaitNotFoundError(HipSlipError, RuntimeError):
     """No verified periodic gait was found.
 
+    ``str(error)`` is :attr:`summary`, then ``last error:`` and the :attr:`last_error`, the
+    :attr:`remedy` in Python words, ``tried:`` and :attr:`tried`, and the best residual, each when given
+    (separated by ``"; "``). A reader that words the message for another user (the command line)
+    composes it from these fields, never from the message's text.
+
     Attributes
     ----------
+    summary : str
+        What failed: the message as given, without the details below.
     tried : str
         What was attempted (method, start point, continuation steps).
     best_residual : float
         The smallest max-norm residual seen (``nan`` if none was finite).
+    remedy : Remedy or None
+        What to try next (None: nothing to suggest).
+    last_error : GaitNotFoundError or None
+        The last failure of the steps this failure gave up after (a continuation's last step); None if none.
     condition : str or None
         The condition of a multi-condition problem (a calibration target's) it failed at; ``None`` otherwise.
 
     Parameters
     ----------
     message : str
-        What failed; ``str(error)`` is it followed by ``tried`` and the best residual, when given.
+        What failed; stored as :attr:`summary`.
     tried : str
         Stored as :attr:`tried`; default ``""`` (not reported).
     best_residual : float
         Stored as :attr:`best_residual`; default NaN (not reported).
+    remedy : Remedy, optional
+        Stored as :attr:`remedy`; default None.
+    last_error : GaitNotFoundError, optional
+        Stored as :attr:`last_error`; default None.
     """
 
     condition: Optional[str] = None
+    remedy: Optional[Remedy] = None
+    last_error: Optional["GaitNotFoundError"] = None
 
-    def __init__(self, message, *, tried="", best_residual=float("nan")):
+    def __init__(self, message, *, tried="", best_residual=float("nan"), remedy=None, last_error=None):
+        self.summary = message
         self.tried = tried
         self.best_residual = best_residual
-        detail = message
-        if tried:
-            detail += f"; tried: {tried}"
-        if best_residual == best_residual:  # not NaN
-            detail += f"; best residual {best_residual:.3g}"
-        super().__init__(detail)
+        self.remedy = remedy
+        self.last_error = last_error
+        super().__init__(self._python_message())
+
+    def _python_message(self) -> str:
+        detail = self.summary
+        if self.last_error is not None:
+            detail += f"; last error: {self.last_error}"
+        if self.remedy is not None:
+            detail += "; " + PYTHON_REMEDIES[self.remedy.kind].format(option=self.remedy.option)
+        if self.tried:
+            detail += f"; tried: {self.tried}"
+        if self.best_residual == self.best_residual:  # not NaN
+            detail += f"; best residual {self.best_residual:.3g}"
+        return detail
+
+    def in_context(self, prefix: str = "", suffix: str = "", *,
+                   remedy: Optional[Remedy] = None) -> "GaitNotFoundError":
+        """This failure, of the same type and fields, with its summary put in context.
+
+        For a caller that says where a failure happened (a study's case, a coarse compiled stance)
+        without folding the whole message into new text, so that a reader can still word it from its fields.
+
+        Parameters
+        ----------
+        prefix, suffix : str
+            Put before and after the summary (``prefix="case 'a': "``); default ``""``.
+        remedy : Remedy, optional
+            A remedy replacing this error's; default None (keep it).
+        """
+        new = type(self).__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.summary = prefix + self.summary + suffix
+        if remedy is not None:
+            new.remedy = remedy
+        new.args = (new._python_message(),)
+        return new
 
 
 class NonConvergenceError(GaitNotFoundError):

@@ -79,7 +79,11 @@ def test_no_gait_exit_1_one_line(capfd):
     assert out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1, err  # CasADi's own diagnostics are captured, not printed
-    assert lines[0].startswith("hipslip: no gait found:") and "speed=" in lines[0]
+    assert lines[0].startswith("hipslip: no gait found: the gait family could not be followed past speed=")
+    # the fold's remedy in command-line words, once; its last error's best residual left to the one of the line
+    assert lines[0].count("; start closer to the target (change one parameter at a time, or follow the family with "
+                          "hipslip continue); tried: ") == 1
+    assert "initial_guess" not in lines[0] and lines[0].count("best residual") == 1
 
 
 def test_study_out_dir_is_a_file(capsys, tmp_path):
@@ -212,11 +216,12 @@ def test_progress_lines_are_logged_when_stderr_is_not_a_terminal(capsys, monkeyp
 def test_messages_use_cli_words_and_one_best_residual():
     from hipslip_casadi import NonConvergenceError
     from hipslip_casadi.cli import cli_message
+    from hipslip_casadi.exceptions import Remedy
 
     inner = NonConvergenceError("rootfinder failed", tried="kinsol", best_residual=3e-4)
-    err = NonConvergenceError(f"the gait family could not be followed past speed=1.5; last error: {inner}; start "
-                              "closer to the target with initial_guess", tried="12 steps", best_residual=1e-5)
-    assert str(err).count("best residual") == 2
+    err = NonConvergenceError("the gait family could not be followed past speed=1.5", last_error=inner,
+                              remedy=Remedy("closer_start"), tried="12 steps", best_residual=1e-5)
+    assert str(err).count("best residual") == 2 and "initial_guess" in str(err)
     text = cli_message(err)
     assert text.count("best residual") == 1 and text.endswith("best residual 1e-05")
     assert "initial_guess" not in text and "hipslip continue" in text

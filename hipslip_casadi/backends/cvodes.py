@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Dict, Optional, Tuple
 import casadi as ca
 import numpy as np
 
-from ..exceptions import NonConvergenceError, ResidualNaNError
+from ..exceptions import NonConvergenceError, Remedy, ResidualNaNError
 from ..gait import (
     QUADRATURES,
     BufferedFunction,
@@ -383,6 +383,10 @@ class CvodesBackend:
                 "disable_internal_warnings": True})
         return self._rootfinder
 
+    def _more_iterations(self) -> Remedy:
+        """The remedy of a solve that ran out of iterations."""
+        return Remedy("raise_max_iter", "SolverOptions.max_iter", self.options.max_iter)
+
     @property
     def ipopt(self) -> ca.Function:
         """The IPOPT feasibility problem of the gait equations (:func:`.ipopt.ipopt_solver`, built on first use)."""
@@ -458,10 +462,8 @@ class CvodesBackend:
             raise ResidualNaNError(f"the kinsol rootfinder returned a non-finite point (status {status})")
         if not check:
             if not stats.get("success", False):
-                raise NonConvergenceError(
-                    f"the kinsol rootfinder did not converge (status {status}); "
-                    "raise SolverOptions.max_iter or give a closer initial_guess"
-                )
+                raise NonConvergenceError(f"the kinsol rootfinder did not converge (status {status})",
+                                          remedy=self._more_iterations())
             return w, None, status, it
         try:
             out = self.evaluate(w, p, speed)
@@ -474,8 +476,7 @@ class CvodesBackend:
         check_running(out, r)
         if not stats.get("success", False):
             raise NonConvergenceError(
-                f"the kinsol rootfinder did not converge (status {status}); "
-                "raise SolverOptions.max_iter or give a closer initial_guess",
+                f"the kinsol rootfinder did not converge (status {status})", remedy=self._more_iterations(),
                 best_residual=float(np.abs(r).max()),
             )
         return w, r, status, it

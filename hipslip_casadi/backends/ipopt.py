@@ -24,7 +24,7 @@ from typing import Any, Tuple
 import casadi as ca
 import numpy as np
 
-from ..exceptions import NonConvergenceError
+from ..exceptions import NonConvergenceError, Remedy
 
 __all__ = ["BOUNDS", "ipopt_solver", "ipopt_solve"]
 
@@ -71,5 +71,5 @@ def ipopt_solve(solver: ca.Function, w0: Any, p: np.ndarray, speed: float) -> Tu
     w = np.array(sol["x"], float).ravel()
     if status not in _SUCCESS or not np.all(np.isfinite(w)):
         raise NonConvergenceError(f"IPOPT did not solve the gait equations (status {status} after {iters} "
-                                  "iterations); give a closer initial_guess or another method")
+                                  "iterations)", remedy=Remedy("other_method"))
     return w, status, iters

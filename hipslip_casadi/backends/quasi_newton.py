@@ -1,14 +1,13 @@
 """Newton's method with Broyden updates, for a residual whose Jacobian costs several residuals.
 
 The CVODES backend's Jacobian comes from forward sensitivities (four extra
-directions): one Jacobian costs about 3.5 residual evaluations. Measured on the
-40 warm-started Teunissen gaits (``benchmarks/bench_scipy_vs_casadi.py``):
-exact Newton needs about four Jacobians per gait; one exact Jacobian at the
-start followed by Broyden's rank-one updates converges in 4-6 residual
-evaluations; an exact Jacobian is computed again only where progress is poor.
-Starting from the neighbouring gait's Jacobian instead saved the first
-Jacobian but cost twice the residuals (the Jacobian at another parameter set
-is a poor first matrix) and was slower.
+directions), so one Jacobian costs several residual evaluations. One exact
+Jacobian at the start followed by Broyden's rank-one updates, with an exact
+Jacobian again only where progress is poor, needs fewer evaluations than exact
+Newton on warm-started gaits (``benchmarks/bench_scipy_vs_casadi.py`` measures
+both). The neighbouring gait's Jacobian is not used as the first matrix: at
+another parameter set it is a poor one, and the iterations it costs outweigh
+the Jacobian it saves.
 
 Every decision is taken on the residual re-evaluated at the iterate (never on
 a step length or a solver's claim); NaN is tested on the sum of squares.
@@ -21,7 +20,7 @@ from typing import Any, Callable, Dict, Optional, Tuple
 
 import numpy as np
 
-from ..exceptions import NonConvergenceError, ResidualNaNError
+from ..exceptions import NonConvergenceError, Remedy, ResidualNaNError
 
 __all__ = ["broyden_newton", "POOR_PROGRESS", "MIN_STEP", "NOISE_FACTOR"]
 
@@ -86,34 +85,18 @@ def broyden_newton(evaluate: Callable[[np.ndarray, bool], Dict[str, Any]], w0: A
             dw = np.linalg.solve(B, -r)
         except np.linalg.LinAlgError:
             dw = np.full(w.size, np.nan)
-        accepted = None
-        if np.all(np.isfinite(dw)):
-            lam = 1.0
-            while lam >= MIN_STEP:
-                wt = w + lam * dw
-                if wt[3] > 0:
-                    try:
-                        ot = evaluate(wt, False)
-                    except (RuntimeError, ArithmeticError):  # GaitNotFoundError is a RuntimeError
-                        ot = None
-                    if ot is not None:
-                        rt = np.asarray(ot["residual"], float)
-                        sst = float(rt.dot(rt))
-                        if math.isfinite(sst) and sst <= (1.0 - 1e-4 * lam) ** 2 * ss:
-                            accepted = (wt, ot, rt, sst)
-                            break
-                lam *= 0.5
+        finite = bool(np.all(np.isfinite(dw)))
+        accepted = _line_search(evaluate, w, dw, ss) if finite else None
         if accepted is None:
             if not fresh:  # the updated matrix misled the step: an exact Jacobian here
                 out = evaluate(w, True)
                 B, fresh = np.array(out["jacobian"], float), True
                 continue
-            if best[0] <= residual_tolerance:
-                # no further decrease at the integrator's noise level
-                return best[1], {**best[2], "broyden_matrix": B}, "stagnated below residual_tolerance", it - 1
-            if best[0] <= NOISE_FACTOR * residual_tolerance and np.all(np.isfinite(dw)):
-                return best[1], {**best[2], "broyden_matrix": B}, "stagnated at the integrator's noise", it - 1
-            if not np.all(np.isfinite(dw)):
+            # no further decrease: at the integrator's noise level, or a failure
+            stagnated = _stagnated(best, B, residual_tolerance, it - 1, noise=finite)
+            if stagnated is not None:
+                return stagnated
+            if not finite:
                 raise NonConvergenceError(f"{what}: the Jacobian of the gait equations is singular",
                                           best_residual=best[0])
             raise NonConvergenceError(f"{what}: the line search failed in iteration {it} (no decrease of the "
@@ -130,9 +113,39 @@ def broyden_newton(evaluate: Callable[[np.ndarray, bool], Dict[str, Any]], w0: A
         if rmax > tolerance and progress > POOR_PROGRESS ** 2:
             out = evaluate(w, True)
             B, fresh = np.array(out["jacobian"], float), True
-    if best[0] <= residual_tolerance:
-        return best[1], {**best[2], "broyden_matrix": B}, "stagnated below residual_tolerance", max_iter
-    if best[0] <= NOISE_FACTOR * residual_tolerance:
-        return best[1], {**best[2], "broyden_matrix": B}, "stagnated at the integrator's noise", max_iter
-    raise NonConvergenceError(f"{what} did not converge in {max_iter} iterations; raise SolverOptions.max_iter or "
-                              "give a closer initial_guess", best_residual=best[0])
+    stagnated = _stagnated(best, B, residual_tolerance, max_iter, noise=True)
+    if stagnated is not None:
+        return stagnated
+    raise NonConvergenceError(f"{what} did not converge in {max_iter} iterations", best_residual=best[0],
+                              remedy=Remedy("raise_max_iter", "SolverOptions.max_iter", max_iter))
+
+
+def _line_search(evaluate, w, dw, ss):
+    """Backtracking along ``dw`` from ``w`` (sum of squares ``ss``) down to :data:`MIN_STEP`: the first trial
+    with a sufficient decrease as (w, outputs, residual, sum of squares), or None."""
+    lam = 1.0
+    while lam >= MIN_STEP:
+        wt = w + lam * dw
+        if wt[3] > 0:
+            try:
+                ot = evaluate(wt, False)
+            except (RuntimeError, ArithmeticError):  # GaitNotFoundError is a RuntimeError
+                ot = None
+            if ot is not None:
+                rt = np.asarray(ot["residual"], float)
+                sst = float(rt.dot(rt))
+                if math.isfinite(sst) and sst <= (1.0 - 1e-4 * lam) ** 2 * ss:
+                    return wt, ot, rt, sst
+        lam *= 0.5
+    return None
+
+
+def _stagnated(best, B, residual_tolerance, iterations, *, noise):
+    """The best iterate as a result, if its residual stagnated below ``residual_tolerance`` (or, with
+    ``noise``, within :data:`NOISE_FACTOR` of it); None otherwise."""
+    rmax, w, out = best
+    if rmax <= residual_tolerance:
+        return w, {**out, "broyden_matrix": B}, "stagnated below residual_tolerance", iterations
+    if noise and rmax <= NOISE_FACTOR * residual_tolerance:
+        return w, {**out, "broyden_matrix": B}, "stagnated at the integrator's noise", iterations
+    return None

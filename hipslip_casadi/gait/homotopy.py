@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any, Dict, Optional, Tuple
 
 import numpy as np
 
-from ..exceptions import GaitNotFoundError, InvalidGaitError, NonConvergenceError, ParameterError
+from ..exceptions import GaitNotFoundError, InvalidGaitError, NonConvergenceError, ParameterError, Remedy
 from ..model import GaitModel
 from ..parameters import Parameters
 from ..validation import check_int
@@ -148,26 +148,34 @@ def _continue(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from:
 
     Returns (w, residual, status, iterations, steps).
     """
-    opts = backend.options
     model = backend.equations.model
     s0, s1 = _to_path(model, p_from, v_from), _to_path(model, p_to, v_to)
     dist = float(np.abs(s1 - s0).max())
     if dist == 0.0:
         w, r, status, it = backend.solve(w_from, p_to, v_to, check=False)
         return w, r, status, it, 1
-    h_max = min(1.0, opts.continuation_step / dist)
+    h_max = min(1.0, backend.options.continuation_step / dist)
     tangent = _tangent(backend, p_from, v_from, w_from, s0, s1) if TANGENT_PREDICTOR else None
     if tangent is not None and h_max == 1.0:
         direct = _direct(backend, w_from, tangent, p_to, v_to)
         if direct is not None:
             return (*direct, 1)
         tangent = None  # rejected: the one step of before, from the start itself
+    return _walk(backend, s0, s1, w_from, p_to, v_to, h_max, tangent)
+
+
+def _walk(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, w_from: np.ndarray, p_to: np.ndarray,
+          v_to: float, h_max: float, tangent: Optional[np.ndarray]):
+    """The walk from ``s0`` (the gait ``w_from``) to ``s1`` in path steps of at most ``h_max``, halved on a
+    failure and grown by 1.5 on a success; returns (w, residual, status, iterations, steps)."""
+    opts = backend.options
+    model = backend.equations.model
     h = h_max
     lam, w = 0.0, np.asarray(w_from, float)
     lam_prev: float = 0.0
     w_prev: Optional[np.ndarray] = None
     total_it: Optional[int] = 0
-    steps, last_err, best = 0, None, float("nan")
+    steps, best = 0, float("nan")
     solves, t_next = 0, time.perf_counter() + PROGRESS_INTERVAL
     r, status = None, "unknown"
     matrix = None  # the Newton matrix an intermediate point leaves for the next (a walk's own, never a stale one)
@@ -176,11 +184,9 @@ def _continue(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from:
         if solves > opts.max_continuation_steps:
             raise NonConvergenceError(
                 f"the continuation to the target needed more than max_continuation_steps = "
-                f"{opts.max_continuation_steps} solves ({100 * lam:.1f}% of the way): start closer to the target "
-                "with initial_guess",
-                tried=f"{steps} continuation steps with {backend.label}",
-                best_residual=best,
-            )
+                f"{opts.max_continuation_steps} solves ({100 * lam:.1f}% of the way)",
+                tried=f"{steps} continuation steps with {backend.label}", best_residual=best,
+                remedy=Remedy("closer_start"))
         if time.perf_counter() > t_next:
             _log.info("continuation with %s: %.1f%% of the way after %d solves (step %.3g)", backend.label,
                       100 * lam, solves, h)
@@ -196,47 +202,56 @@ def _continue(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from:
         if lam_try == 1.0:
             p_try, v_try = np.asarray(p_to, float), float(v_to)
         try:
-            if lam_try < 1.0:  # an intermediate point: a checked running gait, converged as far as a predictor needs
-                try:
-                    kw: Dict[str, Any] = {} if matrix is None else {"matrix": matrix}  # the last point's Newton matrix
-                    w_new, r, status, it = backend.solve(guess, p_try, v_try, check=True,
-                                                         tolerance=INTERMEDIATE_TOLERANCE, **kw)
-                except (NonConvergenceError, InvalidGaitError):  # stalled or not running: the full solve decides
-                    if not backend.quick_intermediate:
-                        raise  # the backend's solve was the full one already
-                    w_new, r, status, it = backend.solve(guess, p_try, v_try, check=True)
-                matrix = backend.last_matrix
-            else:
-                w_new, r, status, it = backend.solve(guess, p_try, v_try, check=False)
+            w_new, r, status, it, matrix = _step(backend, guess, p_try, v_try, lam_try < 1.0, matrix)
             if w_prev is not None and _jump(w_new, guess, w) > 1.0:
                 raise NonConvergenceError("continuation step jumped to another branch")
             if w_new[3] <= 0:
                 raise NonConvergenceError("stance time became non-positive")
         except GaitNotFoundError as err:
-            last_err = err
             if err.best_residual == err.best_residual:
                 best = err.best_residual if best != best else min(best, err.best_residual)
             h /= 2.0
             if h < opts.min_continuation_step:
-                here, v_here = _from_path(model, s0 + lam * (s1 - s0))
-                moving = [
-                    f"{name}={val:.6g}"
-                    for name, val, a, b in zip((*model.parameter_names, "speed"), [*here, v_here], s0, s1)
-                    if a != b
-                ]
-                raise NonConvergenceError(
-                    f"the gait family could not be followed past {', '.join(moving)} "
-                    f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family); "
-                    f"last error: {last_err}; start closer to the target with initial_guess",
-                    tried=f"{steps} continuation steps with {backend.label}",
-                    best_residual=best,
-                ) from None
+                raise _fold(backend, s0, s1, lam, err, steps, best) from None
             continue
         steps += 1
         total_it = None if it is None or total_it is None else total_it + int(it)
         lam_prev, w_prev, lam, w = lam, w, lam_try, w_new
         h = min(h * 1.5, h_max)
     return w, r, status, total_it, steps
+
+
+def _step(backend: "GaitBackend", guess: np.ndarray, p: np.ndarray, speed: float, intermediate: bool, matrix):
+    """One point of a walk: (w, residual, status, iterations, the Newton matrix it leaves for the next).
+
+    An intermediate point is a checked running gait, converged as far as a predictor needs
+    (:data:`INTERMEDIATE_TOLERANCE`, from the last point's Newton matrix); the target is solved in full.
+    """
+    if not intermediate:
+        return (*backend.solve(guess, p, speed, check=False), matrix)
+    try:
+        kw: Dict[str, Any] = {} if matrix is None else {"matrix": matrix}
+        w, r, status, it = backend.solve(guess, p, speed, check=True, tolerance=INTERMEDIATE_TOLERANCE, **kw)
+    except (NonConvergenceError, InvalidGaitError):  # stalled or not running: the full solve decides
+        if not backend.quick_intermediate:
+            raise  # the backend's solve was the full one already
+        w, r, status, it = backend.solve(guess, p, speed, check=True)
+    return w, r, status, it, backend.last_matrix
+
+
+def _fold(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, lam: float, last: GaitNotFoundError,
+          steps: int, best: float) -> NonConvergenceError:
+    """The failure of a walk whose step fell below ``min_continuation_step`` at ``lam`` (a fold or the end of
+    the family), naming the moving parameters there and the last step's failure."""
+    model = backend.equations.model
+    here, v_here = _from_path(model, s0 + lam * (s1 - s0))
+    moving = [f"{name}={val:.6g}"
+              for name, val, a, b in zip((*model.parameter_names, "speed"), [*here, v_here], s0, s1) if a != b]
+    return NonConvergenceError(
+        f"the gait family could not be followed past {', '.join(moving)} "
+        f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family)",
+        last_error=last, remedy=Remedy("closer_start"),
+        tried=f"{steps} continuation steps with {backend.label}", best_residual=best)
 
 
 def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,

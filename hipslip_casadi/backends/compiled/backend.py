@@ -20,7 +20,7 @@ from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
-from ...exceptions import ResidualToleranceError
+from ...exceptions import Remedy, ResidualToleranceError
 from ...gait import (
     GaitEquations,
     GaitResult,
@@ -167,7 +167,8 @@ class CompiledBackend:
         ------
         InvalidGaitError, ResidualToleranceError, ResidualNaNError
             The CVODES re-simulation rejects the candidate (as :func:`~hipslip_casadi.gait.check_model_rules`);
-            a ResidualToleranceError's message then suggests the CVODES backend or more ``FastOptions.steps``.
+            a ResidualToleranceError then has the remedy ``"finer_steps"`` (the CVODES backend or more
+            ``FastOptions.steps``).
         """
         check = self._step_doubling_check(params, speed, w, out)
         if check is not None:
@@ -179,10 +180,8 @@ class CompiledBackend:
                                      model_tolerance=o.model_tolerance, liftoff_tolerance=o.liftoff_tolerance,
                                      stride=out)
         except ResidualToleranceError as err:
-            raise ResidualToleranceError(
-                f"{err.args[0]}; the {o.steps}-step compiled stance is too coarse for these parameters: "
-                "use the CVODES backend (solve_gait) or more FastOptions.steps",
-                tried=err.tried, best_residual=err.best_residual) from None
+            raise err.in_context(suffix=f"; the {o.steps}-step compiled stance is too coarse for these parameters",
+                                 remedy=Remedy("finer_steps", "FastOptions.steps", o.steps)) from None
 
     def _step_doubling_check(self, params, speed, w, out):
         """The model check by step doubling in compiled code (see :func:`verify_gait_fast`); None if not conclusive."""

@@ -23,7 +23,7 @@ from typing import Any, Tuple
 
 import numpy as np
 
-from ...exceptions import NonConvergenceError, ResidualNaNError
+from ...exceptions import NonConvergenceError, Remedy, ResidualNaNError
 from .options import FastOptions
 
 __all__ = ["newton"]
@@ -90,8 +90,5 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
         if rmax <= options.newton_tolerance:
             return w, r, "converged", it
         _, dw = funcs.newton_step(w, p, speed)  # its residual is r, bit for bit
-    raise NonConvergenceError(
-        f"Newton did not converge in {options.max_iter} iterations; raise FastOptions.max_iter or give a "
-        "closer initial_guess",
-        best_residual=best,
-    )
+    raise NonConvergenceError(f"Newton did not converge in {options.max_iter} iterations", best_residual=best,
+                              remedy=Remedy("raise_max_iter", "FastOptions.max_iter", options.max_iter))
