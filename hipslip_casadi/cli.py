@@ -1,8 +1,8 @@
 """The ``hipslip`` command line.
 
 One exit-code rule for every command (:func:`exit_status` is the only
-error-to-exit-code mapping; :data:`EXIT_CODES` holds the table that the README
-and the documentation show):
+error-to-exit-code mapping, by the error's type; :data:`EXIT_CODES` holds the table
+that the README and the documentation show):
 
 ====  =====================================================================
 0     complete: every result verified, every file written (``check``: nothing moved)
@@ -16,6 +16,10 @@ and the documentation show):
 141   the reader closed standard output (``hipslip solve --json | head -c 300``):
       the command stops quietly, as a program killed by SIGPIPE would
 ====  =====================================================================
+
+A failed solve's one line is composed from the error's fields (:func:`cli_message`:
+its summary, last error, remedy, what was tried, the best residual) in the command
+line's words (:data:`REMEDY_WORDS`), never by reading or rewriting its Python message.
 
 What the package reports (continuation progress, cache rebuilds, progress lines
 of studies and sweeps) goes through the ``hipslip_casadi`` logger to stderr:

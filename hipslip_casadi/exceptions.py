@@ -6,7 +6,7 @@ so callers can catch either the package's own error or the built-in one
 """
 
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Dict, Literal, Optional
 
 __all__ = [
     "Remedy",
@@ -82,7 +82,7 @@ class Remedy:
 
 
 #: The Python caller's words for each :data:`RemedyKind` (``{option}`` is :attr:`Remedy.option`).
-PYTHON_REMEDIES = {
+PYTHON_REMEDIES: Dict[RemedyKind, str] = {
     "closer_start": "start closer to the target with initial_guess",
     "raise_max_iter": "raise {option} or give a closer initial_guess",
     "other_method": "give a closer initial_guess or another method",

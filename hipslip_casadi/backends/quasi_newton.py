@@ -30,7 +30,7 @@ POOR_PROGRESS = 0.5
 MIN_STEP = 1e-3
 #: A line search that fails with the best residual within this factor of ``residual_tolerance`` has met
 #: the integrator's noise: the best iterate is returned for the caller's verification (and, on CVODES,
-#: its polish with a tighter integrator) instead of a failure. Measured: the direct solve from a compiled
+#: its polish with a tighter integrator) instead of a failure. For example, the direct solve from a compiled
 #: gait at 41.27 kg, 1.466 g0, K_rel 15, c 35,566 Ns/m^2, 3.9 m/s stops at 2.8e-9 (tolerance 1e-9), a
 #: last-bit-dependent case that failed the property test in some processes; polished it verifies.
 NOISE_FACTOR = 10.0

@@ -1,6 +1,6 @@
 """From a known gait to the requested one: natural-parameter continuation, shared by every backend.
 
-A direct solve from a far start can land on another gait branch (measured:
+A direct solve from a far start can land on another gait branch (for example,
 from the nominal guess at 100/75 Newton finds a gait of 146 N m instead of the
 family's). The solvers therefore walk from a start -- the model's reference
 gait, or a neighbouring :class:`GaitResult` -- to the target along a straight
@@ -19,12 +19,10 @@ within ``continuation_step``: no intermediate point is checked either way) that
 step must also pass the jump rule against the tangent prediction, or it is taken
 again from the start itself, as before. A target farther away is walked to;
 its intermediate points are solved to :data:`INTERMEDIATE_TOLERANCE` only (they
-are the predictors' bases and the running-gait checks' points). Measured: a
-solve straight to a farther target, even with the walk's points checked on the
-cubic Hermite interpolant of the two ends (a Jacobian and two residuals a point),
-cost as much as the walk on the 40 warm-started Teunissen gaits, and an
-unchecked one reached 20 points of the 10,000-point sweep beyond a vanishing
-flight phase that the walk stops at.
+are the predictors' bases and the running-gait checks' points). It is not solved
+straight: unchecked, such a solve can cross a vanishing flight phase that the walk
+stops at, and checking its path (on the cubic Hermite interpolant of its two ends)
+costs as much as the walk.
 
 The backend (see :mod:`hipslip_casadi.backends`) supplies ``solve(w0, p, speed,
 check)``: one rootfinder or Newton solve of the gait equations, and
