@@ -202,6 +202,8 @@ def cli_message(err: BaseException) -> str:
 
 def _gait_failure(err: GaitNotFoundError, within: Optional[str] = None) -> str:
     """``err`` in command-line words; ``within``: the advice of the failure it is the last error of."""
+    if "summary" not in vars(err):  # made without GaitNotFoundError.__init__ (a backend's own error): as it is
+        return str(err)
     advice = REMEDY_WORDS[err.remedy.kind] if err.remedy is not None else ""
     parts = [err.summary]
     if err.last_error is not None:

@@ -102,6 +102,14 @@ def test_in_context_keeps_the_type_and_fields():
     assert cli_message(case) == f"case 'a': stride 3: the body fell; {CLOSER}; tried: 3 strides; best residual 0.5"
 
 
+def test_an_error_made_without_its_fields_is_given_as_it_is():
+    class OwnError(GaitNotFoundError):  # a backend's own error that does not call GaitNotFoundError.__init__
+        def __init__(self, message):
+            RuntimeError.__init__(self, message)
+
+    assert exit_status(OwnError("no gait here")) == (1, "hipslip: no gait found: no gait here")
+
+
 # ---------------------------------------------------------------- each remedy kind from its raise site
 
 
