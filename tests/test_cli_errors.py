@@ -113,6 +113,12 @@ def test_an_error_made_without_its_fields_is_given_as_it_is():
 # ---------------------------------------------------------------- each remedy kind from its raise site
 
 
+def _continuation_out_of_solves():
+    from hipslip_casadi import SolverOptions, solve_gait
+
+    solve_gait(Parameters(), speed=4.0, options=SolverOptions(max_continuation_steps=1))
+
+
 def _broyden_out_of_iterations():
     from hipslip_casadi.backends.quasi_newton import broyden_newton
 
@@ -120,6 +126,21 @@ def _broyden_out_of_iterations():
         return {"residual": w**2 + 1.0, **({"jacobian": np.diag(2 * w)} if jacobian else {})}
 
     broyden_newton(evaluate, np.ones(4), tolerance=1e-12, residual_tolerance=1e-9, max_iter=3)
+
+
+def _kinsol_out_of_iterations():
+    from hipslip_casadi.backends.cvodes import CvodesBackend
+
+    class Rootfinder:  # KINSOL's answer when it stops without success and without raising
+        def __call__(self, w0, pv):
+            return w0
+
+        def stats(self):
+            return {"success": False, "return_status": "KIN_MAXITER_REACHED", "iter_count": 10}
+
+    fake = types.SimpleNamespace(rootfinder=Rootfinder(), options=types.SimpleNamespace(max_iter=10))
+    fake._more_iterations = lambda: CvodesBackend._more_iterations(fake)
+    CvodesBackend._solve_kinsol(fake, np.array([200.0, 3.0, -0.6, 0.2]), np.zeros(1), 3.0, check=False)
 
 
 def _compiled_newton_out_of_iterations():
@@ -162,8 +183,13 @@ def _compiled_stance_too_coarse(monkeypatch):
 
 
 @pytest.mark.parametrize("provoke, kind, python, line", [
+    (_continuation_out_of_solves, "closer_start", "start closer to the target with initial_guess",
+     "the continuation to the target needed more than max_continuation_steps = 1 solves (34.8% of the way); "
+     f"{CLOSER}; tried: 1 continuation steps with newton"),
     (_broyden_out_of_iterations, "raise_max_iter", "raise SolverOptions.max_iter or give a closer initial_guess",
      f"Newton's method did not converge in 3 iterations; {CLOSER}; best residual 1"),
+    (_kinsol_out_of_iterations, "raise_max_iter", "raise SolverOptions.max_iter or give a closer initial_guess",
+     f"the kinsol rootfinder did not converge (status KIN_MAXITER_REACHED); {CLOSER}"),
     (_compiled_newton_out_of_iterations, "raise_max_iter", "raise FastOptions.max_iter or give a closer initial_guess",
      f"Newton did not converge in 1 iterations; {CLOSER}; best residual 1.25"),
     (_ipopt_not_solved, "other_method", "give a closer initial_guess or another method",
@@ -172,7 +198,7 @@ def _compiled_stance_too_coarse(monkeypatch):
     (_compiled_stance_too_coarse, "finer_steps", "use the CVODES backend (solve_gait) or more FastOptions.steps",
      "the re-simulated stride is 2e-08 m/s from periodic; the 40-step compiled stance is too coarse for these "
      "parameters; use --backend cvodes or more --steps; tried: CVODES; best residual 2e-08"),
-], ids=["cvodes-newton", "compiled-newton", "ipopt", "compiled-steps"])
+], ids=["continuation", "cvodes-newton", "cvodes-kinsol", "compiled-newton", "ipopt", "compiled-steps"])
 def test_each_remedy_from_its_raise_site_through_the_command_line(capfd, monkeypatch, provoke, kind, python, line):
     with pytest.raises(GaitNotFoundError) as info:
         provoke(monkeypatch) if provoke is _compiled_stance_too_coarse else provoke()
