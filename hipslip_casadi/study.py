@@ -102,9 +102,7 @@ def solve_cases(cases: Sequence[Case], *, options: Optional[SolverOptions] = Non
             gait = solve_gait(case.params, case.speed, initial_guess=guess, options=options, model=model)
         except GaitNotFoundError as err:
             check_interrupted(str(err))  # an interrupt is never recorded as a failed case: the study stops
-            failed = GaitNotFoundError.__new__(type(err))
-            GaitNotFoundError.__init__(failed, f"case {case.key!r}: {err.args[0] if err.args else err}")
-            failed.tried, failed.best_residual = err.tried, err.best_residual
+            failed = err.in_context(f"case {case.key!r}: ")  # same type and fields: readers word it from them
             if failures == "raise":
                 raise failed from None
             gait = failed

@@ -219,3 +219,24 @@ def test_the_iteration_limit_is_a_field():
     with pytest.raises(NonConvergenceError) as info:
         _broyden_out_of_iterations()
     assert info.value.remedy == Remedy("raise_max_iter", "SolverOptions.max_iter", 3)
+
+
+def test_a_study_case_failure_keeps_type_and_fields(monkeypatch):
+    """study.solve_cases names the failed case without folding the message into new text: the CLI line is
+    worded from the fields (no Python words, tried and the best residual once)."""
+    import hipslip_casadi.study as study
+
+    def fail(*args, **kwargs):
+        raise NonConvergenceError("the kinsol rootfinder did not converge", tried="kinsol", best_residual=2e-3,
+                                  remedy=Remedy("closer_start"))
+
+    monkeypatch.setattr(study, "solve_gait", fail)
+    with pytest.raises(NonConvergenceError) as info:
+        study.solve_cases([study.Case("a", Parameters())])
+    err = info.value
+    assert err.summary == "case 'a': the kinsol rootfinder did not converge" and err.remedy.kind == "closer_start"
+    line = cli_message(err)
+    assert line == f"case 'a': the kinsol rootfinder did not converge; {CLOSER}; tried: kinsol; best residual 0.002"
+    assert "initial_guess" not in line and line.count("tried:") == 1
+    recorded = study.solve_cases([study.Case("a", Parameters())], failures="record")["a"]
+    assert type(recorded) is NonConvergenceError and cli_message(recorded) == line

@@ -161,8 +161,7 @@ def _finish(fit: LevenbergMarquardt, optimum: Optimum, *, start: Dict[str, float
         check = predictor.solve(vals, None)  # the optimum by a path of its own: no gait of the fit is reused
     except GaitNotFoundError as err:
         raise CalibrationError(f"the optimum could not be re-solved (condition {err.condition or '?'}: "
-                               f"{err.args[0] if err.args else err})", tried=tried, best_chi_square=chi2,
-                               best_values=vals) from None
+                               f"{err.summary})", tried=tried, best_chi_square=chi2, best_values=vals) from None
     pred_check, J_check = predictor.predict(check, vals, fit.free, True)
     assert J_check is not None  # asked for above
     diff = float(np.max(np.abs(pred_check - pred)))

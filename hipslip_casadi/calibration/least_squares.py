@@ -227,7 +227,7 @@ class LevenbergMarquardt:
         return TargetOutOfReachError(
             f"the fit runs into the end of the gait family: condition {err.condition or '?'} has no "
             f"periodic gait a step of {step:.2g} further towards a lower chi-square (at "
-            f"{describe_values(self.values(u_new))}: {err.args[0] if err.args else err}); the best fit within "
+            f"{describe_values(self.values(u_new))}: {err.summary}); the best fit within "
             "reach is on that edge", tried=self.tried(u0, it), best_chi_square=chi2, best_values=self.values(u))
 
     def run(self, u0: np.ndarray, *, gaits: Optional[Mapping[str, GaitResult]] = None, max_iterations: int,
@@ -275,8 +275,8 @@ class LevenbergMarquardt:
         try:
             solved, pred, J, r, Ju = self.point(u, gaits, True)
         except GaitNotFoundError as err:
-            raise CalibrationError(f"no gait at the start (condition {err.condition or '?'}: "
-                                   f"{err.args[0] if err.args else err})", tried=self.tried(u0, 0)) from None
+            raise CalibrationError(f"no gait at the start (condition {err.condition or '?'}: {err.summary})",
+                                   tried=self.tried(u0, 0)) from None
         assert J is not None and Ju is not None  # asked for
         return _State(u, solved, pred, J, r, Ju, f=0.5 * float(r @ r), g=Ju.T @ r, S=np.zeros((len(u), len(u))))
 
