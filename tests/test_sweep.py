@@ -20,6 +20,7 @@ import pytest
 from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, ParameterError, get_stride_map
 from hipslip_casadi.cli import main
 from hipslip_casadi.commands.sweep import progress_bar
+from hipslip_casadi.presentation import sweep_figures
 from hipslip_casadi.sweep import (
     Axis,
     SweepSpec,
@@ -57,7 +58,7 @@ def _csv(path):
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory):
     out = tmp_path_factory.mktemp("serial")
-    return run_sweep(_spec(SMALL), out, command="test serial"), out
+    return run_sweep(_spec(SMALL), out, command="test serial", figures=sweep_figures), out
 
 
 # --------------------------------------------------------------------------- the grid
@@ -253,6 +254,22 @@ def test_outputs_and_provenance(serial):
     assert [a["name"] for a in s["spec"]["axes"]] == ["gravity", "relative_stiffness"]
     assert s["max_residual"] <= 1e-9
     assert (out / "percent_positive_work.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_figures_are_drawn_by_the_caller(serial, tmp_path):
+    """run_sweep writes the data; the figures are the presentation's, drawn with the result set when handed in
+    (as hipslip sweep does) or afterwards from the result, to the same bytes."""
+    res, out = serial
+    drawn = sweep_figures(res.spec, res.rows, res.reference, ("gravity", "relative_stiffness"))
+    assert set(drawn) == {"percent_positive_work.png", "max_multiplier.png"}
+    assert all(drawn[name] == (out / name).read_bytes() for name in drawn)
+    assert "![% positive work](percent_positive_work.png)" in (out / "report.md").read_text()
+    alone = run_sweep(_spec(("relative_stiffness=18,20",)), tmp_path / "alone")
+    assert {p.name for p in alone.written} == {"sweep.csv", "summary.json", "report.md"}
+    assert "![" not in (tmp_path / "alone" / "report.md").read_text()  # no link to a figure not drawn
+    lines = sweep_figures(alone.spec, alone.rows, alone.reference, None)  # one axis: line plots
+    assert sorted(lines) == ["max_multiplier.png", "percent_positive_work.png"]
+    assert all(png[:4] == b"\x89PNG" for png in lines.values())
 
 
 def test_two_workers_equal_serial(serial, tmp_path):

@@ -718,8 +718,7 @@ def test_interrupted_while_writing_leaves_no_debris_and_resumes(tmp_path, monkey
     res = run_sweep(_spec(TINY_GRID), out)
     assert (res.resumed, res.computed) == (6, 0)
     assert os.listdir(parent) == ["sweep"]
-    assert sorted(os.listdir(out)) == ["max_multiplier.png", "percent_positive_work.png", "report.md",
-                                       "summary.json", "sweep.csv"]  # no journal, no probe, no .tmp
+    assert sorted(os.listdir(out)) == ["report.md", "summary.json", "sweep.csv"]  # no journal, no probe, no .tmp
 
 
 # --------------------------------------------------------------------------- exit codes (item 11)

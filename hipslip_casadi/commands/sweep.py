@@ -8,7 +8,8 @@ the reference point of ``percent_positive_work``. Writes, atomically and only
 when every point is done, ``sweep.csv`` (one row per point), ``summary.json``
 (schema ``"sweep"``: spec, reference point, provenance; ``--json`` prints it with
 the rows), ``report.md`` and the heatmaps ``percent_positive_work.png`` and
-``max_multiplier.png``. A non-empty ``--out`` is refused unless ``--force``, except a
+``max_multiplier.png`` (drawn by :func:`hipslip_casadi.presentation.sweep_figures`, handed to
+:func:`~hipslip_casadi.sweep.run_sweep` as its ``figures``). A non-empty ``--out`` is refused unless ``--force``, except a
 folder holding only the sweep's own unfinished journal, which it resumes.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 
 from ..exceptions import ParameterError
 from ..validation import check_count
@@ -203,6 +205,20 @@ def _journaled_points(out):
         return 0
 
 
+def _preload_figures() -> None:
+    try:
+        from ..presentation import figures  # noqa: F401
+    except Exception:  # pragma: no cover - _figures raises it where the sweep handles it
+        pass
+
+
+def _figures(spec, rows, ref_index, heatmap):
+    """The sweep's figures (:func:`hipslip_casadi.presentation.sweep_figures`), drawn with its result set."""
+    from ..presentation.figures import sweep_figures
+
+    return sweep_figures(spec, rows, ref_index, heatmap)
+
+
 def run(args):
     """Run ``hipslip sweep``; returns the exit code (see :data:`EPILOG`), raises ParameterError/GaitNotFoundError.
 
@@ -230,10 +246,12 @@ def run(args):
     spec, reference, heatmap = build_spec(args)
     check_new_output(args.out, force=args.force, resumable=KEPT_FOLDERS)
     bar = progress_bar(sys.stderr)
+    # the figures' modules (matplotlib) are imported while the points are solved, not after them
+    threading.Thread(target=_preload_figures, name="hipslip-sweep-figures", daemon=True).start()
     try:
         with handle_signals():
             result = run_sweep(spec, args.out, workers=int(workers), scheduler=args.scheduler, reference=reference,
-                               heatmap=heatmap, progress=bar, command=command_line(args))
+                               heatmap=heatmap, progress=bar, command=command_line(args), figures=_figures)
     except KeyboardInterrupt as err:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C: the CLI's line and code,
         n = _journaled_points(args.out)  # with what the sweep kept (cli.exit_status reads err.note)
         err.note = (f"{n} finished point{'s' if n != 1 else ''} kept in {journal_path(args.out)}: "

@@ -39,8 +39,9 @@ from .figures import (
     path_figure,
     percent_work_figure,
     speed_torque_figure,
+    sweep_figures,
 )
 from .style import *  # noqa: F401,F403 -- the style API, listed in style.__all__
 
 __all__ = ["percent_work_figure", "bifurcation_figure", "heatmap_figure", "line_figure", "path_figure",
-           "force_figure", "speed_torque_figure", *style.__all__]
+           "force_figure", "speed_torque_figure", "sweep_figures", *style.__all__]

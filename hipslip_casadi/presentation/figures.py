@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -55,6 +55,8 @@ __all__ = [
     "force_figure",
     "speed_torque_figure",
     "sweep_axis_label",
+    "sweep_figures",
+    "SWEEP_FIGURES",
     "PERCENT_WORK_YLABEL",
     "EXTRAPOLATION_LABEL",
     "HEATMAP_COLORMAPS",
@@ -392,6 +394,41 @@ def line_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], quantity: 
     ax.set_ylabel(QUANTITY_LABELS[quantity].replace(", open loop", ",\nopen loop"))
     ax.grid(True)
     return fig
+
+
+#: The figures of a sweep (:func:`sweep_figures`): file name -> the quantity drawn.
+SWEEP_FIGURES = {"percent_positive_work.png": "percent_positive_work", "max_multiplier.png": "max_multiplier"}
+
+
+def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_index: Sequence[int],
+                  heatmap: Optional[Tuple[str, str]]) -> Dict[str, bytes]:
+    """The figures of a sweep as PNG bytes by file name: what ``hipslip sweep`` writes beside its tables.
+
+    Heatmaps of % positive work and max |mu| over the ``heatmap`` axes (:func:`heatmap_figure`), or, for a
+    one-axis sweep, line plots (:func:`line_figure`); none for more axes without ``heatmap``. Pass it as
+    ``run_sweep(..., figures=sweep_figures)`` to write them with the sweep's result set, or call it on a
+    result: ``sweep_figures(res.spec, res.rows, res.reference, heatmap)``.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    rows : sequence of dict
+        Its CSV rows, every point (:attr:`SweepResult.rows <hipslip_casadi.sweep.SweepResult.rows>`).
+    ref_index : sequence of int
+        Per-axis index of the reference point.
+    heatmap : (str, str) or None
+        The heatmap's x and y axes (as :func:`hipslip_casadi.sweep.outputs.heatmap_axes` gives them); None
+        for a one-axis sweep.
+    """
+    from ..io import figure_png_bytes
+
+    if heatmap is not None:
+        return {name: figure_png_bytes(heatmap_figure(spec, rows, ref_index, heatmap[0], heatmap[1], q))
+                for name, q in SWEEP_FIGURES.items()}
+    if len(spec.axes) == 1:
+        return {name: figure_png_bytes(line_figure(spec, rows, q)) for name, q in SWEEP_FIGURES.items()}
+    return {}
 
 
 def grid_edges(values: Any) -> np.ndarray:

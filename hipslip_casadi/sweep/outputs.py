@@ -1,4 +1,9 @@
-"""The results of a sweep: tidy CSV rows, heatmaps (or line plots), ``summary.json`` and ``report.md``."""
+"""The results of a sweep: tidy CSV rows, ``summary.json`` and ``report.md``, with the figures its caller draws.
+
+The figures (heatmaps or line plots) are the presentation's
+(:func:`hipslip_casadi.presentation.sweep_figures`): :func:`render` takes them as a callable, so that this
+analysis imports nothing above it.
+"""
 
 from __future__ import annotations
 
@@ -125,20 +130,19 @@ def heatmap_axes(spec, heatmap):
 
 
 def preload_outputs() -> None:
-    """Import what :func:`render` imports (matplotlib through the figures), e.g. in a thread while the points are
-    solved; an error is left for :func:`render` to raise."""
+    """Import what :func:`render` imports, e.g. in a thread while the points are solved; an error is left for
+    :func:`render` to raise."""
     try:
         from .. import io  # noqa: F401
-        from ..presentation import figures  # noqa: F401
     except Exception:  # pragma: no cover - render raises it where it is handled
         pass
 
 
-def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
+def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=None):
     """The result set of a sweep, ``{file name: text or PNG bytes}``, rendered in memory (nothing written).
 
-    ``sweep.csv``, ``summary.json``, ``report.md`` and the figures ``percent_positive_work.png`` and
-    ``max_multiplier.png`` (heatmaps over ``hm``, or line plots for one axis).
+    ``sweep.csv``, ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report
+    shows them).
 
     Parameters
     ----------
@@ -156,9 +160,12 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
         Points taken from the journal and solved in this run (recorded in the summary).
     wall : float
         Wall time of the run (s), recorded in the summary.
+    figures : callable, optional
+        ``figures(spec, rows, ref_index, hm)`` returns ``{file name: PNG bytes}``, written with the rest
+        (:func:`hipslip_casadi.presentation.sweep_figures` draws those of ``hipslip sweep``); default None:
+        no figure. The analysis draws nothing itself: the drawing belongs to the presentation above it.
     """
-    from ..io import csv_text, figure_png_bytes, json_text
-    from ..presentation.figures import heatmap_figure, line_figure
+    from ..io import csv_text, json_text
 
     columns = [f"i_{n}" for n in spec.names] + csv_columns(spec)
     files = {"sweep.csv": csv_text(rows, columns)}
@@ -198,17 +205,17 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall):
         "provenance": prov,
     }
     files["summary.json"] = json_text(summary)
-    if hm is not None:
-        for q in ("percent_positive_work", "max_multiplier"):
-            files[f"{q}.png"] = figure_png_bytes(heatmap_figure(spec, rows, ref_index, hm[0], hm[1], q))
-    elif len(spec.axes) == 1:
-        for q in ("percent_positive_work", "max_multiplier"):
-            files[f"{q}.png"] = figure_png_bytes(line_figure(spec, rows, q))
-    files["report.md"] = _report(spec, summary, rows, hm)
+    drawn = dict(figures(spec, rows, ref_index, hm)) if figures is not None else {}
+    files.update(drawn)
+    files["report.md"] = _report(spec, summary, rows, drawn)
     return files
 
 
-def _report(spec, summary, rows, hm):
+#: How the report names a figure of the sweep (others by their file name).
+_FIGURE_TITLES = {"percent_positive_work.png": "% positive work", "max_multiplier.png": "max multiplier"}
+
+
+def _report(spec, summary, rows, figures):
     from ..provenance import provenance_markdown
 
     lines = [
@@ -252,7 +259,7 @@ def _report(spec, summary, rows, hm):
     if ok:
         lines += [f"* open-loop stable (max |mu| < 1): {sum(1 for r in ok if r['stable'])} of {len(ok)}; "
                   f"regulated stable: {sum(1 for r in ok if r['regulated_stable'])} of {len(ok)}", ""]
-    if hm is not None or len(spec.axes) == 1:
-        lines += ["![% positive work](percent_positive_work.png)", "", "![max multiplier](max_multiplier.png)", ""]
+    for name in figures:
+        lines += [f"![{_FIGURE_TITLES.get(name, name)}]({name})", ""]
     lines += ["Files: `sweep.csv` (one row per point), `summary.json` (spec, reference point, provenance).", ""]
     return "\n".join(lines)

@@ -125,7 +125,7 @@ class SweepResult:
 
 
 def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatmap=None, progress=None,
-              command=None, scheduler_timeout=None):
+              command=None, scheduler_timeout=None, figures=None):
     """Solve every point of a sweep (resuming its journal) and write the results to ``out_dir``.
 
     Parameters
@@ -156,6 +156,10 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         default :data:`hipslip_casadi.sweep.executors.SCHEDULER_TIMEOUT` (5 s). The
         cluster is connected to and checked before anything is written: an
         unreachable scheduler leaves no journal.
+    figures : callable, optional
+        ``figures(spec, rows, ref_index, heatmap_axes)`` returns ``{file name: PNG bytes}``, written with the
+        result set; ``figures=hipslip_casadi.presentation.sweep_figures`` draws the heatmaps (or line plots)
+        of ``hipslip sweep``. Default None: the data alone (the rows, summary and report).
 
     Returns
     -------
@@ -228,7 +232,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         ex.release()  # every point is done: the workers exit while the results are rendered
         rows = sweep_rows(spec, plan, records, ref_index, inputs)
         files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
-                       time.perf_counter() - t_start)
+                       time.perf_counter() - t_start, figures)
         written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
         remove_journal(journal.path)
     finally:
