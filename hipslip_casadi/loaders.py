@@ -142,7 +142,7 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
             kinds.append(f.kind)
     else:
         for col in header:
-            f = _field_of(col)
+            f = None if col in dynamic else _field_of(col)
             kinds.append("float?" if col in dynamic else (f.kind if f is not None else "str"))
     rows = []
     for n, cells in enumerate(body, start=2):
@@ -152,12 +152,17 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
     return rows
 
 
-def _field_of(key: str) -> Optional[_schema.Field]:
+def _field_of(key: str, *, studies: bool = True) -> Optional[_schema.Field]:
+    """The field of ``key`` in the vocabulary (a plain key or a pattern's), the studies' keys loaded when it is
+    not the package's own."""
     if key in _schema.VOCABULARY:
         return _schema.VOCABULARY[key]
     for f in _schema.VOCABULARY.values():
         if f.pattern is not None and f.pattern.match(key):
             return f
+    if studies:
+        _schema.load_study_schemas()
+        return _field_of(key, studies=False)
     return None
 
 
@@ -337,14 +342,14 @@ def load_study(folder: PathLike, name: Optional[str] = None) -> SavedStudy:
     except OSError as err:
         raise ParameterError(f"cannot read {str(folder)!r} ({err.strerror or type(err).__name__})") from None
     csvs = [f for f in files if f.endswith(".csv")]
-    studies = {n.split(":", 1)[1].split("/")[0] for n in _schema.SCHEMAS if n.startswith("study:")}
     if name is None:
-        matches = [s for s in sorted(studies) if csvs and all(f"study:{s}/{f}" in _schema.SCHEMAS for f in csvs)]
+        known = _schema.all_schemas()  # every study's tables (each study registers its own)
+        matches = [s for s in sorted(_schema.study_names()) if csvs and all(f"study:{s}/{f}" in known for f in csvs)]
         if len(matches) != 1:
             raise ParameterError(f"{str(folder)!r} holds the tables of no single study ({', '.join(csvs) or 'none'})")
         name = matches[0]
     else:
-        check_choice("study name", name, sorted(studies))
+        check_choice("study name", name, sorted(_schema.study_names()))
     tables = {f: read_table(folder / f, f"study:{name}/{f}") for f in csvs}
     report = (folder / "report.md").read_text(encoding="utf-8") if "report.md" in files else ""
     return SavedStudy(name, tables, report, files)

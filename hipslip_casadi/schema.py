@@ -10,8 +10,8 @@ states. The documentation's schema reference is generated from this module
 every CSV header against it (:func:`problems`), so the code, this registry and
 the docs cannot drift apart.
 
-Adding a group of keys (a new command or study) is one additive hunk at the
-end of this module::
+Adding a group of keys (a new command) is one additive hunk at the end of
+this module::
 
     define(                                   # new keys of the vocabulary (a key once, with its unit)
         Field("fit_error", "1", "float", "relative error of the fit"),
@@ -23,13 +23,30 @@ end of this module::
 
 :func:`use` takes a field of the vocabulary by key (``use("torque")``) or a
 :class:`Field` written in place; :func:`define` refuses a key that exists with
-another unit. A study table is named ``"study:NAME/FILE.csv"``.
+another unit.
+
+A study registers its own tables, in its own module, when it is imported: it
+defines the keys it alone uses and names each table's columns with
+:func:`study_table` (schema ``"study:NAME/FILE.csv"``)::
+
+    define(Field("paper_torque", "N m", "float", "The paper's Table 2 torque."))
+    COLUMNS = ["condition", "setting", "torque", "paper_torque"]
+    study_table("teunissen2007", "table2.csv", "Table 2 beside the paper's torques.", *COLUMNS)
+
+This module finds a study's tables without importing the studies: a lookup of
+``"study:NAME/..."`` (:func:`schema`, :func:`problems`) that is not registered
+yet imports the study named ``NAME`` through the registry ``hipslip study``
+runs (the package :data:`STUDY_PACKAGE`, by name: ``STUDIES`` and
+``load(name)``), and :func:`all_schemas` (the docs' reference, the loaders of
+a study folder) imports every study of it. A study defined elsewhere (another
+package, a test) is found once imported, as its tables are registered then.
 
 This module imports only :mod:`.parameters` (it sits at the bottom of the layers).
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import re
 from dataclasses import dataclass, replace
@@ -40,7 +57,8 @@ from .parameters import Parameters
 __all__ = [
     "Field", "Schema", "VOCABULARY", "SCHEMAS", "define", "register", "use", "schema", "problems",
     "check", "markdown", "parameters_record", "parameters_from_record", "describe_value",
-    "finite_number", "multiplier_record", "KINDS",
+    "finite_number", "multiplier_record", "KINDS", "STUDY_PACKAGE", "study_table", "study_names",
+    "load_study_schemas", "all_schemas",
 ]
 
 #: Value kinds of a field: a JSON type (``?``: or null). ``"list"`` holds numbers or pairs of numbers,
@@ -196,11 +214,106 @@ def register(s: Schema) -> Schema:
 
 
 def schema(name: str) -> Schema:
-    """The registered schema ``name`` (KeyError naming the known ones)."""
+    """The registered schema ``name`` (KeyError naming the known ones).
+
+    A study's table (``"study:NAME/FILE.csv"``) not registered yet is looked for in the study ``NAME``
+    (:func:`load_study_schemas`).
+    """
+    if name not in SCHEMAS and name.startswith("study:"):
+        load_study_schemas(_study_of(name))
     try:
         return SCHEMAS[name]
     except KeyError:
         raise KeyError(f"no output schema {name!r}; known: {', '.join(SCHEMAS)}") from None
+
+
+# --------------------------------------------------------------------------- the studies' tables
+
+#: The package of the studies that ``hipslip study NAME`` runs: its ``STUDIES`` (name -> module) and
+#: ``load(name)`` (the module, imported). Imported by name when a study's table is looked up, never by an
+#: import of this module: the studies sit above every analysis and plug their tables in from there.
+STUDY_PACKAGE = "hipslip_studies"
+_STUDY_WHERE = "hipslip study {name}: results/{name}/{file}"
+
+
+def _study_of(name: str) -> str:
+    return name.split(":", 1)[1].split("/", 1)[0]
+
+
+def _study_registry() -> Any:
+    """The module :data:`STUDY_PACKAGE`, or None when it is not installed."""
+    try:
+        return importlib.import_module(STUDY_PACKAGE)
+    except ModuleNotFoundError as err:
+        if err.name != STUDY_PACKAGE:  # the package is there, but something it imports is not
+            raise
+        return None
+
+
+def study_names() -> Tuple[str, ...]:
+    """The studies: those of the registry ``hipslip study`` runs (:data:`STUDY_PACKAGE`), in its order, then
+    any other whose tables are registered (a study of another package or a test, once imported)."""
+    registry = _study_registry()
+    names = list(registry.STUDIES) if registry is not None else []
+    return tuple(names + sorted({_study_of(n) for n in SCHEMAS if n.startswith("study:")} - set(names)))
+
+
+def load_study_schemas(study: Optional[str] = None) -> None:
+    """Import study ``study`` (default: every study of the registry) so that its tables are registered.
+
+    Parameters
+    ----------
+    study : str, optional
+        A study's name as ``hipslip study`` takes it; a name the registry does not know is left alone (a study
+        registered from elsewhere, or none: :func:`schema` then names the known schemas).
+    """
+    registry = _study_registry()
+    if registry is None:
+        return
+    for name in (registry.STUDIES if study is None else (study,)):
+        if name in registry.STUDIES:
+            registry.load(name)
+
+
+def study_table(study: str, file: str, description: str, *columns: Union[str, Field],
+                fields: Sequence[Field] = ()) -> Schema:
+    """Register the CSV table ``file`` of study ``study`` (schema ``"study:STUDY/FILE"``); returns its schema.
+
+    Parameters
+    ----------
+    study : str
+        The study's name, as ``hipslip study`` takes it.
+    file : str
+        The table's file name in the study's folder (``results/STUDY/FILE``).
+    description : str
+        One sentence for the docs.
+    *columns : str or Field
+        The columns in the order written: keys of the vocabulary (a column such as ``multiplier_1_re``
+        takes the pattern field ``multiplier_{i}_re`` that matches it), or fields written in place.
+    fields : sequence of Field
+        Fields written in place for some of the columns, by key (another kind or description than the
+        vocabulary's, e.g. a value that may be empty here).
+    """
+    given = {f.key: f for f in fields}
+    items: List[Union[str, Field]] = []
+    for c in columns:
+        if isinstance(c, Field) or c in given or c in VOCABULARY:
+            items.append(given.get(c, c) if isinstance(c, str) else c)
+            continue
+        pattern = next((f for f in VOCABULARY.values() if f.pattern is not None and f.pattern.match(c)), None)
+        items.append(pattern.key if pattern is not None else c)  # an unknown key: use() says so
+    return register(Schema(f"study:{study}/{file}", _STUDY_WHERE.format(name=study, file=file), description,
+                           use(*items), table=True))
+
+
+def all_schemas() -> Dict[str, Schema]:
+    """Every schema by name, the studies' tables loaded (:func:`load_study_schemas`): the package's own objects
+    in the order registered, then each study's tables, study by study (:func:`study_names`)."""
+    load_study_schemas()
+    order = {name: i for i, name in enumerate(study_names())}
+    own = [n for n in SCHEMAS if not n.startswith("study:")]
+    studies = sorted((n for n in SCHEMAS if n.startswith("study:")), key=lambda n: order[_study_of(n)])
+    return {n: SCHEMAS[n] for n in own + studies}
 
 
 # --------------------------------------------------------------------------- checking
@@ -287,7 +400,8 @@ def problems(name: str, obj: Union[Dict[str, Any], Sequence[str]], where: str = 
     for k in keys:
         f = s.field(k, dynamic)
         if f is None:
-            out.append(f"{at}: key {k!r} is not in the schema (add it to hipslip_casadi/schema.py)")
+            home = "the study's study_table()" if name.startswith("study:") else "hipslip_casadi/schema.py"
+            out.append(f"{at}: key {k!r} is not in the schema (add it to {home})")
             continue
         if not isinstance(obj, dict):
             continue
@@ -324,9 +438,10 @@ def _cell(text: str) -> str:
 
 
 def markdown() -> str:
-    """The schema reference (MyST Markdown): every schema with its keys, units and descriptions."""
+    """The schema reference (MyST Markdown): every schema (:func:`all_schemas`) with its keys, units and
+    descriptions."""
     lines = []
-    for s in SCHEMAS.values():
+    for s in all_schemas().values():
         lines += [f"### `{s.name}`", "", f"*{'CSV table' if s.table else 'JSON object'}*: {_cell(s.where)}. "
                   f"{s.description}", "", "| key | unit | kind | description |", "| --- | --- | --- | --- |"]
         for f in s.fields:
@@ -817,211 +932,15 @@ register(Schema(
     "check", "hipslip check --json", "The result of re-solving stored gaits.",
     use("kind", "ok", "updated", "gaits", "provenance")))
 
-# --------------------------------------------------------------------------- the studies' tables
+# --------------------------------------------------------------------------- hipslip calibrate
+# ("%" of a percentage is % of the 100/100 condition; a difference of two such percentages is in percentage
+# points, also "%")
 
 define(
     F("condition", "", "str", "Teunissen et al. (2007) condition, '% body mass / % body weight' (e.g. 100/25)."),
-    F("setting", "", "str", "Stiffness setting: k=10kN/m, k=15kN/m, Krel=20 or Krel=25."),
-    F("paper_torque", "N m", "float", "The paper's Table 2 torque."),
-    F("torque_deviation_percent", "%", "float", "100 (torque - paper_torque) / paper_torque."),
-    F("paper_percent_positive_work", "%", "float", "The paper's % positive mechanical work (Table 2)."),
-    F("percent_work_deviation", "%", "float", "percent_positive_work - paper_percent_positive_work (points)."),
-    F("experimental_metabolic_mean", "%", "float", "Teunissen et al.'s metabolic cost, % of 100/100, mean."),
-    F("experimental_metabolic_sem", "%", "float", "Its standard error of the mean (s.e.m., n = 10 runners)."),
-    F("torque_at_20000", "N m", "float", "Torque at the study's damping 20,000 Ns/m^2."),
-    F("max_multiplier_at_20000", "1", "float", "Open-loop max |multiplier| at 20,000 Ns/m^2."),
-    F("lowest_stable_damping_open_loop", "Ns/m^2", "float?", "Lowest damping at which the gait is open-loop "
-                                                             "stable."),
-    F("open_loop_limited_by", "", "str", "What ends stability there (multiplier through +1 or -1, or the gait "
-                                         "ceasing to exist)."),
-    F("lowest_stable_damping_regulated", "Ns/m^2", "float?", "Lowest damping at which the regulated gait is "
-                                                             "stable."),
-    F("regulated_limited_by", "", "str", "What ends regulated stability there."),
-    F("lowest_damping_with_gait", "Ns/m^2", "float?", "Lowest damping at which the gait exists."),
-    F("retraction_rate_deg_per_s", "deg/s", "float", "Swing-leg retraction rate."),
-    F("positive_work_change_percent", "%", "float", "100 (positive_work / positive_work without retraction - 1)."),
-    F("no_gait", "", "str", "Why the case has no gait (empty when it has one)."),
-    F("nominal", "", "bool", "The row is the nominal case (100/100, k=10kN/m)."),
-    F("output", "", "str", "The output differentiated."),
-    F("output_unit", "", "str", "Its unit."),
-    F("output_value", "", "float", "Its value, in output_unit."),
-    F("parameter_unit", "", "str", "Unit of the parameter."),
-    F("derivative", "", "float", "d output / d parameter (output_unit per parameter_unit)."),
-    F("elasticity", "1", "float?", "d ln output / d ln parameter (null where not defined)."),
-    F("defined", "", "bool", "The elasticity is defined (output and parameter non-zero)."),
-    F("manipulation", "", "str", "The paper's manipulation (reduced body weight, added mass, ...)."),
-    F("direction", "", "str", "The parameter direction of the manipulation."),
-    F("elasticity_at_100", "1", "float", "Elasticity at the 100/100 condition."),
-    F("linear_fit_elasticity_at_100", "1", "float", "Elasticity of a linear fit through the conditions."),
-    F("elasticity_far_end", "1", "float", "Elasticity at the far end of the manipulation."),
-    F("far_condition", "", "str", "The far-end condition."),
-    F("experimental_elasticity_at_100", "1", "float?", "The same from the experimental metabolic data."),
-    F("integrated_log_change", "1", "float", "ln change of positive work integrated from the elasticities."),
-    F("actual_log_change", "1", "float", "ln change of positive work from the solved gaits."),
-    F("percent_work_far_end", "%", "float", "% positive work at the far end."),
-    F("percent_work_far_end_from_elasticities", "%", "float", "The same from the integrated elasticities."),
-    F("variant", "", "str", "Name of the damping variant."),
-    F("failure", "", "str", "Why the case has no gait (empty when it has one)."),
-    F("constant_positive_work", "J", "float", "Positive work of the constant-torque gait."),
-    F("optimal_positive_work", "J", "float", "Positive work of the optimal profile (re-simulated)."),
-    F("optimal_nlp_positive_work", "J", "float?", "The NLP's positive work."),
-    F("work_saving_percent", "%", "float", "100 (1 - optimal / constant positive work)."),
-    F("percent_positive_work_constant", "%", "float", "% positive work of 100/100, constant torque."),
-    F("percent_positive_work_optimal", "%", "float", "% positive work of 100/100, optimal torque."),
-    F("optimal_peak_torque", "N m", "float", "Largest torque of the optimal profile."),
-    F("optimal_min_torque", "N m", "float", "Smallest torque of the optimal profile."),
-    F("optimal_bound_active_fraction", "1", "float", "Share of the intervals at the torque bound."),
-    F("optimal_late_burst", "", "bool", "The profile reaches half the bound in the second half of stance."),
-    F("constant_stance_time", "s", "float", "Stance time, constant torque."),
-    F("optimal_stance_time", "s", "float", "Stance time, optimal torque."),
-    F("constant_flight_time", "s", "float", "Flight time, constant torque."),
-    F("optimal_flight_time", "s", "float", "Flight time, optimal torque."),
-    F("constant_max_multiplier", "1", "float", "Open-loop max |multiplier|, constant torque."),
-    F("constant_stable", "", "bool", "Open-loop stable, constant torque."),
-    F("constant_regulated_max_multiplier", "1", "float", "Regulated max |multiplier|, constant torque."),
-    F("constant_regulated_stable", "", "bool", "Regulated stable, constant torque."),
-    F("optimal_touchdown_vx", "m/s", "float", "Touchdown vx of the optimum."),
-    F("optimal_touchdown_vy", "m/s", "float", "Touchdown vy of the optimum."),
-    F("optimal_damper_dissipation", "J", "float", "Damper dissipation of the optimum."),
-    F("optimal_spring_energy_at_liftoff", "J", "float", "Spring energy at liftoff of the optimum."),
-    F("optimal_negative_work", "J", "float", "Negative torque work of the optimum."),
-    F("ipopt_status", "", "str", "IPOPT's return status."),
-    F("ipopt_iterations", "", "int", "IPOPT iterations."),
-    F("change_from_previous", "J", "float?", "positive_work minus that of the previous mesh."),
-    F("observed_order", "1", "float?", "Observed order of convergence of the last three meshes."),
-    F("richardson_limit", "J", "float?", "Richardson-extrapolated limit of positive_work."),
-    F("error_to_limit_percent", "%", "float", "100 (positive_work - limit) / limit."),
-    F("bound_active_fraction", "1", "float", "Share of the intervals at the torque bound."),
-)
-
-_STUDY = "hipslip study {name}: results/{name}/{file}"
-
-
-def _study_table(study: str, file: str, description: str, *keys: str) -> None:
-    register(Schema(f"study:{study}/{file}", _STUDY.format(name=study, file=file), description, use(*keys),
-                    table=True))
-
-
-_study_table("teunissen2007", "table2.csv", "Table 2: the 40 gaits beside the paper's torques and % work.",
-             "condition", "setting", "mass_factor", "gravity_factor", "mass", "gravity", "stiffness",
-             "relative_stiffness", "torque", "paper_torque", "torque_deviation_percent", "positive_work",
-             "percent_positive_work", "paper_percent_positive_work", "percent_work_deviation",
-             "experimental_metabolic_mean", "experimental_metabolic_sem", "touchdown_vx", "touchdown_vy",
-             "touchdown_speed", "touchdown_angle_deg", "stance_time", "flight_time", "stride_time", "step_length",
-             "peak_vertical_force", "positive_work_per_second", "positive_work_per_metre", "damper_dissipation",
-             "spring_energy_at_liftoff", "max_multiplier", "stable", "regulated_max_multiplier",
-             "regulated_multiplier_{i}_re", "regulated_multiplier_{i}_im", "regulated_stable", "residual")
-_study_table("damping-stability", "damping_stability.csv", "The lowest stable damping of each gait.",
-             "condition", "setting", "stiffness", "torque_at_20000", "max_multiplier_at_20000",
-             "lowest_stable_damping_open_loop", "open_loop_limited_by", "lowest_stable_damping_regulated",
-             "regulated_limited_by", "lowest_damping_with_gait")
-_study_table("retraction", "retraction.csv", "The 40 cases with swing-leg retraction.",
-             "condition", "setting", "retraction_rate_deg_per_s", "torque", "positive_work", "percent_positive_work",
-             "positive_work_change_percent", "touchdown_angle_deg", "stance_time", "flight_time", "max_multiplier",
-             "lowest_stable_damping_open_loop", "open_loop_limited_by", "lowest_stable_damping_regulated",
-             "regulated_limited_by", "no_gait")
-_study_table("sensitivities", "sensitivities.csv", "Derivatives and elasticities, one row per output and parameter.",
-             "condition", "setting", "nominal", "output", "output_unit", "output_value", "parameter",
-             "parameter_unit", "parameter_value", "derivative", "elasticity", "defined")
-_study_table("sensitivities", "mechanism.csv", "The paper's manipulations explained by the elasticities.",
-             "manipulation", "setting", "direction", "elasticity_at_100", "linear_fit_elasticity_at_100",
-             "elasticity_far_end", "far_condition", "experimental_elasticity_at_100", "integrated_log_change",
-             "actual_log_change", "percent_work_far_end", "percent_work_far_end_from_elasticities")
-_study_table("supplement", "supplement_table.csv", "The Teunissen study under other damping.",
-             "variant", "damping_model", "damping", "condition", "setting", "status", "torque", "positive_work",
-             "percent_positive_work", "paper_percent_positive_work", "experimental_metabolic_mean",
-             "peak_vertical_force", "stance_time", "max_multiplier", "stable", "failure")
-_study_table("teunissen2007-optimal", "table.csv", "The 40 cases under the optimal hip-torque profile.",
-             "condition", "setting", "mass", "gravity", "stiffness", "relative_stiffness", "constant_torque",
-             "constant_positive_work", "optimal_positive_work", "optimal_nlp_positive_work", "work_saving_percent",
-             "percent_positive_work_constant", "percent_positive_work_optimal", "experimental_metabolic_mean",
-             "experimental_metabolic_sem", "optimal_peak_torque", "optimal_min_torque",
-             "optimal_bound_active_fraction", "optimal_late_burst", "constant_stance_time", "optimal_stance_time",
-             "constant_flight_time", "optimal_flight_time", "constant_max_multiplier", "constant_stable",
-             "constant_regulated_max_multiplier", "constant_regulated_stable", "optimal_touchdown_vx",
-             "optimal_touchdown_vy", "optimal_damper_dissipation", "optimal_spring_energy_at_liftoff",
-             "optimal_negative_work", "periodicity_error", "speed_error", "liftoff_force_error",
-             "liftoff_time_error", "min_vertical_force", "ipopt_status", "ipopt_iterations", "ipopt_time")
-_study_table("teunissen2007-optimal", "mesh_convergence.csv", "Positive work of the optimum against the mesh.",
-             "intervals", "positive_work", "nlp_positive_work", "change_from_previous", "observed_order",
-             "richardson_limit", "error_to_limit_percent", "stance_time", "flight_time", "bound_active_fraction",
-             "periodicity_error", "ipopt_iterations", "ipopt_time")
-
-# --------------------------------------------------------------------------- added by other commands and studies
-# (one define(...) of the new keys and one register(...) per object or table; see the module docstring)
-
-# --- hipslip calibrate and hipslip study reanalysis ("%" of a percentage is % of the 100/100 condition;
-# a difference of two such percentages is in percentage points, also "%")
-define(
     F("normalisation", "", "str", "How cost is normalised: per-stride, per-second or per-metre (positive work "
                                   "per stride, per second, per metre travelled)."),
-    F("torque_model", "", "str", "constant (one hip torque through stance, the paper's) or optimal (the optimal "
-                                 "hip-torque profile, re-simulated)."),
-    F("body_weight_percent", "%", "float", "Body weight m g, % of normal (the second number of a condition)."),
-    F("body_mass_percent", "%", "float", "Body mass m, % of normal (the first number of a condition)."),
-    F("per_stride_percent", "%", "float", "Positive work per stride, % of 100/100."),
-    F("per_second_percent", "%", "float", "Positive work per second, % of 100/100."),
-    F("per_metre_percent", "%", "float", "Positive work per metre, % of 100/100."),
-    F("metabolic_mean_percent", "%", "float?", "Teunissen et al. (2007)'s net metabolic rate, % of 100/100, mean "
-                                              "(empty where they have no measurement)."),
-    F("metabolic_sem_percent", "%", "float?", "Its standard error of the mean (s.e.m., n = 10 runners)."),
-    F("figure", "", "str", "The paper's figure the row re-examines (fig3, fig4, fig5)."),
-    F("rms_difference_percent", "%", "float", "RMS of model minus data over the compared conditions "
-                                              "(percentage points)."),
-    F("largest_difference_percent", "%", "float", "The largest model minus data (percentage points, signed)."),
-    F("largest_difference_condition", "", "str", "The condition of the largest difference."),
-    F("within_1_sem_count", "", "int", "Conditions where the model is within 1 s.e.m. of the data."),
-    F("within_2_sem_count", "", "int", "Conditions where the model is within 2 s.e.m. of the data."),
-    F("compared_count", "", "int", "Conditions compared (those with a measurement)."),
-    F("rms_normalised_difference", "1", "float", "RMS of (model - data) / s.e.m. over the compared conditions."),
-    F("slope", "1", "float", "Least-squares slope of the model's % against % body weight (or % body mass)."),
-    F("metabolic_slope", "1", "float", "The same slope of the metabolic data."),
-    F("body_weight_share_linear_percent", "%", "float?", "Share of the cost for supporting body weight: 100 minus "
-                                                         "the least-squares line's value at 0 % body weight "
-                                                         "(Teunissen et al.'s reading)."),
-    F("body_weight_share_quadratic_percent", "%", "float?", "The same from a least-squares quadratic."),
-    F("rms_normalised_low", "1", "float", "Lower end of its 95% interval (propagated from the s.e.m.: "
-                                          "RMS - 1.96 / sqrt(n), at least 0; hipslip_casadi.verdicts)."),
-    F("rms_normalised_high", "1", "float", "Upper end of its 95% interval (RMS + 1.96 / sqrt(n))."),
-    F("follows", "", "str", "The verdict of hipslip_casadi.verdicts.follow_verdict: holds (the interval at or "
-                            "below 2), fails (above 2) or borderline (2 inside it)."),
-    F("conclusion", "", "str", "Short name of one of the paper's conclusions."),
-    F("statement", "", "str", "The conclusion as the paper states it."),
-    F("true_for", "", "str", "The settings for which it holds under this normalisation and torque model."),
-    F("evidence", "", "str", "The measured numbers the verdict rests on."),
-    F("lowest_body_weight_percent", "%", "float", "The lowest body weight at which a running gait was solved."),
-    F("at_lowest_percent", "%", "float", "The cost there, % of 100/100."),
-    F("body_weight_share_solved_percent", "%", "float", "Share for supporting body weight read off the solved "
-                                                        "curve: 100 minus the cost at its lowest body weight."),
-    F("body_weight_share_solved_extended_percent", "%", "float", "The same, the solved curve extended linearly "
-                                                                 "from its lowest point to 0 % body weight."),
-    F("contact_time", "s", "float", "Ground contact (stance) time of one step."),
-    F("aerial_time", "s", "float", "Aerial (flight) time of one step."),
-    F("duty_factor", "1", "float", "One leg's contact share of its stride of two steps: stance_time / "
-                                   "(2 stride_time)."),
-    F("step_frequency", "1/s", "float", "Steps per second: 1 / stride_time (a stride of the model is one step)."),
-    F("braking_impulse", "N s", "float", "Impulse of the horizontal ground force where it brakes (F_x < 0), "
-                                         "positive."),
-    F("propulsive_impulse", "N s", "float", "Impulse of the horizontal ground force where it propels (F_x > 0)."),
-    F("braking_force_angle_deg", "deg", "float", "Angle from vertical of the mean ground force over braking."),
-    F("propulsive_force_angle_deg", "deg", "float", "Angle from vertical of the mean ground force over "
-                                                    "propulsion."),
-    F("peak_vertical_force_bw", "BW", "float", "Peak vertical ground force in body weights (m g)."),
-    F("vertical_impulse", "N s", "float", "Impulse of the vertical ground force over stance (m g T on a "
-                                          "periodic gait)."),
-    *(F(f"{k}_percent", "%", "float", f"{k.replace('_', ' ')}, % of 100/100 (same setting).")
-      for k in ("contact_time", "aerial_time", "duty_factor", "step_frequency", "peak_vertical_force",
-                "braking_impulse", "propulsive_impulse", "braking_force_angle", "propulsive_force_angle")),
-    F("finding", "", "str", "An experimental finding on running with reduced weight or added mass."),
-    F("source", "", "str", "Where it (or the row's uncertainty) comes from."),
-    F("reproduced", "", "bool", "The model reproduces the finding."),
-    F("fit", "", "str", "The free parameters of the fit, in short (Krel, c, beta)."),
     F("start", "", "int", "Which of the fit's starting points (1, 2, ...)."),
-    F("relative_stiffness_se", "1", "float?", "Standard error of the fitted Krel (empty when not fitted)."),
-    F("stiffness_se", "N/m", "float?", "Standard error of the fitted k (empty when not fitted)."),
-    F("damping_se", "Ns/m^2", "float?", "Standard error of the fitted c (empty when not fitted)."),
-    F("landing_angle_se_deg", "deg", "float?", "Standard error of the fitted landing angle (empty when not "
-                                               "fitted)."),
     F("chi_square", "1", "float", "Weighted sum of squares: sum of ((model - data) / uncertainty)^2."),
     F("degrees_of_freedom", "", "int", "Target points minus free parameters."),
     F("reduced_chi_square", "1", "float?", "chi_square / degrees_of_freedom (null without degrees of freedom)."),
@@ -1031,37 +950,7 @@ define(
     F("compute_time", "s", "float", "Wall time of the fit, its re-solve included."),
     F("verification_difference_percent", "%", "float", "Largest difference of the predictions of the optimum "
                                                        "re-solved from scratch and of the fit (percentage points)."),
-    F("message", "", "str", "Why the row has no result (empty when it has one)."),
-    F("value", "", "float", "The profiled parameter's value, in its unit (SI; Krel dimensionless)."),
-    F("delta_chi_square", "1", "float", "chi_square minus its minimum (1 at the 68 % and 3.84 at the 95 % "
-                                        "profile-likelihood bounds of one parameter)."),
-    F("gauss_newton_delta_chi_square", "1", "float", "The same from the covariance (a parabola): what the "
-                                                     "linearised standard error assumes."),
     F("prediction_percent", "%", "float", "The fitted model's prediction, % of 100/100."),
-    F("calibration_se_percent", "%", "float", "Its standard error from the fit's covariance (percentage "
-                                              "points)."),
-    F("spread_sd_percent", "%", "float", "Its standard deviation over the spread of parameters (percentage "
-                                         "points)."),
-    F("linearised_sd_percent", "%", "float", "The band's standard deviation by linearisation (percentage "
-                                             "points)."),
-    F("sampled_half_width_percent", "%", "float", "Half the central 68 % range of the sampled predictions "
-                                                  "(percentage points)."),
-    F("sampled_sd_percent", "%", "float", "Standard deviation of the sampled predictions (percentage points)."),
-    F("ratio", "1", "float", "sampled_half_width_percent / linearised_sd_percent."),
-    F("ratio_low", "1", "float", "Lower end of the ratio's bootstrap 95% interval over the draws."),
-    F("ratio_high", "1", "float", "Upper end of the ratio's bootstrap 95% interval over the draws."),
-    F("linear_draws_ratio", "1", "float", "The same ratio of the same draws pushed through the linear model "
-                                          "(its departure from 1 is sampling noise alone)."),
-    F("linear_draws_ratio_low", "1", "float", "Lower end of its bootstrap 95% interval."),
-    F("linear_draws_ratio_high", "1", "float", "Upper end of its bootstrap 95% interval."),
-    F("paired_ratio", "1", "float", "Solved over linear-model half-width of the same draws (1: no curvature)."),
-    F("paired_ratio_low", "1", "float", "Lower end of its bootstrap 95% interval."),
-    F("paired_ratio_high", "1", "float", "Upper end of its bootstrap 95% interval."),
-    F("linear_step_percent", "%", "float", "The linearised change of the prediction one standard deviation along "
-                                           "the dominant direction (percentage points)."),
-    F("minus_one_sd_percent", "%", "float", "The re-solved change one standard deviation down that direction."),
-    F("plus_one_sd_percent", "%", "float", "The re-solved change one standard deviation up that direction."),
-    F("samples", "", "int", "Parameter samples re-solved."),
     F("uncertainty_label", "", "str", "What the target's uncertainties are (e.g. mean ± s.e.m., n = 10 runners)."),
     F("stiffness_law", "", "str", "How the stiffness follows the condition: relative_stiffness (Krel fixed) or "
                                   "stiffness (k fixed)."),
@@ -1080,81 +969,6 @@ define(
     F("normalised_residual", "1", "float", "(prediction - value) / uncertainty."),
     F("quantity", "", "str", "The measured quantity the point gives (positive work or a timing measure)."),
 )
-_study_table("reanalysis", "normalisation.csv", "Positive work under three normalisations against the "
-             "metabolic data, both torque models.",
-             "condition", "setting", "torque_model", "body_weight_percent", "body_mass_percent", "positive_work",
-             "positive_work_per_second", "positive_work_per_metre", "stride_time", "step_length",
-             "per_stride_percent", "per_second_percent", "per_metre_percent", "metabolic_mean_percent",
-             "metabolic_sem_percent")
-_study_table("reanalysis", "normalisation_summary.csv", "How closely each normalisation follows the data, per "
-             "figure, setting and torque model.",
-             "figure", "setting", "torque_model", "normalisation", "rms_difference_percent",
-             "largest_difference_percent", "largest_difference_condition", "within_1_sem_count",
-             "within_2_sem_count", "compared_count", "rms_normalised_difference", "rms_normalised_low",
-             "rms_normalised_high", "slope", "metabolic_slope", "body_weight_share_linear_percent",
-             "body_weight_share_quadratic_percent", "follows")
-_study_table("reanalysis", "conclusions.csv", "The paper's conclusions, re-tested under each normalisation and "
-             "torque model.",
-             "normalisation", "torque_model", "conclusion", "statement", "status", "true_for", "evidence")
-_study_table("reanalysis", "low_body_weight.csv", "Gaits solved down in body weight (continued from 25 %).",
-             "setting", "body_weight_percent", "gravity", "stiffness", "positive_work", "per_stride_percent",
-             "per_second_percent", "stride_time", "flight_time", "residual")
-_study_table("reanalysis", "low_body_weight_summary.csv", "The share for supporting body weight: solved against "
-             "extrapolated.",
-             "setting", "normalisation", "lowest_body_weight_percent", "at_lowest_percent",
-             "body_weight_share_solved_percent", "body_weight_share_solved_extended_percent",
-             "body_weight_share_linear_percent", "body_weight_share_quadratic_percent")
-_study_table("reanalysis", "mechanics.csv", "Ground-reaction measures of every gait, as running experiments "
-             "report them.",
-             "condition", "setting", "body_weight_percent", "body_mass_percent", "contact_time", "aerial_time",
-             "duty_factor", "step_frequency", "peak_vertical_force", "braking_impulse", "propulsive_impulse",
-             "braking_force_angle_deg", "propulsive_force_angle_deg", "peak_vertical_force_bw", "vertical_impulse",
-             "contact_time_percent", "aerial_time_percent", "duty_factor_percent", "step_frequency_percent",
-             "peak_vertical_force_percent", "braking_impulse_percent", "propulsive_impulse_percent",
-             "braking_force_angle_percent", "propulsive_force_angle_percent")
-_study_table("reanalysis", "mechanics_findings.csv", "Experimental findings on reduced weight and added mass, "
-             "tested on the model.",
-             "setting", "finding", "source", "reproduced", "evidence")
-register(Schema(
-    "study:reanalysis/calibration.csv", _STUDY.format(name="reanalysis", file="calibration.csv"),
-    "Every fit of the model to the data: values, standard errors, goodness of fit.",
-    use(F("target", "", "str", "The measured data fitted (a calibration target's name)."), "normalisation",
-        "fit", "start", "status", F("relative_stiffness", "1", "float?", "Fitted or held Krel (empty with a k "
-                                                                          "law)."),
-        "relative_stiffness_se", F("stiffness", "N/m", "float?", "Fitted or held k (empty with a Krel law)."),
-        "stiffness_se", F("damping", "Ns/m^2", "float?", "Fitted or held c."), "damping_se",
-        F("landing_angle_deg", "deg", "float?", "Fitted or held landing angle."), "landing_angle_se_deg",
-        F("chi_square", "1", "float?", "Weighted sum of squares (empty without a fit)."),
-        F("degrees_of_freedom", "", "int?", "Target points minus free parameters."), "reduced_chi_square",
-        "p_value", F("iterations", "", "int?", "Levenberg-Marquardt iterations."),
-        F("evaluations", "", "int?", "Gait-set evaluations of the fit."),
-        F("compute_time", "s", "float?", "Wall time of the fit, its re-solve included."),
-        F("verification_difference_percent", "%", "float?", "Largest difference of the predictions of the "
-                                                            "optimum re-solved from scratch and of the fit."),
-        "message"), table=True))
-register(Schema(
-    "study:reanalysis/profile.csv", _STUDY.format(name="reanalysis", file="profile.csv"),
-    "Profile likelihoods: chi_square with one parameter held, the others re-fitted.",
-    use("normalisation", "fit", "parameter", "value", F("chi_square", "1", "float?", "Weighted sum of squares "
-                                                                                    "(empty where no gait)."),
-        F("delta_chi_square", "1", "float?", "chi_square minus its minimum."), "gauss_newton_delta_chi_square",
-        F("fitted_damping", "Ns/m^2", "float?", "The re-fitted c (empty when held or not free)."),
-        F("fitted_relative_stiffness", "1", "float?", "The re-fitted Krel (empty when held or not free).")),
-    table=True))
-register(Schema(
-    "study:reanalysis/beta_profile.csv", _STUDY.format(name="reanalysis", file="beta_profile.csv"),
-    "The fit of Krel and c at each held landing angle.",
-    use("landing_angle_deg", F("chi_square", "1", "float?", "Weighted sum of squares (empty without a fit)."),
-        F("relative_stiffness", "1", "float?", "The fitted Krel."), F("damping", "Ns/m^2", "float?",
-                                                                      "The fitted c."), "message"), table=True))
-_study_table("reanalysis", "bands.csv", "The calibrated predictions with their uncertainty bands.",
-             "normalisation", "fit", "condition", "prediction_percent", "calibration_se_percent",
-             "spread_sd_percent", "metabolic_mean_percent", "metabolic_sem_percent")
-_study_table("reanalysis", "band_check.csv", "The linearised bands checked against re-solved samples.",
-             "normalisation", "source", "condition", "linearised_sd_percent", "sampled_half_width_percent",
-             "sampled_sd_percent", "ratio", "ratio_low", "ratio_high", "linear_draws_ratio", "linear_draws_ratio_low",
-             "linear_draws_ratio_high", "paired_ratio", "paired_ratio_low", "paired_ratio_high",
-             "linear_step_percent", "minus_one_sd_percent", "plus_one_sd_percent", "samples")
 register(Schema(
     "calibration_point", "calibration.points", "One target point against the fitted model.",
     use("condition", "quantity", "value_percent", "uncertainty_percent", "prediction_percent",

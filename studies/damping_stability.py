@@ -24,6 +24,7 @@ from hipslip_casadi.presentation import (
     styled,
 )
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.stability import scan_stability
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies import teunissen2007
@@ -36,6 +37,19 @@ TOLERANCE = 1.0  # Ns/m^2, bisection tolerance
 COLUMNS = ["condition", "setting", "stiffness", "torque_at_20000", "max_multiplier_at_20000",
            "lowest_stable_damping_open_loop", "open_loop_limited_by",
            "lowest_stable_damping_regulated", "regulated_limited_by", "lowest_damping_with_gait"]
+define(
+    Field("torque_at_20000", "N m", "float", "Torque at the study's damping 20,000 Ns/m^2."),
+    Field("max_multiplier_at_20000", "1", "float", "Open-loop max |multiplier| at 20,000 Ns/m^2."),
+    Field("lowest_stable_damping_open_loop", "Ns/m^2", "float?", "Lowest damping at which the gait is open-loop "
+                                                                 "stable."),
+    Field("open_loop_limited_by", "", "str", "What ends stability there (multiplier through +1 or -1, or the gait "
+                                             "ceasing to exist)."),
+    Field("lowest_stable_damping_regulated", "Ns/m^2", "float?", "Lowest damping at which the regulated gait is "
+                                                                 "stable."),
+    Field("regulated_limited_by", "", "str", "What ends regulated stability there."),
+    Field("lowest_damping_with_gait", "Ns/m^2", "float?", "Lowest damping at which the gait exists."),
+)
+study_table("damping-stability", "damping_stability.csv", "The lowest stable damping of each gait.", *COLUMNS)
 
 
 def scans(*, cases=None, options=None, progress=None):

@@ -20,6 +20,7 @@ from matplotlib.lines import Line2D
 from hipslip_casadi import GaitNotFoundError, SwingLegRetraction, solve_gait
 from hipslip_casadi.interrupts import check_interrupted
 from hipslip_casadi.presentation import LIMIT_MARKERS, PAPER_LINE, PRINT_WIDTH, series_kwargs, setting_label, styled
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.stability import scan_stability
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
@@ -33,6 +34,12 @@ COLUMNS = ["condition", "setting", "retraction_rate_deg_per_s", "torque", "posit
            "percent_positive_work", "positive_work_change_percent", "touchdown_angle_deg", "stance_time",
            "flight_time", "max_multiplier", "lowest_stable_damping_open_loop", "open_loop_limited_by",
            "lowest_stable_damping_regulated", "regulated_limited_by", "no_gait"]
+define(
+    Field("retraction_rate_deg_per_s", "deg/s", "float", "Swing-leg retraction rate."),
+    Field("positive_work_change_percent", "%", "float", "100 (positive_work / positive_work without retraction - 1)."),
+    Field("no_gait", "", "str", "Why the case has no gait (empty when it has one)."),
+)
+study_table("retraction", "retraction.csv", "The 40 cases with swing-leg retraction.", *COLUMNS)
 
 
 def touchdown_angle(gait):

@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hipslip_casadi.presentation import KREL, MIN_FONT_SIZE, PRINT_WIDTH, series_kwargs, setting_label, styled
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.sensitivities import DIRECTIONS, OUTPUT_NAMES, OUTPUT_UNITS, PARAMETER_NAMES, gait_sensitivities
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
@@ -28,6 +29,29 @@ CSV_OUTPUTS = ("positive_work", "positive_work_per_metre", "torque", "stride_tim
                "regulated_max_multiplier")
 COLUMNS = ["condition", "setting", "nominal", "output", "output_unit", "output_value", "parameter", "parameter_unit",
            "parameter_value", "derivative", "elasticity", "defined"]
+define(
+    Field("nominal", "", "bool", "The row is the nominal case (100/100, k=10kN/m)."),
+    Field("output", "", "str", "The output differentiated."),
+    Field("output_unit", "", "str", "Its unit."),
+    Field("output_value", "", "float", "Its value, in output_unit."),
+    Field("parameter_unit", "", "str", "Unit of the parameter."),
+    Field("derivative", "", "float", "d output / d parameter (output_unit per parameter_unit)."),
+    Field("elasticity", "1", "float?", "d ln output / d ln parameter (null where not defined)."),
+    Field("defined", "", "bool", "The elasticity is defined (output and parameter non-zero)."),
+    Field("manipulation", "", "str", "The paper's manipulation (reduced body weight, added mass, ...)."),
+    Field("direction", "", "str", "The parameter direction of the manipulation."),
+    Field("elasticity_at_100", "1", "float", "Elasticity at the 100/100 condition."),
+    Field("linear_fit_elasticity_at_100", "1", "float", "Elasticity of a linear fit through the conditions."),
+    Field("elasticity_far_end", "1", "float", "Elasticity at the far end of the manipulation."),
+    Field("far_condition", "", "str", "The far-end condition."),
+    Field("experimental_elasticity_at_100", "1", "float?", "The same from the experimental metabolic data."),
+    Field("integrated_log_change", "1", "float", "ln change of positive work integrated from the elasticities."),
+    Field("actual_log_change", "1", "float", "ln change of positive work from the solved gaits."),
+    Field("percent_work_far_end", "%", "float", "% positive work at the far end."),
+    Field("percent_work_far_end_from_elasticities", "%", "float", "The same from the integrated elasticities."),
+)
+study_table("sensitivities", "sensitivities.csv", "Derivatives and elasticities, one row per output and parameter.",
+            *COLUMNS)
 LABELS = {
     "mass": "m", "gravity": "g", "stiffness": "k", "damping": "c", "leg_length": "l0", "landing_angle": "beta",
     "speed": "v", "gravity_at_constant_Krel": "g (Krel fixed)", "mass_at_constant_Krel": "m (Krel fixed)",
@@ -360,6 +384,8 @@ def report(sens, mech, prov):
 MECHANISM_COLUMNS = ["manipulation", "setting", "direction", "elasticity_at_100", "linear_fit_elasticity_at_100", "elasticity_far_end",
                      "far_condition", "experimental_elasticity_at_100", "integrated_log_change", "actual_log_change",
                      "percent_work_far_end", "percent_work_far_end_from_elasticities"]
+study_table("sensitivities", "mechanism.csv", "The paper's manipulations explained by the elasticities.",
+            *MECHANISM_COLUMNS)
 
 
 def run(out_dir="results/sensitivities", *, options=None, progress=None, command=None):

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from hipslip_casadi import GaitNotFoundError
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import PRINT_WIDTH, percent_work_figure, series_kwargs, setting_label, styled
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.simulation import stance_forces
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies import teunissen2007
@@ -34,6 +35,11 @@ BASELINE = "bilinear c=20000"
 COLUMNS = ["variant", "damping_model", "damping", "condition", "setting", "status", "torque", "positive_work",
            "percent_positive_work", "paper_percent_positive_work", "experimental_metabolic_mean",
            "peak_vertical_force", "stance_time", "max_multiplier", "stable", "failure"]
+define(
+    Field("variant", "", "str", "Name of the damping variant."),
+    Field("failure", "", "str", "Why the case has no gait (empty when it has one)."),
+)
+study_table("supplement", "supplement_table.csv", "The Teunissen study under other damping.", *COLUMNS)
 
 
 def solve_variants(*, options=None, progress=None):

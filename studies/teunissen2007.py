@@ -28,6 +28,7 @@ from hipslip_casadi.body_weight import body_weight_polynomial
 from hipslip_casadi.verdicts import round_half_even
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import KREL, percent_work_figure
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.study import Case, provenance, provenance_markdown, solve_cases
 
 SPEED = 3.0  # m/s
@@ -81,6 +82,17 @@ COLUMNS = [
     "max_multiplier", "stable", "regulated_max_multiplier", "regulated_multiplier_1_re", "regulated_multiplier_1_im",
     "regulated_stable", "residual",
 ]
+# the keys of the study's tables that the package does not write (the Teunissen studies build on them)
+define(
+    Field("setting", "", "str", "Stiffness setting: k=10kN/m, k=15kN/m, Krel=20 or Krel=25."),
+    Field("paper_torque", "N m", "float", "The paper's Table 2 torque."),
+    Field("torque_deviation_percent", "%", "float", "100 (torque - paper_torque) / paper_torque."),
+    Field("paper_percent_positive_work", "%", "float", "The paper's % positive mechanical work (Table 2)."),
+    Field("percent_work_deviation", "%", "float", "percent_positive_work - paper_percent_positive_work (points)."),
+    Field("experimental_metabolic_mean", "%", "float", "Teunissen et al.'s metabolic cost, % of 100/100, mean."),
+    Field("experimental_metabolic_sem", "%", "float", "Its standard error of the mean (s.e.m., n = 10 runners)."),
+)
+study_table("teunissen2007", "table2.csv", "Table 2: the 40 gaits beside the paper's torques and % work.", *COLUMNS)
 
 
 def parameters(condition, setting, *, damping=DAMPING, damping_model="bilinear"):

@@ -25,6 +25,7 @@ from matplotlib.patches import Patch
 
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import PRINT_WIDTH, setting_label, setting_style, styled
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.optimal_control import (
     OptimalGaitProblem,
     OptimizerOptions,
@@ -61,6 +62,41 @@ COLUMNS = [
 MESH_COLUMNS = ["intervals", "positive_work", "nlp_positive_work", "change_from_previous", "observed_order",
                 "richardson_limit", "error_to_limit_percent", "stance_time", "flight_time",
                 "bound_active_fraction", "periodicity_error", "ipopt_iterations", "ipopt_time"]
+define(
+    Field("constant_positive_work", "J", "float", "Positive work of the constant-torque gait."),
+    Field("optimal_positive_work", "J", "float", "Positive work of the optimal profile (re-simulated)."),
+    Field("optimal_nlp_positive_work", "J", "float?", "The NLP's positive work."),
+    Field("work_saving_percent", "%", "float", "100 (1 - optimal / constant positive work)."),
+    Field("percent_positive_work_constant", "%", "float", "% positive work of 100/100, constant torque."),
+    Field("percent_positive_work_optimal", "%", "float", "% positive work of 100/100, optimal torque."),
+    Field("optimal_peak_torque", "N m", "float", "Largest torque of the optimal profile."),
+    Field("optimal_min_torque", "N m", "float", "Smallest torque of the optimal profile."),
+    Field("optimal_bound_active_fraction", "1", "float", "Share of the intervals at the torque bound."),
+    Field("optimal_late_burst", "", "bool", "The profile reaches half the bound in the second half of stance."),
+    Field("constant_stance_time", "s", "float", "Stance time, constant torque."),
+    Field("optimal_stance_time", "s", "float", "Stance time, optimal torque."),
+    Field("constant_flight_time", "s", "float", "Flight time, constant torque."),
+    Field("optimal_flight_time", "s", "float", "Flight time, optimal torque."),
+    Field("constant_max_multiplier", "1", "float", "Open-loop max |multiplier|, constant torque."),
+    Field("constant_stable", "", "bool", "Open-loop stable, constant torque."),
+    Field("constant_regulated_max_multiplier", "1", "float", "Regulated max |multiplier|, constant torque."),
+    Field("constant_regulated_stable", "", "bool", "Regulated stable, constant torque."),
+    Field("optimal_touchdown_vx", "m/s", "float", "Touchdown vx of the optimum."),
+    Field("optimal_touchdown_vy", "m/s", "float", "Touchdown vy of the optimum."),
+    Field("optimal_damper_dissipation", "J", "float", "Damper dissipation of the optimum."),
+    Field("optimal_spring_energy_at_liftoff", "J", "float", "Spring energy at liftoff of the optimum."),
+    Field("optimal_negative_work", "J", "float", "Negative torque work of the optimum."),
+    Field("ipopt_status", "", "str", "IPOPT's return status."),
+    Field("ipopt_iterations", "", "int", "IPOPT iterations."),
+    Field("change_from_previous", "J", "float?", "positive_work minus that of the previous mesh."),
+    Field("observed_order", "1", "float?", "Observed order of convergence of the last three meshes."),
+    Field("richardson_limit", "J", "float?", "Richardson-extrapolated limit of positive_work."),
+    Field("error_to_limit_percent", "%", "float", "100 (positive_work - limit) / limit."),
+    Field("bound_active_fraction", "1", "float", "Share of the intervals at the torque bound."),
+)
+study_table("teunissen2007-optimal", "table.csv", "The 40 cases under the optimal hip-torque profile.", *COLUMNS)
+study_table("teunissen2007-optimal", "mesh_convergence.csv", "Positive work of the optimum against the mesh.",
+            *MESH_COLUMNS)
 
 
 def _problem(params, **kw):

@@ -66,7 +66,7 @@ def test_docs_build_nitpicky_with_warnings_as_errors(tmp_path):
     from hipslip_casadi import schema
     from hipslip_casadi.cli import EXIT_CODES
 
-    for name in schema.SCHEMAS:
+    for name in schema.all_schemas():  # the studies' tables too: each study registers its own
         assert name in html["schema.html"], name
     assert "landing_angle_deg" in html["schema.html"] and "N m" in html["schema.html"]
     for code in EXIT_CODES:

@@ -8,12 +8,14 @@ import csv
 import importlib
 import json
 import math
+import subprocess
+import sys
 import types
 from pathlib import Path
 
 import pytest
 
-from hipslip_casadi import GaitResult, Parameters, schema
+from hipslip_casadi import GaitResult, ParameterError, Parameters, schema
 from hipslip_casadi.cli import main
 from hipslip_casadi.loaders import load_family, load_gait, load_study, load_sweep, read_table
 
@@ -39,7 +41,7 @@ def _assert_matches(name, obj, dynamic=()):
 
 
 def test_one_unit_per_key_and_angles_carry_their_unit():
-    for s in schema.SCHEMAS.values():
+    for s in schema.all_schemas().values():  # the studies' tables and keys too
         for f in s.fields:
             assert schema.VOCABULARY[f.key].unit == f.unit, (s.name, f.key)
     for f in schema.VOCABULARY.values():
@@ -73,7 +75,7 @@ def test_a_key_cannot_change_its_unit():
 
 def test_markdown_documents_every_key_with_its_unit():
     text = schema.markdown()
-    for s in schema.SCHEMAS.values():
+    for s in schema.all_schemas().values():
         assert f"### `{s.name}`" in text
         for f in s.fields:
             assert f"| `{f.key}` | {f.unit.replace('|', '') or '—'} |" in text, f.key
@@ -197,7 +199,7 @@ STUDY_TABLES = {  # schema name -> (module, the name of its column list)
 
 
 def test_every_study_table_is_registered():
-    registered = {n for n in schema.SCHEMAS if n.startswith("study:")}
+    registered = {n for n in schema.all_schemas() if n.startswith("study:")}
     assert registered == set(STUDY_TABLES)
     import hipslip_studies
 
@@ -214,6 +216,61 @@ def test_study_csv_header_matches_the_schema(name):
     assert columns == expected
 
 
+def test_a_study_table_is_found_through_the_study_registry():
+    """schema.py imports no study: a lookup of study:NAME/... imports the study NAME (and what it builds on) through
+    the registry hipslip study runs, and no other."""
+    code = ("import sys; from hipslip_casadi import schema, loaders, cli; "
+            "before = sorted(m for m in sys.modules if m.startswith('hipslip_studies.')); "
+            "schema.schema('study:damping-stability/damping_stability.csv'); "
+            "print(before, sorted(m for m in sys.modules if m.startswith('hipslip_studies.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    assert out.split() == ["[]", "['hipslip_studies.damping_stability',", "'hipslip_studies.teunissen2007']"]
+
+
+OUTSIDE_STUDY = '''"""A study of another package: it registers its own table when imported, as the package's do."""
+from hipslip_casadi.schema import Field, define, study_table
+
+define(Field("outside_test_ratio", "1", "float?", "A ratio only this study writes."))
+COLUMNS = ["condition", "torque", "outside_test_ratio", "multiplier_1_re"]
+TABLE = study_table("outside-test", "rows.csv", "The outside study's one table.", *COLUMNS)
+'''
+
+
+@pytest.fixture
+def outside_study(tmp_path, monkeypatch):
+    """The module of OUTSIDE_STUDY, imported from a folder outside the package; its keys and table are taken
+    out of the registry afterwards."""
+    (tmp_path / "outside_study_module.py").write_text(OUTSIDE_STUDY)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        yield importlib.import_module("outside_study_module")
+    finally:
+        sys.modules.pop("outside_study_module", None)
+        schema.SCHEMAS.pop("study:outside-test/rows.csv", None)
+        schema.VOCABULARY.pop("outside_test_ratio", None)
+
+
+def test_a_study_defined_outside_the_package_is_validated_the_same_way(outside_study, tmp_path):
+    from hipslip_casadi.io import csv_text, write_files
+
+    name = "study:outside-test/rows.csv"
+    assert outside_study.TABLE is schema.schema(name) and "outside-test" in schema.study_names()
+    assert schema.schema(name).keys == ["condition", "torque", "outside_test_ratio", "multiplier_{i}_re"]
+    assert schema.problems(name, outside_study.COLUMNS) == []
+    found = schema.problems(name, ["condition", "torque", "ratio", "multiplier_1_re"])
+    assert found == [f"{name}: key 'ratio' is not in the schema (add it to the study's study_table())",
+                     f"{name}: key 'outside_test_ratio' is missing"]
+    assert f"### `{name}`" in schema.markdown() and "| `outside_test_ratio` | 1 | float? |" in schema.markdown()
+    row = {"condition": "100/25", "torque": 12.5, "outside_test_ratio": None, "multiplier_1_re": -0.25}
+    write_files(tmp_path / "out", {"rows.csv": csv_text([row], outside_study.COLUMNS), "report.md": "# r\n"})
+    st = load_study(tmp_path / "out")  # the study found by its tables, the cells typed by its schema
+    assert st.name == "outside-test" and st.tables == {"rows.csv": [row]}
+    write_files(tmp_path / "bad", {"rows.csv": csv_text([row], ["condition", "torque", "multiplier_1_re"])})
+    for given in ("outside-test", None):  # named, or found by its file names: its header checked all the same
+        with pytest.raises(ParameterError, match="rows.csv: key 'outside_test_ratio' is missing"):
+            load_study(tmp_path / "bad", given)
+
+
 def test_teunissen_table_rows_have_the_schema_keys(nominal_gait):
     from hipslip_studies import teunissen2007
 
@@ -228,7 +285,8 @@ def test_the_committed_results_of_every_study_load_back(study):
     folder = Path(__file__).resolve().parents[1] / "results" / study
     st = load_study(folder)
     assert st.name == study and st.report.startswith("#")
-    assert {f"study:{study}/{f}" for f in st.tables} == {n for n in schema.SCHEMAS if n.startswith(f"study:{study}/")}
+    assert {f"study:{study}/{f}" for f in st.tables} == {n for n in schema.all_schemas()
+                                                                  if n.startswith(f"study:{study}/")}
     assert all(st.tables[f] for f in st.tables), "an empty table"
 
 

@@ -9,8 +9,8 @@ when every point is done, ``sweep.csv`` (one row per point), ``summary.json``
 (schema ``"sweep"``: spec, reference point, provenance; ``--json`` prints it with
 the rows), ``report.md`` and the heatmaps ``percent_positive_work.png`` and
 ``max_multiplier.png`` (drawn by :func:`hipslip_casadi.presentation.sweep_figures`, handed to
-:func:`~hipslip_casadi.sweep.run_sweep` as its ``figures``). A non-empty ``--out`` is refused unless ``--force``, except a
-folder holding only the sweep's own unfinished journal, which it resumes.
+:func:`~hipslip_casadi.sweep.run_sweep` as its ``figures``). A non-empty ``--out`` is refused
+unless ``--force``, except a folder holding only the sweep's own unfinished journal, which it resumes.
 """
 
 from __future__ import annotations

@@ -85,7 +85,7 @@ from .normalisation import (
 
 __all__ = [
     "Config", "COARSE", "FITS", "LOW_BODY_WEIGHTS", "Results", "compute", "files", "run",
-    # the tables' columns (registered in hipslip_casadi.schema)
+    # the tables' columns (each registered beside them: .tables.table)
     "NORMALISATION_COLUMNS", "SUMMARY_COLUMNS", "CONCLUSION_COLUMNS", "LOW_COLUMNS", "LOW_SUMMARY_COLUMNS",
     "MECHANICS_COLUMNS", "FINDING_COLUMNS", "CALIBRATION_COLUMNS", "PROFILE_COLUMNS", "BETA_COLUMNS",
     "BAND_COLUMNS", "BAND_CHECK_COLUMNS",

@@ -23,6 +23,7 @@ from hipslip_casadi.interrupts import check_interrupted
 
 from .calibration import first_fit
 from .config import Config
+from .tables import table
 
 #: The subject-to-subject spread of leg stiffness propagated to the curves: one standard deviation, relative.
 #: Our assumption (no measurement of runners' spread of Krel is at hand): the band is also shown at each of
@@ -43,6 +44,8 @@ BAND_CHECK_COLUMNS = ["normalisation", "source", "condition", "linearised_sd_per
                       "linear_draws_ratio_low", "linear_draws_ratio_high", "paired_ratio", "paired_ratio_low",
                       "paired_ratio_high", "linear_step_percent", "minus_one_sd_percent", "plus_one_sd_percent",
                       "samples"]
+table("bands.csv", "The calibrated predictions with their uncertainty bands.", *BAND_COLUMNS)
+table("band_check.csv", "The linearised bands checked against re-solved samples.", *BAND_CHECK_COLUMNS)
 
 
 def _half_width(x, axis=-1):

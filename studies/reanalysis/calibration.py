@@ -29,8 +29,10 @@ from hipslip_casadi.calibration import (
 )
 from hipslip_casadi.exceptions import CalibrationError
 from hipslip_casadi.interrupts import check_interrupted
+from hipslip_casadi.schema import Field
 
 from .config import Config
+from .tables import table
 
 #: The two starts of every fit (values of the free parameters; the others are the paper's).
 STARTS = (
@@ -59,6 +61,20 @@ CALIBRATION_COLUMNS = ["target", "normalisation", "fit", "start", "status", "rel
                        "landing_angle_deg", "landing_angle_se_deg", "chi_square", "degrees_of_freedom",
                        "reduced_chi_square", "p_value", "iterations", "evaluations", "compute_time",
                        "verification_difference_percent", "message"]
+table("calibration.csv", "Every fit of the model to the data: values, standard errors, goodness of fit.",
+      *CALIBRATION_COLUMNS, fields=(
+          Field("target", "", "str", "The measured data fitted (a calibration target's name)."),
+          Field("relative_stiffness", "1", "float?", "Fitted or held Krel (empty with a k law)."),
+          Field("stiffness", "N/m", "float?", "Fitted or held k (empty with a Krel law)."),
+          Field("damping", "Ns/m^2", "float?", "Fitted or held c."),
+          Field("landing_angle_deg", "deg", "float?", "Fitted or held landing angle."),
+          Field("chi_square", "1", "float?", "Weighted sum of squares (empty without a fit)."),
+          Field("degrees_of_freedom", "", "int?", "Target points minus free parameters."),
+          Field("iterations", "", "int?", "Levenberg-Marquardt iterations."),
+          Field("evaluations", "", "int?", "Gait-set evaluations of the fit."),
+          Field("compute_time", "s", "float?", "Wall time of the fit, its re-solve included."),
+          Field("verification_difference_percent", "%", "float?", "Largest difference of the predictions of the "
+                                                                  "optimum re-solved from scratch and of the fit.")))
 
 
 def _start(free, index):
@@ -156,6 +172,12 @@ def start_agreement(records):
 
 PROFILE_COLUMNS = ["normalisation", "fit", "parameter", "value", "chi_square", "delta_chi_square",
                    "gauss_newton_delta_chi_square", "fitted_damping", "fitted_relative_stiffness"]
+table("profile.csv", "Profile likelihoods: chi_square with one parameter held, the others re-fitted.",
+      *PROFILE_COLUMNS, fields=(
+          Field("chi_square", "1", "float?", "Weighted sum of squares (empty where no gait)."),
+          Field("delta_chi_square", "1", "float?", "chi_square minus its minimum."),
+          Field("fitted_damping", "Ns/m^2", "float?", "The re-fitted c (empty when held or not free)."),
+          Field("fitted_relative_stiffness", "1", "float?", "The re-fitted Krel (empty when held or not free).")))
 
 
 def first_fit(records, n, label):
@@ -223,6 +245,10 @@ def beta_profile(config: Config, records=(), options=None):
 
 
 BETA_COLUMNS = ["landing_angle_deg", "chi_square", "relative_stiffness", "damping", "message"]
+table("beta_profile.csv", "The fit of Krel and c at each held landing angle.", *BETA_COLUMNS, fields=(
+    Field("chi_square", "1", "float?", "Weighted sum of squares (empty without a fit)."),
+    Field("relative_stiffness", "1", "float?", "The fitted Krel."),
+    Field("damping", "Ns/m^2", "float?", "The fitted c.")))
 
 
 def synthetic_check(options=None):

@@ -11,9 +11,11 @@ from hipslip_studies.teunissen2007 import REDUCED_WEIGHT_CONDITIONS, SETTINGS, S
 
 from .config import LOW_BODY_WEIGHTS
 from .normalisation import body_weight_and_mass, percent_key, quadratic_body_weight_share
+from .tables import table
 
 LOW_COLUMNS = ["setting", "body_weight_percent", "gravity", "stiffness", "positive_work", "per_stride_percent",
                "per_second_percent", "stride_time", "flight_time", "residual"]
+table("low_body_weight.csv", "Gaits solved down in body weight (continued from 25 %).", *LOW_COLUMNS)
 
 
 def low_body_weight_rows(gaits, body_weights=LOW_BODY_WEIGHTS):
@@ -45,6 +47,8 @@ def low_body_weight_rows(gaits, body_weights=LOW_BODY_WEIGHTS):
 LOW_SUMMARY_COLUMNS = ["setting", "normalisation", "lowest_body_weight_percent", "at_lowest_percent",
                        "body_weight_share_solved_percent", "body_weight_share_solved_extended_percent",
                        "body_weight_share_linear_percent", "body_weight_share_quadratic_percent"]
+table("low_body_weight_summary.csv", "The share for supporting body weight: solved against extrapolated.",
+      *LOW_SUMMARY_COLUMNS)
 
 
 def low_body_weight_summary(rows, normalisations=("per-stride", "per-second")):

@@ -10,6 +10,7 @@ from hipslip_casadi.mechanics import MECHANICS_QUANTITIES, gait_mechanics
 from hipslip_studies.teunissen2007 import FIGURES, SETTINGS, paper_table
 
 from .normalisation import body_weight_and_mass, slope
+from .tables import table
 
 #: A change of at most this (% of 100/100) counts as "no change" when the model is read against the
 #: experiments' "not significantly different"; twice it, as "substantially more".
@@ -28,6 +29,8 @@ def percent_name(key):
 
 MECHANICS_COLUMNS = (["condition", "setting", "body_weight_percent", "body_mass_percent"] + list(MECHANICS)
                      + ["peak_vertical_force_bw", "vertical_impulse"] + [percent_name(k) for k in MECHANICS])
+table("mechanics.csv", "Ground-reaction measures of every gait, as running experiments report them.",
+      *MECHANICS_COLUMNS)
 
 
 def mechanics_rows(gaits):
@@ -46,6 +49,8 @@ def mechanics_rows(gaits):
 
 
 FINDING_COLUMNS = ["setting", "finding", "source", "reproduced", "evidence"]
+table("mechanics_findings.csv", "Experimental findings on reduced weight and added mass, tested on the model.",
+      *FINDING_COLUMNS)
 
 
 def mechanics_findings(rows):

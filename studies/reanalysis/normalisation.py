@@ -37,6 +37,8 @@ from hipslip_studies.teunissen2007 import (
     paper_table,
 )
 
+from .tables import table
+
 #: The hip torque of the gaits compared: the paper's constant torque, and the optimal torque profile
 #: (``hipslip_studies.teunissen2007_optimal``), in this order in every table.
 TORQUE_MODELS = ("constant", "optimal")
@@ -58,6 +60,8 @@ NORMALISATION_COLUMNS = ["condition", "setting", "torque_model", "body_weight_pe
                          "positive_work", "positive_work_per_second", "positive_work_per_metre", "stride_time",
                          "step_length", "per_stride_percent", "per_second_percent", "per_metre_percent",
                          "metabolic_mean_percent", "metabolic_sem_percent"]
+table("normalisation.csv", "Positive work under three normalisations against the metabolic data, both torque "
+      "models.", *NORMALISATION_COLUMNS)
 
 
 def percent_key(normalisation):
@@ -102,6 +106,8 @@ SUMMARY_COLUMNS = ["figure", "setting", "torque_model", "normalisation", "rms_di
                    "within_2_sem_count", "compared_count", "rms_normalised_difference", "rms_normalised_low",
                    "rms_normalised_high", "slope", "metabolic_slope", "body_weight_share_linear_percent",
                    "body_weight_share_quadratic_percent", "follows"]
+table("normalisation_summary.csv", "How closely each normalisation follows the data, per figure, setting and "
+      "torque model.", *SUMMARY_COLUMNS)
 
 
 def slope(x, y):
@@ -168,6 +174,8 @@ CONCLUSIONS = (
     ("fig5", "Fig. 5: with added mass alone both follow the data", "fig5", K_SETTINGS + KREL_SETTINGS, True),
 )
 CONCLUSION_COLUMNS = ["normalisation", "torque_model", "conclusion", "statement", "status", "true_for", "evidence"]
+table("conclusions.csv", "The paper's conclusions, re-tested under each normalisation and torque model.",
+      *CONCLUSION_COLUMNS)
 
 
 def _status(agree):
