@@ -60,7 +60,7 @@ WARM_FROM = {
 #: to 14,000 at the paper's precision (Ns/m^2):
 DAMPING_CLAIM_PRECISION = 1_000.0
 #: The scans stop here (Ns/m^2): 14,000 minus that precision, below which the answer cannot change (the
-#: damping-stability study scans on to 500 Ns/m^2; 4 s here instead of 16 s).
+#: damping-stability study scans on to 500 Ns/m^2, a longer scan this claim does not need).
 DAMPING_CLAIM_FLOOR = 13_000.0
 #: Figure groups: (file, title, x label, conditions, x values).
 FIGURES = [
