@@ -27,7 +27,7 @@ from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.stability import scan_stability
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
-from hipslip_studies import teunissen2007
+from hipslip_studies import teunissen_cases  # the cases (not the study, which draws on this one)
 
 PAPER_LOWEST_STABLE = 14_000.0  # Ns/m^2, paper section 2.1
 FLOOR = 500.0  # Ns/m^2, lowest damping scanned
@@ -54,7 +54,7 @@ study_table("damping-stability", "damping_stability.csv", "The lowest stable dam
 
 def scans(*, cases=None, options=None, progress=None):
     """Stability scans of the Teunissen cases (default all 40), keyed as in the Teunissen study."""
-    gaits = solve_cases(teunissen2007.cases() if cases is None else cases, options=options)
+    gaits = solve_cases(teunissen_cases.cases() if cases is None else cases, options=options)
     out = {}
     for i, (key, gait) in enumerate(gaits.items()):
         out[key] = (gait, scan_stability(gait, "damping", floor=FLOOR, ratio=RATIO, tolerance=TOLERANCE,
@@ -98,7 +98,7 @@ ROWS = (("open loop (torque held)", "max_multiplier", "open_loop_limit", "open_l
 def figure(results):
     """max |Floquet multiplier| against the damping, open loop (top) and regulated (bottom), one column per
     setting and one line per condition, each curve's lowest stable damping marked by what ends it."""
-    settings = [s for s in teunissen2007.SETTINGS if any(name == s for _, name in results)]
+    settings = [s for s in teunissen_cases.SETTINGS if any(name == s for _, name in results)]
     fig = Figure(figsize=(PRINT_WIDTH, 5.4), layout="constrained")
     axes = np.asarray(fig.subplots(2, len(settings), sharex=True, sharey="row")).reshape(2, len(settings))
     conditions = []
@@ -135,7 +135,7 @@ def figure(results):
         ax.set_yticks(ticks, [f"{t:g}" for t in ticks])
         ax.set_yticks([], minor=True)
         ax.set_ylim(*lim)
-    axes[0, 0].set_xlim(0.0, 1e-3 * teunissen2007.DAMPING * 1.03)
+    axes[0, 0].set_xlim(0.0, 1e-3 * teunissen_cases.DAMPING * 1.03)
     handles = [Line2D([], [], color=condition_style(c).color, ls=condition_style(c).ls, lw=1.0,
                       label=condition_style(c).label) for c in conditions]
     handles += [
@@ -148,7 +148,7 @@ def figure(results):
         Line2D([], [], label=f"paper: lowest stable damping {PAPER_LOWEST_STABLE:,.0f} N s/m²", **PAPER_LINE),
     ]
     fig.legend(handles=handles, loc="outside lower center", ncol=3)
-    fig.suptitle(f"Stability of the Teunissen gaits as the leg damping is lowered ({teunissen2007.SPEED:g} m/s, "
+    fig.suptitle(f"Stability of the Teunissen gaits as the leg damping is lowered ({teunissen_cases.SPEED:g} m/s, "
                  "bilinear damping)")
     return fig
 
@@ -190,7 +190,7 @@ def _headline(rows, label, limit, why):
                      + "; ".join(f"**{r['lowest_damping_with_gait']:,.0f} Ns/m²** ({_case(r)})" for r in ends))
     bound = ("existence" if worst in ends else "stability" if worst in stab else "the scan's floor")
     return (f"- {label.capitalize()}: " + "; ".join(parts) + f". So every case has a stable {label.replace(' ', '-')} "
-            f"gait for c from {worst[limit]:,.0f} to {teunissen2007.DAMPING:,.0f} Ns/m², a bound set by {bound} "
+            f"gait for c from {worst[limit]:,.0f} to {teunissen_cases.DAMPING:,.0f} Ns/m², a bound set by {bound} "
             f"({_case(worst)}).")
 
 
@@ -206,7 +206,7 @@ def report(rows, prov):
         "# Lowest leg damping that keeps the Teunissen gaits stable",
         "",
         f"Each of the {len(rows)} cases (3 m/s, bilinear damping) continued downward in c from "
-        f"{teunissen2007.DAMPING:,.0f} Ns/m² (steps of {100 * (1 - RATIO):.0f}%, bisection to {TOLERANCE:g} Ns/m²) "
+        f"{teunissen_cases.DAMPING:,.0f} Ns/m² (steps of {100 * (1 - RATIO):.0f}%, bisection to {TOLERANCE:g} Ns/m²) "
         f"down to {FLOOR:g} Ns/m². "
         "A gait is stable when every Floquet multiplier of its touchdown-to-touchdown map has modulus < 1 "
         "(exact CasADi sensitivities). 'Open loop' holds the torque; 'regulated' re-solves the torque every "

@@ -15,7 +15,6 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters
 from hipslip_casadi.datasets import (  # the measured data (re-exported: the studies read them from here)
     ADDED_MASS_CONDITIONS,
     ADDED_WEIGHT_AND_MASS_CONDITIONS,
@@ -28,31 +27,22 @@ from hipslip_casadi.body_weight import body_weight_polynomial
 from hipslip_casadi.verdicts import round_half_even
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import KREL, percent_work_figure
-from hipslip_casadi.schema import Field, define, study_table
-from hipslip_casadi.study import Case, provenance, provenance_markdown, solve_cases
+from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
+from hipslip_studies.damping_stability import PAPER_LOWEST_STABLE  # two studies built on the cases, as this one
+from hipslip_studies.damping_stability import RATIO as DAMPING_SCAN_RATIO
+from hipslip_studies.damping_stability import TOLERANCE as DAMPING_SCAN_TOLERANCE
+from hipslip_studies.torque_gap import torque_gap_markdown
+from hipslip_studies.teunissen_cases import (  # the cases (re-exported: the studies read them from here)
+    COLUMNS,
+    DAMPING,
+    SETTINGS,
+    SPEED,
+    WARM_FROM,
+    cases,
+    parameters,
+    table_rows,
+)
 
-SPEED = 3.0  # m/s
-DAMPING = 20_000.0  # Ns/m^2, bilinear
-#: The four stiffness settings: name -> (kind, value, key of the paper's columns).
-SETTINGS = {
-    "k=10kN/m": ("stiffness", 10_000.0, "k10"),
-    "k=15kN/m": ("stiffness", 15_000.0, "k15"),
-    "Krel=20": ("relative_stiffness", 20.0, "krel20"),
-    "Krel=25": ("relative_stiffness", 25.0, "krel25"),
-}
-#: Each condition is reached by continuation from its neighbour.
-WARM_FROM = {
-    "100/100": None,
-    "100/75": "100/100",
-    "100/50": "100/75",
-    "100/25": "100/50",
-    "110/110": "100/100",
-    "120/120": "110/110",
-    "130/130": "120/120",
-    "110/100": "100/100",
-    "120/100": "110/100",
-    "130/100": "120/100",
-}
 #: The paper's section 2.1: c = 14,000 Ns/m^2 "was the lowest damping that kept all simulations stable". The
 #: report reads the claim per stiffness setting on damping scans of this study's own gaits (the scan of
 #: ``hipslip_studies.damping_stability``: its step ratio and bisection tolerance). The claim holds for a
@@ -71,94 +61,6 @@ FIGURES = [
     ("fig5.png", "Added mass alone", "body mass (% of normal; body weight 100 %)",
      list(ADDED_MASS_CONDITIONS), [100, 110, 120, 130]),
 ]
-COLUMNS = [
-    "condition", "setting", "mass_factor", "gravity_factor", "mass", "gravity", "stiffness", "relative_stiffness",
-    "torque", "paper_torque", "torque_deviation_percent",
-    "positive_work", "percent_positive_work", "paper_percent_positive_work", "percent_work_deviation",
-    "experimental_metabolic_mean", "experimental_metabolic_sem",
-    "touchdown_vx", "touchdown_vy", "touchdown_speed", "touchdown_angle_deg",
-    "stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
-    "positive_work_per_second", "positive_work_per_metre", "damper_dissipation", "spring_energy_at_liftoff",
-    "max_multiplier", "stable", "regulated_max_multiplier", "regulated_multiplier_1_re", "regulated_multiplier_1_im",
-    "regulated_stable", "residual",
-]
-# the keys of the study's tables that the package does not write (the Teunissen studies build on them)
-define(
-    Field("setting", "", "str", "Stiffness setting: k=10kN/m, k=15kN/m, Krel=20 or Krel=25."),
-    Field("paper_torque", "N m", "float", "The paper's Table 2 torque."),
-    Field("torque_deviation_percent", "%", "float", "100 (torque - paper_torque) / paper_torque."),
-    Field("paper_percent_positive_work", "%", "float", "The paper's % positive mechanical work (Table 2)."),
-    Field("percent_work_deviation", "%", "float", "percent_positive_work - paper_percent_positive_work (points)."),
-    Field("experimental_metabolic_mean", "%", "float", "Teunissen et al.'s metabolic cost, % of 100/100, mean."),
-    Field("experimental_metabolic_sem", "%", "float", "Its standard error of the mean (s.e.m., n = 10 runners)."),
-)
-study_table("teunissen2007", "table2.csv", "Table 2: the 40 gaits beside the paper's torques and % work.", *COLUMNS)
-
-
-def parameters(condition, setting, *, damping=DAMPING, damping_model="bilinear"):
-    """Model parameters of one condition (a row of :func:`paper_table`) and setting."""
-    kind, value, _ = SETTINGS[setting]
-    mass = NOMINAL_MASS * condition["mass_factor"]
-    gravity = NOMINAL_GRAVITY * condition["gravity_factor"]
-    common = dict(mass=mass, gravity=gravity, damping=damping, damping_model=damping_model)
-    if kind == "stiffness":
-        return Parameters(stiffness=value, **common)
-    return Parameters.from_relative_stiffness(value, **common)
-
-
-def cases(*, damping=DAMPING, damping_model="bilinear"):
-    """The 40 gaits, ordered so each is continued from its neighbour."""
-    table = paper_table()
-    out = []
-    for setting in SETTINGS:
-        for cond in table:
-            name = cond["condition"]
-            warm = WARM_FROM[name]
-            params = parameters(cond, setting, damping=damping, damping_model=damping_model)
-            out.append(Case((name, setting), params, SPEED, None if warm is None else (warm, setting)))
-    return out
-
-
-def table_rows(gaits):
-    """One row per condition and setting, ours beside the paper's."""
-    rows = []
-    for cond in paper_table():
-        name = cond["condition"]
-        for setting, (_, _, col) in SETTINGS.items():
-            g = gaits[(name, setting)]
-            ref = gaits[("100/100", setting)]
-            pct = 100.0 * g.positive_work / ref.positive_work
-            p = g.parameters
-            paper_tau, paper_pct = cond[f"paper_torque_{col}"], cond[f"paper_work_{col}"]
-            rows.append({
-                "condition": name, "setting": setting,
-                "mass_factor": cond["mass_factor"], "gravity_factor": cond["gravity_factor"],
-                "mass": p.mass, "gravity": p.gravity, "stiffness": p.stiffness,
-                "relative_stiffness": p.relative_stiffness,
-                "torque": g.torque, "paper_torque": paper_tau,
-                "torque_deviation_percent": 100.0 * (g.torque - paper_tau) / paper_tau,
-                "positive_work": g.positive_work, "percent_positive_work": pct,
-                "paper_percent_positive_work": paper_pct, "percent_work_deviation": pct - paper_pct,
-                "experimental_metabolic_mean": cond["experimental_mean"],
-                "experimental_metabolic_sem": cond["experimental_sem"],
-                "touchdown_vx": g.touchdown_velocity[0], "touchdown_vy": g.touchdown_velocity[1],
-                "touchdown_speed": g.touchdown_speed, "touchdown_angle_deg": math.degrees(g.touchdown_angle),
-                "stance_time": g.stance_time, "flight_time": g.flight_time, "stride_time": g.stride_time,
-                "step_length": g.step_length, "peak_vertical_force": g.peak_vertical_force,
-                "positive_work_per_second": g.positive_work_per_second,
-                "positive_work_per_metre": g.positive_work_per_metre,
-                "damper_dissipation": g.damper_dissipation, "spring_energy_at_liftoff": g.spring_energy_at_liftoff,
-                "max_multiplier": g.max_multiplier, "stable": g.stable,
-                "regulated_max_multiplier": g.regulated_max_multiplier,
-                # the dominant regulated multiplier (largest modulus; its conjugate is the other if complex)
-                "regulated_multiplier_1_re": g.regulated_multipliers[0][0],
-                "regulated_multiplier_1_im": g.regulated_multipliers[0][1],
-                "regulated_stable": g.regulated_stable,
-                "residual": g.residual,
-            })
-    return rows
-
-
 def body_weight_share(values: Mapping[str, float]) -> float:
     """The share (%) of positive work for supporting body weight, as in the paper's section 4.2.
 
@@ -256,10 +158,9 @@ def markdown_table(rows):
 def damping_scans(gaits):
     """``{(condition, setting): StabilityScan}``: each gait's damping lowered from 20,000 to :data:`DAMPING_CLAIM_FLOOR`."""
     from hipslip_casadi.stability import scan_stability
-    from hipslip_studies import damping_stability  # it builds on this module
 
-    return {key: scan_stability(g, "damping", floor=DAMPING_CLAIM_FLOOR, ratio=damping_stability.RATIO,
-                                tolerance=damping_stability.TOLERANCE) for key, g in gaits.items()}
+    return {key: scan_stability(g, "damping", floor=DAMPING_CLAIM_FLOOR, ratio=DAMPING_SCAN_RATIO,
+                                tolerance=DAMPING_SCAN_TOLERANCE) for key, g in gaits.items()}
 
 
 def damping_claim(scans):
@@ -270,8 +171,6 @@ def damping_claim(scans):
     limit it is), ``why`` (``"stability"``, ``"gait ends: ..."``, ``"floor"``), ``stable_at_claim``
     (all ten stable at 14,000) and ``holds`` (also the lowest, to :data:`DAMPING_CLAIM_PRECISION`).
     """
-    from hipslip_studies.damping_stability import PAPER_LOWEST_STABLE
-
     rows = []
     for setting in SETTINGS:
         for label, limit, reason in (("open loop", "open_loop_limit", "open_loop_reason"),
@@ -288,8 +187,6 @@ def damping_claim(scans):
 
 def damping_claim_markdown(rows):
     """The report's section on the paper's c = 14,000 Ns/m^2 (every number from :func:`damping_claim`)."""
-    from hipslip_studies.damping_stability import PAPER_LOWEST_STABLE
-
     def limit(r):
         if r["why"] == "floor":
             return f"{DAMPING_CLAIM_FLOOR:,.0f} Ns/m² or less (all ten still stable at the scan's floor)"
@@ -367,7 +264,6 @@ def figures(rows, *, series=None, paper=True, title="% positive mechanical work,
 def report(rows, gaits, prov, damping=None):
     """The Markdown report: largest deviations, the 0%-body-weight extrapolation, the torque gap, the
     c = 14,000 claim (``damping``: the rows of :func:`damping_claim`; left out if None), provenance."""
-    from hipslip_studies.torque_gap import torque_gap_markdown  # it builds on this module
     def worst(key):
         r = max(rows, key=lambda r: abs(r[key]))
         return r, r[key]

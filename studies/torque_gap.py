@@ -45,7 +45,7 @@ from hipslip_casadi.gait import STRIDE_AVERAGE
 from hipslip_casadi.simulation import simulate
 from hipslip_casadi.study import solve_cases
 
-from . import teunissen2007 as T
+from . import teunissen_cases as T
 
 __all__ = ["DEFINITIONS", "EQUATIONS", "torque_gap_results", "torque_gap_markdown"]
 

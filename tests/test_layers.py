@@ -14,13 +14,11 @@ grimp = pytest.importorskip("grimp", reason="grimp comes with import-linter")
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: Import cycles that stand today, each with why; any other cycle fails. Each is another part of issue 19:
-#: the compiled backend reads the package version through the package's facade (which imports the backend),
-#: and the Teunissen study and the two studies built on it import each other for their report lines.
+#: Import cycles that stand today, each with why; any other cycle fails. Another part of issue 19: the compiled
+#: backend reads the package version through the package's facade (which imports the backend).
 KNOWN_CYCLES = {
     frozenset({"hipslip_casadi", "hipslip_casadi.backends.compiled", "hipslip_casadi.backends.compiled.backend",
                "hipslip_casadi.backends.compiled.build"}),
-    frozenset({"hipslip_studies.damping_stability", "hipslip_studies.teunissen2007", "hipslip_studies.torque_gap"}),
 }
 
 

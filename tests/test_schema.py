@@ -224,7 +224,7 @@ def test_a_study_table_is_found_through_the_study_registry():
             "schema.schema('study:damping-stability/damping_stability.csv'); "
             "print(before, sorted(m for m in sys.modules if m.startswith('hipslip_studies.')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
-    assert out.split() == ["[]", "['hipslip_studies.damping_stability',", "'hipslip_studies.teunissen2007']"]
+    assert out.split() == ["[]", "['hipslip_studies.damping_stability',", "'hipslip_studies.teunissen_cases']"]
 
 
 OUTSIDE_STUDY = '''"""A study of another package: it registers its own table when imported, as the package's do."""
