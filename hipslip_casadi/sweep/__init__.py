@@ -101,7 +101,8 @@ Layout
     :mod:`.spec` (axes, :class:`SweepSpec`, grid parsing, TOML files),
     :mod:`.journal` (the journal), :mod:`.executors` (the solve task and where
     it runs), :mod:`.runner` (the plan and :func:`run_sweep`), :mod:`.outputs`
-    (rows, figures, summary, report); :class:`SweepError` is in :mod:`hipslip_casadi.exceptions`.
+    (rows, summary, report; the figures the caller hands in); :class:`SweepError` is in
+    :mod:`hipslip_casadi.exceptions`.
 """
 
 # re-exports: the public API below, plus the constants and the record helpers that tests and tools use
