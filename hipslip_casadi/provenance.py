@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
-__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text"]
+__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text", "show_versions", "versions",
+           "BUILD_COMMIT_FILE"]
 
 
 def _package_version() -> str:
@@ -28,6 +29,18 @@ def _package_version() -> str:
     return sys.modules[__package__].__version__
 
 
+#: The file in which a build of the package records the commit it was built from (``setup.py``'s build step).
+BUILD_COMMIT_FILE = "_build_commit.txt"
+
+
+def _recorded_commit(path: Path) -> Optional[str]:
+    try:
+        text = path.read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return text if text and len(text) <= 80 and all(c in "0123456789abcdef-dirty" for c in text) else None
+
+
 @functools.lru_cache(maxsize=None)
 def git_commit(root: Optional[Path] = None) -> Optional[str]:
     """The commit of the git checkout the package runs from (``-dirty`` appended when tracked files changed).
@@ -35,14 +48,19 @@ def git_commit(root: Optional[Path] = None) -> Optional[str]:
     The generated ``results/`` do not count: regenerating them study by study changes them, not the code
     that made them.
 
-    None when the package is not run from a checkout (an installed copy) or git is not there.
+    An installed copy (``pip install .``, not editable) has no checkout: it answers with the commit its build
+    recorded (``_build_commit.txt`` beside this module, written by the build step in ``setup.py``), None when it
+    recorded none (built outside a checkout) or git is not there.
 
     Parameters
     ----------
     root : pathlib.Path, optional
         The checkout; default the one this package is imported from.
     """
-    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
+    here = Path(__file__).resolve().parent
+    if root is None and not (here.parent / ".git").exists():
+        return _recorded_commit(here / BUILD_COMMIT_FILE)
+    root = here.parent if root is None else Path(root)
     if not (root / ".git").exists():
         return None
     try:
@@ -129,3 +147,36 @@ def provenance_markdown(prov: Dict[str, Any]) -> List[str]:
         f"- command: `{prov.get('command')}`",
         f"- date (UTC): {prov.get('date')}",
     ]
+
+
+#: The distributions :func:`versions` reports: the package's dependencies, then its optional ones.
+_REPORTED = ("casadi", "numpy", "matplotlib", "pandas", "xarray", "dask", "distributed", "scipy", "jsonschema",
+             "sphinx", "pytest")
+
+
+def versions() -> Dict[str, Optional[str]]:
+    """What :func:`show_versions` prints, as a dict: the package's version and git commit, Python, the
+    platform, a C compiler on PATH (the compiled backend's need) and the installed version of each
+    dependency and optional dependency (None when it is not installed).
+    """
+    import shutil
+
+    compiler = next((c for c in ("gcc", "cc", "clang") if shutil.which(c)), None)
+    return {
+        "hipslip_casadi": _package_version(),
+        "git_commit": git_commit(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "c_compiler": compiler,
+        **{name: _version(name) for name in _REPORTED},
+    }
+
+
+def show_versions() -> None:
+    """Print the versions of the package, Python, the platform, a C compiler and every dependency, one per
+    line: what a bug report should carry (``python -c "import hipslip_casadi; hipslip_casadi.show_versions()"``).
+    """
+    info = versions()
+    width = max(len(k) for k in info)
+    for key, value in info.items():
+        print(f"{key:<{width}}  {value if value is not None else '(not installed)' if key in _REPORTED else '-'}")
