@@ -129,15 +129,6 @@ def heatmap_axes(spec, heatmap):
     return x, y
 
 
-def preload_outputs() -> None:
-    """Import what :func:`render` imports, e.g. in a thread while the points are solved; an error is left for
-    :func:`render` to raise."""
-    try:
-        from .. import io  # noqa: F401
-    except Exception:  # pragma: no cover - render raises it where it is handled
-        pass
-
-
 def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=None):
     """The result set of a sweep, ``{file name: text or PNG bytes}``, rendered in memory (nothing written).
 

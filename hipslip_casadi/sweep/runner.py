@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import heapq
 import queue
-import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from .journal import (
     journal_path,
     remove_journal,
 )
-from .outputs import heatmap_axes, preload_outputs, render, sweep_rows
+from .outputs import heatmap_axes, render, sweep_rows
 from .spec import SweepSpec
 
 # --------------------------------------------------------------------------- the plan
@@ -196,8 +195,6 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
 
     # the scheduler is contacted and checked before the journal exists: a cluster failure writes nothing
     ex = make_executor(workers, scheduler, scheduler_timeout)
-    # the figures' modules are imported while the points are solved, not in the parent's serial tail
-    threading.Thread(target=preload_outputs, name="hipslip-sweep-preload", daemon=True).start()
     ok = False
     try:
         journal = Journal(journal_path(out_dir), spec, command)
