@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Union
 
 from .io import atomic_write_text
-from .schema import SCHEMAS, Field, Schema, schema
+from .schema import Field, Schema, all_schemas, schema
 
 __all__ = ["DIALECT", "json_schema", "object_schemas", "write_json_schemas"]
 
@@ -43,8 +43,8 @@ _TYPES: Dict[str, Dict[str, Any]] = {
 
 
 def object_schemas() -> List[str]:
-    """The names of the registered JSON objects (every schema but the CSV tables)."""
-    return [name for name, s in SCHEMAS.items() if not s.table]
+    """The names of the registered JSON objects (every schema but the CSV tables; the studies' included)."""
+    return [name for name, s in all_schemas().items() if not s.table]
 
 
 def _ref(name: str) -> Dict[str, str]:

@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
-__all__ = ["provenance", "provenance_markdown", "git_commit", "command_text", "show_versions", "versions",
-           "BUILD_COMMIT_FILE"]
+__all__ = ["package_version", "provenance", "provenance_markdown", "git_commit", "command_text", "show_versions",
+           "versions", "BUILD_COMMIT_FILE"]
 
 
-def _package_version() -> str:
+def package_version() -> str:
     """The package's version (:data:`hipslip_casadi.__version__`).
 
     Read from the package object, which Python imports before any of its modules: an import of the package
@@ -116,7 +116,7 @@ def provenance(command: Optional[str] = None) -> Dict[str, Any]:
     import numpy
 
     return {
-        "hipslip_casadi": _package_version(),
+        "hipslip_casadi": package_version(),
         "casadi": _version("casadi"),
         "numpy": numpy.__version__,
         "matplotlib": _version("matplotlib"),
@@ -163,7 +163,7 @@ def versions() -> Dict[str, Optional[str]]:
 
     compiler = next((c for c in ("gcc", "cc", "clang") if shutil.which(c)), None)
     return {
-        "hipslip_casadi": _package_version(),
+        "hipslip_casadi": package_version(),
         "git_commit": git_commit(),
         "python": platform.python_version(),
         "platform": platform.platform(),

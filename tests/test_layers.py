@@ -14,12 +14,8 @@ grimp = pytest.importorskip("grimp", reason="grimp comes with import-linter")
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: Import cycles that stand today, each with why; any other cycle fails. Another part of issue 19: the compiled
-#: backend reads the package version through the package's facade (which imports the backend).
-KNOWN_CYCLES = {
-    frozenset({"hipslip_casadi", "hipslip_casadi.backends.compiled", "hipslip_casadi.backends.compiled.backend",
-               "hipslip_casadi.backends.compiled.build"}),
-}
+#: Import cycles that stand today, each with why; any other cycle fails. None is left.
+KNOWN_CYCLES: set = set()
 
 
 def test_contracts_are_kept(capsys):

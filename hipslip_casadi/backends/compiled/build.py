@@ -91,8 +91,8 @@ except ImportError:  # pragma: no cover - not POSIX
 import casadi as ca
 import numpy as np
 
-from ... import __version__
 from ...exceptions import CompilationError
+from ...provenance import package_version
 from ...gait import GaitEquations
 from ...gait.equations import equations_for
 from ...model import GaitModel
@@ -669,7 +669,7 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
                 if problem:
                     _log.warning("hipslip-casadi: the cached fast-path library %s %s; rebuilding it", library,
                                  problem)
-                _compile(source, library, compiler, flags, dict(expected, hipslip_casadi=__version__))
+                _compile(source, library, compiler, flags, dict(expected, hipslip_casadi=package_version()))
                 built = True
     try:
         with captured_stderr():
