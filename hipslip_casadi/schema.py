@@ -762,6 +762,8 @@ define(
     F("constant_torque", "N m", "float?", "Torque of the constant-torque gait the optimisation started from."),
     F("constant_torque_positive_work", "J", "float?", "Positive work of that constant-torque gait."),
     F("work_saving", "1", "float?", "1 - positive_work / constant_torque_positive_work."),
+    F("flight_phase", "", "bool", "The optimum has a flight phase: flight time >= 1e-6 s "
+      "(hipslip_casadi.optimal_control.NO_FLIGHT_TIME); false for a grounded gait."),
     F("min_vertical_force", "N", "float?", "Smallest local minimum of F_y inside stance (null when F_y has none)."),
     F("min_leg_angular_velocity", "rad/s", "float", "Smallest dtheta/dt in stance (> 0)."),
     F("periodicity_error", "m/s", "float", "|next touchdown velocity - touchdown velocity|, re-simulated."),
@@ -896,9 +898,9 @@ register(Schema(
     use("kind", "problem", "transcription", "torque_profile", "positive_work", "nlp_positive_work", "negative_work",
         "net_work", "absolute_work", "torque_squared", "damper_dissipation", "spring_energy_at_liftoff",
         "objective_value", "constant_torque", "constant_torque_positive_work", "work_saving", "touchdown_vx",
-        "touchdown_vy", "touchdown_angle_deg", "stance_time", "flight_time", "stride_time", "step_length",
-        "liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy", "peak_vertical_force", "min_vertical_force",
-        "min_leg_angular_velocity", "periodicity_error", "speed_error", "liftoff_force_error", "liftoff_time_error",
+        "touchdown_vy", "touchdown_angle_deg", "stance_time", "flight_time", "flight_phase", "stride_time",
+        "step_length", "liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy", "peak_vertical_force",
+        "min_vertical_force", "min_leg_angular_velocity", "periodicity_error", "speed_error", "liftoff_force_error", "liftoff_time_error",
         "status", "iterations", "ipopt_time", "solve_time", "provenance", optional=("kind", "provenance"))))
 register(Schema(
     "sweep_row", "sweep.csv of hipslip sweep",

@@ -27,6 +27,7 @@ from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import PRINT_WIDTH, setting_label, setting_style, styled
 from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.optimal_control import (
+    NO_FLIGHT_TIME,
     OptimalGaitProblem,
     OptimizerOptions,
     OptimumLiftoffError,
@@ -408,8 +409,8 @@ def report(rows, mesh, sens, prov, minima=None):
         f"({nominal['constant_stance_time']:.4f} -> {nominal['optimal_stance_time']:.4f} s) and the flight phase "
         f"disappears ({nominal['constant_flight_time']:.4f} -> {nominal['optimal_flight_time']:.2e} s): with the "
         "constraints as stated, a grounded-running stride (liftoff at touchdown height) is cheaper here. "
-        f"Over all 40 optima, {sum(r['optimal_flight_time'] < 1e-6 for r in rows)} have no flight phase "
-        f"(flight time < 1 us) and {sum(r['optimal_late_burst'] for r in rows)} add a second burst of torque late "
+        f"Over all 40 optima, {sum(r['optimal_flight_time'] < NO_FLIGHT_TIME for r in rows)} have no flight "
+        f"phase (flight time < {NO_FLIGHT_TIME * 1e6:g} us) and {sum(r['optimal_late_burst'] for r in rows)} add a second burst of torque late "
         "in stance, a push-off before liftoff (mostly the stiffer legs, which keep a flight phase); flight times "
         f"range from {min(r['optimal_flight_time'] for r in rows):.2e} to "
         f"{max(r['optimal_flight_time'] for r in rows):.2e} s. See `profiles.png`. The optimum sits on the torque "

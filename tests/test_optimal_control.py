@@ -10,6 +10,7 @@ import pytest
 from hipslip_casadi import GaitNotFoundError, HipSlip, Parameters, ParameterError, solve_gait
 from hipslip_casadi.cli import main
 from hipslip_casadi.optimal_control import (
+    NO_FLIGHT_TIME,
     OptimalGaitProblem,
     VERTICAL_FORCE_MARGIN_RANGE,
     OptimizationInfeasibleError,
@@ -215,7 +216,8 @@ def test_invalid_problem():
 
 def test_cli_json(capsys):
     assert main(["optimize", "--intervals", "8", "--json"]) == 0
-    d = json.loads(capsys.readouterr().out)
+    out, err = capsys.readouterr()
+    d = json.loads(out)
     for key in ("positive_work", "stance_time", "flight_time", "touchdown_vx", "touchdown_vy", "torque_profile",
                 "status", "iterations", "ipopt_time", "periodicity_error", "provenance"):
         assert key in d
@@ -223,6 +225,22 @@ def test_cli_json(capsys):
     assert set(d["torque_profile"]) == {"node_times", "node_torques", "interpolation"}
     assert len(d["torque_profile"]["node_torques"]) == 8 and len(d["torque_profile"]["node_times"]) == 9
     assert d["periodicity_error"] <= 1e-7
+    # the default problem's optimum has no flight phase: the result and stderr say so
+    assert d["flight_time"] < NO_FLIGHT_TIME and d["flight_phase"] is False
+    assert "hipslip: warning: the optimum has no flight phase" in err
+    assert main(["optimize", "--intervals", "8"]) == 0
+    out, err = capsys.readouterr()
+    assert "(no flight phase: a grounded gait)" in out
+    assert re.search(r"^hipslip: warning: the optimum has no flight phase \(flight time [0-9.e-]+ s < 1e-06 s\): "
+                     r"a grounded gait, allowed by min_flight_time = 0 s; ask for one with --min-flight-time$", err, re.M)
+
+
+def test_an_optimum_with_a_flight_phase_says_nothing_of_it(capsys):
+    assert main(["optimize", "--intervals", "8", "--min-flight-time", "0.02", "--json"]) == 0
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    assert d["flight_time"] >= 0.02 - 1e-9 and d["flight_phase"] is True
+    assert "flight phase" not in err
 
 
 @pytest.mark.parametrize("argv, code, pattern", [

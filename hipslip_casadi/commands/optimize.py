@@ -20,6 +20,7 @@ from ..provenance import provenance
 from .arguments import (
     add_gait_arguments,
     add_json_argument,
+    LOGGER,
     add_output_arguments,
     command_line,
     gait_inputs,
@@ -70,7 +71,8 @@ def _text(g):
         f"  positive work {g.positive_work:.4f} J/stride re-simulated{nlp}{const}",
         f"  torque        {min(tau):.2f} .. {max(tau):.2f} N m; int tau^2 dt {g.torque_squared:.2f} N^2 m^2 s",
         f"  touchdown     v = ({g.touchdown_velocity[0]:.4f}, {g.touchdown_velocity[1]:.4f}) m/s",
-        f"  times         stance {g.stance_time:.4f} s, flight {g.flight_time:.4f} s, stride {g.stride_time:.4f} s",
+        f"  times         stance {g.stance_time:.4f} s, flight {g.flight_time:.4f} s, stride {g.stride_time:.4f} s"
+        + ("" if g.has_flight_phase else " (no flight phase: a grounded gait)"),
         f"  verified      periodicity {g.periodicity_error:.1e} m/s, speed {g.speed_error:.1e} m/s, "
         f"liftoff F_y {g.liftoff_force_error:.1e} BW (first zero of eq 11), lowest dip of F_y "
         f"{'none' if g.min_vertical_force != g.min_vertical_force else f'{g.min_vertical_force:.3g} N'}",
@@ -90,6 +92,8 @@ def run(args):
     if args.out is not None:
         check_new_output(args.out, force=args.force)  # before the optimisation, not after
     g = solve_optimal_gait(problem)
+    if g.note():
+        LOGGER.warning("%s; ask for one with --min-flight-time", g.note())
     d = {"kind": "optimum", **g.to_dict(), "provenance": provenance(command_line(args))}
     written = write_files(args.out, {"optimum.json": json_text(d)}) if args.out is not None else []
     if args.json:

@@ -38,6 +38,7 @@ from .multiple_shooting import (
     warm_start_point,
 )
 from .problem import (
+    NO_FLIGHT_TIME,
     OBJECTIVES,
     PROFILES,
     TRANSCRIPTIONS,
@@ -66,6 +67,7 @@ __all__ = [
     "OptimumVerificationError",
     "OptimumLiftoffError",
     "VERTICAL_FORCE_MARGIN_RANGE",
+    "NO_FLIGHT_TIME",
     "solve_optimal_gait",
     "simulate_stride",
     "constant_torque_start",

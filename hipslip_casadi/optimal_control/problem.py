@@ -43,6 +43,11 @@ from ..schema import parameters_record
 from ..parameters import Parameters, check_speed
 from ..validation import check_choice, check_int, check_real
 
+#: A flight shorter than this (s) is no flight phase: the optimum is a grounded gait, the body leaves the ground
+#: only to land again at once (the positive-work optimum of the default problem is one; ask for a flight with
+#: ``min_flight_time``).
+NO_FLIGHT_TIME = 1e-6
+
 #: Torque interpolations over stance.
 PROFILES = ("piecewise-constant", "piecewise-linear")
 #: Objectives: positive torque work, int tau^2 dt, absolute torque work, per stride.
@@ -403,6 +408,20 @@ class OptimalGait:
         return self.problem.speed
 
     @property
+    def has_flight_phase(self) -> bool:
+        """Whether the optimum has a flight phase: flight time >= :data:`NO_FLIGHT_TIME`. An optimum without one
+        is a grounded gait (liftoff and touchdown at once), not a running gait with an aerial phase."""
+        return self.flight_time >= NO_FLIGHT_TIME
+
+    def note(self) -> str:
+        """What a reader should know about this optimum beyond its numbers ("" when nothing): a missing flight
+        phase, with the problem's ``min_flight_time`` that allowed it."""
+        if self.has_flight_phase:
+            return ""
+        return (f"the optimum has no flight phase (flight time {self.flight_time:.2g} s < {NO_FLIGHT_TIME:g} s): a "
+                f"grounded gait, allowed by min_flight_time = {self.problem.min_flight_time:g} s")
+
+    @property
     def work_saving(self):
         """1 - positive work / constant-torque positive work (fraction), or None."""
         if self.constant_torque_positive_work is None:
@@ -436,6 +455,7 @@ class OptimalGait:
             "touchdown_angle_deg": math.degrees(math.atan2(vy, vx)),
             "stance_time": self.stance_time,
             "flight_time": self.flight_time,
+            "flight_phase": self.has_flight_phase,
             "stride_time": self.stride_time,
             "step_length": self.step_length,
             **dict(zip(("liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy"), self.liftoff_state)),
