@@ -53,10 +53,11 @@ from .exceptions import (
 )
 from .gait import GaitOptions, GaitResult
 from .model import GaitModel, check_model, default_model
-from .parameters import PARAMETER_RANGES, Parameters, stiffness_from_relative
+from .parameters import Parameters, stiffness_from_relative
 from .quiet import captured_stderr
 from .schema import multiplier_record
-from .validation import check_bool, check_instance, check_int, check_real, did_you_mean
+from .validation import check_bool, check_instance, check_int, check_real
+from .vocabulary import resolve_parameter, vocabulary
 
 __all__ = [
     "PARAMETERS",
@@ -78,15 +79,11 @@ __all__ = [
 def continuation_parameters(model: Optional[GaitModel] = None) -> dict:
     """The parameters a family can be followed in: name -> (unit, low, high, low_open).
 
-    The target speed, the relative stiffness Krel (k = m g Krel / l0 at fixed m, g, l0)
-    and every parameter of the model (default the paper's), with their ranges.
+    The quantities of the model's :func:`~hipslip_casadi.vocabulary.vocabulary` in SI units (every parameter
+    of the model, default the paper's, the relative stiffness Krel -- k = m g Krel / l0 at fixed m, g, l0 --
+    and the target speed; not the landing angle in degrees), with their ranges.
     """
-    model = check_model(model)
-    names = {name: PARAMETER_RANGES[name] for name in ("speed", "gravity", "mass", "stiffness",
-                                                      "relative_stiffness", "damping", "landing_angle", "leg_length")}
-    for spec in model.extra_parameters:
-        names[spec.name] = (spec.unit, spec.low, spec.high, spec.low_open)
-    return names
+    return {name: spec.range for name, spec in vocabulary(check_model(model)).items() if spec.si_name == name}
 
 
 #: Continuation parameters of the paper's model: name -> (unit, low, high, low_open).
@@ -100,9 +97,7 @@ COMPILED_STEPS = 80
 
 def _linear(model: GaitModel, name: str) -> bool:
     """Scaled linearly where the parameter may be zero or negative (damping, a model's signed parameters)."""
-    if name in ("speed", "relative_stiffness"):
-        return False
-    spec = model.spec(name)
+    spec = vocabulary(model)[name]
     return not spec.low_open or spec.low < 0
 
 #: Step in the scaled parameter of the central difference that gives dR/dlambda on the compiled backend
@@ -122,11 +117,8 @@ SPECIAL_TYPES = (
 
 
 def _check_parameter_name(name, model=None):
-    names = continuation_parameters(model)
-    if not isinstance(name, str) or name not in names:
-        hint = did_you_mean(name.replace("-", "_").lower(), names) if isinstance(name, str) else ""
-        raise ParameterError(f"parameter must be one of {', '.join(names)}; got {name!r}{hint}")
-    return name
+    """The canonical name of continuation parameter ``name`` (any spelling of the vocabulary)."""
+    return resolve_parameter(name, check_model(model), among=continuation_parameters(model))
 
 
 def parameter_value(params: Parameters, speed: float, name: str, model: Optional[GaitModel] = None) -> float:
@@ -134,7 +126,7 @@ def parameter_value(params: Parameters, speed: float, name: str, model: Optional
 
     ``model`` (default the paper's) names the parameters a model adds to :data:`PARAMETERS`.
     """
-    _check_parameter_name(name, model)
+    name = _check_parameter_name(name, model)
     if name == "speed":
         return float(speed)
     if name == "relative_stiffness":
@@ -149,7 +141,7 @@ def with_parameter(params: Parameters, speed: float, name: str, value: float,
     ``relative_stiffness`` sets k = m g Krel / l0 at the fixed m, g and l0 of ``params``; ``model``
     (default the paper's) names the parameters a model adds.
     """
-    _check_parameter_name(name, model)
+    name = _check_parameter_name(name, model)
     unit, low, high, low_open = continuation_parameters(model)[name]
     value = check_real(name, value, unit, low=low, high=high, low_open=low_open)
     if name == "speed":
@@ -612,10 +604,11 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     start : GaitResult
         A verified gait on the family (e.g. from :func:`solve_gait`); re-verified here.
     parameter : str
-        One of :data:`PARAMETERS`: "speed" (m/s), "gravity" (m/s^2), "mass" (kg),
-        "stiffness" (N/m), "relative_stiffness" (Krel; k = m g Krel / l0 at fixed
-        m, g, l0), "damping" (Ns/m^2 bilinear, Ns/m linear), "landing_angle" (rad),
-        "leg_length" (m; k fixed).
+        One of :func:`continuation_parameters` of the start's model, by its canonical name or any
+        spelling :func:`~hipslip_casadi.vocabulary.resolve_parameter` reads (``krel``, ``relative-stiffness``):
+        "speed" (m/s), "gravity" (m/s^2), "mass" (kg), "stiffness" (N/m), "relative_stiffness" (Krel;
+        k = m g Krel / l0 at fixed m, g, l0), "damping" (Ns/m^2 bilinear, Ns/m linear), "landing_angle"
+        (rad), "leg_length" (m; k fixed) or a parameter of the model's own; the result names it canonically.
     to : float
         Target value of the parameter (same units); must differ from the start's.
     max_points : int
@@ -644,6 +637,33 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     """
     t_start = time.perf_counter()
     options = ContinuationOptions() if options is None else options
+    name, unit, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
+    curve = _Curve(start, name, to, options, backend_for(backend, damping_model=start.parameters.damping_model,
+                                                         options=options.solver, equations=start.equations))
+    walk = _Walk(curve, start, lam0, to, h, unit)
+    stop = walk.run(max_points)
+    if len(walk.points) == 1:
+        raise ContinuationError(
+            f"no continuation step succeeded from {name} = {lam0:g} {unit}",
+            tried=f"{walk.rejected} steps down to {options.min_step:g}; last failure: {walk.last_failure}",
+        )
+    walk.specials.sort(key=lambda sp: sp.arclength)
+    return ContinuationResult(
+        parameter=name,
+        unit=unit,
+        start_value=lam0,
+        target=to,
+        points=tuple(walk.points),
+        special_points=tuple(walk.specials),
+        reached_target=walk.reached,
+        stop_reason=stop,
+        rejected_steps=walk.rejected,
+        wall_time=time.perf_counter() - t_start,
+    )
+
+
+def _check_inputs(start, parameter, to, max_points, step, options):
+    """``(name, unit, to, start value, first step)`` of :func:`continue_gait`'s arguments, checked."""
     if not isinstance(options, ContinuationOptions):
         raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
     if not isinstance(start, GaitResult):
@@ -664,107 +684,113 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     if step > options.max_step:
         raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise max_step "
                              "or lower step")
-    h = max(step, options.min_step * 2)
+    return name, unit, to, lam0, max(step, options.min_step * 2)
 
-    curve = _Curve(start, name, to, options, backend_for(backend, damping_model=start.parameters.damping_model,
-                                                         options=options.solver, equations=start.equations))
-    s_to = curve.s_of(to)
-    x = curve.x_of(start.unknowns(), lam0)
-    try:
-        gait = curve.gait_with_value(x, lam0)
-        _, Js = curve.evaluate(x)
-    except _StepFailed as err:
-        raise ContinuationError(f"the start gait does not verify with these options: {err}") from None
-    direction = np.zeros(5)
-    direction[4] = 1.0 if s_to > x[4] else -1.0
-    t = _null_vector(Js, direction)
-    if abs(t[4]) < 1e-12:
-        t = t + 1e-6 * direction
-        t /= np.linalg.norm(t)
-    points = [ContinuationPoint(gait, lam0, 0.0, tuple(float(v) for v in t))]
-    xs = [x]
-    tests = [_tests(gait, t, options.regulated)]
-    specials = []
-    rejected = 0
-    last_failure = ""
-    reached = False
-    stop = None
-    while len(points) < max_points:
-        x_pred = x + h * t
+
+class _Walk:
+    """The accepted points of one continuation, its special points, the step length and the failures so far."""
+
+    def __init__(self, curve, start, lam0, to, h, unit):
+        self.curve, self.options, self.to, self.h, self.unit = curve, curve.options, to, h, unit
+        self.s_to = curve.s_of(to)
+        x = curve.x_of(start.unknowns(), lam0)
         try:
-            x_new, Js_new, iters = curve.correct(x_pred, t, options.max_corrector_distance * h)
+            gait = curve.gait_with_value(x, lam0)
+            _, Js = curve.evaluate(x)
+        except _StepFailed as err:
+            raise ContinuationError(f"the start gait does not verify with these options: {err}") from None
+        direction = np.zeros(5)
+        direction[4] = 1.0 if self.s_to > x[4] else -1.0
+        t = _null_vector(Js, direction)
+        if abs(t[4]) < 1e-12:
+            t = t + 1e-6 * direction
+            t /= np.linalg.norm(t)
+        self.points = [ContinuationPoint(gait, lam0, 0.0, tuple(float(v) for v in t))]
+        self.xs = [x]
+        self.tests = [_tests(gait, t, self.options.regulated)]
+        self.specials = []
+        self.rejected = 0
+        self.last_failure = ""
+        self.reached = False
+        self.x, self.t = x, t
+
+    def run(self, max_points):
+        """Step until the target, the end of the family or ``max_points``; returns why it stopped."""
+        while len(self.points) < max_points:
+            stop = self._advance()
+            if stop is not None:
+                return stop
+        return (f"max_points = {max_points} reached at {self.curve.name} = {self.points[-1].parameter_value:.8g} "
+                f"{self.unit}")
+
+    def _reject(self, err):
+        """Count a failed step and halve the step; the stop reason once it is below ``min_step``, else None."""
+        self.rejected += 1
+        self.last_failure = str(err)
+        self.h /= 2.0
+        if self.h >= self.options.min_step:
+            return None
+        last = self.points[-1]
+        here = f"{self.curve.name} = {last.parameter_value:.8g} {self.unit} (torque {last.torque:.6g} N m)"
+        if err.invalid:
+            return (f"the family ends at {here}: beyond it the solutions are not physical gaits "
+                    f"({self.last_failure.replace('the point failed verification: ', '')})")
+        return (f"the family could not be continued past {here}: step below {self.options.min_step:g}; "
+                f"last failure: {self.last_failure}")
+
+    def _advance(self):
+        """One predictor-corrector step; the stop reason when the family stops here, else None."""
+        curve, options, x, t = self.curve, self.options, self.x, self.t
+        x_pred = x + self.h * t
+        try:
+            x_new, Js_new, iters = curve.correct(x_pred, t, options.max_corrector_distance * self.h)
             t_new = _null_vector(Js_new, t)
             angle = math.acos(min(1.0, abs(float(t_new @ t))))
             if angle > options.max_tangent_angle:
                 raise _StepFailed(f"the tangent turned by {math.degrees(angle):.1f} deg")
             gait_new = curve.gait_at(x_new)
         except _StepFailed as err:
-            rejected += 1
-            last_failure = str(err)
-            h /= 2.0
-            if h < options.min_step:
-                here = f"{name} = {points[-1].parameter_value:.8g} {unit} (torque {points[-1].torque:.6g} N m)"
-                if err.invalid:
-                    stop = (f"the family ends at {here}: beyond it the solutions are not physical gaits "
-                            f"({last_failure.replace('the point failed verification: ', '')})")
-                else:
-                    stop = (f"the family could not be continued past {here}: step below {options.min_step:g}; "
-                            f"last failure: {last_failure}")
-                break
-            continue
-        # target crossed: the last point exactly at `to`
-        if (x_new[4] - s_to) * (x[4] - s_to) <= 0.0:
-            theta = (s_to - x[4]) / (x_new[4] - x[4])
-            guess = x + theta * (x_new - x)
-            guess[4] = s_to
-            e = np.zeros(5)
-            e[4] = 1.0
-            try:
-                x_end, Js_end, _ = curve.correct(guess, e, max(options.max_corrector_distance * h, 1e-3))
-                x_end[4] = s_to
-                gait_end = curve.gait_with_value(x_end, to)
-            except _StepFailed as err:  # pragma: no cover - the bracketing points are verified
-                rejected += 1
-                last_failure = str(err)
-                h /= 2.0
-                continue
-            x_new, gait_new = x_end, gait_end
-            t_new = _null_vector(Js_end, t)
-            reached = True
-        sigma = points[-1].arclength + float(np.linalg.norm(x_new - x))
-        lam_new = to if reached else curve.lam_of(float(x_new[4]))
-        points.append(ContinuationPoint(gait_new, lam_new, sigma, tuple(float(v) for v in t_new)))
-        xs.append(x_new)
-        tests.append(_tests(gait_new, t_new, options.regulated))
-        specials.extend(_detect(curve, len(points) - 2, points, xs, tests, options))
-        x, t = x_new, t_new
-        if reached:
-            stop = f"reached {name} = {to:g} {unit}"
-            break
+            return self._reject(err)
+        if (x_new[4] - self.s_to) * (x[4] - self.s_to) <= 0.0:  # target crossed: the last point exactly at `to`
+            end = self._at_target(x, x_new)
+            if end is None:
+                return None
+            x_new, gait_new, t_new = end
+            self.reached = True
+        sigma = self.points[-1].arclength + float(np.linalg.norm(x_new - x))
+        lam_new = self.to if self.reached else curve.lam_of(float(x_new[4]))
+        self.points.append(ContinuationPoint(gait_new, lam_new, sigma, tuple(float(v) for v in t_new)))
+        self.xs.append(x_new)
+        self.tests.append(_tests(gait_new, t_new, options.regulated))
+        self.specials.extend(_detect(curve, len(self.points) - 2, self.points, self.xs, self.tests, options))
+        self.x, self.t = x_new, t_new
+        if self.reached:
+            return f"reached {curve.name} = {self.to:g} {self.unit}"
         if iters <= 2:
-            h = min(h * options.growth, options.max_step)
+            self.h = min(self.h * options.growth, options.max_step)
         elif iters >= 5:
-            h = max(h / options.growth, options.min_step)
-    if stop is None:
-        stop = f"max_points = {max_points} reached at {name} = {points[-1].parameter_value:.8g} {unit}"
-    if len(points) == 1:
-        raise ContinuationError(
-            f"no continuation step succeeded from {name} = {lam0:g} {unit}",
-            tried=f"{rejected} steps down to {options.min_step:g}; last failure: {last_failure}",
-        )
-    specials.sort(key=lambda sp: sp.arclength)
-    return ContinuationResult(
-        parameter=name,
-        unit=unit,
-        start_value=lam0,
-        target=to,
-        points=tuple(points),
-        special_points=tuple(specials),
-        reached_target=reached,
-        stop_reason=stop,
-        rejected_steps=rejected,
-        wall_time=time.perf_counter() - t_start,
-    )
+            self.h = max(self.h / options.growth, options.min_step)
+        return None
+
+    def _at_target(self, x, x_new):
+        """``(x, gait, tangent)`` of the point exactly at the target between x and x_new, or None (the step
+        rejected and halved)."""
+        curve = self.curve
+        theta = (self.s_to - x[4]) / (x_new[4] - x[4])
+        guess = x + theta * (x_new - x)
+        guess[4] = self.s_to
+        e = np.zeros(5)
+        e[4] = 1.0
+        try:
+            x_end, Js_end, _ = curve.correct(guess, e, max(self.options.max_corrector_distance * self.h, 1e-3))
+            x_end[4] = self.s_to
+            gait_end = curve.gait_with_value(x_end, self.to)
+        except _StepFailed as err:  # pragma: no cover - the bracketing points are verified
+            self.rejected += 1
+            self.last_failure = str(err)
+            self.h /= 2.0
+            return None
+        return x_end, gait_end, _null_vector(Js_end, self.t)
 
 
 def _detect(curve, i, points, xs, tests, options):

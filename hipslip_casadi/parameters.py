@@ -9,6 +9,7 @@ from typing import Any, Optional, Tuple
 
 from .exceptions import ParameterError
 from .validation import check_choice, check_real
+from .vocabulary import CORE_PARAMETERS, vocabulary
 
 __all__ = [
     "NOMINAL_MASS",
@@ -25,30 +26,24 @@ __all__ = [
 NOMINAL_MASS = 63.3
 #: Nominal gravity g0 of Table 1 and 2 (m/s^2).
 NOMINAL_GRAVITY = 9.81
-#: Valid range of every model input: name -> (unit, low, high, low_open); the high
-#: end is open. The single source for Parameters' validation, continuation and sweeps.
-PARAMETER_RANGES = {
-    "mass": ("kg", 0.0, 1e5, True),
-    "gravity": ("m/s^2", 0.0, 1e3, True),
-    "stiffness": ("N/m", 0.0, 1e9, True),
-    "relative_stiffness": ("(dimensionless)", 0.0, 1e6, True),
-    "damping": ("Ns/m^2 (bilinear) or Ns/m (linear)", 0.0, 1e9, False),
-    "leg_length": ("m", 0.0, 100.0, True),
-    "landing_angle": ("rad", 0.0, math.pi / 2, True),
-    "speed": ("m/s", 0.0, 100.0, True),
-}
+#: Valid range of every model input: name -> (unit, low, high, low_open); the high end is open. A view of the
+#: vocabulary (:mod:`hipslip_casadi.vocabulary`, where each range is stated), kept for the callers that read it.
+_VOCABULARY = vocabulary()
+PARAMETER_RANGES = {name: spec.range for name, spec in _VOCABULARY.items() if spec.si_name == name}
+#: The numbers of a Parameters, each checked against its range.
+_CHECKED = tuple(s.name for s in CORE_PARAMETERS)
 _FIELDS = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "damping_model", "extra")
 #: Supported leg damping models: ``"bilinear"`` is eq (4), ``"linear"`` is F_L = k(l0 - l) - c l'.
 DAMPING_MODELS = ("bilinear", "linear")
 
 
 def check_range(name: str, value: Any, label: Optional[str] = None, *, text: bool = False) -> float:
-    """Validate ``value`` against PARAMETER_RANGES[name]; the message names ``label`` (default ``name``).
+    """Validate ``value`` against the range of quantity ``name`` (its :class:`~hipslip_casadi.vocabulary.ParameterSpec`);
+    the message names ``label`` (default ``name``).
 
     ``value`` must be a real number; numeric text only with ``text=True`` (see :func:`check_real`).
     """
-    unit, low, high, low_open = PARAMETER_RANGES[name]
-    return check_real(label or name, value, unit, low=low, high=high, low_open=low_open, text=text)
+    return _VOCABULARY[name].check(value, label or name, text=text)
 
 
 def _extra_pairs(extra: Any) -> Tuple[Tuple[str, float], ...]:
@@ -141,8 +136,8 @@ class Parameters:
     extra: Tuple[Tuple[str, float], ...] = ()
 
     def __post_init__(self):
-        for name in ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle"):
-            object.__setattr__(self, name, check_range(name, getattr(self, name)))
+        for name in _CHECKED:
+            object.__setattr__(self, name, _VOCABULARY[name].check(getattr(self, name)))
         check_choice("damping_model", self.damping_model, DAMPING_MODELS)
         object.__setattr__(self, "extra", _extra_pairs(self.extra))
 

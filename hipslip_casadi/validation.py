@@ -104,7 +104,7 @@ def check_real(name: str, value: object, unit: str = "", *, low: Optional[float]
         ``value`` is not a real number (or numeric text with ``text=True``), not
         finite or outside the range.
     """
-    if type(value) is float:  # the common case, without the ABC checks (a Parameters checks six: 13 -> 4 us)
+    if type(value) is float:  # the common case, without the ABC checks
         v = value
     else:
         held = _python_value(value)

@@ -191,7 +191,7 @@ def test_damping_down_and_max_points(nominal):
 
 
 def test_errors(nominal):
-    with pytest.raises(ParameterError, match=r"parameter must be one of speed, gravity.*did you mean 'speed'"):
+    with pytest.raises(ParameterError, match=r"parameter must be one of mass, gravity.*did you mean 'speed'"):
         continue_gait(nominal, "sped", 2.0)
     with pytest.raises(ParameterError, match=r"parameter must be one of"):
         continue_gait(nominal, 3, 2.0)
@@ -296,8 +296,8 @@ def test_cli_writes_csv_plot_summary(capsys, tmp_path):
 @pytest.mark.parametrize(
     "args, pattern",
     [
-        (["--parameter", "sped", "--to", "2"], r"parameter must be one of speed, .*did you mean 'speed'"),
-        (["--parameter", "landing-angle", "--to", "1.1"], r"use landing-angle-deg"),
+        (["--parameter", "sped", "--to", "2"], r"parameter must be one of mass, .*did you mean 'speed'"),
+        (["--parameter", "landing-angle", "--to", "1.6"], r"to must be in \(0, 1.5708\) rad"),
         (["--parameter", "speed", "--to", "3"], r"to must differ from the start value speed = 3 m/s"),
         (["--parameter", "gravity", "--to", "fast"], r"to must be a real number"),
         (["--parameter", "landing-angle-deg", "--to", "95"], r"to must be in \(0, 90\) deg"),

@@ -120,7 +120,7 @@ def test_continue_json_and_files(capsys, tmp_path):
     code = main(["continue", "--parameter", "landing-angle-deg", "--to", "66", "--points", "3", "--json",
                  "--out", "fam"])
     out, err = capsys.readouterr()
-    assert code == 1 and "landing-angle-deg = " in err and " rad" not in err  # stopped at --points, in CLI units
+    assert code == 1 and "landing_angle_deg = " in err and " rad" not in err  # stopped at --points, in CLI units
     d = json.loads(out)
     _assert_matches("family", d, dynamic=("landing_angle_deg",))
     assert d["unit"] == "deg" and d["start_value"] == pytest.approx(65.0)

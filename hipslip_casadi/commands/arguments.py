@@ -15,8 +15,9 @@ from ..backends import BACKENDS, backend_names
 from ..exceptions import ParameterError
 from ..model import GaitModel, default_model, model_for
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
-from ..parameters import DAMPING_MODELS, Parameters, check_range
-from ..validation import check_choice, check_count, check_real, did_you_mean
+from ..parameters import DAMPING_MODELS, Parameters
+from ..validation import check_choice, check_count, did_you_mean
+from ..vocabulary import SPEED, lookup_parameter, option_of, vocabulary
 
 __all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "model_settings", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
            "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "PROGRESS",
@@ -26,20 +27,35 @@ __all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "mode
 LOGGER = logging.getLogger("hipslip_casadi")
 
 
+def _default(spec: Any, d: Parameters) -> Any:
+    """The default of ``spec``'s option: ``d``'s value (in the option's unit), the speed's, or None."""
+    if spec.name == "speed":
+        return spec.default
+    if spec.si_name != spec.name:  # a view in another unit (degrees)
+        return round(getattr(d, spec.si_name) / spec.factor, 12)
+    return None if spec.name in _STIFFNESS_OPTIONS else getattr(d, spec.name)
+
+
+#: The two options of the stiffness: one of them, or neither (the default stiffness).
+_STIFFNESS_OPTIONS = ("stiffness", "relative_stiffness")
+
+
 def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the gait-parameter options shared by every sub-command (as for ``hipslip solve``) to ``parser``."""
+    """Add the gait-parameter options shared by every sub-command (as for ``hipslip solve``) to ``parser``: one
+    per quantity of the vocabulary with a command-line ``flag`` (:mod:`hipslip_casadi.vocabulary`), the
+    stiffness and the relative stiffness exclusive, the damping model and the model's options."""
     d = Parameters()
-    parser.add_argument("--mass", metavar="KG", default=str(d.mass), help=f"body mass (default {d.mass:g})")
-    parser.add_argument("--gravity", metavar="M/S2", default=str(d.gravity), help=f"gravity (default {d.gravity:g})")
     stiff = parser.add_mutually_exclusive_group()
-    stiff.add_argument("--stiffness", metavar="N/M", help=f"leg stiffness k (default {d.stiffness:g})")
-    stiff.add_argument("--relative-stiffness", metavar="KREL", help="relative stiffness Krel = k l0/(m g), eq 5")
-    parser.add_argument("--damping", metavar="NS/M2", default=str(d.damping),
-                        help=f"leg damping c (default {d.damping:g}; Ns/m for the linear model)")
-    parser.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
-    parser.add_argument("--landing-angle-deg", metavar="DEG", default="65", help="landing angle beta (default 65)")
-    parser.add_argument("--leg-length", metavar="M", default=str(d.leg_length), help="rest leg length l0 (default 1)")
-    parser.add_argument("--speed", metavar="M/S", default="3.0", help="target average speed (default 3)")
+    for spec in vocabulary().values():
+        if not spec.flag:
+            continue
+        default = _default(spec, d)
+        where = stiff if spec.name in _STIFFNESS_OPTIONS else parser
+        shown = "" if default is None else f" (default {default:g})"
+        where.add_argument(spec.flag, metavar=spec.metavar, default=None if default is None else str(default),
+                           dest=spec.name, help=f"{spec.description}{shown}; {spec.unit}")
+        if spec.name == "damping":
+            parser.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
     add_model_arguments(parser)
 
 
@@ -67,8 +83,9 @@ def model_from_args(a: argparse.Namespace) -> GaitModel:
 
 
 def model_settings(a: argparse.Namespace, model: GaitModel) -> Dict[str, float]:
-    """The model's own parameters of ``--set NAME=VALUE`` (repeatable) as numbers, each name and value checked
-    by ``model``'s :class:`~hipslip_casadi.model.ParameterSpec` (ParameterError naming it and its range).
+    """The model's own parameters of ``--set NAME=VALUE`` (repeatable) as numbers, by canonical name: each NAME
+    in any spelling of the vocabulary (:func:`hipslip_casadi.vocabulary.resolve_parameter`), each value
+    checked by ``model``'s :class:`~hipslip_casadi.model.ParameterSpec` (ParameterError naming it and its range).
 
     Parameters
     ----------
@@ -80,40 +97,43 @@ def model_settings(a: argparse.Namespace, model: GaitModel) -> Dict[str, float]:
     own = {spec.name: spec for spec in model.extra_parameters}
     values: Dict[str, float] = {}
     for item in getattr(a, "model_set", None) or ():
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
+        text, sep, value = item.partition("=")
+        text = text.strip()
+        if not sep or not text:
             raise ParameterError(f"--set takes NAME=VALUE, got {item!r}")
+        name = lookup_parameter(text, model)
         if name not in own:
-            core = name in {s.name for s in model.parameter_specs}
             raise ParameterError(
-                f"--set {name}: " + (f"{name} has its own option (--{name.replace('_', '-')})" if core else
-                                     f"{model.name} has no parameter {name!r}{did_you_mean(name, own)}")
+                f"--set {text}: " + (f"{name} has its own option ({option_of(name)})" if name is not None else
+                                     f"{model.name} has no parameter {text!r}{did_you_mean(text, own)}")
                 + (f"; its own parameters: {', '.join(own)}" if own else
                    f"; {model.name} has no parameters beyond the six of every model"))
         if name in values:
             raise ParameterError(f"--set {name} is given twice")
-        spec = own[name]
-        values[name] = check_real(name, text.strip(), spec.unit, low=spec.low, high=spec.high,
-                                  low_open=spec.low_open, text=True)
+        values[name] = own[name].check(value.strip(), text=True)
     return values
 
 
 def params_from_args(a: argparse.Namespace) -> Parameters:
     """The :class:`Parameters` of the parsed options ``a`` of :func:`add_gait_arguments` (text converted, ranges
     named; ``--set`` of the model of ``--model`` in ``extra``)."""
-    beta_deg = check_real("landing_angle_deg", a.landing_angle_deg, "deg", low=0.0, high=90.0, text=True)
-    common: Dict[str, Any] = {name: check_range(name, getattr(a, name), text=True)
-                              for name in ("mass", "gravity", "damping", "leg_length")}
-    common.update(landing_angle=math.radians(beta_deg), damping_model=a.damping_model)
+    vocab = vocabulary()
+    common: Dict[str, Any] = {}
+    for spec in vocab.values():
+        text = getattr(a, spec.name, None)
+        if not spec.flag or spec.name in ("speed", *_STIFFNESS_OPTIONS) or text is None:
+            continue
+        value = spec.check(text, text=True)
+        common[spec.si_name] = value * spec.factor
+    common["damping_model"] = a.damping_model
     extra = model_settings(a, model_from_args(a))
     if extra:
         common["extra"] = tuple(extra.items())
     if a.relative_stiffness is not None:
-        krel = check_range("relative_stiffness", a.relative_stiffness, text=True)
+        krel = vocab["relative_stiffness"].check(a.relative_stiffness, text=True)
         return Parameters.from_relative_stiffness(krel, **common)
     if a.stiffness is not None:
-        common["stiffness"] = check_range("stiffness", a.stiffness, text=True)
+        common["stiffness"] = vocab["stiffness"].check(a.stiffness, text=True)
     return Parameters(**common)
 
 
@@ -123,7 +143,7 @@ def gait_inputs(args: argparse.Namespace) -> Tuple[Parameters, float]:
     The command line's text is converted here (numeric text accepted, with the
     parameter's range in the message); the Python API takes numbers only.
     """
-    return params_from_args(args), check_range("speed", args.speed, text=True)
+    return params_from_args(args), SPEED.check(args.speed, text=True)
 
 
 def add_output_arguments(parser: argparse.ArgumentParser, default: Optional[str], what: str = "results") -> None:

@@ -14,6 +14,7 @@ from ..calibration import FREE_PARAMETERS, NORMALISATIONS, TARGETS, calibrate
 from ..exceptions import ParameterError
 from ..validation import check_choice, check_real
 from ..parameters import Parameters
+from ..vocabulary import resolve_parameter, vocabulary
 from .arguments import add_json_argument, add_model_arguments, model_from_args, model_settings, print_json
 
 __all__ = ["add_arguments", "run"]
@@ -30,8 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--to", metavar="TARGET", required=True,
                         help=f"the data to fit: one of {', '.join(TARGETS)}")
     parser.add_argument("--free", metavar="NAMES", default="relative_stiffness",
-                        help=f"comma-separated parameters to fit, from {', '.join(FREE_PARAMETERS)} "
-                             "(default relative_stiffness)")
+                        help=f"comma-separated parameters to fit, from {', '.join(FREE_PARAMETERS)} (or an "
+                             "alias: krel, k, c, beta) (default relative_stiffness)")
     parser.add_argument("--normalisation", default="per-stride",
                         help=f"how the positive work is compared: one of {', '.join(NORMALISATIONS)} "
                              "(default per-stride, the paper's)")
@@ -42,21 +43,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_argument(parser, "calibration")
 
 
-def _start(text: str) -> dict:
+def _fitted(text: str, model, what: str) -> tuple:
+    """``(spec, quantity)`` of a name of ``--free`` or ``--start`` (any spelling of the vocabulary): its
+    :class:`~hipslip_casadi.vocabulary.ParameterSpec` and the calibration's name of it (the landing angle for
+    ``landing_angle_deg``, a view in degrees)."""
+    vocab = vocabulary(model)
+    among = [n for n, sp in vocab.items() if sp.si_name in FREE_PARAMETERS]
+    spec = vocab[resolve_parameter(text, model, among=among, what=what)]
+    return spec, spec.si_name
+
+
+def _free(text: str, model) -> tuple:
+    """The canonical names of ``--free``'s comma-separated parameters (calibrate() checks that it fits them)."""
+    return tuple(_fitted(t, model, "free parameter")[1] for t in text.split(",") if t.strip())
+
+
+def _start(text: str, model=None) -> dict:
     out = {}
     for item in (t.strip() for t in text.split(",") if t.strip()):
         name, sep, value = item.partition("=")
-        name = name.strip()
         if not sep:
             raise ParameterError(f"start must be NAME=VALUE pairs separated by commas, got {item!r}")
-        if name == "landing_angle_deg":
-            out["landing_angle"] = math.radians(check_real("landing_angle_deg", value.strip(), "deg", low=0.0,
-                                                           high=90.0, text=True))
+        spec, quantity = _fitted(name, model, "start parameter")
+        if quantity != spec.name:  # a view in another unit: its own range, converted
+            out[quantity] = spec.check(value.strip(), text=True) * spec.factor
             continue
-        check_choice("start parameter", name, (*FREE_PARAMETERS, "landing_angle_deg"))
-        spec = FREE_PARAMETERS[name]
-        out[name] = check_real(name, value.strip(), spec.unit, low=spec.low, high=spec.high, low_open=False,
-                               high_open=False, text=True)
+        box = FREE_PARAMETERS[quantity]
+        out[quantity] = check_real(quantity, value.strip(), box.unit, low=box.low, high=box.high, low_open=False,
+                                   high_open=False, text=True)
     return out
 
 
@@ -107,10 +121,10 @@ def run(args: argparse.Namespace) -> int:
     """
     name = check_choice("target (--to)", args.to, TARGETS)
     normalisation = check_choice("normalisation", args.normalisation, NORMALISATIONS)
-    start = _start(args.start)
     model = model_from_args(args)
+    start = _start(args.start, model)
     own = model_settings(args, model)  # the model's own parameters, held through the fit
-    r = calibrate(TARGETS[name](), args.free, start=start or None, normalisation=normalisation,
+    r = calibrate(TARGETS[name](), _free(args.free, model), start=start or None, normalisation=normalisation,
                   base=Parameters(extra=tuple(own.items())) if own else None, model=model)
     if args.json:
         print_json("calibration", r.to_dict(), args)

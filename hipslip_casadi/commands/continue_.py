@@ -25,7 +25,6 @@ import re
 from ..continuation import (
     COMPILED_STEPS,
     CSV_COLUMNS,
-    PARAMETERS,
     ContinuationOptions,
     continue_gait,
     parameter_value,
@@ -35,22 +34,11 @@ from ..exceptions import HipSlipError, IncompleteResultError, ParameterError
 from ..gait.options import GaitOptions
 from ..io import check_new_output, csv_text, figure_png_bytes, json_text, write_files
 from ..presentation import bifurcation_figure
-from ..validation import check_count, check_real, did_you_mean
+from ..validation import check_count, check_real
+from ..vocabulary import ParameterSpec, resolve_parameter, vocabulary
 
-#: CLI parameter names -> (Python parameter, factor from CLI units to SI, CLI unit, column name).
-CLI_PARAMETERS = {
-    "speed": ("speed", 1.0, "m/s", "speed"),
-    "gravity": ("gravity", 1.0, "m/s^2", "gravity"),
-    "mass": ("mass", 1.0, "kg", "mass"),
-    "stiffness": ("stiffness", 1.0, "N/m", "stiffness"),
-    "relative-stiffness": ("relative_stiffness", 1.0, "(dimensionless)", "relative_stiffness"),
-    "damping": ("damping", 1.0, "Ns/m^2 (bilinear) or Ns/m (linear)", "damping"),
-    "landing-angle-deg": ("landing_angle", math.pi / 180.0, "deg", "landing_angle_deg"),
-    "leg-length": ("leg_length", 1.0, "m", "leg_length"),
-}
 DEFAULT_OUT = "results/continuation"
-#: Largest --points. A point costs about 12 ms (2,000 points of a speed family: 25 s), so the longest
-#: run takes about 2 minutes; 100,000 (the former limit) was half an hour that looked like a hang.
+#: Largest --points: a longer family is a run that looks like a hang, not a result.
 MAX_POINTS = 10_000
 FILES = ("continuation.csv", "bifurcation.png", "summary.json")
 
@@ -66,9 +54,11 @@ def add_arguments(parser):
     from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, add_output_arguments
 
     parser.add_argument("--parameter", metavar="NAME", required=True,
-                        help=f"continuation parameter: one of {', '.join(CLI_PARAMETERS)}")
+                        help=f"continuation parameter: one of {', '.join(vocabulary())}, an alias of one (krel, "
+                             "beta_deg, ...) or a parameter of the --model's own")
     parser.add_argument("--to", metavar="VALUE", required=True,
-                        help="end value of the parameter (its CLI unit: m/s, m/s^2, kg, N/m, -, Ns/m^2, deg, m)")
+                        help="end value of the parameter, in its unit (landing_angle_deg in degrees, landing_angle "
+                             "in rad)")
     add_gait_arguments(parser)
     add_backend_argument(parser)
     parser.add_argument("--steps", metavar="N", default=None,
@@ -85,47 +75,33 @@ def add_arguments(parser):
     add_json_argument(parser, "family")
 
 
-def _cli_parameter(text):
-    key = str(text).strip().lower().replace("_", "-")
-    if key == "landing-angle":
-        raise ParameterError("parameter landing-angle is given in degrees on the command line: use landing-angle-deg")
-    if key not in CLI_PARAMETERS:
-        raise ParameterError(f"parameter must be one of {', '.join(CLI_PARAMETERS)}; got {text!r}"
-                             f"{did_you_mean(key, CLI_PARAMETERS)}")
-    return key
+def _family_parameter(text, model):
+    """``(spec, quantity)``: the :class:`ParameterSpec` of ``--parameter`` (any spelling of the model's
+    vocabulary) and the name of the continuation parameter it runs in (SI: ``landing_angle`` for
+    ``landing_angle_deg``)."""
+    spec = vocabulary(model)[resolve_parameter(text, model)]
+    return spec, spec.si_name
 
 
 _NUMBER = r"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
 
 
-def _cli_text(text, name, si_unit, key, factor, cli_unit):
-    """``text`` of the continuation (the parameter in SI units, Python names) in command-line words."""
-    def value(m):
-        return f"{key} = {float(m.group(1)) / factor:.8g} {cli_unit}"
+def _cli_text(text, spec: ParameterSpec, quantity, si_unit):
+    """``text`` of the continuation (the parameter in SI units) in command-line words: a parameter given in
+    another unit (degrees) in that unit, the options by their flags."""
+    if quantity != spec.name:
+        def value(m):
+            return f"{spec.name} = {float(m.group(1)) / spec.factor:.8g} {spec.unit}"
 
-    text = re.sub(rf"\b{re.escape(name)} = {_NUMBER} {re.escape(si_unit)}", value, text)
+        text = re.sub(rf"\b{re.escape(quantity)} = {_NUMBER} {re.escape(si_unit)}", value, text)
     text = text.replace("FastOptions.steps", "--steps")
     return re.sub(r"\bmax_points = (\d+)", r"--points \1", text)
 
 
-def run(args):
-    """Run ``hipslip continue``; IncompleteResultError (exit 1, the family written) when the target is not reached.
+def _options(args):
+    """``(points, step, backend, solver options, ContinuationOptions)`` of the parsed ``args``, checked."""
+    from .arguments import backend_choice, backend_options
 
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options of :func:`add_arguments`.
-    """
-    from ..schema import parameters_record
-    from ..backends import solve_gait
-    from ..provenance import provenance
-    from .arguments import backend_choice, backend_options, command_line, gait_inputs, model_from_args, print_json
-
-    key = _cli_parameter(args.parameter)
-    name, factor, cli_unit, column = CLI_PARAMETERS[key]
-    si_unit, low, high, low_open = PARAMETERS[name]
-    to_cli = check_real("to", args.to, cli_unit, low=low / factor, high=high / factor, low_open=low_open, text=True)
-    to = to_cli * factor
     points = check_count("points", args.points, 2, MAX_POINTS, text=True)
     step = None if args.step is None else check_real("step", args.step, "(scaled arclength)", low=0.0, high=1.0,
                                                      text=True)
@@ -140,34 +116,79 @@ def run(args):
     if step is not None and step > options.max_step:  # continue_gait checks it too, but only after the start solve
         raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise --max-step "
                              "or lower --step")
-    params, speed = gait_inputs(args)
-    if name == "damping":
-        cli_unit = "Ns/m^2" if params.damping_model == "bilinear" else "Ns/m"
+    return points, step, backend, solver, options
+
+
+def run(args):
+    """Run ``hipslip continue``; IncompleteResultError (exit 1, the family written) when the target is not reached.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of :func:`add_arguments`.
+    """
+    from ..backends import solve_gait
+    from .arguments import gait_inputs, model_from_args, print_json
+
     model = model_from_args(args)
+    spec, name = _family_parameter(args.parameter, model)
+    to_cli = spec.check(args.to, "to", text=True)
+    to = to_cli * spec.factor
+    points, step, backend, solver, options = _options(args)
+    params, speed = gait_inputs(args)
+    unit = spec.unit
+    if name == "damping":
+        unit = "Ns/m^2" if params.damping_model == "bilinear" else "Ns/m"
     start_value = parameter_value(params, speed, name, model)
     if to == start_value:
-        raise ParameterError(f"to must differ from the start value {key} = {start_value / factor:g} {cli_unit}")
+        raise ParameterError(f"to must differ from the start value {spec.name} = {start_value / spec.factor:g} "
+                             f"{unit}")
     out = check_new_output(args.out, force=args.force)  # before the continuation, not after
 
     start = solve_gait(params, speed, options=solver, backend=backend, model=model)
+    si_unit = vocabulary(model)[name].unit
     try:
         result = continue_gait(start, name, to, max_points=points, step=step, options=options, backend=backend)
     except HipSlipError as err:  # the message in command-line units and words
-        err.args = (_cli_text(str(err), name, si_unit, key, factor, cli_unit),)
+        err.args = (_cli_text(str(err), spec, name, si_unit),)
         raise
-    stop_reason = _cli_text(result.stop_reason, name, si_unit, key, factor, cli_unit)
+    stop_reason = _cli_text(result.stop_reason, spec, name, si_unit)
+    rows, summary, fig = _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
+    written = write_files(out, {FILES[0]: csv_text(rows, [spec.name, *CSV_COLUMNS]), FILES[1]: figure_png_bytes(fig),
+                                FILES[2]: json_text(summary)})
+    if args.json:
+        print_json("family", {**summary, "rows": rows}, args)
+    else:
+        print(f"{len(result.points)} verified gaits, {len(result.special_points)} special point(s); "
+              f"{stop_reason}")
+        for s in result.special_points:
+            print(f"  {s.type:28s} {spec.name} = {s.parameter_value / spec.factor:.8g} {unit}, "
+                  f"torque {s.torque:.6g} N m ({s.description})")
+        for path in written:
+            print(path)
+    if not result.reached_target:
+        raise IncompleteResultError(
+            f"the target {spec.name} = {to_cli:g} {unit} was not reached: {stop_reason}; "
+            f"the {len(result.points)} verified gaits found are written to {str(args.out)!r}")
+    return 0
 
-    value_factor = 1.0 / factor
+
+def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out):
+    """``(rows, summary, figure)`` of a followed family: the parameter by its canonical name and in its unit."""
+    from ..provenance import provenance
+    from ..schema import parameters_record
+    from .arguments import command_line
+
+    value_factor = 1.0 / spec.factor
     rows = result_rows(result, value_factor=value_factor)
     for r in rows:
-        r[column] = r.pop("value")
-    csv = csv_text(rows, [column, *CSV_COLUMNS])
-    fig = bifurcation_figure(result, value_factor=value_factor, xlabel=f"{key} ({cli_unit})",
-                             title=_title(result, params, speed, key))
+        r[spec.name] = r.pop("value")
+    fig = bifurcation_figure(result, value_factor=value_factor, xlabel=f"{spec.name} ({unit})",
+                             title=_title(result, params, speed, spec.name))
     summary = {
         "kind": "family",
-        "parameter": key,
-        "unit": cli_unit,
+        "parameter": spec.name,
+        "unit": unit,
         "start_value": result.start_value * value_factor,
         "target": result.target * value_factor,
         "reached_target": result.reached_target,
@@ -192,23 +213,7 @@ def run(args):
         "files": [str(out / f) for f in FILES],
         "provenance": provenance(command_line(args)),
     }
-    files = {FILES[0]: csv, FILES[1]: figure_png_bytes(fig), FILES[2]: json_text(summary)}
-    written = write_files(out, files)
-    if args.json:
-        print_json("family", {**summary, "rows": rows}, args)
-    else:
-        print(f"{len(result.points)} verified gaits, {len(result.special_points)} special point(s); "
-              f"{stop_reason}")
-        for s in result.special_points:
-            print(f"  {s.type:28s} {key} = {s.parameter_value * value_factor:.8g} {cli_unit}, "
-                  f"torque {s.torque:.6g} N m ({s.description})")
-        for path in written:
-            print(path)
-    if not result.reached_target:
-        raise IncompleteResultError(
-            f"the target {key} = {to_cli:g} {cli_unit} was not reached: {stop_reason}; "
-            f"the {len(result.points)} verified gaits found are written to {str(args.out)!r}")
-    return 0
+    return rows, summary, fig
 
 
 def _title(result, params, speed, key):

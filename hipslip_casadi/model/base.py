@@ -29,7 +29,6 @@ to change only the leg law) and override what differs; see
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, ClassVar, Dict, Iterable, Optional, Tuple
 
 import casadi as ca
@@ -37,74 +36,15 @@ import numpy as np
 
 from ..dynamics import flight_to_touchdown, stance_ode, touchdown_state
 from ..exceptions import ParameterError
-from ..parameters import PARAMETER_RANGES, Parameters
-from ..validation import check_real
+from ..parameters import Parameters
+from ..vocabulary import CORE_PARAMETERS, ParameterSpec
 
 __all__ = ["ParameterSpec", "CORE_PARAMETERS", "SymbolicParameters", "GaitModel"]
 
 
-@dataclass(frozen=True)
-class ParameterSpec:
-    """A named model parameter, its unit and its valid range.
-
-    Parameters
-    ----------
-    name : str
-    unit : str
-    low, high : float
-        The valid range; ``high`` is open, ``low`` open unless ``low_open`` is False.
-    low_open : bool
-    default : float or None
-        Value used when :class:`~hipslip_casadi.Parameters` does not give one
-        (only for a model's own parameters).
-    description : str
-    step_scale : float or None
-        How continuations step in this parameter: None in its logarithm (a
-        positive quantity: 0.1 is about 10% per step), else linearly in units of
-        ``step_scale`` (damping per 20,000 Ns/m^2, angles per rad).
-    """
-
-    name: str
-    unit: str
-    low: float
-    high: float
-    low_open: bool = True
-    default: Any = None
-    description: str = ""
-    step_scale: Any = None
-
-    def check(self, value: Any, label: str = "") -> float:
-        """``value`` as float, or ParameterError naming the parameter and its range.
-
-        Parameters
-        ----------
-        value : float
-            The value in ``unit``; finite and below ``high``, above ``low`` (or equal to it when
-            ``low_open`` is False).
-        label : str
-            Name in the error message; default ``""``: :attr:`name`.
-        """
-        return check_real(label or self.name, value, self.unit, low=self.low, high=self.high, low_open=self.low_open)
-
-
-def _core_spec(name: str, description: str, step_scale: Any = None) -> ParameterSpec:
-    unit, low, high, low_open = PARAMETER_RANGES[name]
-    return ParameterSpec(name, unit, low, high, low_open, description=description, step_scale=step_scale)
-
-
-#: The six parameters every model of this family has, in vector order (the fields of Parameters).
-CORE_PARAMETERS: Tuple[ParameterSpec, ...] = (
-    _core_spec("mass", "body mass m"),
-    _core_spec("gravity", "gravitational acceleration g"),
-    _core_spec("stiffness", "leg stiffness k"),
-    _core_spec("damping", "leg damping coefficient c", step_scale=20000.0),
-    _core_spec("leg_length", "rest leg length l0"),
-    _core_spec("landing_angle", "leg landing angle beta from the horizontal", step_scale=1.0),
-)
 #: How many params objects' vectors :meth:`GaitModel.vector` remembers (by identity).
 _VECTOR_MEMO_SIZE = 4
-#: Their names: a name test answers what ``spec in CORE_PARAMETERS`` did, without its dataclass comparisons
-#: (model.vector 5.9 -> 3.7 us, called 4 times a compiled warm gait).
+#: The names of CORE_PARAMETERS: a name test, not the dataclass comparisons of ``spec in CORE_PARAMETERS``.
 _CORE_NAMES = frozenset(s.name for s in CORE_PARAMETERS)
 
 

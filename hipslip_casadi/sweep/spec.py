@@ -19,19 +19,17 @@ from ..parameters import (
     DAMPING_MODELS,
     NOMINAL_GRAVITY,
     NOMINAL_MASS,
-    PARAMETER_RANGES,
     Parameters,
     check_speed,
     stiffness_from_relative,
 )
-from ..validation import check_real, did_you_mean
+from ..validation import check_real
+from ..vocabulary import SPEED, resolve_parameter, vocabulary
 
-#: Sweepable parameters: name -> (unit, low, high, low_open). Ranges are those of :class:`Parameters`.
-AXES = {**{name: PARAMETER_RANGES[name] for name in ("mass", "gravity", "stiffness", "relative_stiffness", "damping")},
-        "landing_angle_deg": ("deg", 0.0, 90.0, True),
-        **{name: PARAMETER_RANGES[name] for name in ("landing_angle", "leg_length", "speed")}}
-_ALIASES = {"krel": "relative_stiffness", "beta": "landing_angle", "beta_deg": "landing_angle_deg",
-            "l0": "leg_length", "k": "stiffness", "c": "damping", "m": "mass", "g": "gravity", "v": "speed"}
+#: Sweepable parameters of every model: name -> (unit, low, high, low_open), the whole vocabulary
+#: (:func:`hipslip_casadi.vocabulary.vocabulary`: ``landing_angle_deg`` in degrees, ``landing_angle`` in rad).
+_VOCABULARY = vocabulary()
+AXES = {name: spec.range for name, spec in _VOCABULARY.items()}
 #: Value suffixes: gravity in units of g0 = 9.81 m/s^2, mass in units of m0 = 63.3 kg.
 _SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass": (("m0", NOMINAL_MASS),)}
 #: Largest number of values on one axis and of points in one sweep.
@@ -44,10 +42,9 @@ JOURNAL_FORMAT = 2  # 2: every line sealed with its SHA-256
 def sweep_parameters(model=None):
     """The parameters a sweep of ``model`` (default the paper's) can grid or fix: name -> (unit, low, high, low_open).
 
-    :data:`AXES` and the model's own parameters.
+    :data:`AXES` and the model's own parameters: its whole vocabulary.
     """
-    extra = {s.name: (s.unit, s.low, s.high, s.low_open) for s in check_model(model).extra_parameters}
-    return {**AXES, **extra}
+    return {name: spec.range for name, spec in vocabulary(check_model(model)).items()}
 
 
 def canonical_name(text, model=None):
@@ -56,18 +53,13 @@ def canonical_name(text, model=None):
     Parameters
     ----------
     text : str
-        A parameter name: a key of :func:`sweep_parameters` or an alias (``krel``, ``beta``, ``beta_deg``,
-        ``l0``, ``k``, ``c``, ``m``, ``g``, ``v``), case-insensitive, ``-`` for ``_`` allowed.
+        A parameter name in any spelling :func:`hipslip_casadi.vocabulary.resolve_parameter` reads: a key
+        of :func:`sweep_parameters`, its spelling with ``-`` or an alias (``krel``, ``beta``, ``beta_deg``,
+        ``l0``, ``k``, ``c``, ``m``, ``g``, ``v``), any case.
     model : GaitModel, optional
         Whose own parameters are also accepted; default the paper's model.
     """
-    names = sweep_parameters(model)
-    key = str(text).strip().lower().replace("-", "_")
-    key = _ALIASES.get(key, key)
-    if key not in names:
-        raise ParameterError(f"parameter must be one of {', '.join(names)}; got {str(text)!r}"
-                             f"{did_you_mean(key, names)}")
-    return key
+    return resolve_parameter(text, check_model(model))
 
 
 def _value(name, v, model=None):
@@ -182,7 +174,7 @@ def parse_axis(text, name=None, model=None):
         text = str(text)
         if "=" not in text:
             raise ParameterError(
-                f"grid must be NAME=START:STOP:N, NAME=V1,V2,... or NAME=V (NAME one of {', '.join(AXES)}); "
+                f"grid must be NAME=START:STOP:N, NAME=V1,V2,... or NAME=V (NAME one of {', '.join(sweep_parameters(model))}); "
                 f"got {text!r}"
             )
         name, _, spec = text.partition("=")
@@ -258,8 +250,16 @@ def parse_assignments(text, what, model=None):
     return out
 
 
-_FIXED_NAMES = ("mass", "gravity", "stiffness", "relative_stiffness", "damping", "leg_length", "landing_angle",
-                "speed")
+def _si(name):
+    """The quantity in SI units a sweep parameter gives: ``landing_angle`` for ``landing_angle_deg`` (a view in
+    another unit, :attr:`~hipslip_casadi.vocabulary.ParameterSpec.factor`), any other parameter itself."""
+    return _VOCABULARY[name].si_name if name in _VOCABULARY else name
+
+
+def _to_si(name, values):
+    """``values`` of sweep parameter ``name`` in the unit of :func:`_si`'s quantity (degrees to rad)."""
+    factor = _VOCABULARY[name].factor if name in _VOCABULARY else 1.0
+    return [v * factor for v in values]
 
 
 @dataclass(frozen=True)
@@ -328,20 +328,20 @@ class SweepSpec:
         clean = {}
         for key, v in fixed.items():
             name = canonical_name(key, model)
-            if name == "landing_angle_deg":
-                name, v = "landing_angle", math.radians(_value("landing_angle_deg", v)[0])
+            if _si(name) != name:
+                name, v = _si(name), _to_si(name, [_value(name, v)[0]])[0]
             if name in clean:
                 raise ParameterError(f"fixed parameter {name} is given twice")
             clean[name] = _value(name, v, model)[0]
         if {"stiffness", "relative_stiffness"} <= set(clean):
             raise ParameterError("fix either stiffness or relative_stiffness, not both")
-        swept = {("landing_angle" if n == "landing_angle_deg" else n) for n in names}
+        swept = {_si(n) for n in names}
         if "stiffness" in swept or "relative_stiffness" in swept:
             clean.pop("stiffness", None)
             clean.pop("relative_stiffness", None)
         for n in swept:
             clean.pop(n, None)
-        order = _FIXED_NAMES + tuple(sp.name for sp in model.extra_parameters)
+        order = [n for n in vocabulary(model) if _si(n) == n]
         object.__setattr__(self, "fixed", tuple((n, clean[n]) for n in order if n in clean))
         if self.damping_model not in DAMPING_MODELS:
             raise ParameterError(f"damping_model must be one of {', '.join(DAMPING_MODELS)}, "
@@ -385,7 +385,7 @@ class SweepSpec:
         """The fixed parameters with defaults filled in: dict of SI values plus the stiffness kind."""
         d = Parameters(damping_model=self.damping_model)
         base = {"mass": d.mass, "gravity": d.gravity, "damping": d.damping, "leg_length": d.leg_length,
-                "landing_angle": d.landing_angle, "speed": 3.0}
+                "landing_angle": d.landing_angle, "speed": SPEED.default}
         fixed = dict(self.fixed)
         base.update({sp.name: sp.default for sp in self.model.extra_parameters})
         base.update({k: v for k, v in fixed.items() if k not in ("stiffness", "relative_stiffness")})
@@ -421,10 +421,7 @@ class SweepSpec:
         extra_names = [sp.name for sp in self.model.extra_parameters]
         axes = []
         for a in self.axes:
-            if a.name == "landing_angle_deg":
-                axes.append(("landing_angle", [math.radians(v) for v in a.values]))
-            else:
-                axes.append((a.name, a.values))
+            axes.append((_si(a.name), _to_si(a.name, a.values)))
         out = []
         for index in indices:
             values = dict(base)
@@ -496,7 +493,8 @@ class SweepSpec:
 def _quantity(name):
     """The physical quantity a sweep parameter sets: the landing angle in degrees or rad is one, and so are the
     stiffness and the relative stiffness (k = m g Krel / l0, eq 6); any other parameter is its own."""
-    return {"landing_angle_deg": "landing_angle", "relative_stiffness": "stiffness"}.get(name, name)
+    spec = _VOCABULARY.get(name)
+    return spec.sets if spec is not None and spec.sets else name
 
 
 def load_config(path, model=None):
@@ -537,30 +535,8 @@ def load_config(path, model=None):
         ``damping_model``, ``backend``, ``heatmap`` (list of 2 names) and
         ``reference`` (dict).
     """
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
-        try:
-            import tomli as tomllib
-        except ModuleNotFoundError:
-            raise ParameterError("reading a TOML sweep file needs Python >= 3.11 or the tomli package "
-                                 "(pip install tomli); or give the grid with --grid") from None
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ParameterError(f"config file {str(path)!r} does not exist") from None
-    except OSError as err:
-        raise ParameterError(f"config file {str(path)!r} cannot be read: {err}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ParameterError(f"config file {str(path)!r} is not valid TOML: {err}") from None
-    except UnicodeDecodeError as err:
-        raise ParameterError(f"config file {str(path)!r} is not valid TOML: not UTF-8 text "
-                             f"(byte {err.start}: {err.reason})") from None
-    except RecursionError:
-        raise ParameterError(f"config file {str(path)!r} is not a sweep file: its arrays or tables are "
-                             "nested too deeply to read") from None
+    doc = _read_toml(path)
     allowed = {"grid", "fixed", "damping_model", "backend", "heatmap", "reference"}
     unknown = sorted(set(doc) - allowed)
     if unknown:
@@ -569,23 +545,8 @@ def load_config(path, model=None):
     grid = doc.get("grid")
     if not isinstance(grid, dict) or not grid:
         raise ParameterError(f"config file {str(path)!r} needs a non-empty [grid] table")
-    out = {"axes": [parse_axis(v, name=k, model=model) for k, v in grid.items()], "fixed": {}}
-    fixed = doc.get("fixed", {})
-    if not isinstance(fixed, dict):
-        raise ParameterError(f"config file {str(path)!r}: [fixed] must be a table")
-    swept = {_quantity(a.name): (a.name, k) for a, k in zip(out["axes"], grid)}
-    for k, v in fixed.items():
-        name = canonical_name(k, model)
-        if name in out["fixed"]:
-            raise ParameterError(f"config file {str(path)!r}: [fixed] gives {name} twice ({k!r} and another name)")
-        q = _quantity(name)
-        if q in swept:
-            axis, key = swept[q]
-            same = "it" if axis == name else f"{name}, which {axis} determines"
-            raise ParameterError(
-                f"config file {str(path)!r}: [grid] sweeps {axis} (as {key!r}) and [fixed] gives {k!r} = {v!r}: "
-                f"the grid would override {same}; remove it from one of the tables")
-        out["fixed"][name] = v
+    axes = [parse_axis(v, name=k, model=model) for k, v in grid.items()]
+    out = {"axes": axes, "fixed": _fixed_table(doc.get("fixed", {}), axes, list(grid), path, model)}
     for key in ("damping_model", "backend"):
         if key in doc:
             if not isinstance(doc[key], str):
@@ -604,3 +565,50 @@ def load_config(path, model=None):
     return out
 
 
+def _read_toml(path):
+    """The TOML document of sweep file ``path`` (a Path), or ParameterError saying why it cannot be read."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        try:
+            import tomli as tomllib
+        except ModuleNotFoundError:
+            raise ParameterError("reading a TOML sweep file needs Python >= 3.11 or the tomli package "
+                                 "(pip install tomli); or give the grid with --grid") from None
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ParameterError(f"config file {str(path)!r} does not exist") from None
+    except OSError as err:
+        raise ParameterError(f"config file {str(path)!r} cannot be read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"config file {str(path)!r} is not valid TOML: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ParameterError(f"config file {str(path)!r} is not valid TOML: not UTF-8 text "
+                             f"(byte {err.start}: {err.reason})") from None
+    except RecursionError:
+        raise ParameterError(f"config file {str(path)!r} is not a sweep file: its arrays or tables are "
+                             "nested too deeply to read") from None
+
+
+def _fixed_table(fixed, axes, keys, path, model):
+    """The ``[fixed]`` table by canonical names (values as written), refused where it names a quantity the
+    ``[grid]`` (``axes``, written as ``keys``) sweeps."""
+    if not isinstance(fixed, dict):
+        raise ParameterError(f"config file {str(path)!r}: [fixed] must be a table")
+    swept = {_quantity(a.name): (a.name, k) for a, k in zip(axes, keys)}
+    out = {}
+    for k, v in fixed.items():
+        name = canonical_name(k, model)
+        if name in out:
+            raise ParameterError(f"config file {str(path)!r}: [fixed] gives {name} twice ({k!r} and another name)")
+        q = _quantity(name)
+        if q in swept:
+            axis, key = swept[q]
+            same = "it" if axis == name else f"{name}, which {axis} determines"
+            raise ParameterError(
+                f"config file {str(path)!r}: [grid] sweeps {axis} (as {key!r}) and [fixed] gives {k!r} = {v!r}: "
+                f"the grid would override {same}; remove it from one of the tables")
+        out[name] = v
+    return out
