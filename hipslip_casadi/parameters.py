@@ -26,9 +26,9 @@ __all__ = [
 NOMINAL_MASS = 63.3
 #: Nominal gravity g0 of Table 1 and 2 (m/s^2).
 NOMINAL_GRAVITY = 9.81
+_VOCABULARY = vocabulary()
 #: Valid range of every model input: name -> (unit, low, high, low_open); the high end is open. A view of the
 #: vocabulary (:mod:`hipslip_casadi.vocabulary`, where each range is stated), kept for the callers that read it.
-_VOCABULARY = vocabulary()
 PARAMETER_RANGES = {name: spec.range for name, spec in _VOCABULARY.items() if spec.si_name == name}
 #: The numbers of a Parameters, each checked against its range.
 _CHECKED = tuple(s.name for s in CORE_PARAMETERS)

@@ -172,6 +172,14 @@ def test_the_vocabulary_is_unambiguous_and_the_old_tables_are_its_views():
         resolve_parameter("retraction", SwingLegRetraction())
 
 
+def test_the_calibrations_search_boxes_are_the_vocabularys():
+    """Until calibration reads them, its FREE_PARAMETERS hold the vocabulary's fit_range, fit_log and unit."""
+    from hipslip_casadi.vocabulary import free_parameter_specs
+
+    assert {n: (p.unit, p.log, p.low, p.high) for n, p in FREE_PARAMETERS.items()} == {
+        s.name: (s.unit, s.fit_log, *s.fit_range) for s in free_parameter_specs()}
+
+
 #: Where a range of a quantity of the vocabulary would be written again: a table entry ``"mass": (... 1e5 ...)`` or
 #: ``"mass": Spec(..., 2.0, ...)``, a ``ParameterSpec("mass", ...)``, a ``check_real("mass", ..., low=...)``.
 _NAMES = "|".join(vocabulary())

@@ -26,9 +26,9 @@ from ..parameters import (
 from ..validation import check_real
 from ..vocabulary import SPEED, resolve_parameter, vocabulary
 
+_VOCABULARY = vocabulary()
 #: Sweepable parameters of every model: name -> (unit, low, high, low_open), the whole vocabulary
 #: (:func:`hipslip_casadi.vocabulary.vocabulary`: ``landing_angle_deg`` in degrees, ``landing_angle`` in rad).
-_VOCABULARY = vocabulary()
 AXES = {name: spec.range for name, spec in _VOCABULARY.items()}
 #: Value suffixes: gravity in units of g0 = 9.81 m/s^2, mass in units of m0 = 63.3 kg.
 _SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass": (("m0", NOMINAL_MASS),)}
