@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 import time
 from typing import Any, Callable, Dict, Optional, TextIO, Tuple
@@ -28,12 +27,13 @@ LOGGER = logging.getLogger("hipslip_casadi")
 
 
 def _default(spec: Any, d: Parameters) -> Any:
-    """The default of ``spec``'s option: ``d``'s value (in the option's unit), the speed's, or None."""
+    """The default of ``spec``'s option: ``d``'s value (in the option's unit), the speed's, or None (the relative
+    stiffness: the stiffness's default holds)."""
     if spec.name == "speed":
         return spec.default
     if spec.si_name != spec.name:  # a view in another unit (degrees)
         return round(getattr(d, spec.si_name) / spec.factor, 12)
-    return None if spec.name in _STIFFNESS_OPTIONS else getattr(d, spec.name)
+    return getattr(d, spec.name, None)
 
 
 #: The two options of the stiffness: one of them, or neither (the default stiffness).
@@ -50,10 +50,14 @@ def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
         if not spec.flag:
             continue
         default = _default(spec, d)
-        where = stiff if spec.name in _STIFFNESS_OPTIONS else parser
-        shown = "" if default is None else f" (default {default:g})"
-        where.add_argument(spec.flag, metavar=spec.metavar, default=None if default is None else str(default),
-                           dest=spec.name, help=f"{spec.description}{shown}; {spec.unit}")
+        about = ([] if spec.unit.startswith("(") else [spec.unit]) + ([] if default is None else
+                                                                      [f"default {default:g}"])
+        help_text = spec.description + (f" ({'; '.join(about)})" if about else "")
+        if spec.name in _STIFFNESS_OPTIONS:  # exclusive, no default given: Parameters' stiffness holds
+            stiff.add_argument(spec.flag, metavar=spec.metavar, dest=spec.name, help=help_text)
+        else:
+            parser.add_argument(spec.flag, metavar=spec.metavar, default=str(default), dest=spec.name,
+                                help=help_text)
         if spec.name == "damping":
             parser.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
     add_model_arguments(parser)

@@ -32,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"the data to fit: one of {', '.join(TARGETS)}")
     parser.add_argument("--free", metavar="NAMES", default="relative_stiffness",
                         help=f"comma-separated parameters to fit, from {', '.join(FREE_PARAMETERS)} (or an "
-                             "alias: krel, k, c, beta) (default relative_stiffness)")
+                             f"alias: {', '.join(a for n in FREE_PARAMETERS for a in vocabulary()[n].aliases)}) "
+                             "(default relative_stiffness)")
     parser.add_argument("--normalisation", default="per-stride",
                         help=f"how the positive work is compared: one of {', '.join(NORMALISATIONS)} "
                              "(default per-stride, the paper's)")
