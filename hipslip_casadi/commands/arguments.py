@@ -173,9 +173,10 @@ def add_backend_argument(parser: argparse.ArgumentParser, default: Optional[str]
         The default in the help's words when ``default`` is None.
     """
     parser.add_argument("--backend", default=default, metavar="NAME",
-                        help=f"{' or '.join(BACKENDS)}: cvodes the reference, compiled generated C code (~30x "
-                             f"faster, needs gcc), or the name of one another package registers under the "
-                             f"entry-point group hipslip_casadi.backends; default {what or default}")
+                        help=f"{' or '.join(BACKENDS)}: cvodes the reference, compiled generated C code (faster, "
+                             f"needs gcc; benchmarks/bench_continuation.py measures by how much), or the name of one "
+                             f"another package registers under the entry-point group hipslip_casadi.backends; "
+                             f"default {what or default}")
 
 
 def backend_choice(value: str) -> str:
