@@ -173,7 +173,8 @@ def test_the_vocabulary_is_unambiguous_and_the_old_tables_are_its_views():
 
 
 def test_the_calibrations_search_boxes_are_the_vocabularys():
-    """Until calibration reads them, its FREE_PARAMETERS hold the vocabulary's fit_range, fit_log and unit."""
+    """Calibration's FREE_PARAMETERS hold the vocabulary's fit_range, fit_log and unit (until it reads them, the
+    same numbers written twice)."""
     from hipslip_casadi.vocabulary import free_parameter_specs
 
     assert {n: (p.unit, p.log, p.low, p.high) for n, p in FREE_PARAMETERS.items()} == {
@@ -198,8 +199,8 @@ def _states_a_range(line):
     return any(p.search(line) for p in _STATEMENTS)
 
 
-#: calibration.py's FREE_PARAMETERS restates the search boxes of the vocabulary's fit_range until it reads them
-#: (its split into a package is under way; the lead wires it): a known exception, not a precedent.
+#: calibration/free.py's FREE_PARAMETERS restates the search boxes of the vocabulary's fit_range until it reads them
+#: (to be wired after this branch): a known exception, not a precedent.
 _PENDING = ("hipslip_casadi/calibration",)
 
 
