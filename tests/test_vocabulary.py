@@ -201,7 +201,7 @@ def _states_a_range(line):
 
 #: calibration/free.py's FREE_PARAMETERS restates the search boxes of the vocabulary's fit_range until it reads them
 #: (to be wired after this branch): a known exception, not a precedent.
-_PENDING = ("hipslip_casadi/calibration",)
+_PENDING = ()
 
 
 def test_no_module_outside_the_vocabulary_states_a_range_of_its_quantities():

@@ -12,6 +12,7 @@ from typing import Dict, Tuple, Union
 
 from ..exceptions import ParameterError
 from ..validation import check_real
+from ..vocabulary import free_parameter_specs, resolve_parameter
 
 __all__ = ["FreeParameter", "FREE_PARAMETERS", "STIFFNESS_LAWS", "check_values", "check_free", "describe_values"]
 
@@ -38,15 +39,11 @@ class FreeParameter:
     high: float
 
 
-#: The parameters a calibration can fit, with the box the search explores: Krel 2-200 (human running is
-#: about 10-40; the paper uses 20-25), k 1-1000 kN/m, c 1,000-100,000 (1/20 to 5 times the paper's 20,000),
-#: beta 50-80 deg (the paper's 65 +/- 15). A best fit on an edge is reported as out of reach, not as a fit.
-FREE_PARAMETERS = {
-    "relative_stiffness": FreeParameter("relative_stiffness", "(dimensionless)", True, 2.0, 200.0),
-    "stiffness": FreeParameter("stiffness", "N/m", True, 1e3, 1e6),
-    "damping": FreeParameter("damping", "Ns/m^2 (bilinear) or Ns/m (linear)", True, 1e3, 1e5),
-    "landing_angle": FreeParameter("landing_angle", "rad", False, math.radians(50.0), math.radians(80.0)),
-}
+#: The parameters a calibration can fit, with the box the search explores: each quantity of the vocabulary with a
+#: ``fit_range`` (:func:`hipslip_casadi.vocabulary.free_parameter_specs`, where the boxes are stated with their
+#: reasons), its unit and ``fit_log``. A best fit on an edge is reported as out of reach, not as a fit.
+FREE_PARAMETERS = {s.name: FreeParameter(s.name, s.unit, s.fit_log, *(s.fit_range or (math.nan, math.nan)))
+                   for s in free_parameter_specs()}  # free_parameter_specs gives only specs with a fit_range
 #: How the leg stiffness follows the condition: one relative stiffness (k = m g Krel / l0, eq 6) or one stiffness k.
 STIFFNESS_LAWS = ("relative_stiffness", "stiffness")
 
@@ -74,10 +71,9 @@ def check_values(values: Mapping[str, float], what: str = "start") -> Dict[str, 
     if not isinstance(values, Mapping):
         raise ParameterError(f"{what} must be a mapping of parameter names to numbers, got {type(values).__name__}")
     out = {}
-    for name, v in values.items():
-        spec = FREE_PARAMETERS.get(name)
-        if spec is None:
-            raise ParameterError(f"{what}: parameter must be one of {', '.join(FREE_PARAMETERS)}, got {name!r}")
+    for text, v in values.items():
+        name = resolve_parameter(text, among=FREE_PARAMETERS, what=f"{what}: parameter")
+        spec = FREE_PARAMETERS[name]
         out[name] = check_real(name, v, spec.unit, low=spec.low, high=spec.high, low_open=False, high_open=False)
     if all(law in out for law in STIFFNESS_LAWS):
         raise ParameterError(f"{what}: give relative_stiffness or stiffness, not both")
@@ -109,9 +105,7 @@ def check_free(free: Union[str, Iterable[str]]) -> Tuple[str, ...]:
         raise ParameterError(f"free must be a sequence of parameter names, got {free!r}") from None
     if not names:
         raise ParameterError(f"free must name at least one of {', '.join(FREE_PARAMETERS)}")
-    for f in names:
-        if f not in FREE_PARAMETERS:
-            raise ParameterError(f"free parameter must be one of {', '.join(FREE_PARAMETERS)}, got {f!r}")
+    names = tuple(resolve_parameter(f, among=FREE_PARAMETERS, what="free parameter") for f in names)
     if len(set(names)) != len(names):
         raise ParameterError(f"free names a parameter twice: {', '.join(names)}")
     if all(law in names for law in STIFFNESS_LAWS):
