@@ -1,10 +1,11 @@
 """Speed of a 10,000-point sweep with two worker processes (a script, not a test).
 
-    python3 benchmarks/bench_sweep.py [--backend compiled|cvodes] [--workers 2] [--no-split]
+    python3 benchmarks/bench_sweep.py [--backend compiled|cvodes] [--workers 2] [--no-split] [--jax | --no-jax]
 
-Runs ``hipslip sweep`` over Krel 10-30 (25 values) x gravity 0.2-1.5 g0 (20)
-x mass 0.8-1.5 m0 (20), k = m g Krel / l0, 3 m/s, c = 20,000 Ns/m^2 bilinear,
-into a temporary folder, end to end: worker start-up, every point solved,
+Runs ``hipslip sweep`` (``python -m hipslip_casadi``, a process of its own) over
+Krel 10-30 (25 values) x gravity 0.2-1.5 g0 (20) x mass 0.8-1.5 m0 (20),
+k = m g Krel / l0, 3 m/s, c = 20,000 Ns/m^2 bilinear, into a temporary folder,
+end to end: process start and imports, worker start-up, every point solved,
 verified and journaled, the CSV, heatmaps and report written. Prints the wall
 time and points per second. Goal (issue 12): <= 3 s with --workers 2 on the
 compiled fast path, the independent verification included (the default backend
@@ -24,22 +25,43 @@ compiled calls, the CVODES hand-over and the journal records: what two workers
 would take with no other Python at all), and for the gaits the compiled check
 hands to the CVODES re-simulation how its step-doubling estimate compares with
 the model residual the re-simulation finds.
+
+Then (by default when JAX is importable, ``--jax`` to insist, ``--no-jax`` to skip) the JAX competitor
+of issue 22 (``benchmarks/jax_competitor.py``: the same model and grid in JAX, fixed-step RK8, Newton
+with jacfwd, vmap and scan, 2 CPU devices) against the package, in the same run: both as whole
+processes (``python -m hipslip_casadi sweep`` on the workers, ``python benchmarks/jax_competitor.py``:
+process start, imports and JAX's compilation count), JAX's compilation and solve apart, the ratios, and
+the results compared on the grid (the points each finds, the largest torque difference on the shared
+gaits, up to 10 of the gaits JAX finds that the package does not verify); first a cheap check that
+the JAX model agrees with ``solve_gait`` on the nominal gait (3 m/s, Table 1, k = 10 kN/m) to
+:data:`JAX_AGREEMENT` relative. Absolute times differ 2-4x between machines and with their load:
+the ratios in one run are what counts.
 """
 
 import argparse
 import collections
+import csv
+import importlib.util
 import io
+import json
+import subprocess
+import sys
 import tempfile
 import time
 from contextlib import redirect_stdout
 from pathlib import Path
 
+import jax_competitor  # benchmarks/jax_competitor.py (this script's folder is on sys.path); imports without jax
 from hipslip_casadi.cli import main as hipslip
 
 GRID = ["relative_stiffness=10:30:25", "gravity=0.2g0:1.5g0:20", "mass=0.8m0:1.5m0:20"]
 GOAL_S = 3.0
 #: The compiled functions a solve calls (CompiledGaitFunctions methods), timed and counted in the split.
 COMPILED_CALLS = ("newton_step", "residual", "evaluate", "step_doubling")
+#: The JAX competitor (a script run in its own process).
+JAX_SCRIPT = Path(jax_competitor.__file__)
+#: The JAX model (RK8, 10 steps) and solve_gait agree on the nominal gait's torque to this, relative.
+JAX_AGREEMENT = 1e-7
 
 
 def default_backend():
@@ -150,28 +172,40 @@ def main():
     ap.add_argument("--backend", choices=["compiled", "cvodes"], default=None)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-split", action="store_true", help="only the end-to-end run")
+    jax_opt = ap.add_mutually_exclusive_group()
+    jax_opt.add_argument("--jax", action="store_true", default=None,
+                         help="compare with the JAX competitor (default: when jax is importable)")
+    jax_opt.add_argument("--no-jax", dest="jax", action="store_false", help="skip the JAX competitor")
     a = ap.parse_args()
     backend = a.backend or default_backend()
+    jax = importlib.util.find_spec("jax") is not None
+    if a.jax and not jax:
+        raise SystemExit("--jax: jax is not importable (pip install 'hipslip-casadi[jax]')")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "sweep"
         argv = _argv(backend, a.workers, out)
-        t = time.perf_counter()
-        buf = io.StringIO()
-        with redirect_stdout(buf):
-            code = hipslip(argv)
-        wall = time.perf_counter() - t
-        if code != 0:
-            raise SystemExit(f"hipslip sweep failed with exit code {code}")
-        summary = buf.getvalue().splitlines()[0]
-        rows = (out / "sweep.csv").read_text().count("\n") - 1
+        wall, stdout = _whole_process([sys.executable, "-m", "hipslip_casadi", *argv])
+        summary = stdout.splitlines()[0]
+        rows = _package_rows(out / "sweep.csv")
     print(f"hipslip {' '.join(argv[:-2])}")
     print(f"  {summary}")
     verdict = ("met" if wall <= GOAL_S else "not met") if backend == "compiled" else "n/a"
-    print(f"10,000-point sweep ({rows} rows), backend {backend}, --workers {a.workers}: {wall:6.1f} s wall, "
-          f"{rows / wall:6.0f} points/s  (goal <= {GOAL_S:g} s on 2 workers, compiled path, verification "
-          f"included: {verdict})")
-    if a.no_split:
+    print(f"10,000-point sweep ({len(rows)} rows), backend {backend}, --workers {a.workers}: {wall:6.1f} s wall "
+          f"(the whole process: python start and imports included), {len(rows) / wall:6.0f} points/s  (goal <= "
+          f"{GOAL_S:g} s on 2 workers, compiled path, verification included: {verdict})")
+    inline_split = None
+    if not a.no_split:
+        inline_split = report_split(backend)
+    if a.jax is False:
         return
+    if not jax:
+        print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
+        return
+    compare_jax(backend, a.workers, wall, rows, inline_split)
+
+
+def report_split(backend):
+    """Print where the time of the sweep inline goes; returns its (continuation + Newton s, points)."""
     inline, seconds, count, handed = split(backend)
     print(f"where the time goes (the same sweep inline in this process, {inline:.1f} s wall, "
           f"{count['ok']} verified points, {count['failed']} without a gait):")
@@ -193,8 +227,9 @@ def main():
     other = inline - ok - failed - sum(seconds[p] for p in ("journal: records", "parent: point inputs",
                                                              "parent: CSV, heatmaps, report"))
     print(f"  {'other (plan, journal writes, start-up, the sweep loop)':56s} {other:6.2f} s")
+    result = (solve, count["ok"] + count["failed"])
     if "compiled calls" not in seconds:
-        return
+        return result
     c, handover = seconds["compiled calls"], seconds["verify: CVODES hand-over"]
     calls = ", ".join(f"{name} {count[name] / 1e4:.2f}" for name in COMPILED_CALLS)
     print(f"  {'(all points) in the compiled calls (C, buffers set)':56s} {c:6.2f} s  (calls a point: {calls})")
@@ -226,6 +261,116 @@ def main():
               f"estimate {min(est) / tol:.3f}-"
               f"{max(est) / tol:.3f} of model_tolerance, the re-simulated model residual {min(ratio):.3f}-"
               f"{max(ratio):.3f} of the estimate")
+    return result
+
+
+def _package_rows(csv_path):
+    """(i_relative_stiffness, i_gravity, i_mass) -> (verified?, torque, (Krel, g / g0, m / m0)) of a sweep's CSV."""
+    rows = {}
+    with open(csv_path, newline="") as f:
+        for r in csv.DictReader(f):
+            key = (int(r["i_relative_stiffness"]), int(r["i_gravity"]), int(r["i_mass"]))
+            ok = r["status"] == "ok"
+            rows[key] = (ok, float(r["torque"]) if ok else float("nan"),
+                         (float(r["relative_stiffness"]), float(r["gravity_factor"]), float(r["mass_factor"])))
+    return rows
+
+
+def _whole_process(argv):
+    """(wall s, stdout) of ``argv`` run as its own process; SystemExit with its last stderr line on failure."""
+    t = time.perf_counter()
+    run = subprocess.run(argv, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if run.returncode != 0:
+        last = (run.stderr.strip().splitlines() or ["(no message)"])[-1]
+        raise SystemExit(f"{Path(argv[1]).name if argv[1] != '-m' else argv[2]} failed "
+                         f"(exit {run.returncode}): {last}")
+    return wall, run.stdout
+
+
+def check_jax_model():
+    """The JAX model's nominal gait against solve_gait's: (JAX torque, package torque, relative difference)."""
+    from hipslip_casadi import Parameters, solve_gait
+
+    _, out = _whole_process([sys.executable, str(JAX_SCRIPT), "--check", "--devices", "1"])
+    jax_torque = json.loads(out.splitlines()[-1])["torque"]
+    torque = solve_gait(Parameters(), 3.0).torque
+    return jax_torque, torque, abs(jax_torque / torque - 1)
+
+
+def _jax_verdict(res, key):
+    """Why the JAX competitor's point ``key`` is not valid (its arrays ``res``), in a few words."""
+    if not res["converged"][key]:
+        return f"JAX did not converge (residual {res['residual'][key]:.2g})"
+    reasons = []
+    if not res["flight_time"][key] >= jax_competitor.MIN_FLIGHT_TIME:
+        reasons.append(f"JAX flight time {res['flight_time'][key]:.3g} s < {jax_competitor.MIN_FLIGHT_TIME:g} s")
+    if not res["clearance"][key] >= 0:
+        reasons.append(f"liftoff {-res['clearance'][key]:.3g} m below the touchdown height")
+    if not res["min_inner_vertical_force"][key] > 0:
+        reasons.append("F_y <= 0 inside the stance")
+    return ", ".join(reasons) or "?"
+
+
+def compare_jax(backend, workers, pkg_wall, rows, inline_split):
+    """Print the package's sweep (its whole-process wall s and CSV rows, :func:`_package_rows`) against the JAX
+    competitor's, run here as a whole process too, and their results on the grid."""
+    import numpy as np
+
+    jt, pt, rel = check_jax_model()
+    verdict = "agrees" if rel <= JAX_AGREEMENT else "DOES NOT AGREE"
+    print(f"JAX model check, nominal gait (Table 1, k = 10 kN/m, 3 m/s): torque {jt:.9f} N m (JAX, RK8 x {jax_competitor.STEPS} steps) "
+          f"vs {pt:.9f} N m (solve_gait), {rel:.1e} relative: {verdict} (<= {JAX_AGREEMENT:g})")
+    with tempfile.TemporaryDirectory() as tmp:
+        npz = Path(tmp) / "jax.npz"
+        jax_wall, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
+                                           str(workers)])
+        info = json.loads(stdout.splitlines()[-1])
+        res = dict(np.load(npz))
+    compile_s, solve_s = info["compile_s"], info["solve_s"]
+    points = len(rows)
+    print(f"the package against the JAX competitor ({points:,} points, both as whole processes in this run; "
+          f"{workers} workers / {info['devices']} JAX CPU devices):")
+    print(f"  {'':38s} {'whole process':>14s} {'compile':>9s} {'solve':>9s} {'us a point':>11s}")
+    print(f"  {'hipslip sweep, backend ' + backend:38s} {pkg_wall:12.2f} s {'-':>9s} {'-':>9s} "
+          f"{1e6 * pkg_wall / points:11.0f}")
+    print(f"  {f'JAX (RK8 x {jax_competitor.STEPS}, Newton jacfwd, vmap)':38s} {jax_wall:12.2f} s {compile_s:7.2f} s {solve_s:7.2f} s "
+          f"{1e6 * solve_s / points:11.0f}")
+    print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f}  (the goal of issue 22: <= 1)")
+    if inline_split is not None:
+        solve, n = inline_split
+        per_worker = solve / workers
+        print(f"  solve, package / JAX: {per_worker / solve_s:.2f}  (the package's continuation + Newton measured "
+              f"inline, {solve:.2f} s over {n:,} points, / {workers} workers = {per_worker:.2f} s, against JAX's "
+              f"solve; goal <= 2)")
+    valid = res["valid"]
+    torque = res["unknowns"][..., 0]
+    both, jax_only, pkg_only = [], [], []
+    for key, (ok, t, prm) in rows.items():
+        j = bool(valid[key])
+        if ok and j:
+            both.append((abs(t - torque[key]), abs(t - torque[key]) / abs(t), key))
+        elif j:
+            jax_only.append((key, prm, float(torque[key]), float(res["flight_time"][key])))
+        elif ok:
+            pkg_only.append((key, prm))
+    print(f"  gaits: JAX finds {int(valid.sum()):,} valid (residual < {jax_competitor.RESIDUAL_TOLERANCE:g}, "
+          f"flight time >= {jax_competitor.MIN_FLIGHT_TIME:g} s, F_y > 0 on the RK nodes inside the stance), "
+          f"the package verifies "
+          f"{sum(ok for ok, _, _ in rows.values()):,}; both {len(both):,}, JAX only {len(jax_only)}, "
+          f"package only {len(pkg_only)}")
+    if both:
+        d, r, key = max(both)
+        above = sum(b[1] > JAX_AGREEMENT for b in both)
+        print(f"  torque on the {len(both):,} shared gaits: max |difference| {d:.2e} N m ({max(b[1] for b in both):.1e}"
+              f" relative) at Krel {rows[key][2][0]:g}, g {rows[key][2][1]:.4g} g0, m {rows[key][2][2]:.4g} m0; "
+              f"{above} above {JAX_AGREEMENT:g} relative")
+    for key, (krel, g, m), t, t_f in jax_only[:10]:
+        print(f"    JAX only: Krel {krel:g}, g {g:.4g} g0, m {m:.4g} m0: torque {t:.6f} N m, flight time {t_f:.4g} s")
+    if len(jax_only) > 10:
+        print(f"    ... and {len(jax_only) - 10} more")
+    for key, (krel, g, m) in pkg_only[:10]:
+        print(f"    package only: Krel {krel:g}, g {g:.4g} g0, m {m:.4g} m0: {_jax_verdict(res, key)}")
 
 
 if __name__ == "__main__":
