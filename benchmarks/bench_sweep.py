@@ -1,6 +1,7 @@
 """Speed of a 10,000-point sweep with two worker processes (a script, not a test).
 
-    python3 benchmarks/bench_sweep.py [--backend compiled|cvodes] [--workers 2] [--no-split] [--jax | --no-jax]
+    python3 benchmarks/bench_sweep.py [--backend compiled|cvodes] [--workers 2] [--no-split]
+                                      [--jax | --no-jax] [--jax-steps 10]
 
 Runs ``hipslip sweep`` (``python -m hipslip_casadi``, a process of its own) over
 Krel 10-30 (25 values) x gravity 0.2-1.5 g0 (20) x mass 0.8-1.5 m0 (20),
@@ -30,7 +31,9 @@ Then (by default when JAX is importable, ``--jax`` to insist, ``--no-jax`` to sk
 of issue 22 (``benchmarks/jax_competitor.py``: the same model and grid in JAX, fixed-step RK8, Newton
 with jacfwd, vmap and scan, 2 CPU devices) against the package, in the same run: both as whole
 processes (``python -m hipslip_casadi sweep`` on the workers, ``python benchmarks/jax_competitor.py``:
-process start, imports and JAX's compilation count), JAX's compilation and solve apart, the ratios, and
+process start, imports and JAX's compilation count; JAX twice, its persistent compilation cache cold,
+then warm), JAX's compilation and solve apart (wall and CPU seconds), the ratios (the solve's with the
+package's continuation and Newton time of the split over the workers, when the split ran), and
 the results compared on the grid (the points each finds, the largest torque difference on the shared
 gaits, up to 10 of the gaits JAX finds that the package does not verify); first a cheap check that
 the JAX model agrees with ``solve_gait`` on the nominal gait (3 m/s, Table 1, k = 10 kN/m) to
@@ -87,7 +90,8 @@ def split(backend):
     gait the compiled check handed to the CVODES re-simulation, (the step-doubling estimate of its model
     residual, the re-simulation's model residual), empty on the CVODES path.
     """
-    import hipslip_casadi.backends as backends
+    import importlib
+
     from hipslip_casadi.exceptions import GaitNotFoundError
     from hipslip_casadi.sweep import executors, runner, spec
 
@@ -133,8 +137,9 @@ def split(backend):
 
         return point
 
-    timed(backends, "find_unknowns", "solve: continuation + Newton")
-    timed(backends, "verify", "verify: all")
+    solving = importlib.import_module("hipslip_casadi.gait.backend")  # where a backend's solve calls them
+    timed(solving, "find_unknowns", "solve: continuation + Newton")
+    timed(solving, "verify", "verify: all")
     if backend == "compiled":
         from hipslip_casadi.backends.compiled import backend as compiled
 
@@ -176,6 +181,8 @@ def main():
     jax_opt.add_argument("--jax", action="store_true", default=None,
                          help="compare with the JAX competitor (default: when jax is importable)")
     jax_opt.add_argument("--no-jax", dest="jax", action="store_false", help="skip the JAX competitor")
+    ap.add_argument("--jax-steps", type=int, default=jax_competitor.STEPS,
+                    help=f"the JAX competitor's RK8 steps over the stance (default {jax_competitor.STEPS})")
     a = ap.parse_args()
     backend = a.backend or default_backend()
     jax = importlib.util.find_spec("jax") is not None
@@ -201,7 +208,7 @@ def main():
     if not jax:
         print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
         return
-    compare_jax(backend, a.workers, wall, rows, inline_split)
+    compare_jax(backend, a.workers, wall, rows, inline_split, a.jax_steps)
 
 
 def report_split(backend):
@@ -288,11 +295,12 @@ def _whole_process(argv):
     return wall, run.stdout
 
 
-def check_jax_model():
-    """The JAX model's nominal gait against solve_gait's: (JAX torque, package torque, relative difference)."""
+def check_jax_model(steps):
+    """The JAX model's nominal gait (RK8 with ``steps`` steps) against solve_gait's: (JAX torque, package torque,
+    relative difference)."""
     from hipslip_casadi import Parameters, solve_gait
 
-    _, out = _whole_process([sys.executable, str(JAX_SCRIPT), "--check", "--devices", "1"])
+    _, out = _whole_process([sys.executable, str(JAX_SCRIPT), "--check", "--devices", "1", "--steps", str(steps)])
     jax_torque = json.loads(out.splitlines()[-1])["torque"]
     torque = solve_gait(Parameters(), 3.0).torque
     return jax_torque, torque, abs(jax_torque / torque - 1)
@@ -312,31 +320,38 @@ def _jax_verdict(res, key):
     return ", ".join(reasons) or "?"
 
 
-def compare_jax(backend, workers, pkg_wall, rows, inline_split):
+def compare_jax(backend, workers, pkg_wall, rows, inline_split, steps):
     """Print the package's sweep (its whole-process wall s and CSV rows, :func:`_package_rows`) against the JAX
-    competitor's, run here as a whole process too, and their results on the grid."""
+    competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache cold,
+    then warm), and their results on the grid."""
     import numpy as np
 
-    jt, pt, rel = check_jax_model()
+    jt, pt, rel = check_jax_model(steps)
     verdict = "agrees" if rel <= JAX_AGREEMENT else "DOES NOT AGREE"
-    print(f"JAX model check, nominal gait (Table 1, k = 10 kN/m, 3 m/s): torque {jt:.9f} N m (JAX, RK8 x {jax_competitor.STEPS} steps) "
-          f"vs {pt:.9f} N m (solve_gait), {rel:.1e} relative: {verdict} (<= {JAX_AGREEMENT:g})")
+    print(f"JAX model check, nominal gait (Table 1, k = 10 kN/m, 3 m/s): torque {jt:.9f} N m (JAX, RK8 x {steps} "
+          f"steps) vs {pt:.9f} N m (solve_gait), {rel:.1e} relative: {verdict} (<= {JAX_AGREEMENT:g})")
+    runs = []
     with tempfile.TemporaryDirectory() as tmp:
         npz = Path(tmp) / "jax.npz"
-        jax_wall, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
-                                           str(workers)])
-        info = json.loads(stdout.splitlines()[-1])
+        for _ in ("cold", "warm"):  # the second loads the compiled solve from JAX's persistent cache
+            wall, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
+                                           str(workers), "--steps", str(steps), "--cache", str(Path(tmp) / "cache")])
+            runs.append((wall, json.loads(stdout.splitlines()[-1])))
         res = dict(np.load(npz))
-    compile_s, solve_s = info["compile_s"], info["solve_s"]
+    (jax_wall, info), (warm_wall, warm) = runs
+    solve_s = info["solve_s"]
     points = len(rows)
-    print(f"the package against the JAX competitor ({points:,} points, both as whole processes in this run; "
-          f"{workers} workers / {info['devices']} JAX CPU devices):")
-    print(f"  {'':38s} {'whole process':>14s} {'compile':>9s} {'solve':>9s} {'us a point':>11s}")
-    print(f"  {'hipslip sweep, backend ' + backend:38s} {pkg_wall:12.2f} s {'-':>9s} {'-':>9s} "
+    print(f"the package against the JAX competitor ({points:,} points, all whole processes in this run; "
+          f"{workers} workers / {info['devices']} JAX CPU devices; wall s, CPU s of the process in parentheses):")
+    print(f"  {'':44s} {'whole process':>14s} {'compile':>16s} {'solve':>16s} {'us a point':>11s}")
+    print(f"  {'hipslip sweep, backend ' + backend:44s} {pkg_wall:12.2f} s {'-':>16s} {'-':>16s} "
           f"{1e6 * pkg_wall / points:11.0f}")
-    print(f"  {f'JAX (RK8 x {jax_competitor.STEPS}, Newton jacfwd, vmap)':38s} {jax_wall:12.2f} s {compile_s:7.2f} s {solve_s:7.2f} s "
-          f"{1e6 * solve_s / points:11.0f}")
-    print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f}  (the goal of issue 22: <= 1)")
+    for label, wall, i in ((f"JAX, RK8 x {steps}, Newton jacfwd, vmap", jax_wall, info),
+                           ("JAX again, its compilation cache warm", warm_wall, warm)):
+        print(f"  {label:44s} {wall:12.2f} s {i['compile_s']:6.2f} s ({i['compile_cpu_s']:5.2f}) "
+              f"{i['solve_s']:6.2f} s ({i['solve_cpu_s']:5.2f}) {1e6 * i['solve_s'] / points:11.0f}")
+    print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f} (cache warm: {pkg_wall / warm_wall:.2f})  "
+          f"(the goal of issue 22: <= 1)")
     if inline_split is not None:
         solve, n = inline_split
         per_worker = solve / workers

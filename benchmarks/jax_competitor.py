@@ -1,6 +1,6 @@
 """The benchmark sweep's grid solved as a competent JAX user would: the competitor of issue 22 (a script and a module).
 
-    python3 benchmarks/jax_competitor.py [--out FILE.npz] [--devices 2] [--check]
+    python3 benchmarks/jax_competitor.py [--out FILE.npz] [--devices 2] [--steps 10] [--cache DIR] [--check]
 
 Benchmark-only (needs JAX, the ``jax`` extra; JAX runs on the CPU here). Written from the model's
 equations (Ackerman & Seipel 2016 with the package's conventions, ``hipslip_casadi/dynamics.py``), not
@@ -31,7 +31,9 @@ A point is *valid* (:func:`solve_grid`'s ``valid``) when Newton converged (every
 positive on every interior Runge-Kutta step node (the first-zero liftoff, checked on the nodes only:
 nothing finer, no second discretisation, no multipliers; the package's verification does all of that).
 
-As a script it prints one JSON line: the valid count, the compile and solve times (s) and the devices;
+As a script it prints one JSON line: the valid count, the compile and solve times (wall s, and the
+process's CPU s: less sensitive to the machine's load) and the devices; ``--cache DIR`` uses JAX's
+persistent compilation cache there (a second run then loads the compiled solve instead of compiling it);
 ``--out`` saves the per-point arrays (:func:`solve_grid`'s dict) as .npz; ``--check`` solves the
 paper's nominal gait (Table 1, k = 10 kN/m, 3 m/s) and prints its torque and positive work instead.
 """
@@ -66,10 +68,11 @@ NEWTON_ITERATIONS = 12
 START_STEPS = 6
 
 
-def import_jax(devices: int = 2):
+def import_jax(devices: int = 2, cache=None):
     """JAX configured for this benchmark: float64, ``devices`` CPU devices; ImportError naming the extra.
 
-    The device count is set through XLA_FLAGS before JAX is first imported (it has no effect after).
+    The device count is set through XLA_FLAGS before JAX is first imported (it has no effect after);
+    ``cache``: a folder for JAX's persistent compilation cache (default None: none).
     """
     flag = f"--xla_force_host_platform_device_count={devices}"
     if "jax" not in sys.modules and flag not in os.environ.get("XLA_FLAGS", ""):
@@ -81,6 +84,9 @@ def import_jax(devices: int = 2):
         raise ImportError("the JAX competitor needs JAX: pip install 'hipslip-casadi[jax]' (or pip install jax)") \
             from err
     jax.config.update("jax_enable_x64", True)
+    if cache is not None:
+        jax.config.update("jax_compilation_cache_dir", str(cache))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return jax
 
 
@@ -122,8 +128,9 @@ def _rk8_step(f, y, h):
     return tuple(yc + h * sum(b * ki[c] for b, ki in zip(_B, k) if b != 0.0) for c, yc in enumerate(y))
 
 
-def _model(jax):
-    """The model's functions in JAX: ``residual(w, prm)`` and ``details(w, prm)``, prm = (m, g, k).
+def _model(jax, steps=STEPS):
+    """The model's functions in JAX: ``residual(w, prm)`` and ``details(w, prm)``, prm = (m, g, k); ``steps``
+    Runge-Kutta steps over the stance.
 
     The stance state is a tuple of scalars (X, y, vx, vy[, positive work]) rather than a stacked vector:
     XLA then sees only elementwise arithmetic (under vmap, on lanes), no slicing and stacking.
@@ -145,7 +152,7 @@ def _model(jax):
 
     def stance(w, prm, work=False):
         """The stance over s = t / T_s in [0, 1] from touchdown: the state at its end, or (with ``work``, the
-        positive work as a fifth state) the states at the end of every step, each stacked (STEPS,)."""
+        positive work as a fifth state) the states at the end of every step, each stacked (steps,)."""
         tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
         m, g = prm[0], prm[1]
 
@@ -157,13 +164,13 @@ def _model(jax):
         zero = 0.0 * vx
         z0 = (zero - LEG_LENGTH * math.cos(LANDING_ANGLE), zero + y_td, vx, vy) + ((zero,) if work else ())  # eq 10
         if not work:
-            return jax.lax.fori_loop(0, STEPS, lambda i, z: _rk8_step(rhs, z, 1.0 / STEPS), z0)
+            return jax.lax.fori_loop(0, steps, lambda i, z: _rk8_step(rhs, z, 1.0 / steps), z0)
 
         def step(z, _):
-            z = _rk8_step(rhs, z, 1.0 / STEPS)
+            z = _rk8_step(rhs, z, 1.0 / steps)
             return z, z
 
-        return jax.lax.scan(step, z0, None, length=STEPS)[1]
+        return jax.lax.scan(step, z0, None, length=steps)[1]
 
     def flight_time(zf, g):
         """Ballistic flight (eqs 12-13) from liftoff zf to the descending crossing of the touchdown height."""
@@ -221,11 +228,11 @@ def _converged(jnp, w, rmax):
     return (rmax < RESIDUAL_TOLERANCE) & jnp.all(jnp.isfinite(w)) & (w[3] > 0)
 
 
-def _lane_solver(jax):
+def _lane_solver(jax, steps=STEPS):
     """``lane(krel, mass, gravities) -> (w (G, 4), max |r| (G,), iterations (G,), work, t_f, clearance, min F_y)``:
     one line of constant (Krel, mass) along the gravity values, from the nominal gait."""
     jnp = jax.numpy
-    residual, details = _model(jax)
+    residual, details = _model(jax, steps)
     newton = _newton(jax, residual)
     (m_n, g_n, k_n, _), w_n = NOMINAL
 
@@ -250,15 +257,19 @@ def _lane_solver(jax):
     return lane
 
 
-def solve_grid(devices: int = 2, *, start: str = "high"):
+def solve_grid(devices: int = 2, *, steps: int = STEPS, start: str = "high", cache=None):
     """The benchmark's grid solved on ``devices`` CPU devices: per-point arrays and the timings.
 
     Parameters
     ----------
     devices : int
         CPU devices the lanes are split over (the process's first JAX import fixes the count).
+    steps : int
+        Runge-Kutta steps over the stance (default :data:`STEPS`).
     start : {"high", "low"}
         Which end of the gravity range each lane starts at (the walk goes to the other end).
+    cache : str or path, optional
+        A folder for JAX's persistent compilation cache (default None: compile).
 
     Returns
     -------
@@ -268,11 +279,12 @@ def solve_grid(devices: int = 2, *, start: str = "high"):
         ``residual`` (max |r|), ``iterations``, ``positive_work`` (J), ``flight_time`` (s), ``clearance``
         (m), ``min_inner_vertical_force`` (N), ``converged`` and ``valid`` (bool, see the module's
         docstring); and the floats ``compile_s`` (tracing, lowering and XLA compilation) and
-        ``solve_s`` (the compiled call, results ready), the int ``devices``.
+        ``solve_s`` (the compiled call, results ready), wall s, ``compile_cpu_s`` and ``solve_cpu_s``, the
+        process's CPU s over the same, the ints ``devices`` and ``steps``.
     """
     import numpy as np
 
-    jax = import_jax(devices)
+    jax = import_jax(devices, cache)
     jnp = jax.numpy
     from jax.sharding import Mesh, PartitionSpec
 
@@ -286,7 +298,7 @@ def solve_grid(devices: int = 2, *, start: str = "high"):
     pad = (-lanes) % devices
     K_l = np.concatenate([K.ravel(), np.full(pad, K.ravel()[-1])])
     M_l = np.concatenate([M.ravel(), np.full(pad, M.ravel()[-1])])
-    lane = _lane_solver(jax)
+    lane = _lane_solver(jax, steps)
     mesh = Mesh(np.array(jax.devices()[:devices]), ("lanes",))
     spec = PartitionSpec("lanes")
 
@@ -297,12 +309,12 @@ def solve_grid(devices: int = 2, *, start: str = "high"):
                              check_vma=False)(k, m)
 
     args = (jnp.asarray(K_l), jnp.asarray(M_l), jnp.asarray(gravity[order]))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     compiled = solve.lower(*args).compile()
-    compile_s = time.perf_counter() - t
-    t = time.perf_counter()
+    compile_s, compile_cpu_s = time.perf_counter() - t, time.process_time() - c
+    t, c = time.perf_counter(), time.process_time()
     out = jax.block_until_ready(compiled(*args))
-    solve_s = time.perf_counter() - t
+    solve_s, solve_cpu_s = time.perf_counter() - t, time.process_time() - c
     w, rmax, its, work, t_f, clearance, fy_min = (np.asarray(a)[:lanes] for a in out)
 
     def grid(a):  # (lanes, G, ...) in walk order -> [i_krel, i_gravity, i_mass, ...]
@@ -315,10 +327,11 @@ def solve_grid(devices: int = 2, *, start: str = "high"):
     Kg, Gg, Mg = np.meshgrid(krel, gravity, mass, indexing="ij")
     return {"krel": Kg, "gravity": Gg, "mass": Mg, "unknowns": w, "residual": rmax, "iterations": its,
             "positive_work": work, "flight_time": t_f, "clearance": clearance, "min_inner_vertical_force": fy_min,
-            "converged": converged, "valid": valid, "compile_s": compile_s, "solve_s": solve_s, "devices": devices}
+            "converged": converged, "valid": valid, "compile_s": compile_s, "solve_s": solve_s,
+            "compile_cpu_s": compile_cpu_s, "solve_cpu_s": solve_cpu_s, "devices": devices, "steps": steps}
 
 
-def solve_point(mass: float = M0, gravity: float = G0, stiffness: float = 10_000.0, guess=None):
+def solve_point(mass: float = M0, gravity: float = G0, stiffness: float = 10_000.0, guess=None, steps: int = STEPS):
     """One gait at 3 m/s (Table 1 otherwise) by the same Newton solve: ``(unknowns, max |r|, details)``.
 
     Parameters
@@ -327,6 +340,8 @@ def solve_point(mass: float = M0, gravity: float = G0, stiffness: float = 10_000
         m (kg), g (m/s^2), k (N/m); default the paper's nominal gait.
     guess : sequence of 4 floats, optional
         Start (tau N m, vx, vy m/s, T_s s); default :data:`NOMINAL`'s.
+    steps : int
+        Runge-Kutta steps over the stance (default :data:`STEPS`).
 
     ``details`` is (positive work J, flight time s, clearance m, least interior F_y N).
     """
@@ -334,7 +349,7 @@ def solve_point(mass: float = M0, gravity: float = G0, stiffness: float = 10_000
 
     jax = import_jax(1)
     jnp = jax.numpy
-    residual, details = _model(jax)
+    residual, details = _model(jax, steps)
     prm = jnp.array([mass, gravity, stiffness])
     w, rmax, _ = jax.jit(_newton(jax, residual))(jnp.array(NOMINAL[1] if guess is None else guess, float), prm)
     return np.asarray(w), float(rmax), tuple(float(v) for v in jax.jit(details)(w, prm))
@@ -344,26 +359,28 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--devices", type=int, default=2, help="CPU devices (default 2)")
     ap.add_argument("--out", help="save the per-point arrays to this .npz file")
+    ap.add_argument("--steps", type=int, default=STEPS, help=f"RK8 steps over the stance (default {STEPS})")
+    ap.add_argument("--cache", help="JAX's persistent compilation cache in this folder (default: none)")
     ap.add_argument("--check", action="store_true", help="solve the nominal gait only and print it")
     a = ap.parse_args(argv)
     try:
-        import_jax(a.devices)
+        import_jax(a.devices, a.cache)
     except ImportError as err:
         print(f"jax_competitor: {err}", file=sys.stderr)
         return 2
     if a.check:
-        w, rmax, (work, t_f, _, _) = solve_point()
+        w, rmax, (work, t_f, _, _) = solve_point(steps=a.steps)
         print(json.dumps({"torque": float(w[0]), "unknowns": [float(v) for v in w], "residual": rmax,
                           "positive_work": work, "flight_time": t_f}))
         return 0
-    res = solve_grid(a.devices)
+    res = solve_grid(a.devices, steps=a.steps, cache=a.cache)
     if a.out:
         import numpy as np
 
         np.savez(a.out, **{k: v for k, v in res.items() if not isinstance(v, (int, float))})
     print(json.dumps({"points": int(res["valid"].size), "valid": int(res["valid"].sum()),
-                      "converged": int(res["converged"].sum()), "compile_s": res["compile_s"],
-                      "solve_s": res["solve_s"], "devices": res["devices"]}))
+                      "converged": int(res["converged"].sum()),
+                      **{k: v for k, v in res.items() if isinstance(v, (int, float))}}))
     return 0
 
 
