@@ -350,6 +350,9 @@ def compare_jax(backend, workers, pkg_wall, rows, inline_split, steps):
                            ("JAX again, its compilation cache warm", warm_wall, warm)):
         print(f"  {label:44s} {wall:12.2f} s {i['compile_s']:6.2f} s ({i['compile_cpu_s']:5.2f}) "
               f"{i['solve_s']:6.2f} s ({i['solve_cpu_s']:5.2f}) {1e6 * i['solve_s'] / points:11.0f}")
+    print(f"  JAX's compile: tracing and lowering {info['lower_s']:.2f} s, then XLA's compiler "
+          f"{info['compile_s'] - info['lower_s']:.2f} s (cache cold) / the cache's load "
+          f"{warm['compile_s'] - warm['lower_s']:.2f} s (warm)")
     print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f} (cache warm: {pkg_wall / warm_wall:.2f})  "
           f"(the goal of issue 22: <= 1)")
     if inline_split is not None:

@@ -280,7 +280,9 @@ def solve_grid(devices: int = 2, *, steps: int = STEPS, start: str = "high", cac
         (m), ``min_inner_vertical_force`` (N), ``converged`` and ``valid`` (bool, see the module's
         docstring); and the floats ``compile_s`` (tracing, lowering and XLA compilation) and
         ``solve_s`` (the compiled call, results ready), wall s, ``compile_cpu_s`` and ``solve_cpu_s``, the
-        process's CPU s over the same, the ints ``devices`` and ``steps``.
+        process's CPU s over the same, ``lower_s`` and ``lower_cpu_s`` the part of the compilation that
+        traces and lowers to XLA (the rest is XLA's compiler, or a load from the persistent cache), the
+        ints ``devices`` and ``steps``.
     """
     import numpy as np
 
@@ -310,7 +312,9 @@ def solve_grid(devices: int = 2, *, steps: int = STEPS, start: str = "high", cac
 
     args = (jnp.asarray(K_l), jnp.asarray(M_l), jnp.asarray(gravity[order]))
     t, c = time.perf_counter(), time.process_time()
-    compiled = solve.lower(*args).compile()
+    lowered = solve.lower(*args)
+    lower_s, lower_cpu_s = time.perf_counter() - t, time.process_time() - c
+    compiled = lowered.compile()
     compile_s, compile_cpu_s = time.perf_counter() - t, time.process_time() - c
     t, c = time.perf_counter(), time.process_time()
     out = jax.block_until_ready(compiled(*args))
@@ -328,7 +332,8 @@ def solve_grid(devices: int = 2, *, steps: int = STEPS, start: str = "high", cac
     return {"krel": Kg, "gravity": Gg, "mass": Mg, "unknowns": w, "residual": rmax, "iterations": its,
             "positive_work": work, "flight_time": t_f, "clearance": clearance, "min_inner_vertical_force": fy_min,
             "converged": converged, "valid": valid, "compile_s": compile_s, "solve_s": solve_s,
-            "compile_cpu_s": compile_cpu_s, "solve_cpu_s": solve_cpu_s, "devices": devices, "steps": steps}
+            "compile_cpu_s": compile_cpu_s, "solve_cpu_s": solve_cpu_s,
+            "lower_s": lower_s, "lower_cpu_s": lower_cpu_s, "devices": devices, "steps": steps}
 
 
 def solve_point(mass: float = M0, gravity: float = G0, stiffness: float = 10_000.0, guess=None, steps: int = STEPS):
