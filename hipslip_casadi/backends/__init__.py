@@ -47,7 +47,8 @@ BACKENDS = ("cvodes", "compiled")
 ENTRY_POINT_GROUP = "hipslip_casadi.backends"
 #: The built-in factories (module, name): found without installation metadata.
 _BUILT_IN = {"cvodes": ("hipslip_casadi.backends.cvodes", "cvodes_backend"),
-             "compiled": ("hipslip_casadi.backends.compiled", "compiled_backend")}
+             "compiled": ("hipslip_casadi.backends.compiled", "compiled_backend"),
+             "batched": ("hipslip_casadi.backends.batched", "batched_backend")}
 
 #: What :func:`backend_for` takes.
 BackendSpec = Union[None, str, GaitOptions, GaitBackend, Callable[..., GaitBackend]]

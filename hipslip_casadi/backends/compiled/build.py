@@ -81,7 +81,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 try:
     import fcntl
@@ -105,7 +105,7 @@ from .dense import DenseSummary, summary_name, summary_of
 from .options import CACHE_ENV, FastOptions
 from .statement import DETAIL_OUTPUTS, function_suffix
 
-__all__ = ["CompiledGaitFunctions", "compiled_gait_functions", "cache_dir"]
+__all__ = ["CompiledGaitFunctions", "compiled_gait_functions", "cache_dir", "load_library"]
 
 
 def cache_dir(options: Optional[FastOptions] = None) -> Path:
@@ -637,29 +637,52 @@ def _label(equations):
             f"liftoff {equations.liftoff_rule.name}")
 
 
-@functools.lru_cache(maxsize=None)
-def _compiled(equations, damping_model, steps, folder, compiler, optimization):
-    t0 = time.perf_counter()
-    try:
-        source, newton_name, details_name, residual_name = generate_source(equations, damping_model, steps)
-    except RuntimeError as err:  # pragma: no cover - CasADi failure
-        raise CompilationError(f"CasADi code generation of the fast path failed: {err}") from None
+def load_library(source: str, stem: str, names: List[str], equations: GaitEquations, damping_model: str,
+                 steps: int, folder: Path, compiler: str, optimization: str,
+                 identity: Optional[Dict[str, Any]] = None) -> Tuple[Path, bool, List[Any]]:
+    """Compile C ``source`` (or find it in the disk cache, checked as the module docstring says) and load its
+    functions ``names``: ``(library path, built here, the external functions in the order of names)``.
+
+    The one build of every generated library of the backends: the compiled backend's own
+    (:func:`compiled_gait_functions`) and any other generated from :mod:`.statement` (the batched backend's
+    mapped functions), each under a file name keyed by a hash of its source, the CasADi version, the damping
+    model, the step count, the compiler and its flags.
+
+    Parameters
+    ----------
+    source : str
+        The generated C source.
+    stem : str
+        The library's file name before the hash (``hipslip_fast_`` and :func:`.statement.function_suffix`).
+    names : list of str
+        The functions to load from it.
+    equations, damping_model, steps
+        What it computes (recorded in the manifest).
+    folder : pathlib.Path
+        The cache folder (:func:`cache_dir`).
+    compiler, optimization : str
+        As in :class:`FastOptions`.
+    identity : dict, optional
+        More manifest entries that identify the library (checked before a load like the others).
+
+    Raises
+    ------
+    CompilationError
+        As :func:`compiled_gait_functions`.
+    """
     # no contraction of a * b + c into one fused multiply-add: where a target has FMA in its base set (aarch64)
     # the compiler would fuse a product in one function and not in another that shares it, and the functions
     # without sensitivities would no longer give the same bits as those with them
     flags = [optimization, "-ffp-contract=off", "-fPIC", "-shared"]
     key = "\n".join([source, ca.__version__, damping_model, str(steps), compiler, *flags])
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
-    library = Path(folder) / f"hipslip_fast_{function_suffix(equations, damping_model, steps)}_{digest}.so"
+    library = Path(folder) / f"{stem}_{digest}.so"
     expected = {  # what identifies the library; _compile adds its size, sha256 and the compiler's version
         "format": _MANIFEST_FORMAT, "library": library.name, "casadi": ca.__version__,
         "source_sha256": hashlib.sha256(source.encode()).hexdigest(), "model": _label(equations),
         "damping_model": damping_model,
-        "steps": steps, "compiler": compiler, "flags": flags,
+        "steps": steps, "compiler": compiler, "flags": flags, **(identity or {}),
     }
-    names = [newton_name, details_name, residual_name, summary_name(steps)]
-    if steps % 2 == 0:
-        names.append(step_doubling_name(steps))
     _check_cache_folder(library.parent)
     built = False
     if _checked_library(library, expected, names) is not None:
@@ -673,12 +696,28 @@ def _compiled(equations, damping_model, steps, folder, compiler, optimization):
                 built = True
     try:
         with captured_stderr():
-            newton, details, residual, summary, *doubling = (ca.external(n, str(library)) for n in names)
+            functions = [ca.external(n, str(library)) for n in names]
     except RuntimeError as err:
         raise CompilationError(
             f"loading the compiled fast-path library {library} failed ({str(err).strip().splitlines()[-1][:200]}); "
             "delete it to rebuild, or use the CVODES path, hipslip_casadi.solve_gait"
         ) from None
+    return library, built, functions
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(equations, damping_model, steps, folder, compiler, optimization):
+    t0 = time.perf_counter()
+    try:
+        source, newton_name, details_name, residual_name = generate_source(equations, damping_model, steps)
+    except RuntimeError as err:  # pragma: no cover - CasADi failure
+        raise CompilationError(f"CasADi code generation of the fast path failed: {err}") from None
+    names = [newton_name, details_name, residual_name, summary_name(steps)]
+    if steps % 2 == 0:
+        names.append(step_doubling_name(steps))
+    library, built, (newton, details, residual, summary, *doubling) = load_library(
+        source, f"hipslip_fast_{function_suffix(equations, damping_model, steps)}", names, equations, damping_model,
+        steps, folder, compiler, optimization)
     return CompiledGaitFunctions(equations, damping_model, steps, library, built, time.perf_counter() - t0, newton,
                                  details, summary, doubling[0] if doubling else None, residual)
 

@@ -1,0 +1,282 @@
+"""The batched backend: the compiled backend's gait equations on many points at once, each gait verified as one.
+
+A batch of points (a chunk of a line, :func:`solve_line`) is solved by Newton's method on arrays
+(:mod:`.lanes`) over the compiled statement mapped over lanes (:mod:`.mapped`); a single gait is a batch of
+one (:meth:`BatchedBackend.solve`), so ``solve_gait(p, 3.0, backend="batched")`` runs the shared continuation
+and verification with a one-lane Newton. Everything else is the compiled backend's, of the same options
+(:class:`~hipslip_casadi.backends.compiled.CompiledBackend`): the stride quantities of the verification, its
+check under the model's own rules (step doubling in compiled code, the dense first-zero check, the CVODES
+re-simulation for thin margins), the stance trajectory and the free liftoff. Every gait it returns is
+verified as a compiled gait is; its results record ``solver == "batched"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ...exceptions import ParameterError
+from ...gait import GaitEquations, ModelCheck, check_running
+from ...gait.equations import equations_for
+from ...gait.liftoff import LiftoffSearch
+from ...model import GaitModel
+from ...parameters import Parameters
+from ...validation import check_instance, check_int
+from ..compiled.backend import CompiledBackend, compiled_backend
+from ..compiled.options import FastOptions
+from .lanes import newton_lanes
+from .line import LineSolution
+from .line import solve_line as _solve_line
+from .mapped import MappedFunctions, mapped_functions
+
+__all__ = ["BatchedOptions", "BatchedBackend", "batched_backend", "solve_line"]
+
+
+@dataclass(frozen=True)
+class BatchedOptions(FastOptions):
+    """The batched backend's options: those of :class:`~hipslip_casadi.backends.compiled.FastOptions` (the
+    compiled code, its Newton and the acceptance thresholds) and the lanes of a batch.
+
+    Parameters
+    ----------
+    lanes : int
+        Points solved at once, in [1, 1024]: the chunk length of a line (its lanes are evaluated in mapped
+        calls of up to :data:`~.mapped.WIDEST`); default 16.
+    steps, newton_tolerance, max_iter, cache_dir, compiler, optimization, residual_tolerance, model_tolerance, liftoff_tolerance, verify_points, continuation_step, min_continuation_step, max_continuation_steps
+        As in :class:`~hipslip_casadi.backends.compiled.FastOptions` (meaning, ranges and defaults there).
+
+    Raises
+    ------
+    ParameterError
+        A value outside its range (the message names it).
+    """
+
+    backend_name: ClassVar[Optional[str]] = "batched"
+
+    lanes: int = 16
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("lanes", self.lanes, 1, 1024)
+
+    def compiled_options(self) -> FastOptions:
+        """The same options without the lanes: those of the compiled backend this one verifies with."""
+        return FastOptions(**{f.name: getattr(self, f.name) for f in fields(FastOptions)})
+
+
+class BatchedBackend:
+    """The batched backend of one set of gait equations, damping model and :class:`BatchedOptions`.
+
+    Made (and cached) by :func:`batched_backend`; building it compiles or loads the mapped library and the
+    compiled backend's.
+
+    Parameters
+    ----------
+    equations : GaitEquations
+        The gait equations (and so the model) it solves (as the compiled backend's).
+    damping_model : {"bilinear", "linear"}
+        The leg damping law of every gait it solves.
+    options : BatchedOptions
+        The compiled code and Newton settings, the acceptance thresholds, continuation steps and lanes.
+    """
+
+    name = "batched"
+    label = "the batched Newton"
+    solver_label = "batched"
+    #: its Newton always converges to its own tolerance, as the compiled one
+    quick_intermediate = False
+    #: a fast path: the CVODES backend is the reference
+    reference = False
+    #: no Newton matrix is handed on between solves
+    last_matrix = None
+
+    def __init__(self, equations: GaitEquations, damping_model: str, options: BatchedOptions) -> None:
+        self.equations = equations
+        self.damping_model = damping_model
+        self.options = options
+        #: the compiled backend of the same code and thresholds: the verification's evaluation and model check
+        self.compiled: CompiledBackend = compiled_backend(damping_model, options.compiled_options(),
+                                                          equations=equations)
+        self.mapped: MappedFunctions = mapped_functions(equations, damping_model, options)
+
+    def solve(self, w0: Any, p: Any, speed: float, check: bool = True, tolerance: Optional[float] = None
+              ) -> Tuple[np.ndarray, np.ndarray, str, int]:
+        """One solve from ``w0``: a batch of one lane (:func:`~.lanes.newton_lanes`), ``(w, residual, status,
+        iterations)``.
+
+        Raises the lane's NonConvergenceError or ResidualNaNError and, with ``check``, InvalidGaitError.
+
+        Parameters
+        ----------
+        w0, p, speed, check
+            As in :meth:`hipslip_casadi.gait.GaitBackend.solve`: the start (tau N m, vx m/s, vy m/s, T_s s),
+            the model's parameter vector (SI units), the target speed (m/s), and whether to check the solution
+            is a running gait (default True).
+        tolerance : float, optional
+            Ignored, as by the compiled backend (its Newton converges to ``options.newton_tolerance``).
+        """
+        sol = newton_lanes(self.mapped, np.asarray(w0, float)[None, :], np.asarray(p, float)[None, :], [speed],
+                           self.options)
+        error = sol.errors[0]
+        if error is not None:
+            raise error
+        w, r = sol.w[0], sol.r[0]
+        if check:
+            check_running(self.compiled.funcs.evaluate(w, p, speed), r)
+        return w, r, sol.status[0], int(sol.iterations[0])
+
+    def solve_line(self, params_list: Sequence[Parameters], speed: Any = 3.0, start_guess: Any = None
+                   ) -> LineSolution:
+        """A line of gaits in lock step, each verified (:func:`~.line.solve_line`).
+
+        Parameters
+        ----------
+        params_list : sequence of Parameters
+            The points in the line's order (neighbours next to each other).
+        speed : float or sequence of float
+            The target speed (m/s) of every point, or one for each; default 3.
+        start_guess : None, GaitResult or GaitGuess
+            Where the first point's solve starts; default None: the model's reference gait.
+        """
+        return _solve_line(self, params_list, speed, start_guess)
+
+    def evaluate(self, w: Any, p: Any, speed: float, jacobian: bool = False, residual_only: bool = False
+                 ) -> Dict[str, Any]:
+        """The compiled backend's evaluation (:meth:`~hipslip_casadi.backends.compiled.CompiledBackend.evaluate`).
+
+        Parameters
+        ----------
+        w, p, speed, jacobian, residual_only
+            As in :meth:`hipslip_casadi.gait.GaitBackend.evaluate`.
+        """
+        return self.compiled.evaluate(w, p, speed, jacobian=jacobian, residual_only=residual_only)
+
+    def polish(self, params: Parameters, speed: float, w: np.ndarray) -> Any:
+        """The compiled backend's (None: a fixed-step stance has no integrator noise to polish away).
+
+        Parameters
+        ----------
+        params, speed, w
+            As in :meth:`hipslip_casadi.gait.GaitBackend.polish`.
+        """
+        return self.compiled.polish(params, speed, w)
+
+    def model_check(self, params: Parameters, speed: float, w: np.ndarray, out: Dict[str, Any]) -> ModelCheck:
+        """The compiled backend's check under the model's own rules (step doubling, else the CVODES re-simulation).
+
+        Parameters
+        ----------
+        params, speed, w, out
+            As in :meth:`hipslip_casadi.gait.GaitBackend.model_check`.
+        """
+        return self.compiled.model_check(params, speed, w, out)
+
+    def stance_trajectory(self, w: Any, p: Any, n: int = 200) -> Dict[str, np.ndarray]:
+        """The compiled backend's (the continuous stance of the reference).
+
+        Parameters
+        ----------
+        w, p, n
+            As in :meth:`hipslip_casadi.gait.GaitBackend.stance_trajectory`.
+        """
+        return self.compiled.stance_trajectory(w, p, n)
+
+    def locate_liftoff(self, tau: float, vx: float, vy: float, p: Any, search: LiftoffSearch
+                       ) -> Tuple[float, Dict[str, Any]]:
+        """The compiled backend's (the free stance of the reference).
+
+        Parameters
+        ----------
+        tau, vx, vy, p, search
+            As in :meth:`hipslip_casadi.gait.GaitBackend.locate_liftoff`.
+        """
+        return self.compiled.locate_liftoff(tau, vx, vy, p, search)
+
+    def prepare(self) -> None:
+        """Build (or load) the compiled backend's step-doubling library too (the mapped one is built already)."""
+        self.compiled.prepare()
+
+    def residual_function(self) -> None:
+        """None, as the compiled backend's (the generated code has no symbolic derivatives)."""
+        return None
+
+    def stride_function(self) -> Any:
+        """The compiled backend's (the CVODES reference's differentiable stride)."""
+        return self.compiled.stride_function()
+
+
+_BACKENDS: Dict[Any, BatchedBackend] = {}
+_DEFAULT_OPTIONS = BatchedOptions()
+
+
+def _options(options: Any) -> BatchedOptions:
+    """BatchedOptions of ``options``: None the defaults, FastOptions with the default lanes."""
+    if options is None:
+        return _DEFAULT_OPTIONS
+    if isinstance(options, BatchedOptions):
+        return options
+    options = check_instance("options", options, FastOptions, "BatchedOptions or FastOptions")
+    return BatchedOptions(**{f.name: getattr(options, f.name) for f in fields(FastOptions)})
+
+
+def batched_backend(damping_model: str = "bilinear", options: Optional[FastOptions] = None, *,
+                    model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> BatchedBackend:
+    """The cached batched backend of a model (default the paper's) or gait equations, damping model and options.
+
+    Parameters
+    ----------
+    damping_model, model, equations
+        As in :func:`hipslip_casadi.backends.compiled.compiled_backend` (default ``"bilinear"``, the paper's
+        model); give at most one of ``model`` and ``equations``.
+    options : BatchedOptions or FastOptions, optional
+        Default ``BatchedOptions()``; FastOptions are taken with the default ``lanes``.
+
+    Raises
+    ------
+    ParameterError
+        Options of another type.
+    CompilationError
+        The C code could not be compiled or loaded.
+    """
+    options = _options(options)
+    equations = equations_for(model, equations)
+    key = (equations, damping_model, options)
+    if key not in _BACKENDS:
+        _BACKENDS[key] = BatchedBackend(equations, damping_model, options)
+    return _BACKENDS[key]
+
+
+def solve_line(params_list: Sequence[Parameters], speed: Any = 3.0, start_guess: Any = None, *,
+               options: Optional[FastOptions] = None, model: Optional[GaitModel] = None,
+               equations: Optional[GaitEquations] = None) -> LineSolution:
+    """Solve a line of gaits in lock step with the batched backend, each gait verified (:func:`~.line.solve_line`).
+
+    Parameters
+    ----------
+    params_list : sequence of Parameters
+        The points in the line's order (neighbours next to each other), of one damping model.
+    speed : float or sequence of float
+        The target speed (m/s, in (0, 100)) of every point, or one for each; default 3.
+    start_guess : None, GaitResult or GaitGuess
+        Where the first point's solve starts (as ``initial_guess`` of :func:`hipslip_casadi.solve_gait`);
+        default None: the model's reference gait.
+    options : BatchedOptions or FastOptions, optional
+        As in :func:`batched_backend`.
+    model, equations : optional
+        The model, or its gait equations (as in :func:`hipslip_casadi.solve_gait`).
+
+    Raises
+    ------
+    ParameterError
+        An empty line, an invalid point or speed, points of several damping models.
+    CompilationError
+        The C code could not be compiled or loaded.
+    """
+    params_list = list(params_list)
+    if not params_list:
+        raise ParameterError("params_list must hold at least one point of the line, got none")
+    first = check_instance("params_list[0]", params_list[0], Parameters, "hipslip_casadi.Parameters")
+    return batched_backend(first.damping_model, options, model=model, equations=equations).solve_line(
+        params_list, speed, start_guess)

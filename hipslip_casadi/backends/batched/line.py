@@ -1,0 +1,206 @@
+"""A line of gaits solved in lock step: consecutive points are neighbours, each chunk of the line one batch.
+
+The first point of the line is solved by the shared one-gait solve
+(:func:`~hipslip_casadi.gait.backend.solve`: the continuation from the start guess, then the verification);
+should it fail, the next point is, and so on. The rest of the line is cut into chunks of ``lanes`` consecutive
+points, each chunk solved by :func:`~.lanes.newton_lanes` with a lane per point, started from the predictor:
+the secant through the two verified points nearest before the chunk (one: that gait), extrapolated lane-wise
+to each point's place along the line (its projection on the secant, in the parameters and speed relative to
+their size). A chunk's converged lanes are each verified exactly as a single gait
+(:func:`~hipslip_casadi.gait.verify`, with the backend's evaluation and model check: the compiled step
+doubling, its dense first-zero check and the CVODES hand-over) before they count as neighbours of the next
+chunk; a lane that does not converge, or whose gait fails the verification, is a failure of its own point
+(:class:`LinePoint`), and the line goes on from the verified points.
+
+A sweep can hand a whole grid line to :func:`solve_line`: it needs nothing but the points in order.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Iterator, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ...exceptions import GaitNotFoundError, ParameterError
+from ...gait import GaitResult, verify
+from ...gait.backend import solve, solve_inputs
+from .lanes import newton_lanes
+
+__all__ = ["LinePoint", "LineSolution", "solve_line", "line_predictor"]
+
+
+@dataclass(frozen=True)
+class LinePoint:
+    """One point of a line: its parameters and speed, and its verified gait or why it has none.
+
+    Parameters
+    ----------
+    index : int
+        Its place on the line (0 first).
+    params : Parameters
+        Its parameters.
+    speed : float
+        Its target speed (m/s).
+    gait : GaitResult or None
+        Its verified gait, or None.
+    error : GaitNotFoundError or None
+        Why it has no gait (the Newton's failure of its lane, with the start tried and the best residual, or
+        the verification's), or None.
+    """
+
+    index: int
+    params: Any
+    speed: float
+    gait: Optional[GaitResult]
+    error: Optional[GaitNotFoundError]
+
+
+@dataclass(frozen=True)
+class LineSolution:
+    """The points of a line solved by :func:`solve_line`, in the line's order.
+
+    Parameters
+    ----------
+    points : tuple of LinePoint
+        Every point, with its gait or its error.
+    chunks : int
+        The lock-step batches after the first point.
+    rounds : int
+        Lock-step Newton rounds over all chunks (each at most two mapped calls).
+    """
+
+    points: Tuple[LinePoint, ...]
+    chunks: int
+    rounds: int
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def __iter__(self) -> Iterator[LinePoint]:
+        return iter(self.points)
+
+    def __getitem__(self, i: int) -> LinePoint:
+        return self.points[i]
+
+    @property
+    def gaits(self) -> Tuple[Optional[GaitResult], ...]:
+        """The verified gait of each point, None where it has none."""
+        return tuple(pt.gait for pt in self.points)
+
+    @property
+    def failures(self) -> Tuple[LinePoint, ...]:
+        """The points without a gait (each with its error)."""
+        return tuple(pt for pt in self.points if pt.gait is None)
+
+
+def line_predictor(xa: Optional[np.ndarray], wa: Optional[np.ndarray], xb: np.ndarray, wb: np.ndarray,
+                   X: np.ndarray) -> np.ndarray:
+    """The predicted unknowns (n, 4) at the line places ``X`` (n, m) from the verified points ``a`` and ``b``.
+
+    The secant from ``a`` to ``b`` (``b`` the nearer), extrapolated to each row of ``X`` by its projection on
+    the secant, each coordinate relative to its size at ``a`` and ``b`` (coordinates equal at both do not
+    count); without ``a``, ``wb`` everywhere.
+
+    Parameters
+    ----------
+    xa, wa : ndarray or None
+        The line place (parameter vector and speed) and unknowns of the farther verified point, or None.
+    xb, wb : ndarray
+        Those of the nearer one.
+    X : ndarray (n, m)
+        The places to predict at.
+    """
+    if xa is None or wa is None:
+        return np.tile(wb, (len(X), 1))
+    scale = np.maximum(np.abs(xa), np.abs(xb))
+    scale[scale == 0] = 1.0
+    d = (xb - xa) / scale
+    dd = float(d.dot(d))
+    if not dd > 0:
+        return np.tile(wb, (len(X), 1))
+    t = ((X - xb) / scale).dot(d) / dd
+    return wb + t[:, None] * (wb - wa)
+
+
+def _points(backend: Any, params_list: Sequence[Any], speed: Any) -> Tuple[List[Any], np.ndarray]:
+    """The line's parameters (validated by the model) and speeds (one each)."""
+    params_list = list(params_list)
+    if not params_list:
+        raise ParameterError("params_list must hold at least one point of the line, got none")
+    speeds = [speed] * len(params_list) if np.ndim(speed) == 0 else list(speed)
+    if len(speeds) != len(params_list):
+        raise ParameterError(f"speed must be one speed or one for each of the {len(params_list)} points, got "
+                             f"{len(speeds)}")
+    checked = [solve_inputs(p, v) for p, v in zip(params_list, speeds)]
+    for p, _ in checked:
+        backend.equations.model.check(p)
+        if p.damping_model != backend.damping_model:
+            raise ParameterError(f"params_list holds damping model {p.damping_model!r}, but the backend is built "
+                                 f"for {backend.damping_model!r}")
+    return [p for p, _ in checked], np.array([v for _, v in checked], float)
+
+
+def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start_guess: Any = None) -> LineSolution:
+    """Solve a line of gaits in lock step (see the module docstring).
+
+    Parameters
+    ----------
+    backend : BatchedBackend
+        The backend: its :attr:`~.backend.BatchedBackend.mapped` functions, its options' ``lanes`` (the chunk
+        length) and Newton settings, its evaluation and model check (the verification).
+    params_list : sequence of Parameters
+        The points in the line's order, neighbours next to each other; of the backend's damping model.
+    speed : float or sequence of float
+        The target speed (m/s, in (0, 100)) of every point, or one for each; default 3.
+    start_guess : None, GaitResult or GaitGuess
+        Where the first point's solve starts (as ``initial_guess`` of :func:`hipslip_casadi.solve_gait`);
+        default None: the model's reference gait.
+
+    Raises
+    ------
+    ParameterError
+        An invalid point or speed, or a point of another damping model (nothing is solved then).
+    CompilationError
+        The generated code could not be built or loaded.
+    """
+    params, speeds = _points(backend, params_list, speed)
+    model = backend.equations.model
+    X = np.array([np.append(model.vector(p), v) for p, v in zip(params, speeds)])
+    n, lanes = len(params), backend.options.lanes
+    gaits: List[Optional[GaitResult]] = [None] * n
+    errors: List[Optional[GaitNotFoundError]] = [None] * n
+    verified: List[Tuple[int, np.ndarray]] = []  # (point, its unknowns) of the points with a gait, in order
+    first = 0
+    while first < n and not verified:
+        try:
+            g = gaits[first] = solve(backend, params[first], float(speeds[first]), start_guess)
+            verified.append((first, np.asarray(g.unknowns(), float)))
+        except GaitNotFoundError as err:
+            errors[first] = err
+        first += 1
+    chunks = rounds = 0
+    for start in range(first, n, lanes):
+        chunk = np.arange(start, min(start + lanes, n))
+        b, wb = verified[-1]
+        a, wa = verified[-2] if len(verified) > 1 else (None, None)
+        W0 = line_predictor(None if a is None else X[a], wa, X[b], wb, X[chunk])
+        t0 = time.perf_counter()
+        sol = newton_lanes(backend.mapped, W0, X[chunk, :-1], X[chunk, -1], backend.options)
+        share = (time.perf_counter() - t0) / len(chunk)  # a lane's share of the chunk's Newton
+        chunks, rounds = chunks + 1, rounds + sol.rounds
+        for j, i in enumerate(chunk):
+            err = sol.errors[j]
+            if err is None:
+                try:
+                    gaits[i] = verify(backend, params[i], float(speeds[i]), sol.w[j], status=sol.status[j],
+                                      iterations=int(sol.iterations[j]), steps=1,
+                                      t_start=time.perf_counter() - share)
+                    verified.append((int(i), sol.w[j].copy()))
+                    continue
+                except GaitNotFoundError as failed:
+                    err = failed
+            errors[i] = err
+    points = tuple(LinePoint(i, params[i], float(speeds[i]), gaits[i], errors[i]) for i in range(n))
+    return LineSolution(points=points, chunks=chunks, rounds=rounds)

@@ -1,0 +1,222 @@
+"""The batched backend's generated functions: the compiled statement's gait equations mapped over lanes.
+
+A lane is one point (unknowns, parameter vector, speed). Its gait equations are the compiled backend's
+statement (:func:`~hipslip_casadi.backends.compiled.statement.symbolic_functions`): the ``newton`` function
+``(w, p, speed) -> (r, J, dw = -J^-1 r)`` and the ``residual`` function ``(w, p, speed) -> r``. Each is
+mapped here over ``k`` lanes by CasADi's ``Function.map(k, "serial")`` (a loop in the generated C over one
+copy of the lane's code), for ``k`` every power of two up to :data:`WIDEST`: one library for any number of
+lanes. The unknowns, the parameters (mass, gravity, stiffness, ...: a row of the model's parameter vector
+each) and the speed are inputs per lane. The C source is compiled, cached and loaded by the compiled
+backend's build (:func:`~hipslip_casadi.backends.compiled.build.load_library`), so there is one statement of
+the stride and one build of its code. A call of ``n`` lanes is split into as many calls of the widest width
+as it takes and the widths of the rest's binary digits: no lane is computed for nothing. A lane's values are
+those of the compiled backend's own functions at that point (the same C of a lane, the same compiler flags).
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Tuple
+
+import casadi as ca
+import numpy as np
+
+from ...exceptions import CompilationError
+from ...gait import GaitEquations
+from ..compiled.build import cache_dir, load_library
+from ..compiled.options import FastOptions
+from ..compiled.statement import function_suffix, symbolic_functions
+
+__all__ = ["MappedFunctions", "mapped_functions", "lane_widths", "generate_mapped_source", "WIDEST"]
+
+#: The widest mapped call in the library (more lanes are split into calls of this width).
+WIDEST = 64
+
+
+def lane_widths(lanes: int) -> Tuple[int, ...]:
+    """The mapped widths of a library for calls of up to ``lanes`` lanes: 1, 2, 4, ... up to ``lanes``.
+
+    Parameters
+    ----------
+    lanes : int
+        The widest call (at least 1); the widest width is the largest power of two not above it.
+    """
+    widths = [1]
+    while 2 * widths[-1] <= lanes:
+        widths.append(2 * widths[-1])
+    return tuple(widths)
+
+
+def generate_mapped_source(equations: GaitEquations, damping_model: str, steps: int, widths: Tuple[int, ...]
+                           ) -> Tuple[str, Dict[int, str], Dict[int, str]]:
+    """``(C source, newton names, residual names)``: the statement's ``newton`` and ``residual`` mapped over each
+    of ``widths`` lanes (names by width), deterministic for given inputs and CasADi.
+
+    Parameters
+    ----------
+    equations : GaitEquations
+        The gait equations (and model) of every lane.
+    damping_model : {"bilinear", "linear"}
+        The leg damping law.
+    steps : int
+        Runge-Kutta steps over the stance (:attr:`~hipslip_casadi.backends.compiled.FastOptions.steps`).
+    widths : tuple of int
+        The mapped widths (:func:`lane_widths`).
+    """
+    newton, _, residual, _ = symbolic_functions(equations, damping_model, steps)
+    suffix = function_suffix(equations, damping_model, steps)
+    cg = ca.CodeGenerator(f"hipslip_batched_{suffix}.c", {"with_header": False, "verbose": False})
+    names: Tuple[Dict[int, str], Dict[int, str]] = ({}, {})
+    for k in widths:
+        for f, named in zip((newton, residual), names):
+            mapped = f.map(f"{f.name()}_x{k}", "serial", k, [], [])
+            cg.add(mapped)
+            named[k] = mapped.name()
+    return cg.dump(), names[0], names[1]
+
+
+class MappedFunctions:
+    """The loaded mapped functions of one set of gait equations, damping model, step count and lane count.
+
+    The lanes' arrays are rows: ``W`` (n, 4) unknowns, ``P`` (n, model size) parameter vectors, ``S`` (n,) speeds.
+
+    Attributes
+    ----------
+    equations : GaitEquations
+    damping_model : str
+    steps : int
+    widths : tuple of int
+        The mapped widths in the library (:func:`lane_widths`).
+    library_path : pathlib.Path
+        The shared library in the cache folder (beside it its C source and manifest).
+    built : bool
+        True if this process compiled the library, False if it was loaded from the disk cache.
+    build_time : float
+        Wall time (s) to generate, (compile) and load.
+    calls : collections.Counter
+        Mapped calls made (``"newton"``, ``"residual"``) and lanes evaluated (``"newton lanes"``,
+        ``"residual lanes"``), for the benchmarks.
+    """
+
+    def __init__(self, equations: GaitEquations, damping_model: str, steps: int, widths: Tuple[int, ...],
+                 library_path: Path, built: bool, build_time: float, newton: Dict[int, Any],
+                 residual: Dict[int, Any]) -> None:
+        self.equations = equations
+        self.damping_model = damping_model
+        self.steps = steps
+        self.widths = widths
+        self.library_path = library_path
+        self.built = built
+        self.build_time = build_time
+        self._functions = {"newton": newton, "residual": residual}
+        self.calls: "Counter[str]" = Counter()
+        self._local = threading.local()
+
+    def _buffers(self, kind: str, k: int) -> Dict[str, Any]:
+        """The per-thread input and output arrays of the ``kind`` function of width ``k``, bound to its buffers."""
+        every = self._local.__dict__.setdefault("buffers", {})
+        b = every.get((kind, k))
+        if b is None:
+            outputs = ("r", "J", "dw") if kind == "newton" else ("r",)
+            b = {"w": np.zeros((k, 4)), "p": np.zeros((k, self.equations.model.size)), "speed": np.zeros(k),
+                 "r": np.zeros((k, 4)), "J": np.zeros((k, 16)), "dw": np.zeros((k, 4))}
+            buf, ev = self._functions[kind][k].buffer()
+            for i, key in enumerate(("w", "p", "speed")):  # a row of a C-ordered (k, m) array is a lane's column
+                buf.set_arg(i, memoryview(b[key]))
+            for i, key in enumerate(outputs):
+                buf.set_res(i, memoryview(b[key]))
+            b["buf"], b["ev"] = buf, ev
+            every[(kind, k)] = b
+        return b
+
+    def _split(self, n: int) -> Iterator[Tuple[int, int]]:
+        """``(first lane, width)`` of the calls that evaluate ``n`` lanes: widest first, no lane padded."""
+        start = 0
+        for k in reversed(self.widths):
+            while n - start >= k:
+                yield start, k
+                start += k
+
+    def _run(self, kind: str, W: np.ndarray, P: np.ndarray, S: np.ndarray, outputs: Tuple[str, ...]
+             ) -> List[np.ndarray]:
+        n = len(W)
+        res = [np.empty((n, 4)) for _ in outputs]
+        for start, k in self._split(n):
+            b = self._buffers(kind, k)
+            lanes = slice(start, start + k)
+            b["w"][:] = W[lanes]
+            b["p"][:] = P[lanes]
+            b["speed"][:] = S[lanes]
+            b["ev"]()
+            for arr, key in zip(res, outputs):
+                arr[lanes] = b[key]
+            self.calls[kind] += 1
+        self.calls[kind + " lanes"] += n
+        return res
+
+    def newton_step(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Residuals (n, 4) and Newton steps ``dw = -J^-1 r`` (n, 4) of ``n`` lanes (new arrays; a lane's step is
+        NaN or inf where its Jacobian is singular).
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            The lanes' unknowns (n, 4: tau N m, vx m/s, vy m/s, T_s s), parameter vectors (n, model size; SI
+            units) and speeds (n,; m/s).
+        """
+        r, dw = self._run("newton", W, P, S, ("r", "dw"))
+        return r, dw
+
+    def residual(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """The residuals (n, 4) of ``n`` lanes, without the Jacobian (the stance without sensitivities).
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            As in :meth:`newton_step`.
+        """
+        return self._run("residual", W, P, S, ("r",))[0]
+
+
+@functools.lru_cache(maxsize=None)
+def _mapped(equations, damping_model, steps, folder, compiler, optimization):
+    t0 = time.perf_counter()
+    widths = lane_widths(WIDEST)
+    try:
+        source, newton_names, residual_names = generate_mapped_source(equations, damping_model, steps, widths)
+    except RuntimeError as err:  # pragma: no cover - CasADi failure
+        raise CompilationError(f"CasADi code generation of the batched backend failed: {err}") from None
+    names = [newton_names[k] for k in widths] + [residual_names[k] for k in widths]
+    library, built, functions = load_library(
+        source, f"hipslip_batched_{function_suffix(equations, damping_model, steps)}", names,
+        equations, damping_model, steps, folder, compiler, optimization, identity={"lanes": list(widths)})
+    newton = dict(zip(widths, functions[:len(widths)]))
+    residual = dict(zip(widths, functions[len(widths):]))
+    return MappedFunctions(equations, damping_model, steps, widths, library, built, time.perf_counter() - t0, newton,
+                           residual)
+
+
+def mapped_functions(equations: GaitEquations, damping_model: str, options: FastOptions) -> MappedFunctions:
+    """The mapped functions of gait equations, a damping model and options: built once, cached on disk.
+
+    Parameters
+    ----------
+    equations : GaitEquations
+        The gait equations (and model) of every lane.
+    damping_model : {"bilinear", "linear"}
+        The leg damping law.
+    options : FastOptions
+        Its ``steps``, ``cache_dir``, ``compiler`` and ``optimization`` select the library (as the compiled
+        backend's).
+
+    Raises
+    ------
+    CompilationError
+        As :func:`~hipslip_casadi.backends.compiled.compiled_gait_functions`.
+    """
+    return _mapped(equations, damping_model, options.steps, cache_dir(options), options.compiler,
+                   options.optimization)
