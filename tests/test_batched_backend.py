@@ -1,0 +1,184 @@
+"""The batched backend: Newton on arrays (each lane on its own, the one-gait Newton's iterates), a batch of one
+is the compiled gait, a line in lock step agrees with point-by-point solves, a point without a gait fails alone.
+
+The array Newton is tested first on a small analytic system (no compiler): each lane's iterates, status and
+iteration count are those of the compiled backend's one-gait Newton (:func:`~hipslip_casadi.backends.compiled.
+newton.newton`) from the same start, and lanes that fail or converge leave the rounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hipslip_casadi import (
+    GaitNotFoundError,
+    NonConvergenceError,
+    ParameterError,
+    Parameters,
+    ResidualNaNError,
+    backend_for,
+    solve_gait,
+)
+from hipslip_casadi.backends.batched import BatchedBackend, BatchedOptions, newton_lanes, solve_line
+from hipslip_casadi.backends.batched.line import line_predictor
+from hipslip_casadi.backends.batched.mapped import lane_widths
+from hipslip_casadi.backends.compiled import FastOptions
+from hipslip_casadi.backends.compiled.newton import newton
+
+OPTIONS = FastOptions()
+
+
+class Tanh:
+    """``r = tanh(A (w - p[:4]))`` lane by lane, ``A`` a fixed well-conditioned matrix; ``p[4]`` scales the
+    Jacobian (0: singular). Full Newton steps overshoot from far (the line search then halves them). Counts the
+    lanes each call evaluates."""
+
+    A = np.array([[1.0, 0.2, 0.0, 0.1], [0.0, 1.0, 0.3, 0.0], [0.1, 0.0, 1.0, 0.2], [0.0, 0.1, 0.0, 1.0]])
+
+    def __init__(self):
+        self.lanes = []
+
+    def _r(self, W, P):  # lane by lane: a lane's values do not depend on the others (as in the mapped C)
+        return np.array([np.tanh(self.A @ (w - p[:4])) for w, p in zip(W, P)]).reshape(-1, 4)
+
+    def newton_step(self, W, P, S):
+        self.lanes.append(len(W))
+        r = self._r(W, P)
+        dw = np.empty_like(r)
+        for i in range(len(W)):
+            J = P[i, 4] * (1.0 - r[i] ** 2)[:, None] * self.A
+            with np.errstate(all="ignore"):
+                dw[i] = -np.linalg.solve(J, r[i]) if P[i, 4] else np.full(4, np.inf)
+        return r, dw
+
+    def residual(self, W, P, S):
+        self.lanes.append(len(W))
+        return self._r(W, P)
+
+
+class OneLane:
+    """The analytic system of one lane, as the one-gait Newton calls it."""
+
+    def __init__(self, system):
+        self.system = system
+
+    def newton_step(self, w, p, speed):
+        r, dw = self.system.newton_step(w[None], p[None], [speed])
+        return r[0], dw[0]
+
+    def residual(self, w, p, speed):
+        return self.system.residual(w[None], p[None], [speed])[0]
+
+
+TARGET = np.array([1.0, 3.0, -0.5, 0.2])
+#: lanes: near, far (the line search halves), at the solution, NaN at the start, singular, T_s <= 0 trial
+STARTS = np.array([[1.2, 3.1, -0.4, 0.25], [4.0, 0.0, 2.0, 0.2], TARGET, [np.nan, 3.0, -0.5, 0.2],
+                   [1.2, 3.1, -0.4, 0.25], [1.0, 3.0, -0.5, 0.01]])
+PARAMS = np.array([[*TARGET, 1.0]] * 6)
+PARAMS[4, 4] = 0.0  # singular Jacobian
+PARAMS[5, 3] = 0.05  # its stance time is approached through trials below zero
+
+
+def test_each_lane_takes_the_one_gait_newtons_iterates():
+    system = Tanh()
+    sol = newton_lanes(system, STARTS, PARAMS, np.full(6, 3.0), OPTIONS)
+    for i in range(6):
+        try:
+            w, r, status, it = newton(OneLane(Tanh()), STARTS[i], PARAMS[i], 3.0, OPTIONS)
+        except GaitNotFoundError as err:
+            assert type(sol.errors[i]) is type(err) and sol.status[i] == "failed"
+            assert str(err).split(";")[0] == str(sol.errors[i]).split(";")[0]
+            continue
+        assert sol.errors[i] is None and sol.status[i] == status and sol.iterations[i] == it
+        assert np.array_equal(sol.w[i], w) and np.array_equal(sol.r[i], r)  # the same iterates, bit for bit
+    assert sol.converged.tolist() == [True, True, True, False, False, True]
+    assert sol.iterations[1] > sol.iterations[0] and sol.iterations[2] == 0
+    assert np.array_equal(sol.w[2], TARGET)  # converged at the start: it never moved
+    assert isinstance(sol.errors[3], ResidualNaNError) and "batched Newton from (tau" in str(sol.errors[3])
+    assert isinstance(sol.errors[4], NonConvergenceError) and "singular" in str(sol.errors[4])
+    # lock step: the first call evaluates every lane, later ones only the lanes still going (the far one last)
+    assert system.lanes[0] == 6 and max(system.lanes[1:]) <= 4 and system.lanes[-1] == 1
+    assert sol.rounds >= max(sol.iterations)
+
+
+def test_a_lane_that_runs_out_of_iterations_fails_alone():
+    opts = FastOptions(max_iter=2)
+    sol = newton_lanes(Tanh(), STARTS[:3], PARAMS[:3], np.full(3, 3.0), opts)
+    assert sol.converged.tolist() == [False, False, True]  # the near lane needs 3 steps
+    assert all("did not converge in 2 iterations" in str(e) for e in sol.errors[:2])
+    assert all(e.best_residual < 1 for e in sol.errors[:2])
+
+
+def test_the_predictor_is_the_secant_along_the_line():
+    xa, xb = np.array([10.0, 9.81, 3.0]), np.array([11.0, 9.81, 3.0])
+    wa, wb = np.array([1.0, 2.0, 3.0, 4.0]), np.array([2.0, 2.5, 3.0, 3.0])
+    X = np.array([[12.0, 9.81, 3.0], [14.0, 9.81, 3.0], [11.0, 9.81, 3.0]])
+    assert np.allclose(line_predictor(xa, wa, xb, wb, X), [wb + (wb - wa), wb + 3 * (wb - wa), wb])
+    assert np.array_equal(line_predictor(None, None, xb, wb, X), np.tile(wb, (3, 1)))
+
+
+def test_options_and_widths():
+    assert lane_widths(1) == (1,) and lane_widths(20) == (1, 2, 4, 8, 16)
+    assert BatchedOptions().lanes == 16 and BatchedOptions(lanes=3).compiled_options() == FastOptions()
+    with pytest.raises(ParameterError, match="lanes"):
+        BatchedOptions(lanes=0)
+
+
+# ------------------------------------------------------------------ the compiled code
+
+def _line(krels, **kw):
+    return [Parameters.from_relative_stiffness(k, damping=20_000.0, **kw) for k in krels]
+
+
+@pytest.fixture(scope="module")
+def batched(c_compiler):
+    return backend_for(BatchedOptions(lanes=4))
+
+
+def test_a_batch_of_one_is_the_compiled_gait(c_compiler):
+    gb = solve_gait(Parameters(), 3.0, backend="batched")
+    gc = solve_gait(Parameters(), 3.0, backend="compiled")
+    assert isinstance(backend_for("batched"), BatchedBackend) and gb.solver == "batched"
+    assert gb.torque == pytest.approx(gc.torque, rel=1e-10, abs=0)
+    assert gb.unknowns() == pytest.approx(gc.unknowns(), rel=1e-10, abs=0)
+    assert gb.verification.method == gc.verification.method  # the compiled backend's verification
+    assert gb.positive_work == pytest.approx(gc.positive_work, rel=1e-10, abs=0)
+
+
+def test_a_line_agrees_with_point_by_point_solves(batched):
+    line = _line(np.linspace(18.0, 21.0, 8))
+    seed = solve_gait(line[0], 3.0, backend="compiled")
+    calls = dict(batched.mapped.calls)
+    sol = batched.solve_line(line, 3.0, seed)
+    assert sol.failures == () and sol.chunks == 2  # the first point, then chunks of 4 and 3
+    new = {k: v - calls.get(k, 0) for k, v in batched.mapped.calls.items()}
+    assert new["newton lanes"] > new["newton"]  # several lanes a mapped call
+    prev = seed
+    for pt in sol:
+        prev = solve_gait(pt.params, 3.0, initial_guess=prev, backend="compiled")
+        assert pt.gait.solver == "batched" and pt.gait.verification is not None
+        assert pt.gait.torque == pytest.approx(prev.torque, rel=1e-8, abs=0)
+        assert pt.gait.stance_time == pytest.approx(prev.stance_time, rel=1e-8, abs=0)
+
+
+def test_a_point_without_a_gait_fails_alone(batched):
+    line = _line([19.0, 19.5, 20.0]) + _line([20.5], gravity=200.0) + _line([21.0, 21.5])
+    sol = solve_line(line, 3.0, solve_gait(line[0], 3.0, backend="compiled"), options=BatchedOptions(lanes=4))
+    assert [pt.index for pt in sol.failures] == [3]
+    err = sol[3].error
+    assert isinstance(err, GaitNotFoundError) and "batched Newton from (tau" in str(err)
+    assert sol[3].params.gravity == 200.0 and sol[3].gait is None
+    for pt in sol:
+        if pt.index != 3:
+            ref = solve_gait(pt.params, 3.0, initial_guess=sol[2].gait, backend="compiled")
+            assert pt.gait.torque == pytest.approx(ref.torque, rel=1e-8, abs=0)
+
+
+def test_bad_lines_are_refused(batched):
+    with pytest.raises(ParameterError, match="at least one point"):
+        solve_line([])
+    with pytest.raises(ParameterError, match="one for each of the 2 points"):
+        batched.solve_line(_line([19.0, 20.0]), [3.0, 3.1, 3.2])
+    with pytest.raises(ParameterError, match="damping model 'linear'"):
+        batched.solve_line([Parameters(damping_model="linear", damping=100.0)])
