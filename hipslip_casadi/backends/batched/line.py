@@ -191,16 +191,14 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
         share = (time.perf_counter() - t0) / len(chunk)  # a lane's share of the chunk's Newton
         chunks, rounds = chunks + 1, rounds + sol.rounds
         for j, i in enumerate(chunk):
-            err = sol.errors[j]
-            if err is None:
-                try:
-                    gaits[i] = verify(backend, params[i], float(speeds[i]), sol.w[j], status=sol.status[j],
-                                      iterations=int(sol.iterations[j]), steps=1,
-                                      t_start=time.perf_counter() - share)
-                    verified.append((int(i), sol.w[j].copy()))
-                    continue
-                except GaitNotFoundError as failed:
-                    err = failed
-            errors[i] = err
+            errors[i] = sol.errors[j]
+            if errors[i] is not None:
+                continue
+            try:
+                gaits[i] = verify(backend, params[i], float(speeds[i]), sol.w[j], status=sol.status[j],
+                                  iterations=int(sol.iterations[j]), steps=1, t_start=time.perf_counter() - share)
+                verified.append((int(i), sol.w[j].copy()))
+            except GaitNotFoundError as rejected:
+                errors[i] = rejected
     points = tuple(LinePoint(i, params[i], float(speeds[i]), gaits[i], errors[i]) for i in range(n))
     return LineSolution(points=points, chunks=chunks, rounds=rounds)

@@ -674,11 +674,12 @@ def load_library(source: str, stem: str, names: List[str], equations: GaitEquati
     # the compiler would fuse a product in one function and not in another that shares it, and the functions
     # without sensitivities would no longer give the same bits as those with them
     flags = [optimization, "-ffp-contract=off", "-fPIC", "-shared"]
-    key = "\n".join([source, ca.__version__, damping_model, str(steps), compiler, *flags])
+    casadi_version = ca.__version__  # type: ignore[attr-defined]  # casadi's types do not declare it
+    key = "\n".join([source, casadi_version, damping_model, str(steps), compiler, *flags])
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     library = Path(folder) / f"{stem}_{digest}.so"
     expected = {  # what identifies the library; _compile adds its size, sha256 and the compiler's version
-        "format": _MANIFEST_FORMAT, "library": library.name, "casadi": ca.__version__,
+        "format": _MANIFEST_FORMAT, "library": library.name, "casadi": casadi_version,
         "source_sha256": hashlib.sha256(source.encode()).hexdigest(), "model": _label(equations),
         "damping_model": damping_model,
         "steps": steps, "compiler": compiler, "flags": flags, **(identity or {}),
