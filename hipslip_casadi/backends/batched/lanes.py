@@ -37,14 +37,14 @@ class LaneSolution:
 
     Attributes
     ----------
-    w : ndarray (n, 4)
-        The last iterate of each lane (tau N m, vx m/s, vy m/s, T_s s): the solution where it converged.
-    r : ndarray (n, 4)
-        Its residual.
+    w : ndarray
+        (n, 4): the last iterate of each lane (tau N m, vx m/s, vy m/s, T_s s): the solution where it converged.
+    r : ndarray
+        (n, 4): its residual.
     status : list of str
         :data:`CONVERGED`, :data:`STAGNATED` or ``"failed"``.
-    iterations : ndarray of int (n,)
-        Newton steps taken (kept trials).
+    iterations : ndarray
+        (n,) ints: Newton steps taken (kept trials).
     errors : list
         None where the lane converged, else its exception (a GaitNotFoundError).
     rounds : int
@@ -81,12 +81,12 @@ def newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> L
     funcs : MappedFunctions
         The mapped functions (:meth:`~.mapped.MappedFunctions.newton_step` and
         :meth:`~.mapped.MappedFunctions.residual` are called).
-    W0 : array_like (n, 4)
-        The lanes' starts (tau N m, vx m/s, vy m/s, T_s s); trial points with T_s <= 0 are not evaluated.
-    P : array_like (n, model size)
-        The lanes' parameter vectors (SI units).
-    S : array_like (n,)
-        The lanes' target speeds (m/s).
+    W0 : array_like
+        (n, 4): the lanes' starts (tau N m, vx m/s, vy m/s, T_s s); trial points with T_s <= 0 are not evaluated.
+    P : array_like
+        (n, model size): the lanes' parameter vectors (SI units).
+    S : array_like
+        (n,): the lanes' target speeds (m/s).
     options : FastOptions
         Its ``newton_tolerance`` (a lane has converged when its residual's max-norm is at most this),
         ``max_iter`` (Newton steps a lane) and ``residual_tolerance``.

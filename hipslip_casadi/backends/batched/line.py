@@ -109,8 +109,8 @@ def line_predictor(xa: Optional[np.ndarray], wa: Optional[np.ndarray], xb: np.nd
         The line place (parameter vector and speed) and unknowns of the farther verified point, or None.
     xb, wb : ndarray
         Those of the nearer one.
-    X : ndarray (n, m)
-        The places to predict at.
+    X : ndarray
+        (n, m): the places to predict at.
     """
     if xa is None or wa is None:
         return np.tile(wb, (len(X), 1))
@@ -148,7 +148,7 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
     Parameters
     ----------
     backend : BatchedBackend
-        The backend: its :attr:`~.backend.BatchedBackend.mapped` functions, its options' ``lanes`` (the chunk
+        The backend: its mapped functions (``backend.mapped``), its options' ``lanes`` (the chunk
         length) and Newton settings, its evaluation and model check (the verification).
     params_list : sequence of Parameters
         The points in the line's order, neighbours next to each other; of the backend's damping model.

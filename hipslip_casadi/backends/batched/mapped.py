@@ -97,7 +97,7 @@ class MappedFunctions:
         True if this process compiled the library, False if it was loaded from the disk cache.
     build_time : float
         Wall time (s) to generate, (compile) and load.
-    calls : collections.Counter
+    calls : dict
         Mapped calls made (``"newton"``, ``"residual"``) and lanes evaluated (``"newton lanes"``,
         ``"residual lanes"``), for the benchmarks.
     """
