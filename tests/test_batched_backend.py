@@ -13,6 +13,7 @@ import pytest
 
 from hipslip_casadi import (
     GaitNotFoundError,
+    InvalidGaitError,
     NonConvergenceError,
     ParameterError,
     Parameters,
@@ -163,14 +164,19 @@ def test_a_line_agrees_with_point_by_point_solves(batched):
 
 
 def test_a_point_without_a_gait_fails_alone(batched):
-    line = _line([19.0, 19.5, 20.0]) + _line([20.5], gravity=200.0) + _line([21.0, 21.5])
+    """A point whose Newton has no start (g = 200 m/s^2: the predicted stride never returns to touchdown height)
+    and one whose Newton converges to a stride the verification rejects (c = 2e6 Ns/m^2: the liftoff force has
+    its first zero before the imposed liftoff) fail on their own; the others are verified."""
+    line = (_line([19.0, 19.5, 20.0]) + _line([20.5], gravity=200.0) + _line([21.0])
+            + [Parameters.from_relative_stiffness(21.25, damping=2e6)] + _line([21.5]))
     sol = solve_line(line, 3.0, solve_gait(line[0], 3.0, backend="compiled"), options=BatchedOptions(lanes=4))
-    assert [pt.index for pt in sol.failures] == [3]
+    assert [pt.index for pt in sol.failures] == [3, 5]
     err = sol[3].error
-    assert isinstance(err, GaitNotFoundError) and "batched Newton from (tau" in str(err)
+    assert isinstance(err, ResidualNaNError) and "batched Newton from (tau" in str(err)
     assert sol[3].params.gravity == 200.0 and sol[3].gait is None
+    assert isinstance(sol[5].error, InvalidGaitError) and "under the model's rule liftoff" in str(sol[5].error)
     for pt in sol:
-        if pt.index != 3:
+        if pt.index not in (3, 5):
             ref = solve_gait(pt.params, 3.0, initial_guess=sol[2].gait, backend="compiled")
             assert pt.gait.torque == pytest.approx(ref.torque, rel=1e-8, abs=0)
 
