@@ -17,7 +17,6 @@ from typing import Any, ClassVar, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ...exceptions import ParameterError
 from ...gait import GaitEquations, ModelCheck, check_running
 from ...gait.equations import equations_for
 from ...gait.liftoff import LiftoffSearch
@@ -32,6 +31,11 @@ from .line import solve_line as _solve_line
 from .mapped import MappedFunctions, mapped_functions
 
 __all__ = ["BatchedOptions", "BatchedBackend", "batched_backend", "solve_line"]
+
+
+def _fast_fields(options: FastOptions) -> Dict[str, Any]:
+    """The fields of FastOptions of ``options``, by name."""
+    return {f.name: getattr(options, f.name) for f in fields(FastOptions)}
 
 
 @dataclass(frozen=True)
@@ -63,7 +67,7 @@ class BatchedOptions(FastOptions):
 
     def compiled_options(self) -> FastOptions:
         """The same options without the lanes: those of the compiled backend this one verifies with."""
-        return FastOptions(**{f.name: getattr(self, f.name) for f in fields(FastOptions)})
+        return FastOptions(**_fast_fields(self))
 
 
 class BatchedBackend:
@@ -218,7 +222,7 @@ def _options(options: Any) -> BatchedOptions:
     if isinstance(options, BatchedOptions):
         return options
     options = check_instance("options", options, FastOptions, "BatchedOptions or FastOptions")
-    return BatchedOptions(**{f.name: getattr(options, f.name) for f in fields(FastOptions)})
+    return BatchedOptions(**_fast_fields(options))
 
 
 def batched_backend(damping_model: str = "bilinear", options: Optional[FastOptions] = None, *,
@@ -275,8 +279,7 @@ def solve_line(params_list: Sequence[Parameters], speed: Any = 3.0, start_guess:
         The C code could not be compiled or loaded.
     """
     params_list = list(params_list)
-    if not params_list:
-        raise ParameterError("params_list must hold at least one point of the line, got none")
-    first = check_instance("params_list[0]", params_list[0], Parameters, "hipslip_casadi.Parameters")
-    return batched_backend(first.damping_model, options, model=model, equations=equations).solve_line(
+    # the points themselves (and an empty line) are checked by the line's solve
+    damping_model = getattr(params_list[0], "damping_model", "bilinear") if params_list else "bilinear"
+    return batched_backend(damping_model, options, model=model, equations=equations).solve_line(
         params_list, speed, start_guess)

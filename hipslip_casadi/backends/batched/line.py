@@ -194,7 +194,7 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
             errors[i] = sol.errors[j]
             if errors[i] is not None:
                 continue
-            try:
+            try:  # as the one-gait solve verifies (its polish is the compiled backend's: none)
                 gaits[i] = verify(backend, params[i], float(speeds[i]), sol.w[j], status=sol.status[j],
                                   iterations=int(sol.iterations[j]), steps=1, t_start=time.perf_counter() - share)
                 verified.append((int(i), sol.w[j].copy()))
