@@ -205,10 +205,8 @@ def mapped_functions(equations: GaitEquations, damping_model: str, options: Fast
 
     Parameters
     ----------
-    equations : GaitEquations
-        The gait equations (and model) of every lane.
-    damping_model : {"bilinear", "linear"}
-        The leg damping law.
+    equations, damping_model
+        As in :func:`generate_mapped_source`.
     options : FastOptions
         Its ``steps``, ``cache_dir``, ``compiler`` and ``optimization`` select the library (as the compiled
         backend's).
