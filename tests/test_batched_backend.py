@@ -188,3 +188,15 @@ def test_bad_lines_are_refused(batched):
         batched.solve_line(_line([19.0, 20.0]), [3.0, 3.1, 3.2])
     with pytest.raises(ParameterError, match="damping model 'linear'"):
         batched.solve_line([Parameters(damping_model="linear", damping=100.0)])
+
+
+def test_lines_in_lock_step_are_the_lines_alone(batched):
+    """Two lines solved together (each round one batch of both lines' chunks) give the gaits each gives alone:
+    the lanes do not see each other."""
+    lines = [_line([19.0, 19.5, 20.0, 20.5, 21.0, 21.5]), _line([19.0, 20.0, 21.0], gravity=8.0)]
+    seed = solve_gait(lines[0][0], 3.0, backend="compiled")
+    together = batched.solve_lines(lines, 3.0, seed)
+    for line, sol in zip(lines, together):
+        alone = batched.solve_line(line, 3.0, seed)
+        assert sol.failures == () and len(sol) == len(line)
+        assert np.array_equal([g.unknowns() for g in sol.gaits], [g.unknowns() for g in alone.gaits])  # bit for bit

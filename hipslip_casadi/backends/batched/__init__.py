@@ -4,7 +4,7 @@ of gaits in lock step, every gait verified as a single compiled gait.
 * :mod:`.mapped` -- the compiled statement's Newton and residual functions mapped over lanes, built by the
   compiled backend's build;
 * :mod:`.lanes` -- Newton's method on arrays, each lane on its own;
-* :mod:`.line` -- a line of gaits in lock-step chunks, with a predictor along the line;
+* :mod:`.line` -- lines of gaits in lock-step chunks, with a predictor along each line;
 * :mod:`.backend` -- :class:`BatchedOptions`, :class:`BatchedBackend`, :func:`batched_backend`, :func:`solve_line`.
 """
 

@@ -28,6 +28,7 @@ from ..compiled.options import FastOptions
 from .lanes import newton_lanes
 from .line import LineSolution
 from .line import solve_line as _solve_line
+from .line import solve_lines as _solve_lines
 from .mapped import MappedFunctions, mapped_functions
 
 __all__ = ["BatchedOptions", "BatchedBackend", "batched_backend", "solve_line"]
@@ -145,6 +146,22 @@ class BatchedBackend:
             Where the first point's solve starts; default None: the model's reference gait.
         """
         return _solve_line(self, params_list, speed, start_guess)
+
+    def solve_lines(self, lines: Sequence[Sequence[Parameters]], speed: Any = 3.0, start_guess: Any = None
+                    ) -> Tuple[LineSolution, ...]:
+        """Several lines of gaits in lock step, each round one batch of every line's next chunk
+        (:func:`~.line.solve_lines`).
+
+        Parameters
+        ----------
+        lines : sequence of sequences of Parameters
+            The lines, each in its order.
+        speed : float or sequence of float
+            The target speed (m/s) of every point, or one for each point of a line; default 3.
+        start_guess : None, GaitResult or GaitGuess
+            Where each line's first solve starts; default None: the model's reference gait.
+        """
+        return _solve_lines(self, lines, speed, start_guess)
 
     def evaluate(self, w: Any, p: Any, speed: float, jacobian: bool = False, residual_only: bool = False
                  ) -> Dict[str, Any]:

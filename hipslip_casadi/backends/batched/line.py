@@ -12,7 +12,8 @@ doubling, its dense first-zero check and the CVODES hand-over) before they count
 chunk; a lane that does not converge, or whose gait fails the verification, is a failure of its own point
 (:class:`LinePoint`), and the line goes on from the verified points.
 
-A sweep can hand a whole grid line to :func:`solve_line`: it needs nothing but the points in order.
+A sweep can hand a whole grid line to :func:`solve_line`, or many to :func:`solve_lines` (each round one
+batch of every line's next chunk): it needs nothing but the points in order.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from ...gait import GaitResult, verify
 from ...gait.backend import solve, solve_inputs
 from .lanes import newton_lanes
 
-__all__ = ["LinePoint", "LineSolution", "solve_line", "line_predictor"]
+__all__ = ["LinePoint", "LineSolution", "solve_line", "solve_lines", "line_predictor"]
 
 
 @dataclass(frozen=True)
@@ -142,8 +143,108 @@ def _points(backend: Any, params_list: Sequence[Any], speed: Any) -> Tuple[List[
     return [p for p, _ in checked], np.array([v for _, v in checked], float)
 
 
+class _Walk:
+    """One line's walk: its points, what is known of them, and the next chunk."""
+
+    def __init__(self, backend: Any, params_list: Sequence[Any], speed: Any) -> None:
+        self.params, self.speeds = _points(backend, params_list, speed)
+        model = backend.equations.model
+        self.X = np.array([np.append(model.vector(p), v) for p, v in zip(self.params, self.speeds)])
+        n = len(self.params)
+        self.gaits: List[Optional[GaitResult]] = [None] * n
+        self.errors: List[Optional[GaitNotFoundError]] = [None] * n
+        self.verified: List[Tuple[int, np.ndarray]] = []  # (point, its unknowns) of the points with a gait, in order
+        self.next = 0
+        self.chunks = self.rounds = 0
+
+    def seed(self, backend: Any, start_guess: Any) -> None:
+        """Solve the first points one by one (the shared solve from ``start_guess``) until one has a gait."""
+        while self.next < len(self.params) and not self.verified:
+            i = self.next
+            try:
+                g = self.gaits[i] = solve(backend, self.params[i], float(self.speeds[i]), start_guess)
+                self.verified.append((i, np.asarray(g.unknowns(), float)))
+            except GaitNotFoundError as err:
+                self.errors[i] = err
+            self.next += 1
+
+    def chunk(self, lanes: int) -> Tuple[np.ndarray, np.ndarray]:
+        """The next chunk's points and their predicted unknowns (:func:`line_predictor`)."""
+        chunk = np.arange(self.next, min(self.next + lanes, len(self.params)))
+        self.next = int(chunk[-1]) + 1
+        b, wb = self.verified[-1]
+        a, wa = self.verified[-2] if len(self.verified) > 1 else (None, None)
+        return chunk, line_predictor(None if a is None else self.X[a], wa, self.X[b], wb, self.X[chunk])
+
+    def record(self, backend: Any, chunk: np.ndarray, sol: Any, rows: slice, share: float) -> None:
+        """Verify the chunk's converged lanes (rows ``rows`` of ``sol``) as single gaits; record the failures."""
+        self.chunks, self.rounds = self.chunks + 1, self.rounds + sol.rounds
+        for j, i in zip(range(rows.start, rows.stop), chunk):
+            self.errors[i] = sol.errors[j]
+            if self.errors[i] is not None:
+                continue
+            try:  # as the one-gait solve verifies (its polish is the compiled backend's: none)
+                self.gaits[i] = verify(backend, self.params[i], float(self.speeds[i]), sol.w[j], status=sol.status[j],
+                                       iterations=int(sol.iterations[j]), steps=1,
+                                       t_start=time.perf_counter() - share)
+                self.verified.append((int(i), sol.w[j].copy()))
+            except GaitNotFoundError as rejected:
+                self.errors[i] = rejected
+
+    def solution(self) -> LineSolution:
+        points = tuple(LinePoint(i, self.params[i], float(self.speeds[i]), self.gaits[i], self.errors[i])
+                       for i in range(len(self.params)))
+        return LineSolution(points=points, chunks=self.chunks, rounds=self.rounds)
+
+
+def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, start_guess: Any = None
+                ) -> Tuple[LineSolution, ...]:
+    """Solve several lines of gaits in lock step: each round of chunks is one batch of every line's next chunk.
+
+    Each line is walked as :func:`solve_line` walks it (its own first point, predictor and failures); the
+    lines' chunks of a round share one :func:`~.lanes.newton_lanes` call, whose lanes do not see each other,
+    so a line's gaits are those it has solved alone.
+
+    Parameters
+    ----------
+    backend : BatchedBackend
+        As in :func:`solve_line`.
+    lines : sequence of sequences of Parameters
+        The lines, each in its order (neighbours next to each other).
+    speed : float or sequence of float
+        The target speed (m/s, in (0, 100)) of every point, or one for each point of every line (the same
+        length as each line); default 3.
+    start_guess : None, GaitResult or GaitGuess
+        Where each line's first solve starts; default None: the model's reference gait.
+
+    Raises
+    ------
+    ParameterError, CompilationError
+        As :func:`solve_line` (every line is checked before any is solved).
+    """
+    walks = [_Walk(backend, line, speed) for line in lines]
+    for walk in walks:
+        walk.seed(backend, start_guess)
+    lanes = backend.options.lanes
+    while True:
+        going = [w for w in walks if w.verified and w.next < len(w.params)]
+        if not going:
+            break
+        chunks = [w.chunk(lanes) for w in going]
+        rows = np.cumsum([0] + [len(c) for c, _ in chunks])
+        t0 = time.perf_counter()
+        points = np.concatenate([c for c, _ in chunks])
+        X = np.concatenate([w.X[c] for w, (c, _) in zip(going, chunks)])
+        sol = newton_lanes(backend.mapped, np.concatenate([W0 for _, W0 in chunks]), X[:, :-1], X[:, -1],
+                           backend.options)
+        share = (time.perf_counter() - t0) / len(points)  # a lane's share of the round's Newton
+        for k, (walk, (chunk, _)) in enumerate(zip(going, chunks)):
+            walk.record(backend, chunk, sol, slice(int(rows[k]), int(rows[k + 1])), share)
+    return tuple(w.solution() for w in walks)
+
+
 def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start_guess: Any = None) -> LineSolution:
-    """Solve a line of gaits in lock step (see the module docstring).
+    """Solve a line of gaits in lock step (see the module docstring): :func:`solve_lines` of one line.
 
     Parameters
     ----------
@@ -165,40 +266,4 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
     CompilationError
         The generated code could not be built or loaded.
     """
-    params, speeds = _points(backend, params_list, speed)
-    model = backend.equations.model
-    X = np.array([np.append(model.vector(p), v) for p, v in zip(params, speeds)])
-    n, lanes = len(params), backend.options.lanes
-    gaits: List[Optional[GaitResult]] = [None] * n
-    errors: List[Optional[GaitNotFoundError]] = [None] * n
-    verified: List[Tuple[int, np.ndarray]] = []  # (point, its unknowns) of the points with a gait, in order
-    first = 0
-    while first < n and not verified:
-        try:
-            g = gaits[first] = solve(backend, params[first], float(speeds[first]), start_guess)
-            verified.append((first, np.asarray(g.unknowns(), float)))
-        except GaitNotFoundError as err:
-            errors[first] = err
-        first += 1
-    chunks = rounds = 0
-    for start in range(first, n, lanes):
-        chunk = np.arange(start, min(start + lanes, n))
-        b, wb = verified[-1]
-        a, wa = verified[-2] if len(verified) > 1 else (None, None)
-        W0 = line_predictor(None if a is None else X[a], wa, X[b], wb, X[chunk])
-        t0 = time.perf_counter()
-        sol = newton_lanes(backend.mapped, W0, X[chunk, :-1], X[chunk, -1], backend.options)
-        share = (time.perf_counter() - t0) / len(chunk)  # a lane's share of the chunk's Newton
-        chunks, rounds = chunks + 1, rounds + sol.rounds
-        for j, i in enumerate(chunk):
-            errors[i] = sol.errors[j]
-            if errors[i] is not None:
-                continue
-            try:  # as the one-gait solve verifies (its polish is the compiled backend's: none)
-                gaits[i] = verify(backend, params[i], float(speeds[i]), sol.w[j], status=sol.status[j],
-                                  iterations=int(sol.iterations[j]), steps=1, t_start=time.perf_counter() - share)
-                verified.append((int(i), sol.w[j].copy()))
-            except GaitNotFoundError as rejected:
-                errors[i] = rejected
-    points = tuple(LinePoint(i, params[i], float(speeds[i]), gaits[i], errors[i]) for i in range(n))
-    return LineSolution(points=points, chunks=chunks, rounds=rounds)
+    return solve_lines(backend, [params_list], speed, start_guess)[0]
