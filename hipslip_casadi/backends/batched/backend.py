@@ -154,8 +154,8 @@ class BatchedBackend:
 
         Parameters
         ----------
-        lines : sequence of sequences of Parameters
-            The lines, each in its order.
+        lines : sequence
+            The lines (each a sequence of Parameters), each in its order.
         speed : float or sequence of float
             The target speed (m/s) of every point, or one for each point of a line; default 3.
         start_guess : None, GaitResult or GaitGuess

@@ -209,8 +209,8 @@ def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, 
     ----------
     backend : BatchedBackend
         As in :func:`solve_line`.
-    lines : sequence of sequences of Parameters
-        The lines, each in its order (neighbours next to each other).
+    lines : sequence
+        The lines, each a sequence of Parameters in its order (neighbours next to each other).
     speed : float or sequence of float
         The target speed (m/s, in (0, 100)) of every point, or one for each point of every line (the same
         length as each line); default 3.
