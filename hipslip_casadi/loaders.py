@@ -22,6 +22,7 @@ import numpy as np
 
 from . import schema as _schema
 from .exceptions import ParameterError
+from .frames import grid_dataset, records_frame
 from .gait import GaitResult
 from .io import read_json
 from .validation import check_choice
@@ -142,7 +143,7 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
             kinds.append(f.kind)
     else:
         for col in header:
-            f = _field_of(col)
+            f = None if col in dynamic else _field_of(col)
             kinds.append("float?" if col in dynamic else (f.kind if f is not None else "str"))
     rows = []
     for n, cells in enumerate(body, start=2):
@@ -152,12 +153,17 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
     return rows
 
 
-def _field_of(key: str) -> Optional[_schema.Field]:
+def _field_of(key: str, *, studies: bool = True) -> Optional[_schema.Field]:
+    """The field of ``key`` in the vocabulary (a plain key or a pattern's), the studies' keys loaded when it is
+    not the package's own."""
     if key in _schema.VOCABULARY:
         return _schema.VOCABULARY[key]
     for f in _schema.VOCABULARY.values():
         if f.pattern is not None and f.pattern.match(key):
             return f
+    if studies:
+        _schema.load_study_schemas()
+        return _field_of(key, studies=False)
     return None
 
 
@@ -197,6 +203,13 @@ class SavedFamily:
     def column(self, key: str) -> np.ndarray:
         """Quantity ``key`` at every point, as an array (NaN where empty)."""
         return np.array([np.nan if r[key] is None else r[key] for r in self.points], float)
+
+    def to_pandas(self) -> Any:
+        """continuation.csv as a pandas DataFrame (every row, the special points included: the column
+        ``special_point`` tells them), typed columns, units in ``attrs["units"]`` (needs pandas)."""
+        frame = records_frame(self.rows, "family_point", dynamic=(self.parameter,))
+        frame.attrs["units"][self.parameter] = self.summary.get("unit", "")
+        return frame
 
 
 def _column_name(parameter: str) -> str:
@@ -255,6 +268,31 @@ class SavedSweep:
             if v is not None:
                 out[tuple(r[f"i_{a.name}"] for a in self.spec.axes)] = float(v)
         return out
+
+    def to_pandas(self) -> Any:
+        """sweep.csv as a pandas DataFrame: a row per point, typed columns (``stable`` is bool where every
+        point has a value), units in ``attrs["units"]`` (needs pandas)."""
+        return records_frame(self.rows, "sweep_row", dynamic=self._model_parameters())
+
+    def to_xarray(self) -> Any:
+        """The sweep as an xarray Dataset: one dimension per swept axis (named after it, its values as the
+        coordinate with their unit), one variable per column of sweep.csv, the spec hash and the provenance
+        as attributes (needs xarray)."""
+        import json
+
+        from .sweep.spec import sweep_parameters
+
+        row_schema, ranges = _schema.schema("sweep_row"), sweep_parameters(self.spec.model)
+        # an axis's unit as its column states it (a model's own parameter: as the model states it)
+        columns = {a.name: row_schema.field(a.name) for a in self.spec.axes}
+        axes = [(a.name, a.values, f.unit if (f := columns[a.name]) is not None else ranges[a.name][0])
+                for a in self.spec.axes]
+        attrs = {"spec_hash": self.summary.get("spec_hash", ""),
+                 "provenance": json.dumps(self.summary.get("provenance", {}))}
+        return grid_dataset(self.rows, axes, "sweep_row", dynamic=self._model_parameters(), attrs=attrs)
+
+    def _model_parameters(self) -> tuple:
+        return tuple(sp.name for sp in self.spec.model.extra_parameters)
 
 
 def load_sweep(folder: PathLike) -> SavedSweep:
@@ -316,6 +354,18 @@ class SavedStudy:
     report: str
     files: List[str]
 
+    def to_pandas(self, table: str) -> Any:
+        """The study's table ``table`` (a file name, ``"table2.csv"``) as a pandas DataFrame, typed by its
+        schema, units in ``attrs["units"]`` (needs pandas).
+
+        Parameters
+        ----------
+        table : str
+            One of :attr:`tables`.
+        """
+        check_choice("table", table, sorted(self.tables))
+        return records_frame(self.tables[table], f"study:{self.name}/{table}")
+
 
 def load_study(folder: PathLike, name: Optional[str] = None) -> SavedStudy:
     """A study folder (``results/teunissen2007``, ...): its tables and report.
@@ -337,14 +387,14 @@ def load_study(folder: PathLike, name: Optional[str] = None) -> SavedStudy:
     except OSError as err:
         raise ParameterError(f"cannot read {str(folder)!r} ({err.strerror or type(err).__name__})") from None
     csvs = [f for f in files if f.endswith(".csv")]
-    studies = {n.split(":", 1)[1].split("/")[0] for n in _schema.SCHEMAS if n.startswith("study:")}
     if name is None:
-        matches = [s for s in sorted(studies) if csvs and all(f"study:{s}/{f}" in _schema.SCHEMAS for f in csvs)]
+        known = _schema.all_schemas()  # every study's tables (each study registers its own)
+        matches = [s for s in sorted(_schema.study_names()) if csvs and all(f"study:{s}/{f}" in known for f in csvs)]
         if len(matches) != 1:
             raise ParameterError(f"{str(folder)!r} holds the tables of no single study ({', '.join(csvs) or 'none'})")
         name = matches[0]
     else:
-        check_choice("study name", name, sorted(studies))
+        check_choice("study name", name, sorted(_schema.study_names()))
     tables = {f: read_table(folder / f, f"study:{name}/{f}") for f in csvs}
     report = (folder / "report.md").read_text(encoding="utf-8") if "report.md" in files else ""
     return SavedStudy(name, tables, report, files)
