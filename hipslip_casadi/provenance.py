@@ -21,7 +21,7 @@ __all__ = ["package_version", "provenance", "provenance_markdown", "git_commit",
 
 
 def package_version() -> str:
-    """The package's version (:data:`hipslip_casadi.__version__`).
+    """The package's version (``hipslip_casadi.__version__``).
 
     Read from the package object, which Python imports before any of its modules: an import of the package
     (``from . import __version__``) would reach every layer from this, the lowest.

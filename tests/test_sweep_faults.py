@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from hipslip_casadi import ParameterError
-from hipslip_casadi.cli import main
+from hipslip_casadi.cli import PROGRESS_PREFIX, main
 from hipslip_casadi.sweep import (
     SweepSpec,
     journal_path,
@@ -119,8 +119,13 @@ def test_a_signal_stops_the_sweep_with_its_exit_code_and_never_journals_a_failur
     assert proc.returncode == 128 + sig, stderr
     assert latency < 10.0  # prompt: the running tasks are abandoned, not finished (measured: 0.1-0.4 s)
     name = signal.Signals(sig).name
+    # the one line of the exit code, after any progress lines (logged every 5 s when stderr is not a terminal: a
+    # loaded machine may get there before the signal)
+    lines = stderr.splitlines()
+    assert all(line.startswith(PROGRESS_PREFIX) for line in lines[:-1]), stderr
     assert re.fullmatch(rf"hipslip: interrupted by {name}; \d+ finished points kept in "
-                        rf"{re.escape(str(journal))}: rerun the same command to resume\n", stderr), stderr
+                        rf"{re.escape(str(journal))}: rerun the same command to resume", lines[-1]), stderr
+    assert stderr.endswith("\n")
     assert stdout == "" and not (out / "sweep.csv").exists()
     _, done = read_journal(journal)
     assert 3 <= len(done) < 80
