@@ -44,7 +44,7 @@ def _nominal(problem, gait, options, label, repeats=3):
         opt = solve_optimal_gait(problem, warm_start=gait, options=options)
         times.append(time.perf_counter() - t)
         ipopt.append(opt.ipopt_time)
-    tr = get_transcription(problem.model, problem.params.damping_model, problem.intervals, problem.profile,
+    tr = get_transcription(problem.model, problem.intervals, problem.profile,
                            problem.objective, options)
     st = tr.solver.stats()
     hess, jac = st.get("t_wall_nlp_hess_l", 0.0), st.get("t_wall_nlp_jac_g", 0.0)

@@ -140,7 +140,7 @@ def main(argv=None):
             return solve_gait_fast(case.params, case.speed, initial_guess=warm, options=opts)
 
         def reference(case, warm):
-            return scipy_reference.solve_continued(case.params.vector(), case.speed, warm, case.params.damping_model)
+            return scipy_reference.solve_continued(case.params.vector(), case.speed, warm, case.model.damping_model)
 
         # SciPy between the CVODES runs, so that a change of the machine's load falls on both alike
         ref, t_cv, tot_cv, cpu_cv = median_times(cases, cvodes, args.repeats, backends)

@@ -638,7 +638,7 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     t_start = time.perf_counter()
     options = ContinuationOptions() if options is None else options
     name, unit, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
-    curve = _Curve(start, name, to, options, backend_for(backend, damping_model=start.parameters.damping_model,
+    curve = _Curve(start, name, to, options, backend_for(backend,
                                                          options=options.solver, equations=start.equations))
     walk = _Walk(curve, start, lam0, to, h, unit)
     stop = walk.run(max_points)
@@ -672,7 +672,7 @@ def _check_inputs(start, parameter, to, max_points, step, options):
     unit, low, high, low_open = continuation_parameters(start.model)[name]
     to = check_real("to", to, unit, low=low, high=high, low_open=low_open)
     if name == "damping":  # the unit of the start's damping model
-        unit = "Ns/m^2" if start.parameters.damping_model == "bilinear" else "Ns/m"
+        unit = "Ns/m^2" if start.equations.model.damping_model == "bilinear" else "Ns/m"
     lam0 = parameter_value(start.parameters, start.speed, name, start.model)
     if to == lam0:
         raise ParameterError(f"to must differ from the start value {name} = {lam0:g} {unit}")

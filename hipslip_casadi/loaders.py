@@ -319,10 +319,9 @@ def load_sweep(folder: PathLike) -> SavedSweep:
     summary = read_json(folder / "summary.json")
     try:
         d = summary["spec"]
-        model = model_from_dict(d.get("model"))
+        model = model_from_dict(d.get("model"), damping_model=d["damping_model"])
         axes = tuple(Axis(a["name"], tuple(a["values"]), a.get("relative", False), model=model) for a in d["axes"])
-        spec = SweepSpec(axes, tuple(d["fixed"].items()), damping_model=d["damping_model"], backend=d["backend"],
-                         model=model)
+        spec = SweepSpec(axes, tuple(d["fixed"].items()), backend=d["backend"], model=model)
     except (KeyError, TypeError, AttributeError) as err:
         raise ParameterError(f"{str(folder / 'summary.json')!r} is not the summary of a sweep ({err})") from None
     if spec.spec_hash() != summary.get("spec_hash"):

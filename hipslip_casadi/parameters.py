@@ -8,13 +8,14 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any, Optional, Tuple
 
 from .exceptions import ParameterError
-from .validation import check_choice, check_real
+from .validation import check_real
 from .vocabulary import CORE_PARAMETERS, vocabulary
 
 __all__ = [
     "NOMINAL_MASS",
     "NOMINAL_GRAVITY",
     "DAMPING_MODELS",
+    "damping_law_moved",
     "Parameters",
     "check_speed",
     "check_range",
@@ -32,9 +33,22 @@ _VOCABULARY = vocabulary()
 PARAMETER_RANGES = {name: spec.range for name, spec in _VOCABULARY.items() if spec.si_name == name}
 #: The numbers of a Parameters, each checked against its range.
 _CHECKED = tuple(s.name for s in CORE_PARAMETERS)
-_FIELDS = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "damping_model", "extra")
+_FIELDS = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "extra")
 #: Supported leg damping models: ``"bilinear"`` is eq (4), ``"linear"`` is F_L = k(l0 - l) - c l'.
 DAMPING_MODELS = ("bilinear", "linear")
+
+
+def damping_law_moved(value: Any) -> str:
+    """The message for a damping law given as a physical parameter: it is a model option.
+
+    Parameters
+    ----------
+    value : object
+        The damping law that was given (shown in the message when it is one of :data:`DAMPING_MODELS`).
+    """
+    law = value if value in DAMPING_MODELS else "linear"
+    return (f"damping_model is not a parameter: the damping law is a model option: "
+            f"HipSlip(damping_model={law!r}) or --damping-model {law} (one of {', '.join(DAMPING_MODELS)})")
 
 
 def check_range(name: str, value: Any, label: Optional[str] = None, *, text: bool = False) -> float:
@@ -107,9 +121,6 @@ class Parameters:
     landing_angle : float
         Leg landing angle beta (rad) from the horizontal, in (0, pi/2).
         Default 65 degrees.
-    damping_model : {"bilinear", "linear"}
-        ``"bilinear"``: F_L = k(l0 - l) - c l' (l0 - l), eq (4);
-        ``"linear"``: F_L = k(l0 - l) - c l'.
     extra : mapping of str to float, optional
         Parameters of a model beyond these six (for example
         ``{"retraction_rate": 0.5}`` for :class:`hipslip_casadi.model.SwingLegRetraction`);
@@ -119,6 +130,10 @@ class Parameters:
     Every number must be a real number (int, float, numpy scalar), not text:
     ``Parameters(mass="63")`` and ``Parameters(mass=b"63")`` raise. The command
     line converts its text arguments before building a Parameters.
+
+    The leg damping law is not a physical parameter but a structural option of the model:
+    ``HipSlip(damping_model="linear")`` (``--damping-model linear`` on the command line);
+    ``Parameters(damping_model=...)`` raises a ParameterError saying so.
 
     Raises
     ------
@@ -132,13 +147,17 @@ class Parameters:
     damping: float = 20_000.0
     leg_length: float = 1.0
     landing_angle: float = math.radians(65.0)
-    damping_model: str = "bilinear"
     extra: Tuple[Tuple[str, float], ...] = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> "Parameters":
+        """Refuse the damping law with a message saying where it went (it is a model option)."""
+        if "damping_model" in kwargs:
+            raise ParameterError(damping_law_moved(kwargs["damping_model"]))
+        return super().__new__(cls)
 
     def __post_init__(self):
         for name in _CHECKED:
             object.__setattr__(self, name, _VOCABULARY[name].check(getattr(self, name)))
-        check_choice("damping_model", self.damping_model, DAMPING_MODELS)
         object.__setattr__(self, "extra", _extra_pairs(self.extra))
 
     @classmethod

@@ -52,7 +52,8 @@ import re
 from dataclasses import dataclass, replace
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
-from .parameters import Parameters
+from .parameters import DAMPING_MODELS, Parameters
+from .validation import check_choice
 
 __all__ = [
     "Field", "Schema", "VOCABULARY", "SCHEMAS", "define", "register", "use", "schema", "problems",
@@ -455,8 +456,9 @@ def markdown() -> str:
 # --------------------------------------------------------------------------- records of package objects
 
 
-def parameters_record(p: Parameters) -> Dict[str, Any]:
-    """The ``parameters`` object of an output (schema ``"parameters"``) of ``p``.
+def parameters_record(p: Parameters, damping_model: str = "bilinear") -> Dict[str, Any]:
+    """The ``parameters`` object of an output (schema ``"parameters"``) of ``p`` for a model of damping law
+    ``damping_model`` (the model's option, recorded beside the physics as files have always had it).
 
     The landing angle is given in degrees (``landing_angle_deg``, as on the
     command line) and in radians (``landing_angle_rad``, the exact value that
@@ -464,7 +466,7 @@ def parameters_record(p: Parameters) -> Dict[str, Any]:
     derived (eq 5); ``extra`` (the model's own parameters) only when set.
     """
     d = {"mass": p.mass, "gravity": p.gravity, "stiffness": p.stiffness, "relative_stiffness": p.relative_stiffness,
-         "damping": p.damping, "damping_model": p.damping_model, "leg_length": p.leg_length,
+         "damping": p.damping, "damping_model": damping_model, "leg_length": p.leg_length,
          "landing_angle_deg": math.degrees(p.landing_angle), "landing_angle_rad": p.landing_angle}
     if p.extra:
         d["extra"] = dict(p.extra)
@@ -528,6 +530,9 @@ def parameters_from_record(d: Dict[str, Any], *, complete: bool = False) -> Para
         Every parameter :func:`parameters_record` writes must be present (mass, gravity, stiffness,
         damping, damping_model, leg_length and the landing angle), as in a saved gait: none is
         defaulted. Default False: a missing one takes the default of :class:`Parameters`.
+
+    ``damping_model`` is the model's option, not a :class:`Parameters` field: it is checked here and left
+    out; :func:`hipslip_casadi.model.model_from_dict` takes it (``damping_model=d.get("damping_model")``).
     """
     from .exceptions import ParameterError
 
@@ -551,7 +556,10 @@ def parameters_from_record(d: Dict[str, Any], *, complete: bool = False) -> Para
         if missing:
             raise ParameterError(f"parameters: {', '.join(missing)} {'is' if len(missing) == 1 else 'are'} missing "
                                  "(expected every parameter: a saved gait records them all, none is defaulted)")
-    values = {k: v for k, v in d.items() if k not in ("relative_stiffness", "landing_angle_deg", "landing_angle_rad")}
+    if "damping_model" in d:
+        check_choice("parameters.damping_model", d["damping_model"], DAMPING_MODELS)
+    values = {k: v for k, v in d.items()
+              if k not in ("relative_stiffness", "landing_angle_deg", "landing_angle_rad", "damping_model")}
     if "landing_angle_rad" in d:
         values["landing_angle"] = d["landing_angle_rad"]
         deg: Any = d.get("landing_angle_deg")
@@ -609,7 +617,8 @@ define(
     F("stiffness", "N/m", "float", "Leg stiffness k."),
     F("relative_stiffness", "1", "float", "Relative stiffness Krel = k l0 / (m g) (eq 5)."),
     F("damping", "Ns/m^2", "float", "Leg damping c: Ns/m^2 for the bilinear model (eq 4), Ns/m for the linear one."),
-    F("damping_model", "", "str", "'bilinear' (eq 4, the paper's) or 'linear'."),
+    F("damping_model", "", "str", "'bilinear' (eq 4, the paper's) or 'linear': the model's damping law "
+      "(HipSlip(damping_model=...)), recorded with its parameters."),
     F("leg_length", "m", "float", "Rest leg length l0."),
     F("landing_angle_deg", "deg", "float", "Landing angle beta of the leg at touchdown (eq 10)."),
     F("landing_angle_rad", "rad", "float", "The landing angle beta in rad: the exact value loaders read."),

@@ -445,7 +445,7 @@ def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sen
         raise ParameterError(f"gait must be a hipslip_casadi.GaitResult, got {type(gait).__name__}")
     if backend is None:  # derivative-grade CVODES
         backend = SolverOptions(integrator=SENSITIVITY_SETTINGS)
-    chosen: Any = backend_for(backend, damping_model=gait.parameters.damping_model, equations=gait.equations)
+    chosen: Any = backend_for(backend, equations=gait.equations)
     w = gait.unknowns()
     p = gait.model.vector(gait.parameters)
     speed = float(gait.speed)

@@ -45,7 +45,7 @@ from .gait import (
 )
 from .gait.equations import equations_for
 from .gait.liftoff import LiftoffSearch
-from .model import GaitModel, default_model
+from .model import GaitModel, default_model, stored_model
 from .parameters import Parameters, check_speed
 from .quiet import captured_stderr
 from .schema import parameters_record
@@ -254,9 +254,9 @@ class Simulation:
     def to_dict(self):
         """A JSON-able dict, schema ``"simulation"`` (parameters nested, the strides as :meth:`rows`; the model
         only when it is not the paper's)."""
-        d = {"parameters": parameters_record(self.parameters)}
-        if self.equations.model != default_model():
-            d["model"] = self.equations.model.to_dict()
+        d = {"parameters": parameters_record(self.parameters, self.equations.model.damping_model)}
+        if stored_model(self.equations.model) is not None:
+            d["model"] = stored_model(self.equations.model)
         d.update(regulator=self.regulator, speed=self.speed, gain=self.gain, strides=self.rows(),
                  final_touchdown_vx=self.final_touchdown_velocity[0],
                  final_touchdown_vy=self.final_touchdown_velocity[1], next_torque=self.next_torque)
@@ -274,7 +274,7 @@ class _Engine:
                                     max_time=options.max_stance_time, tolerance=options.liftoff_tolerance,
                                     max_iter=options.max_iter)
         # the liftoff force (eq 11 by default) and its rate along the stance trajectory: point outputs 0 and 1
-        self.point = _point_function(backend.equations, backend.damping_model)
+        self.point = _point_function(backend.equations)
 
     def force(self, z, tau, p):
         """(liftoff force N, its rate N/s) at a stance state."""
@@ -290,14 +290,14 @@ class _Engine:
 
 
 @functools.lru_cache(maxsize=None)
-def _point_function(equations, damping_model):
-    return equations.point_function(damping_model)
+def _point_function(equations):
+    return equations.point_function()
 
 
-def _engine(backend, options, damping_model, equations):
+def _engine(backend, options, equations):
     """The engine of a backend spec (default CVODES with the options' integrator settings)."""
     spec = SolverOptions(integrator=options.integrator) if backend is None else backend
-    return _Engine(backend_for(spec, damping_model=damping_model, equations=equations), options)
+    return _Engine(backend_for(spec, equations=equations), options)
 
 
 def _evaluate(engine, w, p):
@@ -542,7 +542,7 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
     equations = equations_for(model, equations)
     equations.model.check(params)
     v = check_touchdown_velocity(params, touchdown_velocity, model=equations.model)
-    engine = _engine(backend, options, params.damping_model, equations)
+    engine = _engine(backend, options, equations)
     p = equations.model.vector(params)
     strides, slope = [], None
     for i in range(n):
@@ -594,7 +594,7 @@ def proportional_multipliers(gait: GaitResult, gain: Optional[float] = None, *,
     gain = DEFAULT_GAIN if gain is None else check_real("gain", gain, "N m per m/s", low=0.0, high=1e6,
                                                          low_open=False)
     options = SimulationOptions() if options is None else options
-    engine = _engine(backend, options, gait.parameters.damping_model, gait.equations)
+    engine = _engine(backend, options, gait.equations)
     _, J = engine.residual_jacobian(gait.unknowns(), gait.model.vector(gait.parameters))
     A = reduced_stride_jacobian(J)  # rows: next vx, vy, S; columns tau, vx, vy
     M = np.zeros((3, 3))
@@ -630,7 +630,7 @@ def stance_forces(params: Parameters, record: Any, n: int = 200, *,
     """
     equations = getattr(record, "equations", None) if model is None else None
     model = getattr(record, "model", None) if model is None else model
-    b = backend_for(backend, damping_model=params.damping_model, model=model, equations=equations)
+    b = backend_for(backend, model=model, equations=equations)
     tr = b.stance_trajectory(record.unknowns(), b.equations.model.vector(params), n)
     return {"t": tr["t"], "F_x": tr["F_x"], "F_y": tr["F_y"]}
 
@@ -656,7 +656,7 @@ def simulation_path(sim: Simulation, *, stance_points: int = 60, flight_points: 
         The first touchdown is at x = 0.
     """
     params = sim.parameters
-    b = backend_for(backend, damping_model=params.damping_model, equations=sim.equations)
+    b = backend_for(backend, equations=sim.equations)
     p = b.equations.model.vector(params)
     g = params.gravity
     x_td, t_td, out = 0.0, 0.0, []

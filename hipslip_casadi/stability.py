@@ -165,7 +165,7 @@ def scan_stability(start: GaitResult, parameter: str = "damping", *, floor: floa
     floor = check_real("floor", floor, f"(below the start's {parameter})", low=0.0, high=top)
     ratio = check_real("ratio", ratio, "", low=0.5, high=1.0)
     tolerance = check_real("tolerance", tolerance, f"(units of {parameter})", low=0.0, high=top)
-    backend = backend_for(backend, damping_model=start.parameters.damping_model, options=options,
+    backend = backend_for(backend, options=options,
                           equations=start.equations)
 
     scan = _Scan(start, parameter, tolerance, options, backend)

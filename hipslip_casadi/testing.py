@@ -216,16 +216,22 @@ def _check_tolerances(tol: Any, at: _Where) -> Dict[str, Dict[str, float]]:
     return tol
 
 
-def _model(at: _Where, g: Dict[str, Any], path: Optional[str] = None) -> Any:
+def _model(at: _Where, g: Dict[str, Any], path: Optional[str] = None, damping_model: Optional[str] = None) -> Any:
+    """The model of a gait or case: its ``model`` record (or the paper's), with the damping law recorded
+    beside its parameters (``damping_model``, the model's option)."""
     from .model import model_from_dict
 
     if "model" not in g:
-        return model_from_dict(None)
+        try:
+            return model_from_dict(None, damping_model=damping_model)
+        except ParameterError as err:
+            raise at.error("damping_model", f"damping_model: {err}") from None
     d = g["model"]
     if not (isinstance(d, dict) and isinstance(d.get("name"), str)):
         raise at.bad("model", d, "an object {'name': ..., options} (GaitModel.to_dict)")
     try:
-        return model_from_dict(d, folder=None if path is None else os.path.dirname(os.path.abspath(path)))
+        return model_from_dict(d, folder=None if path is None else os.path.dirname(os.path.abspath(path)),
+                               damping_model=damping_model)
     except ParameterError as err:
         raise at.error("model", f"model: {err}") from None
     except (TypeError, ValueError) as err:
@@ -252,7 +258,7 @@ def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -
         if hook in g and g[hook] != default:
             raise at.bad(hook, g[hook], f"{default!r} (a gait of another {hook.replace('_', ' ')} cannot be "
                                         "re-solved from its file)")
-    model = _model(at, g, path)
+    model = _model(at, g, path, g["parameters"].get("damping_model"))
     try:
         model.check(params)
     except ParameterError as err:
@@ -270,10 +276,11 @@ def _speed(at: _Where, key: str, v: Any) -> float:
         raise at.error(key, str(err) if key == "speed" else f"{key}: {err}") from None
 
 
-#: The keys of a reference case's ``spec``: ``params`` (keyword arguments of Parameters; one left out takes
-#: its documented default) and ``speed`` are required, ``krel`` optional.
+#: The keys of a reference case's ``spec``: ``params`` (keyword arguments of Parameters, and ``damping_model``,
+#: the paper's model's damping law; one left out takes its documented default) and ``speed`` are required,
+#: ``krel`` optional.
 _SPEC_KEYS = ("params", "speed", "krel")
-_PARAMETER_FIELDS = tuple(f.name for f in dataclasses.fields(Parameters))
+_PARAMETER_FIELDS = tuple(f.name for f in dataclasses.fields(Parameters)) + ("damping_model",)
 
 
 def _spec_case(name: str, c: Any, tol: Dict[str, Dict[str, float]], path: str) -> _Case:
@@ -297,6 +304,8 @@ def _spec_case(name: str, c: Any, tol: Dict[str, Dict[str, float]], path: str) -
         if k not in ("damping_model", "extra"):
             at.number(f"spec.params.{k}", v)
     speed = _speed(at, "spec.speed", spec.get("speed", _MISSING))
+    kwargs = dict(kwargs)
+    law = kwargs.pop("damping_model", None)
     try:
         if "krel" in spec:
             params = Parameters.from_relative_stiffness(at.number("spec.krel", spec["krel"]), **kwargs)
@@ -306,7 +315,7 @@ def _spec_case(name: str, c: Any, tol: Dict[str, Dict[str, float]], path: str) -
         raise
     except ParameterError as err:
         raise at.error("spec.params", f"spec.params: {err}") from None
-    model = _model(at, {})  # a reference case is of the paper's model
+    model = _model(at, {}, damping_model=law)  # a reference case is of the paper's model
     try:
         model.check(params)
     except ParameterError as err:

@@ -13,6 +13,7 @@ import math
 from matplotlib.figure import Figure
 
 from hipslip_casadi import GaitNotFoundError
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
 from hipslip_casadi.presentation import PRINT_WIDTH, percent_work_figure, series_kwargs, setting_label, styled
 from hipslip_casadi.schema import Field, define, study_table
@@ -46,8 +47,8 @@ def solve_variants(*, options=None, progress=None):
     """{variant: {(condition, setting): GaitResult or GaitNotFoundError}}."""
     out = {}
     for name, (model, c) in VARIANTS.items():
-        out[name] = solve_cases(teunissen2007.cases(damping=c, damping_model=model), options=options,
-                                progress=progress, failures="record")
+        out[name] = solve_cases(teunissen2007.cases(damping=c), options=options, progress=progress,
+                                failures="record", model=HipSlip(damping_model=model))
     return out
 
 

@@ -64,26 +64,27 @@ define(
 study_table("teunissen2007", "table2.csv", "Table 2: the 40 gaits beside the paper's torques and % work.", *COLUMNS)
 
 
-def parameters(condition, setting, *, damping=DAMPING, damping_model="bilinear"):
+def parameters(condition, setting, *, damping=DAMPING):
     """Model parameters of one condition (a row of :func:`paper_table`) and setting."""
     kind, value, _ = SETTINGS[setting]
     mass = NOMINAL_MASS * condition["mass_factor"]
     gravity = NOMINAL_GRAVITY * condition["gravity_factor"]
-    common = dict(mass=mass, gravity=gravity, damping=damping, damping_model=damping_model)
+    common = dict(mass=mass, gravity=gravity, damping=damping)
     if kind == "stiffness":
         return Parameters(stiffness=value, **common)
     return Parameters.from_relative_stiffness(value, **common)
 
 
-def cases(*, damping=DAMPING, damping_model="bilinear"):
-    """The 40 gaits, ordered so each is continued from its neighbour."""
+def cases(*, damping=DAMPING):
+    """The 40 gaits, ordered so each is continued from its neighbour (the damping law is the model's, given
+    to :func:`hipslip_casadi.study.solve_cases`)."""
     table = paper_table()
     out = []
     for setting in SETTINGS:
         for cond in table:
             name = cond["condition"]
             warm = WARM_FROM[name]
-            params = parameters(cond, setting, damping=damping, damping_model=damping_model)
+            params = parameters(cond, setting, damping=damping)
             out.append(Case((name, setting), params, SPEED, None if warm is None else (warm, setting)))
     return out
 

@@ -131,7 +131,7 @@ def _solve_definition(name, gait):
 
 def _measure(name, gait):
     """The value of speed measure ``name`` on a gait of the paper's equations (m/s)."""
-    sm = get_stride_map(gait.parameters.damping_model, equations=EQUATIONS[name])
+    sm = get_stride_map(equations=EQUATIONS[name])
     return float(sm.evaluate(gait.unknowns(), gait.model.vector(gait.parameters), 0.0)["residual"][2])
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from hipslip_casadi import Parameters, get_stride_map, solve_gait
+from hipslip_casadi.model import HipSlip
 
 SPEED = 3.0
 N_GRID = 400
@@ -30,13 +31,14 @@ GAIT_CONDITIONS = {
     "nominal": Parameters(),
     # Krel = 20 at 100 % body mass and 50 % gravity
     "krel20_half_g": Parameters.from_relative_stiffness(20, mass=63.3, gravity=0.5 * 9.81),
-    "linear_c1000": Parameters(damping_model="linear", damping=1000.0),
+    "linear_c1000": (Parameters(damping=1000.0), HipSlip(damping_model="linear")),
 }
 
 
 @pytest.fixture(scope="module")
 def gaits():
-    return {name: solve_gait(p, speed=SPEED) for name, p in GAIT_CONDITIONS.items()}
+    return {name: solve_gait(p[0], speed=SPEED, model=p[1]) if isinstance(p, tuple) else solve_gait(p, speed=SPEED)
+            for name, p in GAIT_CONDITIONS.items()}
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +46,7 @@ def trajectories(gaits):
     out = {}
     for name, gait in gaits.items():
         p = gait.parameters
-        sm = get_stride_map(p.damping_model)
+        sm = get_stride_map(model=gait.model)
         out[name] = sm.stance_trajectory(gait.unknowns(), p.vector(), N_GRID)
     return out
 
@@ -112,8 +114,8 @@ W_PASSIVE = (0.0, 3.0, -0.7, 0.2)  # tau = 0, touchdown velocity, 0.2 s of stanc
 @pytest.mark.parametrize("model", ["bilinear", "linear"])
 def test_conservative_stance_energy_constant(model):
     """c = 0, tau = 0: 0.5 m v^2 + m g y + E_spring is constant along the stance."""
-    params = Parameters(damping=0.0, damping_model=model)
-    sm = get_stride_map(model)
+    params = Parameters(damping=0.0)
+    sm = get_stride_map(model=HipSlip(damping_model=model))
     traj = sm.stance_trajectory(W_PASSIVE, params.vector(), N_GRID)
     E_spring = traj["E_spring"]
     np.testing.assert_allclose(E_spring, spring_energy(traj, params), rtol=1e-12, atol=1e-10)
@@ -128,12 +130,13 @@ def test_conservative_stance_energy_constant(model):
 
 @pytest.mark.parametrize(
     "params",
-    [Parameters(damping=20000.0), Parameters(damping_model="linear", damping=1000.0)],
+    [(Parameters(damping=20000.0), "bilinear"), (Parameters(damping=1000.0), "linear")],
     ids=["bilinear_c20000", "linear_c1000"],
 )
 def test_damped_stance_energy_plus_dissipation_constant(params):
     """c > 0, tau = 0: energy falls monotonically, by exactly the running damper dissipation."""
-    sm = get_stride_map(params.damping_model)
+    params, law = params
+    sm = get_stride_map(model=HipSlip(damping_model=law))
     traj = sm.stance_trajectory(W_PASSIVE, params.vector(), N_GRID)
     E = body_energy(traj, params) + spring_energy(traj, params)
     D = traj["quad"][2]
@@ -174,8 +177,8 @@ def test_stance_work_energy_theorem(gaits, trajectories, name):
 @pytest.mark.parametrize("model", ["bilinear", "linear"])
 def test_work_energy_theorem_off_gait(model):
     """The theorem also holds for a non-periodic stance (arbitrary torque and duration)."""
-    params = Parameters(damping_model=model, damping=20000.0 if model == "bilinear" else 1000.0)
-    sm = get_stride_map(model)
+    params = Parameters(damping=20000.0 if model == "bilinear" else 1000.0)
+    sm = get_stride_map(model=HipSlip(damping_model=model))
     traj = sm.stance_trajectory((150.0, 3.3, -0.5, 0.17), params.vector(), N_GRID)
     E_body = body_energy(traj, params)
     running = traj["quad"][1] - traj["quad"][2] - spring_energy(traj, params)
@@ -203,7 +206,7 @@ def test_vertical_force_positive_then_zero_at_liftoff(gaits, trajectories, name)
     l = np.hypot(X, y)
     ldot = (X * vx + y * vy) / l
     comp = p.leg_length - l
-    damper = p.damping * ldot * (comp if p.damping_model == "bilinear" else 1.0)
+    damper = p.damping * ldot * (comp if g.model.damping_model == "bilinear" else 1.0)
     F_L = p.stiffness * comp - damper
     Fy_state = F_L * y / l + (g.torque / l) * (-X / l)
     np.testing.assert_allclose(Fy, Fy_state, rtol=0, atol=1e-9 * weight)
@@ -250,7 +253,7 @@ def _liftoff_time(sm, gait, v_td):
 def test_stride_returns_to_touchdown_state(gaits, name):
     g = gaits[name]
     p = g.parameters
-    sm = get_stride_map(p.damping_model)
+    sm = get_stride_map(model=g.model)
     v0 = np.array(g.touchdown_velocity)
     # liftoff re-located on the stride map, independently of the solver's T_s
     T_s = _liftoff_time(sm, g, v0)

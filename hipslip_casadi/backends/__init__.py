@@ -25,6 +25,7 @@ from typing import Any, Callable, Dict, Optional, Tuple, Union
 
 from ..exceptions import ParameterError
 from ..gait import GaitEquations, GaitOptions, GaitResult
+from ..gait.equations import equations_for
 from ..gait.backend import (
     EVALUATION_CACHE_SIZE,
     EvaluationMemo,
@@ -43,7 +44,7 @@ __all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS
 #: The built-in backends' names, as the command line takes them.
 BACKENDS = ("cvodes", "compiled")
 #: The entry-point group under which another package registers a backend factory by name: the factory is called
-#: as ``factory(damping_model, options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
+#: as ``factory(options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
 ENTRY_POINT_GROUP = "hipslip_casadi.backends"
 #: The built-in factories (module, name): found without installation metadata.
 _BUILT_IN = {"cvodes": ("hipslip_casadi.backends.cvodes", "cvodes_backend"),
@@ -86,7 +87,7 @@ def _options_backend(options: GaitOptions) -> str:
     return options.backend_name
 
 
-def backend_for(spec: BackendSpec = None, *, damping_model: str = "bilinear", options: Optional[GaitOptions] = None,
+def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = None,
                 model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> GaitBackend:
     """The backend of a name, options object, factory or backend object (the one place a backend is chosen).
 
@@ -97,10 +98,8 @@ def backend_for(spec: BackendSpec = None, *, damping_model: str = "bilinear", op
         * a name: ``"cvodes"``, ``"compiled"`` or one registered under :data:`ENTRY_POINT_GROUP`;
         * an options object: :class:`~hipslip_casadi.SolverOptions` selects CVODES,
           :class:`~hipslip_casadi.FastOptions` the compiled backend (with those options);
-        * an object implementing :class:`GaitBackend`: itself (its damping model must be ``damping_model``);
-        * any other callable: a factory, called as ``spec(damping_model, options, model=, equations=)``.
-    damping_model : {"bilinear", "linear"}
-        The leg damping law of the gaits it solves; default ``"bilinear"``.
+        * an object implementing :class:`GaitBackend`: itself (built for ``model``/``equations`` when given);
+        * any other callable: a factory, called as ``spec(options, model=, equations=)``.
     options : GaitOptions, optional
         The backend's options (default its own); with a name or a factory.
     model : GaitModel, optional
@@ -111,7 +110,7 @@ def backend_for(spec: BackendSpec = None, *, damping_model: str = "bilinear", op
     Raises
     ------
     ParameterError
-        An unknown name, options that select no backend, or a backend object of another damping model.
+        An unknown name, options that select no backend, or a backend object of another model (its damping law included).
     """
     if spec is None:  # options that are not a backend's are refused by the reference's own check
         spec = options if isinstance(options, GaitOptions) else "cvodes"
@@ -120,13 +119,14 @@ def backend_for(spec: BackendSpec = None, *, damping_model: str = "bilinear", op
     if isinstance(spec, str):
         spec = _factory(spec)
     elif isinstance(spec, GaitBackend):
-        if spec.damping_model != damping_model:
-            raise ParameterError(f"backend is built for damping model {spec.damping_model!r}, not {damping_model!r}")
+        if (model is not None or equations is not None) and spec.equations != equations_for(model, equations):
+            raise ParameterError(f"backend is built for {spec.equations.describe()}, not "
+                                 f"{equations_for(model, equations).describe()}")
         return spec
     elif not callable(spec):
         raise ParameterError(f"backend must be a name ({', '.join(backend_names())}), options, a GaitBackend or a "
                              f"factory, got {type(spec).__name__}")
-    backend = spec(damping_model, options, model=model, equations=equations)
+    backend = spec(options, model=model, equations=equations)
     if not isinstance(backend, GaitBackend):
         raise ParameterError(f"backend factory {spec!r} returned {type(backend).__name__}, not a GaitBackend")
     return backend
@@ -175,7 +175,7 @@ def solve_gait(params: Optional[Parameters] = None, speed: float = 3.0, *, initi
         The compiled backend's C code could not be compiled or loaded.
     """
     params, speed = solve_inputs(params, speed)
-    chosen = backend_for(backend, damping_model=params.damping_model, options=options, model=model,
+    chosen = backend_for(backend, options=options, model=model,
                          equations=equations)
     return solve(chosen, params, speed, initial_guess)
 
@@ -203,7 +203,6 @@ def verify_gait(params: Parameters, speed: float, unknowns: Any, *, options: Opt
     ------
     ParameterError, ResidualNaNError, ResidualToleranceError, InvalidGaitError, CompilationError
     """
-    damping_model = getattr(params, "damping_model", "bilinear")  # params itself is checked by verify_candidate
-    chosen = backend_for(backend, damping_model=damping_model, options=options, model=model, equations=equations)
+    chosen = backend_for(backend, options=options, model=model, equations=equations)
     return verify_candidate(chosen, params, speed, unknowns, status=status, iterations=iterations, steps=steps,
                             t_start=t_start)

@@ -134,23 +134,19 @@ class StrideMap:
     ----------
     equations : GaitEquations
         The gait equations (and so the model) of the stride.
-    damping_model : {"bilinear", "linear"}
-        The leg damping law; default ``"bilinear"`` (eq 4).
     settings : IntegratorSettings
         CVODES tolerances; default ``IntegratorSettings()`` (1e-10).
     """
 
-    def __init__(self, equations: GaitEquations, damping_model: str = "bilinear",
-                 settings: IntegratorSettings = IntegratorSettings()) -> None:
+    def __init__(self, equations: GaitEquations, settings: IntegratorSettings = IntegratorSettings()) -> None:
         self.equations = equations
-        self.damping_model = damping_model
         self.settings = settings
-        self.integrator = stance_integrator(equations, damping_model, settings.options())
+        self.integrator = stance_integrator(equations, settings.options())
         n_work = len(QUADRATURES)
         self._lean_rows = tuple(range(n_work, equations.quadrature_count))
-        self.lean_integrator = stance_integrator(equations, damping_model, settings.options(),
+        self.lean_integrator = stance_integrator(equations, settings.options(),
                                                  quadratures=self._lean_rows, name="stance_lean")
-        self.point = equations.point_function(damping_model)
+        self.point = equations.point_function()
         w = ca.MX.sym("w", 4)
         p = equations.model.symbolic_vector(ca.MX)
         speed = ca.MX.sym("speed")
@@ -189,11 +185,11 @@ class StrideMap:
         z0 = self.equations.touchdown(w, p)
         if not lean:
             sol = self.integrator(x0=z0, p=ca.vertcat(w[0], w[3], p))
-            return self.equations.stride_outputs(self.damping_model, w, p, speed, sol["xf"], sol["qf"])
+            return self.equations.stride_outputs(w, p, speed, sol["xf"], sol["qf"])
         sol = self.lean_integrator(x0=z0, p=ca.vertcat(w[0], w[3], p))
         qf = ca.vertcat(ca.DM.nan(len(QUADRATURES), 1), sol["qf"]) if self._lean_rows else \
             ca.DM.nan(len(QUADRATURES), 1)
-        return self.equations.stride_outputs(self.damping_model, w, p, speed, sol["xf"], qf)
+        return self.equations.stride_outputs(w, p, speed, sol["xf"], qf)
 
     def newton_evaluate(self, w: Any, p: Any, speed: float, jacobian: bool = False) -> Dict[str, Any]:
         """``residual``, ``flight_time``, ``clearance`` (and ``jacobian``) of a stride, the lean way.
@@ -249,7 +245,7 @@ class StrideMap:
         if n not in self._grids:
             eq = self.equations
             grid = list(np.linspace(0.0, 1.0, n + 1)[1:])
-            integ = stance_integrator(eq, self.damping_model, self.settings.options(), grid, name="stance_grid")
+            integ = stance_integrator(eq, self.settings.options(), grid, name="stance_grid")
             w = ca.MX.sym("w", 4)
             p = eq.model.symbolic_vector(ca.MX)
             z0 = eq.touchdown(w, p)
@@ -269,7 +265,7 @@ class StrideMap:
         if key not in self._grids:
             eq = self.equations
             grid = list(np.linspace(0.0, 1.0, points + 1)[1:])
-            integ = stance_integrator(eq, self.damping_model, self.settings.options(), grid, quadratures=(),
+            integ = stance_integrator(eq, self.settings.options(), grid, quadratures=(),
                                       name="stance_chunk")
             Z0 = ca.MX.sym("z0", 4)
             TAU = ca.MX.sym("tau")
@@ -309,18 +305,16 @@ class StrideMap:
 
 
 @functools.lru_cache(maxsize=None)
-def _stride_map(equations: GaitEquations, damping_model: str, settings: IntegratorSettings) -> StrideMap:
-    return StrideMap(equations, damping_model, settings)
+def _stride_map(equations: GaitEquations, settings: IntegratorSettings) -> StrideMap:
+    return StrideMap(equations, settings)
 
 
-def get_stride_map(damping_model: str = "bilinear", settings: IntegratorSettings = IntegratorSettings(), *,
+def get_stride_map(settings: IntegratorSettings = IntegratorSettings(), *,
                    model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> StrideMap:
     """The cached :class:`StrideMap` of a model (default the paper's), damping model and integrator settings.
 
     Parameters
     ----------
-    damping_model : {"bilinear", "linear"}
-        The leg damping law; default ``"bilinear"`` (eq 4).
     settings : IntegratorSettings
         CVODES tolerances; default ``IntegratorSettings()`` (1e-10).
     model : GaitModel, optional
@@ -329,7 +323,7 @@ def get_stride_map(damping_model: str = "bilinear", settings: IntegratorSettings
         Gait equations with a non-default speed measure or liftoff rule (it names its model); give at most
         one of ``model`` and ``equations``.
     """
-    return _stride_map(equations_for(model, equations), damping_model, settings)
+    return _stride_map(equations_for(model, equations), settings)
 
 
 class CvodesBackend:
@@ -339,17 +333,14 @@ class CvodesBackend:
     ----------
     equations : GaitEquations
         The gait equations (and so the model) it solves.
-    damping_model : {"bilinear", "linear"}
-        The leg damping law of every gait it solves.
     options : SolverOptions
         The method, tolerances and continuation steps.
     """
 
     name = "cvodes"
 
-    def __init__(self, equations: GaitEquations, damping_model: str, options: SolverOptions) -> None:
+    def __init__(self, equations: GaitEquations, options: SolverOptions) -> None:
         self.equations = equations
-        self.damping_model = damping_model
         self.options = options
         self.label = options.method
         self.solver_label = options.method
@@ -357,12 +348,12 @@ class CvodesBackend:
         self.quick_intermediate = options.method == "newton"
         #: the reference backend: its gaits are the published ones
         self.reference = True
-        self.stride_map = _stride_map(equations, damping_model, options.integrator)
+        self.stride_map = _stride_map(equations, options.integrator)
         coarse = options.integrator
         if coarse.reltol < INTERMEDIATE_INTEGRATOR_TOLERANCE:
             coarse = replace(coarse, reltol=INTERMEDIATE_INTEGRATOR_TOLERANCE,
                              abstol=max(coarse.abstol, INTERMEDIATE_INTEGRATOR_TOLERANCE))
-        self._coarse_map = _stride_map(equations, damping_model, coarse)
+        self._coarse_map = _stride_map(equations, coarse)
         self._memo = EvaluationMemo()
         self._rootfinder: Optional[ca.Function] = None
         self.last_matrix: Optional[np.ndarray] = None
@@ -552,7 +543,7 @@ class CvodesBackend:
         params, speed, w
             As in :meth:`hipslip_casadi.backends.GaitBackend.polish`.
         """
-        tight = _backend(self.equations, self.damping_model,
+        tight = _backend(self.equations,
                          replace(self.options, integrator=self.options.integrator.tighter()))
         w, _, status, it = tight.solve(w, self.equations.model.vector(params), speed, check=False)
         return tight, w, f"{status} (polished with integrator reltol {tight.options.integrator.reltol:g})", it
@@ -639,18 +630,16 @@ def failure_reason(message: str, captured: str) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def _backend(equations: GaitEquations, damping_model: str, options: SolverOptions) -> CvodesBackend:
-    return CvodesBackend(equations, damping_model, options)
+def _backend(equations: GaitEquations, options: SolverOptions) -> CvodesBackend:
+    return CvodesBackend(equations, options)
 
 
-def cvodes_backend(damping_model: str = "bilinear", options: Optional[SolverOptions] = None, *,
+def cvodes_backend(options: Optional[SolverOptions] = None, *,
                    model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> CvodesBackend:
     """The cached CVODES backend of a model (default the paper's) or gait equations, damping model and options.
 
     Parameters
     ----------
-    damping_model : {"bilinear", "linear"}
-        The leg damping law; default ``"bilinear"`` (eq 4).
     options : SolverOptions, optional
         Default ``SolverOptions()``.
     model : GaitModel, optional
@@ -660,7 +649,7 @@ def cvodes_backend(damping_model: str = "bilinear", options: Optional[SolverOpti
         ``equations``.
     """
     options = SolverOptions() if options is None else check_instance("options", options, SolverOptions)
-    return _backend(equations_for(model, equations), damping_model, options)
+    return _backend(equations_for(model, equations), options)
 
 
 def solve_gait(params: Optional[Parameters] = None, speed: float = 3.0, *, initial_guess: Any = None,

@@ -107,7 +107,7 @@ class Predictor:
         common: Dict[str, Any] = dict(mass=self.base.mass * mf, gravity=self.base.gravity * gf, leg_length=self.base.leg_length,
                       damping=values.get("damping", self.base.damping),
                       landing_angle=values.get("landing_angle", self.base.landing_angle),
-                      damping_model=self.base.damping_model, extra=self.base.extra)
+                      extra=self.base.extra)
         if "relative_stiffness" in values:
             return Parameters.from_relative_stiffness(values["relative_stiffness"], **common)
         return Parameters(stiffness=values.get("stiffness", self.base.stiffness), **common)

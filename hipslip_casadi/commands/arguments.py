@@ -12,7 +12,7 @@ from typing import Any, Callable, Dict, Optional, TextIO, Tuple
 
 from ..backends import BACKENDS, backend_names
 from ..exceptions import ParameterError
-from ..model import GaitModel, default_model, model_for
+from ..model import GaitModel, HipSlip, default_model, model_for
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters
 from ..validation import check_choice, check_count, did_you_mean
@@ -59,7 +59,9 @@ def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
             parser.add_argument(spec.flag, metavar=spec.metavar, default=str(default), dest=spec.name,
                                 help=help_text)
         if spec.name == "damping":
-            parser.add_argument("--damping-model", default=d.damping_model, help=f"one of {', '.join(DAMPING_MODELS)}")
+            parser.add_argument("--damping-model", default=None,
+                                help=f"the model's damping law, one of {', '.join(DAMPING_MODELS)} (default the "
+                                     "model's own, bilinear)")
     add_model_arguments(parser)
 
 
@@ -76,12 +78,18 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def model_from_args(a: argparse.Namespace) -> GaitModel:
-    """The model of ``--model`` (the paper's without it), loaded once per parsed ``a``; ParameterError
-    naming what was tried when it cannot be found."""
+    """The model of ``--model`` (the paper's without it) with the damping law of ``--damping-model`` (its
+    option; the model's default without it), loaded once per parsed ``a``; ParameterError naming what was
+    tried when it cannot be found."""
     cached = getattr(a, "_model", None)
     if cached is None:
         spec = getattr(a, "model", None)
-        cached = default_model() if spec is None else model_for(spec)
+        law = getattr(a, "damping_model", None)
+        options = {} if law is None else {"damping_model": law}
+        if spec is None:
+            cached = HipSlip(**options) if options else default_model()
+        else:
+            cached = model_for(spec, **options)
         a._model = cached
     return cached
 
@@ -129,7 +137,6 @@ def params_from_args(a: argparse.Namespace) -> Parameters:
             continue
         value = spec.check(text, text=True)
         common[spec.si_name] = value * spec.factor
-    common["damping_model"] = a.damping_model
     extra = model_settings(a, model_from_args(a))
     if extra:
         common["extra"] = tuple(extra.items())

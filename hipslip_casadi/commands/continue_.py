@@ -138,7 +138,7 @@ def run(args):
     params, speed = gait_inputs(args)
     unit = spec.unit
     if name == "damping":
-        unit = "Ns/m^2" if params.damping_model == "bilinear" else "Ns/m"
+        unit = "Ns/m^2" if model.damping_model == "bilinear" else "Ns/m"
     start_value = parameter_value(params, speed, name, model)
     if to == start_value:
         raise ParameterError(f"to must differ from the start value {spec.name} = {start_value / spec.factor:g} "
@@ -200,7 +200,7 @@ def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
         # every point is a verified gait; re-checked here on what the table holds
         "all_points_verified": all(math.isfinite(p.gait.residual)
                                    and p.gait.residual <= GaitOptions().residual_tolerance for p in result.points),
-        "start_parameters": parameters_record(params),
+        "start_parameters": parameters_record(params, result.points[0].gait.equations.model.damping_model),
         "start_speed": speed,
         "special_points": [
             {"type": s.type, "parameter_value": s.parameter_value * value_factor, "torque": s.torque,
@@ -217,9 +217,9 @@ def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
 
 
 def _title(result, params, speed, key):
-    p = params
-    c_unit = "N s/m²" if p.damping_model == "bilinear" else "N s/m"
+    p, law = params, result.points[0].gait.equations.model.damping_model
+    c_unit = "N s/m²" if law == "bilinear" else "N s/m"
     fixed = (f"m = {p.mass:g} kg, g = {p.gravity:g} m/s², k = {p.stiffness:g} N/m, c = {p.damping:g} {c_unit} "
-             f"({p.damping_model}), β = {p.landing_angle_deg:g}°, $l_0$ = {p.leg_length:g} m, v = {speed:g} m/s")
+             f"({law}), β = {p.landing_angle_deg:g}°, $l_0$ = {p.leg_length:g} m, v = {speed:g} m/s")
     return (f"Gait family in {key}: {len(result.points)} verified gaits, {len(result.folds)} fold(s)\n"
             f"start: {fixed}")

@@ -6,7 +6,7 @@ import argparse
 import math
 
 from ..backends import solve_gait
-from ..model import default_model
+from ..model import stored_model
 from .arguments import (
     add_backend_argument,
     add_gait_arguments,
@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _title(g):
     """The model's name (the paper's model by its name) and its own parameters."""
-    if g.model == default_model():
+    if stored_model(g.model) is None:  # the paper's model, of either damping law
         return "Hip-Actuated SLIP"
     own = ", ".join(f"{s.name} = {g.model.value(g.parameters, s.name):g} {s.unit}" for s in g.model.extra_parameters)
     return f"{g.model.name} model" + (f" ({own})" if own else "")
@@ -51,7 +51,7 @@ def _solve_text(g):
     return "\n".join([
         f"{_title(g)} gait at {g.speed:g} m/s (verified, residual {g.residual:.1e})",
         f"  parameters    m = {p.mass:g} kg, g = {p.gravity:g} m/s^2, k = {p.stiffness:g} N/m "
-        f"(Krel = {p.relative_stiffness:.2f}), c = {p.damping:g} ({p.damping_model}), l0 = {p.leg_length:g} m, "
+        f"(Krel = {p.relative_stiffness:.2f}), c = {p.damping:g} ({g.model.damping_model}), l0 = {p.leg_length:g} m, "
         f"beta = {p.landing_angle_deg:g} deg",
         f"  torque        {g.torque:.4f} N m",
         f"  touchdown     v = ({g.touchdown_velocity[0]:.4f}, {g.touchdown_velocity[1]:.4f}) m/s, "

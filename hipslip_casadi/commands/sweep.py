@@ -139,9 +139,13 @@ def build_spec(args):
     else:
         fixed["stiffness"] = params.stiffness
     fixed.update(params.extra)  # --set: the model's own parameters not swept
-    damping_model, backend, reference, heatmap = params.damping_model, "cvodes", None, None
+    backend, reference, heatmap = "cvodes", None, None
     if args.config is not None:
         cfg = load_config(args.config, model)
+        if cfg.get("damping_model", model.damping_model) != model.damping_model:  # the file's law: the model's
+            args.damping_model, args._model = cfg["damping_model"], None
+            model = model_from_args(args)
+            cfg = load_config(args.config, model)
         axes = cfg["axes"]
         file_fixed = dict(cfg["fixed"])  # as written (SweepSpec converts and checks them, landing_angle_deg too)
         overridden = {"landing_angle" if n == "landing_angle_deg" else n for n in file_fixed}  # canonical names
@@ -150,7 +154,6 @@ def build_spec(args):
         for name in overridden:  # the command line's value of a parameter the file fixes
             fixed.pop(name, None)
         fixed.update(file_fixed)
-        damping_model = cfg.get("damping_model", damping_model)
         backend = cfg.get("backend", backend)
         reference = cfg.get("reference")
         heatmap = cfg.get("heatmap")
@@ -166,7 +169,7 @@ def build_spec(args):
             raise ParameterError(f"heatmap must be two axis names X,Y, got {args.heatmap!r}")
     for a in axes:  # a swept model parameter is not also fixed by --set
         fixed.pop(a.name, None)
-    spec = SweepSpec(tuple(axes), tuple(fixed.items()), damping_model=damping_model, backend=backend, model=model)
+    spec = SweepSpec(tuple(axes), tuple(fixed.items()), backend=backend, model=model)
     return spec, reference, heatmap
 
 

@@ -106,7 +106,6 @@ class GaitBackend(Protocol):
     solver_label : str
         What a :class:`GaitResult` records as its ``solver``.
     equations : GaitEquations
-    damping_model : str
     options
         A :class:`~hipslip_casadi.gait.GaitOptions` subclass (tolerances and continuation steps).
     quick_intermediate : bool
@@ -128,7 +127,6 @@ class GaitBackend(Protocol):
     label: str
     solver_label: str
     equations: GaitEquations
-    damping_model: str
     options: Any
     quick_intermediate: bool
     reference: bool

@@ -168,7 +168,7 @@ class GaitEquations:
 
     # ------------------------------------------------------------------ symbolic pieces
 
-    def stance_dae(self, damping_model: str) -> Dict[str, Any]:
+    def stance_dae(self) -> Dict[str, Any]:
         """The stance in scaled time (SX): ``x`` = z (4), ``p`` = (tau, T_s, parameters), ``ode``, ``quad``.
 
         ``ode = T_s dz/dt`` and ``quad = T_s`` times the integrands of
@@ -177,21 +177,19 @@ class GaitEquations:
 
         Parameters
         ----------
-        damping_model : {"bilinear", "linear"}
-            The leg damping law passed to the model's stance (:attr:`hipslip_casadi.Parameters.damping_model`).
         """
         z = ca.SX.sym("z", 4)
         tau, Ts = ca.SX.sym("tau"), ca.SX.sym("T_s")
         p = self.model.symbolic_vector(ca.SX)
         P = self.model.symbols(p)
-        q = self.model.stance_quantities(z, tau, P, damping_model)
-        rhs, quad = self.model.stance_ode(z, tau, P, damping_model)
+        q = self.model.stance_quantities(z, tau, P)
+        rhs, quad = self.model.stance_ode(z, tau, P)
         if self.speed_measure.stance_integrand is not None:
             quad = ca.vertcat(quad, self.speed_measure.stance_integrand(z, tau, P, q))
         return {"x": z, "p": ca.vertcat(tau, Ts, p), "ode": Ts * rhs, "quad": Ts * quad,
                 "z": z, "tau": tau, "T_s": Ts, "params": p}
 
-    def point_function(self, damping_model: str) -> ca.Function:
+    def point_function(self) -> ca.Function:
         """``(z, tau, p) -> (liftoff force, its rate d/dt, dz/dt, dF_y/dt, F_x, F_y, ...)`` at one stance point (SX).
 
         Named outputs: ``liftoff_force`` (the rule's force, N), ``liftoff_force_rate`` (N/s), ``rhs``,
@@ -200,22 +198,20 @@ class GaitEquations:
 
         Parameters
         ----------
-        damping_model : {"bilinear", "linear"}
-            The leg damping law passed to the model's stance (:attr:`hipslip_casadi.Parameters.damping_model`).
         """
         z = ca.SX.sym("z", 4)
         tau = ca.SX.sym("tau")
         p = self.model.symbolic_vector(ca.SX)
         P = self.model.symbols(p)
-        q = self.model.stance_quantities(z, tau, P, damping_model)
-        rhs, _ = self.model.stance_ode(z, tau, P, damping_model)
+        q = self.model.stance_quantities(z, tau, P)
+        rhs, _ = self.model.stance_ode(z, tau, P)
         H = self.liftoff_rule.force(q)
         names = ("F_x", "F_y", "F_L", "l", "ldot", "theta", "thetadot", "P_tau", "P_damper", "E_spring")
         return ca.Function("stance_point", [z, tau, p],
                            [H, ca.jtimes(H, z, rhs), rhs, ca.jtimes(q["F_y"], z, rhs)] + [q[n] for n in names],
                            ["z", "tau", "p"], ["liftoff_force", "liftoff_force_rate", "rhs", "F_y_rate", *names])
 
-    def work_integrands(self, damping_model: str, z: Any, tau: Any, p: Any) -> Any:
+    def work_integrands(self, z: Any, tau: Any, p: Any) -> Any:
         """``(P, dP/dt, D, dD/dt)`` at a stance state (SX or MX, shape (4,)): the integrands (W) of the net work
         and of the damper dissipation (:data:`QUADRATURES` rows 1 and 2) and their rates along the stance.
 
@@ -224,12 +220,10 @@ class GaitEquations:
 
         Parameters
         ----------
-        damping_model : {"bilinear", "linear"}
-            The leg damping law passed to the model's stance.
         z, tau, p
             The stance state (X, y, vx, vy) (m, m/s), the hip torque (N m) and the model's parameter vector.
         """
-        rhs, quad = self.model.stance_ode(z, tau, self.model.symbols(p), damping_model)
+        rhs, quad = self.model.stance_ode(z, tau, self.model.symbols(p))
         P, D = quad[1], quad[2]
         return ca.vertcat(P, ca.jtimes(P, z, rhs), D, ca.jtimes(D, z, rhs))
 
@@ -241,13 +235,11 @@ class GaitEquations:
         """The stance state at touchdown for unknowns ``w`` and parameter vector ``p`` (symbolic or numeric)."""
         return self.model.touchdown_state(w[1], w[2], self.model.symbols(p))
 
-    def stride_outputs(self, damping_model: str, w: Any, p: Any, speed: Any, zf: Any, qf: Any) -> Dict[str, Any]:
+    def stride_outputs(self, w: Any, p: Any, speed: Any, zf: Any, qf: Any) -> Dict[str, Any]:
         """Every quantity of one stride from the end of its stance (symbolic).
 
         Parameters
         ----------
-        damping_model : {"bilinear", "linear"}
-            The leg damping law passed to the model's stance.
         w : (tau, vx, vy, T_s)
             The unknowns: hip torque (N m), touchdown velocity (m/s), stance time (s).
         p : parameter vector of the model
@@ -268,7 +260,7 @@ class GaitEquations:
         P = model.symbols(p)
         tau, vx, vy, Ts = w[0], w[1], w[2], w[3]
         z0 = self.touchdown(w, p)
-        lo = model.stance_quantities(zf, tau, P, damping_model)
+        lo = model.stance_quantities(zf, tau, P)
         fl = model.flight(zf, P)
         step = zf[0] - z0[0] + fl["dx"]
         stride_time = Ts + fl["flight_time"]
@@ -310,7 +302,7 @@ class GaitEquations:
             "flight": fl,
         }
 
-    def completion_function(self, damping_model: str) -> ca.Function:
+    def completion_function(self) -> ca.Function:
         """``(z_lo, q_lo, w, p, speed) -> residual[4]``: the stride completed from any liftoff state (SX).
 
         The stance time in ``w`` is the time of that liftoff; used by the verification to
@@ -318,14 +310,12 @@ class GaitEquations:
 
         Parameters
         ----------
-        damping_model : {"bilinear", "linear"}
-            The leg damping law passed to the model's stance (:attr:`hipslip_casadi.Parameters.damping_model`).
         """
         zl, ql = ca.SX.sym("z_lo", 4), ca.SX.sym("q_lo", self.quadrature_count)
         w = ca.SX.sym("w", 4)
         p = self.model.symbolic_vector(ca.SX)
         speed = ca.SX.sym("speed")
-        out = self.stride_outputs(damping_model, w, p, speed, zl, ql)
+        out = self.stride_outputs(w, p, speed, zl, ql)
         flight = out["flight"]
         event = flight.get("event_residual", ca.SX(0))
         return ca.Function("stride_completion", [zl, ql, w, p, speed],

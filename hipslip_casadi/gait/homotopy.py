@@ -279,7 +279,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
         w, _, status, it = backend.solve(initial_guess.vector(), p, speed, check=False)
         return w, status, it, 1
     if initial_guess is None:
-        ref_params, ref_speed, ref_guess = model.reference_start(params.damping_model)
+        ref_params, ref_speed, ref_guess = model.reference_start()
         p0, v0 = model.vector(ref_params), ref_speed
         known = _REFERENCE.setdefault(backend, {})
         key = (p0.tobytes(), float(v0), tuple(float(v) for v in ref_guess))
@@ -287,16 +287,10 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
             known[key] = backend.solve(np.array(ref_guess, float), p0, v0)
         w0, _, status, it0 = known[key]
     elif isinstance(initial_guess, GaitResult):
-        if initial_guess.parameters.damping_model != params.damping_model:
-            raise ParameterError(
-                "initial_guess has damping_model "
-                f"{initial_guess.parameters.damping_model!r} but params has {params.damping_model!r}; "
-                "pass a GaitGuess to start across damping models"
-            )
         if initial_guess.equations != equations:
             raise ParameterError(
                 f"initial_guess is a gait of {initial_guess.equations.describe()}, not of {equations.describe()}; "
-                "pass a GaitGuess to start across models")
+                "pass a GaitGuess to start across models (or damping laws)")
         w0, p0, v0, it0 = initial_guess.unknowns(), model.vector(initial_guess.parameters), initial_guess.speed, 0
     else:
         raise ParameterError(

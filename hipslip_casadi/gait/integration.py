@@ -79,14 +79,14 @@ class IntegratorSettings:
         }
 
 
-def stance_integrator(equations: GaitEquations, damping_model: str, options: Dict[str, Any],
+def stance_integrator(equations: GaitEquations, options: Dict[str, Any],
                       grid: Optional[Sequence[float]] = None, *, quadratures: Optional[Sequence[int]] = None,
                       name: str = "stance", torque: str = "constant") -> ca.Function:
     """A CVODES integrator of the scaled stance DAE (:meth:`GaitEquations.stance_dae`), built once and cached.
 
     Parameters
     ----------
-    equations, damping_model
+    equations
         Which stance.
     options : dict
         CVODES options (:meth:`IntegratorSettings.options` or the check's).
@@ -109,7 +109,7 @@ def stance_integrator(equations: GaitEquations, damping_model: str, options: Dic
     if torque not in ("constant", "linear", "linear-split"):
         raise ValueError(f"torque must be 'constant', 'linear' or 'linear-split', got {torque!r}")
     rows = None if quadratures is None else tuple(int(i) for i in quadratures)
-    key = (equations, damping_model, tuple(sorted((k, _hashable(v)) for k, v in options.items())),
+    key = (equations, tuple(sorted((k, _hashable(v)) for k, v in options.items())),
            None if grid is None else tuple(float(s) for s in grid), rows, name, torque)
     return _cached_integrator(key)
 
@@ -120,8 +120,8 @@ def _hashable(v: Any) -> Any:
 
 @functools.lru_cache(maxsize=None)
 def _cached_integrator(key: Any) -> ca.Function:
-    equations, damping_model, options, grid, rows, name, torque = key
-    dae = equations.stance_dae(damping_model)
+    equations, options, grid, rows, name, torque = key
+    dae = equations.stance_dae()
     ode, quad = dae["ode"], dae["quad"]
     problem = {"x": dae["x"], "p": dae["p"]}
     if torque == "linear":  # tau(s) = a + (b - a) s in the scaled time s
@@ -132,7 +132,7 @@ def _cached_integrator(key: Any) -> ca.Function:
         q, s = ca.SX.sym("q", 4), ca.SX.sym("s")
         tp, tm = q[0] + (q[1] - q[0]) * s, q[2] + (q[3] - q[2]) * s
         model = equations.model
-        thd = model.stance_quantities(dae["z"], dae["tau"], model.symbols(dae["params"]), damping_model)["thetadot"]
+        thd = model.stance_quantities(dae["z"], dae["tau"], model.symbols(dae["params"]))["thetadot"]
         quad = ca.vertcat(quad, dae["T_s"] * tp * thd, dae["T_s"] * tm * thd)
         ode, quad = (ca.substitute(e, dae["tau"], tp - tm) for e in (ode, quad))
         problem.update(t=s, p=ca.vertcat(q, dae["T_s"], dae["params"]))

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..exceptions import ParameterError
 from ..frames import records_frame
-from ..model import GaitModel, default_model, model_from_dict
+from ..model import GaitModel, model_from_dict, stored_model
 from ..parameters import Parameters
 from ..schema import multiplier_record, parameters_from_record, parameters_record
 from ..validation import check_real
@@ -250,7 +250,7 @@ class GaitResult:
         return [("model", self.model.name), ("speed", f"{self.speed:.6g} m/s"), ("torque", f"{self.torque:.6g} N m"),
                 ("mass, gravity", f"{p.mass:.6g} kg, {p.gravity:.6g} m/s^2"),
                 ("stiffness (Krel)", f"{p.stiffness:.6g} N/m ({p.relative_stiffness:.4g})"),
-                ("damping", f"{p.damping:.6g} ({p.damping_model})"),
+                ("damping", f"{p.damping:.6g} ({self.equations.model.damping_model})"),
                 ("landing angle", f"{math.degrees(p.landing_angle):.6g} deg"),
                 ("stance, flight", f"{self.stance_time:.4g} s, {self.flight_time:.4g} s"),
                 ("positive work", f"{self.positive_work:.6g} J ({self.positive_work_per_second:.5g} W)"),
@@ -286,7 +286,8 @@ class GaitResult:
         paper's gait equations.
         """
         x_rel, y, lvx, lvy = self.liftoff_state
-        d = {"parameters": parameters_record(self.parameters), **_equations_dict(self.equations),
+        d = {"parameters": parameters_record(self.parameters, self.equations.model.damping_model),
+             **_equations_dict(self.equations),
              "speed": self.speed, "torque": self.torque,
              "touchdown_vx": self.touchdown_velocity[0], "touchdown_vy": self.touchdown_velocity[1],
              "touchdown_speed": self.touchdown_speed, "touchdown_angle_deg": math.degrees(self.touchdown_angle),
@@ -338,7 +339,7 @@ class GaitResult:
             vx, vy = float(d["touchdown_vx"]), float(d["touchdown_vy"])
             values = {
                 "parameters": parameters_from_record(d["parameters"]),
-                "equations": GaitEquations(model if model is not None else model_from_dict(d.get("model"))),
+                "equations": GaitEquations(_stored_model(d, model)),
                 "touchdown_velocity": (vx, vy),
                 "touchdown_angle": math.atan2(vy, vx),  # as the solver computes it: exact
                 "liftoff_state": tuple(float(d[k]) for k in ("liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy")),
@@ -392,11 +393,24 @@ def _pairs(d, prefix):
     return tuple(out)
 
 
+def _stored_model(d, model):
+    """The model of saved gait ``d``: ``model`` if given, else the one it records; its damping law the one
+    its parameters record (files written before the law became a model option record it there only)."""
+    law = d["parameters"].get("damping_model") if isinstance(d["parameters"], dict) else None
+    if model is None:
+        return model_from_dict(d.get("model"), damping_model=law)
+    if law is not None and law != model.damping_model:
+        raise ParameterError(f"the gait's parameters record damping_model {law!r}, not the given model's "
+                             f"{model.damping_model!r}")
+    return model
+
+
 def _equations_dict(equations):
     """The non-default parts of a gait's equations, as stored with it."""
     d = {}
-    if equations.model != default_model():
-        d["model"] = equations.model.to_dict()
+    record = stored_model(equations.model)
+    if record is not None:
+        d["model"] = record
     if equations.speed_measure != STRIDE_AVERAGE:
         d["speed_measure"] = equations.speed_measure.name
     if equations.liftoff_rule != VERTICAL_FORCE:

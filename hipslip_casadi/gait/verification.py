@@ -223,18 +223,18 @@ def dense_force_check(f: np.ndarray, d: np.ndarray, value_error: float = 0.0) ->
 class _Check:
     """The check's CasADi functions for one set of gait equations, damping model and grid (built once)."""
 
-    def __init__(self, equations: GaitEquations, damping_model: str, intervals: int):
+    def __init__(self, equations: GaitEquations, intervals: int):
         self.equations = equations
         self.intervals = intervals
         grid = list(np.linspace(0.0, 1.0, intervals + 1)[1:])
         # the check integrates the quadratures it uses: positive work and a speed measure's integral
         self.rows = (0,) + tuple(range(3, equations.quadrature_count))
-        self.grid = stance_integrator(equations, damping_model, CHECK_INTEGRATOR, grid, quadratures=self.rows,
+        self.grid = stance_integrator(equations, CHECK_INTEGRATOR, grid, quadratures=self.rows,
                                       name="model_check_grid")
-        self.single = stance_integrator(equations, damping_model, CHECK_INTEGRATOR, quadratures=self.rows,
+        self.single = stance_integrator(equations, CHECK_INTEGRATOR, quadratures=self.rows,
                                         name="model_check_point")
-        self.point = equations.point_function(damping_model)
-        self.completion = equations.completion_function(damping_model)
+        self.point = equations.point_function()
+        self.completion = equations.completion_function()
         # one call from the candidate to the check's node data: touchdown, the dense integration and, at every
         # node, the liftoff force, the vertical force and their rates (the four point quantities it uses)
         z, tau = ca.SX.sym("z", 4), ca.SX.sym("tau")
@@ -242,7 +242,7 @@ class _Check:
         q = dict(zip(self.point.name_out(), self.point(z, tau, ps)))
         # the work integrands (W) and their rates d/dt: the hip power P (the net work's; the positive work's is
         # max(P, 0)) and the damper's power (:meth:`GaitEquations.work_integrands`)
-        powers = equations.work_integrands(damping_model, z, tau, ps)
+        powers = equations.work_integrands(z, tau, ps)
         self.power = ca.Function("check_power", [z, tau, ps], [powers[0], powers[1]])
         used = ca.Function("check_point", [z, tau, ps], [ca.vertcat(q["liftoff_force"], q["liftoff_force_rate"],
                                                                    q["F_y"], q["F_y_rate"], powers)])
@@ -279,8 +279,8 @@ class _Check:
 
 
 @functools.lru_cache(maxsize=None)
-def _check_functions(equations: GaitEquations, damping_model: str, intervals: int) -> _Check:
-    return _Check(equations, damping_model, intervals)
+def _check_functions(equations: GaitEquations, intervals: int) -> _Check:
+    return _Check(equations, intervals)
 
 
 def works_agree(solved: float, verified: float, energy_scale: float) -> bool:
@@ -487,7 +487,7 @@ class _CheckedStance:
         self.p = p = equations.model.vector(params)
         self.tau, self.Ts = float(w[0]), float(w[3])
         self.bw = bw = params.mass * params.gravity
-        self.fn = fn = _check_functions(equations, params.damping_model, verify_points)
+        self.fn = fn = _check_functions(equations, verify_points)
         self.n = fn.intervals
         try:
             with captured_stderr():

@@ -15,7 +15,7 @@ or another package's entry point under ``hipslip_casadi.models``) or by
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any, Dict, Optional
 
 from ..exceptions import ParameterError
 from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, SymbolicParameters
@@ -37,6 +37,7 @@ __all__ = [
     "model_for",
     "ENTRY_POINT_GROUP",
     "model_from_dict",
+    "stored_model",
     "check_model",
 ]
 
@@ -60,7 +61,20 @@ def check_model(model: Optional[GaitModel]) -> GaitModel:
     return model
 
 
-def model_from_dict(d: Any, *, folder: Optional[str] = None) -> GaitModel:
+def stored_model(model: GaitModel) -> Optional[Dict[str, Any]]:
+    """The model record stored with a result beside its damping law (which the ``parameters`` record and a
+    sweep's spec hold as ``damping_model``): None for the paper's :class:`HipSlip` of either law, as files
+    have always been written, else :meth:`GaitModel.to_dict`.
+
+    Parameters
+    ----------
+    model : GaitModel
+        The model of the result.
+    """
+    return None if model == HipSlip(damping_model=model.damping_model) else model.to_dict()
+
+
+def model_from_dict(d: Any, *, folder: Optional[str] = None, damping_model: Optional[str] = None) -> GaitModel:
     """The model stored with a result (:meth:`GaitModel.to_dict`): from its ``source`` when recorded, else
     from its registered name (:func:`model_for`).
 
@@ -72,12 +86,20 @@ def model_from_dict(d: Any, *, folder: Optional[str] = None) -> GaitModel:
     folder : str, optional
         Where a relative file ``source`` is also looked for, after the current folder (the result file's
         folder).
+    damping_model : str, optional
+        The damping law recorded beside the model (``parameters.damping_model`` of a saved gait, a sweep
+        spec's ``damping_model``): the model's option when ``d`` has none (files written before the law
+        became a model option); ParameterError when ``d`` records another.
     """
     if d is None:
-        return _DEFAULT
+        return _DEFAULT if damping_model in (None, _DEFAULT.damping_model) else HipSlip(damping_model=damping_model)
     if not isinstance(d, dict) or not isinstance(d.get("name"), str):
         raise ParameterError(f"a stored model is a dict with a 'name', got {d!r}")
     options = {k: v for k, v in d.items() if k not in ("name", "source")}
+    if damping_model is not None:
+        if options.setdefault("damping_model", damping_model) != damping_model:
+            raise ParameterError(f"the stored model has damping_model {options['damping_model']!r} but its "
+                                 f"parameters record {damping_model!r}")
     source = d.get("source")
     model = model_for(source if source is not None else d["name"], folder=folder, **options)
     if model.name != d["name"]:

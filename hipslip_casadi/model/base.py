@@ -36,7 +36,8 @@ import numpy as np
 
 from ..dynamics import flight_to_touchdown, stance_ode, touchdown_state
 from ..exceptions import ParameterError
-from ..parameters import Parameters
+from ..parameters import DAMPING_MODELS, Parameters
+from ..validation import check_choice
 from ..vocabulary import CORE_PARAMETERS, ParameterSpec
 
 __all__ = ["ParameterSpec", "CORE_PARAMETERS", "SymbolicParameters", "GaitModel"]
@@ -97,11 +98,26 @@ class GaitModel:
     #: :meth:`key`.
     source: Optional[str] = None
 
+    #: The leg damping law (``"bilinear"``, eq 4, or ``"linear"``): a structural option of the model, set by
+    #: the constructor, part of :meth:`options` and :meth:`key`.
+    damping_model: str = "bilinear"
+
+    def __init__(self, damping_model: str = "bilinear") -> None:
+        """Build the model with its structural options.
+
+        Parameters
+        ----------
+        damping_model : {"bilinear", "linear"}
+            The leg damping law: ``"bilinear"`` is F_L = k(l0 - l) - c l' (l0 - l), eq (4);
+            ``"linear"`` is F_L = k(l0 - l) - c l' (Shen & Seipel 2012). ParameterError otherwise.
+        """
+        self.damping_model = check_choice("damping_model", damping_model, DAMPING_MODELS)
+
     # ------------------------------------------------------------------ identity
 
     def options(self) -> Dict[str, Any]:
-        """The constructor arguments of this instance (part of its key; none by default)."""
-        return {}
+        """The constructor arguments of this instance (part of its key): the damping law by default."""
+        return {"damping_model": self.damping_model}
 
     def key(self) -> Tuple:
         """What identifies the equations: the class and its options."""
@@ -161,7 +177,7 @@ class GaitModel:
         return self.parameter_names.index(self.spec(name).name)
 
     def check(self, params: Parameters) -> Parameters:
-        """Validate ``params`` for this model: its own parameters known and in range, the damping model supported.
+        """Validate ``params`` for this model: its own parameters known and in range.
 
         Parameters
         ----------
@@ -268,7 +284,7 @@ class GaitModel:
 
     # ------------------------------------------------------------------ equations (symbolic)
 
-    def stance_quantities(self, z: Any, tau: Any, P: SymbolicParameters, damping_model: str) -> Dict[str, Any]:
+    def stance_quantities(self, z: Any, tau: Any, P: SymbolicParameters) -> Dict[str, Any]:
         """Leg geometry, forces and powers in stance (see :func:`hipslip_casadi.dynamics.stance_quantities`).
 
         Must return at least ``F_x``, ``F_y``, ``F_L``, ``l``, ``ldot``, ``theta``,
@@ -283,19 +299,19 @@ class GaitModel:
             Constant hip torque (N m), positive pushes the body forward.
         P : SymbolicParameters
             The model's parameters by name (SI units, angles in rad).
-        damping_model : {"bilinear", "linear"}
-            The leg damping law (:attr:`hipslip_casadi.Parameters.damping_model`; eq 4 or Shen & Seipel 2012).
+
+        The leg damping law is the model's :attr:`damping_model`.
         """
         raise NotImplementedError(f"{type(self).__name__} must define stance_quantities")
 
-    def stance_ode(self, z: Any, tau: Any, P: SymbolicParameters, damping_model: str) -> Tuple[Any, Any]:
+    def stance_ode(self, z: Any, tau: Any, P: SymbolicParameters) -> Tuple[Any, Any]:
         """``(dz/dt, quadrature integrands)``: eqs (8)-(9), and positive work, net work, damper dissipation.
 
         Parameters
         ----------
-        z, tau, P, damping_model
+        z, tau, P
             As in :meth:`stance_quantities`: stance state ``(X, y, vx, vy)`` (m, m/s), hip torque (N m),
-            the named parameters, the damping law.
+            the named parameters.
 
         Returns
         -------
@@ -304,7 +320,7 @@ class GaitModel:
         quad : shape (3,)
             Integrands (W) of positive torque work, net torque work and damper dissipation.
         """
-        return stance_ode(self.stance_quantities(z, tau, P, damping_model), z, P.mass, P.gravity)
+        return stance_ode(self.stance_quantities(z, tau, P), z, P.mass, P.gravity)
 
     def touchdown_state(self, vx: Any, vy: Any, P: SymbolicParameters) -> Any:
         """Stance state at touchdown with velocity ``(vx, vy)``: eq (10) at the landing angle.
@@ -372,20 +388,15 @@ class GaitModel:
 
     # ------------------------------------------------------------------ where solves start
 
-    def reference_start(self, damping_model: str) -> Tuple[Parameters, float, Tuple[float, float, float, float]]:
+    def reference_start(self) -> Tuple[Parameters, float, Tuple[float, float, float, float]]:
         """``(params, speed, (tau, vx, vy, T_s))``: a gait from which the solvers converge directly.
 
         Other parameters are reached from it by continuation. The default is the
         paper's nominal gait (Table 1, k = 10 kN/m, 3 m/s; c = 1,000 Ns/m for linear
-        damping); a model whose gaits are far from it overrides this.
-
-        Parameters
-        ----------
-        damping_model : {"bilinear", "linear"}
-            The leg damping law (:attr:`hipslip_casadi.Parameters.damping_model`; eq 4 or Shen & Seipel 2012).
+        damping, the model's :attr:`damping_model`); a model whose gaits are far from it overrides this.
         """
-        if damping_model == "linear":
-            return Parameters(damping_model="linear", damping=1000.0), 3.0, (210.0, 3.15, -0.73, 0.198)
+        if self.damping_model == "linear":
+            return Parameters(damping=1000.0), 3.0, (210.0, 3.15, -0.73, 0.198)
         return Parameters(), 3.0, (210.0, 3.15, -0.73, 0.198)
 
     # ------------------------------------------------------------------ helpers for the numeric side

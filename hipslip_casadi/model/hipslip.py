@@ -1,7 +1,7 @@
 """The paper's model: the Hip-Actuated SLIP of Ackerman & Seipel (2016), eqs (1)-(15).
 
 A point mass on a massless telescoping leg with a spring and a damper in
-parallel (eq 4, bilinear or linear damping, :attr:`Parameters.damping_model`)
+parallel (eq 4, bilinear or linear damping, the model option ``HipSlip(damping_model=...)``)
 and a constant hip torque (eq 7); liftoff where the vertical ground force
 vanishes (eq 11); a ballistic flight (eqs 12-13) to the next touchdown at the
 landing angle (eq 10). The equations, with their numbers, are in
@@ -21,6 +21,8 @@ __all__ = ["HipSlip"]
 class HipSlip(GaitModel):
     """The Hip-Actuated SLIP of the paper (Table 1 parameters, eqs 1-15).
 
+    ``HipSlip(damping_model="linear")`` uses the linear damper F_L = k(l0 - l) - c l' instead of eq (4)'s
+    bilinear one (the default); the law is a structural option of the model, not a physical parameter.
     Subclasses may change only the leg spring by overriding :meth:`leg_spring`
     (see ``examples/progressive_spring.py``).
     """
@@ -41,7 +43,7 @@ class HipSlip(GaitModel):
         """
         return spring_force(l, P.values)
 
-    def stance_quantities(self, z: Any, tau: Any, P: SymbolicParameters, damping_model: str) -> Dict[str, Any]:
+    def stance_quantities(self, z: Any, tau: Any, P: SymbolicParameters) -> Dict[str, Any]:
         """:func:`hipslip_casadi.dynamics.stance_quantities` (eqs 1-7, 14-15) with the spring of :meth:`leg_spring`.
 
         Parameters
@@ -52,7 +54,7 @@ class HipSlip(GaitModel):
             Constant hip torque (N m), positive pushes the body forward.
         P : SymbolicParameters
             The model's parameters by name (SI units, angles in rad).
-        damping_model : {"bilinear", "linear"}
-            The leg damping law (eq 4, or Shen & Seipel 2012).
+
+        The damper follows the model's :attr:`damping_model` (eq 4, or Shen & Seipel 2012).
         """
-        return stance_quantities(z, tau, P.values, damping_model, spring=lambda l, _: self.leg_spring(l, P))
+        return stance_quantities(z, tau, P.values, self.damping_model, spring=lambda l, _: self.leg_spring(l, P))

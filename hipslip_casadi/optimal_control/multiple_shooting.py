@@ -84,7 +84,7 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation")
 
 
-def _interval_integrator(model, damping_model, check_points, with_quad, settings):
+def _interval_integrator(model, check_points, with_quad, settings):
     """CVODES over one interval in scaled time s in [0, 1]: the gait layer's
     :func:`~hipslip_casadi.gait.integration.stance_integrator` with a split linear torque.
 
@@ -95,12 +95,12 @@ def _interval_integrator(model, damping_model, check_points, with_quad, settings
     equations = equations_for(model)
     n = equations.quadrature_count
     grid = [j / (check_points + 1) for j in range(1, check_points + 2)]
-    return stance_integrator(equations, damping_model, settings.options(), grid,
+    return stance_integrator(equations, settings.options(), grid,
                              quadratures=(n, n + 1) if with_quad else (), name="opt_interval", torque="linear-split")
 
 
 @functools.lru_cache(maxsize=None)
-def _interval_rk6(model, damping_model, check_points, with_quad, steps_per_cell):
+def _interval_rk6(model, check_points, with_quad, steps_per_cell):
     """The interval of :func:`_interval_integrator` by fixed RK6 steps, in CasADi SX (same inputs and outputs).
 
     ``steps_per_cell`` steps of :func:`~hipslip_casadi.gait.runge_kutta.rk6_step` on each of the
@@ -115,10 +115,10 @@ def _interval_rk6(model, damping_model, check_points, with_quad, steps_per_cell)
 
     def f(y, s):
         tp, tm = torque_at(q[0], q[1], s), torque_at(q[2], q[3], s)
-        rhs, _ = model.stance_ode(y[0:4], tp - tm, P, damping_model)
+        rhs, _ = model.stance_ode(y[0:4], tp - tm, P)
         if not with_quad:
             return h * rhs
-        thd = model.stance_quantities(y[0:4], tp - tm, P, damping_model)["thetadot"]
+        thd = model.stance_quantities(y[0:4], tp - tm, P)["thetadot"]
         return h * ca.vertcat(rhs, tp * thd, tm * thd)
 
     cells = check_points + 1
@@ -133,14 +133,14 @@ def _interval_rk6(model, damping_model, check_points, with_quad, steps_per_cell)
     return ca.Function("opt_interval_rk6", [z, pq], [ca.horzcat(*xs), ca.horzcat(*qs)], ["x0", "p"], ["xf", "qf"])
 
 
-def _stride_residual(model, damping_model, zl, tau_end, vx, vy, Ts, pp, speed):
+def _stride_residual(model, zl, tau_end, vx, vy, Ts, pp, speed):
     """(residual, clearance, flight time) of the stride from the last node's state ``zl``: the gait equations'
     completion (the model's flight, speed measure and liftoff rule); the residual reads no stance quadrature
     under a measure without a stance integrand."""
     equations = equations_for(model)
     if equations.speed_measure.stance_integrand is not None:  # pragma: no cover - no model's default has one
         raise ParameterError(f"optimal control does not integrate the speed measure {equations.speed_measure.name}")
-    stride = equations.completion_function(damping_model)
+    stride = equations.completion_function()
     residual, clearance, flight_time, _ = stride(zl, ca.MX.zeros(equations.quadrature_count),
                                                  ca.vertcat(tau_end, vx, vy, Ts), pp, speed)
     return residual, clearance, flight_time
@@ -162,7 +162,7 @@ def _ipopt_solver(V, P, f, gexpr, options):
 class _Transcription:
     """The multiple-shooting NLP of one (model, damping model, N, profile, objective, options) and its IPOPT solver."""
 
-    def __init__(self, model, damping_model, N, profile, objective, options):
+    def __init__(self, model, N, profile, objective, options):
         self.N = N
         self.linear = profile == "piecewise-linear"
         self.nodes = N + 1 if self.linear else N
@@ -192,15 +192,15 @@ class _Transcription:
             am = bm = ca.MX.zeros(1, N)
         torque = (ap, bp, am, bm)
         h = Ts / N
-        F = self._interval_function(model, damping_model, options)
+        F = self._interval_function(model, options)
         Fm = F.map(N, "serial") if options.parallel == "serial" else F.map(N, "thread", 2)
         sol = Fm(x0=Zs, p=ca.vertcat(ap, bp, am, bm, ca.repmat(h, 1, N), ca.repmat(pp, 1, N)))
         xf = sol["xf"]  # 4 x N (M + 1)
         ends = xf[:, M::M + 1]
-        Fy, thd = self._path_points(model, damping_model, Zs, xf, torque, pp, M)
+        Fy, thd = self._path_points(model, Zs, xf, torque, pp, M)
         # the stride from the last node's state, by the gait equations (the model's flight, speed measure and
         # liftoff rule)
-        residual, clearance, flight_time = _stride_residual(model, damping_model, Z[:, N - 1], bp[N - 1] - bm[N - 1],
+        residual, clearance, flight_time = _stride_residual(model, Z[:, N - 1], bp[N - 1] - bm[N - 1],
                                                             vx, vy, Ts, pp, speed)
         blocks = [("continuity", ca.vec(ends - Z), 0.0, 0.0)]
         f, positive, integrand = self._objective(objective, V, U, torque, Zs, ends, sol["qf"], h, PP, M, blocks)
@@ -221,16 +221,16 @@ class _Transcription:
         self.positive = ca.Function("opt_positive", [V, P], [positive])
         self.solver = _ipopt_solver(V, P, f, gexpr, options)
 
-    def _interval_function(self, model, damping_model, options):
+    def _interval_function(self, model, options):
         """The stance of one interval: CVODES or fixed RK6 steps (``options.stance``)."""
         M = options.check_points
         # piecewise-constant torque: int tau+ theta' dt = tau+ (theta_end - theta_start) exactly, no quadrature
         if options.stance == "rk6":
-            return _interval_rk6(model, damping_model, M, self.work and self.linear,
+            return _interval_rk6(model, M, self.work and self.linear,
                                  max(1, math.ceil(options.stance_steps / (self.N * (M + 1)))))
-        return _interval_integrator(model, damping_model, M, self.work and self.linear, options.integrator)
+        return _interval_integrator(model, M, self.work and self.linear, options.integrator)
 
-    def _path_points(self, model, damping_model, Zs, xf, torque, pp, M):
+    def _path_points(self, model, Zs, xf, torque, pp, M):
         """(F_y, theta') at the path points: interval starts (s = 0) and the output grid (s = j/(M+1)), not the
         liftoff point; sets :attr:`margin_weights` (0 at touchdown, 1 inside stance, 1 - s over the last
         interval: a ramp to the liftoff)."""
@@ -250,7 +250,7 @@ class _Transcription:
                 weights.append(1.0 if i < N - 1 else 1.0 - sj)
         self.margin_weights = np.array(weights)
         npts = len(states)
-        pt = point_function(model, damping_model)
+        pt = point_function(model)
         return pt.map(npts)(ca.horzcat(*states), ca.horzcat(*taus), ca.repmat(pp, 1, npts))
 
     def _objective(self, objective, V, U, torque, Zs, ends, qf_all, h, PP, M, blocks):
@@ -342,9 +342,9 @@ class _Transcription:
 
 
 @functools.lru_cache(maxsize=None)
-def get_transcription(model, damping_model, N, profile, objective, options):
+def get_transcription(model, N, profile, objective, options):
     """The cached :class:`_Transcription` (``objective`` may also be the internal ``"peak-torque"``)."""
-    return _Transcription(model, damping_model, N, profile, objective, options)
+    return _Transcription(model, N, profile, objective, options)
 
 
 def nlp_parameters(problem):
@@ -367,7 +367,7 @@ def constant_torque_start(problem, gait=None, options=None):
         The transcription, IPOPT and verification settings; None: ``OptimizerOptions()``.
     """
     options = OptimizerOptions() if options is None else options
-    backend = backend_for(options.constant_torque_options, damping_model=problem.params.damping_model,
+    backend = backend_for(options.constant_torque_options,
                           model=problem.model)
     if gait is None:
         gait = solve_gait(problem.params, problem.speed, model=problem.model, backend=backend)
@@ -460,7 +460,7 @@ def solve_multiple_shooting(problem, start, options):
         The transcription, IPOPT and verification settings.
     """
     params = problem.params
-    tr = get_transcription(problem.model, params.damping_model, problem.intervals, problem.profile, problem.objective,
+    tr = get_transcription(problem.model, problem.intervals, problem.profile, problem.objective,
                            options)
     P = nlp_parameters(problem)
     what = (f"{problem.objective}, {problem.intervals} {problem.profile} intervals, "
@@ -494,7 +494,7 @@ def _minimum_bound_start(problem, start, P, what, options):
 
     Returns (start dict within the bound, IPOPT iterations, IPOPT wall time).
     """
-    trp = get_transcription(problem.model, problem.params.damping_model, problem.intervals, problem.profile,
+    trp = get_transcription(problem.model, problem.intervals, problem.profile,
                             "peak-torque",
                              options)
     Vp, status, iters, dt = _run_ipopt(trp, problem, start, P, f"smallest torque bound for {what}")

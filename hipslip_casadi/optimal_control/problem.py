@@ -38,7 +38,7 @@ import numpy as np
 from ..backends.cvodes import SolverOptions
 from ..exceptions import ParameterError
 from ..gait import GaitOptions, IntegratorSettings
-from ..model import GaitModel, check_model, default_model
+from ..model import GaitModel, check_model, default_model, stored_model
 from ..schema import parameters_record
 from ..parameters import Parameters, check_speed
 from ..validation import check_choice, check_int, check_real
@@ -174,7 +174,7 @@ class OptimalGaitProblem:
             "profile": self.profile, "objective": self.objective, "torque_bound": self.torque_bound,
             "stance_time_bounds": list(self.stance_time_bounds), "min_flight_time": self.min_flight_time,
             "vertical_force_margin": self.vertical_force_margin,
-            **({} if self.model == default_model() else {"model": self.model.to_dict()}),
+            **({} if stored_model(self.model) is None else {"model": stored_model(self.model)}),
         }
 
 
@@ -431,7 +431,7 @@ class OptimalGait:
     def to_dict(self):
         """A JSON-able dict, schema ``"optimum"`` of :mod:`hipslip_casadi.schema` (``hipslip optimize --json``)."""
         prof = self.torque_profile
-        problem = {**self.problem.to_dict(), "parameters": parameters_record(self.problem.params)}
+        problem = {**self.problem.to_dict(), "parameters": parameters_record(self.problem.params, self.problem.model.damping_model)}
         vx, vy = self.touchdown_velocity
         return {
             "problem": problem,

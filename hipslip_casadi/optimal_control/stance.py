@@ -16,10 +16,10 @@ def torque_at(a: Any, b: Any, s: Any) -> Any:
 
 
 @functools.lru_cache(maxsize=None)
-def point_function(model, damping_model):
+def point_function(model):
     """(z[4], tau, p) -> (F_y, thetadot) at one stance point of ``model``."""
     z = ca.SX.sym("z", 4)
     tau = ca.SX.sym("tau")
     p = model.symbolic_vector(ca.SX)
-    q = model.stance_quantities(z, tau, model.symbols(p), damping_model)
+    q = model.stance_quantities(z, tau, model.symbols(p))
     return ca.Function("opt_point", [z, tau, p], [q["F_y"], q["thetadot"]], ["z", "tau", "p"], ["F_y", "thetadot"])

@@ -95,7 +95,7 @@ def _flight_function(model):
 
 
 @functools.lru_cache(maxsize=None)
-def _force_function(model, damping_model):
+def _force_function(model):
     """(z[4], tau, tau', p) -> (F_y, dF_y/dt, d^2F_y/dt^2, theta', E_spring) along the stance flow.
 
     ``F_y`` is the force of the model's liftoff rule (its gait equations'; the vertical force, eq 11, for
@@ -107,8 +107,8 @@ def _force_function(model, damping_model):
     taud = ca.SX.sym("taud")
     p = model.symbolic_vector(ca.SX)
     P = model.symbols(p)
-    rhs, _ = model.stance_ode(z, tau, P, damping_model)
-    q = model.stance_quantities(z, tau, P, damping_model)
+    rhs, _ = model.stance_ode(z, tau, P)
+    q = model.stance_quantities(z, tau, P)
     F = equations_for(model).liftoff_rule.force(q)
     Fd = ca.jtimes(F, z, rhs) + ca.jacobian(F, tau) * taud
     Fdd = ca.jtimes(Fd, z, rhs) + ca.jacobian(Fd, tau) * taud
@@ -117,7 +117,7 @@ def _force_function(model, damping_model):
 
 
 @functools.lru_cache(maxsize=None)
-def _verify_integrator(model, damping_model, points, reltol):
+def _verify_integrator(model, points, reltol):
     """The independent re-simulation integrator of one interval (BDF/Newton, error-controlled quadratures).
 
     :func:`~hipslip_casadi.gait.integration.stance_integrator` of the model's gait equations with a linear
@@ -132,7 +132,7 @@ def _verify_integrator(model, damping_model, points, reltol):
         "disable_internal_warnings": True, "show_eval_warnings": False,
     }
     grid = [j / points for j in range(1, points + 1)]
-    F = stance_integrator(equations_for(model), damping_model, opts, grid, quadratures=(0, 1, 2),
+    F = stance_integrator(equations_for(model), opts, grid, quadratures=(0, 1, 2),
                           name="opt_verify", torque="linear")
     x0 = ca.MX.sym("x0", 4)
     p = ca.MX.sym("p", 3 + model.size)
@@ -187,9 +187,9 @@ class _Pass:
     def __init__(self, params, torque_profile, points, reltol, model):
         N = torque_profile.intervals
         self.K = K = max(4, math.ceil(points / N))
-        self.Fgrid = _verify_integrator(model, params.damping_model, K, float(reltol))
-        self.Fspan = _verify_integrator(model, params.damping_model, 1, float(reltol))
-        self.force = _force_function(model, params.damping_model)
+        self.Fgrid = _verify_integrator(model, K, float(reltol))
+        self.Fspan = _verify_integrator(model, 1, float(reltol))
+        self.force = _force_function(model)
         self.flight = _flight_function(model)
         self.p = model.vector(params)
         self.eps = ZERO_FORCE * params.mass * params.gravity
@@ -425,7 +425,7 @@ def _located_residual(problem, sim, v_td, fail):
     if equations.quadrature_count != len(q_lo):  # pragma: no cover - no model's default measure integrates
         fail(f"the speed measure {equations.speed_measure.name} needs a stance quadrature the re-simulation lacks")
     tau_lo = float(sim["tau"][-1]) if len(sim["tau"]) else 0.0  # the torque at the located liftoff
-    res = np.array(equations.completion_function(params.damping_model)(
+    res = np.array(equations.completion_function()(
         sim["liftoff_state"], q_lo, [tau_lo, v_td[0], v_td[1], sim["liftoff_time"]], problem.model.vector(params),
         problem.speed)[0], float).ravel()
     return float(np.abs(res[:2]).max()), float(abs(res[2]))

@@ -120,7 +120,7 @@ def prepare_backend(spec) -> None:
     Parameters
     ----------
     spec : SweepSpec
-        Its ``backend``, ``damping_model`` and ``equations`` select the solver and library.
+        Its ``backend`` and ``equations`` (its model, the damping law included) select the solver and library.
 
     Raises
     ------
@@ -132,7 +132,7 @@ def prepare_backend(spec) -> None:
     from ..backends import backend_for
 
     # e.g. the compiled solve's library and its check's (CompilationError, a HipSlipError, if they cannot be built)
-    backend_for(spec.backend, damping_model=spec.damping_model, equations=spec.equations).prepare()
+    backend_for(spec.backend, equations=spec.equations).prepare()
 
 
 #: Smallest continuation step (fraction of the way) of a compiled-path point whose predecessor on its chain
@@ -149,7 +149,7 @@ NEIGHBOUR_FAILED_NOTE = ("; its predecessor on the sweep's continuation chain fa
 
 
 @functools.lru_cache(maxsize=None)
-def _neighbour_failed_options(backend, damping_model, equations):
+def _neighbour_failed_options(backend, equations):
     """Extra solve arguments for a point whose predecessor failed: a coarser walk on a fast backend, none on the
     reference (:attr:`~hipslip_casadi.gait.GaitBackend.reference`).
 
@@ -158,7 +158,7 @@ def _neighbour_failed_options(backend, damping_model, equations):
     """
     from ..backends import backend_for
 
-    b = backend_for(backend, damping_model=damping_model, equations=equations)
+    b = backend_for(backend, equations=equations)
     if b.reference:
         return {}
     return {"options": dataclasses.replace(b.options, min_continuation_step=NEIGHBOUR_FAILED_MIN_STEP)}
@@ -246,7 +246,7 @@ def solve_task(task: SweepTask):
                 continue
             if delay:
                 time.sleep(delay)
-            extra = _neighbour_failed_options(backend, params.damping_model, equations) if pred_failed else {}
+            extra = _neighbour_failed_options(backend, equations) if pred_failed else {}
             try:
                 gait = solve(params, speed, initial_guess=warm, equations=equations, **extra)
             except GaitNotFoundError as err:

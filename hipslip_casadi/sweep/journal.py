@@ -184,7 +184,7 @@ def gait_from_record(d, equations=None) -> GaitResult:
     p = d["parameters"]
     core = set(_PARAMETER_FIELDS) - {"extra"}
     if not isinstance(p, dict) or set(p) - {"extra"} != core or not all(
-            _is_number(p[k]) for k in core if k != "damping_model"):
+            _is_number(p[k]) for k in core):
         raise _Corrupt("the gait's parameters are not those of Parameters")
     if "extra" in p and not (isinstance(p["extra"], dict) and p["extra"] and all(
             isinstance(k, str) and _is_number(v) for k, v in p["extra"].items())):

@@ -76,7 +76,7 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None):
             "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
             "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
             "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
-            "damping": params.damping, "damping_model": params.damping_model, "leg_length": params.leg_length,
+            "damping": params.damping, "damping_model": spec.damping_model, "leg_length": params.leg_length,
             "landing_angle_deg": params.landing_angle_deg, "speed": speed,
             **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
             "status": rec["status"], "failure_type": rec["failure_type"], "failure_reason": rec["failure_reason"],

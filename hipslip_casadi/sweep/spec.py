@@ -14,9 +14,8 @@ import numpy as np
 from ..backends import BACKENDS, backend_names  # noqa: F401 - BACKENDS re-exported by the sweep package
 from ..exceptions import ParameterError
 from ..gait.equations import equations_for
-from ..model import check_model, default_model
+from ..model import check_model, stored_model
 from ..parameters import (
-    DAMPING_MODELS,
     NOMINAL_GRAVITY,
     NOMINAL_MASS,
     Parameters,
@@ -264,7 +263,7 @@ def _to_si(name, values):
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What a sweep computes: the grid, the fixed parameters, the damping model and the backend.
+    """What a sweep computes: the grid, the fixed parameters, the model (its damping law included) and the backend.
 
     Parameters
     ----------
@@ -281,8 +280,6 @@ class SweepSpec:
         defaults of :class:`Parameters` and 3 m/s; a value for a swept parameter
         (for either stiffness kind when one is swept) is dropped. With ``relative_stiffness`` fixed (or swept), k = m g Krel / l0
         follows mass and gravity at every point (eq 6); with ``stiffness``, k is held.
-    damping_model : {"bilinear", "linear"}
-        Fixed for the whole sweep; default ``"bilinear"`` (eq 4).
     backend : str
         The name of the backend of every point (:func:`hipslip_casadi.backend_for`): ``"cvodes"`` (default,
         the reference), ``"compiled"`` or one registered under the entry-point group
@@ -290,7 +287,8 @@ class SweepSpec:
         processes, find the backend by it).
     model : GaitModel, optional
         The model (default the paper's); its own parameters may be swept or fixed
-        like the others (missing ones take their defaults).
+        like the others (missing ones take their defaults). Its damping law
+        (``HipSlip(damping_model="linear")``) is the sweep's, :attr:`damping_model`.
 
     Raises
     ------
@@ -300,7 +298,6 @@ class SweepSpec:
 
     axes: tuple
     fixed: tuple = ()
-    damping_model: str = "bilinear"
     backend: str = "cvodes"
     model: Any = None
 
@@ -343,9 +340,6 @@ class SweepSpec:
             clean.pop(n, None)
         order = [n for n in vocabulary(model) if _si(n) == n]
         object.__setattr__(self, "fixed", tuple((n, clean[n]) for n in order if n in clean))
-        if self.damping_model not in DAMPING_MODELS:
-            raise ParameterError(f"damping_model must be one of {', '.join(DAMPING_MODELS)}, "
-                                 f"got {self.damping_model!r}")
         if self.backend not in backend_names():
             raise ParameterError(f"backend must be one of {', '.join(backend_names())}, got {self.backend!r}")
         n = 1
@@ -353,6 +347,11 @@ class SweepSpec:
             n *= len(a.values)
         if n > MAX_POINTS:
             raise ParameterError(f"a sweep has at most {MAX_POINTS} points, this grid has {n}")
+
+    @property
+    def damping_model(self):
+        """The damping law of the sweep's model (recorded in its spec and rows)."""
+        return self.model.damping_model
 
     @property
     def equations(self):
@@ -383,7 +382,7 @@ class SweepSpec:
 
     def base_values(self):
         """The fixed parameters with defaults filled in: dict of SI values plus the stiffness kind."""
-        d = Parameters(damping_model=self.damping_model)
+        d = Parameters()
         base = {"mass": d.mass, "gravity": d.gravity, "damping": d.damping, "leg_length": d.leg_length,
                 "landing_angle": d.landing_angle, "speed": SPEED.default}
         fixed = dict(self.fixed)
@@ -434,7 +433,7 @@ class SweepSpec:
                  else values["stiffness"])
             out.append((Parameters(mass=mass, gravity=gravity, stiffness=k, damping=values["damping"],
                                    leg_length=leg_length, landing_angle=values["landing_angle"],
-                                   damping_model=self.damping_model, extra=extra), speed))
+                                   extra=extra), speed))
         return out
 
     def to_dict(self):
@@ -445,7 +444,7 @@ class SweepSpec:
             "damping_model": self.damping_model,
             "backend": self.backend,
             "lines_along": self.axes[-1].name,
-            **({} if self.model == default_model() else {"model": self.model.to_dict()}),
+            **({} if stored_model(self.model) is None else {"model": stored_model(self.model)}),
         }
 
     def spec_hash(self):

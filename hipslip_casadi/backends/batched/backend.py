@@ -81,8 +81,6 @@ class BatchedBackend:
     ----------
     equations : GaitEquations
         The gait equations (and so the model) it solves (as the compiled backend's).
-    damping_model : {"bilinear", "linear"}
-        The leg damping law of every gait it solves.
     options : BatchedOptions
         The compiled code and Newton settings, the acceptance thresholds, continuation steps and lanes.
     """
@@ -97,14 +95,13 @@ class BatchedBackend:
     #: no Newton matrix is handed on between solves
     last_matrix = None
 
-    def __init__(self, equations: GaitEquations, damping_model: str, options: BatchedOptions) -> None:
+    def __init__(self, equations: GaitEquations, options: BatchedOptions) -> None:
         self.equations = equations
-        self.damping_model = damping_model
         self.options = options
         #: the compiled backend of the same code and thresholds: the verification's evaluation and model check
-        self.compiled: CompiledBackend = compiled_backend(damping_model, options.compiled_options(),
+        self.compiled: CompiledBackend = compiled_backend(options.compiled_options(),
                                                           equations=equations)
-        self.mapped: MappedFunctions = mapped_functions(equations, damping_model, options)
+        self.mapped: MappedFunctions = mapped_functions(equations, options)
 
     def solve(self, w0: Any, p: Any, speed: float, check: bool = True, tolerance: Optional[float] = None
               ) -> Tuple[np.ndarray, np.ndarray, str, int]:
@@ -242,13 +239,13 @@ def _options(options: Any) -> BatchedOptions:
     return BatchedOptions(**_fast_fields(options))
 
 
-def batched_backend(damping_model: str = "bilinear", options: Optional[FastOptions] = None, *,
+def batched_backend(options: Optional[FastOptions] = None, *,
                     model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> BatchedBackend:
     """The cached batched backend of a model (default the paper's) or gait equations, damping model and options.
 
     Parameters
     ----------
-    damping_model, model, equations
+    model, equations
         As in :func:`hipslip_casadi.backends.compiled.compiled_backend` (default ``"bilinear"``, the paper's
         model); give at most one of ``model`` and ``equations``.
     options : BatchedOptions or FastOptions, optional
@@ -263,9 +260,9 @@ def batched_backend(damping_model: str = "bilinear", options: Optional[FastOptio
     """
     options = _options(options)
     equations = equations_for(model, equations)
-    key = (equations, damping_model, options)
+    key = (equations, options)
     if key not in _BACKENDS:
-        _BACKENDS[key] = BatchedBackend(equations, damping_model, options)
+        _BACKENDS[key] = BatchedBackend(equations, options)
     return _BACKENDS[key]
 
 
@@ -297,6 +294,5 @@ def solve_line(params_list: Sequence[Parameters], speed: Any = 3.0, start_guess:
     """
     params_list = list(params_list)
     # the points themselves (and an empty line) are checked by the line's solve
-    damping_model = getattr(params_list[0], "damping_model", "bilinear") if params_list else "bilinear"
-    return batched_backend(damping_model, options, model=model, equations=equations).solve_line(
+    return batched_backend(options, model=model, equations=equations).solve_line(
         params_list, speed, start_guess)

@@ -137,9 +137,6 @@ def _points(backend: Any, params_list: Sequence[Any], speed: Any) -> Tuple[List[
     checked = [solve_inputs(p, v) for p, v in zip(params_list, speeds)]
     for p, _ in checked:
         backend.equations.model.check(p)
-        if p.damping_model != backend.damping_model:
-            raise ParameterError(f"params_list holds damping model {p.damping_model!r}, but the backend is built "
-                                 f"for {backend.damping_model!r}")
     return [p for p, _ in checked], np.array([v for _, v in checked], float)
 
 

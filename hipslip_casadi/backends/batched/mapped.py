@@ -51,7 +51,7 @@ def lane_widths(lanes: int) -> Tuple[int, ...]:
     return tuple(widths)
 
 
-def generate_mapped_source(equations: GaitEquations, damping_model: str, steps: int, widths: Tuple[int, ...]
+def generate_mapped_source(equations: GaitEquations, steps: int, widths: Tuple[int, ...]
                            ) -> Tuple[str, Dict[int, str], Dict[int, str]]:
     """``(C source, newton names, residual names)``: the statement's ``newton`` and ``residual`` mapped over each
     of ``widths`` lanes (names by width), deterministic for given inputs and CasADi.
@@ -60,15 +60,13 @@ def generate_mapped_source(equations: GaitEquations, damping_model: str, steps: 
     ----------
     equations : GaitEquations
         The gait equations (and model) of every lane.
-    damping_model : {"bilinear", "linear"}
-        The leg damping law.
     steps : int
         Runge-Kutta steps over the stance (:attr:`~hipslip_casadi.backends.compiled.FastOptions.steps`).
     widths : tuple of int
         The mapped widths (:func:`lane_widths`).
     """
-    newton, _, residual, _ = symbolic_functions(equations, damping_model, steps)
-    suffix = function_suffix(equations, damping_model, steps)
+    newton, _, residual, _ = symbolic_functions(equations, steps)
+    suffix = function_suffix(equations, steps)
     cg = ca.CodeGenerator(f"hipslip_batched_{suffix}.c", {"with_header": False, "verbose": False})
     names: Tuple[Dict[int, str], Dict[int, str]] = ({}, {})
     for k in widths:
@@ -87,7 +85,6 @@ class MappedFunctions:
     Attributes
     ----------
     equations : GaitEquations
-    damping_model : str
     steps : int
     widths : tuple of int
         The mapped widths in the library (:func:`lane_widths`).
@@ -102,11 +99,10 @@ class MappedFunctions:
         ``"residual lanes"``), for the benchmarks.
     """
 
-    def __init__(self, equations: GaitEquations, damping_model: str, steps: int, widths: Tuple[int, ...],
+    def __init__(self, equations: GaitEquations, steps: int, widths: Tuple[int, ...],
                  library_path: Path, built: bool, build_time: float, newton: Dict[int, Any],
                  residual: Dict[int, Any]) -> None:
         self.equations = equations
-        self.damping_model = damping_model
         self.steps = steps
         self.widths = widths
         self.library_path = library_path
@@ -183,29 +179,29 @@ class MappedFunctions:
 
 
 @functools.lru_cache(maxsize=None)
-def _mapped(equations, damping_model, steps, folder, compiler, optimization):
+def _mapped(equations, steps, folder, compiler, optimization):
     t0 = time.perf_counter()
     widths = lane_widths(WIDEST)
     try:
-        source, newton_names, residual_names = generate_mapped_source(equations, damping_model, steps, widths)
+        source, newton_names, residual_names = generate_mapped_source(equations, steps, widths)
     except RuntimeError as err:  # pragma: no cover - CasADi failure
         raise CompilationError(f"CasADi code generation of the batched backend failed: {err}") from None
     names = [newton_names[k] for k in widths] + [residual_names[k] for k in widths]
     library, built, functions = load_library(
-        source, f"hipslip_batched_{function_suffix(equations, damping_model, steps)}", names,
-        equations, damping_model, steps, folder, compiler, optimization, identity={"lanes": list(widths)})
+        source, f"hipslip_batched_{function_suffix(equations, steps)}", names,
+        equations, steps, folder, compiler, optimization, identity={"lanes": list(widths)})
     newton = dict(zip(widths, functions[:len(widths)]))
     residual = dict(zip(widths, functions[len(widths):]))
-    return MappedFunctions(equations, damping_model, steps, widths, library, built, time.perf_counter() - t0, newton,
+    return MappedFunctions(equations, steps, widths, library, built, time.perf_counter() - t0, newton,
                            residual)
 
 
-def mapped_functions(equations: GaitEquations, damping_model: str, options: FastOptions) -> MappedFunctions:
+def mapped_functions(equations: GaitEquations, options: FastOptions) -> MappedFunctions:
     """The mapped functions of gait equations, a damping model and options: built once, cached on disk.
 
     Parameters
     ----------
-    equations, damping_model
+    equations
         As in :func:`generate_mapped_source`.
     options : FastOptions
         Its ``steps``, ``cache_dir``, ``compiler`` and ``optimization`` select the library (as the compiled
@@ -216,5 +212,5 @@ def mapped_functions(equations: GaitEquations, damping_model: str, options: Fast
     CompilationError
         As :func:`~hipslip_casadi.backends.compiled.compiled_gait_functions`.
     """
-    return _mapped(equations, damping_model, options.steps, cache_dir(options), options.compiler,
+    return _mapped(equations, options.steps, cache_dir(options), options.compiler,
                    options.optimization)

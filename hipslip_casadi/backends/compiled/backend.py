@@ -58,8 +58,6 @@ class CompiledBackend:
     equations : GaitEquations
         The gait equations (and so the model) it solves; a speed measure integrated over the stance is
         refused (ParameterError: use the CVODES backend).
-    damping_model : {"bilinear", "linear"}
-        The leg damping law of every gait it solves.
     options : FastOptions
         The step count, compiler and cache folder of its library, its Newton tolerance and iterations, and
         the acceptance thresholds and continuation steps.
@@ -75,11 +73,10 @@ class CompiledBackend:
     #: no Newton matrix is handed on between solves
     last_matrix = None
 
-    def __init__(self, equations: GaitEquations, damping_model: str, options: FastOptions) -> None:
+    def __init__(self, equations: GaitEquations, options: FastOptions) -> None:
         self.equations = equations
-        self.damping_model = damping_model
         self.options = options
-        self.funcs: CompiledGaitFunctions = compiled_gait_functions(damping_model, options, equations=equations)
+        self.funcs: CompiledGaitFunctions = compiled_gait_functions(options, equations=equations)
         self._fine: Optional[CompiledGaitFunctions] = None
         self._memo = EvaluationMemo()
 
@@ -87,7 +84,7 @@ class CompiledBackend:
     def fine(self) -> CompiledGaitFunctions:
         """The functions with twice the steps, for the step-doubling check (built on first use)."""
         if self._fine is None:
-            self._fine = compiled_gait_functions(self.damping_model, replace(self.options, steps=2 * self.options.steps),
+            self._fine = compiled_gait_functions(replace(self.options, steps=2 * self.options.steps),
                                                  equations=self.equations)
         return self._fine
 
@@ -225,7 +222,7 @@ class CompiledBackend:
         fixed steps approximate."""
         from .. import backend_for
 
-        return backend_for(REFERENCE, damping_model=self.damping_model, equations=self.equations)
+        return backend_for(REFERENCE, equations=self.equations)
 
     def stance_trajectory(self, w: Any, p: Any, n: int = 200) -> Dict[str, np.ndarray]:
         """The stance on ``n + 1`` uniform times, by the CVODES reference (the continuous stance, not the steps).
@@ -271,14 +268,14 @@ _BACKENDS: Dict[Any, CompiledBackend] = {}
 _DEFAULT_OPTIONS = FastOptions()
 
 
-def compiled_backend(damping_model: str = "bilinear", options: Optional[FastOptions] = None, *,
+def compiled_backend(options: Optional[FastOptions] = None, *,
                      model: Optional[GaitModel] = None,
                      equations: Optional[GaitEquations] = None) -> CompiledBackend:
     """The cached compiled backend of a model (default the paper's) or gait equations, damping model and options.
 
     Parameters
     ----------
-    damping_model, model, equations
+    model, equations
         As in :func:`hipslip_casadi.backends.cvodes.cvodes_backend` (default ``"bilinear"``, the paper's
         model); give at most one of ``model`` and ``equations``.
     options : FastOptions, optional
@@ -291,9 +288,9 @@ def compiled_backend(damping_model: str = "bilinear", options: Optional[FastOpti
     """
     options = _DEFAULT_OPTIONS if options is None else check_instance("options", options, FastOptions)
     equations = equations_for(model, equations)
-    key = (equations, damping_model, options)
+    key = (equations, options)
     if key not in _BACKENDS:
-        _BACKENDS[key] = CompiledBackend(equations, damping_model, options)
+        _BACKENDS[key] = CompiledBackend(equations, options)
     return _BACKENDS[key]
 
 

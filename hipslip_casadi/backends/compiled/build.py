@@ -96,9 +96,8 @@ from ...provenance import package_version
 from ...gait import GaitEquations
 from ...gait.equations import equations_for
 from ...model import GaitModel
-from ...parameters import DAMPING_MODELS
 from ...quiet import captured_stderr
-from ...validation import check_choice, check_instance
+from ...validation import check_instance
 from .check import StepDoubling, step_doubling_name, step_doubling_of
 from .codegen import generate_source
 from .dense import DenseSummary, summary_name, summary_of
@@ -142,7 +141,6 @@ class CompiledGaitFunctions:
     Attributes
     ----------
     equations : GaitEquations
-    damping_model : str
     steps : int
     library_path : pathlib.Path
         The shared library in the cache folder.
@@ -164,10 +162,9 @@ class CompiledGaitFunctions:
         The external ``(w, p, speed) -> r``: the residual alone, from the stance without sensitivities.
     """
 
-    def __init__(self, equations, damping_model, steps, library_path, built, build_time, newton, details, summary,
+    def __init__(self, equations, steps, library_path, built, build_time, newton, details, summary,
                  doubling, residual_function):
         self.equations = equations
-        self.damping_model = damping_model
         self.steps = steps
         self.library_path = library_path
         self.built = built
@@ -637,7 +634,7 @@ def _label(equations):
             f"liftoff {equations.liftoff_rule.name}")
 
 
-def load_library(source: str, stem: str, names: List[str], equations: GaitEquations, damping_model: str,
+def load_library(source: str, stem: str, names: List[str], equations: GaitEquations,
                  steps: int, folder: Path, compiler: str, optimization: str,
                  identity: Optional[Dict[str, Any]] = None) -> Tuple[Path, bool, List[Any]]:
     """Compile C ``source`` (or find it in the disk cache, checked as the module docstring says) and load its
@@ -656,8 +653,8 @@ def load_library(source: str, stem: str, names: List[str], equations: GaitEquati
         The library's file name before the hash (``hipslip_fast_`` and :func:`.statement.function_suffix`).
     names : list of str
         The functions to load from it.
-    equations, damping_model, steps
-        What it computes (recorded in the manifest).
+    equations, steps
+        What it computes (recorded in the manifest, the model's damping law too).
     folder : pathlib.Path
         The cache folder (:func:`cache_dir`).
     compiler, optimization : str
@@ -675,13 +672,13 @@ def load_library(source: str, stem: str, names: List[str], equations: GaitEquati
     # without sensitivities would no longer give the same bits as those with them
     flags = [optimization, "-ffp-contract=off", "-fPIC", "-shared"]
     casadi_version = ca.__version__  # type: ignore[attr-defined]  # casadi's types do not declare it
-    key = "\n".join([source, casadi_version, damping_model, str(steps), compiler, *flags])
+    key = "\n".join([source, casadi_version, equations.model.damping_model, str(steps), compiler, *flags])
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     library = Path(folder) / f"{stem}_{digest}.so"
     expected = {  # what identifies the library; _compile adds its size, sha256 and the compiler's version
         "format": _MANIFEST_FORMAT, "library": library.name, "casadi": casadi_version,
         "source_sha256": hashlib.sha256(source.encode()).hexdigest(), "model": _label(equations),
-        "damping_model": damping_model,
+        "damping_model": equations.model.damping_model,
         "steps": steps, "compiler": compiler, "flags": flags, **(identity or {}),
     }
     _check_cache_folder(library.parent)
@@ -707,31 +704,29 @@ def load_library(source: str, stem: str, names: List[str], equations: GaitEquati
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(equations, damping_model, steps, folder, compiler, optimization):
+def _compiled(equations, steps, folder, compiler, optimization):
     t0 = time.perf_counter()
     try:
-        source, newton_name, details_name, residual_name = generate_source(equations, damping_model, steps)
+        source, newton_name, details_name, residual_name = generate_source(equations, steps)
     except RuntimeError as err:  # pragma: no cover - CasADi failure
         raise CompilationError(f"CasADi code generation of the fast path failed: {err}") from None
     names = [newton_name, details_name, residual_name, summary_name(steps)]
     if steps % 2 == 0:
         names.append(step_doubling_name(steps))
     library, built, (newton, details, residual, summary, *doubling) = load_library(
-        source, f"hipslip_fast_{function_suffix(equations, damping_model, steps)}", names, equations, damping_model,
+        source, f"hipslip_fast_{function_suffix(equations, steps)}", names, equations,
         steps, folder, compiler, optimization)
-    return CompiledGaitFunctions(equations, damping_model, steps, library, built, time.perf_counter() - t0, newton,
+    return CompiledGaitFunctions(equations, steps, library, built, time.perf_counter() - t0, newton,
                                  details, summary, doubling[0] if doubling else None, residual)
 
 
-def compiled_gait_functions(damping_model: str = "bilinear", options: "FastOptions | None" = None, *,
+def compiled_gait_functions(options: "FastOptions | None" = None, *,
                             model: "GaitModel | None" = None,
                             equations: "GaitEquations | None" = None) -> CompiledGaitFunctions:
-    """The compiled functions of a model (default the paper's) and damping model: built once, cached on disk.
+    """The compiled functions of a model (default the paper's; its damping law included): built once, cached on disk.
 
     Parameters
     ----------
-    damping_model : {"bilinear", "linear"}
-        The leg damping law; default ``"bilinear"`` (eq 4).
     options : FastOptions, optional
         Default ``FastOptions()``. Its ``steps``, ``cache_dir``, ``compiler`` and ``optimization`` select the library.
     model, equations : optional
@@ -748,6 +743,5 @@ def compiled_gait_functions(damping_model: str = "bilinear", options: "FastOptio
         another user or is writable by group or others, or the library cannot be loaded.
     """
     options = FastOptions() if options is None else check_instance("options", options, FastOptions)
-    check_choice("damping_model", damping_model, DAMPING_MODELS)
-    return _compiled(equations_for(model, equations), damping_model, options.steps, cache_dir(options),
+    return _compiled(equations_for(model, equations), options.steps, cache_dir(options),
                      options.compiler, options.optimization)

@@ -14,7 +14,7 @@ from .statement import function_suffix, symbolic_functions
 __all__ = ["generate_source"]
 
 
-def generate_source(equations: GaitEquations, damping_model: str, steps: int) -> Tuple[str, str, str, str]:
+def generate_source(equations: GaitEquations, steps: int) -> Tuple[str, str, str, str]:
     """``(C source, newton, details and residual function names)``, deterministic for given inputs and CasADi.
 
     The source also holds the dense check of the stance nodes, :func:`.dense.summary_function` (named
@@ -25,13 +25,11 @@ def generate_source(equations: GaitEquations, damping_model: str, steps: int) ->
     ----------
     equations : GaitEquations
         The gait equations (and model) stated (:func:`.statement.symbolic_functions`).
-    damping_model : {"bilinear", "linear"}
-        The leg damping law.
     steps : int
         Runge-Kutta steps over the stance (:attr:`FastOptions.steps`, in [4, 1000] there).
     """
-    newton, details, residual, check = symbolic_functions(equations, damping_model, steps)
-    cg = ca.CodeGenerator(f"hipslip_fast_{function_suffix(equations, damping_model, steps)}.c",
+    newton, details, residual, check = symbolic_functions(equations, steps)
+    cg = ca.CodeGenerator(f"hipslip_fast_{function_suffix(equations, steps)}.c",
                           {"with_header": False, "verbose": False})
     cg.add(newton)
     cg.add(details)

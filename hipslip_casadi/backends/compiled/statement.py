@@ -45,23 +45,21 @@ CHECK_OUTPUTS = ("residual", "positive_work", "net_work", "damper_dissipation", 
                  "node_power_rate")
 
 
-def function_suffix(equations: GaitEquations, damping_model: str, steps: int) -> str:
+def function_suffix(equations: GaitEquations, steps: int) -> str:
     """The part of the generated functions' names that says what they compute: ``MODEL_DAMPING_STEPS``.
 
     Parameters
     ----------
     equations : GaitEquations
-        Whose model's name (non-alphanumeric runs replaced by ``_``) comes first.
-    damping_model : str
-        The leg damping law (``"bilinear"`` or ``"linear"``).
+        Whose model's name (non-alphanumeric runs replaced by ``_``) comes first, then its damping law.
     steps : int
         Runge-Kutta steps over the stance (0 for a function without a stance, the flight).
     """
     name = re.sub(r"[^0-9A-Za-z]+", "_", equations.model.name)
-    return f"{name}_{damping_model}_{steps}"
+    return f"{name}_{equations.model.damping_model}_{steps}"
 
 
-def _rk_step_function(equations: GaitEquations, damping_model: str, steps: int, detailed: bool,
+def _rk_step_function(equations: GaitEquations, steps: int, detailed: bool,
                       sensitivities: bool = True) -> ca.Function:
     """One Runge-Kutta step, a CasADi SX Function ``(x, u) -> x_next [, node forces]``.
 
@@ -72,7 +70,7 @@ def _rk_step_function(equations: GaitEquations, damping_model: str, steps: int, 
     ``1/steps`` of the stance. The state's own update is the same expression
     with or without the sensitivities (the same bits).
     """
-    dae = equations.stance_dae(damping_model)
+    dae = equations.stance_dae()
     nq = equations.quadrature_count
     f_dae = ca.Function("dae", [dae["x"], dae["p"]], [dae["ode"], dae["quad"]])
     n = equations.model.size
@@ -100,16 +98,16 @@ def _rk_step_function(equations: GaitEquations, damping_model: str, steps: int, 
     else:
         x, x_next = y, y_next
     kind = ("detailed" if detailed else "lean") + ("" if sensitivities else "_values")
-    suffix = function_suffix(equations, damping_model, steps)
+    suffix = function_suffix(equations, steps)
     if not detailed:
         return ca.Function(f"hipslip_rk6_{kind}_{suffix}", [x, u], [x_next], ["x", "u"], ["x_next"])
-    force = _node_forces(equations, damping_model)(z_next, tau, Ts, p)
+    force = _node_forces(equations)(z_next, tau, Ts, p)
     return ca.Function(f"hipslip_rk6_{kind}_{suffix}", [x, u], [x_next, force], ["x", "u"], ["x_next", "force"])
 
 
-def _node_forces(equations: GaitEquations, damping_model: str) -> ca.Function:
+def _node_forces(equations: GaitEquations) -> ca.Function:
     """``(z, tau, T_s, p) -> (liftoff force, its rate d/ds, F_y, its rate d/ds)`` (N, N per unit s), SX."""
-    point = equations.point_function(damping_model)
+    point = equations.point_function()
     zs, tau, Ts = ca.SX.sym("z", 4), ca.SX.sym("tau"), ca.SX.sym("T_s")
     ps = equations.model.symbolic_vector(ca.SX)
     out = dict(zip(point.name_out(), point(zs, tau, ps)))
@@ -118,32 +116,32 @@ def _node_forces(equations: GaitEquations, damping_model: str) -> ca.Function:
                                    Ts * out["F_y_rate"])])
 
 
-def _node_values(equations: GaitEquations, damping_model: str, z0: Any, tau: Any, Ts: Any, p: Any,
+def _node_values(equations: GaitEquations, z0: Any, tau: Any, Ts: Any, p: Any,
                  force: Any) -> dict:
     """The four node outputs (liftoff force, its rate, F_y, its rate) from the touchdown node and the steps' nodes
     (``force``, the stepped stance's second output), as columns."""
-    force = ca.horzcat(_node_forces(equations, damping_model)(z0, tau, Ts, p), force)
+    force = ca.horzcat(_node_forces(equations)(z0, tau, Ts, p), force)
     return {"node_liftoff_force": force[0, :].T, "node_liftoff_force_rate": force[1, :].T,
             "node_vertical_force": force[2, :].T, "node_vertical_force_rate": force[3, :].T}
 
 
-def _flight_function(equations: GaitEquations, damping_model: str) -> ca.Function:
+def _flight_function(equations: GaitEquations) -> ca.Function:
     """The stride from the liftoff state: ``(z_lo, q_lo, w, p, speed)`` -> stride outputs, dr/dz, dr/dw (SX)."""
     zf = ca.SX.sym("z_lo", 4)
     qf = ca.SX.sym("q_lo", equations.quadrature_count)
     w = ca.SX.sym("w", 4)
     p = equations.model.symbolic_vector(ca.SX)
     speed = ca.SX.sym("speed")
-    out = equations.stride_outputs(damping_model, w, p, speed, zf, qf)
+    out = equations.stride_outputs(w, p, speed, zf, qf)
     r = out["residual"]
     names = [n for n in STRIDE_OUTPUTS if n not in ("liftoff_state", "positive_work", "net_work",
                                                      "damper_dissipation")]
     values = [out[n] for n in names] + [ca.jacobian(r, zf), ca.jacobian(r, w)]
-    return ca.Function(f"hipslip_flight_{function_suffix(equations, damping_model, 0)}", [zf, qf, w, p, speed],
+    return ca.Function(f"hipslip_flight_{function_suffix(equations, 0)}", [zf, qf, w, p, speed],
                        values, ["z_lo", "q_lo", "w", "p", "speed"], names + ["dr_dz", "dr_dw"])
 
 
-def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int) -> Tuple[Any, Any, Any, Any]:
+def symbolic_functions(equations: GaitEquations, steps: int) -> Tuple[Any, Any, Any, Any]:
     """The ``newton``, ``details``, ``residual`` and ``check`` CasADi functions (MX over the mapaccum'd steps).
 
     ``residual`` is ``newton``'s residual alone and ``check`` the outputs of ``details`` that the
@@ -154,8 +152,6 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     ----------
     equations : GaitEquations
         The gait equations (model, speed measure, liftoff rule) stated.
-    damping_model : {"bilinear", "linear"}
-        The leg damping law of the stance.
     steps : int
         Fixed Runge-Kutta steps over the stance (:attr:`FastOptions.steps`).
 
@@ -167,7 +163,7 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     if equations.speed_measure.stance_integrand is not None:
         raise ParameterError(f"the compiled backend does not integrate a speed measure over the stance "
                              f"({equations.speed_measure.name!r}); use the CVODES backend")
-    flight = _flight_function(equations, damping_model)
+    flight = _flight_function(equations)
     nq = equations.quadrature_count
     w = ca.MX.sym("w", 4)
     p = equations.model.symbolic_vector(ca.MX)
@@ -176,10 +172,10 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     u = ca.vertcat(tau, Ts, p)
     z0 = equations.touchdown(w, p)
     S0 = ca.vec(ca.jacobian(z0, w))  # dz0/dw
-    suffix = function_suffix(equations, damping_model, steps)
+    suffix = function_suffix(equations, steps)
 
     # Newton: residual, Jacobian and the Newton step, from the lean stance (no quadratures, no node forces)
-    lean = _rk_step_function(equations, damping_model, steps, detailed=False).mapaccum(
+    lean = _rk_step_function(equations, steps, detailed=False).mapaccum(
         f"hipslip_stance_lean_{suffix}", steps)
     xf = lean(ca.vertcat(z0, S0), u)[:, -1]
     fo = dict(zip(flight.name_out(), flight(xf[0:4], ca.DM.zeros(nq, 1), w, p, speed)))
@@ -189,7 +185,7 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
                          ["r", "J", "dw"])
 
     # details: every stride quantity and the forces at the nodes
-    full = _rk_step_function(equations, damping_model, steps, detailed=True).mapaccum(
+    full = _rk_step_function(equations, steps, detailed=True).mapaccum(
         f"hipslip_stance_full_{suffix}", steps)
     X, force = full(ca.vertcat(z0, ca.DM.zeros(nq, 1), S0), u)
     xf = X[:, -1]
@@ -203,18 +199,18 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
         "damper_dissipation": qf[2],
         **{n: fo[n] for n in DETAIL_OUTPUTS if n in fo},
         "jacobian": ca.densify(J),
-        **_node_values(equations, damping_model, z0, tau, Ts, p, force),
+        **_node_values(equations, z0, tau, Ts, p, force),
     }
     details = ca.Function(f"hipslip_details_{suffix}", [w, p, speed], [values[n] for n in DETAIL_OUTPUTS],
                           ["w", "p", "speed"], list(DETAIL_OUTPUTS))
 
     # the residual alone, and what the step-doubling check reads: the stance without the sensitivities
-    lean_values = _rk_step_function(equations, damping_model, steps, detailed=False, sensitivities=False).mapaccum(
+    lean_values = _rk_step_function(equations, steps, detailed=False, sensitivities=False).mapaccum(
         f"hipslip_stance_lean_values_{suffix}", steps)
     zf = lean_values(z0, u)[:, -1]
     r = dict(zip(flight.name_out(), flight(zf, ca.DM.zeros(nq, 1), w, p, speed)))["residual"]
     residual = ca.Function(f"hipslip_residual_{suffix}", [w, p, speed], [r], ["w", "p", "speed"], ["r"])
-    full_values = _rk_step_function(equations, damping_model, steps, detailed=True, sensitivities=False).mapaccum(
+    full_values = _rk_step_function(equations, steps, detailed=True, sensitivities=False).mapaccum(
         f"hipslip_stance_full_values_{suffix}", steps)
     X, force = full_values(ca.vertcat(z0, ca.DM.zeros(nq, 1)), u)
     zf, qf = X[0:4, -1], X[4:4 + nq, -1]
@@ -222,11 +218,11 @@ def symbolic_functions(equations: GaitEquations, damping_model: str, steps: int)
     # the hip power at the nodes (and its rate along s): where it may change sign, max(P, 0) has a kink
     zs, taus = ca.SX.sym("z", 4), ca.SX.sym("tau")
     ps = equations.model.symbolic_vector(ca.SX)
-    power = ca.Function("node_power", [zs, taus, ps], [equations.work_integrands(damping_model, zs, taus, ps)[:2]])
+    power = ca.Function("node_power", [zs, taus, ps], [equations.work_integrands(zs, taus, ps)[:2]])
     nodes = power.map(steps + 1)(ca.horzcat(z0, X[0:4, :]), tau, ca.repmat(p, 1, steps + 1))
     values = {"residual": fo["residual"], "positive_work": qf[0], "net_work": qf[1], "damper_dissipation": qf[2],
               "node_power": nodes[0, :].T, "node_power_rate": Ts * nodes[1, :].T,
-              **_node_values(equations, damping_model, z0, tau, Ts, p, force)}
+              **_node_values(equations, z0, tau, Ts, p, force)}
     check = ca.Function(f"hipslip_check_{suffix}", [w, p, speed], [values[n] for n in CHECK_OUTPUTS],
                         ["w", "p", "speed"], list(CHECK_OUTPUTS))
     return newton, details, residual, check
