@@ -71,7 +71,7 @@ t = time.perf_counter()
 from hipslip_casadi.backends.compiled import FastOptions, compiled_gait_functions
 t_import = time.perf_counter() - t
 t = time.perf_counter()
-f = compiled_gait_functions("bilinear", FastOptions(cache_dir=sys.argv[1]))
+f = compiled_gait_functions(FastOptions(cache_dir=sys.argv[1]))
 print(json.dumps({"built": f.built, "load": time.perf_counter() - t, "import": t_import}))
 """
 
@@ -111,7 +111,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix="hipslip-bench-cache-") as cache:
         opts = FastOptions(cache_dir=cache)
         t = time.perf_counter()
-        funcs = compiled_gait_functions("bilinear", opts)
+        funcs = compiled_gait_functions(opts)
         first = time.perf_counter() - t
         child = subprocess.run([sys.executable, "-c", _CHILD, cache], capture_output=True, text=True, check=True)
         info = json.loads(child.stdout)

@@ -71,7 +71,7 @@ def default_backend():
     try:
         from hipslip_casadi.backends.compiled import compiled_gait_functions
 
-        compiled_gait_functions("bilinear")
+        compiled_gait_functions()
     except Exception as err:  # ImportError, CompilationError: time the reference path instead
         print(f"compiled fast path not available ({type(err).__name__}: {err}); timing the CVODES path")
         return "cvodes"

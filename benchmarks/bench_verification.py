@@ -42,7 +42,7 @@ def main():
     fast = {}
     for case in cases:
         fast[case.key] = solve_gait_fast(case.params, case.speed, initial_guess=fast.get(case.warm_from))
-    funcs = compiled_gait_functions("bilinear")
+    funcs = compiled_gait_functions()
 
     rows = []
     for case in cases:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import GaitBackend, Parameters, backend_for, solve_gait, verify_gait
 from hipslip_casadi.backends.cvodes import cvodes_backend
 from hipslip_casadi.calibration import CalibrationTarget, TargetPoint, calibrate, predict
@@ -44,7 +45,7 @@ class Counting:
         self.inner = inner
         self.calls = collections.Counter()
         self.name = NAME
-        for attr in ("label", "solver_label", "equations", "damping_model", "options", "quick_intermediate",
+        for attr in ("label", "solver_label", "equations", "options", "quick_intermediate",
                      "reference"):
             setattr(self, attr, getattr(inner, attr))
 
@@ -74,9 +75,9 @@ for _member in METHODS:
 _MADE = {}
 
 
-def counting_factory(damping_model, options, *, model=None, equations=None):
+def counting_factory(options, *, model=None, equations=None):
     """The registered factory: one Counting backend per CVODES backend (so that repeated lookups share counts)."""
-    inner = cvodes_backend(damping_model, options, model=model, equations=equations)
+    inner = cvodes_backend(options, model=model, equations=equations)
     return _MADE.setdefault(inner, Counting(inner))
 
 
@@ -109,13 +110,14 @@ def registered(tmp_path, monkeypatch):
 def test_the_lookup(counting, registered):
     assert isinstance(counting, GaitBackend)
     assert backend_for(counting) is counting
-    assert backend_for(registered) is counting_factory("bilinear", None)
+    assert backend_for(registered) is counting_factory(None)
     assert backend_for("cvodes") is cvodes_backend() and backend_for(None) is cvodes_backend()
-    assert backend_for(counting_factory, damping_model="linear").damping_model == "linear"
+    linear = HipSlip(damping_model="linear")
+    assert backend_for(counting_factory, model=linear).equations.model == linear
     with pytest.raises(ParameterError, match="backend must be one of cvodes, compiled, counting-test"):
         backend_for("nope")
-    with pytest.raises(ParameterError, match="built for damping model 'bilinear', not 'linear'"):
-        backend_for(counting, damping_model="linear")
+    with pytest.raises(ParameterError, match=r"built for hipslip, not hipslip \(linear damping\)"):
+        backend_for(counting, model=linear)
 
 
 def test_solve_and_verify(counting, gait):
@@ -156,7 +158,7 @@ def test_continuation(counting, gait):
 def test_sweep_by_registered_name(registered, tmp_path):
     spec = SweepSpec((parse_axis("speed=2.95:3.05:2"),), backend=registered)
     result = run_sweep(spec, tmp_path / "sweep", command="test door")
-    backend = counting_factory("bilinear", None)
+    backend = counting_factory(None)
     assert [r["status"] for r in result.rows] == ["ok", "ok"]
     assert backend.calls["prepare"] == 1 and backend.calls["solve"] > 0 and backend.calls["model_check"] == 2
 
@@ -176,7 +178,7 @@ def test_check_gaits_and_the_command_line(counting, registered, tmp_path):
     out = io.StringIO()
     with redirect_stdout(out):
         assert main(["solve", "--json", "--backend", registered]) == 0
-    by_name = counting_factory("bilinear", None)
+    by_name = counting_factory(None)
     assert by_name.calls["model_check"] == 1
     path = tmp_path / "gait.json"
     path.write_text(out.getvalue())

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import (
     GaitNotFoundError,
     InvalidGaitError,
@@ -186,8 +187,8 @@ def test_bad_lines_are_refused(batched):
         solve_line([])
     with pytest.raises(ParameterError, match="one for each of the 2 points"):
         batched.solve_line(_line([19.0, 20.0]), [3.0, 3.1, 3.2])
-    with pytest.raises(ParameterError, match="damping model 'linear'"):
-        batched.solve_line([Parameters(damping_model="linear", damping=100.0)])
+    with pytest.raises(ParameterError, match=r"backend is built for hipslip, not hipslip \(linear damping\)"):  # a backend is of one model and law
+        backend_for(batched, model=HipSlip(damping_model="linear"))
 
 
 def test_lines_in_lock_step_are_the_lines_alone(batched):

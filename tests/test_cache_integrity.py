@@ -32,7 +32,7 @@ _CHILD = """
 import json, sys
 from hipslip_casadi.backends.compiled import FastOptions, compiled_gait_functions, solve_gait_fast
 opts = FastOptions(cache_dir=sys.argv[1], compiler=sys.argv[2])
-f = compiled_gait_functions("bilinear", opts)
+f = compiled_gait_functions(opts)
 g = solve_gait_fast(options=opts)
 print(json.dumps({"built": f.built, "library": str(f.library_path), "torque": g.torque, "solver": g.solver}))
 """
@@ -57,8 +57,8 @@ class FakeCompiler:
 @pytest.fixture(scope="module")
 def reference(c_compiler):
     """The libraries gcc built (the session cache): 40 steps (the solve) and 80 (its check); the gait solved."""
-    lib40 = compiled_gait_functions("bilinear").library_path
-    lib80 = compiled_gait_functions("bilinear", FastOptions(steps=80)).library_path
+    lib40 = compiled_gait_functions().library_path
+    lib80 = compiled_gait_functions(FastOptions(steps=80)).library_path
     return (lib40, lib80), solve_gait_fast().torque
 
 
@@ -84,7 +84,7 @@ def golden(tmp_path_factory, fakecc):
     """A cache folder holding a good library and its manifest, built through ``fakecc``."""
     folder = tmp_path_factory.mktemp("golden")
     for steps in (40, 80):  # the solve's library and its check's
-        funcs = compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder), compiler=str(fakecc),
+        funcs = compiled_gait_functions(FastOptions(cache_dir=str(folder), compiler=str(fakecc),
                                                                 steps=steps))
         assert funcs.built
     assert fakecc.builds() == 2
@@ -183,7 +183,7 @@ def test_damaged_cache_is_rebuilt_not_loaded(damage, cached, fakecc, reference):
     man = _manifest(lib)
     assert man["size"] == len(data) and man["sha256"] == hashlib.sha256(data).hexdigest()
     assert lib.stat().st_mode & 0o022 == 0
-    assert compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder), compiler=str(fakecc))).built is False
+    assert compiled_gait_functions(FastOptions(cache_dir=str(folder), compiler=str(fakecc))).built is False
     assert fakecc.builds() == 1
     assert sorted(p.suffix for p in folder.iterdir()) == [".c", ".c", ".json", ".json", ".so", ".so"]  # no temporary
 
@@ -193,7 +193,7 @@ def test_damage_found_in_process_is_logged_and_rebuilt(cached, fakecc, caplog):
     folder, lib = cached
     _truncate(lib)
     with caplog.at_level("WARNING", logger="hipslip_casadi.backends.compiled.build"):
-        funcs = compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
+        funcs = compiled_gait_functions(FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
     assert funcs.built and funcs.library_path == lib and fakecc.builds() == 1
     assert [r.levelname for r in caplog.records] == ["WARNING"]
     assert "truncated or damaged" in caplog.records[0].getMessage()
@@ -227,7 +227,7 @@ def test_a_library_file_is_loaded_in_a_child_once_and_again_after_any_change(cac
     opts = FastOptions(cache_dir=str(folder), compiler=str(fakecc))
 
     def load():  # a fresh process's load, without the process's own cache of loaded libraries
-        return build._compiled.__wrapped__(equations_for(None, None), "bilinear", opts.steps, build.cache_dir(opts),
+        return build._compiled.__wrapped__(equations_for(None, None), opts.steps, build.cache_dir(opts),
                                            opts.compiler, opts.optimization)
 
     assert load().built is False and children == [lib]  # a copied file: loaded in a child first
@@ -249,7 +249,7 @@ def test_a_folder_in_place_of_a_cached_file_is_reported_as_such(cached, fakecc, 
     target.mkdir()
     (target / "keep").write_text("mine")
     with pytest.raises(CompilationError) as err:
-        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
+        compiled_gait_functions(FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
     msg = str(err.value)
     assert "\n" not in msg and "compiler" not in msg and "gcc" not in msg
     assert msg.startswith(f"the cached fast-path {'library' if which == '.so' else 'file'} {target} is a folder; "
@@ -269,14 +269,14 @@ def test_folder_writable_by_others_is_refused(cached, fakecc, mode, who):
     folder.chmod(mode)
     opts = FastOptions(cache_dir=str(folder), compiler=str(fakecc))
     with pytest.raises(CompilationError) as err:
-        compiled_gait_functions("bilinear", opts)
+        compiled_gait_functions(opts)
     msg = str(err.value)
     assert "\n" not in msg
     assert msg.startswith(f"the fast-path cache folder {folder} is writable by {who} (mode {mode:04o})")
     assert f"run chmod go-w {folder}" in msg and "HIPSLIP_CACHE_DIR" in msg
     assert fakecc.builds() == 0 and lib.read_bytes() == before  # refused before anything was built or loaded
     folder.chmod(0o755)  # as the message says: then the same library loads
-    assert compiled_gait_functions("bilinear", opts).built is False
+    assert compiled_gait_functions(opts).built is False
 
 
 def test_folder_owned_by_another_user_is_refused(cached, fakecc, monkeypatch):
@@ -289,7 +289,7 @@ def test_folder_owned_by_another_user_is_refused(cached, fakecc, monkeypatch):
     with pytest.raises(CompilationError, match=r"^the fast-path cache folder .* belongs to another user \(uid \d+\), "
                                                r"who could replace the compiled code loaded from it; set "
                                                r"FastOptions.cache_dir or \$HIPSLIP_CACHE_DIR"):
-        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
+        compiled_gait_functions(FastOptions(cache_dir=str(folder), compiler=str(fakecc)))
     assert fakecc.builds() == 0
 
 
@@ -297,7 +297,7 @@ def test_new_cache_folder_is_private_whatever_the_umask(tmp_path, fakecc):
     fakecc.reset()
     old = os.umask(0o002)  # a common umask (user private groups): folders would be group-writable
     try:
-        funcs = compiled_gait_functions("bilinear", FastOptions(cache_dir=str(tmp_path / "a" / "b"),
+        funcs = compiled_gait_functions(FastOptions(cache_dir=str(tmp_path / "a" / "b"),
                                                                 compiler=str(fakecc)))
     finally:
         os.umask(old)
@@ -308,10 +308,10 @@ def test_new_cache_folder_is_private_whatever_the_umask(tmp_path, fakecc):
 def test_cache_path_that_is_a_file_is_one_line(tmp_path):
     (tmp_path / "file").write_text("")
     with pytest.raises(CompilationError, match=r"^the fast-path cache folder .*/file is not a folder; set "):
-        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(tmp_path / "file")))
+        compiled_gait_functions(FastOptions(cache_dir=str(tmp_path / "file")))
     with pytest.raises(CompilationError, match=r"^cannot create the fast-path cache folder .*/file/sub \(Not a "
                                                r"directory\); set FastOptions.cache_dir"):
-        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(tmp_path / "file" / "sub")))
+        compiled_gait_functions(FastOptions(cache_dir=str(tmp_path / "file" / "sub")))
 
 
 # ----------------------------------------------------------------------------------------------

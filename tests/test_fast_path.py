@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import (
     GaitEquations,
     GaitGuess,
@@ -56,7 +57,7 @@ def options(cache):
 
 @pytest.fixture(scope="module")
 def funcs(options):
-    return compiled_gait_functions("bilinear", options)
+    return compiled_gait_functions(options)
 
 
 @pytest.fixture(scope="module")
@@ -141,17 +142,17 @@ def test_default_start_and_cvodes_neighbour(options):
 
 
 def test_linear_damping_model_agrees_with_cvodes(options):
-    params = Parameters(damping_model="linear", damping=1500.0)
-    ref = solve_gait(params)
-    g = solve_gait_fast(params, options=options)
+    params, model = Parameters(damping=1500.0), HipSlip(damping_model="linear")
+    ref = solve_gait(params, model=model)
+    g = solve_gait_fast(params, options=options, model=model)
     assert g.torque == pytest.approx(ref.torque, rel=TORQUE_RTOL)
     np.testing.assert_allclose(g.floquet_multipliers, ref.floquet_multipliers, atol=MULTIPLIER_ATOL)
 
 
 def test_generated_code_loops_over_the_steps():
     """mapaccum: the C source does not grow with the number of steps (no unrolled copies)."""
-    short, *_ = generate_source(GaitEquations(), "bilinear", 8)
-    long, *_ = generate_source(GaitEquations(), "bilinear", 400)
+    short, *_ = generate_source(GaitEquations(), 8)
+    long, *_ = generate_source(GaitEquations(), 400)
     assert len(long) < 1.1 * len(short)  # only constants and work sizes differ
     assert "for (i=0;i<400;++i)" in long
 
@@ -177,7 +178,7 @@ def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs):
     assert info["path"] == str(lib)
     assert {p.name: p.stat().st_mtime_ns for p in cache.iterdir()} == before  # compiler not invoked
     assert not (cache / "not-this-one").exists()
-    assert compiled_gait_functions("bilinear", FastOptions(cache_dir=str(cache))) is funcs  # in-process cache
+    assert compiled_gait_functions(FastOptions(cache_dir=str(cache))) is funcs  # in-process cache
 
 
 def test_concurrent_first_builds_are_atomic(tmp_path, c_compiler):
@@ -225,7 +226,7 @@ def test_failing_compiler_raises_compilation_error(tmp_path):
     fake.chmod(0o755)
     opts = FastOptions(cache_dir=str(tmp_path / "c"), compiler=str(fake))
     with pytest.raises(CompilationError, match=r"compiling the fast-path C code failed .*exit 3.*boom"):
-        compiled_gait_functions("bilinear", opts)
+        compiled_gait_functions(opts)
     assert not list((tmp_path / "c").iterdir())  # nothing half-written left in the cache
 
 
@@ -233,7 +234,7 @@ def test_unwritable_cache_raises_compilation_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     with pytest.raises(CompilationError, match="cannot create the fast-path cache folder"):
-        compiled_gait_functions("bilinear", FastOptions(cache_dir=str(blocker / "sub")))
+        compiled_gait_functions(FastOptions(cache_dir=str(blocker / "sub")))
 
 
 def test_nan_residual_raises(options):
@@ -293,8 +294,8 @@ def test_input_validation(table, options):
         solve_gait_fast(Parameters(), options={"steps": 40})
     with pytest.raises(ParameterError, match="initial_guess must be None, a GaitResult or a GaitGuess"):
         solve_gait_fast(Parameters(), initial_guess=[210, 3.1, -0.7, 0.2], options=options)
-    with pytest.raises(ParameterError, match="initial_guess has damping_model 'bilinear'"):
-        solve_gait_fast(Parameters(damping_model="linear", damping=1000.0),
+    with pytest.raises(ParameterError, match="initial_guess is a gait of .*pass a GaitGuess"):
+        solve_gait_fast(Parameters(damping=1000.0), model=HipSlip(damping_model="linear"),
                         initial_guess=fast[("100/100", "k=10kN/m")], options=options)
 
 

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import IntegratorSettings, ParameterError, Parameters, get_stride_map, solve_gait
 from hipslip_casadi.cli import main
 
@@ -69,19 +70,19 @@ CASES = {
     "nominal": Parameters(),
     "Krel=25 100/25": Parameters.from_relative_stiffness(25, gravity=0.25 * 9.81),
     "k=15kN/m 130/130": Parameters(stiffness=15000.0, mass=1.3 * 63.3),
-    "linear c=1000": Parameters(damping_model="linear", damping=1000.0),
+    "linear c=1000": (Parameters(damping=1000.0), HipSlip(damping_model="linear")),
 }
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
 def case(request):
-    params = CASES[request.param]
-    return params, solve_gait(params)
+    params, model = CASES[request.param] if isinstance(CASES[request.param], tuple) else (CASES[request.param], None)
+    return params, solve_gait(params, model=model)
 
 
 def test_open_loop_multipliers_match_finite_differences(case):
     params, g = case
-    sm = get_stride_map(params.damping_model, FD_SETTINGS)
+    sm = get_stride_map(FD_SETTINGS, model=g.model)
     p = params.vector()
     v = np.array(g.touchdown_velocity)
     M = _fd_jacobian(lambda u: _open_map(sm, g.torque, u, g.stance_time, p), v)
@@ -94,7 +95,7 @@ def test_open_loop_multipliers_match_finite_differences(case):
 
 def test_regulated_multipliers_match_finite_differences(case):
     params, g = case
-    sm = get_stride_map(params.damping_model, FD_SETTINGS)
+    sm = get_stride_map(FD_SETTINGS, model=g.model)
     p = params.vector()
     v = np.array(g.touchdown_velocity)
     M = _fd_jacobian(lambda u: _regulated_map(sm, u, g.torque, g.stance_time, p, g.speed), v)

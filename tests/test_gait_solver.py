@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import (
     GaitGuess,
     IntegratorSettings,
@@ -158,12 +159,12 @@ def test_bad_options():
 
 
 def test_initial_guess_across_damping_models(nominal_gait):
-    with pytest.raises(ParameterError, match="damping_model 'bilinear' but params has 'linear'"):
-        solve_gait(Parameters(damping_model="linear", damping=1000.0), initial_guess=nominal_gait)
+    with pytest.raises(ParameterError, match="pass a GaitGuess to start across models"):
+        solve_gait(Parameters(damping=1000.0), initial_guess=nominal_gait, model=HipSlip(damping_model="linear"))
 
 
 def test_linear_damping_gait():
-    g = solve_gait(Parameters(damping_model="linear", damping=1000.0))
+    g = solve_gait(Parameters(damping=1000.0), model=HipSlip(damping_model="linear"))
     assert isinstance(g, GaitResult) and g.residual <= 1e-9
     assert abs(g.net_work - g.damper_dissipation - g.spring_energy_at_liftoff) <= 1e-6 * g.net_work
 

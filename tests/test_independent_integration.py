@@ -38,6 +38,7 @@ import numpy as np
 import pytest
 
 from hipslip_casadi import Parameters, solve_gait
+from hipslip_casadi.model import HipSlip
 
 SPEED = 3.0
 H = 1e-4  # base RK4 step (s); the stance lasts 0.12-0.21 s, i.e. 1200-2100 steps
@@ -46,8 +47,15 @@ CONDITIONS = {
     "nominal": Parameters(),
     "krel25_heavy": Parameters.from_relative_stiffness(25, mass=63.3 * 1.3, gravity=9.81),
     "quarter_g_k15000": Parameters(gravity=9.81 * 0.25, stiffness=15000.0),
-    "linear_c1000": Parameters(damping_model="linear", damping=1000.0),
+    "linear_c1000": Parameters(damping=1000.0),
 }
+#: The conditions of the linear damping law (a model option, HipSlip(damping_model="linear")); the others bilinear.
+LINEAR = {"linear_c1000", "issue18_linear"}
+
+
+def _solver_model(name):
+    """The solver's model of condition ``name`` (the only thing taken from the package besides solve_gait)."""
+    return HipSlip(damping_model="linear" if name in LINEAR else "bilinear")
 
 
 # --------------------------------------------------------------------------
@@ -58,16 +66,16 @@ CONDITIONS = {
 class Model:
     """Plain-float/numpy stance model written from the equations in the module docstring."""
 
-    def __init__(self, params: Parameters, torque: float):
+    def __init__(self, params: Parameters, torque: float, damping_model: str = "bilinear"):
         self.m = params.mass
         self.g = params.gravity
         self.k = params.stiffness
         self.c = params.damping
         self.l0 = params.leg_length
         self.beta = params.landing_angle
-        self.bilinear = params.damping_model == "bilinear"
+        self.bilinear = damping_model == "bilinear"
         if not self.bilinear:
-            assert params.damping_model == "linear"
+            assert damping_model == "linear"
         self.tau = torque
 
     def forces(self, X, y, vx, vy):
@@ -213,7 +221,7 @@ def peak_force(ts, Fs):
 
 
 def independent_stride(params, gait, h):
-    model = Model(params, gait.torque)
+    model = Model(params, gait.torque, gait.model.damping_model)
     vx, vy = gait.touchdown_velocity
     T_s, s_lo, ts, Fs = integrate_stance(model, vx, vy, h)
     t_f, vx_n, vy_n, dx_f = flight(model, s_lo)
@@ -247,7 +255,7 @@ def independent_stride(params, gait, h):
 @pytest.fixture(scope="module", params=list(CONDITIONS), ids=list(CONDITIONS))
 def case(request):
     params = CONDITIONS[request.param]
-    gait = solve_gait(params, speed=SPEED)
+    gait = solve_gait(params, speed=SPEED, model=_solver_model(request.param))
     coarse = independent_stride(params, gait, H)
     fine = independent_stride(params, gait, H / 2)
     # Richardson error estimate of the fine (h/2) RK4 result: |q_h - q_{h/2}| / (2^4 - 1)
@@ -379,7 +387,7 @@ SIGN_CHANGE_CONDITIONS = {
     "issue18_high_torque": (Parameters(mass=95.36, gravity=12.73, stiffness=28649.0, damping=1199.0,
                                        landing_angle=math.radians(56.25)), 2.159),
     "issue18_linear": (Parameters(mass=95.36, gravity=12.73, stiffness=28649.0, damping=300.0,
-                                  landing_angle=math.radians(56.25), damping_model="linear"), 2.159),
+                                  landing_angle=math.radians(56.25)), 2.159),
     "steep_k20000": (Parameters(stiffness=20000.0, damping=2000.0, landing_angle=math.radians(55)), 2.0),
 }
 #: The must-show of issue 18: the published positive work agrees with the independent integration to this.
@@ -391,7 +399,7 @@ def _fast_solver():
     from hipslip_casadi.backends.compiled import compiled_backend
 
     try:
-        compiled_backend("bilinear")
+        compiled_backend()
     except CompilationError as err:
         pytest.skip(f"no working C compiler for the compiled backend: {err}")
     return solve_gait_fast
@@ -400,8 +408,8 @@ def _fast_solver():
 @pytest.fixture(scope="module", params=list(SIGN_CHANGE_CONDITIONS), ids=list(SIGN_CHANGE_CONDITIONS))
 def sign_change(request):
     params, speed = SIGN_CHANGE_CONDITIONS[request.param]
-    gait = solve_gait(params, speed=speed)
-    model = Model(params, gait.torque)
+    gait = solve_gait(params, speed=speed, model=_solver_model(request.param))
+    model = Model(params, gait.torque, gait.model.damping_model)
     vx, vy = gait.touchdown_velocity
     s0 = model.touchdown_state(vx, vy)
     td = model.angular_velocity(s0)
@@ -413,7 +421,7 @@ def sign_change(request):
 def test_sign_change_sets_have_a_sign_change(sign_change):
     """The sets do what they are for: the leg rotates backwards at touchdown and forwards at liftoff."""
     params, speed, gait, coarse, fine, td = sign_change
-    model = Model(params, gait.torque)
+    model = Model(params, gait.torque, gait.model.damping_model)
     assert td < 0 < model.angular_velocity(fine["liftoff_state"])
     # step halving: the split RK4 reference is converged far below the comparison
     for key in ("positive_work", "net_work", "damper_dissipation"):
@@ -422,7 +430,7 @@ def test_sign_change_sets_have_a_sign_change(sign_change):
 
 #: Both backends on every set but the linear damping's for the compiled one (a library of its own to compile).
 SIGN_CHANGE_RUNS = [(name, backend) for name in SIGN_CHANGE_CONDITIONS for backend in ("cvodes", "compiled")
-                    if backend == "cvodes" or SIGN_CHANGE_CONDITIONS[name][0].damping_model == "bilinear"]
+                    if backend == "cvodes" or name not in LINEAR]
 
 
 @pytest.mark.parametrize("sign_change, backend", SIGN_CHANGE_RUNS, indirect=["sign_change"],

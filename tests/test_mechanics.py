@@ -66,7 +66,7 @@ def test_momentum_balance_of_a_periodic_gait(gait):
 def test_braking_impulse_from_the_integrated_velocity(gait):
     """Braking impulse = m x the sum of the decreases of v_x over stance (the state, not the forces)."""
     p = gait.parameters
-    traj = get_stride_map(p.damping_model).stance_trajectory(gait.unknowns(), gait.model.vector(p), 8000)
+    traj = get_stride_map(model=gait.model).stance_trajectory(gait.unknowns(), gait.model.vector(p), 8000)
     vx = traj["z"][2]
     from_state = p.mass * float(np.sum(np.maximum(-np.diff(vx), 0.0)))
     assert gait_mechanics(gait, 8000).braking_impulse == pytest.approx(from_state, rel=1e-5)

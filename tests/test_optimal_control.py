@@ -57,7 +57,7 @@ def test_constant_torque_gait_is_feasible_for_the_nlp(nominal_const):
     for profile in ("piecewise-constant", "piecewise-linear"):
         problem = OptimalGaitProblem(intervals=N, profile=profile)
         options = OptimizerOptions()
-        tr = get_transcription(HipSlip(), "bilinear", N, profile, "positive-work", options)
+        tr = get_transcription(HipSlip(), N, profile, "positive-work", options)
         _, start = constant_torque_start(problem, nominal_const, options)
         P = nlp_parameters(problem)
         V = tr.pack(start["vx"], start["vy"], start["Ts"], start["tf"], start["torque"], start["Z"], P)
@@ -271,7 +271,7 @@ def test_cli_intervals_message_exact(capsys, value):
 # --------------------------------------------------------------------------------------------------
 
 
-def _rk4_stance(params, profile, v_td, steps=1000, t_stop=None):
+def _rk4_stance(params, profile, v_td, steps=1000, t_stop=None, damping_model="bilinear"):
     """Plain-float RK4 of the stance (eqs 1-9, written out here) under a torque profile.
 
     ``steps`` RK4 steps per interval (nodes on step boundaries). Returns (first time F_y <= 0, found by
@@ -280,7 +280,7 @@ def _rk4_stance(params, profile, v_td, steps=1000, t_stop=None):
     """
     m, g, k, c, l0, beta = (params.mass, params.gravity, params.stiffness, params.damping, params.leg_length,
                             params.landing_angle)
-    bilinear = params.damping_model == "bilinear"
+    bilinear = damping_model == "bilinear"
 
     def forces(z, tau):
         X, y, vx, vy = z

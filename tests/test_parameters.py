@@ -10,7 +10,7 @@ from hipslip_casadi.exceptions import HipSlipError
 def test_defaults_are_table_1():
     p = Parameters()
     assert p.mass == 63.3 and p.gravity == 9.81
-    assert p.leg_length == 1.0 and p.damping == 20_000.0 and p.damping_model == "bilinear"
+    assert p.leg_length == 1.0 and p.damping == 20_000.0
     assert math.isclose(p.landing_angle_deg, 65.0)
     assert p.stiffness == 10_000.0
     assert math.isclose(p.touchdown_height, math.sin(math.radians(65)))
@@ -59,8 +59,8 @@ def test_parameter_error_is_a_value_error():
         Parameters(mass=-1)
 
 
-def test_damping_model_name():
-    with pytest.raises(ParameterError, match="damping_model must be one of bilinear, linear"):
+def test_damping_model_is_a_model_option():
+    with pytest.raises(ParameterError, match=r"damping law is a model option: HipSlip\(damping_model="):
         Parameters(damping_model="quadratic")
 
 

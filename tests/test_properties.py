@@ -64,7 +64,7 @@ def independent_check(gait, params, speed):
     # re-integrated 100x more tightly than the solver's CVODES (1e-10): the solver's own residual
     # is <= 1e-9 at its integrator; against this more accurate integration its gaits are good to a
     # few 1e-9 (CVODES noise), so 2e-8 here
-    sm = get_stride_map(params.damping_model, TIGHT)
+    sm = get_stride_map(TIGHT, model=gait.model)
     w = np.array([gait.torque, *gait.touchdown_velocity, gait.stance_time])
     p = params.vector()
     assert np.all(np.isfinite(w)) and w[3] > 0
@@ -121,7 +121,7 @@ def test_solve_gait_returns_a_verified_gait_or_raises_gait_not_found(d):
 def test_compiled_fast_path_returns_a_verified_gait_or_raises_gait_not_found(d):
     fast_path = pytest.importorskip("hipslip_casadi.backends.compiled")
     try:
-        fast_path.compiled_gait_functions("bilinear")
+        fast_path.compiled_gait_functions()
     except fast_path.CompilationError as err:  # no C compiler on this machine
         pytest.skip(f"the fast path cannot be compiled here: {err}")
     params = _params(d)

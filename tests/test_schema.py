@@ -310,9 +310,11 @@ def test_load_study_types_the_tables(tmp_path):
 
 
 def test_parameters_record_round_trips_and_refuses_a_half_edit():
-    p = Parameters(landing_angle=math.radians(62.7), damping_model="linear", damping=900.0)
-    d = schema.parameters_record(p)
-    assert schema.parameters_from_record(d) == p
+    p = Parameters(landing_angle=math.radians(62.7), damping=900.0)
+    d = schema.parameters_record(p, "linear")
+    assert d["damping_model"] == "linear" and schema.parameters_from_record(d) == p
+    with pytest.raises(ValueError, match="parameters.damping_model must be one of bilinear, linear"):
+        schema.parameters_from_record({**d, "damping_model": "quadratic"})
     assert schema.parameters_from_record({k: v for k, v in d.items() if k != "landing_angle_rad"}) \
         .landing_angle == pytest.approx(p.landing_angle, rel=1e-15)
     d["landing_angle_deg"] = 70.0

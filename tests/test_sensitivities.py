@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import IntegratorSettings, Parameters, SolverOptions, solve_gait
 from hipslip_casadi.exceptions import GaitNotFoundError, ParameterError
 from hipslip_casadi.sensitivities import (
@@ -142,12 +143,13 @@ def test_complex_pair_modulus_derivative():
 def many():
     """Sensitivities of gaits with different damping models and conditions (no finite differences)."""
     out = {}
-    for key, params in {
-        "nominal": Parameters(),
-        "linear c=1000": Parameters(damping_model="linear", damping=1000.0),
-        "k=15kN/m 130/130": Parameters(stiffness=15000.0, mass=1.3 * 63.3),
+    linear = HipSlip(damping_model="linear")
+    for key, (params, model) in {
+        "nominal": (Parameters(), None),
+        "linear c=1000": (Parameters(damping=1000.0), linear),
+        "k=15kN/m 130/130": (Parameters(stiffness=15000.0, mass=1.3 * 63.3), None),
     }.items():
-        out[key] = gait_sensitivities(solve_gait(params))
+        out[key] = gait_sensitivities(solve_gait(params, model=model))
     return out
 
 
@@ -161,13 +163,13 @@ def test_elasticities_obey_dimensional_analysis(many, key):
     sum_j dim_j e_j = dim_y for every output (Euler's theorem), e.g. e_m + e_k + e_c = 1 for the torque."""
     s = many[key]
     dims = dict(_DIMS)
-    if s.gait.parameters.damping_model == "linear":
+    if s.gait.model.damping_model == "linear":
         dims["damping"] = (1, 0, -1)  # Ns/m
     for i, y in enumerate(s.output_names):
         for b in range(3):
             lhs = sum(dims[q][b] * s.elasticities[i, j] for j, q in enumerate(s.parameter_names))
             assert lhs == pytest.approx(study.OUTPUT_DIMENSIONS[y][b], abs=1e-6), (key, y, "MLT"[b])
-    if s.gait.parameters.damping_model == "bilinear":  # the study's check (bilinear units) agrees
+    if s.gait.model.damping_model == "bilinear":  # the study's check (bilinear units) agrees
         assert study.dimension_check(s) <= 1e-6
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hipslip_casadi.model import HipSlip
 from hipslip_casadi import NOMINAL_GRAVITY, NOMINAL_MASS, ParameterError, get_stride_map
 from hipslip_casadi.cli import main
 from hipslip_casadi.commands.sweep import progress_bar
@@ -104,9 +105,10 @@ def test_spec_validation_and_hash():
         _spec(("gravity=5:9:2", "gravity=1,2"))
     with pytest.raises(ParameterError, match="backend must be one of cvodes, compiled"):
         _spec(SMALL, backend="gpu")
-    with pytest.raises(ParameterError, match="damping_model must be one of bilinear, linear"):
-        _spec(SMALL, damping_model="quadratic")
     a, b = _spec(SMALL), _spec(SMALL)
+    linear = _spec(SMALL, model=HipSlip(damping_model="linear"))
+    assert linear.damping_model == "linear" and linear.to_dict()["damping_model"] == "linear"
+    assert "model" not in linear.to_dict() and a.spec_hash() != linear.spec_hash()
     assert a.spec_hash() == b.spec_hash()
     assert a.spec_hash() != _spec(SMALL, fixed={"speed": 3.1}).spec_hash()
     assert a.spec_hash() != _spec(SMALL[::-1]).spec_hash()  # the line direction changes the warm starts
@@ -129,13 +131,13 @@ def test_grid_inputs_are_the_parameters_of_each_point():
     from hipslip_casadi.model import SwingLegRetraction
 
     spec = _spec(("relative_stiffness=10,25", "landing_angle_deg=60,70", "mass=0.8m0,1.3m0"),
-                 fixed={"gravity": 5.0, "speed": 2.5, "damping": 1000.0}, damping_model="linear")
+                 fixed={"gravity": 5.0, "speed": 2.5, "damping": 1000.0}, model=HipSlip(damping_model="linear"))
     indices = [tuple(int(i) for i in ix) for ix in np.ndindex(*spec.shape)]
     got = spec.grid_inputs(indices)
     for ix, (p, speed) in zip(indices, got):
         krel, deg, m = (a.values[i] for a, i in zip(spec.axes, ix))
         want = Parameters.from_relative_stiffness(krel, mass=m, gravity=5.0, damping=1000.0, leg_length=1.0,
-                                                  landing_angle=math.radians(deg), damping_model="linear")
+                                                  landing_angle=math.radians(deg))
         assert (p, speed) == (want, 2.5) and p.stiffness == want.stiffness
         assert spec.point_inputs(ix) == (p, speed)
     model = SwingLegRetraction()
@@ -148,7 +150,8 @@ def test_grid_inputs_are_the_parameters_of_each_point():
 
 def test_example_config_parses():
     cfg = load_config(EXAMPLE)
-    spec = SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()), damping_model=cfg["damping_model"])
+    spec = SweepSpec(tuple(cfg["axes"]), tuple(cfg["fixed"].items()),
+                     model=HipSlip(damping_model=cfg["damping_model"]))
     assert spec.shape == (21, 27) and spec.names == ["relative_stiffness", "gravity"]
     assert spec.reference_index(cfg["reference"]) == (10, 16)  # Krel 20, 1.0 g0
     assert cfg["heatmap"] == ["relative_stiffness", "gravity"]
@@ -194,7 +197,7 @@ def test_serial_rows_are_verified_and_complete(serial):
     spec = res.spec
     rows = _csv(out / "sweep.csv")
     assert [int(r["point"]) for r in rows] == list(range(spec.size)) == [r["point"] for r in res.rows]
-    sm = get_stride_map("bilinear")
+    sm = get_stride_map()
     ok = [r for r in rows if r["status"] == "ok"]
     assert len(ok) == spec.size - 1 == spec.size - res.failed
     for r in ok:  # every reported gait solves the gait equations at its grid parameters (independent re-evaluation)
@@ -343,7 +346,7 @@ def test_test_delay_variable_is_validated(tmp_path, monkeypatch):
 def _compiled_available():
     fast_path = pytest.importorskip("hipslip_casadi.backends.compiled")
     try:
-        fast_path.compiled_gait_functions("bilinear")
+        fast_path.compiled_gait_functions()
     except fast_path.CompilationError as err:  # no C compiler on this machine
         pytest.skip(f"the fast path cannot be compiled here: {err}")
     return fast_path

@@ -134,8 +134,13 @@ class GaitModel:
         return f"{type(self).__name__}({args})"
 
     def to_dict(self) -> Dict[str, Any]:
-        """The model as stored with results: its name, options and (when known) its ``source``."""
-        return {"name": self.name, **self.options(), **({"source": self.source} if self.source else {})}
+        """The model as stored with results: its name, options and (when known) its ``source``.
+
+        The damping law is left out when it is the default bilinear one (eq 4), as files have always been
+        written; a model rebuilt from the dict without it has the default.
+        """
+        options = {k: v for k, v in self.options().items() if (k, v) != ("damping_model", "bilinear")}
+        return {"name": self.name, **options, **({"source": self.source} if self.source else {})}
 
     # ------------------------------------------------------------------ parameters
 
@@ -415,7 +420,8 @@ class GaitModel:
         return np.array(ca.DM(self.touchdown_state(vx, vy, P)), float).ravel()
 
     def describe(self) -> str:
-        """One line naming the model and its own parameters."""
+        """One line naming the model, its damping law when not the paper's bilinear one, and its own parameters."""
         extra = ", ".join(f"{s.name} ({s.unit})" for s in self.extra_parameters)
-        return f"{self.name}" + (f" with {extra}" if extra else "")
+        law = "" if self.damping_model == "bilinear" else f" ({self.damping_model} damping)"
+        return f"{self.name}{law}" + (f" with {extra}" if extra else "")
 
