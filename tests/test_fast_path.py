@@ -166,7 +166,7 @@ def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs):
     code = (
         "import json, sys\n"
         "from hipslip_casadi.backends.compiled import FastOptions, compiled_gait_functions, solve_gait_fast\n"
-        "f = compiled_gait_functions('bilinear', FastOptions(cache_dir=sys.argv[1]))\n"
+        "f = compiled_gait_functions(FastOptions(cache_dir=sys.argv[1]))\n"
         "g = solve_gait_fast(options=FastOptions(cache_dir=sys.argv[1]))\n"
         "print(json.dumps({'built': f.built, 'path': str(f.library_path), 'torque': g.torque}))\n"
     )
@@ -188,7 +188,7 @@ def test_concurrent_first_builds_are_atomic(tmp_path, c_compiler):
         "import sys\n"
         "from hipslip_casadi.backends.compiled import FastOptions, compiled_gait_functions, solve_gait_fast\n"
         "opts = FastOptions(cache_dir=sys.argv[1])\n"
-        "print(compiled_gait_functions('bilinear', opts).built, repr(solve_gait_fast(options=opts).torque))\n"
+        "print(compiled_gait_functions(opts).built, repr(solve_gait_fast(options=opts).torque))\n"
     )
     procs = [subprocess.Popen([sys.executable, "-c", code, str(folder)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
