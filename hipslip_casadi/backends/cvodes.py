@@ -4,7 +4,7 @@ The stance DAE of :class:`~hipslip_casadi.gait.GaitEquations` is integrated by
 CVODES (Adams, 1e-10: :class:`~hipslip_casadi.gait.IntegratorSettings`) over
 the scaled stance time; :class:`StrideMap` wraps the stride of
 :meth:`~hipslip_casadi.gait.GaitEquations.stride_outputs` around it as CasADi
-functions (built once per equations, damping model and settings). The
+functions (built once per equations (the damping law is their model's) and settings). The
 solver is the package's Newton with Broyden updates (:mod:`.quasi_newton`, default),
 CasADi's KINSOL or IPOPT (:mod:`.ipopt`): :class:`SolverOptions`. Every gait is verified
 by :func:`hipslip_casadi.gait.verify`, with the CVODES re-simulation at 1e-12 of
@@ -111,7 +111,7 @@ class SolverOptions(GaitOptions):
 
 
 class StrideMap:
-    """CasADi functions of one stride by CVODES, for one set of gait equations, damping model and settings.
+    """CasADi functions of one stride by CVODES, for one set of gait equations (their model's damping law included) and settings.
 
     Attributes
     ----------
@@ -311,7 +311,7 @@ def _stride_map(equations: GaitEquations, settings: IntegratorSettings) -> Strid
 
 def get_stride_map(settings: IntegratorSettings = IntegratorSettings(), *,
                    model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> StrideMap:
-    """The cached :class:`StrideMap` of a model (default the paper's), damping model and integrator settings.
+    """The cached :class:`StrideMap` of a model (default the paper's; the damping law is the model's) and integrator settings.
 
     Parameters
     ----------
@@ -327,7 +327,7 @@ def get_stride_map(settings: IntegratorSettings = IntegratorSettings(), *,
 
 
 class CvodesBackend:
-    """The CVODES backend of one set of gait equations, damping model and :class:`SolverOptions`.
+    """The CVODES backend of one set of gait equations (their model's damping law included) and :class:`SolverOptions`.
 
     Parameters
     ----------
@@ -636,7 +636,7 @@ def _backend(equations: GaitEquations, options: SolverOptions) -> CvodesBackend:
 
 def cvodes_backend(options: Optional[SolverOptions] = None, *,
                    model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> CvodesBackend:
-    """The cached CVODES backend of a model (default the paper's) or gait equations, damping model and options.
+    """The cached CVODES backend of a model (default the paper's) or gait equations (the damping law is the model's) and options.
 
     Parameters
     ----------

@@ -85,7 +85,7 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
         in rad). A parameter not given is ``base``'s; the stiffness law is the one named in
         ``free`` or ``start``, else the relative stiffness at ``base``'s value.
     base : Parameters, optional
-        Nominal mass and gravity (the conditions multiply them), leg length, damping model and
+        Nominal mass and gravity (the conditions multiply them), leg length and
         the defaults above. Default :class:`~hipslip_casadi.Parameters()` (Table 1, c = 20,000
         Ns/m^2, beta = 65 deg).
     speed : float

@@ -66,7 +66,7 @@ class Predictor:
     ----------
     target : CalibrationTarget
     base : Parameters
-        Nominal mass and gravity (the conditions multiply them), leg length, damping model and the
+        Nominal mass and gravity (the conditions multiply them), leg length and the
         parameters not given; checked against ``gait_model`` (its own parameters in ``base.extra``).
     speed : float
         Target speed (m/s), already checked.
@@ -257,7 +257,7 @@ def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base:
         Values of :data:`~hipslip_casadi.calibration.free.FREE_PARAMETERS` (one stiffness law at most; a
         parameter not named is ``base``'s, the stiffness law then ``base.stiffness`` in every condition).
     base : Parameters, optional
-        Nominal mass and gravity (the conditions multiply them), leg length, damping model
+        Nominal mass and gravity (the conditions multiply them), leg length
         and the parameters not given. Default :class:`~hipslip_casadi.Parameters()`.
     speed : float
         Target speed (m/s), default 3.

@@ -69,7 +69,7 @@ class CalibrationResult:
         Wall time (s).
     base : Parameters
         The fit's :func:`~hipslip_casadi.calibration.fitting.calibrate` ``base`` (nominal mass, gravity, leg
-        length, damping model); default ``Parameters()``.
+        length; the damping law is the model's); default ``Parameters()``.
     speed : float
         The fit's target speed (m/s); default 3.
     """

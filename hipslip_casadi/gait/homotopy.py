@@ -269,7 +269,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
     speed : float
         The target speed (m/s).
     initial_guess : None, GaitResult or GaitGuess
-        Where to start (above); a GaitResult of another damping model or other equations raises
+        Where to start (above); a GaitResult of other equations (another model or damping law) raises
         ParameterError.
     """
     equations = backend.equations

@@ -221,7 +221,7 @@ def dense_force_check(f: np.ndarray, d: np.ndarray, value_error: float = 0.0) ->
 
 
 class _Check:
-    """The check's CasADi functions for one set of gait equations, damping model and grid (built once)."""
+    """The check's CasADi functions for one set of gait equations (their model's damping law included) and grid (built once)."""
 
     def __init__(self, equations: GaitEquations, intervals: int):
         self.equations = equations

@@ -72,7 +72,7 @@ class BatchedOptions(FastOptions):
 
 
 class BatchedBackend:
-    """The batched backend of one set of gait equations, damping model and :class:`BatchedOptions`.
+    """The batched backend of one set of gait equations (their model's damping law included) and :class:`BatchedOptions`.
 
     Made (and cached) by :func:`batched_backend`; building it compiles or loads the mapped library and the
     compiled backend's.
@@ -241,7 +241,7 @@ def _options(options: Any) -> BatchedOptions:
 
 def batched_backend(options: Optional[FastOptions] = None, *,
                     model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> BatchedBackend:
-    """The cached batched backend of a model (default the paper's) or gait equations, damping model and options.
+    """The cached batched backend of a model (default the paper's) or gait equations (the damping law is the model's) and options.
 
     Parameters
     ----------
@@ -274,7 +274,7 @@ def solve_line(params_list: Sequence[Parameters], speed: Any = 3.0, start_guess:
     Parameters
     ----------
     params_list : sequence of Parameters
-        The points in the line's order (neighbours next to each other), of one damping model.
+        The points in the line's order (neighbours next to each other); the damping law is the model's.
     speed : float or sequence of float
         The target speed (m/s, in (0, 100)) of every point, or one for each; default 3.
     start_guess : None, GaitResult or GaitGuess
@@ -288,7 +288,7 @@ def solve_line(params_list: Sequence[Parameters], speed: Any = 3.0, start_guess:
     Raises
     ------
     ParameterError
-        An empty line, an invalid point or speed, points of several damping models.
+        An empty line, an invalid point or speed.
     CompilationError
         The C code could not be compiled or loaded.
     """

@@ -249,7 +249,7 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
         The backend: its mapped functions (``backend.mapped``), its options' ``lanes`` (the chunk
         length) and Newton settings, its evaluation and model check (the verification).
     params_list : sequence of Parameters
-        The points in the line's order, neighbours next to each other; of the backend's damping model.
+        The points in the line's order, neighbours next to each other (the damping law is the backend's model's).
     speed : float or sequence of float
         The target speed (m/s, in (0, 100)) of every point, or one for each; default 3.
     start_guess : None, GaitResult or GaitGuess
@@ -259,7 +259,7 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
     Raises
     ------
     ParameterError
-        An invalid point or speed, or a point of another damping model (nothing is solved then).
+        An invalid point or speed (nothing is solved then).
     CompilationError
         The generated code could not be built or loaded.
     """

@@ -197,7 +197,7 @@ def _mapped(equations, steps, folder, compiler, optimization):
 
 
 def mapped_functions(equations: GaitEquations, options: FastOptions) -> MappedFunctions:
-    """The mapped functions of gait equations, a damping model and options: built once, cached on disk.
+    """The mapped functions of gait equations (the damping law is the model's) and options: built once, cached on disk.
 
     Parameters
     ----------

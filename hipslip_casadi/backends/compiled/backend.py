@@ -49,7 +49,7 @@ STEP_DOUBLING_MARGIN = 0.1
 
 
 class CompiledBackend:
-    """The compiled backend of one set of gait equations, damping model and :class:`FastOptions`.
+    """The compiled backend of one set of gait equations (their model's damping law included) and :class:`FastOptions`.
 
     Made (and cached) by :func:`compiled_backend`; building it compiles or loads the library.
 
@@ -217,7 +217,7 @@ class CompiledBackend:
 
 
     def _reference(self) -> Any:
-        """The reference backend of the same equations and damping model (default options), found through the
+        """The reference backend of the same equations (model and damping law) (default options), found through the
         lookup (the backends share only :mod:`hipslip_casadi.backends`): the continuous stance this backend's
         fixed steps approximate."""
         from .. import backend_for
@@ -271,7 +271,7 @@ _DEFAULT_OPTIONS = FastOptions()
 def compiled_backend(options: Optional[FastOptions] = None, *,
                      model: Optional[GaitModel] = None,
                      equations: Optional[GaitEquations] = None) -> CompiledBackend:
-    """The cached compiled backend of a model (default the paper's) or gait equations, damping model and options.
+    """The cached compiled backend of a model (default the paper's) or gait equations (the damping law is the model's) and options.
 
     Parameters
     ----------

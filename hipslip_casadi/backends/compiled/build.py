@@ -1,6 +1,6 @@
 """The compiled backend's build: compile the generated C, keep it in a disk cache, load it.
 
-The library of a set of gait equations, damping model and step count is built
+The library of a set of gait equations (its model's damping law included) and step count is built
 once: cached in the process and on disk (see :func:`cache_dir`), under a file
 name keyed by a hash of the generated source, the CasADi version, the model, the
 damping model and the compiler flags, and built atomically (compiled to a
@@ -136,7 +136,7 @@ def _resolve_cache_dir(explicit, env, xdg, home):
 
 
 class CompiledGaitFunctions:
-    """The loaded compiled functions of one set of gait equations, damping model and step count.
+    """The loaded compiled functions of one set of gait equations (their model's damping law included) and step count.
 
     Attributes
     ----------
