@@ -102,6 +102,10 @@ def check_speed(speed: Any) -> float:
 class Parameters:
     """Physical parameters of the Hip-Actuated SLIP model (SI units).
 
+    The physics values only: the leg damping law is a structural option of the model,
+    ``HipSlip(damping_model="linear")``, given as ``--damping-model linear`` on the command line;
+    ``Parameters(damping_model=...)`` raises a ParameterError saying so.
+
     Defaults are Table 1 of Ackerman & Seipel (2016) with the constant
     stiffness k = 10 kN/m of their Table 2, setting A.
 
@@ -130,10 +134,6 @@ class Parameters:
     Every number must be a real number (int, float, numpy scalar), not text:
     ``Parameters(mass="63")`` and ``Parameters(mass=b"63")`` raise. The command
     line converts its text arguments before building a Parameters.
-
-    The leg damping law is not a physical parameter but a structural option of the model:
-    ``HipSlip(damping_model="linear")`` (``--damping-model linear`` on the command line);
-    ``Parameters(damping_model=...)`` raises a ParameterError saying so.
 
     Raises
     ------

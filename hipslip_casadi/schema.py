@@ -522,6 +522,9 @@ def parameters_from_record(d: Dict[str, Any], *, complete: bool = False) -> Para
     an unknown key, a value of the wrong kind (text for a number), a value out of
     its range, or two forms of one value that disagree.
 
+    ``damping_model`` is the model's option, not a :class:`Parameters` field: it is checked here and left
+    out; :func:`hipslip_casadi.model.model_from_dict` takes it (``damping_model=d.get("damping_model")``).
+
     Parameters
     ----------
     d : dict
@@ -530,9 +533,6 @@ def parameters_from_record(d: Dict[str, Any], *, complete: bool = False) -> Para
         Every parameter :func:`parameters_record` writes must be present (mass, gravity, stiffness,
         damping, damping_model, leg_length and the landing angle), as in a saved gait: none is
         defaulted. Default False: a missing one takes the default of :class:`Parameters`.
-
-    ``damping_model`` is the model's option, not a :class:`Parameters` field: it is checked here and left
-    out; :func:`hipslip_casadi.model.model_from_dict` takes it (``damping_model=d.get("damping_model")``).
     """
     from .exceptions import ParameterError
 

@@ -293,7 +293,8 @@ class GaitModel:
         """Leg geometry, forces and powers in stance (see :func:`hipslip_casadi.dynamics.stance_quantities`).
 
         Must return at least ``F_x``, ``F_y``, ``F_L``, ``l``, ``ldot``, ``theta``,
-        ``thetadot``, ``P_tau``, ``P_damper`` and ``E_spring``.
+        ``thetadot``, ``P_tau``, ``P_damper`` and ``E_spring``. The leg damping law is the model's
+        :attr:`damping_model`.
 
         Parameters
         ----------
@@ -304,8 +305,6 @@ class GaitModel:
             Constant hip torque (N m), positive pushes the body forward.
         P : SymbolicParameters
             The model's parameters by name (SI units, angles in rad).
-
-        The leg damping law is the model's :attr:`damping_model`.
         """
         raise NotImplementedError(f"{type(self).__name__} must define stance_quantities")
 

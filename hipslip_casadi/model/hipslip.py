@@ -46,6 +46,9 @@ class HipSlip(GaitModel):
     def stance_quantities(self, z: Any, tau: Any, P: SymbolicParameters) -> Dict[str, Any]:
         """:func:`hipslip_casadi.dynamics.stance_quantities` (eqs 1-7, 14-15) with the spring of :meth:`leg_spring`.
 
+        The damper follows the model's :attr:`~hipslip_casadi.model.GaitModel.damping_model` (eq 4, or Shen &
+        Seipel 2012).
+
         Parameters
         ----------
         z : casadi.SX or casadi.MX, shape (4,)
@@ -54,7 +57,5 @@ class HipSlip(GaitModel):
             Constant hip torque (N m), positive pushes the body forward.
         P : SymbolicParameters
             The model's parameters by name (SI units, angles in rad).
-
-        The damper follows the model's :attr:`damping_model` (eq 4, or Shen & Seipel 2012).
         """
         return stance_quantities(z, tau, P.values, self.damping_model, spring=lambda l, _: self.leg_spring(l, P))
