@@ -15,6 +15,7 @@ __all__ = ["STUDIES", "load"]
 #: name -> module of this package.
 STUDIES = {
     "teunissen2007": "teunissen2007",
+    "torque-gap": "torque_gap",
     "damping-stability": "damping_stability",
     "supplement": "supplement",
     "sensitivities": "sensitivities",

@@ -31,7 +31,6 @@ from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies.damping_stability import PAPER_LOWEST_STABLE  # two studies built on the cases, as this one
 from hipslip_studies.damping_stability import RATIO as DAMPING_SCAN_RATIO
 from hipslip_studies.damping_stability import TOLERANCE as DAMPING_SCAN_TOLERANCE
-from hipslip_studies.torque_gap import torque_gap_markdown
 from hipslip_studies.teunissen_cases import (  # the cases (re-exported: the studies read them from here)
     COLUMNS,
     DAMPING,
@@ -52,6 +51,18 @@ DAMPING_CLAIM_PRECISION = 1_000.0
 #: The scans stop here (Ns/m^2): 14,000 minus that precision, below which the answer cannot change (the
 #: damping-stability study scans on to 500 Ns/m^2, a longer scan this claim does not need).
 DAMPING_CLAIM_FLOOR = 13_000.0
+#: The report's pointer to the torque-gap study (``hipslip study torque-gap``), which the main job does not run:
+#: its conclusion in words, no number of it (tests/test_torque_gap_study.py checks each claim against that
+#: study's tables).
+TORQUE_GAP_SUMMARY = """## Why the paper's torques are higher
+
+The torque-gap study (`hipslip study torque-gap`, [results/torque-gap/report.md](../torque-gap/report.md))
+tests on these 40 cases whether the way the per-stride speed is measured, or the stride-to-stride regulation
+itself, explains the gap. Neither does: the paper's regulator, run exactly, converges to our fixed points, and
+no other per-stride speed measure held at 3 m/s reproduces the paper's torques case by case. Run open loop at
+the paper's torques, our model reproduces the paper's % positive work more closely than our 3 m/s gaits do, at
+touchdown-to-touchdown speeds a few percent off 3 m/s and above it on average: the paper's gaits look like gaits of
+the same model whose speed was held only approximately."""
 #: Figure groups: (file, title, x label, conditions, x values).
 FIGURES = [
     ("fig3.png", "Reduced body weight", "body weight (% of normal; body mass 100 %)", list(REDUCED_WEIGHT_CONDITIONS),
@@ -327,7 +338,7 @@ def report(rows, gaits, prov, damping=None):
         f"net work - (damper + spring at liftoff) = "
         f"{nominal.net_work - nominal.damper_dissipation - nominal.spring_energy_at_liftoff:.2e} J.",
         "",
-        torque_gap_markdown(gaits).rstrip(),
+        TORQUE_GAP_SUMMARY,
         "",
         *([damping_claim_markdown(damping).rstrip(), ""] if damping is not None else []),
         "## Provenance",

@@ -1,7 +1,8 @@
-"""Why the paper's Table 2 torques differ from the fixed-point torques: a helper for the Teunissen report.
+"""Why the paper's Table 2 torques differ from the fixed-point torques: ``hipslip study torque-gap``.
 
-Not a registered study (no NAME/run): :func:`torque_gap_markdown` returns a
-Markdown section computed live, which the Teunissen report includes.
+Its own study (results in ``results/torque-gap/``), apart from the Teunissen study, whose report points to
+it: the Teunissen study (the main job) then solves its 40 gaits without the investigation's 400 regulated
+torque solves on top.
 
 What is computed, for the 40 Table 2 cases (10 conditions x 4 stiffness settings):
 
@@ -42,12 +43,15 @@ from hipslip_casadi import (
 )
 from hipslip_casadi.exceptions import GaitNotFoundError, ResidualToleranceError
 from hipslip_casadi.gait import STRIDE_AVERAGE
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.simulation import simulate
-from hipslip_casadi.study import solve_cases
+from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 
 from . import teunissen_cases as T
 
-__all__ = ["DEFINITIONS", "EQUATIONS", "torque_gap_results", "torque_gap_markdown"]
+__all__ = ["DEFINITIONS", "EQUATIONS", "MEASURE_COLUMNS", "REGULATION_COLUMNS", "PAPER_TORQUE_COLUMNS",
+           "torque_gap_results", "table_rows", "report", "run"]
 
 SPEED = T.SPEED
 TOLERANCE = 1e-9
@@ -67,6 +71,49 @@ DEFINITIONS = {
     "liftoff_leg_force": ("stride average, liftoff read as leg force F_L = 0 instead of eq (11)",
                           "step length / stride time"),
 }
+
+#: The measures evaluated on the gaits at the paper's torques (the leg-force reading is a liftoff rule, not a measure).
+MEASURES = [name for name in DEFINITIONS if name != "liftoff_leg_force"]
+
+define(
+    Field("speed_measure", "", "str", "The per-stride speed measure held at 3 m/s (a key of the torque-gap "
+                                      "study's DEFINITIONS; 'stride' is the paper's own, our fixed point)."),
+    Field("percent_work_this_measure", "%", "float", "Positive work relative to 100/100 of the same setting, "
+                                                     "under the same speed measure."),
+    *(Field(f"regulated_torque_deviation_after_{n}", "%", "float",
+            f"Torque of the regulated simulation after {n} stride{'s' if n > 1 else ''} (started with the "
+            f"torque and touchdown vy {100 * PERTURB:g}% higher) relative to the fixed point."
+            ) for n in TRANSIENT_STRIDES),
+    Field("speed_at_paper_torque", "m/s", "float", "Stride-average speed of the open-loop periodic gait at the "
+                                                   "paper's torque."),
+    Field("percent_work_at_paper_torque", "%", "float", "Its positive work relative to 100/100 of the same "
+                                                        "setting (same construction)."),
+    Field("landing_angle_at_paper_torque_deg", "deg", "float", "The landing angle whose 3 m/s gait has the "
+                                                               "paper's torque."),
+    Field("percent_work_at_paper_torque_landing_angle", "%", "float", "That gait's positive work relative to "
+                                                                      "100/100 of the same setting (same "
+                                                                      "construction)."),
+    *(Field(f"{name}_at_paper_torque", "m/s", "float", f"Speed measure '{name}' on the open-loop gait at the "
+                                                       "paper's torque.") for name in MEASURES if name != "stride"),
+)
+#: speed_measures.csv: one row per speed measure and case with a gait under it.
+MEASURE_COLUMNS = ["speed_measure", "condition", "setting", "torque", "paper_torque", "torque_deviation_percent",
+                   "percent_work_this_measure", "percent_work_deviation", "residual"]
+#: regulation.csv: one row per case, the regulated torque after 1, 2, 3, 5, 10 strides.
+REGULATION_COLUMNS = ["condition", "setting", "torque",
+                      *(f"regulated_torque_deviation_after_{n}" for n in TRANSIENT_STRIDES)]
+#: paper_torque_gaits.csv: one row per case, the model's gaits at the paper's torque.
+PAPER_TORQUE_COLUMNS = ["condition", "setting", "paper_torque", "speed_at_paper_torque",
+                        "percent_work_at_paper_torque", "landing_angle_at_paper_torque_deg",
+                        "percent_work_at_paper_torque_landing_angle",
+                        *(f"{n}_at_paper_torque" for n in MEASURES if n != "stride")]  # stride: the speed
+NAME = "torque-gap"
+study_table(NAME, "speed_measures.csv", "The 40 cases solved with each per-stride speed measure held at 3 m/s.",
+            *MEASURE_COLUMNS)
+study_table(NAME, "regulation.csv", f"The paper's regulator run from each fixed point, {100 * PERTURB:g}% off.",
+            *REGULATION_COLUMNS)
+study_table(NAME, "paper_torque_gaits.csv", "The model's gaits at the paper's torques: speed, landing angle, "
+                                            "% work.", *PAPER_TORQUE_COLUMNS)
 
 
 # the speed measures and the liftoff rule, as hooks of the library's gait equations (module-level functions)
@@ -164,7 +211,7 @@ def _stats(values):
 
 
 def torque_gap_results(gaits=None):
-    """Every number of the section, as a dict (see :func:`torque_gap_markdown`).
+    """Every number of the study, as a dict (see :func:`report` and :func:`table_rows`).
 
     Parameters
     ----------
@@ -204,7 +251,7 @@ def torque_gap_results(gaits=None):
             paper_tau = conds[key[0]][f"paper_torque_{col}"]
             paper_pct = conds[key[0]][f"paper_work_{col}"]
             pct = 100.0 * W / sol[("100/100", key[1])][2]
-            per_case.append({"condition": key[0], "setting": key[1], "torque": float(w[0]),
+            per_case.append({"condition": key[0], "setting": key[1], "torque": float(w[0]), "paper_torque": paper_tau,
                              "torque_deviation_percent": 100.0 * (w[0] - paper_tau) / paper_tau,
                              "percent_work": pct, "percent_work_deviation": pct - paper_pct, "residual": res})
         td = [c["torque_deviation_percent"] for c in per_case]
@@ -220,15 +267,19 @@ def torque_gap_results(gaits=None):
     # 2. regulation transients: every case from its fixed point with torque and touchdown vy PERTURB higher
     worst = {n: 0.0 for n in TRANSIENT_STRIDES}
     signed = {n: [] for n in TRANSIENT_STRIDES}
+    transient_cases = []
     for key in keys:
         r = by[key]
         params = T.parameters(conds[key[0]], key[1])
         sim = simulate(params, max(TRANSIENT_STRIDES), (r["touchdown_vx"], r["touchdown_vy"] * (1 + PERTURB)),
                        r["torque"] * (1 + PERTURB), regulator="solve", speed=SPEED)
+        case = {"condition": key[0], "setting": key[1], "torque": r["torque"]}
         for n in TRANSIENT_STRIDES:
             dev = 100.0 * (sim.strides[n - 1].torque / r["torque"] - 1.0)
             signed[n].append(dev)
             worst[n] = max(worst[n], abs(dev))
+            case[f"regulated_torque_deviation_after_{n}"] = dev
+        transient_cases.append(case)
     # the dominant multiplier of the regulated map, which sets the transient's sign pattern and decay
     mu = [complex(by[k]["regulated_multiplier_1_re"], by[k]["regulated_multiplier_1_im"]) for k in keys]
     results["regulated_multiplier"] = {
@@ -238,7 +289,8 @@ def torque_gap_results(gaits=None):
         "n_cases": len(mu)}
     results["transient"] = {"max_abs_percent": worst,
                             "mean_percent": {n: float(np.mean(v)) for n, v in signed.items()},
-                            "n_higher": {n: int(sum(1 for d in v if d > 0)) for n, v in signed.items()}}
+                            "n_higher": {n: int(sum(1 for d in v if d > 0)) for n, v in signed.items()},
+                            "cases": transient_cases}
     # 3. the open-loop gait at the paper's torque: its speed, % work, and the equivalent landing angle
     eq = {"speed": {}, "landing_angle": {}}
     measures_at_paper = {}
@@ -251,12 +303,20 @@ def torque_gap_results(gaits=None):
             if what == "speed":
                 # every speed measure on the gait at the paper's torque, and the band the torque's
                 # rounding to 1 N m leaves (slope between our 3 m/s gait and this one)
-                meas = {name: _measure(name, gait) for name in DEFINITIONS if name != "liftoff_leg_force"}
+                meas = {name: _measure(name, gait) for name in MEASURES}
                 slope = (x - SPEED) / (paper_tau - gaits[key].torque)
                 measures_at_paper[key] = (meas, 0.5 * abs(slope))
+    paper_cases = {k: {"condition": k[0], "setting": k[1],
+                       "paper_torque": conds[k[0]][f"paper_torque_{T.SETTINGS[k[1]][2]}"]} for k in keys}
     for what in eq:
         vals = eq[what]
         pct = {k: 100.0 * vals[k][1] / vals[("100/100", k[1])][1] for k in keys}
+        for k in keys:
+            if what == "speed":
+                paper_cases[k].update(speed_at_paper_torque=vals[k][0], percent_work_at_paper_torque=pct[k])
+            else:
+                paper_cases[k].update(landing_angle_at_paper_torque_deg=math.degrees(vals[k][0]),
+                                      percent_work_at_paper_torque_landing_angle=pct[k])
         paper_pct = {k: conds[k[0]][f"paper_work_{T.SETTINGS[k[1]][2]}"] for k in keys}
         wd = [pct[k] - paper_pct[k] for k in keys]
         xs = [vals[k][0] for k in keys]
@@ -267,41 +327,48 @@ def torque_gap_results(gaits=None):
                                                            max(x for k, x in zip(keys, xs) if k[1] == s))
                                                        for s in T.SETTINGS},
                                        "work_mean": _stats(wd)[0], "work_max": _stats(wd)[1]}
+    for k in keys:
+        paper_cases[k].update({f"{name}_at_paper_torque": v for name, v in measures_at_paper[k][0].items()
+                               if name != "stride"})
+    results["paper_torque_cases"] = [paper_cases[k] for k in keys]
     results["measures_at_paper_torque"] = {
         name: (min(measures_at_paper[k][0][name] for k in keys), max(measures_at_paper[k][0][name] for k in keys))
-        for name in DEFINITIONS if name != "liftoff_leg_force"}
+        for name in MEASURES}
     results["rounding_band"] = max(v[1] for v in measures_at_paper.values())
     return results
 
 
-def torque_gap_markdown(gaits=None, *, results=None):
-    """The Markdown section "## Why the paper's torques are higher", computed live.
+def table_rows(results):
+    """The study's tables from :func:`torque_gap_results`: ``{file name: rows}``."""
+    return {
+        "speed_measures.csv": [{"speed_measure": name, **{k: c[k] for k in MEASURE_COLUMNS[1:] if k in c},
+                                "percent_work_this_measure": c["percent_work"]}
+                               for name, d in results["definitions"].items() for c in d["cases"]],
+        "regulation.csv": results["transient"]["cases"],
+        "paper_torque_gaits.csv": results["paper_torque_cases"],
+    }
 
-    Parameters
-    ----------
-    gaits : dict, optional
-        The Teunissen study's gaits (see :func:`torque_gap_results`); the fixed-point line
-        of the table is computed from them, so it matches the report.
-    results : dict, optional
-        :func:`torque_gap_results` of the same gaits, if already computed.
 
-    Returns
-    -------
-    str
-    """
-    res = torque_gap_results(gaits) if results is None else results
+def report(results, prov):
+    """The Markdown report: every number from ``results`` (:func:`torque_gap_results`), then the provenance
+    ``prov`` (:func:`hipslip_casadi.study.provenance`)."""
+    res = results
     d = res["definitions"]
     base = d["stride"]
     lines = [
-        "## Why the paper's torques are higher",
+        "# Why the paper's Table 2 torques are higher than our fixed points",
+        "",
+        "The 40 cases of the Teunissen study (`hipslip study teunissen2007`, results/teunissen2007/: 10 "
+        f"mass/gravity conditions x 4 stiffness settings, {SPEED:g} m/s, c = {T.DAMPING:,.0f} Ns/m^2 bilinear "
+        "damping), solved again here as the start of every computation below.",
         "",
         f"Our fixed-point torques are {-base['torque_mean']:.2f}% below the paper's Table 2 on average "
         f"(largest {base['torque_max']:+.2f}%), while % positive work agrees within "
         f"{abs(base['work_max']):.2f} points. We tested whether the way the per-stride speed is measured, or the "
         "stride-to-stride regulation itself, explains the gap (all 40 cases, computed by "
-        "`hipslip_studies.torque_gap`).",
+        "`hipslip_studies.torque_gap`, `hipslip study torque-gap`).",
         "",
-        "### 1. Per-stride speed measure",
+        "## 1. Per-stride speed measure",
         "",
         "For each measure the gait equations were solved with the speed equation replaced by *measure* = 3 m/s "
         "(`hipslip_casadi.GaitEquations` with another `SpeedMeasure`, or `LiftoffRule` for the leg-force reading; "
@@ -339,7 +406,7 @@ def torque_gap_markdown(gaits=None, *, results=None):
         f"{d[best]['torque_mean_abs']:.2f}% against {base['torque_mean_abs']:.2f}% for the paper's own definition, "
         f"but still {d[best]['torque_max']:+.2f}% at worst. No measure reproduces the torques case by case.",
         "",
-        "### 2. The regulation itself",
+        "## 2. The regulation itself",
         "",
         "With the paper's regulator (`simulate(..., regulator=\"solve\")`: the torque re-solved before every "
         "stride so that the stride's touchdown-to-touchdown average is 3 m/s) every case was simulated from its "
@@ -370,7 +437,7 @@ def torque_gap_markdown(gaits=None, *, results=None):
         f"transient cannot make the paper's torques higher than ours in {n_paper_higher} of the 40 cases, by up to "
         f"{-base['torque_max']:.1f}%. The regulation itself does not explain the gap.",
         "",
-        "### 3. What the paper's torques are in our model",
+        "## 3. What the paper's torques are in our model",
         "",
         f"Run open loop at the paper's torque, our model settles on periodic gaits whose % positive work deviates "
         f"from the paper's by {es['work_mean']:+.2f} points on average and {es['work_max']:+.2f} at worst (our 3 m/s "
@@ -392,7 +459,7 @@ def torque_gap_markdown(gaits=None, *, results=None):
         f"better: the paper's torques at 3 m/s would need {ea['min']:.2f}-{ea['max']:.2f} deg and would then "
         f"miss its % work by up to {abs(ea['work_max']):.2f} points.",
         "",
-        "### Conclusion",
+        "## Conclusion",
         "",
         "Neither the speed measure nor the regulation explains the gap. The paper's regulator, run exactly, "
         "converges to our fixed point; no alternative per-stride speed measure held at 3 m/s reproduces the "
@@ -404,5 +471,42 @@ def torque_gap_markdown(gaits=None, *, results=None):
         f"agrees within {abs(base['work_max']):.2f} points regardless because it is a ratio within one stiffness "
         "setting and hardly depends on such an offset.",
         "",
+        "## Provenance",
+        "",
+        *provenance_markdown(prov),
+        "",
+        "Files: `speed_measures.csv` (section 1, case by case), `regulation.csv` (section 2), "
+        "`paper_torque_gaits.csv` (section 3); their columns are in the output schema "
+        f"(`study:{NAME}/FILE.csv`).",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n"
+
+
+def run(out_dir=f"results/{NAME}", *, options=None, progress=None, command=None):
+    """Solve the 40 Teunissen gaits, run the investigation and write its tables and report into ``out_dir``.
+
+    Nothing is written unless every computation completes (a case without a gait under another speed
+    measure is counted in the report, not an error); each file is written atomically.
+
+    Parameters
+    ----------
+    out_dir : str or path
+        The results folder.
+    options : SolverOptions, optional
+        Options of the 40 fixed-point solves.
+    progress : callable, optional
+        ``progress(i, n, case, gait)`` after each of the 40 solves.
+    command : str, optional
+        The command line, for the provenance.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    results = torque_gap_results(solve_cases(T.cases(), options=options, progress=progress))
+    columns = {"speed_measures.csv": MEASURE_COLUMNS, "regulation.csv": REGULATION_COLUMNS,
+               "paper_torque_gaits.csv": PAPER_TORQUE_COLUMNS}
+    files = {name: csv_text(rows, columns[name]) for name, rows in table_rows(results).items()}
+    files["report.md"] = report(results, provenance(command))
+    return write_files(out_dir, files)
