@@ -54,15 +54,15 @@ DAMPING_CLAIM_FLOOR = 13_000.0
 #: The report's pointer to the torque-gap study (``hipslip study torque-gap``), which the main job does not run:
 #: its conclusion in words, no number of it (tests/test_torque_gap_study.py checks each claim against that
 #: study's tables).
-TORQUE_GAP_SUMMARY = """## Why the paper's torques are higher
-
-The torque-gap study (`hipslip study torque-gap`, [results/torque-gap/report.md](../torque-gap/report.md))
-tests on these 40 cases whether the way the per-stride speed is measured, or the stride-to-stride regulation
-itself, explains the gap. Neither does: the paper's regulator, run exactly, converges to our fixed points, and
-no other per-stride speed measure held at 3 m/s reproduces the paper's torques case by case. Run open loop at
-the paper's torques, our model reproduces the paper's % positive work more closely than our 3 m/s gaits do, at
-touchdown-to-touchdown speeds a few percent off 3 m/s and above it on average: the paper's gaits look like gaits of
-the same model whose speed was held only approximately."""
+TORQUE_GAP_SUMMARY = (
+    "## Why the paper's torques are higher\n\n"
+    "The torque-gap study (`hipslip study torque-gap`, [results/torque-gap/report.md](../torque-gap/report.md)) "
+    "tests on these 40 cases whether the way the per-stride speed is measured, or the stride-to-stride regulation "
+    "itself, explains the gap. Neither does: the paper's regulator, run exactly, converges to our fixed points, and "
+    "no other per-stride speed measure held at 3 m/s reproduces the paper's torques case by case. Run open loop at "
+    "the paper's torques, our model reproduces the paper's % positive work more closely than our 3 m/s gaits do, "
+    "at touchdown-to-touchdown speeds a few percent off 3 m/s and above it on average: the paper's gaits look like "
+    "gaits of the same model whose speed was held only approximately.")
 #: Figure groups: (file, title, x label, conditions, x values).
 FIGURES = [
     ("fig3.png", "Reduced body weight", "body weight (% of normal; body mass 100 %)", list(REDUCED_WEIGHT_CONDITIONS),

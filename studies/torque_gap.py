@@ -43,7 +43,11 @@ from hipslip_casadi import (
 )
 from hipslip_casadi.exceptions import GaitNotFoundError, ResidualToleranceError
 from hipslip_casadi.gait import STRIDE_AVERAGE
-from hipslip_casadi.io import csv_text, write_files
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.presentation import PAPER_LINE, PRINT_WIDTH, setting_style, styled
 from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.simulation import simulate
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
@@ -349,6 +353,61 @@ def table_rows(results):
     }
 
 
+#: The speed measures' short names on the figure's axis.
+SHORT_LABELS = {"stride": "stride\n(paper's)", "stance_mean_vx": "stance\nmean vx",
+                "stance_mean_speed": "stance\nmean |v|", "stride_mean_speed": "stride\nmean |v|",
+                "touchdown_vx": "touch-\ndown vx", "touchdown_speed": "touch-\ndown |v|",
+                "liftoff_leg_force": "liftoff\nat $F_L$ = 0"}
+
+
+@styled
+def figure(tables):
+    """The study's three findings from its tables (:func:`table_rows`), one panel each: the torque against the
+    paper's under each speed measure, the regulated torque's deviation from the fixed point stride by stride
+    (filled: above it, open: below), and the speed of the open-loop gait at the paper's torque."""
+    fig = Figure(figsize=(PRINT_WIDTH, 6.0), layout="constrained")
+    ax1, ax2, ax3 = fig.subplot_mosaic([["measure", "measure"], ["regulation", "open loop"]]).values()
+    settings = list(T.SETTINGS)
+    offset = {s: 0.12 * (i - (len(settings) - 1) / 2) for i, s in enumerate(settings)}
+    names = list(DEFINITIONS)
+    for r in tables["speed_measures.csv"]:
+        st = setting_style(r["setting"])
+        ax1.plot(names.index(r["speed_measure"]) + offset[r["setting"]], r["torque_deviation_percent"],
+                 st.marker, color=st.color, ms=3, mfc="none", mew=0.7)
+    ax1.axhline(0.0, **PAPER_LINE)
+    ax1.set_xticks(range(len(names)), [SHORT_LABELS[n] for n in names])
+    ax1.set_xlabel("per-stride speed measure (held at 3 m/s)")
+    ax1.set_ylabel("torque − paper's (% of the paper's)")
+    ax1.set_title("1. the speed measure")
+    for r in tables["regulation.csv"]:
+        st = setting_style(r["setting"])
+        dev = np.array([r[f"regulated_torque_deviation_after_{n}"] for n in TRANSIENT_STRIDES])
+        ax2.plot(TRANSIENT_STRIDES, np.abs(dev), "-", color=st.color, lw=0.5, alpha=0.6)
+        for n, d in zip(TRANSIENT_STRIDES, dev):
+            ax2.plot(n, abs(d), st.marker, color=st.color, ms=3, mew=0.7, mfc=st.color if d > 0 else "none")
+    ax2.set_yscale("log")
+    ax2.set_xticks(TRANSIENT_STRIDES)
+    ax2.set_xlabel(f"strides simulated ({TRANSIENT_STRIDES[0]} to {TRANSIENT_STRIDES[-1]})")
+    ax2.set_ylabel("|torque − fixed point| (%)")
+    ax2.set_title("2. the paper's regulator")
+    conds = [c["condition"] for c in T.paper_table()]
+    for r in tables["paper_torque_gaits.csv"]:
+        st = setting_style(r["setting"])
+        ax3.plot(conds.index(r["condition"]) + offset[r["setting"]], r["speed_at_paper_torque"], st.marker,
+                 color=st.color, ms=3, mfc="none", mew=0.7)
+    ax3.axhline(SPEED, **PAPER_LINE)
+    ax3.set_xticks(range(len(conds)), conds, rotation=90)
+    ax3.set_xlabel("condition (% body mass / % body weight)")
+    ax3.set_ylabel("stride-average speed (m/s)")
+    ax3.set_title("3. open loop at the paper's torque")
+    for ax in (ax1, ax2, ax3):
+        ax.grid(True, which="major", axis="y")
+    handles = [Line2D([], [], ls="none", marker=setting_style(s).marker, color=setting_style(s).color, mfc="none",
+                      label=setting_style(s).label) for s in settings]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(settings), frameon=False)
+    return fig
+
+
 def report(results, prov):
     """The Markdown report: every number from ``results`` (:func:`torque_gap_results`), then the provenance
     ``prov`` (:func:`hipslip_casadi.study.provenance`)."""
@@ -477,13 +536,15 @@ def report(results, prov):
         "",
         "Files: `speed_measures.csv` (section 1, case by case), `regulation.csv` (section 2), "
         "`paper_torque_gaits.csv` (section 3); their columns are in the output schema "
-        f"(`study:{NAME}/FILE.csv`).",
+        f"(`study:{NAME}/FILE.csv`). `torque_gap.png`: the three sections' findings case by case "
+        "(section 2: a filled marker above the fixed point, an open one below).",
     ]
     return "\n".join(lines) + "\n"
 
 
 def run(out_dir=f"results/{NAME}", *, options=None, progress=None, command=None):
-    """Solve the 40 Teunissen gaits, run the investigation and write its tables and report into ``out_dir``.
+    """Solve the 40 Teunissen gaits, run the investigation and write its tables, figure and report into
+    ``out_dir``.
 
     Nothing is written unless every computation completes (a case without a gait under another speed
     measure is counted in the report, not an error); each file is written atomically.
@@ -507,6 +568,8 @@ def run(out_dir=f"results/{NAME}", *, options=None, progress=None, command=None)
     results = torque_gap_results(solve_cases(T.cases(), options=options, progress=progress))
     columns = {"speed_measures.csv": MEASURE_COLUMNS, "regulation.csv": REGULATION_COLUMNS,
                "paper_torque_gaits.csv": PAPER_TORQUE_COLUMNS}
-    files = {name: csv_text(rows, columns[name]) for name, rows in table_rows(results).items()}
+    tables = table_rows(results)
+    files = {name: csv_text(rows, columns[name]) for name, rows in tables.items()}
+    files["torque_gap.png"] = figure_png_bytes(figure(tables))
     files["report.md"] = report(results, provenance(command))
     return write_files(out_dir, files)

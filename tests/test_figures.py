@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -34,9 +35,11 @@ from hipslip_casadi.presentation import (
     setting_label,
     speed_torque_figure,
 )
+from hipslip_casadi.loaders import load_study
 from hipslip_casadi.stability import StabilityScan
 from hipslip_casadi.sweep.spec import Axis, SweepSpec
-from hipslip_studies import damping_stability, reanalysis, retraction, supplement, teunissen2007, teunissen2007_optimal
+from hipslip_studies import (damping_stability, reanalysis, retraction, supplement, teunissen2007,
+                             teunissen2007_optimal, torque_gap)
 
 TABLE = {c["condition"]: c for c in teunissen2007.paper_table()}
 
@@ -170,6 +173,9 @@ def reanalysis_figures():
     return figs
 
 
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
 @pytest.fixture(scope="module")
 def figures():
     """Every figure, drawn once: {name: Figure}."""
@@ -179,6 +185,7 @@ def figures():
     figs.update({f"supplement_{k}": f for k, f in supplement.percent_work_figures(supplement_rows()).items()})
     figs["damping"] = damping_stability.figure(damping_results())
     figs["retraction"] = retraction.figure(retraction_rows())
+    figs["torque_gap"] = torque_gap.figure(load_study(RESULTS / "torque-gap").tables)  # the committed tables
     spec, rows = sweep_inputs()
     for q in ("percent_positive_work", "max_multiplier"):
         figs[f"heatmap_{q}"] = heatmap_figure(spec, rows, spec.reference_index(), "relative_stiffness", "gravity", q)

@@ -185,6 +185,9 @@ def test_check_json(capsys, tmp_path, nominal_gait):
 
 STUDY_TABLES = {  # schema name -> (module, the name of its column list)
     "study:teunissen2007/table2.csv": ("teunissen2007", "COLUMNS"),
+    "study:torque-gap/speed_measures.csv": ("torque_gap", "MEASURE_COLUMNS"),
+    "study:torque-gap/regulation.csv": ("torque_gap", "REGULATION_COLUMNS"),
+    "study:torque-gap/paper_torque_gaits.csv": ("torque_gap", "PAPER_TORQUE_COLUMNS"),
     "study:damping-stability/damping_stability.csv": ("damping_stability", "COLUMNS"),
     "study:retraction/retraction.csv": ("retraction", "COLUMNS"),
     "study:sensitivities/sensitivities.csv": ("sensitivities", "COLUMNS"),

@@ -1,4 +1,4 @@
-"""Stride-by-stride simulation (the paper's method), its CLI, and the torque-gap investigation."""
+"""Stride-by-stride simulation (the paper's method) and its CLI (the torque-gap study: tests/test_torque_gap_study.py)."""
 
 import csv
 import json
@@ -234,37 +234,6 @@ def test_cli_fall_exit_1(capsys, tmp_path):
     _, err = capsys.readouterr()
     assert code == 1 and "stride 0" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
-
-
-@pytest.mark.slow
-def test_torque_gap_section():
-    from hipslip_studies import teunissen2007 as T
-    from hipslip_studies.torque_gap import torque_gap_markdown, torque_gap_results
-    from hipslip_casadi.study import solve_cases
-
-    gaits = solve_cases(T.cases())
-    rows = T.table_rows(gaits)
-    res = torque_gap_results(gaits)
-    base = res["definitions"]["stride"]
-    # the fixed-point line is the report's own numbers
-    dev = [r["torque_deviation_percent"] for r in rows]
-    assert base["torque_max"] == pytest.approx(dev[int(np.argmax(np.abs(dev)))], abs=1e-12)
-    assert base["torque_mean"] == pytest.approx(np.mean(dev), abs=1e-12)
-    # every definition's gaits verified; a gait is missing only where the measure's solution is not a gait
-    for name, d in res["definitions"].items():
-        assert d["residual_max"] <= 1e-9, name
-        assert d["n_cases"] + len(res["failed"].get(name, [])) >= 38, name
-        assert d["n_cases"] >= 36, name
-    # the regulation converges: transients shrink with the number of strides
-    tr = res["transient"]["max_abs_percent"]
-    assert tr[10] < 0.05 * tr[1]
-    # the paper's torques, open loop, give the paper's % work closely, at speeds above 3 m/s on average
-    eq = res["equivalent"]["speed"]
-    assert abs(eq["work_max"]) < abs(base["work_max"])
-    assert eq["mean"] > 3.0
-    md = torque_gap_markdown(gaits, results=res)
-    assert md.startswith("## Why the paper's torques are higher")
-    assert f"{base['torque_max']:+.2f}%" in md and "### Conclusion" in md
 
 
 def _touchdown_vx(stride, P):  # a speed measure's function is module-level (SpeedMeasure's rule)

@@ -101,17 +101,11 @@ def test_report_gives_deviations_and_extrapolation(study_dir, rows):
     assert md.count("\n| 1") == 10  # ten condition rows
 
 
-def test_report_quotes_the_regulated_multipliers_of_the_table(study_dir, rows):
-    """The regulation paragraph states the dominant regulated multipliers' range and signs from the data."""
+def test_report_points_to_the_torque_gap_study_and_does_not_run_it(study_dir):
+    """The torque gap is its own study (tests/test_torque_gap_study.py checks the summary's claims)."""
     text = (study_dir / "report.md").read_text()
-    mu = [complex(float(r["regulated_multiplier_1_re"]), float(r["regulated_multiplier_1_im"])) for r in rows]
-    for r, z in zip(rows, mu):
-        assert abs(z) == pytest.approx(float(r["regulated_max_multiplier"]), rel=1e-12)
-    lo, hi = min(abs(z) for z in mu), max(abs(z) for z in mu)
-    n_neg = sum(z.real < 0 for z in mu)
-    assert f"has modulus {lo:.2f}-{hi:.2f} over the 40 cases and a negative real part in {n_neg} of them" in text
-    assert f"({sum(z.imag == 0 for z in mu)} real," in text
-    assert "about -0.3" not in text
+    assert teunissen2007.TORQUE_GAP_SUMMARY in text and "../torque-gap/report.md" in text
+    assert "Per-stride speed measure" not in text and "regulated multiplier" not in text
 
 
 def test_body_weight_share_is_the_intercept_not_the_fit_elasticity():
