@@ -94,7 +94,7 @@ define(
                                                         "setting (same construction)."),
     Field("landing_angle_at_paper_torque_deg", "deg", "float", "The landing angle whose 3 m/s gait has the "
                                                                "paper's torque."),
-    Field("percent_work_at_paper_torque_landing_angle", "%", "float", "That gait's positive work relative to "
+    Field("percent_work_at_paper_torque_beta", "%", "float", "That gait's positive work relative to "
                                                                       "100/100 of the same setting (same "
                                                                       "construction)."),
     *(Field(f"{name}_at_paper_torque", "m/s", "float", f"Speed measure '{name}' on the open-loop gait at the "
@@ -109,7 +109,7 @@ REGULATION_COLUMNS = ["condition", "setting", "torque",
 #: paper_torque_gaits.csv: one row per case, the model's gaits at the paper's torque.
 PAPER_TORQUE_COLUMNS = ["condition", "setting", "paper_torque", "speed_at_paper_torque",
                         "percent_work_at_paper_torque", "landing_angle_at_paper_torque_deg",
-                        "percent_work_at_paper_torque_landing_angle",
+                        "percent_work_at_paper_torque_beta",
                         *(f"{n}_at_paper_torque" for n in MEASURES if n != "stride")]  # stride: the speed
 NAME = "torque-gap"
 study_table(NAME, "speed_measures.csv", "The 40 cases solved with each per-stride speed measure held at 3 m/s.",
@@ -320,7 +320,7 @@ def torque_gap_results(gaits=None):
                 paper_cases[k].update(speed_at_paper_torque=vals[k][0], percent_work_at_paper_torque=pct[k])
             else:
                 paper_cases[k].update(landing_angle_at_paper_torque_deg=math.degrees(vals[k][0]),
-                                      percent_work_at_paper_torque_landing_angle=pct[k])
+                                      percent_work_at_paper_torque_beta=pct[k])
         paper_pct = {k: conds[k[0]][f"paper_work_{T.SETTINGS[k[1]][2]}"] for k in keys}
         wd = [pct[k] - paper_pct[k] for k in keys]
         xs = [vals[k][0] for k in keys]
