@@ -27,6 +27,12 @@ of studies and sweeps) goes through the ``hipslip_casadi`` logger to stderr:
 records (the log's INFO level) start with :data:`PROGRESS_PREFIX`: they are
 log lines, which a long run prints however it ends (every few seconds off a
 terminal), not part of the one line on stderr of an exit code.
+
+With ``--json`` a failure is data too: beside its one line on stderr and its exit code, a command that
+printed no JSON object prints one of schema ``"error"`` on stdout (:func:`error_record`: the error's type,
+that line, the exit code, what was tried, the best residual, the remedy's kind, the best point), made from
+the same fields as the line. An input error (exit 2) is one too, an interrupt (130, 143) and a closed
+stdout (141) are not.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ from . import __version__
 from .commands import COMMANDS, load
 from .commands.arguments import LOGGER, PROGRESS, add_logging_arguments
 from .exceptions import (
+    CalibrationError,
     GaitNotFoundError,
     HipSlipError,
     IncompleteResultError,
@@ -54,7 +61,7 @@ from .interrupts import check_interrupted, exit_code, handle_signals
 from .quiet import release_stderr
 from .validation import did_you_mean
 
-__all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX", "REMEDY_WORDS"]
+__all__ = ["main", "exit_status", "cli_message", "error_record", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX", "REMEDY_WORDS"]
 
 #: Exit code when standard output was closed by its reader: 128 + SIGPIPE, what the shell
 #: reports for a program killed by SIGPIPE (Python ignores SIGPIPE and raises BrokenPipeError).
@@ -95,6 +102,16 @@ REMEDY_WORDS: Dict[RemedyKind, str] = {
 
 class _UsageError(Exception):
     pass
+
+
+class _Run:
+    """What the command line asked about its output: ``--json`` (read from the command line until it is
+    parsed, so that a usage error knows it too), the parsed options once parsed."""
+
+    def __init__(self, argv: List[str]) -> None:
+        self.argv = argv
+        self.json = "--json" in argv
+        self.args: Optional[argparse.Namespace] = None
 
 
 class _Parser(argparse.ArgumentParser):
@@ -157,9 +174,9 @@ def _build_parser(command: Optional[str]) -> argparse.ArgumentParser:
     return parser
 
 
-def _run(argv):
-    """Parse ``argv`` and run the command; raises on failure (see :func:`exit_status`)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
+def _run(run: _Run):
+    """Parse ``run.argv`` and run the command; raises on failure (see :func:`exit_status`)."""
+    argv = run.argv
     for i, arg in enumerate(argv):
         try:
             str(arg).encode("utf-8")
@@ -179,6 +196,7 @@ def _run(argv):
                               f"{did_you_mean(unknown, COMMANDS)}")
     a = parser.parse_args(argv)
     a.argv = argv
+    run.args, run.json = a, bool(getattr(a, "json", False))
     LOGGER.setLevel(logging.WARNING if a.quiet else logging.DEBUG if a.verbose else logging.INFO)
     return int(load(a.command).run(a) or 0)
 
@@ -246,6 +264,58 @@ def exit_status(err: BaseException) -> Optional[tuple[int, str]]:
     return None
 
 
+def error_record(err: BaseException, code: int, line: str) -> Dict[str, object]:
+    """The object of schema ``"error"`` (without its ``kind`` and provenance) of a failure that exits with
+    ``code`` and prints ``line`` on stderr (:func:`exit_status`), from the error's type and fields.
+
+    ``best`` is the best point when the error has one: a calibration's (:class:`CalibrationError`'s
+    ``best_chi_square`` and ``best_values``), or what a command attached to the error as ``best_point``
+    (``hipslip continue``: the last verified gait).
+
+    Parameters
+    ----------
+    err : BaseException
+        The error.
+    code : int
+        Its exit code.
+    line : str
+        Its one line on stderr.
+    """
+    best_residual = getattr(err, "best_residual", None)
+    remedy = getattr(err, "remedy", None) if isinstance(err, GaitNotFoundError) else None
+    best = getattr(err, "best_point", None)
+    if best is None and isinstance(err, CalibrationError) and (err.best_values or
+                                                               err.best_chi_square == err.best_chi_square):
+        best = {"chi_square": err.best_chi_square, "values": dict(err.best_values)}
+    record: Dict[str, object] = {
+        "error_type": "UsageError" if isinstance(err, _UsageError) else type(err).__name__,
+        "message": line,
+        "exit_code": code,
+        "tried": str(getattr(err, "tried", "") or ""),
+        "best_residual": best_residual if isinstance(best_residual, float) and best_residual == best_residual
+        else None,
+        "remedy": remedy.kind if remedy is not None else None,
+    }
+    if isinstance(err, GaitNotFoundError) and err.condition is not None:
+        record["condition"] = err.condition
+    record["best"] = best
+    return record
+
+
+def _print_error(run: _Run, err: BaseException, code: int, line: str) -> None:
+    """With ``--json``, and no JSON object printed yet: the error's object on stdout (a closed stdout ignored)."""
+    from .commands.arguments import json_printed, print_json
+
+    args = run.args if run.args is not None else argparse.Namespace(argv=run.argv)
+    if not run.json or json_printed(args):
+        return
+    try:
+        print_json("error", error_record(err, code, line), args)
+        sys.stdout.flush()
+    except (OSError, ValueError):
+        _stdout_gone()
+
+
 def _say(line):
     """Write one line to stderr (on a line of its own after a progress line); a closed stderr is ignored.
 
@@ -292,10 +362,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _main(argv):
+    run = _Run(sys.argv[1:] if argv is None else list(argv))
     try:
         with handle_signals():
             try:
-                code = _run(argv)
+                code = _run(run)
                 sys.stdout.flush()  # a closed pipe is found here, not at interpreter exit
                 check_interrupted()  # a signal that a CasADi call swallowed: not a complete run
             except (KeyboardInterrupt, SystemExit, HipSlipError, OSError, _UsageError):
@@ -314,6 +385,8 @@ def _main(argv):
         if status is None:
             raise
         code, line = status
+        if not isinstance(err, KeyboardInterrupt):
+            _print_error(run, err, code, line)
         _say(line)
         return code
     return code

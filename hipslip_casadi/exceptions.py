@@ -6,7 +6,7 @@ so callers can catch either the package's own error or the built-in one
 """
 
 from dataclasses import dataclass
-from typing import Dict, Literal, Optional
+from typing import Any, Dict, Literal, Optional
 
 __all__ = [
     "Remedy",
@@ -373,7 +373,12 @@ class CalibrationError(HipSlipError, RuntimeError):
         The smallest weighted sum of squares seen (``nan`` if none).
     best_values : dict
         The free parameters at that point (SI units; empty if none).
+    fit : CalibrationResult or None
+        The verified fit the data reject, when one was found (a :class:`TargetOutOfReachError` of a p-value
+        below ``min_p_value``: the command line prints it with ``accepted: false``); None otherwise.
     """
+
+    fit: Optional[Any] = None
 
     def __init__(self, message, *, tried="", best_chi_square=float("nan"), best_values=None):
         self.reason = message

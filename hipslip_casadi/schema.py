@@ -588,7 +588,8 @@ def multiplier_record(prefix: str, multipliers: Iterable[Sequence[float]]) -> Di
 F = Field
 define(
     # --- what an object is, and where it came from
-    F("kind", "", "str", "The object's schema name (gait, simulation, family, optimum, sweep, study, check)."),
+    F("kind", "", "str", "The object's schema name (gait, simulation, family, optimum, sweep, study, check, "
+                            "calibration, error)."),
     F("provenance", "", "object", "Versions, git commit, command line and UTC date of the run.",
       schema="provenance"),
     F("hipslip_casadi", "", "str", "Version of the hipslip-casadi package."),
@@ -989,4 +990,30 @@ register(Schema(
         "verification_difference_percent", "max_gait_residual", "speed", "compute_time", "landing_angle_deg",
         "model", F("model_parameters", "", "object", "The model's own parameters the fit held, by name (units: "
                    "the model's parameter_specs); only with 'model'.", optional=True),
+        F("accepted", "", "bool", "hipslip calibrate --json: whether the data accept the fit (false: the best fit "
+                                  "misses the target by far more than its uncertainty; exit 1)", optional=True),
+        F("rejected_because", "", "str", "hipslip calibrate --json, a fit not accepted: why (the line on stderr's "
+                                         "reason)", optional=True),
         "provenance", optional=("landing_angle_deg", "model"))))
+
+# --------------------------------------------------------------------------- a failed command (--json)
+
+register(Schema(
+    "error", "any command's --json when it fails (exit 1 or 2), beside its one line on stderr",
+    "Why a command gave no result, made from the error's type and fields (as its line on stderr is).",
+    use("kind",
+        F("error_type", "", "str", "The error's type name (hipslip_casadi.exceptions, e.g. NonConvergenceError, "
+                                   "ParameterError; UsageError for a command line the parser refused)."),
+        F("message", "", "str", "The one line on stderr."),
+        F("exit_code", "", "int", "The command's exit code (1: no verified result, 2: invalid input)."),
+        F("tried", "", "str", "What was attempted (method, start point, continuation steps); empty when not "
+                              "known."),
+        F("best_residual", "1", "float?", "The smallest max-norm residual of the gait equations seen (null when "
+                                          "none was finite or the error has none)."),
+        F("remedy", "", "str?", "What to try next, the kind of hipslip_casadi.exceptions.Remedy (closer_start, "
+                                "raise_max_iter, other_method, finer_steps); null when there is none."),
+        "condition",
+        F("best", "", "object?", "The best point the failure reached, when it has one: a calibration's "
+                                 "{chi_square, values} (values by name, SI, landing angle in rad), a continuation's "
+                                 "last verified gait (schema gait); null otherwise."),
+        "provenance", optional=("condition",))))

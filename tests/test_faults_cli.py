@@ -10,6 +10,7 @@ script, as a user does, where only a separate process shows the behaviour.
 """
 
 import errno
+import json
 import math
 import os
 import pty
@@ -605,6 +606,11 @@ def test_fuzz_one_line_and_exit_code_never_a_traceback_or_a_hang(capfd, tmp_path
         assert "Traceback" not in err
     else:
         one_line(err)
-    if code == 2:
-        assert out == "" and sorted(os.listdir(tmp_path)) == ["afile"]  # refused before writing anything
+    if code == 2:  # refused before writing anything; with --json the refusal as one object of schema "error"
+        assert sorted(os.listdir(tmp_path)) == ["afile"]
+        if "--json" in argv:
+            d = json.loads(out)
+            assert d["kind"] == "error" and d["exit_code"] == 2 and d["message"] == err.strip()
+        else:
+            assert out == ""
     assert (tmp_path / "afile").read_text() == "keep\n" and not debris(tmp_path)

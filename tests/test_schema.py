@@ -172,6 +172,15 @@ def test_study_json(capsys, tmp_path, monkeypatch):
     assert d["files"] == [str(tmp_path / "res" / "t.csv")]
 
 
+def test_error_json(capsys):
+    """A failure with --json (here an input error, exit 2) prints one object of schema "error"."""
+    assert main(["solve", "--speed", "abc", "--json"]) == 2
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    _assert_matches("error", d)
+    assert d["error_type"] == "ParameterError" and d["exit_code"] == 2 and d["message"] == err.strip()
+
+
 def test_check_json(capsys, tmp_path, nominal_gait):
     p = tmp_path / "g.json"
     p.write_text(json.dumps(nominal_gait.to_dict()))

@@ -14,13 +14,14 @@ by :func:`hipslip_casadi.gait.verify`, with the CVODES re-simulation at 1e-12 of
 from __future__ import annotations
 
 import functools
+import logging
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar, Dict, Optional, Tuple
 
 import casadi as ca
 import numpy as np
 
-from ..exceptions import NonConvergenceError, Remedy, ResidualNaNError
+from ..exceptions import GaitNotFoundError, NonConvergenceError, Remedy, ResidualNaNError
 from ..gait import (
     QUADRATURES,
     BufferedFunction,
@@ -54,6 +55,8 @@ __all__ = [
     "verify_gait",
     "METHODS",
 ]
+
+_log = logging.getLogger(__name__)
 
 #: How the gait equations are solved: the package's Newton (Broyden updates between exact CVODES Jacobians),
 #: CasADi's KINSOL rootfinder, or IPOPT (the equations as a bounded feasibility problem).
@@ -413,6 +416,19 @@ class CvodesBackend:
         matrix : ndarray (4, 4), optional
             A first Newton matrix; None: the exact Jacobian at ``w0``.
         """
+        try:
+            w, r, status, it = self._solve(w0, p, speed, check, tolerance, matrix)
+        except GaitNotFoundError as err:
+            _log.debug("%s solve failed: %s (best residual %.3g)", self.label, getattr(err, "summary", err),
+                       getattr(err, "best_residual", float("nan")))
+            raise
+        if _log.isEnabledFor(logging.DEBUG):
+            _log.debug("%s solve: %s in %s iterations, residual %.3g", self.label, status, it,
+                       float(np.abs(r).max()) if r is not None else float("nan"))
+        return w, r, status, it
+
+    def _solve(self, w0, p, speed, check, tolerance, matrix):
+        """:meth:`solve`'s work (without its debug line)."""
         self.last_matrix = None
         p = np.asarray(p, float)
         if self.options.method == "kinsol":

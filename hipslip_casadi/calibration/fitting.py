@@ -142,11 +142,13 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
     optimum = fit.run(u0, max_iterations=max_iterations, step_tolerance=step_tolerance)
     result = _finish(fit, optimum, start={n: values[n] for n in names}, t0=t0)
     if result.degrees_of_freedom > 0 and result.p_value < min_p_value:
-        raise TargetOutOfReachError(
+        rejected = TargetOutOfReachError(
             f"the best fit misses the target: chi-square {result.chi_square:.4g} on {result.degrees_of_freedom} "
             f"degrees of freedom (p = {result.p_value:.2g} < {min_p_value:g}); no parameters within reach give the "
             f"target within its stated uncertainty ({target.uncertainty_label})",
             tried=fit.tried(u0, optimum.iterations), best_chi_square=result.chi_square, best_values=result.values)
+        rejected.fit = result  # the fit itself, for a reader that reports it as rejected
+        raise rejected
     return result
 
 

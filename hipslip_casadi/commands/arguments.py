@@ -19,7 +19,7 @@ from ..validation import check_choice, check_count, did_you_mean
 from ..vocabulary import SPEED, lookup_parameter, option_of, vocabulary
 
 __all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "model_settings", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
-           "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "PROGRESS",
+           "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "json_printed", "PROGRESS",
            "ProgressState", "PROGRESS_INTERVAL", "LOGGER"]
 
 #: The package's logger: what the package reports (continuation progress, cache rebuilds, progress lines).
@@ -259,7 +259,7 @@ def print_json(kind: str, obj: Dict[str, Any], args: argparse.Namespace) -> Dict
     """Print ``obj`` as one JSON object of schema ``kind``: ``{"kind": kind, **obj, "provenance": ...}``.
 
     The provenance (the command line of ``args``) is added unless ``obj`` has one already; returns the
-    printed dict.
+    printed dict. ``args`` remembers that its command printed its object (:func:`json_printed`).
     """
     from ..io import json_text
     from ..provenance import provenance
@@ -270,7 +270,20 @@ def print_json(kind: str, obj: Dict[str, Any], args: argparse.Namespace) -> Dict
     else:
         d["provenance"] = d.pop("provenance")  # last, as in every object
     print(json_text(d, indent=None), end="")
+    args.json_printed = True
     return d
+
+
+def json_printed(args: argparse.Namespace) -> bool:
+    """Whether the command of ``args`` printed its JSON object (:func:`print_json`): a failure after it (a
+    continuation that stopped short of ``--to``, a rejected calibration) prints no second object.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    """
+    return bool(getattr(args, "json_printed", False))
 
 
 class ProgressState:

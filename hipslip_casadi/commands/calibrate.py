@@ -2,7 +2,10 @@
 gradients; :func:`hipslip_casadi.calibration.calibrate`).
 
 Exit 0 with the verified fit; 1 when there is none (the target is out of the model's reach, the fit did
-not converge, a parameter is not identifiable), with the reason on one line; 2 on invalid input.
+not converge, a parameter is not identifiable), with the reason on one line; 2 on invalid input. With
+``--json`` a fit the data reject (its chi-square too large for the target's uncertainties) is printed with
+``accepted: false`` and ``rejected_because``; a failure without a fit prints the ``"error"`` object (its best
+point in ``best``).
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import argparse
 import math
 
 from ..calibration import FREE_PARAMETERS, NORMALISATIONS, TARGETS, calibrate
-from ..exceptions import ParameterError
+from ..exceptions import CalibrationError, ParameterError
 from ..validation import check_choice, check_real
 from ..parameters import Parameters
 from ..vocabulary import resolve_parameter, vocabulary
@@ -125,10 +128,16 @@ def run(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     start = _start(args.start, model)
     own = model_settings(args, model)  # the model's own parameters, held through the fit
-    r = calibrate(TARGETS[name](), _free(args.free, model), start=start or None, normalisation=normalisation,
-                  base=Parameters(extra=tuple(own.items())) if own else None, model=model)
+    try:
+        r = calibrate(TARGETS[name](), _free(args.free, model), start=start or None, normalisation=normalisation,
+                      base=Parameters(extra=tuple(own.items())) if own else None, model=model)
+    except CalibrationError as err:  # a fit the data reject is still printed, as rejected (exit 1 as any failure)
+        if args.json and err.fit is not None:
+            print_json("calibration", {**err.fit.to_dict(), "accepted": False, "rejected_because": err.reason},
+                       args)
+        raise
     if args.json:
-        print_json("calibration", r.to_dict(), args)
+        print_json("calibration", {**r.to_dict(), "accepted": True}, args)
     else:
         print(_text(r))
     return 0

@@ -151,6 +151,7 @@ def run(args):
         result = continue_gait(start, name, to, max_points=points, step=step, options=options, backend=backend)
     except HipSlipError as err:  # the message in command-line units and words
         err.args = (_cli_text(str(err), spec, name, si_unit),)
+        err.best_point = start.to_dict()  # the last verified gait of the family: its start (--json's "best")
         raise
     stop_reason = _cli_text(result.stop_reason, spec, name, si_unit)
     rows, summary, fig = _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)

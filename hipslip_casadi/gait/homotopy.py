@@ -102,6 +102,11 @@ def _from_path(model: GaitModel, s: np.ndarray) -> Tuple[np.ndarray, float]:
     return np.array(values), math.exp(s[-1])
 
 
+def _max_abs(r: Optional[np.ndarray]) -> float:
+    """The max-norm of a residual for a debug line (NaN when the solver returned none)."""
+    return float(np.abs(np.asarray(r, float)).max()) if r is not None else float("nan")
+
+
 def _jump(w_new: np.ndarray, guess: np.ndarray, w: np.ndarray) -> float:
     """The corrector's step from ``guess`` in jump radii (5% of |w| plus :data:`_JUMP_SCALE`)."""
     return float((np.abs(w_new - guess) / (np.abs(w) * 0.05 + _JUMP_SCALE)).max())
@@ -136,7 +141,11 @@ def _direct(backend: "GaitBackend", w_from: np.ndarray, tangent: np.ndarray, p_t
     except GaitNotFoundError:
         return None
     if not w[3] > 0 or _jump(w, guess, w_from) > 1.0:
+        _log.debug("the one step to the target from the tangent predictor jumped: walking instead")
         return None
+    if _log.isEnabledFor(logging.DEBUG):
+        _log.debug("continuation in one step with %s (tangent predictor): %s iterations, residual %.3g",
+                   backend.label, it, _max_abs(r))
     return w, r, status, it
 
 
@@ -208,11 +217,16 @@ def _walk(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, w_from: np.nda
         except GaitNotFoundError as err:
             if err.best_residual == err.best_residual:
                 best = err.best_residual if best != best else min(best, err.best_residual)
+            _log.debug("continuation step to %.1f%% of the way rejected (%s: %s); step halved to %.3g",
+                       100 * lam_try, type(err).__name__, getattr(err, "summary", err), h / 2.0)
             h /= 2.0
             if h < opts.min_continuation_step:
                 raise _fold(backend, s0, s1, lam, err, steps, best) from None
             continue
         steps += 1
+        if _log.isEnabledFor(logging.DEBUG):
+            _log.debug("continuation step %d with %s: %.1f%% of the way (step %.3g), %s iterations, residual %.3g",
+                       steps, backend.label, 100 * lam_try, h, it, _max_abs(r))
         total_it = None if it is None or total_it is None else total_it + int(it)
         lam_prev, w_prev, lam, w = lam, w, lam_try, w_new
         h = min(h * 1.5, h_max)

@@ -18,6 +18,7 @@ at every trial: the residual alone is the same values bit for bit
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any, Tuple
 
@@ -27,6 +28,8 @@ from ...exceptions import NonConvergenceError, Remedy, ResidualNaNError
 from .options import FastOptions
 
 __all__ = ["newton"]
+
+_log = logging.getLogger(__name__)
 
 
 def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> Tuple[np.ndarray, np.ndarray, str, int]:
@@ -52,6 +55,19 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
         Its ``newton_tolerance`` (converged when the residual's max-norm is at most this), ``max_iter``
         and ``residual_tolerance``.
     """
+    try:
+        w, r, status, it = _newton(funcs, w0, p, speed, options)
+    except (NonConvergenceError, ResidualNaNError) as err:
+        _log.debug("compiled Newton failed: %s (best residual %.3g)", err.summary, err.best_residual)
+        raise
+    if _log.isEnabledFor(logging.DEBUG):
+        _log.debug("compiled Newton: %s in %d iterations, residual %.3g", status, it, max(map(abs, r.tolist())))
+    return w, r, status, it
+
+
+def _newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions
+            ) -> Tuple[np.ndarray, np.ndarray, str, int]:
+    """:func:`newton`'s iterations (without its debug lines)."""
     w = np.array(w0, float)
     r, dw = funcs.newton_step(w, p, speed)
     ss = float(r.dot(r))
@@ -86,6 +102,7 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
                 )
         w, r, ss = wt, rt, sst
         rmax = max(map(abs, r.tolist()))
+        _log.debug("compiled Newton iteration %d: residual %.3g", it, rmax)
         best = min(best, rmax)
         if rmax <= options.newton_tolerance:
             return w, r, "converged", it
