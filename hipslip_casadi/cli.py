@@ -127,17 +127,44 @@ class _Parser(argparse.ArgumentParser):
 
 
 class _StderrHandler(logging.Handler):
-    """The package's log on the current ``sys.stderr``, each record a line of its own (after a progress line)."""
+    """The package's log on the command's stderr, each record a line of its own (after a progress line).
+
+    The stderr of the command is the one when it started, not the current one: a record logged while CasADi's
+    diagnostics are captured (:func:`~hipslip_casadi.quiet.captured_stderr` points ``sys.stderr`` and file
+    descriptor 2 elsewhere; a long solve, a study's elapsed-time line from its own thread) reaches the user
+    too. On a real file descriptor 2 the record is written to a duplicate of it made here.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stream = sys.stderr
+        self.fd: Optional[int] = None
+        try:
+            if self.stream.fileno() == 2:
+                self.fd = os.dup(2)
+        except (AttributeError, OSError, ValueError):  # not a file (captured in tests): written to as it is
+            pass
 
     def emit(self, record):
         try:
-            text = self.format(record)
-            print(("\n" if PROGRESS.line_open else "") + text, file=sys.stderr, flush=True)
+            text = ("\n" if PROGRESS.line_open else "") + self.format(record) + "\n"
+            if self.fd is None:
+                self.stream.write(text)
+                self.stream.flush()
+            else:
+                self.stream.flush()  # what was written before it comes first
+                os.write(self.fd, text.encode("utf-8", errors="replace"))
             PROGRESS.line_open = False
         except (OSError, ValueError):
             pass
         except Exception:  # pragma: no cover - logging's own convention
             self.handleError(record)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+        super().close()
 
 
 class _Format(logging.Formatter):
@@ -358,6 +385,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return _main(argv)
     finally:
         LOGGER.removeHandler(handler)
+        handler.close()
         LOGGER.setLevel(level)
 
 

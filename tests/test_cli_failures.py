@@ -186,3 +186,25 @@ def test_verbose_shows_each_solve_and_continuation_step(capsys):
     assert any("continuation" in ln and " iterations, residual " in ln for ln in debug), err
     code, out, err = _run(capsys, "solve", "--speed", "3.3")  # without --verbose: none
     assert code == 0 and "debug" not in err
+
+
+def test_a_log_line_inside_a_capture_of_casadis_stderr_reaches_the_user(capfd, monkeypatch):
+    """A progress record logged while CasADi's diagnostics are captured (file descriptor 2 and sys.stderr
+    pointed elsewhere: every solve) is shown, and what CasADi printed there is not."""
+    import os
+
+    from hipslip_casadi.commands import solve
+    from hipslip_casadi.exceptions import NonConvergenceError
+    from hipslip_casadi.quiet import captured_stderr
+
+    def solving(*args, **kwargs):
+        with captured_stderr():
+            os.write(2, b"CasADi's diagnostics\n")
+            logging.getLogger("hipslip_casadi.gait.homotopy").info("continuation: %.1f%% of the way", 50.0)
+        raise NonConvergenceError("no gait here")
+
+    monkeypatch.setattr(solve, "solve_gait", solving)
+    assert main(["solve"]) == 1
+    out, err = capfd.readouterr()
+    assert err == (PROGRESS_PREFIX + "continuation: 50.0% of the way\n"
+                   "hipslip: no gait found: no gait here\n") and out == ""
