@@ -184,6 +184,7 @@ def test_verbose_shows_each_solve_and_continuation_step(capsys):
     solves = [ln for ln in debug if ln.startswith("hipslip: debug: newton solve: converged in ")]
     assert solves and all(" iterations, residual " in ln for ln in solves), err
     assert any("continuation" in ln and " iterations, residual " in ln for ln in debug), err
+    assert any(ln.startswith("hipslip: debug: Newton's method iteration 1: residual ") for ln in debug), err
     code, out, err = _run(capsys, "solve", "--speed", "3.3")  # without --verbose: none
     assert code == 0 and "debug" not in err
 

@@ -15,6 +15,7 @@ a step length or a solver's claim); NaN is tested on the sum of squares.
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any, Callable, Dict, Optional, Tuple
 
@@ -23,6 +24,8 @@ import numpy as np
 from ..exceptions import NonConvergenceError, Remedy, ResidualNaNError
 
 __all__ = ["broyden_newton", "POOR_PROGRESS", "MIN_STEP", "NOISE_FACTOR"]
+
+_log = logging.getLogger(__name__)
 
 #: A residual (2-norm) that falls by less than this factor in one step calls for an exact Jacobian.
 POOR_PROGRESS = 0.5
@@ -108,6 +111,7 @@ def broyden_newton(evaluate: Callable[[np.ndarray, bool], Dict[str, Any]], w0: A
         progress = sst / ss
         w, out, r, ss = wt, ot, rt, sst
         rmax = float(np.abs(r).max())
+        _log.debug("%s iteration %d: residual %.3g", what, it, rmax)
         if rmax < best[0]:
             best = (rmax, w, out)
         if rmax > tolerance and progress > POOR_PROGRESS ** 2:
