@@ -295,7 +295,8 @@ def error_record(err: BaseException, code: int, line: str) -> Dict[str, object]:
     """The object of schema ``"error"`` (without its ``kind`` and provenance) of a failure that exits with
     ``code`` and prints ``line`` on stderr (:func:`exit_status`), from the error's type and fields.
 
-    ``best`` is the best point when the error has one: a calibration's (:class:`CalibrationError`'s
+    ``best`` is the best point when the error has one: a calibration's
+    (:class:`~hipslip_casadi.exceptions.CalibrationError`'s
     ``best_chi_square`` and ``best_values``), or what a command attached to the error as ``best_point``
     (``hipslip continue``: the last verified gait).
 
