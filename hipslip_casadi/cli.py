@@ -74,7 +74,8 @@ PROGRESS_PREFIX = "hipslip: progress: "
 #: The exit codes of every command: code -> (meaning, what stderr shows). The docs' table is made from it.
 EXIT_CODES = {
     0: ("complete: every result verified and written (check: no stored quantity moved beyond its tolerance)",
-        "nothing but progress lines (hipslip: progress: ..., none with --quiet)"),
+        "nothing but progress lines (hipslip: progress: ..., none with --quiet) and warnings about the result "
+        "(hipslip: warning: ..., e.g. an optimum without a flight phase)"),
     1: ("no verified result, or the target not reached (continue stopped at a fold or at --points: the verified "
         "part of the family is written), or check found a quantity that moved beyond its tolerance",
         "one line saying why (after any progress lines)"),

@@ -114,7 +114,9 @@ COMMANDS = {
                  ["continue", "--parameter", "speed", "--to", "3.5", "--points", "3", *OUT],
                  ["continue", "--parameter", "speed", "--to", "3", *OUT],
                  ["continue", "--parameter", "speed", "--to", "6", "--max-step", "0.002", "--points", "900", *OUT]),
-    "optimize": (["optimize", "--intervals", "6"], ["optimize", "--intervals", "6", "--torque-bound", "10"],
+    # (an optimum with a flight phase: the default problem's has none, and hipslip optimize warns of it on stderr)
+    "optimize": (["optimize", "--intervals", "6", "--min-flight-time", "0.02"],
+                 ["optimize", "--intervals", "6", "--torque-bound", "10"],
                  ["optimize", "--intervals", "401"], ["optimize", "--intervals", "200"]),
 }
 
