@@ -779,12 +779,20 @@ define(
     F("failure_type", "", "str", "Exception type when the point has no gait (empty otherwise)."),
     F("failure_reason", "", "str", "Its message, with what was tried and the best residual."),
     F("warm_start", "", "str", "The point the solve continued from ('reference': the package's reference gait)."),
+    F("retries", "", "int", "Solves of the point from other starts after its continuation chain left it without a "
+                            "gait (its verified grid neighbours, then the reference gait; 0: not retried)."),
+    F("recovered", "", "bool", "The point's gait was found by such a retry (warm_start names the start that "
+                               "won)."),
     F("percent_positive_work", "%", "float", "100 positive_work / positive_work of the reference point."),
     F("spec", "", "object", "The sweep's specification (SweepSpec.to_dict; the fixed landing_angle in rad)."),
     F("spec_hash", "", "str", "SHA-256 of the spec."),
     F("verified_gaits", "", "int", "Points with a verified gait."),
     F("failed", "", "int", "Points without a gait."),
     F("failures_by_type", "", "object", "Number of points without a gait, by exception type."),
+    F("retried_points", "", "int", "Points retried from their verified grid neighbours and the reference gait "
+                                   "after their continuation chain left them without a gait."),
+    F("retry_attempts", "", "int", "Solves of those retries, in all."),
+    F("recovered_points", "", "int", "Retried points that got a verified gait."),
     F("all_gaits_verified", "", "bool", "Every gait in the table is verified: a row is ok only with a verified "
                                         "gait, and each ok row's residual is re-checked against the residual "
                                         "tolerance when the summary is written."),
@@ -908,7 +916,8 @@ register(Schema(
     "empty for a point without a gait.",
     use("i_{axis}", "point", "line", "mass", "mass_factor", "gravity", "gravity_factor", "stiffness",
         "relative_stiffness", "damping", "damping_model", "leg_length", "landing_angle_deg", "speed",
-        "{extra_parameter}", "status", "failure_type", "failure_reason", "warm_start", "torque", "touchdown_vx",
+        "{extra_parameter}", "status", "failure_type", "failure_reason", "warm_start", "retries", "recovered",
+        "torque", "touchdown_vx",
         "touchdown_vy", "touchdown_speed", "touchdown_angle_deg", "stance_time", "flight_time", "stride_time",
         "step_length", "peak_vertical_force", "positive_work", "percent_positive_work", "positive_work_per_second",
         "positive_work_per_metre", "net_work", "damper_dissipation", "spring_energy_at_liftoff", "max_multiplier",
@@ -918,7 +927,8 @@ register(Schema(
 register(Schema(
     "sweep", "hipslip sweep --json (with rows), summary.json of hipslip sweep",
     "A sweep's summary; its points are in sweep.csv (and in rows with --json).",
-    use("kind", "spec", "spec_hash", "points", "verified_gaits", "failed", "failures_by_type", "max_residual",
+    use("kind", "spec", "spec_hash", "points", "verified_gaits", "failed", "failures_by_type", "retried_points",
+        "retry_attempts", "recovered_points", "max_residual",
         "all_gaits_verified", "reference_point", "heatmap_axes", "continuation", "run", "files", "rows",
         "provenance", optional=("files", "rows"))))
 register(Schema(

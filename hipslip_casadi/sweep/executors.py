@@ -21,7 +21,7 @@ from ..exceptions import GaitNotFoundError, ParameterError, SweepError
 from ..gait import GaitEquations, GaitResult
 from ..parameters import Parameters
 from ..interrupts import check_interrupted
-from .journal import gait_record, record_line, worker_identity
+from .journal import RETRY_FIELD, gait_from_record, gait_record, record_line, worker_identity
 
 #: Seconds :class:`_Dask` waits for the scheduler (connecting and checking it) before giving up.
 SCHEDULER_TIMEOUT = 5.0
@@ -271,6 +271,90 @@ def solve_task(task: SweepTask):
         if points:
             handed[points[-1][0]] = (warm, warm_id)
     return entries, handed
+
+
+@dataclasses.dataclass(frozen=True)
+class RetryTask:
+    """Points without a gait to retry from other starts (the sweep's second pass; pickled like a SweepTask).
+
+    Parameters
+    ----------
+    points : tuple of (int, Parameters, float, tuple, int)
+        (point id, parameters, speed, starts, attempts before this round) of each point; ``starts`` are
+        (gait record or None, its point id or None) in the order tried: a verified neighbour's
+        :func:`~hipslip_casadi.sweep.gait_record`, or None for the package's reference gait (walked from as
+        a point whose predecessor failed is, with :data:`NEIGHBOUR_FAILED_MIN_STEP` on a fast backend).
+    backend : str
+        The name of the backend that solves.
+    equations : GaitEquations
+        The gait equations of the sweep.
+    round : int
+        The retry round, from 1 (recorded with a recovered point).
+    journaled : mapping
+        ``{point id: (journal_candidate(record), record)}`` of the points an earlier run journaled as
+        recovered in this round: verified again instead of solved; default none.
+    """
+
+    points: Tuple[Tuple[int, Parameters, float, tuple, int], ...]
+    backend: str
+    equations: GaitEquations
+    round: int
+    journaled: Mapping[int, object] = dataclasses.field(default_factory=dict)
+
+
+def retry_task(task: RetryTask):
+    """Retry points without a gait, each from its starts in order: the first verified result wins.
+
+    Each point is independent of the others (its starts were fixed by the parent before the round), so
+    the result does not depend on how the points are grouped into tasks or where they run. A point an
+    earlier run journaled as recovered in this round is verified again (as in :func:`solve_task`); one
+    that does not pass is retried. Returns one entry (id, ok, seconds, sealed journal line or None, the
+    record or None, attempts in all) per point: a recovered point's record carries
+    ``{"round", "attempts"}`` under :data:`~hipslip_casadi.sweep.journal.RETRY_FIELD` and its winning
+    start as ``warm_start``; a point still without a gait has no record (its failure stays as journaled).
+    An interrupt is raised as in :func:`solve_task`.
+    """
+    solve = _solver(task.backend)
+    verify = _verifier(task.backend) if task.journaled else None
+    entries: list = []
+    with _SOLVE_LOCK:
+        for pid, params, speed, starts, before in task.points:
+            t0 = time.perf_counter()
+            if pid in task.journaled:
+                candidate, jrec = task.journaled[pid]
+                gait = _reverified(verify, candidate, params, speed, task.equations)
+                if gait is not None:
+                    rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                           "warm_start": jrec["warm_start"], "gait": gait_record(gait), "solve_time": gait.solve_time,
+                           RETRY_FIELD: dict(jrec[RETRY_FIELD])}
+                    entries.append((pid, True, time.perf_counter() - t0, None, rec, rec[RETRY_FIELD]["attempts"]))
+                    continue
+            attempts, rec = before, None
+            for start, start_id in starts:
+                attempts += 1
+                if start is None:  # the reference gait, from afar: walked to as after a failed predecessor
+                    warm = None
+                    extra = _neighbour_failed_options(task.backend, params.damping_model, task.equations)
+                else:
+                    warm, extra = gait_from_record(start, task.equations), {}
+                try:
+                    gait = solve(params, speed, initial_guess=warm, equations=task.equations, **extra)
+                except GaitNotFoundError as err:
+                    check_interrupted(str(err))
+                    continue
+                if not isinstance(gait, GaitResult):
+                    raise SweepError(f"backend {task.backend!r} returned {type(gait).__name__}, not a GaitResult")
+                rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                       "warm_start": start_id, "gait": gait_record(gait),
+                       RETRY_FIELD: {"round": task.round, "attempts": attempts}}
+                break
+            t = time.perf_counter() - t0
+            if rec is None:
+                entries.append((pid, False, t, None, None, attempts))
+                continue
+            rec["solve_time"] = t
+            entries.append((pid, True, t, record_line(rec), rec, attempts))  # a retry's record may replace one
+    return entries
 
 
 # --------------------------------------------------------------------------- executors

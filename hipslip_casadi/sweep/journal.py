@@ -42,6 +42,10 @@ _DIGEST_LEN = 64
 
 #: The fields of a point record, besides ``type`` (and the checksum).
 POINT_FIELDS = ("id", "status", "failure_type", "failure_reason", "warm_start", "gait", "solve_time")
+#: The optional field of a point recovered by a retry (the sweep's second pass over its failures):
+#: ``{"round": r, "attempts": n}``, the retry round (from 1) and the starts tried, the winning one included.
+#: Such a record follows the point's failed record in the journal and replaces it.
+RETRY_FIELD = "retry"
 
 # --------------------------------------------------------------------------- records
 
@@ -206,7 +210,7 @@ def gait_from_record(d, equations=None) -> GaitResult:
 
 def _check_point(rec, equations=None):
     """A parsed point record: its fields and their types; returns its GaitResult (None for a failure)."""
-    have = set(rec) - {"type"}
+    have = set(rec) - {"type", RETRY_FIELD}
     if have != set(POINT_FIELDS):
         missing, extra = sorted(set(POINT_FIELDS) - have), sorted(have - set(POINT_FIELDS))
         raise _Corrupt("a point record " + "; ".join(
@@ -222,6 +226,11 @@ def _check_point(rec, equations=None):
     if not (isinstance(rec["failure_type"], str) and isinstance(rec["failure_reason"], str)):
         raise _Corrupt(f"point {pid}: failure_type and failure_reason must be strings")
     status = rec["status"]
+    if RETRY_FIELD in rec:
+        r = rec[RETRY_FIELD]
+        if not (status == "ok" and isinstance(r, dict) and set(r) == {"round", "attempts"} and all(
+                isinstance(r[k], int) and not isinstance(r[k], bool) and r[k] >= 1 for k in r)):
+            raise _Corrupt(f"point {pid}: its retry record is not a success with a round and attempts >= 1")
     if status == "ok":
         if rec["failure_type"] or rec["gait"] is None:
             raise _Corrupt(f"point {pid} has status ok but no gait")
@@ -316,7 +325,8 @@ def read_journal(path, *, gaits=False, equations=None):
     A torn last line (no newline: a power cut during the write) is ignored;
     its point is recomputed. Every other line must be a sealed record
     (:func:`record_line`): the header first, then well-formed point records
-    with distinct ids.
+    with distinct ids (a point recovered by a retry, :data:`RETRY_FIELD`, has its failure's record first:
+    the retry's replaces it).
 
     Parameters
     ----------
@@ -373,8 +383,9 @@ def read_journal(path, *, gaits=False, equations=None):
         except _Corrupt as err:
             raise _corrupted(path, lineno, err) from None
         pid = rec["id"]
-        if pid in records:
-            raise _corrupted(path, lineno, f"point {pid} is journaled twice")
+        if pid in records and not (RETRY_FIELD in rec and (records[pid]["status"] == "failed"
+                                                           or RETRY_FIELD in records[pid])):
+            raise _corrupted(path, lineno, f"point {pid} is journaled twice")  # a retry replaces a failure
         del rec["type"]
         records[pid] = {"type": "point", **rec}
         results[pid] = gait

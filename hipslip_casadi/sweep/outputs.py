@@ -14,6 +14,7 @@ import numpy as np
 from ..exceptions import ParameterError
 from ..gait.options import GaitOptions
 from ..parameters import NOMINAL_GRAVITY, NOMINAL_MASS
+from .journal import RETRY_FIELD
 
 _PARAM_COLUMNS = ["mass", "mass_factor", "gravity", "gravity_factor", "stiffness", "relative_stiffness",
                   "damping", "damping_model", "leg_length", "landing_angle_deg", "speed"]
@@ -29,7 +30,7 @@ _GAIT_COLUMNS = [
 ]
 #: CSV columns after the per-axis index columns ``i_<axis>``.
 CSV_COLUMNS = ["point", "line", *_PARAM_COLUMNS, "status", "failure_type", "failure_reason", "warm_start",
-               *_GAIT_COLUMNS, "solve_time"]
+               "retries", "recovered", *_GAIT_COLUMNS, "solve_time"]
 
 
 
@@ -46,7 +47,7 @@ def csv_columns(spec):
     return CSV_COLUMNS[:i] + extra + CSV_COLUMNS[i:]
 
 
-def sweep_rows(spec, plan, records, ref_index, inputs=None):
+def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
     """Tidy CSV rows, one per point by id (see :data:`CSV_COLUMNS`); ``inputs`` caches ``spec.point_inputs``.
 
     Parameters
@@ -62,6 +63,9 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None):
         is 100 W / W_ref with its positive work (NaN if it has no gait).
     inputs : dict, optional
         ``{point id: (Parameters, speed)}``; default None: computed from ``spec``.
+    retries : dict, optional
+        ``{point id: starts tried}`` of the points retried after the continuation (the column ``retries``; a
+        recovered point's record says how many itself); default None: none retried.
     """
     ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
     ref = records.get(ref_id)
@@ -81,6 +85,8 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None):
             **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
             "status": rec["status"], "failure_type": rec["failure_type"], "failure_reason": rec["failure_reason"],
             "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
+            "retries": rec[RETRY_FIELD]["attempts"] if RETRY_FIELD in rec else (retries or {}).get(pid, 0),
+            "recovered": RETRY_FIELD in rec,
             "solve_time": rec["solve_time"],
         })
         g = rec["gait"]
@@ -176,6 +182,9 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
         "verified_gaits": len(ok),
         "failed": len(rows) - len(ok),
         "failures_by_type": reasons,
+        "retried_points": sum(1 for r in rows if r["retries"]),
+        "retry_attempts": sum(r["retries"] for r in rows),
+        "recovered_points": sum(1 for r in rows if r["recovered"]),
         "max_residual": max((r["residual"] for r in ok), default=None),
         # a row is ok only with a verified gait; re-checked here on what the table holds
         "all_gaits_verified": all(r["residual"] is not None and math.isfinite(r["residual"])
@@ -191,7 +200,10 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
         "heatmap_axes": list(hm) if hm else None,
         "continuation": "lines along the last axis, each continued from its first point; first points continued "
                         "from the first point of the previous line (snake order); after a failure from the last "
-                        "success on the chain, else the reference gait",
+                        "success on the chain, else the reference gait; then each point without a gait retried "
+                        "from each of its verified grid neighbours and from the reference gait, in rounds (the "
+                        "neighbours recovered in a round are the next round's starts), the first verified gait "
+                        "kept",
         "run": {"resumed_points": resumed, "computed_points": computed, "wall_time": wall},
         "provenance": prov,
     }
@@ -229,6 +241,9 @@ def _report(spec, summary, rows, figures):
     text += f", {summary['failed']} without a gait"
     if summary["failures_by_type"]:
         text += " (" + ", ".join(f"{k}: {v}" for k, v in summary["failures_by_type"].items()) + ")"
+    text += (f"; {summary['retried_points']} points without a gait on their continuation chain retried "
+             f"({summary['retry_attempts']} solves from their verified neighbours and the reference gait), "
+             f"{summary['recovered_points']} recovered")
     lines += [text + ".", ""]
     ref = summary["reference_point"]
     vals = ", ".join(f"{a.label} = {a.display_values[ref['index'][a.name]]:g}" for a in spec.axes)

@@ -12,15 +12,18 @@ import numpy as np
 
 from ..exceptions import ParameterError, SweepError
 from .executors import (
+    RetryTask,
     SweepTask,
     delay_from_environment,
     journal_candidate,
     make_executor,
     prepare_backend,
+    retry_task,
     solve_task,
 )
 from .journal import (
     FSYNC_INTERVAL,
+    RETRY_FIELD,
     Journal,
     check_record,
     journal_path,
@@ -109,6 +112,13 @@ class SweepResult:
     rejected : int
         Journaled gaits that failed their verification again (a record edited or damaged on disk, or a gait
         whose residual only a polish brought below tolerance), solved again; default 0.
+    retried : int
+        Points without a gait after the continuation that were retried from other starts (their verified
+        grid neighbours, the reference gait); default 0.
+    retry_attempts : int
+        Solves of those retries, in all; default 0.
+    recovered : int
+        Retried points that got a verified gait; default 0.
     """
 
     spec: SweepSpec
@@ -121,6 +131,9 @@ class SweepResult:
     failed: int
     wall_time: float
     rejected: int = 0
+    retried: int = 0
+    retry_attempts: int = 0
+    recovered: int = 0
 
 
 def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatmap=None, progress=None,
@@ -201,8 +214,17 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         records = {}
         try:
             journaled = _journaled(journal, plan, inputs)
-            resumed, computed, rejected = _execute(plan, inputs, records, journaled, journal, ex, delay, progress,
+            # a point an earlier run recovered by a retry failed on its chain: so it does there again (not a warm
+            # start for its successors), and its journaled gait is verified again in its retry round
+            recovered_j = {pid: (journaled[pid], rec) for pid, rec in journal.existing.items()
+                           if RETRY_FIELD in rec}
+            first_pass = {pid: (None if pid in recovered_j else c) for pid, c in journaled.items()}
+            resumed, computed, rejected = _execute(plan, inputs, records, first_pass, journal, ex, delay, progress,
                                                    t_start)
+            retries = _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start)
+            again = sum(1 for pid in recovered_j if retries.reverified.get(pid))
+            resumed, computed = resumed + again, computed - again
+            rejected += len(recovered_j) - again
         finally:
             journal.close()
         ok = True
@@ -211,7 +233,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
             ex.close(cancel=True)  # on an interrupt or an error the workers are stopped at once
     try:
         ex.release()  # every point is done: the workers exit while the results are rendered
-        rows = sweep_rows(spec, plan, records, ref_index, inputs)
+        rows = sweep_rows(spec, plan, records, ref_index, inputs, retries.attempts)
         files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
                        time.perf_counter() - t_start, figures)
         written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
@@ -220,7 +242,8 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         ex.close()
     failed = _n_failed(records)
     return SweepResult(spec, tuple(records[i] for i in sorted(records)), tuple(rows), ref_index, tuple(written),
-                       resumed, computed, failed, time.perf_counter() - t_start, rejected)
+                       resumed, computed, failed, time.perf_counter() - t_start, rejected,
+                       len(retries.attempts), sum(retries.attempts.values()), retries.recovered)
 
 
 def _check_run_arguments(spec, workers, scheduler, scheduler_timeout):
@@ -324,11 +347,12 @@ def _lost_worker(err, chains, records, journal):
     )
 
 
-def _task_result(fut, chain, in_flight, records, journal, plan):
-    """(entries, handed warm starts) of a finished task; its failure as a SweepError (an interrupt and a
-    ParameterError or SweepError of its own stay what they are)."""
+def _task_result(fut, chain, in_flight, records, journal, plan, retry=False):
+    """What a finished task returned (a chain's: (entries, handed warm starts); with ``retry``, a retry
+    task's entries); its failure as a SweepError (an interrupt and a ParameterError or
+    SweepError of its own stay what they are)."""
     try:
-        entries, handed = fut.result()
+        result = fut.result()
     except (ParameterError, SweepError, KeyboardInterrupt):  # an Interrupted (or Ctrl-C) stays an interrupt
         raise
     except BrokenProcessPool as err:  # a worker process died (killed, out of memory): no point failed
@@ -338,9 +362,10 @@ def _task_result(fut, chain, in_flight, records, journal, plan):
             f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
             f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
         ) from err
+    entries = result if retry else result[0]
     if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
         raise SweepError(f"a task returned points {[e[0] for e in entries]}, expected {chain}")
-    return entries, handed
+    return result
 
 
 def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_start):
@@ -414,3 +439,106 @@ def _point_text(plan, pid):
     return "(" + ", ".join(f"{a.name}={a.values[i]:g}" for a, i in zip(spec.axes, plan.index[pid])) + ")"
 
 
+
+
+# --------------------------------------------------------------------------- retries
+
+
+def _neighbours(plan, pid):
+    """The grid neighbours of ``pid``, axis by axis in the spec's order, the lower one first."""
+    idx, shape = plan.index[pid], plan.spec.shape
+    out = []
+    for a, n in enumerate(shape):
+        for d in (-1, 1):
+            j = idx[a] + d
+            if 0 <= j < n:
+                out.append(int(np.ravel_multi_index(idx[:a] + (j,) + idx[a + 1:], shape)))
+    return out
+
+
+@dataclass(frozen=True)
+class _Retries:
+    """What :func:`_retry` did: the starts tried by point (the points retried), how many were recovered, and
+    which journaled recoveries were verified again (by point id)."""
+
+    attempts: dict
+    recovered: int
+    reverified: dict
+
+
+#: Retry tasks per task slot of the executor in a round (the points of a round are independent: several
+#: tasks a slot balance the workers).
+RETRY_TASKS_PER_SLOT = 2
+
+
+def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
+    """Retry every point the continuation left without a gait, in rounds, on executor ``ex``.
+
+    Round 1 retries each such point from each of its verified grid neighbours (any axis, both directions; its
+    chain's warm start excluded: that solve was made) and then from the reference gait (walked to as after a
+    failed predecessor, :data:`~hipslip_casadi.sweep.executors.NEIGHBOUR_FAILED_MIN_STEP` on a fast backend;
+    not when the chain's start was the reference gait: no finer walk than that one); each later round
+    retries the points still without a gait from the neighbours recovered in the round before. The first
+    verified result wins and is journaled (it replaces the failure). The starts of a round are fixed before
+    it runs, so the result does not depend on the executor. ``recovered_j`` is ``{id: (journal candidate,
+    record)}`` of the points an earlier run recovered: verified again in their round instead of solved.
+    """
+    failed = [pid for pid in plan.order if records[pid]["status"] != "ok"]
+    tried = {pid: {records[pid]["warm_start"]} for pid in failed}
+    attempts, reverified = {}, {}
+    recovered, r, total = 0, 0, len(plan.order)
+    equations = plan.spec.equations
+    while failed:
+        r += 1
+        points, journaled = [], {}
+        for pid in failed:
+            starts = [(records[n]["gait"], n) for n in _neighbours(plan, pid)
+                      if n not in tried[pid] and records[n]["status"] == "ok"]
+            if r == 1 and records[pid]["warm_start"] is not None:  # the reference gait (unless it was the start)
+                starts.append((None, None))
+            pending = recovered_j.get(pid)
+            if pending is not None and pending[1][RETRY_FIELD]["round"] == r:
+                journaled[pid] = pending
+            elif pending is not None and pending[1][RETRY_FIELD]["round"] > r:
+                starts = []  # recovered in a later round: what it tried before that failed then
+            if starts or pid in journaled:
+                tried[pid].update(n for _, n in starts)
+                points.append((pid, *inputs[pid], tuple(starts), attempts.get(pid, 0)))
+        if not points:
+            if any(c[1][RETRY_FIELD]["round"] > r for pid, c in recovered_j.items() if pid in failed):
+                continue
+            break
+        size = max(1, -(-len(points) // (RETRY_TASKS_PER_SLOT * ex.capacity)))
+        chunks = [points[i:i + size] for i in range(0, len(points), size)]
+        done_q = queue.Queue()
+        in_flight = {}
+        for k, chunk in enumerate(chunks):
+            task = RetryTask(points=tuple(chunk), backend=plan.spec.backend, equations=equations, round=r,
+                             journaled={q[0]: journaled[q[0]] for q in chunk if q[0] in journaled})
+            in_flight[k] = [q[0] for q in chunk]
+            try:
+                fut = ex.submit(retry_task, task)
+            except BrokenProcessPool as err:
+                raise _lost_worker(err, in_flight.values(), records, journal) from err
+            fut.add_done_callback(lambda f, n=k: done_q.put((n, f)))
+        while in_flight:
+            try:
+                n, fut = done_q.get(timeout=FSYNC_INTERVAL)
+            except queue.Empty:
+                journal.sync()
+                continue
+            chain = in_flight.pop(n)
+            entries = _task_result(fut, chain, in_flight, records, journal, plan, retry=True)
+            new_lines = b"".join(e[3] for e in entries if e[3] is not None)
+            if new_lines:
+                journal.append_bytes(new_lines)
+            for pid, success, _t, line, rec, n_att in entries:
+                attempts[pid] = n_att
+                if success:
+                    records[pid] = rec
+                    recovered += 1
+                    reverified[pid] = line is None
+            if progress is not None:
+                progress(len(records), total, _n_failed(records), time.perf_counter() - t_start)
+        failed = [pid for pid in failed if records[pid]["status"] != "ok"]
+    return _Retries(attempts, recovered, reverified)
