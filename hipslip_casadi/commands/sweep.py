@@ -268,8 +268,8 @@ def run(args):
         rejected = (f" ({n} journaled gait{'s' if n != 1 else ''} failed {'their' if n != 1 else 'its'} "
                     f"verification again and {'were' if n != 1 else 'was'} solved again)") if n else ""
         print(f"{spec.size} points: {n_ok} verified gaits, {result.failed} without a gait; "
-              f"{result.resumed} resumed from the journal, {result.computed} computed{rejected}; "
-              f"{result.retried} retried ({result.retry_attempts} solves), {result.recovered} recovered; "
+              f"{result.resumed} resumed from the journal, {result.computed} computed{rejected}, "
+              f"{result.retried} retried ({result.retry_attempts} solves) and {result.recovered} recovered, "
               f"{result.wall_time:.1f} s")
         for path in result.written:
             print(path)

@@ -19,6 +19,18 @@ Continuation order
     only on the grid, never on the scheduling: serial, ``workers=N``
     processes and a Dask cluster give the same results.
 
+Retries
+    Once every chain is done, each point without a gait is retried, in
+    rounds: in round 1 from each of its verified grid neighbours (any axis,
+    both directions, its chain's warm start excluded) and then from the
+    reference gait (walked from as after a failed predecessor); in each later
+    round from the neighbours recovered in the round before. The first
+    verified result wins; its record (with ``retry``: the round and the
+    solves tried) is journaled after the failure's and replaces it. The
+    starts of a round are fixed before it runs, so the retries too are the
+    same on every executor; on resume a journaled recovery is verified again
+    in its round, and does not continue its chain (it failed there).
+
 Resumability
     The output folder is checked before any work
     (:func:`hipslip_casadi.io.check_output_dir`: created, a probe file

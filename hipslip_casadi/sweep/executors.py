@@ -299,7 +299,7 @@ class RetryTask:
     backend: str
     equations: GaitEquations
     round: int
-    journaled: Mapping[int, object] = dataclasses.field(default_factory=dict)
+    journaled: Mapping[int, Tuple[object, dict]] = dataclasses.field(default_factory=dict)
 
 
 def retry_task(task: RetryTask):
@@ -324,10 +324,10 @@ def retry_task(task: RetryTask):
                 candidate, jrec = task.journaled[pid]
                 gait = _reverified(verify, candidate, params, speed, task.equations)
                 if gait is not None:
-                    rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
-                           "warm_start": jrec["warm_start"], "gait": gait_record(gait), "solve_time": gait.solve_time,
-                           RETRY_FIELD: dict(jrec[RETRY_FIELD])}
-                    entries.append((pid, True, time.perf_counter() - t0, None, rec, rec[RETRY_FIELD]["attempts"]))
+                    again = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+                             "warm_start": jrec["warm_start"], "gait": gait_record(gait),
+                             "solve_time": gait.solve_time, RETRY_FIELD: dict(jrec[RETRY_FIELD])}
+                    entries.append((pid, True, time.perf_counter() - t0, None, again, again[RETRY_FIELD]["attempts"]))
                     continue
             attempts, rec = before, None
             for start, start_id in starts:

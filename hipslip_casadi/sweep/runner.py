@@ -505,9 +505,12 @@ def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
                 tried[pid].update(n for _, n in starts)
                 points.append((pid, *inputs[pid], tuple(starts), attempts.get(pid, 0)))
         if not points:
-            if any(c[1][RETRY_FIELD]["round"] > r for pid, c in recovered_j.items() if pid in failed):
-                continue
-            break
+            later = [c[1][RETRY_FIELD]["round"] for pid, c in recovered_j.items() if pid in failed]
+            later = [k for k in later if k > r]
+            if not later:
+                break
+            r = min(later) - 1  # nothing to try before a journaled recovery's round: go to it
+            continue
         size = max(1, -(-len(points) // (RETRY_TASKS_PER_SLOT * ex.capacity)))
         chunks = [points[i:i + size] for i in range(0, len(points), size)]
         done_q = queue.Queue()
