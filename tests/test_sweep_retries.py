@@ -18,14 +18,6 @@ HARD = ("relative_stiffness=15:15.833333333333334:2", "gravity=1.226315789473684
         "mass=1.0578947368421052m0:1.5m0:3")
 
 
-def _compiled_available():
-    fast_path = pytest.importorskip("hipslip_casadi.backends.compiled")
-    try:
-        fast_path.compiled_gait_functions("bilinear")
-    except fast_path.CompilationError as err:  # no C compiler on this machine
-        pytest.skip(f"the fast path cannot be compiled here: {err}")
-
-
 def _spec():
     return SweepSpec(tuple(parse_axis(g) for g in HARD), backend="compiled")
 
@@ -35,8 +27,7 @@ def _comparable(rows):
 
 
 @pytest.fixture(scope="module")
-def hard(tmp_path_factory):
-    _compiled_available()
+def hard(tmp_path_factory, c_compiler):
     out = tmp_path_factory.mktemp("hard")
     return run_sweep(_spec(), out), out
 

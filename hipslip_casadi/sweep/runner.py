@@ -368,6 +368,33 @@ def _task_result(fut, chain, in_flight, records, journal, plan, retry=False):
     return result
 
 
+def _submit(ex, fn, task, n, done_q, in_flight, records, journal):
+    """Submit ``fn(task)`` to ``ex`` as task number ``n`` (its points already in ``in_flight``): its future is
+    put on ``done_q`` when done; a pool whose worker died is a SweepError naming the points held."""
+    try:
+        fut = ex.submit(fn, task)
+    except BrokenProcessPool as err:  # a worker died before the pool took this task
+        raise _lost_worker(err, in_flight.values(), records, journal) from err
+    fut.add_done_callback(lambda f: done_q.put((n, f)))
+
+
+def _finished(done_q, journal):
+    """(task number, future) of the next finished task, or None after :data:`FSYNC_INTERVAL` s without one
+    (the journal is then flushed to disk)."""
+    try:
+        return done_q.get(timeout=FSYNC_INTERVAL)
+    except queue.Empty:
+        journal.sync()
+        return None
+
+
+def _append_lines(journal, entries):
+    """Journal the sealed lines of a finished task's entries (one write)."""
+    new_lines = b"".join(e[3] for e in entries if e[3] is not None)
+    if new_lines:
+        journal.append_bytes(new_lines)
+
+
 def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_start):
     """Run every point in dependency order on executor ``ex``; journal each new one as its task finishes.
 
@@ -391,21 +418,14 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
             chain = tasks.chain(pid, records, n_timed, time_sum, ex.capacity)
             task_no += 1
             in_flight[task_no] = chain
-            try:
-                fut = ex.submit(solve_task, tasks.task(chain))
-            except BrokenProcessPool as err:  # a worker died before the pool took this task
-                raise _lost_worker(err, in_flight.values(), records, journal) from err
-            fut.add_done_callback(lambda f, n=task_no: done_q.put((n, f)))
-        try:
-            n, fut = done_q.get(timeout=FSYNC_INTERVAL)
-        except queue.Empty:
-            journal.sync()
+            _submit(ex, solve_task, tasks.task(chain), task_no, done_q, in_flight, records, journal)
+        finished = _finished(done_q, journal)
+        if finished is None:
             continue
+        n, fut = finished
         chain = in_flight.pop(n)
         entries, handed = _task_result(fut, chain, in_flight, records, journal, plan)
-        new_lines = b"".join(e[3] for e in entries if e[3] is not None)
-        if new_lines:
-            journal.append_bytes(new_lines)
+        _append_lines(journal, entries)
         for pid, success, t, _line, rec, reverified in entries:
             records[pid] = rec  # the record the worker sealed into the line, as a dict (not parsed again)
             resumed += reverified
@@ -519,22 +539,15 @@ def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
             task = RetryTask(points=tuple(chunk), backend=plan.spec.backend, equations=equations, round=r,
                              journaled={q[0]: journaled[q[0]] for q in chunk if q[0] in journaled})
             in_flight[k] = [q[0] for q in chunk]
-            try:
-                fut = ex.submit(retry_task, task)
-            except BrokenProcessPool as err:
-                raise _lost_worker(err, in_flight.values(), records, journal) from err
-            fut.add_done_callback(lambda f, n=k: done_q.put((n, f)))
+            _submit(ex, retry_task, task, k, done_q, in_flight, records, journal)
         while in_flight:
-            try:
-                n, fut = done_q.get(timeout=FSYNC_INTERVAL)
-            except queue.Empty:
-                journal.sync()
+            finished = _finished(done_q, journal)
+            if finished is None:
                 continue
+            n, fut = finished
             chain = in_flight.pop(n)
             entries = _task_result(fut, chain, in_flight, records, journal, plan, retry=True)
-            new_lines = b"".join(e[3] for e in entries if e[3] is not None)
-            if new_lines:
-                journal.append_bytes(new_lines)
+            _append_lines(journal, entries)
             for pid, success, _t, line, rec, n_att in entries:
                 attempts[pid] = n_att
                 if success:
