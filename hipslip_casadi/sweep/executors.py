@@ -313,6 +313,11 @@ def retry_task(task: RetryTask):
     ``{"round", "attempts"}`` under :data:`~hipslip_casadi.sweep.journal.RETRY_FIELD` and its winning
     start as ``warm_start``; a point still without a gait has no record (its failure stays as journaled).
     An interrupt is raised as in :func:`solve_task`.
+
+    Parameters
+    ----------
+    task : RetryTask
+        The points, their starts and the round.
     """
     solve = _solver(task.backend)
     verify = _verifier(task.backend) if task.journaled else None
