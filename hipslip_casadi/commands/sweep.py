@@ -269,6 +269,7 @@ def run(args):
                     f"verification again and {'were' if n != 1 else 'was'} solved again)") if n else ""
         print(f"{spec.size} points: {n_ok} verified gaits, {result.failed} without a gait; "
               f"{result.resumed} resumed from the journal, {result.computed} computed{rejected}, "
+              f"{result.retried} retried ({result.retry_attempts} solves) and {result.recovered} recovered, "
               f"{result.wall_time:.1f} s")
         for path in result.written:
             print(path)
