@@ -27,6 +27,12 @@ of studies and sweeps) goes through the ``hipslip_casadi`` logger to stderr:
 records (the log's INFO level) start with :data:`PROGRESS_PREFIX`: they are
 log lines, which a long run prints however it ends (every few seconds off a
 terminal), not part of the one line on stderr of an exit code.
+
+With ``--json`` a failure is data too: beside its one line on stderr and its exit code, a command that
+printed no JSON object prints one of schema ``"error"`` on stdout (:func:`error_record`: the error's type,
+that line, the exit code, what was tried, the best residual, the remedy's kind, the best point), made from
+the same fields as the line. An input error (exit 2) is one too, an interrupt (130, 143) and a closed
+stdout (141) are not.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ from . import __version__
 from .commands import COMMANDS, load
 from .commands.arguments import LOGGER, PROGRESS, add_logging_arguments
 from .exceptions import (
+    CalibrationError,
     GaitNotFoundError,
     HipSlipError,
     IncompleteResultError,
@@ -54,7 +61,7 @@ from .interrupts import check_interrupted, exit_code, handle_signals
 from .quiet import release_stderr
 from .validation import did_you_mean
 
-__all__ = ["main", "exit_status", "cli_message", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX", "REMEDY_WORDS"]
+__all__ = ["main", "exit_status", "cli_message", "error_record", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX", "REMEDY_WORDS"]
 
 #: Exit code when standard output was closed by its reader: 128 + SIGPIPE, what the shell
 #: reports for a program killed by SIGPIPE (Python ignores SIGPIPE and raises BrokenPipeError).
@@ -67,7 +74,8 @@ PROGRESS_PREFIX = "hipslip: progress: "
 #: The exit codes of every command: code -> (meaning, what stderr shows). The docs' table is made from it.
 EXIT_CODES = {
     0: ("complete: every result verified and written (check: no stored quantity moved beyond its tolerance)",
-        "nothing but progress lines (hipslip: progress: ..., none with --quiet)"),
+        "nothing but progress lines (hipslip: progress: ..., none with --quiet) and warnings about the result "
+        "(hipslip: warning: ..., e.g. an optimum without a flight phase)"),
     1: ("no verified result, or the target not reached (continue stopped at a fold or at --points: the verified "
         "part of the family is written), or check found a quantity that moved beyond its tolerance",
         "one line saying why (after any progress lines)"),
@@ -97,6 +105,16 @@ class _UsageError(Exception):
     pass
 
 
+class _Run:
+    """What the command line asked about its output: ``--json`` (read from the command line until it is
+    parsed, so that a usage error knows it too), the parsed options once parsed."""
+
+    def __init__(self, argv: List[str]) -> None:
+        self.argv = argv
+        self.json = "--json" in argv
+        self.args: Optional[argparse.Namespace] = None
+
+
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line and exit code 2, without abbreviations of options
     (``--mas 70`` is an error, not ``--mass 70``)."""
@@ -110,17 +128,44 @@ class _Parser(argparse.ArgumentParser):
 
 
 class _StderrHandler(logging.Handler):
-    """The package's log on the current ``sys.stderr``, each record a line of its own (after a progress line)."""
+    """The package's log on the command's stderr, each record a line of its own (after a progress line).
+
+    The stderr of the command is the one when it started, not the current one: a record logged while CasADi's
+    diagnostics are captured (:func:`~hipslip_casadi.quiet.captured_stderr` points ``sys.stderr`` and file
+    descriptor 2 elsewhere; a long solve, a study's elapsed-time line from its own thread) reaches the user
+    too. On a real file descriptor 2 the record is written to a duplicate of it made here.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stream = sys.stderr
+        self.fd: Optional[int] = None
+        try:
+            if self.stream.fileno() == 2:
+                self.fd = os.dup(2)
+        except (AttributeError, OSError, ValueError):  # not a file (captured in tests): written to as it is
+            pass
 
     def emit(self, record):
         try:
-            text = self.format(record)
-            print(("\n" if PROGRESS.line_open else "") + text, file=sys.stderr, flush=True)
+            text = ("\n" if PROGRESS.line_open else "") + self.format(record) + "\n"
+            if self.fd is None:
+                self.stream.write(text)
+                self.stream.flush()
+            else:
+                self.stream.flush()  # what was written before it comes first
+                os.write(self.fd, text.encode("utf-8", errors="replace"))
             PROGRESS.line_open = False
         except (OSError, ValueError):
             pass
         except Exception:  # pragma: no cover - logging's own convention
             self.handleError(record)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+        super().close()
 
 
 class _Format(logging.Formatter):
@@ -157,9 +202,9 @@ def _build_parser(command: Optional[str]) -> argparse.ArgumentParser:
     return parser
 
 
-def _run(argv):
-    """Parse ``argv`` and run the command; raises on failure (see :func:`exit_status`)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
+def _run(run: _Run):
+    """Parse ``run.argv`` and run the command; raises on failure (see :func:`exit_status`)."""
+    argv = run.argv
     for i, arg in enumerate(argv):
         try:
             str(arg).encode("utf-8")
@@ -179,6 +224,7 @@ def _run(argv):
                               f"{did_you_mean(unknown, COMMANDS)}")
     a = parser.parse_args(argv)
     a.argv = argv
+    run.args, run.json = a, bool(getattr(a, "json", False))
     LOGGER.setLevel(logging.WARNING if a.quiet else logging.DEBUG if a.verbose else logging.INFO)
     return int(load(a.command).run(a) or 0)
 
@@ -246,6 +292,59 @@ def exit_status(err: BaseException) -> Optional[tuple[int, str]]:
     return None
 
 
+def error_record(err: BaseException, code: int, line: str) -> Dict[str, object]:
+    """The object of schema ``"error"`` (without its ``kind`` and provenance) of a failure that exits with
+    ``code`` and prints ``line`` on stderr (:func:`exit_status`), from the error's type and fields.
+
+    ``best`` is the best point when the error has one: a calibration's
+    (:class:`~hipslip_casadi.exceptions.CalibrationError`'s
+    ``best_chi_square`` and ``best_values``), or what a command attached to the error as ``best_point``
+    (``hipslip continue``: the last verified gait).
+
+    Parameters
+    ----------
+    err : BaseException
+        The error.
+    code : int
+        Its exit code.
+    line : str
+        Its one line on stderr.
+    """
+    best_residual = getattr(err, "best_residual", None)
+    remedy = getattr(err, "remedy", None) if isinstance(err, GaitNotFoundError) else None
+    best = getattr(err, "best_point", None)
+    if best is None and isinstance(err, CalibrationError) and (err.best_values or
+                                                               err.best_chi_square == err.best_chi_square):
+        best = {"chi_square": err.best_chi_square, "values": dict(err.best_values)}
+    record: Dict[str, object] = {
+        "error_type": "UsageError" if isinstance(err, _UsageError) else type(err).__name__,
+        "message": line,
+        "exit_code": code,
+        "tried": str(getattr(err, "tried", "") or ""),
+        "best_residual": best_residual if isinstance(best_residual, float) and best_residual == best_residual
+        else None,
+        "remedy": remedy.kind if remedy is not None else None,
+    }
+    if isinstance(err, GaitNotFoundError) and err.condition is not None:
+        record["condition"] = err.condition
+    record["best"] = best
+    return record
+
+
+def _print_error(run: _Run, err: BaseException, code: int, line: str) -> None:
+    """With ``--json``, and no JSON object printed yet: the error's object on stdout (a closed stdout ignored)."""
+    from .commands.arguments import json_printed, print_json
+
+    args = run.args if run.args is not None else argparse.Namespace(argv=run.argv)
+    if not run.json or json_printed(args):
+        return
+    try:
+        print_json("error", error_record(err, code, line), args)
+        sys.stdout.flush()
+    except (OSError, ValueError):
+        _stdout_gone()
+
+
 def _say(line):
     """Write one line to stderr (on a line of its own after a progress line); a closed stderr is ignored.
 
@@ -288,14 +387,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return _main(argv)
     finally:
         LOGGER.removeHandler(handler)
+        handler.close()
         LOGGER.setLevel(level)
 
 
 def _main(argv):
+    run = _Run(sys.argv[1:] if argv is None else list(argv))
     try:
         with handle_signals():
             try:
-                code = _run(argv)
+                code = _run(run)
                 sys.stdout.flush()  # a closed pipe is found here, not at interpreter exit
                 check_interrupted()  # a signal that a CasADi call swallowed: not a complete run
             except (KeyboardInterrupt, SystemExit, HipSlipError, OSError, _UsageError):
@@ -314,6 +415,8 @@ def _main(argv):
         if status is None:
             raise
         code, line = status
+        if not isinstance(err, KeyboardInterrupt):
+            _print_error(run, err, code, line)
         _say(line)
         return code
     return code

@@ -596,7 +596,8 @@ def multiplier_record(prefix: str, multipliers: Iterable[Sequence[float]]) -> Di
 F = Field
 define(
     # --- what an object is, and where it came from
-    F("kind", "", "str", "The object's schema name (gait, simulation, family, optimum, sweep, study, check)."),
+    F("kind", "", "str", "The object's schema name (gait, simulation, family, optimum, sweep, study, check, "
+                            "calibration, error)."),
     F("provenance", "", "object", "Versions, git commit, command line and UTC date of the run.",
       schema="provenance"),
     F("hipslip_casadi", "", "str", "Version of the hipslip-casadi package."),
@@ -788,12 +789,20 @@ define(
     F("failure_type", "", "str", "Exception type when the point has no gait (empty otherwise)."),
     F("failure_reason", "", "str", "Its message, with what was tried and the best residual."),
     F("warm_start", "", "str", "The point the solve continued from ('reference': the package's reference gait)."),
+    F("retries", "", "int", "Solves of the point from other starts after its continuation chain left it without a "
+                            "gait (its verified grid neighbours, then the reference gait; 0: not retried)."),
+    F("recovered", "", "bool", "The point's gait was found by such a retry (warm_start names the start that "
+                               "won)."),
     F("percent_positive_work", "%", "float", "100 positive_work / positive_work of the reference point."),
     F("spec", "", "object", "The sweep's specification (SweepSpec.to_dict; the fixed landing_angle in rad)."),
     F("spec_hash", "", "str", "SHA-256 of the spec."),
     F("verified_gaits", "", "int", "Points with a verified gait."),
     F("failed", "", "int", "Points without a gait."),
     F("failures_by_type", "", "object", "Number of points without a gait, by exception type."),
+    F("retried_points", "", "int", "Points retried from their verified grid neighbours and the reference gait "
+                                   "after their continuation chain left them without a gait."),
+    F("retry_attempts", "", "int", "Solves of those retries, in all."),
+    F("recovered_points", "", "int", "Retried points that got a verified gait."),
     F("all_gaits_verified", "", "bool", "Every gait in the table is verified: a row is ok only with a verified "
                                         "gait, and each ok row's residual is re-checked against the residual "
                                         "tolerance when the summary is written."),
@@ -917,7 +926,8 @@ register(Schema(
     "empty for a point without a gait.",
     use("i_{axis}", "point", "line", "mass", "mass_factor", "gravity", "gravity_factor", "stiffness",
         "relative_stiffness", "damping", "damping_model", "leg_length", "landing_angle_deg", "speed",
-        "{extra_parameter}", "status", "failure_type", "failure_reason", "warm_start", "torque", "touchdown_vx",
+        "{extra_parameter}", "status", "failure_type", "failure_reason", "warm_start", "retries", "recovered",
+        "torque", "touchdown_vx",
         "touchdown_vy", "touchdown_speed", "touchdown_angle_deg", "stance_time", "flight_time", "stride_time",
         "step_length", "peak_vertical_force", "positive_work", "percent_positive_work", "positive_work_per_second",
         "positive_work_per_metre", "net_work", "damper_dissipation", "spring_energy_at_liftoff", "max_multiplier",
@@ -927,7 +937,8 @@ register(Schema(
 register(Schema(
     "sweep", "hipslip sweep --json (with rows), summary.json of hipslip sweep",
     "A sweep's summary; its points are in sweep.csv (and in rows with --json).",
-    use("kind", "spec", "spec_hash", "points", "verified_gaits", "failed", "failures_by_type", "max_residual",
+    use("kind", "spec", "spec_hash", "points", "verified_gaits", "failed", "failures_by_type", "retried_points",
+        "retry_attempts", "recovered_points", "max_residual",
         "all_gaits_verified", "reference_point", "heatmap_axes", "continuation", "run", "files", "rows",
         "provenance", optional=("files", "rows"))))
 register(Schema(
@@ -998,4 +1009,30 @@ register(Schema(
         "verification_difference_percent", "max_gait_residual", "speed", "compute_time", "landing_angle_deg",
         "model", F("model_parameters", "", "object", "The model's own parameters the fit held, by name (units: "
                    "the model's parameter_specs); only with 'model'.", optional=True),
+        F("accepted", "", "bool", "hipslip calibrate --json: whether the data accept the fit (false: the best fit "
+                                  "misses the target by far more than its uncertainty; exit 1)", optional=True),
+        F("rejected_because", "", "str", "hipslip calibrate --json, a fit not accepted: why (the line on stderr's "
+                                         "reason)", optional=True),
         "provenance", optional=("landing_angle_deg", "model"))))
+
+# --------------------------------------------------------------------------- a failed command (--json)
+
+register(Schema(
+    "error", "any command's --json when it fails (exit 1 or 2), beside its one line on stderr",
+    "Why a command gave no result, made from the error's type and fields (as its line on stderr is).",
+    use("kind",
+        F("error_type", "", "str", "The error's type name (hipslip_casadi.exceptions, e.g. NonConvergenceError, "
+                                   "ParameterError; UsageError for a command line the parser refused)."),
+        F("message", "", "str", "The one line on stderr."),
+        F("exit_code", "", "int", "The command's exit code (1: no verified result, 2: invalid input)."),
+        F("tried", "", "str", "What was attempted (method, start point, continuation steps); empty when not "
+                              "known."),
+        F("best_residual", "1", "float?", "The smallest max-norm residual of the gait equations seen (null when "
+                                          "none was finite or the error has none)."),
+        F("remedy", "", "str?", "What to try next, the kind of hipslip_casadi.exceptions.Remedy (closer_start, "
+                                "raise_max_iter, other_method, finer_steps); null when there is none."),
+        "condition",
+        F("best", "", "object?", "The best point the failure reached, when it has one: a calibration's "
+                                 "{chi_square, values} (values by name, SI, landing angle in rad), a continuation's "
+                                 "last verified gait (schema gait); null otherwise."),
+        "provenance", optional=("condition",))))

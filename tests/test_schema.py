@@ -172,6 +172,15 @@ def test_study_json(capsys, tmp_path, monkeypatch):
     assert d["files"] == [str(tmp_path / "res" / "t.csv")]
 
 
+def test_error_json(capsys):
+    """A failure with --json (here an input error, exit 2) prints one object of schema "error"."""
+    assert main(["solve", "--speed", "abc", "--json"]) == 2
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    _assert_matches("error", d)
+    assert d["error_type"] == "ParameterError" and d["exit_code"] == 2 and d["message"] == err.strip()
+
+
 def test_check_json(capsys, tmp_path, nominal_gait):
     p = tmp_path / "g.json"
     p.write_text(json.dumps(nominal_gait.to_dict()))
@@ -185,6 +194,9 @@ def test_check_json(capsys, tmp_path, nominal_gait):
 
 STUDY_TABLES = {  # schema name -> (module, the name of its column list)
     "study:teunissen2007/table2.csv": ("teunissen2007", "COLUMNS"),
+    "study:torque-gap/speed_measures.csv": ("torque_gap", "MEASURE_COLUMNS"),
+    "study:torque-gap/regulation.csv": ("torque_gap", "REGULATION_COLUMNS"),
+    "study:torque-gap/paper_torque_gaits.csv": ("torque_gap", "PAPER_TORQUE_COLUMNS"),
     "study:damping-stability/damping_stability.csv": ("damping_stability", "COLUMNS"),
     "study:retraction/retraction.csv": ("retraction", "COLUMNS"),
     "study:sensitivities/sensitivities.csv": ("sensitivities", "COLUMNS"),
