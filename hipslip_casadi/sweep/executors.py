@@ -339,7 +339,7 @@ def retry_task(task: RetryTask):
                 attempts += 1
                 if start is None:  # the reference gait, from afar: walked to as after a failed predecessor
                     warm = None
-                    extra = _neighbour_failed_options(task.backend, params.damping_model, task.equations)
+                    extra = _neighbour_failed_options(task.backend, task.equations)
                 else:
                     warm, extra = gait_from_record(start, task.equations), {}
                 try:
