@@ -933,14 +933,15 @@ register(Schema(
         "positive_work_per_metre", "net_work", "damper_dissipation", "spring_energy_at_liftoff", "max_multiplier",
         "multiplier_{i}_re", "multiplier_{i}_im", "stable", "regulated_max_multiplier",
         "regulated_multiplier_{i}_re", "regulated_multiplier_{i}_im", "regulated_stable", "residual",
-        "continuation_steps", "solve_time"), table=True))
+        "continuation_steps", "solve_time",
+        optional=("retries", "recovered")), table=True))  # a sweep written before the retries has neither
 register(Schema(
     "sweep", "hipslip sweep --json (with rows), summary.json of hipslip sweep",
     "A sweep's summary; its points are in sweep.csv (and in rows with --json).",
     use("kind", "spec", "spec_hash", "points", "verified_gaits", "failed", "failures_by_type", "retried_points",
         "retry_attempts", "recovered_points", "max_residual",
         "all_gaits_verified", "reference_point", "heatmap_axes", "continuation", "run", "files", "rows",
-        "provenance", optional=("files", "rows"))))
+        "provenance", optional=("files", "rows", "retried_points", "retry_attempts", "recovered_points"))))
 register(Schema(
     "study", "hipslip study NAME --json", "The files a study wrote (its report carries the same provenance).",
     use("kind", "study", "out", "files", "provenance")))

@@ -158,3 +158,28 @@ def test_the_data_how_to_runs_as_shown(tmp_path, monkeypatch, capsys):
     exec(compile(code, str(page), "exec"), namespace)
     assert len(namespace["written"]) >= 10 and namespace["gaits"]["stable"].dtype == bool
     assert "m/s^2" in capsys.readouterr().out
+
+
+def test_a_sweep_written_before_the_retries_still_loads(tmp_path):
+    """sweep.csv and summary.json as written before the retry rounds (no retries/recovered columns, no retry
+    counts): still loaded and converted."""
+    import csv
+    import json
+    import shutil
+
+    old = tmp_path / "old-sweep"
+    shutil.copytree(RESULTS / "sweep-example", old)
+    with open(old / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    columns = [c for c in rows[0] if c not in ("retries", "recovered")]
+    with open(old / "sweep.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, columns, extrasaction="ignore", lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    summary = json.loads((old / "summary.json").read_text())
+    for key in ("retried_points", "retry_attempts", "recovered_points"):
+        summary.pop(key, None)
+    (old / "summary.json").write_text(json.dumps(summary))
+    sweep = load_sweep(old)
+    assert len(sweep.rows) == len(rows) and "retries" not in sweep.rows[0]
+    assert len(sweep.to_pandas()) == len(rows)
