@@ -313,11 +313,17 @@ class ContinuationResult:
     reached_target : bool
         The family reached ``target`` (the last point is at it).
     stop_reason : str
-        Why the continuation stopped (target reached, max_points, or where and why the family ended).
+        Why the continuation stopped (target reached, max_points, or where and why the family ended), the
+        parameter named as it was given (degrees for ``landing_angle_deg``).
     rejected_steps : int
         Steps rejected by the step control.
     wall_time : float
         Seconds.
+    stop_kind : str
+        The same as data: ``"target"``, ``"max_points"``, ``"end"`` (beyond the last point the solutions are not
+        physical gaits) or ``"stalled"`` (the step fell below ``min_step``); ``""`` when not recorded.
+    stop_at : str
+        The last point's parameter value as the stop reason gives it (``speed = 2.0333918 m/s``).
     """
 
     parameter: str
@@ -330,6 +336,8 @@ class ContinuationResult:
     stop_reason: str
     rejected_steps: int
     wall_time: float = field(compare=False)
+    stop_kind: str = ""
+    stop_at: str = ""
 
     @property
     def gaits(self):
@@ -403,11 +411,25 @@ class _StepFailed(Exception):
         self.invalid = invalid
 
 
+@dataclass(frozen=True)
+class _Label:
+    """How messages name a parameter value: in the spelling and unit the caller gave (``landing_angle_deg``
+    in degrees), from the SI value the continuation works in."""
+
+    name: str
+    unit: str
+    factor: float = 1.0
+
+    def __call__(self, value: float, fmt: str = ".8g") -> str:
+        return f"{self.name} = {value / self.factor:{fmt}} {self.unit}"
+
+
 class _Curve:
     """The scaled problem for one start gait and parameter."""
 
-    def __init__(self, start, name, target, options, backend):
+    def __init__(self, start, name, target, options, backend, label=None):
         self.name = name
+        self.label = label if label is not None else _Label(name, continuation_parameters(start.model)[name][0])
         self.options = options
         self.params0 = start.parameters
         self.speed0 = float(start.speed)
@@ -447,7 +469,7 @@ class _Curve:
             raise _StepFailed("the corrector left the region of gaits (non-finite point or stance time <= 0)")
         unit, low, high, low_open = continuation_parameters(self.model)[self.name]
         if not (lam > low if low_open else lam >= low) or not lam < high:
-            raise _StepFailed(f"{self.name} = {lam:.6g} is outside its range")
+            raise _StepFailed(f"{self.label(lam, '.6g')} is outside its range")
         self.evaluations += 1
         if self.compiled:
             R, J = self._compiled_evaluate(w, x[4])
@@ -609,8 +631,10 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
         "speed" (m/s), "gravity" (m/s^2), "mass" (kg), "stiffness" (N/m), "relative_stiffness" (Krel;
         k = m g Krel / l0 at fixed m, g, l0), "damping" (Ns/m^2 bilinear, Ns/m linear), "landing_angle"
         (rad), "leg_length" (m; k fixed) or a parameter of the model's own; the result names it canonically.
+        A view of one in another unit, "landing_angle_deg", follows "landing_angle" with ``to`` and every
+        message in degrees (the result in rad).
     to : float
-        Target value of the parameter (same units); must differ from the start's.
+        Target value of the parameter (in the unit of the name given); must differ from the start's.
     max_points : int
         Largest number of points, the start included (>= 2). Default 200.
     step : float, optional
@@ -637,14 +661,15 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     """
     t_start = time.perf_counter()
     options = ContinuationOptions() if options is None else options
-    name, unit, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
-    curve = _Curve(start, name, to, options, backend_for(backend,
-                                                         options=options.solver, equations=start.equations))
-    walk = _Walk(curve, start, lam0, to, h, unit)
+    name, label, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
+    unit = continuation_parameters(start.model)[name][0] if name != "damping" else label.unit
+    curve = _Curve(start, name, to, options, backend_for(backend, options=options.solver, equations=start.equations),
+                   label)
+    walk = _Walk(curve, start, lam0, to, h)
     stop = walk.run(max_points)
     if len(walk.points) == 1:
         raise ContinuationError(
-            f"no continuation step succeeded from {name} = {lam0:g} {unit}",
+            f"no continuation step succeeded from {label(lam0, 'g')}",
             tried=f"{walk.rejected} steps down to {options.min_step:g}; last failure: {walk.last_failure}",
         )
     walk.specials.sort(key=lambda sp: sp.arclength)
@@ -659,23 +684,31 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
         stop_reason=stop,
         rejected_steps=walk.rejected,
         wall_time=time.perf_counter() - t_start,
+        stop_kind=walk.stop_kind,
+        stop_at=walk.stop_at,
     )
 
 
 def _check_inputs(start, parameter, to, max_points, step, options):
-    """``(name, unit, to, start value, first step)`` of :func:`continue_gait`'s arguments, checked."""
+    """``(name, label, to, start value, first step)`` of :func:`continue_gait`'s arguments, checked: the
+    continuation parameter (SI), how messages name its values (the name and unit given), ``to`` in SI."""
     if not isinstance(options, ContinuationOptions):
         raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
     if not isinstance(start, GaitResult):
         raise ParameterError(f"start must be a GaitResult (e.g. from solve_gait), got {type(start).__name__}")
-    name = _check_parameter_name(parameter, start.model)
-    unit, low, high, low_open = continuation_parameters(start.model)[name]
-    to = check_real("to", to, unit, low=low, high=high, low_open=low_open)
+    vocab = vocabulary(start.model)
+    family = continuation_parameters(start.model)
+    given = resolve_parameter(parameter, start.model, among=[n for n, v in vocab.items() if v.si_name in family])
+    spec = vocab[given]
+    name = spec.si_name
+    unit, low, high, low_open = spec.range
+    to = check_real("to", to, unit, low=low, high=high, low_open=low_open) * spec.factor
     if name == "damping":  # the unit of the start's damping model
         unit = "Ns/m^2" if start.equations.model.damping_model == "bilinear" else "Ns/m"
+    label = _Label(given, unit, spec.factor)
     lam0 = parameter_value(start.parameters, start.speed, name, start.model)
     if to == lam0:
-        raise ParameterError(f"to must differ from the start value {name} = {lam0:g} {unit}")
+        raise ParameterError(f"to must differ from the start value {label(lam0, 'g')}")
     if not (isinstance(max_points, int) and not isinstance(max_points, bool) and 2 <= max_points <= 100_000):
         raise ParameterError(f"max_points must be an integer in [2, 100000], got {max_points!r}")
     if step is None:  # the default first step, never above the largest step
@@ -684,14 +717,15 @@ def _check_inputs(start, parameter, to, max_points, step, options):
     if step > options.max_step:
         raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise max_step "
                              "or lower step")
-    return name, unit, to, lam0, max(step, options.min_step * 2)
+    return name, label, to, lam0, max(step, options.min_step * 2)
 
 
 class _Walk:
     """The accepted points of one continuation, its special points, the step length and the failures so far."""
 
-    def __init__(self, curve, start, lam0, to, h, unit):
-        self.curve, self.options, self.to, self.h, self.unit = curve, curve.options, to, h, unit
+    def __init__(self, curve, start, lam0, to, h):
+        self.curve, self.options, self.to, self.h = curve, curve.options, to, h
+        self.stop_kind = ""
         self.s_to = curve.s_of(to)
         x = curve.x_of(start.unknowns(), lam0)
         try:
@@ -720,8 +754,13 @@ class _Walk:
             stop = self._advance()
             if stop is not None:
                 return stop
-        return (f"max_points = {max_points} reached at {self.curve.name} = {self.points[-1].parameter_value:.8g} "
-                f"{self.unit}")
+        self.stop_kind = "max_points"
+        return f"max_points = {max_points} reached at {self.stop_at}"
+
+    @property
+    def stop_at(self) -> str:
+        """The last point's parameter value as messages give it (``speed = 2.03 m/s``)."""
+        return self.curve.label(self.points[-1].parameter_value)
 
     def _reject(self, err):
         """Count a failed step and halve the step; the stop reason once it is below ``min_step``, else None."""
@@ -731,7 +770,8 @@ class _Walk:
         if self.h >= self.options.min_step:
             return None
         last = self.points[-1]
-        here = f"{self.curve.name} = {last.parameter_value:.8g} {self.unit} (torque {last.torque:.6g} N m)"
+        here = f"{self.stop_at} (torque {last.torque:.6g} N m)"
+        self.stop_kind = "end" if err.invalid else "stalled"
         if err.invalid:
             return (f"the family ends at {here}: beyond it the solutions are not physical gaits "
                     f"({self.last_failure.replace('the point failed verification: ', '')})")
@@ -765,7 +805,8 @@ class _Walk:
         self.specials.extend(_detect(curve, len(self.points) - 2, self.points, self.xs, self.tests, options))
         self.x, self.t = x_new, t_new
         if self.reached:
-            return f"reached {curve.name} = {self.to:g} {self.unit}"
+            self.stop_kind = "target"
+            return f"reached {curve.label(self.to, 'g')}"
         if iters <= 2:
             self.h = min(self.h * options.growth, options.max_step)
         elif iters >= 5:

@@ -86,6 +86,18 @@ def test_the_cli_reads_no_message_text():
             assert _root(node.func.value) in ("arg", "m", "msg"), ast.unparse(node)
 
 
+def test_no_command_imports_regular_expressions():
+    """No command module rewrites a message of the layers below with a regular expression (hipslip continue did:
+    the continuation now names its parameter as the command gives it, and says why it stopped as data)."""
+    import hipslip_casadi.commands as commands
+
+    for path in sorted(Path(commands.__file__).parent.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+        imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+        assert "re" not in imported, path.name
+
+
 def _root(expr):
     """The name an expression such as ``m.split(':')[0]`` starts from."""
     while not isinstance(expr, ast.Name):

@@ -120,13 +120,13 @@ def stand_ins(monkeypatch):
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
 def test_every_name_and_alias_is_read_by_every_entry_point(model, stand_ins, tmp_path):
     """Each spelling of each quantity of a model's vocabulary reaches the sweep's grid, ``continue --parameter``
-    (the continuation in SI units), ``calibrate --free`` (the quantities it fits) and ``--set`` (a model's own
+    (the continuation in the quantity's own unit: it names it so in its messages), ``calibrate --free`` (the quantities it fits) and ``--set`` (a model's own
     parameters; the others name their option) as its canonical name; and the Python continuation likewise."""
     for name, spec in vocabulary(model).items():
         value = VALUES[name]
         for text in _spellings(spec):
             assert _sweep(text, model, value) == name, text
-            assert _continue(text, model, value, tmp_path) == (spec.si_name, float(value) * spec.factor), text
+            assert _continue(text, model, value, tmp_path) == (name, float(value)), text  # in its own unit
             assert _calibrate(text, model) == ((spec.si_name,) if spec.si_name in FREE_PARAMETERS else None), text
             own = name in {s.name for s in model.extra_parameters}
             if own:

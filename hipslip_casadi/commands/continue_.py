@@ -20,7 +20,6 @@ and the command exits 1 with one line saying where it stopped and why.
 from __future__ import annotations
 
 import math
-import re
 
 from ..continuation import (
     COMPILED_STEPS,
@@ -35,7 +34,7 @@ from ..gait.options import GaitOptions
 from ..io import check_new_output, csv_text, figure_png_bytes, json_text, write_files
 from ..presentation import bifurcation_figure
 from ..validation import check_count, check_real
-from ..vocabulary import ParameterSpec, resolve_parameter, vocabulary
+from ..vocabulary import resolve_parameter, vocabulary
 
 DEFAULT_OUT = "results/continuation"
 #: Largest --points: a longer family is a run that looks like a hang, not a result.
@@ -83,19 +82,12 @@ def _family_parameter(text, model):
     return spec, spec.si_name
 
 
-_NUMBER = r"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
-
-
-def _cli_text(text, spec: ParameterSpec, quantity, si_unit):
-    """``text`` of the continuation (the parameter in SI units) in command-line words: a parameter given in
-    another unit (degrees) in that unit, the options by their flags."""
-    if quantity != spec.name:
-        def value(m):
-            return f"{spec.name} = {float(m.group(1)) / spec.factor:.8g} {spec.unit}"
-
-        text = re.sub(rf"\b{re.escape(quantity)} = {_NUMBER} {re.escape(si_unit)}", value, text)
-    text = text.replace("FastOptions.steps", "--steps")
-    return re.sub(r"\bmax_points = (\d+)", r"--points \1", text)
+def _stop_text(result, points):
+    """Why the family stopped, in command-line words: the continuation's own reason (it names the parameter
+    as the command gave it, in its unit), the point limit by its option."""
+    if result.stop_kind == "max_points":
+        return f"--points {points} reached at {result.stop_at}"
+    return result.stop_reason
 
 
 def _options(args):
@@ -146,14 +138,13 @@ def run(args):
     out = check_new_output(args.out, force=args.force)  # before the continuation, not after
 
     start = solve_gait(params, speed, options=solver, backend=backend, model=model)
-    si_unit = vocabulary(model)[name].unit
-    try:
-        result = continue_gait(start, name, to, max_points=points, step=step, options=options, backend=backend)
-    except HipSlipError as err:  # the message in command-line units and words
-        err.args = (_cli_text(str(err), spec, name, si_unit),)
+    try:  # the parameter as the command names it (degrees for landing_angle_deg): so are the messages
+        result = continue_gait(start, spec.name, to_cli, max_points=points, step=step, options=options,
+                               backend=backend)
+    except HipSlipError as err:
         err.best_point = start.to_dict()  # the last verified gait of the family: its start (--json's "best")
         raise
-    stop_reason = _cli_text(result.stop_reason, spec, name, si_unit)
+    stop_reason = _stop_text(result, points)
     rows, summary, fig = _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
     written = write_files(out, {FILES[0]: csv_text(rows, [spec.name, *CSV_COLUMNS]), FILES[1]: figure_png_bytes(fig),
                                 FILES[2]: json_text(summary)})
