@@ -80,7 +80,7 @@ def _cells(row, columns):
 
     The csv module writes a float by ``repr``, None as empty and anything else by ``str``; so only a NaN (written
     empty here) and the types outside :data:`_CSV_NATIVE` (NumPy scalars, float subclasses) need :func:`_fmt`,
-    not each of the 10,000 x 52 cells of a sweep (measured: 0.56 s of _fmt calls for its table).
+    not each of the cells of a sweep's table.
     """
     cells = [row.get(c) for c in columns]
     for i, v in enumerate(cells):

@@ -63,7 +63,7 @@ _log = logging.getLogger(__name__)
 METHODS = ("newton", "kinsol", "ipopt")
 #: Integrator tolerance of the intermediate points of a continuation (solved to a residual of 1e-6 at most,
 #: :data:`hipslip_casadi.gait.homotopy.INTERMEDIATE_TOLERANCE`): their residual error is then ~1e-8, and a
-#: Jacobian costs 0.63 ms instead of 0.9 ms.
+#: Jacobian is cheaper than at the final tolerance.
 INTERMEDIATE_INTEGRATOR_TOLERANCE = 1e-8
 #: Where the residual (max-norm) is above this, Newton's exact Jacobian is taken from that coarser integration:
 #: its error (~1e-8) is then far below the step's own, and the residual of the next iterate is this
@@ -130,8 +130,8 @@ class StrideMap:
     The residual and the Jacobian integrate the stance without the work quadratures
     (only a speed measure's own integral, if it has one): the quadratures are not
     error-controlled, so the step sequence and the state -- and so the residual --
-    are the same bit for bit (``tests/test_speed.py``), at 0.26 ms instead of 0.36 ms
-    for the residual and 0.9 ms instead of 1.6 ms with the Jacobian.
+    are the same bit for bit (``tests/test_speed.py``), at less cost, with the Jacobian most
+    (``benchmarks/bench_gait.py``).
 
     Parameters
     ----------
@@ -519,7 +519,7 @@ class CvodesBackend:
             try:
                 if jacobian and stride_map is not self._coarse_map:
                     # far from convergence a Newton matrix from the coarser integration serves as well
-                    # (0.63 ms instead of 0.9); near it, the residual must be this integration's
+                    # (and costs less); near it, the residual must be this integration's
                     out = self._coarse_map.newton_evaluate(w, p, speed, True)
                     r = out["residual"]
                     if np.all(np.isfinite(r)) and np.abs(r).max() > COARSE_JACOBIAN_ABOVE:

@@ -37,8 +37,8 @@ from .arguments import (
     print_json,
 )
 
-#: Largest --strides. A stride costs about 7.5 ms and the figures grow with N: 10,000 strides took
-#: 191 s and 0.56 GB on 2 shared cores; 100,000 (the former limit) would take over half an hour: a hang.
+#: Largest --strides. The time and the figures grow with N: 10,000 strides take minutes and about half a GB;
+#: ten times more (the former limit) would look like a hang.
 MAX_STRIDES = 10_000
 
 

@@ -149,8 +149,8 @@ class BufferedFunction:
     """A CasADi function with dense inputs and outputs, called through its buffer interface.
 
     The inputs are copied into arrays bound to the function's buffers instead of being converted
-    to DM, and the outputs are read from bound arrays: measured 40 us less per call than
-    ``f(...)`` and ``.full()`` on the CVODES stride (a lean residual costs about 200 us). The
+    to DM, and the outputs are read from bound arrays: it skips the conversions of ``f(...)`` and
+    ``.full()``, a noticeable share of a lean residual's cost (``benchmarks/bench_gait.py``). The
     buffers are per thread. Calling returns new arrays (column-major, shaped as the outputs).
     """
 

@@ -57,8 +57,8 @@ def _reduced_rows(J: List[List[Any]], symbolic: bool = False) -> List[List[Any]]
     """:func:`reduced_stride_jacobian` on the entries of ``J`` as nested lists (floats or CasADi scalars).
 
     Numeric entries are computed in float arithmetic, the same operations in the same order as NumPy's
-    elementwise arithmetic did (the same bits) without its per-element overhead (12 -> 3 us with the return
-    maps, in every verification); all NaN where ``H_T`` is zero.
+    elementwise arithmetic did (the same bits) without its per-element overhead (it runs in every
+    verification); all NaN where ``H_T`` is zero.
     """
     H_T = J[3][3]
     if not symbolic and H_T == 0.0:
@@ -136,8 +136,8 @@ def multipliers_of_maps(*maps: Any) -> Tuple[Tuple[Tuple[float, float], ...], ..
     """:func:`multipliers_of` of each of several 2x2 maps, by one LAPACK call on their stack.
 
     The stacked call runs the same ``geev`` on each matrix as separate calls would (bit-identical,
-    checked on 20,000 random pairs); one call costs 9.7 us where two cost 16 (a verification needs the
-    open and the regulated map's).
+    checked on 20,000 random pairs); one call costs less than two (a verification needs the open and the
+    regulated map's).
 
     Parameters
     ----------

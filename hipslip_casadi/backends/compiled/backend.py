@@ -264,7 +264,7 @@ class CompiledBackend:
 REFERENCE = "cvodes"
 
 _BACKENDS: Dict[Any, CompiledBackend] = {}
-#: FastOptions() made once: validating it on every solve cost 10 us of a 0.5 ms warm gait.
+#: FastOptions() made once: validating it on every solve was a visible share of a warm gait.
 _DEFAULT_OPTIONS = FastOptions()
 
 

@@ -23,8 +23,8 @@ bytes a Segmentation fault), so a library is loaded only
   where the code is. A missing folder is created with mode 0700; one that
   cannot be created, read or written is a one-line CompilationError;
 * if its size and sha256 match its manifest and the manifest names the same
-  code and flags (this finds a library damaged or replaced after its build:
-  about 0.3 ms, hashing the 160 kB library); and
+  code and flags (this finds a library damaged or replaced after its build, at
+  the cost of hashing the library); and
 * if a child process has loaded this very file and resolved its functions
   (``dlopen`` and ``dlsym``, as the loading here does) and exited normally.
   The manifest lives in the same folder as the library, so a manifest
@@ -40,9 +40,9 @@ bytes a Segmentation fault), so a library is loaded only
   file, and cannot be set back through the file system, so a damaged
   library no longer matches the identity recorded before the damage, whatever
   else the manifest says. The child check therefore runs once per library
-  file, not on every load (about 20 ms when it runs; a warm load reads the
-  manifest, stats and hashes the library: under 1 ms, against about 150 ms
-  of code generation and loading).
+  file, not on every load (a child process is the costly part; a warm load
+  reads the manifest, stats and hashes the library, much less than code
+  generation and loading).
 
   What this protects against: any damage or replacement of the library (a
   full disk, a partial copy or restore, an edit), with its manifest
@@ -458,7 +458,7 @@ _LOAD_CHECK = "import _ctypes, sys; h = _ctypes.dlopen(sys.argv[1], 2); [_ctypes
 def _load_problem(library, names):
     """Why ``library`` must not be loaded here: loading it in a child process crashed or failed; None if it loaded.
 
-    The child is this Python in isolated mode (``-I -S``: no site packages, about 20 ms), see the module
+    The child is this Python in isolated mode (``-I -S``: no site packages, so it starts quickly), see the module
     docstring for what it protects against.
     """
     try:
@@ -627,8 +627,7 @@ def _label(equations):
 
     Not ``equations.describe()``: it leaves out the default speed measure and liftoff rule by identity, and
     equations unpickled in a sweep's worker hold copies of them, so the parent and its workers wrote
-    different manifests for the same code and rebuilt each other's library on every sweep (measured: 2.6 s
-    in the parent and as much in a worker, on every run of benchmarks/bench_sweep.py).
+    different manifests for the same code and rebuilt each other's library on every sweep.
     """
     return (f"{equations.model.describe()}, speed {equations.speed_measure.name}, "
             f"liftoff {equations.liftoff_rule.name}")

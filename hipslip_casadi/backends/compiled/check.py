@@ -19,8 +19,8 @@ into that library (:func:`~hipslip_casadi.backends.compiled.generate_source`):
   Hermite interpolant on the nodes is not certified of one sign: max(P, 0) may have a kink the fixed steps
   cross).
 
-It replaced the same arithmetic in NumPy (about 25 us of a 0.4 ms warm gait in
-per-operation overhead); ``tests/test_fast_path.py::test_compiled_step_doubling_is_its_numpy_statement``
+It replaced the same arithmetic in NumPy, whose per-operation overhead was a visible share of a warm gait;
+``tests/test_fast_path.py::test_compiled_step_doubling_is_its_numpy_statement``
 holds it to a NumPy statement of those formulas, bit for bit, on real gaits.
 """
 

@@ -9,9 +9,8 @@ the vertical force). :func:`summary_function` states the same arithmetic as
 :func:`~hipslip_casadi.gait.hermite_extrema` and
 :func:`~hipslip_casadi.gait.dense_force_check`, operation by operation and in their
 order, as one SX function of the node data, generated into the compiled library
-(:func:`~hipslip_casadi.backends.compiled.generate_source`): measured 74 us a call
-for the NumPy check on 81 nodes, 43 us for this function in CasADi's virtual
-machine and 6 us compiled. The NumPy functions stay the
+(:func:`~hipslip_casadi.backends.compiled.generate_source`): compiled, it costs a
+fraction of the NumPy check's per-operation overhead. The NumPy functions stay the
 definition: ``tests/test_fast_path.py::test_compiled_dense_summary_is_the_dense_force_check`` holds
 this one to them, bit for bit, on the stance nodes of real gaits and on random
 node data (touchdown rising or not, dips below zero).

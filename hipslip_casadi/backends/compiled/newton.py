@@ -5,14 +5,12 @@ Python; it costs about as much as the compiled calls it makes (through
 CasADi's low-overhead buffer interface).
 
 A trial point is first evaluated by the residual alone (the stance without
-sensitivities, 7 us against 31 us for the residual, Jacobian and step,
-``benchmarks/bench_gait.py``): the Jacobian is computed only where the trial is
-accepted and not yet converged. The converged iterate and the rejected trials
-of the line search need no Jacobian; on the 10,000-point sweep of
-``benchmarks/bench_sweep.py`` 2.6 Newton calls and 3.6 residuals a point replaced
-3.8 Newton calls and 1 residual (the warm gait of ``bench_gait.py``: 298 -> 282
-us of CPU). The iterates, and so the solution, are the same as with a Jacobian
-at every trial: the residual alone is the same values bit for bit
+sensitivities, several times cheaper than the residual, Jacobian and step):
+the Jacobian is computed only where the trial is accepted and not yet
+converged. The converged iterate and the rejected trials of the line search
+need no Jacobian (``benchmarks/bench_gait.py`` and ``bench_sweep.py`` print the
+calls a point makes). The iterates, and so the solution, are the same as with a
+Jacobian at every trial: the residual alone is the same values bit for bit
 (``tests/test_fast_path.py``).
 """
 
