@@ -55,7 +55,9 @@ def test_parameters_refuse_the_law_and_say_where_it_went():
 
 
 @pytest.mark.parametrize("backend", ["cvodes", "compiled"])
-def test_linear_gait_as_before(backend):
+def test_linear_gait_as_before(backend, request):
+    if backend == "compiled":
+        request.getfixturevalue("c_compiler")  # skips, with the reason, where no C compiler works
     g = solve_gait(Parameters(damping=1500.0), model=HipSlip(damping_model="linear"), backend=backend)
     assert g.torque == pytest.approx(BEFORE_C1500[backend], rel=1e-12)
     assert g.to_dict()["parameters"]["damping_model"] == "linear"
