@@ -7,29 +7,22 @@ could not name the commit it was built from. This build step records that commit
 at run time instead; a build outside a checkout records nothing.
 """
 
-import subprocess
+import importlib.util
 from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
-COMMIT_FILE = "_build_commit.txt"
 
 
-def checkout_commit():
-    """The commit of the checkout being built (``-dirty`` appended when it has changes), or None."""
-    def git(*args):
-        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=10)
-
-    try:
-        head = git("rev-parse", "HEAD")
-        if head.returncode != 0 or not (ROOT / ".git").exists():
-            return None
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results")
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head.stdout.strip() + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+def _provenance():
+    """The package's provenance module, loaded from its file: the package itself cannot be imported here (its
+    dependencies are not in the build environment), and that module needs only the standard library."""
+    spec = importlib.util.spec_from_file_location("_hipslip_provenance", ROOT / "hipslip_casadi" / "provenance.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 class BuildPyWithCommit(build_py):
@@ -37,9 +30,10 @@ class BuildPyWithCommit(build_py):
 
     def run(self):
         super().run()
-        commit = checkout_commit()
+        provenance = _provenance()
+        commit = provenance.git_commit(ROOT)  # the run-time rule: -dirty unless only results/ changed
         if commit and not getattr(self, "editable_mode", False):
-            target = Path(self.build_lib) / "hipslip_casadi" / COMMIT_FILE
+            target = Path(self.build_lib) / "hipslip_casadi" / provenance.BUILD_COMMIT_FILE
             target.write_text(commit + "\n", encoding="utf-8")
 
 

@@ -427,9 +427,10 @@ class _Label:
 class _Curve:
     """The scaled problem for one start gait and parameter."""
 
-    def __init__(self, start, name, target, options, backend, label=None):
+    def __init__(self, start, name, target, options, backend, label):
         self.name = name
-        self.label = label if label is not None else _Label(name, continuation_parameters(start.model)[name][0])
+        self.label = label
+        self.range = continuation_parameters(start.model)[name]  # (unit, low, high, low_open), checked every step
         self.options = options
         self.params0 = start.parameters
         self.speed0 = float(start.speed)
@@ -467,7 +468,7 @@ class _Curve:
         w, lam = self.split(x)
         if not (np.all(np.isfinite(x)) and w[3] > 0):
             raise _StepFailed("the corrector left the region of gaits (non-finite point or stance time <= 0)")
-        unit, low, high, low_open = continuation_parameters(self.model)[self.name]
+        _, low, high, low_open = self.range
         if not (lam > low if low_open else lam >= low) or not lam < high:
             raise _StepFailed(f"{self.label(lam, '.6g')} is outside its range")
         self.evaluations += 1
@@ -661,8 +662,7 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     """
     t_start = time.perf_counter()
     options = ContinuationOptions() if options is None else options
-    name, label, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
-    unit = continuation_parameters(start.model)[name][0] if name != "damping" else label.unit
+    name, unit, label, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
     curve = _Curve(start, name, to, options, backend_for(backend, options=options.solver, equations=start.equations),
                    label)
     walk = _Walk(curve, start, lam0, to, h)
@@ -690,8 +690,9 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
 
 
 def _check_inputs(start, parameter, to, max_points, step, options):
-    """``(name, label, to, start value, first step)`` of :func:`continue_gait`'s arguments, checked: the
-    continuation parameter (SI), how messages name its values (the name and unit given), ``to`` in SI."""
+    """``(name, unit, label, to, start value, first step)`` of :func:`continue_gait`'s arguments, checked: the
+    continuation parameter and its unit (SI), how messages name its values (the name and unit given), ``to`` in
+    SI."""
     if not isinstance(options, ContinuationOptions):
         raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
     if not isinstance(start, GaitResult):
@@ -701,11 +702,10 @@ def _check_inputs(start, parameter, to, max_points, step, options):
     given = resolve_parameter(parameter, start.model, among=[n for n, v in vocab.items() if v.si_name in family])
     spec = vocab[given]
     name = spec.si_name
-    unit, low, high, low_open = spec.range
-    to = check_real("to", to, unit, low=low, high=high, low_open=low_open) * spec.factor
-    if name == "damping":  # the unit of the start's damping model
-        unit = "Ns/m^2" if start.equations.model.damping_model == "bilinear" else "Ns/m"
-    label = _Label(given, unit, spec.factor)
+    given_unit, low, high, low_open = spec.range
+    to = check_real("to", to, given_unit, low=low, high=high, low_open=low_open) * spec.factor
+    unit = start.model.damping_unit if name == "damping" else vocab[name].unit  # damping: the start's law's
+    label = _Label(given, unit if spec.factor == 1.0 else given_unit, spec.factor)
     lam0 = parameter_value(start.parameters, start.speed, name, start.model)
     if to == lam0:
         raise ParameterError(f"to must differ from the start value {label(lam0, 'g')}")
@@ -717,7 +717,7 @@ def _check_inputs(start, parameter, to, max_points, step, options):
     if step > options.max_step:
         raise ParameterError(f"step ({step:g}) must not exceed max_step ({options.max_step:g}); raise max_step "
                              "or lower step")
-    return name, label, to, lam0, max(step, options.min_step * 2)
+    return name, unit, label, to, lam0, max(step, options.min_step * 2)
 
 
 class _Walk:

@@ -23,6 +23,8 @@ import math
 from types import ModuleType
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
+import numpy as np
+
 from .schema import Field, Schema, schema
 
 __all__ = ["require", "flatten_record", "records_frame", "grid_dataset", "DATA_EXTRA"]
@@ -31,8 +33,7 @@ __all__ = ["require", "flatten_record", "records_frame", "grid_dataset", "DATA_E
 DATA_EXTRA = "data"
 
 #: The dtype of a column by its schema kind (kinds not listed keep pandas' inference).
-_DTYPES = {"float": "float64", "float?": "float64", "int": "int64", "int?": "Int64", "bool": "bool",
-           "bool?": "boolean"}
+_DTYPES = {"float": "float64", "float?": "float64", "int": "int64", "int?": "Int64", "bool": "bool"}
 
 
 def require(module: str) -> ModuleType:
@@ -94,8 +95,8 @@ def flatten_record(record: Mapping[str, Any], record_schema: Optional[Schema] = 
             continue
         field = record_schema.field(key, dynamic) if record_schema is not None else None
         if isinstance(value, Mapping):
-            inner = "" if key in ("parameters", "extra") else f"{prefix}{key}_"
-            sub_row, sub_columns = flatten_record(value, _nested_schema(field), inner if key != "extra" else prefix)
+            inner = prefix if key in ("parameters", "extra") else f"{prefix}{key}_"
+            sub_row, sub_columns = flatten_record(value, _nested_schema(field), inner)
             row.update(sub_row)
             columns.update(sub_columns)
         elif isinstance(value, (list, tuple)):
@@ -185,8 +186,6 @@ def grid_dataset(rows: Sequence[Mapping[str, Any]], axes: Sequence[Tuple[str, Se
     xarray.Dataset
     """
     xr = require("xarray")
-    import numpy as np
-
     record_schema = schema(schema_name)
     names = [name for name, _, _ in axes]
     shape = tuple(len(values) for _, values, _ in axes)

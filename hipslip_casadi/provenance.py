@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import os
 import platform
+import re
 import shlex
 import subprocess
 import sys
@@ -38,7 +39,7 @@ def _recorded_commit(path: Path) -> Optional[str]:
         text = path.read_text(encoding="utf-8").strip()
     except (OSError, UnicodeDecodeError):
         return None
-    return text if text and len(text) <= 80 and all(c in "0123456789abcdef-dirty" for c in text) else None
+    return text if re.fullmatch(r"[0-9a-f]{40}(-dirty)?", text) else None
 
 
 @functools.lru_cache(maxsize=None)

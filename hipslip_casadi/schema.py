@@ -456,7 +456,7 @@ def markdown() -> str:
 # --------------------------------------------------------------------------- records of package objects
 
 
-def parameters_record(p: Parameters, damping_model: str = "bilinear") -> Dict[str, Any]:
+def parameters_record(p: Parameters, damping_model: str) -> Dict[str, Any]:
     """The ``parameters`` object of an output (schema ``"parameters"``) of ``p`` for a model of damping law
     ``damping_model`` (the model's option, recorded beside the physics as files have always had it).
 
@@ -772,8 +772,8 @@ define(
     F("constant_torque", "N m", "float?", "Torque of the constant-torque gait the optimisation started from."),
     F("constant_torque_positive_work", "J", "float?", "Positive work of that constant-torque gait."),
     F("work_saving", "1", "float?", "1 - positive_work / constant_torque_positive_work."),
-    F("flight_phase", "", "bool", "The optimum has a flight phase: flight time >= 1e-6 s "
-      "(hipslip_casadi.optimal_control.NO_FLIGHT_TIME); false for a grounded gait."),
+    F("flight_phase", "", "bool", "The optimum has a flight phase: flight time >= "
+      "hipslip_casadi.optimal_control.NO_FLIGHT_TIME; false for a grounded gait."),
     F("min_vertical_force", "N", "float?", "Smallest local minimum of F_y inside stance (null when F_y has none)."),
     F("min_leg_angular_velocity", "rad/s", "float", "Smallest dtheta/dt in stance (> 0)."),
     F("periodicity_error", "m/s", "float", "|next touchdown velocity - touchdown velocity|, re-simulated."),

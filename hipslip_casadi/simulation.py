@@ -26,7 +26,6 @@ the stride.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
@@ -274,7 +273,7 @@ class _Engine:
                                     max_time=options.max_stance_time, tolerance=options.liftoff_tolerance,
                                     max_iter=options.max_iter)
         # the liftoff force (eq 11 by default) and its rate along the stance trajectory: point outputs 0 and 1
-        self.point = _point_function(backend.equations)
+        self.point = backend.equations.point_function()
 
     def force(self, z, tau, p):
         """(liftoff force N, its rate N/s) at a stance state."""
@@ -287,11 +286,6 @@ class _Engine:
         the Jacobian."""
         out = self.backend.evaluate(np.asarray(w, float), p, 0.0, jacobian=True)
         return np.array(out["residual"], float).ravel(), np.array(out["jacobian"], float)
-
-
-@functools.lru_cache(maxsize=None)
-def _point_function(equations):
-    return equations.point_function()
 
 
 def _engine(backend, options, equations):

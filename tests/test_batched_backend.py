@@ -91,6 +91,7 @@ def test_each_lane_takes_the_one_gait_newtons_iterates():
         except GaitNotFoundError as err:
             assert type(sol.errors[i]) is type(err) and sol.status[i] == "failed"
             assert str(err).split(";")[0] == str(sol.errors[i]).split(";")[0]
+            assert sol.errors[i].remedy == err.remedy  # the same advice, as data (the command line words it)
             continue
         assert sol.errors[i] is None and sol.status[i] == status and sol.iterations[i] == it
         assert np.array_equal(sol.w[i], w) and np.array_equal(sol.r[i], r)  # the same iterates, bit for bit
@@ -110,6 +111,7 @@ def test_a_lane_that_runs_out_of_iterations_fails_alone():
     assert sol.converged.tolist() == [False, False, True]  # the near lane needs 3 steps
     assert all("did not converge in 2 iterations" in str(e) for e in sol.errors[:2])
     assert all(e.best_residual < 1 for e in sol.errors[:2])
+    assert all(e.remedy is not None and e.remedy.kind == "raise_max_iter" for e in sol.errors[:2])
 
 
 def test_the_predictor_is_the_secant_along_the_line():

@@ -25,7 +25,7 @@ def test_a_recorded_commit_is_read_and_junk_is_not(tmp_path):
 
 @pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git").exists(),
                     reason="needs git and a git checkout of the repository")
-def test_an_installed_wheel_records_the_commit_it_was_built_from(tmp_path):
+def test_the_build_step_records_the_commit_and_the_built_copy_reads_it(tmp_path):
     clone = tmp_path / "clone"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True, timeout=120)
     head = subprocess.run(["git", "-C", str(clone), "rev-parse", "HEAD"], capture_output=True, text=True,

@@ -41,8 +41,6 @@ __all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS
            "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for", "backend_names", "solve_gait",
            "verify_gait"]
 
-#: The built-in backends' names, as the command line takes them.
-BACKENDS = ("cvodes", "compiled")
 #: The entry-point group under which another package registers a backend factory by name: the factory is called
 #: as ``factory(options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
 ENTRY_POINT_GROUP = "hipslip_casadi.backends"
@@ -50,6 +48,9 @@ ENTRY_POINT_GROUP = "hipslip_casadi.backends"
 _BUILT_IN = {"cvodes": ("hipslip_casadi.backends.cvodes", "cvodes_backend"),
              "compiled": ("hipslip_casadi.backends.compiled", "compiled_backend"),
              "batched": ("hipslip_casadi.backends.batched", "batched_backend")}
+#: The built-in backends' names, as the command line takes them: all but the batched backend, a first step
+#: offered through the Python API only (``backend_for("batched")``) until the sweep hands it whole lines.
+BACKENDS = tuple(name for name in _BUILT_IN if name != "batched")
 
 #: What :func:`backend_for` takes.
 BackendSpec = Union[None, str, GaitOptions, GaitBackend, Callable[..., GaitBackend]]

@@ -128,9 +128,7 @@ def run(args):
     to = to_cli * spec.factor
     points, step, backend, solver, options = _options(args)
     params, speed = gait_inputs(args)
-    unit = spec.unit
-    if name == "damping":
-        unit = "Ns/m^2" if model.damping_model == "bilinear" else "Ns/m"
+    unit = model.damping_unit if name == "damping" else spec.unit
     start_value = parameter_value(params, speed, name, model)
     if to == start_value:
         raise ParameterError(f"to must differ from the start value {spec.name} = {start_value / spec.factor:g} "

@@ -167,8 +167,6 @@ def build_spec(args):
         heatmap = [h.strip() for h in args.heatmap.split(",")]
         if len(heatmap) != 2 or not all(heatmap):
             raise ParameterError(f"heatmap must be two axis names X,Y, got {args.heatmap!r}")
-    for a in axes:  # a swept model parameter is not also fixed by --set
-        fixed.pop(a.name, None)
     spec = SweepSpec(tuple(axes), tuple(fixed.items()), backend=backend, model=model)
     return spec, reference, heatmap
 

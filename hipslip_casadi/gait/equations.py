@@ -189,6 +189,7 @@ class GaitEquations:
         return {"x": z, "p": ca.vertcat(tau, Ts, p), "ode": Ts * rhs, "quad": Ts * quad,
                 "z": z, "tau": tau, "T_s": Ts, "params": p}
 
+    @functools.lru_cache(maxsize=32)  # built once per equations (immutable, hashable): every user shares it
     def point_function(self) -> ca.Function:
         """``(z, tau, p) -> (liftoff force, its rate d/dt, dz/dt, dF_y/dt, F_x, F_y, ...)`` at one stance point (SX).
 
@@ -302,6 +303,7 @@ class GaitEquations:
             "flight": fl,
         }
 
+    @functools.lru_cache(maxsize=32)  # built once per equations, as point_function
     def completion_function(self) -> ca.Function:
         """``(z_lo, q_lo, w, p, speed) -> residual[4]``: the stride completed from any liftoff state (SX).
 

@@ -113,6 +113,11 @@ class GaitModel:
         """
         self.damping_model = check_choice("damping_model", damping_model, DAMPING_MODELS)
 
+    @property
+    def damping_unit(self) -> str:
+        """The unit of the damping coefficient c under this model's law: Ns/m^2 (bilinear) or Ns/m (linear)."""
+        return "Ns/m^2" if self.damping_model == "bilinear" else "Ns/m"
+
     # ------------------------------------------------------------------ identity
 
     def options(self) -> Dict[str, Any]:

@@ -37,7 +37,7 @@ liftoff constraints are the gait equations of the model
 (:meth:`~hipslip_casadi.gait.GaitEquations.stride_outputs`, through its
 ``completion_function``) at the last node's state: the model's own flight,
 speed measure and liftoff rule; the flight-time variable (bounded below by the
-least flight time) equals the flight time of the model's flight. The NLP is built once per (damping model, N, profile, objective,
+least flight time) equals the flight time of the model's flight. The NLP is built once per (model, its damping law included, N, profile, objective,
 options) and cached; the model's parameters and the speed are NLP parameters, the
 torque and stance-time bounds are variable bounds and the vertical-force
 margin a constraint bound, so many cases reuse it.
@@ -160,7 +160,7 @@ def _ipopt_solver(V, P, f, gexpr, options):
 
 
 class _Transcription:
-    """The multiple-shooting NLP of one (model, damping model, N, profile, objective, options) and its IPOPT solver."""
+    """The multiple-shooting NLP of one (model, its damping law included, N, profile, objective, options) and its IPOPT solver."""
 
     def __init__(self, model, N, profile, objective, options):
         self.N = N

@@ -19,7 +19,7 @@ from typing import Any, List, Optional
 
 import numpy as np
 
-from ...exceptions import GaitNotFoundError, NonConvergenceError, ResidualNaNError
+from ...exceptions import GaitNotFoundError, NonConvergenceError, Remedy, ResidualNaNError
 from ..compiled.options import FastOptions
 
 __all__ = ["LaneSolution", "newton_lanes", "CONVERGED", "STAGNATED"]
@@ -120,8 +120,8 @@ def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> 
     fresh = active.copy()  # lanes at the top of an iteration (a new Newton step)
     rounds = 0
 
-    def fail(i: int, message: str) -> None:
-        errors[i] = NonConvergenceError(message, tried=_start(W0[i]), best_residual=float(best[i]))
+    def fail(i: int, message: str, remedy: Optional[Remedy] = None) -> None:
+        errors[i] = NonConvergenceError(message, tried=_start(W0[i]), best_residual=float(best[i]), remedy=remedy)
         active[i] = False
 
     while True:
@@ -162,8 +162,8 @@ def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> 
         active[done] = False
         going = moved[rmax[moved] > options.newton_tolerance]
         for i in going[it[going] >= options.max_iter]:
-            fail(i, f"Newton did not converge in {options.max_iter} iterations; raise FastOptions.max_iter or "
-                    "give a closer initial_guess")
+            fail(i, f"Newton did not converge in {options.max_iter} iterations",  # as the compiled Newton says it
+                 Remedy("raise_max_iter", "FastOptions.max_iter", options.max_iter))
         going = going[it[going] < options.max_iter]
         if going.size:
             _, dw[going] = funcs.newton_step(w[going], P[going], S[going])  # its residual is r, bit for bit

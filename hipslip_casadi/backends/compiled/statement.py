@@ -25,6 +25,7 @@ Four functions of ``(w, p, speed)`` are stated here (and generated as C by
 
 from __future__ import annotations
 
+import functools
 import re
 from typing import Any, Tuple
 
@@ -141,6 +142,7 @@ def _flight_function(equations: GaitEquations) -> ca.Function:
                        values, ["z_lo", "q_lo", "w", "p", "speed"], names + ["dr_dz", "dr_dw"])
 
 
+@functools.lru_cache(maxsize=16)  # the compiled and the batched library are generated from the same functions
 def symbolic_functions(equations: GaitEquations, steps: int) -> Tuple[Any, Any, Any, Any]:
     """The ``newton``, ``details``, ``residual`` and ``check`` CasADi functions (MX over the mapaccum'd steps).
 
