@@ -5,12 +5,13 @@
 Runs, alternately, ``--rounds`` times, each in a fresh process (imports and start-up included in both):
 
 (a) the main job, ``hipslip study teunissen2007`` into a temporary folder (the 40 gaits, Table 2, Figures
-    3-5, the damping scans of the c = 14,000 claim, the report), and
+    3-5, the report), and
 (b) its 40 gaits and figures alone through the public API: ``solve_cases(cases())``, ``table_rows``,
-    ``figures`` drawn to PNG bytes.
+    ``figures`` drawn to file bytes in the default formats (as the study writes them).
 
 Prints both times (median of the rounds), the ratio (a)/(b) (the median of the rounds' ratios; goal <= 1.5:
-the torque-gap investigation is its own study, ``hipslip study torque-gap``) and the load average.
+the torque-gap investigation and the damping scans of the paper's c = 14,000 claim are their own studies,
+``hipslip study torque-gap`` and ``hipslip study damping-stability``) and the load average.
 """
 
 import argparse
@@ -22,12 +23,12 @@ import tempfile
 import time
 
 GAITS_AND_FIGURES = """
-from hipslip_casadi.io import figure_png_bytes
+from hipslip_casadi.presentation import figure_files
 from hipslip_casadi.study import solve_cases
 from hipslip_studies.teunissen2007 import cases, figures, table_rows
 rows = table_rows(solve_cases(cases()))
 assert len(rows) == 40
-pngs = [figure_png_bytes(f) for f in figures(rows).values()]
+files = figure_files(figures(rows))
 """
 
 

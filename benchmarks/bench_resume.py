@@ -60,8 +60,7 @@ def measure(backend, n):
         t0 = time.perf_counter()
         res = run_sweep(spec, out, progress=time_end)
         wall = time.perf_counter() - t0
-        same = [{k: v for k, v in r.items() if k != "solve_time"} for r in res.rows] == [
-            {k: v for k, v in r.items() if k != "solve_time"} for r in fresh_rows]
+        same = list(res.rows) == list(fresh_rows)  # the rows have no timing: a resumed sweep's are the same
     return done_at["fresh"], done_at["resumed"], spec.size, res.resumed, res.computed, wall, same, t_read
 
 

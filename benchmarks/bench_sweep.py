@@ -153,7 +153,7 @@ def split(backend):
             timed(build.CompiledGaitFunctions, name, "compiled calls", counted=True,
                   seen=doublings.append if name == "step_doubling" else None)
     timed(executors, "gait_record", "journal: records")
-    timed(executors, "record_line", "journal: records")
+    timed(executors, "pack_record", "journal: records")
     timed(spec.SweepSpec, "grid_inputs", "parent: point inputs")
     timed(runner, "render", "parent: CSV, heatmaps, report")
     executors._solver = solver

@@ -1,4 +1,5 @@
-"""Sphinx configuration of the hipslip-casadi documentation (built in the test suite with -n: docs/known-warnings.txt)."""
+"""Sphinx configuration of the hipslip-casadi documentation (built in the test suite with -n -W: every
+cross-reference resolves, every warning is an error)."""
 
 import os
 import sys
@@ -35,19 +36,20 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 # every documented public name of a module, in __all__ or not: docstrings refer to module constants
 autodoc_default_options = {"members": True, "ignore-module-all": True, "show-inheritance": False}
-# every cross-reference must resolve (tests/test_docs.py builds with -n; the warnings left, docstring
-# defects, are listed in docs/known-warnings.txt and may only shrink)
+# every cross-reference must resolve (tests/test_docs.py builds with -n -W)
 nitpicky = True
-# Plain type words of numpydoc and of other libraries (no intersphinx: the build runs offline). Never the
-# package's own names: those must resolve to an entry of api.md.
+# The only warnings not raised, each a Sphinx limitation rather than a defect of the docs: the plain type
+# words of numpydoc type lines, which Sphinx reads word by word as class names, and the names of other
+# libraries, which only intersphinx could resolve (the build runs offline, so it has no inventories).
+# Never the package's own names: those must resolve to an entry of api.md.
 nitpick_ignore_regex = [
     # a numpydoc type line read word by word: "optional", a choice {"a", "b"}, a size "4", a shape "(n, p)"
     ("py:class", r'optional|\{.*|.*\}|"[^"]*"|\d+|\d+ floats|more floats|\d+ str|n|p|n \+ 1'),
     ("py:class", r"array_like|ndarray|complex ndarray|sequence|mapping|iterable|callable|hashable|path"),
     # other libraries' names (no intersphinx: the build runs offline)
     ("py:class", r"(numpy|np|os|pathlib|re|types|casadi|ca|casadi\.casadi|matplotlib\.figure|distributed|collections\.abc|pandas|xarray)\.\w+"),
-    ("py:class", r"Path|Figure|Decimal|Fraction|casadi expressions?|numpy"),
-    ("py:func", r"float|len|isinstance|(math|time)\.\w+"),
+    ("py:class", r"Path|Figure|Decimal|Fraction|casadi expressions?"),
+    ("py:func", r"float|isinstance|(math|time)\.\w+"),
 ]
 
 html_theme = "furo"

@@ -33,7 +33,7 @@ from .gait import (  # noqa: E402
     SpeedMeasure,
     gaits_to_pandas,
 )
-from .model import GaitModel, HipSlip, SwingLegRetraction  # noqa: E402
+from .model import GaitModel, HipSlip, PassiveSlip, SwingLegRetraction  # noqa: E402
 from .provenance import show_versions  # noqa: E402
 from .parameters import NOMINAL_GRAVITY, NOMINAL_MASS, Parameters  # noqa: E402
 from . import verdicts  # noqa: E402
@@ -46,6 +46,7 @@ __all__ = [
     "GaitModel",
     "HipSlip",
     "SwingLegRetraction",
+    "PassiveSlip",
     "GaitEquations",
     "SpeedMeasure",
     "LiftoffRule",

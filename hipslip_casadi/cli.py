@@ -59,6 +59,7 @@ from .exceptions import (
 )
 from .interrupts import check_interrupted, exit_code, handle_signals
 from .quiet import release_stderr
+from .schema import parameter_key
 from .validation import did_you_mean
 
 __all__ = ["main", "exit_status", "cli_message", "error_record", "EXIT_BROKEN_PIPE", "EXIT_CODES", "PROGRESS_PREFIX", "REMEDY_WORDS"]
@@ -226,7 +227,10 @@ def _run(run: _Run):
     a.argv = argv
     run.args, run.json = a, bool(getattr(a, "json", False))
     LOGGER.setLevel(logging.WARNING if a.quiet else logging.DEBUG if a.verbose else logging.INFO)
-    return int(load(a.command).run(a) or 0)
+    from .commands.arguments import elapsed_lines
+
+    with elapsed_lines(f"study {a.name}" if a.command == "study" else a.command):  # alive when piped
+        return int(load(a.command).run(a) or 0)
 
 
 def cli_message(err: BaseException) -> str:
@@ -315,7 +319,8 @@ def error_record(err: BaseException, code: int, line: str) -> Dict[str, object]:
     best = getattr(err, "best_point", None)
     if best is None and isinstance(err, CalibrationError) and (err.best_values or
                                                                err.best_chi_square == err.best_chi_square):
-        best = {"chi_square": err.best_chi_square, "values": dict(err.best_values)}
+        best = {"chi_square": err.best_chi_square,
+                "values": {parameter_key(n): v for n, v in err.best_values.items()}}
     record: Dict[str, object] = {
         "error_type": "UsageError" if isinstance(err, _UsageError) else type(err).__name__,
         "message": line,

@@ -3,7 +3,7 @@
 A gait family in one parameter ``lambda`` (speed, gravity, mass, stiffness,
 relative stiffness, damping, landing angle or leg length) is the curve of
 solutions of the four gait equations ``R(w, lambda) = 0``,
-``w = (tau, vx, vy, T_s)`` (:mod:`hipslip_casadi.gait_solver`). The curve is
+``w = (tau, vx, vy, T_s)`` (:mod:`hipslip_casadi.gait`). The curve is
 followed in scaled coordinates
 
     x = (tau / |tau_0|, vx / |vx_0|, vy / |vy_0|, T_s / T_s0, s),
@@ -21,7 +21,7 @@ damping (which may be zero), so every coordinate measures a relative change.
   :func:`~hipslip_casadi.verify_gait`, the tangent turns by more
   than ``max_tangent_angle`` or the new point is far from the prediction
   (no branch jumping); it grows after easy steps;
-* every accepted point is a verified :class:`~hipslip_casadi.gait_solver.GaitResult`
+* every accepted point is a verified :class:`~hipslip_casadi.GaitResult`
   (with its Floquet multipliers);
 * special points between consecutive points are detected by sign changes and
   located on the curve by a safeguarded secant (Illinois) iteration, every
@@ -38,7 +38,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Literal, Optional, Tuple, get_args
 
 import casadi as ca
 import numpy as np
@@ -51,7 +51,9 @@ from .exceptions import (
     InvalidGaitError,
     ParameterError,
 )
-from .gait import GaitOptions, GaitResult
+from .frames import family_frame
+from .gait import GIVEN, GaitOptions, GaitResult
+from .io import Row
 from .model import GaitModel, check_model, default_model
 from .parameters import Parameters, stiffness_from_relative
 from .quiet import captured_stderr
@@ -65,6 +67,8 @@ __all__ = [
     "ContinuationOptions",
     "ContinuationPoint",
     "SpecialPoint",
+    "SpecialType",
+    "SPECIAL_TYPES",
     "ContinuationResult",
     "ContinuationError",
     "continue_gait",
@@ -73,10 +77,11 @@ __all__ = [
     "continuation_parameters",
     "result_rows",
     "CSV_COLUMNS",
+    "ENERGY_COLUMNS",
 ]
 
 
-def continuation_parameters(model: Optional[GaitModel] = None) -> dict:
+def continuation_parameters(model: Optional[GaitModel] = None) -> Dict[str, Tuple[str, float, float, bool]]:
     """The parameters a family can be followed in: name -> (unit, low, high, low_open).
 
     The quantities of the model's :func:`~hipslip_casadi.vocabulary.vocabulary` in SI units (every parameter
@@ -104,14 +109,11 @@ def _linear(model: GaitModel, name: str) -> bool:
 #: (truncation ~1e-10, round-off ~1e-11 relative).
 LAMBDA_STEP = 1e-5
 
-#: Special-point types.
-SPECIAL_TYPES = (
-    "fold",
-    "stability_change",
-    "period_doubling",
-    "regulated_stability_change",
-    "regulated_period_doubling",
-)
+#: A special point's type.
+SpecialType = Literal["fold", "stability_change", "period_doubling", "regulated_stability_change",
+                      "regulated_period_doubling"]
+#: Special-point types, :data:`SpecialType`'s values.
+SPECIAL_TYPES: Tuple[SpecialType, ...] = get_args(SpecialType)
 
 
 
@@ -127,7 +129,7 @@ def parameter_value(params: Parameters, speed: float, name: str, model: Optional
     ``model`` (default the paper's) names the parameters a model adds to :data:`PARAMETERS`.
     """
     name = _check_parameter_name(name, model)
-    if name == "speed":
+    if name in GIVEN:  # the target of the gait's equation 3 (the caller's equations fix this quantity)
         return float(speed)
     if name == "relative_stiffness":
         return float(params.relative_stiffness)
@@ -144,7 +146,7 @@ def with_parameter(params: Parameters, speed: float, name: str, value: float,
     name = _check_parameter_name(name, model)
     unit, low, high, low_open = continuation_parameters(model)[name]
     value = check_real(name, value, unit, low=low, high=high, low_open=low_open)
-    if name == "speed":
+    if name in GIVEN:
         return params, value
     if name == "relative_stiffness":
         k = stiffness_from_relative(value, params.mass, params.gravity, params.leg_length)
@@ -252,10 +254,10 @@ class ContinuationPoint:
     gait: GaitResult
     parameter_value: float
     arclength: float
-    tangent: tuple
+    tangent: Tuple[float, ...]
 
     @property
-    def torque(self):
+    def torque(self) -> float:
         """Hip torque tau (N m)."""
         return self.gait.torque
 
@@ -284,12 +286,12 @@ class SpecialPoint:
         What crosses: e.g. "stable -> unstable, real multiplier through +1".
     """
 
-    type: str
+    type: SpecialType
     parameter_value: float
     torque: float
     arclength: float
     gait: GaitResult
-    interval: tuple
+    interval: Tuple[int, int]
     located: bool
     description: str
 
@@ -330,8 +332,8 @@ class ContinuationResult:
     unit: str
     start_value: float
     target: float
-    points: tuple
-    special_points: tuple
+    points: Tuple[ContinuationPoint, ...]
+    special_points: Tuple[SpecialPoint, ...]
     reached_target: bool
     stop_reason: str
     rejected_steps: int
@@ -340,26 +342,34 @@ class ContinuationResult:
     stop_at: str = ""
 
     @property
-    def gaits(self):
+    def gaits(self) -> List[GaitResult]:
         """The verified gaits of the points, in order."""
         return [p.gait for p in self.points]
 
     @property
-    def parameter_values(self):
+    def parameter_values(self) -> np.ndarray:
         """Parameter values of the points (numpy array)."""
         return np.array([p.parameter_value for p in self.points])
 
     @property
-    def folds(self):
+    def folds(self) -> List[SpecialPoint]:
         """The special points of type "fold"."""
         return [s for s in self.special_points if s.type == "fold"]
 
-    def rows(self, *, value_factor=1.0):
+    def rows(self, *, value_factor: float = 1.0) -> List[Row]:
         """:func:`result_rows` of this result, the parameter times ``value_factor`` (drawn by
         :func:`hipslip_casadi.presentation.bifurcation_figure`)."""
         return result_rows(self, value_factor=value_factor)
 
-    def special(self, type_):
+    def to_pandas(self) -> Any:
+        """The family as a pandas DataFrame: a row per point and per special point, in order of arclength (the
+        rows of :meth:`rows`; the column ``special_point`` tells them), the parameter's column named
+        :attr:`parameter` in :attr:`unit` (SI), typed columns (``stable`` bool where every row has it), units in
+        ``attrs["units"]`` (:func:`hipslip_casadi.frames.family_frame`; needs pandas)."""
+        rows = [{self.parameter: r.pop("value"), **r} for r in self.rows()]
+        return family_frame(rows, self.parameter, self.unit)
+
+    def special(self, type_: SpecialType) -> List[SpecialPoint]:
         """The special points of type ``type_`` (one of :data:`SPECIAL_TYPES`)."""
         return [s for s in self.special_points if s.type == type_]
 
@@ -390,7 +400,7 @@ def _set_parameter(entries: Any, model: GaitModel, name: str, lam: Any, P: Any) 
     """``entries`` (the model's parameter vector, then the speed: numbers or CasADi scalars) with the family's
     parameter ``name`` set to ``lam``; ``relative_stiffness`` sets k = m g Krel / l0 (eq 6) from ``P``'s mass,
     gravity and leg length (a Parameters or the symbols of ``entries``)."""
-    if name == "speed":
+    if name in GIVEN:
         entries[model.size] = lam
     elif name == "relative_stiffness":
         entries[model.index("stiffness")] = stiffness_from_relative(lam, P.mass, P.gravity, P.leg_length)
@@ -433,7 +443,7 @@ class _Curve:
         self.range = continuation_parameters(start.model)[name]  # (unit, low, high, low_open), checked every step
         self.options = options
         self.params0 = start.parameters
-        self.speed0 = float(start.speed)
+        self.speed0 = float(start.target)  # the target of equation 3: the speed, or the energy where it is given
         self.equations = start.equations
         self.model = start.model
         self.backend = backend
@@ -582,11 +592,15 @@ def _char_values(mults):
 
 def _tests(gait, tangent, regulated):
     """Test functions whose sign changes mark special points."""
-    out = {
-        "fold": float(tangent[4]),
-        "stability_change": gait.max_multiplier - 1.0,
-        "period_doubling": _char_values(gait.floquet_multipliers)[1],
-    }
+    slope = gait.apex_map_slope
+    if slope is not None:  # a conservative stride at fixed energy: the map on the energy surface (1-D)
+        out = {"fold": float(tangent[4]), "stability_change": abs(slope) - 1.0, "period_doubling": 1.0 + slope}
+    else:
+        out = {
+            "fold": float(tangent[4]),
+            "stability_change": gait.max_multiplier - 1.0,
+            "period_doubling": _char_values(gait.floquet_multipliers)[1],
+        }
     if regulated:
         out["regulated_stability_change"] = gait.regulated_max_multiplier - 1.0
         out["regulated_period_doubling"] = _char_values(gait.regulated_multipliers)[1]
@@ -599,6 +613,10 @@ def _describe(type_, ga, gb, name):
     if type_.endswith("stability_change"):
         reg = type_.startswith("regulated")
         sa = ga.regulated_stable if reg else ga.stable
+        if not reg and ga.apex_map_slope is not None and gb.apex_map_slope is not None:
+            how = "self-stable -> unstable" if abs(ga.apex_map_slope) < 1 else "unstable -> self-stable"
+            via = "+1" if ga.apex_map_slope > 0 else "-1"
+            return f"{how} at fixed energy, the apex map's slope through {via}"
         mults_a = ga.regulated_multipliers if reg else ga.floquet_multipliers
         mults_b = gb.regulated_multipliers if reg else gb.floquet_multipliers
         how = ("stable -> unstable" if sa else "unstable -> stable")
@@ -706,7 +724,10 @@ def _check_inputs(start, parameter, to, max_points, step, options):
     to = check_real("to", to, given_unit, low=low, high=high, low_open=low_open) * spec.factor
     unit = start.model.damping_unit if name == "damping" else vocab[name].unit  # damping: the start's law's
     label = _Label(given, unit if spec.factor == 1.0 else given_unit, spec.factor)
-    lam0 = parameter_value(start.parameters, start.speed, name, start.model)
+    if name in GIVEN and name != start.equations.given:
+        raise ParameterError(f"the gait's equations fix its {start.equations.given}, not its {name} (which they "
+                             f"measure): follow {start.equations.given} or another parameter")
+    lam0 = parameter_value(start.parameters, start.target, name, start.model)
     if to == lam0:
         raise ParameterError(f"to must differ from the start value {label(lam0, 'g')}")
     if not (isinstance(max_points, int) and not isinstance(max_points, bool) and 2 <= max_points <= 100_000):
@@ -930,10 +951,16 @@ def _row(gait, value, arclength, point, label):
         **multiplier_record("", gait.floquet_multipliers), "stable": gait.stable,
         **multiplier_record("regulated_", gait.regulated_multipliers), "regulated_stable": gait.regulated_stable,
         "residual": gait.residual,
+        # a family of given energy: its measured speed and the slope of its map at fixed energy (ENERGY_COLUMNS)
+        **({} if gait.apex_map_slope is None else {"speed": gait.speed, "apex_map_slope": gait.apex_map_slope}),
     }
 
 
-def result_rows(result: ContinuationResult, *, value_factor: float = 1.0) -> List[Dict[str, Any]]:
+#: The columns a family of conservative gaits of given energy adds after :data:`CSV_COLUMNS`.
+ENERGY_COLUMNS = ("speed", "apex_map_slope")
+
+
+def result_rows(result: ContinuationResult, *, value_factor: float = 1.0) -> List[Row]:
     """Rows of a ContinuationResult ``result`` (dicts of schema ``"family_point"``, key ``"value"`` for the
     parameter times ``value_factor``) of every point and located special point, in order of arclength; special points have an empty ``point`` and a
     ``special_point`` label."""

@@ -5,10 +5,12 @@ so callers can catch either the package's own error or the built-in one
 (``except ValueError`` catches a :class:`ParameterError`).
 """
 
+import math
 from dataclasses import dataclass
-from typing import Any, Dict, Literal, Optional
+from typing import Any, Dict, Iterable, List, Literal, Mapping, Optional
 
 __all__ = [
+    "describe_values",
     "Remedy",
     "RemedyKind",
     "PYTHON_REMEDIES",
@@ -131,7 +133,8 @@ class GaitNotFoundError(HipSlipError, RuntimeError):
     remedy: Optional[Remedy] = None
     last_error: Optional["GaitNotFoundError"] = None
 
-    def __init__(self, message, *, tried="", best_residual=float("nan"), remedy=None, last_error=None):
+    def __init__(self, message: str, *, tried: str = "", best_residual: float = float("nan"),
+                 remedy: Optional[Remedy] = None, last_error: Optional["GaitNotFoundError"] = None) -> None:
         self.summary = message
         self.tried = tried
         self.best_residual = best_residual
@@ -228,12 +231,16 @@ class SimulationError(GaitNotFoundError):
         Why it failed (kept as ``reason``; ``str(error)`` starts with ``stride N:``).
     stride : int
         Stored as :attr:`stride`.
+    tried, best_residual, remedy, last_error
+        As for :class:`GaitNotFoundError`.
     """
 
-    def __init__(self, message, *, stride, **kwargs):
+    def __init__(self, message: str, *, stride: int, tried: str = "", best_residual: float = float("nan"),
+                 remedy: Optional[Remedy] = None, last_error: Optional[GaitNotFoundError] = None) -> None:
         self.stride = int(stride)
         self.reason = message
-        super().__init__(f"stride {self.stride}: {message}", **kwargs)
+        super().__init__(f"stride {self.stride}: {message}", tried=tried, best_residual=best_residual, remedy=remedy,
+                         last_error=last_error)
 
 
 class BodyFellError(SimulationError):
@@ -268,13 +275,17 @@ class OptimizationError(GaitNotFoundError):
         Stored as ``status``; default ``""``.
     iterations : int or None
         IPOPT iterations, stored as ``iterations``; default None (not known).
+    tried, best_residual, remedy, last_error
+        As for :class:`GaitNotFoundError`.
     """
 
-    def __init__(self, message, *, status="", iterations=None, **kwargs):
+    def __init__(self, message: str, *, status: str = "", iterations: Optional[int] = None, tried: str = "",
+                 best_residual: float = float("nan"), remedy: Optional[Remedy] = None,
+                 last_error: Optional[GaitNotFoundError] = None) -> None:
         self.status = status
         self.iterations = iterations
         self.reason = message
-        super().__init__(message, **kwargs)
+        super().__init__(message, tried=tried, best_residual=best_residual, remedy=remedy, last_error=last_error)
 
 
 class OptimizationInfeasibleError(OptimizationError):
@@ -298,13 +309,18 @@ class OptimumLiftoffError(OptimumVerificationError):
 
     The vertical force reaches zero inside stance (a grazing liftoff the NLP's check points missed);
     the message quotes the event-located stride (liftoff time, periodicity and speed errors, work).
-    ``liftoff_time`` is the located first zero of eq (11) and ``stance_time`` the optimum's (s).
+    ``liftoff_time`` is the located first zero of eq (11) and ``stance_time`` the optimum's (s); ``status``,
+    ``iterations``, ``tried``, ``best_residual``, ``remedy`` and ``last_error`` as for :class:`OptimizationError`.
     """
 
-    def __init__(self, message, *, liftoff_time=float("nan"), stance_time=float("nan"), **kwargs):
+    def __init__(self, message: str, *, liftoff_time: float = float("nan"), stance_time: float = float("nan"),
+                 status: str = "", iterations: Optional[int] = None, tried: str = "",
+                 best_residual: float = float("nan"), remedy: Optional[Remedy] = None,
+                 last_error: Optional[GaitNotFoundError] = None) -> None:
         self.liftoff_time = liftoff_time
         self.stance_time = stance_time
-        super().__init__(message, **kwargs)
+        super().__init__(message, status=status, iterations=iterations, tried=tried, best_residual=best_residual,
+                         remedy=remedy, last_error=last_error)
 
 
 class SweepError(HipSlipError, RuntimeError):
@@ -323,8 +339,8 @@ class ReferenceMismatchError(HipSlipError, AssertionError):
         One dict per moved quantity: file, name, quantity, stored, current, tolerance.
     """
 
-    def __init__(self, message, *, moved=()):
-        self.moved = list(moved)
+    def __init__(self, message: str, *, moved: Iterable[Dict[str, object]] = ()) -> None:
+        self.moved: List[Dict[str, object]] = list(moved)
         super().__init__(message)
 
 
@@ -352,7 +368,7 @@ class ReferenceFileError(ParameterError):
         Stored as the attributes of the same names.
     """
 
-    def __init__(self, message, *, file="", name="", key=""):
+    def __init__(self, message: str, *, file: str = "", name: str = "", key: str = "") -> None:
         self.file = file
         self.name = name
         self.key = key
@@ -380,7 +396,8 @@ class CalibrationError(HipSlipError, RuntimeError):
 
     fit: Optional[Any] = None
 
-    def __init__(self, message, *, tried="", best_chi_square=float("nan"), best_values=None):
+    def __init__(self, message: str, *, tried: str = "", best_chi_square: float = float("nan"),
+                 best_values: Optional[Mapping[str, float]] = None) -> None:
         self.reason = message
         self.tried = tried
         self.best_chi_square = best_chi_square
@@ -391,9 +408,21 @@ class CalibrationError(HipSlipError, RuntimeError):
         if best_chi_square == best_chi_square:  # not NaN
             detail += f"; best chi-square {best_chi_square:.4g}"
         if self.best_values:
-            detail += " at " + ", ".join(f"{k} = {v:.6g}" + (" rad" if k == "landing_angle" else "")
-                                         for k, v in self.best_values.items())
+            detail += " at " + describe_values(self.best_values)
         super().__init__(detail)
+
+
+def describe_values(values: Mapping[str, float]) -> str:
+    """``"name = value, ..."`` of parameter values for a message, the landing angle in degrees as every other part of
+    a calibration's messages states it (``landing_angle = 65 deg``).
+
+    Parameters
+    ----------
+    values : mapping
+        ``{name: value}`` (SI; the landing angle in rad).
+    """
+    return ", ".join(f"landing_angle = {math.degrees(v):.4g} deg" if k == "landing_angle" else f"{k} = {v:.6g}"
+                     for k, v in values.items())
 
 
 class TargetOutOfReachError(CalibrationError):

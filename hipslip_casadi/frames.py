@@ -7,7 +7,9 @@ line), flattened where a record nests an object (``parameters`` gives ``mass``, 
 ``verification`` gives ``verification_positive_work`` ...; a list gives ``residual_vector_1`` ...).
 Each column has the dtype of its schema kind: ``bool`` for flags (``stable``), ``Int64`` for counts
 that may be missing, ``float64`` for numbers; ``frame.attrs["units"]`` maps each column to its unit
-(``"N m"``, ``"m/s"``, ``"1"`` for dimensionless, ``""`` for text and flags).
+(``"N m"``, ``"m/s"``, ``"1"`` for dimensionless, ``""`` for text and flags). An empty text is a missing
+value (None), as it is in a CSV table, so that a live result (``run_sweep(...).to_pandas()``) and the
+table it wrote, read back (``load_sweep(folder).to_pandas()``), give the same frame.
 
 :func:`grid_dataset` turns the rows of a rectangular grid (a sweep) into an :class:`xarray.Dataset` whose
 dimensions are the swept axes (coordinates with their units) and whose variables are the columns.
@@ -27,7 +29,7 @@ import numpy as np
 
 from .schema import Field, Schema, schema
 
-__all__ = ["require", "flatten_record", "records_frame", "grid_dataset", "DATA_EXTRA"]
+__all__ = ["require", "flatten_record", "records_frame", "sweep_frame", "family_frame", "grid_dataset", "DATA_EXTRA"]
 
 #: The optional dependency group that brings pandas and xarray.
 DATA_EXTRA = "data"
@@ -115,6 +117,8 @@ def _typed(pd: ModuleType, values: List[Any], kind: str) -> Any:
     dtype = _DTYPES.get(kind)
     if kind in ("float", "float?"):
         values = [math.nan if v is None else v for v in values]
+    if kind in ("str", "str?"):  # as a CSV table reads back: text (a point id too), an empty text is no value
+        values = [None if v is None or v == "" else str(v) for v in values]
     if kind == "int" and any(v is None for v in values):
         dtype = "Int64"
     if kind == "bool" and any(v is None for v in values):
@@ -130,7 +134,7 @@ def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[st
     ----------
     records : iterable of mapping
         The records (each flattened by :func:`flatten_record`); columns missing from a record are NaN
-        (None for text).
+        (None for text, as is an empty text).
     schema_name : str, optional
         Their schema's name (``"gait"``, ``"sweep_row"`` ...), which gives each column its dtype and unit.
     dynamic : sequence of str
@@ -155,6 +159,47 @@ def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[st
     frame.attrs["units"] = {name: unit for name, (unit, _) in columns.items()}
     if schema_name is not None:
         frame.attrs["schema"] = schema_name
+    return frame
+
+
+def sweep_frame(rows: Iterable[Mapping[str, Any]], spec: Any) -> Any:
+    """A sweep's rows (schema ``"sweep_row"``, as in sweep.csv) as a DataFrame: a row per point.
+
+    Parameters
+    ----------
+    rows : iterable of mapping
+        The sweep's rows (:attr:`hipslip_casadi.sweep.SweepResult.rows`, or sweep.csv read back).
+    spec : SweepSpec
+        The sweep's spec: its model's own parameters are columns too.
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :func:`records_frame`: ``stable`` is bool where every point has a gait (``boolean``, with
+        missing values, otherwise).
+    """
+    return records_frame(rows, "sweep_row", dynamic=tuple(sp.name for sp in spec.model.extra_parameters))
+
+
+def family_frame(rows: Iterable[Mapping[str, Any]], parameter: str, unit: str) -> Any:
+    """A gait family's rows (schema ``"family_point"``, as in continuation.csv) as a DataFrame.
+
+    Parameters
+    ----------
+    rows : iterable of mapping
+        Every point and special point, in order of arclength (the column ``special_point`` tells them).
+    parameter : str
+        The continued parameter: the name of the rows' first column.
+    unit : str
+        Its unit (the schema cannot know it: the column is the family's), in ``attrs["units"]``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :func:`records_frame`.
+    """
+    frame = records_frame(rows, "family_point", dynamic=(parameter,))
+    frame.attrs["units"][parameter] = unit
     return frame
 
 

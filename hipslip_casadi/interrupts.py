@@ -23,7 +23,7 @@ handler and is still recognised from CasADi's text.
 
 :func:`deferred` holds a signal (remembered, raised by the next
 :func:`check_interrupted`) during bookkeeping that must not be cut in half,
-such as putting back the file descriptor 2 that :func:`captured_stderr`
+such as putting back the file descriptor 2 that :func:`~hipslip_casadi.quiet.captured_stderr`
 redirected: a second Ctrl-C there would otherwise leave stderr pointing into a
 temporary file and the command's last line unseen.
 """

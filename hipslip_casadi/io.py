@@ -19,12 +19,9 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -32,8 +29,13 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 __all__ = ["check_output_dir", "check_new_output", "atomic_write_bytes", "atomic_write_text", "csv_text", "json_text", "read_json", "jsonable",
-           "figure_png_bytes", "write_files", "load_gait", "load_gaits", "read_table", "load_family", "load_sweep",
-           "load_study", "SavedFamily", "SavedSweep", "SavedStudy"]
+           "write_files", "Cell", "Row"]
+
+#: A value of a result table's cell as the package hands it out (a row of :func:`hipslip_casadi.loaders.read_table`,
+#: of a sweep, a family, a simulation): a number, a flag, a text, or None for an empty cell.
+Cell = Union[str, int, float, bool, None]
+#: One row of a result table: its cells by column name.
+Row = Dict[str, Cell]
 
 
 def atomic_write_bytes(path: PathLike, data: bytes) -> None:
@@ -149,16 +151,6 @@ def read_json(path: PathLike) -> Any:
 def json_text(obj: Any, *, indent: Optional[int] = 2) -> str:
     """``obj`` as standard JSON text (see :func:`jsonable`) with a trailing newline; ``indent=None``: one line."""
     return json.dumps(jsonable(obj), indent=indent, sort_keys=False, allow_nan=False) + "\n"
-
-
-def figure_png_bytes(fig: "Figure", dpi: float = 150) -> bytes:
-    """Render matplotlib Figure ``fig`` to PNG bytes at ``dpi`` (no pyplot state involved)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
 
 
 def _set_siblings(out_dir):

@@ -58,6 +58,8 @@ def _value(f: Field, needed: List[str]) -> Dict[str, Any]:
         value: Dict[str, Any] = _ref(f.schema) if base == "object" else {"type": "array", "items": _ref(f.schema)}
     else:
         value = dict(_TYPES[base])
+    if f.choices:
+        value["enum"] = list(f.choices)
     if f.kind.endswith("?"):
         value = {"anyOf": [value, {"type": "null"}]}
     value["description"] = f.description

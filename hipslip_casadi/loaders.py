@@ -16,19 +16,22 @@ import csv
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Union, cast
 
 import numpy as np
 
 from . import schema as _schema
 from .exceptions import ParameterError
-from .frames import grid_dataset, records_frame
+from .frames import family_frame, grid_dataset, records_frame, sweep_frame
 from .gait import GaitResult
-from .io import read_json
+from .io import Row, read_json
 from .validation import check_choice
 
-__all__ = ["load_gait", "load_gaits", "read_table", "load_family", "load_sweep", "load_study", "SavedFamily",
-           "SavedSweep", "SavedStudy"]
+if TYPE_CHECKING:  # the sweep is imported where a sweep is loaded (it imports the io layer's writers)
+    from .sweep import SweepSpec
+
+__all__ = ["load_gait", "load_gaits", "read_table", "read_object", "load_family", "load_sweep", "load_study",
+           "SavedFamily", "SavedSweep", "SavedStudy"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -86,6 +89,43 @@ def load_gait(path: PathLike) -> GaitResult:
     return next(iter(gaits.values()))
 
 
+def read_object(path: PathLike, schema: Optional[str] = None) -> Dict[str, Any]:
+    """The JSON object of a file the package wrote (a command's ``--json`` output saved, a ``summary.json``, a
+    simulation.json), in today's keys and checked against its schema.
+
+    An object written by an earlier version is read as today's (:func:`hipslip_casadi.schema.upgrade`): a
+    ``solve_time`` or ``compute_time`` is the ``wall_time``, a calibration's ``points`` its ``rows`` and its
+    ``landing_angle`` the ``landing_angle_rad``, a status that was the solver's word the ``solver_status``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The JSON file (one object).
+    schema : str, optional
+        Its schema (``"calibration"``, ``"optimum"``, ...); default the object's ``kind``.
+
+    Returns
+    -------
+    dict
+        The object; its nested objects as written.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read, is not one object, names no schema, or does not match it; the message says which.
+    """
+    d = read_json(path)
+    name = schema if schema is not None else d.get("kind") if isinstance(d, dict) else None
+    if not isinstance(d, dict) or not isinstance(name, str) or name not in _schema.SCHEMAS:
+        raise ParameterError(f"{str(path)!r} is not an object the package writes (give its schema, or a 'kind' "
+                             f"of {', '.join(n for n in _schema.SCHEMAS if not n.startswith('study:'))})")
+    d = _schema.upgrade(name, d)
+    found = _schema.problems(name, d, where=str(path))
+    if found:
+        raise ParameterError("; ".join(found))
+    return d
+
+
 def _convert(kind: str, text: str, column: str, path: PathLike, line: int) -> Any:
     if text == "":
         return None
@@ -104,7 +144,7 @@ def _convert(kind: str, text: str, column: str, path: PathLike, line: int) -> An
     return text
 
 
-def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequence[str] = ()) -> List[Dict[str, Any]]:
+def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequence[str] = ()) -> List[Row]:
     """The rows of a CSV table written by the package, values typed by the output schema.
 
     Parameters
@@ -120,7 +160,9 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
     Returns
     -------
     list of dict
-        One dict per row, in file order; an empty cell is None.
+        One dict per row, in file order; an empty cell is None. With ``schema``, a table written by an earlier
+        version is read in today's names (:data:`hipslip_casadi.schema.LEGACY_KEYS`: a renamed column under its
+        new name, a timing column left out; a status ``ok`` as ``verified``).
     """
     try:
         with open(path, newline="", encoding="utf-8") as fh:
@@ -132,15 +174,17 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
     if header is None:
         raise ParameterError(f"{str(path)!r} is empty (no header)")
     kinds = []
+    columns: List[Optional[str]] = list(header)
     if schema is not None:
-        found = _schema.problems(schema, header, where=str(path), dynamic=dynamic)
+        columns = _schema.upgrade_header(schema, header)  # a table of an earlier version: today's names
+        found = _schema.problems(schema, [c for c in columns if c is not None], where=str(path), dynamic=dynamic)
         if found:
             raise ParameterError("; ".join(found))
         s = _schema.schema(schema)
-        for col in header:
-            f = s.field(col, dynamic)
-            assert f is not None  # problems() above names every column without a field
-            kinds.append(f.kind)
+        for col in columns:
+            f = s.field(col, dynamic) if col is not None else None
+            assert f is not None or col is None  # problems() above names every column without a field
+            kinds.append(f.kind if f is not None else "str")
     else:
         for col in header:
             f = None if col in dynamic else _field_of(col)
@@ -149,7 +193,10 @@ def read_table(path: PathLike, schema: Optional[str] = None, *, dynamic: Sequenc
     for n, cells in enumerate(body, start=2):
         if len(cells) != len(header):
             raise ParameterError(f"{str(path)!r} line {n} has {len(cells)} cells, the header {len(header)}")
-        rows.append({c: _convert(k, v, c, path, n) for c, k, v in zip(header, kinds, cells)})
+        row = {c: _convert(k, v, c, path, n) for c, k, v in zip(columns, kinds, cells) if c is not None}
+        if schema is not None and row.get("status") in _schema.LEGACY_STATUS:  # 'ok' of an earlier version
+            row["status"] = _schema.LEGACY_STATUS[row["status"]]
+        rows.append(row)
     return rows
 
 
@@ -181,17 +228,17 @@ class SavedFamily:
         The continued parameter (the first column's name).
     """
 
-    summary: Dict[str, Any]
-    rows: List[Dict[str, Any]]
+    summary: Dict[str, object]
+    rows: List[Row]
     parameter: str
 
     @property
-    def points(self) -> List[Dict[str, Any]]:
+    def points(self) -> List[Row]:
         """The rows of the family's points (not the special points)."""
         return [r for r in self.rows if not r["special_point"]]
 
     @property
-    def special_points(self) -> List[Dict[str, Any]]:
+    def special_points(self) -> List[Row]:
         """The rows of the located (or bracketed) special points."""
         return [r for r in self.rows if r["special_point"]]
 
@@ -207,9 +254,7 @@ class SavedFamily:
     def to_pandas(self) -> Any:
         """continuation.csv as a pandas DataFrame (every row, the special points included: the column
         ``special_point`` tells them), typed columns, units in ``attrs["units"]`` (needs pandas)."""
-        frame = records_frame(self.rows, "family_point", dynamic=(self.parameter,))
-        frame.attrs["units"][self.parameter] = self.summary.get("unit", "")
-        return frame
+        return family_frame(self.rows, self.parameter, str(self.summary.get("unit", "")))
 
 
 def _column_name(parameter: str) -> str:
@@ -246,19 +291,19 @@ class SavedSweep:
     spec : SweepSpec
         The sweep's specification, rebuilt (its hash checked against the summary's).
     summary : dict
-        summary.json (schema ``"sweep"``).
+        summary.json (schema ``"sweep"``), in today's keys (an earlier version's spec as written now).
     rows : list of dict
         sweep.csv (schema ``"sweep_row"``), by point id.
     """
 
-    spec: Any
-    summary: Dict[str, Any]
-    rows: List[Dict[str, Any]]
+    spec: SweepSpec
+    summary: Dict[str, object]
+    rows: List[Row]
 
     @property
-    def verified(self) -> List[Dict[str, Any]]:
+    def verified(self) -> List[Row]:
         """The rows of the points with a verified gait."""
-        return [r for r in self.rows if r["status"] == "ok"]
+        return [r for r in self.rows if r["status"] == _schema.VERIFIED]
 
     def grid(self, key: str) -> np.ndarray:
         """``key`` on the grid: an array of the spec's shape, NaN where a point has no value."""
@@ -266,13 +311,13 @@ class SavedSweep:
         for r in self.rows:
             v = r.get(key)
             if v is not None:
-                out[tuple(r[f"i_{a.name}"] for a in self.spec.axes)] = float(v)
+                out[tuple(cast(int, r[f"i_{a.name}"]) for a in self.spec.axes)] = float(v)
         return out
 
     def to_pandas(self) -> Any:
         """sweep.csv as a pandas DataFrame: a row per point, typed columns (``stable`` is bool where every
         point has a value), units in ``attrs["units"]`` (needs pandas)."""
-        return records_frame(self.rows, "sweep_row", dynamic=self._model_parameters())
+        return sweep_frame(self.rows, self.spec)
 
     def to_xarray(self) -> Any:
         """The sweep as an xarray Dataset: one dimension per swept axis (named after it, its values as the
@@ -320,8 +365,10 @@ def load_sweep(folder: PathLike) -> SavedSweep:
     try:
         d = summary["spec"]
         model = model_from_dict(d.get("model"), damping_model=d["damping_model"])
-        axes = tuple(Axis(a["name"], tuple(a["values"]), a.get("relative", False), model=model) for a in d["axes"])
-        spec = SweepSpec(axes, tuple(d["fixed"].items()), backend=d["backend"], model=model)
+        name = _schema.parameter_name  # landing_angle_rad (or an earlier version's landing_angle) is landing_angle
+        axes = tuple(Axis(name(a["name"]), tuple(a["values"]), a.get("relative", False), model=model)
+                     for a in d["axes"])
+        spec = SweepSpec(axes, tuple((name(k), v) for k, v in d["fixed"].items()), backend=d["backend"], model=model)
     except (KeyError, TypeError, AttributeError) as err:
         raise ParameterError(f"{str(folder / 'summary.json')!r} is not the summary of a sweep ({err})") from None
     if spec.spec_hash() != summary.get("spec_hash"):
@@ -329,7 +376,23 @@ def load_sweep(folder: PathLike) -> SavedSweep:
                              "(edited, or written by another version)")
     extra = [sp.name for sp in spec.model.extra_parameters]
     rows = read_table(folder / "sweep.csv", "sweep_row", dynamic=extra)
-    return SavedSweep(spec, summary, rows)
+    return SavedSweep(spec, _sweep_summary(summary, spec), rows)
+
+
+def _sweep_summary(summary: Dict[str, Any], spec: Any) -> Dict[str, Any]:
+    """A sweep's summary in today's keys: the spec as written now, the reference point and the heatmap axes by
+    output key (an earlier version's ``landing_angle`` as ``landing_angle_rad``)."""
+    key = _schema.parameter_key
+    out = {**summary, "spec": spec.to_dict()}
+    ref = summary.get("reference_point")
+    if isinstance(ref, dict):
+        out["reference_point"] = {**ref, **{k: {key(n): v for n, v in ref[k].items()} for k in ("index", "values")
+                                            if isinstance(ref.get(k), dict)}}
+        if ref.get("status") in _schema.LEGACY_STATUS:
+            out["reference_point"]["status"] = _schema.LEGACY_STATUS[ref["status"]]
+    if isinstance(summary.get("heatmap_axes"), list):
+        out["heatmap_axes"] = [key(n) for n in summary["heatmap_axes"]]
+    return out
 
 
 @dataclass(frozen=True)
@@ -340,7 +403,7 @@ class SavedStudy:
     ----------
     name : str
         The study (from its tables).
-    tables : dict of str to list of dict
+    tables : dict[str, list[dict]]
         Every CSV table by file name, typed by its schema.
     report : str
         report.md (with its provenance block).
@@ -349,7 +412,7 @@ class SavedStudy:
     """
 
     name: str
-    tables: Dict[str, List[Dict[str, Any]]]
+    tables: Dict[str, List[Row]]
     report: str
     files: List[str]
 

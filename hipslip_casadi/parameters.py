@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
-from typing import Any, Optional, Tuple
+from typing import Any, Dict, List, Literal, Optional, Tuple, get_args
 
 from .exceptions import ParameterError
 from .validation import check_real
@@ -15,6 +15,7 @@ __all__ = [
     "NOMINAL_MASS",
     "NOMINAL_GRAVITY",
     "DAMPING_MODELS",
+    "DampingLaw",
     "damping_law_moved",
     "Parameters",
     "check_speed",
@@ -34,8 +35,10 @@ PARAMETER_RANGES = {name: spec.range for name, spec in _VOCABULARY.items() if sp
 #: The numbers of a Parameters, each checked against its range.
 _CHECKED = tuple(s.name for s in CORE_PARAMETERS)
 _FIELDS = ("mass", "gravity", "stiffness", "damping", "leg_length", "landing_angle", "extra")
-#: Supported leg damping models: ``"bilinear"`` is eq (4), ``"linear"`` is F_L = k(l0 - l) - c l'.
-DAMPING_MODELS = ("bilinear", "linear")
+#: A leg damping law: ``"bilinear"`` is eq (4), ``"linear"`` is F_L = k(l0 - l) - c l'.
+DampingLaw = Literal["bilinear", "linear"]
+#: Supported leg damping models, :data:`DampingLaw`'s values.
+DAMPING_MODELS: Tuple[DampingLaw, ...] = get_args(DampingLaw)
 
 
 def damping_law_moved(value: Any) -> str:
@@ -125,12 +128,14 @@ class Parameters:
     landing_angle : float
         Leg landing angle beta (rad) from the horizontal, in (0, pi/2).
         Default 65 degrees.
-    extra : mapping of str to float, optional
+    extra : Mapping[str, float], optional
         Parameters of a model beyond these six (for example
         ``{"retraction_rate": 0.5}`` for :class:`hipslip_casadi.model.SwingLegRetraction`);
         their names, units and ranges are the model's (it checks them). Stored
         sorted by name as a tuple of pairs.
 
+    Notes
+    -----
     Every number must be a real number (int, float, numpy scalar), not text:
     ``Parameters(mass="63")`` and ``Parameters(mass=b"63")`` raise. The command
     line converts its text arguments before building a Parameters.
@@ -155,13 +160,13 @@ class Parameters:
             raise ParameterError(damping_law_moved(kwargs["damping_model"]))
         return super().__new__(cls)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in _CHECKED:
             object.__setattr__(self, name, _VOCABULARY[name].check(getattr(self, name)))
         object.__setattr__(self, "extra", _extra_pairs(self.extra))
 
     @classmethod
-    def from_relative_stiffness(cls, relative_stiffness, **kwargs):
+    def from_relative_stiffness(cls, relative_stiffness: float, **kwargs: Any) -> "Parameters":
         """Build parameters with k = m g Krel / l0 (eq 6).
 
         Parameters
@@ -178,21 +183,21 @@ class Parameters:
         return replace(base, stiffness=stiffness_from_relative(krel, base.mass, base.gravity, base.leg_length))
 
     @property
-    def relative_stiffness(self):
+    def relative_stiffness(self) -> float:
         """Krel = k l0 / (m g) (eq 5), dimensionless."""
         return self.stiffness * self.leg_length / (self.mass * self.gravity)
 
     @property
-    def landing_angle_deg(self):
+    def landing_angle_deg(self) -> float:
         """Landing angle beta in degrees."""
         return math.degrees(self.landing_angle)
 
     @property
-    def touchdown_height(self):
+    def touchdown_height(self) -> float:
         """Centre-of-mass height at touchdown, y = l0 sin(beta) (eq 10), in m."""
         return self.leg_length * math.sin(self.landing_angle)
 
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> "Parameters":
         """Return a copy with some fields changed (validated again)."""
         return replace(self, **changes)
 
@@ -213,7 +218,7 @@ class Parameters:
         """A copy with model parameter ``name`` of ``extra`` set to ``value``."""
         return replace(self, extra=_extra_pairs({**dict(self.extra), name: value}))
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, object]:
         """The fields as a JSON-able dict (SI units, angle in rad); ``extra`` as a dict, only when given."""
         d = asdict(self)
         if self.extra:
@@ -222,6 +227,6 @@ class Parameters:
             del d["extra"]
         return d
 
-    def vector(self):
+    def vector(self) -> List[float]:
         """The six values (m, g, k, c, l0, beta); a model's whole vector is ``model.vector(params)``."""
         return [self.mass, self.gravity, self.stiffness, self.damping, self.leg_length, self.landing_angle]

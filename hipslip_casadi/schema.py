@@ -59,7 +59,8 @@ __all__ = [
     "Field", "Schema", "VOCABULARY", "SCHEMAS", "define", "register", "use", "schema", "problems",
     "check", "markdown", "parameters_record", "parameters_from_record", "describe_value",
     "finite_number", "multiplier_record", "KINDS", "STUDY_PACKAGE", "study_table", "study_names",
-    "load_study_schemas", "all_schemas",
+    "load_study_schemas", "all_schemas", "STATUSES", "VERIFIED", "FAILED", "LEGACY_KEYS", "LEGACY_STATUS",
+    "upgrade", "upgrade_header", "parameter_key", "parameter_name",
 ]
 
 #: Value kinds of a field: a JSON type (``?``: or null). ``"list"`` holds numbers or pairs of numbers,
@@ -90,6 +91,8 @@ class Field:
         The key may be absent.
     schema : str or None
         For kind ``"object"`` or ``"objects"``: the name of the nested object's schema.
+    choices : tuple of str
+        The only values a text field may have in a JSON object (``status``: :data:`STATUSES`); empty: any.
     """
 
     key: str
@@ -98,6 +101,7 @@ class Field:
     description: str
     optional: bool = False
     schema: Optional[str] = None
+    choices: Tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -409,6 +413,8 @@ def problems(name: str, obj: Union[Dict[str, Any], Sequence[str]], where: str = 
         v = obj[k]
         if not _kind_ok(f.kind, v):
             out.append(f"{at}.{k}: expected {f.kind}, got {type(v).__name__}")
+        elif f.choices and v not in f.choices:
+            out.append(f"{at}.{k}: expected one of {', '.join(f.choices)}, got {describe_value(v)}")
         elif f.schema is not None and v is not None:
             if f.kind.startswith("object") and not f.kind.startswith("objects"):
                 out += problems(f.schema, v, f"{at}.{k}")
@@ -451,6 +457,102 @@ def markdown() -> str:
             lines.append(f"| `{f.key}` | {_cell(f.unit) or '—'} | {f.kind} | {_cell(f.description)}{nested}{opt} |")
         lines.append("")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- one vocabulary, old files read
+
+#: The words of ``status``, in every object and table that has one: the result passed the model's own checks
+#: (the package reports nothing else), or there is none. A solver's own word is ``solver_status``: a solver that
+#: says it converged is not enough here.
+STATUSES = ("verified", "failed")
+VERIFIED, FAILED = STATUSES
+#: Keys written by earlier versions, by schema: the old key and the key it is read as now (None: dropped, a
+#: timing that left its table so that a rerun diffs clean). One name for a wall time, ``wall_time``; ``points``
+#: only ever a count (a calibration's list of points is its ``rows``, as a sweep's and a family's are).
+LEGACY_KEYS: Dict[str, Dict[str, Optional[str]]] = {
+    "gait": {"solve_time": "wall_time"},
+    "optimum": {"solve_time": "wall_time", "ipopt_time": "ipopt_wall_time"},
+    "calibration": {"compute_time": "wall_time", "points": "rows"},
+    "sweep_row": {"solve_time": None},
+}
+#: ``status`` words of earlier versions and the word of :data:`STATUSES` each is read as.
+LEGACY_STATUS = {"ok": VERIFIED}
+#: Parameters whose name does not carry their unit, and the key that does (the unit-in-the-key rule).
+_UNIT_KEYS = {"landing_angle": "landing_angle_rad"}
+#: The objects whose ``status`` was the solver's own word before ``solver_status`` (each is verified when written).
+_SOLVED = ("gait", "optimum")
+#: The keys of an object that hold parameters by name (their keys or items named by :func:`parameter_key`).
+_BY_PARAMETER = {"calibration": ("free", "units", "values", "fixed", "standard_errors", "confidence_intervals_95",
+                                 "start")}
+
+
+def parameter_key(name: str) -> str:
+    """The output key of parameter ``name``: the name, with its unit where it is an angle (``landing_angle`` in
+    rad is written ``landing_angle_rad``).
+
+    Parameters
+    ----------
+    name : str
+        A canonical parameter name (:mod:`hipslip_casadi.vocabulary`).
+    """
+    return _UNIT_KEYS.get(name, name)
+
+
+def parameter_name(key: str) -> str:
+    """The canonical parameter name of output key ``key`` (the inverse of :func:`parameter_key`; an old file's
+    bare ``landing_angle`` is its own name).
+
+    Parameters
+    ----------
+    key : str
+        A key as written (``landing_angle_rad``, ``damping``).
+    """
+    return next((n for n, k in _UNIT_KEYS.items() if k == key), key)
+
+
+def upgrade(name: str, obj: Dict[str, Any]) -> Dict[str, Any]:
+    """``obj`` (a parsed object or table row of schema ``name``) with the keys and status words of earlier
+    versions renamed to today's (:data:`LEGACY_KEYS`, :data:`LEGACY_STATUS`); a new dict, ``obj`` unchanged.
+
+    Parameters
+    ----------
+    name : str
+        The schema.
+    obj : dict
+        The object as read.
+    """
+    renames, keys = LEGACY_KEYS.get(name, {}), schema(name).keys
+    out: Dict[str, Any] = {}
+    for k, v in obj.items():
+        new = k if k in keys else renames.get(k, k)
+        if new is not None and (new == k or new not in obj):
+            out[new] = v
+    if name in _SOLVED and "solver_status" not in out and "status" in out:  # status was the solver's word
+        out["solver_status"], out["status"] = out["status"], VERIFIED
+    if isinstance(out.get("status"), str) and out["status"] in LEGACY_STATUS:
+        out["status"] = LEGACY_STATUS[out["status"]]
+    for k in _BY_PARAMETER.get(name, ()):  # objects and lists by parameter: the unit in every key
+        if isinstance(out.get(k), dict):
+            out[k] = {parameter_key(n): v for n, v in out[k].items()}
+        elif isinstance(out.get(k), list):
+            out[k] = [parameter_key(n) if isinstance(n, str) else n for n in out[k]]
+    return out
+
+
+def upgrade_header(name: str, header: Sequence[str]) -> List[Optional[str]]:
+    """The columns of a CSV ``header`` of table ``name`` as read now: an old column renamed, None for one dropped
+    (:data:`LEGACY_KEYS`).
+
+    Parameters
+    ----------
+    name : str
+        The table's schema.
+    header : sequence of str
+        The header as written.
+    """
+    renames = LEGACY_KEYS.get(name, {})
+    keys = schema(name).keys
+    return [c if c in keys or c not in renames or renames[c] in header else renames[c] for c in header]
 
 
 # --------------------------------------------------------------------------- records of package objects
@@ -674,7 +776,12 @@ define(
     F("residual_vector", "", "list", "The four gait-equation residuals: periodicity vx, vy (m/s), speed (m/s), "
                                      "liftoff force (BW)."),
     F("solver", "", "str", "Rootfinder (kinsol, newton) or 'compiled'."),
-    F("status", "", "str", "Solver status; in tables 'ok' or 'failed'."),
+    F("status", "", "str", "How the computation ended, one word of STATUSES: 'verified' (a result that passed the "
+                         "model's own checks) or 'failed' (no result: failure_type and failure_reason say why).",
+      choices=STATUSES),
+    F("solver_status", "", "str", "The solver's own word for how its last solve ended (newton's converged, "
+                                  "KINSOL's KIN_SUCCESS, IPOPT's Solve_Succeeded, ...): a detail, not the verdict, "
+                                  "which is status."),
     F("iterations", "", "int?", "Newton iterations over the continuation steps (null when the solver does not "
                                 "report them), those of the model's reference gait included when the solve "
                                 "started from it, solved again or not: the count describes the path, so a sweep "
@@ -682,7 +789,6 @@ define(
     F("continuation_steps", "", "int", "Number of rootfinder solves of the continuation to this gait."),
     F("verification", "", "object", "The re-simulation under the model's own rules behind 'verified'.",
       schema="verification"),
-    F("solve_time", "s", "float", "Wall time of the solve and its verification."),
     # --- verification (ModelCheck)
     F("method", "", "str", "How the stance was re-simulated."),
     F("liftoff_time", "s", "float", "First zero of the vertical ground force (eq 11) after touchdown, re-simulated."),
@@ -693,6 +799,14 @@ define(
     F("error_bound", "BW", "float", "Bound on the dense interpolation error of the force (body weights)."),
     # --- a simulated stride
     F("stride", "", "int", "Index of the stride, from 0."),
+    F("system_energy", "J", "float", "System energy at touchdown: kinetic, potential above the ground and spring "
+                                     "(GaitModel.system_energy)."),
+    F("given", "", "str", "What the gait's third equation fixed: 'energy' (absent: the speed)."),
+    F("energy", "J", "float", "The target system energy of a gait solved with the energy given (its speed is the "
+                              "measured one)."),
+    F("apex_map_slope", "1", "float?", "Slope of the return map at fixed energy (the apex map) of a gait solved with "
+                                       "the energy given whose stride conserves energy: self-stable where |slope| < 1; "
+                                       "null otherwise."),
     F("average_speed", "m/s", "float", "step_length / stride_time of the stride (the paper's per-stride speed)."),
     F("kinetic_energy_change", "J", "float", "Kinetic energy at the next touchdown minus at this one."),
     F("apex_height", "m", "float", "Highest centre-of-mass height in flight."),
@@ -739,8 +853,11 @@ define(
                                          "when the summary is written."),
     F("start_parameters", "", "object", "Parameters of the start gait.", schema="parameters"),
     F("start_speed", "m/s", "float", "Speed of the start gait."),
+    F("start_energy", "J", "float", "Given system energy of the start gait (a family of given energy)."),
     F("special_points", "", "objects", "The special points located on the family.", schema="special_point"),
-    F("wall_time", "s", "float", "Wall time of the run."),
+    F("wall_time", "s", "float", "Wall-clock time of the computation the object describes: a gait's solve and "
+                                 "verification, an optimum's whole solve, a fit with its re-solve, a run. Never a "
+                                 "column of a result table, so that a rerun diffs clean."),
     F("rows", "", "objects", "The table's rows (as in its CSV).", optional=True),
     F("type", "", "str", "Special-point type: fold, stability_change, regulated_stability_change, "
                          "period_doubling, ..."),
@@ -780,7 +897,7 @@ define(
     F("speed_error", "m/s", "float", "|step length / stride time - speed|, re-simulated."),
     F("liftoff_force_error", "BW", "float", "|F_y| at the located liftoff (body weights)."),
     F("liftoff_time_error", "s", "float", "Stance time less the re-simulated liftoff time."),
-    F("ipopt_time", "s", "float", "IPOPT wall time."),
+    F("ipopt_wall_time", "s", "float", "The part of wall_time spent inside IPOPT."),
     # --- a sweep
     F("i_{axis}", "", "int", "Index of the point along grid axis {axis}."),
     F("{extra_parameter}", "", "float", "A model parameter of the sweep's model (its unit: the model's "
@@ -794,7 +911,8 @@ define(
     F("recovered", "", "bool", "The point's gait was found by such a retry (warm_start names the start that "
                                "won)."),
     F("percent_positive_work", "%", "float", "100 positive_work / positive_work of the reference point."),
-    F("spec", "", "object", "The sweep's specification (SweepSpec.to_dict; the fixed landing_angle in rad)."),
+    F("spec", "", "object", "The sweep's specification (SweepSpec.to_dict; a landing angle in rad as "
+                            "landing_angle_rad, in degrees as landing_angle_deg)."),
     F("spec_hash", "", "str", "SHA-256 of the spec."),
     F("verified_gaits", "", "int", "Points with a verified gait."),
     F("failed", "", "int", "Points without a gait."),
@@ -835,11 +953,11 @@ _GAIT_KEYS = (
     "stance_time", "flight_time", "stride_time", "step_length",
     "liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy", "liftoff_leg_length", "liftoff_leg_angle_deg",
     "liftoff_leg_angle_rad", "peak_vertical_force", "positive_work", "positive_work_per_second",
-    "positive_work_per_metre", "net_work", "damper_dissipation", "spring_energy_at_liftoff",
+    "positive_work_per_metre", "net_work", "damper_dissipation", "spring_energy_at_liftoff", "system_energy",
     "max_multiplier", "multiplier_{i}_re", "multiplier_{i}_im", "stable",
     "regulated_max_multiplier", "regulated_multiplier_{i}_re", "regulated_multiplier_{i}_im", "regulated_stable",
-    "residual", "residual_vector", "solver", "status", "iterations", "continuation_steps", "verification",
-    "solve_time",
+    "residual", "residual_vector", "solver", "status", "solver_status", "iterations", "continuation_steps",
+    "verification", "wall_time",
 )
 _PROVENANCE = use("provenance")
 
@@ -861,8 +979,9 @@ register(Schema(
     "gait", "hipslip solve --json, GaitResult.to_dict(), simulation.json fixed_point",
     "One verified periodic gait. GaitResult.from_dict (and hipslip_casadi.loaders.load_gait) read it back; "
     "`hipslip check` re-solves it.",
-    use("kind", "parameters", "model", "speed_measure", "liftoff_rule", *_GAIT_KEYS, "provenance",
-        optional=("kind", "provenance"))))
+    use("kind", "parameters", "model", "speed_measure", "liftoff_rule", "given", "energy", *_GAIT_KEYS,
+        "apex_map_slope", "provenance",
+        optional=("kind", "provenance", "given", "energy", "apex_map_slope", "system_energy"))))
 register(Schema(
     "stride", "strides.csv of hipslip simulate, simulation.json strides, Simulation.rows()",
     "One simulated stride, touchdown to touchdown.",
@@ -892,7 +1011,8 @@ register(Schema(
     use("{parameter}", "point", "special_point", "arclength", "torque", "touchdown_vx", "touchdown_vy", "stance_time",
           "flight_time", "stride_time", "step_length", "positive_work", "max_multiplier", "multiplier_{i}_re",
           "multiplier_{i}_im", "stable", "regulated_max_multiplier", "regulated_multiplier_{i}_re",
-          "regulated_multiplier_{i}_im", "regulated_stable", "residual"), table=True))
+          "regulated_multiplier_{i}_im", "regulated_stable", "residual", "speed", "apex_map_slope",
+          optional=("speed", "apex_map_slope")), table=True))
 register(Schema(
     "special_point", "family.special_points", "A fold, stability change or period doubling on the family.",
     use("type", "parameter_value", "torque", "positive_work", "arclength", "located", "max_multiplier",
@@ -902,7 +1022,8 @@ register(Schema(
     "A gait family followed in one parameter; its points are in continuation.csv (and in rows with --json).",
     use("kind", "parameter", "unit", "start_value", "target", "reached_target", "stop_reason", "points",
         "rejected_steps", "backend", "max_residual", "all_points_verified", "start_parameters", "start_speed",
-        "special_points", "wall_time", "files", "rows", "provenance", optional=("files", "rows"))))
+        "start_energy", "special_points", "wall_time", "files", "rows", "provenance",
+        optional=("files", "rows", "start_energy"))))
 register(Schema(
     "optimal_problem", "optimum.problem", "The optimal control problem (OptimalGaitProblem).",
     use("parameters", "model", "speed", "intervals", "profile", "objective", "torque_bound", "stance_time_bounds",
@@ -919,22 +1040,24 @@ register(Schema(
         "touchdown_vy", "touchdown_angle_deg", "stance_time", "flight_time", "flight_phase", "stride_time",
         "step_length", "liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy", "peak_vertical_force",
         "min_vertical_force", "min_leg_angular_velocity", "periodicity_error", "speed_error", "liftoff_force_error", "liftoff_time_error",
-        "status", "iterations", "ipopt_time", "solve_time", "provenance", optional=("kind", "provenance"))))
+        "status", "solver_status", "iterations", "ipopt_wall_time", "wall_time", "provenance",
+        optional=("kind", "provenance"))))
 register(Schema(
     "sweep_row", "sweep.csv of hipslip sweep",
     "One grid point: its parameters, its status and, when it has a verified gait, the gait. Gait columns are "
     "empty for a point without a gait.",
     use("i_{axis}", "point", "line", "mass", "mass_factor", "gravity", "gravity_factor", "stiffness",
-        "relative_stiffness", "damping", "damping_model", "leg_length", "landing_angle_deg", "speed",
+        "relative_stiffness", "damping", "damping_model", "leg_length", "landing_angle_deg", "speed", "energy",
         "{extra_parameter}", "status", "failure_type", "failure_reason", "warm_start", "retries", "recovered",
         "torque", "touchdown_vx",
         "touchdown_vy", "touchdown_speed", "touchdown_angle_deg", "stance_time", "flight_time", "stride_time",
         "step_length", "peak_vertical_force", "positive_work", "percent_positive_work", "positive_work_per_second",
         "positive_work_per_metre", "net_work", "damper_dissipation", "spring_energy_at_liftoff", "max_multiplier",
         "multiplier_{i}_re", "multiplier_{i}_im", "stable", "regulated_max_multiplier",
-        "regulated_multiplier_{i}_re", "regulated_multiplier_{i}_im", "regulated_stable", "residual",
-        "continuation_steps", "solve_time",
-        optional=("retries", "recovered")), table=True))  # a sweep written before the retries has neither
+        "regulated_multiplier_{i}_re", "regulated_multiplier_{i}_im", "regulated_stable", "apex_map_slope",
+        "residual", "continuation_steps",
+        # a sweep written before the retries has neither; energy and apex_map_slope: a sweep of given energy
+        optional=("retries", "recovered", "energy", "apex_map_slope")), table=True))
 register(Schema(
     "sweep", "hipslip sweep --json (with rows), summary.json of hipslip sweep",
     "A sweep's summary; its points are in sweep.csv (and in rows with --json).",
@@ -970,19 +1093,20 @@ define(
     F("p_value", "1", "float?", "Probability of a chi_square at least this large if the model and the stated "
                                 "uncertainties were right (null without degrees of freedom)."),
     F("evaluations", "", "int", "Gait-set evaluations of the fit."),
-    F("compute_time", "s", "float", "Wall time of the fit, its re-solve included."),
     F("verification_difference_percent", "%", "float", "Largest difference of the predictions of the optimum "
                                                        "re-solved from scratch and of the fit (percentage points)."),
     F("prediction_percent", "%", "float", "The fitted model's prediction, % of 100/100."),
     F("uncertainty_label", "", "str", "What the target's uncertainties are (e.g. mean ± s.e.m., n = 10 runners)."),
     F("stiffness_law", "", "str", "How the stiffness follows the condition: relative_stiffness (Krel fixed) or "
                                   "stiffness (k fixed)."),
-    F("free", "", "texts", "The free parameters, in fit order."),
-    F("units", "", "object", "The unit of every free and fixed parameter, by name."),
-    F("values", "", "object", "The fitted value of every free parameter, by name (SI, landing angle in rad)."),
-    F("fixed", "", "object", "The value of every parameter held, by name."),
-    F("standard_errors", "", "object", "The standard error of every free parameter, by name (its unit)."),
-    F("confidence_intervals_95", "", "object", "The 95 % interval [low, high] of every free parameter, by name "
+    F("free", "", "texts", "The free parameters, in fit order, by key (landing_angle_rad: the landing angle in "
+                           "rad)."),
+    F("units", "", "object", "The unit of every free and fixed parameter, by key."),
+    F("values", "", "object", "The fitted value of every free parameter, by key (SI; the landing angle in rad as "
+                              "landing_angle_rad)."),
+    F("fixed", "", "object", "The value of every parameter held, by key."),
+    F("standard_errors", "", "object", "The standard error of every free parameter, by key (its unit)."),
+    F("confidence_intervals_95", "", "object", "The 95 % interval [low, high] of every free parameter, by key "
                                                "(linearised)."),
     F("covariance", "", "list", "Covariance of the free parameters, in fit order (their units squared)."),
     F("max_gait_residual", "1", "float", "Largest residual of the optimum's re-solved gaits."),
@@ -1004,10 +1128,10 @@ register(Schema(
         "uncertainty_label", "normalisation", "stiffness_law", "free", "units", "values", "fixed",
         "standard_errors", "confidence_intervals_95", "covariance", "chi_square", "degrees_of_freedom",
         "reduced_chi_square", "p_value",
-        F("points", "", "objects", "Every target point against the fit.", schema="calibration_point"),
-        F("start", "", "object", "The starting value of every free parameter, by name."),
+        F("rows", "", "objects", "Every target point against the fit, one row each.", schema="calibration_point"),
+        F("start", "", "object", "The starting value of every free parameter, by key."),
         F("iterations", "", "int", "Levenberg-Marquardt iterations."), "evaluations",
-        "verification_difference_percent", "max_gait_residual", "speed", "compute_time", "landing_angle_deg",
+        "verification_difference_percent", "max_gait_residual", "speed", "wall_time", "landing_angle_deg",
         "model", F("model_parameters", "", "object", "The model's own parameters the fit held, by name (units: "
                    "the model's parameter_specs); only with 'model'.", optional=True),
         F("accepted", "", "bool", "hipslip calibrate --json: whether the data accept the fit (false: the best fit "
@@ -1034,6 +1158,6 @@ register(Schema(
                                 "raise_max_iter, other_method, finer_steps); null when there is none."),
         "condition",
         F("best", "", "object?", "The best point the failure reached, when it has one: a calibration's "
-                                 "{chi_square, values} (values by name, SI, landing angle in rad), a continuation's "
+                                 "{chi_square, values} (values by key, SI, landing_angle_rad in rad), a continuation's "
                                  "last verified gait (schema gait); null otherwise."),
         "provenance", optional=("condition",))))

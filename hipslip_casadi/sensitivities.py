@@ -1,7 +1,7 @@
 """Exact parameter sensitivities of a periodic gait (implicit function theorem through the CasADi solve).
 
 A gait is the root ``w = (tau, vx, vy, T_s)`` of the four gait equations
-``R(w, p, v) = 0`` (:data:`hipslip_casadi.stride_map.RESIDUAL_NAMES`), with
+``R(w, p, v) = 0`` (:attr:`~hipslip_casadi.gait.GaitEquations.residual_names`), with
 ``p = (m, g, k, c, l0, beta)`` and the target speed ``v``. Writing
 ``q = (p, v)`` for the seven parameters, the implicit function theorem gives
 
@@ -17,7 +17,7 @@ not from finite differences.
 
 Floquet multipliers. For a simple eigenvalue ``mu`` of the return-map
 Jacobian ``M(w, p)`` (open loop, or with the stride-to-stride torque
-regulation; :attr:`hipslip_casadi.stride_map.StrideMap.return_map_jacobians`)
+regulation; :func:`~hipslip_casadi.gait.return_map_jacobians`)
 with right eigenvector ``v`` and left eigenvector ``u``,
 
     dmu/dq = (u^H (dM/dq) v) / (u^H v),
@@ -46,7 +46,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Tuple
+from typing import Any, Dict, List, Tuple
 
 import casadi as ca
 import numpy as np
@@ -55,6 +55,7 @@ from .backends import BackendSpec, backend_for
 from .backends.cvodes import SolverOptions
 from .exceptions import ParameterError, SensitivityError, SingularGaitJacobianError
 from .gait import GaitResult, IntegratorSettings, return_map_jacobians
+from .io import Row
 from .model import CORE_PARAMETERS
 from .parameters import PARAMETER_RANGES
 from .quiet import captured_stderr
@@ -314,8 +315,8 @@ class Sensitivities:
     jacobian_condition: float
     residual: float
     compute_time: float = field(compare=False)
-    parameter_names: tuple = PARAMETER_NAMES
-    output_names: tuple = OUTPUT_NAMES
+    parameter_names: Tuple[str, ...] = PARAMETER_NAMES
+    output_names: Tuple[str, ...] = OUTPUT_NAMES
 
     @staticmethod
     def _index(names, name, what):
@@ -330,21 +331,21 @@ class Sensitivities:
         self._index(self.parameter_names + tuple(DIRECTIONS), parameter, "parameter")
         return {parameter: 1.0}
 
-    def parameter_unit(self, name):
+    def parameter_unit(self, name: str) -> str:
         """The SI unit of parameter ``name`` of the gait's model (or of the speed)."""
         return PARAMETER_UNITS["speed"] if name == "speed" else self.gait.model.spec(name).unit
 
-    def value(self, output):
+    def value(self, output: str) -> float:
         """The output's value at the gait (SI units)."""
         return float(self.output_values[self._index(self.output_names, output, "output")])
 
-    def elasticity(self, output, parameter):
+    def elasticity(self, output: str, parameter: str) -> float:
         """d ln|y| / d ln q for one output and a parameter or a :data:`DIRECTIONS` name."""
         i = self._index(self.output_names, output, "output")
         return float(sum(a * self.elasticities[i, self.parameter_names.index(n)]
                          for n, a in self._direction(parameter).items()))
 
-    def derivative(self, output, parameter):
+    def derivative(self, output: str, parameter: str) -> float:
         """d output / d parameter in SI units; for a direction, dy/ds with s its first parameter (the others
         follow it)."""
         i = self._index(self.output_names, output, "output")
@@ -359,14 +360,14 @@ class Sensitivities:
             total += a * self.derivatives[i, j] * self.parameter_values[j] / s
         return float(total)
 
-    def rows(self, directions=True):
+    def rows(self, directions: bool = True) -> List[Row]:
         """Tidy rows, one per output x parameter (and x direction if ``directions``).
 
         Keys: output, output_unit, output_value, parameter, parameter_unit,
         parameter_value, derivative, elasticity, defined.
         """
         names = list(self.parameter_names) + (list(DIRECTIONS) if directions else [])
-        out = []
+        out: List[Row] = []
         for i, y in enumerate(self.output_names):
             for name in names:
                 lead = next(iter(DIRECTIONS[name])) if name in DIRECTIONS else name
@@ -384,7 +385,7 @@ class Sensitivities:
                 })
         return out
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, object]:
         """A JSON-able dict: {output: {parameter: {"derivative", "elasticity"}}} plus the flags."""
         table = {
             y: {q: {"derivative": _json_float(self.derivatives[i, j]), "elasticity": _json_float(self.elasticities[i, j])}
@@ -448,7 +449,7 @@ def gait_sensitivities(gait: GaitResult, *, backend: BackendSpec = None) -> "Sen
     chosen: Any = backend_for(backend, equations=gait.equations)
     w = gait.unknowns()
     p = gait.model.vector(gait.parameters)
-    speed = float(gait.speed)
+    speed = float(gait.target)
     R, R_w, R_q, Y, Y_w, Y_q, vM, vM_w, vM_q = _stride_derivatives(chosen, w, p, speed)
     residual = float(np.abs(R).max())
     if residual > RESIDUAL_LIMIT:

@@ -28,22 +28,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Literal, Optional, Tuple, get_args
 
 import numpy as np
 
 from .backends import BackendSpec, backend_for
 from .backends.cvodes import SolverOptions
 from .exceptions import BodyFellError, ParameterError, RegulatorError, SimulationError
+from .frames import records_frame
 from .gait import (
     STRIDE_AVERAGE,
     GaitEquations,
     GaitResult,
     IntegratorSettings,
+    clear_of_ground,
     reduced_stride_jacobian,
 )
 from .gait.equations import equations_for
 from .gait.liftoff import LiftoffSearch
+from .io import Row
 from .model import GaitModel, default_model, stored_model
 from .parameters import Parameters, check_speed
 from .quiet import captured_stderr
@@ -52,6 +55,7 @@ from .validation import check_instance, check_int, check_real, range_text
 
 __all__ = [
     "REGULATORS",
+    "Regulator",
     "DEFAULT_GAIN",
     "SimulationOptions",
     "StrideRecord",
@@ -67,8 +71,10 @@ __all__ = [
     "STRIDE_COLUMNS",
 ]
 
+#: A regulator of :func:`simulate`: none (the torque held), the torque solved each stride, or proportional.
+Regulator = Literal["none", "solve", "proportional"]
 #: Regulator names accepted by :func:`simulate`.
-REGULATORS = ("none", "solve", "proportional")
+REGULATORS: Tuple[Regulator, ...] = get_args(Regulator)
 #: Default gain of the proportional regulator, N m of torque per m/s of speed error.
 #: Near the Table 2 gaits the linearised closed loop (:func:`proportional_multipliers`)
 #: has its smallest max |multiplier| (0.75-0.95, bounded below by the open-loop
@@ -184,11 +190,11 @@ class StrideRecord:
     spring_energy_at_liftoff: float
     kinetic_energy_change: float
     apex_height: float
-    liftoff_state: tuple
+    liftoff_state: Tuple[float, ...]
     next_touchdown_vx: float
     next_touchdown_vy: float
 
-    def unknowns(self):
+    def unknowns(self) -> np.ndarray:
         """(tau, vx, vy, T_s) of this stride, the stride map's ``w``."""
         return np.array([self.torque, self.touchdown_vx, self.touchdown_vy, self.stance_time], float)
 
@@ -217,43 +223,49 @@ class Simulation:
     """
 
     parameters: Parameters
-    regulator: str
+    regulator: Regulator
     speed: float
     gain: float
-    strides: tuple
-    final_touchdown_velocity: tuple
+    strides: Tuple[StrideRecord, ...]
+    final_touchdown_velocity: Tuple[float, float]
     next_torque: float
     equations: GaitEquations = field(default_factory=GaitEquations)
 
     @property
-    def torques(self):
+    def torques(self) -> np.ndarray:
         """Torque per stride (N m) as an array."""
         return np.array([s.torque for s in self.strides])
 
     @property
-    def average_speeds(self):
+    def average_speeds(self) -> np.ndarray:
         """Average speed per stride (m/s) as an array."""
         return np.array([s.average_speed for s in self.strides])
 
     @property
-    def touchdown_velocities(self):
+    def touchdown_velocities(self) -> np.ndarray:
         """(n_strides + 1) x 2 array of touchdown velocities, the final one included (m/s)."""
         v = [(s.touchdown_vx, s.touchdown_vy) for s in self.strides]
         return np.array(v + [self.final_touchdown_velocity])
 
-    def rows(self):
+    def rows(self) -> List[Row]:
         """One dict per stride with the keys :data:`STRIDE_COLUMNS` (schema ``"stride"``)."""
-        out = []
+        out: List[Row] = []
         for s in self.strides:
-            row = {k: getattr(s, k) for k in STRIDE_COLUMNS if k not in _LIFTOFF_COLUMNS}
+            row: Row = {k: getattr(s, k) for k in STRIDE_COLUMNS if k not in _LIFTOFF_COLUMNS}
             row.update(zip(_LIFTOFF_COLUMNS, s.liftoff_state))
             out.append({k: row[k] for k in STRIDE_COLUMNS})
         return out
 
-    def to_dict(self):
+    def to_pandas(self) -> Any:
+        """The strides as a pandas DataFrame: a row per stride with the columns of :meth:`rows` (strides.csv of
+        ``hipslip simulate``), typed, units in ``attrs["units"]``
+        (:func:`hipslip_casadi.frames.records_frame`; needs pandas)."""
+        return records_frame(self.rows(), "stride")
+
+    def to_dict(self) -> Dict[str, object]:
         """A JSON-able dict, schema ``"simulation"`` (parameters nested, the strides as :meth:`rows`; the model
         only when it is not the paper's)."""
-        d = {"parameters": parameters_record(self.parameters, self.equations.model.damping_model)}
+        d: Dict[str, object] = {"parameters": parameters_record(self.parameters, self.equations.model.damping_model)}
         if stored_model(self.equations.model) is not None:
             d["model"] = stored_model(self.equations.model)
         d.update(regulator=self.regulator, speed=self.speed, gain=self.gain, strides=self.rows(),
@@ -312,7 +324,7 @@ def _stride(engine, options, tau, v, p, params, stride):
     vx, vy = float(v[0]), float(v[1])
     T, out = _liftoff(engine, options, tau, vx, vy, p, stride)
     lo = out["liftoff_state"]
-    if out["clearance"] < 0:
+    if not clear_of_ground(out["clearance"]):
         raise BodyFellError(
             f"liftoff at height {lo[1]:.4g} m, {-out['clearance']:.3g} m below the touchdown height of the swing leg: "
             "the swing leg at the landing angle would be in the ground", stride=stride)
@@ -422,9 +434,11 @@ def _check_inputs(params, n_strides, torque, regulator, speed, gain, options):
         raise ParameterError(f"params must be a hipslip_casadi.Parameters, got {type(params).__name__}")
     if isinstance(n_strides, bool) or not isinstance(n_strides, (int, np.integer)) or not 1 <= n_strides <= 100000:
         raise ParameterError(f"n_strides must be an integer in [1, 100000], got {n_strides!r}")
-    tau = check_real("torque", torque, "N m", low=0.0, high=1e5)
     if regulator not in REGULATORS:
         raise ParameterError(f"regulator must be one of {', '.join(REGULATORS)}, got {regulator!r}")
+    # a held torque may be zero (the passive SLIP: the leg lands unloaded, its force rising from zero); a
+    # regulator's first torque is positive
+    tau = check_real("torque", torque, "N m", low=0.0, high=1e5, low_open=regulator != "none")
     speed = check_speed(speed)
     gain = DEFAULT_GAIN if gain is None else check_real("gain", gain, "N m per m/s", low=0.0, high=1e6)
     options = SimulationOptions() if options is None else options
@@ -483,7 +497,7 @@ def check_touchdown_velocity(params: Parameters, touchdown_velocity: Tuple[Any, 
 
 
 def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float, float], torque: float, *,
-             regulator: str = "none", speed: float = 3.0, gain: Optional[float] = None,
+             regulator: Regulator = "none", speed: float = 3.0, gain: Optional[float] = None,
              options: Optional[SimulationOptions] = None, model: Optional[GaitModel] = None,
              equations: Optional[GaitEquations] = None, backend: BackendSpec = None) -> Simulation:
     """Simulate ``n_strides`` strides of the Hip-Actuated SLIP from a touchdown.
@@ -498,7 +512,7 @@ def simulate(params: Parameters, n_strides: int, touchdown_velocity: Tuple[float
         (vx, vy) at the first touchdown (m/s); vy < 0 and the leg compressing, vx > vy tan(beta)
         (:func:`check_touchdown_velocity`).
     torque : float
-        Torque of the first stride (N m), > 0: held for ``"none"``, the
+        Torque of the first stride (N m), > 0 (>= 0 held: zero for the passive SLIP): held for ``"none"``, the
         starting guess of the first solve for ``"solve"``, the first torque
         for ``"proportional"``.
     regulator : {"none", "solve", "proportional"}

@@ -76,7 +76,7 @@ class _Scan:
         """The verified gait at ``value`` of the parameter, from ``guess``, recorded (or GaitNotFoundError)."""
         start = self.start
         params = start.model.with_value(start.parameters, self.parameter, value)
-        g = solve_gait(params, start.speed, initial_guess=guess, options=self.options, equations=start.equations,
+        g = solve_gait(params, start.target, initial_guess=guess, options=self.options, equations=start.equations,
                        backend=self.backend)
         self.gaits[value] = g
         return g

@@ -70,6 +70,7 @@ from .backends import BackendSpec, backend_names, solve_gait
 from .exceptions import GaitNotFoundError, ParameterError, ReferenceFileError, ReferenceMismatchError
 from .gait import STRIDE_AVERAGE, VERTICAL_FORCE
 from .parameters import Parameters, check_speed
+from .vocabulary import ENERGY
 from .schema import describe_value, finite_number, parameters_from_record, schema
 from .validation import check_choice
 
@@ -158,6 +159,7 @@ class _Case:
     stored: Dict[str, float]
     holder: Dict[str, Any]  # the dict whose values --update rewrites
     whole: bool  # holder is a whole gait object (rewritten entirely)
+    energy: Optional[float] = None  # the target energy of a gait solved with the energy given (J)
 
 
 _MISSING = object()  # a key the file does not have
@@ -201,7 +203,7 @@ def _quantities() -> Tuple[str, ...]:
     """What a tolerance may name: the numbers of the ``gait`` schema a re-solve recomputes (not the target
     speed, an input, nor the solve time)."""
     return tuple(f.key for f in schema("gait").fields
-                 if f.kind == "float" and f.pattern is None and f.key not in ("speed", "solve_time"))
+                 if f.kind == "float" and f.pattern is None and f.key not in ("speed", "wall_time"))
 
 
 def _check_tolerances(tol: Any, at: _Where) -> Dict[str, Dict[str, float]]:
@@ -264,7 +266,12 @@ def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -
     except ParameterError as err:
         raise at.error("parameters.extra", f"parameters.extra: {err}") from None
     stored = {q: at.number(q, g.get(q, _MISSING)) for q in tol}
-    return _Case(name, params, speed, model, stored, g, True)
+    energy = None
+    if g.get("given", "speed") != "speed":
+        if g["given"] != "energy" or not isinstance(g.get("energy"), (int, float)):
+            raise at.bad("given", g["given"], "'energy' with the target energy under 'energy' (J)")
+        energy = ENERGY.check(g["energy"], "energy")
+    return _Case(name, params, speed, model, stored, g, True, energy)
 
 
 def _speed(at: _Where, key: str, v: Any) -> float:
@@ -359,7 +366,23 @@ def _read(path: Union[str, "os.PathLike[str]"]) -> Tuple[Any, List[_Case]]:
 # --------------------------------------------------------------------------- checking
 
 
+#: The absolute floor of a relative tolerance on a torque or a work (:data:`DEFAULT_TOLERANCES`), in units of
+#: m g l0 (N m, J): where the value is zero (the passive SLIP's torque), round-off and the solver's tolerance
+#: (residual 1e-10 of m g l0 in the energy) leave ~1e-9 of m g l0 on either backend; below the relative
+#: tolerance of every gait with a torque of more than 0.1 m g l0.
+ZERO_FLOOR = 1e-8
+
+
+def _abs_tolerance(q: str, t: Dict[str, float], params: Parameters) -> float:
+    """A tolerance's ``abs``; for a torque or work with a relative tolerance only, :data:`ZERO_FLOOR` m g l0."""
+    if "abs" in t or q not in ("torque", "positive_work"):
+        return t.get("abs", 0.0)
+    return ZERO_FLOOR * params.mass * params.gravity * params.leg_length
+
+
 def _solve(case: _Case, backend: BackendSpec):
+    if case.energy is not None:  # solved again as it was: the energy given, the speed measured
+        return solve_gait(case.params, energy=case.energy, model=case.model, backend=backend)
     return solve_gait(case.params, case.speed, model=case.model, backend=backend)
 
 
@@ -373,7 +396,7 @@ def _check_one(path: str, case: _Case, tol: Dict[str, Dict[str, float]], backend
     result.current = gait.to_dict()
     for q in result.checked:
         t, stored, now = tol[q], case.stored[q], result.current[q]
-        if not math.isclose(now, stored, rel_tol=t.get("rel", 0.0), abs_tol=t.get("abs", 0.0)):
+        if not math.isclose(now, stored, rel_tol=t.get("rel", 0.0), abs_tol=_abs_tolerance(q, t, case.params)):
             result.moved.append({"quantity": q, "stored": stored, "current": now, "tolerance": dict(t)})
     return result
 

@@ -32,6 +32,7 @@ __all__ = [
     "did_you_mean",
 ]
 
+#: The type :func:`check_instance` returns: the checked value is an instance of ``kind``.
 T = TypeVar("T")
 
 
@@ -261,7 +262,7 @@ def check_instance(name: str, value: Any, kind: Union[Type[T], Tuple[type, ...]]
     name : str
         The input's name, used in the message.
     value : object
-    kind : type or tuple of types
+    kind : type or tuple of type
         The accepted type(s), as for :func:`isinstance`.
     what : str
         The expected type as the message writes it; default ``""``: the name(s) of ``kind``.

@@ -32,10 +32,13 @@ __all__ = ["FOLLOW_LIMIT", "HOLDS", "FAILS", "BORDERLINE", "OUTCOMES", "Z95", "V
 FOLLOW_LIMIT = 2.0
 #: The two-sided 95% point of the standard normal distribution (the statistic's interval).
 Z95 = 1.959963984540054
-#: The three outcomes of the rule.
+#: The outcome when the whole interval is at or below the limit: the model follows the data.
 HOLDS = "holds"
+#: The outcome when the whole interval is above the limit: the model does not follow the data.
 FAILS = "fails"
+#: The outcome when the limit lies inside the interval: the data cannot tell.
 BORDERLINE = "borderline"
+#: The three outcomes of the rule.
 OUTCOMES = (HOLDS, FAILS, BORDERLINE)
 
 
@@ -85,11 +88,11 @@ def follow_verdict(model: Mapping[str, float], mean: Mapping[str, float], sem: M
 
     Parameters
     ----------
-    model : mapping of str to float
+    model : Mapping[str, float]
         ``{condition: model value}``, in the data's unit (e.g. % of the reference condition).
-    mean : mapping of str to float
+    mean : Mapping[str, float]
         ``{condition: measured mean}``.
-    sem : mapping of str to float
+    sem : Mapping[str, float]
         ``{condition: standard error of the mean}``, each > 0.
     conditions : iterable of str
         The conditions of the comparison (a figure's); ``reference`` among them is left out.

@@ -27,6 +27,9 @@ __all__ = [
     "RELATIVE_STIFFNESS",
     "LANDING_ANGLE_DEG",
     "SPEED",
+    "ENERGY",
+    "unit_hint",
+    "check_quantity",
     "vocabulary",
     "parameter_spec",
     "lookup_parameter",
@@ -106,8 +109,8 @@ class ParameterSpec:
         text : bool
             Accept a ``str`` holding a number (command-line and configuration text).
         """
-        return check_real(label or self.name, value, self.unit, low=self.low, high=self.high,
-                          low_open=self.low_open, text=text)
+        return check_quantity(self.name, value, self.unit, label=label, low=self.low, high=self.high,
+                              low_open=self.low_open, text=text)
 
     @property
     def range(self) -> Tuple[str, float, float, bool]:
@@ -161,11 +164,15 @@ LANDING_ANGLE_DEG = ParameterSpec(
 #: The target average running speed; ``default`` the speed of the paper's nominal gait.
 SPEED = ParameterSpec("speed", "m/s", 0.0, 100.0, default=3.0, description="target average speed",
                       aliases=("v",), flag="--speed", metavar="M/S")
+#: The target system energy of a gait solved with the energy given (:attr:`GaitEquations.given` ``"energy"``): kinetic,
+#: potential (above the ground) and spring energy at touchdown, the passive SLIP's family parameter.
+ENERGY = ParameterSpec("energy", "J", 0.0, 1e7, description="target system energy at touchdown (kinetic, potential, "
+                       "spring)", aliases=("system_energy",), flag="--energy", metavar="J")
 #: Every model's part of the vocabulary, in its order: the core parameters with the derived quantities next to
 #: the one they set, then the speed.
 _COMMON: Tuple[ParameterSpec, ...] = (
     _CORE["mass"], _CORE["gravity"], _CORE["stiffness"], RELATIVE_STIFFNESS, _CORE["damping"], _CORE["leg_length"],
-    _CORE["landing_angle"], LANDING_ANGLE_DEG, SPEED)
+    _CORE["landing_angle"], LANDING_ANGLE_DEG, SPEED, ENERGY)
 
 
 def _own(model: Any) -> Tuple[ParameterSpec, ...]:
@@ -187,6 +194,55 @@ def vocabulary(model: Any = None) -> Dict[str, ParameterSpec]:
             raise ParameterError(f"the model's own parameter {s.name!r} repeats a parameter of every model")
         out[s.name] = s
     return out
+
+
+def check_quantity(name: str, value: Any, unit: str, *, label: str = "", **bounds: Any) -> float:
+    """:func:`~hipslip_casadi.validation.check_real` of quantity ``name``'s ``value`` in ``unit``, its range error
+    ending with :func:`unit_hint` (a landing angle given in degrees to what takes rad is told how to give it).
+
+    Parameters
+    ----------
+    name : str
+        The quantity's canonical name.
+    value : object
+        The value to check.
+    unit : str
+        Its unit, for the message.
+    label : str
+        Name in the message; default ``""``: ``name``.
+    **bounds
+        ``low``, ``high``, ``low_open``, ``high_open``, ``text`` as :func:`check_real` takes them.
+    """
+    try:
+        return check_real(label or name, value, unit, **bounds)
+    except ParameterError as err:
+        hint = unit_hint(name, value)
+        if not hint:
+            raise
+        raise ParameterError(f"{err}{hint}") from None
+
+
+def unit_hint(name: str, value: Any) -> str:
+    """What to add to the range error of SI quantity ``name`` when ``value`` looks given in degrees, the unit of
+    its degree view: too large for an angle in rad, a plausible one in degrees (65 for the landing angle);
+    ``""`` otherwise.
+
+    Parameters
+    ----------
+    name : str
+        The quantity's canonical name (``landing_angle``).
+    value : object
+        The value refused.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return ""
+    for view in _COMMON:
+        if view.sets == name and view.unit == "deg" and _CORE[name].high < value < view.high:  # no angle in rad
+            si = value * view.factor
+            return (f"; the API takes {_CORE[name].unit}: for {value:g} {view.unit} give "
+                    f"{name}=math.radians({value:g}) (= {si:.6g}); {view.unit} are the command line's "
+                    f"({view.flag})")
+    return ""
 
 
 def _spelling(text: str) -> str:

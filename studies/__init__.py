@@ -1,7 +1,8 @@
 """The studies of hipslip-casadi, run by ``hipslip study NAME`` (results in ``results/NAME/``).
 
 An explicit list: :data:`STUDIES` maps each name to its module, which defines
-``run(out_dir, *, progress=None, command=None, ...)``. A study uses the public
+``run(out_dir, *, progress=None, command=None, figure_output=None, ...)`` (``figure_output``: the
+:class:`~hipslip_casadi.presentation.FigureOutput` of its figures, default 300-dpi PNG and PDF). A study uses the public
 API of :mod:`hipslip_casadi` only.
 """
 
@@ -22,6 +23,8 @@ STUDIES = {
     "teunissen2007-optimal": "teunissen2007_optimal",
     "retraction": "retraction",
     "reanalysis": "reanalysis",
+    "seyfarth2002": "seyfarth2002",
+    "slip-presets": "slip_presets",
 }
 
 

@@ -12,9 +12,11 @@ import math
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 
 from hipslip_casadi.presentation import (
+    figure_files,
     LIMIT_MARKERS,
     PAPER_LINE,
     PRINT_WIDTH,
@@ -23,7 +25,7 @@ from hipslip_casadi.presentation import (
     setting_label,
     styled,
 )
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.io import csv_text, write_files
 from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.stability import scan_stability
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
@@ -113,7 +115,8 @@ def figure(results):
                 c = 1e-3 * np.asarray(s.values)
                 mu = np.asarray(getattr(s, attr))
                 order = np.argsort(c)
-                ax.plot(c[order], mu[order], color=st.color, ls=st.ls, lw=1.0)
+                ax.plot(c[order], mu[order], color=st.color, ls=st.ls, lw=1.0, marker=st.marker, ms=3.2,
+                        mfc="white", mew=0.8, markevery=(0.015 * (conditions.index(cond) % 5), 0.09))
                 reason = getattr(s, reason_attr)
                 kind = "gait ends" if reason.startswith("gait ends") else reason
                 if kind == "stability":
@@ -137,19 +140,22 @@ def figure(results):
         ax.set_ylim(*lim)
     axes[0, 0].set_xlim(0.0, 1e-3 * teunissen_cases.DAMPING * 1.03)
     handles = [Line2D([], [], color=condition_style(c).color, ls=condition_style(c).ls, lw=1.0,
-                      label=condition_style(c).label) for c in conditions]
-    handles += [
-        Line2D([], [], color="0.5", **{"mfc": "0.5", **LIMIT_MARKERS["stability"]},
-               label="lowest stable damping: a multiplier leaves the unit circle"),
-        Line2D([], [], color="0.5", **{"mfc": "0.5", **LIMIT_MARKERS["gait ends"]},
-               label="the running gait ends first (no flight phase below)"),
-        Line2D([], [], color="0.5", **LIMIT_MARKERS["floor"],
-               label=f"still stable at the scan's lowest damping ({FLOOR:g} N s/m²)"),
-        Line2D([], [], label=f"paper: lowest stable damping {PAPER_LOWEST_STABLE:,.0f} N s/m²", **PAPER_LINE),
-    ]
-    fig.legend(handles=handles, loc="outside lower center", ncol=3)
-    fig.suptitle(f"Stability of the Teunissen gaits as the leg damping is lowered ({teunissen_cases.SPEED:g} m/s, "
-                 "bilinear damping)")
+                      marker=condition_style(c).marker, ms=3.2, mfc="white", mew=0.8)
+               for c in conditions]
+    labels = [condition_style(c).label for c in conditions]
+    shown = conditions[:3]  # a limit marker is filled in its curve's colour: the legend shows three of them
+
+    def limit(kind):
+        return tuple(Line2D([], [], color=condition_style(c).color,
+                            **{"mfc": condition_style(c).color, **LIMIT_MARKERS[kind]}) for c in shown)
+
+    handles += [limit("stability"), limit("gait ends"), limit("floor"), Line2D([], [], **PAPER_LINE)]
+    labels += ["lowest stable damping: a multiplier leaves the unit circle (in the curve's colour)",
+               "the running gait ends first (no flight phase below)",
+               f"still stable at the scan's lowest damping ({FLOOR:g} N s/m²)",
+               f"paper: lowest stable damping {PAPER_LOWEST_STABLE:,.0f} N s/m²"]
+    fig.legend(handles, labels, loc="outside lower center", ncol=2,
+               handler_map={tuple: HandlerTuple(ndivide=None, pad=0.3)})
     return fig
 
 
@@ -158,11 +164,83 @@ KINDS = (("open loop", "lowest_stable_damping_open_loop", "open_loop_limited_by"
          ("regulated", "lowest_stable_damping_regulated", "regulated_limited_by"))
 
 
+def _kind(limited_by):
+    """What a row's "limited by" text (:func:`why`) says ends its stable range: ``"stability"``, ``"gait ends"``
+    or ``"floor"`` (None for another reason)."""
+    if limited_by.startswith("running gait ends"):
+        return "gait ends"
+    return {why("stability"): "stability", why("floor"): "floor"}.get(limited_by)
+
+
 def _limits(rows, limit, why_col):
     """The rows split by what ends their stable range: (loss of stability, end of the gait, the scan's floor)."""
-    return ([r for r in rows if r[why_col] == why("stability")],
-            [r for r in rows if r[why_col].startswith("running gait ends")],
-            [r for r in rows if r[why_col] == why("floor")])
+    return tuple([r for r in rows if _kind(r[why_col]) == kind] for kind in ("stability", "gait ends", "floor"))
+
+
+#: The paper's section 2.1 gives c = 14,000 Ns/m^2 as "the lowest damping that kept all simulations stable", a
+#: value to this precision (Ns/m^2). The claim holds for a stiffness setting and map when every condition of the
+#: setting is stable at 14,000 and the lowest damping that keeps them all stable rounds to 14,000 at it.
+CLAIM_PRECISION = 1_000.0
+
+
+def damping_claim(rows):
+    """The paper's c = 14,000 claim per stiffness setting and map (open loop, regulated), from the table rows.
+
+    Returns rows with ``setting``, ``map`` (``"open loop"`` or ``"regulated"``), ``lowest`` (the lowest damping
+    keeping every condition of the setting stable: the largest of their limits; the scan's floor if all are
+    still stable there), ``condition`` (whose limit it is), ``kind`` (``"stability"``, ``"gait ends"`` or
+    ``"floor"``: what ends that condition's stable range), ``stable_at_claim`` (every condition stable at
+    14,000) and ``holds`` (also the lowest, to :data:`CLAIM_PRECISION`).
+    """
+    out = []
+    for setting in [s for s in teunissen_cases.SETTINGS if any(r["setting"] == s for r in rows)]:
+        per = [r for r in rows if r["setting"] == setting]
+        for label, limit, why_col in KINDS:
+            top = max(per, key=lambda r: r[limit])
+            lowest = top[limit]
+            stable = lowest <= PAPER_LOWEST_STABLE
+            out.append({"setting": setting, "map": label, "lowest": lowest, "condition": top["condition"],
+                        "kind": _kind(top[why_col]), "stable_at_claim": stable,
+                        "holds": stable and PAPER_LOWEST_STABLE - lowest < CLAIM_PRECISION / 2})
+    return out
+
+
+def damping_claim_markdown(claim):
+    """The report's section on the paper's claim per stiffness setting (every number from :func:`damping_claim`)."""
+    def limit(r):
+        if r["kind"] == "floor":
+            return f"{r['lowest']:,.0f} Ns/m² or less (every condition still stable at the scan's floor)"
+        cause = "a multiplier leaves the unit circle" if r["kind"] == "stability" else "its running gait ends"
+        return f"{r['lowest']:,.0f} Ns/m² ({r['condition']}: {cause})"
+
+    def listed(rows, number=False):
+        return "; ".join(f"{r['setting']} ({r['map']}" + (f", {r['lowest']:,.0f})" if number else ")")
+                         for r in rows) or "no setting"
+
+    holds = [r for r in claim if r["holds"]]
+    not_lowest = [r for r in claim if r["stable_at_claim"] and not r["holds"]]
+    fails = [r for r in claim if not r["stable_at_claim"]]
+    lines = [
+        f"## The paper's c = {PAPER_LOWEST_STABLE:,.0f} Ns/m² per stiffness setting (section 2.1)",
+        "",
+        f"The paper took c = {PAPER_LOWEST_STABLE:,.0f} Ns/m² as \"the lowest damping that kept all simulations "
+        f"stable\" and ran at {teunissen_cases.DAMPING:,.0f}. Per setting, the lowest damping that keeps every "
+        "condition stable is the highest of the conditions' limits in the table below:",
+        "",
+        "| setting | open loop: lowest c keeping every condition stable | regulated |",
+        "|---|---|---|",
+    ]
+    by = {(r["setting"], r["map"]): r for r in claim}
+    for s in dict.fromkeys(r["setting"] for r in claim):
+        lines.append(f"| {s} | {limit(by[(s, 'open loop')])} | {limit(by[(s, 'regulated')])} |")
+    lines += [
+        "",
+        f"The claim holds, as the lowest stable damping to the paper's {CLAIM_PRECISION:,.0f} Ns/m², for "
+        f"{listed(holds, number=True)}. c = {PAPER_LOWEST_STABLE:,.0f} keeps every condition stable but is not the "
+        f"lowest that does for {listed(not_lowest)}; it does not keep every condition stable (or running) for "
+        f"{listed(fails)}.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def _case(r):
@@ -229,7 +307,7 @@ def report(rows, prov):
                      "unstable gait" + (f" ({', '.join(unstable)})" if unstable else "")
                      + f" and {len(gone)} no running gait on this family"
                      + (f" ({', '.join(gone)})" if gone else "") + ".")
-    lines.append("")
+    lines += ["", damping_claim_markdown(damping_claim(rows)).rstrip(), ""]
     lines += [
         "## All cases",
         "",
@@ -249,7 +327,8 @@ def report(rows, prov):
     return "\n".join(lines) + "\n"
 
 
-def run(out_dir="results/damping-stability", *, cases=None, options=None, progress=None, command=None):
+def run(out_dir="results/damping-stability", *, cases=None, options=None, progress=None, command=None,
+        figure_output=None):
     """Scan the cases (default the 40 of the Teunissen study) and write the table, plot and report.
 
     Nothing is written unless every scan completes; each file is written atomically.
@@ -258,7 +337,7 @@ def run(out_dir="results/damping-stability", *, cases=None, options=None, progre
     rows = table_rows(results)
     files = {
         "damping_stability.csv": csv_text(rows, COLUMNS),
-        "max_multiplier_vs_damping.png": figure_png_bytes(figure(results)),
+        **figure_files({"max_multiplier_vs_damping": figure(results)}, figure_output),
         "report.md": report(rows, provenance(command)),
     }
     if any(math.isnan(r["lowest_stable_damping_open_loop"]) for r in rows):  # pragma: no cover - start unstable

@@ -12,6 +12,7 @@ rate's, and the damping is lowered from 20,000 Ns/m^2 until stability is lost
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -19,9 +20,11 @@ from matplotlib.lines import Line2D
 
 from hipslip_casadi import GaitNotFoundError, SwingLegRetraction, solve_gait
 from hipslip_casadi.interrupts import check_interrupted
-from hipslip_casadi.presentation import LIMIT_MARKERS, PAPER_LINE, PRINT_WIDTH, series_kwargs, setting_label, styled
+from hipslip_casadi.presentation import (LIMIT_MARKERS, PAPER_LINE, PRINT_WIDTH, condition_style, figure_files,
+                                         setting_label, styled)
 from hipslip_casadi.schema import Field, define, study_table
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.loaders import read_table
 from hipslip_casadi.stability import scan_stability
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies import damping_stability, teunissen2007
@@ -107,56 +110,58 @@ def table_rows(results, limits):
 
 @styled
 def figure(rows):
-    """Positive work change and lowest stable damping against the retraction rate, one line per case.
+    """Positive work change and lowest stable damping against the retraction rate: small multiples.
 
-    Colour and marker are the case's stiffness setting; a limit set by the end of the
-    running gait (not by a multiplier leaving the unit circle) is a cross.
+    A column per stiffness setting, so that the 40 cases are not drawn on one panel: in
+    each, a line per condition in its colour, line style and marker
+    (:func:`~hipslip_casadi.presentation.condition_style`, as in the damping-stability
+    figure). A lowest damping set by the end of the running gait (not by a multiplier
+    leaving the unit circle) is a cross, one still stable at the scan's floor a triangle.
     """
     rows = [r for r in rows if not r["no_gait"]]
-    fig = Figure(figsize=(PRINT_WIDTH, 3.4), layout="constrained")
-    ax_w, ax_c = fig.subplots(1, 2)
     settings = [s for s in teunissen2007.SETTINGS if any(r["setting"] == s for r in rows)]
-    for setting in settings:
-        kw = series_kwargs(setting)
-        for cond in sorted({r["condition"] for r in rows if r["setting"] == setting}):
+    fig = Figure(figsize=(PRINT_WIDTH, 5.6), layout="constrained")
+    axes = np.asarray(fig.subplots(2, len(settings), sharex=True, sharey="row")).reshape(2, len(settings))
+    conditions = [c["condition"] for c in teunissen2007.paper_table()
+                  if any(r["condition"] == c["condition"] for r in rows)]
+    for (ax_w, ax_c), setting in zip(axes.T, settings):
+        for cond in conditions:
             rr = sorted((r for r in rows if r["setting"] == setting and r["condition"] == cond),
                         key=lambda r: r["retraction_rate_deg_per_s"])
+            if not rr:
+                continue
+            st = condition_style(cond)
             x = np.array([r["retraction_rate_deg_per_s"] for r in rr])
-            line = dict(color=kw["color"], lw=0.8, alpha=0.75)
-            ax_w.plot(x, [r["positive_work_change_percent"] for r in rr], **line)
-            ax_w.plot(x, [r["positive_work_change_percent"] for r in rr], ls="none", marker=kw["marker"],
-                      ms=3.5, color=kw["color"], mfc="white")
+            line = dict(color=st.color, ls=st.ls, lw=0.9)
+            ax_w.plot(x, [r["positive_work_change_percent"] for r in rr], marker=st.marker, ms=3.2, mfc="white",
+                      mew=0.8, **line)
             c = np.array([1e-3 * r["lowest_stable_damping_open_loop"] for r in rr])
             why = np.array([r["open_loop_limited_by"] for r in rr])
             ends = np.char.startswith(why.astype(str), "running gait ends")
             floor = why == damping_stability.why("floor")
             ax_c.plot(x, c, **line)
             lost = ~(ends | floor)
-            ax_c.plot(x[lost], c[lost], ls="none", marker=kw["marker"], ms=3.5, color=kw["color"], mfc="white")
-            ax_c.plot(x[ends], c[ends], color=kw["color"], **LIMIT_MARKERS["gait ends"])
-            ax_c.plot(x[floor], c[floor], color=kw["color"], **LIMIT_MARKERS["floor"])
-    ax_w.axhline(0.0, color="0.5", lw=0.8)
-    ax_w.set_xlabel("retraction rate ω (deg/s)")
-    ax_w.set_ylabel("positive work per stride,\nchange from ω = 0 (%)")
-    ax_w.set_title(f"(A) positive work ({len({(r['condition'], r['setting']) for r in rows})} cases)")
-    ax_c.axhline(1e-3 * damping_stability.PAPER_LOWEST_STABLE, **PAPER_LINE)
-    ax_c.set_xlabel("retraction rate ω (deg/s)")
-    ax_c.set_ylabel("lowest stable damping, open loop\n(10³ N s/m²)")
-    ax_c.set_title("(B) lowest damping with a stable gait")
-    for ax in (ax_w, ax_c):
-        ax.set_xticks(sorted({r["retraction_rate_deg_per_s"] for r in rows}))
-        ax.grid(True)
-    handles = [Line2D([], [], color=series_kwargs(s)["color"], marker=series_kwargs(s)["marker"], mfc="white",
-                      ms=3.5, lw=0.8, label=setting_label(s)) for s in settings]
-    handles += [Line2D([], [], color="0.5", **LIMIT_MARKERS["gait ends"],
-                       label="limit set by the end of the running gait (no flight phase below)"),
-                Line2D([], [], color="0.5", **LIMIT_MARKERS["floor"],
-                       label=f"still stable at the scan's lowest damping ({damping_stability.FLOOR:g} N s/m²)"),
-                Line2D([], [], label=f"paper: lowest stable damping {damping_stability.PAPER_LOWEST_STABLE:,.0f} "
-                                     "N s/m²", **PAPER_LINE)]
-    fig.legend(handles=handles, loc="outside lower center", ncol=2)
-    fig.suptitle(f"Swing-leg retraction and the Teunissen gaits ({teunissen2007.SPEED:g} m/s, "
-                 f"c = {teunissen2007.DAMPING:,.0f} N s/m² bilinear)")
+            ax_c.plot(x[lost], c[lost], ls="none", marker=st.marker, ms=3.2, color=st.color, mfc="white", mew=0.8)
+            ax_c.plot(x[ends], c[ends], color=st.color, **{**LIMIT_MARKERS["gait ends"], "ms": 5})
+            ax_c.plot(x[floor], c[floor], color=st.color, **LIMIT_MARKERS["floor"])
+        ax_w.axhline(0.0, color="0.5", lw=0.8)
+        ax_c.axhline(1e-3 * damping_stability.PAPER_LOWEST_STABLE, **PAPER_LINE)
+        ax_w.set_title(setting_label(setting))
+        ax_c.set_xlabel("retraction rate ω\n(deg/s)")
+        for ax in (ax_w, ax_c):
+            ax.set_xticks(sorted({r["retraction_rate_deg_per_s"] for r in rows}))
+            ax.grid(True)
+    axes[0, 0].set_ylabel("(A) positive work per stride,\nchange from ω = 0 (%)")
+    axes[1, 0].set_ylabel("(B) lowest stable damping,\nopen loop (10³ N s/m²)")
+    handles = [Line2D([], [], color=condition_style(c).color, ls=condition_style(c).ls, lw=0.9,
+                      marker=condition_style(c).marker, ms=3.2, mfc="white", mew=0.8) for c in conditions]
+    labels = [condition_style(c).label for c in conditions]
+    handles += [Line2D([], [], color="0.3", **LIMIT_MARKERS["gait ends"]),
+                Line2D([], [], color="0.3", **LIMIT_MARKERS["floor"]), Line2D([], [], **PAPER_LINE)]
+    labels += ["(B) limit set by the end of the running gait (no flight phase below; in the line's colour)",
+               f"(B) still stable at the scan's lowest damping ({damping_stability.FLOOR:g} N s/m²)",
+               f"(B) paper: lowest stable damping {damping_stability.PAPER_LOWEST_STABLE:,.0f} N s/m²"]
+    fig.legend(handles, labels, loc="outside lower center", ncol=2)
     return fig
 
 
@@ -254,13 +259,21 @@ def report(rows, prov):
     return "\n".join(lines) + "\n"
 
 
-def run(out_dir="results/retraction", *, cases=None, rates=RATES_DEG, options=None, progress=None, command=None):
+def redraw(out_dir="results/retraction", *, figure_output=None):
+    """The figure drawn again from ``retraction.csv`` in ``out_dir`` (nothing is solved): ``{file name: bytes}``
+    in the formats and dpi of ``figure_output`` (``hipslip study retraction --redraw`` writes them)."""
+    rows = read_table(Path(out_dir) / "retraction.csv", "study:retraction/retraction.csv")
+    return figure_files({"retraction": figure(rows)}, figure_output)
+
+
+def run(out_dir="results/retraction", *, cases=None, rates=RATES_DEG, options=None, progress=None, command=None,
+        figure_output=None):
     """Solve the gaits with retraction, scan their damping and write table, figure and report into ``out_dir``."""
     results = gaits(cases=cases, rates=rates, options=options, progress=progress)
     rows = table_rows(results, scans(results, options=options))
     files = {
         "retraction.csv": csv_text(rows, COLUMNS),
-        "retraction.png": figure_png_bytes(figure(rows)),
+        **figure_files({"retraction": figure(rows)}, figure_output),
         "report.md": report(rows, provenance(command)),
     }
     return write_files(out_dir, files)

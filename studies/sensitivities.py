@@ -16,9 +16,9 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from hipslip_casadi.presentation import KREL, MIN_FONT_SIZE, PRINT_WIDTH, series_kwargs, setting_label, styled
+from hipslip_casadi.presentation import figure_files, KREL, MIN_FONT_SIZE, PRINT_WIDTH, series_kwargs, setting_label, styled
 from hipslip_casadi.schema import Field, define, study_table
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.io import csv_text, write_files
 from hipslip_casadi.sensitivities import DIRECTIONS, OUTPUT_NAMES, OUTPUT_UNITS, PARAMETER_NAMES, gait_sensitivities
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies import teunissen2007
@@ -215,20 +215,29 @@ def figure(sens, mech):
     s = sens[NOMINAL]
     cols = list(PARAMETER_NAMES) + list(DIRECTIONS)
     e = [s.elasticity("positive_work", c) for c in cols]
-    fig = Figure(figsize=(PRINT_WIDTH, 3.3), layout="constrained")
-    ax, bx = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.3, 1]})
-    colors = ["0.45"] * len(PARAMETER_NAMES) + ["0.75"] * len(DIRECTIONS)
-    ax.bar(range(len(cols)), e, color=colors, edgecolor="0.2", linewidth=0.5)
-    ax.set_xticks(range(len(cols)), [FIGURE_LABELS[c] for c in cols], rotation=30, ha="right")
-    ax.axhline(0, color="k", lw=0.8)
-    for i, v in enumerate(e):
-        ax.text(i, v, f"{v:.2f}", ha="center", va="bottom" if v >= 0 else "top", fontsize=MIN_FONT_SIZE)
-    lo, hi = min(min(e), 0.0), max(max(e), 0.0)
-    ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))  # room for the value labels
-    ax.set_ylabel(r"elasticity $\partial \ln W / \partial \ln p$ (dimensionless)")
-    ax.set_xlabel("parameter p (dark) or direction (light)")
+    fig = Figure(figsize=(PRINT_WIDTH, 3.6), layout="constrained")
+    ax, bx = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1]})
+    colors = ["0.45"] * len(PARAMETER_NAMES) + ["0.78"] * len(DIRECTIONS)
+    rows = np.arange(len(cols))[::-1]  # the first parameter on top
+    # horizontal bars on a symmetric-log axis (linear within +/- 1): beta's large elasticity does not
+    # flatten the others, and every bar carries its value
+    ax.barh(rows, e, color=colors, edgecolor="0.2", linewidth=0.5, height=0.7)
+    ax.set_xscale("symlog", linthresh=1.0, linscale=1.0)
+    ax.set_yticks(rows, [FIGURE_LABELS[c] for c in cols])
+    ax.axvline(0, color="k", lw=0.8)
+    span = max(abs(v) for v in e)
+    for y, v in zip(rows, e):
+        inside = abs(v) >= 2.0  # a long bar carries its value inside its end, a short one beside it
+        ax.text(v, y, f" {v:.2f} ", ha="left" if (v >= 0) != inside else "right", va="center",
+                fontsize=MIN_FONT_SIZE, color="white" if inside else "k")
+    limit = 2.5 * max(span, 1.0)  # room for the value beside a bar near the longest
+    ax.set_xlim(-limit, limit)
+    ticks = [t for t in (-10, -1, 0, 1, 10) if abs(t) < limit]
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.set_xlabel(r"elasticity $\partial \ln W / \partial \ln p$ (dimensionless; log beyond ±1)")
+    ax.set_ylabel("parameter p (dark) or direction (light)")
     ax.set_title("(A) nominal gait: elasticities of positive work W")
-    ax.grid(True, axis="y")
+    ax.grid(True, axis="x")
     man = MANIPULATIONS[0]
     by = {r["condition"]: r for r in teunissen2007.paper_table()}
     for setting in teunissen2007.SETTINGS:
@@ -388,7 +397,7 @@ study_table("sensitivities", "mechanism.csv", "The paper's manipulations explain
             *MECHANISM_COLUMNS)
 
 
-def run(out_dir="results/sensitivities", *, options=None, progress=None, command=None):
+def run(out_dir="results/sensitivities", *, options=None, progress=None, command=None, figure_output=None):
     """Differentiate the 40 Teunissen gaits and write the CSVs, the figure and the report into ``out_dir``.
 
     Nothing is written unless every gait is solved, verified and differentiated;
@@ -403,7 +412,7 @@ def run(out_dir="results/sensitivities", *, options=None, progress=None, command
     files = {
         "sensitivities.csv": csv_text(tidy_rows(sens), COLUMNS),
         "mechanism.csv": csv_text(mech, MECHANISM_COLUMNS),
-        "elasticities.png": figure_png_bytes(figure(sens, mech)),
+        **figure_files({"elasticities": figure(sens, mech)}, figure_output),
         "report.md": report(sens, mech, provenance(command)),
     }
     return write_files(out_dir, files)

@@ -14,9 +14,9 @@ from matplotlib.figure import Figure
 
 from hipslip_casadi import GaitNotFoundError
 from hipslip_casadi.model import HipSlip
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
-from hipslip_casadi.presentation import PRINT_WIDTH, percent_work_figure, series_kwargs, setting_label, styled
-from hipslip_casadi.schema import Field, define, study_table
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.presentation import figure_files, PRINT_WIDTH, percent_work_figure, series_kwargs, setting_label, styled
+from hipslip_casadi.schema import FAILED, VERIFIED, Field, define, study_table
 from hipslip_casadi.simulation import stance_forces
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
 from hipslip_studies import teunissen2007
@@ -64,13 +64,13 @@ def table_rows(variants):
                    "paper_percent_positive_work": paper[cond][f"paper_work_{col}"],
                    "experimental_metabolic_mean": paper[cond]["experimental_mean"]}
             if isinstance(g, GaitNotFoundError) or isinstance(ref, GaitNotFoundError):
-                row.update(status="no gait", failure=str(g if isinstance(g, GaitNotFoundError) else ref)[:300])
+                row.update(status=FAILED, failure=str(g if isinstance(g, GaitNotFoundError) else ref)[:300])
                 for k in ("torque", "positive_work", "percent_positive_work", "peak_vertical_force", "stance_time",
                           "max_multiplier"):
                     row[k] = math.nan
                 row["stable"] = ""
             else:
-                row.update(status="ok", failure="", torque=g.torque, positive_work=g.positive_work,
+                row.update(status=VERIFIED, failure="", torque=g.torque, positive_work=g.positive_work,
                            percent_positive_work=100.0 * g.positive_work / ref.positive_work,
                            peak_vertical_force=g.peak_vertical_force, stance_time=g.stance_time,
                            max_multiplier=g.max_multiplier, stable=g.stable)
@@ -91,14 +91,14 @@ def percent_work_figures(rows):
     table = {c["condition"]: c for c in teunissen2007.paper_table()}
     order = [BASELINE] + [v for v in VARIANTS if v != BASELINE]
     figs = {}
-    for fname, title, xlabel, conds, x in teunissen2007.FIGURES:
+    for fname, _, xlabel, conds, x in teunissen2007.FIGURES:
         reduced = set(conds) == set(teunissen2007.REDUCED_WEIGHT_CONDITIONS)
         mean = [table[c]["experimental_mean"] for c in conds]
         exp = {"mean": mean, "error": [table[c]["experimental_sem"] for c in conds],
                "fit": teunissen2007.body_weight_fit(dict(zip(conds, mean))) if reduced else None}
         panels = []
-        for ptitle, setting in ((f"constant {setting_label('k=10kN/m')}", "k=10kN/m"),
-                                (f"constant {setting_label('Krel=20')}", "Krel=20")):
+        for setting in ("k=10kN/m", "Krel=20"):
+            ptitle = teunissen2007.setting_panel_title(setting)
             series = []
             for v in order:
                 y = [by[(v, c, setting)]["percent_positive_work"] for c in conds]
@@ -108,9 +108,7 @@ def percent_work_figures(rows):
             panels.append({"title": ptitle, "x": x, "experiment": exp, "series": series,
                            "paper": {setting: [table[c][f"paper_work_{col}"] for c in conds]},
                            "extrapolate_to": 0.0 if reduced else None})
-        figs["supplement_" + fname] = percent_work_figure(
-            panels, xlabel=xlabel, title=f"{title}: % positive work under four damping variants, "
-                                         f"{teunissen2007.SPEED:g} m/s")
+        figs["supplement_" + fname] = percent_work_figure(panels, xlabel=xlabel)
     return figs
 
 
@@ -146,7 +144,6 @@ def force_shape_figure(variants):
         ax.set_ylabel("ground force (body weights)")
         ax.grid(True)
     fig.legend(*ax_y.get_legend_handles_labels(), loc="outside lower center", ncol=2)
-    fig.suptitle(f"Ground-force shapes at 100/100, {teunissen2007.SPEED:g} m/s: bilinear (eq 4) vs linear damping")
     return fig
 
 
@@ -159,11 +156,11 @@ def _share(rows, variant, setting):
     four reduced-weight gaits."""
     return teunissen2007.body_weight_share({r["condition"]: r["percent_positive_work"] for r in rows
                                             if r["variant"] == variant and r["setting"] == setting
-                                            and r["status"] == "ok"})
+                                            and r["status"] == VERIFIED})
 
 
 def report(rows, prov):
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] == VERIFIED]
     base = {(r["condition"], r["setting"]): r for r in ok if r["variant"] == BASELINE}
     lines = [
         "# Supplementary studies: the Teunissen study under other damping (paper §2.1, §4.3)",
@@ -182,7 +179,7 @@ def report(rows, prov):
     verdict = []
     for v in VARIANTS:
         vr = [r for r in rows if r["variant"] == v]
-        vok = [r for r in vr if r["status"] == "ok"]
+        vok = [r for r in vr if r["status"] == VERIFIED]
         diffs = [(abs(r["percent_positive_work"] - base[(r["condition"], r["setting"])]["percent_positive_work"]), r)
                  for r in vok if (r["condition"], r["setting"]) in base]
         dmax, rmax = max(diffs, key=lambda t: t[0]) if diffs else (math.nan, None)
@@ -234,10 +231,10 @@ def report(rows, prov):
               "; and the constant-k vs constant-Krel contrast is not robust across variants.")),
         "",
     ]
-    missing = [r for r in rows if r["status"] != "ok"]
+    missing = [r for r in rows if r["status"] != VERIFIED]
     if missing:
         lines += ["## Cases without a running gait", "",
-                  "These rows of `supplement_table.csv` have status 'no gait' (and no numbers): the solver found no "
+                  f"These rows of `supplement_table.csv` have status '{FAILED}' (and no numbers): the solver found no "
                   "verified running gait on the family continued from its neighbour.", ""]
         for r in missing:
             lines.append(f"- {r['variant']}, {r['condition']}, {r['setting']}: {r['failure'][:160]}")
@@ -251,13 +248,12 @@ def report(rows, prov):
     return "\n".join(lines) + "\n"
 
 
-def run(out_dir="results/supplement", *, options=None, progress=None, command=None):
+def run(out_dir="results/supplement", *, options=None, progress=None, command=None, figure_output=None):
     """Solve the four variants and write tables, figures and the report (atomically, all or nothing)."""
     variants = solve_variants(options=options, progress=progress)
     rows = table_rows(variants)
     files = {"supplement_table.csv": csv_text(rows, COLUMNS)}
-    for name, fig in percent_work_figures(rows).items():
-        files[name] = figure_png_bytes(fig)
-    files["force_shapes.png"] = figure_png_bytes(force_shape_figure(variants))
+    files.update(figure_files({**percent_work_figures(rows), "force_shapes": force_shape_figure(variants)},
+                              figure_output))
     files["report.md"] = report(rows, provenance(command))
     return write_files(out_dir, files)

@@ -10,8 +10,9 @@ setting. The paper's table and the measured data are the package's
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 from collections.abc import Mapping
+from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 
@@ -25,12 +26,11 @@ from hipslip_casadi.datasets import (  # the measured data (re-exported: the stu
 )
 from hipslip_casadi.body_weight import body_weight_polynomial
 from hipslip_casadi.verdicts import round_half_even
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
-from hipslip_casadi.presentation import KREL, percent_work_figure
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.loaders import read_table
+from hipslip_casadi.presentation import KREL, figure_files, percent_work_figure, setting_label
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
-from hipslip_studies.damping_stability import PAPER_LOWEST_STABLE  # two studies built on the cases, as this one
-from hipslip_studies.damping_stability import RATIO as DAMPING_SCAN_RATIO
-from hipslip_studies.damping_stability import TOLERANCE as DAMPING_SCAN_TOLERANCE
+from hipslip_studies.damping_stability import CLAIM_PRECISION, PAPER_LOWEST_STABLE  # studies on the cases
 from hipslip_studies.teunissen_cases import (  # the cases (re-exported: the studies read them from here)
     COLUMNS,
     DAMPING,
@@ -42,15 +42,21 @@ from hipslip_studies.teunissen_cases import (  # the cases (re-exported: the stu
     table_rows,
 )
 
-#: The paper's section 2.1: c = 14,000 Ns/m^2 "was the lowest damping that kept all simulations stable". The
-#: report reads the claim per stiffness setting on damping scans of this study's own gaits (the scan of
-#: ``hipslip_studies.damping_stability``: its step ratio and bisection tolerance). The claim holds for a
-#: setting when every condition is stable at 14,000 and the lowest damping that keeps them all stable rounds
-#: to 14,000 at the paper's precision (Ns/m^2):
-DAMPING_CLAIM_PRECISION = 1_000.0
-#: The scans stop here (Ns/m^2): 14,000 minus that precision, below which the answer cannot change (the
-#: damping-stability study scans on to 500 Ns/m^2, a longer scan this claim does not need).
-DAMPING_CLAIM_FLOOR = 13_000.0
+#: The report's pointer to the damping-stability study (``hipslip study damping-stability``), which the main job
+#: does not run: the paper's c = 14,000 claim per stiffness setting in words, no number of its scans
+#: (tests/test_damping_stability_study.py checks each claim against that study's table).
+DAMPING_CLAIM_SUMMARY = (
+    f"## The paper's c = {PAPER_LOWEST_STABLE:,.0f} Ns/m² (section 2.1)\n\n"
+    "The damping-stability study (`hipslip study damping-stability`, "
+    "[results/damping-stability/report.md](../damping-stability/report.md)) lowers the damping of these 40 gaits "
+    f"from {DAMPING:,.0f} Ns/m² and reads, per stiffness setting, the paper's claim that c = "
+    f"{PAPER_LOWEST_STABLE:,.0f} Ns/m² was \"the lowest damping that kept all simulations stable\", open loop "
+    "(torque held) and regulated (torque re-solved every stride, as the paper did). To the paper's "
+    f"{CLAIM_PRECISION:,.0f} Ns/m² the claim holds for Krel=20 open loop alone. c = {PAPER_LOWEST_STABLE:,.0f} "
+    "keeps all ten conditions stable, but so does a lower damping, for k=15kN/m (open loop and regulated) and for "
+    "Krel=20 and Krel=25 regulated. It does not keep them all stable or running at k=10kN/m, where the 130/130 "
+    "running gait ends above it (open loop and regulated), nor for Krel=25 open loop, where the 130/130 gait "
+    "loses stability above it.")
 #: The report's pointer to the torque-gap study (``hipslip study torque-gap``), which the main job does not run:
 #: its conclusion in words, no number of it (tests/test_torque_gap_study.py checks each claim against that
 #: study's tables).
@@ -63,13 +69,13 @@ TORQUE_GAP_SUMMARY = (
     "the paper's torques, our model reproduces the paper's % positive work more closely than our 3 m/s gaits do, "
     "at touchdown-to-touchdown speeds a few percent off 3 m/s and above it on average: the paper's gaits look like "
     "gaits of the same model whose speed was held only approximately.")
-#: Figure groups: (file, title, x label, conditions, x values).
+#: Figure groups: (file stem, title, x label, conditions, x values).
 FIGURES = [
-    ("fig3.png", "Reduced body weight", "body weight (% of normal; body mass 100 %)", list(REDUCED_WEIGHT_CONDITIONS),
+    ("fig3", "Reduced body weight", "body weight (% of normal; body mass 100 %)", list(REDUCED_WEIGHT_CONDITIONS),
      [25, 50, 75, 100]),
-    ("fig4.png", "Added body weight and mass", "body mass and weight (% of normal)",
+    ("fig4", "Added body weight and mass", "body mass and weight (% of normal)",
      list(ADDED_WEIGHT_AND_MASS_CONDITIONS), [100, 110, 120, 130]),
-    ("fig5.png", "Added mass alone", "body mass (% of normal; body weight 100 %)",
+    ("fig5", "Added mass alone", "body mass (% of normal; body weight 100 %)",
      list(ADDED_MASS_CONDITIONS), [100, 110, 120, 130]),
 ]
 def body_weight_share(values: Mapping[str, float]) -> float:
@@ -166,85 +172,26 @@ def markdown_table(rows):
     return "\n".join(lines) + "\n"
 
 
-def damping_scans(gaits):
-    """``{(condition, setting): StabilityScan}``: each gait's damping lowered from 20,000 to :data:`DAMPING_CLAIM_FLOOR`."""
-    from hipslip_casadi.stability import scan_stability
-
-    return {key: scan_stability(g, "damping", floor=DAMPING_CLAIM_FLOOR, ratio=DAMPING_SCAN_RATIO,
-                                tolerance=DAMPING_SCAN_TOLERANCE) for key, g in gaits.items()}
-
-
-def damping_claim(scans):
-    """The paper's c = 14,000 claim per setting and map (open loop, regulated), from :func:`damping_scans`.
-
-    Returns rows with ``setting``, ``map``, ``lowest`` (the lowest damping keeping all ten conditions
-    stable: the largest of their limits; the floor if all are still stable there), ``condition`` (whose
-    limit it is), ``why`` (``"stability"``, ``"gait ends: ..."``, ``"floor"``), ``stable_at_claim``
-    (all ten stable at 14,000) and ``holds`` (also the lowest, to :data:`DAMPING_CLAIM_PRECISION`).
-    """
-    rows = []
-    for setting in SETTINGS:
-        for label, limit, reason in (("open loop", "open_loop_limit", "open_loop_reason"),
-                                     ("regulated", "regulated_limit", "regulated_reason")):
-            per = {c: scans[(c, setting)] for c, s in scans if s == setting}
-            cond = max(per, key=lambda c: getattr(per[c], limit))
-            lowest = getattr(per[cond], limit)
-            stable = lowest <= PAPER_LOWEST_STABLE
-            rows.append({"setting": setting, "map": label, "lowest": lowest, "condition": cond,
-                         "why": getattr(per[cond], reason), "stable_at_claim": stable,
-                         "holds": stable and PAPER_LOWEST_STABLE - lowest < DAMPING_CLAIM_PRECISION / 2})
-    return rows
-
-
-def damping_claim_markdown(rows):
-    """The report's section on the paper's c = 14,000 Ns/m^2 (every number from :func:`damping_claim`)."""
-    def limit(r):
-        if r["why"] == "floor":
-            return f"{DAMPING_CLAIM_FLOOR:,.0f} Ns/m² or less (all ten still stable at the scan's floor)"
-        cause = "a multiplier leaves the unit circle" if r["why"] == "stability" else "its running gait ends"
-        return f"{r['lowest']:,.0f} Ns/m² ({r['condition']}: {cause})"
-
-    holds = [f"{r['setting']} ({r['map']}, {r['lowest']:,.0f})" for r in rows if r["holds"]]
-    not_lowest = [f"{r['setting']} ({r['map']})" for r in rows if r["stable_at_claim"] and not r["holds"]]
-    fails = [f"{r['setting']} ({r['map']})" for r in rows if not r["stable_at_claim"]]
-    lines = [
-        f"## The paper's c = {PAPER_LOWEST_STABLE:,.0f} Ns/m² (section 2.1)",
-        "",
-        f"The paper took c = {PAPER_LOWEST_STABLE:,.0f} Ns/m² as \"the lowest damping that kept all simulations "
-        f"stable\" and ran at {DAMPING:,.0f}. Each of the 40 gaits above, its damping lowered from {DAMPING:,.0f} "
-        f"to {DAMPING_CLAIM_FLOOR:,.0f} Ns/m² (the scan of the damping-stability study, which continues to "
-        "500 Ns/m²), gives per setting the lowest damping that keeps all ten conditions stable, open loop "
-        "(torque held) and regulated (torque re-solved every stride, as the paper did):",
-        "",
-        "| setting | open loop: lowest c keeping all ten stable | regulated |",
-        "|---|---|---|",
-    ]
-    by = {(r["setting"], r["map"]): r for r in rows}
-    for s in SETTINGS:
-        lines.append(f"| {s} | {limit(by[(s, 'open loop')])} | {limit(by[(s, 'regulated')])} |")
-    lines += [
-        "",
-        f"The claim holds, as the lowest stable damping to the paper's {DAMPING_CLAIM_PRECISION:,.0f} Ns/m², for "
-        f"{'; '.join(holds) or 'no setting'}. c = {PAPER_LOWEST_STABLE:,.0f} keeps all ten conditions stable but "
-        f"is not the lowest that does for {'; '.join(not_lowest) or 'no setting'}; it does not keep all ten stable "
-        f"(or running) for {'; '.join(fails) or 'no setting'}.",
-    ]
-    return "\n".join(lines) + "\n"
-
-
-#: The two panels of Figures 3-5: (title, settings).
+#: The two groups of settings of Figures 3-5 in the paper (one panel each there): (title, settings).
 PANELS = (("constant leg stiffness $k$", ["k=10kN/m", "k=15kN/m"]),
           ("constant relative leg stiffness " + KREL, ["Krel=20", "Krel=25"]))
 
 
-def figures(rows, *, series=None, paper=True, title="% positive mechanical work, 3 m/s"):
-    """Figures 3-5 as matplotlib Figures keyed by file name.
+def setting_panel_title(setting):
+    """The title of a setting's panel in Figures 3-5: what is held constant and at which value."""
+    return f"constant {setting_label(setting)}"
+
+
+def figures(rows, *, series=None, paper=True, title=None):
+    """Figures 3-5 as matplotlib Figures keyed by file stem (``fig3``, ...): one panel per stiffness setting.
 
     ``series(by, setting, conds)`` returns the series of one setting, a list of
     ``{"setting", "y", "variant"}`` (default: this study's % positive work, no
     variant); ``by`` maps (condition, setting) to a row. The paper's values and the
     experimental metabolic cost come from :func:`paper_table`; Figure 3 also draws
     the least-squares lines of section 4.2 (:func:`body_weight_fit`) to 0% body weight.
+    ``title`` (e.g. "% positive work, 3 m/s") is put after each figure's own name over its
+    panels; default none (the report is the caption).
     """
     if series is None:
         def series(by, s, conds):
@@ -258,23 +205,22 @@ def figures(rows, *, series=None, paper=True, title="% positive mechanical work,
         exp = {"mean": mean, "error": [table[c]["experimental_sem"] for c in conds],
                "fit": body_weight_fit(dict(zip(conds, mean))) if reduced else None}
         panels = []
-        for ptitle, settings in PANELS:
-            panel = {"title": ptitle, "x": x, "experiment": exp, "series": [],
+        for s in SETTINGS:
+            panel = {"title": setting_panel_title(s), "x": x, "experiment": exp, "series": [],
                      "extrapolate_to": 0.0 if reduced else None}
-            for s in settings:
-                for line in series(by, s, conds):
-                    line["fit"] = body_weight_fit(dict(zip(conds, line["y"]))) if reduced else None
-                    panel["series"].append(line)
+            for line in series(by, s, conds):
+                line["fit"] = body_weight_fit(dict(zip(conds, line["y"]))) if reduced else None
+                panel["series"].append(line)
             if paper:
-                panel["paper"] = {s: [table[c][f"paper_work_{SETTINGS[s][2]}"] for c in conds] for s in settings}
+                panel["paper"] = {s: [table[c][f"paper_work_{SETTINGS[s][2]}"] for c in conds]}
             panels.append(panel)
-        figs[fname] = percent_work_figure(panels, xlabel=xlabel, title=f"{ftitle}: {title}")
+        figs[fname] = percent_work_figure(panels, xlabel=xlabel, title=f"{ftitle}: {title}" if title else None)
     return figs
 
 
-def report(rows, gaits, prov, damping=None):
-    """The Markdown report: largest deviations, the 0%-body-weight extrapolation, the torque gap, the
-    c = 14,000 claim (``damping``: the rows of :func:`damping_claim`; left out if None), provenance."""
+def report(rows, gaits, prov):
+    """The Markdown report: largest deviations, the 0%-body-weight extrapolation, the pointers to the torque-gap
+    and damping-stability studies (:data:`TORQUE_GAP_SUMMARY`, :data:`DAMPING_CLAIM_SUMMARY`), provenance."""
     def worst(key):
         r = max(rows, key=lambda r: abs(r[key]))
         return r, r[key]
@@ -340,7 +286,8 @@ def report(rows, gaits, prov, damping=None):
         "",
         TORQUE_GAP_SUMMARY,
         "",
-        *([damping_claim_markdown(damping).rstrip(), ""] if damping is not None else []),
+        DAMPING_CLAIM_SUMMARY,
+        "",
         "## Provenance",
         "",
         *provenance_markdown(prov),
@@ -352,11 +299,19 @@ def report(rows, gaits, prov, damping=None):
     return "\n".join(lines) + "\n"
 
 
-def run(out_dir="results/teunissen2007", *, options=None, progress=None, command=None):
+def redraw(out_dir="results/teunissen2007", *, figure_output=None):
+    """Figures 3-5 drawn again from ``table2.csv`` in ``out_dir`` (nothing is solved): ``{file name: bytes}``
+    in the formats and dpi of ``figure_output`` (``hipslip study teunissen2007 --redraw`` writes them)."""
+    rows = read_table(Path(out_dir) / "table2.csv", "study:teunissen2007/table2.csv")
+    return figure_files(figures(rows), figure_output)
+
+
+def run(out_dir="results/teunissen2007", *, options=None, progress=None, command=None, figure_output=None):
     """Solve the 40 gaits and write the tables, figures and report into ``out_dir``.
 
     Nothing is written unless every gait is found and verified; each file is
-    written atomically.
+    written atomically. ``figure_output`` (a :class:`~hipslip_casadi.presentation.FigureOutput`) gives the
+    figures' formats and dpi (default 300-dpi PNG and PDF).
 
     Returns
     -------
@@ -369,7 +324,6 @@ def run(out_dir="results/teunissen2007", *, options=None, progress=None, command
         "table2.csv": csv_text(rows, COLUMNS),
         "table2.md": "# Table 2: ours / paper\n\n" + markdown_table(rows),
     }
-    for name, fig in figures(rows).items():
-        files[name] = figure_png_bytes(fig)
-    files["report.md"] = report(rows, gaits, provenance(command), damping_claim(damping_scans(gaits)))
+    files.update(figure_files(figures(rows), figure_output))
+    files["report.md"] = report(rows, gaits, provenance(command))
     return write_files(out_dir, files)

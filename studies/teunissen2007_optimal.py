@@ -23,8 +23,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
-from hipslip_casadi.presentation import PRINT_WIDTH, setting_label, setting_style, styled
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.presentation import figure_files, PRINT_WIDTH, setting_label, setting_style, styled
 from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.optimal_control import (
     NO_FLIGHT_TIME,
@@ -58,11 +58,11 @@ COLUMNS = [
     "optimal_touchdown_vx", "optimal_touchdown_vy", "optimal_damper_dissipation",
     "optimal_spring_energy_at_liftoff", "optimal_negative_work",
     "periodicity_error", "speed_error", "liftoff_force_error", "liftoff_time_error", "min_vertical_force",
-    "ipopt_status", "ipopt_iterations", "ipopt_time",
-]
+    "solver_status", "ipopt_iterations",
+]  # no timing (the report states IPOPT's wall time): a rerun gives the same table
 MESH_COLUMNS = ["intervals", "positive_work", "nlp_positive_work", "change_from_previous", "observed_order",
                 "richardson_limit", "error_to_limit_percent", "stance_time", "flight_time",
-                "bound_active_fraction", "periodicity_error", "ipopt_iterations", "ipopt_time"]
+                "bound_active_fraction", "periodicity_error", "ipopt_iterations"]
 define(
     Field("constant_positive_work", "J", "float", "Positive work of the constant-torque gait."),
     Field("optimal_positive_work", "J", "float", "Positive work of the optimal profile (re-simulated)."),
@@ -87,7 +87,6 @@ define(
     Field("optimal_damper_dissipation", "J", "float", "Damper dissipation of the optimum."),
     Field("optimal_spring_energy_at_liftoff", "J", "float", "Spring energy at liftoff of the optimum."),
     Field("optimal_negative_work", "J", "float", "Negative torque work of the optimum."),
-    Field("ipopt_status", "", "str", "IPOPT's return status."),
     Field("ipopt_iterations", "", "int", "IPOPT iterations."),
     Field("change_from_previous", "J", "float?", "positive_work minus that of the previous mesh."),
     Field("observed_order", "1", "float?", "Observed order of convergence of the last three meshes."),
@@ -200,71 +199,75 @@ def table_rows(gaits, optimal):
                 "periodicity_error": o.periodicity_error, "speed_error": o.speed_error,
                 "liftoff_force_error": o.liftoff_force_error, "liftoff_time_error": o.liftoff_time_error,
                 "min_vertical_force": o.min_vertical_force,
-                "ipopt_status": o.status, "ipopt_iterations": o.iterations, "ipopt_time": o.ipopt_time,
+                "solver_status": o.status, "ipopt_iterations": o.iterations, "ipopt_wall_time": o.ipopt_time,
             })
     return rows
 
 
 def figures(rows):
-    """Figures 3-5 with both torque models and the paper's values, keyed by file name."""
+    """Figures 3-5 with both torque models and the paper's values, keyed by file stem (one panel per setting)."""
     def both(by, s, conds):
         return [{"setting": s, "variant": "constant torque (the paper's model)",
                  "y": [by[(c, s)]["percent_positive_work_constant"] for c in conds]},
                 {"setting": s, "variant": "optimal torque",
                  "y": [by[(c, s)]["percent_positive_work_optimal"] for c in conds]}]
 
-    return teunissen2007.figures(rows, series=both,
-                                 title=f"% positive work, constant vs optimal hip torque, {SPEED:g} m/s")
+    return teunissen2007.figures(rows, series=both)
 
 
 @styled
 def profiles_figure(optimal, gaits):
-    """The optimal torque over stance of every case beside the constant torque, one panel per setting.
+    """The optimal torque over stance of every case beside the constant torque: one panel per case.
 
-    Each condition is a band (0 to the torque bound) of its setting's panel, so the 40
-    profiles do not overlap; the constant torque of the same case (``gaits``) is drawn over
-    its own stance, and both liftoffs are marked.
+    Small multiples, a row per condition and a column per setting, on one torque axis
+    (N m, from 0 to the torque bound) and one time axis (ms from touchdown): the optimal
+    torque filled in the setting's colour, the constant torque of the same case (``gaits``)
+    dashed over its own stance, and both liftoffs marked.
     """
+    from matplotlib.legend_handler import HandlerTuple
+
     conds = [c["condition"] for c in paper_table()]
-    fig = Figure(figsize=(PRINT_WIDTH, 7.2), layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True, sharey=True).ravel()
-    height = 0.8  # of a band, for the torque bound
-    for ax, setting in zip(axes, SETTINGS):
+    settings = list(SETTINGS)
+    fig = Figure(figsize=(PRINT_WIDTH, 8.6), layout="constrained")
+    axes = fig.subplots(len(conds), len(settings), sharex=True, sharey=True, squeeze=False)
+    for j, setting in enumerate(settings):
         color = setting_style(setting).color
         for i, name in enumerate(conds):
-            base = len(conds) - 1 - i
+            ax = axes[i, j]
             o, g = optimal[(name, setting)], gaits[(name, setting)]
-            bound = o.problem.torque_bound
             t = 1e3 * np.asarray(o.torque_profile.time)
             tau = np.asarray(o.torque_profile.torque)
-            y = base + height * np.r_[tau, tau[-1]] / bound
-            ax.fill_between(t, base, y, step="post", color=color, alpha=0.3, lw=0)
+            y = np.r_[tau, tau[-1]]
+            ax.fill_between(t, 0.0, y, step="post", color=color, alpha=0.3, lw=0)
             ax.step(t, y, where="post", color=color, lw=1.0)
-            ax.plot([t[-1]], [base], ls="none", marker="|", ms=7, mew=1.6, color=color, zorder=4)
-            yc = base + height * g.torque / bound
-            ax.plot([0.0, 1e3 * g.stance_time], [yc, yc], color="k", ls="--", lw=0.9, zorder=3)
-            ax.plot([1e3 * g.stance_time], [yc], ls="none", marker="|", ms=7, mew=1.6, color="k", zorder=4)
-        top = len(conds) - 1  # a scale bar of the torque bound beside the top band
-        ax.plot([285.0, 285.0], [top, top + height], color="k", lw=1.2, solid_capstyle="butt", clip_on=False)
-        ax.text(282.0, top + 0.5 * height, f"{TORQUE_BOUND:g} N m", ha="right", va="center")
-        ax.set_title(setting_label(setting))
-        ax.set_yticks(range(len(conds)), conds[::-1])
-        ax.set_ylim(-0.3, len(conds) - 0.05)
-        ax.set_xlim(-8.0, 292.0)
-        ax.grid(True, axis="x")
-    for ax in axes[2:]:
-        ax.set_xlabel("time from touchdown (ms)")
-    for ax in axes[::2]:
-        ax.set_ylabel("condition (%BM/%BW)")
-    handles = [
-        Patch(facecolor="0.6", edgecolor="0.3", label=f"optimal torque (least positive work; {INTERVALS} intervals, "
-              f"|τ| ≤ {TORQUE_BOUND:g} N m); each band from 0 to {TORQUE_BOUND:g} N m"),
-        Line2D([], [], color="k", ls="--", lw=0.9, label="constant torque of the same case (the paper's model)"),
-        Line2D([], [], color="0.3", ls="none", marker="|", ms=7, mew=1.6,
-               label="liftoff (each curve ends there)"),
-    ]
-    fig.legend(handles=handles, loc="outside lower center", ncol=1)
-    fig.suptitle(f"Hip torque over stance, {SPEED:g} m/s: optimal vs constant")
+            ax.plot([t[-1]], [0.0], ls="none", marker="|", ms=6, mew=1.4, color=color, zorder=4, clip_on=False)
+            ax.plot([0.0, 1e3 * g.stance_time], [g.torque, g.torque], color="k", ls="--", lw=0.9, zorder=3)
+            ax.plot([1e3 * g.stance_time], [g.torque], ls="none", marker="|", ms=6, mew=1.4, color="k", zorder=4)
+            ax.grid(True)
+            if i == 0:
+                ax.set_title(setting_label(setting))
+            if j == len(settings) - 1:  # the row's condition (%BM/%BW)
+                ax.text(1.04, 0.5, name, transform=ax.transAxes, rotation=-90, ha="left", va="center")
+    bound = max(o.problem.torque_bound for o in optimal.values())
+    axes[0, 0].set_ylim(-0.06 * bound, 1.1 * bound)
+    axes[0, 0].set_yticks([0.0, bound], [f"{0:g}", f"{bound:g}"])
+    axes[0, 0].set_xlim(0.0, 1.04e3 * max(max(o.torque_profile.time[-1] for o in optimal.values()),
+                                          max(g.stance_time for g in gaits.values())))
+    for ax in axes[:, 0]:
+        ax.set_ylabel(r"$\tau$ (N m)")
+    for ax in axes[-1]:
+        ax.set_xlabel("time from\ntouchdown (ms)")
+    swatches = tuple(Patch(facecolor=setting_style(s).color, alpha=0.45, edgecolor=setting_style(s).color)
+                     for s in settings)
+    handles = [swatches,
+               Line2D([], [], color="k", ls="--", lw=0.9),
+               Line2D([], [], color="0.3", ls="none", marker="|", ms=6, mew=1.4)]
+    labels = [f"optimal hip torque (least positive work; {INTERVALS} intervals, |τ| ≤ {TORQUE_BOUND:g} N m), "
+              "in the column's colour; rows: the conditions (%BM/%BW)",
+              "constant torque of the same case (the paper's model)",
+              "liftoff (each curve ends there)"]
+    fig.legend(handles, labels, loc="outside lower center", ncol=1,
+               handler_map={tuple: HandlerTuple(ndivide=None, pad=0.0)})
     return fig
 
 
@@ -317,7 +320,7 @@ def mesh_rows(params, gait, options):
         out.append({"intervals": n, "positive_work": o.positive_work, "nlp_positive_work": o.nlp_positive_work,
                     "stance_time": o.stance_time, "flight_time": o.flight_time,
                     "bound_active_fraction": _active_fraction(o), "periodicity_error": o.periodicity_error,
-                    "ipopt_iterations": o.iterations, "ipopt_time": o.ipopt_time})
+                    "ipopt_iterations": o.iterations, "ipopt_wall_time": o.ipopt_time})
     w = [m["positive_work"] for m in out]
     for i, m in enumerate(out):
         m["change_from_previous"] = w[i] - w[i - 1] if i else math.nan
@@ -395,9 +398,9 @@ def report(rows, mesh, sens, prov, minima=None):
         f"- Optimal <= constant-torque positive work in every case: "
         f"{all(r['optimal_positive_work'] <= r['constant_positive_work'] + 1e-6 for r in rows)}; savings "
         f"{min(savings):.2f}% to {max(savings):.2f}% (mean {np.mean(savings):.2f}%).",
-        f"- IPOPT: {sum(r['ipopt_status'] == 'Solve_Succeeded' for r in rows)} of 40 Solve_Succeeded, "
+        f"- IPOPT: {sum(r['solver_status'] == 'Solve_Succeeded' for r in rows)} of 40 Solve_Succeeded, "
         f"{min(r['ipopt_iterations'] for r in rows)}-{max(r['ipopt_iterations'] for r in rows)} iterations, "
-        f"{sum(r['ipopt_time'] for r in rows):.1f} s in all.",
+        f"{sum(r['ipopt_wall_time'] for r in rows):.1f} s in all.",
         "",
         "## What the optimum looks like",
         "",
@@ -483,7 +486,7 @@ def report(rows, mesh, sens, prov, minima=None):
     for m in mesh:
         lines.append(f"| {m['intervals']} | {m['positive_work']:.4f} | {m['nlp_positive_work']:.4f} | "
                      f"{m['error_to_limit_percent']:.2f}% | {m['stance_time']:.5f} | {m['flight_time']:.2e} | {100 * m['bound_active_fraction']:.1f}% | "
-                     f"{m['periodicity_error']:.1e} | {m['ipopt_iterations']} | {m['ipopt_time']:.2f} |")
+                     f"{m['periodicity_error']:.1e} | {m['ipopt_iterations']} | {m['ipopt_wall_time']:.2f} |")
     fine = mesh[-1]
     err = {m["intervals"]: m["error_to_limit_percent"] for m in mesh}
     lines += [
@@ -534,7 +537,8 @@ def markdown_table(rows):
     return "\n".join(lines) + "\n"
 
 
-def run(out_dir="results/teunissen2007-optimal", *, options=None, progress=None, command=None):
+def run(out_dir="results/teunissen2007-optimal", *, options=None, progress=None, command=None,
+        figure_output=None):
     """Solve the 40 constant-torque and optimal gaits, the mesh study, and write everything into ``out_dir``.
 
     Nothing is written unless every optimum is found and verified.
@@ -559,9 +563,7 @@ def run(out_dir="results/teunissen2007-optimal", *, options=None, progress=None,
     files = {"table.csv": csv_text(rows, COLUMNS),
              "table.md": "# Positive work per stride: constant vs optimal hip torque\n\n" + markdown_table(rows),
              "mesh_convergence.csv": csv_text(mesh, MESH_COLUMNS)}
-    for name, fig in figures(rows).items():
-        files[name] = figure_png_bytes(fig)
-    files["profiles.png"] = figure_png_bytes(profiles_figure(optimal, gaits))
+    files.update(figure_files({**figures(rows), "profiles": profiles_figure(optimal, gaits)}, figure_output))
     minima = {k: (force_noise(o, options), stance_force_minima(o, 0.0)) for k, o in optimal.items()}
     files["report.md"] = report(rows, mesh, sens, provenance(command), minima)
     return write_files(out_dir, files)

@@ -30,6 +30,7 @@ What is computed, for the 40 Table 2 cases (10 conditions x 4 stiffness settings
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -46,8 +47,9 @@ from hipslip_casadi.gait import STRIDE_AVERAGE
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
-from hipslip_casadi.presentation import PAPER_LINE, PRINT_WIDTH, setting_style, styled
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.loaders import read_table
+from hipslip_casadi.presentation import figure_files, PAPER_LINE, PRINT_WIDTH, setting_style, styled
 from hipslip_casadi.schema import Field, define, study_table
 from hipslip_casadi.simulation import simulate
 from hipslip_casadi.study import provenance, provenance_markdown, solve_cases
@@ -542,7 +544,15 @@ def report(results, prov):
     return "\n".join(lines) + "\n"
 
 
-def run(out_dir=f"results/{NAME}", *, options=None, progress=None, command=None):
+def redraw(out_dir=f"results/{NAME}", *, figure_output=None):
+    """The figure drawn again from the tables in ``out_dir`` (nothing is solved): ``{file name: bytes}`` in the
+    formats and dpi of ``figure_output`` (``hipslip study torque-gap --redraw`` writes them)."""
+    tables = {name: read_table(Path(out_dir) / name, f"study:{NAME}/{name}")
+              for name in ("speed_measures.csv", "regulation.csv", "paper_torque_gaits.csv")}
+    return figure_files({"torque_gap": figure(tables)}, figure_output)
+
+
+def run(out_dir=f"results/{NAME}", *, options=None, progress=None, command=None, figure_output=None):
     """Solve the 40 Teunissen gaits, run the investigation and write its tables, figure and report into
     ``out_dir``.
 
@@ -570,6 +580,6 @@ def run(out_dir=f"results/{NAME}", *, options=None, progress=None, command=None)
                "paper_torque_gaits.csv": PAPER_TORQUE_COLUMNS}
     tables = table_rows(results)
     files = {name: csv_text(rows, columns[name]) for name, rows in tables.items()}
-    files["torque_gap.png"] = figure_png_bytes(figure(tables))
+    files.update(figure_files({"torque_gap": figure(tables)}, figure_output))
     files["report.md"] = report(results, provenance(command))
     return write_files(out_dir, files)

@@ -82,3 +82,51 @@ def c_compiler():
     problem = c_compiler_problem()
     if problem:
         pytest.skip(f"the compiled backend needs a working C compiler: {problem}")
+
+
+class JournalBytes:
+    """The journal layout of :mod:`hipslip_casadi.sweep.journal`, written here again from its documented form
+    (file head, blocks sealed and chained with SHA-256), sharing no code with the module: journals made here
+    read back only if the module reads what its documentation says it writes."""
+
+    MAGIC, FORMAT = b"HSJOURNL", 3
+
+    @classmethod
+    def seal(cls, header, blocks, *, magic=None, version=None):
+        """The bytes of a journal: ``header`` (a dict, or raw bytes) in block 0, then one block per list of
+        packed records (``hipslip_casadi.sweep.journal.pack_record``)."""
+        import hashlib
+        import json
+        import struct
+
+        head = struct.pack("<8sI", cls.MAGIC if magic is None else magic, cls.FORMAT if version is None else version)
+        prev, out = hashlib.sha256(head).digest(), [head]
+        payloads = [(header if isinstance(header, bytes) else json.dumps(header).encode(), 0)]
+        payloads += [(b"".join(records), len(records)) for records in blocks]
+        for seq, (payload, n) in enumerate(payloads):
+            block_head = struct.pack("<4sIII", b"BLCK", seq, n, len(payload))
+            check = hashlib.sha256(prev + block_head).digest()[:8]
+            prev = hashlib.sha256(prev + block_head + payload).digest()
+            out += [block_head, check, payload, prev]
+        return b"".join(out)
+
+    @staticmethod
+    def blocks(data):
+        """(start, end) of every whole block of the journal bytes ``data`` (by their heads' lengths only)."""
+        import struct
+
+        o, spans = 12, []
+        while o + 24 <= len(data):
+            length = struct.unpack_from("<I", data, o + 12)[0]
+            end = o + 24 + length + 32
+            if end > len(data):
+                break
+            spans.append((o, end))
+            o = end
+        return spans
+
+
+@pytest.fixture(scope="session")
+def journal_bytes():
+    """:class:`JournalBytes`: journals written from the documented layout."""
+    return JournalBytes

@@ -159,7 +159,7 @@ def test_sweep_by_registered_name(registered, tmp_path):
     spec = SweepSpec((parse_axis("speed=2.95:3.05:2"),), backend=registered)
     result = run_sweep(spec, tmp_path / "sweep", command="test door")
     backend = counting_factory(None)
-    assert [r["status"] for r in result.rows] == ["ok", "ok"]
+    assert [r["status"] for r in result.rows] == ["verified", "verified"]
     assert backend.calls["prepare"] == 1 and backend.calls["solve"] > 0 and backend.calls["model_check"] == 2
 
 

@@ -167,7 +167,7 @@ def test_the_log_goes_to_stderr_with_quiet_and_verbose(capsys, monkeypatch):
 
     import hipslip_studies
 
-    def study(out, progress=None, command=None):
+    def study(out, progress=None, command=None, figure_output=None):
         log = logging.getLogger("hipslip_casadi.example")
         log.debug("a detail")
         log.info("a progress line")
@@ -193,7 +193,7 @@ def test_progress_lines_are_logged_when_stderr_is_not_a_terminal(capsys, monkeyp
     import hipslip_studies
     from hipslip_casadi.commands import arguments
 
-    def study(out, progress=None, command=None):
+    def study(out, progress=None, command=None, figure_output=None):
         if progress is None:  # --quiet
             return []
         case = types.SimpleNamespace(key=("100/50", "k=10kN/m"))

@@ -133,27 +133,39 @@ class _FakeClock:
         return self.now
 
 
+class _Elapsed(logging.Handler):
+    """Sets ``logged`` when an elapsed-time line is logged."""
+
+    def __init__(self):
+        super().__init__()
+        self.logged = threading.Event()
+
+    def emit(self, record):
+        if "elapsed" in record.getMessage():
+            self.logged.set()
+
+
+def _fake_elapsed_clock(monkeypatch):
+    """The elapsed-time lines' clock made a fake one (polled every 10 ms), and a handler noting their lines."""
+    import hipslip_casadi.commands.arguments as arguments
+
+    clock = _FakeClock()
+    monkeypatch.setattr(arguments, "_clock", clock)
+    monkeypatch.setattr(arguments, "_POLL", 0.01)
+    seen = _Elapsed()
+    logging.getLogger("hipslip_casadi").addHandler(seen)
+    return clock, seen.logged, seen
+
+
 def test_a_study_without_progress_of_its_own_reports_elapsed_time_when_piped(capsys, tmp_path, monkeypatch):
     """A study that calls no progress: ``hipslip study`` logs the time elapsed every interval of the (fake)
     clock in which nothing else was logged; the study waits for the line, so no real time is measured."""
     from hipslip_casadi.io import write_files
-    import hipslip_casadi.commands.study as command
     import hipslip_studies
 
-    clock = _FakeClock()
-    monkeypatch.setattr(command, "_clock", clock)
-    monkeypatch.setattr(command, "_POLL", 0.01)
-    logged = threading.Event()
+    clock, logged, seen = _fake_elapsed_clock(monkeypatch)
 
-    class Seen(logging.Handler):
-        def emit(self, record):
-            if "elapsed" in record.getMessage():
-                logged.set()
-
-    seen = Seen()
-    logging.getLogger("hipslip_casadi").addHandler(seen)
-
-    def run(out, progress=None, command=None):
+    def run(out, progress=None, command=None, figure_output=None):
         clock.now += 12.0  # two intervals with nothing logged
         assert logged.wait(30.0), "no progress line while the study ran"
         return write_files(out, {"t.csv": "a\n"})
@@ -172,9 +184,29 @@ def test_a_study_without_progress_of_its_own_reports_elapsed_time_when_piped(cap
 
     logged.clear()  # --quiet: no line, and no thread waiting to write one
     monkeypatch.setattr(hipslip_studies, "load", {"fake": types.SimpleNamespace(
-        run=lambda out, progress=None, command=None: write_files(out, {"t.csv": "a\n"}))}.__getitem__)
+        run=lambda out, progress=None, command=None, figure_output=None: write_files(out, {"t.csv": "a\n"}))}.__getitem__)
     code, out, err = _run(capsys, "study", "fake", "--out", "quiet", "--quiet")
     assert code == 0 and err == ""
+
+
+def test_every_command_reports_elapsed_time_when_piped(capsys, monkeypatch):
+    """Not only studies: any command (here a calibration that logs nothing of its own) logs the time elapsed in
+    every interval of the (fake) clock in which nothing else was logged."""
+    import hipslip_casadi.commands.calibrate as calibrate
+
+    clock, logged, seen = _fake_elapsed_clock(monkeypatch)
+
+    def run(args):
+        clock.now += 6.0
+        assert logged.wait(30.0), "no progress line while the command ran"
+        return 0
+
+    monkeypatch.setattr(calibrate, "run", run)
+    try:
+        code, out, err = _run(capsys, "calibrate", "--to", "teunissen2007")
+    finally:
+        logging.getLogger("hipslip_casadi").removeHandler(seen)
+    assert code == 0 and err.strip().splitlines()[0] == PROGRESS_PREFIX + "calibrate: running, 6 s elapsed", err
 
 
 def test_verbose_shows_each_solve_and_continuation_step(capsys):

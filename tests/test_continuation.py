@@ -278,7 +278,8 @@ def test_cli_writes_csv_plot_summary(capsys, tmp_path):
                           "--out", "fam")
     assert code == 0, err
     d = tmp_path / "fam"
-    assert sorted(p.name for p in d.iterdir()) == ["bifurcation.png", "continuation.csv", "summary.json"]
+    assert sorted(p.name for p in d.iterdir()) == ["bifurcation.pdf", "bifurcation.png", "continuation.csv",
+                                                   "summary.json"]
     with open(d / "continuation.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert float(rows[0]["landing_angle_deg"]) == pytest.approx(65.0, abs=1e-12)
@@ -290,6 +291,9 @@ def test_cli_writes_csv_plot_summary(capsys, tmp_path):
     ref = solve_gait(Parameters(landing_angle=math.radians(66.0)), 3.0)
     assert float(rows[-1]["torque"]) == pytest.approx(ref.torque, rel=1e-7)
     assert (d / "bifurcation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (d / "bifurcation.pdf").read_bytes()[:5] == b"%PDF-"
+    assert summary["files"] == [str(d / f) for f in ("continuation.csv", "bifurcation.png", "bifurcation.pdf",
+                                                     "summary.json")]
     assert "verified gaits" in out
 
 

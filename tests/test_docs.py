@@ -27,33 +27,15 @@ def _sphinx_available():
     return True
 
 
-def _warning(line):
-    """One warning of the build without its file and line: 'OBJECT: LEVEL: message'."""
-    m = re.search(r"(WARNING|ERROR|CRITICAL): (.*)$", line)
-    if not m:
-        return None
-    where = line[:m.start()]
-    obj = re.search(r"docstring of ([\w.]+)", where)
-    return f"{obj.group(1) if obj else where.split(':')[0].rsplit('/', 1)[-1]}: {m.group(1)}: {m.group(2)}"
-
-
-#: The warnings the nitpicky build still gives (docstring defects, listed one per line); see the file's head.
-KNOWN_WARNINGS = ROOT / "docs" / "known-warnings.txt"
-
-
 @pytest.mark.skipif(not _sphinx_available(), reason="sphinx and myst-parser (the test extra) are not installed")
 def test_docs_build_nitpicky_with_warnings_as_errors(tmp_path):
-    """``sphinx -n`` (every cross-reference must resolve) where each warning is an error, except the
-    docstring defects listed in docs/known-warnings.txt; a listed warning that is gone fails too (delete
-    its line), so the list only shrinks towards a plain ``-n -W`` build."""
-    proc = subprocess.run([sys.executable, "-m", "sphinx", "-n", "--keep-going", "-q", "-b", "html",
+    """``sphinx -n -W``: every cross-reference resolves and any warning fails the build (all of them
+    listed: ``--keep-going``)."""
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-n", "-W", "--keep-going", "-q", "-b", "html",
                            "-w", str(tmp_path / "warnings.txt"), str(ROOT / "docs"), str(tmp_path / "html")],
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    got = {w for w in map(_warning, (tmp_path / "warnings.txt").read_text().splitlines()) if w}
-    known = {line for line in KNOWN_WARNINGS.read_text().splitlines() if line and not line.startswith("#")}
-    assert not got - known, "new warnings:\n" + "\n".join(sorted(got - known))
-    assert not known - got, "fixed (delete from docs/known-warnings.txt):\n" + "\n".join(sorted(known - got))
+    assert proc.returncode == 0, (tmp_path / "warnings.txt").read_text() + proc.stdout + proc.stderr
+    assert (tmp_path / "warnings.txt").read_text() == ""
     conf = (ROOT / "docs" / "conf.py").read_text()
     assert re.search(r"^nitpicky = True$", conf, re.M) and "suppress_warnings" not in conf
     html = {p.name: p.read_text(encoding="utf-8") for p in (tmp_path / "html").glob("*.html")}
@@ -122,50 +104,131 @@ def test_tutorial_page_code_runs_as_shown_and_reproduces_fig_3(tmp_path, monkeyp
     assert not re.search(r"^%", page.read_text(encoding="utf-8"), re.M)  # MyST reads such a line as a comment
 
 
-#: The marker of a how-to block the suite runs as written.
+#: The marker of a block of commands the suite runs as written (on any page).
 RUN_MARKER = "<!-- run by tests/test_docs.py, line by line in an empty folder -->"
+#: The marker of a page's Python block the suite runs as written, after the page's marked commands and in
+#: their folder (so it may read what they wrote); ``test_*`` functions it defines are called.
+PYTHON_MARKER = "<!-- run by tests/test_docs.py after the page's commands, in their folder -->"
+#: Every other code block says who runs it (``<!-- run by tests/test_NAME.py ...``: that file names the page)
+#: or why nothing does (``<!-- not run by the tests: REASON -->``, the reason also said on the page).
+OTHER_MARKER = re.compile(r"<!-- (run by (tests/test_\w+\.py)\b.*|not run by the tests: \S.*) -->$")
+DOCS = ROOT / "docs"
+
+
+def _pages():
+    """Every Markdown page of the site, by its path under docs/."""
+    return sorted(p.relative_to(DOCS).as_posix() for p in DOCS.rglob("*.md") if "_build" not in p.parts)
+
+
+def _code_blocks(page):
+    """(marker line or "", language, code) of every ``bash`` and ``python`` block of ``page``."""
+    text = (DOCS / page).read_text(encoding="utf-8")
+    for m in re.finditer(r"^```(bash|python)\n(.*?)^```", text, re.M | re.S):
+        before = text[:m.start()].rstrip("\n").rsplit("\n", 1)[-1]
+        yield (before if before.startswith("<!--") else ""), m.group(1), m.group(2)
 
 
 def _marked_commands():
-    """(page, line) of every command in a marked block of the how-to pages."""
-    for page in sorted((ROOT / "docs" / "howto").glob("*.md")):
-        for block in re.findall(re.escape(RUN_MARKER) + r"\n```bash\n(.*?)^```", page.read_text(), re.M | re.S):
-            yield from ((page.name, line) for line in block.splitlines() if line.strip())
+    """(page, line) of every command in a marked block of the pages."""
+    for page in _pages():
+        for marker, language, code in _code_blocks(page):
+            if marker == RUN_MARKER and language == "bash":
+                yield from ((page, line) for line in code.splitlines() if line.strip())
 
 
-def test_howto_pages_mark_blocks_that_run():
-    pages = {page for page, _ in _marked_commands()}
-    assert {"solve.md", "simulate.md", "continue.md", "optimize.md", "check.md"} <= pages, pages
+def test_every_code_block_is_run_or_says_why_not():
+    """Each page's commands and Python are run by a test (this file's runner below, or the test file its
+    marker names, which names the page), or the page says why not; every how-to page but the studies' (each
+    study takes half a minute or more) and the data page's (tests/test_frames.py) has commands run."""
+    unmarked, elsewhere = [], []
+    for page in _pages():
+        for marker, language, code in _code_blocks(page):
+            if marker in (RUN_MARKER, PYTHON_MARKER):
+                assert (marker == RUN_MARKER) == (language == "bash"), (page, marker, code)
+                continue
+            m = OTHER_MARKER.match(marker)
+            if m is None:
+                unmarked.append(f"{page}: {code.splitlines()[0]}")
+            elif m.group(2):
+                elsewhere.append((page, m.group(2)))
+    assert not unmarked, "code blocks that no test runs and that do not say why:\n" + "\n".join(unmarked)
+    for page, test_file in elsewhere:
+        assert page.rsplit("/", 1)[-1] in (ROOT / test_file).read_text(encoding="utf-8"), (page, test_file)
+    run = {page for page, _ in _marked_commands()}
+    assert {f"howto/{p}" for p in ("solve.md", "simulate.md", "continue.md", "optimize.md", "check.md",
+                                   "calibrate.md", "sweep.md", "index.md", "energy.md")} <= run, run
 
 
-@pytest.mark.parametrize("page", sorted({page for page, _ in _marked_commands()}))
-def test_howto_commands_run_as_written(page, tmp_path, monkeypatch, capsys):
-    """Every line of a page's marked block, in one empty folder, in order: ``hipslip ARGS`` through the
-    CLI's main (a ``> FILE`` redirect and a ``*`` glob done as a shell would), ``mkdir -p DIR``; each
-    exits 0, or the code its comment states (``# exit 1: ...``)."""
+def _committed_results(folder):
+    """``folder/results/NAME`` a link to each committed result set, for pages that read them (a page's
+    command writing a new ``results/NAME`` writes into ``folder``)."""
+    (folder / "results").mkdir()
+    for entry in (ROOT / "results").iterdir():
+        (folder / "results" / entry.name).symlink_to(entry, target_is_directory=entry.is_dir())
+
+
+def _run_line(line, capsys):
+    """One command line as a shell would run it: ``hipslip ARGS`` through the CLI's main (a ``> FILE``
+    redirect and a ``*`` glob), ``python examples/SCRIPT.py ARGS`` (the repository's script, in this
+    folder), ``mkdir -p DIR``; its exit code and what it printed on stdout."""
     import glob
+    import runpy
     import shlex
 
     from hipslip_casadi.cli import main
 
+    words = shlex.split(line)
+    out = None
+    if ">" in words:
+        words, out = words[:words.index(">")], words[words.index(">") + 1]
+    if words[:2] == ["mkdir", "-p"]:
+        Path(words[2]).mkdir(parents=True, exist_ok=True)
+        return 0, ""
+    argv = [w for word in words[1:] for w in (sorted(glob.glob(word)) if "*" in word else [word])]
+    capsys.readouterr()
+    if words[0] == "python" and words[1].startswith("examples/"):
+        script = str(ROOT / words[1])
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(sys, "argv", [script, *argv[1:]])
+            try:
+                runpy.run_path(script, run_name="__main__")
+                code = 0
+            except SystemExit as stop:
+                code = stop.code or 0
+    else:
+        assert words[0] == "hipslip", line
+        code = main(argv)
+    printed = capsys.readouterr().out
+    if out is not None:
+        Path(out).write_text(printed)
+        assert Path(out).stat().st_size > 0
+    return code, printed
+
+
+@pytest.mark.parametrize("page", [p for p in _pages() if any(m in (RUN_MARKER, PYTHON_MARKER)
+                                                              for m, _, _ in _code_blocks(p))])
+def test_page_commands_and_python_run_as_written(page, tmp_path, monkeypatch, capsys):
+    """Every line of a page's marked blocks, in one empty folder (beside links to the committed results/),
+    in order; each exits 0, or the code its comment states (``# exit 1: ...``). Then the page's marked
+    Python blocks, in order, in one namespace, and the ``test_*`` functions they define. With ``--json`` a
+    command prints one JSON object, a failure too, holding the ``"key": "value"`` pairs its comment shows."""
     monkeypatch.chdir(tmp_path)
+    _committed_results(tmp_path)
     for _, line in (c for c in _marked_commands() if c[0] == page):
         command, _, comment = line.partition("#")
         expected = int(m.group(1)) if (m := re.match(r"\s*exit (\d+)", comment)) else 0
-        words = shlex.split(command)
-        out = None
-        if ">" in words:
-            words, out = words[:words.index(">")], words[words.index(">") + 1]
-        if words[:2] == ["mkdir", "-p"]:
-            Path(words[2]).mkdir(parents=True, exist_ok=True)
-            continue
-        assert words[0] == "hipslip", line
-        argv = [w for word in words[1:] for w in (sorted(glob.glob(word)) if "*" in word else [word])]
-        capsys.readouterr()
-        assert main(argv) == expected, f"{page}: {line}"
-        if out is not None:
-            Path(out).write_text(capsys.readouterr().out)
-            assert Path(out).stat().st_size > 0
+        code, printed = _run_line(command, capsys)
+        assert code == expected, f"{page}: {line}"
+        if "--json" in command and ">" not in command:
+            shown = json.loads(printed)
+            for key, value in re.findall(r'"(\w+)": "([^"]*)"', comment):
+                assert shown[key] == value, f"{page}: {line}: {key} is {shown[key]!r}"
+    python = [code for marker, _, code in _code_blocks(page) if marker == PYTHON_MARKER]
+    namespace = {"__name__": "page"}
+    exec(compile("".join(python), str(DOCS / page), "exec"), namespace)
+    for name, fn in list(namespace.items()):
+        if name.startswith("test_") and callable(fn):
+            fn()
 
 
 def test_sweep_example_config_runs(tmp_path, capsys):
@@ -237,6 +300,16 @@ def test_every_public_argument_is_documented(module):
             if not attr.startswith("_") and inspect.isfunction(fn):
                 missing += [f"{name}.{attr}({p})" for p in _undocumented(fn, fn.__doc__)]
     assert not missing, f"{module}: arguments not named in the docstring: {', '.join(missing)}"
+
+
+def test_every_module_has_an_entry_in_the_api_reference():
+    """A module missing from docs/api.md has no target: references to it fail the -n build only where a
+    docstring names it, so a new module would go undocumented silently. The commands (the CLI's internals,
+    documented by the how-to pages) and ``__main__`` are left out."""
+    api = set(re.findall(r"automodule:: (\S+)", (DOCS / "api.md").read_text(encoding="utf-8")))
+    missing = [m for m in ALL_MODULES if m not in api and not m.endswith("__main__")
+               and not (m == "hipslip_casadi.commands" or m.startswith("hipslip_casadi.commands."))]
+    assert not missing, missing
 
 
 # ------------------------------------------------------------------ exit codes

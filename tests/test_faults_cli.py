@@ -137,7 +137,8 @@ def test_exit_0_complete_and_1_without_result(capfd, tmp_path, command):
     line = one_line(err)
     if command == "continue":  # the verified part of the family is written; the line says the target was missed
         assert line.startswith("hipslip: incomplete: the target speed = 3.5 m/s was not reached")
-        assert sorted(os.listdir(tmp_path / "out")) == ["bifurcation.png", "continuation.csv", "summary.json"]
+        assert sorted(os.listdir(tmp_path / "out")) == ["bifurcation.pdf", "bifurcation.png", "continuation.csv",
+                                                        "summary.json"]
         assert "summary.json" in out
     else:
         assert line.startswith("hipslip: no gait found: ") and out == ""
@@ -152,11 +153,11 @@ def test_study_exit_0_and_1(capfd, tmp_path, monkeypatch):
     from hipslip_casadi import GaitNotFoundError
     from hipslip_casadi.io import write_files
 
-    def run(out, progress=None, command=None):
+    def run(out, progress=None, command=None, figure_output=None):
         gaits = solve_cases([Case("a", Parameters(mass=70.0))])
         return write_files(out, {"t.csv": f"torque\n{gaits['a'].torque!r}\n"})
 
-    def fail(out, progress=None, command=None):
+    def fail(out, progress=None, command=None, figure_output=None):
         raise GaitNotFoundError("case 'x': no gait")
 
     import hipslip_studies
@@ -319,9 +320,11 @@ def test_a_signal_inside_a_finaliser_is_raised_by_the_next_check_and_not_printed
 
 
 def _start_study(out, *extra, **kw):
-    """Run ``hipslip study teunissen2007`` with stderr on a terminal (progress shown); return (proc, fd)."""
+    """Run ``hipslip study damping-stability`` (40 stability scans, half a minute: long enough to be interrupted
+    between its progress lines; the main job takes about as long as one of them) with stderr on a terminal
+    (progress shown as a redrawn bar); return (proc, fd)."""
     master, slave = pty.openpty()
-    proc = subprocess.Popen(CMD + ["study", "teunissen2007", "--out", str(out), *extra], stdout=subprocess.PIPE,
+    proc = subprocess.Popen(CMD + ["study", "damping-stability", "--out", str(out), *extra], stdout=subprocess.PIPE,
                             stderr=slave, stdin=subprocess.DEVNULL, **kw)
     os.close(slave)
     return proc, master
@@ -350,11 +353,11 @@ def test_study_killed_by_a_signal_leaves_nothing(tmp_path, signum):
     out = tmp_path / "res"
     if signum == signal.SIGTERM:
         out.mkdir()
-        (out / "table2.csv").write_text("old\n")
+        (out / "damping_stability.csv").write_text("old\n")
     proc, fd = _start_study(out, *(["--force"] if signum == signal.SIGTERM else []), cwd=tmp_path)
     try:
-        shown = _read_pty(fd, until=b"[  2/40]", timeout=120)  # computing: two cases solved
-        assert "[  2/40]" in shown, shown
+        shown = _read_pty(fd, until=b"] 2/40 ", timeout=120)  # computing: two cases scanned (the bar's count)
+        assert "] 2/40 " in shown, shown
         proc.send_signal(signum)
         t0 = time.monotonic()
         rest = _read_pty(fd)
@@ -372,7 +375,8 @@ def test_study_killed_by_a_signal_leaves_nothing(tmp_path, signum):
                      "partial output was left"], rest
     assert latency < 10.0
     if signum == signal.SIGTERM:
-        assert sorted(os.listdir(out)) == ["table2.csv"] and (out / "table2.csv").read_text() == "old\n"
+        assert sorted(os.listdir(out)) == ["damping_stability.csv"] and \
+            (out / "damping_stability.csv").read_text() == "old\n"
     else:
         assert not out.exists()
     assert sorted(os.listdir(tmp_path)) == ([] if signum == signal.SIGINT else ["res"])
@@ -598,7 +602,9 @@ def test_the_fuzz_list_is_large_and_covers_every_command():
 @pytest.mark.parametrize("argv, allowed", FUZZ, ids=[repr(a)[:80] for a, _ in FUZZ])
 def test_fuzz_one_line_and_exit_code_never_a_traceback_or_a_hang(capfd, tmp_path, send_signal, argv, allowed):
     (tmp_path / "afile").write_text("keep\n")
-    budget = 60.0 if allowed != {2} else 10.0
+    # a hang guard, not a speed test: an input error is refused before any work (checked below: nothing
+    # written), but on a loaded machine even that can take more than a few seconds (it failed once at 10 s)
+    budget = 60.0
     sent = send_signal(budget, signal.SIGINT)  # the guard: a hang is stopped by the CLI's own interrupt handling
     code = main(list(argv))
     out, err = capfd.readouterr()

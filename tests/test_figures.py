@@ -22,8 +22,17 @@ from matplotlib.container import ErrorbarContainer
 from matplotlib.text import Text
 
 from hipslip_casadi import Parameters
+from hipslip_casadi.exceptions import ParameterError
 from hipslip_casadi.presentation import (
+    CONDITION_STYLES,
+    DEFAULT_DPI,
+    EXTRAPOLATED_MARKER,
     MIN_FONT_SIZE,
+    PAPER_MARKER,
+    FigureOutput,
+    bifurcation_figure,
+    family_title,
+    figure_files,
     PRINT_WIDTH,
     SETTING_STYLES,
     TEUNISSEN_ERROR_BARS,
@@ -38,7 +47,7 @@ from hipslip_casadi.presentation import (
 from hipslip_casadi.loaders import load_study
 from hipslip_casadi.stability import StabilityScan
 from hipslip_casadi.sweep.spec import Axis, SweepSpec
-from hipslip_studies import (damping_stability, reanalysis, retraction, supplement, teunissen2007,
+from hipslip_studies import (damping_stability, reanalysis, retraction, sensitivities, supplement, teunissen2007,
                              teunissen2007_optimal, torque_gap)
 
 TABLE = {c["condition"]: c for c in teunissen2007.paper_table()}
@@ -155,7 +164,8 @@ def reanalysis_figures():
     low = [{"setting": s, "body_weight_percent": bw, pct["per-stride"]: 30 + 0.7 * bw + i, pct["per-second"]: bw}
            for i, s in enumerate(settings) for bw in (2.0, 5.0, 10.0, 25.0, 50.0, 75.0, 100.0)]
     keys = [k for qs in reanalysis.MECHANICS_FIGURES.values() for k in qs]
-    mech = [{"condition": c, "setting": s, **{re.sub("_deg$", "", k) + "_percent": 100.0 + i - j for j, k in enumerate(keys)}}
+    mech = [{"condition": c, "setting": s, **{re.sub("_deg$", "", k) + "_percent": 100.0 + i - j for j, k in enumerate(keys)},
+             **{k: (1.0 + 0.1 * i) * (j + 1) * TABLE[c]["mass_factor"] for j, k in enumerate(keys)}}
             for c in TABLE for i, s in enumerate(settings)]
     bands = [{"normalisation": "per-stride", "fit": "Krel, c", "condition": c, "prediction_percent": _paper(c, "Krel=20"),
               "calibration_se_percent": 1.0, "spread_sd_percent": 2.0,
@@ -173,6 +183,49 @@ def reanalysis_figures():
     return figs
 
 
+def sensitivity_inputs():
+    """Fake sensitivities: the nominal elasticities with beta's dominating (as in the study), and the
+    reduced-weight cases of every setting."""
+    values = {"mass": 0.9, "gravity": 0.6, "stiffness": -0.2, "damping": 0.3, "leg_length": 1.4,
+              "landing_angle": -9.45, "speed": 1.1}
+
+    class Fake:
+        def __init__(self, k):
+            self.k = k
+
+        def elasticity(self, output, p):
+            return values.get(p, 0.5) * (1 + 0.01 * self.k)
+
+    sens = {}
+    for i, c in enumerate(sensitivities.MANIPULATIONS[0][1]):
+        for s in teunissen2007.SETTINGS:
+            sens[(c, s)] = Fake(i + 1)
+    sens[sensitivities.NOMINAL] = Fake(0)
+    mech = [{"manipulation": sensitivities.MANIPULATIONS[0][0], "experimental_elasticity_at_100": 0.74}]
+    return sens, mech
+
+
+def family_result():
+    """A fake continuation result: a stability change and a period doubling at the same point, one fold."""
+    v = np.linspace(3.0, 2.0, 11)
+    rows = [{"value": x, "torque": 200.0 + 10 * (3.0 - x), "positive_work": 50.0 + (3.0 - x), "stable": x > 2.5,
+             "special_point": ""} for x in v]
+    at = dict(rows[5])
+    rows.insert(6, {**at, "special_point": "stability_change (open loop)", "stable": None})
+    rows.insert(7, {**at, "special_point": "period_doubling (open loop)", "stable": None})
+    rows.insert(12, {**rows[-1], "special_point": "fold"})
+
+    class Result:
+        parameter, unit = "speed", "m/s"
+        points = list(range(11))
+        folds = [object()]
+
+        @staticmethod
+        def rows(value_factor=1.0):
+            return [{**r, "value": r["value"] * value_factor} for r in rows]
+    return Result()
+
+
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
@@ -186,6 +239,8 @@ def figures():
     figs["damping"] = damping_stability.figure(damping_results())
     figs["retraction"] = retraction.figure(retraction_rows())
     figs["torque_gap"] = torque_gap.figure(load_study(RESULTS / "torque-gap").tables)  # the committed tables
+    figs["sensitivities"] = sensitivities.figure(*sensitivity_inputs())
+    figs["bifurcation"] = bifurcation_figure(family_result())
     spec, rows = sweep_inputs()
     for q in ("percent_positive_work", "max_multiplier"):
         figs[f"heatmap_{q}"] = heatmap_figure(spec, rows, spec.reference_index(), "relative_stiffness", "gravity", q)
@@ -222,7 +277,7 @@ def _legend_items(fig):
 # ----------------------------------------------------------------------------- the tests
 
 def test_fig5_legend_covers_neither_the_130_percent_error_bar_nor_any_panel(figures):
-    fig = figures["teunissen_fig5.png"]
+    fig = figures["teunissen_fig5"]
     renderer = fig.canvas.get_renderer()
     legends = _legends(fig)
     assert len(legends) == 1
@@ -239,7 +294,7 @@ def test_fig5_legend_covers_neither_the_130_percent_error_bar_nor_any_panel(figu
 
 
 def test_error_bars_are_the_reported_spread_and_say_what_they_are(figures):
-    fig = figures["teunissen_fig5.png"]
+    fig = figures["teunissen_fig5"]
     ax = fig.axes[0]
     bar = next(c for c in ax.containers if isinstance(c, ErrorbarContainer))
     halves = sorted((s[0][0], 0.5 * abs(s[1][1] - s[0][1])) for s in bar.lines[2][0].get_segments())
@@ -249,36 +304,42 @@ def test_error_bars_are_the_reported_spread_and_say_what_they_are(figures):
     assert TEUNISSEN_ERROR_BARS in experiment_label() and experiment_label() in items
 
 
-@pytest.mark.parametrize("name", ["teunissen_fig3.png", "teunissen_fig5.png", "optimal_fig4.png"])
+@pytest.mark.parametrize("name", ["teunissen_fig3", "teunissen_fig5", "optimal_fig4"])
 def test_papers_crosses_are_drawn_above_the_model_and_kept(figures, name):
     fig = figures[name]
-    for ax, (_, settings) in zip(fig.axes, teunissen2007.PANELS):
+    assert len(fig.axes) == len(teunissen2007.SETTINGS)  # small multiples: one panel per setting
+    for ax, setting in zip(fig.axes, teunissen2007.SETTINGS):
+        assert setting_label(setting) in ax.get_title()
         crosses = [ln for ln in ax.lines if ln.get_marker() == "x"]
-        assert len(crosses) == len(settings)
+        assert len(crosses) == 1
         others = [ln for ln in ax.lines if ln.get_marker() != "x"]
+        bars = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+        others += [bars[0].lines[0]]  # the experiment's squares too
         assert min(ln.get_zorder() for ln in crosses) > max(ln.get_zorder() for ln in others)
+        model = [ln for ln in others if len(ln.get_xdata()) == 4 and ln.get_marker() not in ("None", "", None)
+                 and ln is not bars[0].lines[0]]
+        assert model and all(mcolors.to_hex(ln.get_markerfacecolor()) == "#ffffff" or ln.get_fillstyle() != "full"
+                             or "optimal" in name for ln in model[:1])  # the study's own model: open markers
         conds = next(f[3] for f in teunissen2007.FIGURES if name.endswith(f[0]))
-        for line, setting in zip(crosses, settings):
-            assert _color(line.get_color()) == _color(SETTING_STYLES[setting].color)
-            assert list(line.get_ydata()) == pytest.approx([_paper(c, setting) for c in conds])
+        assert _color(crosses[0].get_color()) == _color(SETTING_STYLES[setting].color)
+        assert list(crosses[0].get_ydata()) == pytest.approx([_paper(c, setting) for c in conds])
 
 
 def test_fig3_draws_the_extrapolation_to_zero_body_weight_of_section_4_2(figures):
     rows = teunissen_rows()
     shares = teunissen2007.body_weight_shares(rows)
-    fig = figures["teunissen_fig3.png"]
-    for ax, (_, settings) in zip(fig.axes, teunissen2007.PANELS):
+    fig = figures["teunissen_fig3"]
+    for ax, s in zip(fig.axes, teunissen2007.SETTINGS):
         at_zero = {}
         for ln in ax.lines:
             x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
             if len(x) == 2 and x[0] == 0.0:  # a fitted line from 0% body weight
                 at_zero[_color(ln.get_color())] = y[0]
-        for s in settings:
-            assert at_zero[_color(SETTING_STYLES[s].color)] == pytest.approx(100.0 - shares[s], abs=1e-9)
+        assert at_zero[_color(SETTING_STYLES[s].color)] == pytest.approx(100.0 - shares[s], abs=1e-9)
         metabolic = teunissen2007.body_weight_share({c: TABLE[c]["experimental_mean"] for c in TABLE})
         assert at_zero[_color("k")] == pytest.approx(100.0 - metabolic, abs=1e-9)
         assert ax.get_xlim()[0] < 0.0
-    assert all(ax.get_xlim()[0] > 50 for ax in figures["teunissen_fig4.png"].axes)  # no extrapolation there
+    assert all(ax.get_xlim()[0] > 50 for ax in figures["teunissen_fig4"].axes)  # no extrapolation there
 
 
 def test_every_axis_has_a_readable_label_with_a_unit(figures):
@@ -303,12 +364,11 @@ def test_one_colour_per_stiffness_setting_in_every_figure(figures):
                     seen[s].add((name, _color(handle.get_color())))
                     # the legend's colour and marker are those of a curve drawn in the figure
                     assert (_color(handle.get_color()), handle.get_marker()) in drawn, f"{name}: {text!r}"
-        if name == "optimal_profiles":
-            for ax in fig.axes:
-                s = next(s for s in SETTING_STYLES if setting_label(s) == ax.get_title())
-                steps = [ln for ln in ax.lines if ln.get_drawstyle() == "steps-post"]
-                assert steps
-                seen[s] |= {(name, _color(ln.get_color())) for ln in steps}
+        for ax in fig.axes:  # a small multiple names its setting in its title: its crosses and torques
+            for s in SETTING_STYLES:
+                if setting_label(s) in ax.get_title():
+                    own = [ln for ln in ax.lines if ln.get_drawstyle() == "steps-post" or ln.get_marker() == "x"]
+                    seen[s] |= {(name, _color(ln.get_color())) for ln in own}
     for s, found in seen.items():
         figs = {n for n, _ in found}
         assert len(figs) >= 5, f"{s} drawn in only {sorted(figs)}"
@@ -382,15 +442,259 @@ def test_damping_figure_tells_conditions_apart_and_marks_each_limit(figures):
     assert {m.get_marker() for ax in open_loop for m in ax.lines if len(m.get_xdata()) == 1} == {"o", "X", "<"}
 
 
-def test_profiles_mark_liftoff_and_the_constant_torque(figures):
+def test_profiles_mark_liftoff_and_the_constant_torque_on_a_torque_axis(figures):
     optimal, gaits = optimal_cases()
-    for ax, setting in zip(figures["optimal_profiles"].axes, teunissen2007.SETTINGS):
-        steps = [ln for ln in ax.lines if ln.get_drawstyle() == "steps-post"]
-        constant = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
-        ticks = [ln for ln in ax.lines if ln.get_marker() == "|"]
-        assert len(steps) == len(constant) == len(TABLE) and len(ticks) == 2 * len(TABLE)
-        ends = {round(ln.get_xdata()[0], 9) for ln in ticks}
-        assert round(1e3 * optimal[("100/100", setting)].stance_time, 9) in ends
-        assert round(1e3 * gaits[("100/100", setting)].stance_time, 9) in ends
-        lows = sorted(min(ln.get_ydata()) for ln in steps)  # one band per condition, no overlap
-        assert all(b - a >= 0.999 for a, b in zip(lows, lows[1:]))
+    fig = figures["optimal_profiles"]
+    conds = list(TABLE)
+    axes = np.asarray(fig.axes).reshape(len(conds), len(teunissen2007.SETTINGS))  # a panel per case
+    for j, setting in enumerate(teunissen2007.SETTINGS):
+        assert axes[0, j].get_title() == setting_label(setting)
+        for i, cond in enumerate(conds):
+            ax = axes[i, j]
+            steps = [ln for ln in ax.lines if ln.get_drawstyle() == "steps-post"]
+            constant = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
+            ticks = [ln for ln in ax.lines if ln.get_marker() == "|"]
+            assert len(steps) == len(constant) == 1 and len(ticks) == 2
+            ends = {round(ln.get_xdata()[0], 9) for ln in ticks}
+            assert ends == {round(1e3 * optimal[(cond, setting)].stance_time, 9),
+                            round(1e3 * gaits[(cond, setting)].stance_time, 9)}
+            # the torques on the axis in N m, not on a band: the constant torque at its value
+            assert list(constant[0].get_ydata()) == [gaits[(cond, setting)].torque] * 2
+            assert max(steps[0].get_ydata()) == 1000.0
+    assert "N m" in axes[0, 0].get_ylabel()
+
+
+# ----------------------------------------------------------------------------- saving: formats and dpi
+
+def _png_dpi(data):
+    """The resolution a PNG records (its pHYs chunk, pixels per metre), in dpi."""
+    import struct
+
+    at = data.index(b"pHYs")
+    x, y, unit = struct.unpack(">IIB", data[at + 4:at + 13])
+    assert unit == 1  # per metre
+    return round(x * 0.0254), round(y * 0.0254)
+
+
+@pytest.fixture
+def small_figure():
+    sim, gait, *_ = simulation_inputs(3)
+    return speed_torque_figure(sim, gait)
+
+
+def test_default_output_is_a_300_dpi_png_and_a_pdf(small_figure):
+    files = figure_files({"speed_torque": small_figure})
+    assert sorted(files) == ["speed_torque.pdf", "speed_torque.png"]
+    png, pdf = files["speed_torque.png"], files["speed_torque.pdf"]
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and _png_dpi(png) == (DEFAULT_DPI, DEFAULT_DPI) == (300, 300)
+    width = int.from_bytes(png[16:20], "big")  # IHDR: the pixels are the printed size at 300 dpi
+    assert width == pytest.approx(300 * small_figure.get_figwidth(), abs=2)
+    assert pdf[:5] == b"%PDF-" and b"CreationDate" not in pdf  # no date: a redraw has the same bytes
+    sim, gait, *_ = simulation_inputs(3)
+    assert figure_files({"speed_torque": speed_torque_figure(sim, gait)})["speed_torque.pdf"] == pdf
+
+
+def test_formats_and_dpi_are_the_callers():
+    sim, gait, *_ = simulation_inputs(3)
+    files = figure_files({"a": speed_torque_figure(sim, gait)}, FigureOutput("svg,png", dpi=120))
+    assert list(files) == ["a.svg", "a.png"]
+    assert _png_dpi(files["a.png"]) == (120, 120)
+    assert files["a.svg"].lstrip().startswith(b"<?xml") and b"<svg" in files["a.svg"][:2000]
+    again = speed_torque_figure(sim, gait)  # the same figure drawn again: the same bytes (no date, fixed ids)
+    assert figure_files({"a": again}, FigureOutput(("svg",), 120))["a.svg"] == files["a.svg"]
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(formats="png,jpg"), "formats must be among png, pdf, svg, got 'jpg'"),
+    (dict(formats=""), "formats must be a comma-separated list"),
+    (dict(formats="pdf,pdf"), "must not repeat"),
+    (dict(dpi=10), "dpi must be an integer in [50, 1200], got 10"),
+    (dict(dpi=150.5), "dpi must be an integer in [50, 1200]"),
+])
+def test_bad_formats_and_dpi_are_refused_naming_the_range(kwargs, words):
+    with pytest.raises(ParameterError) as info:
+        FigureOutput(**kwargs)
+    assert words in str(info.value)
+
+
+def test_a_figure_is_named_by_its_stem(small_figure):
+    with pytest.raises(ParameterError, match="stem"):
+        figure_files({"a.png": small_figure})
+
+
+def test_no_module_but_the_presentation_saves_a_figure():
+    """One saving function: no ``savefig`` or figure format written anywhere else in the package or studies."""
+    root = Path(__file__).resolve().parents[1]
+    offenders = []
+    for path in [*(root / "hipslip_casadi").rglob("*.py"), *(root / "studies").rglob("*.py")]:
+        if path.name == "output.py" and path.parent.name == "presentation":
+            continue
+        text = path.read_text(encoding="utf-8")
+        if ".savefig(" in text or re.search(r"format=[\"'](png|pdf|svg)", text):
+            offenders.append(str(path.relative_to(root)))
+    assert offenders == []
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["study", "teunissen2007", "--format", "png,gif"], "--format must be among png, pdf, svg, got 'gif'"),
+    (["study", "teunissen2007", "--dpi", "20"], "--dpi must be an integer in [50, 1200], got '20'"),
+    (["sweep", "--grid", "speed=2.9,3", "--format", ""], "--format must be a comma-separated list"),
+    (["continue", "--parameter", "speed", "--to", "2.9", "--dpi", "x"], "--dpi must be an integer"),
+    (["simulate", "--format", "svg,svg"], "--format must not repeat a format"),
+])
+def test_every_command_that_draws_checks_format_and_dpi_first(capfd, tmp_path, argv, words):
+    from hipslip_casadi.cli import main
+
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    out, err = capfd.readouterr()
+    assert out == "" and err.count("\n") == 1 and words in err, err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+# ----------------------------------------------------------------------------- what a reviewer takes as it is
+
+def test_titles_are_off_by_default(figures):
+    for name, fig in figures.items():
+        if name.startswith("heatmap"):
+            continue  # its title is its key: grey cells, the star, the |mu| = 1 line
+        assert fig._suptitle is None or not fig._suptitle.get_text(), name
+    assert percent_work_title(teunissen2007.figures(teunissen_rows(), title="3 m/s")["fig3"]) == \
+        "Reduced body weight: 3 m/s"
+
+
+def percent_work_title(fig):
+    return fig._suptitle.get_text()
+
+
+def test_fig3_marks_the_extrapolated_values_as_not_computed(figures):
+    fig = figures["teunissen_fig3"]
+    for ax in fig.axes:
+        at_zero = [ln for ln in ax.lines if list(ln.get_xdata()) == [0.0]]
+        computed = [ln for ln in ax.lines if len(ln.get_xdata()) == 4 and ln.get_marker() != "x"]
+        assert len(at_zero) == 2  # the setting's and the metabolic cost's line
+        for ln in at_zero:
+            assert ln.get_fillstyle() == EXTRAPOLATED_MARKER["fillstyle"] != "full"
+            assert ln.get_markersize() < computed[0].get_markersize()
+    labels = [t for t, _ in _legend_items(fig)]
+    assert any("extrapolated" in t for t in labels)
+
+
+def test_damping_conditions_each_have_a_colour_and_a_marker_in_the_legend(figures):
+    colours = {_color(st.color) for st in CONDITION_STYLES.values()}
+    assert len(colours) == len(CONDITION_STYLES) == 10
+    items = dict(_legend_items(figures["damping"]))
+    for cond, st in CONDITION_STYLES.items():
+        handle = items[st.label]
+        assert _color(handle.get_color()) == _color(st.color) and handle.get_marker() == st.marker
+    limits = [h for t, h in _legend_items(figures["damping"]) if t.startswith("lowest stable damping")]
+    assert len(limits) == 1 and _color(limits[0].get_color()) in colours  # in a curve's colour, not grey
+
+
+def test_retraction_draws_a_panel_per_setting(figures):
+    fig = figures["retraction"]
+    assert len(fig.axes) == 2 * len(teunissen2007.SETTINGS)
+    for ax, setting in zip(fig.axes[:4], teunissen2007.SETTINGS):
+        assert ax.get_title() == setting_label(setting)
+        curves = [ln for ln in ax.lines if len(ln.get_xdata()) > 1 and ln.get_linestyle() != "None"]
+        assert len({_color(ln.get_color()) for ln in curves if _color(ln.get_color()) != _color("0.5")}) == 10
+
+
+def test_sensitivity_bars_are_horizontal_on_a_symlog_axis_with_every_value(figures):
+    ax = figures["sensitivities"].axes[0]
+    assert ax.get_xscale() == "symlog"
+    bars = ax.patches
+    beta = min(bars, key=lambda b: b.get_width())
+    assert beta.get_width() == pytest.approx(-9.45)  # horizontal: the value is the width
+    others = [b for b in bars if b is not beta]
+    lo, hi = ax.get_xlim()
+    to = ax.transScale.transform  # on the axis' own scale a bar of 0.3 is not flattened by beta's
+    assert min(abs(to((b.get_width(), 0))[0]) for b in others) > 0.02 * (to((hi, 0))[0] - to((lo, 0))[0])
+    texts = {t.get_text().strip() for t in ax.texts}
+    assert {f"{b.get_width():.2f}" for b in bars} <= texts
+
+
+def test_coinciding_special_points_nest_and_the_folds_are_counted(figures):
+    fig = figures["bifurcation"]
+    zoom = fig.axes[2]
+    marks = {ln.get_marker(): ln for ln in zoom.lines if len(ln.get_xdata()) == 1}
+    square, diamond = marks["s"], marks["D"]
+    assert square.get_xdata()[0] == diamond.get_xdata()[0]  # the same point: the smaller drawn on top
+    assert square.get_markersize() > diamond.get_markersize() and diamond.get_zorder() > square.get_zorder()
+    assert family_title(family_result()) == "gait family in speed: 11 verified gaits, 1 fold"
+
+
+def test_heatmap_ticks_sit_on_the_cells(figures):
+    spec, _ = sweep_inputs()
+    ax = figures["heatmap_max_multiplier"].axes[0]
+    assert list(ax.get_xticks()) == pytest.approx(spec.axes[0].display_values)
+    assert list(ax.get_yticks()) == pytest.approx(spec.axes[1].display_values)
+
+
+def test_a_one_axis_sweeps_labels_fit_in_the_figure(figures):
+    fig = figures["line_max_multiplier"]
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    for label in (fig.axes[0].yaxis.label, fig.axes[0].xaxis.label):
+        extent = label.get_window_extent(renderer)
+        assert box.x0 <= extent.x0 and extent.x1 <= box.x1 and box.y0 <= extent.y0 and extent.y1 <= box.y1
+
+
+def test_mechanics_in_their_units_without_bands(figures):
+    from matplotlib.patches import Polygon, Rectangle
+
+    for name in reanalysis.MECHANICS_FIGURES:
+        fig = figures[f"reanalysis_{name}"]
+        labels = [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()]
+        assert not any("% of 100/100" in lab for lab in labels), labels
+        assert not [p for ax in fig.axes for p in ax.patches if isinstance(p, (Polygon, Rectangle))]
+        if name == "mechanics_forces":
+            assert sum("(deg)" in lab for lab in labels) == 2
+        else:
+            aerial = next(ax for ax in fig.axes if ax.get_ylabel().startswith("aerial time"))
+            assert aerial.get_yscale() == "log" and "(ms)" in aerial.get_ylabel()
+
+
+def test_identical_normalisations_share_one_figure():
+    norm = [{"condition": c, "setting": s, "torque_model": m, "per_stride_percent": _paper(c, s) + 1.0,
+             "per_second_percent": _paper(c, s), "per_metre_percent": _paper(c, s),
+             "metabolic_mean_percent": TABLE[c]["experimental_mean"],
+             "metabolic_sem_percent": TABLE[c]["experimental_sem"]}
+            for c in TABLE for s in teunissen2007.SETTINGS for m in reanalysis.TORQUE_MODELS]
+    figs = reanalysis.normalisation_figures(norm, ["per-stride", "per-second", "per-metre"])
+    assert list(figs) == ["normalisation_per-stride", "normalisation_per-second"]
+    assert "per second = per metre" in figs["normalisation_per-second"].axes[0].get_ylabel()
+    norm[3]["per_metre_percent"] += 4e-8  # the study's speeds: 3 m/s to the solver's tolerance, the same figure
+    assert len(reanalysis.normalisation_figures(norm, ["per-stride", "per-second", "per-metre"])) == 2
+    norm[3]["per_metre_percent"] += 0.1  # they differ: each its own figure
+    assert len(reanalysis.normalisation_figures(norm, ["per-stride", "per-second", "per-metre"])) == 3
+
+
+def test_the_papers_cross_is_above_the_experiments_square():
+    assert PAPER_MARKER["zorder"] > teunissen2007_experiment_zorder()
+
+
+def teunissen2007_experiment_zorder():
+    from hipslip_casadi.presentation import EXPERIMENT_MARKER
+
+    return EXPERIMENT_MARKER["zorder"]
+
+
+def test_redraw_draws_a_studys_figures_from_its_tables_alone(tmp_path, capfd):
+    """``hipslip study NAME --redraw``: the figures from the committed tables, nothing solved, the tables kept."""
+    import shutil
+
+    from hipslip_casadi.cli import main
+
+    out = tmp_path / "retraction"
+    out.mkdir()
+    shutil.copy(RESULTS / "retraction" / "retraction.csv", out)
+    before = (out / "retraction.csv").read_bytes()
+    assert main(["study", "retraction", "--redraw", "--out", str(out), "--format", "svg", "--dpi", "72"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["retraction.csv", "retraction.svg"]
+    assert (out / "retraction.csv").read_bytes() == before
+    assert capfd.readouterr().out.strip() == str(out / "retraction.svg")
+    assert main(["study", "supplement", "--redraw", "--out", str(out)]) == 2  # its figures need its gaits
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and "--redraw: study supplement draws its figures from its gaits" in err
+    assert main(["study", "teunissen2007", "--redraw", "--out", str(out)]) == 2  # no table2.csv there
+    assert "table2.csv" in capfd.readouterr().err

@@ -115,10 +115,10 @@ def test_sweep_to_xarray_has_the_axes_as_dimensions_with_units():
     assert ds["torque"].attrs["units"] == "N m" and ds["point"].dtype == "int64"
     grid = sweep.grid("torque")
     assert np.array_equal(ds["torque"].values, grid, equal_nan=True)
-    ok = [r for r in sweep.rows if r["status"] == "ok"]
+    ok = [r for r in sweep.rows if r["status"] == "verified"]
     r = ok[len(ok) // 2]
     cell = ds.isel({a.name: r[f"i_{a.name}"] for a in sweep.spec.axes})
-    assert cell["positive_work"].item() == r["positive_work"] and cell["status"].item() == "ok"
+    assert cell["positive_work"].item() == r["positive_work"] and cell["status"].item() == "verified"
     if len(ok) < len(sweep.rows):  # a point without a gait: its flag is NaN, not a made-up False
         assert ds["stable"].dtype == float and "NaN" in ds["stable"].attrs["note"]
     assert ds.attrs["spec_hash"] == sweep.summary["spec_hash"]
@@ -144,20 +144,23 @@ def test_sweep_family_and_study_tables_to_pandas():
 
 
 def test_the_data_how_to_runs_as_shown(tmp_path, monkeypatch, capsys):
-    """docs/howto/data.md's code, pasted in order, from the repository's root (its committed results/)."""
+    """docs/howto/data.md's code, pasted in order, in an empty folder beside the committed results/ (linked as
+    ``results``): what it writes stays in the test's folder."""
     pytest.importorskip("xarray", reason="xarray is an optional dependency (the test extras install it)")
     pytest.importorskip("jsonschema", reason="jsonschema is in the test extras")
     import re
 
     page = RESULTS.parent / "docs" / "howto" / "data.md"
     blocks = re.findall(r"^```python\n(.*?)^```", page.read_text(encoding="utf-8"), re.M | re.S)
-    assert len(blocks) == 2
-    monkeypatch.chdir(RESULTS.parent)
+    assert len(blocks) == 3
+    (tmp_path / "results").symlink_to(RESULTS, target_is_directory=True)
+    monkeypatch.chdir(tmp_path)
     namespace = {"__name__": "data_page"}
-    code = "".join(blocks).replace('write_json_schemas("json-schemas")', f'write_json_schemas({str(tmp_path)!r})')
-    exec(compile(code, str(page), "exec"), namespace)
+    exec(compile("".join(blocks), str(page), "exec"), namespace)
     assert len(namespace["written"]) >= 10 and namespace["gaits"]["stable"].dtype == bool
     assert "m/s^2" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(namespace["points"], load_sweep("my-sweep").to_pandas()[list(namespace["points"])])
+    assert len(namespace["strides"]) == 5 and namespace["speeds"]["speed"].iloc[0] == 3.0
 
 
 def test_a_sweep_written_before_the_retries_still_loads(tmp_path):
@@ -183,3 +186,71 @@ def test_a_sweep_written_before_the_retries_still_loads(tmp_path):
     sweep = load_sweep(old)
     assert len(sweep.rows) == len(rows) and "retries" not in sweep.rows[0]
     assert len(sweep.to_pandas()) == len(rows)
+
+
+# ------------------------------------------------------------------ live results (what the API returns)
+
+
+@pytest.mark.parametrize("speeds", [(2.8, 3.0), (2.5, 3.0)], ids=["all-verified", "one-failed"])
+def test_sweep_result_to_pandas_is_the_frame_its_csv_loads_into(tmp_path, speeds):
+    """run_sweep's own result and sweep.csv read back give one frame; a point without a gait (2.5 m/s at the
+    defaults has none) has NaN numbers and missing flags, so ``stable`` is ``boolean``, never a made-up False."""
+    from hipslip_casadi.sweep import Axis, SweepSpec, run_sweep
+
+    result = run_sweep(SweepSpec((Axis("speed", speeds),), ()), tmp_path / "sweep")
+    frame = result.to_pandas()
+    saved = load_sweep(tmp_path / "sweep").to_pandas()
+    pd.testing.assert_frame_equal(frame, saved[list(frame.columns)])
+    assert set(frame.columns) == set(saved.columns) and frame.attrs == saved.attrs
+    assert frame["speed"].tolist() == list(speeds) and frame.attrs["units"]["speed"] == "m/s"
+    ok = frame["status"] == "verified"
+    assert ok.sum() == len(speeds) - result.failed
+    if result.failed:
+        assert str(frame["stable"].dtype) == "boolean" and frame["stable"][~ok].isna().all()
+        assert frame["torque"][~ok].isna().all() and frame["failure_reason"][~ok].str.len().gt(0).all()
+    else:
+        assert frame["stable"].dtype == bool and frame["recovered"].dtype == bool
+    assert frame["torque"][ok].tolist() == [r["torque"] for r in result.rows if r["status"] == "verified"]
+
+
+def test_simulation_to_pandas_a_typed_row_per_stride(gaits):
+    from hipslip_casadi.simulation import STRIDE_COLUMNS, simulate
+
+    gait = gaits[0]
+    sim = simulate(gait.parameters, 3, gait.touchdown_velocity, gait.torque)
+    frame = sim.to_pandas()
+    assert list(frame.columns) == list(STRIDE_COLUMNS) and len(frame) == 3
+    assert str(frame["stride"].dtype) == "int64" and frame["stride"].tolist() == [0, 1, 2]
+    assert all(frame[c].dtype == "float64" for c in STRIDE_COLUMNS if c != "stride")
+    for stride, (_, row) in zip(sim.strides, frame.iterrows()):
+        assert row["torque"] == stride.torque and row["apex_height"] == stride.apex_height
+        assert (row["liftoff_x"], row["liftoff_vy"]) == (stride.liftoff_state[0], stride.liftoff_state[3])
+    # the energy balance of each stride, read from the frame's columns (both touchdowns at one height)
+    balance = frame["net_work"] - frame["damper_dissipation"] - frame["spring_energy_at_liftoff"]
+    assert np.allclose(frame["kinetic_energy_change"], balance, rtol=0, atol=1e-6)
+    units = frame.attrs["units"]
+    assert (units["torque"], units["apex_height"], units["positive_work"]) == ("N m", "m", "J")
+
+
+def test_continuation_result_to_pandas_points_and_special_points_in_order():
+    """A short family across the stability change of the k = 15 kN/m family (two special points, located):
+    a row per point and per special point, the parameter's column named after it, ``point`` missing (Int64)
+    on a special point's row, the flags bool."""
+    from hipslip_casadi.continuation import continue_gait
+
+    start = solve_gait(Parameters(stiffness=15000.0), speed=2.0355)
+    result = continue_gait(start, "speed", 2.0, max_points=4)
+    assert result.special_points, "the family crosses no special point: the test checks nothing about them"
+    frame = result.to_pandas()
+    assert len(frame) == len(result.points) + len(result.special_points)
+    assert frame.columns[0] == "speed" and frame.attrs["units"]["speed"] == "m/s" == result.unit
+    assert frame["arclength"].is_monotonic_increasing
+    assert str(frame["point"].dtype) == "Int64"
+    assert frame["stable"].dtype == bool and frame["regulated_stable"].dtype == bool
+    points, special = frame[frame["special_point"].isna()], frame[frame["special_point"].notna()]
+    assert points["point"].tolist() == list(range(len(result.points))) and special["point"].isna().all()
+    for p, (_, row) in zip(result.points, points.iterrows()):
+        assert row["speed"] == p.parameter_value and row["torque"] == p.gait.torque
+        assert row["stable"] == p.gait.stable
+    assert sorted(special["special_point"]) == sorted(s.type for s in result.special_points if s.located)
+    assert sorted(special["speed"]) == sorted(s.parameter_value for s in result.special_points)

@@ -22,11 +22,11 @@ def test_existing_set_is_replaced_and_foreign_files_and_journal_kept(tmp_path):
     out = tmp_path / "r"
     write_files(out, {"x.csv": "old\n", "old_only.md": "keep me\n"})
     (out / ".partial").mkdir()
-    (out / ".partial" / "journal.jsonl").write_text("{}\n")
+    (out / ".partial" / "journal.bin").write_text("{}\n")
     write_files(out, {"x.csv": "new\n"})
     assert (out / "x.csv").read_text() == "new\n"
     assert (out / "old_only.md").read_text() == "keep me\n"
-    assert (out / ".partial" / "journal.jsonl").read_text() == "{}\n"
+    assert (out / ".partial" / "journal.bin").read_text() == "{}\n"
     assert sorted(os.listdir(tmp_path)) == ["r"]
 
 

@@ -94,7 +94,7 @@ def test_sweep_over_a_model_parameter(capsys, clone):
 
     rows = list(csv.DictReader((clone / "sw" / "sweep.csv").read_text().splitlines()))
     assert [float(r["hardening_length"]) for r in rows] == pytest.approx([0.1, 0.2, 0.3, 0.4])
-    assert all(r["status"] == "ok" for r in rows)
+    assert all(r["status"] == "verified" for r in rows)
     torques = [float(r["torque"]) for r in rows]
     assert torques == sorted(torques, reverse=True)  # a softer spring (longer d) needs less torque here
     # the grid point d = 0.2 is the gait hipslip solve finds for it

@@ -219,7 +219,7 @@ def test_cli_json(capsys):
     out, err = capsys.readouterr()
     d = json.loads(out)
     for key in ("positive_work", "stance_time", "flight_time", "touchdown_vx", "touchdown_vy", "torque_profile",
-                "status", "iterations", "ipopt_time", "periodicity_error", "provenance"):
+                "status", "solver_status", "iterations", "ipopt_wall_time", "wall_time", "periodicity_error", "provenance"):
         assert key in d
     assert d["kind"] == "optimum"
     assert set(d["torque_profile"]) == {"node_times", "node_torques", "interpolation"}

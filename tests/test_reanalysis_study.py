@@ -1,4 +1,4 @@
-"""The re-analysis study (hipslip_studies.reanalysis) and the c = 14,000 claim of the Teunissen report.
+"""The re-analysis study (hipslip_studies.reanalysis).
 
 The pieces are tested on constructed inputs where their answer is known; the study itself runs once at a
 coarse configuration (one normalisation, Krel alone, few samples); the full study is ``hipslip study
@@ -8,7 +8,6 @@ reanalysis``.
 import csv
 import math
 from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -80,29 +79,6 @@ def test_a_verdict_at_the_limit_is_borderline_and_so_is_the_conclusion_resting_o
     assert "RMS 2.00 s.e.m. (95%: 0.87-3.13) against 2: borderline" in conc["fig4_krel"]["evidence"]
 
 
-def _scan(limit, reason="stability"):
-    return SimpleNamespace(open_loop_limit=limit, open_loop_reason=reason, regulated_limit=limit,
-                           regulated_reason=reason)
-
-
-def test_damping_claim_per_setting():
-    """The c = 14,000 claim: holds where the lowest stable damping of all ten rounds to 14,000, else says why."""
-    highest = {"k=10kN/m": _scan(16_373.0, "gait ends: flight time -0.002 s is not positive"),
-               "k=15kN/m": _scan(13_100.0), "Krel=20": _scan(13_600.0),
-               "Krel=25": _scan(teunissen2007.DAMPING_CLAIM_FLOOR, "floor")}
-    scans = {(c["condition"], s): (highest[s] if c["condition"] == "130/130" else _scan(11_000.0, "floor"))
-             for c in paper_table() for s in SETTINGS}
-    rows = teunissen2007.damping_claim(scans)
-    by = {(r["setting"], r["map"]): r for r in rows}
-    assert by[("Krel=20", "open loop")]["holds"] and by[("Krel=20", "open loop")]["condition"] == "130/130"
-    assert not by[("k=15kN/m", "open loop")]["holds"] and by[("k=15kN/m", "open loop")]["stable_at_claim"]
-    assert not by[("k=10kN/m", "regulated")]["stable_at_claim"]
-    text = teunissen2007.damping_claim_markdown(rows)
-    assert "for Krel=20 (open loop, 13,600); Krel=20 (regulated, 13,600)" in text
-    assert "16,373 Ns/m² (130/130: its running gait ends)" in text
-    assert "13,000 Ns/m² or less (all ten still stable at the scan's floor)" in text
-
-
 #: The study at its coarsest: per stride only, Krel alone from one start, two low body weights, 3 samples.
 TEST_CONFIG = replace(reanalysis.COARSE, normalisations=("per-stride",), low_body_weights=(5.0,))
 
@@ -122,9 +98,11 @@ def _csv(path):
 def test_study_files_and_report_numbers(study):
     names = {p.name for p in study.iterdir()}
     assert {"report.md", "normalisation.csv", "normalisation_summary.csv", "mechanics.csv", "calibration.csv",
-            "bands.csv", "normalisation_per-stride.png", "mechanics_timing.png", "bands.png"} <= names
+            "bands.csv", "normalisation_per-stride.png", "mechanics_timing.png", "bands.png",
+            "normalisation_per-stride.pdf", "mechanics_timing.pdf", "bands.pdf"} <= names
     for png in (p for p in study.iterdir() if p.suffix == ".png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert png.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"
     text = (study / "report.md").read_text()
     assert "mean ± s.e.m., n = 10 runners" in text
     # each table row of the report is the CSV's numbers
@@ -132,7 +110,8 @@ def test_study_files_and_report_numbers(study):
         assert (f"| {r['figure']} | {r['setting']} | {r['torque_model']} | {r['normalisation']} | "
                 f"{float(r['rms_difference_percent']):.1f} | {float(r['largest_difference_percent']):+.1f} ") in text
     fit = next(r for r in _csv(study / "calibration.csv") if r["fit"] == "Krel")
-    assert fit["status"] == "fit" and f"Krel = {float(fit['relative_stiffness']):.2f} (95%:" in text
+    assert fit["status"] == "verified" and not fit["failure_type"]
+    assert f"Krel = {float(fit['relative_stiffness']):.2f} (95%:" in text
     assert 20.0 < float(fit["relative_stiffness"]) < 40.0
     for c in _csv(study / "conclusions.csv"):
         assert c["statement"] in text

@@ -19,7 +19,7 @@ def run(tmp_path_factory):
 
 def test_files_and_rows(run):
     out, files = run
-    assert sorted(p.name for p in files) == ["report.md", "retraction.csv", "retraction.png"]
+    assert sorted(p.name for p in files) == ["report.md", "retraction.csv", "retraction.pdf", "retraction.png"]
     rows = list(csv.DictReader((out / "retraction.csv").read_text().splitlines()))
     assert len(rows) == len(CASES) * 2
     for r in rows:

@@ -19,7 +19,10 @@ import pytest
 from hipslip_casadi import GaitResult, ParameterError, Parameters, schema
 from hipslip_casadi.json_schema import json_schema
 from hipslip_casadi.cli import main
-from hipslip_casadi.loaders import load_family, load_gait, load_study, load_sweep, read_table
+from hipslip_casadi.loaders import load_family, load_gait, load_study, load_sweep, read_object, read_table
+from hipslip_casadi.vocabulary import vocabulary
+
+DATA = Path(__file__).resolve().parent / "data"
 
 
 def _json(capsys, *argv):
@@ -39,6 +42,37 @@ def _assert_matches(name, obj, dynamic=()):
     assert found == [], "\n".join(found)
     if isinstance(obj, dict):  # and the exported JSON Schema accepts it (what a downstream project validates with)
         jsonschema.validate(obj, json_schema(name), cls=jsonschema.Draft202012Validator)
+        _assert_one_vocabulary(obj)
+
+
+#: Parameter names in an angle unit that do not end with it (landing_angle, in rad): never a key of an output.
+BARE_ANGLES = {n for n, spec in vocabulary().items() if spec.unit in ("rad", "deg") and not n.endswith(f"_{spec.unit}")}
+#: The timings' names of earlier versions: one name now, wall_time (ipopt_wall_time its part inside IPOPT).
+OLD_TIMINGS = {"solve_time", "compute_time", "ipopt_time"}
+
+
+def _items(obj):
+    """Every (key, value) of ``obj`` and of the objects nested in it."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield k, v
+            yield from _items(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _items(v)
+
+
+def _assert_one_vocabulary(obj):
+    """The unit in every angle key (nested objects by parameter name too, and the names of a sweep's axes), one
+    name for a wall time, ``status`` one of STATUSES, ``points`` a count."""
+    items = list(_items(obj))
+    keys = {k for k, _ in items}
+    assert not keys & BARE_ANGLES and not keys & OLD_TIMINGS, sorted(keys & (BARE_ANGLES | OLD_TIMINGS))
+    named = [v for k, v in items if k in ("name", "lines_along")] + \
+        [n for k, v in items if k in ("free", "heatmap_axes") and isinstance(v, list) for n in v]
+    assert not set(n for n in named if isinstance(n, str)) & BARE_ANGLES
+    assert all(v in schema.STATUSES for k, v in items if k == "status"), [v for k, v in items if k == "status"]
+    assert all(isinstance(v, int) for k, v in items if k == "points")
 
 
 # ------------------------------------------------------------------ the registry itself
@@ -68,6 +102,15 @@ def test_problems_finds_unknown_missing_and_mistyped_keys(nominal_gait):
     assert "gait.stable: expected bool, got str" in found
     with pytest.raises(ValueError, match="multiplier1_re"):
         schema.check("family_point", ["speed", "multiplier1_re"], dynamic=("speed",))
+
+
+def test_status_is_one_small_vocabulary_in_the_objects_and_their_json_schemas(nominal_gait):
+    d = nominal_gait.to_dict()
+    assert (d["status"], d["solver_status"]) == ("verified", nominal_gait.status)
+    assert schema.problems("gait", {**d, "status": "converged"}) == [
+        "gait.status: expected one of verified, failed, got the text 'converged'"]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({**d, "status": "KIN_SUCCESS"}, json_schema("gait"), cls=jsonschema.Draft202012Validator)
 
 
 def test_a_key_cannot_change_its_unit():
@@ -141,6 +184,10 @@ def test_continue_json_and_files(capsys, tmp_path):
 def test_sweep_json_and_files(capsys, tmp_path):
     d = _json(capsys, "sweep", "--grid", "relative_stiffness=18,20", "--json", "--out", "sw")
     _assert_matches("sweep", d)
+    assert {r["status"] for r in d["rows"]} == {"verified"} and d["spec"]["fixed"]["landing_angle_rad"] == \
+        pytest.approx(math.radians(65.0), rel=1e-15)
+    assert not [c for c in _header(tmp_path / "sw" / "sweep.csv") if c.endswith("_time") and c not in
+                ("stance_time", "flight_time", "stride_time")]  # no timing: a rerun diffs clean
     for r in d["rows"]:
         _assert_matches("sweep_row", [k for k in r if k in _header(tmp_path / "sw" / "sweep.csv")])
         assert set(r) <= set(_header(tmp_path / "sw" / "sweep.csv"))
@@ -164,12 +211,20 @@ def test_study_json(capsys, tmp_path, monkeypatch):
 
     import hipslip_studies
 
-    fake = types.SimpleNamespace(run=lambda out, progress=None, command=None: write_files(out, {"t.csv": "a\n"}))
+    fake = types.SimpleNamespace(run=lambda out, progress=None, command=None, figure_output=None: write_files(out, {"t.csv": "a\n"}))
     monkeypatch.setattr(hipslip_studies, "STUDIES", {"fake": "fake"})
     monkeypatch.setattr(hipslip_studies, "load", {"fake": fake}.__getitem__)
     d = _json(capsys, "study", "fake", "--out", "res", "--json")
     _assert_matches("study", d)
     assert d["files"] == [str(tmp_path / "res" / "t.csv")]
+
+
+def test_a_sweep_of_the_landing_angle_in_rad_names_its_unit(capsys, tmp_path):
+    d = _json(capsys, "sweep", "--grid", "landing_angle=1.13,1.14", "--json", "--out", "sw")
+    _assert_matches("sweep", d)
+    assert [a["name"] for a in d["spec"]["axes"]] == ["landing_angle_rad"] == [d["spec"]["lines_along"]]
+    sw = load_sweep(tmp_path / "sw")
+    assert sw.spec.axes[0].name == "landing_angle" and sw.spec.spec_hash() == d["spec_hash"]
 
 
 def test_error_json(capsys):
@@ -204,6 +259,10 @@ STUDY_TABLES = {  # schema name -> (module, the name of its column list)
     "study:supplement/supplement_table.csv": ("supplement", "COLUMNS"),
     "study:teunissen2007-optimal/table.csv": ("teunissen2007_optimal", "COLUMNS"),
     "study:teunissen2007-optimal/mesh_convergence.csv": ("teunissen2007_optimal", "MESH_COLUMNS"),
+    "study:seyfarth2002/return_map.csv": ("seyfarth2002", "MAP_COLUMNS"),
+    "study:seyfarth2002/fixed_points.csv": ("seyfarth2002", "FIXED_COLUMNS"),
+    "study:seyfarth2002/window.csv": ("seyfarth2002", "WINDOW_COLUMNS"),
+    "study:slip-presets/presets.csv": ("slip_presets", "COLUMNS"),
     **{f"study:reanalysis/{file}": ("reanalysis", attr) for file, attr in (
         ("normalisation.csv", "NORMALISATION_COLUMNS"), ("normalisation_summary.csv", "SUMMARY_COLUMNS"),
         ("conclusions.csv", "CONCLUSION_COLUMNS"), ("low_body_weight.csv", "LOW_COLUMNS"),
@@ -332,3 +391,52 @@ def test_parameters_record_round_trips_and_refuses_a_half_edit():
     d["landing_angle_deg"] = 70.0
     with pytest.raises(ValueError, match="disagree"):
         schema.parameters_from_record(d)
+
+
+# ------------------------------------------------------------------ files of earlier versions
+
+
+def test_a_sweep_folder_of_the_previous_version_loads_in_todays_vocabulary():
+    """tests/data/old_format_sweep: written by the version before one vocabulary (a landing-angle axis named
+    landing_angle, statuses ok/failed, a solve_time column): it loads, its hash stands, in today's names."""
+    old = json.loads((DATA / "old_format_sweep" / "summary.json").read_text())
+    assert old["spec"]["axes"][0]["name"] == "landing_angle" and "solve_time" in _header(DATA / "old_format_sweep"
+                                                                                         / "sweep.csv")
+    sw = load_sweep(DATA / "old_format_sweep")
+    assert sw.spec.spec_hash() == old["spec_hash"]  # the hash is of the canonical names, as before
+    assert sw.spec.to_dict()["axes"][0]["name"] == "landing_angle_rad"
+    assert [r["status"] for r in sw.rows] == ["verified"] * 3 + ["failed"] and len(sw.verified) == 3
+    assert all("solve_time" not in r for r in sw.rows) and sw.rows[3]["failure_type"] == "NonConvergenceError"
+    assert sw.grid("torque")[1, 0] == sw.rows[2]["torque"]
+    spec = sw.summary["spec"]  # the summary in today's keys too
+    assert spec["axes"][0]["name"] == "landing_angle_rad" and spec["lines_along"] == "gravity"
+    assert sw.summary["reference_point"]["index"] == {"landing_angle_rad": 1, "gravity": 0}
+    assert sw.summary["reference_point"]["status"] == "verified"
+    assert sw.summary["heatmap_axes"] == ["landing_angle_rad", "gravity"]
+
+
+def test_a_calibration_of_the_previous_version_reads_in_todays_keys():
+    old = json.loads((DATA / "old_format_calibration.json").read_text())
+    assert schema.problems("calibration", old)  # not today's keys
+    d = read_object(DATA / "old_format_calibration.json")
+    _assert_matches("calibration", d)
+    assert d["free"] == ["relative_stiffness", "landing_angle_rad"] and d["wall_time"] == old["compute_time"]
+    assert d["values"]["landing_angle_rad"] == old["values"]["landing_angle"] and d["rows"] == old["points"]
+    assert d["confidence_intervals_95"]["landing_angle_rad"] == old["confidence_intervals_95"]["landing_angle"]
+
+
+def test_an_optimum_and_a_gait_of_the_previous_version_read_in_todays_keys():
+    old = json.loads((DATA / "old_format_optimum.json").read_text())
+    d = read_object(DATA / "old_format_optimum.json")
+    _assert_matches("optimum", d)
+    assert (d["status"], d["solver_status"]) == ("verified", "Solve_Succeeded") == ("verified", old["status"])
+    assert (d["wall_time"], d["ipopt_wall_time"]) == (old["solve_time"], old["ipopt_time"])
+    old = json.loads((DATA / "old_format_linear_gait.json").read_text())
+    g = load_gait(DATA / "old_format_linear_gait.json")
+    assert (g.status, g.solve_time) == (old["status"], old["solve_time"]) == ("converged", old["solve_time"])
+    d = g.to_dict()
+    _assert_matches("gait", d)
+    assert (d["status"], d["solver_status"], d["wall_time"]) == ("verified", "converged", old["solve_time"])
+    assert GaitResult.from_dict(d) == g
+    with pytest.raises(ParameterError, match="not an object the package writes"):
+        read_object(DATA / "old_format_sweep" / "summary.json", "nothing")

@@ -291,7 +291,7 @@ def test_rejects_non_gaits(nominal_gait):
 def test_study_writes_tidy_table_report_and_figure(tmp_path):
     files = study.run(tmp_path / "out", command="hipslip study sensitivities")
     names = sorted(p.name for p in files)
-    assert names == ["elasticities.png", "mechanism.csv", "report.md", "sensitivities.csv"]
+    assert names == ["elasticities.pdf", "elasticities.png", "mechanism.csv", "report.md", "sensitivities.csv"]
     import csv
 
     with open(tmp_path / "out" / "sensitivities.csv") as fh:

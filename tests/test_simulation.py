@@ -118,7 +118,8 @@ def test_liftoff_is_first_zero(gait, regulated):
     (dict(regulator="pid"), r"regulator must be one of none, solve, proportional"),
     (dict(gain=-1.0), r"gain must be in \(0, 1e\+06\) N m per m/s"),
     (dict(speed=0.0), r"speed must be in \(0, 100\) m/s"),
-    (dict(torque=-5.0), r"torque must be in \(0, 100000\) N m"),
+    (dict(torque=-5.0), r"torque must be in \[0, 100000\) N m"),  # held: zero allowed (the passive SLIP)
+    (dict(torque=0.0, regulator="solve"), r"torque must be in \(0, 100000\) N m"),
     (dict(touchdown_velocity=(3.0, 0.5)), r"touchdown_vy must be in \(-100, 0\)"),
     (dict(touchdown_velocity=(3.0,)), r"touchdown_velocity must be a pair"),
     (dict(touchdown_velocity=(-3.0, -0.5)), r"^touchdown_vx must be in \(-1.07225, 100\) m/s with touchdown_vy -0.5 "
@@ -172,17 +173,21 @@ def test_falling_start(gait):
 
 def test_cli_simulate_writes_and_json(capsys, tmp_path):
     out = tmp_path / "sim"
-    code = main(["simulate", "--strides", "6", "--out", str(out), "--json"])
+    code = main(["simulate", "--strides", "6", "--out", str(out), "--json", "--format", "png,svg", "--dpi", "100"])
     stdout, _ = capsys.readouterr()
     assert code == 0
     d = json.loads(stdout)
     assert d["kind"] == "simulation" and d["files"] == [str(out / f) for f in (
-        "strides.csv", "simulation.json", "com_path.png", "ground_force.png", "speed_torque.png")]
+        "strides.csv", "simulation.json", "com_path.png", "com_path.svg", "ground_force.png", "ground_force.svg",
+        "speed_torque.png", "speed_torque.svg")]
     rows = d["strides"]
     assert len(rows) == 6 and rows[0]["stride"] == 0
     assert all(abs(r["average_speed"] - 3.0) < 1e-9 for r in rows)
-    assert sorted(p.name for p in out.iterdir()) == ["com_path.png", "ground_force.png", "simulation.json",
-                                                      "speed_torque.png", "strides.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["com_path.png", "com_path.svg", "ground_force.png",
+                                                      "ground_force.svg", "simulation.json", "speed_torque.png",
+                                                      "speed_torque.svg", "strides.csv"]
+    png = (out / "com_path.png").read_bytes()  # --dpi 100: the pixels of the printed width at 100 dpi
+    assert int.from_bytes(png[16:20], "big") == pytest.approx(100 * 7.0, abs=2)
     with open(out / "strides.csv") as fh:
         table = list(csv.DictReader(fh))
     assert float(table[-1]["torque"]) == pytest.approx(rows[-1]["torque"], rel=1e-15)

@@ -28,30 +28,31 @@ def rows(out):
 
 
 def test_files(out):
-    assert sorted(os.listdir(out)) == ["force_shapes.png", "report.md", "supplement_fig3.png", "supplement_fig4.png",
-                                       "supplement_fig5.png", "supplement_table.csv"]
+    assert sorted(os.listdir(out)) == ["force_shapes.pdf", "force_shapes.png", "report.md", "supplement_fig3.pdf",
+                                       "supplement_fig3.png", "supplement_fig4.pdf", "supplement_fig4.png",
+                                       "supplement_fig5.pdf", "supplement_fig5.png", "supplement_table.csv"]
 
 
 def test_rows_are_gaits_or_explicit_failures(rows):
     assert len(rows) == 4 * 40
     for r in rows:
-        if r["status"] == "ok":
+        if r["status"] == "verified":
             assert r["failure"] == ""
             assert float(r["positive_work"]) > 0
         else:
-            assert r["status"] == "no gait" and r["failure"] and r["torque"] == ""
+            assert r["status"] == "failed" and r["failure"] and r["torque"] == ""
 
 
 def test_baseline_matches_teunissen_study(rows):
     base = [r for r in rows if r["variant"] == supplement.BASELINE]
     for r in base:
-        assert r["status"] == "ok"
+        assert r["status"] == "verified"
         assert abs(float(r["percent_positive_work"]) - float(r["paper_percent_positive_work"])) <= 1.5
 
 
 def test_linear_damping_variant_is_stable(rows):
     lin = [r for r in rows if r["damping_model"] == "linear"]
-    assert len(lin) == 40 and all(r["status"] == "ok" and r["stable"] == "True" for r in lin)
+    assert len(lin) == 40 and all(r["status"] == "verified" and r["stable"] == "True" for r in lin)
 
 
 def test_more_damping_more_work(rows):
@@ -70,7 +71,7 @@ def test_report_answers_the_question(out, rows):
     for v in supplement.VARIANTS:
         shares[v] = [teunissen2007.body_weight_share({r["condition"]: float(r["percent_positive_work"]) for r in rows
                                                       if r["variant"] == v and r["setting"] == s
-                                                      and r["status"] == "ok"})
+                                                      and r["status"] == "verified"})
                      for s in ("Krel=20", "Krel=25")]
         assert f"| {shares[v][0]:.1f}% | {shares[v][1]:.1f}% |" in text, v
     low = min(x[0] for x in shares.values())

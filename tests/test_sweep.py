@@ -31,6 +31,7 @@ from hipslip_casadi.sweep import (
     read_journal,
     run_sweep,
 )
+from hipslip_casadi.sweep.journal import journaled_points
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "sweep_example.toml"
 # lines along relative_stiffness; the spine (Krel = 10) fails at 1.2 g0: no flight phase there
@@ -47,8 +48,9 @@ def _spec(grid, **kw):
 
 
 def _comparable(rows):
-    """The rows without the wall-time column (the only one that may differ between runs)."""
-    return [{k: v for k, v in r.items() if k != "solve_time"} for r in rows]
+    """The rows as they are: a table has no timing column, so a rerun gives the same rows."""
+    assert not any("time" in k and k not in ("stance_time", "flight_time", "stride_time") for r in rows for k in r)
+    return rows
 
 
 def _csv(path):
@@ -172,24 +174,24 @@ def _same_json(a, b):
 
 
 @pytest.mark.parametrize("backend", ["cvodes", "compiled"])
-def test_task_records_are_their_journal_lines_parsed(backend, request):
+def test_task_records_are_their_packed_records_read_back(backend, request):
     if backend == "compiled":
         request.getfixturevalue("c_compiler")  # skips where no C compiler works
-    """A worker hands the parent each point's record as a dict beside its sealed line (the parent keeps the dict,
-    without parsing the line again): the dict is the line parsed, key order and types included, for a verified
-    gait and a failure."""
-    from hipslip_casadi.sweep import parse_record_line
-    from hipslip_casadi.sweep.executors import SweepTask, solve_task
+    """A worker hands the parent each point's record as a dict beside its packed record (the parent keeps the
+    dict, without reading the packed record back): the dict is the record read back, key order and types
+    included, for a verified gait and a failure."""
+    from hipslip_casadi.sweep.executors import SOLVED, SweepTask, solve_task
+    from hipslip_casadi.sweep.journal import unpack_record
 
     spec = _spec(SMALL, backend=backend)
     chain = [(0, (0, 0)), (9, (3, 0))]  # 0.5 g0 has a gait, 1.2 g0 (Krel 10) has no flight phase
     points = [(pid, *spec.point_inputs(ix)) for pid, ix in chain]
     entries, _ = solve_task(SweepTask(tuple(points), None, None, backend, spec.equations))
     assert [(e[0], e[1]) for e in entries] == [(0, True), (9, False)]
-    for pid, ok, t, line, rec, reverified in entries:
-        assert not reverified
-        parsed = parse_record_line(line)
-        assert _same_json(rec, parsed) and parsed["solve_time"] == t and rec["id"] == pid
+    for pid, ok, t, packed, rec, state in entries:
+        assert state == SOLVED
+        back = unpack_record(packed)
+        assert _same_json(rec, back) and back["solve_time"] == t and rec["id"] == pid
 
 
 def test_serial_rows_are_verified_and_complete(serial):
@@ -198,7 +200,7 @@ def test_serial_rows_are_verified_and_complete(serial):
     rows = _csv(out / "sweep.csv")
     assert [int(r["point"]) for r in rows] == list(range(spec.size)) == [r["point"] for r in res.rows]
     sm = get_stride_map()
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] == "verified"]
     assert len(ok) == spec.size - 1 == spec.size - res.failed
     for r in ok:  # every reported gait solves the gait equations at its grid parameters (independent re-evaluation)
         p, speed = spec.point_inputs((int(r["i_gravity"]), int(r["i_relative_stiffness"])))
@@ -215,7 +217,7 @@ def test_serial_rows_are_verified_and_complete(serial):
     for r in ok:
         assert float(r["percent_positive_work"]) == pytest.approx(
             100 * float(r["positive_work"]) / float(ref[0]["positive_work"]), rel=1e-12)
-    bad = [r for r in rows if r["status"] != "ok"]
+    bad = [r for r in rows if r["status"] != "verified"]
     assert bad[0]["gravity_factor"] == "1.2" and bad[0]["relative_stiffness"] == "10.0"
     assert bad[0]["failure_type"] and "flight time" in bad[0]["failure_reason"] and bad[0]["torque"] == ""
 
@@ -229,22 +231,25 @@ def test_continuation_order_and_restart_after_failure(serial):
     assert res.rows[9]["status"] == "failed"
     # the point after the failed spine point restarts from the last success on its chain (point 6)
     assert warm[10] == 6 and warm[11] == 10
-    assert res.rows[10]["status"] == "ok"
+    assert res.rows[10]["status"] == "verified"
 
 
 def test_journal_gait_dict_round_trips_exactly(nominal_gait):
-    from hipslip_casadi.sweep import gait_from_record, gait_record, parse_record_line, record_line
+    from hipslip_casadi.sweep import gait_from_record, gait_record, pack_record
+    from hipslip_casadi.sweep.journal import unpack_record
 
     d = gait_record(nominal_gait)  # the journal's own record (the GaitResult fields), not the output schema
     assert set(d) == {f.name for f in dataclasses.fields(nominal_gait)} - {"equations"}
-    back = gait_from_record(parse_record_line(record_line(d)))
+    rec = {"type": "point", "id": 0, "status": "ok", "failure_type": "", "failure_reason": "", "warm_start": None,
+           "gait": d, "solve_time": nominal_gait.solve_time}
+    back = gait_from_record(unpack_record(pack_record(rec))["gait"])
     assert back == nominal_gait and back.unknowns().tolist() == nominal_gait.unknowns().tolist()
 
 
 def test_outputs_and_provenance(serial):
     res, out = serial
     assert {p.name for p in res.written} == {"sweep.csv", "summary.json", "report.md", "percent_positive_work.png",
-                                            "max_multiplier.png"}
+                                            "max_multiplier.png", "percent_positive_work.pdf", "max_multiplier.pdf"}
     assert not (out / ".partial").exists()
     s = json.loads((out / "summary.json").read_text())
     import casadi
@@ -264,15 +269,19 @@ def test_the_figures_are_drawn_by_the_caller(serial, tmp_path):
     (as hipslip sweep does) or afterwards from the result, to the same bytes."""
     res, out = serial
     drawn = sweep_figures(res.spec, res.rows, res.reference, ("gravity", "relative_stiffness"))
-    assert set(drawn) == {"percent_positive_work.png", "max_multiplier.png"}
+    assert set(drawn) == {"percent_positive_work.png", "max_multiplier.png", "percent_positive_work.pdf",
+                          "max_multiplier.pdf"}
     assert all(drawn[name] == (out / name).read_bytes() for name in drawn)
-    assert "![% positive work](percent_positive_work.png)" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "![% positive work](percent_positive_work.png)" in report and "](percent_positive_work.pdf)" not in report
+    assert "`percent_positive_work.pdf`" in report  # listed, not shown
     alone = run_sweep(_spec(("relative_stiffness=18,20",)), tmp_path / "alone")
     assert {p.name for p in alone.written} == {"sweep.csv", "summary.json", "report.md"}
     assert "![" not in (tmp_path / "alone" / "report.md").read_text()  # no link to a figure not drawn
     lines = sweep_figures(alone.spec, alone.rows, alone.reference, None)  # one axis: line plots
-    assert sorted(lines) == ["max_multiplier.png", "percent_positive_work.png"]
-    assert all(png[:4] == b"\x89PNG" for png in lines.values())
+    assert sorted(lines) == ["max_multiplier.pdf", "max_multiplier.png", "percent_positive_work.pdf",
+                             "percent_positive_work.png"]
+    assert all(data[:4] == (b"\x89PNG" if name.endswith(".png") else b"%PDF") for name, data in lines.items())
 
 
 def test_two_workers_equal_serial(serial, tmp_path):
@@ -359,7 +368,7 @@ def test_compiled_backend_agrees_with_cvodes(serial, tmp_path):
     fast = run_sweep(spec, tmp_path / "fast")
     for a, b in zip(res.rows, fast.rows):
         assert a["status"] == b["status"]
-        if a["status"] == "ok":
+        if a["status"] == "verified":
             assert b["torque"] == pytest.approx(a["torque"], rel=1e-7)
 
 
@@ -380,15 +389,15 @@ def test_a_point_after_a_failed_neighbour_is_walked_coarsely_and_not_lost(tmp_pa
     status = {r["point"]: r["status"] for r in fast.rows}
     pred = {p: (p - 2 if p % 2 == 0 else p - 1) for p in status if p > 0}  # lines of two along Krel; spine Krel 10
     after_failure = [r for r in fast.rows if r["point"] in pred and status[pred[r["point"]]] == "failed"]
-    assert [r["point"] for r in after_failure if r["status"] == "ok"] == [7, 9]  # inside the region: not lost
-    outside = [r for r in after_failure if r["status"] != "ok"]
+    assert [r["point"] for r in after_failure if r["status"] == "verified"] == [7, 9]  # inside the region: not lost
+    outside = [r for r in after_failure if r["status"] != "verified"]
     assert len(outside) == 7 and all(r["failure_reason"].endswith(NEIGHBOUR_FAILED_NOTE) for r in outside)
     assert all(r["failure_type"] == "NonConvergenceError" for r in outside)
-    first = [r for r in fast.rows if r["status"] != "ok" and r not in outside]  # after a success: the fine walk
+    first = [r for r in fast.rows if r["status"] != "verified" and r not in outside]  # after a success: the fine walk
     assert [r["point"] for r in first] == [6] and NEIGHBOUR_FAILED_NOTE not in first[0]["failure_reason"]
     assert not any(NEIGHBOUR_FAILED_NOTE in r["failure_reason"] for r in ref.rows)  # the reference walks finely
     for a, b in zip(ref.rows, fast.rows):
-        if a["status"] == "ok":
+        if a["status"] == "verified":
             assert b["torque"] == pytest.approx(a["torque"], rel=1e-7)
 
 
@@ -413,7 +422,7 @@ def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, cap
     deadline = time.monotonic() + 60
     try:
         while proc.poll() is None and time.monotonic() < deadline:
-            if journal.exists() and journal.read_bytes().count(b"\n") >= 3:  # header + >= 2 points
+            if journaled_points(journal) >= 2:
                 proc.send_signal(signal.SIGKILL)
                 break
             time.sleep(0.005)
@@ -434,8 +443,7 @@ def test_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path, cap
     rows = _csv(out / "sweep.csv")
     assert sorted(int(r["point"]) for r in rows) == list(range(n))  # complete, no duplicates
     by_id = {int(r["point"]): r for r in rows}
-    for pid, rec in gaits.items():  # journaled gaits were verified again, not solved again (the same solve time)
-        assert float(by_id[pid]["solve_time"]) == rec["solve_time"]
+    for pid, rec in gaits.items():  # journaled gaits were verified again, not solved again (the same bits)
         assert float(by_id[pid]["torque"]) == rec["gait"]["torque"]
     assert not journal.exists()
     # nothing lost or changed: the same as an uninterrupted run
@@ -485,9 +493,9 @@ def _interrupted(out, n_done=3):
     return spec
 
 
-def test_journal_of_other_gait_code_is_not_resumed(tmp_path, capsys, monkeypatch):
+def test_journal_of_other_gait_code_is_not_resumed(tmp_path, capsys, monkeypatch, journal_bytes):
     from hipslip_casadi.commands import sweep as sweep_command
-    from hipslip_casadi.sweep import code_fingerprint, record_line
+    from hipslip_casadi.sweep import code_fingerprint, pack_record
 
     out = tmp_path / "fp"
     argv = ["sweep", "--grid", "speed=2.9:3.1:3", "--grid", "damping=19000,21000", "--out", str(out)]
@@ -504,9 +512,9 @@ def test_journal_of_other_gait_code_is_not_resumed(tmp_path, capsys, monkeypatch
     header, done = read_journal(journal)
     fp = code_fingerprint()
     assert header["code_fingerprint"] == fp and len(fp) == 64 and int(fp, 16) >= 0
-    lines = journal.read_bytes().split(b"\n")
+    blocks = [[pack_record(rec)] for rec in done.values()]
     header["code_fingerprint"] = "0" * 64  # as if written by another commit (a valid, sealed header)
-    journal.write_bytes(b"\n".join([record_line(header).rstrip(b"\n"), *lines[1:]]))
+    journal.write_bytes(journal_bytes.seal(header, blocks))
     before = journal.read_bytes()
     assert len(done) == 3 and main(argv) == 2
     err = capsys.readouterr().err
@@ -516,7 +524,7 @@ def test_journal_of_other_gait_code_is_not_resumed(tmp_path, capsys, monkeypatch
     assert journal.read_bytes() == before and not (out / "sweep.csv").exists()  # untouched, nothing written
 
     del header["code_fingerprint"]  # a header without the fingerprint
-    journal.write_bytes(b"\n".join([record_line(header).rstrip(b"\n"), *lines[1:]]))
+    journal.write_bytes(journal_bytes.seal(header, blocks))
     assert main(argv) == 2
     assert "different gait code (code fingerprint None, this code" in capsys.readouterr().err
     assert not (out / "sweep.csv").exists()
@@ -546,7 +554,9 @@ def test_code_fingerprint_covers_the_sources_and_casadi(tmp_path):
     assert _fingerprint([pkg], "3.8.2") != first
 
 
-def test_interrupted_sweep_refuses_a_different_spec_and_drops_a_torn_line(tmp_path, capsys):
+def test_interrupted_sweep_refuses_a_different_spec_and_drops_a_torn_block(tmp_path, capsys, journal_bytes):
+    from hipslip_casadi.sweep import pack_record
+
     out = tmp_path / "int"
     spec = _interrupted(out)
     journal = journal_path(out)
@@ -558,8 +568,12 @@ def test_interrupted_sweep_refuses_a_different_spec_and_drops_a_torn_line(tmp_pa
     assert "holds an unfinished different sweep" in err and err.count("\n") == 1
     assert sorted(read_journal(journal)[1]) == [0, 2, 4]  # untouched
 
-    with open(journal, "ab") as fh:  # a torn last line (power cut in the middle of a write)
-        fh.write(b'{"type":"point","id":3,"status":"ok","gai')
+    header, done = read_journal(journal)
+    blocks = [[pack_record(rec)] for rec in done.values()]
+    sealed = journal_bytes.seal(header, blocks)
+    assert sealed == journal.read_bytes()  # the documented layout, exactly
+    torn = journal_bytes.seal(header, [*blocks, [pack_record({**done[2], "id": 3})]])
+    journal.write_bytes(torn[:len(sealed) + 100])  # a torn last block (power cut in the middle of a write)
     res = run_sweep(spec, out)
     assert (res.resumed, res.computed) == (3, 3)
     assert [r["point"] for r in res.rows] == list(range(6))

@@ -7,7 +7,6 @@ real signals; the journals are damaged on disk the way an editor, a bad disk or 
 
 import csv
 import http.server
-import json
 import os
 import re
 import shutil
@@ -28,12 +27,12 @@ from hipslip_casadi.cli import PROGRESS_PREFIX, main
 from hipslip_casadi.sweep import (
     SweepSpec,
     journal_path,
+    pack_record,
     parse_axis,
-    parse_record_line,
     read_journal,
-    record_line,
     run_sweep,
 )
+from hipslip_casadi.sweep.journal import journaled_points, replacement, unpack_record
 
 # 80 points, every one has a verified gait (so any journaled failure would be an interrupt recorded as a result);
 # about 2 s serial with CVODES
@@ -87,7 +86,7 @@ def _wait_for_points(proc, journal, n, timeout=60.0):
         if proc.poll() is not None:
             pytest.fail(f"the sweep ended (exit {proc.returncode}) before it could be interrupted: "
                         f"{proc.stderr.read()[-2000:] if proc.stderr else ''}")
-        if journal.exists() and journal.read_bytes().count(b"\n") >= n + 1:
+        if journaled_points(journal) >= n:
             return
         time.sleep(0.005)
     proc.kill()
@@ -245,7 +244,7 @@ def test_a_pool_broken_before_it_takes_a_task_is_a_lost_worker(tmp_path, monkeyp
     with pytest.raises(SweepError, match=r"a worker process of the sweep was lost \(killed or crashed: A child "
                                          r"process terminated abruptly\); no point failed: the 1 points the workers "
                                          r"held \(point \d+\) are solved when the same command is run again, and the "
-                                         r"2 finished points are kept in '.*journal\.jsonl'"):
+                                         r"2 finished points are kept in '.*journal\.bin'"):
         run_sweep(_spec(TINY_GRID), out)
     _, done = read_journal(journal_path(out))
     assert len(done) == 2
@@ -273,7 +272,7 @@ def test_a_killed_worker_is_a_lost_worker_not_a_failed_point_and_the_sweep_resum
     assert err.count("\n") == 1 and re.fullmatch(
         r"hipslip: error: a worker process of the sweep was lost \(killed or crashed: .*\); no point failed: the "
         r"\d+ points the workers held \(point [\d, ]+(and \d+ more)?\) are solved when the same command is run "
-        r"again, and the \d+ finished points are kept in '.*journal\.jsonl'\n", err), err
+        r"again, and the \d+ finished points are kept in '.*journal\.bin'\n", err), err
     _, done = read_journal(journal_path(out))
     assert done and all(rec["status"] == "ok" for rec in done.values())  # nothing journaled as a failure
     assert main(_argv(grid, out)) == 0
@@ -286,7 +285,8 @@ def test_a_killed_worker_is_a_lost_worker_not_a_failed_point_and_the_sweep_resum
 
 @pytest.fixture(scope="module")
 def interrupted_journal(tmp_path_factory):
-    """An unfinished 6-point sweep: header and 3 journaled points (stopped by Ctrl-C after the third)."""
+    """An unfinished 6-point sweep: header and 3 journaled points, one block each (stopped by Ctrl-C after the
+    third); (its folder, its header, its records in the order written, its bytes)."""
     from hipslip_casadi.commands import sweep as sweep_command
 
     out = tmp_path_factory.mktemp("base") / "int"
@@ -298,132 +298,162 @@ def interrupted_journal(tmp_path_factory):
     with pytest.MonkeyPatch.context() as m:  # the command is interrupted (Ctrl-C) after its third point
         m.setattr(sweep_command, "progress_bar", lambda stream: stop)
         assert main(_argv(TINY_GRID, out)) == 130
-    lines = journal_path(out).read_bytes().split(b"\n")[:-1]
-    assert len(lines) == 4
-    return out, lines
+    header, records = read_journal(journal_path(out))
+    assert len(records) == 3
+    return out, header, list(records.values()), journal_path(out).read_bytes()
 
 
-def _sealed(**rec):
-    return record_line(rec).rstrip(b"\n")
+def _resealed(journal_bytes, header, recs, *extra_blocks, **seal):
+    """The journal of ``header`` and ``recs`` (one block each, packed by the package) and ``extra_blocks``
+    (lists of packed records), sealed again from the documented layout."""
+    return journal_bytes.seal(header, [[pack_record(r)] for r in recs] + list(extra_blocks), **seal)
 
 
-def _record(lines, k=1):
-    return parse_record_line(lines[k])
+def _gait_changed(rec, **changes):
+    return {**rec, "gait": {**rec["gait"], **changes}}
 
 
-def _point(lines, **changes):
-    rec = {"type": "point", **{k: v for k, v in _record(lines).items() if k != "type"}}
-    rec.update(changes)
-    return record_line(rec).rstrip(b"\n")
+def _with_block(make):
+    """A mutation that appends the block of packed records ``make(records)`` to the resealed journal."""
+    return lambda jb, header, recs, data: _resealed(jb, header, recs, make(recs))
 
 
-def _gait_changed(lines, **changes):
-    rec = _record(lines)
-    rec["gait"] = {**rec["gait"], **changes}
-    return record_line(rec).rstrip(b"\n")
+def _with_record(k, **changes):
+    """A mutation that reseals the journal with record ``k`` changed (``gait_fields``: its gait's fields)."""
+    def mutate(jb, header, recs, data):
+        rec = {**recs[k], **{f: v for f, v in changes.items() if f != "gait_fields"}}
+        if "gait_fields" in changes:
+            rec = _gait_changed(rec, **changes["gait_fields"](rec["gait"]))
+        return _resealed(jb, header, [*recs[:k], rec, *recs[k + 1:]])
+    return mutate
 
 
-def _gait_without(lines, field):
-    rec = _record(lines)
-    del rec["gait"][field]
-    return record_line(rec).rstrip(b"\n")
+def _in_block(k, edit):
+    """A mutation of block ``k``'s bytes (not sealed again)."""
+    def mutate(jb, header, recs, data):
+        start, end = jb.blocks(data)[k]
+        return data[:start] + edit(data[start:end]) + data[end:]
+    return mutate
 
 
-def _edited_torque(lines):
-    """Line 2 with its torque changed on disk (valid JSON, checksum not updated)."""
-    torque = _record(lines)["gait"]["torque"]
-    edited = lines[1].replace(f'"torque":{json.dumps(torque)}'.encode(), b'"torque":812.4', 1)
-    assert edited != lines[1]
-    return edited
+def _flip(i):
+    return lambda block: block[:i] + bytes([block[i] ^ 0x04]) + block[i + 1:]
 
 
-def _deep(lines):
-    """A correctly sealed line whose JSON nests 100,000 levels (RecursionError in json.loads)."""
-    import hashlib
+def _edited_torque(block):
+    """A block with its record's torque (the first float64 after the parameters) changed, not sealed again."""
+    import struct
 
-    body = b'{"a":' + b"[" * 100_000 + b"]" * 100_000 + b"}"
-    return body[:-1] + b',"sha256":"' + hashlib.sha256(body).hexdigest().encode() + b'"}'
-
-
-def _flipped(lines):
-    raw = bytearray(lines[2])
-    raw[len(raw) // 2] ^= 0x04
-    return bytes(raw)
+    return block[:-32 - 8] + struct.pack("<d", 812.4) + block[-32:]
 
 
-def _replace(k, make):
-    return lambda lines: [*lines[:k], make(lines), *lines[k + 1:]]
+def _fewer_numbers(rec):
+    """``rec`` packed, its last number cut (and its count of numbers one less)."""
+    packed = pack_record(rec)
+    n, n_texts = int.from_bytes(packed[1:3], "little"), int.from_bytes(packed[3:5], "little")
+    last = 5 + 4 * n_texts + 8 * (n - 1)
+    return packed[:1] + (n - 1).to_bytes(2, "little") + packed[3:last] + packed[last + 8:]
 
 
-def _append(make):
-    return lambda lines: [*lines, make(lines)]
+def _not_utf8(rec):
+    failure = {**rec, "status": "failed", "failure_type": "NonConvergenceError", "failure_reason": "ab", "gait": None}
+    packed = pack_record(failure)
+    return packed[:-2] + b"\xff\xfe"
 
 
+def _swapped(jb, header, recs, data):
+    (s1, e1), (s2, e2) = jb.blocks(data)[1:3]
+    return data[:s1] + data[s2:e2] + data[s1:e1] + data[e2:]
+
+
+def _foreign_block(jb, header, recs, data):
+    """Block 3 of another journal (another header) in place of this one's."""
+    other = _resealed(jb, {**header, "command": "another"}, recs)
+    s, e = jb.blocks(data)[3]
+    so, eo = jb.blocks(other)[3]
+    return data[:s] + other[so:eo] + data[e:]
+
+
+def _unknown_flags(rec):
+    packed = pack_record(rec)
+    return bytes([packed[0] | 0x10]) + packed[1:]
+
+
+# (mutation(journal_bytes, header, records, data), block, byte offset or None, reason)
 CORRUPTIONS = {
-    "a bare number": (_append(lambda lines: b"42"), 5, r"the line has no checksum"),
-    "an unsealed point": (_append(lambda lines: b'{"type":"point"}'), 5, r"the line has no checksum"),
-    "NUL bytes": (_append(lambda lines: b"\0" * 40), 5, r"the line has no checksum"),
-    "not UTF-8": (_append(lambda lines: b"\xff\xfe{}"), 5, r"the line has no checksum"),
-    "an edited torque": (_replace(1, _edited_torque), 2, r"fails its checksum \(edited or damaged on disk\)"),
-    "a flipped bit": (_replace(2, _flipped), 3, r"fails its checksum|no checksum"),
-    "a point with fields missing": (_append(lambda lines: _sealed(type="point")), 5,
-                                    r"a point record lacks failure_reason, failure_type, gait, id, "),
-    "an unknown field": (_replace(1, lambda lines: _point(lines, colour="red")), 2, r"has unknown colour"),
-    "a string id": (_replace(1, lambda lines: _point(lines, id="x")), 2,
-                    r"point id 'x' is not a non-negative integer"),
-    "a fractional id": (_replace(1, lambda lines: _point(lines, id=1.5)), 2, r"point id 1\.5 is not"),
-    "a boolean id": (_replace(1, lambda lines: _point(lines, id=True)), 2, r"point id True is not"),
-    "a negative id": (_replace(1, lambda lines: _point(lines, id=-1)), 2, r"point id -1 is not"),
-    "a success without a gait": (_replace(1, lambda lines: _point(lines, gait=None)), 2,
-                                 r"has status ok but no gait"),
-    "an unknown status": (_replace(1, lambda lines: _point(lines, status="maybe")), 2,
-                          r"has status 'maybe' \(not ok or failed\)"),
-    "a gait field missing": (_replace(1, lambda lines: _gait_without(lines, "torque")), 2,
-                             r"the gait record has fields \['torque'\] that do not match GaitResult"),
-    "a torque that is a string": (_replace(1, lambda lines: _gait_changed(lines, torque="812")), 2,
-                                  r"gait field torque has the wrong type \(str\)"),
-    "a verification that is not a ModelCheck": (_replace(1, lambda lines: _gait_changed(lines, verification={})), 2,
-                                                r"the gait's verification record is not a ModelCheck"),
-    "a solve time that is not a time": (_replace(1, lambda lines: _point(lines, solve_time=-1)), 2,
-                                        r"solve_time -1 is not a time"),
-    "a duplicate": (_append(lambda lines: lines[2]), 5, r"point \d+ is journaled twice"),
-    "a second header": (_append(lambda lines: lines[0]), 5, r"a record of type 'header' after the header"),
-    "deeply nested JSON": (_append(_deep), 5, r"the line is not JSON"),
-    "a point first": (lambda lines: [lines[1], *lines[1:]], 1, r"the first record is not a journal header"),
+    "a flipped bit in a record": (_in_block(2, _flip(200)), 2, r"it fails its checksum \(edited or damaged on disk\)"),
+    "a flipped bit in a block head": (_in_block(2, _flip(13)), 2, r"its head fails its checksum"),
+    "an edited torque": (_in_block(1, _edited_torque), 1, r"it fails its checksum \(edited or damaged on disk\)"),
+    "a block repeated": (lambda jb, h, recs, data: data + data[slice(*jb.blocks(data)[1])], 4,
+                         r"its head fails its checksum"),
+    "two blocks swapped": (_swapped, 1, r"its head fails its checksum"),
+    "another journal's block": (_foreign_block, 3, r"its head fails its checksum"),
+    "garbage appended": (lambda jb, h, recs, data: data + b"\x01" * 40, 4, r"its head fails its checksum"),
+    "a fractional id": (_with_record(0, id=1.5), 1, r"point id 1\.5 is not a non-negative integer"),
+    "a negative id": (_with_record(0, id=-1), 1, r"point id -1 is not"),
+    "a fractional warm start": (_with_record(1, warm_start=0.5), 2, r"warm_start 0\.5 is not a point id"),
+    "a solve time that is not a time": (_with_record(0, solve_time=-1.0), 1, r"solve_time -1\.0 is not a time"),
+    "a failure without its type": (_with_record(0, status="failed", failure_type="", gait=None), 1,
+                                   r"has status failed but no failure type"),
+    "a stability that is not a bool": (_with_record(0, gait_fields=lambda g: {"stable": 2.0}), 1,
+                                       r"gait field stable has the wrong type \(float\)"),
+    "a fractional step count": (_with_record(0, gait_fields=lambda g: {"continuation_steps": 1.5}), 1,
+                                r"gait field continuation_steps has the wrong type \(float\)"),
+    "invalid parameters": (_with_record(0, gait_fields=lambda g: {"parameters": {**g["parameters"], "mass": -1.0}}),
+                           1, r"the gait's parameters are invalid"),
+    "a duplicate": (_with_block(lambda recs: [pack_record(recs[1])]), 4, r"point \d+ is journaled twice"),
+    "a replacement of nothing": (_with_block(lambda recs: [replacement(pack_record({**recs[1], "id": 5}))]), 4,
+                                 r"point 5 replaces a record the journal does not hold"),
+    "unknown flags": (_with_block(lambda recs: [_unknown_flags({**recs[1], "id": 5})]), 4, r"unknown flags 0x11"),
+    "numbers missing": (_with_block(lambda recs: [_fewer_numbers({**recs[1], "id": 5})]), 4,
+                        r"fewer numbers than its layout needs"),
+    "text that is not UTF-8": (_with_block(lambda recs: [_not_utf8({**recs[1], "id": 5})]), 4, r"is not UTF-8"),
+    "bytes after the records": (_with_block(lambda recs: [pack_record({**recs[1], "id": 5}), b"\0\0"]), 4,
+                                r"runs past the end of its block|bytes after its"),
+    "a point first": (lambda jb, h, recs, data: jb.seal(pack_record(recs[0]), [[pack_record(r)] for r in recs]), 0,
+                      r"the first block is not a journal header"),
+    "a header of another format": (lambda jb, h, recs, data: _resealed(jb, {**h, "format": 2}, recs), 0,
+                                   r"its header says format 2, its file head 3"),
+    "not a journal": (lambda jb, h, recs, data: b"PK\x03\x04" + data[4:], 0,
+                      r"the file does not start as a hipslip_casadi journal"),
 }
 
 
 @pytest.mark.parametrize("case", list(CORRUPTIONS))
-def test_a_corrupted_journal_is_refused_with_one_line(case, interrupted_journal, tmp_path, capsys):
-    base, lines = interrupted_journal
-    mutate, lineno, reason = CORRUPTIONS[case]
+def test_a_corrupted_journal_is_refused_with_one_line(case, interrupted_journal, journal_bytes, tmp_path, capsys):
+    base, header, recs, data = interrupted_journal
+    assert _resealed(journal_bytes, header, recs) == data  # the documented layout, exactly
+    mutate, block, reason = CORRUPTIONS[case]
     out = tmp_path / "int"
     shutil.copytree(base, out)
     journal = journal_path(out)
-    journal.write_bytes(b"\n".join(mutate(lines)) + b"\n")
+    journal.write_bytes(mutate(journal_bytes, header, recs, data))
     before = journal.read_bytes()
     assert main(_argv(TINY_GRID, out)) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
-    assert re.search(rf"journal '{re.escape(str(journal))}' is corrupted \(line {lineno}: .*({reason})", err), err
+    assert re.search(rf"journal '{re.escape(str(journal))}' is corrupted \(block {block} at byte \d+: .*({reason})",
+                     err), err
     assert err.rstrip().endswith("delete its .partial folder to start over"), err
     assert journal.read_bytes() == before and not (out / "sweep.csv").exists()  # nothing published, untouched
 
 
-@pytest.mark.parametrize("case, make, match", [
-    ("outside the grid", lambda lines: _point(lines, id=99), r"has point 99 outside the grid"),
-    ("other parameters", lambda lines: _gait_changed(lines, parameters={**_record(lines)["gait"]["parameters"],
-                                                                        "mass": 70.0}),
-     r"point \d+ does not match the grid"),
-    ("a residual above the tolerance", lambda lines: _gait_changed(lines, residual=1e-6),
-     r"point \d+ has residual 1e-06, above 1e-09"),
+@pytest.mark.parametrize("case, change, match", [
+    ("outside the grid", {"id": 99}, r"has point 99 outside the grid"),
+    ("other parameters", {"gait": {"mass": 70.0}}, r"point \d+ does not match the grid"),
+    ("a residual above the tolerance", {"gait": {"residual": 1e-6}}, r"point \d+ has residual 1e-06, above 1e-09"),
 ])
-def test_a_sealed_record_that_does_not_belong_to_the_grid_is_refused(case, make, match, interrupted_journal,
-                                                                     tmp_path, capsys):
-    base, lines = interrupted_journal
+def test_a_sealed_record_that_does_not_belong_to_the_grid_is_refused(case, change, match, interrupted_journal,
+                                                                     journal_bytes, tmp_path, capsys):
+    base, header, recs, _ = interrupted_journal
     out = tmp_path / "int"
     shutil.copytree(base, out)
-    journal_path(out).write_bytes(b"\n".join([*lines[:1], make(lines), *lines[2:]]) + b"\n")
+    rec = {**recs[0], **{k: v for k, v in change.items() if k != "gait"}}
+    if "mass" in change.get("gait", {}):
+        rec = _gait_changed(rec, parameters={**rec["gait"]["parameters"], "mass": 70.0})
+    elif "gait" in change:
+        rec = _gait_changed(rec, **change["gait"])
+    journal_path(out).write_bytes(_resealed(journal_bytes, header, [rec, *recs[1:]]))
     assert main(_argv(TINY_GRID, out)) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and re.search(match, err), err
@@ -434,9 +464,9 @@ def test_a_sealed_record_that_does_not_belong_to_the_grid_is_refused(case, make,
 
 
 def _published(out):
-    """The rows of ``out/sweep.csv`` without the wall time (all a resumed sweep may change)."""
+    """The rows of ``out/sweep.csv`` (no timing in it: a resumed sweep publishes the same table)."""
     with open(out / "sweep.csv", newline="") as fh:
-        return [{k: v for k, v in row.items() if k != "solve_time"} for row in csv.DictReader(fh)]
+        return list(csv.DictReader(fh))
 
 
 @pytest.fixture(scope="module")
@@ -451,7 +481,7 @@ def _verification_changed(gait, **changes):
     return {"verification": {**gait["verification"], **changes}}
 
 
-# every edit the checksum cannot see: the line is sealed again exactly as the package seals it (record_line).
+# every edit the checksum cannot see: the journal is sealed again exactly as the package seals it.
 # (edit of the gait, journaled gaits that fail their verification again and are solved again)
 RESEALED_EDITS = {
     "torque + 1 N m": (lambda g: {"torque": g["torque"] + 1.0}, 1),
@@ -464,75 +494,102 @@ RESEALED_EDITS = {
 
 
 @pytest.mark.parametrize("case", list(RESEALED_EDITS))
-def test_a_resealed_edit_of_a_journaled_gait_is_never_published(case, interrupted_journal, fresh_tiny, tmp_path,
-                                                                capsys):
+def test_a_resealed_edit_of_a_journaled_gait_is_never_published(case, interrupted_journal, fresh_tiny,
+                                                                journal_bytes, tmp_path, capsys):
     """The checksum is no signature: anyone can seal an edited record again. A resumed sweep verifies every
     journaled gait again at its own parameters and publishes what the verification builds (or solves the point
     again when the candidate does not pass): the published rows are those of a sweep that was never
     interrupted, never the edit."""
-    base, lines = interrupted_journal
+    base, header, recs, _ = interrupted_journal
     out = tmp_path / "int"
     shutil.copytree(base, out)
     edit, rejected = RESEALED_EDITS[case]
-    rec = _record(lines)
-    rec["gait"] = {**rec["gait"], **edit(rec["gait"])}
-    journal_path(out).write_bytes(b"\n".join([lines[0], record_line(rec).rstrip(b"\n"), *lines[2:]]) + b"\n")
+    rec = _gait_changed(recs[0], **edit(recs[0]["gait"]))
+    journal_path(out).write_bytes(_resealed(journal_bytes, header, [rec, *recs[1:]]))
     assert main(_argv(TINY_GRID, out)) == 0
     note = " (1 journaled gait failed its verification again and was solved again)" if rejected else ""
     assert f"{3 - rejected} resumed from the journal, {3 + rejected} computed{note}, " in capsys.readouterr().out
     assert _published(out) == fresh_tiny
 
 
-def test_an_edited_failure_record_is_solved_again(interrupted_journal, fresh_tiny, tmp_path, capsys):
+def test_an_edited_failure_record_is_solved_again(interrupted_journal, fresh_tiny, journal_bytes, tmp_path, capsys):
     """A journaled failure proves nothing that can be checked: it is solved again, so a gait edited into a
     failure (and sealed again) is not published as one."""
-    base, lines = interrupted_journal
+    base, header, recs, _ = interrupted_journal
     out = tmp_path / "int"
     shutil.copytree(base, out)
-    rec = {**_record(lines), "status": "failed", "failure_type": "NonConvergenceError", "failure_reason": "edited",
+    rec = {**recs[0], "status": "failed", "failure_type": "NonConvergenceError", "failure_reason": "edited",
            "gait": None}
-    journal_path(out).write_bytes(b"\n".join([lines[0], record_line(rec).rstrip(b"\n"), *lines[2:]]) + b"\n")
+    journal_path(out).write_bytes(_resealed(journal_bytes, header, [rec, *recs[1:]]))
     assert main(_argv(TINY_GRID, out)) == 0
     assert "6 verified gaits, 0 without a gait; 2 resumed from the journal, 4 computed, " in capsys.readouterr().out
     assert _published(out) == fresh_tiny
 
 
-def test_journal_format_is_checked(interrupted_journal, tmp_path, capsys):
-    base, lines = interrupted_journal
+def test_journal_format_is_checked(interrupted_journal, journal_bytes, tmp_path, capsys):
+    """A journal of another format, and the JSON-lines journal of an earlier version (in its own file, or in
+    the binary journal's), is refused with one line saying what to do; nothing is written."""
+    base, header, recs, data = interrupted_journal
     out = tmp_path / "int"
     shutil.copytree(base, out)
     journal = journal_path(out)
-    header = _record(lines, 0)
-    old = {k: v for k, v in header.items()}
-    old["format"] = 1  # the format before checksums: plain JSON lines
-    journal.write_bytes(json.dumps(old).encode() + b"\n")
+    journal.write_bytes(_resealed(journal_bytes, header, recs, version=4))
     assert main(_argv(TINY_GRID, out)) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "has format 1 (an older hipslip_casadi, without checksums)" in err, err
-    journal.write_bytes(record_line({**header, "format": 3}))
-    assert main(_argv(TINY_GRID, out)) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "has format 3, this version reads format 2" in err, err
+    assert err.count("\n") == 1 and "has format 4, this version reads format 3: delete its .partial" in err, err
+    legacy = b'{"type":"header","format":2,"spec_hash":"x","sha256":"0"}\n'
+    for path, other in ((journal, None), (journal.with_name("journal.jsonl"), journal)):
+        path.write_bytes(legacy)
+        if other is not None:
+            other.unlink()
+        assert main(_argv(TINY_GRID, out)) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and re.search(
+            rf"journal '{re.escape(str(path))}' is a JSON-lines journal of an earlier hipslip_casadi \(this version "
+            r"writes a binary journal, format 3\): finish that sweep with the version that wrote it, or delete its "
+            r"\.partial folder to start over", err), err
+        assert path.read_bytes() == legacy and not journal.exists() or other is None
+    assert sorted(os.listdir(out / ".partial")) == ["journal.jsonl"]  # no binary journal was started beside it
 
 
-def test_a_torn_header_alone_starts_the_journal_afresh(tmp_path):
-    out = tmp_path / "torn"
+def test_torn_tails_are_dropped_and_the_sweep_resumes(interrupted_journal, journal_bytes, tmp_path, capsys):
+    """A power cut during a write leaves a torn last block: a part of a block, fewer bytes than a block head, or
+    zeros where the size was written and the data not. Each is dropped (its point is solved again) and cut
+    before the next block is written; a torn header alone starts the journal afresh."""
+    base, header, recs, data = interrupted_journal
+    nxt = _resealed(journal_bytes, header, recs, [pack_record({**recs[1], "id": 1})])
+    for k, tail in enumerate((nxt[len(data):-1], nxt[len(data):len(data) + 10], b"\0" * 700)):
+        out = tmp_path / f"torn{k}"
+        shutil.copytree(base, out)
+        journal_path(out).write_bytes(data + tail)
+        _, records = read_journal(journal_path(out))
+        assert list(records.values()) == recs
+        assert main(_argv(TINY_GRID, out)) == 0
+        assert "3 resumed from the journal, 3 computed, " in capsys.readouterr().out
+    out = tmp_path / "torn-header"
     journal = journal_path(out)
     journal.parent.mkdir(parents=True)
-    journal.write_bytes(b'{"type":"header","form')  # killed by a power cut during the very first write
-    res = run_sweep(_spec(TINY_GRID), out)
-    assert (res.resumed, res.computed) == (0, 6) and not journal.exists()
+    for torn in (data[:30], b"\0" * 4096):  # a power cut during the very first write
+        journal.write_bytes(torn)
+        res = run_sweep(_spec(TINY_GRID), out)
+        assert (res.resumed, res.computed) == (0, 6) and not journal.exists()
+        journal.parent.mkdir()
 
 
-def test_record_lines_are_sealed():
-    line = record_line({"type": "point", "id": 3})
-    assert line.endswith(b'"}\n') and b',"sha256":"' in line
-    assert parse_record_line(line) == {"type": "point", "id": 3}
-    for bad in (line.replace(b'"id":3', b'"id":4'), line[:-5] + b'0"}\n', b'{"type":"point","id":3}\n'):
-        with pytest.raises(ValueError):
-            parse_record_line(bad)
-    with pytest.raises(ValueError):
-        record_line({"sha256": "x"})
+def test_records_round_trip_exactly(interrupted_journal):
+    """A packed record reads back as the dict it was packed from, types and key order included (a success, a
+    failure, a retry's recovery, a replacement); its bytes are refused when cut or followed by more."""
+    _, _, recs, _ = interrupted_journal
+    failure = {**recs[0], "status": "failed", "failure_type": "NonConvergenceError",
+               "failure_reason": "no root — 1e-3 (ünïcode)", "gait": None, "warm_start": None}
+    recovered = {**recs[1], "retry": {"round": 2, "attempts": 3}}
+    for rec in (*recs, failure, recovered):
+        back = unpack_record(pack_record(rec))
+        assert back == rec and list(back) == list(rec)
+        assert unpack_record(replacement(pack_record(rec))) == rec
+        for bad in (pack_record(rec)[:-1], pack_record(rec) + b"\0"):
+            with pytest.raises(ValueError):
+                unpack_record(bad)
 
 
 _MUTATION = st.one_of(
@@ -560,25 +617,22 @@ def _mutate(data, mutation):
 @given(mutations=st.lists(_MUTATION, min_size=1, max_size=3))
 def test_no_damage_to_a_journal_is_ever_read_back_as_data(mutations, interrupted_journal, tmp_path):
     """Random bit flips, cuts, insertions and overwrites: the journal is refused (ParameterError, never another
-    exception) or reads back records identical to the ones written, minus at most a dropped torn last line."""
-    base, lines = interrupted_journal
-    original = read_journal(journal_path(base))
-    data = b"\n".join(lines) + b"\n"
+    exception) or reads back the header and the records of its first blocks, identical to the ones written:
+    damage loses at most a torn tail, never a record in the middle or a changed one."""
+    base, header, recs, data = interrupted_journal
     for m in mutations:
         data = _mutate(data, m)
-    path = tmp_path / "journal.jsonl"
+    path = tmp_path / "journal.bin"
     path.write_bytes(data)
     try:
-        header, records = read_journal(path)
+        got_header, records = read_journal(path)
     except ParameterError as err:
-        reason = re.search(r"\(line \d+: (.*)\); delete", str(err))
+        reason = re.search(r"\(block \d+ at byte \d+: (.*)\); delete", str(err))
         event("refused: " + (re.sub(r"\d+", "N", reason.group(1))[:50] if reason else str(err).split(":")[0][-50:]))
         return
-    event("read back")
-    assert header == original[0]
-    for pid, rec in records.items():
-        assert rec == original[1][pid]
-    assert len(records) >= len(original[1]) - 1 or data.count(b"\n") < len(lines)  # only a torn line is dropped
+    event(f"read back {len(records)} of {len(recs)}")
+    assert got_header == header
+    assert list(records.values()) == recs[:len(records)]
 
 
 # --------------------------------------------------------------------------- a full disk
@@ -593,19 +647,19 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
-def test_a_full_disk_leaves_whole_lines_and_the_sweep_resumes(tmp_path, capsys):
+def test_a_full_disk_leaves_whole_blocks_and_the_sweep_resumes(tmp_path, capsys, journal_bytes):
     pytest.importorskip("resource")  # POSIX resource limits
     out = tmp_path / "full"
-    limit = 9000  # the header and two or three points (about 2.5 kB each)
+    limit = 2500  # the header (about 640 bytes) and two points (about 750 bytes each), not the third
     proc = subprocess.run([sys.executable, "-c", _LIMITED, str(limit), *_argv(TINY_GRID, out)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1, proc.stderr
-    assert re.fullmatch(r"hipslip: error: cannot write the journal '.*journal\.jsonl' \((File too large|No space "
+    assert re.fullmatch(r"hipslip: error: cannot write the journal '.*journal\.bin' \((File too large|No space "
                         r"left on device \(wrote \d+ of \d+ bytes\))\); the finished points before this one are "
                         r"kept\n", proc.stderr), proc.stderr
     journal = journal_path(out)
     data = journal.read_bytes()
-    assert data.endswith(b"\n") and len(data) <= limit  # whole lines only: the short write was cut back
+    assert journal_bytes.blocks(data)[-1][1] == len(data) <= limit  # whole blocks only: the short write was cut back
     _, done = read_journal(journal)
     assert 1 <= len(done) < 6
     assert main(_argv(TINY_GRID, out)) == 0  # the same command, with space again, resumes

@@ -23,7 +23,9 @@ def _spec():
 
 
 def _comparable(rows):
-    return [{k: v for k, v in r.items() if k != "solve_time"} for r in rows]
+    """The rows as they are: a table has no timing column, so a rerun gives the same rows."""
+    assert not any("time" in k and k not in ("stance_time", "flight_time", "stride_time") for r in rows for k in r)
+    return rows
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +47,7 @@ def test_the_sweep_finds_every_gait_a_direct_solve_finds(hard):
     res, out = hard
     spec = res.spec
     direct = {r["point"]: _direct(spec, r) for r in res.rows}
-    found = {r["point"] for r in res.rows if r["status"] == "ok"}
+    found = {r["point"] for r in res.rows if r["status"] == "verified"}
     assert {p for p, g in direct.items() if g is not None} <= found
     for r in res.rows:  # the same gaits: the retries' verification is the sweep's
         g = direct[r["point"]]
@@ -57,13 +59,13 @@ def test_the_sweep_finds_every_gait_a_direct_solve_finds(hard):
     neighbours = {r["point"]: {q["point"] for q in res.rows
                                if sum(abs(q[f"i_{n}"] - r[f"i_{n}"]) for n in spec.names) == 1} for r in recovered}
     for r in recovered:
-        assert r["status"] == "ok" and r["retries"] >= 1
+        assert r["status"] == "verified" and r["retries"] >= 1
         assert r["warm_start"] == "reference" or r["warm_start"] in neighbours[r["point"]]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["recovered_points"] == res.recovered == len(recovered)
     assert summary["retried_points"] == res.retried == sum(1 for r in res.rows if r["retries"])
     assert summary["retry_attempts"] == res.retry_attempts == sum(r["retries"] for r in res.rows)
-    assert res.retried == res.recovered + sum(1 for r in res.rows if r["status"] != "ok")
+    assert res.retried == res.recovered + sum(1 for r in res.rows if r["status"] != "verified")
     assert f"{res.recovered} recovered" in (out / "report.md").read_text()
 
 

@@ -31,9 +31,11 @@ def rows(study_dir):
 
 def test_all_files_written(study_dir):
     names = sorted(os.listdir(study_dir))
-    assert names == ["fig3.png", "fig4.png", "fig5.png", "report.md", "table2.csv", "table2.md"]
-    for png in ("fig3.png", "fig4.png", "fig5.png"):
-        assert (study_dir / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert names == ["fig3.pdf", "fig3.png", "fig4.pdf", "fig4.png", "fig5.pdf", "fig5.png", "report.md",
+                     "table2.csv", "table2.md"]
+    for name in ("fig3", "fig4", "fig5"):
+        assert (study_dir / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (study_dir / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
 
 
 def test_table_has_40_rows_and_columns(rows):
@@ -153,12 +155,12 @@ def test_failure_writes_nothing_and_keeps_old_files(tmp_path, monkeypatch):
     assert (out / "table2.csv").read_text() == "previous complete table\n"
 
 
-def test_report_reads_the_damping_claim_per_setting(study_dir):
-    """The c = 14,000 claim, per setting and map, from scans of the study's own gaits (numbers in the table)."""
+def test_report_points_to_the_damping_stability_study(study_dir):
+    """The c = 14,000 claim is the damping-stability study's (tests/test_damping_stability_study.py checks the
+    pointer's claims against its table): the report says where, and quotes no number of a damping scan."""
     text = (study_dir / "report.md").read_text()
-    assert "## The paper's c = 14,000 Ns/m² (section 2.1)" in text
+    assert teunissen2007.DAMPING_CLAIM_SUMMARY in text
     section = text.split("## The paper's c = 14,000")[1].split("## Provenance")[0]
-    for s in teunissen2007.SETTINGS:
-        assert f"\n| {s} | " in section
-    assert "The claim holds, as the lowest stable damping to the paper's 1,000 Ns/m², for " in section
+    assert "hipslip study damping-stability" in section and "| setting |" not in section
+    assert "13,000" not in text and "16,373" not in text and "13,55" not in text
     assert "mean ± s.e.m., n = 10 runners" in text

@@ -79,7 +79,7 @@ def test_the_teunissen_summary_holds_for_the_committed_investigation():
 @pytest.mark.slow  # the investigation: 40 gaits, ~270 gaits under other measures, 400 regulated strides
 def test_the_study_runs_and_its_report_quotes_its_tables(tmp_path):
     files = torque_gap.run(tmp_path / "tg", command="pytest")
-    assert sorted(f.name for f in files) == sorted([*TABLES, "report.md", "torque_gap.png"])
+    assert sorted(f.name for f in files) == sorted([*TABLES, "report.md", "torque_gap.png", "torque_gap.pdf"])
     st = load_study(tmp_path / "tg")
     table2 = _table2(RESULTS / "teunissen2007")
     assert_summary_holds(st.tables, table2)

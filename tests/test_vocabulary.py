@@ -45,7 +45,7 @@ class _Aliased(SwingLegRetraction):
 MODELS = (default_model(), SwingLegRetraction(), _Aliased())
 #: A value of each quantity other than the default gait's (the continuation's target must differ from its start).
 VALUES = {"mass": "70", "gravity": "9", "stiffness": "12000", "relative_stiffness": "20", "damping": "15000",
-          "leg_length": "1.1", "landing_angle": "1.1", "landing_angle_deg": "66", "speed": "3.5",
+          "leg_length": "1.1", "landing_angle": "1.1", "landing_angle_deg": "66", "speed": "3.5", "energy": "900",
           "retraction_rate": "0.3"}
 
 
@@ -124,6 +124,15 @@ def test_every_name_and_alias_is_read_by_every_entry_point(model, stand_ins, tmp
     parameters; the others name their option) as its canonical name; and the Python continuation likewise."""
     for name, spec in vocabulary(model).items():
         value = VALUES[name]
+        if name == "energy":  # the target of gaits of given energy: continued from such a gait only
+            for text in _spellings(spec):
+                assert _sweep(text, model, value) == name, text
+                # from a gait of given speed (the command's start without --energy) it is refused, naming why
+                # (tests/test_passive_slip.py follows it from a gait of given energy)
+                assert _continue(text, model, value, tmp_path) is None, text
+                assert _calibrate(text, model) is None, text
+                assert f"--set {text}: energy has its own option (--energy)" in _set(text, model, value)
+            continue
         for text in _spellings(spec):
             assert _sweep(text, model, value) == name, text
             assert _continue(text, model, value, tmp_path) == (name, float(value)), text  # in its own unit
@@ -167,7 +176,7 @@ def test_the_vocabulary_is_unambiguous_and_the_old_tables_are_its_views():
     deg = vocabulary()["landing_angle_deg"]
     assert (deg.low, deg.high) == (0.0, 90.0) and math.radians(66.0) == 66.0 * deg.factor
     with pytest.raises(ParameterError, match=r"parameter must be one of mass, gravity, stiffness, relative_stiffness, "
-                                             r"damping, leg_length, landing_angle, landing_angle_deg, speed, "
+                                             r"damping, leg_length, landing_angle, landing_angle_deg, speed, energy, "
                                              r"retraction_rate; got 'retraction' \(did you mean 'retraction_rate'\?\)"):
         resolve_parameter("retraction", SwingLegRetraction())
 
@@ -233,7 +242,7 @@ def test_the_range_literal_search_finds_one():
 @pytest.mark.parametrize("argv, names", [
     (["continue", "--parameter", "sped", "--to", "2"], "parameter must be one of mass, gravity"),
     (["continue", "--model", "swing-leg-retraction", "--parameter", "retraction", "--to", "2"],
-     "speed, retraction_rate; got 'retraction' (did you mean 'retraction_rate'?)"),
+     "speed, energy, retraction_rate; got 'retraction' (did you mean 'retraction_rate'?)"),
     (["sweep", "--grid", "krell=1,2"], "parameter must be one of mass, gravity"),
     (["calibrate", "--to", "teunissen2007", "--free", "mass"],
      "free parameter must be one of stiffness, relative_stiffness, damping, landing_angle, landing_angle_deg; "
@@ -305,3 +314,43 @@ def test_continue_writes_the_canonical_name_and_old_files_stay_readable(capsys, 
     old = load_family(folder)
     assert list(old.parameter_values) == list(new.parameter_values) and len(new.parameter_values) == 2
     assert new.parameter_values[0] == pytest.approx(Parameters().relative_stiffness, rel=1e-15)
+
+
+# --------------------------------------------------------------------------- messages in the unit the user typed
+
+
+def test_a_landing_angle_in_degrees_given_to_the_api_is_told_how_to_give_it_in_rad():
+    """The API takes rad, the command line degrees: the error of Parameters(landing_angle=65) bridges them."""
+    with pytest.raises(ParameterError) as err:
+        Parameters(landing_angle=65)
+    text = str(err.value)
+    assert text.startswith("landing_angle must be in (0, 1.5708) rad, got 65")
+    assert "the API takes rad" in text and "landing_angle=math.radians(65) (= 1.13446)" in text
+    assert "--landing-angle-deg" in text
+    with pytest.raises(ParameterError) as err:  # not an angle in degrees either: the range alone
+        Parameters(landing_angle=-0.1)
+    assert "math.radians" not in str(err.value)
+    from hipslip_casadi.calibration import calibrate
+    from hipslip_casadi.calibration import metabolic_target
+
+    with pytest.raises(ParameterError, match=r"got 65.0; the API takes rad: for 65 deg"):  # the fit's box too
+        calibrate(metabolic_target(), ("relative_stiffness",), start={"landing_angle": 65.0})
+
+
+def test_calibrate_checks_a_landing_angle_in_the_unit_typed(capsys):
+    """--start landing_angle_deg=45 is outside the fit's box (50-80 deg): said in degrees, not in rad."""
+    assert main(["calibrate", "--to", "teunissen2007", "--start", "landing_angle_deg=45"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "hipslip: invalid input: landing_angle_deg must be in [50, 80] deg, got '45'"
+    assert main(["calibrate", "--to", "teunissen2007", "--start", "landing_angle=2"]) == 2
+    assert "landing_angle must be in [0.872665, 1.39626] rad, got '2'" in capsys.readouterr().err
+
+
+def test_a_calibration_error_states_every_landing_angle_in_degrees():
+    from hipslip_casadi.exceptions import TargetOutOfReachError
+
+    err = TargetOutOfReachError("the best fit sits on the lower edge of the search box, landing_angle = 50 deg",
+                                tried="free landing_angle from landing_angle = 65 deg", best_chi_square=6.652,
+                                best_values={"relative_stiffness": 12.0316, "landing_angle": math.radians(50.0)})
+    assert str(err).endswith("best chi-square 6.652 at relative_stiffness = 12.0316, landing_angle = 50 deg")
+    assert " rad" not in str(err)

@@ -84,6 +84,7 @@ def _resolve_package_name(app, env, node, contnode):
     domain = env.get_domain("py")
     names = _candidates(node["reftarget"], node.get("py:module"), node.get("py:class"))
     names.append(_in_submodules(node["reftarget"].lstrip(".~"), node.get("py:module"), domain))
+    names.append(_reexported_value(node["reftarget"], domain))
     objtype = "mod" if node["reftype"] == "mod" else "obj"
     for name in filter(None, names):
         found = _exact(app, env, domain, node, contnode, objtype, name)
@@ -98,6 +99,20 @@ def _resolve_package_name(app, env, node, contnode):
                 if found is not None:
                     return found
     return None
+
+
+def _reexported_value(target, domain):
+    """``hipslip_casadi.gait.STRIDE_OUTPUTS``, a constant a package re-exports (a value has no
+    ``__module__`` to say where it is defined), is the one documented ``hipslip_casadi.gait.<sub>.NAME``
+    holding the very same object."""
+    package, _, attr = target.lstrip(".~").rpartition(".")
+    value = _import(target.lstrip(".~")) if package else None
+    if value is None or hasattr(value, "__module__"):
+        return None
+    found = {name for name in domain.objects
+             if name.startswith(package + ".") and name.rpartition(".")[2] == attr and name != target.lstrip(".~")
+             and _import(name) is value}
+    return found.pop() if len(found) == 1 else None
 
 
 def _exact(app, env, domain, node, contnode, objtype, name):

@@ -133,17 +133,24 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
     return backend
 
 
-def solve_gait(params: Optional[Parameters] = None, speed: float = 3.0, *, initial_guess: Any = None,
-               options: Optional[GaitOptions] = None, model: Optional[GaitModel] = None,
+def solve_gait(params: Optional[Parameters] = None, speed: Optional[float] = None, *, energy: Optional[float] = None,
+               initial_guess: Any = None, options: Optional[GaitOptions] = None, model: Optional[GaitModel] = None,
                equations: Optional[GaitEquations] = None, backend: BackendSpec = None) -> GaitResult:
-    """Find and verify the periodic gait of a model at a target speed, on any backend.
+    """Find and verify the periodic gait of a model at a target speed (or system energy), on any backend.
 
     Parameters
     ----------
     params : Parameters, optional
         Model parameters; default :class:`Parameters()` (Table 1, k = 10 kN/m).
-    speed : float
-        Target speed (m/s), in (0, 100); default 3.
+    speed : float, optional
+        Target speed (m/s), in (0, 100); default 3 (without ``energy``). With equations whose
+        :attr:`~hipslip_casadi.gait.GaitEquations.given` is ``"energy"``, the target energy (J) instead.
+    energy : float, optional
+        The system energy at touchdown (J, :meth:`~hipslip_casadi.model.GaitModel.system_energy`) instead of
+        the speed: the gait equations with the energy given (:meth:`~hipslip_casadi.gait.GaitEquations.with_given`),
+        the parameterisation of the passive SLIP's families (zero damping: the torque solves to zero). Not
+        with ``speed``. The start is then the model's :meth:`~hipslip_casadi.model.GaitModel.reference_start`
+        of that parameterisation.
     initial_guess : GaitResult, GaitGuess or None
         * None: continue from the model's reference gait (the paper's nominal
           parameters at 3 m/s) to ``params`` and ``speed``;
@@ -175,10 +182,13 @@ def solve_gait(params: Optional[Parameters] = None, speed: float = 3.0, *, initi
     CompilationError
         The compiled backend's C code could not be compiled or loaded.
     """
-    params, speed = solve_inputs(params, speed)
-    chosen = backend_for(backend, options=options, model=model,
-                         equations=equations)
-    return solve(chosen, params, speed, initial_guess)
+    if energy is not None:
+        if speed is not None:
+            raise ParameterError("give the gait's speed or its energy, not both")
+        equations, model, speed = equations_for(model, equations).with_given("energy"), None, energy
+    chosen = backend_for(backend, options=options, model=model, equations=equations)
+    params, target = solve_inputs(params, 3.0 if speed is None else speed, chosen.equations)
+    return solve(chosen, params, target, initial_guess)
 
 
 def verify_gait(params: Parameters, speed: float, unknowns: Any, *, options: Optional[GaitOptions] = None,

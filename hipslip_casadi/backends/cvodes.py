@@ -127,6 +127,8 @@ class StrideMap:
     point : casadi.Function
         The stance quantities at one state (:meth:`GaitEquations.point_function`).
 
+    Notes
+    -----
     The residual and the Jacobian integrate the stance without the work quadratures
     (only a speed measure's own integral, if it has one): the quadratures are not
     error-controlled, so the step sequence and the state -- and so the residual --
@@ -393,7 +395,7 @@ class CvodesBackend:
 
         With ``check=False`` the running-gait check is left to the verification that follows;
         ``tolerance`` (Newton only) loosens the convergence threshold; ``matrix`` is a first Newton
-        matrix (Newton only; the last one is left in :attr:`last_matrix`).
+        matrix (Newton only; the last one is left in :attr:`~hipslip_casadi.gait.backend.GaitBackend.last_matrix`).
 
         Parameters
         ----------

@@ -62,10 +62,10 @@ The modules, one job each (every public name is importable from this package):
 from ..verdicts import Z95  # the normal quantile of a two-sided 95% interval (one definition, in verdicts)
 from .chi_square import CHI2_95, chi_square_survival
 from .fitting import IDENTIFIABILITY_LIMIT, MIN_P_VALUE, VERIFY_TOLERANCE, calibrate
-from .free import FREE_PARAMETERS, STIFFNESS_LAWS, FreeParameter
+from .free import FREE_PARAMETERS, STIFFNESS_LAWS, FreeParameter, StiffnessLaw
 from .least_squares import LAMBDA_MAX, LAMBDA_START, MAX_STEP, STEP_IN_STANDARD_ERRORS
 from .measured import MECHANICS_ASSUMED_SE, TARGETS, combined_target, mechanics_target, metabolic_target
-from .prediction import NORMALISATIONS, Prediction, predict
+from .prediction import NORMALISATIONS, Normalisation, Prediction, check_normalisation, predict
 from .profiles import ProfileLikelihood, profile_likelihood
 from .result import CalibrationResult
 from .target import QUANTITIES, CalibrationTarget, TargetPoint
@@ -74,7 +74,10 @@ __all__ = [
     "FreeParameter",
     "FREE_PARAMETERS",
     "STIFFNESS_LAWS",
+    "StiffnessLaw",
     "NORMALISATIONS",
+    "Normalisation",
+    "check_normalisation",
     "QUANTITIES",
     "VERIFY_TOLERANCE",
     "MIN_P_VALUE",

@@ -27,7 +27,7 @@ from ..parameters import Parameters, check_speed
 from ..validation import check_instance, check_int, check_real
 from .free import STIFFNESS_LAWS, check_free, check_values
 from .least_squares import LevenbergMarquardt, Optimum
-from .prediction import NORMALISATIONS, Predictor, check_normalisation
+from .prediction import NORMALISATIONS, Normalisation, Predictor, check_normalisation
 from .result import CalibrationResult
 from .target import CalibrationTarget
 
@@ -69,7 +69,7 @@ def _setup(target, free, start, base, speed, normalisation, options, backend=Non
 
 def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffness",), *,
               start: Optional[Mapping[str, float]] = None, base: Optional[Parameters] = None, speed: float = 3.0,
-              normalisation: str = "per-stride", max_iterations: int = 100, step_tolerance: float = 1e-9,
+              normalisation: Normalisation = "per-stride", max_iterations: int = 100, step_tolerance: float = 1e-9,
               min_p_value: float = MIN_P_VALUE, options: Optional[SolverOptions] = None,
               backend: BackendSpec = None, model: Optional[GaitModel] = None) -> CalibrationResult:
     """Fit free parameters of the model to a target by weighted least squares, with exact gradients.
@@ -77,8 +77,8 @@ def calibrate(target: CalibrationTarget, free: Sequence[str] = ("relative_stiffn
     Parameters
     ----------
     target : CalibrationTarget
-    free : sequence of str, or a comma-separated str
-        Parameters to fit, from :data:`~hipslip_casadi.calibration.free.FREE_PARAMETERS` (at most one of
+    free : sequence of str or str
+        Parameters to fit (a str: comma-separated names), from :data:`~hipslip_casadi.calibration.free.FREE_PARAMETERS` (at most one of
         relative_stiffness, stiffness). Default relative stiffness alone.
     start : mapping, optional
         Start values of the free parameters and values of the held ones (SI; the landing angle

@@ -8,13 +8,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Dict, Tuple, Union
+from typing import Dict, Literal, Tuple, Union, get_args
 
-from ..exceptions import ParameterError
-from ..validation import check_real
-from ..vocabulary import free_parameter_specs, resolve_parameter
+from ..exceptions import ParameterError, describe_values  # describe_values: re-exported, one format
+from ..vocabulary import check_quantity, free_parameter_specs, resolve_parameter
 
-__all__ = ["FreeParameter", "FREE_PARAMETERS", "STIFFNESS_LAWS", "check_values", "check_free", "describe_values"]
+__all__ = ["FreeParameter", "FREE_PARAMETERS", "StiffnessLaw", "STIFFNESS_LAWS", "check_values", "check_free", "describe_values"]
 
 
 @dataclass(frozen=True)
@@ -45,7 +44,9 @@ class FreeParameter:
 FREE_PARAMETERS = {s.name: FreeParameter(s.name, s.unit, s.fit_log, *(s.fit_range or (math.nan, math.nan)))
                    for s in free_parameter_specs()}  # free_parameter_specs gives only specs with a fit_range
 #: How the leg stiffness follows the condition: one relative stiffness (k = m g Krel / l0, eq 6) or one stiffness k.
-STIFFNESS_LAWS = ("relative_stiffness", "stiffness")
+StiffnessLaw = Literal["relative_stiffness", "stiffness"]
+#: The stiffness laws, :data:`StiffnessLaw`'s values.
+STIFFNESS_LAWS: Tuple[StiffnessLaw, ...] = get_args(StiffnessLaw)
 
 
 def check_values(values: Mapping[str, float], what: str = "start") -> Dict[str, float]:
@@ -74,7 +75,8 @@ def check_values(values: Mapping[str, float], what: str = "start") -> Dict[str, 
     for text, v in values.items():
         name = resolve_parameter(text, among=FREE_PARAMETERS, what=f"{what}: parameter")
         spec = FREE_PARAMETERS[name]
-        out[name] = check_real(name, v, spec.unit, low=spec.low, high=spec.high, low_open=False, high_open=False)
+        out[name] = check_quantity(name, v, spec.unit, low=spec.low, high=spec.high, low_open=False,
+                                   high_open=False)
     if all(law in out for law in STIFFNESS_LAWS):
         raise ParameterError(f"{what}: give relative_stiffness or stiffness, not both")
     return out
@@ -112,14 +114,3 @@ def check_free(free: Union[str, Iterable[str]]) -> Tuple[str, ...]:
         raise ParameterError("free: fit relative_stiffness or stiffness, not both")
     return names
 
-
-def describe_values(values: Mapping[str, float]) -> str:
-    """``"name = value, ..."`` of parameter values for a message (the landing angle in degrees).
-
-    Parameters
-    ----------
-    values : mapping
-        ``{name: value}`` (SI; the landing angle in rad).
-    """
-    return ", ".join(f"landing_angle = {math.degrees(v):.4g} deg" if k == "landing_angle" else f"{k} = {v:.6g}"
-                     for k, v in values.items())

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Literal, Optional, Tuple, cast
 
 import numpy as np
 
@@ -35,17 +35,19 @@ from ..validation import check_choice, check_instance
 from .free import STIFFNESS_LAWS, check_values, describe_values
 from .target import CalibrationTarget
 
-__all__ = ["NORMALISATIONS", "check_normalisation", "Predictor", "Prediction", "predict"]
+__all__ = ["Normalisation", "NORMALISATIONS", "check_normalisation", "Predictor", "Prediction", "predict"]
 
+#: How ``"work"`` points are compared: the positive work per stride, per second or per metre.
+Normalisation = Literal["per-stride", "per-second", "per-metre"]
 #: Work normalisation -> the gait output that ``"work"`` points compare with.
-NORMALISATIONS = {
+NORMALISATIONS: Dict[Normalisation, str] = {
     "per-stride": "positive_work",
     "per-second": "positive_work_per_second",
     "per-metre": "positive_work_per_metre",
 }
 
 
-def check_normalisation(normalisation: str) -> str:
+def check_normalisation(normalisation: str) -> Normalisation:
     """``normalisation`` if it is one of :data:`NORMALISATIONS` (ParameterError naming the choices otherwise).
 
     Parameters
@@ -53,7 +55,7 @@ def check_normalisation(normalisation: str) -> str:
     normalisation : str
         How ``"work"`` points are compared: per stride, per second or per metre.
     """
-    return check_choice("normalisation", normalisation, NORMALISATIONS)
+    return cast(Normalisation, check_choice("normalisation", normalisation, NORMALISATIONS))
 
 
 class Predictor:
@@ -80,7 +82,7 @@ class Predictor:
         The gait model of every solve (default the paper's).
     """
 
-    def __init__(self, target: CalibrationTarget, base: Parameters, speed: float, normalisation: str,
+    def __init__(self, target: CalibrationTarget, base: Parameters, speed: float, normalisation: Normalisation,
                  options: Optional[SolverOptions], backend: BackendSpec = None, gait_model: Optional[GaitModel] = None):
         self.target = target
         self.gait_model = check_model(gait_model)
@@ -245,7 +247,7 @@ class Prediction:
 
 
 def predict(target: CalibrationTarget, parameters: Mapping[str, float], *, base: Optional[Parameters] = None,
-            speed: float = 3.0, normalisation: str = "per-stride", jacobian: bool = False,
+            speed: float = 3.0, normalisation: Normalisation = "per-stride", jacobian: bool = False,
             gaits: Optional[Mapping[str, GaitResult]] = None, options: Optional[SolverOptions] = None,
             backend: BackendSpec = None, model: Optional[GaitModel] = None) -> Prediction:
     """The model's values of a target's points at ``parameters`` (and their exact Jacobian).

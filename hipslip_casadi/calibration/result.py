@@ -21,9 +21,11 @@ import numpy as np
 from ..gait import GaitResult
 from ..model import GaitModel, default_model
 from ..parameters import Parameters
+from ..schema import parameter_key
 from ..verdicts import Z95  # the normal quantile of a two-sided 95% interval (one definition, in verdicts)
 from .chi_square import chi_square_survival
-from .free import FREE_PARAMETERS
+from .free import FREE_PARAMETERS, StiffnessLaw
+from .prediction import Normalisation
 from .target import CalibrationTarget
 
 __all__ = ["CalibrationResult"]
@@ -75,11 +77,11 @@ class CalibrationResult:
     """
 
     target: CalibrationTarget
-    normalisation: str
+    normalisation: Normalisation
     free: Tuple[str, ...]
     values: Dict[str, float]
     fixed: Dict[str, float]
-    stiffness_law: str
+    stiffness_law: StiffnessLaw
     covariance: np.ndarray
     chi_square: float
     degrees_of_freedom: int
@@ -145,33 +147,36 @@ class CalibrationResult:
                  "difference_percent": float(y - p.value), "normalised_residual": float(r)}
                 for p, y, r in zip(self.target.points, self.predictions, self.residuals)]
 
-    def to_dict(self) -> dict:
-        """A JSON-able summary (SI units; the landing angle also in degrees)."""
+    def to_dict(self) -> Dict[str, object]:
+        """A JSON-able summary (schema ``"calibration"``): SI units, every parameter by its output key (the
+        landing angle in rad as ``landing_angle_rad``, :func:`hipslip_casadi.schema.parameter_key`; also in
+        degrees as ``landing_angle_deg``), the target points in ``rows``, the fit's ``wall_time``."""
         ci = self.confidence_intervals
+        key = parameter_key
         d = {
             "target": self.target.name,
             "uncertainty_label": self.target.uncertainty_label,
             "normalisation": self.normalisation,
             "stiffness_law": self.stiffness_law,
-            "free": list(self.free),
-            "units": {n: FREE_PARAMETERS[n].unit for n in (*self.free, *self.fixed)},
-            "values": dict(self.values),
-            "fixed": dict(self.fixed),
-            "standard_errors": self.standard_errors,
-            "confidence_intervals_95": {n: list(v) for n, v in ci.items()},
+            "free": [key(n) for n in self.free],
+            "units": {key(n): FREE_PARAMETERS[n].unit for n in (*self.free, *self.fixed)},
+            "values": {key(n): v for n, v in self.values.items()},
+            "fixed": {key(n): v for n, v in self.fixed.items()},
+            "standard_errors": {key(n): v for n, v in self.standard_errors.items()},
+            "confidence_intervals_95": {key(n): list(v) for n, v in ci.items()},
             "covariance": np.asarray(self.covariance).tolist(),
             "chi_square": self.chi_square,
             "degrees_of_freedom": self.degrees_of_freedom,
             "reduced_chi_square": _json_float(self.reduced_chi_square),
             "p_value": _json_float(self.p_value),
-            "points": self.rows(),
-            "start": dict(self.start),
+            "rows": self.rows(),
+            "start": {key(n): v for n, v in self.start.items()},
             "iterations": self.iterations,
             "evaluations": self.evaluations,
             "verification_difference_percent": self.verification_difference,
             "max_gait_residual": max(g.residual for g in self.gaits.values()),
             "speed": self.speed,
-            "compute_time": self.compute_time,
+            "wall_time": self.compute_time,
         }
         if "landing_angle" in self.parameters:
             d["landing_angle_deg"] = math.degrees(self.parameters["landing_angle"])

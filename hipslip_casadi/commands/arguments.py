@@ -6,9 +6,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shutil
 import sys
+import threading
 import time
-from typing import Any, Callable, Dict, Optional, TextIO, Tuple
+from contextlib import contextmanager
+from typing import Any, Callable, Dict, Iterator, List, Optional, TextIO, Tuple
 
 from ..backends import BACKENDS, backend_names
 from ..exceptions import ParameterError
@@ -16,10 +19,11 @@ from ..model import GaitModel, HipSlip, default_model, model_for
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
 from ..parameters import DAMPING_MODELS, Parameters
 from ..validation import check_choice, check_count, did_you_mean
-from ..vocabulary import SPEED, lookup_parameter, option_of, vocabulary
+from ..vocabulary import ENERGY, SPEED, lookup_parameter, option_of, vocabulary
 
-__all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "model_settings", "add_backend_argument", "backend_choice", "add_output_arguments", "add_json_argument", "add_logging_arguments", "gait_inputs",
-           "params_from_args", "progress_printer", "progress_reporter", "command_line", "print_json", "json_printed", "PROGRESS",
+__all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "model_settings", "add_backend_argument", "backend_choice", "add_output_arguments", "add_figure_arguments",
+           "figure_output", "add_json_argument", "add_logging_arguments", "gait_inputs", "gait_target",
+           "params_from_args", "progress_printer", "progress_reporter", "progress_bar_text", "elapsed_lines", "command_line", "print_json", "json_printed", "PROGRESS",
            "ProgressState", "PROGRESS_INTERVAL", "LOGGER"]
 
 #: The package's logger: what the package reports (continuation progress, cache rebuilds, progress lines).
@@ -29,8 +33,8 @@ LOGGER = logging.getLogger("hipslip_casadi")
 def _default(spec: Any, d: Parameters) -> Any:
     """The default of ``spec``'s option: ``d``'s value (in the option's unit), the speed's, or None (the relative
     stiffness: the stiffness's default holds)."""
-    if spec.name == "speed":
-        return spec.default
+    if spec.name in _TARGETS:  # exclusive: None tells "not given"; the speed's default applies without either
+        return None
     if spec.si_name != spec.name:  # a view in another unit (degrees)
         return round(getattr(d, spec.si_name) / spec.factor, 12)
     return getattr(d, spec.name, None)
@@ -38,6 +42,9 @@ def _default(spec: Any, d: Parameters) -> Any:
 
 #: The two options of the stiffness: one of them, or neither (the default stiffness).
 _STIFFNESS_OPTIONS = ("stiffness", "relative_stiffness")
+#: The targets of a gait's third equation (:data:`hipslip_casadi.gait.GIVEN`): one of them, or neither (the speed's
+#: default).
+_TARGETS = ("speed", "energy")
 
 
 def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,14 +53,19 @@ def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
     stiffness and the relative stiffness exclusive, the damping model and the model's options."""
     d = Parameters()
     stiff = parser.add_mutually_exclusive_group()
+    target = parser.add_mutually_exclusive_group()
     for spec in vocabulary().values():
         if not spec.flag:
             continue
         default = _default(spec, d)
         about = ([] if spec.unit.startswith("(") else [spec.unit]) + ([] if default is None else
                                                                       [f"default {default:g}"])
+        if spec.name == "speed":
+            about.append(f"default {spec.default:g}")
         help_text = spec.description + (f" ({'; '.join(about)})" if about else "")
-        if spec.name in _STIFFNESS_OPTIONS:  # exclusive, no default given: Parameters' stiffness holds
+        if spec.name in _TARGETS:
+            target.add_argument(spec.flag, metavar=spec.metavar, dest=spec.name, help=help_text)
+        elif spec.name in _STIFFNESS_OPTIONS:  # exclusive, no default given: Parameters' stiffness holds
             stiff.add_argument(spec.flag, metavar=spec.metavar, dest=spec.name, help=help_text)
         else:
             parser.add_argument(spec.flag, metavar=spec.metavar, default=str(default), dest=spec.name,
@@ -133,7 +145,7 @@ def params_from_args(a: argparse.Namespace) -> Parameters:
     common: Dict[str, Any] = {}
     for spec in vocab.values():
         text = getattr(a, spec.name, None)
-        if not spec.flag or spec.name in ("speed", *_STIFFNESS_OPTIONS) or text is None:
+        if not spec.flag or spec.name in (*_TARGETS, *_STIFFNESS_OPTIONS) or text is None:
             continue
         value = spec.check(text, text=True)
         common[spec.si_name] = value * spec.factor
@@ -154,7 +166,20 @@ def gait_inputs(args: argparse.Namespace) -> Tuple[Parameters, float]:
     The command line's text is converted here (numeric text accepted, with the
     parameter's range in the message); the Python API takes numbers only.
     """
-    return params_from_args(args), SPEED.check(args.speed, text=True)
+    if getattr(args, "energy", None) is not None:
+        raise ParameterError("--energy: this command solves at a target speed (--speed); `hipslip solve` and "
+                             "`hipslip continue` take a gait of given energy")
+    return params_from_args(args), SPEED.check(SPEED.default if args.speed is None else args.speed, text=True)
+
+
+def gait_target(args: argparse.Namespace) -> Tuple[Parameters, float, str]:
+    """(Parameters, target, given) from the parsed options ``args`` of :func:`add_gait_arguments`: the target of
+    the gait's third equation, ``--energy`` (J, ``given`` ``"energy"``) or ``--speed`` (m/s, its default
+    without either); raises ParameterError naming the option and its range."""
+    if getattr(args, "energy", None) is not None:
+        return params_from_args(args), ENERGY.check(args.energy, text=True), "energy"
+    params, speed = gait_inputs(args)
+    return params, speed, "speed"
 
 
 def add_output_arguments(parser: argparse.ArgumentParser, default: Optional[str], what: str = "results") -> None:
@@ -164,6 +189,42 @@ def add_output_arguments(parser: argparse.ArgumentParser, default: Optional[str]
     parser.add_argument("--out", metavar="DIR", default=default, help=f"output folder of the {what} ({where})")
     parser.add_argument("--force", action="store_true",
                         help="replace the results in a non-empty --out (without it a non-empty folder is refused)")
+
+
+def add_figure_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--format`` (a comma list of figure formats) and ``--dpi`` to the ``parser`` of a command that draws
+    (read by :func:`figure_output`; the formats and the range are
+    :class:`hipslip_casadi.presentation.FigureOutput`'s)."""
+    from ..presentation.output import DEFAULT_DPI, DEFAULT_FORMATS, DPI_RANGE, FIGURE_FORMATS
+
+    parser.add_argument("--format", metavar="LIST", default=",".join(DEFAULT_FORMATS), dest="figure_format",
+                        help=f"formats of the figures, a comma list of {', '.join(FIGURE_FORMATS)} (default "
+                             f"{','.join(DEFAULT_FORMATS)})")
+    parser.add_argument("--dpi", metavar="N", default=str(DEFAULT_DPI),
+                        help=f"resolution of the PNG figures in dots per inch at their printed size, "
+                             f"{DPI_RANGE[0]}-{DPI_RANGE[1]} (default {DEFAULT_DPI})")
+
+
+def figure_output(args: argparse.Namespace) -> Any:
+    """The :class:`~hipslip_casadi.presentation.FigureOutput` of ``--format`` and ``--dpi`` (ParameterError, exit
+    2, naming the option and what it accepts).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of :func:`add_figure_arguments`.
+    """
+    from ..presentation.output import FigureOutput
+
+    formats, dpi = getattr(args, "figure_format", None), getattr(args, "dpi", None)
+    try:
+        if formats is None and dpi is None:
+            return FigureOutput()
+        return FigureOutput(*(() if formats is None else (formats,)), **({} if dpi is None else {"dpi": dpi}))
+    except ParameterError as err:
+        text = str(err)
+        raise ParameterError("--format" + text[len("formats"):] if text.startswith("formats") else "--" + text) \
+            from None
 
 
 def add_backend_argument(parser: argparse.ArgumentParser, default: Optional[str] = "cvodes",
@@ -308,16 +369,26 @@ def progress_reporter(stream: Optional[TextIO] = None, *, interval: Optional[flo
                       redraw: float = 0.1) -> Optional[Callable[[str, bool], None]]:
     """A ``report(text, final)`` callback for progress: None under ``--quiet``.
 
-    Writes to ``stream`` (default stderr). On a terminal the line is rewritten in place (at most every ``redraw`` seconds, and the final one);
-    elsewhere (a log file, CI) a line is logged every ``interval`` seconds (default :data:`PROGRESS_INTERVAL`)
-    on the package's logger, so a long run shows that it is alive.
+    Writes to ``stream`` (default stderr). On a terminal the line is redrawn in place (``\\r``, at most every
+    ``redraw`` seconds, and the final one), padded over a longer line before it and cut to the terminal's
+    width so that it never wraps; elsewhere (a log file, CI) a line is logged every ``interval`` seconds
+    (default :data:`PROGRESS_INTERVAL`) on the package's logger, so a long run shows that it is alive.
+
+    Parameters
+    ----------
+    stream : text stream, optional
+        Where the progress goes; default None: stderr. A terminal if its ``isatty()`` says so.
+    interval : float, optional
+        Seconds between two logged lines off a terminal; default None: :data:`PROGRESS_INTERVAL`.
+    redraw : float
+        Least seconds between two redraws on a terminal (the final line is always drawn); default 0.1.
     """
     stream = sys.stderr if stream is None else stream
     interval = PROGRESS_INTERVAL if interval is None else interval
     if not LOGGER.isEnabledFor(logging.INFO):
         return None
     tty = stream.isatty()
-    state = {"last": time.monotonic() if not tty else 0.0}
+    state = {"last": time.monotonic() if not tty else 0.0, "drawn": 0}
 
     def report(text: str, final: bool) -> None:
         now = time.monotonic()
@@ -325,8 +396,10 @@ def progress_reporter(stream: Optional[TextIO] = None, *, interval: Optional[flo
             if not final and now - state["last"] < redraw:
                 return
             state["last"] = now
-            stream.write("\r" + text + ("\n" if final else ""))
+            text = text[:max(shutil.get_terminal_size().columns - 1, 20)]
+            stream.write("\r" + text.ljust(int(state["drawn"])) + ("\n" if final else ""))
             stream.flush()
+            state["drawn"] = 0 if final else len(text)
             PROGRESS.line_open = not final
         elif now - state["last"] >= interval:
             state["last"] = now
@@ -335,16 +408,102 @@ def progress_reporter(stream: Optional[TextIO] = None, *, interval: Optional[flo
     return report
 
 
+def progress_bar_text(done: int, total: int, width: int = 30) -> str:
+    """``[####......]``: ``done`` of ``total`` as a bar of ``width`` characters (full when ``total`` is 0).
+
+    Parameters
+    ----------
+    done, total : int
+        Finished and all items.
+    width : int
+        Characters between the brackets; default 30.
+    """
+    filled = min(width, int(width * done / total)) if total > 0 else width
+    return f"[{'#' * filled}{'.' * (width - filled)}]"
+
+
 def progress_printer(stream: Optional[TextIO] = None) -> Optional[Callable[[int, int, Any, Any], None]]:
     """A ``progress(i, n, case, gait)`` callback for studies on ``stream`` (see :func:`progress_reporter`); None
-    under --quiet."""
+    under --quiet.
+
+    On a terminal, a bar redrawn in place: ``[####....] i/n case torque, elapsed s (about s left)``; elsewhere
+    the line ``[i/n] case torque`` logged every :data:`PROGRESS_INTERVAL` seconds.
+
+    Parameters
+    ----------
+    stream : text stream, optional
+        Where the progress goes; default None: stderr.
+    """
+    stream = sys.stderr if stream is None else stream
     report = progress_reporter(stream, redraw=0.0)
     if report is None:
         return None
+    tty = stream.isatty()
+    start = time.monotonic()
 
-    def progress(i, n, case, gait):
+    def progress(i: int, n: int, case: Any, gait: Any) -> None:
         key = " ".join(str(k) for k in case.key) if isinstance(case.key, tuple) else str(case.key)
         what = f"torque {gait.torque:8.2f} N m" if hasattr(gait, "torque") else "no gait (recorded)"
-        report(f"[{i:3d}/{n}] {key:<24s} {what}", i == n)
+        if not tty:
+            report(f"[{i:3d}/{n}] {key:<24s} {what}", i == n)
+            return
+        elapsed = time.monotonic() - start
+        left = f", about {elapsed * (n - i) / i:.0f} s left" if 0 < i < n else ""
+        report(f"{progress_bar_text(i, n, 20)} {i}/{n} {key} {what}, {elapsed:.0f} s{left}", i == n)
 
     return progress
+
+
+#: The clock of the elapsed-time lines (a test puts a fake one here).
+_clock: Callable[[], float] = time.monotonic
+#: Seconds between two looks at that clock.
+_POLL = 0.25
+
+
+class _Seen(logging.Handler):
+    """Notes when the package last logged a progress record (the log's INFO level)."""
+
+    def __init__(self, last: List[float]) -> None:
+        super().__init__(logging.INFO)
+        self.last = last
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.levelno == logging.INFO:
+            self.last[0] = _clock()
+
+
+@contextmanager
+def elapsed_lines(what: str) -> Iterator[None]:
+    """While the block runs: ``WHAT: running, N s elapsed`` logged in every :data:`PROGRESS_INTERVAL` in which no
+    other progress line was, off a terminal and without ``--quiet`` (a thread of its own): every command shows it
+    is alive when piped, whether or not it reports progress of its own (the command line wraps each in it).
+
+    Parameters
+    ----------
+    what : str
+        What runs, as the line names it (``"study teunissen2007"``, ``"continue"``).
+    """
+    if not LOGGER.isEnabledFor(logging.INFO) or sys.stderr.isatty():
+        yield
+        return
+    start = _clock()
+    last = [start]
+    seen = _Seen(last)
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(_POLL):
+            now = _clock()
+            if now - last[0] >= PROGRESS_INTERVAL:
+                LOGGER.info("%s: running, %.0f s elapsed", what, now - start)
+                last[0] = now
+
+    LOGGER.addHandler(seen)
+    thread = threading.Thread(target=beat, name="hipslip-progress", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        LOGGER.removeHandler(seen)

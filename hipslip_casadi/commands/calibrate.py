@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from ..calibration import FREE_PARAMETERS, NORMALISATIONS, TARGETS, calibrate
+from ..calibration import FREE_PARAMETERS, NORMALISATIONS, TARGETS, calibrate, check_normalisation
 from ..exceptions import CalibrationError, ParameterError
 from ..validation import check_choice, check_real
 from ..parameters import Parameters
@@ -69,12 +69,11 @@ def _start(text: str, model=None) -> dict:
         if not sep:
             raise ParameterError(f"start must be NAME=VALUE pairs separated by commas, got {item!r}")
         spec, quantity = _fitted(name, model, "start parameter")
-        if quantity != spec.name:  # a view in another unit: its own range, converted
-            out[quantity] = spec.check(value.strip(), text=True) * spec.factor
-            continue
         box = FREE_PARAMETERS[quantity]
-        out[quantity] = check_real(quantity, value.strip(), box.unit, low=box.low, high=box.high, low_open=False,
-                                   high_open=False, text=True)
+        # checked in the unit typed (a view in degrees against the box in degrees), then converted to SI
+        out[quantity] = check_real(spec.name, value.strip(), spec.unit, low=box.low / spec.factor,
+                                   high=box.high / spec.factor, low_open=False, high_open=False,
+                                   text=True) * spec.factor
     return out
 
 
@@ -124,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         The parsed options of :func:`add_arguments`.
     """
     name = check_choice("target (--to)", args.to, TARGETS)
-    normalisation = check_choice("normalisation", args.normalisation, NORMALISATIONS)
+    normalisation = check_normalisation(args.normalisation)
     model = model_from_args(args)
     start = _start(args.start, model)
     own = model_settings(args, model)  # the model's own parameters, held through the fit

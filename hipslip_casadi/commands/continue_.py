@@ -7,7 +7,8 @@ Starts from ``solve_gait(params, speed)`` for the gait options (as for
 the compiled backend throughout), follows the family with
 :func:`hipslip_casadi.continuation.continue_gait` and writes, atomically and
 only after every gait is verified, ``continuation.csv`` (one row per point and
-per located special point), ``bifurcation.png`` (torque and positive work
+per located special point), the figure ``bifurcation`` in each ``--format`` (default
+``bifurcation.png`` at ``--dpi`` 300 and ``bifurcation.pdf``: torque and positive work
 against the parameter; stable solid, unstable dashed, special points marked)
 and ``summary.json`` (schema ``"family"``: special points, stop reason, provenance;
 ``--json`` prints the same object with the rows of the CSV).
@@ -24,22 +25,26 @@ import math
 from ..continuation import (
     COMPILED_STEPS,
     CSV_COLUMNS,
+    ENERGY_COLUMNS,
     ContinuationOptions,
     continue_gait,
     parameter_value,
     result_rows,
 )
 from ..exceptions import HipSlipError, IncompleteResultError, ParameterError
+from ..gait import GIVEN
 from ..gait.options import GaitOptions
-from ..io import check_new_output, csv_text, figure_png_bytes, json_text, write_files
-from ..presentation import bifurcation_figure
+from ..io import check_new_output, csv_text, json_text, write_files
+from ..presentation import bifurcation_figure, figure_files, figure_names
 from ..validation import check_count, check_real
 from ..vocabulary import resolve_parameter, vocabulary
 
 DEFAULT_OUT = "results/continuation"
 #: Largest --points: a longer family is a run that looks like a hang, not a result.
 MAX_POINTS = 10_000
-FILES = ("continuation.csv", "bifurcation.png", "summary.json")
+#: The tables of the result set; the figure ``bifurcation`` is written beside them in each ``--format``.
+FILES = ("continuation.csv", "summary.json")
+FIGURE = "bifurcation"
 
 
 def add_arguments(parser):
@@ -50,7 +55,8 @@ def add_arguments(parser):
     parser : argparse.ArgumentParser
         The ``hipslip continue`` subparser the options are added to.
     """
-    from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, add_output_arguments
+    from .arguments import (add_backend_argument, add_figure_arguments, add_gait_arguments, add_json_argument,
+                            add_output_arguments)
 
     parser.add_argument("--parameter", metavar="NAME", required=True,
                         help=f"continuation parameter: one of {', '.join(vocabulary())}, an alias of one (krel, "
@@ -70,7 +76,8 @@ def add_arguments(parser):
                         help="first arclength step, relative change (default 0.01, or --max-step if smaller)")
     parser.add_argument("--max-step", metavar="DS", default=None,
                         help=f"largest arclength step (default {ContinuationOptions().max_step:g})")
-    add_output_arguments(parser, DEFAULT_OUT, "family (continuation.csv, bifurcation.png, summary.json)")
+    add_output_arguments(parser, DEFAULT_OUT, "family (continuation.csv, summary.json and the figure bifurcation)")
+    add_figure_arguments(parser)
     add_json_argument(parser, "family")
 
 
@@ -120,22 +127,27 @@ def run(args):
         The parsed options of :func:`add_arguments`.
     """
     from ..backends import solve_gait
-    from .arguments import gait_inputs, model_from_args, print_json
+    from .arguments import figure_output, gait_target, model_from_args, print_json
 
+    output = figure_output(args)
     model = model_from_args(args)
     spec, name = _family_parameter(args.parameter, model)
     to_cli = spec.check(args.to, "to", text=True)
     to = to_cli * spec.factor
     points, step, backend, solver, options = _options(args)
-    params, speed = gait_inputs(args)
+    params, target, given = gait_target(args)
+    if name in GIVEN and name != given:
+        raise ParameterError(f"--parameter {spec.name}: the start gait is solved at a given {given}, so its {name} is "
+                             f"measured, not followed; follow --parameter {given} (or give --{name})")
     unit = model.damping_unit if name == "damping" else spec.unit
-    start_value = parameter_value(params, speed, name, model)
+    start_value = parameter_value(params, target, name, model)
     if to == start_value:
         raise ParameterError(f"to must differ from the start value {spec.name} = {start_value / spec.factor:g} "
                              f"{unit}")
     out = check_new_output(args.out, force=args.force)  # before the continuation, not after
 
-    start = solve_gait(params, speed, options=solver, backend=backend, model=model)
+    speed, energy = (target, None) if given == "speed" else (None, target)
+    start = solve_gait(params, speed, energy=energy, options=solver, backend=backend, model=model)
     try:  # the parameter as the command names it (degrees for landing_angle_deg): so are the messages
         result = continue_gait(start, spec.name, to_cli, max_points=points, step=step, options=options,
                                backend=backend)
@@ -143,9 +155,10 @@ def run(args):
         err.best_point = start.to_dict()  # the last verified gait of the family: its start (--json's "best")
         raise
     stop_reason = _stop_text(result, points)
-    rows, summary, fig = _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
-    written = write_files(out, {FILES[0]: csv_text(rows, [spec.name, *CSV_COLUMNS]), FILES[1]: figure_png_bytes(fig),
-                                FILES[2]: json_text(summary)})
+    rows, summary, fig = _outputs(args, result, spec, unit, stop_reason, params, start, backend, out, output)
+    written = write_files(out, {FILES[0]: csv_text(rows, [spec.name, *CSV_COLUMNS,
+                                                             *(ENERGY_COLUMNS if "apex_map_slope" in rows[0] else ())]),
+                                **figure_files({FIGURE: fig}, output), FILES[1]: json_text(summary)})
     if args.json:
         print_json("family", {**summary, "rows": rows}, args)
     else:
@@ -163,7 +176,7 @@ def run(args):
     return 0
 
 
-def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out):
+def _outputs(args, result, spec, unit, stop_reason, params, start, backend, out, output):
     """``(rows, summary, figure)`` of a followed family: the parameter by its canonical name and in its unit."""
     from ..provenance import provenance
     from ..schema import parameters_record
@@ -173,8 +186,7 @@ def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
     rows = result_rows(result, value_factor=value_factor)
     for r in rows:
         r[spec.name] = r.pop("value")
-    fig = bifurcation_figure(result, value_factor=value_factor, xlabel=f"{spec.name} ({unit})",
-                             title=_title(result, params, speed, spec.name))
+    fig = bifurcation_figure(result, value_factor=value_factor, xlabel=f"{spec.name} ({unit})")
     summary = {
         "kind": "family",
         "parameter": spec.name,
@@ -191,7 +203,8 @@ def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
         "all_points_verified": all(math.isfinite(p.gait.residual)
                                    and p.gait.residual <= GaitOptions().residual_tolerance for p in result.points),
         "start_parameters": parameters_record(params, result.points[0].gait.equations.model.damping_model),
-        "start_speed": speed,
+        "start_speed": start.speed,
+        **({} if start.energy is None else {"start_energy": start.energy}),
         "special_points": [
             {"type": s.type, "parameter_value": s.parameter_value * value_factor, "torque": s.torque,
              "positive_work": s.gait.positive_work, "arclength": s.arclength, "located": s.located,
@@ -200,16 +213,9 @@ def _outputs(args, result, spec, unit, stop_reason, params, speed, backend, out)
             for s in result.special_points
         ],
         "wall_time": result.wall_time,
-        "files": [str(out / f) for f in FILES],
+        "files": [str(out / f) for f in (FILES[0], *figure_names(FIGURE, output), FILES[1])],
         "provenance": provenance(command_line(args)),
     }
     return rows, summary, fig
 
 
-def _title(result, params, speed, key):
-    p, law = params, result.points[0].gait.equations.model.damping_model
-    c_unit = "N s/m²" if law == "bilinear" else "N s/m"
-    fixed = (f"m = {p.mass:g} kg, g = {p.gravity:g} m/s², k = {p.stiffness:g} N/m, c = {p.damping:g} {c_unit} "
-             f"({law}), β = {p.landing_angle_deg:g}°, $l_0$ = {p.leg_length:g} m, v = {speed:g} m/s")
-    return (f"Gait family in {key}: {len(result.points)} verified gaits, {len(result.folds)} fold(s)\n"
-            f"start: {fixed}")

@@ -15,7 +15,7 @@ import os
 
 from ..backends.cvodes import solve_gait
 from ..exceptions import ParameterError
-from ..io import check_new_output, csv_text, figure_png_bytes, json_text, write_files
+from ..io import check_new_output, csv_text, json_text, write_files
 from ..simulation import (
     DEFAULT_GAIN,
     REGULATORS,
@@ -28,10 +28,12 @@ from ..simulation import (
 from ..provenance import provenance
 from ..validation import check_choice, check_count, check_real
 from .arguments import (
+    add_figure_arguments,
     add_gait_arguments,
     add_json_argument,
     add_output_arguments,
     command_line,
+    figure_output,
     gait_inputs,
     model_from_args,
     print_json,
@@ -62,8 +64,9 @@ def add_arguments(parser):
     parser.add_argument("--perturb", metavar="FRACTION", default="0.05",
                         help="relative perturbation of the fixed point's torque and touchdown vy for the "
                              "default start (default 0.05)")
-    add_output_arguments(parser, None, "simulation (strides.csv, simulation.json, com_path.png, ground_force.png, "
-                                       "speed_torque.png)")
+    add_output_arguments(parser, None, "simulation (strides.csv, simulation.json and the figures com_path, "
+                                       "ground_force and speed_torque)")
+    add_figure_arguments(parser)
     add_json_argument(parser, "simulation")
 
 
@@ -83,6 +86,7 @@ def _inputs(args):
     v = None
     if args.touchdown_vx is not None:  # before the fixed point's solve: an invalid start exits 2 at once
         v = check_touchdown_velocity(params, (args.touchdown_vx, args.touchdown_vy), text=True)
+    figure_output(args)  # checked before any solve: a bad --format exits 2 at once
     if args.out is not None:
         check_new_output(args.out, force=args.force)  # before the simulation, not after
     return params, speed, strides, args.regulator, gain, perturb, torque, v
@@ -121,21 +125,20 @@ def run(args):
     }
     written = []
     if args.out is not None:
-        from ..presentation.figures import force_figure, path_figure, speed_torque_figure
+        from ..presentation import figure_files, force_figure, path_figure, speed_torque_figure
 
         path = simulation_path(sim)
         forces = stance_forces(params, sim.strides[-1], model=model)
         gait_forces = stance_forces(params, gait, model=model)
-        figs = {
-            "com_path.png": path_figure(sim, path),
-            "ground_force.png": force_figure(sim, forces, gait_forces),
-            "speed_torque.png": speed_torque_figure(sim, gait),
-        }
-        names = ["strides.csv", "simulation.json", *figs]
+        drawn = figure_files({
+            "com_path": path_figure(sim, path),
+            "ground_force": force_figure(sim, forces, gait_forces),
+            "speed_torque": speed_torque_figure(sim, gait),
+        }, figure_output(args))
+        names = ["strides.csv", "simulation.json", *drawn]
         summary["files"] = [os.path.join(os.path.abspath(args.out), f) for f in names]
         files = {"strides.csv": csv_text(sim.rows(), list(STRIDE_COLUMNS)), "simulation.json": json_text(summary)}
-        for name, fig in figs.items():
-            files[name] = figure_png_bytes(fig)
+        files.update(drawn)
         written = write_files(args.out, files)
     if args.json:
         print_json("simulation", summary, args)

@@ -13,7 +13,7 @@ from .arguments import (
     add_json_argument,
     backend_choice,
     backend_options,
-    gait_inputs,
+    gait_target,
     model_from_args,
     print_json,
 )
@@ -49,7 +49,7 @@ def _title(g):
 def _solve_text(g):
     p = g.parameters
     return "\n".join([
-        f"{_title(g)} gait at {g.speed:g} m/s (verified, residual {g.residual:.1e})",
+        f"{_title(g)} gait at {_target_text(g)} (verified, residual {g.residual:.1e})",
         f"  parameters    m = {p.mass:g} kg, g = {p.gravity:g} m/s^2, k = {p.stiffness:g} N/m "
         f"(Krel = {p.relative_stiffness:.2f}), c = {p.damping:g} ({g.model.damping_model}), l0 = {p.leg_length:g} m, "
         f"beta = {p.landing_angle_deg:g} deg",
@@ -60,11 +60,28 @@ def _solve_text(g):
         f"  step length   {g.step_length:.4f} m; peak vertical force {g.peak_vertical_force:.1f} N",
         f"  positive work {g.positive_work:.4f} J/stride, {g.positive_work_per_second:.2f} W, "
         f"{g.positive_work_per_metre:.3f} J/m",
-        f"  energy        damper {g.damper_dissipation:.4f} J, spring at liftoff {g.spring_energy_at_liftoff:.4f} J",
-        f"  stability     max |multiplier| {g.max_multiplier:.4f} open loop ({'stable' if g.stable else 'unstable'}), "
-        f"{g.regulated_max_multiplier:.4f} regulated ({'stable' if g.regulated_stable else 'unstable'})",
+        f"  energy        system {g.system_energy:.4f} J, damper {g.damper_dissipation:.4f} J, spring at liftoff "
+        f"{g.spring_energy_at_liftoff:.4f} J",
+        _stability_text(g),
         f"  solver        {g.solver} ({g.status}), {g.continuation_steps} solve(s), {1e3 * g.solve_time:.1f} ms",
     ])
+
+
+def _target_text(g):
+    """What the gait was solved at: its speed, or its energy (and the measured speed)."""
+    if g.energy is None:
+        return f"{g.speed:g} m/s"
+    return f"energy {g.energy:g} J (speed {g.speed:.4f} m/s)"
+
+
+def _stability_text(g):
+    """The stability line: the open-loop and regulated maps, or at fixed energy the apex map's slope."""
+    if g.apex_map_slope is not None:
+        verdict = "self-stable" if abs(g.apex_map_slope) < 1 else "not self-stable"
+        return (f"  stability     apex map slope {g.apex_map_slope:.4f} at fixed energy ({verdict}); the energy's "
+                "multiplier is 1")
+    return (f"  stability     max |multiplier| {g.max_multiplier:.4f} open loop ({'stable' if g.stable else 'unstable'}), "
+            f"{g.regulated_max_multiplier:.4f} regulated ({'stable' if g.regulated_stable else 'unstable'})")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,10 +92,11 @@ def run(args: argparse.Namespace) -> int:
     args : argparse.Namespace
         The parsed options of :func:`add_arguments`.
     """
-    params, speed = gait_inputs(args)
+    params, target, given = gait_target(args)
     backend = backend_choice(args.backend)
-    gait = solve_gait(params, speed, options=backend_options(backend, method=args.method), backend=backend,
-                      model=model_from_args(args))
+    speed, energy = (target, None) if given == "speed" else (None, target)
+    gait = solve_gait(params, speed, energy=energy, options=backend_options(backend, method=args.method),
+                      backend=backend, model=model_from_args(args))
     if args.json:
         print_json("gait", gait.to_dict(), args)
     else:

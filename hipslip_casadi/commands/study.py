@@ -2,7 +2,10 @@
 
 Writes the study's tables, figures and report into ``--out`` (default
 ``results/NAME``); a folder that holds results already is refused unless
-``--force``. ``--json`` prints one object of schema ``"study"`` (the files, provenance).
+``--force``. The figures are written in each ``--format`` at ``--dpi`` (default PNG at 300 dpi and
+PDF). ``--redraw`` draws the figures again from the tables in ``--out`` without solving anything (for
+the studies whose figures are drawn from their tables alone: those whose module defines ``redraw``) and
+replaces the figure files only. ``--json`` prints one object of schema ``"study"`` (the files, provenance).
 
 Off a terminal a study shows that it is alive: its own progress lines (the ``progress`` callback it is
 given, a line every :data:`~.arguments.PROGRESS_INTERVAL` seconds at most) and, in every interval in which
@@ -13,22 +16,20 @@ prints one every few seconds).
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
-import threading
-import time
-from contextlib import contextmanager
-from typing import Callable, Iterator, List
+from pathlib import Path
+from typing import Any, List
 
 from ..exceptions import ParameterError
-from ..io import check_new_output
+from ..io import atomic_write_bytes, check_new_output
 from ..validation import did_you_mean
 from .arguments import (
     LOGGER,
     PROGRESS_INTERVAL,
     add_json_argument,
+    add_figure_arguments,
     add_output_arguments,
     command_line,
+    figure_output,
     print_json,
     progress_printer,
 )
@@ -48,55 +49,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("name", help=f"one of {', '.join(STUDIES)}")
     add_output_arguments(parser, "results/NAME", "study")
+    add_figure_arguments(parser)
+    redrawn = ", ".join(name for name in STUDIES if _redraws(name))
+    parser.add_argument("--redraw", action="store_true",
+                        help=f"draw the figures again from the tables already in --out, solving nothing, and replace "
+                             f"the figure files only ({redrawn}: their figures are drawn from their tables)")
     add_json_argument(parser, "study")
 
 
-#: The clock of the elapsed-time lines (a test puts a fake one here).
-_clock: Callable[[], float] = time.monotonic
-#: Seconds between two looks at that clock.
-_POLL = 0.25
 
 
-class _Seen(logging.Handler):
-    """Notes when the package last logged a progress record (the log's INFO level)."""
+def _redraws(name: str) -> bool:
+    """Whether study ``name`` can draw its figures from its saved tables (its module defines ``redraw``)."""
+    from hipslip_studies import STUDIES, load
 
-    def __init__(self, last: List[float]) -> None:
-        super().__init__(logging.INFO)
-        self.last = last
-
-    def emit(self, record: logging.LogRecord) -> None:
-        if record.levelno == logging.INFO:
-            self.last[0] = _clock()
+    return name in STUDIES and callable(getattr(load(name), "redraw", None))
 
 
-@contextmanager
-def _elapsed_lines(name: str) -> Iterator[None]:
-    """While the block runs: ``study NAME: running, N s elapsed`` logged in every :data:`PROGRESS_INTERVAL`
-    in which no other progress line was, off a terminal and without ``--quiet`` (a thread of its own)."""
-    if not LOGGER.isEnabledFor(logging.INFO) or sys.stderr.isatty():
-        yield
-        return
-    start = _clock()
-    last = [start]
-    seen = _Seen(last)
-    stop = threading.Event()
+def _redraw(name: str, out: str, output: Any) -> List[Path]:
+    """The figures of study ``name`` drawn again from its tables in ``out`` and written there, each file
+    atomically (the tables and the report are left as they are); ParameterError for a study that cannot."""
+    from hipslip_studies import STUDIES, load
 
-    def beat() -> None:
-        while not stop.wait(_POLL):
-            now = _clock()
-            if now - last[0] >= PROGRESS_INTERVAL:
-                LOGGER.info("study %s: running, %.0f s elapsed", name, now - start)
-                last[0] = now
-
-    LOGGER.addHandler(seen)
-    thread = threading.Thread(target=beat, name="hipslip-study-progress", daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        thread.join()
-        LOGGER.removeHandler(seen)
+    if not _redraws(name):
+        able = ", ".join(n for n in STUDIES if _redraws(n))
+        raise ParameterError(f"--redraw: study {name} draws its figures from its gaits, which its tables do not "
+                             f"hold; run it again (--force replaces its results). Studies that redraw: {able}")
+    written = []
+    for file_name, data in load(name).redraw(out, figure_output=output).items():
+        path = Path(out) / file_name
+        atomic_write_bytes(path, data)
+        written.append(path)
+    return written
 
 
 def run(args: argparse.Namespace) -> int:
@@ -112,10 +96,14 @@ def run(args: argparse.Namespace) -> int:
     if args.name not in STUDIES:
         raise ParameterError(f"study name must be one of {', '.join(STUDIES)}, got {args.name!r}"
                              f"{did_you_mean(args.name, STUDIES)}")
+    output = figure_output(args)
     out = args.out if args.out not in (None, "results/NAME") else f"results/{args.name}"
-    check_new_output(out, force=args.force)  # before hours of work, not after
-    with _elapsed_lines(args.name):
-        files = load(args.name).run(out, progress=progress_printer(), command=command_line(args))
+    if args.redraw:
+        files = _redraw(args.name, out, output)
+    else:
+        check_new_output(out, force=args.force)  # before hours of work, not after
+        files = load(args.name).run(out, progress=progress_printer(), command=command_line(args),
+                                    figure_output=output)
     if args.json:
         print_json("study", {"study": args.name, "out": str(out), "files": [str(f) for f in files]}, args)
     else:

@@ -7,8 +7,8 @@ See :mod:`hipslip_casadi.sweep` for the continuation order, the journal and
 the reference point of ``percent_positive_work``. Writes, atomically and only
 when every point is done, ``sweep.csv`` (one row per point), ``summary.json``
 (schema ``"sweep"``: spec, reference point, provenance; ``--json`` prints it with
-the rows), ``report.md`` and the heatmaps ``percent_positive_work.png`` and
-``max_multiplier.png`` (drawn by :func:`hipslip_casadi.presentation.sweep_figures`, handed to
+the rows), ``report.md`` and the heatmaps ``percent_positive_work`` and
+``max_multiplier`` in each ``--format`` (default PNG at ``--dpi`` 300 and PDF; drawn by :func:`hipslip_casadi.presentation.sweep_figures`, handed to
 :func:`~hipslip_casadi.sweep.run_sweep` as its ``figures``). A non-empty ``--out`` is refused
 unless ``--force``, except a folder holding only the sweep's own unfinished journal, which it resumes.
 """
@@ -56,12 +56,13 @@ The output folder is checked writable before any work; a folder that holds
 results already is refused unless --force (a folder holding only the journal
 of an unfinished sweep is resumed without it). An interrupted sweep
 (Ctrl-C, kill, crash) resumes when the same command is run again: finished
-points are journaled in OUT/.partial/ (every line with its checksum); on
+points are journaled in OUT/.partial/ (blocks sealed with SHA-256); on
 resume each journaled gait is verified again (not solved again) and published
 as that verification rebuilds it; one that fails it, and a journaled failure,
-is solved again. A journal written by other gait code (another commit or
-CasADi version), or one that fails its checksums (damaged), is refused:
-delete OUT/.partial/ or use a new --out. --scheduler is connected to and
+is solved again (and journaled again). A journal written by other gait code
+(another commit or CasADi version), one that fails its seals (damaged), or
+the JSON-lines journal of an earlier version, is refused: delete
+OUT/.partial/ or use a new --out. --scheduler is connected to and
 checked (5 s timeout; the Dask handshake 10 s) before anything is written.
 """
 
@@ -85,7 +86,8 @@ def add_arguments(parser):
     parser : argparse.ArgumentParser
         The ``hipslip sweep`` subparser the options (and its description and epilog) are added to.
     """
-    from .arguments import add_backend_argument, add_gait_arguments, add_json_argument, add_output_arguments
+    from .arguments import (add_backend_argument, add_figure_arguments, add_gait_arguments, add_json_argument,
+                            add_output_arguments)
 
     parser.description = DESCRIPTION
     parser.epilog = EPILOG
@@ -107,6 +109,7 @@ def add_arguments(parser):
                      help="run on a dask.distributed cluster (tcp://host:8786); needs the dask extra")
     add_backend_argument(out, None, "the config's backend, else cvodes")
     add_output_arguments(out, DEFAULT_OUT, "sweep")
+    add_figure_arguments(out)
     add_json_argument(out, "sweep")
 
 
@@ -124,16 +127,16 @@ def build_spec(args):
     """
 
     from ..sweep import SweepSpec, load_config, parse_assignments, parse_axis
-    from .arguments import backend_choice, gait_inputs, model_from_args
+    from .arguments import backend_choice, gait_target, model_from_args
 
     if args.config is not None and args.grid:
         raise ParameterError("give the grid either with --grid or in --config, not both")
     if args.config is None and not args.grid:
         raise ParameterError("no grid: give --grid NAME=START:STOP:N (one per axis) or --config FILE.toml")
-    params, speed = gait_inputs(args)
+    params, target, given = gait_target(args)
     model = model_from_args(args)
     fixed = {"mass": params.mass, "gravity": params.gravity, "damping": params.damping,
-             "leg_length": params.leg_length, "landing_angle": params.landing_angle, "speed": speed}
+             "leg_length": params.leg_length, "landing_angle": params.landing_angle, given: target}
     if args.relative_stiffness is not None:
         fixed["relative_stiffness"] = params.relative_stiffness
     else:
@@ -167,6 +170,8 @@ def build_spec(args):
         heatmap = [h.strip() for h in args.heatmap.split(",")]
         if len(heatmap) != 2 or not all(heatmap):
             raise ParameterError(f"heatmap must be two axis names X,Y, got {args.heatmap!r}")
+    if args.speed is None and "energy" in {a.name for a in axes} | set(fixed) - {"speed"}:
+        fixed.pop("speed", None)  # the default speed gives way to an energy swept or fixed (in --config)
     spec = SweepSpec(tuple(axes), tuple(fixed.items()), backend=backend, model=model)
     return spec, reference, heatmap
 
@@ -180,30 +185,26 @@ def progress_bar(stream=None):
     stream : text stream, optional
         Where the bar is written; default None: stderr.
     """
-    from .arguments import progress_reporter
+    from .arguments import progress_bar_text, progress_reporter
 
     report = progress_reporter(stream)
     if report is None:
         return None
 
     def progress(done, total, failed, elapsed):
-        width = 30
-        filled = int(width * done / total)
         rate = done / elapsed if elapsed > 0 else 0.0
-        report(f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} points, {failed} failed, "
+        report(f"{progress_bar_text(done, total)} {done}/{total} points, {failed} failed, "
                f"{elapsed:6.1f} s ({rate:.1f}/s)", done == total)
 
     return progress
 
 
 def _journaled_points(out):
-    """Number of points in the journal of an unfinished sweep in ``out`` (complete lines after the header)."""
+    """Number of points in the journal of an unfinished sweep in ``out`` (0 if it cannot be read)."""
     from ..sweep import journal_path
+    from ..sweep.journal import journaled_points
 
-    try:
-        return max(journal_path(out).read_bytes().count(b"\n") - 1, 0)
-    except OSError:
-        return 0
+    return journaled_points(journal_path(out))
 
 
 def _preload_figures() -> None:
@@ -213,11 +214,14 @@ def _preload_figures() -> None:
         pass
 
 
-def _figures(spec, rows, ref_index, heatmap):
-    """The sweep's figures (:func:`hipslip_casadi.presentation.sweep_figures`), drawn with its result set."""
-    from ..presentation.figures import sweep_figures
+def _figures(output):
+    """The sweep's figures (:func:`hipslip_casadi.presentation.sweep_figures`) in the formats and dpi of
+    ``output``, drawn with its result set."""
+    def draw(spec, rows, ref_index, heatmap):
+        from ..presentation.figures import sweep_figures
 
-    return sweep_figures(spec, rows, ref_index, heatmap)
+        return sweep_figures(spec, rows, ref_index, heatmap, output)
+    return draw
 
 
 def run(args):
@@ -239,8 +243,9 @@ def run(args):
     from ..interrupts import handle_signals
     from ..io import KEPT_FOLDERS, check_new_output
     from ..sweep import journal_path, run_sweep
-    from .arguments import command_line, print_json
+    from .arguments import command_line, figure_output, print_json
 
+    output = figure_output(args)
     workers = check_count("workers", args.workers, 1, 256, text=True)
     if args.scheduler is not None and workers != 1:
         raise ParameterError("give either --workers (local processes) or --scheduler (a Dask cluster), not both")
@@ -252,7 +257,8 @@ def run(args):
     try:
         with handle_signals():
             result = run_sweep(spec, args.out, workers=int(workers), scheduler=args.scheduler, reference=reference,
-                               heatmap=heatmap, progress=bar, command=command_line(args), figures=_figures)
+                               heatmap=heatmap, progress=bar, command=command_line(args),
+                               figures=_figures(output))
     except KeyboardInterrupt as err:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C: the CLI's line and code,
         n = _journaled_points(args.out)  # with what the sweep kept (cli.exit_status reads err.note)
         err.note = (f"{n} finished point{'s' if n != 1 else ''} kept in {journal_path(args.out)}: "

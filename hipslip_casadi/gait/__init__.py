@@ -13,7 +13,9 @@
 """
 
 from .equations import (
+    GIVEN,
     QUADRATURES,
+    Given,
     STRIDE_AVERAGE,
     STRIDE_OUTPUTS,
     UNKNOWNS,
@@ -41,6 +43,8 @@ from .verification import (
     WORK_TOLERANCE,
     check_model_rules,
     check_running,
+    clear_of_ground,
+    rises_from_zero,
     dense_force_check,
     hermite_extrema,
     own_residual_check,
@@ -54,5 +58,5 @@ __all__ = [
     "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult", "gaits_to_pandas",
     "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
-    "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "LiftoffSearch", "first_liftoff", "GaitBackend",
+    "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "clear_of_ground", "rises_from_zero", "GIVEN", "Given", "LiftoffSearch", "first_liftoff", "GaitBackend",
 ]

@@ -118,6 +118,8 @@ class GaitBackend(Protocol):
         The last Newton matrix of :meth:`solve` (the continuation passes it back as ``solve``'s ``matrix``
         keyword, a first Newton matrix for the next point), or None (then no ``matrix`` is passed).
 
+    Notes
+    -----
     The unknowns ``w`` and the residual are those of :attr:`equations` (:data:`~hipslip_casadi.gait.UNKNOWNS`,
     :attr:`GaitEquations.residual_names`): a backend speaks of the equations' vectors, not of what each entry
     means, so gait equations with other unknowns or another mode sequence need no second protocol.
@@ -264,19 +266,22 @@ class GaitBackend(Protocol):
         ...
 
 
-def solve_inputs(params: Optional[Parameters], speed: Any) -> Tuple[Parameters, float]:
-    """The parameters (default :class:`Parameters()`) and target speed of a solve, validated.
+def solve_inputs(params: Optional[Parameters], speed: Any,
+                 equations: Optional[GaitEquations] = None) -> Tuple[Parameters, float]:
+    """The parameters (default :class:`Parameters()`) and target of a solve, validated.
 
     Parameters
     ----------
     params : Parameters or None
         None: ``Parameters()``; anything else than a Parameters raises ParameterError.
     speed : float
-        Target speed (m/s), in (0, 100).
+        The target: a speed (m/s) in (0, 100), or what ``equations`` give (:meth:`GaitEquations.check_target`).
+    equations : GaitEquations, optional
+        The solve's equations; default None: the target is a speed.
     """
     params = Parameters() if params is None else check_instance("params", params, Parameters,
                                                                 "hipslip_casadi.Parameters")
-    return params, check_speed(speed)
+    return params, check_speed(speed) if equations is None else equations.check_target(speed)
 
 
 def solve(backend: GaitBackend, params: Parameters, speed: float, initial_guess: Any = None) -> GaitResult:
@@ -318,10 +323,10 @@ def verify_candidate(backend: GaitBackend, params: Parameters, speed: Any, unkno
     params : Parameters
         The gait's parameters.
     speed : float
-        The target speed (m/s), in (0, 100).
+        The target of equation 3 (:meth:`GaitEquations.check_target`): the speed (m/s), or the energy (J).
     unknowns : array_like of 4 floats
         The candidate: hip torque (N m), touchdown velocity vx, vy (m/s), stance time (s).
     """
     params = check_instance("params", params, Parameters, "hipslip_casadi.Parameters")
     backend.equations.model.check(params)
-    return verify(backend, params, check_speed(speed), check_unknowns(unknowns), **kw)
+    return verify(backend, params, backend.equations.check_target(speed), check_unknowns(unknowns), **kw)

@@ -3,9 +3,13 @@
 A periodic gait is the solution ``w = (tau, vx, vy, T_s)`` -- hip torque (N m),
 touchdown velocity (m/s) and stance time (s) -- of four equations:
 
-1. and 2. the touchdown velocity repeats after one stride (periodicity);
-3. the stride's speed, by a :class:`SpeedMeasure` (default: step length over
-   stride time, touchdown to touchdown, as the paper defines it), equals the target;
+1. the horizontal touchdown velocity repeats after one stride (periodicity),
+2. and so does the vertical one;
+3. what is given (:attr:`GaitEquations.given`) equals its target: the stride's speed, by a
+   :class:`SpeedMeasure` (default: step length over stride time, touchdown to touchdown, as the
+   paper defines it), or the system energy at touchdown (:meth:`GaitModel.system_energy
+   <hipslip_casadi.model.GaitModel.system_energy>`, in units of m g l0), the family parameter of a
+   conservative model such as the passive SLIP (no damping: the torque then solves to zero);
 4. the stride's :class:`LiftoffRule` holds at the end of the stance (default:
    the vertical ground force vanishes, eq 11), in body weights.
 
@@ -20,14 +24,16 @@ a stride -- the flight, the step, the residual and the named outputs of
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, Literal, Optional, Tuple, get_args
 
 import casadi as ca
 
 from ..model import GaitModel, SymbolicParameters, check_model, default_model
-from ..validation import check_instance
+from ..parameters import check_range
+from ..validation import check_choice, check_instance
 
 __all__ = [
     "SpeedMeasure",
@@ -39,12 +45,20 @@ __all__ = [
     "QUADRATURES",
     "UNKNOWNS",
     "equations_for",
+    "GIVEN",
+    "Given",
 ]
 
 #: The unknowns of a gait, in order (names and units).
 UNKNOWNS = (("torque", "N m"), ("vx", "m/s"), ("vy", "m/s"), ("stance_time", "s"))
 #: Stance quadratures, in order: positive torque work (eqs 14-16), net torque work, damper dissipation (J).
 QUADRATURES = ("positive_work", "net_work", "damper_dissipation")
+#: What a gait's third equation can fix (:attr:`GaitEquations.given`): its speed (m/s) or its system energy (J).
+Given = Literal["speed", "energy"]
+#: The names of :data:`Given`, in order.
+GIVEN: Tuple[str, ...] = get_args(Given)
+#: How equation 3 is named in messages where the energy is given.
+ENERGY_RESIDUAL_NAME = "system energy at touchdown (m g l0)"
 #: Named outputs of one stride (:meth:`GaitEquations.stride_outputs`), in order.
 STRIDE_OUTPUTS = (
     "liftoff_state",
@@ -61,6 +75,8 @@ STRIDE_OUTPUTS = (
     "stride_time",
     "apex_height",
     "clearance",
+    "system_energy",
+    "average_speed",
     "residual",
 )
 
@@ -137,25 +153,52 @@ class GaitEquations:
         Default :data:`STRIDE_AVERAGE`.
     liftoff_rule : LiftoffRule
         Default :data:`VERTICAL_FORCE` (eq 11).
+    given : {"speed", "energy"}
+        What equation 3 fixes (:data:`GIVEN`): the speed by the speed measure (default, the paper's), or the
+        system energy at touchdown (the passive SLIP's parameterisation: the energy given, the speed measured).
     """
 
     model: GaitModel = field(default_factory=default_model)
     speed_measure: SpeedMeasure = STRIDE_AVERAGE
     liftoff_rule: LiftoffRule = VERTICAL_FORCE
+    given: Given = "speed"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "model", check_model(self.model))
         check_instance("speed_measure", self.speed_measure, SpeedMeasure)
         check_instance("liftoff_rule", self.liftoff_rule, LiftoffRule)
+        check_choice("given", self.given, GIVEN)
 
     @property
     def residual_names(self) -> Tuple[str, str, str, str]:
         """Names (and units) of the four equations, in order."""
-        return ("vx periodicity (m/s)", "vy periodicity (m/s)", self.speed_measure.residual_name,
-                self.liftoff_rule.residual_name)
+        third = self.speed_measure.residual_name if self.given == "speed" else ENERGY_RESIDUAL_NAME
+        return ("vx periodicity (m/s)", "vy periodicity (m/s)", third, self.liftoff_rule.residual_name)
+
+    def check_target(self, value: Any) -> float:
+        """Validate the target of equation 3 (the speed in m/s, or the energy in J: :attr:`given`) and return it.
+
+        Parameters
+        ----------
+        value : float
+            In the range of the given quantity's :class:`~hipslip_casadi.vocabulary.ParameterSpec`
+            (ParameterError naming it otherwise).
+        """
+        return check_range(self.given, value)
+
+    def with_given(self, given: Given) -> "GaitEquations":
+        """These equations with equation 3 fixing ``given`` (:data:`GIVEN`) instead.
+
+        Parameters
+        ----------
+        given : {"speed", "energy"}
+            What equation 3 fixes.
+        """
+        return dataclasses.replace(self, given=given)
 
     @property
     def quadrature_count(self) -> int:
+        """Number of stance quadratures: the work integrals of :data:`QUADRATURES`, then the speed measure's, if any."""
         return len(QUADRATURES) + (self.speed_measure.stance_integrand is not None)
 
     def describe(self) -> str:
@@ -164,6 +207,8 @@ class GaitEquations:
             parts.append(f"speed {self.speed_measure.name}")
         if self.liftoff_rule != VERTICAL_FORCE:
             parts.append(f"liftoff {self.liftoff_rule.name}")
+        if self.given != "speed":
+            parts.append(f"{self.given} given")
         return ", ".join(parts)
 
     # ------------------------------------------------------------------ symbolic pieces
@@ -241,15 +286,16 @@ class GaitEquations:
 
         Parameters
         ----------
-        w : (tau, vx, vy, T_s)
-            The unknowns: hip torque (N m), touchdown velocity (m/s), stance time (s).
-        p : parameter vector of the model
-            In :attr:`GaitModel.parameter_names` order, SI units (:meth:`GaitModel.vector`).
-        speed : target speed (m/s)
-        zf, qf : the stance state and quadratures at ``T_s`` (from the backend's integration of
-            :meth:`stance_dae` from :meth:`touchdown`)
-            ``zf`` = (X, y, vx, vy) (m, m/s); ``qf`` the :attr:`quadrature_count` integrals (J, then the speed
-            measure's, if any).
+        w : casadi expression
+            The unknowns ``(tau, vx, vy, T_s)``: hip torque (N m), touchdown velocity (m/s), stance time (s).
+        p : casadi expression
+            The model's parameter vector, in :attr:`GaitModel.parameter_names` order, SI units (:meth:`GaitModel.vector`).
+        speed : casadi expression
+            The target of equation 3: the speed (m/s), or the system energy (J) where :attr:`given` is energy.
+        zf, qf : casadi expression
+            The stance state and quadratures at ``T_s`` (from the backend's integration of :meth:`stance_dae`
+            from :meth:`touchdown`): ``zf`` = (X, y, vx, vy) (m, m/s); ``qf`` the :attr:`quadrature_count`
+            integrals (J, then the speed measure's, if any).
 
         Returns
         -------
@@ -277,10 +323,15 @@ class GaitEquations:
         if self.speed_measure.stance_integrand is not None:
             stride["speed_quadrature"] = qf[len(QUADRATURES)]
         speed_value = self.speed_measure.value(stride, P)
+        energy = model.system_energy(z0, tau, P)
+        if self.given == "speed":
+            third = speed_value - speed
+        else:  # in units of m g l0, as equation 4 is in body weights
+            third = (energy - speed) / (P.mass * P.gravity * P.leg_length)
         residual = ca.vertcat(
             fl["vx"] - vx,
             fl["vy"] - vy,
-            speed_value - speed,
+            third,
             self.liftoff_rule.force(lo) / (P.mass * P.gravity),
         )
         return {
@@ -298,6 +349,8 @@ class GaitEquations:
             "stride_time": stride_time,
             "apex_height": fl["apex_height"],
             "clearance": fl["clearance"],
+            "system_energy": energy,
+            "average_speed": speed_value,
             "residual": residual,
             "touchdown_state": z0,
             "flight": fl,

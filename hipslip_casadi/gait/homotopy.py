@@ -258,7 +258,8 @@ def _fold(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, lam: float, la
     model = backend.equations.model
     here, v_here = _from_path(model, s0 + lam * (s1 - s0))
     moving = [f"{name}={val:.6g}"
-              for name, val, a, b in zip((*model.parameter_names, "speed"), [*here, v_here], s0, s1) if a != b]
+              for name, val, a, b in zip((*model.parameter_names, backend.equations.given), [*here, v_here], s0, s1)
+              if a != b]
     return NonConvergenceError(
         f"the gait family could not be followed past {', '.join(moving)} "
         f"({100 * lam:.1f}% of the way from the start to the target: a fold or the end of the family)",
@@ -293,7 +294,9 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
         w, _, status, it = backend.solve(initial_guess.vector(), p, speed, check=False)
         return w, status, it, 1
     if initial_guess is None:
-        ref_params, ref_speed, ref_guess = model.reference_start()
+        # a model of before the energy could be given overrides reference_start() without an argument
+        ref_params, ref_speed, ref_guess = (model.reference_start() if equations.given == "speed"
+                                            else model.reference_start(equations.given))
         p0, v0 = model.vector(ref_params), ref_speed
         known = _REFERENCE.setdefault(backend, {})
         key = (p0.tobytes(), float(v0), tuple(float(v) for v in ref_guess))
@@ -305,7 +308,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
             raise ParameterError(
                 f"initial_guess is a gait of {initial_guess.equations.describe()}, not of {equations.describe()}; "
                 "pass a GaitGuess to start across models (or damping laws)")
-        w0, p0, v0, it0 = initial_guess.unknowns(), model.vector(initial_guess.parameters), initial_guess.speed, 0
+        w0, p0, v0, it0 = initial_guess.unknowns(), model.vector(initial_guess.parameters), initial_guess.target, 0
     else:
         raise ParameterError(
             f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"

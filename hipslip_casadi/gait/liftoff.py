@@ -19,6 +19,7 @@ Its users:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from ..exceptions import BodyFellError
 from .equations import GaitEquations
-from .verification import safeguarded_newton
+from .verification import rises_from_zero, safeguarded_newton
 
 __all__ = ["LiftoffSearch", "ZeroRefinement", "first_zero", "first_liftoff"]
 
@@ -223,7 +224,9 @@ def first_liftoff(equations: GaitEquations, chunk: Callable[[Any, float, float, 
     stride = 0
     P = equations.model.symbols(p)  # the numeric vector read by name
     z = equations.model.touchdown_state_value(vx, vy, p)
-    f_prev = force(z, tau, p)[0]
+    f_prev, rate = force(z, tau, p)
+    if rises_from_zero(f_prev / (P.mass * P.gravity), rate):  # lands unloaded (the passive SLIP): F(0) = 0, rising
+        f_prev = math.ulp(0.0)  # positive: the search looks for the force's return to zero, not its start
     if not f_prev > 0:
         raise BodyFellError(
             f"the vertical ground force at touchdown is {f_prev:.4g} N, not positive: no stance (torque {tau:.6g} N m)",

@@ -43,6 +43,8 @@ class GaitOptions:
         (a solve across the whole documented range takes < 100; progress is logged
         every few seconds on the ``hipslip_casadi`` logger).
 
+    Notes
+    -----
     A subclass names the backend it configures in the class attribute ``backend_name`` (None here: these
     options alone select no backend); :func:`hipslip_casadi.backend_for` reads it.
     """

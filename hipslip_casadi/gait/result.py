@@ -6,7 +6,7 @@ from __future__ import annotations
 import html
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Optional
+from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -14,7 +14,7 @@ from ..exceptions import ParameterError
 from ..frames import records_frame
 from ..model import GaitModel, model_from_dict, stored_model
 from ..parameters import Parameters
-from ..schema import multiplier_record, parameters_from_record, parameters_record
+from ..schema import VERIFIED, multiplier_record, parameters_from_record, parameters_record, upgrade
 from ..validation import check_real
 from .equations import STRIDE_AVERAGE, VERTICAL_FORCE, GaitEquations
 
@@ -36,7 +36,7 @@ class ModelCheck:
     model_residual : float
         Max-norm of the periodicity and speed residuals of the re-simulated stride (m/s).
     model_residual_vector : tuple of float
-        Those residuals, named by :data:`MODEL_RESIDUAL_NAMES`.
+        Those residuals: the first three of :attr:`GaitEquations.residual_names`.
     min_interior_force : float
         Smallest vertical ground force inside stance, excluding the last node
         interval before liftoff (body weights), from the dense check.
@@ -53,13 +53,13 @@ class ModelCheck:
     liftoff_time: float
     liftoff_shift: float
     model_residual: float
-    model_residual_vector: tuple
+    model_residual_vector: Tuple[float, ...]
     min_interior_force: float
     positive_work: float
     error_bound: float
     peak_vertical_force: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> Dict[str, object]:
         """A JSON-able dict."""
         return {
             "method": self.method,
@@ -74,7 +74,7 @@ class ModelCheck:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelCheck":
+    def from_dict(cls, d: Mapping[str, Any]) -> "ModelCheck":
         """Inverse of :meth:`to_dict`."""
         return cls(**{**d, "model_residual_vector": tuple(float(v) for v in d["model_residual_vector"])})
 
@@ -185,20 +185,32 @@ class GaitResult:
         behind "verified".
     solve_time : float
         Wall time of the solve and its verification (s).
+    system_energy : float
+        The system energy at touchdown (J): kinetic, potential above the ground and spring
+        (:meth:`~hipslip_casadi.model.GaitModel.system_energy`); NaN for a gait loaded from a file written
+        before it was recorded.
+    energy : float or None
+        The target energy (J) of a gait solved with the energy given (``equations.given == "energy"``; its
+        ``speed`` is then the measured one); None for a gait solved at a target speed.
+    apex_map_slope : float
+        For a gait solved with the energy given whose stride conserves energy (the passive SLIP): the slope of
+        the return map at fixed energy, the apex map's at its fixed point
+        (:func:`~hipslip_casadi.gait.return_map.energy_map_slope`); self-stable where its modulus is below 1
+        (``floquet_multipliers`` then hold it and the energy's neutral multiplier 1). None otherwise.
     """
 
     parameters: Parameters
     equations: GaitEquations
     speed: float
     torque: float
-    touchdown_velocity: tuple
+    touchdown_velocity: Tuple[float, float]
     touchdown_speed: float
     touchdown_angle: float
     stance_time: float
     flight_time: float
     stride_time: float
     step_length: float
-    liftoff_state: tuple
+    liftoff_state: Tuple[float, ...]
     liftoff_leg_length: float
     liftoff_leg_angle: float
     peak_vertical_force: float
@@ -208,39 +220,47 @@ class GaitResult:
     net_work: float
     damper_dissipation: float
     spring_energy_at_liftoff: float
-    floquet_multipliers: tuple
+    floquet_multipliers: Tuple[Tuple[float, float], ...]
     stable: bool
-    regulated_multipliers: tuple
+    regulated_multipliers: Tuple[Tuple[float, float], ...]
     regulated_stable: bool
     residual: float
-    residual_vector: tuple
+    residual_vector: Tuple[float, ...]
     solver: str
     status: str
-    iterations: object
+    iterations: Optional[int]
     continuation_steps: int
     verification: ModelCheck
     solve_time: float = field(compare=False)
+    system_energy: float = math.nan
+    energy: Optional[float] = None
+    apex_map_slope: Optional[float] = None
+
+    @property
+    def target(self) -> float:
+        """The target of the gait's equation 3: its speed (m/s), or its energy (J) where the energy was given."""
+        return self.speed if self.energy is None else self.energy
 
     @property
     def model(self) -> GaitModel:
         """The model of the gait (``equations.model``)."""
         return self.equations.model
 
-    def unknowns(self):
+    def unknowns(self) -> np.ndarray:
         """The solver's unknowns (tau, vx, vy, T_s) as an array."""
         return np.array([self.torque, *self.touchdown_velocity, self.stance_time], float)
 
-    def guess(self):
+    def guess(self) -> "GaitGuess":
         """This gait as a :class:`GaitGuess`."""
         return GaitGuess(self.torque, *self.touchdown_velocity, self.stance_time)
 
     @property
-    def max_multiplier(self):
+    def max_multiplier(self) -> float:
         """Largest modulus of the open-loop Floquet multipliers."""
         return math.hypot(*self.floquet_multipliers[0])
 
     @property
-    def regulated_max_multiplier(self):
+    def regulated_max_multiplier(self) -> float:
         """Largest modulus of the regulated-map multipliers."""
         return math.hypot(*self.regulated_multipliers[0])
 
@@ -275,7 +295,7 @@ class GaitResult:
         """The gait as a one-row pandas DataFrame (:func:`gaits_to_pandas`; needs pandas)."""
         return gaits_to_pandas([self])
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> Dict[str, object]:
         """The gait as a JSON-able dict: schema ``"gait"`` of :mod:`hipslip_casadi.schema` (the keys of
         ``hipslip solve --json``).
 
@@ -288,6 +308,7 @@ class GaitResult:
         x_rel, y, lvx, lvy = self.liftoff_state
         d = {"parameters": parameters_record(self.parameters, self.equations.model.damping_model),
              **_equations_dict(self.equations),
+             **({} if self.energy is None else {"energy": self.energy}),
              "speed": self.speed, "torque": self.torque,
              "touchdown_vx": self.touchdown_velocity[0], "touchdown_vy": self.touchdown_velocity[1],
              "touchdown_speed": self.touchdown_speed, "touchdown_angle_deg": math.degrees(self.touchdown_angle),
@@ -297,7 +318,7 @@ class GaitResult:
              "liftoff_leg_angle_deg": math.degrees(self.liftoff_leg_angle),
              "liftoff_leg_angle_rad": self.liftoff_leg_angle}
         for name in ("peak_vertical_force", "positive_work", "positive_work_per_second", "positive_work_per_metre",
-                     "net_work", "damper_dissipation", "spring_energy_at_liftoff"):
+                     "net_work", "damper_dissipation", "spring_energy_at_liftoff", "system_energy"):
             d[name] = getattr(self, name)
         d.update(multiplier_record("", self.floquet_multipliers))
         d["stable"] = self.stable
@@ -305,18 +326,25 @@ class GaitResult:
         d["regulated_stable"] = self.regulated_stable
         d["residual"] = self.residual
         d["residual_vector"] = list(self.residual_vector)
-        for name in ("solver", "status", "iterations", "continuation_steps"):
-            d[name] = getattr(self, name)
+        d["solver"] = self.solver
+        d["status"] = VERIFIED  # a GaitResult is verified (verify_gait builds it only then)
+        d["solver_status"] = self.status  # the rootfinder's own word
+        d["iterations"] = self.iterations
+        d["continuation_steps"] = self.continuation_steps
+        if self.apex_map_slope is not None:
+            d["apex_map_slope"] = self.apex_map_slope
         d["verification"] = self.verification.to_dict()
-        d["solve_time"] = self.solve_time
+        d["wall_time"] = self.solve_time
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, *, model: Optional[GaitModel] = None) -> "GaitResult":
+    def from_dict(cls, d: Mapping[str, object], *, model: Optional[GaitModel] = None) -> "GaitResult":
         """The inverse of :meth:`to_dict` (loads a gait saved as JSON, e.g. by ``hipslip solve --json``).
 
         Every value comes back exactly (``kind`` and ``provenance``, which the command line adds, are
-        ignored). Raises ParameterError naming what is wrong with a bad dict.
+        ignored). Raises ParameterError naming what is wrong with a bad dict. A gait written by an earlier
+        version loads too: its ``solve_time`` is the ``wall_time``, and its ``status`` (the solver's own word
+        then) the ``solver_status``.
 
         Parameters
         ----------
@@ -332,6 +360,7 @@ class GaitResult:
         try:
             if not isinstance(d, dict):
                 raise TypeError(f"a gait is a JSON object, got {type(d).__name__}")
+            d = upgrade("gait", d)  # a gait of an earlier version in today's keys
             for hook in ("speed_measure", "liftoff_rule"):
                 if hook in d:
                     raise ParameterError(f"a gait of a non-default {hook.replace('_', ' ')} ({d[hook]!r}) "
@@ -339,7 +368,10 @@ class GaitResult:
             vx, vy = float(d["touchdown_vx"]), float(d["touchdown_vy"])
             values = {
                 "parameters": parameters_from_record(d["parameters"]),
-                "equations": GaitEquations(_stored_model(d, model)),
+                "equations": GaitEquations(_stored_model(d, model), given=d.get("given", "speed")),
+                "system_energy": float(d.get("system_energy", math.nan)),
+                "energy": None if d.get("energy") is None else float(d["energy"]),
+                "apex_map_slope": None if d.get("apex_map_slope") is None else float(d["apex_map_slope"]),
                 "touchdown_velocity": (vx, vy),
                 "touchdown_angle": math.atan2(vy, vx),  # as the solver computes it: exact
                 "liftoff_state": tuple(float(d[k]) for k in ("liftoff_x", "liftoff_y", "liftoff_vx", "liftoff_vy")),
@@ -348,6 +380,8 @@ class GaitResult:
                 "regulated_multipliers": _pairs(d, "regulated_"),
                 "residual_vector": tuple(float(v) for v in d["residual_vector"]),
                 "verification": ModelCheck.from_dict(d["verification"]),
+                "status": d["solver_status"],
+                "solve_time": d["wall_time"],
             }
             for name in _PLAIN_FIELDS:
                 if name not in values:
@@ -415,4 +449,6 @@ def _equations_dict(equations):
         d["speed_measure"] = equations.speed_measure.name
     if equations.liftoff_rule != VERTICAL_FORCE:
         d["liftoff_rule"] = equations.liftoff_rule.name
+    if equations.given != "speed":
+        d["given"] = equations.given
     return d

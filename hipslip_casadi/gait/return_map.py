@@ -28,7 +28,7 @@ import numpy as np
 from ..exceptions import ParameterError
 
 __all__ = ["reduced_stride_jacobian", "return_map_jacobians", "return_map_multipliers", "multipliers_of",
-           "multipliers_of_maps", "max_modulus"]
+           "multipliers_of_maps", "max_modulus", "energy_map_slope"]
 
 
 def reduced_stride_jacobian(J: Any) -> Any:
@@ -99,6 +99,31 @@ def _map_rows(J: Any) -> Tuple[List[List[float]], List[List[float]]]:
     else:
         M_reg = [[math.nan, math.nan], [math.nan, math.nan]]
     return M_open, M_reg
+
+
+def energy_map_slope(J: Any) -> float:
+    """The slope of the return map at fixed system energy, from the Jacobian of gait equations with the energy given.
+
+    Where a stride conserves the system energy (the passive SLIP), the touchdown-to-touchdown map keeps the
+    energy surface, and on it the map is one-dimensional: in the touchdown ``vy`` with ``vx`` following from
+    the energy, its slope is ``M_yy + M_yx dvx/dvy`` with ``dvx/dvy = -E_vy / E_vx`` (row 3 of ``J`` is
+    the energy's gradient; ``M`` is ``M_open`` of :func:`return_map_jacobians`). The apex height is a
+    monotonic function of the touchdown ``vy`` at fixed energy, so this is also the slope of the apex return
+    map at a fixed point (Seyfarth et al. 2002): self-stable where its modulus is below 1, a period doubling
+    where it passes -1 and a fold (the fixed points merging) where it passes +1. NaN where ``E_vx`` is 0.
+
+    Parameters
+    ----------
+    J : array_like, shape (4, 4)
+        The Jacobian of the gait residual of equations with the energy given, in (tau, vx, vy, T_s), at a
+        conservative stride.
+    """
+    rows = _numeric(J)
+    E_vx, E_vy = rows[2][1], rows[2][2]
+    if E_vx == 0.0:
+        return math.nan
+    M_open, _ = _map_rows(J)
+    return float(M_open[1][1] - M_open[1][0] * E_vy / E_vx)
 
 
 def return_map_multipliers(J: Any) -> Tuple[Tuple[Tuple[float, float], ...], Tuple[Tuple[float, float], ...]]:

@@ -61,7 +61,7 @@ from ..validation import check_int, check_real
 from .equations import VERTICAL_FORCE, GaitEquations
 from .integration import BufferedFunction, stance_integrator
 from .result import GaitResult, ModelCheck
-from .return_map import max_modulus, return_map_multipliers
+from .return_map import energy_map_slope, max_modulus, return_map_multipliers
 
 if TYPE_CHECKING:  # the protocol module imports this one
     from .backend import GaitBackend
@@ -70,6 +70,12 @@ __all__ = [
     "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE",
     "WORK_TOLERANCE",
+    "TOUCHDOWN_FORCE_ROUNDOFF",
+    "CONSERVED_ENERGY_TOLERANCE",
+    "conserves_energy",
+    "CLEARANCE_ROUNDOFF",
+    "rises_from_zero",
+    "clear_of_ground",
     "works_agree",
     "node_quadrature",
     "CHECK_INTEGRATOR",
@@ -191,6 +197,56 @@ class DenseForceCheck:
     peak: float
 
 
+#: A liftoff force this close to zero at touchdown (body weights) is zero there, if it rises: without torque and
+#: damping (the passive SLIP) the leg lands unloaded, F(0) = 0 exactly, and the integration leaves round-off.
+TOUCHDOWN_FORCE_ROUNDOFF = 1e-9
+#: A liftoff this little below the touchdown height of the swing leg (m) is at it: the passive SLIP's stance is
+#: symmetric, so it lifts off at exactly the touchdown height, up to round-off, rising.
+CLEARANCE_ROUNDOFF = 1e-9
+#: A stride whose net torque work and damper dissipation are each within this fraction of m g l0 conserves the
+#: system energy (the passive SLIP: the torque solves to zero within the solver's tolerance): its return map at
+#: fixed energy has a slope (:func:`~hipslip_casadi.gait.return_map.energy_map_slope`).
+CONSERVED_ENERGY_TOLERANCE = 1e-8
+
+
+def conserves_energy(out: Mapping[str, Any], params: Parameters) -> bool:
+    """Whether a stride conserves the system energy: net torque work and damper dissipation within
+    :data:`CONSERVED_ENERGY_TOLERANCE` of m g l0.
+
+    Parameters
+    ----------
+    out : mapping
+        The stride quantities (``net_work``, ``damper_dissipation``, J).
+    params : Parameters
+        The gait's parameters (m, g, l0).
+    """
+    scale = CONSERVED_ENERGY_TOLERANCE * params.mass * params.gravity * params.leg_length
+    return bool(abs(float(out["net_work"])) <= scale and abs(float(out["damper_dissipation"])) <= scale)
+
+
+def rises_from_zero(f0: float, d0: float) -> bool:
+    """Whether a liftoff force starts at zero (within :data:`TOUCHDOWN_FORCE_ROUNDOFF`) and rises at touchdown.
+
+    Parameters
+    ----------
+    f0, d0 : float
+        The force (body weights) and its rate at touchdown (only its sign is read: along the scaled stance
+        time or per second alike).
+    """
+    return bool(f0 >= -TOUCHDOWN_FORCE_ROUNDOFF and d0 > 0)
+
+
+def clear_of_ground(clearance: float) -> bool:
+    """Whether the swing foot at the landing angle is not below the ground at liftoff (within round-off).
+
+    Parameters
+    ----------
+    clearance : float
+        Height of the liftoff state above the swing leg's touchdown height (m; the stride's ``clearance``).
+    """
+    return bool(clearance >= -CLEARANCE_ROUNDOFF)
+
+
 def dense_force_check(f: np.ndarray, d: np.ndarray, value_error: float = 0.0) -> DenseForceCheck:
     """Where the liftoff force may reach zero between the nodes of a uniform stance grid.
 
@@ -203,6 +259,8 @@ def dense_force_check(f: np.ndarray, d: np.ndarray, value_error: float = 0.0) ->
         Bound on the error of the node values themselves (body weights), for a
         fixed-step integration; 0 for an error-controlled one.
 
+    Notes
+    -----
     The bound on the Hermite interpolation error of an interval is
     ``h^4 / 384 max|f''''|``, with ``f''''`` from the third differences of the
     node rates (times a safety factor 4), plus round-off.
@@ -211,7 +269,7 @@ def dense_force_check(f: np.ndarray, d: np.ndarray, value_error: float = 0.0) ->
     h = 1.0 / n
     # touchdown is not a liftoff: a force rising from zero at touchdown (no torque, bilinear damping)
     # is judged on the first interval away from u = 0
-    lo, lo_at, hi, _ = hermite_extrema(f, d, h, open_start=bool(f[0] >= 0 and d[0] > 0))
+    lo, lo_at, hi, _ = hermite_extrema(f, d, h, open_start=rises_from_zero(f[0], d[0]))
     d3 = np.abs(np.diff(d, 3)) / h**3 if n >= 3 else np.zeros(1)
     d3 = np.r_[d3, np.full(3, d3[-1])][:n]
     err = 4.0 * h**4 / 384.0 * d3 + 64 * np.finfo(float).eps * np.maximum(1.0, np.abs(f[:-1])) + value_error
@@ -501,7 +559,7 @@ class _CheckedStance:
         self.Fy, self.dFy = F[2] / bw, self.Ts * F[3] / bw
         if not (np.all(np.isfinite(self.f)) and np.all(np.isfinite(self.d)) and np.all(np.isfinite(Z))):
             raise ResidualNaNError("the event-located re-simulation of the stance is not finite")
-        if self.f[0] < 0:
+        if self.f[0] < 0 and not rises_from_zero(self.f[0], self.d[0]):
             raise InvalidGaitError(f"the liftoff force is negative at touchdown ({self.f[0] * bw:.4g} N): "
                                    "the foot would leave the ground at once")
 
@@ -599,7 +657,7 @@ def _peak_vertical_force(st, dense):
     """The largest vertical force (body weights); for the paper's rule it is the liftoff force, whose
     interpolant is the dense check's."""
     f, d = st.f, st.d
-    vertical = st.equations.liftoff_rule == VERTICAL_FORCE and not (f[0] >= 0 and d[0] > 0)
+    vertical = st.equations.liftoff_rule == VERTICAL_FORCE and not rises_from_zero(f[0], d[0])
     return dense.peak if vertical else float(hermite_extrema(st.Fy, st.dFy, 1.0 / st.n)[2].max())
 
 
@@ -766,7 +824,7 @@ def check_running(out: dict, r: Any) -> None:
     if not out["flight_time"] > 0:
         raise InvalidGaitError(
             f"the running gait ends here: flight time {out['flight_time']:.3g} s is not positive", best_residual=best)
-    if out["clearance"] < 0:
+    if not clear_of_ground(out["clearance"]):
         raise InvalidGaitError("the running gait ends here: liftoff below touchdown height", best_residual=best)
 
 
@@ -825,8 +883,10 @@ def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarr
     W = float(out["positive_work"])
     if not works_agree(W, check.positive_work, 0.0):
         W = float(check.positive_work)
+    slope = (energy_map_slope(out["jacobian"]) if equations.given == "energy" and conserves_energy(out, params)
+             else None)
     return _gait_result(backend, params, speed, w, out, check, W, (mult, mult_reg), rmax, status, iterations,
-                        steps, t_start)
+                        steps, t_start, slope)
 
 
 def _check_flight(out: Mapping[str, Any], rmax: float) -> None:
@@ -835,7 +895,7 @@ def _check_flight(out: Mapping[str, Any], rmax: float) -> None:
     t_f = out["flight_time"]
     if not (t_f > 0):
         raise InvalidGaitError(f"flight time {t_f:.3g} s is not positive", best_residual=rmax)
-    if out["clearance"] < 0:
+    if not clear_of_ground(out["clearance"]):
         raise InvalidGaitError(
             f"liftoff height {out['liftoff_state'][1]:.4g} m is {-out['clearance']:.3g} m below the touchdown height "
             "of the swing leg: the swing foot at the landing angle would be below the ground",
@@ -847,15 +907,19 @@ def _check_flight(out: Mapping[str, Any], rmax: float) -> None:
 
 def _gait_result(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarray, out: Mapping[str, Any],
                  check: ModelCheck, W: float, multipliers: Tuple[Any, Any], rmax: float, status: str,
-                 iterations: Optional[int], steps: int, t_start: float) -> GaitResult:
+                 iterations: Optional[int], steps: int, t_start: float, slope: Optional[float] = None) -> GaitResult:
     """The :class:`GaitResult` of a verified candidate (:func:`verify`), with positive work ``W`` (J)."""
     mult, mult_reg = multipliers
     vx, vy = float(w[1]), float(w[2])
     r = np.asarray(out["residual"], float)
+    energy_given = backend.equations.given == "energy"
     return GaitResult(
         parameters=params,
         equations=backend.equations,
-        speed=float(speed),
+        speed=float(out["average_speed"]) if energy_given else float(speed),
+        energy=float(speed) if energy_given else None,
+        system_energy=float(out["system_energy"]),
+        apex_map_slope=None if slope is None or not math.isfinite(slope) else float(slope),
         torque=float(w[0]),
         touchdown_velocity=(vx, vy),
         touchdown_speed=math.hypot(vx, vy),

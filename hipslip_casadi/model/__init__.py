@@ -21,12 +21,14 @@ from ..exceptions import ParameterError
 from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, SymbolicParameters
 from .hipslip import HipSlip
 from .registry import ENTRY_POINT_GROUP, model_class, model_for, register_model, registered_models
+from .passive import PassiveSlip
 from .retraction import SwingLegRetraction
 
 __all__ = [
     "GaitModel",
     "HipSlip",
     "SwingLegRetraction",
+    "PassiveSlip",
     "ParameterSpec",
     "SymbolicParameters",
     "CORE_PARAMETERS",
@@ -43,7 +45,7 @@ __all__ = [
 
 _DEFAULT = HipSlip()
 
-for _cls in (HipSlip, SwingLegRetraction):
+for _cls in (HipSlip, SwingLegRetraction, PassiveSlip):
     register_model(_cls)
 
 

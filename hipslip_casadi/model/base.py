@@ -29,6 +29,7 @@ to change only the leg law) and override what differs; see
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Dict, Iterable, Optional, Tuple
 
 import casadi as ca
@@ -58,8 +59,8 @@ class SymbolicParameters:
     ----------
     names : tuple of str
         The parameter names in vector order (:attr:`GaitModel.parameter_names`).
-    vector : casadi.SX, casadi.MX or casadi.DM, shape (len(names),)
-        The parameter vector.
+    vector : casadi.SX, casadi.MX or casadi.DM
+        The parameter vector, one entry per name.
     """
 
     def __init__(self, names: Tuple[str, ...], vector: Any) -> None:
@@ -156,6 +157,7 @@ class GaitModel:
 
     @property
     def parameter_names(self) -> Tuple[str, ...]:
+        """Names of the parameter vector's entries, in order: the six of :class:`Parameters`, then the model's own."""
         return tuple(s.name for s in self.parameter_specs)
 
     @property
@@ -331,6 +333,22 @@ class GaitModel:
         """
         return stance_ode(self.stance_quantities(z, tau, P), z, P.mass, P.gravity)
 
+    def system_energy(self, z: Any, tau: Any, P: SymbolicParameters) -> Any:
+        """The system energy at a stance state (J): kinetic, potential above the foot's ground and the spring's.
+
+        ``m (vx^2 + vy^2) / 2 + m g y + E_spring`` (:meth:`stance_quantities`' ``E_spring``); conserved along a
+        stance without torque and damping. The gait equations with the energy given
+        (:attr:`hipslip_casadi.gait.GaitEquations.given`) impose it at touchdown.
+
+        Parameters
+        ----------
+        z, tau, P
+            As in :meth:`stance_quantities`: stance state ``(X, y, vx, vy)`` (m, m/s), hip torque (N m),
+            the named parameters.
+        """
+        q = self.stance_quantities(z, tau, P)
+        return 0.5 * P.mass * (z[2] ** 2 + z[3] ** 2) + P.mass * P.gravity * z[1] + q["E_spring"]
+
     def touchdown_state(self, vx: Any, vy: Any, P: SymbolicParameters) -> Any:
         """Stance state at touchdown with velocity ``(vx, vy)``: eq (10) at the landing angle.
 
@@ -397,13 +415,24 @@ class GaitModel:
 
     # ------------------------------------------------------------------ where solves start
 
-    def reference_start(self) -> Tuple[Parameters, float, Tuple[float, float, float, float]]:
-        """``(params, speed, (tau, vx, vy, T_s))``: a gait from which the solvers converge directly.
+    def reference_start(self, given: str = "speed") -> Tuple[Parameters, float, Tuple[float, float, float, float]]:
+        """``(params, target, (tau, vx, vy, T_s))``: a gait from which the solvers converge directly.
 
         Other parameters are reached from it by continuation. The default is the
         paper's nominal gait (Table 1, k = 10 kN/m, 3 m/s; c = 1,000 Ns/m for linear
         damping, the model's :attr:`damping_model`); a model whose gaits are far from it overrides this.
+
+        Parameters
+        ----------
+        given : {"speed", "energy"}
+            What the target is (:attr:`hipslip_casadi.gait.GaitEquations.given`). For ``"energy"`` the default
+            is the passive SLIP of Seyfarth et al. (2002): m 80 kg, l0 1 m, k 20 kN/m, no damping, landing
+            angle 68 deg, the system energy of 5 m/s at an apex height of 1 m (1784.8 J at g = 9.81 m/s^2).
         """
+        if given == "energy":
+            passive = Parameters(mass=80.0, stiffness=20000.0, damping=0.0, leg_length=1.0,
+                                 landing_angle=math.radians(68.0))
+            return passive, 80.0 * (0.5 * 5.0**2 + passive.gravity * 1.0), (0.0, 5.116, -0.5066, 0.1492)
         if self.damping_model == "linear":
             return Parameters(damping=1000.0), 3.0, (210.0, 3.15, -0.73, 0.198)
         return Parameters(), 3.0, (210.0, 3.15, -0.73, 0.198)

@@ -343,7 +343,7 @@ class _Transcription:
 
 @functools.lru_cache(maxsize=None)
 def get_transcription(model, N, profile, objective, options):
-    """The cached :class:`_Transcription` (``objective`` may also be the internal ``"peak-torque"``)."""
+    """The cached ``_Transcription`` (``objective`` may also be the internal ``"peak-torque"``)."""
     return _Transcription(model, N, profile, objective, options)
 
 

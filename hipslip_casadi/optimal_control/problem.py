@@ -1,7 +1,7 @@
 """The statement of the optimal hip-torque gait problem, its options and its result.
 
 Nothing here knows how the problem is transcribed or solved
-(:mod:`.multiple_shooting`) or checked (:mod:`.verification`).
+(:mod:`.multiple_shooting`) or checked (:mod:`~hipslip_casadi.optimal_control.verification`).
 
 Problem
 -------
@@ -18,7 +18,7 @@ ballistic. Constraints:
   falling linearly to 0 over the last interval) at every shooting node (both
   sides of a torque jump) and at ``check_points`` interior points per interval
   (CVODES output grid); between those points the re-simulation locates the first
-  zero of F_y (:mod:`.verification`);
+  zero of F_y (:mod:`~hipslip_casadi.optimal_control.verification`);
 * the leg sweeps forward, theta' >= 0 at the same points (this makes the
   slack formulation of the work objectives exact, see :mod:`.multiple_shooting`);
 * the liftoff height is at least the touchdown height l0 sin(beta) (the swing
@@ -39,7 +39,7 @@ from ..backends.cvodes import SolverOptions
 from ..exceptions import ParameterError
 from ..gait import GaitOptions, IntegratorSettings
 from ..model import GaitModel, check_model, default_model, stored_model
-from ..schema import parameters_record
+from ..schema import VERIFIED, parameters_record
 from ..parameters import Parameters, check_speed
 from ..validation import check_choice, check_int, check_real
 
@@ -466,8 +466,9 @@ class OptimalGait:
             "speed_error": self.speed_error,
             "liftoff_force_error": self.liftoff_force_error,
             "liftoff_time_error": self.liftoff_time_error,
-            "status": self.status,
+            "status": VERIFIED,  # an OptimalGait is re-simulated and verified before it is made
+            "solver_status": self.status,  # IPOPT's own word
             "iterations": self.iterations,
-            "ipopt_time": self.ipopt_time,
-            "solve_time": self.solve_time,
+            "ipopt_wall_time": self.ipopt_time,
+            "wall_time": self.solve_time,
         }

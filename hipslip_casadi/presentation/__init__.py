@@ -1,4 +1,5 @@
-"""Presentation: every figure of the package (:mod:`.figures`) and the one style they share (:mod:`.style`).
+"""Presentation: every figure of the package (:mod:`.figures`), the one style they share (:mod:`.style`) and
+the one way they are saved (:mod:`.output`: formats and dpi).
 
 Figures are drawn from plain data on matplotlib ``Figure`` objects (no pyplot
 state); nothing here imports an analysis or a study.
@@ -16,7 +17,7 @@ Drawing a new figure (a study's, a command's) in the package's style
   optimal vs constant torque) and labelled ``setting_label(setting)``
   (``$K_{\\rm rel}$ = 20``). :func:`setting_style` gives its colour and marker alone.
 * Where the Teunissen conditions (``"100/75"``, ...) are told apart, use
-  ``condition_style(name)`` (colour and line style; the manipulation is the hue).
+  ``condition_style(name)`` (a colour of its own; the manipulation its line style and marker).
 * The paper's values: ``ax.plot(x, y, color=setting_style(s).color, **PAPER_MARKER)``,
   labelled :data:`PAPER_LABEL`; the experimental metabolic cost:
   ``ax.errorbar(x, mean, yerr=err, **EXPERIMENT_MARKER)`` labelled
@@ -25,14 +26,19 @@ Drawing a new figure (a study's, a command's) in the package's style
   under the data: ``**REFERENCE_LINE``; a value the paper quotes: ``**PAPER_LINE``.
 * Axis labels name the quantity and its unit: :func:`parameter_label` for model
   parameters, :data:`QUANTITY_LABELS` for gait quantities, :data:`KREL` for the symbol.
+* Return the ``Figure`` (a caller restyles it); a title is optional and off by default (a
+  publication's caption, the report, says what the figure shows).
+* Save it through :func:`figure_files` (by file stem, in the formats and dpi of a
+  :class:`FigureOutput`), never with ``savefig`` of its own.
 * Put a legend where it covers no data (outside the axes: ``fig.legend(...,
   loc="outside lower center")``); ``tests/test_figures.py`` checks legends, labels,
   units, font sizes and that a setting has one colour in every figure.
 """
 
-from . import style
+from . import output, style
 from .figures import (
     bifurcation_figure,
+    family_title,
     force_figure,
     heatmap_figure,
     line_figure,
@@ -41,7 +47,9 @@ from .figures import (
     speed_torque_figure,
     sweep_figures,
 )
+from .output import DEFAULT_DPI, DEFAULT_FORMATS, FIGURE_FORMATS, FigureOutput, figure_bytes, figure_files, figure_names
 from .style import *  # noqa: F401,F403 -- the style API, listed in style.__all__
 
-__all__ = ["percent_work_figure", "bifurcation_figure", "heatmap_figure", "line_figure", "path_figure",
-           "force_figure", "speed_torque_figure", "sweep_figures", *style.__all__]
+__all__ = ["percent_work_figure", "bifurcation_figure", "family_title", "heatmap_figure", "line_figure", "path_figure",
+           "force_figure", "speed_torque_figure", "sweep_figures", "FigureOutput", "figure_files", "figure_bytes",
+           "figure_names", "FIGURE_FORMATS", "DEFAULT_FORMATS", "DEFAULT_DPI", *style.__all__]

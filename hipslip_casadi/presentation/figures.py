@@ -20,8 +20,10 @@ if TYPE_CHECKING:
     from ..simulation import Simulation
     from ..sweep.spec import Axis, SweepSpec
 
+from .output import FigureOutput, figure_files
 from .style import (
     EXPERIMENT_MARKER,
+    EXTRAPOLATED_MARKER,
     FIT_LINE,
     FLIGHT_COLOR,
     FORCE_COLORS,
@@ -48,6 +50,7 @@ from .style import (
 __all__ = [
     "percent_work_figure",
     "bifurcation_figure",
+    "family_title",
     "heatmap_figure",
     "line_figure",
     "grid_edges",
@@ -57,8 +60,10 @@ __all__ = [
     "sweep_axis_label",
     "sweep_figures",
     "SWEEP_FIGURES",
+    "ENERGY_SWEEP_FIGURES",
     "PERCENT_WORK_YLABEL",
     "EXTRAPOLATION_LABEL",
+    "EXTRAPOLATED_LABEL",
     "HEATMAP_COLORMAPS",
 ]
 
@@ -66,7 +71,9 @@ __all__ = [
 #: y label of the % work figures (Figs 3-5 of the paper).
 PERCENT_WORK_YLABEL = "positive work or metabolic cost\n(% of the 100/100 condition)"
 #: Legend text of the least-squares extrapolation to 0 % body weight (paper section 4.2).
-EXTRAPOLATION_LABEL = "least-squares line to 0 % body weight (paper §4.2)"
+EXTRAPOLATION_LABEL = "least-squares line to 0 % body weight (§4.2)"
+#: Legend text of a fitted line's value where nothing was computed (0 % body weight).
+EXTRAPOLATED_LABEL = "its value at 0 % body weight (extrapolated)"
 
 
 @styled
@@ -74,11 +81,16 @@ def percent_work_figure(panels: Sequence[Mapping[str, Any]], *, xlabel: str, tit
                         ylabel: str = PERCENT_WORK_YLABEL) -> Figure:
     """Panels of % positive work against a condition axis beside the metabolic cost, like Figs 3-5 of the paper.
 
-    One legend for the whole figure, below the panels (it covers no data). Each
-    stiffness setting has its colour and marker (:data:`~.style.SETTING_STYLES`),
-    each variant of a setting (constant vs optimal torque, a damping variant) its line
-    (:data:`~.style.VARIANT_LINES`), the paper's values are crosses drawn above the
-    model's markers, and the experimental error bars say what they are
+    Small multiples: give one panel per stiffness setting (four panels are laid out
+    2 x 2), so that no two settings' curves lie on top of each other. One legend for
+    the whole figure, below the panels (it covers no data). Each stiffness setting
+    has its colour and marker (:data:`~.style.SETTING_STYLES`), each variant of a
+    setting (constant vs optimal torque, a damping variant) its line
+    (:data:`~.style.VARIANT_LINES`); the model's markers are open and the paper's
+    values are crosses drawn above every other marker (the experiment's squares
+    too), so a cross shows where it coincides with them. A fitted line's value at
+    ``extrapolate_to`` is not computed: it is drawn hatched and named so in the
+    legend. The experimental error bars say what they are
     (:func:`~.style.experiment_label`).
 
     Parameters
@@ -93,62 +105,72 @@ def percent_work_figure(panels: Sequence[Mapping[str, Any]], *, xlabel: str, tit
         * ``paper`` (optional): ``{setting: list of the paper's values}``;
         * ``experiment``: ``{"mean": list, "error": list, "fit": (slope, intercept) or None}``;
         * ``extrapolate_to`` (optional): the x value the fits are drawn to (0 for 0 % body weight).
-    xlabel, title, ylabel : str
+    xlabel : str
+        Label of the x axes (with the unit).
+    title : str, optional
+        A title over the panels; default none (a publication's caption says what the figure shows).
+    ylabel : str
+        Label of the y axes (with the unit).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    fig = Figure(figsize=(PRINT_WIDTH, 3.5), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(panels), sharey=True))
+    n = len(panels)
+    shape = (2, 2) if n == 4 else (1, n)
+    fig = Figure(figsize=(PRINT_WIDTH, 2.55 * shape[0] + 1.15), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(*shape, sharey=True, sharex=True)).ravel()
     variants = []
     for panel in panels:
         for s in panel["series"]:
             if s.get("variant") not in variants:
                 variants.append(s.get("variant"))
-    settings, fits = [], False
-    for ax, panel, letter in zip(axes, panels, "ABCDEF"):
+    fits = extrapolated = None
+    for k, (ax, panel, letter) in enumerate(zip(axes, panels, "ABCDEFGH")):
         x = np.asarray(panel["x"], float)
         x0 = panel.get("extrapolate_to")
         notes = []
-        order = list(dict.fromkeys(s["setting"] for s in panel["series"]))
         for s in panel["series"]:
             kw = series_kwargs(s["setting"], variants.index(s.get("variant")))
-            # nested markers: a panel's first setting drawn larger, so coinciding values show both
-            ax.plot(x, s["y"], ms=RC["lines.markersize"] + 1.8 * (len(order) - 1 - order.index(s["setting"])), **kw)
-            if s["setting"] not in settings:
-                settings.append(s["setting"])
+            ax.plot(x, s["y"], **kw)
             if _finite_fit(s.get("fit")) and x0 is not None:
-                fits = True
-                _fit_line(ax, s["fit"], x0, x.max(), kw["color"], kw["marker"])
-                notes.append((kw["color"], setting_label(s["setting"]), s["fit"][1]))
+                fits, point = _fit_line(ax, s["fit"], x0, x.max(), kw["color"], kw["marker"])
+                extrapolated = extrapolated or point
+                if len(variants) == 1:
+                    notes.append(f"{setting_label(s['setting'])}: {s['fit'][1]:.0f} %")
         for setting, y in panel.get("paper", {}).items():
             ax.plot(x, y, color=setting_style(setting).color, **PAPER_MARKER)
         exp = panel["experiment"]
         bars = ax.errorbar(x, exp["mean"], yerr=exp["error"], **EXPERIMENT_MARKER)
         if _finite_fit(exp.get("fit")) and x0 is not None:
-            fits = True
-            _fit_line(ax, exp["fit"], x0, x.max(), "k", "s")
-            notes.append(("k", "metabolic cost", exp["fit"][1]))
-        if notes and len(variants) == 1:  # the intercepts; with variants the lines alone (too many numbers)
-            ax.text(0.97, 0.04, "at 0 % body weight:\n" + "\n".join(f"{lab}: {b:.0f} %" for _, lab, b in notes),
-                    transform=ax.transAxes, ha="right", va="bottom", fontsize=RC["legend.fontsize"],
-                    linespacing=1.3)
+            fits, point = _fit_line(ax, exp["fit"], x0, x.max(), "k", "s")
+            extrapolated = extrapolated or point
+            notes.append(f"metabolic cost: {exp['fit'][1]:.0f} %")
+        if notes:  # the intercepts; with variants the lines alone (too many numbers)
+            ax.text(0.97, 0.04, "line at 0 % body weight:\n" + "\n".join(notes), transform=ax.transAxes,
+                    ha="right", va="bottom", fontsize=RC["legend.fontsize"], linespacing=1.3)
         ax.set_xticks(([x0] if x0 is not None else []) + list(x))
         ax.set_title(f"({letter}) {panel['title']}")
-        ax.set_xlabel(xlabel)
+        if k >= len(panels) - shape[1]:
+            ax.set_xlabel(xlabel)
+        if k % shape[1] == 0:
+            ax.set_ylabel(ylabel)
         ax.grid(True)
-    axes[0].set_ylabel(ylabel)
-    handles = [Line2D([], [], **{**series_kwargs(s, 0), "label": setting_label(s)}) for s in settings]
+    handles: list = []
     if len(variants) > 1:
         handles += [Line2D([], [], label=v, **variant_kwargs(i)) for i, v in enumerate(variants)]
+    else:
+        handles.append(Line2D([], [], label="model (the panel's setting)", **variant_kwargs(0)))
     if any(panel.get("paper") for panel in panels):
         handles.append(Line2D([], [], color="0.35", label=PAPER_LABEL, **PAPER_MARKER))
     bars.set_label(experiment_label())
     handles.append(bars)
-    if fits:
+    if fits is not None:
         handles.append(Line2D([], [], color="0.35", label=EXTRAPOLATION_LABEL, **FIT_LINE))
-    fig.legend(handles=handles, loc="outside lower center", ncol=2 if len(handles) > 4 else len(handles))
+    if extrapolated is not None:
+        handles.append(Line2D([], [], label=EXTRAPOLATED_LABEL, **{**EXTRAPOLATED_MARKER, "color": "0.35",
+                                                                   "marker": "o"}))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(2, len(handles)))
     if title:
         fig.suptitle(title)
     return fig
@@ -159,20 +181,29 @@ def _finite_fit(fit):
 
 
 def _fit_line(ax, fit, x0, x1, color, marker):
+    """The least-squares line from ``x0`` (extrapolated) to ``x1`` and its hatched value at ``x0``:
+    (line, point)."""
     slope, intercept = fit
     xs = np.array([x0, x1])
-    ax.plot(xs, intercept + slope * xs, color=color, **FIT_LINE)
-    ax.plot([x0], [intercept + slope * x0], ls="none", marker=marker, mfc="white", mec=color, color=color,
-            zorder=3)
+    line, = ax.plot(xs, intercept + slope * xs, color=color, **FIT_LINE)
+    point, = ax.plot([x0], [intercept + slope * x0], marker=marker, color=color, **EXTRAPOLATED_MARKER)
+    return line, point
 
 
+#: Special points: type -> (marker, colour, short name, size). Sizes differ so that points at the same
+#: place nest (the larger open marker drawn first, under the smaller) instead of hiding each other.
 _MARKERS = {
-    "fold": ("o", "tab:red", "F"),
-    "stability_change": ("s", "tab:purple", "S"),
-    "period_doubling": ("D", "tab:orange", "PD"),
-    "regulated_stability_change": ("^", "tab:green", "S-reg"),
-    "regulated_period_doubling": ("v", "tab:olive", "PD-reg"),
+    "fold": ("o", "tab:red", "F", 10.0),
+    "stability_change": ("s", "tab:purple", "S", 8.5),
+    "period_doubling": ("D", "tab:orange", "PD", 5.5),
+    "regulated_stability_change": ("^", "tab:green", "S-reg", 7.0),
+    "regulated_period_doubling": ("v", "tab:olive", "PD-reg", 4.5),
 }
+
+
+def _count(n: int, noun: str) -> str:
+    """``"1 fold"``, ``"2 folds"``."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 @styled
@@ -180,15 +211,20 @@ def bifurcation_figure(result: "ContinuationResult", *, value_factor: float = 1.
                        title: Optional[str] = None) -> Figure:
     """Torque and positive work against the parameter: stable solid, unstable dashed, special points marked.
 
-    With special points a second row zooms on them (the x range of the special
-    points, widened by half of it on each side).
+    A family of conservative gaits of given energy (the passive SLIP: no torque, no work) draws instead its
+    measured speed and the slope of its return map at fixed energy, solid where that map is self-stable
+    (|slope| < 1), with the slope's bounds +1 and -1 (a fold, a period doubling). With special points a second
+    row zooms on them (the x range of the special points, widened by half of it on each side).
 
     Parameters
     ----------
     result : ContinuationResult
     value_factor : float
         Multiplies the parameter on the x axis (e.g. 180/pi for degrees).
-    xlabel, title : str, optional
+    xlabel : str, optional
+        Label of the x axes (default the parameter and its unit).
+    title : str, optional
+        A title over the panels (e.g. :func:`family_title`); default none.
 
     Returns
     -------
@@ -200,11 +236,17 @@ def bifurcation_figure(result: "ContinuationResult", *, value_factor: float = 1.
     nrows = 2 if special else 1
     fig = Figure(figsize=(PRINT_WIDTH, 2.9 * nrows + 0.6), layout="constrained")
     axes = np.atleast_2d(fig.subplots(nrows, 2))
-    quantities = (("torque", QUANTITY_LABELS["torque"]), ("positive_work", QUANTITY_LABELS["positive_work"]))
+    energy_map = all(r.get("apex_map_slope") is not None for r in rows)
+    quantities = ((("speed", QUANTITY_LABELS["speed"]), ("apex_map_slope", QUANTITY_LABELS["apex_map_slope"]))
+                  if energy_map else
+                  (("torque", QUANTITY_LABELS["torque"]), ("positive_work", QUANTITY_LABELS["positive_work"])))
     for row_axes, zoom in zip(axes, (False, True)):
         for ax, (key, ylabel) in zip(row_axes, quantities):
             y = np.array([r[key] for r in rows])
-            _stability_lines(ax, x, y, rows)
+            _stability_lines(ax, x, y, rows, self_stable=energy_map)
+            if key == "apex_map_slope":
+                for bound in (1.0, -1.0):
+                    ax.axhline(bound, color="0.5", lw=0.8, ls=":", zorder=0)
             _mark_special(ax, special, key, annotate=zoom or nrows == 1)
             ax.set_xlabel(xlabel or f"{result.parameter} ({result.unit})")
             ax.set_ylabel(ylabel)
@@ -220,9 +262,22 @@ def bifurcation_figure(result: "ContinuationResult", *, value_factor: float = 1.
                 ax.set_ylim(float(ys.min()) - pad, float(ys.max()) + pad)
                 ax.set_title("zoom on the special points")
     fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3)
-    fig.suptitle(title or f"gait family in {result.parameter}: {len(result.points)} verified gaits, "
-                 f"{len(result.folds)} fold(s)")
+    if title:
+        fig.suptitle(title)
     return fig
+
+
+def family_title(result: "ContinuationResult") -> str:
+    """A title for :func:`bifurcation_figure` of ``result``: the parameter, the verified gaits, the folds
+    (``"gait family in speed: 120 verified gaits, 1 fold"``).
+
+    Parameters
+    ----------
+    result : ContinuationResult
+        The followed family.
+    """
+    return (f"gait family in {result.parameter}: {_count(len(result.points), 'verified gait')}, "
+            f"{_count(len(result.folds), 'fold')}")
 
 
 def _mark_special(ax, special, key, annotate):
@@ -241,23 +296,28 @@ def _mark_special(ax, special, key, annotate):
         shorts = []
         for r in g:
             type_ = r["special_point"].split(" ")[0]
-            marker, color, short = _MARKERS[type_]
+            marker, color, short, size = _MARKERS[type_]
             lab = None if type_ in seen else f"{short}: {type_.replace('_', ' ')}"
             seen.add(type_)
-            ax.plot(r["value"], r[key], marker, color=color, mfc="none", ms=7, mew=1.3, label=lab, zorder=5)
+            ax.plot(r["value"], r[key], marker, color=color, mfc="none", ms=size, mew=1.3, label=lab,
+                    zorder=5 + 10.0 / size)  # the smaller on top
             shorts.append(short)
         if annotate:
             ax.annotate(f"{'+'.join(shorts)} {g[0]['value']:.6g}", (g[0]["value"], g[0][key]),
                         textcoords="offset points", xytext=(7, -3), fontsize=MIN_FONT_SIZE)
 
 
-def _stability_lines(ax, x, y, rows):
-    """Polylines: solid where both ends are stable (open loop), dashed otherwise; a located
-    stability-change point takes the style of its other neighbour."""
+def _stability_lines(ax, x, y, rows, self_stable=False):
+    """Polylines: solid where both ends are stable (open loop; with ``self_stable`` the map at fixed energy,
+    |apex map slope| < 1), dashed otherwise; a located stability-change point takes the style of its other
+    neighbour."""
+    def stable_at(r):
+        return abs(r["apex_map_slope"]) < 1.0 if self_stable else r["stable"]
+
     styles = []
     for a, b in zip(rows[:-1], rows[1:]):
-        sa = None if a["special_point"].startswith("stability_change") else a["stable"]
-        sb = None if b["special_point"].startswith("stability_change") else b["stable"]
+        sa = None if a["special_point"].startswith("stability_change") else stable_at(a)
+        sb = None if b["special_point"].startswith("stability_change") else stable_at(b)
         known = [s for s in (sa, sb) if s is not None]
         styles.append(bool(known) and all(known))
     start = 0
@@ -265,7 +325,8 @@ def _stability_lines(ax, x, y, rows):
     for k in range(1, len(styles) + 1):
         if k == len(styles) or styles[k] != styles[start]:
             stable = styles[start]
-            lab = None if stable in labelled else ("stable" if stable else "unstable (open loop)")
+            words = ("self-stable", "not self-stable (fixed energy)") if self_stable else ("stable", "unstable (open loop)")
+            lab = None if stable in labelled else words[0 if stable else 1]
             labelled.add(stable)
             ax.plot(x[start:k + 1], y[start:k + 1], "-" if stable else "--", color=SIMULATION_COLOR, lw=1.3,
                     label=lab)
@@ -273,7 +334,12 @@ def _stability_lines(ax, x, y, rows):
 
 
 #: Colour maps of the sweep figures (sequential; cells without a gait grey).
-HEATMAP_COLORMAPS = {"percent_positive_work": "viridis", "max_multiplier": "YlOrRd"}
+HEATMAP_COLORMAPS = {"percent_positive_work": "viridis", "max_multiplier": "YlOrRd", "speed": "viridis",
+                     "apex_map_slope": "RdBu_r"}
+#: The bounds of a self-stable apex map's slope, drawn on its figures (a fold at +1, a period doubling at -1).
+_SLOPE_BOUNDS = (-1.0, 1.0)
+#: Where the colour scale of the slope saturates (it grows without bound where the flight phase vanishes).
+_SLOPE_SCALE = 3.0
 _NO_GAIT = "0.8"
 
 
@@ -317,7 +383,7 @@ def heatmap_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_ind
         Grid index of the reference point (per axis).
     x, y : str
         Names of the axes drawn.
-    quantity : {"percent_positive_work", "max_multiplier"}
+    quantity : {"percent_positive_work", "max_multiplier", "speed", "apex_map_slope"}
 
     Returns
     -------
@@ -343,10 +409,15 @@ def heatmap_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_ind
     norm = None
     if quantity == "max_multiplier" and finite.size:  # the scale always reaches |mu| = 1
         norm = colors.Normalize(vmin=min(float(finite.min()), 1.0), vmax=max(float(finite.max()), 1.0))
+    extend = "neither"
+    if quantity == "apex_map_slope" and finite.size:  # diverging about 0, both bounds inside; beyond 3 saturated
+        reach = min(max(float(np.abs(finite).max()), 1.5), _SLOPE_SCALE)
+        norm = colors.Normalize(vmin=-reach, vmax=reach)
+        extend = "both" if float(np.abs(finite).max()) > reach else "neither"
     mesh = ax.pcolormesh(grid_edges(xs), grid_edges(ys), np.ma.masked_invalid(Z), cmap=cmap, norm=norm,
                          shading="flat")
     label = QUANTITY_LABELS[quantity]
-    bar = fig.colorbar(mesh, ax=ax, label=label.replace(", open loop", ",\nopen loop"))
+    bar = fig.colorbar(mesh, ax=ax, label=label.replace(", open loop", ",\nopen loop"), extend=extend)
     crossed = quantity == "max_multiplier" and finite.size and finite.min() < 1.0 < finite.max()
     if quantity == "max_multiplier":
         bar.ax.axhline(1.0, color="k", lw=1.2)
@@ -354,20 +425,46 @@ def heatmap_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_ind
         cs = ax.contour(xs, ys, np.ma.masked_invalid(Z), levels=[1.0], colors="k", linewidths=1.3)
         for text in ax.clabel(cs, fmt={1.0: "|μ| = 1"}, fontsize=RC["legend.fontsize"]):
             text.set_path_effects(HALO)
-    ax.plot(xs[ref_index[ix]], ys[ref_index[iy]], marker="*", ls="none", ms=11, mfc="white", mec="k", mew=0.8)
+    if quantity == "apex_map_slope":
+        for bound in _SLOPE_BOUNDS:
+            bar.ax.axhline(bound, color="k", lw=1.2)
+        levels = [b for b in _SLOPE_BOUNDS if finite.size and finite.min() < b < finite.max()]
+        if levels and min(Z.shape) > 1:
+            cs = ax.contour(xs, ys, np.ma.masked_invalid(Z), levels=levels, colors="k", linewidths=1.3)
+            for text in ax.clabel(cs, fmt={-1.0: "slope -1", 1.0: "slope +1"}, fontsize=RC["legend.fontsize"]):
+                text.set_path_effects(HALO)
+    percent = spec.given == "speed"  # a sweep of given energy has no percentages of its reference point's work
+    if percent:
+        ax.plot(xs[ref_index[ix]], ys[ref_index[iy]], marker="*", ls="none", ms=11, mfc="white", mec="k", mew=0.8)
+    _cell_ticks(ax.xaxis, xs)
+    _cell_ticks(ax.yaxis, ys)
     ax.set_xlabel(sweep_axis_label(spec, ax_x))
     ax.set_ylabel(sweep_axis_label(spec, ax_y))
     others = [f"{a.name.replace('_', ' ')} = {a.display_values[ref_index[k]]:g}"
               for k, a in enumerate(spec.axes) if k not in (ix, iy)]
     n_fail = int(np.isnan(Z).sum())
-    lines = [f"{len(finite)} verified gaits, {n_fail} without a gait (grey); ☆ reference point"]
+    lines = [f"{len(finite)} verified gaits, {n_fail} without a gait (grey)" + ("; ☆ reference point" if percent else "")]
     if quantity == "max_multiplier" and finite.size:
         lines.append("every gait stable (|μ| < 1)" if finite.max() < 1.0 else
                      "every gait unstable (|μ| > 1)" if finite.min() > 1.0 else "black line: |μ| = 1")
+    if quantity == "apex_map_slope" and finite.size:
+        lines.append("self-stable between the black lines (|slope| < 1)")
     if others:
         lines.append(f"at {', '.join(others)}")
     ax.set_title("\n".join(lines))
     return fig
+
+
+#: Most cells of a heat-map axis that each get a tick; a longer axis ticks every n-th cell.
+_MAX_CELL_TICKS = 12
+
+
+def _cell_ticks(axis, values):
+    """Ticks at the centres of the cells (every n-th cell on a long axis), labelled with the grid values."""
+    step = max(1, math.ceil(len(values) / _MAX_CELL_TICKS))
+    shown = list(values)[::step]
+    axis.set_ticks(shown, [f"{v:.4g}" for v in shown])
+    axis.set_ticks([], minor=True)
 
 
 @styled
@@ -380,32 +477,39 @@ def line_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], quantity: 
         A sweep with one axis.
     rows : list of dict
         The sweep's rows (``point`` orders them along the axis).
-    quantity : {"percent_positive_work", "max_multiplier"}
+    quantity : {"percent_positive_work", "max_multiplier", "speed", "apex_map_slope"}
     """
     a = spec.axes[0]
-    fig = Figure(figsize=(0.68 * PRINT_WIDTH, 3.0), layout="constrained")
+    fig = Figure(figsize=(0.68 * PRINT_WIDTH, 3.4), layout="constrained")
     ax = fig.subplots()
     xs = a.display_values
     ys = [np.nan if r.get(quantity) is None else float(r[quantity]) for r in sorted(rows, key=lambda r: r["point"])]
     ax.plot(xs, ys, "-o", color="k", ms=3.5)
     if quantity == "max_multiplier":
         ax.axhline(1.0, **UNIT_CIRCLE_LINE)
+    if quantity == "apex_map_slope":
+        for bound in _SLOPE_BOUNDS:
+            ax.axhline(bound, **UNIT_CIRCLE_LINE)
     ax.set_xlabel(sweep_axis_label(spec, a))
     ax.set_ylabel(QUANTITY_LABELS[quantity].replace(", open loop", ",\nopen loop"))
     ax.grid(True)
     return fig
 
 
-#: The figures of a sweep (:func:`sweep_figures`): file name -> the quantity drawn.
-SWEEP_FIGURES = {"percent_positive_work.png": "percent_positive_work", "max_multiplier.png": "max_multiplier"}
+#: The figures of a sweep (:func:`sweep_figures`): file stem -> the quantity drawn.
+SWEEP_FIGURES = {"percent_positive_work": "percent_positive_work", "max_multiplier": "max_multiplier"}
+#: The figures of a sweep of given energy (the passive SLIP's): no work to compare, a neutral energy multiplier;
+#: the measured speed and the slope of the map at fixed energy instead.
+ENERGY_SWEEP_FIGURES = {"speed": "speed", "apex_map_slope": "apex_map_slope"}
 
 
 def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_index: Sequence[int],
-                  heatmap: Optional[Tuple[str, str]]) -> Dict[str, bytes]:
-    """The figures of a sweep as PNG bytes by file name: what ``hipslip sweep`` writes beside its tables.
+                  heatmap: Optional[Tuple[str, str]], output: Optional[FigureOutput] = None) -> Dict[str, bytes]:
+    """The figures of a sweep as file bytes by file name: what ``hipslip sweep`` writes beside its tables.
 
     Heatmaps of % positive work and max |mu| over the ``heatmap`` axes (:func:`heatmap_figure`), or, for a
-    one-axis sweep, line plots (:func:`line_figure`); none for more axes without ``heatmap``. Pass it as
+    one-axis sweep, line plots (:func:`line_figure`); none for more axes without ``heatmap``. A sweep of given
+    energy draws its measured speed and apex map slope instead (:data:`ENERGY_SWEEP_FIGURES`). Pass it as
     ``run_sweep(..., figures=sweep_figures)`` to write them with the sweep's result set, or call it on a
     result: ``sweep_figures(res.spec, res.rows, res.reference, heatmap)``.
 
@@ -420,15 +524,17 @@ def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_inde
     heatmap : (str, str) or None
         The heatmap's x and y axes (as :func:`hipslip_casadi.sweep.outputs.heatmap_axes` gives them); None
         for a one-axis sweep.
+    output : FigureOutput, optional
+        Formats and dpi (default 300-dpi PNG and PDF).
     """
-    from ..io import figure_png_bytes
-
+    which = ENERGY_SWEEP_FIGURES if spec.given == "energy" else SWEEP_FIGURES
     if heatmap is not None:
-        return {name: figure_png_bytes(heatmap_figure(spec, rows, ref_index, heatmap[0], heatmap[1], q))
-                for name, q in SWEEP_FIGURES.items()}
-    if len(spec.axes) == 1:
-        return {name: figure_png_bytes(line_figure(spec, rows, q)) for name, q in SWEEP_FIGURES.items()}
-    return {}
+        figs = {name: heatmap_figure(spec, rows, ref_index, heatmap[0], heatmap[1], q) for name, q in which.items()}
+    elif len(spec.axes) == 1:
+        figs = {name: line_figure(spec, rows, q) for name, q in which.items()}
+    else:
+        figs = {}
+    return figure_files(figs, output)
 
 
 def grid_edges(values: Any) -> np.ndarray:
@@ -446,7 +552,7 @@ def _body_weight(params):
 
 
 @styled
-def path_figure(sim: "Simulation", path: Sequence[Mapping[str, Any]]) -> Figure:
+def path_figure(sim: "Simulation", path: Sequence[Mapping[str, Any]], *, title: Optional[str] = None) -> Figure:
     """The centre-of-mass path of a simulation.
 
     Parameters
@@ -455,6 +561,8 @@ def path_figure(sim: "Simulation", path: Sequence[Mapping[str, Any]]) -> Figure:
         The simulation (its strides, parameters and regulator).
     path : list of dict
         :func:`hipslip_casadi.simulation.simulation_path` of ``sim``.
+    title : str, optional
+        A title over the panel (e.g. the strides and the regulator); default none.
     """
     fig = Figure(figsize=(PRINT_WIDTH, 2.6), layout="constrained")
     ax = fig.subplots()
@@ -469,14 +577,16 @@ def path_figure(sim: "Simulation", path: Sequence[Mapping[str, Any]]) -> Figure:
     ax.axhline(sim.parameters.touchdown_height, color="0.5", lw=0.8, ls=":", label="touchdown height")
     ax.set_xlabel("horizontal position x (m)")
     ax.set_ylabel("centre-of-mass\nheight y (m)")
-    ax.set_title(f"Centre-of-mass path over {len(sim.strides)} strides (regulator: {sim.regulator})")
+    if title:
+        ax.set_title(title)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=4)
     ax.grid(True)
     return fig
 
 
 @styled
-def force_figure(sim: "Simulation", forces: Mapping[str, Any], gait_forces: Mapping[str, Any]) -> Figure:
+def force_figure(sim: "Simulation", forces: Mapping[str, Any], gait_forces: Mapping[str, Any], *,
+                 title: Optional[str] = None) -> Figure:
     """Ground forces (body weights) over the last stance of a simulation beside the fixed point's.
 
     The fixed point is a wide pale band under the simulated stride (so both show
@@ -489,6 +599,8 @@ def force_figure(sim: "Simulation", forces: Mapping[str, Any], gait_forces: Mapp
     forces, gait_forces : dict
         :func:`hipslip_casadi.simulation.stance_forces` of the last stride and of the fixed point
         (``t`` in s, ``F_x`` and ``F_y`` in N).
+    title : str, optional
+        A title over the panels; default none.
     """
     bw = _body_weight(sim.parameters)
     fig = Figure(figsize=(0.68 * PRINT_WIDTH, 4.2), layout="constrained")
@@ -508,7 +620,8 @@ def force_figure(sim: "Simulation", forces: Mapping[str, Any], gait_forces: Mapp
     ax.set_ylabel("ground force (body weights)")
     dx.set_ylabel("last stride − fixed point\n(body weights)")
     dx.set_xlabel("time from touchdown (ms)")
-    ax.set_title(f"Ground force over the last stance (regulator: {sim.regulator})")
+    if title:
+        ax.set_title(title)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2)
     dx.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
     for a in (ax, dx):
@@ -517,7 +630,7 @@ def force_figure(sim: "Simulation", forces: Mapping[str, Any], gait_forces: Mapp
 
 
 @styled
-def speed_torque_figure(sim: "Simulation", gait: "GaitResult") -> Figure:
+def speed_torque_figure(sim: "Simulation", gait: "GaitResult", *, title: Optional[str] = None) -> Figure:
     """Average speed and torque per stride (counted from 1) of a simulation beside the fixed point.
 
     Parameters
@@ -526,6 +639,8 @@ def speed_torque_figure(sim: "Simulation", gait: "GaitResult") -> Figure:
         The simulation (``average_speeds``, ``torques``, ``strides``, ``regulator``).
     gait : GaitResult
         The fixed point (its ``speed`` and ``torque``).
+    title : str, optional
+        A title over the panels (e.g. the regulator); default none.
     """
     from matplotlib.ticker import MaxNLocator
 
@@ -550,5 +665,6 @@ def speed_torque_figure(sim: "Simulation", gait: "GaitResult") -> Figure:
     fig.legend(*ax2.get_legend_handles_labels(), loc="outside lower center", ncol=2)
     for a in (ax1, ax2):
         a.grid(True)
-    fig.suptitle(f"Speed and torque per stride (regulator: {sim.regulator})")
+    if title:
+        fig.suptitle(title)
     return fig

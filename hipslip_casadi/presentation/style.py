@@ -12,7 +12,7 @@ figure and a label is written once.
   :func:`series_kwargs` -- the colour, marker and mathtext label of a stiffness
   setting (``"k=10kN/m"``, ``"Krel=20"``), and the line of one of its variants
   (constant vs optimal torque, a damping variant).
-* :data:`CONDITION_STYLES`, :func:`condition_style` -- the colour and line of a
+* :data:`CONDITION_STYLES`, :func:`condition_style` -- the colour, line and marker of a
   Teunissen condition (``"100/75"``) where conditions, not settings, are told apart.
 * :data:`PAPER_MARKER`, :data:`EXPERIMENT_MARKER`, :data:`REFERENCE_LINE`,
   :data:`PAPER_LINE` -- the paper's values, the experimental data, a reference
@@ -45,6 +45,7 @@ __all__ = [
     "ConditionStyle", "CONDITION_STYLES", "condition_style",
     "HALO", "SIMULATION_COLOR", "FLIGHT_COLOR", "FORCE_COLORS",
     "PAPER_MARKER", "PAPER_LABEL", "EXPERIMENT_MARKER", "REFERENCE_LINE", "PAPER_LINE", "FIT_LINE",
+    "EXTRAPOLATED_MARKER",
     "UNIT_CIRCLE_LINE", "LIMIT_MARKERS",
     "TEUNISSEN_ERROR_BARS", "experiment_label",
     "KREL", "PARAMETER_LABELS", "parameter_label", "QUANTITY_LABELS",
@@ -177,7 +178,7 @@ def variant_kwargs(variant: int, color: Any = "0.35", marker: str = "o") -> Dict
     ----------
     variant : int
         Index into :data:`VARIANT_LINES` (taken modulo its length).
-    color : color, optional
+    color : str or tuple of float, optional
         The base colour (shaded as the variant says); grey by default (legend entries).
     marker : str, optional
         Matplotlib marker.
@@ -210,28 +211,32 @@ class ConditionStyle:
     Parameters
     ----------
     color : str
-        Matplotlib colour (the manipulation's hue, shaded by its size).
+        Matplotlib colour (one of its own: ten distinguishable colours).
     ls : str
         Line style (one per manipulation).
     label : str
         Legend label.
+    marker : str
+        Matplotlib marker (one per manipulation), drawn along the curve (``markevery``) and in the legend.
     """
 
     color: str
     ls: str
     label: str
+    marker: str = "o"
 
 
 def _conditions():
-    # the manipulation is the hue and line style, its size the shade: reduced weight in purples, added
-    # weight and mass in greens, added mass alone in magentas; the nominal condition black
-    groups = ((("100/75", "100/50", "100/25"), ("#9e9ac8", "#6a51a3", "#3f007d"), "--"),
-              (("110/110", "120/120", "130/130"), ("#74c476", "#238b45", "#00441b"), "-"),
-              (("110/100", "120/100", "130/100"), ("#f768a1", "#c51b8a", "#7a0177"), "-."))
-    out = {"100/100": ConditionStyle("#000000", "-", "100/100 (nominal)")}
-    for names, cols, ls in groups:
+    # each condition its own colour (Paul Tol's muted scheme, told apart by colour-blind readers too), the
+    # manipulation its line style and marker: reduced weight dashed with down triangles, added weight and
+    # mass solid with up triangles, added mass alone dash-dotted with squares; the nominal condition black
+    groups = ((("100/75", "100/50", "100/25"), ("#88CCEE", "#44AA99", "#117733"), "--", "v"),
+              (("110/110", "120/120", "130/130"), ("#CC6677", "#882255", "#AA4499"), "-", "^"),
+              (("110/100", "120/100", "130/100"), ("#DDCC77", "#999933", "#332288"), "-.", "s"))
+    out = {"100/100": ConditionStyle("#000000", "-", "100/100 (nominal)", "o")}
+    for names, cols, ls, marker in groups:
         for name, col in zip(names, cols):
-            out[name] = ConditionStyle(col, ls, name)
+            out[name] = ConditionStyle(col, ls, name, marker)
     return out
 
 
@@ -241,7 +246,7 @@ CONDITION_STYLES = _conditions()
 
 def condition_style(name: str) -> ConditionStyle:
     """The style of a condition (:data:`CONDITION_STYLES`); another ``name`` gets a grey dotted line."""
-    return CONDITION_STYLES.get(name, ConditionStyle("0.5", ":", name))
+    return CONDITION_STYLES.get(name, ConditionStyle("0.5", ":", name, "."))
 
 
 # ----------------------------------------------------------------------------- data of others, references
@@ -250,7 +255,7 @@ def condition_style(name: str) -> ConditionStyle:
 HALO: List[Any] = [patheffects.withStroke(linewidth=2.2, foreground="white")]
 #: The paper's values (Ackerman & Seipel 2016): a cross in the setting's colour, drawn above the model's
 #: markers with a white halo, so it shows where it coincides with them (add ``color=``).
-PAPER_MARKER: Dict[str, Any] = dict(marker="x", ls="none", ms=4.2, mew=1.1, zorder=5, path_effects=HALO)
+PAPER_MARKER: Dict[str, Any] = dict(marker="x", ls="none", ms=4.2, mew=1.1, zorder=6, path_effects=HALO)
 #: Legend text of the paper's values.
 PAPER_LABEL = "paper (Ackerman & Seipel 2016, Table 2)"
 #: The experimental metabolic cost: black open squares with error bars (``ax.errorbar`` keywords).
@@ -267,6 +272,10 @@ FORCE_COLORS = {"F_y": "#0072B2", "F_x": "#D55E00"}
 PAPER_LINE: Dict[str, Any] = dict(color="0.25", ls="--", lw=0.9, zorder=1)
 #: A least-squares line extrapolated beyond the data (add ``color=``).
 FIT_LINE: Dict[str, Any] = dict(ls=(0, (1.2, 1.8)), lw=1.0, zorder=2)
+#: A value read off an extrapolated line, not computed: a smaller half-filled marker (grey lower half),
+#: unlike the open markers of computed values (add ``color=`` and ``marker=``).
+EXTRAPOLATED_MARKER: Dict[str, Any] = dict(ls="none", ms=4.0, mfc="0.88", mew=0.9, zorder=3,
+                                           fillstyle="bottom", markerfacecoloralt="white")
 #: The unit circle |mu| = 1.
 UNIT_CIRCLE_LINE: Dict[str, Any] = dict(color="k", lw=0.8, zorder=1)
 #: Markers of the end of a stable range (lowest stable damping, ...) by what ends it (add ``color=``;
@@ -333,4 +342,6 @@ QUANTITY_LABELS = {
     "max_multiplier": r"largest Floquet multiplier $|\mu|_{\max}$, open loop (dimensionless)",
     "positive_work": "positive work per stride (J)",
     "torque": r"hip torque $\tau$ (N m)",
+    "speed": "average speed (m/s)",
+    "apex_map_slope": "apex map slope at fixed energy (1)",
 }

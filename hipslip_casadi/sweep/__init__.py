@@ -34,44 +34,55 @@ Retries
 Resumability
     The output folder is checked before any work
     (:func:`hipslip_casadi.io.check_output_dir`: created, a probe file
-    written and removed). Each finished point is appended to
-    ``DIR/.partial/journal.jsonl`` as one JSON line, written by a single
-    ``write`` call (a killed process leaves either the whole line or nothing;
-    a torn last line after a power cut is dropped on resume; a failed write,
-    a full disk, is cut back) and flushed to disk with ``fsync`` at least
-    every 0.1 s. The journal's first line holds the sweep's spec hash, the
-    hipslip_casadi and CasADi versions and the fingerprint of the gait code
-    (:func:`code_fingerprint`: a hash of the sources of ``dynamics``,
-    ``parameters`` and the ``model``, ``gait`` and ``backends`` packages, and
-    of the CasADi version): rerunning the same sweep with the same code
-    continues from the journal, without duplicates; a different sweep in the
-    same folder, or a journal written by other code, is refused. A journal is
-    a cache of candidates, never of results: on resume every journaled gait is
-    verified again, at the point's parameters from the spec, with the sweep's
-    backend, and what is published is the GaitResult that verification builds
-    (none of the record's numbers; the solver's own report -- status,
-    iterations, continuation steps, solve time -- is carried over, as
-    :func:`~hipslip_casadi.gait.verify` records any solver's report without
-    trusting it). A journaled gait that does not pass, and a journaled
-    failure (nothing about it can be checked), is solved again from the
-    point's warm start on its chain, as in a sweep never interrupted: a
-    resumed sweep publishes what a fresh one would. The verification costs a
-    fraction of a solve (``benchmarks/bench_resume.py`` prints the ratio). The
-    result files are rendered from the journal and swapped into place as one
-    set (:func:`hipslip_casadi.io.write_files`) only once every point is
-    done; the journal is then removed.
+    written and removed). The points of each finished task are appended to
+    ``DIR/.partial/journal.bin`` as one block of packed records (their
+    numbers float64, their text UTF-8; :mod:`.journal` gives the layout),
+    written by a single ``write`` call (a killed process leaves either the
+    whole block or nothing; a torn last block after a power cut is dropped on
+    resume; a failed write, a full disk, is cut back) and flushed to disk with
+    ``fsync`` at least every 0.1 s. The journal's first block holds the
+    sweep's spec hash, the hipslip_casadi and CasADi versions and the
+    fingerprint of the gait code (:func:`code_fingerprint`: a hash of the
+    sources of ``dynamics``, ``parameters`` and the ``model``, ``gait`` and
+    ``backends`` packages, and of the CasADi version): rerunning the same
+    sweep with the same code continues from the journal, without duplicates;
+    a different sweep in the same folder, or a journal written by other code,
+    is refused. A journal is a cache of candidates, never of results: on
+    resume every journaled gait is verified again, at the point's parameters
+    from the spec, with the sweep's backend, and what is published is the
+    GaitResult that verification builds (none of the record's numbers; the
+    solver's own report -- status, iterations, continuation steps, solve
+    time -- is carried over, as :func:`~hipslip_casadi.gait.verify` records
+    any solver's report without trusting it). A journaled gait that does not
+    pass, and a journaled failure (nothing about it can be checked), is
+    solved again from the point's warm start on its chain, as in a sweep
+    never interrupted: a resumed sweep publishes what a fresh one would. What
+    that solve finds is journaled as a replacement of the point's record
+    when it differs from it (a new gait always does, the same failure does
+    not), so the next resume verifies it instead of solving the point once
+    more. The verification costs a fraction of a solve
+    (``benchmarks/bench_resume.py`` prints the ratio; ``bench_journal.py``
+    the journal's own cost a point). The result files are rendered from the
+    journal and swapped into place as one set
+    (:func:`hipslip_casadi.io.write_files`) only once every point is done;
+    the journal is then removed. The JSON-lines journal of earlier versions
+    (``journal.jsonl``) is not resumed: the sweep refuses it, saying to
+    finish it with the version that wrote it or to delete ``.partial``.
 
 Integrity
-    Every journal line ends in the SHA-256 of the rest of the line
-    (:data:`CHECKSUM_KEY`). On resume a line that fails its checksum, is not
-    a well-formed record (a bare number, a point without an id or a gait, a
-    non-integer id, a duplicate ...) or does not belong to the grid makes the
-    sweep refuse the journal with one line ("journal ... is corrupted"). The
-    checksum is unkeyed: it catches damage (a flipped bit, a line spliced by
-    an editor without care) but anyone can seal an edited line again, so it
-    is not what keeps an edit out of the results: the verification on resume
-    is (a resealed edit of a gait's numbers is rebuilt by it, or fails it and
-    the point is solved again).
+    Every block is sealed with the SHA-256 of its bytes and of the previous
+    block's seal, and its head carries a check of its own (so a damaged
+    length is damage, not a torn write). On resume a block that fails its
+    check or its seal (a flipped bit, an edit, a block dropped, repeated or
+    moved), a record its layout does not hold (numbers or text missing or
+    left over, a non-integer id, unknown flags, a failure without its type,
+    a gait that is not a GaitResult's, a duplicate ...) or one that does not
+    belong to the grid makes the sweep refuse the journal with one line
+    ("journal ... is corrupted (block k at byte b: ...)"). The seal is
+    unkeyed: it catches damage but anyone can seal an edited block again, so
+    it is not what keeps an edit out of the results: the verification on
+    resume is (a resealed edit of a gait's numbers is rebuilt by it, or fails
+    it and the point is solved again).
 
 Interrupts and workers
     SIGINT and SIGTERM stop a sweep promptly: the running tasks are
@@ -120,16 +131,14 @@ Layout
 # re-exports: the public API below, plus the constants and the record helpers that tests and tools use
 from ..exceptions import SweepError
 from .journal import (  # noqa: F401
-    CHECKSUM_KEY,
     FSYNC_INTERVAL,
     GAIT_CODE,
     code_fingerprint,
     gait_from_record,
     gait_record,
     journal_path,
-    parse_record_line,
+    pack_record,
     read_journal,
-    record_line,
 )
 from .outputs import CSV_COLUMNS, sweep_rows
 from .runner import MAX_TASK_POINTS, TASK_SECONDS, SweepResult, run_sweep  # noqa: F401

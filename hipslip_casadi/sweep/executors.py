@@ -21,9 +21,9 @@ from ..exceptions import GaitNotFoundError, ParameterError, SweepError
 from ..gait import GaitEquations, GaitResult
 from ..parameters import Parameters
 from ..interrupts import check_interrupted
-from .journal import RETRY_FIELD, gait_from_record, gait_record, record_line, worker_identity
+from .journal import RETRY_FIELD, gait_from_record, gait_record, pack_record, worker_identity
 
-#: Seconds :class:`_Dask` waits for the scheduler (connecting and checking it) before giving up.
+#: Seconds the Dask executor (``_Dask``) waits for the scheduler (connecting and checking it) before giving up.
 SCHEDULER_TIMEOUT = 5.0
 
 #: Environment variable for the tests only: seconds of sleep added to every point's solve, so that a
@@ -93,6 +93,14 @@ def journal_candidate(rec):
     t = rec["solve_time"]
     t = float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < math.inf else 0.0
     return w, (status, iterations, steps, t)
+
+
+#: The state of a point a task returns: solved (not journaled, or a journaled failure: nothing of it can be checked),
+SOLVED = 0
+#: a journaled gait that passed its verification again (published as the verification rebuilt it, not solved),
+REVERIFIED = 1
+#: or a journaled gait that failed its verification again, and was solved (or retried) instead.
+REJECTED = 2
 
 
 def _reverified(verify, candidate, params, speed, equations):
@@ -210,13 +218,14 @@ def solve_task(task: SweepTask):
     continued from the last success so far (or from the reference gait when
     there is none); one whose predecessor failed, on the compiled path, with
     :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). A journaled gait is verified
-    again instead, at the sweep's parameters (:func:`_reverified`): the journal is a cache of candidates,
+    again instead, at the sweep's parameters (``_reverified``): the journal is a cache of candidates,
     never of results; one that does not pass, and a journaled failure, is solved as if it were not
     journaled, so a resumed sweep publishes what a fresh one would. Returns (entries, hand-overs) with one
-    entry (id, ok, seconds the task spent on it, sealed journal line, the record it seals, whether it is a
-    journaled gait verified again) per point (the record as a dict too: the parent keeps it without
-    parsing the line again; it holds JSON's types only, so it equals the line parsed; the line is None for
-    a journaled point: the journal has its line), and the warm start (GaitResult or None,
+    entry (id, ok, seconds the task spent on it, its packed journal record, the record as a dict, its
+    :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict too: the parent keeps
+    it without reading the packed record back; it equals that record read back; the packed record is None
+    for a journaled gait verified again: the journal has it; for a journaled point solved again the parent
+    decides whether it replaces the journaled record), and the warm start (GaitResult or None,
     its id or None) after each point of ``task.handover`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -229,7 +238,7 @@ def solve_task(task: SweepTask):
     pred_failed, journaled, delay, points = task.predecessor_failed, task.journaled, task.delay, task.points
     solve = _solver(backend)
     verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
-    entries: list = []  # (id, ok, seconds, sealed line or None, record, verified again) per point
+    entries: list = []  # (id, ok, seconds, packed record or None, record, state) per point
     handed: dict = {}  # point id -> (GaitResult or None, its id or None)
     with _SOLVE_LOCK:
         for pid, params, speed in points:
@@ -239,7 +248,7 @@ def solve_task(task: SweepTask):
             if gait is not None:
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait), "solve_time": gait.solve_time}
-                entries.append((pid, True, time.perf_counter() - t0, None, rec, True))
+                entries.append((pid, True, time.perf_counter() - t0, None, rec, REVERIFIED))
                 warm, warm_id, pred_failed = gait, pid, False
                 if pid in handover:
                     handed[pid] = (warm, warm_id)
@@ -261,8 +270,8 @@ def solve_task(task: SweepTask):
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
             rec["solve_time"] = time.perf_counter() - t0
-            entries.append((pid, gait is not None, rec["solve_time"], None if pid in journaled else record_line(rec),
-                            rec, False))
+            entries.append((pid, gait is not None, rec["solve_time"], pack_record(rec), rec,
+                            SOLVED if candidate is None else REJECTED))
             if gait is not None:
                 warm, warm_id = gait, pid
             pred_failed = gait is None
@@ -308,8 +317,9 @@ def retry_task(task: RetryTask):
     Each point is independent of the others (its starts were fixed by the parent before the round), so
     the result does not depend on how the points are grouped into tasks or where they run. A point an
     earlier run journaled as recovered in this round is verified again (as in :func:`solve_task`); one
-    that does not pass is retried. Returns one entry (id, ok, seconds, sealed journal line or None, the
-    record or None, attempts in all) per point: a recovered point's record carries
+    that does not pass is retried. Returns one entry (id, ok, seconds, packed journal record or None, the
+    record or None, attempts in all, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per
+    point: a recovered point's record carries
     ``{"round", "attempts"}`` under :data:`~hipslip_casadi.sweep.journal.RETRY_FIELD` and its winning
     start as ``warm_start``; a point still without a gait has no record (its failure stays as journaled).
     An interrupt is raised as in :func:`solve_task`.
@@ -332,8 +342,10 @@ def retry_task(task: RetryTask):
                     again = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                              "warm_start": jrec["warm_start"], "gait": gait_record(gait),
                              "solve_time": gait.solve_time, RETRY_FIELD: dict(jrec[RETRY_FIELD])}
-                    entries.append((pid, True, time.perf_counter() - t0, None, again, again[RETRY_FIELD]["attempts"]))
+                    entries.append((pid, True, time.perf_counter() - t0, None, again, again[RETRY_FIELD]["attempts"],
+                                    REVERIFIED))
                     continue
+            state = REJECTED if pid in task.journaled else SOLVED
             attempts, rec = before, None
             for start, start_id in starts:
                 attempts += 1
@@ -355,10 +367,10 @@ def retry_task(task: RetryTask):
                 break
             t = time.perf_counter() - t0
             if rec is None:
-                entries.append((pid, False, t, None, None, attempts))
+                entries.append((pid, False, t, None, None, attempts, state))
                 continue
             rec["solve_time"] = t
-            entries.append((pid, True, t, record_line(rec), rec, attempts))  # a retry's record may replace one
+            entries.append((pid, True, t, pack_record(rec), rec, attempts, state))  # it replaces the failure's
     return entries
 
 
@@ -386,7 +398,7 @@ class _Inline:
 
 
 #: Seconds between a worker's checks that the sweep's parent process is still there (a fallback: the
-#: parent's death is noticed at once through the liveness pipe, see :func:`_worker_init`).
+#: parent's death is noticed at once through the liveness pipe, see ``_worker_init``).
 PARENT_CHECK_INTERVAL = 1.0
 
 
@@ -419,14 +431,17 @@ def _worker_init(lifeline, parent_pid, semaphores=(), started=None):
         os.write(started[1].fileno(), b"w")
 
     def watch():
+        stopped = False  # the parent stopped us on purpose: it is alive, and unlinks them itself when it exits
         try:
             while not lifeline.poll(PARENT_CHECK_INTERVAL):
                 if not _pid_alive(parent_pid):
                     break
+            else:
+                stopped = lifeline.recv_bytes() == _STOP
         except (EOFError, OSError):
             pass
-        # a parent that stops us on purpose is alive, and unlinks them itself when it exits
-        if semaphores and started is not None and not _pid_alive(parent_pid) and _unread(started[0]) >= started[2]:
+        if not stopped and semaphores and started is not None and _unread(started[0]) >= started[2] and \
+                _parent_gone(parent_pid):
             _release_semaphores(semaphores)
         os._exit(1)  # the parent is gone (or stopped us): nobody will read a result
 
@@ -487,6 +502,23 @@ def _release_semaphores(names):
             resource_tracker.unregister(name, "semaphore")
         except Exception:  # pragma: no cover - no tracker left: nothing warns either
             pass
+
+
+#: What the parent writes into the lifeline before it closes it to stop the workers (an end of file alone: it died).
+_STOP = b"stop"
+#: Seconds a worker waits, after the lifeline's end of file, for a dying parent to be seen gone: the kernel closes
+#: a killed process's files before it becomes a zombie, so the end of file can come first.
+_EXIT_GRACE = 2.0
+
+
+def _parent_gone(pid):
+    """Whether the parent ``pid`` is gone (dead or a zombie), waiting up to :data:`_EXIT_GRACE` s for it."""
+    deadline = time.monotonic() + _EXIT_GRACE
+    while _pid_alive(pid):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def _pid_alive(pid):
@@ -579,6 +611,10 @@ class _Pool:
     def close(self, cancel=False):
         try:
             if cancel:  # stop the workers now: their running tasks are not journaled
+                try:
+                    self._lifeline_w.send_bytes(_STOP)  # on purpose: a worker does not take it for our death
+                except OSError:  # pragma: no cover - every worker is gone already
+                    pass
                 self._lifeline_w.close()
             self.pool.shutdown(wait=True, cancel_futures=cancel)
             if self._manager is not None:  # released: wait for the workers now

@@ -1,17 +1,33 @@
-"""The resumable, append-only journal of a sweep: sealed records, writing with a lock and group commit, reading back.
+"""The resumable, append-only journal of a sweep: packed records in sealed blocks, written with a lock and group
+commit, read back.
 
-Each finished point is one JSON line (:func:`record_line`) written by a
-single ``write`` call; the first line is a header with the spec hash, the
-versions and the fingerprint of the gait code (:func:`code_fingerprint`): a
-journal is resumed only by the same code. Every line is *sealed*: it ends in
-the SHA-256 of the rest of the line (:func:`parse_record_line` checks it), so
-a record damaged on disk (a flipped bit, a careless edit) is refused. The seal
-is unkeyed, a checksum and not a signature: an edited line sealed again reads
-back. What keeps such an edit out of the results is that a record is only a
-candidate: the runner verifies every journaled gait again before it publishes
-it (:mod:`hipslip_casadi.sweep`, "Resumability"). :func:`read_journal` reads a journal back,
-dropping a torn last line; any other line that is not a sealed, well-formed
-record makes it refuse the journal with one "corrupted" message.
+A journal is a cache of candidates, never of results: the runner verifies every journaled gait again before it
+publishes it (:mod:`hipslip_casadi.sweep`, "Resumability"). What this module guarantees is that what it reads
+back is what was written, or a clear refusal.
+
+Layout (little-endian), format :data:`FORMAT`:
+
+* the file head: :data:`MAGIC` and the format number (``<8sI``);
+* blocks, one per ``write`` call. A block is its head (``b"BLCK"``, its sequence number from 0, its number of
+  records, its payload's length: ``<4sIII``), 8 bytes of the SHA-256 of the previous block's digest and the
+  head (the *head check*: a damaged length is damage, not a torn write), the payload, and the SHA-256 of the
+  previous block's digest, the head and the payload (the *seal*; the first block chains from the SHA-256 of the
+  file head). Chained, the seals also refuse a block dropped, repeated or moved from elsewhere.
+* Block 0 holds the header, as JSON: the spec hash, the versions and the fingerprint of the gait code
+  (:func:`code_fingerprint`), so a journal is resumed only by the same code. Every later block holds the
+  point records of one finished task (:func:`pack_record`): flags (ok, retry, replaces), the numbers as
+  packed float64 (the id, the warm start, the solve time, the retry's round and attempts, every number of
+  the gait: its parameters, its fields in :class:`~hipslip_casadi.gait.GaitResult`'s order, tuples by length
+  and width, its verification), and its text (failure type and reason; the solver, status and verification
+  method; the names of the model's extra parameters) as UTF-8.
+
+:func:`read_journal` reads a journal back. A torn tail (a power cut during the last write: a block whose end
+is past the end of the file, fewer bytes than a block head, or only zero bytes) is dropped, and its points are
+solved again: an interrupted write loses at most its own block, never an earlier one. Anything else that is
+not a sealed, well-formed block of well-formed records makes it refuse the journal with one "corrupted"
+message naming the block. The seal is unkeyed, a checksum and not a signature: an edited block sealed again
+reads back, and what keeps such an edit out of the results is the verification on resume. A journal of an
+older hipslip_casadi (JSON lines, ``journal.jsonl``) is refused with what to do.
 """
 
 from __future__ import annotations
@@ -23,24 +39,34 @@ import hashlib
 import json
 import math
 import os
+import struct
 import time
 from pathlib import Path
+from typing import Optional
 
 from .. import __version__
 from ..exceptions import ParameterError, SweepError
 from ..gait import GaitEquations, GaitResult, ModelCheck
 from ..gait.options import GaitOptions
 from ..parameters import Parameters
-from .spec import JOURNAL_FORMAT
 
 FSYNC_INTERVAL = 0.1  # s between journal fsyncs (group commit)
 
-#: The key of the checksum that ends every journal line: the SHA-256 (hex) of the line without it.
-CHECKSUM_KEY = "sha256"
-_SEAL = f',"{CHECKSUM_KEY}":"'.encode()
-_DIGEST_LEN = 64
+#: The first bytes of a journal file.
+MAGIC = b"HSJOURNL"
+#: The journal's layout: 1 and 2 were JSON lines (2: each sealed with its SHA-256), 3 packed records in sealed
+#: blocks. (The spec hash holds :data:`~hipslip_casadi.sweep.spec.JOURNAL_FORMAT`, 2, unchanged: published
+#: results record their spec hash.)
+FORMAT = 3
+_FILE_HEAD = struct.Struct("<8sI")
+_BLOCK_HEAD = struct.Struct("<4sIII")  # b"BLCK", sequence number, records, payload bytes
+_BLOCK_MAGIC = b"BLCK"
+_HEAD_CHECK = 8  # bytes of the head check
+_SEAL = 32  # bytes of the seal (a SHA-256 digest)
+_RECORD_HEAD = struct.Struct("<BHH")  # flags, float64 numbers, texts
+_OK, _RETRY, _REPLACES = 1, 2, 4  # record flags
 
-#: The fields of a point record, besides ``type`` (and the checksum).
+#: The fields of a point record (a dict, as the runner holds it), besides ``type``.
 POINT_FIELDS = ("id", "status", "failure_type", "failure_reason", "warm_start", "gait", "solve_time")
 #: The optional field of a point recovered by a retry (the sweep's second pass over its failures):
 #: ``{"round": r, "attempts": n}``, the retry round (from 1) and the starts tried, the winning one included.
@@ -50,49 +76,8 @@ RETRY_FIELD = "retry"
 # --------------------------------------------------------------------------- records
 
 
-def record_line(rec: dict) -> bytes:
-    """A journal line: ``rec`` as compact JSON, sealed with the SHA-256 of that JSON, and a newline.
-
-    The checksum is the last key, ``"sha256"``, over the bytes of the JSON of
-    ``rec`` without it; :func:`parse_record_line` verifies it. It detects
-    damage, not a deliberate edit (anyone can compute it).
-    """
-    if not (isinstance(rec, dict) and rec and CHECKSUM_KEY not in rec):
-        raise ValueError("a journal record is a non-empty dict without a checksum key")
-    body = json.dumps(rec, separators=(",", ":")).encode("utf-8")
-    digest = hashlib.sha256(body).hexdigest().encode()
-    return body[:-1] + _SEAL + digest + b'"}\n'
-
-
 class _Corrupt(ValueError):
-    """A journal line that is not a sealed, well-formed record (the reason; the caller adds where)."""
-
-
-def parse_record_line(raw: bytes) -> dict:
-    """The record of a journal line written by :func:`record_line`; ValueError if it is not one.
-
-    The checksum is verified on the bytes as written, before the JSON is
-    parsed, and removed from the returned dict.
-
-    Parameters
-    ----------
-    raw : bytes
-        One line of a journal, with or without its newline.
-    """
-    raw = raw.rstrip(b"\n")
-    cut = raw.rfind(_SEAL)
-    if cut < 0 or len(raw) != cut + len(_SEAL) + _DIGEST_LEN + 2 or not raw.endswith(b'"}'):
-        raise _Corrupt("the line has no checksum")
-    body = raw[:cut] + b"}"
-    if hashlib.sha256(body).hexdigest().encode() != raw[cut + len(_SEAL):-2]:
-        raise _Corrupt("the line fails its checksum (edited or damaged on disk)")
-    try:
-        rec = json.loads(body)
-    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        raise _Corrupt("the line is not JSON") from None
-    if not isinstance(rec, dict):
-        raise _Corrupt("the line is not a JSON object")
-    return rec
+    """A block or record that is not sealed and well-formed (the reason; the caller adds where)."""
 
 
 _GAIT_FIELDS = tuple(f.name for f in dataclasses.fields(GaitResult))
@@ -129,7 +114,12 @@ def gait_record(g: GaitResult) -> dict:
 
 
 def _type_name(field):
-    return field.type if isinstance(field.type, str) else getattr(field.type, "__name__", str(field.type))
+    """The kind of a GaitResult field its record is packed by: its annotation, a tuple's (``Tuple[...]``) as
+    ``"tuple"`` and an optional int's (the iterations) as ``"object"``."""
+    name = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", str(field.type))
+    if name.startswith("Tuple["):
+        return "tuple"
+    return "object" if name == "Optional[int]" else name
 
 
 _GAIT_TYPES = {f.name: _type_name(f) for f in dataclasses.fields(GaitResult)}
@@ -208,41 +198,240 @@ def gait_from_record(d, equations=None) -> GaitResult:
                       equations=GaitEquations() if equations is None else equations, **fields)
 
 
+_GAIT_KINDS = tuple((n, _GAIT_TYPES[n]) for n in _RECORD_FIELDS)
+
+
+def _layout(kinds):
+    """The gait fields as steps of the packed layout, in field order: ("floats", names) for a run of float
+    fields (packed one after another), else (kind, name)."""
+    steps = []
+    for name, kind in kinds:
+        if kind == "float" and steps and steps[-1][0] == "floats":
+            steps[-1] = ("floats", steps[-1][1] + (name,))
+        else:
+            steps.append(("floats", (name,)) if kind == "float" else (kind, name))
+    return tuple(steps)
+
+
+_GAIT_LAYOUT = _layout(_GAIT_KINDS)
+_CORE_PARAMETERS = tuple(k for k in _PARAMETER_FIELDS if k != "extra")
+_CHECK_NUMBERS = tuple(k for k in _CHECK_FIELDS if k not in ("method", "model_residual_vector"))
+_GAIT_TEXTS = sum(kind == "str" for _, kind in _GAIT_KINDS) + 1  # and the verification's method
+
+
+def _put_tuple(nums, v):
+    """Append a tuple field (numbers, or pairs of numbers) as its length, width and values."""
+    if v and isinstance(v[0], list):
+        nums += (len(v), 2)
+        for x in v:
+            if len(x) != 2:
+                raise ValueError("a tuple field of pairs holds an element that is not a pair")
+            nums += x
+    else:
+        nums += (len(v), 1)
+        nums += v
+
+
+def pack_record(rec: dict, *, replaces: bool = False) -> bytes:
+    """The packed bytes of a point record (its numbers float64, its text UTF-8), read back by :func:`read_journal`.
+
+    Parameters
+    ----------
+    rec : dict
+        A point record as the sweep's tasks build it: :data:`POINT_FIELDS`, ``type`` and, for a recovered
+        point, :data:`RETRY_FIELD`; a success's ``gait`` is a :func:`gait_record`.
+    replaces : bool
+        Mark the record as replacing the point's earlier record (:func:`needs_replacement`); default False.
+    """
+    ok = rec["status"] == "ok"
+    warm = rec["warm_start"]
+    nums = [rec["id"], math.nan if warm is None else warm, rec["solve_time"]]
+    flags = (_OK if ok else 0) | (_REPLACES if replaces else 0)
+    retry = rec.get(RETRY_FIELD)
+    if retry is not None:
+        flags |= _RETRY
+        nums += (retry["round"], retry["attempts"])
+    if not ok:
+        texts = [rec["failure_type"], rec["failure_reason"]]
+    else:
+        g = rec["gait"]
+        p = g["parameters"]
+        extra = p.get("extra", {})
+        nums += [p[k] for k in _CORE_PARAMETERS]
+        nums.append(len(extra))
+        nums += extra.values()
+        texts = []
+        for kind, name in _GAIT_LAYOUT:
+            if kind == "floats":
+                nums += [g[n] for n in name]
+            elif kind == "str":
+                texts.append(g[name])
+            elif kind == "tuple":
+                _put_tuple(nums, g[name])
+            elif kind == "ModelCheck":
+                v = g[name]
+                texts.append(v["method"])
+                nums += [v[k] for k in _CHECK_NUMBERS]
+                _put_tuple(nums, v["model_residual_vector"])
+            elif kind != "Parameters":  # int, bool; iterations: an int or None; the energy: a float or None
+                v = g[name]
+                nums.append(math.nan if v is None else v)
+        texts += extra
+    encoded = [t.encode("utf-8") for t in texts]
+    return b"".join((_RECORD_HEAD.pack(flags, len(nums), len(encoded)),
+                     struct.pack(f"<{len(encoded)}I{len(nums)}d", *map(len, encoded), *nums), *encoded))
+
+
+def replacement(packed: bytes) -> bytes:
+    """A record of :func:`pack_record` marked as replacing the point's earlier record.
+
+    Parameters
+    ----------
+    packed : bytes
+        The record, as :func:`pack_record` made it.
+    """
+    return bytes((packed[0] | _REPLACES,)) + packed[1:]
+
+
+def _int(v):
+    """An integral float as an int (anything else as it is: the record's checks refuse it)."""
+    return int(v) if math.isfinite(v) and v.is_integer() else v
+
+
+class _Numbers:
+    """The float64 numbers of a record, read in order."""
+
+    def __init__(self, values):
+        self.values, self.i = values, 0
+
+    def take(self, n):
+        if n < 0 or self.i + n > len(self.values):
+            raise _Corrupt("a record holds fewer numbers than its layout needs")
+        self.i += n
+        return self.values[self.i - n:self.i]
+
+    def one(self):
+        return self.take(1)[0]
+
+    def tuple(self):
+        n, width = self.take(2)
+        if not (n >= 0 and n.is_integer() and width in (1, 2)) or (n == 0 and width != 1):
+            raise _Corrupt("a record's tuple field has an impossible length or width")
+        v = self.take(int(n * width))
+        return list(v) if width == 1 else [list(v[k:k + 2]) for k in range(0, len(v), 2)]
+
+
+def _unpack_record(buf, o):
+    """(record dict, whether it replaces the point's earlier record, offset after it) of the record at ``o``."""
+    try:
+        flags, n_nums, n_texts = _RECORD_HEAD.unpack_from(buf, o)
+        o += _RECORD_HEAD.size
+        values = struct.unpack_from(f"<{n_texts}I{n_nums}d", buf, o)
+    except struct.error:
+        raise _Corrupt("a record runs past the end of its block") from None
+    o += 4 * n_texts + 8 * n_nums
+    texts = []
+    for n in values[:n_texts]:
+        if o + n > len(buf):
+            raise _Corrupt("a record's text runs past the end of its block")
+        try:
+            texts.append(str(buf[o:o + n], "utf-8"))
+        except UnicodeDecodeError:
+            raise _Corrupt("a record's text is not UTF-8") from None
+        o += n
+    if flags & ~(_OK | _RETRY | _REPLACES):
+        raise _Corrupt(f"a record has unknown flags {flags:#x}")
+    nums = _Numbers(values[n_texts:])
+    pid, warm, solve_time = nums.take(3)
+    rec = {"type": "point", "id": _int(pid), "status": "ok" if flags & _OK else "failed",
+           "failure_type": "", "failure_reason": "", "warm_start": None if math.isnan(warm) else _int(warm),
+           "gait": None, "solve_time": solve_time}
+    if flags & _RETRY:
+        r, attempts = nums.take(2)
+        rec[RETRY_FIELD] = {"round": _int(r), "attempts": _int(attempts)}
+    if flags & _OK:
+        text = iter(texts)
+        p = dict(zip(_CORE_PARAMETERS, nums.take(len(_CORE_PARAMETERS))))
+        n_extra = _int(nums.one())
+        if not isinstance(n_extra, int) or n_extra < 0:
+            raise _Corrupt("a record's count of model parameters is not a count")
+        extra = nums.take(n_extra)
+        if len(texts) != _GAIT_TEXTS + n_extra:
+            raise _Corrupt("a record holds another number of texts than its layout needs")
+        g = {}
+        for kind, name in _GAIT_LAYOUT:
+            if kind == "floats":
+                g.update(zip(name, nums.take(len(name))))
+            elif kind == "str":
+                g[name] = next(text)
+            elif kind == "tuple":
+                g[name] = nums.tuple()
+            elif kind == "Parameters":
+                g[name] = p
+            elif kind == "ModelCheck":
+                check = {"method": next(text)}
+                check.update(zip(_CHECK_NUMBERS, nums.take(len(_CHECK_NUMBERS))))
+                check["model_residual_vector"] = nums.tuple()
+                g[name] = {k: check[k] for k in _CHECK_FIELDS}
+            else:
+                v = nums.one()
+                if kind == "bool":
+                    v = bool(v) if v in (0.0, 1.0) else v
+                elif kind in ("int", "object"):
+                    v = None if kind == "object" and math.isnan(v) else _int(v)
+                elif kind == "Optional[float]":  # a gait's target energy: None for a gait of given speed
+                    v = None if math.isnan(v) else v
+                g[name] = v
+        if n_extra:
+            p["extra"] = dict(zip(text, extra))
+        rec["gait"] = g
+    else:
+        if len(texts) != 2:
+            raise _Corrupt("a failure's record does not hold its failure type and reason")
+        rec["failure_type"], rec["failure_reason"] = texts
+    if nums.i != len(nums.values):
+        raise _Corrupt("a record holds more numbers than its layout needs")
+    return rec, bool(flags & _REPLACES), o
+
+
+def unpack_record(packed: bytes) -> dict:
+    """The point record of :func:`pack_record`'s bytes, checked as :func:`read_journal` checks it; ValueError if
+    it is not one.
+
+    Parameters
+    ----------
+    packed : bytes
+        One record, as :func:`pack_record` (or :func:`replacement`) made it.
+    """
+    rec, _, end = _unpack_record(packed, 0)
+    if end != len(packed):
+        raise _Corrupt(f"{len(packed) - end} bytes follow the record")
+    _check_point(rec)
+    return rec
+
+
 def _check_point(rec, equations=None):
-    """A parsed point record: its fields and their types; returns its GaitResult (None for a failure)."""
-    have = set(rec) - {"type", RETRY_FIELD}
-    if have != set(POINT_FIELDS):
-        missing, extra = sorted(set(POINT_FIELDS) - have), sorted(have - set(POINT_FIELDS))
-        raise _Corrupt("a point record " + "; ".join(
-            ([f"lacks {', '.join(missing)}"] if missing else []) + ([f"has unknown {', '.join(extra)}"] if extra else [])))
+    """A decoded point record: its values; returns its GaitResult (None for a failure)."""
     pid = rec["id"]
-    if not (isinstance(pid, int) and not isinstance(pid, bool) and pid >= 0):
+    if not (isinstance(pid, int) and pid >= 0):
         raise _Corrupt(f"point id {pid!r} is not a non-negative integer")
     ws = rec["warm_start"]
-    if not (ws is None or (isinstance(ws, int) and not isinstance(ws, bool) and ws >= 0)):
+    if not (ws is None or (isinstance(ws, int) and ws >= 0)):
         raise _Corrupt(f"point {pid}: warm_start {ws!r} is not a point id")
-    if not (_is_number(rec["solve_time"]) and math.isfinite(rec["solve_time"]) and rec["solve_time"] >= 0):
+    if not (math.isfinite(rec["solve_time"]) and rec["solve_time"] >= 0):
         raise _Corrupt(f"point {pid}: solve_time {rec['solve_time']!r} is not a time")
-    if not (isinstance(rec["failure_type"], str) and isinstance(rec["failure_reason"], str)):
-        raise _Corrupt(f"point {pid}: failure_type and failure_reason must be strings")
-    status = rec["status"]
     if RETRY_FIELD in rec:
         r = rec[RETRY_FIELD]
-        if not (status == "ok" and isinstance(r, dict) and set(r) == {"round", "attempts"} and all(
-                isinstance(r[k], int) and not isinstance(r[k], bool) and r[k] >= 1 for k in r)):
+        if not (rec["status"] == "ok" and all(isinstance(v, int) and v >= 1 for v in r.values())):
             raise _Corrupt(f"point {pid}: its retry record is not a success with a round and attempts >= 1")
-    if status == "ok":
-        if rec["failure_type"] or rec["gait"] is None:
-            raise _Corrupt(f"point {pid} has status ok but no gait")
-        try:
-            return gait_from_record(rec["gait"], equations)
-        except _Corrupt as err:
-            raise _Corrupt(f"point {pid}: {err}") from None
-    if status == "failed":
-        if not rec["failure_type"] or rec["gait"] is not None:
-            raise _Corrupt(f"point {pid} has status failed but no failure type, or a gait")
+    if rec["status"] == "failed":
+        if not rec["failure_type"]:
+            raise _Corrupt(f"point {pid} has status failed but no failure type")
         return None
-    raise _Corrupt(f"point {pid} has status {status!r} (not ok or failed)")
+    try:
+        return gait_from_record(rec["gait"], equations)
+    except _Corrupt as err:
+        raise _Corrupt(f"point {pid}: {err}") from None
 
 
 def _worker_versions():
@@ -293,40 +482,148 @@ def worker_identity() -> tuple:
 
 # --------------------------------------------------------------------------- the journal
 
+# --------------------------------------------------------------------------- the journal
+
 
 def journal_path(out_dir) -> Path:
     """Path of the journal of an unfinished sweep in ``out_dir``."""
-    return Path(out_dir) / ".partial" / "journal.jsonl"
+    return Path(out_dir) / ".partial" / "journal.bin"
 
 
-def _corrupted(path, lineno, reason):
-    return ParameterError(f"journal {str(path)!r} is corrupted (line {lineno}: {reason}); "
+#: The name of the JSON-lines journal of hipslip_casadi before the binary one (refused, with what to do).
+LEGACY_NAME = "journal.jsonl"
+
+
+def _legacy(path):
+    return ParameterError(
+        f"journal {str(path)!r} is a JSON-lines journal of an earlier hipslip_casadi (this version writes a binary "
+        f"journal, format {FORMAT}): finish that sweep with the version that wrote it, or delete its .partial "
+        "folder to start over (its points are then solved again)")
+
+
+def _corrupted(path, block, at, reason):
+    return ParameterError(f"journal {str(path)!r} is corrupted (block {block} at byte {at}: {reason}); "
                           "delete its .partial folder to start over")
 
 
 _HEADER_FIELDS = ("format", "spec_hash")  # required; the versions and fingerprint are compared on opening
 
 
-def _old_format(raw):
-    """The format number of a header line that parses as JSON but is not sealed (an older journal), else None."""
+def _first_digest(file_head):
+    return hashlib.sha256(file_head).digest()
+
+
+def _seal_block(prev, seq, payload, n):
+    """The bytes of block ``seq`` holding ``n`` records in ``payload``, chained to the digest ``prev``; and its
+    digest (the next block's ``prev``)."""
+    head = _BLOCK_HEAD.pack(_BLOCK_MAGIC, seq, n, len(payload))
+    h = hashlib.sha256(prev)
+    h.update(head)
+    check = h.copy().digest()[:_HEAD_CHECK]
+    h.update(payload)
+    digest = h.digest()
+    return b"".join((head, check, payload, digest)), digest
+
+
+@dataclasses.dataclass
+class _Scan:
+    """What :func:`_scan` read: the header, the records and GaitResults by point id, and where writing goes on."""
+
+    header: Optional[dict] = None
+    records: dict = dataclasses.field(default_factory=dict)
+    results: dict = dataclasses.field(default_factory=dict)
+    end: int = 0  # bytes of whole blocks (a torn tail after them is dropped)
+    digest: bytes = b""  # the last whole block's digest
+    blocks: int = 0
+
+
+def _scan(path, data, equations=None):
+    """Read the bytes ``data`` of the journal ``path`` (:class:`_Scan`); ParameterError if they are not one."""
+    scan = _Scan()
+    if (len(data) < _FILE_HEAD.size + _BLOCK_HEAD.size + _HEAD_CHECK and MAGIC.startswith(data[:len(MAGIC)])
+            or data.count(0) == len(data)):
+        return scan  # empty, or torn during its first write (zeros: the size written, not the data): no header
+    magic, version = _FILE_HEAD.unpack_from(data) if len(data) >= _FILE_HEAD.size else (data, None)
+    if magic != MAGIC:
+        if data[:1] == b"{":
+            raise _legacy(path)
+        raise _corrupted(path, 0, 0, "the file does not start as a hipslip_casadi journal")
+    if version != FORMAT:
+        raise ParameterError(f"journal {str(path)!r} has format {version}, this version reads format {FORMAT}: "
+                             "delete its .partial folder to start over")
+    view = memoryview(data)
+    prev = _first_digest(view[:_FILE_HEAD.size])
+    o, k = _FILE_HEAD.size, 0
+    while o < len(data):
+        head_end = o + _BLOCK_HEAD.size + _HEAD_CHECK
+        if head_end > len(data):
+            break  # a torn last block: fewer bytes than its head
+        head = view[o:o + _BLOCK_HEAD.size]
+        h = hashlib.sha256(prev)
+        h.update(head)
+        if h.copy().digest()[:_HEAD_CHECK] != view[head_end - _HEAD_CHECK:head_end]:
+            if data.count(0, o) == len(data) - o:
+                break  # a torn last block: zeros (the size written, not the data, before a power cut)
+            raise _corrupted(path, k, o, "its head fails its checksum (damaged on disk, or not this journal's)")
+        magic, seq, n, length = _BLOCK_HEAD.unpack(head)
+        if magic != _BLOCK_MAGIC or seq != k:
+            raise _corrupted(path, k, o, f"its head is not block {k}'s")
+        end = head_end + length + _SEAL
+        if end > len(data):
+            break  # a torn last block: the write stopped before its end
+        h.update(view[head_end:end - _SEAL])
+        digest = h.digest()
+        if digest != view[end - _SEAL:end]:
+            raise _corrupted(path, k, o, "it fails its checksum (edited or damaged on disk)")
+        try:
+            if k == 0:
+                scan.header = _read_header(data[head_end:end - _SEAL], n)
+            else:
+                _read_points(data[head_end:end - _SEAL], n, scan, equations)
+        except _Corrupt as err:
+            raise _corrupted(path, k, o, err) from None
+        prev, o, k = digest, end, k + 1
+        scan.end, scan.digest, scan.blocks = o, digest, k
+    return scan
+
+
+def _read_header(payload, n):
     try:
-        rec = json.loads(raw)
-    except (ValueError, RecursionError):
-        return None
-    if isinstance(rec, dict) and rec.get("type") == "header" and CHECKSUM_KEY not in rec:
-        fmt = rec.get("format")
-        return fmt if fmt != JOURNAL_FORMAT else None
-    return None
+        header = json.loads(payload) if n == 0 else None
+    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        header = None
+    if not (isinstance(header, dict) and header.get("type") == "header" and set(_HEADER_FIELDS) <= set(header)):
+        raise _Corrupt("the first block is not a journal header")
+    if header["format"] != FORMAT:
+        raise _Corrupt(f"its header says format {header['format']!r}, its file head {FORMAT}")
+    return header
+
+
+def _read_points(payload, n, scan, equations):
+    """Read the ``n`` point records of a block's ``payload`` into ``scan``."""
+    o, records = 0, scan.records
+    for _ in range(n):
+        rec, replaces, o = _unpack_record(payload, o)
+        gait = _check_point(rec, equations)
+        pid = rec["id"]
+        if replaces and pid not in records:
+            raise _Corrupt(f"point {pid} replaces a record the journal does not hold")
+        if pid in records and not replaces and not (RETRY_FIELD in rec and (records[pid]["status"] == "failed"
+                                                                            or RETRY_FIELD in records[pid])):
+            raise _Corrupt(f"point {pid} is journaled twice")  # a retry replaces a failure
+        records[pid] = rec
+        scan.results[pid] = gait
+    if o != len(payload):
+        raise _Corrupt(f"the block holds {len(payload) - o} bytes after its {n} records")
 
 
 def read_journal(path, *, gaits=False, equations=None):
     """(header, {point id: record}) of a journal; with ``gaits=True`` also {point id: GaitResult or None}.
 
-    A torn last line (no newline: a power cut during the write) is ignored;
-    its point is recomputed. Every other line must be a sealed record
-    (:func:`record_line`): the header first, then well-formed point records
-    with distinct ids (a point recovered by a retry, :data:`RETRY_FIELD`, has its failure's record first:
-    the retry's replaces it).
+    A torn tail (a power cut during the last write) is ignored; its points are solved again. Every other
+    block must be sealed and chained: the header first, then well-formed point records with distinct ids (a
+    point recovered by a retry, :data:`RETRY_FIELD`, has its failure's record first: the retry's replaces it;
+    a record written by :func:`replacement` replaces the point's earlier one).
 
     Parameters
     ----------
@@ -340,73 +637,71 @@ def read_journal(path, *, gaits=False, equations=None):
     Raises
     ------
     ParameterError
-        The journal cannot be read, is of another format, or is corrupted: a
-        line without its checksum or failing it, not a JSON object, a
-        malformed record (missing fields, a non-integer id, a success without a
-        gait ...) or a duplicate; one line naming the journal, the line and the reason.
+        The journal cannot be read, is of another format (a JSON-lines journal of an earlier version
+        included), or is corrupted: a block failing its head check or its seal, out of its place, or holding
+        a malformed record (numbers or text its layout does not hold, a non-integer id, a failure without a
+        failure type, a gait that is not a GaitResult's ...) or a duplicate; one line naming the journal, the
+        block and the reason.
     """
     path = Path(path)
     try:
         data = path.read_bytes()
     except OSError as err:
         raise ParameterError(f"journal {str(path)!r} cannot be read ({err.strerror or type(err).__name__})") from None
-    lines = data.split(b"\n")
-    lines = lines[:-1]  # the part after the last newline: b"" or a torn last line, dropped and recomputed
-    header, records, results = None, {}, {}
-    for lineno, raw in enumerate(lines, start=1):
-        if not raw.strip():
-            continue
-        try:
-            rec = parse_record_line(raw)
-        except _Corrupt as err:
-            if header is None:
-                fmt = _old_format(raw)
-                if fmt is not None:
-                    raise ParameterError(
-                        f"journal {str(path)!r} has format {fmt!r} (an older hipslip_casadi, without checksums), "
-                        f"this version reads format {JOURNAL_FORMAT}: finish it with that version, or delete "
-                        "its .partial folder to start over") from None
-            raise _corrupted(path, lineno, err) from None
-        kind = rec.get("type")
-        if header is None:
-            if kind != "header" or not set(_HEADER_FIELDS) <= set(rec):
-                raise _corrupted(path, lineno, "the first record is not a journal header")
-            if rec["format"] != JOURNAL_FORMAT:
-                raise ParameterError(f"journal {str(path)!r} has format {rec['format']!r}, this version reads "
-                                     f"format {JOURNAL_FORMAT}: delete its .partial folder to start over")
-            header = rec
-            continue
-        if kind != "point":
-            raise _corrupted(path, lineno, f"a record of type {kind!r} after the header")
-        try:
-            gait = _check_point(rec, equations)
-        except _Corrupt as err:
-            raise _corrupted(path, lineno, err) from None
-        pid = rec["id"]
-        if pid in records and not (RETRY_FIELD in rec and (records[pid]["status"] == "failed"
-                                                           or RETRY_FIELD in records[pid])):
-            raise _corrupted(path, lineno, f"point {pid} is journaled twice")  # a retry replaces a failure
-        del rec["type"]
-        records[pid] = {"type": "point", **rec}
-        results[pid] = gait
-    if header is None:
+    scan = _scan(path, data, equations)
+    if scan.header is None:
         raise ParameterError(f"journal {str(path)!r} has no header; delete its .partial folder to start over")
-    return (header, records, results) if gaits else (header, records)
+    return (scan.header, scan.records, scan.results) if gaits else (scan.header, scan.records)
+
+
+def journaled_points(path) -> int:
+    """Points held by the journal at ``path``, counted from its blocks' heads and its records' ids without
+    reading the records or checking the seals: quick, for a message (an interrupted sweep's); 0 if there is
+    no journal or it is not one.
+
+    Parameters
+    ----------
+    path : str or Path
+        The journal file (:func:`journal_path`).
+    """
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return 0
+    if data[:len(MAGIC)] != MAGIC:
+        return 0
+    ids, o = set(), _FILE_HEAD.size
+    try:
+        while o + _BLOCK_HEAD.size + _HEAD_CHECK <= len(data):
+            _, seq, n, length = _BLOCK_HEAD.unpack_from(data, o)
+            r, o = o + _BLOCK_HEAD.size + _HEAD_CHECK, o + _BLOCK_HEAD.size + _HEAD_CHECK + length + _SEAL
+            if o > len(data):
+                break  # a torn last block
+            for _ in range(n if seq else 0):  # block 0 is the header
+                _, n_nums, n_texts = _RECORD_HEAD.unpack_from(data, r)
+                lens = struct.unpack_from(f"<{n_texts}I", data, r + _RECORD_HEAD.size)
+                ids.add(struct.unpack_from("<d", data, r + _RECORD_HEAD.size + 4 * n_texts)[0])
+                r += _RECORD_HEAD.size + 4 * n_texts + 8 * n_nums + sum(lens)
+    except struct.error:  # not a journal past here: what was counted
+        pass
+    return len(ids)
 
 
 class Journal:
-    """Append-only JSON-lines journal: one write per record, fsync at most every FSYNC_INTERVAL s.
+    """Append-only journal: one sealed block per write, fsync at most every FSYNC_INTERVAL s.
 
     Opening it reads (:func:`read_journal`) and checks an existing journal:
-    same spec, versions and gait code; ``existing`` and ``existing_gaits``
-    hold its points. A failed write (a full disk) is undone, so the journal
-    never holds a partial line before a later one, and raised as SweepError.
+    same spec, versions and gait code; ``existing`` holds its points'
+    records, and a torn tail is cut. A failed write (a full disk) is
+    undone, so the journal never holds a partial block before a later one, and
+    raised as SweepError.
 
     Parameters
     ----------
     path : str or Path
         The journal file (:func:`journal_path`); its folder is created if missing. Held under an exclusive
-        ``flock`` while open (ParameterError if another sweep holds it).
+        ``flock`` while open (ParameterError if another sweep holds it). A JSON-lines journal of an earlier
+        version in the same folder is refused (ParameterError saying what to do).
     spec : SweepSpec
         The sweep: an existing journal must have its spec hash (and these versions and gait code), a new one
         gets it in its header.
@@ -418,6 +713,9 @@ class Journal:
         self.path = Path(path)
         self.dirty = False
         self.last_sync = time.monotonic()
+        legacy = self.path.with_name(LEGACY_NAME)
+        if legacy.exists():
+            raise _legacy(legacy)
         folder_existed, existed = self.path.parent.is_dir(), self.path.exists()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -427,17 +725,23 @@ class Journal:
         try:
             self._lock()  # before reading: a journal being written by another sweep is not read
             data = self.path.read_bytes()
-            keep = data.rfind(b"\n") + 1
-            self.existing, self.existing_gaits = self._check_existing(spec) if keep else ({}, {})
-            if keep != len(data):  # a torn last line: cut it so the next record starts a fresh line
-                os.ftruncate(self.fd, keep)
-            if not keep:  # a new journal (or only a torn header, killed at its first write): the header
+            scan = _scan(self.path, data, spec.equations)
+            if scan.header is not None:
+                self._check_existing(scan.header, spec)
+            self.existing = scan.records
+            self.digest, self.blocks = scan.digest, scan.blocks
+            if scan.end != len(data):  # a torn tail: cut it so the next block follows the last whole one
+                os.ftruncate(self.fd, scan.end)
+            if scan.header is None:  # a new journal (or only a torn header, killed at its first write)
                 local = _worker_versions()
-                header = {"type": "header", "format": JOURNAL_FORMAT, "spec_hash": spec.spec_hash(),
+                header = {"type": "header", "format": FORMAT, "spec_hash": spec.spec_hash(),
                           "spec": spec.to_dict(), "hipslip_casadi": local[0], "casadi": local[1],
                           "code_fingerprint": code_fingerprint(), "command": command,
                           "created": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
-                self._write_bytes(record_line(header))
+                file_head = _FILE_HEAD.pack(MAGIC, FORMAT)
+                block, digest = _seal_block(_first_digest(file_head), 0, json.dumps(header).encode(), 0)
+                self._write_bytes(file_head + block)
+                self.digest, self.blocks = digest, 1
                 self.sync()
         except BaseException:
             os.close(self.fd)
@@ -445,9 +749,9 @@ class Journal:
                 remove_journal(self.path) if not folder_existed else _unlink(self.path)
             raise
 
-    def _check_existing(self, spec):
-        """Points of the existing journal, after checking it is this sweep's, by these versions and gait code."""
-        header, existing, gaits = read_journal(self.path, gaits=True, equations=spec.equations)
+    def _check_existing(self, header, spec):
+        """ParameterError unless the existing journal's ``header`` is this sweep's, by these versions and gait
+        code."""
         h = spec.spec_hash()
         if header.get("spec_hash") != h:
             raise ParameterError(
@@ -470,7 +774,6 @@ class Journal:
                 f"(code fingerprint {str(header.get('code_fingerprint'))[:12]}, this code {fp[:12]}), so its "
                 "points cannot be resumed: delete the .partial folder or use a new --out"
             )
-        return existing, gaits
 
     def _lock(self):
         try:
@@ -483,10 +786,10 @@ class Journal:
             raise ParameterError(f"another sweep is writing {str(self.path)!r} right now") from None
 
     def _write_bytes(self, data):
-        """One ``write`` call: a killed process leaves whole lines (or a torn last one after a power cut).
+        """One ``write`` call: a killed process leaves whole blocks (or a torn last one after a power cut).
 
         A write that fails or is short (a full disk) is cut back to the
-        previous size and raised as SweepError: the journal keeps whole lines only.
+        previous size and raised as SweepError: the journal keeps whole blocks only.
         """
         size = os.fstat(self.fd).st_size
         try:
@@ -496,21 +799,27 @@ class Journal:
         except OSError as err:
             try:
                 os.ftruncate(self.fd, size)
-            except OSError:  # pragma: no cover - a torn last line is dropped on resume anyway
+            except OSError:  # pragma: no cover - a torn last block is dropped on resume anyway
                 pass
             raise SweepError(f"cannot write the journal {str(self.path)!r} ({err.strerror or err}); "
                              "the finished points before this one are kept") from None
         self.dirty = True
 
-    def append_bytes(self, data):
-        """Append complete journal lines; fsync at most every FSYNC_INTERVAL s (group commit).
+    def append(self, records):
+        """Append ``records`` as one sealed block, by one ``write`` call; fsync at most every FSYNC_INTERVAL s
+        (group commit).
 
         Parameters
         ----------
-        data : bytes
-            Whole lines (:func:`record_line`), written by one ``write`` call; SweepError if it fails.
+        records : sequence of bytes
+            Point records (:func:`pack_record`, :func:`replacement`); SweepError if the write fails (the
+            journal is then as it was).
         """
-        self._write_bytes(data)
+        if not records:
+            return
+        block, digest = _seal_block(self.digest, self.blocks, b"".join(records), len(records))
+        self._write_bytes(block)
+        self.digest, self.blocks = digest, self.blocks + 1
         if time.monotonic() - self.last_sync >= FSYNC_INTERVAL:
             self.sync()
 
@@ -528,6 +837,29 @@ class Journal:
             self.sync()
         finally:
             os.close(self.fd)
+
+
+def needs_replacement(old: dict, new: dict) -> bool:
+    """Whether ``new``, a resumed run's record of a point it solved again, replaces the journaled ``old``.
+
+    A new gait always does (the journaled record was a failure, a gait that failed its verification again, or a
+    recovery its chain now solves); a new failure does unless ``old`` is the same failure (type, reason and warm
+    start) or a retry's recovery (the chain's failure is journaled before it: the recovery is verified again in
+    its round).
+
+    Parameters
+    ----------
+    old : dict
+        The point's journaled record (:func:`read_journal`).
+    new : dict
+        This run's record of the point.
+    """
+    if new["status"] == "ok":
+        return True
+    if RETRY_FIELD in old:
+        return False
+    keys = ("status", "failure_type", "failure_reason", "warm_start")
+    return any(old[k] != new[k] for k in keys)
 
 
 def check_record(rec, inputs, path):
@@ -551,7 +883,8 @@ def check_record(rec, inputs, path):
     if rec["status"] == "ok":
         params, speed = inputs
         g = rec["gait"]
-        if Parameters(**g["parameters"]) != params or g["speed"] != speed:
+        target = g["speed"] if g.get("energy") is None else g["energy"]  # what the gait was solved at
+        if Parameters(**g["parameters"]) != params or target != speed:
             raise ParameterError(f"journal {str(path)!r}: point {rec['id']} does not match the grid; "
                                  "delete the .partial folder to start over")
         tolerance = GaitOptions().residual_tolerance  # every backend's (the verification's) tolerance

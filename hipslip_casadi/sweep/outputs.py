@@ -8,12 +8,14 @@ analysis imports nothing above it.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
 from ..exceptions import ParameterError
 from ..gait.options import GaitOptions
 from ..parameters import NOMINAL_GRAVITY, NOMINAL_MASS
+from ..schema import FAILED, VERIFIED, parameter_key
 from .journal import RETRY_FIELD
 
 _PARAM_COLUMNS = ["mass", "mass_factor", "gravity", "gravity_factor", "stiffness", "relative_stiffness",
@@ -28,9 +30,10 @@ _GAIT_COLUMNS = [
     "regulated_multiplier_2_re", "regulated_multiplier_2_im", "regulated_stable",
     "residual", "continuation_steps",
 ]
-#: CSV columns after the per-axis index columns ``i_<axis>``.
+#: CSV columns after the per-axis index columns ``i_<axis>``. No timing: a rerun of a sweep gives the same table
+#: (the run's wall time is in the summary's ``run``).
 CSV_COLUMNS = ["point", "line", *_PARAM_COLUMNS, "status", "failure_type", "failure_reason", "warm_start",
-               "retries", "recovered", *_GAIT_COLUMNS, "solve_time"]
+               "retries", "recovered", *_GAIT_COLUMNS]
 
 
 
@@ -44,7 +47,11 @@ def csv_columns(spec):
     """
     extra = [sp.name for sp in spec.model.extra_parameters]
     i = CSV_COLUMNS.index("speed") + 1
-    return CSV_COLUMNS[:i] + extra + CSV_COLUMNS[i:]
+    columns = CSV_COLUMNS[:i] + extra + CSV_COLUMNS[i:]
+    if spec.given == "energy":  # the target energy after the (measured) speed, the slope at fixed energy after stable
+        columns.insert(columns.index("speed") + 1, "energy")
+        columns.insert(columns.index("regulated_stable") + 1, "apex_map_slope")
+    return columns
 
 
 def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
@@ -70,6 +77,9 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
     ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
     ref = records.get(ref_id)
     w_ref = ref["gait"]["positive_work"] if ref is not None and ref["status"] == "ok" else float("nan")
+    if ref is not None and ref["status"] == "ok" and ref["gait"]["apex_map_slope"] is not None:
+        w_ref = float("nan")  # a conservative reference does no work: no percentage of it
+    energy_given = spec.given == "energy"
     rows = []
     for pid in sorted(records):
         rec = records[pid]
@@ -81,13 +91,13 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
             "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
             "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
             "damping": params.damping, "damping_model": spec.damping_model, "leg_length": params.leg_length,
-            "landing_angle_deg": params.landing_angle_deg, "speed": speed,
+            "landing_angle_deg": params.landing_angle_deg, "speed": math.nan if energy_given else speed,
+            **({"energy": speed} if energy_given else {}),
             **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
-            "status": rec["status"], "failure_type": rec["failure_type"], "failure_reason": rec["failure_reason"],
+            "status": VERIFIED if rec["status"] == "ok" else FAILED, "failure_type": rec["failure_type"], "failure_reason": rec["failure_reason"],
             "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
             "retries": rec[RETRY_FIELD]["attempts"] if RETRY_FIELD in rec else (retries or {}).get(pid, 0),
             "recovered": RETRY_FIELD in rec,
-            "solve_time": rec["solve_time"],
         })
         g = rec["gait"]
         if g is not None:
@@ -108,6 +118,8 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
                       "damper_dissipation", "spring_energy_at_liftoff", "stable", "regulated_stable", "residual",
                       "continuation_steps"):
                 row[k] = g[k]
+            if energy_given:
+                row["speed"], row["apex_map_slope"] = g["speed"], g["apex_map_slope"]
         rows.append(row)
     return rows
 
@@ -136,7 +148,7 @@ def heatmap_axes(spec, heatmap):
 
 
 def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=None):
-    """The result set of a sweep, ``{file name: text or PNG bytes}``, rendered in memory (nothing written).
+    """The result set of a sweep, ``{file name: text or figure bytes}``, rendered in memory (nothing written).
 
     ``sweep.csv``, ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report
     shows them).
@@ -158,7 +170,7 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
     wall : float
         Wall time of the run (s), recorded in the summary.
     figures : callable, optional
-        ``figures(spec, rows, ref_index, hm)`` returns ``{file name: PNG bytes}``, written with the rest
+        ``figures(spec, rows, ref_index, hm)`` returns ``{file name: figure bytes}``, written with the rest
         (:func:`hipslip_casadi.presentation.sweep_figures` draws those of ``hipslip sweep``); default None:
         no figure. The analysis draws nothing itself: the drawing belongs to the presentation above it.
     """
@@ -166,13 +178,13 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
 
     columns = [f"i_{n}" for n in spec.names] + csv_columns(spec)
     files = {"sweep.csv": csv_text(rows, columns)}
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] == VERIFIED]
     ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
     ref_row = next(r for r in rows if r["point"] == ref_id)
     tolerance = GaitOptions().residual_tolerance  # every backend's (the verification's): made once, not a row
     reasons = {}
     for r in rows:
-        if r["status"] != "ok":
+        if r["status"] != VERIFIED:
             reasons[r["failure_type"]] = reasons.get(r["failure_type"], 0) + 1
     summary = {
         "kind": "sweep",
@@ -190,14 +202,14 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
         "all_gaits_verified": all(r["residual"] is not None and math.isfinite(r["residual"])
                                   and r["residual"] <= tolerance for r in ok),
         "reference_point": {
-            "index": dict(zip(spec.names, ref_index)),
-            "values": {a.name: a.values[i] for a, i in zip(spec.axes, ref_index)},
+            "index": {parameter_key(n): i for n, i in zip(spec.names, ref_index)},
+            "values": {parameter_key(a.name): a.values[i] for a, i in zip(spec.axes, ref_index)},
             "status": ref_row["status"],
             "positive_work": ref_row.get("positive_work"),
             "definition": "percent_positive_work = 100 W / W_ref; reference: the grid point nearest the fixed "
                           "parameters unless chosen with reference",
         },
-        "heatmap_axes": list(hm) if hm else None,
+        "heatmap_axes": [parameter_key(n) for n in hm] if hm else None,
         "continuation": "lines along the last axis, each continued from its first point; first points continued "
                         "from the first point of the previous line (snake order); after a failure from the last "
                         "success on the chain, else the reference gait; then each point without a gait retried "
@@ -214,8 +226,10 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
     return files
 
 
-#: How the report names a figure of the sweep (others by their file name).
-_FIGURE_TITLES = {"percent_positive_work.png": "% positive work", "max_multiplier.png": "max multiplier"}
+#: How the report names a figure of the sweep by its file stem (others by their file name).
+_FIGURE_TITLES = {"percent_positive_work": "% positive work", "max_multiplier": "max multiplier"}
+#: Figure files a Markdown viewer shows in the page (the others, e.g. PDF, are listed).
+_SHOWN = (".png", ".svg")
 
 
 def _report(spec, summary, rows, figures):
@@ -246,13 +260,13 @@ def _report(spec, summary, rows, figures):
              f"{summary['recovered_points']} recovered")
     lines += [text + ".", ""]
     ref = summary["reference_point"]
-    vals = ", ".join(f"{a.label} = {a.display_values[ref['index'][a.name]]:g}" for a in spec.axes)
+    vals = ", ".join(f"{a.label} = {a.display_values[ref['index'][parameter_key(a.name)]]:g}" for a in spec.axes)
     if ref["positive_work"] is not None:
         lines += [f"% positive work is relative to the reference point {vals} "
                   f"(W_ref = {ref['positive_work']:.6g} J per stride).", ""]
     else:
         lines += [f"The reference point {vals} has no gait, so % positive work is empty.", ""]
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] == VERIFIED]
     if ok and ref["positive_work"] is not None:
         lo = min(ok, key=lambda r: r["percent_positive_work"])
         hi = max(ok, key=lambda r: r["percent_positive_work"])
@@ -265,7 +279,13 @@ def _report(spec, summary, rows, figures):
     if ok:
         lines += [f"* open-loop stable (max |mu| < 1): {sum(1 for r in ok if r['stable'])} of {len(ok)}; "
                   f"regulated stable: {sum(1 for r in ok if r['regulated_stable'])} of {len(ok)}", ""]
+    shown = set()
     for name in figures:
-        lines += [f"![{_FIGURE_TITLES.get(name, name)}]({name})", ""]
-    lines += ["Files: `sweep.csv` (one row per point), `summary.json` (spec, reference point, provenance).", ""]
+        stem, ext = os.path.splitext(name)
+        if ext in _SHOWN and stem not in shown:
+            shown.add(stem)
+            lines += [f"![{_FIGURE_TITLES.get(stem, name)}]({name})", ""]
+    listed = ", ".join(f"`{name}`" for name in figures)
+    lines += ["Files: `sweep.csv` (one row per point), `summary.json` (spec, reference point, provenance)"
+              + (f"; figures {listed}" if listed else "") + ".", ""]
     return "\n".join(lines)

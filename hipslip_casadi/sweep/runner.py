@@ -7,11 +7,17 @@ import queue
 import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
 from ..exceptions import ParameterError, SweepError
+from ..frames import sweep_frame
+from ..io import PathLike, Row
 from .executors import (
+    REJECTED,
+    REVERIFIED,
     RetryTask,
     SweepTask,
     delay_from_environment,
@@ -27,7 +33,10 @@ from .journal import (
     Journal,
     check_record,
     journal_path,
+    needs_replacement,
+    pack_record,
     remove_journal,
+    replacement,
 )
 from .outputs import heatmap_axes, render, sweep_rows
 from .spec import SweepSpec
@@ -122,10 +131,10 @@ class SweepResult:
     """
 
     spec: SweepSpec
-    records: tuple
-    rows: tuple
-    reference: tuple
-    written: tuple
+    records: Tuple[Dict[str, Any], ...]
+    rows: Tuple[Row, ...]
+    reference: Tuple[int, ...]
+    written: Tuple[Path, ...]
     resumed: int
     computed: int
     failed: int
@@ -135,9 +144,19 @@ class SweepResult:
     retry_attempts: int = 0
     recovered: int = 0
 
+    def to_pandas(self) -> Any:
+        """The rows as a pandas DataFrame: a row per point, typed columns (``stable`` is bool where every point
+        has a gait), units in ``attrs["units"]``; the frame :meth:`hipslip_casadi.loaders.SavedSweep.to_pandas`
+        reads back from sweep.csv (:func:`hipslip_casadi.frames.sweep_frame`; needs pandas)."""
+        return sweep_frame(self.rows, self.spec)
 
-def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatmap=None, progress=None,
-              command=None, scheduler_timeout=None, figures=None):
+
+def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler: Any = None,
+              reference: Optional[Mapping[str, float]] = None, heatmap: Optional[Tuple[str, str]] = None,
+              progress: Optional[Callable[[int, int, int, float], None]] = None, command: Optional[str] = None,
+              scheduler_timeout: Optional[float] = None,
+              figures: Optional[Callable[[SweepSpec, List[Row], Tuple[int, ...], Optional[Tuple[str, str]]],
+                                         Mapping[str, bytes]]] = None) -> SweepResult:
     """Solve every point of a sweep (resuming its journal) and write the results to ``out_dir``.
 
     Parameters
@@ -169,7 +188,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         cluster is connected to and checked before anything is written: an
         unreachable scheduler leaves no journal.
     figures : callable, optional
-        ``figures(spec, rows, ref_index, heatmap_axes)`` returns ``{file name: PNG bytes}``, written with the
+        ``figures(spec, rows, ref_index, heatmap_axes)`` returns ``{file name: figure bytes}``, written with the
         result set; ``figures=hipslip_casadi.presentation.sweep_figures`` draws the heatmaps (or line plots)
         of ``hipslip sweep``. Default None: the data alone (the rows, summary and report).
 
@@ -183,7 +202,8 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
         Invalid input; ``out_dir`` cannot be written (checked before any work); an
         unreachable scheduler or an address that does not answer as a Dask scheduler;
         ``out_dir`` holds the journal of a different sweep, one computed by different
-        gait code, or a corrupted one (a line failing its checksum, a malformed record).
+        gait code, a corrupted one (a block failing its seal, a malformed record) or the JSON-lines journal of
+        an earlier version.
     SweepError
         A worker or the cluster failed, or the journal cannot be written (a full disk);
         the journal keeps every finished point.
@@ -211,7 +231,7 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
     ok = False
     try:
         journal = Journal(journal_path(out_dir), spec, command)
-        records = {}
+        records: Dict[int, Dict[str, Any]] = {}
         try:
             journaled = _journaled(journal, plan, inputs)
             # a point an earlier run recovered by a retry failed on its chain: so it does there again (not a warm
@@ -219,12 +239,10 @@ def run_sweep(spec, out_dir, *, workers=1, scheduler=None, reference=None, heatm
             recovered_j = {pid: (journaled[pid], rec) for pid, rec in journal.existing.items()
                            if RETRY_FIELD in rec}
             first_pass = {pid: (None if pid in recovered_j else c) for pid, c in journaled.items()}
-            resumed, computed, rejected = _execute(plan, inputs, records, first_pass, journal, ex, delay, progress,
-                                                   t_start)
+            resumed, rejected = _execute(plan, inputs, records, first_pass, journal, ex, delay, progress, t_start)
             retries = _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start)
-            again = sum(1 for pid in recovered_j if retries.reverified.get(pid))
-            resumed, computed = resumed + again, computed - again
-            rejected += len(recovered_j) - again
+            resumed, rejected = resumed + retries.reverified, rejected + retries.rejected
+            computed = len(plan.order) - resumed  # a recovery verified again was solved on its chain, not counted
         finally:
             journal.close()
         ok = True
@@ -388,11 +406,24 @@ def _finished(done_q, journal):
         return None
 
 
-def _append_lines(journal, entries):
-    """Journal the sealed lines of a finished task's entries (one write)."""
-    new_lines = b"".join(e[3] for e in entries if e[3] is not None)
-    if new_lines:
-        journal.append_bytes(new_lines)
+def _append_records(journal, entries):
+    """Journal the records of a finished chain task's entries (one block, one write).
+
+    A point an earlier run journaled and this run solved again (a journaled failure, a journaled gait that
+    failed its verification again, a recovery that its chain now solves) gets a replacement record when its
+    outcome differs from the journaled one (:func:`~hipslip_casadi.sweep.journal.needs_replacement`): the
+    next resume then verifies what this run publishes instead of solving the point once more.
+    """
+    new = []
+    for pid, _ok, _t, packed, rec, _state in entries:
+        if packed is None:  # a journaled gait verified again: the journal has it
+            continue
+        old = journal.existing.get(pid)
+        if old is None:
+            new.append(packed)
+        elif needs_replacement(old, rec):
+            new.append(replacement(packed))
+    journal.append(new)
 
 
 def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_start):
@@ -401,8 +432,9 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
     ``records`` (empty on entry) gets every point's record; ``journaled`` holds
     :func:`~hipslip_casadi.sweep.executors.journal_candidate` of each point an earlier run journaled: its gait is
     verified again where the point's task runs (a failure, or a gait that does not pass, is solved), and
-    nothing of it is journaled again. ``delay`` is the test-only sleep per point (s). Returns (journaled gaits
-    verified again, points solved, journaled gaits that failed their verification).
+    what it journaled is replaced only where this run's outcome differs (:func:`_append_records`). ``delay`` is
+    the test-only sleep per point (s). Returns (journaled gaits verified again, journaled gaits that failed their
+    verification), counted from the states the tasks return.
     """
     total = len(plan.order)
     tasks = _Tasks(plan, inputs, journaled, delay)
@@ -411,7 +443,7 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
     done_q = queue.Queue()
     in_flight = {}  # task number -> list of point ids
     n_failed = 0
-    resumed, computed, task_no, n_timed, time_sum = 0, 0, 0, 0, 0.0  # n_timed points took time_sum s in tasks
+    resumed, rejected, task_no, n_timed, time_sum = 0, 0, 0, 0, 0.0  # n_timed points took time_sum s in tasks
     while heap or in_flight:
         while heap and len(in_flight) < ex.capacity:
             _, pid = heapq.heappop(heap)
@@ -425,11 +457,11 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
         n, fut = finished
         chain = in_flight.pop(n)
         entries, handed = _task_result(fut, chain, in_flight, records, journal, plan)
-        _append_lines(journal, entries)
-        for pid, success, t, _line, rec, reverified in entries:
-            records[pid] = rec  # the record the worker sealed into the line, as a dict (not parsed again)
-            resumed += reverified
-            computed += not reverified
+        _append_records(journal, entries)
+        for pid, success, t, _packed, rec, state in entries:
+            records[pid] = rec  # the record the worker packed, as a dict (not read back)
+            resumed += state == REVERIFIED
+            rejected += state == REJECTED
             n_timed += 1
             time_sum += t
             n_failed += not success
@@ -440,8 +472,7 @@ def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_s
                     heapq.heappush(heap, (tasks.priority(c), c))
         if progress is not None:
             progress(len(records), total, n_failed, time.perf_counter() - t_start)
-    rejected = sum(1 for pid, c in journaled.items() if c is not None) - resumed
-    return resumed, computed, rejected
+    return resumed, rejected
 
 
 def _n_failed(records):
@@ -479,11 +510,12 @@ def _neighbours(plan, pid):
 @dataclass(frozen=True)
 class _Retries:
     """What :func:`_retry` did: the starts tried by point (the points retried), how many were recovered, and
-    which journaled recoveries were verified again (by point id)."""
+    how many journaled recoveries were verified again and how many failed that verification."""
 
     attempts: dict
     recovered: int
-    reverified: dict
+    reverified: int
+    rejected: int
 
 
 #: Retry tasks per task slot of the executor in a round (the points of a round are independent: several
@@ -501,12 +533,13 @@ def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
     retries the points still without a gait from the neighbours recovered in the round before. The first
     verified result wins and is journaled (it replaces the failure). The starts of a round are fixed before
     it runs, so the result does not depend on the executor. ``recovered_j`` is ``{id: (journal candidate,
-    record)}`` of the points an earlier run recovered: verified again in their round instead of solved.
+    record)}`` of the points an earlier run recovered: verified again in their round instead of solved; one
+    that fails that verification and is not recovered again gets its chain failure journaled as a replacement.
     """
     failed = [pid for pid in plan.order if records[pid]["status"] != "ok"]
     tried = {pid: {records[pid]["warm_start"]} for pid in failed}
-    attempts, reverified = {}, {}
-    recovered, r, total = 0, 0, len(plan.order)
+    attempts = {}
+    recovered, reverified, rejected, r, total = 0, 0, 0, 0, len(plan.order)
     equations = plan.spec.equations
     while failed:
         r += 1
@@ -547,14 +580,18 @@ def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
             n, fut = finished
             chain = in_flight.pop(n)
             entries = _task_result(fut, chain, in_flight, records, journal, plan, retry=True)
-            _append_lines(journal, entries)
-            for pid, success, _t, line, rec, n_att in entries:
+            # a recovery's record replaces the failure's; a journaled recovery that failed its verification
+            # and was not recovered again is replaced by this run's chain failure
+            journal.append([e[3] if e[1] else pack_record(records[e[0]], replaces=True) for e in entries
+                            if e[3] is not None or (e[6] == REJECTED and not e[1])])
+            for pid, success, _t, _packed, rec, n_att, state in entries:
                 attempts[pid] = n_att
+                reverified += state == REVERIFIED
+                rejected += state == REJECTED
                 if success:
                     records[pid] = rec
                     recovered += 1
-                    reverified[pid] = line is None
             if progress is not None:
                 progress(len(records), total, _n_failed(records), time.perf_counter() - t_start)
         failed = [pid for pid in failed if records[pid]["status"] != "ok"]
-    return _Retries(attempts, recovered, reverified)
+    return _Retries(attempts, recovered, reverified, rejected)

@@ -7,19 +7,19 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from ..backends import BACKENDS, backend_names  # noqa: F401 - BACKENDS re-exported by the sweep package
 from ..exceptions import ParameterError
-from ..gait.equations import equations_for
-from ..model import check_model, stored_model
+from ..gait.equations import GaitEquations, Given, equations_for
+from ..model import GaitModel, check_model, stored_model
+from ..schema import parameter_key
 from ..parameters import (
     NOMINAL_GRAVITY,
     NOMINAL_MASS,
     Parameters,
-    check_speed,
     stiffness_from_relative,
 )
 from ..validation import check_real
@@ -31,11 +31,14 @@ _VOCABULARY = vocabulary()
 AXES = {name: spec.range for name, spec in _VOCABULARY.items()}
 #: Value suffixes: gravity in units of g0 = 9.81 m/s^2, mass in units of m0 = 63.3 kg.
 _SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass": (("m0", NOMINAL_MASS),)}
-#: Largest number of values on one axis and of points in one sweep.
+#: Largest number of values on one axis.
 MAX_AXIS_VALUES = 10_000
+#: Largest number of points in one sweep.
 MAX_POINTS = 250_000  # the journal and the rows are held in memory (~3 kB a point)
-#: Version of the journal layout; part of :meth:`SweepSpec.spec_hash`.
-JOURNAL_FORMAT = 2  # 2: every line sealed with its SHA-256
+#: The format number in :meth:`SweepSpec.spec_hash`: that of the JSON-lines journal it was named for (2: every line
+#: sealed with its SHA-256). Kept at 2 since the binary journal (its own number, ``journal.FORMAT``, 3, in its file
+#: head and header): published results record their spec hash, and loading them checks it.
+JOURNAL_FORMAT = 2
 
 
 def sweep_parameters(model=None):
@@ -112,11 +115,12 @@ class Axis:
     """
 
     name: str
-    values: tuple
+    values: Tuple[float, ...]
     relative: bool = False
-    model: Any = None
+    # None, the default, stands for the paper's model: __post_init__ stores a GaitModel (check_model)
+    model: GaitModel = None  # type: ignore[assignment]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "model", check_model(self.model))
         name = canonical_name(self.name, self.model)
         object.__setattr__(self, "name", name)
@@ -129,7 +133,7 @@ class Axis:
         object.__setattr__(self, "relative", bool(self.relative) and name in _SUFFIXES)
 
     @property
-    def label(self):
+    def label(self) -> str:
         """Axis label for figures."""
         if self.relative:
             return f"{self.name} ({'g/g0' if self.name == 'gravity' else 'm/m0'})"
@@ -137,7 +141,7 @@ class Axis:
         return self.name if unit.startswith("(") else f"{self.name} ({unit})"
 
     @property
-    def display_values(self):
+    def display_values(self) -> List[float]:
         """The values as plotted (multiples of g0/m0 for a relative axis)."""
         if not self.relative:
             return list(self.values)
@@ -272,7 +276,7 @@ class SweepSpec:
         At least one axis, each parameter once, not both stiffness and
         relative_stiffness nor both landing_angle and landing_angle_deg, at most
         :data:`MAX_POINTS` points in all.
-    fixed : dict or tuple of (name, value)
+    fixed : dict or tuple of (str, float)
         Values of the parameters that are not swept, SI units (``landing_angle``
         in rad, or ``landing_angle_deg`` in degrees): any of mass, gravity,
         stiffness *or* relative_stiffness, damping, leg_length, landing_angle,
@@ -296,12 +300,13 @@ class SweepSpec:
         An invalid grid, fixed value, combination or backend; the message names it.
     """
 
-    axes: tuple
-    fixed: tuple = ()
+    axes: Tuple[Axis, ...]
+    fixed: Union[Mapping[str, float], Tuple[Tuple[str, float], ...]] = ()
     backend: str = "cvodes"
-    model: Any = None
+    # None, the default, stands for the paper's model: __post_init__ stores a GaitModel (check_model)
+    model: GaitModel = None  # type: ignore[assignment]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         model = check_model(self.model)
         object.__setattr__(self, "model", model)
         axes = tuple(self.axes)
@@ -340,6 +345,9 @@ class SweepSpec:
             clean.pop(n, None)
         order = [n for n in vocabulary(model) if _si(n) == n]
         object.__setattr__(self, "fixed", tuple((n, clean[n]) for n in order if n in clean))
+        targets = {"speed", "energy"} & (swept | set(clean))
+        if len(targets) > 1:
+            raise ParameterError("a sweep fixes the speed or the energy of its gaits (grid or fixed), not both")
         if self.backend not in backend_names():
             raise ParameterError(f"backend must be one of {', '.join(backend_names())}, got {self.backend!r}")
         n = 1
@@ -349,30 +357,35 @@ class SweepSpec:
             raise ParameterError(f"a sweep has at most {MAX_POINTS} points, this grid has {n}")
 
     @property
-    def damping_model(self):
+    def damping_model(self) -> str:
         """The damping law of the sweep's model (recorded in its spec and rows)."""
         return self.model.damping_model
 
     @property
-    def equations(self):
-        """The gait equations of the sweep's model."""
-        return equations_for(self.model)
+    def given(self) -> Given:
+        """What the gaits' third equation fixes: ``"energy"`` where the energy is swept or fixed, else ``"speed"``."""
+        return "energy" if "energy" in {_si(a.name) for a in self.axes} | dict(self.fixed).keys() else "speed"
 
     @property
-    def shape(self):
+    def equations(self) -> GaitEquations:
+        """The gait equations of the sweep's model, with :attr:`given` fixed by the third."""
+        return equations_for(self.model).with_given(self.given)
+
+    @property
+    def shape(self) -> Tuple[int, ...]:
         """Number of values per axis."""
         return tuple(len(a.values) for a in self.axes)
 
     @property
-    def size(self):
+    def size(self) -> int:
         """Number of grid points."""
         return int(np.prod(self.shape))
 
     @property
-    def names(self):
+    def names(self) -> List[str]:
         return [a.name for a in self.axes]
 
-    def axis(self, name):
+    def axis(self, name: str) -> Axis:
         """The axis called ``name`` (any accepted spelling)."""
         name = canonical_name(name, self.model)
         for a in self.axes:
@@ -384,7 +397,7 @@ class SweepSpec:
         """The fixed parameters with defaults filled in: dict of SI values plus the stiffness kind."""
         d = Parameters()
         base = {"mass": d.mass, "gravity": d.gravity, "damping": d.damping, "leg_length": d.leg_length,
-                "landing_angle": d.landing_angle, "speed": SPEED.default}
+                "landing_angle": d.landing_angle, **({"speed": SPEED.default} if self.given == "speed" else {})}
         fixed = dict(self.fixed)
         base.update({sp.name: sp.default for sp in self.model.extra_parameters})
         base.update({k: v for k, v in fixed.items() if k not in ("stiffness", "relative_stiffness")})
@@ -394,12 +407,13 @@ class SweepSpec:
             base["stiffness"] = fixed.get("stiffness", d.stiffness)
         return base
 
-    def point_inputs(self, index):
-        """(Parameters, speed) of the grid point with per-axis ``index``; ParameterError if invalid."""
+    def point_inputs(self, index: Sequence[int]) -> Tuple[Parameters, float]:
+        """(Parameters, target) of the grid point with per-axis ``index`` (the target: its speed, or its energy
+        where :attr:`given` is energy); ParameterError if invalid."""
         return self.grid_inputs([index])[0]
 
     def grid_inputs(self, indices):
-        """(Parameters, speed) of the grid point of each per-axis index in ``indices``, in order.
+        """(Parameters, target) of the grid point of each per-axis index in ``indices``, in order.
 
         As :meth:`point_inputs` point by point, with the fixed values (:meth:`base_values`) worked out once and one
         validated :class:`Parameters` built a point: every value but a stiffness k = m g Krel / l0 (eq 6) is a
@@ -416,6 +430,7 @@ class SweepSpec:
             A point's parameters are invalid (a stiffness from Krel out of range); the message names it.
         """
         base = self.base_values()
+        equations = self.equations
         relative = "relative_stiffness" in base or "relative_stiffness" in self.names
         extra_names = [sp.name for sp in self.model.extra_parameters]
         axes = []
@@ -426,7 +441,7 @@ class SweepSpec:
             values = dict(base)
             for (name, vals), i in zip(axes, index):
                 values[name] = vals[i]
-            speed = check_speed(values["speed"])
+            speed = equations.check_target(values[equations.given])  # the speed, or the energy where it is given
             extra = {n: values[n] for n in extra_names if values.get(n) is not None}
             mass, gravity, leg_length = values["mass"], values["gravity"], values["leg_length"]
             k = (stiffness_from_relative(values["relative_stiffness"], mass, gravity, leg_length) if relative
@@ -436,23 +451,33 @@ class SweepSpec:
                                    extra=extra), speed))
         return out
 
-    def to_dict(self):
-        """JSON-able description (the basis of :meth:`spec_hash`)."""
+    def to_dict(self) -> Dict[str, object]:
+        """JSON-able description (summary.json's ``spec``), parameters by their output key: a landing angle in
+        rad is ``landing_angle_rad`` (:func:`hipslip_casadi.schema.parameter_key`), in degrees
+        ``landing_angle_deg``. :func:`hipslip_casadi.loaders.load_sweep` reads it back (and the bare
+        ``landing_angle`` of earlier versions)."""
+        return self._record(parameter_key)
+
+    def _record(self, key: Callable[[str], str]) -> Dict[str, object]:
+        """The description with each parameter named ``key(name)``."""
         return {
-            "axes": [{"name": a.name, "values": list(a.values), "relative": a.relative} for a in self.axes],
-            "fixed": dict(self.fixed),
+            "axes": [{"name": key(a.name), "values": list(a.values), "relative": a.relative} for a in self.axes],
+            "fixed": {key(n): v for n, v in dict(self.fixed).items()},
             "damping_model": self.damping_model,
             "backend": self.backend,
-            "lines_along": self.axes[-1].name,
+            "lines_along": key(self.axes[-1].name),
             **({} if stored_model(self.model) is None else {"model": stored_model(self.model)}),
         }
 
-    def spec_hash(self):
-        """SHA-256 of the canonical JSON of :meth:`to_dict` plus the journal format (hex)."""
-        text = json.dumps({"format": JOURNAL_FORMAT, **self.to_dict()}, sort_keys=True, separators=(",", ":"))
+    def spec_hash(self) -> str:
+        """SHA-256 of the canonical JSON of the description by canonical names (as :meth:`to_dict` wrote it
+        before the unit was in every key, so that published and journaled hashes stand) plus the journal format
+        (hex)."""
+        record = self._record(lambda name: name)
+        text = json.dumps({"format": JOURNAL_FORMAT, **record}, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
-    def reference_index(self, reference=None):
+    def reference_index(self, reference: Optional[Mapping[str, float]] = None) -> Tuple[int, ...]:
         """Per-axis index of the reference point.
 
         Parameters
@@ -460,7 +485,8 @@ class SweepSpec:
         reference : dict, optional
             ``{axis name: value}`` for some axes; each value must be one of
             the axis's grid values (relative 1e-9). Axes not named take the
-            grid value closest (relatively) to the sweep's fixed value.
+            grid value closest (relatively) to the sweep's fixed value (the middle one for the energy, which has
+            no default).
         """
         reference = {canonical_name(k, self.model): v for k, v in (reference or {}).items()}
         for k in reference:
@@ -483,6 +509,8 @@ class SweepSpec:
                     raise ParameterError(f"reference {a.name} must be one of the grid values ({shown}"
                                          f"{', ...' if len(vals) > 12 else ''}), got {v:g}")
                 idx.append(int(hit[0]))
+            elif a.name not in base:  # a quantity with no default (the energy): the axis's middle
+                idx.append(len(vals) // 2)
             else:
                 target = base[a.name]
                 idx.append(int(np.argmin(np.abs(vals - target) / max(abs(target), 1e-12))))

@@ -41,7 +41,8 @@ from hipslip_casadi.calibration import (  # the targets re-exported: they were t
     mechanics_target,
     metabolic_target,
 )
-from hipslip_casadi.io import csv_text, figure_png_bytes, write_files
+from hipslip_casadi.io import csv_text, write_files
+from hipslip_casadi.presentation import figure_files
 from hipslip_casadi.study import provenance, solve_cases
 from hipslip_studies import teunissen2007
 
@@ -68,6 +69,7 @@ from .figures import (
     low_body_weight_figure,
     mechanics_figure,
     normalisation_figure,
+    normalisation_figures,
     profile_figure,
 )
 from .low_body_weight import LOW_COLUMNS, LOW_SUMMARY_COLUMNS, low_body_weight_rows, low_body_weight_summary
@@ -92,6 +94,7 @@ __all__ = [
     # the sections' names that tests, the benchmark and the figures use
     "NORMALISATIONS", "TORQUE_MODELS", "STARTS", "SYNTHETIC", "STIFFNESS_SPREAD", "MECHANICS_FIGURES",
     "normalisation_summary", "paper_conclusions", "quadratic_body_weight_share", "normalisation_figure",
+    "normalisation_figures",
     "low_body_weight_figure", "mechanics_figure", "profile_figure", "bands_figure",
     # the calibration targets, now hipslip_casadi.calibration's
     "metabolic_target", "mechanics_target", "combined_target", "TARGETS", "MECHANICS_ASSUMED_SE",
@@ -126,8 +129,9 @@ def compute(config: Config = Config(), *, options=None, progress=None) -> Result
     return res
 
 
-def files(res: Results, prov) -> Dict[str, object]:
-    """The result set: CSVs, figures and the report."""
+def files(res: Results, prov, figure_output=None) -> Dict[str, object]:
+    """The result set: CSVs, figures (in the formats and dpi of ``figure_output``, a
+    :class:`~hipslip_casadi.presentation.FigureOutput`; default 300-dpi PNG and PDF) and the report."""
     out = {
         "normalisation.csv": csv_text(res.norm_rows, NORMALISATION_COLUMNS),
         "normalisation_summary.csv": csv_text(res.summary, SUMMARY_COLUMNS),
@@ -142,20 +146,21 @@ def files(res: Results, prov) -> Dict[str, object]:
         "bands.csv": csv_text(res.band_rows, BAND_COLUMNS),
         "band_check.csv": csv_text(res.band_checks, BAND_CHECK_COLUMNS),
     }
-    for n in res.config.normalisations:
-        out[f"normalisation_{n}.png"] = figure_png_bytes(normalisation_figure(res.norm_rows, n))
-    out["low_body_weight.png"] = figure_png_bytes(low_body_weight_figure(res.low_rows))
+    figs = normalisation_figures(res.norm_rows, list(res.config.normalisations))
+    figs["low_body_weight"] = low_body_weight_figure(res.low_rows)
     for name, qs in MECHANICS_FIGURES.items():
-        out[name] = figure_png_bytes(mechanics_figure(res.mech_rows, qs))
+        figs[name] = mechanics_figure(res.mech_rows, qs)
     if res.profiles:
-        out["profile.png"] = figure_png_bytes(profile_figure(res.profiles))
+        figs["profile"] = profile_figure(res.profiles)
     if res.band_fits:
-        out["bands.png"] = figure_png_bytes(bands_figure(res.band_rows, res.band_fits))
+        figs["bands"] = bands_figure(res.band_rows, res.band_fits)
+    out.update(figure_files(figs, figure_output))
     out["report.md"] = report.markdown(res, prov)
     return out
 
 
-def run(out_dir="results/reanalysis", *, config: Config = Config(), options=None, progress=None, command=None):
+def run(out_dir="results/reanalysis", *, config: Config = Config(), options=None, progress=None, command=None,
+        figure_output=None):
     """Compute the study and write its files into ``out_dir`` (atomically; nothing unless every part ran).
 
     Returns
@@ -164,4 +169,4 @@ def run(out_dir="results/reanalysis", *, config: Config = Config(), options=None
         The files written.
     """
     res = compute(config, options=options, progress=progress)
-    return write_files(out_dir, files(res, provenance(command)))
+    return write_files(out_dir, files(res, provenance(command), figure_output))

@@ -29,7 +29,7 @@ from hipslip_casadi.calibration import (
 )
 from hipslip_casadi.exceptions import CalibrationError
 from hipslip_casadi.interrupts import check_interrupted
-from hipslip_casadi.schema import Field
+from hipslip_casadi.schema import FAILED, VERIFIED, Field
 
 from .config import Config
 from .tables import table
@@ -56,14 +56,16 @@ class FitRecord:
     target: str = "teunissen2007"
 
 
-CALIBRATION_COLUMNS = ["target", "normalisation", "fit", "start", "status", "relative_stiffness",
+CALIBRATION_COLUMNS = ["target", "normalisation", "fit", "start", "status", "failure_type", "relative_stiffness",
                        "relative_stiffness_se", "stiffness", "stiffness_se", "damping", "damping_se",
                        "landing_angle_deg", "landing_angle_se_deg", "chi_square", "degrees_of_freedom",
-                       "reduced_chi_square", "p_value", "iterations", "evaluations", "compute_time",
-                       "verification_difference_percent", "message"]
+                       "reduced_chi_square", "p_value", "iterations", "evaluations",
+                       "verification_difference_percent", "message"]  # no timing: a rerun gives the same table
 table("calibration.csv", "Every fit of the model to the data: values, standard errors, goodness of fit.",
       *CALIBRATION_COLUMNS, fields=(
           Field("target", "", "str", "The measured data fitted (a calibration target's name)."),
+          Field("failure_type", "", "str", "The error's type when there is no verified fit (its best point in "
+                                           "the value columns); empty for a fit."),
           Field("relative_stiffness", "1", "float?", "Fitted or held Krel (empty with a k law)."),
           Field("stiffness", "N/m", "float?", "Fitted or held k (empty with a Krel law)."),
           Field("damping", "Ns/m^2", "float?", "Fitted or held c."),
@@ -72,7 +74,6 @@ table("calibration.csv", "Every fit of the model to the data: values, standard e
           Field("degrees_of_freedom", "", "int?", "Target points minus free parameters."),
           Field("iterations", "", "int?", "Levenberg-Marquardt iterations."),
           Field("evaluations", "", "int?", "Gait-set evaluations of the fit."),
-          Field("compute_time", "s", "float?", "Wall time of the fit, its re-solve included."),
           Field("verification_difference_percent", "%", "float?", "Largest difference of the predictions of the "
                                                                   "optimum re-solved from scratch and of the fit.")))
 
@@ -119,7 +120,7 @@ def calibration_rows(records):
     for f in records:
         row = {"target": f.target, "normalisation": f.normalisation, "fit": f.label, "start": f.start + 1}
         if f.result is None:
-            row.update(status=type(f.error).__name__, message=str(f.error))
+            row.update(status=FAILED, failure_type=type(f.error).__name__, message=str(f.error))
             best = getattr(f.error, "best_values", {}) or {}
             for n, v in best.items():
                 row["landing_angle_deg" if n == "landing_angle" else n] = math.degrees(v) if n == "landing_angle" \
@@ -128,7 +129,7 @@ def calibration_rows(records):
         else:
             r = f.result
             se = r.standard_errors
-            row.update(status="fit", message="")
+            row.update(status=VERIFIED, failure_type="", message="")
             for n, v in r.parameters.items():
                 if n == "landing_angle":
                     row["landing_angle_deg"] = math.degrees(v)
@@ -140,7 +141,7 @@ def calibration_rows(records):
                         row[f"{n}_se"] = se[n]
             row.update(chi_square=r.chi_square, degrees_of_freedom=r.degrees_of_freedom,
                        reduced_chi_square=r.reduced_chi_square, p_value=r.p_value, iterations=r.iterations,
-                       evaluations=r.evaluations, compute_time=r.compute_time,
+                       evaluations=r.evaluations,
                        verification_difference_percent=r.verification_difference)
         rows.append(row)
     return rows

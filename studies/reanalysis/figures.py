@@ -9,9 +9,11 @@ import math
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
 from hipslip_casadi.calibration import NORMALISATIONS, Z95
-from hipslip_casadi.datasets import METABOLIC_UNCERTAINTY, REGRESSION_INTERCEPT, REGRESSION_SLOPE
+from hipslip_casadi.datasets import REGRESSION_INTERCEPT, REGRESSION_SLOPE
 from hipslip_casadi.presentation import (
     EXPERIMENT_MARKER,
     KREL,
@@ -23,12 +25,12 @@ from hipslip_casadi.presentation import (
     setting_label,
     setting_style,
     styled,
+    variant_kwargs,
 )
-from hipslip_studies import teunissen2007
-from hipslip_studies.teunissen2007 import FIGURES, REDUCED_WEIGHT_CONDITIONS, SETTINGS, SPEED, paper_table
+from hipslip_studies.teunissen2007 import FIGURES, REDUCED_WEIGHT_CONDITIONS, SETTINGS, paper_table
 
 from .bands import STIFFNESS_SPREAD
-from .mechanics import MECHANICS, NO_CHANGE_PERCENT, percent_name
+from .mechanics import MECHANICS
 from .normalisation import TORQUE_MODELS, body_weight_and_mass, percent_key
 
 EXPERIMENT_LABEL = experiment_label()
@@ -70,108 +72,161 @@ def _fit_symbols(label):
     return label.replace("Krel", KREL).replace("beta", r"$\beta$")
 
 
+#: Percentage points within which two normalisations' % of 100/100 are the same figure: far below what a
+#: figure shows (a line is about 0.1 points wide); per second and per metre differ by 4e-8 points in the
+#: study (its gaits' speeds are 3 m/s to the solver's tolerance).
+SAME_PERCENT = 1e-6
+
+
+def same_percentages(rows, normalisations):
+    """The normalisations of ``normalisations`` whose % of 100/100 equal the first one's in every row (within
+    :data:`SAME_PERCENT` points): per second and per metre, when every gait runs at the same speed. Their
+    figures are one."""
+    first = percent_key(normalisations[0])
+    return [n for n in normalisations
+            if all(abs(r[percent_key(n)] - r[first]) <= SAME_PERCENT for r in rows)]
+
+
+def normalisation_figures(rows, normalisations):
+    """:func:`normalisation_figure` of each normalisation by file stem (``normalisation_per-stride``); those
+    whose percentages are the same (:func:`same_percentages`: per second and per metre at one speed) share
+    one figure, named after the first and labelled with both."""
+    figs, done = {}, set()
+    for n in normalisations:
+        if n in done:
+            continue
+        same = same_percentages(rows, [n] + [m for m in normalisations if m not in done and m != n])
+        done.update(same)
+        figs[f"normalisation_{n}"] = normalisation_figure(rows, n, also=same[1:])
+    return figs
+
+
 @styled
-def normalisation_figure(rows, normalisation):
-    """Figs 3-5 in one: % work of one normalisation (constant torque open markers, optimal filled and dashed)
-    and the data."""
+def normalisation_figure(rows, normalisation, also=()):
+    """Figs 3-5 in one, as small multiples: a row per stiffness setting, a column per figure, % work of one
+    normalisation under each torque model (constant torque open markers, optimal filled and dashed) beside
+    the data; ``also``: the normalisations with the same percentages, named in the y label."""
     key = percent_key(normalisation)
     by = {(r["condition"], r["setting"], r["torque_model"]): r for r in rows}
     models = sorted({r["torque_model"] for r in rows}, key=TORQUE_MODELS.index)
-    fig = Figure(figsize=(PRINT_WIDTH, 5.6), layout="constrained")
-    axes = fig.subplots(2, 3, sharex="col", sharey="col")
+    settings = [s for s in SETTINGS if any(r["setting"] == s for r in rows)]
+    fig = Figure(figsize=(PRINT_WIDTH, 1.75 * len(settings) + 1.3), layout="constrained")
+    axes = fig.subplots(len(settings), 3, sharex="col", sharey="col", squeeze=False)
+    words = " = ".join(_words(n) for n in (normalisation, *also))
     for col, ((_, ftitle, _, conds, x), xlabel) in enumerate(zip(FIGURES, _SHORT_XLABELS)):
-        for row, (ptitle, settings) in enumerate(teunissen2007.PANELS):
+        for row, s in enumerate(settings):
             ax = axes[row, col]
-            for s in settings:
-                for variant, model in enumerate(models):
-                    ax.plot(x, [by[(c, s, model)][key] for c in conds], **series_kwargs(s, variant),
-                            label=f"{setting_label(s)}, {model} torque")
-            _experiment(ax, x, [by[(c, settings[0], "constant")]["metabolic_mean_percent"] for c in conds],
-                        [by[(c, settings[0], "constant")]["metabolic_sem_percent"] for c in conds])
-            ax.set_title(f"{ftitle}:\n{ptitle.replace('relative leg stiffness ', '').replace('leg stiffness ', '')}")
+            for variant, model in enumerate(models):
+                ax.plot(x, [by[(c, s, model)][key] for c in conds], **series_kwargs(s, variant))
+            _experiment(ax, x, [by[(c, s, models[0])]["metabolic_mean_percent"] for c in conds],
+                        [by[(c, s, models[0])]["metabolic_sem_percent"] for c in conds])
             ax.grid(True)
-            if row == 1:
+            if row == 0:
+                ax.set_title(ftitle)
+            if row == len(settings) - 1:
                 ax.set_xlabel(xlabel)
-            ax.set_ylabel(f"positive work {_words(normalisation)}\n(% of 100/100)" if col == 0 else _PERCENT)
-    _legend_below(fig, ncols=2)
-    fig.suptitle(f"Positive work {_words(normalisation)} against the metabolic cost, {SPEED:g} m/s")
+            if col == 2:  # the row's setting, in its colour
+                ax.text(1.04, 0.5, setting_label(s), transform=ax.transAxes, rotation=-90, ha="left",
+                        va="center", color=setting_style(s).color)
+            ax.set_ylabel(f"work {words}\n(% of 100/100)" if col == 0 else _PERCENT)
+    handles = [Line2D([], [], label=f"{model} torque", **variant_kwargs(i)) for i, model in enumerate(models)]
+    handles.append(axes[0, 0].containers[-1])
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles))
     return fig
 
 
 @styled
 def low_body_weight_figure(rows, normalisations=("per-stride", "per-second")):
-    """% work down to the lowest body weight solved, with the linear and quadratic fits of the four conditions."""
-    fig = Figure(figsize=(PRINT_WIDTH, 3.9), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(normalisations), sharey=True))
+    """% work down to the lowest body weight solved, with the linear and quadratic fits of the four conditions.
+
+    Small multiples: a row per normalisation, a column per stiffness setting (per second the four settings'
+    curves coincide and would hide one another on one panel), each with the data and their regression.
+    """
+    settings = [s for s in SETTINGS if any(r["setting"] == s for r in rows)]
+    fig = Figure(figsize=(PRINT_WIDTH, 2.0 * len(normalisations) + 1.3), layout="constrained")
+    axes = fig.subplots(len(normalisations), len(settings), sharex=True, sharey=True, squeeze=False)
     xs = np.linspace(0.0, 100.0, 201)
     exp = [next(c for c in paper_table() if c["condition"] == n) for n in REDUCED_WEIGHT_CONDITIONS]
-    for ax, n in zip(axes, normalisations):
+    for row, n in enumerate(normalisations):
         key = percent_key(n)
-        for s in SETTINGS:
+        for col, s in enumerate(settings):
+            ax = axes[row, col]
             color = setting_style(s).color
             rs = sorted([r for r in rows if r["setting"] == s], key=lambda r: r["body_weight_percent"])
             x = np.array([r["body_weight_percent"] for r in rs])
             y = np.array([r[key] for r in rs])
-            ax.plot(x, y, **{**series_kwargs(s), "ms": 3.0}, label=f"{setting_label(s)}, solved")
             four = np.isin(x, [body_weight_and_mass(c)[0] for c in REDUCED_WEIGHT_CONDITIONS])
+            ax.plot(xs, REGRESSION_SLOPE * xs + REGRESSION_INTERCEPT, "k--", lw=0.8)
             ax.plot(xs, np.polyval(np.polyfit(x[four], y[four], 1), xs), ":", color=color, lw=1.0)
             ax.plot(xs, np.polyval(np.polyfit(x[four], y[four], 2), xs), "-.", color=color, lw=0.8)
-        _experiment(ax, [body_weight_and_mass(c["condition"])[0] for c in exp], [c["experimental_mean"] for c in exp],
-                    [c["experimental_sem"] for c in exp])
-        ax.plot(xs, REGRESSION_SLOPE * xs + REGRESSION_INTERCEPT, "k--", lw=0.8,
-                label=f"Teunissen regression {REGRESSION_SLOPE:g} × %BW + {REGRESSION_INTERCEPT:g}")
-        ax.plot([], [], ":", color="0.3", lw=1.0, label="line through 25–100 % BW")
-        ax.plot([], [], "-.", color="0.3", lw=0.8, label="quadratic through 25–100 % BW")
-        ax.set_xlim(0, 102)
-        ax.set_ylim(0, 105)
-        ax.set_xlabel("body weight (% of normal; body mass 100 %)")
-        ax.set_title(f"positive work {_words(n)}")
-        ax.grid(True)
-    axes[0].set_ylabel("positive work (% of 100/100)")
-    _legend_below(fig, ncols=2)
-    fig.suptitle("Low body weight: the solved curve against its extrapolations")
+            ax.plot(x, y, **{**series_kwargs(s), "ms": 3.0})
+            _experiment(ax, [body_weight_and_mass(c["condition"])[0] for c in exp],
+                        [c["experimental_mean"] for c in exp], [c["experimental_sem"] for c in exp])
+            ax.set_xlim(0, 102)
+            ax.set_ylim(0, 105)
+            ax.grid(True)
+            if row == 0:
+                ax.set_title(setting_label(s))
+            if row == len(normalisations) - 1:
+                ax.set_xlabel("body weight\n(% of normal)")
+            if col == 0:
+                ax.set_ylabel(f"work {_words(n)}\n(% of 100/100)")
+    handles = [Line2D([], [], label="solved (the column's setting)", **{**variant_kwargs(0), "ms": 3.0}),
+               Line2D([], [], ls=":", color="0.3", lw=1.0, label="line through 25–100 % BW"),
+               Line2D([], [], ls="-.", color="0.3", lw=0.8, label="quadratic through 25–100 % BW"),
+               Line2D([], [], ls="--", color="k", lw=0.8,
+                      label=f"Teunissen regression {REGRESSION_SLOPE:g} × %BW + {REGRESSION_INTERCEPT:g}"),
+               axes[0, 0].containers[-1]]
+    fig.legend(handles=handles, loc="outside lower center", ncols=2)
     return fig
 
 
-#: The panels of the two mechanics figures: file -> quantities.
+#: The panels of the two mechanics figures: file stem -> quantities.
 MECHANICS_FIGURES = {
-    "mechanics_timing.png": ("contact_time", "aerial_time", "duty_factor", "step_frequency"),
-    "mechanics_forces.png": ("peak_vertical_force", "braking_impulse", "braking_force_angle_deg",
+    "mechanics_timing": ("contact_time", "aerial_time", "duty_factor", "step_frequency"),
+    "mechanics_forces": ("peak_vertical_force", "braking_impulse", "braking_force_angle_deg",
                              "propulsive_force_angle_deg"),
 }
 
 
+#: How a mechanics quantity is drawn: key -> (factor from its unit, axis unit, log axis). Times in ms, the
+#: aerial time on a log axis (it grows tenfold at the lowest body weight and would flatten every other curve).
+_MECHANICS_AXES = {"contact_time": (1e3, "ms", False), "aerial_time": (1e3, "ms", True),
+                   "duty_factor": (1.0, "dimensionless", False), "step_frequency": (1.0, "steps/s", False)}
+
+
 @styled
 def mechanics_figure(rows, quantities):
-    """Figs 3-5 layout (columns) for mechanics quantities (rows), % of 100/100, the four settings;
-    grey: the +/- NO_CHANGE_PERCENT band of "no change" where an experiment found none."""
+    """Figs 3-5 layout (columns) for mechanics quantities (rows) in their own units, the four settings.
+
+    The values themselves, not % of 100/100 (each setting's 100/100 value is its point at
+    100 %): times in ms, angles in degrees, forces in N, impulses in N s; the aerial time
+    on a log axis. The experiments' findings are read in the report (``mechanics_findings.csv``).
+    """
     by = {(r["condition"], r["setting"]): r for r in rows}
-    fig = Figure(figsize=(PRINT_WIDTH, 1.9 * len(quantities) + 1.2), layout="constrained")
-    axes = fig.subplots(len(quantities), 3, sharex="col", squeeze=False)
-    unchanged = {"contact_time", "aerial_time", "duty_factor", "peak_vertical_force"}
+    fig = Figure(figsize=(PRINT_WIDTH, 1.8 * len(quantities) + 1.0), layout="constrained")
+    axes = fig.subplots(len(quantities), 3, sharex="col", sharey="row", squeeze=False)
     for col, ((_, ftitle, _, conds, x), xlabel) in enumerate(zip(FIGURES, _SHORT_XLABELS)):
         for row, key in enumerate(quantities):
             ax = axes[row, col]
-            if col == 2 and key in unchanged:
-                ax.axhspan(100 - NO_CHANGE_PERCENT, 100 + NO_CHANGE_PERCENT, color="0.85",
-                           label=f"Teunissen 2007: no significant change (± {NO_CHANGE_PERCENT:g} % drawn)")
-            if key.endswith("angle_deg"):
-                ax.axhspan(100 - NO_CHANGE_PERCENT, 100 + NO_CHANGE_PERCENT, color="0.92",
-                           label=f"Chang 2000: orientation maintained (± {NO_CHANGE_PERCENT:g} % drawn)")
+            label, unit = MECHANICS[key]
+            factor, unit, log = _MECHANICS_AXES.get(key, (1.0, unit, False))
             for s in SETTINGS:
-                ax.plot(x, [by[(c, s)][percent_name(key)] for c in conds], **series_kwargs(s),
-                        label=setting_label(s))
-            ax.axhline(100.0, color="k", lw=0.6)
-            name = "horizontal impulse" if key == "braking_impulse" else MECHANICS[key][0]
+                ax.plot(x, [factor * by[(c, s)][key] for c in conds], **series_kwargs(s), label=setting_label(s))
+            if log:  # ticks at 1, 2 and 5 of each decade, written as numbers (ms), not powers of ten
+                ax.set_yscale("log")
+                ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+                ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+                ax.yaxis.set_minor_formatter(NullFormatter())
+            name = "horizontal impulse" if key == "braking_impulse" else label
             if row == 0:
                 ax.set_title(ftitle)
             ax.grid(True)
-            ax.set_ylabel(f"{name}\n(% of 100/100)" if col == 0 else _PERCENT)
+            if col == 0:
+                ax.set_ylabel(f"{name}\n({unit})")
             if row == len(quantities) - 1:
                 ax.set_xlabel(xlabel)
-    _legend_below(fig, ncols=2)
-    note = " (horizontal impulse: braking = propulsive)" if "braking_impulse" in quantities else ""
-    fig.suptitle(f"Model mechanics against the experiments' findings{note}")
+    _legend_below(fig, ncols=4)
     return fig
 
 
@@ -195,7 +250,6 @@ def profile_figure(profiles):
         ax.grid(True)
     axes[0].set_ylabel(r"$\chi^2 - \chi^2_{\min}$ (dimensionless)")
     _legend_below(fig)
-    fig.suptitle(f"Profile likelihood of {KREL} (weights: {METABOLIC_UNCERTAINTY})")
     return fig
 
 
@@ -227,5 +281,4 @@ def bands_figure(band_rows, fits):
                 ax.set_xlabel(xlabel)
             ax.set_ylabel(f"work {_words(n)}, fit {_fit_symbols(label)}\n(% of 100/100)" if col == 0 else _PERCENT)
     _legend_below(fig, ncols=1)
-    fig.suptitle("Calibrated model with uncertainty bands (linearised by the exact sensitivities)")
     return fig

@@ -18,6 +18,7 @@ import numpy as np
 
 from hipslip_casadi.body_weight import body_weight_share as polynomial_body_weight_share
 from hipslip_casadi.calibration import NORMALISATIONS
+from hipslip_casadi.schema import Field
 from hipslip_casadi.verdicts import (
     BORDERLINE,
     FAILS,
@@ -141,9 +142,9 @@ def normalisation_summary(rows, normalisations=tuple(NORMALISATIONS)):
                     z = np.array([d[c] / sem[c] for c in compared])
                     v = follow_verdict(y, exp, sem, conds)
                     worst = max(compared, key=lambda c: abs(d[c]))
-                    fig3 = fname == "fig3.png"
+                    fig3 = fname == "fig3"
                     out.append({
-                        "figure": fname[:-4], "setting": setting, "torque_model": model, "normalisation": n,
+                        "figure": fname, "setting": setting, "torque_model": model, "normalisation": n,
                         "rms_difference_percent": v.rms_points,
                         "largest_difference_percent": d[worst], "largest_difference_condition": worst,
                         "within_1_sem_count": int(np.sum(np.abs(z) <= 1.0)),
@@ -175,7 +176,8 @@ CONCLUSIONS = (
 )
 CONCLUSION_COLUMNS = ["normalisation", "torque_model", "conclusion", "statement", "status", "true_for", "evidence"]
 table("conclusions.csv", "The paper's conclusions, re-tested under each normalisation and torque model.",
-      *CONCLUSION_COLUMNS)
+      *CONCLUSION_COLUMNS, fields=(Field("status", "", "str", "The conclusion's verdict, not a computation's status: "
+                                         "holds, fails or borderline (hipslip_casadi.verdicts)."),))
 
 
 def _status(agree):

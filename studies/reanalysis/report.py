@@ -146,8 +146,8 @@ def _low_section(res: Results) -> List[str]:
 def _mechanics_section(res: Results) -> List[str]:
     by = {(r["condition"], r["setting"]): r for r in res.mech_rows}
     lines = ["## 3. Mechanics against measured running", "",
-             "Each quantity as % of 100/100 of the same setting (`mechanics.csv` has the values; "
-             "`mechanics_timing.png`, `mechanics_forces.png` in the layout of Figs 3-5). Contact time = stance, "
+             "Each quantity as % of 100/100 of the same setting (`mechanics.csv` has the values, which the figures "
+             "`mechanics_timing` and `mechanics_forces` draw in their units in the layout of Figs 3-5). Contact time = stance, "
              "aerial time = flight, duty factor = stance / (2 x stride time) (one leg's share of its two-step "
              "stride), step frequency = 1 / stride time (a stride of the model is one step); the braking and "
              "propulsive impulses integrate the negative and positive horizontal ground force; the resultant "
@@ -279,11 +279,13 @@ def markdown(res: Results, prov) -> str:
     lines += bands_section(res)
     lines += _closing_note(res)
     lines += ["## Provenance", "", *provenance_markdown(prov), "",
-              "Files: " + ", ".join(f"`{f}`" for f in _FILES) + "."]
+              "Files: " + ", ".join(f"`{f}`" for f in _FILES) + "; the figures "
+              + ", ".join(f"`{f}`" for f in _FIGURES) + " (PNG and PDF by default; per metre is drawn with per "
+              "second when their percentages are the same)."]
     return "\n".join(lines) + "\n"
 
 
 _FILES = ("report.md", "normalisation.csv", "normalisation_summary.csv", "conclusions.csv", "low_body_weight.csv",
           "low_body_weight_summary.csv", "mechanics.csv", "mechanics_findings.csv", "calibration.csv",
-          "profile.csv", "beta_profile.csv", "bands.csv", "band_check.csv", "normalisation_*.png",
-          "low_body_weight.png", "mechanics_timing.png", "mechanics_forces.png", "profile.png", "bands.png")
+          "profile.csv", "beta_profile.csv", "bands.csv", "band_check.csv")
+_FIGURES = ("normalisation_*", "low_body_weight", "mechanics_timing", "mechanics_forces", "profile", "bands")

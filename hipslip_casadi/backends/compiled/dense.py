@@ -29,7 +29,7 @@ __all__ = ["DenseSummary", "summary_function", "summary_name", "summary_of"]
 
 
 class DenseSummary(NamedTuple):
-    """What the step-doubling check uses of :class:`~hipslip_casadi.gait.DenseForceCheck` (body weights)."""
+    """What the step-doubling check uses of :class:`~hipslip_casadi.gait.verification.DenseForceCheck` (body weights)."""
 
     suspect: bool  #: some interval before the last is not certified positive (``DenseForceCheck.suspects`` not empty)
     min_interior: float
