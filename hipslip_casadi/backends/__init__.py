@@ -118,7 +118,12 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
     if isinstance(spec, GaitOptions):
         options, spec = spec, _options_backend(spec)
     if isinstance(spec, str):
-        spec = _factory(spec)
+        name, spec = spec, _factory(spec)
+        if name in _BUILT_IN and name != "cvodes" and not isinstance(equations_for(model, equations), GaitEquations):
+            phased = equations_for(model, equations).model
+            raise ParameterError(f"backend {name!r} solves stance-flight gaits; {phased.name} states its own phases "
+                                 f"({', '.join(ph.name for ph in getattr(phased, 'phases', ()))}): use backend "
+                                 "'cvodes'")
     elif isinstance(spec, GaitBackend):
         if (model is not None or equations is not None) and spec.equations != equations_for(model, equations):
             raise ParameterError(f"backend is built for {spec.equations.describe()}, not "
@@ -186,6 +191,9 @@ def solve_gait(params: Optional[Parameters] = None, speed: Optional[float] = Non
         if speed is not None:
             raise ParameterError("give the gait's speed or its energy, not both")
         equations, model, speed = equations_for(model, equations).with_given("energy"), None, energy
+    elif speed is not None and equations is None and equations_for(model, None).given == "energy":
+        raise ParameterError(f"{equations_for(model, None).model.name}'s gaits are solved with the system energy "
+                             "given: give energy=... (J), not a speed")
     chosen = backend_for(backend, options=options, model=model, equations=equations)
     params, target = solve_inputs(params, 3.0 if speed is None else speed, chosen.equations)
     return solve(chosen, params, target, initial_guess)

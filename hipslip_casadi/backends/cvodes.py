@@ -21,7 +21,7 @@ from typing import Any, ClassVar, Dict, Optional, Tuple
 import casadi as ca
 import numpy as np
 
-from ..exceptions import GaitNotFoundError, NonConvergenceError, Remedy, ResidualNaNError
+from ..exceptions import GaitNotFoundError, NonConvergenceError, ParameterError, Remedy, ResidualNaNError
 from ..gait import (
     QUADRATURES,
     BufferedFunction,
@@ -48,6 +48,7 @@ from .quasi_newton import broyden_newton
 __all__ = [
     "SolverOptions",
     "StrideMap",
+    "PhaseMap",
     "get_stride_map",
     "CvodesBackend",
     "cvodes_backend",
@@ -309,9 +310,84 @@ class StrideMap:
         return res
 
 
+class PhaseMap:
+    """CasADi functions of one step of a phased model (:class:`~hipslip_casadi.gait.WalkingEquations`) by CVODES,
+    one integrator a phase chained in one MX graph; what :class:`StrideMap` is to the stance-flight equations.
+
+    Attributes
+    ----------
+    stride : casadi.Function
+        ``(w, p, energy) -> WALKING_OUTPUTS``.
+    residual : casadi.Function
+        ``(w, p, energy) -> r[5]``.
+    jacobian : casadi.Function
+        ``(w, p, energy) -> (r, dr/dw, d map_rows/dw)`` by CVODES forward sensitivities.
+
+    Parameters
+    ----------
+    equations : WalkingEquations
+    settings : IntegratorSettings
+    """
+
+    def __init__(self, equations: Any, settings: IntegratorSettings = IntegratorSettings()) -> None:
+        self.equations = equations
+        self.settings = settings
+        self.integrators = [ca.integrator(f"phase_{k}", "cvodes", {key: dae[key] for key in ("x", "p", "ode")},
+                                          0.0, 1.0, settings.options())
+                            for k, dae in enumerate(equations.phase_dae(k) for k in range(len(equations.model.phases)))]
+        n = len(equations.unknowns)
+        w = ca.MX.sym("w", n)
+        p = equations.model.symbolic_vector(ca.MX)
+        energy = ca.MX.sym("energy")
+        out = equations.step_outputs(w, p, energy, lambda k, z0, pk: self.integrators[k](x0=z0, p=pk)["xf"])
+        self.output_names = tuple(equations.output_names)
+        self.stride = ca.Function("step", [w, p, energy], [out[k] for k in self.output_names], ["w", "p", "energy"],
+                                  list(self.output_names))
+        self.residual = ca.Function("step_residual", [w, p, energy], [out["residual"]], ["w", "p", "energy"], ["r"])
+        J = ca.jacobian(out["residual"], w)
+        M = ca.jacobian(out["map_rows"], w)
+        self._layout: Dict[str, Any] = {}
+        k = 0
+        for name in self.output_names:
+            size = out[name].numel()
+            self._layout[name] = (k, size)
+            k += size
+        flat = ca.vertcat(*[ca.vec(out[name]) for name in self.output_names])
+        self._flat = BufferedFunction(ca.Function("step_flat", [w, p, energy], [flat]))
+        self._flat_jacobian = BufferedFunction(ca.Function("step_flat_jacobian", [w, p, energy],
+                                                           [ca.vertcat(flat, ca.vec(J), ca.vec(M))]))
+        self._n, self._m = n, out["map_rows"].numel()
+
+    def evaluate(self, w: Any, p: Any, energy: float, jacobian: bool = False) -> Dict[str, Any]:
+        """Every step quantity numerically (and ``jacobian`` dR/dw, ``map_jacobian`` of the map rows, if asked).
+
+        Raises RuntimeError if CVODES fails.
+
+        Parameters
+        ----------
+        w, p, energy, jacobian
+            The unknowns, the parameter vector, the target energy (J), and whether to add the Jacobians.
+        """
+        f = self._flat_jacobian if jacobian else self._flat
+        v = f(np.asarray(w, float), np.asarray(p, float), float(energy))[0]
+        res: Dict[str, Any] = {}
+        for name, (k, size) in self._layout.items():
+            res[name] = float(v[k]) if size == 1 else v[k:k + size].copy()
+        if jacobian:
+            k = sum(size for _, size in self._layout.values())
+            n, m = self._n, self._m
+            res["jacobian"] = v[k:k + n * n].reshape(n, n, order="F")
+            res["map_jacobian"] = v[k + n * n:k + n * n + m * n].reshape(m, n, order="F")
+        return res
+
+    newton_evaluate = evaluate
+
+
 @functools.lru_cache(maxsize=None)
-def _stride_map(equations: GaitEquations, settings: IntegratorSettings) -> StrideMap:
-    return StrideMap(equations, settings)
+def _stride_map(equations: GaitEquations, settings: IntegratorSettings) -> Any:
+    """The stride functions of the equations: a :class:`StrideMap` (stance and flight) or, for a model with its
+    own phases, a :class:`PhaseMap`."""
+    return StrideMap(equations, settings) if isinstance(equations, GaitEquations) else PhaseMap(equations, settings)
 
 
 def get_stride_map(settings: IntegratorSettings = IntegratorSettings(), *,
@@ -370,7 +446,7 @@ class CvodesBackend:
         if self._rootfinder is None:
             G = self.stride_map.residual
             n = self.equations.model.size
-            w = ca.MX.sym("w", 4)
+            w = ca.MX.sym("w", len(self.equations.unknowns))
             pv = ca.MX.sym("pv", n + 1)  # the rootfinder's parameter: (model parameters, speed)
             g = ca.Function("g", [w, pv], [G(w, pv[:n], pv[n])])
             o = self.options
@@ -378,6 +454,20 @@ class CvodesBackend:
                 "abstol": o.rootfinder_tolerance, "max_iter": o.max_iter, "show_eval_warnings": False,
                 "disable_internal_warnings": True})
         return self._rootfinder
+
+    def _check_admissible(self, out: Dict[str, Any], r: Any, w: Any) -> None:
+        """InvalidGaitError unless a solution is a gait of its kind: a running one
+        (:func:`~hipslip_casadi.gait.check_running`) or, for a phased model, its equations' own check."""
+        if isinstance(self.equations, GaitEquations):
+            check_running(out, r)
+        else:
+            self.equations.check_admissible(out, r, w)
+
+    def _stance_flight_only(self, what: str) -> None:
+        """ParameterError where the equations are a phased model's: ``what`` is defined for a stance and flight."""
+        if not isinstance(self.equations, GaitEquations):
+            raise ParameterError(f"{what} is defined for stance-flight gaits; {self.equations.model.name} has "
+                                 f"the phases {', '.join(ph.name for ph in self.equations.model.phases)}")
 
     def _more_iterations(self) -> Remedy:
         """The remedy of a solve that ran out of iterations."""
@@ -387,6 +477,7 @@ class CvodesBackend:
     def ipopt(self) -> ca.Function:
         """The IPOPT feasibility problem of the gait equations (:func:`.ipopt.ipopt_solver`, built on first use)."""
         if self._ipopt is None:
+            self._stance_flight_only("the ipopt method")
             self._ipopt = ipopt_solver(self)
         return self._ipopt
 
@@ -453,7 +544,7 @@ class CvodesBackend:
             raise ResidualNaNError(f"the residual is NaN at the {self.label} solution (status {status})")
         if check:
             # a continuation must not wander onto non-physical solutions of the equations
-            check_running(out, r)
+            self._check_admissible(out, r, w)
         return w, r, status, it
 
     def _solve_kinsol(self, w0, p, speed, check):
@@ -482,7 +573,7 @@ class CvodesBackend:
         if not np.all(np.isfinite(r)):
             raise ResidualNaNError(f"the residual is NaN at the rootfinder's solution (status {status})")
         # a continuation must not wander onto non-physical solutions of the equations
-        check_running(out, r)
+        self._check_admissible(out, r, w)
         if not stats.get("success", False):
             raise NonConvergenceError(
                 f"the kinsol rootfinder did not converge (status {status})", remedy=self._more_iterations(),
@@ -576,6 +667,8 @@ class CvodesBackend:
             compares the work quadratures of ``out`` with its own (``stride`` of the check).
         """
         o = self.options
+        if not isinstance(self.equations, GaitEquations):  # a model with its own phases checks them itself
+            return self.equations.model_check(params, speed, w, o)
         return check_model_rules(params, speed, w, equations=self.equations, verify_points=o.verify_points,
                                  model_tolerance=o.model_tolerance, liftoff_tolerance=o.liftoff_tolerance,
                                  stride=out)
@@ -589,6 +682,7 @@ class CvodesBackend:
         w, p, n
             As in :meth:`hipslip_casadi.gait.GaitBackend.stance_trajectory`.
         """
+        self._stance_flight_only("the stance trajectory")
         with captured_stderr():
             return self.stride_map.stance_trajectory(w, p, n)
 
@@ -602,6 +696,7 @@ class CvodesBackend:
         tau, vx, vy, p, search
             As in :meth:`hipslip_casadi.gait.GaitBackend.locate_liftoff`.
         """
+        self._stance_flight_only("the first-zero liftoff of a free stance")
         chunk = self.stride_map.chunk_function(search.points)
         point = self.stride_map.point
 

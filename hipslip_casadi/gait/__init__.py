@@ -9,6 +9,8 @@
 * :mod:`.homotopy` -- the continuation from a known gait to a target;
 * :mod:`.options` -- :class:`GaitOptions`, what every backend's options share;
 * :mod:`.liftoff` -- :func:`first_liftoff`, the first-zero liftoff of a free stance (every backend's);
+* :mod:`.walking` -- :class:`WalkingEquations`, the equations of a model with its own phases (spring-mass
+  walking), their check :func:`check_walking_rules` and their result :class:`WalkingGait`;
 * :mod:`.backend` -- :class:`GaitBackend`, the protocol a backend implements, and the shared solve.
 """
 
@@ -51,6 +53,15 @@ from .verification import (
     verify,
     works_agree,
 )
+from .walking import (
+    WALKING_OUTPUTS,
+    WALKING_UNKNOWNS,
+    WalkingCheck,
+    WalkingEquations,
+    WalkingGait,
+    check_walking_rules,
+    walking_map_eigenvalues,
+)
 from .backend import GaitBackend  # noqa: E402 - after the modules it builds on
 
 __all__ = [
@@ -59,4 +70,6 @@ __all__ = [
     "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
     "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "clear_of_ground", "rises_from_zero", "GIVEN", "Given", "LiftoffSearch", "first_liftoff", "GaitBackend",
+    "WalkingEquations", "WalkingGait", "WalkingCheck", "WALKING_UNKNOWNS", "WALKING_OUTPUTS", "check_walking_rules",
+    "walking_map_eigenvalues",
 ]

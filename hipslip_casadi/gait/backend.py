@@ -329,4 +329,5 @@ def verify_candidate(backend: GaitBackend, params: Parameters, speed: Any, unkno
     """
     params = check_instance("params", params, Parameters, "hipslip_casadi.Parameters")
     backend.equations.model.check(params)
-    return verify(backend, params, backend.equations.check_target(speed), check_unknowns(unknowns), **kw)
+    return verify(backend, params, backend.equations.check_target(speed),
+                  check_unknowns(unknowns, backend.equations.unknowns), **kw)

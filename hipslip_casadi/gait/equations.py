@@ -45,6 +45,7 @@ __all__ = [
     "QUADRATURES",
     "UNKNOWNS",
     "equations_for",
+    "register_mode_sequence",
     "GIVEN",
     "Given",
 ]
@@ -168,6 +169,28 @@ class GaitEquations:
         check_instance("speed_measure", self.speed_measure, SpeedMeasure)
         check_instance("liftoff_rule", self.liftoff_rule, LiftoffRule)
         check_choice("given", self.given, GIVEN)
+
+    @property
+    def unknowns(self) -> Tuple[Tuple[str, str], ...]:
+        """The unknowns, in order (names and units): :data:`UNKNOWNS`."""
+        return UNKNOWNS
+
+    @property
+    def duration_indices(self) -> Tuple[int, ...]:
+        """The indices of the unknowns that are durations (positive at every gait): the stance time."""
+        return (3,)
+
+    @property
+    def jump_scale(self) -> Any:
+        """Per-unknown scales of a continuation's jump test (N m, m/s, m/s, s)."""
+        import numpy as np
+
+        return np.array([10.0, 0.1, 0.1, 0.01])
+
+    @property
+    def output_names(self) -> Tuple[str, ...]:
+        """Named outputs of one stride: :data:`STRIDE_OUTPUTS`."""
+        return STRIDE_OUTPUTS
 
     @property
     def residual_names(self) -> Tuple[str, str, str, str]:
@@ -387,7 +410,7 @@ def equations_for(model: Optional[GaitModel] = None, equations: Optional[GaitEqu
     """
     if equations is None:
         return _default_equations(check_model(model))
-    check_instance("equations", equations, GaitEquations)
+    check_instance("equations", equations, tuple(_EQUATIONS_OF_SEQUENCE.values()), "GaitEquations")
     if model is not None and check_model(model) != equations.model:
         from ..exceptions import ParameterError
 
@@ -396,5 +419,32 @@ def equations_for(model: Optional[GaitModel] = None, equations: Optional[GaitEqu
 
 
 @functools.lru_cache(maxsize=64)
-def _default_equations(model: GaitModel) -> GaitEquations:
-    return GaitEquations(model)
+def _default_equations(model: GaitModel) -> Any:
+    """A model's gait equations by its mode sequence: stance and flight (:class:`GaitEquations`), or walking
+    (:class:`~hipslip_casadi.gait.WalkingEquations`, its phases chained)."""
+    sequence = getattr(model, "mode_sequence", "stance-flight")
+    if sequence not in _EQUATIONS_OF_SEQUENCE:
+        from ..exceptions import ParameterError
+
+        raise ParameterError(f"{model.name} has the mode sequence {sequence!r}; the gait layer knows "
+                             f"{', '.join(map(repr, _EQUATIONS_OF_SEQUENCE))}")
+    return _EQUATIONS_OF_SEQUENCE[sequence](model)
+
+
+#: The gait equations of each mode sequence (:attr:`GaitModel.mode_sequence <hipslip_casadi.model.GaitModel>`):
+#: the stance-flight ones here, the others registered by their module (:func:`register_mode_sequence`).
+_EQUATIONS_OF_SEQUENCE: Dict[str, Any] = {"stance-flight": GaitEquations}
+
+
+def register_mode_sequence(sequence: str, equations_class: Any) -> None:
+    """Make ``equations_class(model)`` the default gait equations of the models whose mode sequence is ``sequence``.
+
+    Parameters
+    ----------
+    sequence : str
+        A :attr:`GaitModel.mode_sequence <hipslip_casadi.model.GaitModel>` (``"walking"``).
+    equations_class : type
+        Gait equations built from the model alone (:class:`~hipslip_casadi.gait.WalkingEquations`).
+    """
+    _EQUATIONS_OF_SEQUENCE[str(sequence)] = equations_class
+    _default_equations.cache_clear()

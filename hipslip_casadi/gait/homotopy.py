@@ -44,6 +44,7 @@ from ..model import GaitModel
 from ..parameters import Parameters
 from ..validation import check_int
 from .result import GaitGuess, GaitResult
+from .walking import WalkingGait
 
 if TYPE_CHECKING:  # the protocol module imports this one
     from .backend import GaitBackend
@@ -107,9 +108,15 @@ def _max_abs(r: Optional[np.ndarray]) -> float:
     return float(np.abs(np.asarray(r, float)).max()) if r is not None else float("nan")
 
 
-def _jump(w_new: np.ndarray, guess: np.ndarray, w: np.ndarray) -> float:
-    """The corrector's step from ``guess`` in jump radii (5% of |w| plus :data:`_JUMP_SCALE`)."""
-    return float((np.abs(w_new - guess) / (np.abs(w) * 0.05 + _JUMP_SCALE)).max())
+def _jump(w_new: np.ndarray, guess: np.ndarray, w: np.ndarray, scale: np.ndarray = _JUMP_SCALE) -> float:
+    """The corrector's step from ``guess`` in jump radii (5% of |w| plus the equations' ``jump_scale``,
+    :data:`_JUMP_SCALE` for the stance-flight unknowns)."""
+    return float((np.abs(w_new - guess) / (np.abs(w) * 0.05 + scale)).max())
+
+
+def _durations_positive(backend: "GaitBackend", w: np.ndarray) -> bool:
+    """Whether the unknowns that are durations (the equations' ``duration_indices``) are positive."""
+    return all(w[i] > 0 for i in backend.equations.duration_indices)
 
 
 def _tangent(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: np.ndarray, s0: np.ndarray,
@@ -134,13 +141,13 @@ def _tangent(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: 
 def _direct(backend: "GaitBackend", w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndarray, v_to: float):
     """The one step to the target from the tangent predictor; (w, r, status, it) or None if rejected."""
     guess = np.asarray(w_from, float) + tangent
-    if not guess[3] > 0:
+    if not _durations_positive(backend, guess):
         return None
     try:
         w, r, status, it = backend.solve(guess, p_to, v_to, check=False)
     except GaitNotFoundError:
         return None
-    if not w[3] > 0 or _jump(w, guess, w_from) > 1.0:
+    if not _durations_positive(backend, w) or _jump(w, guess, w_from, backend.equations.jump_scale) > 1.0:
         _log.debug("the one step to the target from the tangent predictor jumped: walking instead")
         return None
     if _log.isEnabledFor(logging.DEBUG):
@@ -210,10 +217,10 @@ def _walk(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, w_from: np.nda
             p_try, v_try = np.asarray(p_to, float), float(v_to)
         try:
             w_new, r, status, it, matrix = _step(backend, guess, p_try, v_try, lam_try < 1.0, matrix)
-            if w_prev is not None and _jump(w_new, guess, w) > 1.0:
+            if w_prev is not None and _jump(w_new, guess, w, backend.equations.jump_scale) > 1.0:
                 raise NonConvergenceError("continuation step jumped to another branch")
-            if w_new[3] <= 0:
-                raise NonConvergenceError("stance time became non-positive")
+            if not _durations_positive(backend, w_new):
+                raise NonConvergenceError("a phase's duration (the stance time) became non-positive")
         except GaitNotFoundError as err:
             if err.best_residual == err.best_residual:
                 best = err.best_residual if best != best else min(best, err.best_residual)
@@ -303,7 +310,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
         if key not in known:
             known[key] = backend.solve(np.array(ref_guess, float), p0, v0)
         w0, _, status, it0 = known[key]
-    elif isinstance(initial_guess, GaitResult):
+    elif isinstance(initial_guess, (GaitResult, WalkingGait)):
         if initial_guess.equations != equations:
             raise ParameterError(
                 f"initial_guess is a gait of {initial_guess.equations.describe()}, not of {equations.describe()}; "

@@ -58,7 +58,7 @@ from ..exceptions import (
 from ..parameters import Parameters
 from ..quiet import captured_stderr
 from ..validation import check_int, check_real
-from .equations import VERTICAL_FORCE, GaitEquations
+from .equations import UNKNOWNS, VERTICAL_FORCE, GaitEquations
 from .integration import BufferedFunction, stance_integrator
 from .result import GaitResult, ModelCheck
 from .return_map import energy_map_slope, max_modulus, return_map_multipliers
@@ -762,20 +762,23 @@ def _bracketed_zero(fn, z0, tau, Ts, p, bw, s_lo, s_hi):
     return _newton_zero(fn, z0, tau, Ts, p, bw, 0.5 * (s_lo + s_hi), lo=s_lo, hi=s_hi)
 
 
-def check_unknowns(unknowns: Any) -> np.ndarray:
-    """Four real numbers (tau, vx, vy, T_s) as a float array, or ParameterError.
+def check_unknowns(unknowns: Any, expected: Sequence[Tuple[str, str]] = UNKNOWNS) -> np.ndarray:
+    """The unknowns of a gait as a float array of the equations' length, or ParameterError naming them.
 
     Parameters
     ----------
-    unknowns : array_like of 4 floats
-        Hip torque (N m), touchdown velocity vx, vy (m/s) and stance time (s).
+    unknowns : array_like of floats
+        Default four: hip torque (N m), touchdown velocity vx, vy (m/s) and stance time (s).
+    expected : sequence of (name, unit)
+        The equations' unknowns (:attr:`GaitEquations.unknowns`); default :data:`UNKNOWNS`.
     """
+    names = ", ".join(name for name, _ in expected)
     try:
         w = np.asarray(unknowns, float).ravel()
     except (TypeError, ValueError):
-        raise ParameterError(f"unknowns must be 4 real numbers (tau, vx, vy, T_s), got {unknowns!r}") from None
-    if w.shape != (4,):
-        raise ParameterError(f"unknowns must have 4 entries (tau, vx, vy, T_s), got {w.size}")
+        raise ParameterError(f"unknowns must be {len(expected)} real numbers ({names}), got {unknowns!r}") from None
+    if w.shape != (len(expected),):
+        raise ParameterError(f"unknowns must have {len(expected)} entries ({names}), got {w.size}")
     return w
 
 
@@ -858,6 +861,9 @@ def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarr
     ------
     ResidualNaNError, ResidualToleranceError, InvalidGaitError
     """
+    if not isinstance(backend.equations, GaitEquations):  # a model with its own phases verifies them itself
+        return backend.equations.verify(backend, params, speed, w, status=status, iterations=iterations,
+                                        steps=steps, t_start=t_start)
     t_start = time.perf_counter() if t_start is None else t_start
     w = np.asarray(w, float).ravel()
     if not np.isfinite(w).all():

@@ -18,17 +18,22 @@ from __future__ import annotations
 from typing import Any, Dict, Optional
 
 from ..exceptions import ParameterError
-from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, SymbolicParameters
+from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, Phase, PhasedModel, SymbolicParameters
 from .hipslip import HipSlip
 from .registry import ENTRY_POINT_GROUP, model_class, model_for, register_model, registered_models
 from .passive import PassiveSlip
 from .retraction import SwingLegRetraction
+from .walking import GEYER_2006, SpringMassWalking
 
 __all__ = [
     "GaitModel",
     "HipSlip",
     "SwingLegRetraction",
     "PassiveSlip",
+    "SpringMassWalking",
+    "Phase",
+    "PhasedModel",
+    "GEYER_2006",
     "ParameterSpec",
     "SymbolicParameters",
     "CORE_PARAMETERS",
@@ -45,7 +50,7 @@ __all__ = [
 
 _DEFAULT = HipSlip()
 
-for _cls in (HipSlip, SwingLegRetraction, PassiveSlip):
+for _cls in (HipSlip, SwingLegRetraction, PassiveSlip, SpringMassWalking):
     register_model(_cls)
 
 

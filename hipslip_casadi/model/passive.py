@@ -58,7 +58,7 @@ class PassiveSlip(HipSlip):
             raise ParameterError(f"{self.name} has no leg damping: damping must be 0, got {params.damping:g}")
         return params
 
-    def reference_start(self, given: str = "speed") -> Tuple[Parameters, float, Tuple[float, float, float, float]]:
+    def reference_start(self, given: str = "speed") -> Tuple[Parameters, float, Tuple[float, ...]]:
         """Seyfarth et al. (2002)'s self-stable gait (:meth:`GaitModel.reference_start` of ``"energy"``), at its
         energy or, for ``"speed"``, at its speed (5.0593 m/s).
 

@@ -1,0 +1,114 @@
+"""Spring-mass walking through the one door (issues 19 and 23): a model with its own mode sequence.
+
+The package's walking gaits (``solve_gait(params, energy=..., model=SpringMassWalking())``: the phases chained by
+the CVODES backend, Newton on the five walking equations, the phase-by-phase check) against the independent
+walking reference of ``tests/springmass_reference.py`` (NumPy Dormand-Prince with located events, started from
+the single-support apex, which shares no code with the package), to 1e-7 in the states and times; the failure
+paths of the door for a phased model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import hipslip_casadi as h
+from hipslip_casadi.exceptions import InvalidGaitError, ParameterError, ResidualToleranceError
+from hipslip_casadi.gait import WalkingEquations, check_walking_rules
+from hipslip_casadi.model import GEYER_2006, SpringMassWalking
+from springmass_reference import Walker, walking_jacobian, walking_step, walking_symmetric_fixed_point
+
+MODEL = SpringMassWalking()
+PARAMS, ENERGY = GEYER_2006
+#: States and times against the independent reference (the issue's 1e-7; both sides agree to ~1e-9).
+STATE_TOLERANCE = 1e-7
+
+
+def _reference(params, energy, y_a, y_b):
+    """The independent symmetric fixed point: its apex height and the step from there."""
+    walker = Walker(mass=params.mass, leg_length=params.leg_length, stiffness=params.stiffness,
+                    gravity=params.gravity, angle_of_attack=params.landing_angle, energy=energy)
+    y = walking_symmetric_fixed_point(walker, y_a, y_b)
+    return walker, y, walking_step(walker, 0.0, y)
+
+
+@pytest.fixture(scope="module")
+def geyer():
+    return h.solve_gait(PARAMS, energy=ENERGY, model=MODEL)
+
+
+def _assert_is_reference(gait, walker, y, step):
+    td = step.touchdown_state
+    assert gait.touchdown_velocity == pytest.approx((td[2], td[3]), abs=STATE_TOLERANCE)
+    assert gait.foot_spacing == pytest.approx(step.next_foot, abs=STATE_TOLERANCE)
+    assert gait.double_support_time == pytest.approx(step.double_support_time, abs=STATE_TOLERANCE)
+    assert gait.step_time == pytest.approx(step.step_time, abs=STATE_TOLERANCE)
+    assert gait.apex_height == pytest.approx(y, abs=STATE_TOLERANCE)
+    assert gait.speed == pytest.approx(step.mean_speed, abs=STATE_TOLERANCE)
+    assert gait.apex_offset == pytest.approx(0.0, abs=STATE_TOLERANCE)  # the symmetric gait: apex over the foot
+    # the 2-D map's eigenvalues (the package's from its exact Jacobian on the touchdown section, the reference's
+    # by central differences on the apex section: the same at any section of the orbit)
+    J, err = walking_jacobian(walker, [0.0, y], h=1e-5)
+    ref = sorted(np.linalg.eigvals(J), key=lambda v: (-abs(v), -v.imag))
+    for (re, im), v in zip(gait.eigenvalues, ref):
+        assert complex(re, im) == pytest.approx(v, abs=max(1e-6, 10 * err))
+    assert gait.stable == bool(np.abs(ref).max() < 1)
+
+
+def test_geyer_gait_is_the_independent_reference(geyer):
+    walker, y, step = _reference(PARAMS, ENERGY, 0.9695, 0.972)
+    _assert_is_reference(geyer, walker, y, step)
+    assert geyer.stable and geyer.max_eigenvalue_modulus == pytest.approx(0.978001, abs=1e-5)
+    assert geyer.energy == ENERGY and geyer.residual <= 1e-9
+    # the check under the model's rules: both events located where the candidate put them, the energy conserved
+    check = geyer.verification
+    assert max(map(abs, check.event_shifts)) < 1e-9
+    assert abs(check.model_residual_vector[4]) < 1e-10  # the energy's drift over the step, in m g l0
+    assert check.min_positive > 0
+
+
+def test_a_continued_unstable_gait_is_the_independent_reference(geyer):
+    """Away from the start (k = 16 kN/m, alpha0 = 70 deg): reached by continuation, unstable, still the reference."""
+    params = PARAMS.replace(stiffness=16000.0, landing_angle=math.radians(70.0))
+    gait = h.solve_gait(params, energy=ENERGY, model=MODEL, initial_guess=geyer)
+    walker, y, step = _reference(params, ENERGY, gait.apex_height - 2e-3, gait.apex_height + 2e-3)
+    _assert_is_reference(gait, walker, y, step)
+    assert not gait.stable
+
+
+def test_the_check_rejects_what_is_not_the_first_event_and_verify_rejects_what_is_not_a_gait(geyer):
+    eq = WalkingEquations(MODEL)
+    w = geyer.unknowns()
+    for i, dt, words in ((3, 0.01, "double support ends earlier"), (4, 0.01, "single support ends earlier"),
+                         (3, -0.01, "double support's located end"), (4, -0.01, "single support's located end")):
+        bad = w.copy()
+        bad[i] += dt
+        with pytest.raises(InvalidGaitError, match=words):
+            check_walking_rules(PARAMS, ENERGY, bad, equations=eq)
+    bad = w.copy()
+    bad[0] += 1e-3
+    with pytest.raises(ResidualToleranceError, match="worst equation"):
+        h.verify_gait(PARAMS, ENERGY, bad, model=MODEL)
+    assert h.verify_gait(PARAMS, ENERGY, w, model=MODEL).residual <= 1e-9
+
+
+def test_the_door_refuses_what_a_walking_model_does_not_have():
+    with pytest.raises(ParameterError, match="energy given"):
+        h.solve_gait(PARAMS, 1.2, model=MODEL)
+    with pytest.raises(ParameterError, match="damping must be 0"):
+        h.solve_gait(PARAMS.replace(damping=10.0), energy=ENERGY, model=MODEL)
+    with pytest.raises(ParameterError, match="use backend 'cvodes'"):
+        h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, backend="compiled")
+    with pytest.raises(ParameterError, match="stance-flight"):
+        h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, options=h.SolverOptions(method="ipopt"))
+    with pytest.raises(ParameterError, match="5 entries"):
+        h.verify_gait(PARAMS, ENERGY, [1.0, -0.4, 0.5, 0.2], model=MODEL)
+    with pytest.raises(ParameterError, match="walking model"):
+        WalkingEquations(h.model.HipSlip())
+
+
+def test_kinsol_finds_the_same_gait(geyer):
+    gait = h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, options=h.SolverOptions(method="kinsol"))
+    np.testing.assert_allclose(gait.unknowns(), geyer.unknowns(), rtol=0, atol=1e-8)
