@@ -56,6 +56,7 @@ from pathlib import Path
 
 import jax_competitor  # benchmarks/jax_competitor.py (this script's folder is on sys.path); imports without jax
 from hipslip_casadi.cli import main as hipslip
+from hipslip_casadi.schema import VERIFIED
 
 GRID = ["relative_stiffness=10:30:25", "gravity=0.2g0:1.5g0:20", "mass=0.8m0:1.5m0:20"]
 GOAL_S = 3.0
@@ -277,7 +278,7 @@ def _package_rows(csv_path):
     with open(csv_path, newline="") as f:
         for r in csv.DictReader(f):
             key = (int(r["i_relative_stiffness"]), int(r["i_gravity"]), int(r["i_mass"]))
-            ok = r["status"] == "ok"
+            ok = r["status"] == VERIFIED
             rows[key] = (ok, float(r["torque"]) if ok else float("nan"),
                          (float(r["relative_stiffness"]), float(r["gravity_factor"]), float(r["mass_factor"])))
     return rows
