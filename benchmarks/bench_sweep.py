@@ -8,7 +8,11 @@ Krel 10-30 (25 values) x gravity 0.2-1.5 g0 (20) x mass 0.8-1.5 m0 (20),
 k = m g Krel / l0, 3 m/s, c = 20,000 Ns/m^2 bilinear, into a temporary folder,
 end to end: process start and imports, worker start-up, every point solved,
 verified and journaled, the CSV, heatmaps and report written. Prints the wall
-time and points per second. Goal (issue 12): <= 3 s with --workers 2 on the
+time, the CPU time of the whole process tree (the workers included: less
+sensitive to the machine's load than the wall), the points per second, and
+where the whole process goes outside the sweep's own time (python start and
+imports; a process started as a worker starts: imports and the backend's
+libraries). Goal (issue 12): <= 3 s with --workers 2 on the
 compiled fast path, the independent verification included (the default backend
 when hipslip_casadi.backends.compiled is importable and its C code builds;
 otherwise the CVODES path is timed and said so).
@@ -37,8 +41,19 @@ package's continuation and Newton time of the split over the workers, when the s
 the results compared on the grid (the points each finds, the largest torque difference on the shared
 gaits, up to 10 of the gaits JAX finds that the package does not verify); first a cheap check that
 the JAX model agrees with ``solve_gait`` on the nominal gait (3 m/s, Table 1, k = 10 kN/m) to
-:data:`JAX_AGREEMENT` relative. Absolute times differ 2-4x between machines and with their load:
-the ratios in one run are what counts.
+:data:`JAX_AGREEMENT` relative. The whole processes' ratios are printed in wall and in CPU seconds.
+Absolute times differ 2-4x between machines and with their load: the ratios in one run are what counts.
+
+How to run the comparison (JAX is a benchmark-only extra, not a dependency of the package or its tests)::
+
+    pip install -e ".[jax]"          # or: pip install jax  (CPU wheels; the competitor runs on the CPU)
+    nice python3 benchmarks/bench_sweep.py --jax > bench.log 2>&1
+
+from the checkout (``benchmarks/`` on ``sys.path``: the script imports ``jax_competitor`` beside it). The
+competitor sets ``XLA_FLAGS=--xla_force_host_platform_device_count=<workers>``, float64 and
+``JAX_PLATFORMS=cpu`` itself, in its own process. The whole run takes a few minutes on 2 cores (two
+package sweeps, one inline; JAX twice, its first compilation the longest part); run it on an otherwise
+quiet machine, or read the CPU-s ratios. ``--no-split`` skips the inline sweep (then no solve ratio).
 """
 
 import argparse
@@ -47,6 +62,9 @@ import csv
 import importlib.util
 import io
 import json
+import os
+import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -192,15 +210,17 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "sweep"
         argv = _argv(backend, a.workers, out)
-        wall, stdout = _whole_process([sys.executable, "-m", "hipslip_casadi", *argv])
+        wall, cpu, stdout = _whole_process([sys.executable, "-m", "hipslip_casadi", *argv])
         summary = stdout.splitlines()[0]
         rows = _package_rows(out / "sweep.csv")
     print(f"hipslip {' '.join(argv[:-2])}")
     print(f"  {summary}")
     verdict = ("met" if wall <= GOAL_S else "not met") if backend == "compiled" else "n/a"
     print(f"10,000-point sweep ({len(rows)} rows), backend {backend}, --workers {a.workers}: {wall:6.1f} s wall "
-          f"(the whole process: python start and imports included), {len(rows) / wall:6.0f} points/s  (goal <= "
-          f"{GOAL_S:g} s on 2 workers, compiled path, verification included: {verdict})")
+          f"(the whole process: python start and imports included), {cpu:.1f} CPU-s (the workers' included), "
+          f"{len(rows) / wall:6.0f} points/s  (goal <= {GOAL_S:g} s on 2 workers, compiled path, verification "
+          f"included: {verdict})")
+    report_whole_process(backend, wall, summary)
     inline_split = None
     if not a.no_split:
         inline_split = report_split(backend)
@@ -209,7 +229,26 @@ def main():
     if not jax:
         print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
         return
-    compare_jax(backend, a.workers, wall, rows, inline_split, a.jax_steps)
+    compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps)
+
+
+def report_whole_process(backend, wall, summary):
+    """Print where the sweep's whole process goes outside the sweep itself: the sweep's own time (the end of its
+    summary line), a process that only starts and imports the command line, and one that starts as a worker does
+    (the command line's imports, then the backend's libraries loaded: :func:`~hipslip_casadi.sweep.executors.prepare_backend`)."""
+    found = re.search(r"([0-9.]+) s$", summary)
+    own = float(found.group(1)) if found else float("nan")
+    start, start_cpu, _ = _whole_process([sys.executable, "-c", "import hipslip_casadi.cli"])
+    worker, worker_cpu, _ = _whole_process([sys.executable, "-c", WORKER_START.format(backend=backend)])
+    print(f"  the whole process {wall:.2f} s: the sweep's own time {own:.2f} s (its summary: plan, worker start-up, "
+          f"points, journal, outputs), the rest {wall - own:.2f} s (python start, imports, exit); a process that "
+          f"only imports the command line takes {start:.2f} s ({start_cpu:.2f} CPU-s), one that starts as a worker "
+          f"(imports and the backend's libraries) {worker:.2f} s ({worker_cpu:.2f} CPU-s)")
+
+
+#: A process that starts as a sweep worker does: the package's imports and the backend prepared (its libraries).
+WORKER_START = ("import hipslip_casadi.cli; from hipslip_casadi.sweep import executors; "
+                "from hipslip_casadi.backends import backend_for; backend_for({backend!r}).prepare()")
 
 
 def report_split(backend):
@@ -284,16 +323,59 @@ def _package_rows(csv_path):
     return rows
 
 
+def _children_cpu():
+    """User + system CPU s of this process's finished children (and the descendants they waited for)."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _subreaper():
+    """Make this process the reaper of its orphaned descendants (Linux ``PR_SET_CHILD_SUBREAPER``); True if it is.
+
+    The sweep's workers are children of multiprocessing's forkserver, which reaps them but is itself not waited
+    for by the sweep: it outlives it for a moment and would be reaped by init, its CPU time (and its workers')
+    lost. As the subreaper this process reaps it (:func:`_reap_orphans`) and so counts their CPU time.
+    """
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0) == 0  # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):  # not Linux
+        return False
+
+
+SUBREAPER = _subreaper()
+
+
+def _reap_orphans(timeout=10.0):
+    """Wait (up to ``timeout`` s) for the descendants left to this process (the forkserver, the resource tracker)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            time.sleep(0.01)
+
+
 def _whole_process(argv):
-    """(wall s, stdout) of ``argv`` run as its own process; SystemExit with its last stderr line on failure."""
-    t = time.perf_counter()
+    """(wall s, CPU s, stdout) of ``argv`` run as its own process; SystemExit with its last stderr line on failure.
+
+    The CPU s are those of the process and of all its descendants (the sweep's workers included, see
+    :func:`_subreaper`; NaN where this process cannot be their reaper): every core, less sensitive to the
+    machine's load than the wall time. The wall time ends when the process exits.
+    """
+    t, c = time.perf_counter(), _children_cpu()
     run = subprocess.run(argv, capture_output=True, text=True)
     wall = time.perf_counter() - t
+    _reap_orphans()
+    cpu = _children_cpu() - c if SUBREAPER else float("nan")
     if run.returncode != 0:
         last = (run.stderr.strip().splitlines() or ["(no message)"])[-1]
         raise SystemExit(f"{Path(argv[1]).name if argv[1] != '-m' else argv[2]} failed "
                          f"(exit {run.returncode}): {last}")
-    return wall, run.stdout
+    return wall, cpu, run.stdout
 
 
 def check_jax_model(steps):
@@ -301,7 +383,7 @@ def check_jax_model(steps):
     relative difference)."""
     from hipslip_casadi import Parameters, solve_gait
 
-    _, out = _whole_process([sys.executable, str(JAX_SCRIPT), "--check", "--devices", "1", "--steps", str(steps)])
+    _, _, out = _whole_process([sys.executable, str(JAX_SCRIPT), "--check", "--devices", "1", "--steps", str(steps)])
     jax_torque = json.loads(out.splitlines()[-1])["torque"]
     torque = solve_gait(Parameters(), 3.0).torque
     return jax_torque, torque, abs(jax_torque / torque - 1)
@@ -321,11 +403,13 @@ def _jax_verdict(res, key):
     return ", ".join(reasons) or "?"
 
 
-def compare_jax(backend, workers, pkg_wall, rows, inline_split, steps):
-    """Print the package's sweep (its whole-process wall s and CSV rows, :func:`_package_rows`) against the JAX
-    competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache cold,
-    then warm), and their results on the grid."""
+def compare_jax(backend, workers, package, rows, inline_split, steps):
+    """Print the package's sweep (its whole process's (wall s, CPU s) and CSV rows, :func:`_package_rows`) against
+    the JAX competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache
+    cold, then warm), and their results on the grid."""
     import numpy as np
+
+    pkg_wall, pkg_cpu = package
 
     jt, pt, rel = check_jax_model(steps)
     verdict = "agrees" if rel <= JAX_AGREEMENT else "DOES NOT AGREE"
@@ -335,27 +419,28 @@ def compare_jax(backend, workers, pkg_wall, rows, inline_split, steps):
     with tempfile.TemporaryDirectory() as tmp:
         npz = Path(tmp) / "jax.npz"
         for _ in ("cold", "warm"):  # the second loads the compiled solve from JAX's persistent cache
-            wall, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
-                                           str(workers), "--steps", str(steps), "--cache", str(Path(tmp) / "cache")])
-            runs.append((wall, json.loads(stdout.splitlines()[-1])))
+            wall, cpu, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
+                                                str(workers), "--steps", str(steps), "--cache",
+                                                str(Path(tmp) / "cache")])
+            runs.append((wall, cpu, json.loads(stdout.splitlines()[-1])))
         res = dict(np.load(npz))
-    (jax_wall, info), (warm_wall, warm) = runs
+    (jax_wall, jax_cpu, info), (warm_wall, warm_cpu, warm) = runs
     solve_s = info["solve_s"]
     points = len(rows)
     print(f"the package against the JAX competitor ({points:,} points, all whole processes in this run; "
           f"{workers} workers / {info['devices']} JAX CPU devices; wall s, CPU s of the process in parentheses):")
-    print(f"  {'':44s} {'whole process':>14s} {'compile':>16s} {'solve':>16s} {'us a point':>11s}")
-    print(f"  {'hipslip sweep, backend ' + backend:44s} {pkg_wall:12.2f} s {'-':>16s} {'-':>16s} "
+    print(f"  {'':44s} {'whole process':>17s} {'compile':>16s} {'solve':>16s} {'us a point':>11s}")
+    print(f"  {'hipslip sweep, backend ' + backend:44s} {pkg_wall:6.2f} s ({pkg_cpu:6.2f}) {'-':>16s} {'-':>16s} "
           f"{1e6 * pkg_wall / points:11.0f}")
-    for label, wall, i in ((f"JAX, RK8 x {steps}, Newton jacfwd, vmap", jax_wall, info),
-                           ("JAX again, its compilation cache warm", warm_wall, warm)):
-        print(f"  {label:44s} {wall:12.2f} s {i['compile_s']:6.2f} s ({i['compile_cpu_s']:5.2f}) "
+    for label, wall, cpu, i in ((f"JAX, RK8 x {steps}, Newton jacfwd, vmap", jax_wall, jax_cpu, info),
+                                ("JAX again, its compilation cache warm", warm_wall, warm_cpu, warm)):
+        print(f"  {label:44s} {wall:6.2f} s ({cpu:6.2f}) {i['compile_s']:6.2f} s ({i['compile_cpu_s']:5.2f}) "
               f"{i['solve_s']:6.2f} s ({i['solve_cpu_s']:5.2f}) {1e6 * i['solve_s'] / points:11.0f}")
     print(f"  JAX's compile: tracing and lowering {info['lower_s']:.2f} s, then XLA's compiler "
           f"{info['compile_s'] - info['lower_s']:.2f} s (cache cold) / the cache's load "
           f"{warm['compile_s'] - warm['lower_s']:.2f} s (warm)")
     print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f} (cache warm: {pkg_wall / warm_wall:.2f})  "
-          f"(the goal of issue 22: <= 1)")
+          f"(the goal of issue 22: <= 1); in CPU-s {pkg_cpu / jax_cpu:.2f} (cache warm: {pkg_cpu / warm_cpu:.2f})")
     if inline_split is not None:
         solve, n = inline_split
         per_worker = solve / workers

@@ -18,7 +18,8 @@ from the package's code, so it shares nothing with the package but the equations
 * the grid of ``benchmarks/bench_sweep.py`` (Krel 10-30 (25) x gravity 0.2-1.5 g0 (20) x mass 0.8-1.5 m0
   (20), k = m g Krel / l0, 3 m/s, c = 20,000 Ns/m^2 bilinear, Table 1 otherwise): the 500 lines of
   constant (Krel, mass) are the lanes (``jax.vmap``), split over the CPU devices (2 by default, with
-  ``XLA_FLAGS=--xla_force_host_platform_device_count``, through ``jax.shard_map``); each lane is
+  ``XLA_FLAGS=--xla_force_host_platform_device_count``, through ``jax.shard_map``, before JAX 0.6
+  ``jax.experimental.shard_map``); each lane is
   reached from the paper's nominal gait by a short continuation at the first gravity, then walked
   along gravity (``jax.lax.scan``), each Newton solve warm-started from the last converged gravity;
 * after the solve, one more integration per point for what the validity flag needs: the positive
@@ -41,6 +42,7 @@ paper's nominal gait (Table 1, k = 10 kN/m, 3 m/s) and prints its torque and pos
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -304,11 +306,17 @@ def solve_grid(devices: int = 2, *, steps: int = STEPS, start: str = "high", cac
     mesh = Mesh(np.array(jax.devices()[:devices]), ("lanes",))
     spec = PartitionSpec("lanes")
 
+    if hasattr(jax, "shard_map"):  # JAX 0.6 on
+        shard = functools.partial(jax.shard_map, check_vma=False)
+    else:  # pragma: no cover - JAX 0.4-0.5: the experimental one
+        from jax.experimental.shard_map import shard_map
+
+        shard = functools.partial(shard_map, check_rep=False)
+
     @jax.jit
     def solve(k, m, g):
         batch = jax.vmap(lane, in_axes=(0, 0, None))
-        return jax.shard_map(lambda k, m: batch(k, m, g), mesh=mesh, in_specs=(spec, spec), out_specs=spec,
-                             check_vma=False)(k, m)
+        return shard(lambda k, m: batch(k, m, g), mesh=mesh, in_specs=(spec, spec), out_specs=spec)(k, m)
 
     args = (jnp.asarray(K_l), jnp.asarray(M_l), jnp.asarray(gravity[order]))
     t, c = time.perf_counter(), time.process_time()
