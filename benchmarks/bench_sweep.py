@@ -117,20 +117,22 @@ def split(backend):
     seconds, count = collections.Counter(), collections.Counter()
     saved, handed, doublings = [], [], []
 
-    def timed(owner, name, part, counted=False, seen=None):
+    def timed(owner, name, part, counted=False, seen=None, cpu=False):
         """Time owner.name into seconds[part] (and count its calls by name in ``count``; pass each result to
-        ``seen``)."""
+        ``seen``; with ``cpu`` its CPU time too, into seconds[part + " (CPU)"])."""
         real = getattr(owner, name)
         saved.append((owner, name, real))
 
         def wrapper(*a, **kw):
             if counted:
                 count[name] += 1
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time() if cpu else 0.0
             try:
                 out = real(*a, **kw)
             finally:
                 seconds[part] += time.perf_counter() - t
+                if cpu:
+                    seconds[part + " (CPU)"] += time.process_time() - c
             if seen is not None:
                 seen(out)
             return out
@@ -157,7 +159,7 @@ def split(backend):
         return point
 
     solving = importlib.import_module("hipslip_casadi.gait.backend")  # where a backend's solve calls them
-    timed(solving, "find_unknowns", "solve: continuation + Newton")
+    timed(solving, "find_unknowns", "solve: continuation + Newton", cpu=True)
     timed(solving, "verify", "verify: all")
     if backend == "compiled":
         from hipslip_casadi.backends.compiled import backend as compiled
@@ -203,6 +205,8 @@ def main():
     ap.add_argument("--jax-steps", type=int, default=jax_competitor.STEPS,
                     help=f"the JAX competitor's RK8 steps over the stance (default {jax_competitor.STEPS})")
     a = ap.parse_args()
+    global SUBREAPER
+    SUBREAPER = _subreaper()
     backend = a.backend or default_backend()
     jax = importlib.util.find_spec("jax") is not None
     if a.jax and not jax:
@@ -213,6 +217,10 @@ def main():
         wall, cpu, stdout = _whole_process([sys.executable, "-m", "hipslip_casadi", *argv])
         summary = stdout.splitlines()[0]
         rows = _package_rows(out / "sweep.csv")
+    said = re.search(r"([0-9]+) verified gaits", summary)
+    read = sum(ok for ok, _, _ in rows.values())
+    if said is None or int(said.group(1)) != read:  # the CSV read with another vocabulary than the sweep's
+        raise SystemExit(f"the sweep's CSV has {read} rows with status {VERIFIED!r}; its summary says: {summary}")
     print(f"hipslip {' '.join(argv[:-2])}")
     print(f"  {summary}")
     verdict = ("met" if wall <= GOAL_S else "not met") if backend == "compiled" else "n/a"
@@ -252,7 +260,7 @@ WORKER_START = ("import hipslip_casadi.cli; from hipslip_casadi.sweep import exe
 
 
 def report_split(backend):
-    """Print where the time of the sweep inline goes; returns its (continuation + Newton s, points)."""
+    """Print where the time of the sweep inline goes; returns its (continuation + Newton wall s, its CPU s, points)."""
     inline, seconds, count, handed = split(backend)
     print(f"where the time goes (the same sweep inline in this process, {inline:.1f} s wall, "
           f"{count['ok']} verified points, {count['failed']} without a gait):")
@@ -274,7 +282,7 @@ def report_split(backend):
     other = inline - ok - failed - sum(seconds[p] for p in ("journal: records", "parent: point inputs",
                                                              "parent: CSV, heatmaps, report"))
     print(f"  {'other (plan, journal writes, start-up, the sweep loop)':56s} {other:6.2f} s")
-    result = (solve, count["ok"] + count["failed"])
+    result = (solve, seconds["solve: continuation + Newton (CPU)"], count["ok"] + count["failed"])
     if "compiled calls" not in seconds:
         return result
     c, handover = seconds["compiled calls"], seconds["verify: CVODES hand-over"]
@@ -344,7 +352,9 @@ def _subreaper():
         return False
 
 
-SUBREAPER = _subreaper()
+#: Set by :func:`main` (True where this process is the subreaper; not on import: a test importing the module
+#: would become the reaper of its orphans).
+SUBREAPER = False
 
 
 def _reap_orphans(timeout=10.0):
@@ -442,11 +452,13 @@ def compare_jax(backend, workers, package, rows, inline_split, steps):
     print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f} (cache warm: {pkg_wall / warm_wall:.2f})  "
           f"(the goal of issue 22: <= 1); in CPU-s {pkg_cpu / jax_cpu:.2f} (cache warm: {pkg_cpu / warm_cpu:.2f})")
     if inline_split is not None:
-        solve, n = inline_split
+        solve, solve_cpu, n = inline_split
         per_worker = solve / workers
         print(f"  solve, package / JAX: {per_worker / solve_s:.2f}  (the package's continuation + Newton measured "
               f"inline, {solve:.2f} s over {n:,} points, / {workers} workers = {per_worker:.2f} s, against JAX's "
-              f"solve; goal <= 2)")
+              f"solve; goal <= 2); in CPU-s {solve_cpu / info['solve_cpu_s']:.2f} (cache warm: "
+              f"{solve_cpu / warm['solve_cpu_s']:.2f}; the package's {solve_cpu:.2f} CPU-s against JAX's on all its "
+              f"devices)")
     valid = res["valid"]
     torque = res["unknowns"][..., 0]
     both, jax_only, pkg_only = [], [], []
