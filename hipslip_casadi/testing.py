@@ -90,6 +90,18 @@ DEFAULT_TOLERANCES: Dict[str, Dict[str, float]] = {
     "peak_vertical_force": {"rel": 1e-5},
     "max_multiplier": {"abs": 1e-6},
 }
+#: The tolerances of a walking gait's quantities (schema ``"walking_gait"``), used where a file gives none.
+WALKING_TOLERANCES: Dict[str, Dict[str, float]] = {
+    "touchdown_vx": {"abs": 1e-7},
+    "touchdown_vy": {"abs": 1e-7},
+    "foot_spacing": {"abs": 1e-7},
+    "double_support_time": {"abs": 1e-8},
+    "single_support_time": {"abs": 1e-8},
+    "peak_vertical_force": {"rel": 1e-5},
+    "max_eigenvalue_modulus": {"abs": 1e-6},
+}
+#: The kinds of gait object a file may hold: a stance-flight gait and a walking step (its model's phases).
+_GAIT_KINDS = ("gait", "walking_gait")
 
 
 
@@ -160,6 +172,7 @@ class _Case:
     holder: Dict[str, Any]  # the dict whose values --update rewrites
     whole: bool  # holder is a whole gait object (rewritten entirely)
     energy: Optional[float] = None  # the target energy of a gait solved with the energy given (J)
+    tolerances: Optional[Dict[str, Dict[str, float]]] = None  # the case's own (a walking step's), else the file's
 
 
 _MISSING = object()  # a key the file does not have
@@ -200,10 +213,11 @@ def _quoted(text: Any) -> str:
 
 
 def _quantities() -> Tuple[str, ...]:
-    """What a tolerance may name: the numbers of the ``gait`` schema a re-solve recomputes (not the target
-    speed, an input, nor the solve time)."""
-    return tuple(f.key for f in schema("gait").fields
-                 if f.kind == "float" and f.pattern is None and f.key not in ("speed", "wall_time"))
+    """What a tolerance may name: the numbers of the ``gait`` and ``walking_gait`` schemas a re-solve recomputes
+    (not the target speed, an input, nor the solve time)."""
+    keys = [f.key for kind in _GAIT_KINDS for f in schema(kind).fields
+            if f.kind == "float" and f.pattern is None and f.key not in ("speed", "wall_time")]
+    return tuple(dict.fromkeys(keys))
 
 
 def _check_tolerances(tol: Any, at: _Where) -> Dict[str, Dict[str, float]]:
@@ -247,8 +261,8 @@ def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -
         raise at.error("", f"expected a gait object (hipslip solve --json), found {describe_value(g)}")
     if "parameters" not in g and "speed" not in g:
         raise at.error("", "not a gait saved by hipslip solve --json (no parameters and speed)")
-    if g.get("kind", "gait") != "gait":
-        raise at.bad("kind", g["kind"], "'gait' (an object of hipslip solve --json)")
+    if g.get("kind", "gait") not in _GAIT_KINDS:
+        raise at.bad("kind", g["kind"], "'gait' or 'walking_gait' (an object of hipslip solve --json)")
     if "parameters" not in g:
         raise at.bad("parameters", _MISSING, "the gait's parameters object")
     try:
@@ -265,13 +279,15 @@ def _gait_case(name: str, g: Any, tol: Dict[str, Dict[str, float]], path: str) -
         model.check(params)
     except ParameterError as err:
         raise at.error("parameters.extra", f"parameters.extra: {err}") from None
+    if getattr(model, "mode_sequence", "stance-flight") != "stance-flight" and tol is DEFAULT_TOLERANCES:
+        tol = WALKING_TOLERANCES  # a walking step has its own quantities
     stored = {q: at.number(q, g.get(q, _MISSING)) for q in tol}
     energy = None
     if g.get("given", "speed") != "speed":
         if g["given"] != "energy" or not isinstance(g.get("energy"), (int, float)):
             raise at.bad("given", g["given"], "'energy' with the target energy under 'energy' (J)")
         energy = ENERGY.check(g["energy"], "energy")
-    return _Case(name, params, speed, model, stored, g, True, energy)
+    return _Case(name, params, speed, model, stored, g, True, energy, tol)
 
 
 def _speed(at: _Where, key: str, v: Any) -> float:
@@ -387,6 +403,7 @@ def _solve(case: _Case, backend: BackendSpec):
 
 
 def _check_one(path: str, case: _Case, tol: Dict[str, Dict[str, float]], backend: BackendSpec) -> GaitCheck:
+    tol = case.tolerances or tol
     result = GaitCheck(path, case.name, checked=sorted(case.stored))
     try:
         gait = _solve(case, backend)
@@ -458,7 +475,7 @@ def _update(data: Any, case: _Case, result: GaitCheck, command: Optional[str]) -
         return
     from .provenance import provenance
 
-    g = {**({"kind": "gait"} if "kind" in case.holder else {}), **result.current}
+    g = {**({"kind": case.holder["kind"]} if "kind" in case.holder else {}), **result.current}
     if "provenance" in case.holder:
         g["provenance"] = provenance(command)
     if isinstance(data, dict) and isinstance(data.get("gaits"), dict):

@@ -262,6 +262,8 @@ STUDY_TABLES = {  # schema name -> (module, the name of its column list)
     "study:seyfarth2002/return_map.csv": ("seyfarth2002", "MAP_COLUMNS"),
     "study:seyfarth2002/fixed_points.csv": ("seyfarth2002", "FIXED_COLUMNS"),
     "study:seyfarth2002/window.csv": ("seyfarth2002", "WINDOW_COLUMNS"),
+    "study:geyer2006/fixed_point.csv": ("geyer2006", "FIXED_COLUMNS"),
+    "study:geyer2006/region.csv": ("geyer2006", "REGION_COLUMNS"),
     "study:slip-presets/presets.csv": ("slip_presets", "COLUMNS"),
     **{f"study:reanalysis/{file}": ("reanalysis", attr) for file, attr in (
         ("normalisation.csv", "NORMALISATION_COLUMNS"), ("normalisation_summary.csv", "SUMMARY_COLUMNS"),

@@ -99,8 +99,8 @@ def test_the_door_refuses_what_a_walking_model_does_not_have():
         h.solve_gait(PARAMS, 1.2, model=MODEL)
     with pytest.raises(ParameterError, match="damping must be 0"):
         h.solve_gait(PARAMS.replace(damping=10.0), energy=ENERGY, model=MODEL)
-    with pytest.raises(ParameterError, match="use backend 'cvodes'"):
-        h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, backend="compiled")
+    with pytest.raises(ParameterError, match="use backend 'cvodes' or 'compiled'"):
+        h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, backend="batched")
     with pytest.raises(ParameterError, match="stance-flight"):
         h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, options=h.SolverOptions(method="ipopt"))
     with pytest.raises(ParameterError, match="5 entries"):
@@ -112,3 +112,46 @@ def test_the_door_refuses_what_a_walking_model_does_not_have():
 def test_kinsol_finds_the_same_gait(geyer):
     gait = h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, options=h.SolverOptions(method="kinsol"))
     np.testing.assert_allclose(gait.unknowns(), geyer.unknowns(), rtol=0, atol=1e-8)
+
+
+def test_the_compiled_path_walks_as_the_reference_and_is_checked_by_it(geyer, c_compiler, tmp_path):
+    """The compiled backend (each phase by fixed RK6 steps in generated C, Newton on it) finds the walking gait
+    CVODES finds; its verification is the phase-by-phase CVODES check; ``hipslip check`` takes its JSON either way
+    and fails on an edited quantity."""
+    import json
+
+    from hipslip_casadi.cli import main
+
+    gait = h.solve_gait(PARAMS, energy=ENERGY, model=MODEL, backend="compiled")
+    assert gait.solver == "compiled"
+    np.testing.assert_allclose(gait.unknowns(), geyer.unknowns(), rtol=0, atol=1e-7)
+    for a, b in zip(gait.eigenvalues, geyer.eigenvalues):
+        assert a == pytest.approx(b, abs=1e-7)
+    assert gait.verification.model_residual < 1e-8
+    path = tmp_path / "walk.json"
+    path.write_text(json.dumps({"kind": "walking_gait", **gait.to_dict()}))
+    for backend in ("compiled", "cvodes"):
+        assert main(["check", str(path), "--backend", backend]) == 0
+    edited = json.loads(path.read_text())
+    edited["double_support_time"] += 1e-6
+    path.write_text(json.dumps(edited))
+    assert main(["check", str(path)]) == 1
+
+
+def test_the_command_line_solves_and_checks_a_walking_gait(tmp_path, capsys):
+    from hipslip_casadi.cli import main
+
+    args = ["solve", "--model", "spring-mass-walking", "--energy", "816", "--mass", "80", "--gravity", "9.81",
+            "--stiffness", "14000", "--damping", "0", "--landing-angle-deg", "69"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "double support 0.1666 s" in text and "self-stable" in text
+    assert main([*args, "--json"]) == 0
+    out = capsys.readouterr().out
+    from hipslip_casadi import schema
+    import json
+
+    d = json.loads(out)
+    assert d["kind"] == "walking_gait" and schema.problems("walking_gait", d) == []
+    (tmp_path / "g.json").write_text(out)
+    assert main(["check", str(tmp_path / "g.json")]) == 0

@@ -119,11 +119,11 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
         options, spec = spec, _options_backend(spec)
     if isinstance(spec, str):
         name, spec = spec, _factory(spec)
-        if name in _BUILT_IN and name != "cvodes" and not isinstance(equations_for(model, equations), GaitEquations):
+        if name == "batched" and not isinstance(equations_for(model, equations), GaitEquations):
             phased = equations_for(model, equations).model
             raise ParameterError(f"backend {name!r} solves stance-flight gaits; {phased.name} states its own phases "
                                  f"({', '.join(ph.name for ph in getattr(phased, 'phases', ()))}): use backend "
-                                 "'cvodes'")
+                                 "'cvodes' or 'compiled'")
     elif isinstance(spec, GaitBackend):
         if (model is not None or equations is not None) and spec.equations != equations_for(model, equations):
             raise ParameterError(f"backend is built for {spec.equations.describe()}, not "

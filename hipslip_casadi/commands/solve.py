@@ -6,6 +6,7 @@ import argparse
 import math
 
 from ..backends import solve_gait
+from ..gait import WalkingGait
 from ..model import stored_model
 from .arguments import (
     add_backend_argument,
@@ -97,8 +98,30 @@ def run(args: argparse.Namespace) -> int:
     speed, energy = (target, None) if given == "speed" else (None, target)
     gait = solve_gait(params, speed, energy=energy, options=backend_options(backend, method=args.method),
                       backend=backend, model=model_from_args(args))
+    walking = isinstance(gait, WalkingGait)
     if args.json:
-        print_json("gait", gait.to_dict(), args)
+        print_json("walking_gait" if walking else "gait", gait.to_dict(), args)
     else:
-        print(_solve_text(gait))
+        print(_walking_text(gait) if walking else _solve_text(gait))
     return 0
+
+
+def _walking_text(g):
+    """A walking step as text: the phases' times, the section state and the return map's eigenvalues."""
+    p = g.parameters
+    (re, im), _ = g.eigenvalues
+    return "\n".join([
+        f"{g.equations.model.name} gait at energy {g.energy:g} J (speed {g.speed:.4f} m/s; verified, residual "
+        f"{g.residual:.1e})",
+        f"  parameters    m = {p.mass:g} kg, g = {p.gravity:g} m/s^2, k = {p.stiffness:g} N/m, l0 = {p.leg_length:g} "
+        f"m, alpha0 = {p.landing_angle_deg:g} deg",
+        f"  touchdown     v = ({g.touchdown_velocity[0]:.4f}, {g.touchdown_velocity[1]:.4f}) m/s, foot spacing "
+        f"{g.foot_spacing:.4f} m",
+        f"  times         double support {g.double_support_time:.4f} s, single support {g.single_support_time:.4f} s, "
+        f"step {g.step_time:.4f} s",
+        f"  apex          {g.apex_height:.4f} m, {g.apex_offset:+.1e} m ahead of the stance foot; peak vertical force "
+        f"{g.peak_vertical_force:.1f} N",
+        f"  stability     eigenvalues {re:.4f} +- {abs(im):.4f}i, |lambda| {g.max_eigenvalue_modulus:.4f} at fixed "
+        f"energy ({'self-stable' if g.stable else 'not self-stable'})",
+        f"  solver        {g.solver} ({g.status}), {g.continuation_steps} solve(s), {1e3 * g.solve_time:.1f} ms",
+    ])

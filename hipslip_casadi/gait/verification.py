@@ -767,10 +767,11 @@ def check_unknowns(unknowns: Any, expected: Sequence[Tuple[str, str]] = UNKNOWNS
 
     Parameters
     ----------
-    unknowns : array_like of floats
-        Default four: hip torque (N m), touchdown velocity vx, vy (m/s) and stance time (s).
-    expected : sequence of (name, unit)
-        The equations' unknowns (:attr:`GaitEquations.unknowns`); default :data:`UNKNOWNS`.
+    unknowns : array_like
+        As many numbers as ``expected`` names; by default four: hip torque (N m), touchdown velocity vx, vy
+        (m/s) and stance time (s).
+    expected : sequence of tuple
+        The equations' unknowns, (name, unit) pairs (:attr:`GaitEquations.unknowns`); default :data:`UNKNOWNS`.
     """
     names = ", ".join(name for name, _ in expected)
     try:

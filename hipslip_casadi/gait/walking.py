@@ -36,6 +36,7 @@ import numpy as np
 from ..exceptions import InvalidGaitError, ParameterError, ResidualNaNError, ResidualToleranceError
 from ..model import PhasedModel, check_model
 from ..parameters import Parameters, check_range
+from ..schema import VERIFIED, Field, Schema, define, parameters_record, register, use
 from ..validation import check_int, check_real
 from .equations import register_mode_sequence
 from .verification import (
@@ -76,7 +77,7 @@ def _scaled(k: int) -> str:
 
 @dataclass(frozen=True)
 class WalkingEquations:
-    """The five equations of a walking step of a model whose :attr:`mode_sequence` is ``"walking"``.
+    """The five equations of a walking step of a model whose mode sequence is ``"walking"``.
 
     Parameters
     ----------
@@ -149,7 +150,7 @@ class WalkingEquations:
         Parameters
         ----------
         k : int
-            The phase's index in the model's :attr:`phases`.
+            The phase's index in the model's ``phases``.
         """
         z = ca.SX.sym("z", 4)
         T, d = ca.SX.sym(_scaled(k)), ca.SX.sym("d")
@@ -480,17 +481,56 @@ class WalkingGait:
         return max(math.hypot(*e) for e in self.eigenvalues)
 
     def to_dict(self) -> Dict[str, Any]:
-        """A JSON-able dict (the parameters and the model by name)."""
-        d: Dict[str, Any] = {"model": self.equations.model.to_dict(), "parameters": self.parameters.to_dict(),
-                             "status": "verified", "solver_status": self.status}
-        for f in dataclasses.fields(self):
-            if f.name in ("parameters", "equations", "verification", "status"):
-                continue
-            v = getattr(self, f.name)
-            d[f.name] = [list(e) for e in v] if f.name == "eigenvalues" else list(v) if isinstance(v, tuple) else v
-        d["wall_time"] = d.pop("solve_time")
-        d["verification"] = self.verification.to_dict()
-        return d
+        """The gait as a JSON-able dict: schema ``"walking_gait"`` (the keys of ``hipslip solve --json`` for a
+        walking model; ``hipslip check`` re-solves it from its parameters, model and energy)."""
+        return {
+            "parameters": parameters_record(self.parameters, self.equations.model.damping_model),
+            "model": self.equations.model.to_dict(), "given": "energy", "energy": self.energy, "speed": self.speed,
+            "touchdown_vx": self.touchdown_velocity[0], "touchdown_vy": self.touchdown_velocity[1],
+            "foot_spacing": self.foot_spacing, "double_support_time": self.double_support_time,
+            "single_support_time": self.single_support_time, "step_time": self.step_time,
+            "step_length": self.step_length, "apex_height": self.apex_height, "apex_offset": self.apex_offset,
+            "peak_vertical_force": self.peak_vertical_force, "max_eigenvalue_modulus": self.max_eigenvalue_modulus,
+            **{f"eigenvalue_{i}_{part}": v for i, pair in enumerate(self.eigenvalues, 1)
+               for part, v in zip(("re", "im"), pair)},
+            "stable": self.stable, "residual": self.residual, "residual_vector": list(self.residual_vector),
+            "solver": self.solver, "status": VERIFIED, "solver_status": self.status, "iterations": self.iterations,
+            "continuation_steps": self.continuation_steps, "verification": self.verification.to_dict(),
+            "wall_time": self.solve_time,
+        }
+
+
+define(
+    Field("foot_spacing", "m", "float", "Distance between the feet at the leading leg's touchdown (the step length)."),
+    Field("double_support_time", "s", "float?", "Duration of double support."),
+    Field("single_support_time", "s", "float", "Duration of single support."),
+    Field("step_time", "s", "float", "Duration of a walking step, touchdown to touchdown."),
+    Field("apex_offset", "m", "float?", "Centre of mass ahead of the stance foot at the apex (0: symmetric gait)."),
+    Field("max_eigenvalue_modulus", "1", "float", "Largest |eigenvalue| of the walking step's 2-D return map on the "
+                                                  "energy surface; < 1: self-stable."),
+    Field("eigenvalue_{i}_re", "1", "float", "Real part of the i-th eigenvalue of the return map (largest modulus "
+                                             "first)."),
+    Field("eigenvalue_{i}_im", "1", "float", "Imaginary part of the i-th eigenvalue of the return map."),
+    Field("event_times", "s", "list", "Each phase's located end, s after its start."),
+    Field("event_shifts", "s", "list", "Located minus the candidate's phase durations."),
+    Field("min_positive", "", "float", "Smallest value, over the phases, of what must stay positive (leg forces in "
+                                       "body weights, the height in leg lengths)."),
+)
+register(Schema(
+    "walking_verification", "walking_gait.verification",
+    "What the phase-by-phase, event-located re-simulation of a walking step found (WalkingGait.verification).",
+    use("method", "event_times", "event_shifts", "model_residual", "model_residual_vector", "min_positive",
+        "error_bound", "apex_height", "apex_offset", "peak_vertical_force")))
+register(Schema(
+    "walking_gait", "hipslip solve --json of a walking model, WalkingGait.to_dict()",
+    "One verified periodic walking step; `hipslip check` re-solves it.",
+    use("kind", "parameters", "model", "given", "energy", "speed", "touchdown_vx", "touchdown_vy", "foot_spacing",
+        "double_support_time", "single_support_time", "step_time", "step_length", "apex_height", "apex_offset",
+        "peak_vertical_force", "max_eigenvalue_modulus", "eigenvalue_{i}_re", "eigenvalue_{i}_im", "stable",
+        "residual", "residual_vector", "solver", "status", "solver_status", "iterations", "continuation_steps",
+        Field("verification", "", "object", "What the phase-by-phase re-simulation found.",
+              schema="walking_verification"),
+        "wall_time", "provenance", optional=("kind", "provenance"))))
 
 
 # ---------------------------------------------------------------------------------------------------- the check

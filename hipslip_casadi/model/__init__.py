@@ -18,7 +18,8 @@ from __future__ import annotations
 from typing import Any, Dict, Optional
 
 from ..exceptions import ParameterError
-from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, Phase, PhasedModel, SymbolicParameters
+from .base import CORE_PARAMETERS, GaitModel, ParameterSpec, SymbolicParameters
+from .phased import Phase, PhasedModel
 from .hipslip import HipSlip
 from .registry import ENTRY_POINT_GROUP, model_class, model_for, register_model, registered_models
 from .passive import PassiveSlip

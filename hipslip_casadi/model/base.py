@@ -30,7 +30,6 @@ to change only the leg law) and override what differs; see
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, ClassVar, Dict, Iterable, Optional, Tuple
 
 import casadi as ca
@@ -42,7 +41,7 @@ from ..parameters import DAMPING_MODELS, Parameters
 from ..validation import check_choice
 from ..vocabulary import CORE_PARAMETERS, ParameterSpec
 
-__all__ = ["ParameterSpec", "CORE_PARAMETERS", "SymbolicParameters", "GaitModel", "Phase", "PhasedModel"]
+__all__ = ["ParameterSpec", "CORE_PARAMETERS", "SymbolicParameters", "GaitModel"]
 
 
 #: How many params objects' vectors :meth:`GaitModel.vector` remembers (by identity).
@@ -95,7 +94,7 @@ class GaitModel:
     name: ClassVar[str] = "abstract"
     #: The mode sequence: ``"stance-flight"`` (an integrated stance, a closed-form flight: the gait equations are
     #: :class:`hipslip_casadi.gait.GaitEquations`) or ``"walking"`` (the model states its phases:
-    #: :class:`hipslip_casadi.model.SpringMassWalking`).
+    #: :class:`~hipslip_casadi.model.walking.SpringMassWalking`).
     mode_sequence: ClassVar[str] = "stance-flight"
     #: The model's own parameters beyond CORE_PARAMETERS, in vector order.
     extra_parameters: ClassVar[Tuple[ParameterSpec, ...]] = ()
@@ -462,67 +461,3 @@ class GaitModel:
         extra = ", ".join(f"{s.name} ({s.unit})" for s in self.extra_parameters)
         law = "" if self.damping_model == "bilinear" else f" ({self.damping_model} damping)"
         return f"{self.name}{law}" + (f" with {extra}" if extra else "")
-
-
-
-@dataclass(frozen=True)
-class Phase:
-    """One integrated phase of a step: its name, the legs on the ground and how it ends.
-
-    Parameters
-    ----------
-    name : str
-        Its name in results and messages (``"double_support"``).
-    legs : tuple of str
-        The legs on the ground (``"leading"``: foot at x = 0; ``"trailing"``: foot at x = -d).
-    end : str
-        The end event in words (with the unit of its value in :meth:`PhasedModel.phase_quantities`).
-    armed_after_apex : bool
-        The end event counts only after the body's highest point in the phase (a gap that starts at or
-        below zero); False: the first zero of the end value from the phase's start.
-    """
-
-    name: str
-    legs: Tuple[str, ...]
-    end: str
-    armed_after_apex: bool = False
-
-
-
-class PhasedModel(GaitModel):
-    """A model that states its own mode sequence: integrated phases chained by events (abstract).
-
-    Its gait equations are not the stance-flight ones but those of its :attr:`mode_sequence`
-    (``"walking"``: :class:`hipslip_casadi.gait.WalkingEquations`). Subclasses define :attr:`phases` and the
-    methods below; see :class:`hipslip_casadi.model.SpringMassWalking`.
-    """
-
-    #: The phases of a step, in order.
-    phases: ClassVar[Tuple[Phase, ...]] = ()
-
-    def phase_quantities(self, k: int, z: Any, d: Any, P: SymbolicParameters) -> Dict[str, Any]:
-        """Phase ``k``'s dynamics at a state: ``rhs`` (dz/dt), ``end`` (the value whose first zero ends the phase),
-        ``positive`` (what must stay positive through the phase, by name, in the unit its name says),
-        ``F_y`` (the vertical ground force, N) and ``energy`` (the system energy, J).
-
-        Parameters
-        ----------
-        k : int
-            The phase's index in :attr:`phases`.
-        z : casadi expression, shape (4,)
-            ``(X, y, vx, vy)``: the centre of mass relative to the leading foot (m) and its velocity (m/s).
-        d : casadi expression
-            The foot spacing (m): the trailing foot at x = -d.
-        P : SymbolicParameters
-        """
-        raise NotImplementedError(f"{type(self).__name__} must define phase_quantities")
-
-    def section_state(self, vx: Any, vy: Any, P: SymbolicParameters) -> Any:
-        """The state at the step's section (the leading leg's touchdown) with velocity ``(vx, vy)`` (m/s).
-
-        Parameters
-        ----------
-        vx, vy : casadi expressions
-        P : SymbolicParameters
-        """
-        raise NotImplementedError(f"{type(self).__name__} must define section_state")

@@ -31,7 +31,8 @@ import casadi as ca
 
 from ..exceptions import ParameterError
 from ..parameters import Parameters
-from .base import PhasedModel, Phase, SymbolicParameters
+from .base import SymbolicParameters
+from .phased import Phase, PhasedModel
 
 __all__ = ["Phase", "SpringMassWalking", "GEYER_2006"]
 
@@ -146,7 +147,12 @@ class SpringMassWalking(PhasedModel):
         return out
 
     def touchdown_height(self, P: SymbolicParameters) -> Any:
-        """The height of the centre of mass at the swing leg's touchdown, ``l0 sin(alpha0)`` (m)."""
+        """The height of the centre of mass at the swing leg's touchdown, ``l0 sin(alpha0)`` (m).
+
+        Parameters
+        ----------
+        P : SymbolicParameters
+        """
         return P.leg_length * ca.sin(P.landing_angle)
 
     def section_state(self, vx: Any, vy: Any, P: SymbolicParameters) -> Any:

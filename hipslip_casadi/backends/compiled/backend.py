@@ -290,7 +290,12 @@ def compiled_backend(options: Optional[FastOptions] = None, *,
     equations = equations_for(model, equations)
     key = (equations, options)
     if key not in _BACKENDS:
-        _BACKENDS[key] = CompiledBackend(equations, options)
+        if isinstance(equations, GaitEquations):
+            _BACKENDS[key] = CompiledBackend(equations, options)
+        else:  # a model with its own phases: its compiled statement and solver (.phases)
+            from .phases import CompiledPhaseBackend
+
+            _BACKENDS[key] = CompiledPhaseBackend(equations, options)  # type: ignore[assignment]
     return _BACKENDS[key]
 
 

@@ -93,7 +93,7 @@ import numpy as np
 
 from ...exceptions import CompilationError
 from ...provenance import package_version
-from ...gait import GaitEquations
+from ...gait import GaitEquations, WalkingEquations
 from ...gait.equations import equations_for
 from ...model import GaitModel
 from ...quiet import captured_stderr
@@ -629,11 +629,13 @@ def _label(equations):
     equations unpickled in a sweep's worker hold copies of them, so the parent and its workers wrote
     different manifests for the same code and rebuilt each other's library on every sweep.
     """
+    if not hasattr(equations, "speed_measure"):  # a model with its own phases: its equations say it all
+        return equations.describe()
     return (f"{equations.model.describe()}, speed {equations.speed_measure.name}, "
             f"liftoff {equations.liftoff_rule.name}")
 
 
-def load_library(source: str, stem: str, names: List[str], equations: GaitEquations,
+def load_library(source: str, stem: str, names: List[str], equations: "GaitEquations | WalkingEquations",
                  steps: int, folder: Path, compiler: str, optimization: str,
                  identity: Optional[Dict[str, Any]] = None) -> Tuple[Path, bool, List[Any]]:
     """Compile C ``source`` (or find it in the disk cache, checked as the module docstring says) and load its

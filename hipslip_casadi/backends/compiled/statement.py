@@ -32,7 +32,7 @@ from typing import Any, Tuple
 import casadi as ca
 
 from ...exceptions import ParameterError
-from ...gait import STRIDE_OUTPUTS, GaitEquations
+from ...gait import STRIDE_OUTPUTS, GaitEquations, WalkingEquations
 from ...gait.runge_kutta import rk6_step
 
 __all__ = ["DETAIL_OUTPUTS", "CHECK_OUTPUTS", "symbolic_functions", "function_suffix"]
@@ -46,12 +46,12 @@ CHECK_OUTPUTS = ("residual", "positive_work", "net_work", "damper_dissipation", 
                  "node_power_rate")
 
 
-def function_suffix(equations: GaitEquations, steps: int) -> str:
+def function_suffix(equations: "GaitEquations | WalkingEquations", steps: int) -> str:
     """The part of the generated functions' names that says what they compute: ``MODEL_DAMPING_STEPS``.
 
     Parameters
     ----------
-    equations : GaitEquations
+    equations : GaitEquations or WalkingEquations
         Whose model's name (non-alphanumeric runs replaced by ``_``) comes first, then its damping law.
     steps : int
         Runge-Kutta steps over the stance (0 for a function without a stance, the flight).
