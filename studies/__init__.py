@@ -25,6 +25,7 @@ STUDIES = {
     "reanalysis": "reanalysis",
     "seyfarth2002": "seyfarth2002",
     "slip-presets": "slip_presets",
+    "geyer2006": "geyer2006",
 }
 
 

@@ -1,4 +1,4 @@
-"""The classic spring-mass studies (issue 23): seyfarth2002 and slip-presets, checked against the independent
+"""The classic spring-mass studies (issue 23): seyfarth2002, slip-presets and geyer2006, checked against the independent
 reference (tests/springmass_reference.py: numpy, no code of the package) and against the committed results."""
 
 from __future__ import annotations
@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hipslip_studies import seyfarth2002, slip_presets
+from hipslip_studies import geyer2006, seyfarth2002, slip_presets
 
-from springmass_reference import Slip, apex_map, slip_fixed_point_near, slip_map_slope
+from springmass_reference import (Slip, Walker, apex_map, slip_fixed_point_near, slip_map_slope, walking_step,
+                                  walking_symmetric_fixed_point)
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 #: The reference's window ends at 20 kN/m (tests/test_springmass_reference.py FOLD and FLIP), in degrees.
@@ -78,3 +79,44 @@ def test_slip_presets_agree_with_the_published_and_the_committed(tmp_path):
     for old, new in zip(_rows(RESULTS / "slip-presets" / "presets.csv"), rows):
         for q in slip_presets.QUANTITIES:
             assert float(old[q]) == pytest.approx(float(new[q]), abs=slip_presets.TOLERANCES[q] / 100)
+
+
+@pytest.fixture(scope="module")
+def geyer(tmp_path_factory):
+    """The walking study on a 3 x 3 corner of its grid around Geyer et al.'s point."""
+    out = tmp_path_factory.mktemp("geyer2006")
+    mp = pytest.MonkeyPatch()
+    mp.setattr(geyer2006, "STIFFNESSES", (13e3, 14e3, 15e3))
+    mp.setattr(geyer2006, "ANGLES_DEG", (68.0, 69.0, 70.0))
+    try:
+        geyer2006.run(out)
+    finally:
+        mp.undo()
+    return out
+
+
+def test_geyer_fixed_point_is_the_reference_and_the_committed(geyer):
+    """The study's symmetric gait as the independent walking reference (from the single-support apex), its verdict,
+    and the committed table's cells within 1e-9 of this run's."""
+    y = walking_symmetric_fixed_point(Walker(), 0.9695, 0.972)
+    step = walking_step(Walker(), 0.0, y)
+    (row,) = _rows(geyer / "fixed_point.csv")
+    assert float(row["apex_height"]) == pytest.approx(y, abs=1e-7)
+    assert float(row["average_speed"]) == pytest.approx(step.mean_speed, abs=1e-7)
+    assert float(row["step_time"]) == pytest.approx(step.step_time, abs=1e-7)
+    assert float(row["double_support_time"]) == pytest.approx(step.double_support_time, abs=1e-7)
+    assert float(row["foot_spacing"]) == pytest.approx(step.next_foot, abs=1e-7)
+    assert row["stable"] == "True"
+    assert "**Verdict: agrees.**" in (geyer / "report.md").read_text()
+    (old,) = _rows(RESULTS / "geyer2006" / "fixed_point.csv")
+    for key in geyer2006.FIXED_COLUMNS[:-1]:
+        assert float(old[key]) == pytest.approx(float(row[key]), abs=1e-9), key
+    # the region around the point: every gait symmetric and verified, its stability as the committed region's
+    committed = {(float(r["stiffness"]), float(r["landing_angle_deg"])): r
+                 for r in _rows(RESULTS / "geyer2006" / "region.csv")}
+    rows = _rows(geyer / "region.csv")
+    assert len(rows) == 9 and all(r["status"] == "verified" and r["symmetry"] == "symmetric" for r in rows)
+    for r in rows:
+        c = committed[(float(r["stiffness"]), float(r["landing_angle_deg"]))]
+        assert c["stability"] == r["stability"]
+        assert float(c["eigenvalue_modulus"]) == pytest.approx(float(r["eigenvalue_modulus"]), abs=1e-7)
