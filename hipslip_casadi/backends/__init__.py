@@ -88,6 +88,20 @@ def _options_backend(options: GaitOptions) -> str:
     return options.backend_name
 
 
+#: Whether objects of a type implement :class:`GaitBackend`, by type: the runtime protocol check looks up every
+#: member (tens of microseconds, on every solve of a sweep); a backend's members are those of its class.
+_BACKEND_TYPES: Dict[type, bool] = {}
+
+
+def _is_backend(obj: Any) -> bool:
+    """``isinstance(obj, GaitBackend)``, remembered per type (a type's instances have the same members)."""
+    kind = type(obj)
+    known = _BACKEND_TYPES.get(kind)
+    if known is None:
+        known = _BACKEND_TYPES[kind] = isinstance(obj, GaitBackend)
+    return known
+
+
 def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = None,
                 model: Optional[GaitModel] = None, equations: Optional[GaitEquations] = None) -> GaitBackend:
     """The backend of a name, options object, factory or backend object (the one place a backend is chosen).
@@ -124,7 +138,7 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
             raise ParameterError(f"backend {name!r} solves stance-flight gaits; {phased.name} states its own phases "
                                  f"({', '.join(ph.name for ph in getattr(phased, 'phases', ()))}): use backend "
                                  "'cvodes' or 'compiled'")
-    elif isinstance(spec, GaitBackend):
+    elif _is_backend(spec):
         if (model is not None or equations is not None) and spec.equations != equations_for(model, equations):
             raise ParameterError(f"backend is built for {spec.equations.describe()}, not "
                                  f"{equations_for(model, equations).describe()}")
@@ -133,7 +147,7 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
         raise ParameterError(f"backend must be a name ({', '.join(backend_names())}), options, a GaitBackend or a "
                              f"factory, got {type(spec).__name__}")
     backend = spec(options, model=model, equations=equations)
-    if not isinstance(backend, GaitBackend):
+    if not _is_backend(backend):
         raise ParameterError(f"backend factory {spec!r} returned {type(backend).__name__}, not a GaitBackend")
     return backend
 
