@@ -18,7 +18,7 @@ import hipslip_casadi as h
 from hipslip_casadi.exceptions import InvalidGaitError, ParameterError, ResidualToleranceError
 from hipslip_casadi.gait import WalkingEquations, check_walking_rules
 from hipslip_casadi.model import GEYER_2006, SpringMassWalking
-from springmass_reference import Walker, walking_jacobian, walking_step, walking_symmetric_fixed_point
+from springmass_reference import Walker, walking_jacobian, walking_map, walking_step, walking_symmetric_fixed_point
 
 MODEL = SpringMassWalking()
 PARAMS, ENERGY = GEYER_2006
@@ -155,3 +155,19 @@ def test_the_command_line_solves_and_checks_a_walking_gait(tmp_path, capsys):
     assert d["kind"] == "walking_gait" and schema.problems("walking_gait", d) == []
     (tmp_path / "g.json").write_text(out)
     assert main(["check", str(tmp_path / "g.json")]) == 0
+
+
+def test_an_asymmetric_fixed_point_is_a_fixed_point_of_the_independent_map(geyer):
+    """Continued from Geyer's gait to k = 16 kN/m, alpha0 = 72.5 deg the solve lands on an asymmetric fixed point
+    (the apex 3 cm ahead of the stance foot): the independent walking map takes its apex state back to itself,
+    and its eigenvalues are the map's (central differences on the apex section)."""
+    params = PARAMS.replace(stiffness=16000.0, landing_angle=math.radians(72.5))
+    gait = h.solve_gait(params, energy=ENERGY, model=MODEL, initial_guess=geyer)
+    assert abs(gait.apex_offset) > 0.01
+    walker = Walker(stiffness=16000.0, angle_of_attack=math.radians(72.5))
+    apex = np.array([gait.apex_offset, gait.apex_height])
+    np.testing.assert_allclose(walking_map(walker, apex), apex, rtol=0, atol=STATE_TOLERANCE)
+    J, err = walking_jacobian(walker, apex, h=1e-5)
+    ref = sorted(np.linalg.eigvals(J), key=lambda v: (-abs(v), -v.imag))
+    for (re, im), v in zip(gait.eigenvalues, ref):
+        assert complex(re, im) == pytest.approx(v, abs=max(1e-6, 10 * err))
