@@ -457,6 +457,12 @@ def load_study(folder: PathLike, name: Optional[str] = None) -> SavedStudy:
         name = matches[0]
     else:
         check_choice("study name", name, sorted(_schema.study_names()))
+        known = _schema.all_schemas()
+        foreign = [f for f in csvs if f"study:{name}/{f}" not in known]
+        if foreign:
+            own = sorted(k.split("/", 1)[1] for k in known if k.startswith(f"study:{name}/"))
+            raise ParameterError(f"{str(folder)!r} holds tables that are not {name}'s: {', '.join(foreign)} "
+                                 f"({name} writes {', '.join(own)})")
     tables = {f: read_table(folder / f, f"study:{name}/{f}") for f in csvs}
     report = (folder / "report.md").read_text(encoding="utf-8") if "report.md" in files else ""
     return SavedStudy(name, tables, report, files)

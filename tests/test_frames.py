@@ -254,3 +254,16 @@ def test_continuation_result_to_pandas_points_and_special_points_in_order():
         assert row["stable"] == p.gait.stable
     assert sorted(special["special_point"]) == sorted(s.type for s in result.special_points if s.located)
     assert sorted(special["speed"]) == sorted(s.parameter_value for s in result.special_points)
+
+
+def test_a_folder_with_another_study_s_table_is_refused_with_one_line(tmp_path):
+    """load_study of a named study on a folder holding another study's table: a ParameterError naming the foreign
+    table and the study's own (it was a bare KeyError from the schema lookup); unnamed, no single study matches."""
+    import shutil
+
+    for src in (RESULTS / "geyer2006" / "fixed_point.csv", RESULTS / "seyfarth2002" / "window.csv"):
+        shutil.copy(src, tmp_path / src.name)
+    with pytest.raises(ParameterError, match="not geyer2006's: window.csv .geyer2006 writes fixed_point.csv, region.csv"):
+        load_study(tmp_path, "geyer2006")
+    with pytest.raises(ParameterError, match="no single study"):
+        load_study(tmp_path)
