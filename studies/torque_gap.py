@@ -366,7 +366,8 @@ SHORT_LABELS = {"stride": "stride\n(paper's)", "stance_mean_vx": "stance\nmean v
 def figure(tables):
     """The study's three findings from its tables (:func:`table_rows`), one panel each: the torque against the
     paper's under each speed measure, the regulated torque's deviation from the fixed point stride by stride
-    (filled: above it, open: below), and the speed of the open-loop gait at the paper's torque."""
+    (filled: above it, open: below; a line through each setting's median case), and the speed of the open-loop
+    gait at the paper's torque."""
     fig = Figure(figsize=(PRINT_WIDTH, 6.0), layout="constrained")
     ax1, ax2, ax3 = fig.subplot_mosaic([["measure", "measure"], ["regulation", "open loop"]]).values()
     settings = list(T.SETTINGS)
@@ -381,12 +382,18 @@ def figure(tables):
     ax1.set_xlabel("per-stride speed measure (held at 3 m/s)")
     ax1.set_ylabel("torque − paper's (% of the paper's)")
     ax1.set_title("1. the speed measure")
+    by_setting = {s: [] for s in settings}
     for r in tables["regulation.csv"]:
         st = setting_style(r["setting"])
         dev = np.array([r[f"regulated_torque_deviation_after_{n}"] for n in TRANSIENT_STRIDES])
-        ax2.plot(TRANSIENT_STRIDES, np.abs(dev), "-", color=st.color, lw=0.5, alpha=0.6)
-        for n, d in zip(TRANSIENT_STRIDES, dev):
-            ax2.plot(n, abs(d), st.marker, color=st.color, ms=3, mew=0.7, mfc=st.color if d > 0 else "none")
+        by_setting[r["setting"]].append(np.abs(dev))
+        for n, d in zip(TRANSIENT_STRIDES, dev):  # each setting beside the others at every stride count
+            ax2.plot(n + offset[r["setting"]], abs(d), st.marker, color=st.color, ms=3, mew=0.7,
+                     mfc=st.color if d > 0 else "none")
+    for s, devs in by_setting.items():  # the setting's median case, stride by stride
+        if devs:
+            ax2.plot(np.array(TRANSIENT_STRIDES) + offset[s], np.median(np.array(devs), axis=0), "-",
+                     color=setting_style(s).color, lw=1.0)
     ax2.set_yscale("log")
     ax2.set_xticks(TRANSIENT_STRIDES)
     ax2.set_xlabel(f"strides simulated ({TRANSIENT_STRIDES[0]} to {TRANSIENT_STRIDES[-1]})")
