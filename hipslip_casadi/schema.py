@@ -712,7 +712,8 @@ define(
                                 "uncommitted changes); null when not run from a git checkout."),
     F("command", "", "str", "The command line (or the study's command) that produced the result."),
     F("date", "", "str", "UTC date and time of the run, ISO 8601 (YYYY-MM-DDTHH:MM:SSZ)."),
-    F("files", "", "texts", "Paths of the files written (empty when nothing was written)."),
+    F("files", "", "texts", "Paths of the files written (empty when nothing was written): absolute in a command's "
+                            "--json, relative to its own folder in a file written beside them."),
     # --- model parameters (Table 1)
     F("parameters", "", "object", "The model parameters.", schema="parameters"),
     F("mass", "kg", "float", "Body mass m."),

@@ -136,8 +136,11 @@ def run(args):
             "speed_torque": speed_torque_figure(sim, gait),
         }, figure_output(args))
         names = ["strides.csv", "simulation.json", *drawn]
+        # the file written beside them names them relative to its folder (a results folder moves with its
+        # checkout); the --json printout names them where they are
+        files = {"strides.csv": csv_text(sim.rows(), list(STRIDE_COLUMNS)),
+                 "simulation.json": json_text({**summary, "files": names})}
         summary["files"] = [os.path.join(os.path.abspath(args.out), f) for f in names]
-        files = {"strides.csv": csv_text(sim.rows(), list(STRIDE_COLUMNS)), "simulation.json": json_text(summary)}
         files.update(drawn)
         written = write_files(args.out, files)
     if args.json:
