@@ -171,3 +171,32 @@ def test_an_asymmetric_fixed_point_is_a_fixed_point_of_the_independent_map(geyer
     ref = sorted(np.linalg.eigvals(J), key=lambda v: (-abs(v), -v.imag))
     for (re, im), v in zip(gait.eigenvalues, ref):
         assert complex(re, im) == pytest.approx(v, abs=max(1e-6, 10 * err))
+
+
+def test_every_returned_walking_gait_is_a_fixed_point_of_the_independent_map(geyer):
+    """Over random walkers (fixed seed: k 10-20 kN/m, alpha0 66-72 deg, energy 790-840 J, mass 60-90 kg), every
+    gait the package returns (continued from Geyer's) is a fixed point of the independent walking map from its
+    apex state, at its own energy, with the reference step's double-support and step times; or the solve raises
+    GaitNotFoundError. A guard: most sets have a gait (the test cannot pass by always failing)."""
+    from hipslip_casadi.exceptions import GaitNotFoundError
+
+    rng = np.random.default_rng(20261222)
+    found = 0
+    n = 10
+    for _ in range(n):
+        k, a, e, m = rng.uniform(10e3, 20e3), rng.uniform(66.0, 72.0), rng.uniform(790.0, 840.0), rng.uniform(60, 90)
+        params = PARAMS.replace(stiffness=k, landing_angle=math.radians(a), mass=m)
+        energy = e * m / 80.0  # the same energy per kilogram range
+        try:
+            gait = h.solve_gait(params, energy=energy, model=MODEL, initial_guess=geyer)
+        except GaitNotFoundError:
+            continue
+        found += 1
+        walker = Walker(mass=m, stiffness=k, angle_of_attack=math.radians(a), energy=energy)
+        apex = np.array([gait.apex_offset, gait.apex_height])
+        step = walking_step(walker, *apex)
+        np.testing.assert_allclose(step.end[:2], apex, rtol=0, atol=STATE_TOLERANCE)
+        assert step.double_support_time == pytest.approx(gait.double_support_time, abs=STATE_TOLERANCE)
+        assert step.step_time == pytest.approx(gait.step_time, abs=STATE_TOLERANCE)
+        assert step.mean_speed == pytest.approx(gait.speed, abs=STATE_TOLERANCE)
+    assert found >= 0.7 * n
