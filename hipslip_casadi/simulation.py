@@ -34,15 +34,18 @@ import numpy as np
 
 from .backends import BackendSpec, backend_for
 from .backends.cvodes import SolverOptions
-from .exceptions import BodyFellError, ParameterError, RegulatorError, SimulationError
+from .exceptions import BodyFellError, InvalidGaitError, ParameterError, RegulatorError, SimulationError
 from .frames import records_frame
 from .gait import (
     STRIDE_AVERAGE,
     GaitEquations,
     GaitResult,
     IntegratorSettings,
+    WalkingEquations,
+    WalkingGait,
     clear_of_ground,
     reduced_stride_jacobian,
+    walking_step,
 )
 from .gait.equations import equations_for
 from .gait.liftoff import LiftoffSearch
@@ -69,6 +72,9 @@ __all__ = [
     "proportional_multipliers",
     "stance_forces",
     "STRIDE_COLUMNS",
+    "WalkingSimulation",
+    "simulate_walking",
+    "WALKING_STEP_COLUMNS",
 ]
 
 #: A regulator of :func:`simulate`: none (the torque held), the torque solved each stride, or proportional.
@@ -684,3 +690,86 @@ def simulation_path(sim: Simulation, *, stance_points: int = 60, flight_points: 
         x_td += rec.step_length
         t_td += rec.stride_time
     return out
+
+
+# ---------------------------------------------------------------------------------------------------- walking
+
+#: Columns of :meth:`WalkingSimulation.rows`, in order.
+WALKING_STEP_COLUMNS = ("step", "touchdown_vx", "touchdown_vy", "foot_spacing", "double_support_time",
+                        "single_support_time", "apex_height", "apex_offset", "distance", "energy_drift")
+
+
+@dataclass(frozen=True)
+class WalkingSimulation:
+    """Walking steps from a perturbed fixed point (:func:`simulate_walking`).
+
+    Attributes
+    ----------
+    gait : WalkingGait
+        The fixed point perturbed.
+    perturb_deg : float
+        The rotation of its touchdown velocity at the start (deg; the energy unchanged).
+    steps : tuple of dict
+        A row a step (:data:`WALKING_STEP_COLUMNS`): its section state at touchdown, the phases' located
+        durations (s), the single support's highest point (m), ``distance`` (the section state's distance from
+        the fixed point's, vx and vy in m/s and d in m, Euclidean) and the energy's drift over the step (J).
+    """
+
+    gait: WalkingGait
+    perturb_deg: float
+    steps: Tuple[Dict[str, float], ...]
+
+    def rows(self) -> List[Dict[str, float]]:
+        """The steps as rows of :data:`WALKING_STEP_COLUMNS`."""
+        return [dict(r) for r in self.steps]
+
+
+def simulate_walking(gait: WalkingGait, n_steps: int, *, perturb_deg: float = 1.0,
+                     points: int = 400) -> WalkingSimulation:
+    """Walk ``n_steps`` free steps from a walking gait whose touchdown velocity is turned by ``perturb_deg``.
+
+    The rotation keeps the speed, so the system energy is the gait's: the steps stay on its energy surface, and
+    near the fixed point their distance from it shrinks by the eigenvalues' modulus a step where the gait is
+    stable (:attr:`WalkingGait.eigenvalues`). Each step is the model's own: every phase ended at the first zero of
+    its value, located (:func:`hipslip_casadi.gait.walking_step`).
+
+    Parameters
+    ----------
+    gait : WalkingGait
+        A verified walking gait (``solve_gait(params, energy=..., model=SpringMassWalking())``).
+    n_steps : int
+        Steps to walk, in [1, 10000].
+    perturb_deg : float
+        The rotation of the touchdown velocity (deg), in [-30, 30]; 0 walks the fixed point itself.
+    points : int
+        Grid intervals of each phase's event search, in [10, 100000].
+
+    Raises
+    ------
+    InvalidGaitError
+        A step is not a walking step (a leg unloads, the body falls, no touchdown): the walker fell, with the
+        step named.
+    """
+    check_instance("gait", gait, WalkingGait, "WalkingGait (a walking model's solve_gait)")
+    n = check_int("n_steps", n_steps, 1, 10000)
+    delta = math.radians(check_real("perturb_deg", perturb_deg, "deg", low=-30.0, high=30.0, low_open=False,
+                                    high_open=False))
+    equations = gait.equations
+    assert isinstance(equations, WalkingEquations)
+    vx, vy = gait.touchdown_velocity
+    c, s_ = math.cos(delta), math.sin(delta)
+    section = np.array([c * vx - s_ * vy, s_ * vx + c * vy, gait.foot_spacing])
+    fixed = gait.unknowns()[:3]
+    rows = []
+    for i in range(n):
+        try:
+            step = walking_step(gait.parameters, section, equations=equations, points=points)
+        except InvalidGaitError as err:
+            raise InvalidGaitError(f"step {i}: {err}", best_residual=float(np.linalg.norm(section - fixed))) from None
+        rows.append({"step": i, "touchdown_vx": float(section[0]), "touchdown_vy": float(section[1]),
+                     "foot_spacing": float(section[2]), "double_support_time": step["double_support_time"],
+                     "single_support_time": step["single_support_time"], "apex_height": float(step["apex"][1]),
+                     "apex_offset": float(step["apex"][0]), "distance": float(np.linalg.norm(section - fixed)),
+                     "energy_drift": step["energy_drift"]})
+        section = step["next_section"]
+    return WalkingSimulation(gait, float(perturb_deg), tuple(rows))

@@ -200,3 +200,32 @@ def test_every_returned_walking_gait_is_a_fixed_point_of_the_independent_map(gey
         assert step.step_time == pytest.approx(gait.step_time, abs=STATE_TOLERANCE)
         assert step.mean_speed == pytest.approx(gait.speed, abs=STATE_TOLERANCE)
     assert found >= 0.7 * n
+
+
+def test_walking_steps_from_a_perturbed_gait_are_the_independent_map_s_and_return(geyer):
+    """simulate_walking: free steps, every event located (no duration imposed). Each step's apex is the
+    independent walking map of the step before's; the perturbation decays on the stable gait (|lambda| 0.978 a
+    step) and grows on an unstable one; the unperturbed gait stays; a walker pushed too far stops naming the step."""
+    from hipslip_casadi.simulation import simulate_walking
+
+    sim = simulate_walking(geyer, 30, perturb_deg=1.0)
+    rows = sim.rows()
+    walker = Walker()
+    for before, after in zip(rows[:6], rows[1:7]):
+        apex = np.array([before["apex_offset"], before["apex_height"]])
+        np.testing.assert_allclose(walking_map(walker, apex), [after["apex_offset"], after["apex_height"]],
+                                   rtol=0, atol=STATE_TOLERANCE)
+    d = [r["distance"] for r in rows]
+    assert 0.015 < d[0] < 0.03 and max(d[20:]) < 0.8 * max(d[:10])  # |lambda|^20 = 0.64, the pair oscillates
+    assert max(abs(r["energy_drift"]) for r in rows) < 1e-6
+    still = simulate_walking(geyer, 4, perturb_deg=0.0).rows()
+    assert max(r["distance"] for r in still) < 1e-7
+    unstable = h.solve_gait(PARAMS.replace(stiffness=16000.0), energy=ENERGY, model=MODEL, initial_guess=geyer)
+    grows = [r["distance"] for r in simulate_walking(unstable, 40, perturb_deg=0.5).rows()]  # |lambda| 1.07
+    assert grows[-1] > 5 * grows[0]
+    with pytest.raises(InvalidGaitError, match="^step 0: "):
+        simulate_walking(geyer, 3, perturb_deg=30.0)
+    with pytest.raises(ParameterError, match="perturb_deg"):
+        simulate_walking(geyer, 3, perturb_deg=45.0)
+    with pytest.raises(ParameterError, match="WalkingGait"):
+        simulate_walking(h.solve_gait(), 3)

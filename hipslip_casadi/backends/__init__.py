@@ -21,7 +21,7 @@ their backend from it, so a new backend touches nothing above it.
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable, Dict, Optional, Tuple, Union
+from typing import Any, Callable, Dict, Optional, Tuple, TypeGuard, Union
 
 from ..exceptions import ParameterError
 from ..gait import GaitEquations, GaitOptions, GaitResult
@@ -93,7 +93,7 @@ def _options_backend(options: GaitOptions) -> str:
 _BACKEND_TYPES: Dict[type, bool] = {}
 
 
-def _is_backend(obj: Any) -> bool:
+def _is_backend(obj: Any) -> TypeGuard[GaitBackend]:
     """``isinstance(obj, GaitBackend)``, remembered per type (a type's instances have the same members)."""
     kind = type(obj)
     known = _BACKEND_TYPES.get(kind)

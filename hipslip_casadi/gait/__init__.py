@@ -61,6 +61,7 @@ from .walking import (
     WalkingGait,
     check_walking_rules,
     walking_map_eigenvalues,
+    walking_step,
 )
 from .backend import GaitBackend  # noqa: E402 - after the modules it builds on
 
@@ -71,5 +72,5 @@ __all__ = [
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
     "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "clear_of_ground", "rises_from_zero", "GIVEN", "Given", "LiftoffSearch", "first_liftoff", "GaitBackend",
     "WalkingEquations", "WalkingGait", "WalkingCheck", "WALKING_UNKNOWNS", "WALKING_OUTPUTS", "check_walking_rules",
-    "walking_map_eigenvalues",
+    "walking_map_eigenvalues", "walking_step",
 ]

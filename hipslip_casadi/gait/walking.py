@@ -58,6 +58,7 @@ __all__ = [
     "WalkingGait",
     "check_walking_rules",
     "walking_map_eigenvalues",
+    "walking_step",
 ]
 
 #: The unknowns of a walking step, in order (names and units).
@@ -639,6 +640,97 @@ def _apex(ph: _Phase, i: int) -> np.ndarray:
 
     _, z = safeguarded_newton(phi, (i - 0.5) / ph.n, (i - 1) / ph.n, i / ph.n, xtol=1e-14)
     return np.asarray(z, float)
+
+
+def _free_phase(equations: WalkingEquations, k: int, z0: np.ndarray, d: float, p: np.ndarray, span: float,
+                n: int, max_span: float) -> Tuple[_Phase, float, np.ndarray]:
+    """Phase ``k`` from ``z0`` until the first zero of its end value (the single support's after its highest
+    point), not knowing its duration: integrated on a grid over ``span`` (doubled up to ``max_span`` until the
+    zero is inside), the zero bracketed on the dense Hermite interpolant and located by Newton on the exact value.
+    Returns (the phase on its grid, the located duration in s, the state there)."""
+    armed = equations.model.phases[k].armed_after_apex
+    while True:
+        ph = _Phase(equations, k, z0, span, d, p, n)
+        start: Optional[int] = 0
+        if armed:  # from the first node at which the body descends, if it is inside the span yet
+            down = np.nonzero(ph.Z[3] <= 0)[0]
+            start = int(down[0]) if down.size and down[0] < n - 1 else None
+            if start is not None and np.any(ph.Z[3][start:] > 0):
+                raise InvalidGaitError(f"{ph.name}: the vertical velocity changes sign more than once (two highest "
+                                       "points)")
+        if start is not None:
+            if not ph.f[start] > 0:
+                raise InvalidGaitError(f"{ph.name}: its end value is not positive where its event is armed "
+                                       f"({ph.f[start]:.3g})")
+            lo, _, _, _ = hermite_extrema(ph.f[start:], ph.df[start:], 1.0 / n)
+            below = np.nonzero(lo <= 0)[0]
+            if below.size:
+                i = start + int(below[0])  # the zero is in the interval [i, i + 1]
+
+                def phi(s: float) -> Tuple[float, float, Any]:
+                    z = ph.state_at(s)
+                    out = ph.point(z, d, p)
+                    return float(out[0]), ph.T * float(out[1]), z
+
+                s_zero, z = safeguarded_newton(phi, (i + 1) / n, i / n, (i + 1) / n, xtol=1e-14 / ph.T)
+                return ph, float(s_zero * ph.T), np.asarray(z, float).ravel()
+        if span >= max_span:
+            raise InvalidGaitError(f"{ph.name} does not end within {max_span:g} s (no event: the body does not "
+                                   "come down to the touchdown, or the trailing leg never lifts off)")
+        span = min(2.0 * span, max_span)
+
+
+def walking_step(params: Parameters, section: Any, *, equations: WalkingEquations, points: int = 400,
+                 max_duration: float = 5.0) -> Dict[str, Any]:
+    """One free step of the walker from a section state, each phase ended at the first zero of its value.
+
+    The step map the gait equations impose at a fixed point, run from any state: double support from the
+    leading leg's touchdown with velocity ``(vx, vy)`` and the trailing foot ``d`` behind, until the trailing leg
+    is back at rest length; single support until the swing leg's touchdown after the highest point; each event
+    bracketed on a dense grid (CVODES at 1e-12, the check's integration) and located by Newton. Every leg must
+    stay loaded and the body above the ground (InvalidGaitError otherwise: the walker fell or ran).
+
+    Parameters
+    ----------
+    params : Parameters
+    section : array_like of 3 floats
+        ``(vx, vy, d)`` at the leading leg's touchdown (m/s, m/s, m).
+    equations : WalkingEquations
+    points : int
+        Grid intervals a phase's span, in [10, 100000].
+    max_duration : float
+        A phase that has not ended after this long is a failure (s), in (0, 100].
+
+    Returns
+    -------
+    dict
+        ``next_section`` (vx, vy, d) at the next touchdown, ``double_support_time``, ``single_support_time``
+        (s), ``apex`` (the single support's highest state, (X, y, vx, vy) relative to the stance foot),
+        ``energy`` (J, at the touchdown) and ``energy_drift`` (J, over the step).
+    """
+    check_int("points", points, 10, 100000)
+    check_real("max_duration", max_duration, "s", low=0.0, high=100.0)
+    model = equations.model
+    vx, vy, d = (float(v) for v in np.asarray(section, float).ravel())
+    p = model.vector(params)
+    P = model.symbols(ca.DM(p))
+    z0 = np.asarray(ca.DM(model.section_state(vx, vy, P)).full(), dtype=float).ravel()
+    span = 0.5 * math.sqrt(params.leg_length / params.gravity)
+    ds, T1, z1 = _free_phase(equations, 0, z0, d, p, span, points, max_duration)
+    ss, T2, z2 = _free_phase(equations, 1, z1, d, p, span, points, max_duration)
+    for ph, T in ((ds, T1), (ss, T2)):  # what must stay positive, up to the located end
+        m = int(math.ceil(T / ph.T * points))
+        low = min(float(hermite_extrema(ph.G[i, :m + 1], ph.dG[i, :m + 1], 1.0 / points, open_start=ph.k == 0)[0]
+                        .min()) for i in range(ph.G.shape[0]))
+        if low <= -TOUCHDOWN_FORCE_ROUNDOFF:
+            raise InvalidGaitError(f"{ph.name}: a leg unloads or the body reaches the ground (minimum {low:.3g})")
+    a = _apex_node(ss)
+    apex = _apex(ss, a)
+    e0 = float(ds.energy[0])
+    e1 = float(ss.point(z2, d, p)[7])
+    return {"next_section": np.array([z2[2], z2[3], z2[0] + params.leg_length * math.cos(params.landing_angle)]),
+            "double_support_time": T1, "single_support_time": T2, "apex": apex, "energy": e0,
+            "energy_drift": e1 - e0}
 
 
 def check_walking_rules(params: Parameters, energy: float, unknowns: Any, *, equations: WalkingEquations,
