@@ -96,6 +96,8 @@ class GaitModel:
     #: :class:`hipslip_casadi.gait.GaitEquations`) or ``"walking"`` (the model states its phases:
     #: :class:`~hipslip_casadi.model.walking.SpringMassWalking`).
     mode_sequence: ClassVar[str] = "stance-flight"
+    #: A model without leg damping (the passive SLIP, the walker): :meth:`check` refuses a non-zero damping.
+    undamped: ClassVar[bool] = False
     #: The model's own parameters beyond CORE_PARAMETERS, in vector order.
     extra_parameters: ClassVar[Tuple[ParameterSpec, ...]] = ()
     #: Where the model came from, as given (a registered name or ``path/to/file.py:Class``, set by
@@ -212,6 +214,8 @@ class GaitModel:
         for s in self.extra_parameters:
             if params.has_extra(s.name):
                 s.check(params.extra_value(s.name))
+        if self.undamped and params.damping != 0.0:
+            raise ParameterError(f"{self.name} has no leg damping: damping must be 0, got {params.damping:g}")
         return params
 
     def value(self, params: Parameters, name: str) -> float:

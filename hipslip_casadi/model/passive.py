@@ -21,7 +21,6 @@ from typing import Any, Tuple
 
 import casadi as ca
 
-from ..exceptions import ParameterError
 from ..parameters import Parameters
 from .base import SymbolicParameters
 from .hipslip import HipSlip
@@ -33,6 +32,7 @@ class PassiveSlip(HipSlip):
     """The passive SLIP: the paper's stance without torque or damping, the leg placed at the apex."""
 
     name = "passive-slip"
+    undamped = True  # no leg damping: GaitModel.check refuses any
 
     def liftoff_clearance(self, z_lo: Any, P: SymbolicParameters) -> Any:
         """Height of the flight's apex above the touchdown height (m, >= 0): the leg, placed in flight, can land.
@@ -44,19 +44,6 @@ class PassiveSlip(HipSlip):
         """
         y, vy = z_lo[1], z_lo[3]
         return y + ca.fmax(vy, 0) ** 2 / (2 * P.gravity) - P.leg_length * ca.sin(P.landing_angle)
-
-    def check(self, params: Parameters) -> Parameters:
-        """As :meth:`GaitModel.check`, and the damping zero (the passive SLIP has none).
-
-        Parameters
-        ----------
-        params : Parameters
-            The parameters to check; returned unchanged when valid.
-        """
-        params = super().check(params)
-        if params.damping != 0.0:
-            raise ParameterError(f"{self.name} has no leg damping: damping must be 0, got {params.damping:g}")
-        return params
 
     def reference_start(self, given: str = "speed") -> Tuple[Parameters, float, Tuple[float, ...]]:
         """Seyfarth et al. (2002)'s self-stable gait (:meth:`GaitModel.reference_start` of ``"energy"``), at its

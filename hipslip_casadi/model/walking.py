@@ -47,6 +47,7 @@ class SpringMassWalking(PhasedModel):
     """Bipedal spring-mass walking with double support (see the module docstring)."""
 
     name = "spring-mass-walking"
+    undamped = True  # the legs are springs: GaitModel.check refuses any damping
     #: The mode sequence (the gait layer picks its equations by it): double then single support, no flight.
     mode_sequence: ClassVar[str] = "walking"
     #: The phases of a step, in order.
@@ -56,19 +57,6 @@ class SpringMassWalking(PhasedModel):
         Phase("single_support", ("leading",),
               "the swing leg's touchdown (the height above l0 sin(alpha0), in leg lengths)", armed_after_apex=True),
     )
-
-    def check(self, params: Parameters) -> Parameters:
-        """As :meth:`GaitModel.check`, and the damping zero (the walker's legs are springs).
-
-        Parameters
-        ----------
-        params : Parameters
-            The parameters to check; returned unchanged when valid.
-        """
-        params = super().check(params)
-        if params.damping != 0.0:
-            raise ParameterError(f"{self.name} has no leg damping: damping must be 0, got {params.damping:g}")
-        return params
 
     # ------------------------------------------------------------------ one leg
 
