@@ -38,7 +38,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Literal, Optional, Tuple, get_args
+from typing import TYPE_CHECKING, Any, Dict, Generic, List, Literal, Optional, Tuple, TypeVar, get_args
 
 import casadi as ca
 import numpy as np
@@ -51,13 +51,13 @@ from .exceptions import (
     InvalidGaitError,
     ParameterError,
 )
-from .frames import family_frame
-from .gait import GIVEN, GaitOptions, GaitResult
+from .frames import family_frame, records_frame
+from .gait import GIVEN, GaitOptions, GaitResult, WalkingGait, walking_map_eigenvalues
 from .io import Row
 from .model import GaitModel, check_model, default_model
 from .parameters import Parameters, stiffness_from_relative
 from .quiet import captured_stderr
-from .schema import multiplier_record
+from .schema import Schema, multiplier_record, register, use
 from .validation import check_bool, check_instance, check_int, check_real
 from .vocabulary import resolve_parameter, vocabulary
 
@@ -78,6 +78,8 @@ __all__ = [
     "result_rows",
     "CSV_COLUMNS",
     "ENERGY_COLUMNS",
+    "WALKING_COLUMNS",
+    "GaitT",
 ]
 
 
@@ -109,9 +111,22 @@ def _linear(model: GaitModel, name: str) -> bool:
 #: (truncation ~1e-10, round-off ~1e-11 relative).
 LAMBDA_STEP = 1e-5
 
-#: A special point's type.
+if TYPE_CHECKING:  # the default (PEP 696) for the type checker only: no runtime dependency on typing_extensions
+    from typing_extensions import TypeVar as _DefaultTypeVar
+
+    #: The gaits a family is made of: stance-flight gaits (:class:`GaitResult`, the default) or walking steps
+    #: (:class:`~hipslip_casadi.gait.WalkingGait`, a model with its own phases), as its start is.
+    GaitT = _DefaultTypeVar("GaitT", GaitResult, WalkingGait, default=GaitResult)
+else:
+    GaitT = TypeVar("GaitT", GaitResult, WalkingGait)
+
+#: A special point's type. A walking family's (the eigenvalues of its 2-D map on the energy surface, where the
+#: largest modulus crosses 1): "neimark_sacker" (a complex pair through the unit circle), "branch_point" (a real
+#: eigenvalue through +1, the family not turning: another family crosses it; on Geyer's symmetric family the
+#: asymmetric gaits, transcritically: tests/test_walking_continuation.py), "fold" (a real eigenvalue through +1
+#: at a turning point) and "period_doubling" (a real one through -1).
 SpecialType = Literal["fold", "stability_change", "period_doubling", "regulated_stability_change",
-                      "regulated_period_doubling"]
+                      "regulated_period_doubling", "neimark_sacker", "branch_point"]
 #: Special-point types, :data:`SpecialType`'s values.
 SPECIAL_TYPES: Tuple[SpecialType, ...] = get_args(SpecialType)
 
@@ -236,13 +251,13 @@ class ContinuationOptions:
 
 
 @dataclass(frozen=True)
-class ContinuationPoint:
+class ContinuationPoint(Generic[GaitT]):
     """One accepted point of a gait family.
 
     Attributes
     ----------
-    gait : GaitResult
-        The verified gait (its parameters and speed carry the parameter value).
+    gait : GaitResult or WalkingGait
+        The verified gait (its parameters and target, speed or energy, carry the parameter value).
     parameter_value : float
         The continuation parameter here (SI units, angles in rad).
     arclength : float
@@ -251,19 +266,19 @@ class ContinuationPoint:
         Unit tangent (d/dsigma of the scaled coordinates, last entry the parameter's).
     """
 
-    gait: GaitResult
+    gait: GaitT
     parameter_value: float
     arclength: float
     tangent: Tuple[float, ...]
 
     @property
-    def torque(self) -> float:
-        """Hip torque tau (N m)."""
-        return self.gait.torque
+    def torque(self) -> Optional[float]:
+        """Hip torque tau (N m); None for a walking step (the walker has no hip torque)."""
+        return getattr(self.gait, "torque", None)
 
 
 @dataclass(frozen=True)
-class SpecialPoint:
+class SpecialPoint(Generic[GaitT]):
     """A fold, stability change or period doubling located on the family.
 
     Attributes
@@ -272,11 +287,11 @@ class SpecialPoint:
         One of :data:`SPECIAL_TYPES`.
     parameter_value : float
         Parameter at the special point (SI units, angles in rad).
-    torque : float
-        Hip torque there (N m).
+    torque : float or None
+        Hip torque there (N m); None on a walking family.
     arclength : float
         Arclength from the start (scaled coordinates), chord through the located point.
-    gait : GaitResult
+    gait : GaitResult or WalkingGait
         The verified gait at the located point (or at the nearer bracketing point when not located).
     interval : tuple of int
         Indices (i, i + 1) of the accepted points that bracket it.
@@ -288,16 +303,16 @@ class SpecialPoint:
 
     type: SpecialType
     parameter_value: float
-    torque: float
+    torque: Optional[float]
     arclength: float
-    gait: GaitResult
+    gait: GaitT
     interval: Tuple[int, int]
     located: bool
     description: str
 
 
 @dataclass(frozen=True)
-class ContinuationResult:
+class ContinuationResult(Generic[GaitT]):
     """A followed gait family.
 
     Attributes
@@ -332,8 +347,8 @@ class ContinuationResult:
     unit: str
     start_value: float
     target: float
-    points: Tuple[ContinuationPoint, ...]
-    special_points: Tuple[SpecialPoint, ...]
+    points: Tuple[ContinuationPoint[GaitT], ...]
+    special_points: Tuple[SpecialPoint[GaitT], ...]
     reached_target: bool
     stop_reason: str
     rejected_steps: int
@@ -342,7 +357,7 @@ class ContinuationResult:
     stop_at: str = ""
 
     @property
-    def gaits(self) -> List[GaitResult]:
+    def gaits(self) -> List[GaitT]:
         """The verified gaits of the points, in order."""
         return [p.gait for p in self.points]
 
@@ -352,7 +367,7 @@ class ContinuationResult:
         return np.array([p.parameter_value for p in self.points])
 
     @property
-    def folds(self) -> List[SpecialPoint]:
+    def folds(self) -> List[SpecialPoint[GaitT]]:
         """The special points of type "fold"."""
         return [s for s in self.special_points if s.type == "fold"]
 
@@ -367,9 +382,13 @@ class ContinuationResult:
         :attr:`parameter` in :attr:`unit` (SI), typed columns (``stable`` bool where every row has it), units in
         ``attrs["units"]`` (:func:`hipslip_casadi.frames.family_frame`; needs pandas)."""
         rows = [{self.parameter: r.pop("value"), **r} for r in self.rows()]
+        if isinstance(self.points[0].gait, WalkingGait):  # schema "walking_family_point"
+            frame = records_frame(rows, "walking_family_point", dynamic=(self.parameter,))
+            frame.attrs["units"][self.parameter] = self.unit
+            return frame
         return family_frame(rows, self.parameter, self.unit)
 
-    def special(self, type_: SpecialType) -> List[SpecialPoint]:
+    def special(self, type_: SpecialType) -> List[SpecialPoint[GaitT]]:
         """The special points of type ``type_`` (one of :data:`SPECIAL_TYPES`)."""
         return [s for s in self.special_points if s.type == type_]
 
@@ -379,14 +398,15 @@ class ContinuationResult:
 
 @functools.lru_cache(maxsize=None)
 def _family_function(backend, residual, name):
-    """CasADi ``(w[4], lam, base) -> (R[4], J[4x5])``; base = (model parameter vector, speed).
+    """CasADi ``(w[n], lam, base) -> (R[n], J[n x n+1])``; base = (model parameter vector, the target of the
+    equations: the speed, or the energy), ``n`` the number of the equations' unknowns.
 
     ``J = [dR/dw, dR/dlam]`` by differentiating the backend's ``residual`` function (CVODES: forward
     sensitivities). Built once per backend and parameter name.
     """
     model = backend.equations.model
     n = model.size
-    w = ca.MX.sym("w", 4)
+    w = ca.MX.sym("w", len(backend.equations.unknowns))
     lam = ca.MX.sym("lam")
     base = ca.MX.sym("base", n + 1)
     entries = _set_parameter([base[i] for i in range(n + 1)], model, name, lam, model.symbols(base[:n]))
@@ -440,13 +460,15 @@ class _Curve:
     def __init__(self, start, name, target, options, backend, label):
         self.name = name
         self.label = label
-        self.range = continuation_parameters(start.model)[name]  # (unit, low, high, low_open), checked every step
+        self.range = continuation_parameters(start.equations.model)[name]  # (unit, low, high, low_open), checked every step
         self.options = options
         self.params0 = start.parameters
         self.speed0 = float(start.target)  # the target of equation 3: the speed, or the energy where it is given
         self.equations = start.equations
-        self.model = start.model
+        self.model = start.equations.model
         self.backend = backend
+        self.n = len(self.equations.unknowns)  # the unknowns; the scaled parameter is x[n]
+        self.durations = tuple(self.equations.duration_indices)
         residual = backend.residual_function()
         # without a differentiable residual (the compiled discrete map) dR/dlambda is a central difference
         self.compiled = residual is None
@@ -471,19 +493,20 @@ class _Curve:
         return np.r_[np.asarray(w, float) / self.wscale, self.s_of(lam)]
 
     def split(self, x):
-        return x[:4] * self.wscale, self.lam_of(float(x[4]))
+        return x[:self.n] * self.wscale, self.lam_of(float(x[self.n]))
 
     def evaluate(self, x):
         """(R, J_scaled) at scaled x; raises _StepFailed."""
         w, lam = self.split(x)
-        if not (np.all(np.isfinite(x)) and w[3] > 0):
-            raise _StepFailed("the corrector left the region of gaits (non-finite point or stance time <= 0)")
+        if not (np.all(np.isfinite(x)) and all(w[i] > 0 for i in self.durations)):
+            raise _StepFailed("the corrector left the region of gaits (non-finite point or a phase's duration "
+                              "<= 0)")
         _, low, high, low_open = self.range
         if not (lam > low if low_open else lam >= low) or not lam < high:
             raise _StepFailed(f"{self.label(lam, '.6g')} is outside its range")
         self.evaluations += 1
         if self.compiled:
-            R, J = self._compiled_evaluate(w, x[4])
+            R, J = self._compiled_evaluate(w, x[self.n])
         else:
             try:
                 with captured_stderr():
@@ -495,9 +518,9 @@ class _Curve:
         if not (np.all(np.isfinite(R)) and np.all(np.isfinite(J))):
             raise _StepFailed("the residual is NaN at a trial point (no touchdown after liftoff)")
         Js = J.copy()
-        Js[:, :4] *= self.wscale
+        Js[:, :self.n] *= self.wscale
         if not self.compiled:  # the compiled column is d/ds already
-            Js[:, 4] *= self.cref if self.linear else lam
+            Js[:, self.n] *= self.cref if self.linear else lam
         return R, Js
 
     def inputs(self, lam):
@@ -556,7 +579,7 @@ class _Curve:
                           f"(residual {rn:.2g})")
 
     def gait_at(self, x):
-        """Verified GaitResult at scaled x; raises _StepFailed."""
+        """Verified gait (GaitResult or WalkingGait) at scaled x; raises _StepFailed."""
         return self.gait_with_value(x, self.split(x)[1])
 
     def gait_with_value(self, x, lam):
@@ -571,7 +594,7 @@ class _Curve:
 
 
 def _null_vector(Js, orient):
-    """Unit null vector of the 4 x 5 Jacobian, with a non-negative dot product with ``orient``."""
+    """Unit null vector of the n x (n + 1) Jacobian, with a non-negative dot product with ``orient``."""
     _, _, vt = np.linalg.svd(Js)
     t = vt[-1]
     if t @ orient < 0:
@@ -590,14 +613,22 @@ def _char_values(mults):
     return 1.0 - tr + det, 1.0 + tr + det
 
 
+#: The test function of a walking family's stability boundary: the largest eigenvalue modulus minus 1 (its zero is
+#: named after the eigenvalues there: :func:`_boundary_type`).
+_BOUNDARY = "stability_boundary"
+
+
 def _tests(gait, tangent, regulated):
-    """Test functions whose sign changes mark special points."""
+    """Test functions whose sign changes mark special points (keyed by a :data:`SPECIAL_TYPES` name, or
+    :data:`_BOUNDARY` for a walking family's)."""
+    if isinstance(gait, WalkingGait):  # the 2-D map on the energy surface: no regulated map, no torque
+        return {"fold": float(tangent[-1]), _BOUNDARY: gait.max_eigenvalue_modulus - 1.0}
     slope = gait.apex_map_slope
     if slope is not None:  # a conservative stride at fixed energy: the map on the energy surface (1-D)
-        out = {"fold": float(tangent[4]), "stability_change": abs(slope) - 1.0, "period_doubling": 1.0 + slope}
+        out = {"fold": float(tangent[-1]), "stability_change": abs(slope) - 1.0, "period_doubling": 1.0 + slope}
     else:
         out = {
-            "fold": float(tangent[4]),
+            "fold": float(tangent[-1]),
             "stability_change": gait.max_multiplier - 1.0,
             "period_doubling": _char_values(gait.floquet_multipliers)[1],
         }
@@ -607,7 +638,21 @@ def _tests(gait, tangent, regulated):
     return out
 
 
+def _describe_boundary(type_, ga, gb):
+    """What crosses at a walking family's stability boundary (:func:`_boundary_type`)."""
+    how = "self-stable -> unstable" if ga.stable else "unstable -> self-stable"
+    via = {"neimark_sacker": "a complex pair of the return map's eigenvalues through the unit circle "
+                             "(Neimark-Sacker)",
+           "period_doubling": "a real eigenvalue of the return map through -1",
+           "branch_point": "a real eigenvalue of the return map through +1, the family not turning (a branch "
+                           "point: another family of gaits crosses this one)",
+           "fold": "a real eigenvalue of the return map through +1 at a turning point"}[type_]
+    return f"{how}, {via}"
+
+
 def _describe(type_, ga, gb, name):
+    if type_ == _BOUNDARY:
+        return ""  # named once located (_describe_boundary)
     if type_ == "fold":
         return f"turning point in {name}"
     if type_.endswith("stability_change"):
@@ -635,15 +680,19 @@ def _describe(type_, ga, gb, name):
 # --------------------------------------------------------------------------- main routine
 
 
-def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: int = 200,
+def continue_gait(start: GaitT, parameter: str, to: float, *, max_points: int = 200,
                   step: Optional[float] = None, options: Optional[ContinuationOptions] = None,
-                  backend: BackendSpec = None) -> ContinuationResult:
+                  backend: BackendSpec = None) -> ContinuationResult[GaitT]:
     """Follow the gait family of ``start`` in one parameter by pseudo-arclength continuation.
 
     Parameters
     ----------
-    start : GaitResult
-        A verified gait on the family (e.g. from :func:`solve_gait`); re-verified here.
+    start : GaitResult or WalkingGait
+        A verified gait on the family (e.g. from :func:`solve_gait`); re-verified here. A walking step
+        (``solve_gait(params, energy=..., model=SpringMassWalking())``) is followed at its energy (or in it, the
+        parameter ``"energy"``), every point a verified :class:`~hipslip_casadi.gait.WalkingGait`; its special
+        points come from the eigenvalues of its 2-D return map (the largest modulus through 1: "neimark_sacker",
+        "branch_point", "fold" or "period_doubling") and from the family's turning points ("fold").
     parameter : str
         One of :func:`continuation_parameters` of the start's model, by its canonical name or any
         spelling :func:`~hipslip_casadi.vocabulary.resolve_parameter` reads (``krel``, ``relative-stiffness``):
@@ -681,8 +730,8 @@ def continue_gait(start: GaitResult, parameter: str, to: float, *, max_points: i
     t_start = time.perf_counter()
     options = ContinuationOptions() if options is None else options
     name, unit, label, to, lam0, h = _check_inputs(start, parameter, to, max_points, step, options)
-    curve = _Curve(start, name, to, options, backend_for(backend, options=options.solver, equations=start.equations),
-                   label)
+    equations: Any = start.equations  # GaitEquations or a phased model's WalkingEquations: the same door
+    curve = _Curve(start, name, to, options, backend_for(backend, options=options.solver, equations=equations), label)
     walk = _Walk(curve, start, lam0, to, h)
     stop = walk.run(max_points)
     if len(walk.points) == 1:
@@ -713,21 +762,25 @@ def _check_inputs(start, parameter, to, max_points, step, options):
     SI."""
     if not isinstance(options, ContinuationOptions):
         raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
-    if not isinstance(start, GaitResult):
-        raise ParameterError(f"start must be a GaitResult (e.g. from solve_gait), got {type(start).__name__}")
-    vocab = vocabulary(start.model)
-    family = continuation_parameters(start.model)
-    given = resolve_parameter(parameter, start.model, among=[n for n, v in vocab.items() if v.si_name in family])
+    if not isinstance(start, (GaitResult, WalkingGait)):
+        raise ParameterError(f"start must be a GaitResult or WalkingGait (e.g. from solve_gait), got "
+                             f"{type(start).__name__}")
+    model = start.equations.model
+    vocab = vocabulary(model)
+    family = continuation_parameters(model)
+    given = resolve_parameter(parameter, model, among=[n for n, v in vocab.items() if v.si_name in family])
     spec = vocab[given]
     name = spec.si_name
     given_unit, low, high, low_open = spec.range
     to = check_real("to", to, given_unit, low=low, high=high, low_open=low_open) * spec.factor
-    unit = start.model.damping_unit if name == "damping" else vocab[name].unit  # damping: the start's law's
+    if name == "damping" and isinstance(start, WalkingGait):
+        raise ParameterError(f"{model.name} has no leg damping (it must be 0): follow another parameter")
+    unit = model.damping_unit if name == "damping" else vocab[name].unit  # damping: the start's law's
     label = _Label(given, unit if spec.factor == 1.0 else given_unit, spec.factor)
     if name in GIVEN and name != start.equations.given:
         raise ParameterError(f"the gait's equations fix its {start.equations.given}, not its {name} (which they "
                              f"measure): follow {start.equations.given} or another parameter")
-    lam0 = parameter_value(start.parameters, start.target, name, start.model)
+    lam0 = parameter_value(start.parameters, start.target, name, model)
     if to == lam0:
         raise ParameterError(f"to must differ from the start value {label(lam0, 'g')}")
     if not (isinstance(max_points, int) and not isinstance(max_points, bool) and 2 <= max_points <= 100_000):
@@ -754,10 +807,10 @@ class _Walk:
             _, Js = curve.evaluate(x)
         except _StepFailed as err:
             raise ContinuationError(f"the start gait does not verify with these options: {err}") from None
-        direction = np.zeros(5)
-        direction[4] = 1.0 if self.s_to > x[4] else -1.0
+        direction = np.zeros(x.size)
+        direction[-1] = 1.0 if self.s_to > x[-1] else -1.0
         t = _null_vector(Js, direction)
-        if abs(t[4]) < 1e-12:
+        if abs(t[-1]) < 1e-12:
             t = t + 1e-6 * direction
             t /= np.linalg.norm(t)
         self.points = [ContinuationPoint(gait, lam0, 0.0, tuple(float(v) for v in t))]
@@ -791,7 +844,7 @@ class _Walk:
         if self.h >= self.options.min_step:
             return None
         last = self.points[-1]
-        here = f"{self.stop_at} (torque {last.torque:.6g} N m)"
+        here = self.stop_at if last.torque is None else f"{self.stop_at} (torque {last.torque:.6g} N m)"
         self.stop_kind = "end" if err.invalid else "stalled"
         if err.invalid:
             return (f"the family ends at {here}: beyond it the solutions are not physical gaits "
@@ -812,14 +865,14 @@ class _Walk:
             gait_new = curve.gait_at(x_new)
         except _StepFailed as err:
             return self._reject(err)
-        if (x_new[4] - self.s_to) * (x[4] - self.s_to) <= 0.0:  # target crossed: the last point exactly at `to`
+        if (x_new[-1] - self.s_to) * (x[-1] - self.s_to) <= 0.0:  # target crossed: the last point exactly at `to`
             end = self._at_target(x, x_new)
             if end is None:
                 return None
             x_new, gait_new, t_new = end
             self.reached = True
         sigma = self.points[-1].arclength + float(np.linalg.norm(x_new - x))
-        lam_new = self.to if self.reached else curve.lam_of(float(x_new[4]))
+        lam_new = self.to if self.reached else curve.lam_of(float(x_new[-1]))
         self.points.append(ContinuationPoint(gait_new, lam_new, sigma, tuple(float(v) for v in t_new)))
         self.xs.append(x_new)
         self.tests.append(_tests(gait_new, t_new, options.regulated))
@@ -838,14 +891,14 @@ class _Walk:
         """``(x, gait, tangent)`` of the point exactly at the target between x and x_new, or None (the step
         rejected and halved)."""
         curve = self.curve
-        theta = (self.s_to - x[4]) / (x_new[4] - x[4])
+        theta = (self.s_to - x[-1]) / (x_new[-1] - x[-1])
         guess = x + theta * (x_new - x)
-        guess[4] = self.s_to
-        e = np.zeros(5)
-        e[4] = 1.0
+        guess[-1] = self.s_to
+        e = np.zeros(x.size)
+        e[-1] = 1.0
         try:
             x_end, Js_end, _ = curve.correct(guess, e, max(self.options.max_corrector_distance * self.h, 1e-3))
-            x_end[4] = self.s_to
+            x_end[-1] = self.s_to
             gait_end = curve.gait_with_value(x_end, self.to)
         except _StepFailed as err:  # pragma: no cover - the bracketing points are verified
             self.rejected += 1
@@ -855,23 +908,110 @@ class _Walk:
         return x_end, gait_end, _null_vector(Js_end, self.t)
 
 
+def _changes(ta, tb, key):
+    """Whether test function ``key`` changes sign from ``ta`` to ``tb`` (both tests' dicts)."""
+    if key not in ta or key not in tb:
+        return False
+    fa, fb = ta[key], tb[key]
+    return fa * fb < 0.0 or (fb == 0.0 and fa != 0.0)
+
+
 def _detect(curve, i, points, xs, tests, options):
     """Special points between accepted points i and i + 1."""
     ta, tb = tests[i], tests[i + 1]
     found = []
-    for type_ in SPECIAL_TYPES:
-        if type_ not in ta or type_ not in tb:
+    for key in (*SPECIAL_TYPES, _BOUNDARY):
+        if not _changes(ta, tb, key):
             continue
-        fa, fb = ta[type_], tb[type_]
-        if not (fa * fb < 0.0 or (fb == 0.0 and fa != 0.0)):
-            continue
-        sp = _locate(curve, type_, i, points, xs, fa, fb, options)
+        sp = _locate(curve, key, i, points, xs, ta[key], tb[key], options)
+        if key == _BOUNDARY and sp.type == "fold" and _changes(ta, tb, "fold"):
+            continue  # the real eigenvalue through +1 of the turning point: the fold found by its own test
         found.append(sp)
     return found
 
 
+def _boundary_type(gait, fold_between):
+    """What a walking family's stability boundary is, from the eigenvalues at it (the largest modulus 1): a complex
+    pair -> "neimark_sacker"; a real eigenvalue -1 -> "period_doubling"; +1 -> "fold" where the family turns
+    there (``fold_between``), else "branch_point" (the family passes on: another crosses it there)."""
+    re, im = gait.eigenvalues[0]
+    if im != 0.0:
+        return "neimark_sacker"
+    if re < 0.0:
+        return "period_doubling"
+    return "fold" if fold_between else "branch_point"
+
+
 def _test_value(type_, gait, tangent):
     return _tests(gait, tangent, True)[type_]
+
+
+#: Step of the central differences of a walking family's boundary test in the scaled coordinates.
+_BOUNDARY_STEP = 1e-5
+#: Damping of the boundary's Newton steps: singular values below this fraction of the largest are filtered (a
+#: Levenberg-Marquardt step), so the direction in which neither the equations nor the test change (the branch
+#: point's) is left alone instead of amplifying the integrator's noise (measured at Geyer's set-up: undamped, the
+#: steps bounce by 5e-5 with |R| ~ 1e-9 and f ~ 1e-8; damped, f ~ 1e-12 in two steps at |R| ~ 4e-10).
+_BOUNDARY_DAMPING = 1e-5
+
+
+def _boundary_value(curve, x):
+    """A walking family's boundary test (the largest eigenvalue modulus minus 1) at scaled ``x``, from the backend's
+    Jacobians as the verification computes it (:func:`~hipslip_casadi.gait.walking_map_eigenvalues`); raises
+    _StepFailed."""
+    w, lam = curve.split(x)
+    p, target = curve.inputs(lam)
+    try:
+        with captured_stderr():
+            out = curve.backend.evaluate(w, p, target, jacobian=True)
+    except RuntimeError:
+        raise _StepFailed("the step's integration failed at a trial point") from None
+    eig = walking_map_eigenvalues(out["jacobian"], out["map_jacobian"])
+    value = max(math.hypot(*e) for e in eig) - 1.0
+    if not math.isfinite(value):
+        raise _StepFailed("the return map's eigenvalues are not finite at a trial point")
+    return value
+
+
+def _refine_boundary(curve, best, length, options):
+    """``(x, gait, f)`` of a walking family's stability boundary from ``best`` (its Illinois iterate): damped Newton
+    on ``[R(x); f(x)] = 0`` (``f`` the boundary test, its gradient by central differences), or ``best`` if that
+    does not reach ``locate_tolerance`` with a verified gait.
+
+    Where another family crosses this one (a branch point: a real eigenvalue +1, the family not turning) the point
+    on the family is determined only to the integrator's noise along the other family, in which ``f`` changes at
+    first order: the Illinois iteration on the chord stalls at ``f`` ~ 1e-4 there (measured), whereas a point with
+    ``f = 0`` and ``R`` within the solver's ``residual_tolerance`` lies within that noise of the branch point."""
+    x = np.array(best[0], float)
+    n = x.size
+    for _ in range(8):
+        try:
+            R, Js = curve.evaluate(x)
+            f = _boundary_value(curve, x)
+            if float(np.abs(R).max()) <= options.solver.residual_tolerance and abs(f) <= options.locate_tolerance:
+                gait = curve.gait_at(x)
+                return x, gait, _test_value(_BOUNDARY, gait, np.zeros(n))
+            grad = np.array([(_boundary_value(curve, x + _BOUNDARY_STEP * e)
+                              - _boundary_value(curve, x - _BOUNDARY_STEP * e)) / (2.0 * _BOUNDARY_STEP)
+                             for e in np.eye(n)])
+            U, S, Vt = np.linalg.svd(np.vstack([Js, grad]))
+        except (_StepFailed, np.linalg.LinAlgError):
+            return best
+        dx = -Vt.T @ (S / (S ** 2 + (_BOUNDARY_DAMPING * S[0]) ** 2) * (U.T @ np.r_[R, f]))
+        if not np.isfinite(dx).all() or np.linalg.norm(x + dx - best[0]) > 0.5 * length:
+            return best
+        x = x + dx
+    return best
+
+
+def _hermite(xa, xb, ta, tb, theta):
+    """The cubic Hermite curve from xa (tangent ta) to xb (tb) at chord fraction ``theta``: the corrector's guess
+    when locating, O(h^4) from the family (a linear one, O(h^2), may land on another family crossing this one at
+    a branch point)."""
+    length = float(np.linalg.norm(xb - xa))
+    t2, t3 = theta * theta, theta ** 3
+    return ((2 * t3 - 3 * t2 + 1) * xa + (t3 - 2 * t2 + theta) * length * ta + (3 * t2 - 2 * t3) * xb
+            + (t3 - t2) * length * tb)
 
 
 def _locate(curve, type_, i, points, xs, fa, fb, options):
@@ -881,6 +1021,7 @@ def _locate(curve, type_, i, points, xs, fa, fb, options):
     chord = xb - xa
     length = float(np.linalg.norm(chord))
     d = chord / length
+    ta, tb = np.asarray(pa.tangent), np.asarray(pb.tangent)
     description = _describe(type_, pa.gait, pb.gait, curve.name)
     # Illinois iteration on theta in [0, 1] (fraction of the chord): (a, fa_) and (b, fb_) bracket the zero
     a, b, fa_, fb_ = 0.0, 1.0, fa, fb
@@ -892,7 +1033,7 @@ def _locate(curve, type_, i, points, xs, fa, fb, options):
             if not (min(a, b) < theta < max(a, b)):
                 theta = 0.5 * (a + b)
             try:
-                x, Js, _ = curve.correct(xa + theta * chord, d, max(0.5 * length, 1e-6))
+                x, Js, _ = curve.correct(_hermite(xa, xb, ta, tb, theta), d, max(0.5 * length, 1e-6))
                 gait = curve.gait_at(x)
             except _StepFailed:
                 break
@@ -909,6 +1050,9 @@ def _locate(curve, type_, i, points, xs, fa, fb, options):
             if abs(b - a) <= options.locate_tolerance:
                 located = True
                 break
+    if type_ == _BOUNDARY and best is not None and not abs(best[2]) <= options.locate_tolerance:
+        best = _refine_boundary(curve, best, length, options)
+        located = abs(best[2]) <= options.locate_tolerance
     if best is None:
         near_a = abs(fa) <= abs(fb)
         gait = pa.gait if near_a else pb.gait
@@ -916,11 +1060,14 @@ def _locate(curve, type_, i, points, xs, fa, fb, options):
         located = False
     else:
         x, gait, _ = best
-    lam = curve.lam_of(float(x[4]))
+    lam = curve.lam_of(float(x[-1]))
+    if type_ == _BOUNDARY:
+        type_ = _boundary_type(gait, pa.tangent[-1] * pb.tangent[-1] < 0.0)
+        description = _describe_boundary(type_, pa.gait, pb.gait)
     return SpecialPoint(
         type=type_,
         parameter_value=lam,
-        torque=gait.torque,
+        torque=getattr(gait, "torque", None),
         arclength=pa.arclength + float(np.linalg.norm(x - xa)),
         gait=gait,
         interval=(i, i + 1),
@@ -942,7 +1089,39 @@ CSV_COLUMNS = (
 )
 
 
+#: Columns of :func:`result_rows` of a walking family (schema ``"walking_family_point"``; the parameter's own column
+#: first): the step's unknowns, its mean speed, step time and length, its return map's eigenvalues, the apex offset
+#: (0: a symmetric gait) and the residual.
+WALKING_COLUMNS = (
+    "point", "special_point", "arclength", "touchdown_vx", "touchdown_vy", "foot_spacing", "double_support_time",
+    "single_support_time", "speed", "step_time", "step_length", "max_eigenvalue_modulus", "eigenvalue_1_re",
+    "eigenvalue_1_im", "eigenvalue_2_re", "eigenvalue_2_im", "stable", "apex_offset", "residual",
+)
+register(Schema(
+    "walking_family_point", "continuation.csv of hipslip continue --model spring-mass-walking, family.rows",
+    "One walking step of a family, or a located special point. The first column is the continued parameter, "
+    "named as on the command line (landing_angle_deg, stiffness, energy, ...).",
+    use("{parameter}", "point", "special_point", "arclength", "touchdown_vx", "touchdown_vy", "foot_spacing",
+        "double_support_time", "single_support_time", "speed", "step_time", "step_length", "max_eigenvalue_modulus",
+        "eigenvalue_{i}_re", "eigenvalue_{i}_im", "stable", "apex_offset", "residual"), table=True))
+
+
+def _walking_row(gait, value, arclength, point, label):
+    return {
+        "point": point, "special_point": label, "value": value, "arclength": arclength,
+        "touchdown_vx": gait.touchdown_velocity[0], "touchdown_vy": gait.touchdown_velocity[1],
+        "foot_spacing": gait.foot_spacing, "double_support_time": gait.double_support_time,
+        "single_support_time": gait.single_support_time, "speed": gait.speed, "step_time": gait.step_time,
+        "step_length": gait.step_length, "max_eigenvalue_modulus": gait.max_eigenvalue_modulus,
+        **{f"eigenvalue_{i}_{part}": v for i, pair in enumerate(gait.eigenvalues, 1)
+           for part, v in zip(("re", "im"), pair)},
+        "stable": gait.stable, "apex_offset": gait.apex_offset, "residual": gait.residual,
+    }
+
+
 def _row(gait, value, arclength, point, label):
+    if isinstance(gait, WalkingGait):
+        return _walking_row(gait, value, arclength, point, label)
     return {
         "point": point, "special_point": label, "value": value, "arclength": arclength,
         "torque": gait.torque, "touchdown_vx": gait.touchdown_velocity[0], "touchdown_vy": gait.touchdown_velocity[1],
@@ -960,8 +1139,9 @@ def _row(gait, value, arclength, point, label):
 ENERGY_COLUMNS = ("speed", "apex_map_slope")
 
 
-def result_rows(result: ContinuationResult, *, value_factor: float = 1.0) -> List[Row]:
-    """Rows of a ContinuationResult ``result`` (dicts of schema ``"family_point"``, key ``"value"`` for the
+def result_rows(result: "ContinuationResult[Any]", *, value_factor: float = 1.0) -> List[Row]:
+    """Rows of a ContinuationResult ``result`` (dicts of schema ``"family_point"``, ``"walking_family_point"`` for a
+    walking family (:data:`WALKING_COLUMNS`), key ``"value"`` for the
     parameter times ``value_factor``) of every point and located special point, in order of arclength; special points have an empty ``point`` and a
     ``special_point`` label."""
     rows = [(p.arclength, 0, _row(p.gait, p.parameter_value * value_factor, p.arclength, i, ""))
