@@ -57,7 +57,7 @@ from .io import Row
 from .model import GaitModel, check_model, default_model
 from .parameters import Parameters, stiffness_from_relative
 from .quiet import captured_stderr
-from .schema import Schema, multiplier_record, register, use
+from .schema import Field, Schema, multiplier_record, register, use
 from .validation import check_bool, check_instance, check_int, check_real
 from .vocabulary import resolve_parameter, vocabulary
 
@@ -79,6 +79,7 @@ __all__ = [
     "CSV_COLUMNS",
     "ENERGY_COLUMNS",
     "WALKING_COLUMNS",
+    "walking_special_record",
     "GaitT",
 ]
 
@@ -1106,6 +1107,46 @@ register(Schema(
         "eigenvalue_{i}_re", "eigenvalue_{i}_im", "stable", "apex_offset", "residual"), table=True))
 
 
+register(Schema(
+    "walking_special_point", "family.special_points of a walking family",
+    "A stability boundary (Neimark-Sacker, branch point, period doubling) or fold located on a walking family.",
+    use("type", "parameter_value", "arclength", "located", "max_eigenvalue_modulus", "eigenvalue_{i}_re",
+        "eigenvalue_{i}_im", "apex_offset", "between_points", "description")))
+register(Schema(
+    "walking_family", "hipslip continue --json (with rows) and summary.json of a walking model's family",
+    "A walking family followed in one parameter; its points are in continuation.csv (and in rows with --json).",
+    use("kind", "parameter", "unit", "start_value", "target", "reached_target", "stop_reason", "points",
+        "rejected_steps", "backend", "max_residual", "all_points_verified", "start_parameters", "start_speed",
+        "start_energy",
+        Field("special_points", "", "objects", "The special points located on the family.",
+              schema="walking_special_point"),
+        "wall_time", "files", "rows", "provenance", optional=("files", "rows"))))
+
+
+def _eigenvalue_record(gait):
+    """``eigenvalue_{i}_re``, ``eigenvalue_{i}_im`` of a walking gait (as its ``to_dict``)."""
+    return {f"eigenvalue_{i}_{part}": v for i, pair in enumerate(gait.eigenvalues, 1) for part, v in zip(("re", "im"), pair)}
+
+
+def walking_special_record(point: "SpecialPoint[WalkingGait]", *, value_factor: float = 1.0) -> Dict[str, Any]:
+    """A walking family's special point as a dict of schema ``"walking_special_point"`` (the parameter times
+    ``value_factor``).
+
+    Parameters
+    ----------
+    point : SpecialPoint
+        Of a walking family (its gait a :class:`~hipslip_casadi.gait.WalkingGait`).
+    value_factor : float
+        Multiplies the parameter value (e.g. 180/pi for degrees).
+    """
+    g = point.gait
+    return {"type": point.type, "parameter_value": point.parameter_value * value_factor,
+            "arclength": point.arclength, "located": point.located,
+            "max_eigenvalue_modulus": g.max_eigenvalue_modulus,
+            **_eigenvalue_record(g),
+            "apex_offset": g.apex_offset, "between_points": list(point.interval), "description": point.description}
+
+
 def _walking_row(gait, value, arclength, point, label):
     return {
         "point": point, "special_point": label, "value": value, "arclength": arclength,
@@ -1113,8 +1154,7 @@ def _walking_row(gait, value, arclength, point, label):
         "foot_spacing": gait.foot_spacing, "double_support_time": gait.double_support_time,
         "single_support_time": gait.single_support_time, "speed": gait.speed, "step_time": gait.step_time,
         "step_length": gait.step_length, "max_eigenvalue_modulus": gait.max_eigenvalue_modulus,
-        **{f"eigenvalue_{i}_{part}": v for i, pair in enumerate(gait.eigenvalues, 1)
-           for part, v in zip(("re", "im"), pair)},
+        **_eigenvalue_record(gait),
         "stable": gait.stable, "apex_offset": gait.apex_offset, "residual": gait.residual,
     }
 

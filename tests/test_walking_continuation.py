@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import hipslip_casadi as h
+from hipslip_casadi import schema
 from hipslip_casadi.cli import main
 from hipslip_casadi.continuation import WALKING_COLUMNS, continue_gait
 from hipslip_casadi.exceptions import ParameterError
@@ -190,3 +191,24 @@ def test_what_a_walking_family_cannot_be_followed_in(start):
         continue_gait(start, "damping", 10.0)
     with pytest.raises(ParameterError, match="energy"):
         continue_gait(start, "speed", 1.0)
+
+
+def test_the_command_line_follows_a_walking_family(tmp_path, capsys):
+    out = tmp_path / "walk"
+    code = main(["continue", "--model", "spring-mass-walking", "--energy", "816", "--mass", "80", "--gravity", "9.81",
+                 "--stiffness", "14000", "--damping", "0", "--landing-angle-deg", "69", "--parameter",
+                 "landing-angle-deg", "--to", "68.3", "--out", str(out), "--json"])
+    assert code == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["kind"] == "walking_family" and printed["reached_target"] and printed["all_points_verified"]
+    schema.check("walking_family", printed)
+    for row in printed["rows"]:
+        schema.check("walking_family_point", row, dynamic=("landing_angle_deg",))
+    (ns,) = printed["special_points"]
+    assert ns["type"] == "neimark_sacker" and 68.3 < ns["parameter_value"] < 68.5
+    assert abs(ns["max_eigenvalue_modulus"] - 1.0) <= BOUNDARY_TOLERANCE
+    with open(out / "continuation.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert list(table[0]) == ["landing_angle_deg", *WALKING_COLUMNS]
+    assert len(table) == len(printed["rows"]) and float(table[0]["landing_angle_deg"]) == 69.0
+    assert sorted(p.name for p in out.iterdir()) == ["continuation.csv", "summary.json"]  # no figure yet

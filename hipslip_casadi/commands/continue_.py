@@ -13,6 +13,11 @@ against the parameter; stable solid, unstable dashed, special points marked)
 and ``summary.json`` (schema ``"family"``: special points, stop reason, provenance;
 ``--json`` prints the same object with the rows of the CSV).
 
+A walking model's family (``--model spring-mass-walking --energy ...``) writes ``continuation.csv`` (schema
+``"walking_family_point"``) and ``summary.json`` (schema ``"walking_family"``: its special points from the return
+map's eigenvalues) but no figure yet (:func:`~hipslip_casadi.presentation.bifurcation_figure` draws a running
+family's torque and work).
+
 Exit 0 when the family reaches ``--to``. When it stops before (a fold, the end
 of the family, ``--points``), the verified part of the family is still written
 and the command exits 1 with one line saying where it stopped and why.
@@ -26,13 +31,15 @@ from ..continuation import (
     COMPILED_STEPS,
     CSV_COLUMNS,
     ENERGY_COLUMNS,
+    WALKING_COLUMNS,
     ContinuationOptions,
     continue_gait,
     parameter_value,
     result_rows,
+    walking_special_record,
 )
 from ..exceptions import HipSlipError, IncompleteResultError, ParameterError
-from ..gait import GIVEN
+from ..gait import GIVEN, WalkingGait
 from ..gait.options import GaitOptions
 from ..io import check_new_output, csv_text, json_text, write_files
 from ..presentation import bifurcation_figure, figure_files, figure_names
@@ -155,18 +162,22 @@ def run(args):
         err.best_point = start.to_dict()  # the last verified gait of the family: its start (--json's "best")
         raise
     stop_reason = _stop_text(result, points)
+    walking = isinstance(start, WalkingGait)
     rows, summary, fig = _outputs(args, result, spec, unit, stop_reason, params, start, backend, out, output)
-    written = write_files(out, {FILES[0]: csv_text(rows, [spec.name, *CSV_COLUMNS,
-                                                             *(ENERGY_COLUMNS if "apex_map_slope" in rows[0] else ())]),
-                                **figure_files({FIGURE: fig}, output), FILES[1]: json_text(summary)})
+    columns = ([spec.name, *WALKING_COLUMNS] if walking else
+               [spec.name, *CSV_COLUMNS, *(ENERGY_COLUMNS if "apex_map_slope" in rows[0] else ())])
+    figures = {} if fig is None else figure_files({FIGURE: fig}, output)
+    written = write_files(out, {FILES[0]: csv_text(rows, columns), **figures, FILES[1]: json_text(summary)})
     if args.json:
-        print_json("family", {**summary, "rows": rows}, args)
+        print_json(summary["kind"], {**summary, "rows": rows}, args)
     else:
         print(f"{len(result.points)} verified gaits, {len(result.special_points)} special point(s); "
               f"{stop_reason}")
         for s in result.special_points:
-            print(f"  {s.type:28s} {spec.name} = {s.parameter_value / spec.factor:.8g} {unit}, "
-                  f"torque {s.torque:.6g} N m ({s.description})")
+            at = (f"|lambda| {s.gait.max_eigenvalue_modulus:.9f}" if s.torque is None else
+                  f"torque {s.torque:.6g} N m")
+            print(f"  {s.type:28s} {spec.name} = {s.parameter_value / spec.factor:.8g} {unit}, {at} "
+                  f"({s.description})")
         for path in written:
             print(path)
     if not result.reached_target:
@@ -177,7 +188,8 @@ def run(args):
 
 
 def _outputs(args, result, spec, unit, stop_reason, params, start, backend, out, output):
-    """``(rows, summary, figure)`` of a followed family: the parameter by its canonical name and in its unit."""
+    """``(rows, summary, figure)`` of a followed family: the parameter by its canonical name and in its unit (a
+    walking family: schema ``"walking_family"``, no figure: None)."""
     from ..provenance import provenance
     from ..schema import parameters_record
     from .arguments import command_line
@@ -186,9 +198,10 @@ def _outputs(args, result, spec, unit, stop_reason, params, start, backend, out,
     rows = result_rows(result, value_factor=value_factor)
     for r in rows:
         r[spec.name] = r.pop("value")
-    fig = bifurcation_figure(result, value_factor=value_factor, xlabel=f"{spec.name} ({unit})")
+    walking = isinstance(start, WalkingGait)
+    fig = None if walking else bifurcation_figure(result, value_factor=value_factor, xlabel=f"{spec.name} ({unit})")
     summary = {
-        "kind": "family",
+        "kind": "walking_family" if walking else "family",
         "parameter": spec.name,
         "unit": unit,
         "start_value": result.start_value * value_factor,
@@ -206,6 +219,7 @@ def _outputs(args, result, spec, unit, stop_reason, params, start, backend, out,
         "start_speed": start.speed,
         **({} if start.energy is None else {"start_energy": start.energy}),
         "special_points": [
+            walking_special_record(s, value_factor=value_factor) if walking else
             {"type": s.type, "parameter_value": s.parameter_value * value_factor, "torque": s.torque,
              "positive_work": s.gait.positive_work, "arclength": s.arclength, "located": s.located,
              "max_multiplier": s.gait.max_multiplier, "regulated_max_multiplier": s.gait.regulated_max_multiplier,
@@ -213,7 +227,7 @@ def _outputs(args, result, spec, unit, stop_reason, params, start, backend, out,
             for s in result.special_points
         ],
         "wall_time": result.wall_time,
-        "files": [str(out / f) for f in (FILES[0], *figure_names(FIGURE, output), FILES[1])],
+        "files": [str(out / f) for f in (FILES[0], *(() if walking else figure_names(FIGURE, output)), FILES[1])],
         "provenance": provenance(command_line(args)),
     }
     return rows, summary, fig
