@@ -30,6 +30,14 @@ damping (which may be zero), so every coordinate measures a relative change.
   modulus crosses 1) and period doubling (a real multiplier through -1, i.e.
   ``det(M + I)`` changes sign), for the open-loop multipliers and, labelled
   ``regulated_...``, for the stride-to-stride regulated ones.
+
+A walking step (:class:`~hipslip_casadi.gait.WalkingGait`, a model with its own phases) goes through the same
+machinery: its equations' unknowns (five: ``vx, vy, d, T_ds, T_ss``), durations and target (the energy) replace
+the stride's, every point is a verified WalkingGait, and its special points are the family's turning points and
+where the largest eigenvalue modulus of its 2-D return map crosses 1, named after the eigenvalues at the located
+gait: "neimark_sacker" (a complex pair), "branch_point" (a real +1, the family not turning: another family
+crosses it), "fold" (a real +1 at a turning point) or "period_doubling" (a real -1). At a branch point the
+Illinois iteration stalls on the integrator's noise; a damped Newton on ``[R; f]`` then locates it.
 """
 
 from __future__ import annotations
@@ -461,7 +469,8 @@ class _Curve:
     def __init__(self, start, name, target, options, backend, label):
         self.name = name
         self.label = label
-        self.range = continuation_parameters(start.equations.model)[name]  # (unit, low, high, low_open), checked every step
+        # (unit, low, high, low_open), checked every step
+        self.range = continuation_parameters(start.equations.model)[name]
         self.options = options
         self.params0 = start.parameters
         self.speed0 = float(start.target)  # the target of equation 3: the speed, or the energy where it is given
@@ -1125,7 +1134,8 @@ register(Schema(
 
 def _eigenvalue_record(gait):
     """``eigenvalue_{i}_re``, ``eigenvalue_{i}_im`` of a walking gait (as its ``to_dict``)."""
-    return {f"eigenvalue_{i}_{part}": v for i, pair in enumerate(gait.eigenvalues, 1) for part, v in zip(("re", "im"), pair)}
+    return {f"eigenvalue_{i}_{part}": v for i, pair in enumerate(gait.eigenvalues, 1)
+            for part, v in zip(("re", "im"), pair)}
 
 
 def walking_special_record(point: "SpecialPoint[WalkingGait]", *, value_factor: float = 1.0) -> Dict[str, Any]:
