@@ -328,8 +328,11 @@ def check_new_output(out_dir: PathLike, *, force: bool = False, resumable: Seque
 KEPT_FOLDERS = (".partial",)
 
 
-def write_files(out_dir: PathLike, files: Mapping[str, Union[bytes, str]]) -> List[Path]:
-    """Write a result set ``{name: bytes or str}`` into ``out_dir``: a reader sees all of it or none.
+def write_files(out_dir: PathLike, files: Mapping[str, Union[bytes, str, "os.PathLike[str]"]]) -> List[Path]:
+    """Write a result set ``{name: bytes, str or path}`` into ``out_dir``: a reader sees all of it or none.
+
+    A path names a file the caller wrote and fsynced (too large to hold in memory: a sweep's rows); it is
+    hard-linked into the set (copied where it cannot be) and left where it is.
 
     Every file is written into a staging folder beside ``out_dir`` (on the same
     file system) and fsynced; files already in ``out_dir`` that the set does not
@@ -360,6 +363,9 @@ def write_files(out_dir: PathLike, files: Mapping[str, Union[bytes, str]]) -> Li
         for name, data in files.items():
             if Path(name).name != name or name in ("", ".", ".."):
                 raise ValueError(f"result file name {name!r} must be a plain file name")
+            if isinstance(data, os.PathLike):  # a file written (and fsynced) by the caller: linked, or copied
+                _link_or_copy(data, staging / name)
+                continue
             _write_synced(staging / name, data.encode("utf-8") if isinstance(data, str) else data)
         for entry in (out_dir.iterdir() if out_dir.exists() else ()):
             if entry.name in files or entry.name.startswith(".probe."):

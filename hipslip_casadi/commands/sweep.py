@@ -258,17 +258,17 @@ def run(args):
         with handle_signals():
             result = run_sweep(spec, args.out, workers=int(workers), scheduler=args.scheduler, reference=reference,
                                heatmap=heatmap, progress=bar, command=command_line(args),
-                               figures=_figures(output))
+                               figures=_figures(output), keep_rows=bool(args.json))
     except KeyboardInterrupt as err:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C: the CLI's line and code,
         n = _journaled_points(args.out)  # with what the sweep kept (cli.exit_status reads err.note)
         err.note = (f"{n} finished point{'s' if n != 1 else ''} kept in {journal_path(args.out)}: "
                     "rerun the same command to resume") if n else "no point was finished"
         raise
-    n_ok = spec.size - result.failed
-    if args.json:
-        import json
+    import json
 
-        summary = json.loads(next(p for p in result.written if p.name == "summary.json").read_text())
+    n_ok = spec.size - result.failed
+    summary = json.loads(next(p for p in result.written if p.name == "summary.json").read_text())
+    if args.json:
         print_json("sweep", {**summary, "files": [str(p) for p in result.written], "rows": list(result.rows)}, args)
     else:
         n = result.rejected
@@ -281,9 +281,7 @@ def run(args):
         for path in result.written:
             print(path)
     if n_ok == 0:
-        reasons = {}
-        for rec in result.records:
-            reasons[rec["failure_type"]] = reasons.get(rec["failure_type"], 0) + 1
+        reasons = summary["failures_by_type"]  # the rows are in sweep.csv, not held (--json holds them)
         which = ("the sweep's only point has no verified gait" if spec.size == 1
                  else f"none of the {spec.size} points of the sweep has a verified gait")
         raise GaitNotFoundError(

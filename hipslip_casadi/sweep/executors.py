@@ -222,10 +222,9 @@ def solve_task(task: SweepTask):
     never of results; one that does not pass, and a journaled failure, is solved as if it were not
     journaled, so a resumed sweep publishes what a fresh one would. Returns (entries, hand-overs) with one
     entry (id, ok, seconds the task spent on it, its packed journal record, the record as a dict, its
-    :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict too: the parent keeps
-    it without reading the packed record back; it equals that record read back; the packed record is None
-    for a journaled gait verified again: the journal has it; for a journaled point solved again the parent
-    decides whether it replaces the journaled record), and the warm start (GaitResult or None,
+    :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict equals that packed record read
+    back; for a journaled gait verified again, or a journaled point solved again, the parent decides whether
+    the packed record replaces the journaled one), and the warm start (GaitResult or None,
     its id or None) after each point of ``task.handover`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -248,7 +247,7 @@ def solve_task(task: SweepTask):
             if gait is not None:
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait), "solve_time": gait.solve_time}
-                entries.append((pid, True, time.perf_counter() - t0, None, rec, REVERIFIED))
+                entries.append((pid, True, time.perf_counter() - t0, pack_record(rec), rec, REVERIFIED))
                 warm, warm_id, pred_failed = gait, pid, False
                 if pid in handover:
                     handed[pid] = (warm, warm_id)
@@ -317,8 +316,8 @@ def retry_task(task: RetryTask):
     Each point is independent of the others (its starts were fixed by the parent before the round), so
     the result does not depend on how the points are grouped into tasks or where they run. A point an
     earlier run journaled as recovered in this round is verified again (as in :func:`solve_task`); one
-    that does not pass is retried. Returns one entry (id, ok, seconds, packed journal record or None, the
-    record or None, attempts in all, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per
+    that does not pass is retried. Returns one entry (id, ok, seconds, packed journal record or None (no
+    gait), the record or None, attempts in all, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per
     point: a recovered point's record carries
     ``{"round", "attempts"}`` under :data:`~hipslip_casadi.sweep.journal.RETRY_FIELD` and its winning
     start as ``warm_start``; a point still without a gait has no record (its failure stays as journaled).
@@ -342,8 +341,8 @@ def retry_task(task: RetryTask):
                     again = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                              "warm_start": jrec["warm_start"], "gait": gait_record(gait),
                              "solve_time": gait.solve_time, RETRY_FIELD: dict(jrec[RETRY_FIELD])}
-                    entries.append((pid, True, time.perf_counter() - t0, None, again, again[RETRY_FIELD]["attempts"],
-                                    REVERIFIED))
+                    entries.append((pid, True, time.perf_counter() - t0, pack_record(again), again,
+                                    again[RETRY_FIELD]["attempts"], REVERIFIED))
                     continue
             state = REJECTED if pid in task.journaled else SOLVED
             attempts, rec = before, None

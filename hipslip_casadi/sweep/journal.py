@@ -44,6 +44,8 @@ import time
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from .. import __version__
 from ..exceptions import ParameterError, SweepError
 from ..gait import GaitEquations, GaitResult, ModelCheck
@@ -527,59 +529,105 @@ def _seal_block(prev, seq, payload, n):
 
 @dataclasses.dataclass
 class _Scan:
-    """What :func:`_scan` read: the header, the records and GaitResults by point id, and where writing goes on."""
+    """What :func:`_scan` read: the header and where writing goes on; the point records went to its sink."""
 
     header: Optional[dict] = None
-    records: dict = dataclasses.field(default_factory=dict)
-    results: dict = dataclasses.field(default_factory=dict)
     end: int = 0  # bytes of whole blocks (a torn tail after them is dropped)
     digest: bytes = b""  # the last whole block's digest
     blocks: int = 0
 
 
-def _scan(path, data, equations=None):
-    """Read the bytes ``data`` of the journal ``path`` (:class:`_Scan`); ParameterError if they are not one."""
+class _Records:
+    """The sink of :func:`read_journal`: every point's latest record (and GaitResult) by point id, in memory."""
+
+    def __init__(self):
+        self.records, self.results = {}, {}
+
+    def previous(self, pid):
+        """(ok, recovered by a retry) of the point's record read so far, or None."""
+        rec = self.records.get(pid)
+        return None if rec is None else (rec["status"] == "ok", RETRY_FIELD in rec)
+
+    def add(self, rec, gait, offset, length):
+        self.records[rec["id"]] = rec
+        self.results[rec["id"]] = gait
+
+
+#: Bytes read at a time where a journal is read in pieces (the zeros of a torn tail).
+_CHUNK = 1 << 20
+
+
+def _pread(fd, n, offset):
+    """``n`` bytes of ``fd`` at ``offset`` (fewer only at the end of the file)."""
+    parts, got = [], 0
+    while got < n:
+        b = os.pread(fd, n - got, offset + got)
+        if not b:
+            break
+        parts.append(b)
+        got += len(b)
+    return b"".join(parts)
+
+
+def _zeros_to(fd, start, size):
+    """Whether bytes ``start`` to ``size`` of ``fd`` are all zero (read a chunk at a time)."""
+    o = start
+    while o < size:
+        b = _pread(fd, min(_CHUNK, size - o), o)
+        if not b or b.count(0) != len(b):
+            return not b
+        o += len(b)
+    return True
+
+
+def _scan(path, fd, sink, equations=None):
+    """Read the journal ``path`` open as ``fd`` block by block (:class:`_Scan`): the point records go to ``sink``
+    (``previous(id)`` and ``add(record, GaitResult or None, offset, length)``, :class:`_Records`); ParameterError if
+    it is not a journal. One block is held at a time, never the whole file."""
     scan = _Scan()
-    if (len(data) < _FILE_HEAD.size + _BLOCK_HEAD.size + _HEAD_CHECK and MAGIC.startswith(data[:len(MAGIC)])
-            or data.count(0) == len(data)):
+    size = os.fstat(fd).st_size
+    first = _pread(fd, _FILE_HEAD.size + _BLOCK_HEAD.size + _HEAD_CHECK, 0)
+    if (len(first) < _FILE_HEAD.size + _BLOCK_HEAD.size + _HEAD_CHECK and MAGIC.startswith(first[:len(MAGIC)])
+            or _zeros_to(fd, 0, size)):
         return scan  # empty, or torn during its first write (zeros: the size written, not the data): no header
-    magic, version = _FILE_HEAD.unpack_from(data) if len(data) >= _FILE_HEAD.size else (data, None)
+    magic, version = _FILE_HEAD.unpack_from(first) if len(first) >= _FILE_HEAD.size else (first, None)
     if magic != MAGIC:
-        if data[:1] == b"{":
+        if first[:1] == b"{":
             raise _legacy(path)
         raise _corrupted(path, 0, 0, "the file does not start as a hipslip_casadi journal")
     if version != FORMAT:
         raise ParameterError(f"journal {str(path)!r} has format {version}, this version reads format {FORMAT}: "
                              "delete its .partial folder to start over")
-    view = memoryview(data)
-    prev = _first_digest(view[:_FILE_HEAD.size])
+    prev = _first_digest(first[:_FILE_HEAD.size])
     o, k = _FILE_HEAD.size, 0
-    while o < len(data):
+    while o < size:
         head_end = o + _BLOCK_HEAD.size + _HEAD_CHECK
-        if head_end > len(data):
+        if head_end > size:
             break  # a torn last block: fewer bytes than its head
-        head = view[o:o + _BLOCK_HEAD.size]
+        both = _pread(fd, _BLOCK_HEAD.size + _HEAD_CHECK, o)
+        head = both[:_BLOCK_HEAD.size]
         h = hashlib.sha256(prev)
         h.update(head)
-        if h.copy().digest()[:_HEAD_CHECK] != view[head_end - _HEAD_CHECK:head_end]:
-            if data.count(0, o) == len(data) - o:
+        if h.copy().digest()[:_HEAD_CHECK] != both[_BLOCK_HEAD.size:]:
+            if _zeros_to(fd, o, size):
                 break  # a torn last block: zeros (the size written, not the data, before a power cut)
             raise _corrupted(path, k, o, "its head fails its checksum (damaged on disk, or not this journal's)")
         magic, seq, n, length = _BLOCK_HEAD.unpack(head)
         if magic != _BLOCK_MAGIC or seq != k:
             raise _corrupted(path, k, o, f"its head is not block {k}'s")
         end = head_end + length + _SEAL
-        if end > len(data):
+        if end > size:
             break  # a torn last block: the write stopped before its end
-        h.update(view[head_end:end - _SEAL])
+        body = _pread(fd, length + _SEAL, head_end)
+        h.update(memoryview(body)[:length])
         digest = h.digest()
-        if digest != view[end - _SEAL:end]:
+        if digest != body[length:]:
             raise _corrupted(path, k, o, "it fails its checksum (edited or damaged on disk)")
         try:
             if k == 0:
-                scan.header = _read_header(data[head_end:end - _SEAL], n)
+                scan.header = _read_header(body[:length], n)
             else:
-                _read_points(data[head_end:end - _SEAL], n, scan, equations)
+                _read_points(body[:length], n, sink, equations, head_end)
         except _Corrupt as err:
             raise _corrupted(path, k, o, err) from None
         prev, o, k = digest, end, k + 1
@@ -599,20 +647,20 @@ def _read_header(payload, n):
     return header
 
 
-def _read_points(payload, n, scan, equations):
-    """Read the ``n`` point records of a block's ``payload`` into ``scan``."""
-    o, records = 0, scan.records
+def _read_points(payload, n, sink, equations, at=0):
+    """Read the ``n`` point records of a block's ``payload`` (at byte ``at`` of the file) into ``sink``."""
+    o = 0
     for _ in range(n):
+        start = o
         rec, replaces, o = _unpack_record(payload, o)
         gait = _check_point(rec, equations)
         pid = rec["id"]
-        if replaces and pid not in records:
+        before = sink.previous(pid)
+        if replaces and before is None:
             raise _Corrupt(f"point {pid} replaces a record the journal does not hold")
-        if pid in records and not replaces and not (RETRY_FIELD in rec and (records[pid]["status"] == "failed"
-                                                                            or RETRY_FIELD in records[pid])):
+        if before is not None and not replaces and not (RETRY_FIELD in rec and (not before[0] or before[1])):
             raise _Corrupt(f"point {pid} is journaled twice")  # a retry replaces a failure
-        records[pid] = rec
-        scan.results[pid] = gait
+        sink.add(rec, gait, at + start, o - start)
     if o != len(payload):
         raise _Corrupt(f"the block holds {len(payload) - o} bytes after its {n} records")
 
@@ -645,19 +693,25 @@ def read_journal(path, *, gaits=False, equations=None):
     """
     path = Path(path)
     try:
-        data = path.read_bytes()
+        fd = os.open(path, os.O_RDONLY)
     except OSError as err:
         raise ParameterError(f"journal {str(path)!r} cannot be read ({err.strerror or type(err).__name__})") from None
-    scan = _scan(path, data, equations)
+    sink = _Records()
+    try:
+        scan = _scan(path, fd, sink, equations)
+    except OSError as err:
+        raise ParameterError(f"journal {str(path)!r} cannot be read ({err.strerror or type(err).__name__})") from None
+    finally:
+        os.close(fd)
     if scan.header is None:
         raise ParameterError(f"journal {str(path)!r} has no header; delete its .partial folder to start over")
-    return (scan.header, scan.records, scan.results) if gaits else (scan.header, scan.records)
+    return (scan.header, sink.records, sink.results) if gaits else (scan.header, sink.records)
 
 
 def journaled_points(path) -> int:
     """Points held by the journal at ``path``, counted from its blocks' heads and its records' ids without
-    reading the records or checking the seals: quick, for a message (an interrupted sweep's); 0 if there is
-    no journal or it is not one.
+    checking the seals: quick, for a message (an interrupted sweep's); 0 if there is no journal or it is not one.
+    Read a block at a time.
 
     Parameters
     ----------
@@ -665,34 +719,105 @@ def journaled_points(path) -> int:
         The journal file (:func:`journal_path`).
     """
     try:
-        data = Path(path).read_bytes()
+        fd = os.open(path, os.O_RDONLY)
     except OSError:
         return 0
-    if data[:len(MAGIC)] != MAGIC:
-        return 0
-    ids, o = set(), _FILE_HEAD.size
+    ids = set()
     try:
-        while o + _BLOCK_HEAD.size + _HEAD_CHECK <= len(data):
-            _, seq, n, length = _BLOCK_HEAD.unpack_from(data, o)
+        size = os.fstat(fd).st_size
+        if _pread(fd, len(MAGIC), 0) != MAGIC:
+            return 0
+        o = _FILE_HEAD.size
+        while o + _BLOCK_HEAD.size + _HEAD_CHECK <= size:
+            _, seq, n, length = _BLOCK_HEAD.unpack(_pread(fd, _BLOCK_HEAD.size, o))
             r, o = o + _BLOCK_HEAD.size + _HEAD_CHECK, o + _BLOCK_HEAD.size + _HEAD_CHECK + length + _SEAL
-            if o > len(data):
+            if o > size:
                 break  # a torn last block
+            data, r = _pread(fd, length, r) if seq else b"", 0
             for _ in range(n if seq else 0):  # block 0 is the header
                 _, n_nums, n_texts = _RECORD_HEAD.unpack_from(data, r)
                 lens = struct.unpack_from(f"<{n_texts}I", data, r + _RECORD_HEAD.size)
                 ids.add(struct.unpack_from("<d", data, r + _RECORD_HEAD.size + 4 * n_texts)[0])
                 r += _RECORD_HEAD.size + 4 * n_texts + 8 * n_nums + sum(lens)
-    except struct.error:  # not a journal past here: what was counted
+    except (struct.error, OSError):  # not a journal past here: what was counted
         pass
+    finally:
+        os.close(fd)
     return len(ids)
+
+
+class JournalIndex:
+    """Where each point's latest record is in a journal file, by point id: arrays of the grid's size, not the
+    records (the sink :class:`Journal` reads an existing journal into, and keeps up to date as it appends).
+
+    Parameters
+    ----------
+    size : int
+        Points of the grid; a record of an id outside ``[0, size)`` is refused (ParameterError).
+    path : Path
+        The journal, named in messages.
+    check : callable, optional
+        ``check(record)`` on every record read from an existing journal (the runner's: the record belongs to
+        this grid point); default none.
+    """
+
+    def __init__(self, size, path, check=None):
+        self.size, self.path, self.check = size, path, check
+        self.offset = np.full(size, -1, dtype=np.int64)  # -1: no record
+        self.length = np.zeros(size, dtype=np.uint32)
+        self.ok = np.zeros(size, dtype=bool)
+        self.retry = np.zeros(size, dtype=bool)
+        self.journaled = np.zeros(size, dtype=bool)  # held by the journal when it was opened
+        self.recovered = {}  # id -> latest record, for the points whose latest record is a retry's recovery
+
+        # the first record refused (outside the grid, or failing ``check``): raised once the whole journal has
+        # been read, so that damage anywhere in it (or another sweep's header) is what is reported first
+        self.error = None
+
+    def _inside(self, pid):
+        if 0 <= pid < self.size:
+            return True
+        if self.error is None:
+            self.error = ParameterError(f"journal {str(self.path)!r} has point {pid} outside the grid; "
+                                        "delete its .partial folder to start over")
+        return False
+
+    def previous(self, pid):
+        if not self._inside(pid):
+            return None
+        return (bool(self.ok[pid]), bool(self.retry[pid])) if self.offset[pid] >= 0 else None
+
+    def add(self, rec, gait, offset, length):
+        pid = rec["id"]
+        if not self._inside(pid):
+            return
+        if self.check is not None and self.error is None:
+            try:
+                self.check(rec)
+            except ParameterError as err:
+                self.error = err
+        self.journaled[pid] = True
+        self.put(pid, rec["status"] == "ok", RETRY_FIELD in rec, offset, length)
+        if RETRY_FIELD in rec:
+            self.recovered[pid] = rec
+        else:
+            self.recovered.pop(pid, None)
+
+    def put(self, pid, ok, retry, offset, length):
+        self.offset[pid], self.length[pid], self.ok[pid], self.retry[pid] = offset, length, ok, retry
+
+    def __len__(self):
+        return int((self.offset >= 0).sum())
 
 
 class Journal:
     """Append-only journal: one sealed block per write, fsync at most every FSYNC_INTERVAL s.
 
-    Opening it reads (:func:`read_journal`) and checks an existing journal:
-    same spec, versions and gait code; ``existing`` holds its points'
-    records, and a torn tail is cut. A failed write (a full disk) is
+    Opening it reads and checks an existing journal, a block at a time: same
+    spec, versions and gait code, every record well-formed (and passing
+    ``check``); a torn tail is cut. What it keeps of it is ``index``, a
+    :class:`JournalIndex`: where each point's latest record is, not the
+    records; :meth:`read` reads one back. A failed write (a full disk) is
     undone, so the journal never holds a partial block before a later one, and
     raised as SweepError.
 
@@ -707,9 +832,11 @@ class Journal:
         gets it in its header.
     command : str
         The command line, recorded in a new journal's header (and quoted when another sweep finds it).
+    check : callable, optional
+        ``check(record)`` on each record of an existing journal (ParameterError to refuse it); default none.
     """
 
-    def __init__(self, path, spec, command):
+    def __init__(self, path, spec, command, check=None):
         self.path = Path(path)
         self.dirty = False
         self.last_sync = time.monotonic()
@@ -724,14 +851,16 @@ class Journal:
             raise SweepError(f"cannot create the journal {str(self.path)!r} ({err.strerror or err})") from None
         try:
             self._lock()  # before reading: a journal being written by another sweep is not read
-            data = self.path.read_bytes()
-            scan = _scan(self.path, data, spec.equations)
+            self.index = JournalIndex(spec.size, self.path, check)
+            scan = _scan(self.path, self.fd, self.index, spec.equations)
             if scan.header is not None:
                 self._check_existing(scan.header, spec)
-            self.existing = scan.records
+            if self.index.error is not None:
+                raise self.index.error
             self.digest, self.blocks = scan.digest, scan.blocks
-            if scan.end != len(data):  # a torn tail: cut it so the next block follows the last whole one
+            if scan.end != os.fstat(self.fd).st_size:  # a torn tail: cut it so the next block follows the last one
                 os.ftruncate(self.fd, scan.end)
+            self.end = scan.end
             if scan.header is None:  # a new journal (or only a torn header, killed at its first write)
                 local = _worker_versions()
                 header = {"type": "header", "format": FORMAT, "spec_hash": spec.spec_hash(),
@@ -741,7 +870,7 @@ class Journal:
                 file_head = _FILE_HEAD.pack(MAGIC, FORMAT)
                 block, digest = _seal_block(_first_digest(file_head), 0, json.dumps(header).encode(), 0)
                 self._write_bytes(file_head + block)
-                self.digest, self.blocks = digest, 1
+                self.digest, self.blocks, self.end = digest, 1, len(file_head) + len(block)
                 self.sync()
         except BaseException:
             os.close(self.fd)
@@ -819,9 +948,45 @@ class Journal:
             return
         block, digest = _seal_block(self.digest, self.blocks, b"".join(records), len(records))
         self._write_bytes(block)
-        self.digest, self.blocks = digest, self.blocks + 1
+        o = self.end + _BLOCK_HEAD.size + _HEAD_CHECK
+        for packed in records:  # each point's latest record is now this one
+            flags, _, n_texts = _RECORD_HEAD.unpack_from(packed)
+            pid = int(struct.unpack_from("<d", packed, _RECORD_HEAD.size + 4 * n_texts)[0])
+            self.index.put(pid, bool(flags & _OK), bool(flags & _RETRY), o, len(packed))
+            o += len(packed)
+        self.digest, self.blocks, self.end = digest, self.blocks + 1, self.end + len(block)
         if time.monotonic() - self.last_sync >= FSYNC_INTERVAL:
             self.sync()
+
+    def read_packed(self, pid):
+        """The bytes of point ``pid``'s latest record (None if the journal has none)."""
+        o = int(self.index.offset[pid])
+        return None if o < 0 else _pread(self.fd, int(self.index.length[pid]), o)
+
+    def holds(self, pid, packed):
+        """Whether point ``pid``'s latest record is ``packed`` (a :func:`pack_record`) but for its timings (the
+        record's and its gait's ``solve_time``: a gait verified again carries the record's, not the solver's; no
+        row shows them)."""
+        old = self.read_packed(pid)
+        if old is None:
+            return False
+        if old[1:] == packed[1:] and (old[0] | _REPLACES) == (packed[0] | _REPLACES):
+            return True
+        return _untimed(self.read(pid)) == _untimed(unpack_record(packed))
+
+    def read(self, pid):
+        """Point ``pid``'s latest record, read back from the file (None if the journal has none): the record of
+        :func:`read_journal`. SweepError if it cannot be read back as written."""
+        packed = self.read_packed(pid)
+        if packed is None:
+            return None
+        try:
+            rec, _, end = _unpack_record(packed, 0)
+        except _Corrupt as err:
+            raise SweepError(f"journal {str(self.path)!r}: point {pid}'s record cannot be read back ({err})") from None
+        if end != len(packed) or rec["id"] != pid:
+            raise SweepError(f"journal {str(self.path)!r}: point {pid}'s record cannot be read back")
+        return rec
 
     def sync(self):
         if self.dirty:
@@ -837,6 +1002,14 @@ class Journal:
             self.sync()
         finally:
             os.close(self.fd)
+
+
+def _untimed(rec):
+    """A point record without its timings (see :meth:`Journal.holds`)."""
+    rec = dict(rec, solve_time=None)
+    if rec["gait"] is not None:
+        rec["gait"] = dict(rec["gait"], solve_time=None)
+    return rec
 
 
 def needs_replacement(old: dict, new: dict) -> bool:

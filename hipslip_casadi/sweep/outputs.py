@@ -54,6 +54,59 @@ def csv_columns(spec):
     return columns
 
 
+def _reference_work(ref):
+    """W_ref of ``percent_positive_work``: the positive work of the reference point's record ``ref`` (NaN without
+    a gait, or for a conservative gait: it does no work)."""
+    w_ref = ref["gait"]["positive_work"] if ref is not None and ref["status"] == "ok" else float("nan")
+    if ref is not None and ref["status"] == "ok" and ref["gait"]["apex_map_slope"] is not None:
+        w_ref = float("nan")  # a conservative reference does no work: no percentage of it
+    return w_ref
+
+
+def _row(spec, plan, pid, rec, params, speed, w_ref, retries):
+    """The CSV row of point ``pid`` (see :data:`CSV_COLUMNS`) from its record and inputs."""
+    energy_given = spec.given == "energy"
+    index = plan.index(pid)
+    row = {f"i_{a.name}": i for a, i in zip(spec.axes, index)}
+    row.update({
+        "point": pid, "line": plan.line(pid),
+        "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
+        "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
+        "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
+        "damping": params.damping, "damping_model": spec.damping_model, "leg_length": params.leg_length,
+        "landing_angle_deg": params.landing_angle_deg, "speed": math.nan if energy_given else speed,
+        **({"energy": speed} if energy_given else {}),
+        **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
+        "status": VERIFIED if rec["status"] == "ok" else FAILED, "failure_type": rec["failure_type"],
+        "failure_reason": rec["failure_reason"],
+        "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
+        "retries": rec[RETRY_FIELD]["attempts"] if RETRY_FIELD in rec else (retries or {}).get(pid, 0),
+        "recovered": RETRY_FIELD in rec,
+    })
+    g = rec["gait"]
+    if g is not None:
+        mu, mr = g["floquet_multipliers"], g["regulated_multipliers"]
+        row.update({
+            "torque": g["torque"], "touchdown_vx": g["touchdown_velocity"][0],
+            "touchdown_vy": g["touchdown_velocity"][1], "touchdown_speed": g["touchdown_speed"],
+            "touchdown_angle_deg": math.degrees(g["touchdown_angle"]),
+            "percent_positive_work": 100.0 * (g["positive_work"] / w_ref),  # exactly 100 at the reference
+            "max_multiplier": math.hypot(*mu[0]), "regulated_max_multiplier": math.hypot(*mr[0]),
+            "multiplier_1_re": mu[0][0], "multiplier_1_im": mu[0][1],
+            "multiplier_2_re": mu[1][0], "multiplier_2_im": mu[1][1],
+            "regulated_multiplier_1_re": mr[0][0], "regulated_multiplier_1_im": mr[0][1],
+            "regulated_multiplier_2_re": mr[1][0], "regulated_multiplier_2_im": mr[1][1],
+        })
+        for k in ("stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
+                  "positive_work", "positive_work_per_second", "positive_work_per_metre", "net_work",
+                  "damper_dissipation", "spring_energy_at_liftoff", "stable", "regulated_stable", "residual",
+                  "continuation_steps"):
+            row[k] = g[k]
+        if energy_given:
+            row["speed"], row["apex_map_slope"] = g["speed"], g["apex_map_slope"]
+    return row
+
+
 def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
     """Tidy CSV rows, one per point by id (see :data:`CSV_COLUMNS`); ``inputs`` caches ``spec.point_inputs``.
 
@@ -62,7 +115,7 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
     spec : SweepSpec
         The sweep.
     plan
-        Its continuation plan (the runner's): each point id's per-axis ``index`` and ``line``.
+        Its continuation plan (the runner's): each point id's per-axis ``index(id)`` and ``line(id)``.
     records : dict
         ``{point id: journal record}`` (:func:`~hipslip_casadi.sweep.read_journal`); one row each.
     ref_index : tuple of int
@@ -75,53 +128,127 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
         recovered point's record says how many itself); default None: none retried.
     """
     ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
-    ref = records.get(ref_id)
-    w_ref = ref["gait"]["positive_work"] if ref is not None and ref["status"] == "ok" else float("nan")
-    if ref is not None and ref["status"] == "ok" and ref["gait"]["apex_map_slope"] is not None:
-        w_ref = float("nan")  # a conservative reference does no work: no percentage of it
-    energy_given = spec.given == "energy"
+    w_ref = _reference_work(records.get(ref_id))
     rows = []
     for pid in sorted(records):
-        rec = records[pid]
-        params, speed = inputs[pid] if inputs is not None else spec.point_inputs(plan.index[pid])
-        row = {f"i_{a.name}": i for a, i in zip(spec.axes, plan.index[pid])}
-        row.update({
-            "point": pid, "line": plan.line[pid],
-            "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
-            "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
-            "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
-            "damping": params.damping, "damping_model": spec.damping_model, "leg_length": params.leg_length,
-            "landing_angle_deg": params.landing_angle_deg, "speed": math.nan if energy_given else speed,
-            **({"energy": speed} if energy_given else {}),
-            **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
-            "status": VERIFIED if rec["status"] == "ok" else FAILED, "failure_type": rec["failure_type"], "failure_reason": rec["failure_reason"],
-            "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
-            "retries": rec[RETRY_FIELD]["attempts"] if RETRY_FIELD in rec else (retries or {}).get(pid, 0),
-            "recovered": RETRY_FIELD in rec,
-        })
-        g = rec["gait"]
-        if g is not None:
-            mu, mr = g["floquet_multipliers"], g["regulated_multipliers"]
-            row.update({
-                "torque": g["torque"], "touchdown_vx": g["touchdown_velocity"][0],
-                "touchdown_vy": g["touchdown_velocity"][1], "touchdown_speed": g["touchdown_speed"],
-                "touchdown_angle_deg": math.degrees(g["touchdown_angle"]),
-                "percent_positive_work": 100.0 * (g["positive_work"] / w_ref),  # exactly 100 at the reference
-                "max_multiplier": math.hypot(*mu[0]), "regulated_max_multiplier": math.hypot(*mr[0]),
-                "multiplier_1_re": mu[0][0], "multiplier_1_im": mu[0][1],
-                "multiplier_2_re": mu[1][0], "multiplier_2_im": mu[1][1],
-                "regulated_multiplier_1_re": mr[0][0], "regulated_multiplier_1_im": mr[0][1],
-                "regulated_multiplier_2_re": mr[1][0], "regulated_multiplier_2_im": mr[1][1],
-            })
-            for k in ("stance_time", "flight_time", "stride_time", "step_length", "peak_vertical_force",
-                      "positive_work", "positive_work_per_second", "positive_work_per_metre", "net_work",
-                      "damper_dissipation", "spring_energy_at_liftoff", "stable", "regulated_stable", "residual",
-                      "continuation_steps"):
-                row[k] = g[k]
-            if energy_given:
-                row["speed"], row["apex_map_slope"] = g["speed"], g["apex_map_slope"]
-        rows.append(row)
+        params, speed = inputs[pid] if inputs is not None else spec.point_inputs(plan.index(pid))
+        rows.append(_row(spec, plan, pid, records[pid], params, speed, w_ref, retries))
     return rows
+
+
+#: Rows turned into CSV text and written at a time by :func:`write_rows`.
+ROWS_CHUNK = 4096
+
+
+class Tally:
+    """What the summary, the report and the figures need of a sweep's rows, gathered row by row
+    (:func:`write_rows`): counts, extremes, the reference row and the rows the figures show, not every row.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    ref_index : tuple of int
+        Per-axis index of the reference point.
+    hm : (str, str) or None
+        The heatmap axes (:func:`heatmap_axes`); their slice through the reference point is kept for the
+        figures (every row of a one-axis sweep).
+    keep : bool
+        Keep every row for the figures (the caller keeps them all anyway).
+    """
+
+    def __init__(self, spec, ref_index, hm, keep=False):
+        self.points = self.verified = self.retried = self.attempts = self.recovered = 0
+        self.stable = self.regulated_stable = 0
+        self.reasons = {}
+        self.max_residual = None
+        self.all_verified = True
+        self.lowest = self.highest = None  # the rows of the lowest and highest % positive work
+        self.reference_row = None
+        self.figure_rows = []
+        names = spec.names
+        self._ref_index, self._names = tuple(ref_index), [f"i_{n}" for n in names]
+        shown = () if hm is None else tuple(names.index(spec.axis(n).name) for n in hm)
+        self._fixed = () if keep or hm is None else tuple(k for k in range(len(names)) if k not in shown)
+        self._tolerance = GaitOptions().residual_tolerance  # every backend's (the verification's): made once
+        self._ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
+
+    def add(self, row):
+        self.points += 1
+        if row["point"] == self._ref_id:
+            self.reference_row = row
+        if all(row[self._names[k]] == self._ref_index[k] for k in self._fixed):
+            self.figure_rows.append(row)
+        self.retried += bool(row["retries"])
+        self.attempts += row["retries"]
+        self.recovered += bool(row["recovered"])
+        if row["status"] != VERIFIED:
+            self.reasons[row["failure_type"]] = self.reasons.get(row["failure_type"], 0) + 1
+            return
+        self.verified += 1
+        res = row["residual"]
+        if self.max_residual is None or res > self.max_residual:
+            self.max_residual = res
+        # a row is ok only with a verified gait; re-checked here on what the table holds
+        self.all_verified = self.all_verified and (res is not None and math.isfinite(res) and res <= self._tolerance)
+        p = row["percent_positive_work"]
+        if self.lowest is None or p < self.lowest["percent_positive_work"]:
+            self.lowest = row
+        if self.highest is None or p > self.highest["percent_positive_work"]:
+            self.highest = row
+        self.stable += bool(row["stable"])
+        self.regulated_stable += bool(row["regulated_stable"])
+
+
+def write_rows(path, spec, plan, read, ref_index, hm, retries=None, keep=False):
+    """Stream the CSV rows of every point, in point order, into the file ``path`` (the text of
+    :func:`hipslip_casadi.io.csv_text`, written and fsynced a chunk of :data:`ROWS_CHUNK` rows at a time);
+    return (:class:`Tally`, kept) with ``kept`` the (record, row) of every point if ``keep``, else empty.
+
+    Parameters
+    ----------
+    path : Path
+        The file written.
+    spec : SweepSpec
+        The sweep.
+    plan
+        Its continuation plan (the runner's).
+    read : callable
+        ``read(point id)``: the point's journal record (:meth:`~hipslip_casadi.sweep.journal.Journal.read`).
+    ref_index : tuple of int
+        Per-axis index of the reference point.
+    hm : (str, str) or None
+        The heatmap axes (:func:`heatmap_axes`).
+    retries : dict, optional
+        ``{point id: starts tried}`` (as :func:`sweep_rows`).
+    keep : bool
+        Return every record and row; default False.
+    """
+    from ..io import csv_text
+
+    columns = [f"i_{n}" for n in spec.names] + csv_columns(spec)
+    ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
+    w_ref = _reference_work(read(ref_id))
+    tally, kept = Tally(spec, ref_index, hm, keep), []
+    n = spec.size
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        for start in range(0, n, ROWS_CHUNK):
+            ids = range(start, min(n, start + ROWS_CHUNK))
+            rows = []
+            for pid, (params, speed) in zip(ids, spec.grid_inputs([plan.index(q) for q in ids])):
+                rec = read(pid)
+                row = _row(spec, plan, pid, rec, params, speed, w_ref, retries)
+                tally.add(row)
+                rows.append(row)
+                if keep:
+                    kept.append((rec, row))
+            text = csv_text(rows, columns)
+            fh.write(text if start == 0 else text[text.index("\n") + 1:])  # the header once (no newline in it)
+        if n == 0:  # pragma: no cover - a sweep has a point
+            fh.write(csv_text([], columns))
+        fh.flush()
+        os.fsync(fh.fileno())
+    return tally, kept
 
 
 def heatmap_axes(spec, heatmap):
@@ -147,18 +274,17 @@ def heatmap_axes(spec, heatmap):
     return x, y
 
 
-def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=None):
-    """The result set of a sweep, ``{file name: text or figure bytes}``, rendered in memory (nothing written).
-
-    ``sweep.csv``, ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report
-    shows them).
+def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=None):
+    """The result set of a sweep but its rows, ``{file name: text or figure bytes}``, rendered in memory (nothing
+    written): ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report shows them).
+    The rows (``sweep.csv``) are streamed to disk by :func:`write_rows`, which gathers ``tally``.
 
     Parameters
     ----------
     spec : SweepSpec
         The sweep.
-    rows : list of dict
-        Its CSV rows (:func:`sweep_rows`), every point.
+    tally : Tally
+        What :func:`write_rows` gathered from the rows, every point.
     ref_index : tuple of int
         Per-axis index of the reference point.
     hm : (str, str) or None
@@ -171,36 +297,27 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
         Wall time of the run (s), recorded in the summary.
     figures : callable, optional
         ``figures(spec, rows, ref_index, hm)`` returns ``{file name: figure bytes}``, written with the rest
-        (:func:`hipslip_casadi.presentation.sweep_figures` draws those of ``hipslip sweep``); default None:
-        no figure. The analysis draws nothing itself: the drawing belongs to the presentation above it.
+        (:func:`hipslip_casadi.presentation.sweep_figures` draws those of ``hipslip sweep``); ``rows`` are those
+        the figures show (:attr:`Tally.figure_rows`). Default None: no figure. The analysis draws nothing
+        itself: the drawing belongs to the presentation above it.
     """
-    from ..io import csv_text, json_text
+    from ..io import json_text
 
-    columns = [f"i_{n}" for n in spec.names] + csv_columns(spec)
-    files = {"sweep.csv": csv_text(rows, columns)}
-    ok = [r for r in rows if r["status"] == VERIFIED]
-    ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
-    ref_row = next(r for r in rows if r["point"] == ref_id)
-    tolerance = GaitOptions().residual_tolerance  # every backend's (the verification's): made once, not a row
-    reasons = {}
-    for r in rows:
-        if r["status"] != VERIFIED:
-            reasons[r["failure_type"]] = reasons.get(r["failure_type"], 0) + 1
+    ref_row = tally.reference_row
     summary = {
         "kind": "sweep",
         "spec": spec.to_dict(),
         "spec_hash": spec.spec_hash(),
-        "points": len(rows),
-        "verified_gaits": len(ok),
-        "failed": len(rows) - len(ok),
-        "failures_by_type": reasons,
-        "retried_points": sum(1 for r in rows if r["retries"]),
-        "retry_attempts": sum(r["retries"] for r in rows),
-        "recovered_points": sum(1 for r in rows if r["recovered"]),
-        "max_residual": max((r["residual"] for r in ok), default=None),
+        "points": tally.points,
+        "verified_gaits": tally.verified,
+        "failed": tally.points - tally.verified,
+        "failures_by_type": tally.reasons,
+        "retried_points": tally.retried,
+        "retry_attempts": tally.attempts,
+        "recovered_points": tally.recovered,
+        "max_residual": tally.max_residual,
         # a row is ok only with a verified gait; re-checked here on what the table holds
-        "all_gaits_verified": all(r["residual"] is not None and math.isfinite(r["residual"])
-                                  and r["residual"] <= tolerance for r in ok),
+        "all_gaits_verified": tally.all_verified,
         "reference_point": {
             "index": {parameter_key(n): i for n, i in zip(spec.names, ref_index)},
             "values": {parameter_key(a.name): a.values[i] for a, i in zip(spec.axes, ref_index)},
@@ -219,10 +336,10 @@ def render(spec, rows, ref_index, hm, prov, resumed, computed, wall, figures=Non
         "run": {"resumed_points": resumed, "computed_points": computed, "wall_time": wall},
         "provenance": prov,
     }
-    files["summary.json"] = json_text(summary)
-    drawn = dict(figures(spec, rows, ref_index, hm)) if figures is not None else {}
+    files = {"summary.json": json_text(summary)}
+    drawn = dict(figures(spec, tally.figure_rows, ref_index, hm)) if figures is not None else {}
     files.update(drawn)
-    files["report.md"] = _report(spec, summary, rows, drawn)
+    files["report.md"] = _report(spec, summary, tally, drawn)
     return files
 
 
@@ -232,7 +349,7 @@ _FIGURE_TITLES = {"percent_positive_work": "% positive work", "max_multiplier": 
 _SHOWN = (".png", ".svg")
 
 
-def _report(spec, summary, rows, figures):
+def _report(spec, summary, tally, figures):
     from ..provenance import provenance_markdown
 
     lines = [
@@ -266,19 +383,18 @@ def _report(spec, summary, rows, figures):
                   f"(W_ref = {ref['positive_work']:.6g} J per stride).", ""]
     else:
         lines += [f"The reference point {vals} has no gait, so % positive work is empty.", ""]
-    ok = [r for r in rows if r["status"] == VERIFIED]
-    if ok and ref["positive_work"] is not None:
-        lo = min(ok, key=lambda r: r["percent_positive_work"])
-        hi = max(ok, key=lambda r: r["percent_positive_work"])
+    n_ok = tally.verified
+    if n_ok and ref["positive_work"] is not None:
+        lo, hi = tally.lowest, tally.highest
 
         def where(r):
             return ", ".join(f"{a.label} = {a.display_values[r[f'i_{a.name}']]:g}" for a in spec.axes)
 
         lines += [f"* lowest % positive work {lo['percent_positive_work']:.1f} at {where(lo)}",
                   f"* highest {hi['percent_positive_work']:.1f} at {where(hi)}"]
-    if ok:
-        lines += [f"* open-loop stable (max |mu| < 1): {sum(1 for r in ok if r['stable'])} of {len(ok)}; "
-                  f"regulated stable: {sum(1 for r in ok if r['regulated_stable'])} of {len(ok)}", ""]
+    if n_ok:
+        lines += [f"* open-loop stable (max |mu| < 1): {tally.stable} of {n_ok}; "
+                  f"regulated stable: {tally.regulated_stable} of {n_ok}", ""]
     shown = set()
     for name in figures:
         stem, ext = os.path.splitext(name)

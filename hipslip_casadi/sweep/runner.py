@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import heapq
+import math
 import queue
 import time
 from concurrent.futures.process import BrokenProcessPool
@@ -38,7 +39,7 @@ from .journal import (
     remove_journal,
     replacement,
 )
-from .outputs import heatmap_axes, render, sweep_rows
+from .outputs import heatmap_axes, render, write_rows
 from .spec import SweepSpec
 
 # --------------------------------------------------------------------------- the plan
@@ -55,42 +56,146 @@ def _snake(shape):
     return out
 
 
-@dataclass(frozen=True)
-class _Plan:
-    """Point ids (flat C-order grid indices), their per-axis indices and continuation predecessors."""
+def _snake_rank(idx, shape):
+    """The position of the index tuple ``idx`` in :func:`_snake` of ``shape``, worked out (no list)."""
+    r, flip, rest = 0, False, math.prod(shape)
+    for i, n in zip(idx, shape):
+        rest //= n
+        r += (n - 1 - i if flip else i) * rest
+        flip = flip != (i % 2 == 1)
+    return r
 
-    spec: SweepSpec
-    order: tuple  # every point id, spine first in line order then along lines (a topological order)
-    pred: dict  # id -> predecessor id or None
-    children: dict
-    spine: frozenset
-    index: dict  # id -> per-axis index tuple
-    line: dict  # id -> line number (position of its line in snake order)
+
+def _snake_index(r, shape):
+    """The index tuple at position ``r`` of :func:`_snake` of ``shape`` (the inverse of :func:`_snake_rank`)."""
+    out, flip, rest = [], False, math.prod(shape)
+    for n in shape:
+        rest //= n
+        k, r = divmod(r, rest)
+        i = n - 1 - k if flip else k
+        out.append(i)
+        flip = flip != (i % 2 == 1)
+    return tuple(out)
+
+
+class _Plan:
+    """The continuation plan of a sweep, worked out point by point from the grid's shape (nothing held a point).
+
+    Point ids are flat C-order grid indices. The grid is cut into lines along its last axis, visited in snake
+    order over the leading axes (:func:`_snake`); a point's predecessor is the point before it on its line, a
+    line's first point's (a *spine* point) the previous line's first point.
+    """
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.shape = tuple(spec.shape)
+        self.lead, self.n_last = self.shape[:-1], self.shape[-1]
+        self.size = math.prod(self.shape)
+
+    def index(self, pid):
+        """The per-axis index tuple of point ``pid``."""
+        out = []
+        for n in reversed(self.shape):
+            pid, i = divmod(pid, n)
+            out.append(i)
+        return tuple(reversed(out))
+
+    def line(self, pid):
+        """The line number of ``pid``: the position of its line in snake order."""
+        return _snake_rank(self.index(pid // self.n_last * self.n_last)[:-1], self.lead)
+
+    def first(self, line):
+        """The first point of line number ``line``."""
+        lead = _snake_index(line, self.lead)
+        pid = 0
+        for i, n in zip(lead, self.lead):
+            pid = pid * n + i
+        return pid * self.n_last
+
+    def on_spine(self, pid):
+        return pid % self.n_last == 0
+
+    def pred(self, pid):
+        """The continuation predecessor of ``pid`` (None for the very first point)."""
+        if pid % self.n_last:
+            return pid - 1
+        li = self.line(pid)
+        return None if li == 0 else self.first(li - 1)
+
+    def children(self, pid):
+        """The points continued from ``pid``: the next on its line, then (a spine point's) the next line's first."""
+        out = [pid + 1] if pid % self.n_last < self.n_last - 1 else []
+        if self.on_spine(pid):
+            li = self.line(pid)
+            if li + 1 < self.size // self.n_last:
+                out.append(self.first(li + 1))
+        return out
+
+    def rank(self, pid):
+        """The position of ``pid`` in the plan's order: lines in snake order, each along its last axis."""
+        return self.line(pid) * self.n_last + pid % self.n_last
+
+    def order(self):
+        """Every point id, in :meth:`rank` order (a generator)."""
+        for li in range(self.size // self.n_last):
+            f = self.first(li)
+            yield from range(f, f + self.n_last)
 
 
 def _plan(spec):
-    shape = spec.shape
-    lead, n_last = shape[:-1], shape[-1]
-    lines = _snake(lead)
-    pred, index, line, children = {}, {}, {}, {}
-    order, spine = [], []
-    prev_first = None
-    for li, lead_idx in enumerate(lines):
-        ids = [int(np.ravel_multi_index(lead_idx + (j,), shape)) for j in range(n_last)]
-        for j, pid in enumerate(ids):
-            index[pid] = lead_idx + (j,)
-            line[pid] = li
-            pred[pid] = p = prev_first if j == 0 else ids[j - 1]
-            children[pid] = []
-            if p is not None:
-                children[p].append(pid)
-        order.extend(ids)
-        spine.append(ids[0])
-        prev_first = ids[0]
-    return _Plan(spec, tuple(order), pred, children, frozenset(spine), index, line)
+    return _Plan(spec)
+
+
+#: Points whose inputs are built at a time (the up-front validation, a task's points, the rows).
+INPUT_CHUNK = 4096
+
+
+def _validate_inputs(spec, plan):
+    """ParameterError unless every point's inputs are valid (:meth:`SweepSpec.grid_inputs`), checked a chunk at
+    a time and not kept (they are built again where a task or a row needs them)."""
+    for start in range(0, plan.size, INPUT_CHUNK):
+        spec.grid_inputs([plan.index(q) for q in range(start, min(plan.size, start + INPUT_CHUNK))])
+
+
+#: A point's state in :class:`_State`: not done yet, a verified gait, no gait.
+_TODO, _OK, _FAILED = 0, 1, 2
+
+
+class _State:
+    """What the parent holds of each point while a sweep runs: arrays of the grid's size (a byte and an integer
+    a point), not the records (they are in the journal, read back where needed)."""
+
+    def __init__(self, size):
+        self.status = np.zeros(size, dtype=np.int8)
+        self.warm_start = np.full(size, -1, dtype=np.int64)  # -1: the reference gait
+        self.done = 0
+        self.failed = 0
+
+    def set(self, pid, ok, warm_start):
+        if self.status[pid] == _TODO:
+            self.done += 1
+        elif self.status[pid] == _FAILED:
+            self.failed -= 1
+        self.status[pid] = _OK if ok else _FAILED
+        self.failed += not ok
+        self.warm_start[pid] = -1 if warm_start is None else warm_start
+
+    def is_done(self, pid):
+        return self.status[pid] != _TODO
+
+    def ok(self, pid):
+        return self.status[pid] == _OK
+
+    def warm(self, pid):
+        w = int(self.warm_start[pid])
+        return None if w < 0 else w
 
 
 # --------------------------------------------------------------------------- running
+
+#: A sweep of at most this many points keeps its records and rows in its :class:`SweepResult` unless asked not to
+#: (``keep_rows``); a larger one's are in ``sweep.csv`` only (about 3 kB a point in memory, 0.7 kB on disk).
+KEEP_ROWS_MAX = 50_000
 
 
 @dataclass(frozen=True)
@@ -101,9 +206,11 @@ class SweepResult:
     ----------
     spec : SweepSpec
     records : tuple of dict
-        One journal record per point, by point id.
+        One journal record per point, by point id, read back from the journal; empty unless the rows were kept
+        (``run_sweep(keep_rows=...)``; by default for sweeps of at most :data:`KEEP_ROWS_MAX` points).
     rows : tuple of dict
-        The CSV rows, by point id.
+        The CSV rows, by point id, as written to ``sweep.csv``; empty unless kept (as ``records``):
+        :func:`hipslip_casadi.loaders.load_sweep` reads the rows of any sweep back from its folder.
     reference : tuple of int
         Per-axis index of the reference point of ``percent_positive_work``.
     written : tuple of Path
@@ -147,8 +254,13 @@ class SweepResult:
     def to_pandas(self) -> Any:
         """The rows as a pandas DataFrame: a row per point, typed columns (``stable`` is bool where every point
         has a gait), units in ``attrs["units"]``; the frame :meth:`hipslip_casadi.loaders.SavedSweep.to_pandas`
-        reads back from sweep.csv (:func:`hipslip_casadi.frames.sweep_frame`; needs pandas)."""
+        reads back from sweep.csv (:func:`hipslip_casadi.frames.sweep_frame`; needs pandas). Needs the rows
+        kept (:attr:`rows`); otherwise load them from sweep.csv."""
         return sweep_frame(self.rows, self.spec)
+
+
+#: The file in ``.partial/`` the rows are streamed into before the result set is swapped into place.
+ROWS_FILE = "rows.csv"
 
 
 def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler: Any = None,
@@ -156,8 +268,14 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
               progress: Optional[Callable[[int, int, int, float], None]] = None, command: Optional[str] = None,
               scheduler_timeout: Optional[float] = None,
               figures: Optional[Callable[[SweepSpec, List[Row], Tuple[int, ...], Optional[Tuple[str, str]]],
-                                         Mapping[str, bytes]]] = None) -> SweepResult:
+                                         Mapping[str, bytes]]] = None,
+              keep_rows: Optional[bool] = None) -> SweepResult:
     """Solve every point of a sweep (resuming its journal) and write the results to ``out_dir``.
+
+    Memory: the parent holds a few bytes a point (its state and where its record is in the journal), the warm
+    starts of the chains in flight and the records of the points retried in a round; every record is in the
+    journal on disk, and the rows are streamed from it into ``sweep.csv`` in point order at the end, one
+    chunk at a time (:func:`~hipslip_casadi.sweep.outputs.write_rows`).
 
     Parameters
     ----------
@@ -190,7 +308,12 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
     figures : callable, optional
         ``figures(spec, rows, ref_index, heatmap_axes)`` returns ``{file name: figure bytes}``, written with the
         result set; ``figures=hipslip_casadi.presentation.sweep_figures`` draws the heatmaps (or line plots)
-        of ``hipslip sweep``. Default None: the data alone (the rows, summary and report).
+        of ``hipslip sweep``. ``rows`` are those the figures show: every row of a one-axis sweep (or with the
+        rows kept), else the rows at the reference point's values of the axes other than the heatmap's.
+        Default None: the data alone (the rows, summary and report).
+    keep_rows : bool, optional
+        Keep every record and row in the result (:attr:`SweepResult.rows`); default None: for sweeps of at most
+        :data:`KEEP_ROWS_MAX` points.
 
     Returns
     -------
@@ -217,51 +340,58 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
 
     t_start = time.perf_counter()
     _check_run_arguments(spec, workers, scheduler, scheduler_timeout)
+    if keep_rows is not None and not isinstance(keep_rows, bool):
+        raise ParameterError(f"keep_rows must be True, False or None, got {keep_rows!r}")
+    keep = spec.size <= KEEP_ROWS_MAX if keep_rows is None else keep_rows
     ref_index = spec.reference_index(reference)
     hm = heatmap_axes(spec, heatmap)
     out_dir = check_output_dir(out_dir)  # before any work: writable (a probe file), not "", not the current folder
     prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
     plan = _plan(spec)
-    inputs = dict(zip(plan.index, spec.grid_inputs(plan.index.values())))  # validates every point
+    _validate_inputs(spec, plan)  # every point, before any work
     command = command if command is not None else "hipslip sweep (Python API)"
     delay = delay_from_environment()
 
     # the scheduler is contacted and checked before the journal exists: a cluster failure writes nothing
     ex = make_executor(workers, scheduler, scheduler_timeout)
-    ok = False
+    done = False
     try:
-        journal = Journal(journal_path(out_dir), spec, command)
-        records: Dict[int, Dict[str, Any]] = {}
+        path = journal_path(out_dir)
+        journal = Journal(path, spec, command, check=_CheckFor(spec, plan, path))
+        rows_path = journal.path.with_name(ROWS_FILE)
         try:
-            journaled = _journaled(journal, plan, inputs)
+            state = _State(plan.size)
             # a point an earlier run recovered by a retry failed on its chain: so it does there again (not a warm
             # start for its successors), and its journaled gait is verified again in its retry round
-            recovered_j = {pid: (journaled[pid], rec) for pid, rec in journal.existing.items()
-                           if RETRY_FIELD in rec}
-            first_pass = {pid: (None if pid in recovered_j else c) for pid, c in journaled.items()}
-            resumed, rejected = _execute(plan, inputs, records, first_pass, journal, ex, delay, progress, t_start)
-            retries = _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start)
+            recovered_j = {pid: (journal_candidate(rec), rec) for pid, rec in journal.index.recovered.items()}
+            resumed, rejected, chain_failures = _execute(plan, state, recovered_j, journal, ex, delay, progress,
+                                                         t_start)
+            retries = _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_start)
             resumed, rejected = resumed + retries.reverified, rejected + retries.rejected
-            computed = len(plan.order) - resumed  # a recovery verified again was solved on its chain, not counted
+            computed = plan.size - resumed  # a recovery verified again was solved on its chain, not counted
+            done = True
+            ex.release()  # every point is done: the workers exit while the results are rendered
+            tally, kept = write_rows(rows_path, spec, plan, journal.read, ref_index, hm, retries.attempts, keep)
         finally:
             journal.close()
-        ok = True
-    finally:
-        if not ok:
-            ex.close(cancel=True)  # on an interrupt or an error the workers are stopped at once
-    try:
-        ex.release()  # every point is done: the workers exit while the results are rendered
-        rows = sweep_rows(spec, plan, records, ref_index, inputs, retries.attempts)
-        files = render(spec, rows, ref_index, hm, provenance(command), resumed, computed,
-                       time.perf_counter() - t_start, figures)
-        written = write_files(out_dir, files)  # carries the journal over; a kill before the next line resumes
+        files = {"sweep.csv": rows_path, **render(spec, tally, ref_index, hm, provenance(command), resumed, computed,
+                                                   time.perf_counter() - t_start, figures)}
+        written = write_files(out_dir, files)  # carries the journal over; a kill before the next lines resumes
+        _unlink(rows_path)
         remove_journal(journal.path)
     finally:
-        ex.close()
-    failed = _n_failed(records)
-    return SweepResult(spec, tuple(records[i] for i in sorted(records)), tuple(rows), ref_index, tuple(written),
-                       resumed, computed, failed, time.perf_counter() - t_start, rejected,
+        ex.close(cancel=not done)  # on an interrupt or an error the workers are stopped at once
+    records = tuple(r for r, _ in kept) if keep else ()
+    return SweepResult(spec, records, tuple(row for _, row in kept) if keep else (), ref_index, tuple(written),
+                       resumed, computed, state.failed, time.perf_counter() - t_start, rejected,
                        len(retries.attempts), sum(retries.attempts.values()), retries.recovered)
+
+
+def _unlink(path):
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
 
 
 def _check_run_arguments(spec, workers, scheduler, scheduler_timeout):
@@ -279,18 +409,18 @@ def _check_run_arguments(spec, workers, scheduler, scheduler_timeout):
                 f"scheduler_timeout must be a number of seconds in (0, 600], got {scheduler_timeout!r}")
 
 
-def _journaled(journal, plan, inputs):
-    """The points an earlier run journaled, checked against the grid and their inputs:
-    ``{id: journal_candidate(record)}`` (ParameterError for a point outside the grid or a record that does not
-    match)."""
-    journaled = {}
-    for pid, rec in journal.existing.items():
-        if pid not in plan.index:
-            raise ParameterError(f"journal {str(journal.path)!r} has point {pid} outside the grid; "
-                                 "delete its .partial folder to start over")
-        check_record(rec, inputs[pid], journal.path)
-        journaled[pid] = journal_candidate(rec)
-    return journaled
+class _CheckFor:
+    """``check(record)`` for the journal's reading of an earlier run's records: the record matches its point's
+    inputs (:func:`~hipslip_casadi.sweep.journal.check_record`; ParameterError otherwise; a point outside the
+    grid is the journal's own refusal)."""
+
+    def __init__(self, spec, plan, path):
+        self.spec, self.plan, self.path = spec, plan, path
+
+    def __call__(self, rec):
+        pid = rec["id"]
+        if pid < self.plan.size:  # one outside the grid: the journal's own message
+            check_record(rec, self.spec.point_inputs(self.plan.index(pid)), self.path)
 
 
 #: A task solves consecutive points of one line, about this long (s), so that the parent's per-task
@@ -305,67 +435,86 @@ class _Tasks:
     """Which points run next, and as what tasks: chains of consecutive points along a line (or the spine),
     sized from the points' measured solve times, with the warm start handed on by the task before."""
 
-    def __init__(self, plan, inputs, journaled, delay):
-        self.plan, self.inputs, self.journaled, self.delay = plan, inputs, journaled, delay
-        self.rank = {pid: k for k, pid in enumerate(plan.order)}
+    def __init__(self, plan, journal, skip, delay):
+        self.plan, self.journal, self.skip, self.delay = plan, journal, skip, delay
         # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id, handed on
         # by the task that ran id for each point with successors outside its task (a task is only started after
-        # its first point's predecessor, so its warm start is here)
+        # its first point's predecessor, so its warm start is here); dropped once every such successor's task
+        # has taken it (``waiting``: how many have not yet)
         self.warm = {}
+        self.waiting = {}
 
     def priority(self, pid):
-        return (0 if pid in self.plan.spine else 1, self.rank[pid])
+        return (0 if self.plan.on_spine(pid) else 1, self.plan.rank(pid))
 
     def chain_next(self, pid):
         """The next point of pid's kind: on its line (its child that is not a spine point) or, for a spine
         point, the next spine point; None at the end."""
-        on_spine = pid in self.plan.spine
-        for c in self.plan.children[pid]:
-            if (c in self.plan.spine) == on_spine:
+        plan = self.plan
+        on_spine = plan.on_spine(pid)
+        for c in plan.children(pid):
+            if plan.on_spine(c) == on_spine:
                 return c
         return None
 
-    def chain(self, pid, records, n_timed, time_sum, capacity):
+    def chain(self, pid, state, n_timed, time_sum, capacity):
         """The run of consecutive points from ``pid`` that one task solves."""
         # extend along the line (or the spine): a run of consecutive points, one task. The spine too, on
         # parallel executors: one task a spine point made the spine a chain of round trips, each queued
         # behind the line tasks in flight; inline (capacity 1) there is no queue, and a spine point stays a
         # task of its own
         size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
-        if pid in self.plan.spine:
+        if self.plan.on_spine(pid):
             size = max(1, size // SPINE_TASK_DIVISOR) if capacity > 1 else 1
         chain = [pid]
         nxt = self.chain_next(pid)
-        while nxt is not None and nxt not in records and len(chain) < size:
+        while nxt is not None and not state.is_done(nxt) and len(chain) < size:
             chain.append(nxt)
             nxt = self.chain_next(nxt)
         return chain
 
+    def hand_on(self, q, warm, successors):
+        """Keep ``q``'s warm start for the tasks of its ``successors`` (a count) outside its own task."""
+        if successors:
+            self.warm[q], self.waiting[q] = warm, successors
+
     def task(self, chain):
         """The :class:`~hipslip_casadi.sweep.executors.SweepTask` of ``chain``."""
         plan, pid = self.plan, chain[0]
-        p = plan.pred[pid]
-        w_gait, w_id = self.warm[p] if p is not None else (None, None)
-        handover = frozenset(chain[:-1]) if pid in plan.spine else frozenset()  # spine points start lines
-        return SweepTask(points=tuple((q, *self.inputs[q]) for q in chain), warm=w_gait, warm_id=w_id,
+        p = plan.pred(pid)
+        if p is not None:
+            w_gait, w_id = self.warm[p]
+            self.waiting[p] -= 1
+            if not self.waiting[p]:  # every successor's task has it
+                del self.warm[p], self.waiting[p]
+        else:
+            w_gait, w_id = None, None
+        handover = frozenset(chain[:-1]) if plan.on_spine(pid) else frozenset()  # spine points start lines
+        journaled = {}
+        index = self.journal.index
+        for q in chain:  # an earlier run's gaits, read back: candidates verified again where the task runs
+            if index.journaled[q] and index.ok[q] and q not in self.skip:
+                journaled[q] = journal_candidate(self.journal.read(q))
+        inputs = plan.spec.grid_inputs([plan.index(q) for q in chain])
+        return SweepTask(points=tuple((q, *x) for q, x in zip(chain, inputs)), warm=w_gait, warm_id=w_id,
                          backend=plan.spec.backend, equations=plan.spec.equations, delay=self.delay,
                          handover=handover,
                          # the warm start is not the predecessor: it failed
                          predecessor_failed=p is not None and w_id != p,
-                         journaled={q: self.journaled[q] for q in chain if q in self.journaled})
+                         journaled=journaled)
 
 
-def _lost_worker(err, chains, records, journal):
+def _lost_worker(err, chains, state, journal):
     """The SweepError of a worker process lost while the points of ``chains`` were held."""
     held = sorted(q for c in chains for q in c)
     return SweepError(
         f"a worker process of the sweep was lost (killed or crashed: {err}); no point failed: the "
         f"{len(held)} points the workers held (point {_ids_text(held)}) are solved when the same command "
-        f"is run again, and the {len(records)} finished points are kept in {str(journal.path)!r}"
+        f"is run again, and the {state.done} finished points are kept in {str(journal.path)!r}"
     )
 
 
-def _task_result(fut, chain, in_flight, records, journal, plan, retry=False):
+def _task_result(fut, chain, in_flight, state, journal, plan, retry=False):
     """What a finished task returned (a chain's: (entries, handed warm starts); with ``retry``, a retry
     task's entries); its failure as a SweepError (an interrupt and a ParameterError or
     SweepError of its own stay what they are)."""
@@ -374,11 +523,11 @@ def _task_result(fut, chain, in_flight, records, journal, plan, retry=False):
     except (ParameterError, SweepError, KeyboardInterrupt):  # an Interrupted (or Ctrl-C) stays an interrupt
         raise
     except BrokenProcessPool as err:  # a worker process died (killed, out of memory): no point failed
-        raise _lost_worker(err, [chain, *in_flight.values()], records, journal) from err
+        raise _lost_worker(err, [chain, *in_flight.values()], state, journal) from err
     except Exception as err:
         raise SweepError(
             f"point {chain[0]} {_point_text(plan, chain[0])} stopped the sweep with {type(err).__name__}: "
-            f"{err}; the {len(records)} finished points are kept in {str(journal.path)!r}"
+            f"{err}; the {state.done} finished points are kept in {str(journal.path)!r}"
         ) from err
     entries = result if retry else result[0]
     if [e[0] for e in entries] != chain:  # pragma: no cover - defensive
@@ -386,13 +535,13 @@ def _task_result(fut, chain, in_flight, records, journal, plan, retry=False):
     return result
 
 
-def _submit(ex, fn, task, n, done_q, in_flight, records, journal):
+def _submit(ex, fn, task, n, done_q, in_flight, state, journal):
     """Submit ``fn(task)`` to ``ex`` as task number ``n`` (its points already in ``in_flight``): its future is
     put on ``done_q`` when done; a pool whose worker died is a SweepError naming the points held."""
     try:
         fut = ex.submit(fn, task)
     except BrokenProcessPool as err:  # a worker died before the pool took this task
-        raise _lost_worker(err, in_flight.values(), records, journal) from err
+        raise _lost_worker(err, in_flight.values(), state, journal) from err
     fut.add_done_callback(lambda f: done_q.put((n, f)))
 
 
@@ -412,13 +561,17 @@ def _append_records(journal, entries):
     A point an earlier run journaled and this run solved again (a journaled failure, a journaled gait that
     failed its verification again, a recovery that its chain now solves) gets a replacement record when its
     outcome differs from the journaled one (:func:`~hipslip_casadi.sweep.journal.needs_replacement`): the
-    next resume then verifies what this run publishes instead of solving the point once more.
+    next resume then verifies what this run publishes instead of solving the point once more. A journaled gait
+    verified again is journaled again only where what the verification rebuilt differs from the record
+    (an edited record sealed again): the journal holds what is published.
     """
     new = []
-    for pid, _ok, _t, packed, rec, _state in entries:
-        if packed is None:  # a journaled gait verified again: the journal has it
+    for pid, _ok, _t, packed, rec, state in entries:
+        if state == REVERIFIED:
+            if not journal.holds(pid, packed):
+                new.append(replacement(packed))
             continue
-        old = journal.existing.get(pid)
+        old = journal.read(pid) if journal.index.journaled[pid] else None
         if old is None:
             new.append(packed)
         elif needs_replacement(old, rec):
@@ -426,57 +579,56 @@ def _append_records(journal, entries):
     journal.append(new)
 
 
-def _execute(plan, inputs, records, journaled, journal, ex, delay, progress, t_start):
+def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
     """Run every point in dependency order on executor ``ex``; journal each new one as its task finishes.
 
-    ``records`` (empty on entry) gets every point's record; ``journaled`` holds
-    :func:`~hipslip_casadi.sweep.executors.journal_candidate` of each point an earlier run journaled: its gait is
-    verified again where the point's task runs (a failure, or a gait that does not pass, is solved), and
-    what it journaled is replaced only where this run's outcome differs (:func:`_append_records`). ``delay`` is
-    the test-only sleep per point (s). Returns (journaled gaits verified again, journaled gaits that failed their
-    verification), counted from the states the tasks return.
+    ``state`` (every point to do on entry) gets every point's outcome; the journaled gaits of an earlier run
+    (but those in ``skip``: recoveries of a retry, solved on their chain) are verified again where the point's
+    task runs (a failure, or a gait that does not pass, is solved), and what it journaled is replaced only
+    where this run's outcome differs (:func:`_append_records`). ``delay`` is the test-only sleep per point (s).
+    Returns (journaled gaits verified again, journaled gaits that failed their verification, counted from the
+    states the tasks return; the chain failures' records of the points in ``skip``, not journaled: the journal
+    holds their recovery, verified again in its retry round).
     """
-    total = len(plan.order)
-    tasks = _Tasks(plan, inputs, journaled, delay)
-    heap = [(tasks.priority(p), p) for p in plan.order if plan.pred[p] is None or plan.pred[p] in records]
-    heapq.heapify(heap)
+    total = plan.size
+    tasks = _Tasks(plan, journal, skip, delay)
+    first = plan.first(0)  # the only point without a predecessor
+    heap = [(tasks.priority(first), first)]
     done_q = queue.Queue()
     in_flight = {}  # task number -> list of point ids
-    n_failed = 0
     resumed, rejected, task_no, n_timed, time_sum = 0, 0, 0, 0, 0.0  # n_timed points took time_sum s in tasks
+    chain_failures = {}
     while heap or in_flight:
         while heap and len(in_flight) < ex.capacity:
             _, pid = heapq.heappop(heap)
-            chain = tasks.chain(pid, records, n_timed, time_sum, ex.capacity)
+            chain = tasks.chain(pid, state, n_timed, time_sum, ex.capacity)
             task_no += 1
             in_flight[task_no] = chain
-            _submit(ex, solve_task, tasks.task(chain), task_no, done_q, in_flight, records, journal)
+            _submit(ex, solve_task, tasks.task(chain), task_no, done_q, in_flight, state, journal)
         finished = _finished(done_q, journal)
         if finished is None:
             continue
         n, fut = finished
         chain = in_flight.pop(n)
-        entries, handed = _task_result(fut, chain, in_flight, records, journal, plan)
+        entries, handed = _task_result(fut, chain, in_flight, state, journal, plan)
         _append_records(journal, entries)
-        for pid, success, t, _packed, rec, state in entries:
-            records[pid] = rec  # the record the worker packed, as a dict (not read back)
-            resumed += state == REVERIFIED
-            rejected += state == REJECTED
+        for pid, success, t, _packed, rec, st in entries:
+            state.set(pid, success, rec["warm_start"])
+            if pid in skip and not success:
+                chain_failures[pid] = rec
+            resumed += st == REVERIFIED
+            rejected += st == REJECTED
             n_timed += 1
             time_sum += t
-            n_failed += not success
+        in_chain = set(chain)
         for q, handed_warm in handed.items():  # the points of the run with successors outside it
-            tasks.warm[q] = handed_warm
-            for c in plan.children[q]:
-                if c not in records and c not in chain:
-                    heapq.heappush(heap, (tasks.priority(c), c))
+            successors = [c for c in plan.children(q) if not state.is_done(c) and c not in in_chain]
+            tasks.hand_on(q, handed_warm, len(successors))
+            for c in successors:
+                heapq.heappush(heap, (tasks.priority(c), c))
         if progress is not None:
-            progress(len(records), total, n_failed, time.perf_counter() - t_start)
-    return resumed, rejected
-
-
-def _n_failed(records):
-    return sum(1 for r in records.values() if r["status"] != "ok")
+            progress(state.done, total, state.failed, time.perf_counter() - t_start)
+    return resumed, rejected, chain_failures
 
 
 def _ids_text(ids, shown=8):
@@ -487,9 +639,7 @@ def _ids_text(ids, shown=8):
 
 def _point_text(plan, pid):
     spec = plan.spec
-    return "(" + ", ".join(f"{a.name}={a.values[i]:g}" for a, i in zip(spec.axes, plan.index[pid])) + ")"
-
-
+    return "(" + ", ".join(f"{a.name}={a.values[i]:g}" for a, i in zip(spec.axes, plan.index(pid))) + ")"
 
 
 # --------------------------------------------------------------------------- retries
@@ -497,7 +647,7 @@ def _point_text(plan, pid):
 
 def _neighbours(plan, pid):
     """The grid neighbours of ``pid``, axis by axis in the spec's order, the lower one first."""
-    idx, shape = plan.index[pid], plan.spec.shape
+    idx, shape = plan.index(pid), plan.shape
     out = []
     for a, n in enumerate(shape):
         for d in (-1, 1):
@@ -521,9 +671,13 @@ class _Retries:
 #: Retry tasks per task slot of the executor in a round (the points of a round are independent: several
 #: tasks a slot balance the workers).
 RETRY_TASKS_PER_SLOT = 2
+#: Most points of one retry task: a round's tasks are built (their starts' gaits read back from the journal)
+#: as they are submitted, at most :data:`RETRY_TASKS_PER_SLOT` a slot in flight, so a round of many points
+#: holds the starts of a few tasks, not of the round.
+MAX_RETRY_TASK_POINTS = 64
 
 
-def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
+def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_start):
     """Retry every point the continuation left without a gait, in rounds, on executor ``ex``.
 
     Round 1 retries each such point from each of its verified grid neighbours (any axis, both directions; its
@@ -532,31 +686,31 @@ def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
     not when the chain's start was the reference gait: no finer walk than that one); each later round
     retries the points still without a gait from the neighbours recovered in the round before. The first
     verified result wins and is journaled (it replaces the failure). The starts of a round are fixed before
-    it runs, so the result does not depend on the executor. ``recovered_j`` is ``{id: (journal candidate,
-    record)}`` of the points an earlier run recovered: verified again in their round instead of solved; one
-    that fails that verification and is not recovered again gets its chain failure journaled as a replacement.
+    it runs (as point ids; their gaits are read back from the journal as each task is built), so the result
+    does not depend on the executor. ``recovered_j`` is ``{id: (journal candidate, record)}`` of the points an
+    earlier run recovered: verified again in their round instead of solved; one that fails that verification
+    and is not recovered again gets its chain failure (``chain_failures``, by id) journaled as a replacement.
     """
-    failed = [pid for pid in plan.order if records[pid]["status"] != "ok"]
-    tried = {pid: {records[pid]["warm_start"]} for pid in failed}
+    failed = sorted((int(p) for p in np.flatnonzero(state.status == _FAILED)), key=plan.rank)
+    tried = {pid: {state.warm(pid)} for pid in failed}
     attempts = {}
-    recovered, reverified, rejected, r, total = 0, 0, 0, 0, len(plan.order)
+    recovered, reverified, rejected, r, total = 0, 0, 0, 0, plan.size
     equations = plan.spec.equations
     while failed:
         r += 1
         points, journaled = [], {}
         for pid in failed:
-            starts = [(records[n]["gait"], n) for n in _neighbours(plan, pid)
-                      if n not in tried[pid] and records[n]["status"] == "ok"]
-            if r == 1 and records[pid]["warm_start"] is not None:  # the reference gait (unless it was the start)
-                starts.append((None, None))
+            starts = [n for n in _neighbours(plan, pid) if n not in tried[pid] and state.ok(n)]
+            if r == 1 and state.warm(pid) is not None:  # the reference gait (unless it was the start)
+                starts.append(None)
             pending = recovered_j.get(pid)
             if pending is not None and pending[1][RETRY_FIELD]["round"] == r:
                 journaled[pid] = pending
             elif pending is not None and pending[1][RETRY_FIELD]["round"] > r:
                 starts = []  # recovered in a later round: what it tried before that failed then
             if starts or pid in journaled:
-                tried[pid].update(n for _, n in starts)
-                points.append((pid, *inputs[pid], tuple(starts), attempts.get(pid, 0)))
+                tried[pid].update(starts)
+                points.append((pid, tuple(starts), attempts.get(pid, 0)))
         if not points:
             later = [c[1][RETRY_FIELD]["round"] for pid, c in recovered_j.items() if pid in failed]
             later = [k for k in later if k > r]
@@ -564,34 +718,55 @@ def _retry(plan, inputs, records, recovered_j, journal, ex, progress, t_start):
                 break
             r = min(later) - 1  # nothing to try before a journaled recovery's round: go to it
             continue
-        size = max(1, -(-len(points) // (RETRY_TASKS_PER_SLOT * ex.capacity)))
+        size = max(1, min(MAX_RETRY_TASK_POINTS, -(-len(points) // (RETRY_TASKS_PER_SLOT * ex.capacity))))
         chunks = [points[i:i + size] for i in range(0, len(points), size)]
         done_q = queue.Queue()
         in_flight = {}
-        for k, chunk in enumerate(chunks):
-            task = RetryTask(points=tuple(chunk), backend=plan.spec.backend, equations=equations, round=r,
-                             journaled={q[0]: journaled[q[0]] for q in chunk if q[0] in journaled})
-            in_flight[k] = [q[0] for q in chunk]
-            _submit(ex, retry_task, task, k, done_q, in_flight, records, journal)
-        while in_flight:
+        k_next = 0
+        while k_next < len(chunks) or in_flight:
+            while k_next < len(chunks) and len(in_flight) < RETRY_TASKS_PER_SLOT * ex.capacity:
+                chunk = chunks[k_next]
+                task = _retry_task(plan, chunk, journal, r, journaled)
+                in_flight[k_next] = [q[0] for q in chunk]
+                _submit(ex, retry_task, task, k_next, done_q, in_flight, state, journal)
+                k_next += 1
             finished = _finished(done_q, journal)
             if finished is None:
                 continue
             n, fut = finished
             chain = in_flight.pop(n)
-            entries = _task_result(fut, chain, in_flight, records, journal, plan, retry=True)
-            # a recovery's record replaces the failure's; a journaled recovery that failed its verification
-            # and was not recovered again is replaced by this run's chain failure
-            journal.append([e[3] if e[1] else pack_record(records[e[0]], replaces=True) for e in entries
-                            if e[3] is not None or (e[6] == REJECTED and not e[1])])
-            for pid, success, _t, _packed, rec, n_att, state in entries:
+            entries = _task_result(fut, chain, in_flight, state, journal, plan, retry=True)
+            # a recovery's record replaces the failure's; a journaled recovery verified again is journaled again
+            # where the verification rebuilt something else; one that failed its verification and was not
+            # recovered again is replaced by this run's chain failure
+            new = []
+            for pid, success, _t, packed, _rec, _n, st in entries:
+                if st == REVERIFIED:
+                    if not journal.holds(pid, packed):
+                        new.append(replacement(packed))
+                elif success:
+                    new.append(packed)
+                elif st == REJECTED:
+                    new.append(pack_record(chain_failures[pid], replaces=True))
+            journal.append(new)
+            for pid, success, _t, _packed, rec, n_att, st in entries:
                 attempts[pid] = n_att
-                reverified += state == REVERIFIED
-                rejected += state == REJECTED
+                reverified += st == REVERIFIED
+                rejected += st == REJECTED
                 if success:
-                    records[pid] = rec
+                    state.set(pid, True, rec["warm_start"])
                     recovered += 1
             if progress is not None:
-                progress(len(records), total, _n_failed(records), time.perf_counter() - t_start)
-        failed = [pid for pid in failed if records[pid]["status"] != "ok"]
+                progress(state.done, total, state.failed, time.perf_counter() - t_start)
+        failed = [pid for pid in failed if not state.ok(pid)]
     return _Retries(attempts, recovered, reverified, rejected)
+
+
+def _retry_task(plan, chunk, journal, r, journaled):
+    """The :class:`~hipslip_casadi.sweep.executors.RetryTask` of ``chunk`` ((id, start ids, attempts before) of
+    each point): its inputs built and its starts' gaits read back from the journal now."""
+    inputs = plan.spec.grid_inputs([plan.index(q[0]) for q in chunk])
+    points = tuple((pid, *x, tuple((None, None) if n is None else (journal.read(n)["gait"], n) for n in starts),
+                    before) for (pid, starts, before), x in zip(chunk, inputs))
+    return RetryTask(points=points, backend=plan.spec.backend, equations=plan.spec.equations, round=r,
+                     journaled={q[0]: journaled[q[0]] for q in chunk if q[0] in journaled})

@@ -34,7 +34,10 @@ _SUFFIXES = {"gravity": (("g0", NOMINAL_GRAVITY), ("g", NOMINAL_GRAVITY)), "mass
 #: Largest number of values on one axis.
 MAX_AXIS_VALUES = 10_000
 #: Largest number of points in one sweep.
-MAX_POINTS = 250_000  # the journal and the rows are held in memory (~3 kB a point)
+#: The parent holds about 20 bytes a point (its state and where its journal record is: the rows are streamed
+#: to disk), so memory does not set the cap; disk and time do: a point's journal record is about 0.7 kB and its
+#: CSV row as much (10^7 points: about 15 GB on disk, days of solving on a few cores).
+MAX_POINTS = 10_000_000
 #: The format number in :meth:`SweepSpec.spec_hash`: that of the JSON-lines journal it was named for (2: every line
 #: sealed with its SHA-256). Kept at 2 since the binary journal (its own number, ``journal.FORMAT``, 3, in its file
 #: head and header): published results record their spec hash, and loading them checks it.
