@@ -69,6 +69,24 @@ Resumability
     (``journal.jsonl``) is not resumed: the sweep refuses it, saying to
     finish it with the version that wrote it or to delete ``.partial``.
 
+Memory
+    The parent does not hold the sweep's records: it keeps a byte and an
+    integer a point (whether it is done and has a gait, its warm start's
+    id) and, for the journal, where each point's latest record is (an
+    offset, a length and two flags a point: about 25 bytes a point in all).
+    The plan (lines, spine, predecessors) is worked out from the grid's
+    shape, a point's inputs built where a task needs them. The warm start a
+    task hands on is kept until every task it starts has taken it (at most
+    one a line waits); a journaled gait to verify again, and a retry's
+    starts, are read back from the journal as the task is built. Once every
+    point is done, the rows are read back from the journal in point order
+    and streamed into ``sweep.csv``, 4096 at a time; the summary and the
+    report are gathered row by row, and the figures get only the rows they
+    show (the heatmap axes at the reference point). A 10^6-point sweep
+    writes a journal and a ``sweep.csv`` of about 0.7 GB each.
+    :attr:`SweepResult.rows` holds every row only for sweeps of at most
+    50,000 points (``run_sweep(keep_rows=...)``).
+
 Integrity
     Every block is sealed with the SHA-256 of its bytes and of the previous
     block's seal, and its head carries a check of its own (so a damaged

@@ -783,11 +783,14 @@ class JournalIndex:
         return False
 
     def previous(self, pid):
+        """(ok, recovered by a retry) of point ``pid``'s latest record, or None without one."""
         if not self._inside(pid):
             return None
         return (bool(self.ok[pid]), bool(self.retry[pid])) if self.offset[pid] >= 0 else None
 
     def add(self, rec, gait, offset, length):
+        """Index record ``rec`` (read from the journal, its GaitResult ``gait`` unused) at byte ``offset``,
+        ``length`` bytes."""
         pid = rec["id"]
         if not self._inside(pid):
             return
@@ -804,6 +807,8 @@ class JournalIndex:
             self.recovered.pop(pid, None)
 
     def put(self, pid, ok, retry, offset, length):
+        """Point ``pid``'s latest record is at byte ``offset``, ``length`` bytes, a gait if ``ok``, a retry's
+        recovery if ``retry``."""
         self.offset[pid], self.length[pid], self.ok[pid], self.retry[pid] = offset, length, ok, retry
 
     def __len__(self):
@@ -817,7 +822,7 @@ class Journal:
     spec, versions and gait code, every record well-formed (and passing
     ``check``); a torn tail is cut. What it keeps of it is ``index``, a
     :class:`JournalIndex`: where each point's latest record is, not the
-    records; :meth:`read` reads one back. A failed write (a full disk) is
+    records; :meth:`Journal.read` reads one back. A failed write (a full disk) is
     undone, so the journal never holds a partial block before a later one, and
     raised as SweepError.
 

@@ -174,6 +174,7 @@ class Tally:
         self._ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
 
     def add(self, row):
+        """Count ``row`` (a :func:`sweep_rows` row), in point order."""
         self.points += 1
         if row["point"] == self._ref_id:
             self.reference_row = row
@@ -275,16 +276,18 @@ def heatmap_axes(spec, heatmap):
 
 
 def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=None):
-    """The result set of a sweep but its rows, ``{file name: text or figure bytes}``, rendered in memory (nothing
-    written): ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report shows them).
-    The rows (``sweep.csv``) are streamed to disk by :func:`write_rows`, which gathers ``tally``.
+    """The result set of a sweep, ``{file name: text or figure bytes}``, rendered in memory (nothing written):
+    ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report shows them); given the
+    rows themselves, ``sweep.csv`` too. A sweep's rows are streamed to disk by :func:`write_rows`, which
+    gathers the ``tally`` instead.
 
     Parameters
     ----------
     spec : SweepSpec
         The sweep.
-    tally : Tally
-        What :func:`write_rows` gathered from the rows, every point.
+    tally : Tally or list of dict
+        What :func:`write_rows` gathered from the rows, every point; or the rows (:func:`sweep_rows`), every
+        point, held in memory.
     ref_index : tuple of int
         Per-axis index of the reference point.
     hm : (str, str) or None
@@ -298,11 +301,17 @@ def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=No
     figures : callable, optional
         ``figures(spec, rows, ref_index, hm)`` returns ``{file name: figure bytes}``, written with the rest
         (:func:`hipslip_casadi.presentation.sweep_figures` draws those of ``hipslip sweep``); ``rows`` are those
-        the figures show (:attr:`Tally.figure_rows`). Default None: no figure. The analysis draws nothing
+        the figures show (the ``figure_rows`` of the tally). Default None: no figure. The analysis draws nothing
         itself: the drawing belongs to the presentation above it.
     """
-    from ..io import json_text
+    from ..io import csv_text, json_text
 
+    files = {}
+    if not isinstance(tally, Tally):  # the rows, in memory
+        rows, tally = list(tally), Tally(spec, ref_index, hm, keep=True)
+        for row in rows:
+            tally.add(row)
+        files["sweep.csv"] = csv_text(rows, [f"i_{n}" for n in spec.names] + csv_columns(spec))
     ref_row = tally.reference_row
     summary = {
         "kind": "sweep",
@@ -336,7 +345,7 @@ def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=No
         "run": {"resumed_points": resumed, "computed_points": computed, "wall_time": wall},
         "provenance": prov,
     }
-    files = {"summary.json": json_text(summary)}
+    files["summary.json"] = json_text(summary)
     drawn = dict(figures(spec, tally.figure_rows, ref_index, hm)) if figures is not None else {}
     files.update(drawn)
     files["report.md"] = _report(spec, summary, tally, drawn)

@@ -255,7 +255,7 @@ class SweepResult:
         """The rows as a pandas DataFrame: a row per point, typed columns (``stable`` is bool where every point
         has a gait), units in ``attrs["units"]``; the frame :meth:`hipslip_casadi.loaders.SavedSweep.to_pandas`
         reads back from sweep.csv (:func:`hipslip_casadi.frames.sweep_frame`; needs pandas). Needs the rows
-        kept (:attr:`rows`); otherwise load them from sweep.csv."""
+        kept (``rows``); otherwise load them from sweep.csv."""
         return sweep_frame(self.rows, self.spec)
 
 
