@@ -957,7 +957,8 @@ class Journal:
         for packed in records:  # each point's latest record is now this one
             flags, _, n_texts = _RECORD_HEAD.unpack_from(packed)
             pid = int(struct.unpack_from("<d", packed, _RECORD_HEAD.size + 4 * n_texts)[0])
-            self.index.put(pid, bool(flags & _OK), bool(flags & _RETRY), o, len(packed))
+            if 0 <= pid < self.index.size:  # only the grid's points are indexed (a sweep appends no other)
+                self.index.put(pid, bool(flags & _OK), bool(flags & _RETRY), o, len(packed))
             o += len(packed)
         self.digest, self.blocks, self.end = digest, self.blocks + 1, self.end + len(block)
         if time.monotonic() - self.last_sync >= FSYNC_INTERVAL:
