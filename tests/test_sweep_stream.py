@@ -76,8 +76,10 @@ def test_streamed_rows_are_the_reference_table_and_are_not_all_held(tmp_path, mo
     res = run_sweep(spec, out, keep_rows=False, figures=draw)
     assert res.rows == () and res.records == ()  # not kept
     assert written == [5, 5, 5, 5, 4]  # every row written once, a chunk at a time (no chunk holds more)
-    n_lines = spec.size // spec.shape[-1]
-    assert warm_sizes and max(warm_sizes) <= n_lines + 1  # warm starts waiting: at most one a line (and one more)
+    # warm starts held: the spine runs ahead by at most WAITING_LINES_PER_SLOT lines (in this process: 1 slot),
+    # each waiting with its warm start, and the line being solved hands on one more; not one for each of the 12
+    assert spec.size // spec.shape[-1] == 12 and warm_sizes
+    assert max(warm_sizes) <= runner.WAITING_LINES_PER_SLOT + 1
     # the figures' slice: the heatmap axes (gravity, relative_stiffness) at the reference speed index
     ref_speed = res.reference[2]
     assert len(figures["rows"]) == 4 * 3 and all(r["i_speed"] == ref_speed for r in figures["rows"])

@@ -76,8 +76,9 @@ Memory
     offset, a length and two flags a point: about 25 bytes a point in all).
     The plan (lines, spine, predecessors) is worked out from the grid's
     shape, a point's inputs built where a task needs them. The warm start a
-    task hands on is kept until every task it starts has taken it (at most
-    one a line waits); a journaled gait to verify again, and a retry's
+    task hands on is kept until every task it starts has taken it, and the
+    spine runs at most 4 lines a task slot ahead of the lines (so a few
+    warm starts wait, not one a line); a journaled gait to verify again, and a retry's
     starts, are read back from the journal as the task is built. Once every
     point is done, the rows are read back from the journal in point order
     and streamed into ``sweep.csv``, 4096 at a time; the summary and the
@@ -117,7 +118,9 @@ Interrupts and workers
     as failed, and the points it held are solved on resume.
 
 Dask
-    A scheduler address is probed first: connecting and distributed's comm
+    A worker process killed mid-way is restarted by its nanny and the
+    scheduler runs the tasks it held again (a task is a pure function of its
+    points and warm start): the sweep carries on. A scheduler address is probed first: connecting and distributed's comm
     handshake must complete within 2 x ``scheduler_timeout`` (default 5 s),
     so an address on which something else listens (an HTTP server) is
     refused instead of hanging; then the cluster is checked (workers

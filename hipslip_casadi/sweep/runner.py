@@ -429,6 +429,9 @@ TASK_SECONDS = 0.05
 MAX_TASK_POINTS = 256
 #: A spine task is this many times shorter than a line task: its points release the lines behind it.
 SPINE_TASK_DIVISOR = 4
+#: The spine runs ahead of the lines by at most this many lines a task slot of the executor (each such line
+#: waits with its warm start held): the parent holds a few warm starts, not one a line of the grid.
+WAITING_LINES_PER_SLOT = 4
 
 
 class _Tasks:
@@ -593,14 +596,19 @@ def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
     total = plan.size
     tasks = _Tasks(plan, journal, skip, delay)
     first = plan.first(0)  # the only point without a predecessor
-    heap = [(tasks.priority(first), first)]
+    # the points whose predecessor is done, in two queues: spine points go first (each releases a line), but not
+    # while WAITING_LINES_PER_SLOT x the executor's slots of lines wait for their tasks with their warm starts
+    # held (there are line tasks to run instead): the spine then stays a few lines ahead, not the whole grid
+    spine, lines = [], []
+    heapq.heappush(spine if plan.on_spine(first) else lines, (tasks.priority(first), first))
+    max_waiting = WAITING_LINES_PER_SLOT * ex.capacity
     done_q = queue.Queue()
     in_flight = {}  # task number -> list of point ids
     resumed, rejected, task_no, n_timed, time_sum = 0, 0, 0, 0, 0.0  # n_timed points took time_sum s in tasks
     chain_failures = {}
-    while heap or in_flight:
-        while heap and len(in_flight) < ex.capacity:
-            _, pid = heapq.heappop(heap)
+    while spine or lines or in_flight:
+        while (spine or lines) and len(in_flight) < ex.capacity:
+            _, pid = heapq.heappop(spine if spine and (len(tasks.warm) < max_waiting or not lines) else lines)
             chain = tasks.chain(pid, state, n_timed, time_sum, ex.capacity)
             task_no += 1
             in_flight[task_no] = chain
@@ -625,7 +633,7 @@ def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
             successors = [c for c in plan.children(q) if not state.is_done(c) and c not in in_chain]
             tasks.hand_on(q, handed_warm, len(successors))
             for c in successors:
-                heapq.heappush(heap, (tasks.priority(c), c))
+                heapq.heappush(spine if plan.on_spine(c) else lines, (tasks.priority(c), c))
         if progress is not None:
             progress(state.done, total, state.failed, time.perf_counter() - t_start)
     return resumed, rejected, chain_failures
