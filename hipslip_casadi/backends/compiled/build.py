@@ -637,7 +637,8 @@ def _label(equations):
 
 def load_library(source: str, stem: str, names: List[str], equations: "GaitEquations | WalkingEquations",
                  steps: int, folder: Path, compiler: str, optimization: str,
-                 identity: Optional[Dict[str, Any]] = None) -> Tuple[Path, bool, List[Any]]:
+                 identity: Optional[Dict[str, Any]] = None,
+                 extra_flags: Tuple[str, ...] = ()) -> Tuple[Path, bool, List[Any]]:
     """Compile C ``source`` (or find it in the disk cache, checked as the module docstring says) and load its
     functions ``names``: ``(library path, built here, the external functions in the order of names)``.
 
@@ -662,6 +663,9 @@ def load_library(source: str, stem: str, names: List[str], equations: "GaitEquat
         As in :class:`FastOptions`.
     identity : dict, optional
         More manifest entries that identify the library (checked before a load like the others).
+    extra_flags : tuple of str, optional
+        Compiler flags after the compiled backend's (in the key and the manifest too): the vector library's
+        ``-x c++`` (:mod:`.simd`).
 
     Raises
     ------
@@ -671,7 +675,7 @@ def load_library(source: str, stem: str, names: List[str], equations: "GaitEquat
     # no contraction of a * b + c into one fused multiply-add: where a target has FMA in its base set (aarch64)
     # the compiler would fuse a product in one function and not in another that shares it, and the functions
     # without sensitivities would no longer give the same bits as those with them
-    flags = [optimization, "-ffp-contract=off", "-fPIC", "-shared"]
+    flags = [optimization, "-ffp-contract=off", "-fPIC", "-shared", *extra_flags]
     casadi_version = ca.__version__  # type: ignore[attr-defined]  # casadi's types do not declare it
     key = "\n".join([source, casadi_version, equations.model.damping_model, str(steps), compiler, *flags])
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
