@@ -49,6 +49,10 @@ class BatchedOptions(FastOptions):
     lanes : int
         Points solved at once, in [1, 1024]: the chunk length of a line (its lanes are evaluated in mapped
         calls of up to :data:`~.mapped.WIDEST`); default 16.
+    simd : bool
+        Default True: the lanes' Newton and residual functions in SIMD registers (:mod:`..compiled.simd`: the
+        compiled backend's values bit for bit, about a quarter of the cost a lane) where the compiler builds
+        them, else (a warning) the mapped scalar code; False: the mapped scalar code.
     steps, newton_tolerance, max_iter, cache_dir, compiler, optimization, residual_tolerance, model_tolerance, liftoff_tolerance, verify_points, continuation_step, min_continuation_step, max_continuation_steps
         As in :class:`~hipslip_casadi.backends.compiled.FastOptions` (meaning, ranges and defaults there).
 
@@ -61,10 +65,12 @@ class BatchedOptions(FastOptions):
     backend_name: ClassVar[Optional[str]] = "batched"
 
     lanes: int = 16
+    simd: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_int("lanes", self.lanes, 1, 1024)
+        check_instance("simd", self.simd, bool)
 
     def compiled_options(self) -> FastOptions:
         """The same options without the lanes: those of the compiled backend this one verifies with."""
@@ -101,7 +107,7 @@ class BatchedBackend:
         #: the compiled backend of the same code and thresholds: the verification's evaluation and model check
         self.compiled: CompiledBackend = compiled_backend(options.compiled_options(),
                                                           equations=equations)
-        self.mapped: MappedFunctions = mapped_functions(equations, options)
+        self.mapped: MappedFunctions = mapped_functions(equations, options, simd=options.simd)
 
     def solve(self, w0: Any, p: Any, speed: float, check: bool = True, tolerance: Optional[float] = None
               ) -> Tuple[np.ndarray, np.ndarray, str, int]:

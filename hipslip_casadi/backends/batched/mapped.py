@@ -11,11 +11,19 @@ backend's build (:func:`~hipslip_casadi.backends.compiled.build.load_library`), 
 the stride and one build of its code. A call of ``n`` lanes is split into as many calls of the widest width
 as it takes and the widths of the rest's binary digits: no lane is computed for nothing. A lane's values are
 those of the compiled backend's own functions at that point (the same C of a lane, the same compiler flags).
+
+Where the C compiler builds it, the lanes run in SIMD registers instead (:mod:`..compiled.simd`): the
+statement's ``newton`` and ``residual`` functions themselves, their generated C on 4 lanes a register (2
+without AVX2), the same operations in the same order on every lane, so a lane's values are still those of
+the compiled backend's functions, bit for bit (``tests/test_simd.py``), at about a quarter of the cost a
+lane. If that library cannot be built (no C++ compiler behind ``FastOptions.compiler``, or generated code
+that branches on values), a warning says why and the mapped scalar library above is used.
 """
 
 from __future__ import annotations
 
 import functools
+import logging
 import threading
 import time
 from collections import Counter
@@ -29,9 +37,12 @@ from ...exceptions import CompilationError
 from ...gait import GaitEquations
 from ..compiled.build import cache_dir, load_library
 from ..compiled.options import FastOptions
+from ..compiled.simd import SimdFunction, simd_functions
 from ..compiled.statement import function_suffix, symbolic_functions
 
 __all__ = ["MappedFunctions", "mapped_functions", "lane_widths", "generate_mapped_source", "WIDEST"]
+
+_log = logging.getLogger("hipslip_casadi.fast_path")
 
 #: The widest mapped call in the library (more lanes are split into calls of this width).
 WIDEST = 64
@@ -87,7 +98,9 @@ class MappedFunctions:
     equations : GaitEquations
     steps : int
     widths : tuple of int
-        The mapped widths in the library (:func:`lane_widths`).
+        The mapped widths in the library (:func:`lane_widths`); empty for the vector library.
+    lanes_a_register : int
+        Lanes evaluated at once in SIMD registers (4 or 2: the vector library), or 1 (the mapped scalar one).
     library_path : pathlib.Path
         The shared library in the cache folder (beside it its C source and manifest).
     built : bool
@@ -101,10 +114,12 @@ class MappedFunctions:
 
     def __init__(self, equations: GaitEquations, steps: int, widths: Tuple[int, ...],
                  library_path: Path, built: bool, build_time: float, newton: Dict[int, Any],
-                 residual: Dict[int, Any]) -> None:
+                 residual: Dict[int, Any], simd: "Dict[str, SimdFunction] | None" = None) -> None:
         self.equations = equations
         self.steps = steps
         self.widths = widths
+        self._simd = simd
+        self.lanes_a_register = 1 if simd is None else next(iter(simd.values())).width
         self.library_path = library_path
         self.built = built
         self.build_time = build_time
@@ -141,6 +156,14 @@ class MappedFunctions:
              ) -> List[np.ndarray]:
         n = len(W)
         res = [np.empty((n, 4)) for _ in outputs]
+        if self._simd is not None:  # every lane in one call of the vector code
+            wanted = {"newton": ("r", "J", "dw"), "residual": ("r",)}[kind]
+            arrays = dict(zip(outputs, res))
+            self._simd[kind]([np.ascontiguousarray(W, float), np.ascontiguousarray(P, float),
+                              np.ascontiguousarray(S, float).reshape(n, 1)], [arrays.get(k) for k in wanted])
+            self.calls[kind] += 1
+            self.calls[kind + " lanes"] += n
+            return res
         for start, k in self._split(n):
             b = self._buffers(kind, k)
             lanes = slice(start, start + k)
@@ -179,8 +202,20 @@ class MappedFunctions:
 
 
 @functools.lru_cache(maxsize=None)
-def _mapped(equations, steps, folder, compiler, optimization):
+def _mapped(equations, steps, folder, compiler, optimization, simd):
     t0 = time.perf_counter()
+    if simd:
+        newton, _, residual, _ = symbolic_functions(equations, steps)
+        try:
+            library, built, vector = simd_functions(
+                [newton, residual], f"hipslip_simd_{function_suffix(equations, steps)}", equations, steps, folder,
+                compiler, optimization)
+        except CompilationError as err:
+            _log.warning("hipslip-casadi: the batched backend's lanes in SIMD registers are not available (%s); "
+                         "using the scalar mapped code", str(err).splitlines()[0][:300])
+        else:
+            return MappedFunctions(equations, steps, (), library, built, time.perf_counter() - t0, {}, {},
+                                   {"newton": vector[newton.name()], "residual": vector[residual.name()]})
     widths = lane_widths(WIDEST)
     try:
         source, newton_names, residual_names = generate_mapped_source(equations, steps, widths)
@@ -196,7 +231,7 @@ def _mapped(equations, steps, folder, compiler, optimization):
                            residual)
 
 
-def mapped_functions(equations: GaitEquations, options: FastOptions) -> MappedFunctions:
+def mapped_functions(equations: GaitEquations, options: FastOptions, simd: bool = True) -> MappedFunctions:
     """The mapped functions of gait equations (the damping law is the model's) and options: built once, cached on disk.
 
     Parameters
@@ -206,6 +241,9 @@ def mapped_functions(equations: GaitEquations, options: FastOptions) -> MappedFu
     options : FastOptions
         Its ``steps``, ``cache_dir``, ``compiler`` and ``optimization`` select the library (as the compiled
         backend's).
+    simd : bool
+        Default True: the lanes in SIMD registers where that library builds (else a warning and the mapped
+        scalar code); False: the mapped scalar code.
 
     Raises
     ------
@@ -213,4 +251,4 @@ def mapped_functions(equations: GaitEquations, options: FastOptions) -> MappedFu
         As :func:`~hipslip_casadi.backends.compiled.compiled_gait_functions`.
     """
     return _mapped(equations, options.steps, cache_dir(options), options.compiler,
-                   options.optimization)
+                   options.optimization, bool(simd))

@@ -10,8 +10,9 @@ as long as the code's control flow does not depend on values. That is checked by
 no conversion to ``bool`` (an ``if`` or ``?:`` on a value does not compile), so code that branches on a
 value is refused at build time (a :class:`~hipslip_casadi.exceptions.CompilationError`), never run with the
 wrong lanes. Helpers the code defines and never calls are left out (the QR solve brings its rank checks,
-which branch on values); CasADi's one value-dependent helper in use, ``casadi_if_else`` (``c != 0 ? x : y``), is replaced by
-its lane-by-lane select; where a C compiler would use ``fmax`` (C99 and later) so does every lane.
+which branch on values); CasADi's value-dependent helpers in use (``casadi_if_else``: ``c != 0 ? x : y``,
+``casadi_sign``) and an SX function's ``if_else_zero`` (``(c?x:0)``) are replaced by their lane-by-lane
+selects; where a C compiler would use ``fmax`` (C99 and later) so does every lane.
 
 Each function ``f`` gets a C entry point :func:`entry_name` of ``(const double* const* in, double* const*
 out, long long n)``: ``in[i]`` the ``n`` lanes' values of input ``i`` as rows (``(n, nnz)``, C order),
@@ -91,10 +92,19 @@ HIPSLIP_F2(hypot)
 #define CASADI_SYMBOL_EXPORT __attribute__((visibility("hidden")))
 """
 
-#: CasADi's value-dependent helper and its lane-by-lane replacement.
-_IF_ELSE = ("casadi_real casadi_if_else(casadi_real c, casadi_real x, casadi_real y) { return c!=0 ? x : y;}",
-            "casadi_real casadi_if_else(casadi_real c, casadi_real x, casadi_real y) "
-            "{ HIPSLIP_LANES(c.v[i] != 0 ? x.v[i] : y.v[i]) }")
+#: CasADi's value-dependent helpers and their lane-by-lane replacements.
+_LANE_BY_LANE = (
+    ("casadi_real casadi_if_else(casadi_real c, casadi_real x, casadi_real y) { return c!=0 ? x : y;}",
+     "casadi_real casadi_if_else(casadi_real c, casadi_real x, casadi_real y) "
+     "{ HIPSLIP_LANES(c.v[i] != 0 ? x.v[i] : y.v[i]) }"),
+    ("casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}",
+     "casadi_real casadi_sign(casadi_real x) { HIPSLIP_LANES(x.v[i]<0 ? -1 : x.v[i]>0 ? 1 : x.v[i]) }"),
+)
+#: An SX function's ``if_else_zero`` (``(c?x:0)``, C's truth of a double) and its lane-by-lane replacement.
+_IF_ELSE_ZERO = (re.compile(r"\((a\d+)\?([^():?;]+):0\)"), r"hipslip_if_else_zero(\1,\2)")
+_IF_ELSE_ZERO_HELPER = """
+static inline V_ hipslip_if_else_zero(V_ c, V_ x) { HIPSLIP_LANES(c.v[i] ? x.v[i] : 0) }
+"""
 
 _ENTRY = r"""
 extern "C" __attribute__((visibility("default")))
@@ -174,7 +184,9 @@ def vector_source(functions: Sequence[Any], width: int) -> str:
     for f in functions:
         cg.add(f)
     body = cg.dump()
-    body = _without_unused_helpers(body.replace(*_IF_ELSE))
+    for scalar, lanes in _LANE_BY_LANE:
+        body = body.replace(scalar, lanes)
+    body = _without_unused_helpers(_IF_ELSE_ZERO[0].sub(_IF_ELSE_ZERO[1], body))
     head = (f"/* {len(functions)} CasADi functions on {width} lanes a register: hipslip_casadi.backends.compiled.simd */\n"
             + ('#pragma GCC target("avx2")\n' if width == 4 else "") + f"#define HIPSLIP_W {width}\n")
     entries = []
@@ -185,7 +197,7 @@ def vector_source(functions: Sequence[Any], width: int) -> str:
             nnz_out=", ".join(str(f.nnz_out(i)) for i in range(f.n_out())),
             tot_in=sum(f.nnz_in(i) for i in range(f.n_in())), tot_out=sum(f.nnz_out(i) for i in range(f.n_out())),
             sz_w=f.sz_w(), sz_iw=f.sz_iw(), sz_arg=max(f.sz_arg(), f.n_in()), sz_res=max(f.sz_res(), f.n_out())))
-    return head + VECTOR_PRELUDE + body + "".join(entries)
+    return head + VECTOR_PRELUDE + _IF_ELSE_ZERO_HELPER + body + "".join(entries)
 
 
 class SimdFunction:
