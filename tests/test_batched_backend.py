@@ -144,8 +144,7 @@ def test_a_batch_of_one_is_the_compiled_gait(c_compiler):
     gb = solve_gait(Parameters(), 3.0, backend="batched")
     gc = solve_gait(Parameters(), 3.0, backend="compiled")
     assert isinstance(backend_for("batched"), BatchedBackend) and gb.solver == "batched"
-    assert gb.torque == pytest.approx(gc.torque, rel=1e-10, abs=0)
-    assert gb.unknowns() == pytest.approx(gc.unknowns(), rel=1e-10, abs=0)
+    assert gb.torque == gc.torque and gb.unknowns() == gc.unknowns()  # the same Newton iterates, bit for bit
     assert gb.verification.method == gc.verification.method  # the compiled backend's verification
     assert gb.positive_work == pytest.approx(gc.positive_work, rel=1e-10, abs=0)
 
@@ -203,3 +202,67 @@ def test_lines_in_lock_step_are_the_lines_alone(batched):
         alone = batched.solve_line(line, 3.0, seed)
         assert sol.failures == () and len(sol) == len(line)
         assert np.array_equal([g.unknowns() for g in sol.gaits], [g.unknowns() for g in alone.gaits])  # bit for bit
+
+
+# ------------------------------------------------------------------ the lanes in SIMD registers
+
+def _gait_lanes(n, seed):
+    """``n`` lanes of real gaits: the converged unknowns of a line of gaits (Krel 18-21), some perturbed by up
+    to 1 % (Newton iterates), with their parameter vectors and speeds."""
+    line = _line(np.linspace(18.0, 21.0, 5))
+    prev, gaits = None, []
+    for p in line:
+        prev = solve_gait(p, 3.0, initial_guess=prev, backend="compiled")
+        gaits.append(prev)
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(len(gaits), size=n)
+    W = np.array([gaits[i].unknowns() for i in pick], float)
+    W[1::2] *= 1 + 0.01 * rng.uniform(-1, 1, (len(W[1::2]), 4))
+    P = np.array([HipSlip().vector(line[i]) for i in pick])
+    return W, P, np.full(n, 3.0)
+
+
+@pytest.mark.parametrize("n", [1, 4, 7, 13])
+def test_the_vectorised_lanes_are_the_compiled_gaits_calls_bit_for_bit(batched, n):
+    """The batched backend's Newton steps and residuals of ``n`` lanes (one register, several, a partial last
+    one) are the single-point compiled backend's, lane by lane, bit for bit."""
+    if batched.mapped.lanes_a_register == 1:
+        pytest.skip("the lanes in SIMD registers did not build here (a warning said why): the mapped scalar code")
+    W, P, S = _gait_lanes(n, n)
+    r, dw = batched.mapped.newton_step(W, P, S)
+    r_only = batched.mapped.residual(W, P, S)
+    funcs = batched.compiled.funcs
+    for i in range(n):
+        ref_r, ref_dw = funcs.newton_step(W[i], P[i], S[i])
+        assert np.array_equal(r[i], ref_r) and np.array_equal(dw[i], ref_dw)
+        assert np.array_equal(r_only[i], funcs.residual(W[i], P[i], S[i]))
+
+
+def test_a_line_on_simd_lanes_is_the_line_on_scalar_lanes_bit_for_bit(batched, monkeypatch, caplog):
+    """Where the vector library cannot be built (here: made to fail) a warning says so and the mapped scalar code
+    is used; a line's gaits on either are the same bits, and a batch of one is the compiled gait's unknowns."""
+    from hipslip_casadi import CompilationError
+    from hipslip_casadi.backends.batched import mapped
+
+    def refuse(*args, **kwargs):
+        raise CompilationError("no C++ here (a test)")
+
+    monkeypatch.setattr(mapped, "simd_functions", refuse)
+    options = batched.options
+    with caplog.at_level("WARNING", logger="hipslip_casadi.fast_path"):
+        fallback = mapped._mapped.__wrapped__(batched.equations, options.steps, mapped.cache_dir(options),
+                                              options.compiler, options.optimization, True)
+    assert fallback.lanes_a_register == 1 and fallback.widths == lane_widths(64)
+    assert "not available (no C++ here (a test))" in caplog.text
+    monkeypatch.undo()
+    scalar = BatchedBackend(batched.equations, BatchedOptions(lanes=4, simd=False))
+    assert scalar.mapped.library_path == fallback.library_path  # the same scalar library
+    vector = batched
+    line = _line(np.linspace(18.0, 21.0, 7))
+    seed = solve_gait(line[0], 3.0, backend="compiled")
+    a, b = vector.solve_line(line, 3.0, seed), scalar.solve_line(line, 3.0, seed)
+    assert a.failures == () and b.failures == ()
+    assert np.array_equal([g.unknowns() for g in a.gaits], [g.unknowns() for g in b.gaits])  # bit for bit
+    w0, p = np.array(seed.unknowns()) * 1.002, HipSlip().vector(line[3])
+    one = vector.solve(w0, p, 3.0)
+    assert np.array_equal(one[0], batched.compiled.solve(w0, p, 3.0)[0])  # a batch of one: the compiled Newton
