@@ -144,7 +144,7 @@ def test_a_batch_of_one_is_the_compiled_gait(c_compiler):
     gb = solve_gait(Parameters(), 3.0, backend="batched")
     gc = solve_gait(Parameters(), 3.0, backend="compiled")
     assert isinstance(backend_for("batched"), BatchedBackend) and gb.solver == "batched"
-    assert gb.torque == gc.torque and gb.unknowns() == gc.unknowns()  # the same Newton iterates, bit for bit
+    assert gb.torque == gc.torque and np.array_equal(gb.unknowns(), gc.unknowns())  # the same iterates, bit for bit
     assert gb.verification.method == gc.verification.method  # the compiled backend's verification
     assert gb.positive_work == pytest.approx(gc.positive_work, rel=1e-10, abs=0)
 
