@@ -18,6 +18,11 @@ same order, a lane per vector element).
 
 Needs a C compiler (``gcc``); the generated code only uses + - * / and sqrt (checked: any other call stops
 the script).
+
+The package now builds this for the batched backend (:mod:`hipslip_casadi.backends.compiled.simd`: the
+whole ``newton`` function of the statement, not the step alone, compiled as C++ with ``casadi_real`` a
+vector of lanes); the last line measures it: ``--lanes`` lanes of ``newton`` in one call of that library
+against as many calls of the compiled backend's ``newton_step``, and checks they are the same bits.
 """
 
 import argparse
@@ -152,6 +157,40 @@ def compiled_newton_step(steps):
     return 1e6 * best
 
 
+def package_newton(steps, lanes):
+    """``(us a lane in one call of the package's vector newton, us a compiled newton_step call, same bits)`` at
+    ``lanes`` lanes around the reference start (best of 5)."""
+    import timeit
+
+    from hipslip_casadi.backends.compiled import FastOptions, compiled_gait_functions
+    from hipslip_casadi.backends.compiled.build import cache_dir
+    from hipslip_casadi.backends.compiled.simd import simd_functions
+    from hipslip_casadi.backends.compiled.statement import function_suffix
+
+    options = FastOptions(steps=steps)
+    equations = equations_for(None, None)
+    newton = symbolic_functions(equations, steps)[0]
+    _, _, vector = simd_functions([newton], f"hipslip_bench_simd_{function_suffix(equations, steps)}", equations,
+                                  steps, cache_dir(options), options.compiler, options.optimization)
+    funcs = compiled_gait_functions(options)
+    model = equations.model
+    params, speed, guess = model.reference_start()
+    rng = np.random.default_rng(1)
+    W = np.array(guess, float) * (1 + 0.005 * rng.uniform(-1, 1, (lanes, 4)))
+    P = model.vector(params) * (1 + 0.005 * rng.uniform(-1, 1, (lanes, model.size)))
+    S = np.full((lanes, 1), speed)
+    r, J, dw = np.empty((lanes, 4)), np.empty((lanes, 16)), np.empty((lanes, 4))
+    f = vector[newton.name()]
+    t_vec = min(timeit.repeat(lambda: f([W, P, S], [r, J, dw]), number=20, repeat=5)) / 20 / lanes
+    t_one = min(timeit.repeat(lambda: [funcs.newton_step(W[i], P[i], speed) for i in range(lanes)], number=20,
+                              repeat=5)) / 20 / lanes
+    f([W, P, S], [r, J, dw])
+    same = all(np.array_equal(funcs.newton_step(W[i], P[i], speed)[1], dw[i]) and
+               np.array_equal(funcs.residual_jacobian(W[i], P[i], speed)[1].ravel(order="F"), J[i])
+               for i in range(lanes))
+    return 1e6 * t_vec, 1e6 * t_one, same
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=40, help="Runge-Kutta steps of the stance (default 40)")
@@ -194,7 +233,11 @@ def main():
     print(f"  (the compiled backend's whole newton_step, one point: stance, flight, Jacobian and step: {newton:.2f} us)")
     print(f"  ratio {scalar / vector:.2f} (best of 3 runs each); every lane's state and sensitivities the same bits: "
           f"{'yes' if same else 'NO'}")
-    if not same:
+    vec, one, same_newton = package_newton(a.steps, a.lanes)
+    print(f"  the package's vector newton (backends/compiled/simd.py), {a.lanes} lanes a call: {vec:.2f} us a lane "
+          f"against {one:.2f} us a compiled newton_step call: ratio {one / vec:.2f}; the same bits: "
+          f"{'yes' if same_newton else 'NO'}")
+    if not (same and same_newton):
         sys.exit(1)
 
 
