@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hipslip_casadi import CompilationError
+from hipslip_casadi import CompilationError, ParameterError
 from hipslip_casadi.backends.compiled import FastOptions
 from hipslip_casadi.backends.compiled.build import cache_dir, load_library
 from hipslip_casadi.backends.compiled.simd import (
@@ -115,6 +115,8 @@ def test_unused_helpers_are_left_out_and_if_else_is_lane_by_lane():
     assert "#define HIPSLIP_W 2" in source and "avx2" not in source.split("#define HIPSLIP_W")[0]
     assert '#pragma GCC target("avx2")' in vector_source([sx], 4)
     assert f"int {entry_name(sx)}(" in source and lane_width() in (2, 4)
+    with pytest.raises(ParameterError, match="width must be 2 or 4"):
+        simd_functions([sx], "hipslip_toy", EQUATIONS, 0, Path("."), "gcc", "-O2", width=8)
 
 
 @pytest.mark.parametrize("width", [2, 4])

@@ -38,7 +38,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import casadi as ca
 import numpy as np
 
-from ...exceptions import CompilationError
+from ...exceptions import CompilationError, ParameterError
 from ...gait import GaitEquations
 from .build import load_library
 
@@ -283,13 +283,15 @@ def simd_functions(functions: Sequence[Any], stem: str, equations: GaitEquations
 
     Raises
     ------
+    ParameterError
+        A width other than 2 or 4.
     CompilationError
         No compiler (or no C++ compiler behind it), the code does not compile (a branch on a value), or the
         library cannot be loaded.
     """
     width = lane_width() if width is None else width
     if width not in (2, 4):
-        raise ValueError(f"width must be 2 or 4, not {width}")
+        raise ParameterError(f"width must be 2 or 4 (lanes a register), not {width!r}")
     source = vector_source(functions, width)
     library, built, _ = load_library(source, stem, [], equations, steps, folder, compiler, optimization,
                                      identity={"lanes_a_register": width}, extra_flags=CXX_FLAGS)
