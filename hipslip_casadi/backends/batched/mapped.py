@@ -92,6 +92,9 @@ class MappedFunctions:
     """The loaded mapped functions of one set of gait equations, damping model, step count and lane count.
 
     The lanes' arrays are rows: ``W`` (n, 4) unknowns, ``P`` (n, model size) parameter vectors, ``S`` (n,) speeds.
+    Made by :func:`mapped_functions`: the mapped scalar ``newton`` and ``residual`` by width, or with ``simd``
+    (their vector library's functions by kind, :class:`~..compiled.simd.SimdFunction`) the lanes in SIMD
+    registers.
 
     Attributes
     ----------

@@ -203,6 +203,9 @@ def vector_source(functions: Sequence[Any], width: int) -> str:
 class SimdFunction:
     """One function's lanes in the loaded vector library: ``f(inputs, outputs)`` fills the requested outputs.
 
+    Made by :func:`simd_functions` from the library's C ``entry`` point (a :mod:`ctypes` function, see the
+    module docstring) of the function ``name``.
+
     Attributes
     ----------
     name : str
