@@ -58,21 +58,29 @@ def random_sets(n, seed=20261215):
     return sets
 
 
-def stance_rhs(z, tau, m, g, k, c, l0):
-    """Eqs (1)-(4), (7)-(9): z = (X, y, vx, vy) rows, X = x - x_f; returns dz/dt and F_y."""
+def _leg(z, tau, k, c, l0):
+    """The leg of eqs (1)-(4), (7): z = (X, y, vx, vy) rows, X = x - x_f; returns F_L, F_T, cos and sin theta."""
     X, y, vx, vy = z
     l = np.sqrt(X * X + y * y)
     ldot = (X * vx + y * vy) / l
     FL = k * (l0 - l) - c * ldot * (l0 - l)  # bilinear damping, eq (4)
     FT = tau / l  # eq (7)
     cos_t, sin_t = -X / l, y / l  # theta = atan2(y, x_f - x)
+    return FL, FT, cos_t, sin_t
+
+
+def stance_rhs(z, tau, m, g, k, c, l0):
+    """Eqs (1)-(4), (7)-(9): z = (X, y, vx, vy) rows, X = x - x_f; returns dz/dt and F_y."""
+    FL, FT, cos_t, sin_t = _leg(z, tau, k, c, l0)
     Fx = FT * sin_t - FL * cos_t
     Fy = FL * sin_t + FT * cos_t
-    return np.array([vx, vy, Fx / m, Fy / m - g]), Fy
+    return np.array([z[2], z[3], Fx / m, Fy / m - g]), Fy
 
 
 def vertical_force(z, tau, m, g, k, c, l0):
-    return stance_rhs(z, tau, m, g, k, c, l0)[1]
+    """F_y of eq (9) alone: the same operations as :func:`stance_rhs`, without the rest of dz/dt."""
+    FL, FT, cos_t, sin_t = _leg(z, tau, k, c, l0)
+    return FL * sin_t + FT * cos_t
 
 
 def event_located_strides(P, W, speed, steps):
@@ -87,29 +95,37 @@ def event_located_strides(P, W, speed, steps):
     eps = 1e-7
 
     def force_and_rate(z):
+        """F_y, its rate along the flow, and dz/dt (the next step's first RK4 stage: computed once)."""
         f, F = stance_rhs(z, *args)
         Fp = vertical_force(z + eps * f, *args)
         Fm = vertical_force(z - eps * f, *args)
-        return F, (Fp - Fm) / (2 * eps)
+        return F, (Fp - Fm) / (2 * eps), f
 
     t_lo = np.full(n, np.nan)
     z_lo = np.full((4, n), np.nan)
-    F0, dF0 = force_and_rate(z)
+    F0, dF0, f0 = force_and_rate(z)
     u = np.linspace(0.0, 1.0, 33)[1:]
     h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
     for i in range(steps):
-        k1 = stance_rhs(z, *args)[0]
+        k1 = f0
         k2 = stance_rhs(z + 0.5 * dt * k1, *args)[0]
         k3 = stance_rhs(z + 0.5 * dt * k2, *args)[0]
         k4 = stance_rhs(z + dt * k3, *args)[0]
         z1 = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        F1, dF1 = force_and_rate(z1)
-        # Hermite interpolant of the force on this step, sampled; the first sample <= 0 brackets the zero
-        H = (h00[:, None] * F0 + h10[:, None] * dt * dF0 + h01[:, None] * F1 + h11[:, None] * dt * dF1)
-        open_ = np.isnan(t_lo)
-        hit = open_ & (H <= 0).any(axis=0)
-        for j in np.flatnonzero(hit):
-            a, b = 0.0, u[int(np.argmax(H[:, j] <= 0))]
+        F1, dF1, f1 = force_and_rate(z1)
+        # Hermite interpolant of the force on this step, sampled; the first sample <= 0 brackets the zero.
+        # Sampled only where it can reach zero: h00 + h01 = 1 with both in [0, 1], and |h10|, |h11| <= 4/27 on
+        # [0, 1], so the interpolant is at least min(F0, F1) - 4/27 dt (|dF0| + |dF1|); a column whose bound is
+        # positive by far more than rounding has no sample <= 0 (the skipped columns are exactly those)
+        slope = dt * (np.abs(dF0) + np.abs(dF1))
+        near = np.isnan(t_lo) & (np.minimum(F0, F1) - 4 / 27 * slope <= 1e-9 * (np.abs(F0) + np.abs(F1) + slope))
+        cols = np.flatnonzero(near)
+        H = (h00[:, None] * F0[cols] + h10[:, None] * dt[cols] * dF0[cols] + h01[:, None] * F1[cols]
+             + h11[:, None] * dt[cols] * dF1[cols])
+        for col, j in enumerate(cols):
+            if not (H[:, col] <= 0).any():
+                continue
+            a, b = 0.0, u[int(np.argmax(H[:, col] <= 0))]
             f = lambda s: (2*s**3 - 3*s**2 + 1) * F0[j] + (s**3 - 2*s**2 + s) * dt[j] * dF0[j] \
                 + (-2*s**3 + 3*s**2) * F1[j] + (s**3 - s**2) * dt[j] * dF1[j]  # noqa: E731
             for _ in range(60):
@@ -125,7 +141,7 @@ def event_located_strides(P, W, speed, steps):
             q3 = stance_rhs(zj + 0.5 * hs * q2, *aj)[0]
             q4 = stance_rhs(zj + hs * q3, *aj)[0]
             z_lo[:, j] = zj + hs / 6 * (q1 + 2 * q2 + 2 * q3 + q4)
-        z, F0, dF0 = z1, F1, dF1
+        z, F0, dF0, f0 = z1, F1, dF1, f1
     X, y, vxl, vyl = z_lo
     y_td = l0 * np.sin(beta)
     with np.errstate(invalid="ignore"):
