@@ -7,6 +7,8 @@ the exit-code table (:data:`hipslip_casadi.cli.EXIT_CODES`).
 
 from __future__ import annotations
 
+import functools
+
 
 def exit_code_table() -> str:
     """The exit codes of every command as a Markdown table."""
@@ -66,8 +68,9 @@ def _in_submodules(target, module, domain):
     """``AXES`` in the docstring of the package ``hipslip_casadi.sweep`` (or of a module in it) is the
     one documented ``hipslip_casadi.sweep.<submodule>.AXES``, when exactly one submodule has it."""
     parts = (module or "").split(".")
+    ending = _by_last_name(domain).get(target.rpartition(".")[2], ())
     for i in range(len(parts), 1, -1):
-        found = {name for name in domain.objects
+        found = {name for name in ending
                  if name.startswith(".".join(parts[:i]) + ".") and name.endswith("." + target)
                  and name.count(".") == i + target.count(".") + 1}
         if len(found) == 1:
@@ -83,11 +86,18 @@ def _resolve_package_name(app, env, node, contnode):
         return None
     domain = env.get_domain("py")
     names = _candidates(node["reftarget"], node.get("py:module"), node.get("py:class"))
-    names.append(_in_submodules(node["reftarget"].lstrip(".~"), node.get("py:module"), domain))
-    names.append(_reexported_value(node["reftarget"], domain))
     objtype = "mod" if node["reftype"] == "mod" else "obj"
-    for name in filter(None, names):
+    # the nearest names first; the two searches over every documented object only where they fail
+    fallbacks = (lambda: _in_submodules(node["reftarget"].lstrip(".~"), node.get("py:module"), domain),
+                 lambda: _reexported_value(node["reftarget"], domain))
+    for name in names:
         found = _exact(app, env, domain, node, contnode, objtype, name)
+        if found is not None:
+            return found
+    for fallback in fallbacks:
+        name = fallback()
+        names.append(name)
+        found = _exact(app, env, domain, node, contnode, objtype, name) if name else None
         if found is not None:
             return found
     if node["reftype"] == "attr":  # a field of a documented dataclass: its entry describes the field
@@ -101,6 +111,21 @@ def _resolve_package_name(app, env, node, contnode):
     return None
 
 
+_INDEX: dict = {}
+
+
+def _by_last_name(domain):
+    """The documented objects' full names by their last component (built once the objects are all read)."""
+    key = (id(domain), len(domain.objects))
+    if key not in _INDEX:
+        _INDEX.clear()
+        index: dict = {}
+        for name in domain.objects:
+            index.setdefault(name.rpartition(".")[2], []).append(name)
+        _INDEX[key] = index
+    return _INDEX[key]
+
+
 def _reexported_value(target, domain):
     """``hipslip_casadi.gait.STRIDE_OUTPUTS``, a constant a package re-exports (a value has no
     ``__module__`` to say where it is defined), is the one documented ``hipslip_casadi.gait.<sub>.NAME``
@@ -109,21 +134,24 @@ def _reexported_value(target, domain):
     value = _import(target.lstrip(".~")) if package else None
     if value is None or hasattr(value, "__module__"):
         return None
-    found = {name for name in domain.objects
-             if name.startswith(package + ".") and name.rpartition(".")[2] == attr and name != target.lstrip(".~")
+    found = {name for name in _by_last_name(domain).get(attr, ())
+             if name.startswith(package + ".") and name != target.lstrip(".~")
              and _import(name) is value}
     return found.pop() if len(found) == 1 else None
 
 
 def _exact(app, env, domain, node, contnode, objtype, name):
     """The reference to the documented object ``name`` itself (not the fuzzy search's nearest ``*.name``)."""
+    if name not in domain.objects:  # (the resolver's fuzzy search over every object is the slow path)
+        return None
     found = domain.resolve_xref(env, node["refdoc"], app.builder, objtype, name, node, contnode)
     anchor = found.get("refid") or found.get("refuri", "").rpartition("#")[2] if found is not None else ""
     return found if anchor == name else None
 
 
+@functools.lru_cache(maxsize=None)
 def _import(name):
-    """The object of a dotted name of the package, or None."""
+    """The object of a dotted name of the package, or None (remembered: a failed import is slow)."""
     import importlib
 
     head, *tail = name.split(".")

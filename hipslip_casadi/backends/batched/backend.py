@@ -50,7 +50,7 @@ class BatchedOptions(FastOptions):
         Points solved at once, in [1, 1024]: the chunk length of a line (its lanes are evaluated in mapped
         calls of up to :data:`~.mapped.WIDEST`); default 16.
     simd : bool
-        Default True: the lanes' Newton and residual functions in SIMD registers (:mod:`..compiled.simd`: the
+        Default True: the lanes' Newton and residual functions in SIMD registers (:mod:`hipslip_casadi.backends.compiled.simd`: the
         compiled backend's values bit for bit, about a quarter of the cost a lane) where the compiler builds
         them, else (a warning) the mapped scalar code; False: the mapped scalar code.
     steps, newton_tolerance, max_iter, cache_dir, compiler, optimization, residual_tolerance, model_tolerance, liftoff_tolerance, verify_points, continuation_step, min_continuation_step, max_continuation_steps

@@ -12,7 +12,7 @@ the stride and one build of its code. A call of ``n`` lanes is split into as man
 as it takes and the widths of the rest's binary digits: no lane is computed for nothing. A lane's values are
 those of the compiled backend's own functions at that point (the same C of a lane, the same compiler flags).
 
-Where the C compiler builds it, the lanes run in SIMD registers instead (:mod:`..compiled.simd`): the
+Where the C compiler builds it, the lanes run in SIMD registers instead (:mod:`hipslip_casadi.backends.compiled.simd`): the
 statement's ``newton`` and ``residual`` functions themselves, their generated C on 4 lanes a register (2
 without AVX2), the same operations in the same order on every lane, so a lane's values are still those of
 the compiled backend's functions, bit for bit (``tests/test_simd.py``), at about a quarter of the cost a

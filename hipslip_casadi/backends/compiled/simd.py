@@ -20,7 +20,7 @@ out, long long n)``: ``in[i]`` the ``n`` lanes' values of input ``i`` as rows (`
 registers (the last block padded with copies of the last lane), ``f``'s code runs once a block, and the
 lanes are unpacked. Compiled and cached by :func:`.build.load_library` (its checks; the flags those of
 the compiled backend, ``-O2 -ffp-contract=off``: no fused multiply-add, plus ``-x c++``), loaded with
-:mod:`ctypes`.
+``ctypes``.
 
 ``benchmarks/bench_simd_lanes.py`` and ``benchmarks/bench_batched.py`` measure it;
 ``tests/test_simd.py`` holds the bits.
@@ -203,7 +203,7 @@ def vector_source(functions: Sequence[Any], width: int) -> str:
 class SimdFunction:
     """One function's lanes in the loaded vector library: ``f(inputs, outputs)`` fills the requested outputs.
 
-    Made by :func:`simd_functions` from the library's C ``entry`` point (a :mod:`ctypes` function, see the
+    Made by :func:`simd_functions` from the library's C ``entry`` point (a ``ctypes`` function, see the
     module docstring) of the function ``name``.
 
     Attributes
