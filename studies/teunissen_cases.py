@@ -90,11 +90,14 @@ def cases(*, damping=DAMPING):
 
 
 def table_rows(gaits):
-    """One row per condition and setting, ours beside the paper's."""
+    """One row per condition and setting of ``gaits`` (each setting's 100/100 among them), ours beside the
+    paper's."""
     rows = []
     for cond in paper_table():
         name = cond["condition"]
         for setting, (_, _, col) in SETTINGS.items():
+            if (name, setting) not in gaits:
+                continue
             g = gaits[(name, setting)]
             ref = gaits[("100/100", setting)]
             pct = 100.0 * g.positive_work / ref.positive_work

@@ -224,13 +224,16 @@ def torque_gap_results(gaits=None):
     gaits : dict, optional
         The 40 fixed-point gaits of the Teunissen study, ``{(condition, setting): GaitResult}``
         (:func:`hipslip_casadi.study.solve_cases` of :func:`hipslip_studies.teunissen2007.cases`).
-        Solved when omitted.
+        Solved when omitted. Some of them (each setting with its 100/100 case, the reference of its
+        % work) give the investigation of those cases alone, case for case the same numbers; the
+        report's words assume all 40.
     """
     gaits = solve_cases(T.cases()) if gaits is None else gaits
     rows = T.table_rows(gaits)
     conds = {c["condition"]: c for c in T.paper_table()}
     by = {(r["condition"], r["setting"]): r for r in rows}
-    keys = [(c, s) for s in T.SETTINGS for c in conds]
+    keys = [(c, s) for s in T.SETTINGS for c in conds if (c, s) in by]
+    settings = [s for s in T.SETTINGS if any(k[1] == s for k in keys)]
     results = {"definitions": {}, "transient": {}, "equivalent": {}}
     failed = results["failed"] = {}
     # 1. speed measures
@@ -331,7 +334,7 @@ def torque_gap_results(gaits=None):
         results["equivalent"][what] = {"min": min(xs), "max": max(xs), "mean": float(np.mean(xs)),
                                        "per_setting": {s: (min(x for k, x in zip(keys, xs) if k[1] == s),
                                                            max(x for k, x in zip(keys, xs) if k[1] == s))
-                                                       for s in T.SETTINGS},
+                                                       for s in settings},
                                        "work_mean": _stats(wd)[0], "work_max": _stats(wd)[1]}
     for k in keys:
         paper_cases[k].update({f"{name}_at_paper_torque": v for name, v in measures_at_paper[k][0].items()

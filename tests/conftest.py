@@ -25,11 +25,20 @@ def _no_files_in_cwd(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_code_cache(tmp_path_factory):
-    """The fast path's compiled code goes to a session folder, never to ~/.cache (subprocesses inherit it)."""
+    """The fast path's compiled code goes to a session folder, never to ~/.cache (subprocesses inherit it).
+
+    Under pytest-xdist the workers of one run share the folder (the run's own base folder, made afresh for each
+    run), so each library is built once a run rather than once a worker; concurrent first builds of one
+    library are atomic (tests/test_fast_path.py)."""
     import os
 
     old = os.environ.get("HIPSLIP_CACHE_DIR")
-    os.environ["HIPSLIP_CACHE_DIR"] = str(tmp_path_factory.mktemp("hipslip-cache"))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        folder = tmp_path_factory.getbasetemp().parent / "hipslip-cache"
+        folder.mkdir(mode=0o700, exist_ok=True)
+    else:
+        folder = tmp_path_factory.mktemp("hipslip-cache")
+    os.environ["HIPSLIP_CACHE_DIR"] = str(folder)
     yield
     if old is None:
         os.environ.pop("HIPSLIP_CACHE_DIR", None)

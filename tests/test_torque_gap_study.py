@@ -76,16 +76,11 @@ def test_the_teunissen_summary_holds_for_the_committed_investigation():
     assert "## 1. Per-stride speed measure" in st.report and "## 1. Per-stride" not in report
 
 
-@pytest.mark.slow  # the investigation: 40 gaits, ~270 gaits under other measures, 400 regulated strides
-def test_the_study_runs_and_its_report_quotes_its_tables(tmp_path):
-    files = torque_gap.run(tmp_path / "tg", command="pytest")
-    assert sorted(f.name for f in files) == sorted([*TABLES, "report.md", "torque_gap.png", "torque_gap.pdf"])
-    st = load_study(tmp_path / "tg")
+def test_the_committed_report_quotes_its_tables():
+    st = load_study(RESULTS / "torque-gap")
     table2 = _table2(RESULTS / "teunissen2007")
-    assert_summary_holds(st.tables, table2)
     text = st.report
     assert text.startswith("# Why the paper's Table 2 torques are higher") and "## Conclusion" in text
-    assert "command: `pytest`" in text
     dev = [float(r["torque_deviation_percent"]) for r in table2]
     assert f"(largest {max(dev, key=abs):+.2f}%)" in text  # the fixed-point line is Table 2's
     # the regulation section quotes the dominant regulated multipliers of the Teunissen gaits
@@ -98,3 +93,48 @@ def test_the_study_runs_and_its_report_quotes_its_tables(tmp_path):
              for n in torque_gap.TRANSIENT_STRIDES}
     assert "| largest torque deviation from the fixed point | " + " | ".join(
         f"{worst[n]:.2g}%" for n in torque_gap.TRANSIENT_STRIDES) + " |" in text
+
+
+#: Six of the 40 cases, each setting with its 100/100 reference and every case continued from 100/100.
+SUBSET = [(c, s) for s in ("k=10kN/m", "Krel=25") for c in ("100/100", "100/75", "110/110")]
+
+
+def _same_rows(fresh, committed, keys, table):
+    """Every cell of the fresh rows equals the committed one: text exactly, numbers to 1e-7 relative (the
+    solves converge to 1e-9 in the residual; the committed tables were computed on another machine)."""
+    assert len(fresh) == len(keys), table
+    by = {(r["condition"], r["setting"]): r for r in committed}
+    for row in fresh:
+        old = by[(row["condition"], row["setting"])]
+        for col, value in row.items():
+            if isinstance(value, str) or isinstance(old[col], str):
+                assert value == old[col], (table, col)
+            else:
+                assert value == pytest.approx(old[col], rel=1e-7, abs=1e-9), (table, row["condition"], col)
+
+
+def test_the_investigation_of_six_cases_is_the_committed_one_case_for_case(tmp_path):
+    """The study's computation run afresh on six of its cases (the whole investigation costs about 30 s)
+    gives the committed tables' rows for them, and its figure and report are drawn from its tables."""
+    from hipslip_casadi.study import provenance, solve_cases
+    from hipslip_studies import teunissen_cases
+
+    cases = [c for c in teunissen_cases.cases() if c.key in SUBSET]
+    results = torque_gap.torque_gap_results(solve_cases(cases))
+    tables = torque_gap.table_rows(results)
+    committed = load_study(RESULTS / "torque-gap").tables
+    for name, rows in tables.items():
+        n = len(SUBSET) * (len(torque_gap.DEFINITIONS) if name == "speed_measures.csv" else 1)
+        if name == "speed_measures.csv":
+            for measure in torque_gap.DEFINITIONS:
+                mine = [r for r in rows if r["speed_measure"] == measure]
+                theirs = [r for r in committed[name] if r["speed_measure"] == measure]
+                keys = {(r["condition"], r["setting"]) for r in theirs} & set(SUBSET)
+                _same_rows(mine, theirs, keys, f"{name} {measure}")
+        else:
+            _same_rows(rows, committed[name], SUBSET, name)
+        assert len(rows) <= n
+    text = torque_gap.report(results, provenance("pytest"))
+    base = results["definitions"]["stride"]
+    assert f"(largest {base['torque_max']:+.2f}%)" in text and "command: `pytest`" in text
+    assert len(torque_gap.figure(tables).axes) >= 2
