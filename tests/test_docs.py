@@ -132,8 +132,8 @@ def _marked_commands():
     """(page, line) of every command in a marked block of the pages."""
     for page in _pages():
         for marker, language, code in _code_blocks(page):
-            if marker == RUN_MARKER and language == "bash":
-                yield from ((page, line) for line in code.splitlines() if line.strip())
+            if marker == RUN_MARKER and language == "bash":  # a line ending in a backslash goes on, as in a shell
+                yield from ((page, line) for line in code.replace("\\\n", " ").splitlines() if line.strip())
 
 
 def test_every_code_block_is_run_or_says_why_not():
