@@ -34,6 +34,9 @@ napoleon_numpy_docstring = True
 napoleon_use_rtype = False
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
+# The API page lists its sections in the page contents, not its ~1,300 documented objects: that list was
+# unreadable and copying it into every page's navigation was a third of the build.
+toc_object_entries = False
 # every documented public name of a module, in __all__ or not: docstrings refer to module constants
 autodoc_default_options = {"members": True, "ignore-module-all": True, "show-inheritance": False}
 # every cross-reference must resolve (tests/test_docs.py builds with -n -W)
