@@ -61,6 +61,7 @@ from .exceptions import (
 )
 from .frames import family_frame, records_frame
 from .gait import GIVEN, GaitOptions, GaitResult, WalkingGait, walking_map_eigenvalues
+from .gait.walking import WALKING_GAIT_COLUMNS, WALKING_GAIT_FIELDS, walking_gait_columns
 from .io import Row
 from .model import GaitModel, check_model, default_model
 from .parameters import Parameters, stiffness_from_relative
@@ -1102,18 +1103,12 @@ CSV_COLUMNS = (
 #: Columns of :func:`result_rows` of a walking family (schema ``"walking_family_point"``; the parameter's own column
 #: first): the step's unknowns, its mean speed, step time and length, its return map's eigenvalues, the apex offset
 #: (0: a symmetric gait) and the residual.
-WALKING_COLUMNS = (
-    "point", "special_point", "arclength", "touchdown_vx", "touchdown_vy", "foot_spacing", "double_support_time",
-    "single_support_time", "speed", "step_time", "step_length", "max_eigenvalue_modulus", "eigenvalue_1_re",
-    "eigenvalue_1_im", "eigenvalue_2_re", "eigenvalue_2_im", "stable", "apex_offset", "residual",
-)
+WALKING_COLUMNS = ("point", "special_point", "arclength", *WALKING_GAIT_COLUMNS)
 register(Schema(
     "walking_family_point", "continuation.csv of hipslip continue --model spring-mass-walking, family.rows",
     "One walking step of a family, or a located special point. The first column is the continued parameter, "
     "named as on the command line (landing_angle_deg, stiffness, energy, ...).",
-    use("{parameter}", "point", "special_point", "arclength", "touchdown_vx", "touchdown_vy", "foot_spacing",
-        "double_support_time", "single_support_time", "speed", "step_time", "step_length", "max_eigenvalue_modulus",
-        "eigenvalue_{i}_re", "eigenvalue_{i}_im", "stable", "apex_offset", "residual"), table=True))
+    use("{parameter}", "point", "special_point", "arclength", *WALKING_GAIT_FIELDS), table=True))
 
 
 register(Schema(
@@ -1158,15 +1153,8 @@ def walking_special_record(point: "SpecialPoint[WalkingGait]", *, value_factor: 
 
 
 def _walking_row(gait, value, arclength, point, label):
-    return {
-        "point": point, "special_point": label, "value": value, "arclength": arclength,
-        "touchdown_vx": gait.touchdown_velocity[0], "touchdown_vy": gait.touchdown_velocity[1],
-        "foot_spacing": gait.foot_spacing, "double_support_time": gait.double_support_time,
-        "single_support_time": gait.single_support_time, "speed": gait.speed, "step_time": gait.step_time,
-        "step_length": gait.step_length, "max_eigenvalue_modulus": gait.max_eigenvalue_modulus,
-        **_eigenvalue_record(gait),
-        "stable": gait.stable, "apex_offset": gait.apex_offset, "residual": gait.residual,
-    }
+    return {"point": point, "special_point": label, "value": value, "arclength": arclength,
+            **walking_gait_columns(gait)}
 
 
 def _row(gait, value, arclength, point, label):

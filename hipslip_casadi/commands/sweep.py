@@ -44,6 +44,12 @@ m0 = 63.3 kg (1.2m0). Parameters not swept take the gait options below
 relative_stiffness axis) k = m g Krel / l0 follows mass and gravity at every
 point; otherwise k is held fixed.
 
+With --model spring-mass-walking every point is a verified walking step at a
+given energy (--energy J, or an energy axis): parameters not given take the
+model's preset (80 kg, 9.81 m/s^2, 14 kN/m, 1 m, 69 deg, 816 J); speed, torque
+and damping other than 0 are not its parameters. Its sweep.csv has the walking
+columns (schema walking_sweep_row) and its one figure is the mean speed.
+
 Or give the whole sweep in a TOML file (--config; see examples/sweep_example.toml):
   [grid]   relative_stiffness = "10:30:21"   gravity = "0.2g0:1.5g0:14"
   [fixed]  speed = 3.0 ...        (overrides the gait options)
@@ -98,6 +104,9 @@ def add_arguments(parser):
     src.add_argument("--config", metavar="FILE.toml", default=None, help="the sweep as a TOML file")
     gait = parser.add_argument_group("fixed gait parameters (for the parameters not swept)")
     add_gait_arguments(gait)
+    for action in parser._actions:  # their defaults marked: a walking sweep takes its model's preset instead
+        if action.dest in _PRESET_FLAGS and isinstance(action.default, str):
+            action.default = _Default(action.default)
     out = parser.add_argument_group("output and execution")
     out.add_argument("--reference", metavar="NAME=VALUE[,...]", default=None,
                      help="grid values of the reference point of %% positive work (default: nearest the fixed "
@@ -111,6 +120,29 @@ def add_arguments(parser):
     add_output_arguments(out, DEFAULT_OUT, "sweep")
     add_figure_arguments(out)
     add_json_argument(out, "sweep")
+
+
+class _Default(str):
+    """The default text of a gait option of ``hipslip sweep`` (not given on the command line): a running sweep
+    reads it as given, a walking sweep takes its model's preset instead (:func:`build_spec`)."""
+
+
+#: The gait options with a default (the stiffness options have none; the targets are handled on their own).
+_PRESET_FLAGS = ("mass", "gravity", "damping", "leg_length", "landing_angle_deg")
+
+
+def _preset_defaults(args, fixed, given):
+    """Drop from ``fixed`` what a walking sweep's command line did not give (the model's preset holds there:
+    :meth:`~hipslip_casadi.sweep.SweepSpec.base_values`): the options left at their default, the stiffness
+    without ``--stiffness`` or ``--relative-stiffness``, the default speed (``given`` "speed" without
+    ``--speed``: the preset's energy)."""
+    for name in _PRESET_FLAGS:
+        if isinstance(getattr(args, name, None), _Default):
+            fixed.pop("landing_angle" if name == "landing_angle_deg" else name, None)
+    if args.stiffness is None and args.relative_stiffness is None:
+        fixed.pop("stiffness", None)
+    if given == "speed" and args.speed is None:
+        fixed.pop("speed", None)
 
 
 def build_spec(args):
@@ -142,6 +174,8 @@ def build_spec(args):
     else:
         fixed["stiffness"] = params.stiffness
     fixed.update(params.extra)  # --set: the model's own parameters not swept
+    if getattr(model, "mode_sequence", "stance-flight") == "walking":
+        _preset_defaults(args, fixed, given)
     backend, reference, heatmap = "cvodes", None, None
     if args.config is not None:
         cfg = load_config(args.config, model)
@@ -269,7 +303,7 @@ def run(args):
     n_ok = spec.size - result.failed
     summary = json.loads(next(p for p in result.written if p.name == "summary.json").read_text())
     if args.json:
-        print_json("sweep", {**summary, "files": [str(p) for p in result.written], "rows": list(result.rows)}, args)
+        print_json(summary.pop("kind"), {**summary, "files": [str(p) for p in result.written], "rows": list(result.rows)}, args)
     else:
         n = result.rejected
         rejected = (f" ({n} journaled gait{'s' if n != 1 else ''} failed {'their' if n != 1 else 'its'} "

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Mapping, Optional, Tuple
@@ -56,6 +57,9 @@ __all__ = [
     "WalkingEquations",
     "WalkingCheck",
     "WalkingGait",
+    "WALKING_GAIT_COLUMNS",
+    "WALKING_GAIT_FIELDS",
+    "walking_gait_columns",
     "check_walking_rules",
     "walking_map_eigenvalues",
     "walking_step",
@@ -499,6 +503,30 @@ class WalkingGait:
             "continuation_steps": self.continuation_steps, "verification": self.verification.to_dict(),
             "wall_time": self.solve_time,
         }
+
+
+#: The columns of a walking step in a table, in order (a family's ``continuation.csv``, a sweep's ``sweep.csv``): its
+#: unknowns, its mean speed, step time and length, its return map's eigenvalues, the apex offset (0: a symmetric
+#: gait) and the residual (:func:`walking_gait_columns`).
+WALKING_GAIT_COLUMNS = (
+    "touchdown_vx", "touchdown_vy", "foot_spacing", "double_support_time", "single_support_time", "speed",
+    "step_time", "step_length", "max_eigenvalue_modulus", "eigenvalue_1_re", "eigenvalue_1_im", "eigenvalue_2_re",
+    "eigenvalue_2_im", "stable", "apex_offset", "residual",
+)
+#: :data:`WALKING_GAIT_COLUMNS` as the fields of a schema (``eigenvalue_{i}_re`` for ``eigenvalue_1_re``, ...).
+WALKING_GAIT_FIELDS = tuple(dict.fromkeys(re.sub(r"_\d+_", "_{i}_", c) for c in WALKING_GAIT_COLUMNS))
+
+
+def walking_gait_columns(gait: WalkingGait) -> Dict[str, Any]:
+    """The values of :data:`WALKING_GAIT_COLUMNS` of ``gait``, in order.
+
+    Parameters
+    ----------
+    gait : WalkingGait
+        A verified walking step.
+    """
+    d = gait.to_dict()
+    return {c: d[c] for c in WALKING_GAIT_COLUMNS}
 
 
 define(

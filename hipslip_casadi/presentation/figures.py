@@ -509,7 +509,8 @@ def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_inde
 
     Heatmaps of % positive work and max |mu| over the ``heatmap`` axes (:func:`heatmap_figure`), or, for a
     one-axis sweep, line plots (:func:`line_figure`); none for more axes without ``heatmap``. A sweep of given
-    energy draws its measured speed and apex map slope instead (:data:`ENERGY_SWEEP_FIGURES`). Pass it as
+    energy draws its measured speed and apex map slope instead (:data:`ENERGY_SWEEP_FIGURES`), a sweep of walking
+    steps (:attr:`SweepSpec.walking <hipslip_casadi.sweep.SweepSpec.walking>`) its mean speed only. Pass it as
     ``run_sweep(..., figures=sweep_figures)`` to write them with the sweep's result set, or call it on a
     result: ``sweep_figures(res.spec, res.rows, res.reference, heatmap)``.
 
@@ -528,6 +529,8 @@ def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_inde
         Formats and dpi (default 300-dpi PNG and PDF).
     """
     which = ENERGY_SWEEP_FIGURES if spec.given == "energy" else SWEEP_FIGURES
+    if getattr(spec, "walking", False):  # a walking step's measured speed (no apex map slope; no eigenvalue figure yet)
+        which = {"speed": "speed"}
     if heatmap is not None:
         figs = {name: heatmap_figure(spec, rows, ref_index, heatmap[0], heatmap[1], q) for name, q in which.items()}
     elif len(spec.axes) == 1:

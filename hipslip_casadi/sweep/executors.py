@@ -15,10 +15,10 @@ import multiprocessing
 import os
 import threading
 import time
-from typing import Mapping, Optional, Tuple
+from typing import Mapping, Optional, Tuple, Union
 
 from ..exceptions import GaitNotFoundError, ParameterError, SweepError
-from ..gait import GaitEquations, GaitResult
+from ..gait import GaitEquations, GaitResult, WalkingEquations, WalkingGait
 from ..parameters import Parameters
 from ..interrupts import check_interrupted
 from .journal import RETRY_FIELD, gait_from_record, gait_record, pack_record, worker_identity
@@ -69,7 +69,8 @@ def _verifier(backend):
 def journal_candidate(rec):
     """What a journaled point hands on to its re-verification: None for a failure, else (unknowns, solver report).
 
-    The unknowns are the record's (tau, vx, vy, T_s), a candidate to verify; the solver report (status,
+    The unknowns are the record's (tau, vx, vy, T_s; a walking step's vx, vy, d, T_ds, T_ss), a candidate to
+    verify; the solver report (status,
     iterations, continuation steps, solve time) says how that candidate was found: :func:`~hipslip_casadi.gait.verify`
     records such a report without trusting it, and a report of the wrong kind is replaced by "none given"
     (status ``"unverified"``, no iterations, 0 steps, solve time 0). Nothing else of the record is read.
@@ -82,7 +83,10 @@ def journal_candidate(rec):
     if rec["status"] != "ok":
         return None
     g = rec["gait"]
-    w = (g["torque"], *g["touchdown_velocity"], g["stance_time"])
+    if "foot_spacing" in g:  # a walking step (WalkingGait.unknowns)
+        w = (*g["touchdown_velocity"], g["foot_spacing"], g["double_support_time"], g["single_support_time"])
+    else:
+        w = (g["torque"], *g["touchdown_velocity"], g["stance_time"])
 
     def count(v):
         return isinstance(v, int) and not isinstance(v, bool) and v >= 0
@@ -172,6 +176,14 @@ def _neighbour_failed_options(backend, equations):
     return {"options": dataclasses.replace(b.options, min_continuation_step=NEIGHBOUR_FAILED_MIN_STEP)}
 
 
+def _check_result(gait, backend, equations):
+    """SweepError unless a solve returned the result of the sweep's equations: a GaitResult, a WalkingGait for
+    walking equations (a backend that returns anything else is not trusted with a row)."""
+    kind = WalkingGait if isinstance(equations, WalkingEquations) else GaitResult
+    if not isinstance(gait, kind):
+        raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a {kind.__name__}")
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepTask:
     """What a worker needs to solve one run of grid points (pickled to worker processes and Dask workers).
@@ -181,13 +193,13 @@ class SweepTask:
     points : tuple of (int, Parameters, float)
         (point id, parameters, speed) of each point, each point's predecessor the one before it (the first
         one's is the warm start's chain).
-    warm : GaitResult or None
+    warm : GaitResult, WalkingGait or None
         The gait the first point is continued from; None: the package's reference gait.
     warm_id : int or None
         The point id of ``warm`` (None with it).
     backend : str
         The name of the backend that solves (:func:`hipslip_casadi.backends.backend_names`).
-    equations : GaitEquations
+    equations : GaitEquations or WalkingEquations
         The gait equations of the sweep.
     delay : float
         Test-only sleep per point (s, :data:`TEST_DELAY_ENV`); default 0.
@@ -200,10 +212,10 @@ class SweepTask:
     """
 
     points: Tuple[Tuple[int, Parameters, float], ...]
-    warm: Optional[GaitResult]
+    warm: Optional[Union[GaitResult, WalkingGait]]
     warm_id: Optional[int]
     backend: str
-    equations: GaitEquations
+    equations: Union[GaitEquations, WalkingEquations]
     delay: float = 0.0
     handover: frozenset = frozenset()
     predecessor_failed: bool = False
@@ -264,8 +276,7 @@ def solve_task(task: SweepTask):
                        "gait": None}
                 gait = None
             else:
-                if not isinstance(gait, GaitResult):
-                    raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a GaitResult")
+                _check_result(gait, backend, equations)
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
             rec["solve_time"] = time.perf_counter() - t0
@@ -294,7 +305,7 @@ class RetryTask:
         a point whose predecessor failed is, with :data:`NEIGHBOUR_FAILED_MIN_STEP` on a fast backend).
     backend : str
         The name of the backend that solves.
-    equations : GaitEquations
+    equations : GaitEquations or WalkingEquations
         The gait equations of the sweep.
     round : int
         The retry round, from 1 (recorded with a recovered point).
@@ -305,7 +316,7 @@ class RetryTask:
 
     points: Tuple[Tuple[int, Parameters, float, tuple, int], ...]
     backend: str
-    equations: GaitEquations
+    equations: Union[GaitEquations, WalkingEquations]
     round: int
     journaled: Mapping[int, Tuple[object, dict]] = dataclasses.field(default_factory=dict)
 
@@ -358,8 +369,7 @@ def retry_task(task: RetryTask):
                 except GaitNotFoundError as err:
                     check_interrupted(str(err))
                     continue
-                if not isinstance(gait, GaitResult):
-                    raise SweepError(f"backend {task.backend!r} returned {type(gait).__name__}, not a GaitResult")
+                _check_result(gait, task.backend, task.equations)
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": start_id, "gait": gait_record(gait),
                        RETRY_FIELD: {"round": task.round, "attempts": attempts}}

@@ -42,13 +42,14 @@ import os
 import struct
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Union
 
 import numpy as np
 
 from .. import __version__
 from ..exceptions import ParameterError, SweepError
-from ..gait import GaitEquations, GaitResult, ModelCheck
+from ..gait import GaitEquations, GaitResult, ModelCheck, WalkingCheck, WalkingEquations, WalkingGait
+from ..model import SpringMassWalking
 from ..gait.options import GaitOptions
 from ..parameters import Parameters
 
@@ -82,23 +83,113 @@ class _Corrupt(ValueError):
     """A block or record that is not sealed and well-formed (the reason; the caller adds where)."""
 
 
-_GAIT_FIELDS = tuple(f.name for f in dataclasses.fields(GaitResult))
-_RECORD_FIELDS = tuple(n for n in _GAIT_FIELDS if n != "equations")
 _PARAMETER_FIELDS = tuple(f.name for f in dataclasses.fields(Parameters))
-_CHECK_FIELDS = tuple(f.name for f in dataclasses.fields(ModelCheck))
+_CORE_PARAMETERS = tuple(k for k in _PARAMETER_FIELDS if k != "extra")
+_WALKING = 8  # record flag: the gait is a walking step's (a WalkingGait, :data:`_LAYOUTS`)
 
 
-def gait_record(g: GaitResult) -> dict:
+def _type_name(field):
+    """The kind of a gait field its record is packed by: its annotation, a tuple's (``Tuple[...]``) as
+    ``"tuple"``, an optional int's (the iterations) as ``"object"`` and the verification's as ``"check"``."""
+    name = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", str(field.type))
+    if name.startswith("Tuple["):
+        return "tuple"
+    if name in ("ModelCheck", "WalkingCheck"):
+        return "check"
+    return "object" if name == "Optional[int]" else name
+
+
+def _layout(kinds):
+    """The gait fields as steps of the packed layout, in field order: ("floats", names) for a run of float
+    fields (packed one after another), else (kind, name)."""
+    steps = []
+    for name, kind in kinds:
+        if kind == "float" and steps and steps[-1][0] == "floats":
+            steps[-1] = ("floats", steps[-1][1] + (name,))
+        else:
+            steps.append(("floats", (name,)) if kind == "float" else (kind, name))
+    return tuple(steps)
+
+
+@dataclasses.dataclass(frozen=True)
+class _GaitLayout:
+    """How the journal packs the gaits of one result class (:class:`~hipslip_casadi.gait.GaitResult`, a
+    stance-flight gait; :class:`~hipslip_casadi.gait.WalkingGait`, a walking step): its fields in order, read
+    from the dataclass, and its verification's (the method as text, the numbers, then the tuples)."""
+
+    gait: type
+    check: type
+    flag: int
+
+    @functools.cached_property
+    def fields(self):
+        return tuple(f.name for f in dataclasses.fields(self.gait))
+
+    @functools.cached_property
+    def record_fields(self):
+        return tuple(n for n in self.fields if n != "equations")
+
+    @functools.cached_property
+    def types(self):
+        return {f.name: _type_name(f) for f in dataclasses.fields(self.gait)}
+
+    @functools.cached_property
+    def steps(self):
+        return _layout(tuple((n, self.types[n]) for n in self.record_fields))
+
+    @functools.cached_property
+    def check_fields(self):
+        return tuple(f.name for f in dataclasses.fields(self.check))
+
+    @functools.cached_property
+    def check_tuples(self):
+        return tuple(f.name for f in dataclasses.fields(self.check) if _type_name(f) == "tuple")
+
+    @functools.cached_property
+    def check_numbers(self):
+        return tuple(k for k in self.check_fields if k != "method" and k not in self.check_tuples)
+
+    @functools.cached_property
+    def texts(self):
+        """Texts of a gait's record (its ``str`` fields and the verification's method), before the extra
+        parameters' names."""
+        return sum(kind == "str" for kind in self.types.values()) + 1
+
+    def build_check(self, d):
+        """The verification of record ``d`` (a dict of :attr:`check_fields`)."""
+        return self.check(**{k: tuple(float(x) for x in v) if k in self.check_tuples else v for k, v in d.items()})
+
+
+#: The gait layouts by result class; the flag marks a record of the second.
+_LAYOUTS = {GaitResult: _GaitLayout(GaitResult, ModelCheck, 0),
+            WalkingGait: _GaitLayout(WalkingGait, WalkingCheck, _WALKING)}
+_RUNNING_LAYOUT = _LAYOUTS[GaitResult]
+
+
+def _layout_of_equations(equations):
+    """The layout of the gaits of ``equations`` (None: the paper's)."""
+    return _LAYOUTS[WalkingGait] if isinstance(equations, WalkingEquations) else _RUNNING_LAYOUT
+
+
+def _layout_of_record(d):
+    """The layout whose fields ``d`` (a :func:`gait_record`) has; _Corrupt if none."""
+    for layout in _LAYOUTS.values():
+        if set(d) == set(layout.record_fields):
+            return layout
+    raise _Corrupt("the gait record has fields that match neither GaitResult nor WalkingGait")
+
+
+def gait_record(g: Union[GaitResult, WalkingGait]) -> dict:
     """The journal's record of ``g``: its dataclass fields by name, read back by :func:`gait_from_record`.
 
     This is the journal's own format, not the flat dict of :meth:`GaitResult.to_dict` (the
     schema's, for users): it holds every field exactly, so a resumed sweep rebuilds the same
-    GaitResult. The ``equations`` are left out (the sweep's, stated once in its spec), the
-    parameters are a dict (``extra`` only when given), the verification its ``to_dict``.
+    GaitResult (or WalkingGait, a walking step). The ``equations`` are left out (the sweep's, stated once in its
+    spec), the parameters are a dict (``extra`` only when given), the verification its ``to_dict``.
     Built field by field, without the deep copies of ``dataclasses.asdict`` (one record a point).
     """
     d = {}
-    for name in _GAIT_FIELDS:
+    for name in _LAYOUTS[type(g)].fields:
         v = getattr(g, name)
         if name == "equations":  # the sweep's, stated once in its spec
             continue
@@ -115,24 +206,12 @@ def gait_record(g: GaitResult) -> dict:
     return d
 
 
-def _type_name(field):
-    """The kind of a GaitResult field its record is packed by: its annotation, a tuple's (``Tuple[...]``) as
-    ``"tuple"`` and an optional int's (the iterations) as ``"object"``."""
-    name = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", str(field.type))
-    if name.startswith("Tuple["):
-        return "tuple"
-    return "object" if name == "Optional[int]" else name
-
-
-_GAIT_TYPES = {f.name: _type_name(f) for f in dataclasses.fields(GaitResult)}
-
-
 def _is_number(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _check_json_value(name, kind, v):
-    """ValueError unless ``v`` (parsed JSON) has the type of GaitResult field ``name`` (``kind``: its annotation)."""
+    """ValueError unless ``v`` (parsed JSON) has the type of gait field ``name`` (``kind``: its annotation)."""
     if kind == "float":
         ok = _is_number(v)
     elif kind == "bool":
@@ -150,15 +229,18 @@ def _check_json_value(name, kind, v):
         raise _Corrupt(f"gait field {name} has the wrong type ({type(v).__name__})")
 
 
-def gait_from_record(d, equations=None) -> GaitResult:
-    """Rebuild a GaitResult from :func:`gait_record` (floats round-trip exactly through JSON).
+def gait_from_record(d, equations=None) -> Union[GaitResult, WalkingGait]:
+    """Rebuild a GaitResult (a WalkingGait for walking equations) from :func:`gait_record` (floats round-trip
+    exactly).
 
     Parameters
     ----------
     d : dict
         The parsed JSON of a :func:`gait_record`.
-    equations : GaitEquations, optional
-        The sweep's gait equations, stored in the result; default the paper's.
+    equations : GaitEquations or WalkingEquations, optional
+        The sweep's gait equations, stored in the result (the record must be of their gaits); default None:
+        the paper's for a stance-flight record, :class:`~hipslip_casadi.model.SpringMassWalking`'s for a walking
+        step's.
 
     Raises
     ------
@@ -171,14 +253,16 @@ def gait_from_record(d, equations=None) -> GaitResult:
 
     if not isinstance(d, dict):
         raise _Corrupt("the gait is not a JSON object")
-    names = set(_RECORD_FIELDS)
+    layout = _layout_of_record(d) if equations is None else _layout_of_equations(equations)
+    names = set(layout.record_fields)
     if set(d) != names:
-        raise _Corrupt(f"the gait record has fields {sorted(set(d) ^ names)} that do not match GaitResult")
-    for name, kind in _GAIT_TYPES.items():
+        raise _Corrupt(f"the gait record has fields {sorted(set(d) ^ names)} that do not match "
+                       f"{layout.gait.__name__}")
+    for name, kind in layout.types.items():
         if name != "equations":
             _check_json_value(name, kind, d[name])
     p = d["parameters"]
-    core = set(_PARAMETER_FIELDS) - {"extra"}
+    core = set(_CORE_PARAMETERS)
     if not isinstance(p, dict) or set(p) - {"extra"} != core or not all(
             _is_number(p[k]) for k in core):
         raise _Corrupt("the gait's parameters are not those of Parameters")
@@ -190,35 +274,15 @@ def gait_from_record(d, equations=None) -> GaitResult:
     except (TypeError, ValueError) as err:  # ParameterError is a ValueError
         raise _Corrupt(f"the gait's parameters are invalid ({err})") from None
     check = d["verification"]
-    if not (isinstance(check, dict) and set(check) == set(_CHECK_FIELDS) and isinstance(check["method"], str)
-            and all(_is_number(check[k]) for k in _CHECK_FIELDS if k not in ("method", "model_residual_vector"))
-            and isinstance(check["model_residual_vector"], list)
-            and all(_is_number(v) for v in check["model_residual_vector"])):
-        raise _Corrupt("the gait's verification record is not a ModelCheck")
+    if not (isinstance(check, dict) and set(check) == set(layout.check_fields) and isinstance(check["method"], str)
+            and all(_is_number(check[k]) for k in layout.check_numbers)
+            and all(isinstance(check[k], list) and all(_is_number(v) for v in check[k])
+                    for k in layout.check_tuples)):
+        raise _Corrupt(f"the gait's verification record is not a {layout.check.__name__}")
+    if equations is None:
+        equations = GaitEquations() if layout is _RUNNING_LAYOUT else WalkingEquations(SpringMassWalking())
     fields = {k: tup(v) for k, v in d.items() if k not in ("parameters", "verification")}
-    return GaitResult(parameters=params, verification=ModelCheck.from_dict(check),
-                      equations=GaitEquations() if equations is None else equations, **fields)
-
-
-_GAIT_KINDS = tuple((n, _GAIT_TYPES[n]) for n in _RECORD_FIELDS)
-
-
-def _layout(kinds):
-    """The gait fields as steps of the packed layout, in field order: ("floats", names) for a run of float
-    fields (packed one after another), else (kind, name)."""
-    steps = []
-    for name, kind in kinds:
-        if kind == "float" and steps and steps[-1][0] == "floats":
-            steps[-1] = ("floats", steps[-1][1] + (name,))
-        else:
-            steps.append(("floats", (name,)) if kind == "float" else (kind, name))
-    return tuple(steps)
-
-
-_GAIT_LAYOUT = _layout(_GAIT_KINDS)
-_CORE_PARAMETERS = tuple(k for k in _PARAMETER_FIELDS if k != "extra")
-_CHECK_NUMBERS = tuple(k for k in _CHECK_FIELDS if k not in ("method", "model_residual_vector"))
-_GAIT_TEXTS = sum(kind == "str" for _, kind in _GAIT_KINDS) + 1  # and the verification's method
+    return layout.gait(parameters=params, verification=layout.build_check(check), equations=equations, **fields)
 
 
 def _put_tuple(nums, v):
@@ -257,24 +321,27 @@ def pack_record(rec: dict, *, replaces: bool = False) -> bytes:
         texts = [rec["failure_type"], rec["failure_reason"]]
     else:
         g = rec["gait"]
+        layout = _layout_of_record(g)
+        flags |= layout.flag
         p = g["parameters"]
         extra = p.get("extra", {})
         nums += [p[k] for k in _CORE_PARAMETERS]
         nums.append(len(extra))
         nums += extra.values()
         texts = []
-        for kind, name in _GAIT_LAYOUT:
+        for kind, name in layout.steps:
             if kind == "floats":
                 nums += [g[n] for n in name]
             elif kind == "str":
                 texts.append(g[name])
             elif kind == "tuple":
                 _put_tuple(nums, g[name])
-            elif kind == "ModelCheck":
+            elif kind == "check":
                 v = g[name]
                 texts.append(v["method"])
-                nums += [v[k] for k in _CHECK_NUMBERS]
-                _put_tuple(nums, v["model_residual_vector"])
+                nums += [v[k] for k in layout.check_numbers]
+                for k in layout.check_tuples:
+                    _put_tuple(nums, v[k])
             elif kind != "Parameters":  # int, bool; iterations: an int or None; the energy: a float or None
                 v = g[name]
                 nums.append(math.nan if v is None else v)
@@ -341,7 +408,7 @@ def _unpack_record(buf, o):
         except UnicodeDecodeError:
             raise _Corrupt("a record's text is not UTF-8") from None
         o += n
-    if flags & ~(_OK | _RETRY | _REPLACES):
+    if flags & ~(_OK | _RETRY | _REPLACES | _WALKING):
         raise _Corrupt(f"a record has unknown flags {flags:#x}")
     nums = _Numbers(values[n_texts:])
     pid, warm, solve_time = nums.take(3)
@@ -352,16 +419,17 @@ def _unpack_record(buf, o):
         r, attempts = nums.take(2)
         rec[RETRY_FIELD] = {"round": _int(r), "attempts": _int(attempts)}
     if flags & _OK:
+        layout = _LAYOUTS[WalkingGait] if flags & _WALKING else _RUNNING_LAYOUT
         text = iter(texts)
         p = dict(zip(_CORE_PARAMETERS, nums.take(len(_CORE_PARAMETERS))))
         n_extra = _int(nums.one())
         if not isinstance(n_extra, int) or n_extra < 0:
             raise _Corrupt("a record's count of model parameters is not a count")
         extra = nums.take(n_extra)
-        if len(texts) != _GAIT_TEXTS + n_extra:
+        if len(texts) != layout.texts + n_extra:
             raise _Corrupt("a record holds another number of texts than its layout needs")
         g = {}
-        for kind, name in _GAIT_LAYOUT:
+        for kind, name in layout.steps:
             if kind == "floats":
                 g.update(zip(name, nums.take(len(name))))
             elif kind == "str":
@@ -370,11 +438,12 @@ def _unpack_record(buf, o):
                 g[name] = nums.tuple()
             elif kind == "Parameters":
                 g[name] = p
-            elif kind == "ModelCheck":
+            elif kind == "check":
                 check = {"method": next(text)}
-                check.update(zip(_CHECK_NUMBERS, nums.take(len(_CHECK_NUMBERS))))
-                check["model_residual_vector"] = nums.tuple()
-                g[name] = {k: check[k] for k in _CHECK_FIELDS}
+                check.update(zip(layout.check_numbers, nums.take(len(layout.check_numbers))))
+                for k in layout.check_tuples:
+                    check[k] = nums.tuple()
+                g[name] = {k: check[k] for k in layout.check_fields}
             else:
                 v = nums.one()
                 if kind == "bool":

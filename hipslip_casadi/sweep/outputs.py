@@ -15,8 +15,9 @@ import numpy as np
 from ..exceptions import ParameterError
 from ..gait.options import GaitOptions
 from ..parameters import NOMINAL_GRAVITY, NOMINAL_MASS
-from ..schema import FAILED, VERIFIED, parameter_key
-from .journal import RETRY_FIELD
+from ..gait.walking import WALKING_GAIT_COLUMNS, WALKING_GAIT_FIELDS, walking_gait_columns
+from ..schema import FAILED, VERIFIED, Schema, parameter_key, register, schema, use
+from .journal import RETRY_FIELD, gait_from_record
 
 _PARAM_COLUMNS = ["mass", "mass_factor", "gravity", "gravity_factor", "stiffness", "relative_stiffness",
                   "damping", "damping_model", "leg_length", "landing_angle_deg", "speed"]
@@ -32,13 +33,30 @@ _GAIT_COLUMNS = [
 ]
 #: CSV columns after the per-axis index columns ``i_<axis>``. No timing: a rerun of a sweep gives the same table
 #: (the run's wall time is in the summary's ``run``).
-CSV_COLUMNS = ["point", "line", *_PARAM_COLUMNS, "status", "failure_type", "failure_reason", "warm_start",
-               "retries", "recovered", *_GAIT_COLUMNS]
+_POINT_COLUMNS = ["status", "failure_type", "failure_reason", "warm_start", "retries", "recovered"]
+CSV_COLUMNS = ["point", "line", *_PARAM_COLUMNS, *_POINT_COLUMNS, *_GAIT_COLUMNS]
+#: The parameters of a walking sweep's rows: no damping (0), no speed among them (the gait's mean speed is measured:
+#: a gait column); the energy each gait is solved at.
+_WALKING_PARAM_COLUMNS = [*(c for c in _PARAM_COLUMNS if c not in ("damping", "damping_model", "speed")), "energy"]
+#: CSV columns of a walking sweep (schema ``"walking_sweep_row"``) after the per-axis index columns ``i_<axis>``:
+#: the gait columns those of a walking family (:data:`~hipslip_casadi.gait.walking.WALKING_GAIT_COLUMNS`).
+WALKING_CSV_COLUMNS = ["point", "line", *_WALKING_PARAM_COLUMNS, *_POINT_COLUMNS, *WALKING_GAIT_COLUMNS]
+register(Schema(
+    "walking_sweep_row", "sweep.csv of hipslip sweep --model spring-mass-walking",
+    "One grid point of a walking sweep: its parameters, its status and, when it has a verified walking step, the "
+    "step. Gait columns are empty for a point without a gait.",
+    use("i_{axis}", "point", "line", *_WALKING_PARAM_COLUMNS, "{extra_parameter}", *_POINT_COLUMNS,
+        *WALKING_GAIT_FIELDS), table=True))
+register(Schema(
+    "walking_sweep", "hipslip sweep --json (with rows), summary.json of hipslip sweep --model spring-mass-walking",
+    "A walking sweep's summary; its points are in sweep.csv (and in rows with --json, schema walking_sweep_row).",
+    schema("sweep").fields))
 
 
 
 def csv_columns(spec):
-    """:data:`CSV_COLUMNS`, with the model's own parameters after the speed.
+    """:data:`CSV_COLUMNS`, with the model's own parameters after the speed (a walking sweep's
+    :data:`WALKING_CSV_COLUMNS`, with them after the energy).
 
     Parameters
     ----------
@@ -46,6 +64,9 @@ def csv_columns(spec):
         Whose model's extra parameters are added.
     """
     extra = [sp.name for sp in spec.model.extra_parameters]
+    if spec.walking:  # a walking step's columns, the model's own parameters after the energy
+        i = WALKING_CSV_COLUMNS.index("energy") + 1
+        return WALKING_CSV_COLUMNS[:i] + extra + WALKING_CSV_COLUMNS[i:]
     i = CSV_COLUMNS.index("speed") + 1
     columns = CSV_COLUMNS[:i] + extra + CSV_COLUMNS[i:]
     if spec.given == "energy":  # the target energy after the (measured) speed, the slope at fixed energy after stable
@@ -57,14 +78,47 @@ def csv_columns(spec):
 def _reference_work(ref):
     """W_ref of ``percent_positive_work``: the positive work of the reference point's record ``ref`` (NaN without
     a gait, or for a conservative gait: it does no work)."""
+    if ref is not None and ref["status"] == "ok" and "positive_work" not in ref["gait"]:
+        return float("nan")  # a walking step: no work either
     w_ref = ref["gait"]["positive_work"] if ref is not None and ref["status"] == "ok" else float("nan")
     if ref is not None and ref["status"] == "ok" and ref["gait"]["apex_map_slope"] is not None:
         w_ref = float("nan")  # a conservative reference does no work: no percentage of it
     return w_ref
 
 
+def _status_columns(pid, rec, retries):
+    """The columns of a row that say what became of point ``pid`` (status ... recovered), from its record."""
+    return {
+        "status": VERIFIED if rec["status"] == "ok" else FAILED, "failure_type": rec["failure_type"],
+        "failure_reason": rec["failure_reason"],
+        "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
+        "retries": rec[RETRY_FIELD]["attempts"] if RETRY_FIELD in rec else (retries or {}).get(pid, 0),
+        "recovered": RETRY_FIELD in rec,
+    }
+
+
+def _walking_row(spec, plan, pid, rec, params, energy, retries):
+    """The CSV row of point ``pid`` of a walking sweep (see :data:`WALKING_CSV_COLUMNS`): the step's columns are
+    those of the WalkingGait its record rebuilds (:func:`~hipslip_casadi.gait.walking.walking_gait_columns`)."""
+    row = {f"i_{a.name}": i for a, i in zip(spec.axes, plan.index(pid))}
+    row.update({
+        "point": pid, "line": plan.line(pid),
+        "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
+        "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
+        "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
+        "leg_length": params.leg_length, "landing_angle_deg": params.landing_angle_deg, "energy": energy,
+        **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
+        **_status_columns(pid, rec, retries),
+    })
+    if rec["gait"] is not None:
+        row.update(walking_gait_columns(gait_from_record(rec["gait"], spec.equations)))
+    return row
+
+
 def _row(spec, plan, pid, rec, params, speed, w_ref, retries):
     """The CSV row of point ``pid`` (see :data:`CSV_COLUMNS`) from its record and inputs."""
+    if spec.walking:
+        return _walking_row(spec, plan, pid, rec, params, speed, retries)
     energy_given = spec.given == "energy"
     index = plan.index(pid)
     row = {f"i_{a.name}": i for a, i in zip(spec.axes, index)}
@@ -77,11 +131,7 @@ def _row(spec, plan, pid, rec, params, speed, w_ref, retries):
         "landing_angle_deg": params.landing_angle_deg, "speed": math.nan if energy_given else speed,
         **({"energy": speed} if energy_given else {}),
         **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
-        "status": VERIFIED if rec["status"] == "ok" else FAILED, "failure_type": rec["failure_type"],
-        "failure_reason": rec["failure_reason"],
-        "warm_start": "reference" if rec.get("warm_start") is None else rec["warm_start"],
-        "retries": rec[RETRY_FIELD]["attempts"] if RETRY_FIELD in rec else (retries or {}).get(pid, 0),
-        "recovered": RETRY_FIELD in rec,
+        **_status_columns(pid, rec, retries),
     })
     g = rec["gait"]
     if g is not None:
@@ -192,12 +242,14 @@ class Tally:
             self.max_residual = res
         # a row is ok only with a verified gait; re-checked here on what the table holds
         self.all_verified = self.all_verified and (res is not None and math.isfinite(res) and res <= self._tolerance)
+        self.stable += bool(row["stable"])
+        if "percent_positive_work" not in row:  # a walking step: no work, no regulated map
+            return
         p = row["percent_positive_work"]
         if self.lowest is None or p < self.lowest["percent_positive_work"]:
             self.lowest = row
         if self.highest is None or p > self.highest["percent_positive_work"]:
             self.highest = row
-        self.stable += bool(row["stable"])
         self.regulated_stable += bool(row["regulated_stable"])
 
 
@@ -314,7 +366,7 @@ def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=No
         files["sweep.csv"] = csv_text(rows, [f"i_{n}" for n in spec.names] + csv_columns(spec))
     ref_row = tally.reference_row
     summary = {
-        "kind": "sweep",
+        "kind": "walking_sweep" if spec.walking else "sweep",
         "spec": spec.to_dict(),
         "spec_hash": spec.spec_hash(),
         "points": tally.points,
@@ -332,8 +384,10 @@ def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=No
             "values": {parameter_key(a.name): a.values[i] for a, i in zip(spec.axes, ref_index)},
             "status": ref_row["status"],
             "positive_work": ref_row.get("positive_work"),
-            "definition": "percent_positive_work = 100 W / W_ref; reference: the grid point nearest the fixed "
-                          "parameters unless chosen with reference",
+            "definition": ("a walking step does no work: no percent_positive_work; reference: the grid point "
+                           "nearest the fixed parameters (the model's preset) unless chosen with reference")
+            if spec.walking else "percent_positive_work = 100 W / W_ref; reference: the grid point nearest the fixed "
+                                 "parameters unless chosen with reference",
         },
         "heatmap_axes": [parameter_key(n) for n in hm] if hm else None,
         "continuation": "lines along the last axis, each continued from its first point; first points continued "
@@ -362,7 +416,7 @@ def _report(spec, summary, tally, figures):
     from ..provenance import provenance_markdown
 
     lines = [
-        "# Parameter sweep", "",
+        "# Parameter sweep" + (f" of walking gaits ({spec.model.name})" if spec.walking else ""), "",
         f"Backend {spec.backend}; spec hash `{summary['spec_hash'][:16]}`.", "",
         "## Provenance", "", *provenance_markdown(summary["provenance"]), "",
         "## Grid", "",
@@ -372,7 +426,7 @@ def _report(spec, summary, tally, figures):
         vals = a.display_values
         lines.append(f"| {a.label} | {len(vals)} | {vals[0]:g} | {vals[-1]:g} |")
     fixed = ", ".join(f"landing_angle_deg = {math.degrees(v):g}" if k == "landing_angle" else f"{k} = {v:g}"
-                      for k, v in spec.fixed) or "the defaults of Parameters (Table 1) and 3 m/s"
+                      for k, v in spec.fixed) or ("the model's preset" if spec.walking else "the defaults of Parameters (Table 1) and 3 m/s")
     lines += ["", f"Fixed: {fixed}; damping model {spec.damping_model}. Lines of the continuation run along "
               f"{spec.axes[-1].name}.", "", "## Results", ""]
     text = f"{summary['points']} points: {summary['verified_gaits']} verified gaits"
@@ -387,12 +441,18 @@ def _report(spec, summary, tally, figures):
     lines += [text + ".", ""]
     ref = summary["reference_point"]
     vals = ", ".join(f"{a.label} = {a.display_values[ref['index'][parameter_key(a.name)]]:g}" for a in spec.axes)
-    if ref["positive_work"] is not None:
+    if spec.walking:  # no work, no regulated map: the return map's eigenvalues on the energy surface
+        if tally.verified:
+            lines += [f"* self-stable (both eigenvalues of the return map on the energy surface inside the unit "
+                      f"circle): {tally.stable} of {tally.verified}", ""]
+        lines += ["Figures: the mean walking speed only; the eigenvalues' modulus (column max_eigenvalue_modulus) "
+                  "has no figure yet." if figures else "No figures: the rows are in sweep.csv.", ""]
+    elif ref["positive_work"] is not None:
         lines += [f"% positive work is relative to the reference point {vals} "
                   f"(W_ref = {ref['positive_work']:.6g} J per stride).", ""]
     else:
         lines += [f"The reference point {vals} has no gait, so % positive work is empty.", ""]
-    n_ok = tally.verified
+    n_ok = 0 if spec.walking else tally.verified
     if n_ok and ref["positive_work"] is not None:
         lo, hi = tally.lowest, tally.highest
 

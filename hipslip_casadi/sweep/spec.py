@@ -62,9 +62,19 @@ def canonical_name(text, model=None):
         of :func:`sweep_parameters`, its spelling with ``-`` or an alias (``krel``, ``beta``, ``beta_deg``,
         ``l0``, ``k``, ``c``, ``m``, ``g``, ``v``), any case.
     model : GaitModel, optional
-        Whose own parameters are also accepted; default the paper's model.
+        Whose own parameters are also accepted; default the paper's model. A walking model's sweep names what it
+        has in the message of a name that is none of them (it has no speed, torque or damping to sweep).
     """
-    return resolve_parameter(text, check_model(model))
+    model = check_model(model)
+    try:
+        return resolve_parameter(text, model)
+    except ParameterError:
+        if not _walks(model):
+            raise
+        own = [n for n in vocabulary(model) if n not in ("speed", "damping")]
+        raise ParameterError(f"{str(text).strip()}: not a parameter of a sweep of {model.name} (a walking step has "
+                             f"no hip torque, no speed to set and no damping); its parameters: "
+                             f"{', '.join(own)}") from None
 
 
 def _value(name, v, model=None):
@@ -349,6 +359,8 @@ class SweepSpec:
         order = [n for n in vocabulary(model) if _si(n) == n]
         object.__setattr__(self, "fixed", tuple((n, clean[n]) for n in order if n in clean))
         targets = {"speed", "energy"} & (swept | set(clean))
+        if _walks(model):
+            _check_walking(model, axes, clean)
         if len(targets) > 1:
             raise ParameterError("a sweep fixes the speed or the energy of its gaits (grid or fixed), not both")
         if self.backend not in backend_names():
@@ -360,6 +372,14 @@ class SweepSpec:
             raise ParameterError(f"a sweep has at most {MAX_POINTS} points, this grid has {n}")
 
     @property
+    def walking(self) -> bool:
+        """Whether the sweep's gaits are walking steps (a model whose mode sequence is ``"walking"``, e.g.
+        :class:`~hipslip_casadi.model.SpringMassWalking`): each point a
+        :class:`~hipslip_casadi.gait.WalkingGait` of given energy, its rows those of schema
+        ``"walking_sweep_row"``."""
+        return _walks(self.model)
+
+    @property
     def damping_model(self) -> str:
         """The damping law of the sweep's model (recorded in its spec and rows)."""
         return self.model.damping_model
@@ -367,6 +387,8 @@ class SweepSpec:
     @property
     def given(self) -> Given:
         """What the gaits' third equation fixes: ``"energy"`` where the energy is swept or fixed, else ``"speed"``."""
+        if self.walking:  # a walking step is solved at a given energy (the model's preset's by default)
+            return "energy"
         return "energy" if "energy" in {_si(a.name) for a in self.axes} | dict(self.fixed).keys() else "speed"
 
     @property
@@ -397,10 +419,16 @@ class SweepSpec:
         raise ParameterError(f"{name} is not an axis of this sweep; the axes are {', '.join(self.names)}")
 
     def base_values(self):
-        """The fixed parameters with defaults filled in: dict of SI values plus the stiffness kind."""
-        d = Parameters()
+        """The fixed parameters with defaults filled in: dict of SI values plus the stiffness kind.
+
+        The defaults are those of :class:`Parameters` and 3 m/s; a walking sweep's (:attr:`walking`) those of its
+        model's preset (:meth:`~hipslip_casadi.model.GaitModel.reference_start`: for
+        :class:`~hipslip_casadi.model.SpringMassWalking` :data:`~hipslip_casadi.model.GEYER_2006`, its energy
+        816 J included)."""
+        d, target = (self.model.reference_start("energy")[:2] if self.walking else (Parameters(), SPEED.default))
         base = {"mass": d.mass, "gravity": d.gravity, "damping": d.damping, "leg_length": d.leg_length,
-                "landing_angle": d.landing_angle, **({"speed": SPEED.default} if self.given == "speed" else {})}
+                "landing_angle": d.landing_angle, **({"speed": target} if self.given == "speed" else {}),
+                **({"energy": target} if self.walking else {})}
         fixed = dict(self.fixed)
         base.update({sp.name: sp.default for sp in self.model.extra_parameters})
         base.update({k: v for k, v in fixed.items() if k not in ("stiffness", "relative_stiffness")})
@@ -518,6 +546,25 @@ class SweepSpec:
                 target = base[a.name]
                 idx.append(int(np.argmin(np.abs(vals - target) / max(abs(target), 1e-12))))
         return tuple(idx)
+
+
+def _walks(model):
+    """Whether ``model``'s gaits are walking steps (its mode sequence ``"walking"``)."""
+    return getattr(model, "mode_sequence", "stance-flight") == "walking"
+
+
+def _check_walking(model, axes, fixed):
+    """ParameterError unless a walking sweep's grid ``axes`` and ``fixed`` values (SI, by canonical name) are
+    parameters of the walking ``model``: no speed (its gaits are solved at a given energy, their speed is
+    measured) and no damping but 0 (its legs are springs)."""
+    given = [(a.name, list(_to_si(a.name, a.values))) for a in axes] + [(n, [v]) for n, v in fixed.items()]
+    for name, values in given:
+        if _si(name) == "speed":
+            raise ParameterError(f"speed: {model.name} has no speed to sweep or fix: its gaits are solved at a "
+                                 "given energy (J) and their mean speed is measured; sweep or fix energy instead")
+        if name == "damping" and any(v != 0 for v in values):
+            bad = next(v for v in values if v != 0)
+            raise ParameterError(f"damping: {model.name} has no leg damping: damping must be 0, got {bad:g}")
 
 
 def _quantity(name):
