@@ -163,7 +163,8 @@ def records_frame(records: Iterable[Mapping[str, Any]], schema_name: Optional[st
 
 
 def sweep_frame(rows: Iterable[Mapping[str, Any]], spec: Any) -> Any:
-    """A sweep's rows (schema ``"sweep_row"``, as in sweep.csv) as a DataFrame: a row per point.
+    """A sweep's rows (schema ``"sweep_row"``, a walking sweep's ``"walking_sweep_row"``: the spec's
+    ``row_schema``; as in sweep.csv) as a DataFrame: a row per point.
 
     Parameters
     ----------
@@ -178,7 +179,7 @@ def sweep_frame(rows: Iterable[Mapping[str, Any]], spec: Any) -> Any:
         As :func:`records_frame`: ``stable`` is bool where every point has a gait (``boolean``, with
         missing values, otherwise).
     """
-    return records_frame(rows, "sweep_row", dynamic=tuple(sp.name for sp in spec.model.extra_parameters))
+    return records_frame(rows, spec.row_schema, dynamic=tuple(sp.name for sp in spec.model.extra_parameters))
 
 
 def family_frame(rows: Iterable[Mapping[str, Any]], parameter: str, unit: str) -> Any:

@@ -291,9 +291,10 @@ class SavedSweep:
     spec : SweepSpec
         The sweep's specification, rebuilt (its hash checked against the summary's).
     summary : dict
-        summary.json (schema ``"sweep"``), in today's keys (an earlier version's spec as written now).
+        summary.json (schema ``"sweep"``, a walking sweep's ``"walking_sweep"``), in today's keys (an earlier
+        version's spec as written now).
     rows : list of dict
-        sweep.csv (schema ``"sweep_row"``), by point id.
+        sweep.csv (schema ``"sweep_row"``, a walking sweep's ``"walking_sweep_row"``), by point id.
     """
 
     spec: SweepSpec
@@ -327,14 +328,14 @@ class SavedSweep:
 
         from .sweep.spec import sweep_parameters
 
-        row_schema, ranges = _schema.schema("sweep_row"), sweep_parameters(self.spec.model)
+        row_schema, ranges = _schema.schema(self.spec.row_schema), sweep_parameters(self.spec.model)
         # an axis's unit as its column states it (a model's own parameter: as the model states it)
         columns = {a.name: row_schema.field(a.name) for a in self.spec.axes}
         axes = [(a.name, a.values, f.unit if (f := columns[a.name]) is not None else ranges[a.name][0])
                 for a in self.spec.axes]
         attrs = {"spec_hash": self.summary.get("spec_hash", ""),
                  "provenance": json.dumps(self.summary.get("provenance", {}))}
-        return grid_dataset(self.rows, axes, "sweep_row", dynamic=self._model_parameters(), attrs=attrs)
+        return grid_dataset(self.rows, axes, self.spec.row_schema, dynamic=self._model_parameters(), attrs=attrs)
 
     def _model_parameters(self) -> tuple:
         return tuple(sp.name for sp in self.spec.model.extra_parameters)
@@ -375,7 +376,7 @@ def load_sweep(folder: PathLike) -> SavedSweep:
         raise ParameterError(f"{str(folder / 'summary.json')!r}: the spec does not match its spec_hash "
                              "(edited, or written by another version)")
     extra = [sp.name for sp in spec.model.extra_parameters]
-    rows = read_table(folder / "sweep.csv", "sweep_row", dynamic=extra)
+    rows = read_table(folder / "sweep.csv", spec.row_schema, dynamic=extra)
     return SavedSweep(spec, _sweep_summary(summary, spec), rows)
 
 

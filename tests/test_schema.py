@@ -206,6 +206,23 @@ def test_sweep_json_and_files(capsys, tmp_path):
     assert json.loads(again["summary.json"])["all_gaits_verified"] is False
 
 
+def test_walking_sweep_json_and_files(capsys, tmp_path):
+    d = _json(capsys, "sweep", "--model", "spring-mass-walking", "--energy", "816", "--grid", "stiffness=13000,14000",
+              "--json", "--out", "wsw", "--format", "png")
+    _assert_matches("walking_sweep", d)
+    assert d["kind"] == "walking_sweep" and {r["status"] for r in d["rows"]} == {"verified"}
+    header = _header(tmp_path / "wsw" / "sweep.csv")
+    _assert_matches("walking_sweep_row", header)
+    assert "torque" not in header and "damping" not in header and "max_eigenvalue_modulus" in header
+    for r in d["rows"]:
+        _assert_matches("walking_sweep_row", list(r))
+    _assert_matches("walking_sweep", json.loads((tmp_path / "wsw" / "summary.json").read_text()))
+    sw = load_sweep(tmp_path / "wsw")
+    assert sw.spec.walking and sw.spec.spec_hash() == d["spec_hash"]
+    assert sw.grid("foot_spacing").tolist() == [r["foot_spacing"] for r in d["rows"]]
+    assert isinstance(sw.rows[0]["stable"], bool)
+
+
 def test_study_json(capsys, tmp_path, monkeypatch):
     from hipslip_casadi.io import write_files
 

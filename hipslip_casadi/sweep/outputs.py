@@ -426,9 +426,11 @@ def _report(spec, summary, tally, figures):
         vals = a.display_values
         lines.append(f"| {a.label} | {len(vals)} | {vals[0]:g} | {vals[-1]:g} |")
     fixed = ", ".join(f"landing_angle_deg = {math.degrees(v):g}" if k == "landing_angle" else f"{k} = {v:g}"
-                      for k, v in spec.fixed) or ("the model's preset" if spec.walking else "the defaults of Parameters (Table 1) and 3 m/s")
-    lines += ["", f"Fixed: {fixed}; damping model {spec.damping_model}. Lines of the continuation run along "
-              f"{spec.axes[-1].name}.", "", "## Results", ""]
+                      for k, v in spec.fixed) or ("the model's preset" if spec.walking
+                                                  else "the defaults of Parameters (Table 1) and 3 m/s")
+    law = "" if spec.walking else f"; damping model {spec.damping_model}"  # a walker's legs are springs
+    lines += ["", f"Fixed: {fixed}{law}. Lines of the continuation run along {spec.axes[-1].name}.", "",
+              "## Results", ""]
     text = f"{summary['points']} points: {summary['verified_gaits']} verified gaits"
     if summary["max_residual"] is not None:
         text += f" (max residual {summary['max_residual']:.2g})"

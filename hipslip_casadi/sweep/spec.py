@@ -380,6 +380,12 @@ class SweepSpec:
         return _walks(self.model)
 
     @property
+    def row_schema(self) -> str:
+        """The schema of the sweep's rows (sweep.csv): ``"walking_sweep_row"`` for a walking sweep, else
+        ``"sweep_row"``."""
+        return "walking_sweep_row" if self.walking else "sweep_row"
+
+    @property
     def damping_model(self) -> str:
         """The damping law of the sweep's model (recorded in its spec and rows)."""
         return self.model.damping_model
