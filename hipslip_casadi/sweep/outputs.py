@@ -97,19 +97,25 @@ def _status_columns(pid, rec, retries):
     }
 
 
+def _point_columns(spec, plan, pid, params, damping_model):
+    """The first columns of point ``pid``'s row: its grid indices, id, line and parameters (the damping and
+    ``damping_model`` only where given: a walking sweep's legs are springs)."""
+    row = {f"i_{a.name}": i for a, i in zip(spec.axes, plan.index(pid))}
+    row.update({"point": pid, "line": plan.line(pid), "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
+                "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
+                "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness})
+    if damping_model is not None:
+        row.update({"damping": params.damping, "damping_model": damping_model})
+    row.update({"leg_length": params.leg_length, "landing_angle_deg": params.landing_angle_deg})
+    return row
+
+
 def _walking_row(spec, plan, pid, rec, params, energy, retries):
     """The CSV row of point ``pid`` of a walking sweep (see :data:`WALKING_CSV_COLUMNS`): the step's columns are
     those of the WalkingGait its record rebuilds (:func:`~hipslip_casadi.gait.walking.walking_gait_columns`)."""
-    row = {f"i_{a.name}": i for a, i in zip(spec.axes, plan.index(pid))}
-    row.update({
-        "point": pid, "line": plan.line(pid),
-        "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
-        "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
-        "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
-        "leg_length": params.leg_length, "landing_angle_deg": params.landing_angle_deg, "energy": energy,
-        **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
-        **_status_columns(pid, rec, retries),
-    })
+    row = _point_columns(spec, plan, pid, params, None)
+    row.update({"energy": energy, **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
+                **_status_columns(pid, rec, retries)})
     if rec["gait"] is not None:
         row.update(walking_gait_columns(gait_from_record(rec["gait"], spec.equations)))
     return row
@@ -120,15 +126,9 @@ def _row(spec, plan, pid, rec, params, speed, w_ref, retries):
     if spec.walking:
         return _walking_row(spec, plan, pid, rec, params, speed, retries)
     energy_given = spec.given == "energy"
-    index = plan.index(pid)
-    row = {f"i_{a.name}": i for a, i in zip(spec.axes, index)}
+    row = _point_columns(spec, plan, pid, params, spec.damping_model)
     row.update({
-        "point": pid, "line": plan.line(pid),
-        "mass": params.mass, "mass_factor": params.mass / NOMINAL_MASS,
-        "gravity": params.gravity, "gravity_factor": params.gravity / NOMINAL_GRAVITY,
-        "stiffness": params.stiffness, "relative_stiffness": params.relative_stiffness,
-        "damping": params.damping, "damping_model": spec.damping_model, "leg_length": params.leg_length,
-        "landing_angle_deg": params.landing_angle_deg, "speed": math.nan if energy_given else speed,
+        "speed": math.nan if energy_given else speed,
         **({"energy": speed} if energy_given else {}),
         **{sp.name: spec.model.value(params, sp.name) for sp in spec.model.extra_parameters},
         **_status_columns(pid, rec, retries),
