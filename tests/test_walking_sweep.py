@@ -186,3 +186,9 @@ def test_the_cli_takes_the_model_preset_and_writes_walking_rows(capsys, tmp_path
                                                                     "sweep.csv"]
     assert "has no figure yet" in (tmp_path / "out" / "report.md").read_text()
     assert math.isclose(float(row["landing_angle_deg"]), 69.0)
+
+
+def test_two_workers_give_the_serial_rows(fresh, tmp_path):
+    """The 9-point grid on a pool of two worker processes: the same rows as the serial run, point by point."""
+    pooled = run_sweep(_spec(), tmp_path / "out", workers=2)
+    assert pooled.rows == fresh.rows

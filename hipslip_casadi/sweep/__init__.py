@@ -19,6 +19,15 @@ Continuation order
     only on the grid, never on the scheduling: serial, ``workers=N``
     processes and a Dask cluster give the same results.
 
+Walking gaits
+    A sweep of a model with the walking mode sequence
+    (:class:`~hipslip_casadi.model.SpringMassWalking`, :attr:`SweepSpec.walking`) goes through the same
+    door: every point is a :class:`~hipslip_casadi.gait.WalkingGait` of given energy, solved and verified by
+    the walking equations (:class:`~hipslip_casadi.gait.WalkingEquations`), continued, retried and
+    journaled (its own record layout) as above; the parameters not given take the model's preset
+    (:meth:`~hipslip_casadi.model.GaitModel.reference_start`, 816 J included), a speed or a damping other
+    than 0 is refused, and the rows have the walking columns (schema ``"walking_sweep_row"``).
+
 Retries
     Once every chain is done, each point without a gait is retried, in
     rounds: in round 1 from each of its verified grid neighbours (any axis,

@@ -294,7 +294,8 @@ class SweepSpec:
         in rad, or ``landing_angle_deg`` in degrees): any of mass, gravity,
         stiffness *or* relative_stiffness, damping, leg_length, landing_angle,
         speed, each once and in its range. Default ``()``: missing ones take the
-        defaults of :class:`Parameters` and 3 m/s; a value for a swept parameter
+        defaults of :class:`Parameters` and 3 m/s (a walking model's: its preset, the energy included; it
+        has no speed and no damping but 0, :attr:`walking`); a value for a swept parameter
         (for either stiffness kind when one is swept) is dropped. With ``relative_stiffness`` fixed (or swept), k = m g Krel / l0
         follows mass and gravity at every point (eq 6); with ``stiffness``, k is held.
     backend : str
