@@ -78,6 +78,7 @@ examples:
   hipslip sweep --grid mass=0.8m0:1.5m0:8 --grid gravity=0.5g0,1g0 --relative-stiffness 20
   hipslip sweep --config examples/sweep_example.toml --out results/sweep-example
   hipslip sweep --config big.toml --scheduler tcp://10.0.0.5:8786   # dask.distributed workers
+  hipslip sweep --model spring-mass-walking --grid stiffness=12000:16000:3 --grid landing-angle-deg=68:70:3
 exit status: 0 every point done (some may have no gait: the summary says how many),
 1 no point has a verified gait, or a worker or the cluster failed (finished points stay
 journaled), 2 invalid input (one line naming the parameter and its valid range, or a

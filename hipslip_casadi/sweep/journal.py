@@ -15,10 +15,11 @@ Layout (little-endian), format :data:`FORMAT`:
   file head). Chained, the seals also refuse a block dropped, repeated or moved from elsewhere.
 * Block 0 holds the header, as JSON: the spec hash, the versions and the fingerprint of the gait code
   (:func:`code_fingerprint`), so a journal is resumed only by the same code. Every later block holds the
-  point records of one finished task (:func:`pack_record`): flags (ok, retry, replaces), the numbers as
-  packed float64 (the id, the warm start, the solve time, the retry's round and attempts, every number of
-  the gait: its parameters, its fields in :class:`~hipslip_casadi.gait.GaitResult`'s order, tuples by length
-  and width, its verification), and its text (failure type and reason; the solver, status and verification
+  point records of one finished task (:func:`pack_record`): flags (ok, retry, replaces, walking), the numbers
+  as packed float64 (the id, the warm start, the solve time, the retry's round and attempts, every number of
+  the gait: its parameters, its fields in :class:`~hipslip_casadi.gait.GaitResult`'s order (a walking step's,
+  flagged, in :class:`~hipslip_casadi.gait.WalkingGait`'s), tuples by length and width, its verification),
+  and its text (failure type and reason; the solver, status and verification
   method; the names of the model's extra parameters) as UTF-8.
 
 :func:`read_journal` reads a journal back. A torn tail (a power cut during the last write: a block whose end

@@ -31,9 +31,9 @@ _GAIT_COLUMNS = [
     "regulated_multiplier_2_re", "regulated_multiplier_2_im", "regulated_stable",
     "residual", "continuation_steps",
 ]
+_POINT_COLUMNS = ["status", "failure_type", "failure_reason", "warm_start", "retries", "recovered"]
 #: CSV columns after the per-axis index columns ``i_<axis>``. No timing: a rerun of a sweep gives the same table
 #: (the run's wall time is in the summary's ``run``).
-_POINT_COLUMNS = ["status", "failure_type", "failure_reason", "warm_start", "retries", "recovered"]
 CSV_COLUMNS = ["point", "line", *_PARAM_COLUMNS, *_POINT_COLUMNS, *_GAIT_COLUMNS]
 #: The parameters of a walking sweep's rows: no damping (0), no speed among them (the gait's mean speed is measured:
 #: a gait column); the energy each gait is solved at.
