@@ -5,6 +5,7 @@ rooms that must not see each other) are read from pyproject.toml, so that the te
 same thing. Reading the imports takes well under a second: nothing of the package is run.
 """
 
+import logging
 from pathlib import Path
 
 import pytest
@@ -20,7 +21,16 @@ KNOWN_CYCLES: set = set()
 
 def test_contracts_are_kept(capsys):
     """Every contract of pyproject.toml is kept: no import runs up a layer, no room sees one it must not."""
-    code = importlinter_cli.lint_imports(config_filename=str(ROOT / "pyproject.toml"), no_cache=True)
+    # import-linter configures logging with disable_existing_loggers: the package's logger (and every other)
+    # would stay disabled for the tests run after this one in the same process
+    loggers = [lg for lg in logging.root.manager.loggerDict.values() if isinstance(lg, logging.Logger)]
+    disabled = [lg.disabled for lg in loggers]
+    try:
+        code = importlinter_cli.lint_imports(config_filename=str(ROOT / "pyproject.toml"), no_cache=True)
+    finally:
+        for lg, flag in zip(loggers, disabled):
+            lg.disabled = flag
+    assert not logging.getLogger("hipslip_casadi").disabled
     out = capsys.readouterr().out
     assert code == 0, out
     assert "0 broken" in out and "3 kept" in out, out  # the three contracts were all read and checked
