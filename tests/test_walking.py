@@ -157,6 +157,35 @@ def test_the_command_line_solves_and_checks_a_walking_gait(tmp_path, capsys):
     assert main(["check", str(tmp_path / "g.json")]) == 0
 
 
+def test_the_command_line_takes_an_undamped_models_own_defaults(capsys):
+    """Options not given take the model's reference gait's values (the package's defaults are the damped
+    runner's, which the walker and the passive SLIP refuse), and the target its energy; a given option holds."""
+    import json
+
+    from hipslip_casadi.cli import main
+    from hipslip_casadi.model import PassiveSlip
+
+    def solved(*argv):
+        assert main(["solve", *argv, "--json"]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    geyer = solved("--model", "spring-mass-walking")
+    assert geyer["parameters"]["mass"] == PARAMS.mass and geyer["parameters"]["damping"] == 0.0
+    assert geyer["parameters"]["landing_angle_rad"] == pytest.approx(PARAMS.landing_angle, rel=1e-12)
+    assert geyer["energy"] == ENERGY and geyer["speed"] == pytest.approx(1.1568, abs=5e-5)
+    stiffer = solved("--model", "spring-mass-walking", "--stiffness", "15000", "--landing-angle-deg", "69.5")
+    assert stiffer["parameters"]["stiffness"] == 15000.0
+    assert stiffer["parameters"]["landing_angle_rad"] == pytest.approx(math.radians(69.5), rel=1e-12)
+    assert stiffer["parameters"]["mass"] == PARAMS.mass and stiffer["energy"] == ENERGY
+    passive, energy, _ = PassiveSlip().reference_start("energy")
+    seyfarth = solved("--model", "passive-slip")
+    assert seyfarth["given"] == "energy" and seyfarth["energy"] == pytest.approx(energy, rel=1e-12)
+    assert seyfarth["parameters"]["stiffness"] == passive.stiffness and seyfarth["parameters"]["damping"] == 0.0
+    assert solved("--model", "passive-slip", "--speed", "5").get("given", "speed") == "speed"  # (written for energy)
+    # the paper's model keeps the package's defaults
+    assert solved()["parameters"]["mass"] == h.Parameters().mass
+
+
 def test_an_asymmetric_fixed_point_is_a_fixed_point_of_the_independent_map(geyer):
     """Continued from Geyer's gait to k = 16 kN/m, alpha0 = 72.5 deg the solve lands on an asymmetric fixed point
     (the apex 3 cm ahead of the stance foot): the independent walking map takes its apex state back to itself,

@@ -23,7 +23,7 @@ from ..vocabulary import ENERGY, SPEED, lookup_parameter, option_of, vocabulary
 
 __all__ = ["add_gait_arguments", "add_model_arguments", "model_from_args", "model_settings", "add_backend_argument", "backend_choice", "add_output_arguments", "add_figure_arguments",
            "figure_output", "add_json_argument", "add_logging_arguments", "gait_inputs", "gait_target",
-           "params_from_args", "progress_printer", "progress_reporter", "progress_bar_text", "elapsed_lines", "command_line", "print_json", "json_printed", "PROGRESS",
+           "params_from_args", "DefaultText", "option_given", "own_defaults", "progress_printer", "progress_reporter", "progress_bar_text", "elapsed_lines", "command_line", "print_json", "json_printed", "PROGRESS",
            "ProgressState", "PROGRESS_INTERVAL", "LOGGER"]
 
 #: The package's logger: what the package reports (continuation progress, cache rebuilds, progress lines).
@@ -38,6 +38,42 @@ def _default(spec: Any, d: Parameters) -> Any:
     if spec.si_name != spec.name:  # a view in another unit (degrees)
         return round(getattr(d, spec.si_name) / spec.factor, 12)
     return getattr(d, spec.name, None)
+
+
+class DefaultText(str):
+    """The text of a gait option's default (the option not given on the command line): read as given, except
+    by a model with its own defaults (:func:`own_defaults`), whose reference gait's value holds instead."""
+
+
+def option_given(a: argparse.Namespace, name: str) -> bool:
+    """Whether the gait option ``name`` (its ``dest``) was given on the command line, not left at its default.
+
+    Parameters
+    ----------
+    a : argparse.Namespace
+        The parsed options of :func:`add_gait_arguments`.
+    name : str
+        The option's ``dest`` (``"mass"``, ``"landing_angle_deg"``, ``"stiffness"``, ``"speed"``, ...).
+    """
+    value = getattr(a, name, None)
+    return value is not None and not isinstance(value, DefaultText)
+
+
+def own_defaults(model: GaitModel) -> Optional[Tuple[Parameters, float]]:
+    """``(params, energy)`` of the reference gait a model without leg damping (:attr:`GaitModel.undamped`: the
+    passive SLIP, the walker) solves from: the defaults of the gait options not given and of the target for
+    that model (the package's defaults are the paper's damped runner's, which such a model refuses); None
+    for every other model.
+
+    Parameters
+    ----------
+    model : GaitModel
+        The model of ``--model``.
+    """
+    if not model.undamped:
+        return None
+    params, energy, _ = model.reference_start("energy")
+    return params, energy
 
 
 #: The two options of the stiffness: one of them, or neither (the default stiffness).
@@ -68,7 +104,7 @@ def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
         elif spec.name in _STIFFNESS_OPTIONS:  # exclusive, no default given: Parameters' stiffness holds
             stiff.add_argument(spec.flag, metavar=spec.metavar, dest=spec.name, help=help_text)
         else:
-            parser.add_argument(spec.flag, metavar=spec.metavar, default=str(default), dest=spec.name,
+            parser.add_argument(spec.flag, metavar=spec.metavar, default=DefaultText(default), dest=spec.name,
                                 help=help_text)
         if spec.name == "damping":
             parser.add_argument("--damping-model", default=None,
@@ -142,14 +178,19 @@ def params_from_args(a: argparse.Namespace) -> Parameters:
     """The :class:`Parameters` of the parsed options ``a`` of :func:`add_gait_arguments` (text converted, ranges
     named; ``--set`` of the model of ``--model`` in ``extra``)."""
     vocab = vocabulary()
+    model = model_from_args(a)
+    own = own_defaults(model)
     common: Dict[str, Any] = {}
     for spec in vocab.values():
         text = getattr(a, spec.name, None)
         if not spec.flag or spec.name in (*_TARGETS, *_STIFFNESS_OPTIONS) or text is None:
             continue
+        if own is not None and not option_given(a, spec.name):  # the model's reference gait's value
+            common[spec.si_name] = getattr(own[0], spec.si_name)
+            continue
         value = spec.check(text, text=True)
         common[spec.si_name] = value * spec.factor
-    extra = model_settings(a, model_from_args(a))
+    extra = model_settings(a, model)
     if extra:
         common["extra"] = tuple(extra.items())
     if a.relative_stiffness is not None:
@@ -157,6 +198,8 @@ def params_from_args(a: argparse.Namespace) -> Parameters:
         return Parameters.from_relative_stiffness(krel, **common)
     if a.stiffness is not None:
         common["stiffness"] = vocab["stiffness"].check(a.stiffness, text=True)
+    elif own is not None:
+        common["stiffness"] = own[0].stiffness
     return Parameters(**common)
 
 
@@ -178,6 +221,9 @@ def gait_target(args: argparse.Namespace) -> Tuple[Parameters, float, str]:
     without either); raises ParameterError naming the option and its range."""
     if getattr(args, "energy", None) is not None:
         return params_from_args(args), ENERGY.check(args.energy, text=True), "energy"
+    own = own_defaults(model_from_args(args))
+    if own is not None and args.speed is None:  # neither target given: the model's reference gait's energy
+        return params_from_args(args), own[1], "energy"
     params, speed = gait_inputs(args)
     return params, speed, "speed"
 

@@ -171,8 +171,8 @@ def run(args):
     if args.json:
         print_json(summary["kind"], {**summary, "rows": rows}, args)
     else:
-        print(f"{len(result.points)} verified gaits, {len(result.special_points)} special point(s); "
-              f"{stop_reason}")
+        n = len(result.special_points)
+        print(f"{len(result.points)} verified gaits, {n} special point{'' if n == 1 else 's'}; {stop_reason}")
         for s in result.special_points:
             at = (f"|lambda| {s.gait.max_eigenvalue_modulus:.9f}" if s.torque is None else
                   f"torque {s.torque:.6g} N m")

@@ -105,9 +105,6 @@ def add_arguments(parser):
     src.add_argument("--config", metavar="FILE.toml", default=None, help="the sweep as a TOML file")
     gait = parser.add_argument_group("fixed gait parameters (for the parameters not swept)")
     add_gait_arguments(gait)
-    for action in parser._actions:  # their defaults marked: a walking sweep takes its model's preset instead
-        if action.dest in _PRESET_FLAGS and isinstance(action.default, str):
-            action.default = _Default(action.default)
     out = parser.add_argument_group("output and execution")
     out.add_argument("--reference", metavar="NAME=VALUE[,...]", default=None,
                      help="grid values of the reference point of %% positive work (default: nearest the fixed "
@@ -123,11 +120,6 @@ def add_arguments(parser):
     add_json_argument(out, "sweep")
 
 
-class _Default(str):
-    """The default text of a gait option of ``hipslip sweep`` (not given on the command line): a running sweep
-    reads it as given, a walking sweep takes its model's preset instead (:func:`build_spec`)."""
-
-
 #: The gait options with a default (the stiffness options have none; the targets are handled on their own).
 _PRESET_FLAGS = ("mass", "gravity", "damping", "leg_length", "landing_angle_deg")
 
@@ -135,15 +127,17 @@ _PRESET_FLAGS = ("mass", "gravity", "damping", "leg_length", "landing_angle_deg"
 def _preset_defaults(args, fixed, given):
     """Drop from ``fixed`` what a walking sweep's command line did not give (the model's preset holds there:
     :meth:`~hipslip_casadi.sweep.SweepSpec.base_values`): the options left at their default, the stiffness
-    without ``--stiffness`` or ``--relative-stiffness``, the default speed (``given`` "speed" without
-    ``--speed``: the preset's energy)."""
+    without ``--stiffness`` or ``--relative-stiffness``, the target without ``--speed`` or ``--energy`` (the
+    preset's energy)."""
+    from .arguments import option_given
+
     for name in _PRESET_FLAGS:
-        if isinstance(getattr(args, name, None), _Default):
+        if not option_given(args, name):
             fixed.pop("landing_angle" if name == "landing_angle_deg" else name, None)
     if args.stiffness is None and args.relative_stiffness is None:
         fixed.pop("stiffness", None)
-    if given == "speed" and args.speed is None:
-        fixed.pop("speed", None)
+    if args.speed is None and getattr(args, "energy", None) is None:  # neither target given: the preset's energy
+        fixed.pop(given, None)
 
 
 def build_spec(args):
