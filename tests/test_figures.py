@@ -630,6 +630,23 @@ def test_heatmap_ticks_sit_on_the_cells(figures):
     assert list(ax.get_yticks()) == pytest.approx(spec.axes[1].display_values)
 
 
+def test_heatmap_tick_labels_of_a_stiffness_axis_are_whole_numbers_that_do_not_overlap():
+    """15 stiffness cells from 8 to 22 kN/m: every second one labelled, written out (12000, not 1.2e+04), and no
+    two labels overlapping once drawn."""
+    ks = tuple(float(k) for k in range(8000, 22001, 1000))
+    spec = SweepSpec(axes=(Axis("stiffness", ks), Axis("landing_angle_deg", (68.0, 69.0, 70.0))),
+                     fixed=(("mass", 80.0), ("speed", 3.0)))
+    rows = [{"i_stiffness": i, "i_landing_angle_deg": j, "point": 3 * i + j, "percent_positive_work": 90.0 + i + j,
+             "max_multiplier": 0.5} for i in range(len(ks)) for j in range(3)]
+    fig = heatmap_figure(spec, rows, spec.reference_index(), "stiffness", "landing_angle_deg", "percent_positive_work")
+    FigureCanvasAgg(fig).draw()
+    labels = [t for t in fig.axes[0].get_xticklabels() if t.get_text()]
+    assert [t.get_text() for t in labels] == [f"{k:.0f}" for k in ks[::2]]
+    renderer = fig.canvas.get_renderer()
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+
+
 def test_a_one_axis_sweeps_labels_fit_in_the_figure(figures):
     fig = figures["line_max_multiplier"]
     renderer = fig.canvas.get_renderer()

@@ -459,11 +459,20 @@ def heatmap_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_ind
 _MAX_CELL_TICKS = 12
 
 
+def _tick_text(value):
+    """A grid value as a tick label: 4 significant digits, a whole number below 10^6 written out (12000, not
+    1.2e+04: exponents ran into each other on a stiffness axis)."""
+    text = f"{value:.4g}"
+    if "e+" in text and abs(value) < 1e6:
+        return f"{value:.0f}" if float(value).is_integer() else f"{value:.6g}"
+    return text
+
+
 def _cell_ticks(axis, values):
     """Ticks at the centres of the cells (every n-th cell on a long axis), labelled with the grid values."""
     step = max(1, math.ceil(len(values) / _MAX_CELL_TICKS))
     shown = list(values)[::step]
-    axis.set_ticks(shown, [f"{v:.4g}" for v in shown])
+    axis.set_ticks(shown, [_tick_text(v) for v in shown])
     axis.set_ticks([], minor=True)
 
 
