@@ -292,8 +292,9 @@ def test_cli_writes_csv_plot_summary(capsys, tmp_path):
     assert float(rows[-1]["torque"]) == pytest.approx(ref.torque, rel=1e-7)
     assert (d / "bifurcation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (d / "bifurcation.pdf").read_bytes()[:5] == b"%PDF-"
-    assert summary["files"] == [str(d / f) for f in ("continuation.csv", "bifurcation.png", "bifurcation.pdf",
-                                                     "summary.json")]
+    # named relative to the folder they are in (the folder may move with its checkout)
+    assert summary["files"] == ["continuation.csv", "bifurcation.png", "bifurcation.pdf", "summary.json"]
+    assert all((d / f).is_file() for f in summary["files"])
     assert "verified gaits" in out
 
 

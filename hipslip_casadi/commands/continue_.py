@@ -25,6 +25,8 @@ and the command exits 1 with one line saying where it stopped and why.
 
 from __future__ import annotations
 
+import os
+
 import math
 
 from ..continuation import (
@@ -167,7 +169,10 @@ def run(args):
     columns = ([spec.name, *WALKING_COLUMNS] if walking else
                [spec.name, *CSV_COLUMNS, *(ENERGY_COLUMNS if "apex_map_slope" in rows[0] else ())])
     figures = {} if fig is None else figure_files({FIGURE: fig}, output)
-    written = write_files(out, {FILES[0]: csv_text(rows, columns), **figures, FILES[1]: json_text(summary)})
+    # summary.json names its files relative to its folder (a results folder moves with its checkout); the
+    # --json printout names them where they are
+    saved = {**summary, "files": [os.path.relpath(f, out) for f in summary["files"]]}
+    written = write_files(out, {FILES[0]: csv_text(rows, columns), **figures, FILES[1]: json_text(saved)})
     if args.json:
         print_json(summary["kind"], {**summary, "rows": rows}, args)
     else:
