@@ -120,26 +120,6 @@ def add_arguments(parser):
     add_json_argument(out, "sweep")
 
 
-#: The gait options with a default (the stiffness options have none; the targets are handled on their own).
-_PRESET_FLAGS = ("mass", "gravity", "damping", "leg_length", "landing_angle_deg")
-
-
-def _preset_defaults(args, fixed, given):
-    """Drop from ``fixed`` what a walking sweep's command line did not give (the model's preset holds there:
-    :meth:`~hipslip_casadi.sweep.SweepSpec.base_values`): the options left at their default, the stiffness
-    without ``--stiffness`` or ``--relative-stiffness``, the target without ``--speed`` or ``--energy`` (the
-    preset's energy)."""
-    from .arguments import option_given
-
-    for name in _PRESET_FLAGS:
-        if not option_given(args, name):
-            fixed.pop("landing_angle" if name == "landing_angle_deg" else name, None)
-    if args.stiffness is None and args.relative_stiffness is None:
-        fixed.pop("stiffness", None)
-    if args.speed is None and getattr(args, "energy", None) is None:  # neither target given: the preset's energy
-        fixed.pop(given, None)
-
-
 def build_spec(args):
     """(SweepSpec, reference dict or None, heatmap axes or None) from the parsed options; ParameterError if invalid.
 
@@ -169,8 +149,6 @@ def build_spec(args):
     else:
         fixed["stiffness"] = params.stiffness
     fixed.update(params.extra)  # --set: the model's own parameters not swept
-    if getattr(model, "mode_sequence", "stance-flight") == "walking":
-        _preset_defaults(args, fixed, given)
     backend, reference, heatmap = "cvodes", None, None
     if args.config is not None:
         cfg = load_config(args.config, model)
