@@ -8,6 +8,8 @@ newton.newton`) from the same start, and lanes that fail or converge leave the r
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -266,3 +268,49 @@ def test_a_line_on_simd_lanes_is_the_line_on_scalar_lanes_bit_for_bit(batched, m
     w0, p = np.array(seed.unknowns()) * 1.002, HipSlip().vector(line[3])
     one = vector.solve(w0, p, 3.0)
     assert np.array_equal(one[0], batched.compiled.solve(w0, p, 3.0)[0])  # a batch of one: the compiled Newton
+
+
+# ------------------------------------------------------------------ the verification in array form
+
+def _same_result(a, b):
+    """Two verifications' outcomes alike: the same error (type and message), or gaits equal in every field but
+    the wall time."""
+    if isinstance(a, Exception) or isinstance(b, Exception):
+        return type(a) is type(b) and str(a) == str(b)
+    return all(repr(getattr(a, f.name)) == repr(getattr(b, f.name))
+               for f in dataclasses.fields(a) if f.name != "solve_time")
+
+
+def test_the_array_form_verification_is_each_lanes_own_bit_for_bit(batched):
+    """verify_lanes on a batch of candidates (converged gaits, Newton iterates 1 % off, a stance time <= 0, a NaN)
+    gives each lane what verify gives it alone, bit for bit: on the batched backend (the stride quantities and the
+    step doubling of every lane in one vector call each) and on the compiled one (lane by lane)."""
+    from hipslip_casadi.gait import verify, verify_lanes
+
+    line = _line(np.linspace(18.0, 21.0, 5))
+    prev, gaits = None, []
+    for p in line:
+        prev = solve_gait(p, 3.0, initial_guess=prev, backend="compiled")
+        gaits.append(prev)
+    rng = np.random.default_rng(5)
+    pick = rng.integers(len(gaits), size=11)
+    W = np.array([gaits[i].unknowns() for i in pick], float)
+    W[1::3] *= 1 + 0.01 * rng.uniform(-1, 1, (len(W[1::3]), 4))
+    W[9, 3], W[10, 0] = -0.1, np.nan
+    params, speeds = [line[i] for i in pick], [3.0] * len(pick)
+    calls = dict(batched.mapped.calls)
+    for backend in (batched, batched.compiled):
+        lanes = verify_lanes(backend, params, speeds, W, statuses=["converged"] * len(W))
+        alone = []
+        for p, w in zip(params, W):
+            try:
+                alone.append(verify(backend, p, 3.0, w, status="converged"))
+            except GaitNotFoundError as err:
+                alone.append(err)
+        assert [type(r).__name__ for r in lanes] == [type(r).__name__ for r in alone]
+        assert all(_same_result(a, b) for a, b in zip(lanes, alone))
+        kinds = {type(r).__name__ for r in lanes}
+        assert {"GaitResult", "ResidualToleranceError", "InvalidGaitError", "ResidualNaNError"} <= kinds
+    if batched.mapped.verifies:
+        assert batched.mapped.calls["details"] == calls.get("details", 0) + 1  # one vector call for the batch
+        assert batched.mapped.calls["step_doubling"] == calls.get("step_doubling", 0) + 1

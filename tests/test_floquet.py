@@ -166,3 +166,14 @@ def test_return_maps_and_multipliers_are_their_numpy_statement():
     assert nan_regulated >= 1  # the regulated map's NaN path was compared
     with pytest.raises(ParameterError, match=r"J must be the 4 x 4 Jacobian .* shape \(4,\)"):
         return_map_multipliers(np.zeros(4))
+    # the lanes' statement (the verification in array form): every lane's the one-Jacobian values, bit for bit
+    from hipslip_casadi.gait import return_map_jacobians_lanes, return_map_multipliers_lanes
+
+    stack = np.array(cases)
+    lanes_open, lanes_reg = return_map_jacobians_lanes(stack)
+    for J, got, o, r in zip(cases, return_map_multipliers_lanes(stack), lanes_open, lanes_reg):
+        want_open, want_reg = return_map_jacobians(J)
+        assert np.array_equal(o, want_open, equal_nan=True) and np.array_equal(r, want_reg, equal_nan=True)
+        assert repr(got) == repr(return_map_multipliers(J))
+    with pytest.raises(ParameterError, match=r"J must be n 4 x 4 Jacobians .* shape \(4, 4\)"):
+        return_map_multipliers_lanes(np.zeros((4, 4)))

@@ -26,6 +26,7 @@ from typing import Any, Callable, Dict, Optional, Tuple, TypeGuard, Union
 from ..exceptions import ParameterError
 from ..gait import GaitEquations, GaitOptions, GaitResult
 from ..gait.equations import equations_for
+from ..gait.verification import LaneBackend
 from ..gait.backend import (
     EVALUATION_CACHE_SIZE,
     EvaluationMemo,
@@ -37,7 +38,7 @@ from ..gait.backend import (
 from ..model import GaitModel
 from ..parameters import Parameters
 
-__all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS", "EVALUATION_CACHE_SIZE",
+__all__ = ["GaitBackend", "LaneBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS", "EVALUATION_CACHE_SIZE",
            "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for", "backend_names", "solve_gait",
            "verify_gait"]
 

@@ -37,6 +37,8 @@ from .return_map import (
     reduced_stride_jacobian,
     return_map_jacobians,
     return_map_multipliers,
+    return_map_multipliers_lanes,
+    return_map_jacobians_lanes,
 )
 from .liftoff import LiftoffSearch, first_liftoff
 from .verification import (
@@ -51,6 +53,8 @@ from .verification import (
     hermite_extrema,
     own_residual_check,
     verify,
+    verify_lanes,
+    LaneBackend,
     works_agree,
 )
 from .walking import (
@@ -68,9 +72,9 @@ from .backend import GaitBackend  # noqa: E402 - after the modules it builds on
 __all__ = [
     "GaitEquations", "SpeedMeasure", "LiftoffRule", "STRIDE_AVERAGE", "VERTICAL_FORCE", "STRIDE_OUTPUTS",
     "QUADRATURES", "UNKNOWNS", "IntegratorSettings", "stance_integrator", "BufferedFunction", "GaitOptions", "GaitGuess", "GaitResult", "gaits_to_pandas",
-    "ModelCheck", "return_map_jacobians", "return_map_multipliers", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
+    "ModelCheck", "return_map_jacobians", "return_map_multipliers", "return_map_multipliers_lanes", "return_map_jacobians_lanes", "reduced_stride_jacobian", "multipliers_of", "multipliers_of_maps", "max_modulus", "find_unknowns", "MODEL_TOLERANCE",
     "LIFTOFF_TOLERANCE", "check_model_rules", "check_running", "dense_force_check", "hermite_extrema",
-    "own_residual_check", "verify", "WORK_TOLERANCE", "works_agree", "clear_of_ground", "rises_from_zero", "GIVEN", "Given", "LiftoffSearch", "first_liftoff", "GaitBackend",
+    "own_residual_check", "verify", "verify_lanes", "WORK_TOLERANCE", "works_agree", "clear_of_ground", "rises_from_zero", "GIVEN", "Given", "LiftoffSearch", "first_liftoff", "GaitBackend", "LaneBackend",
     "WalkingEquations", "WalkingGait", "WalkingCheck", "WALKING_UNKNOWNS", "WALKING_OUTPUTS", "check_walking_rules",
     "walking_map_eigenvalues", "walking_step",
 ]

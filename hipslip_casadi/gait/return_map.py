@@ -27,8 +27,8 @@ import numpy as np
 
 from ..exceptions import ParameterError
 
-__all__ = ["reduced_stride_jacobian", "return_map_jacobians", "return_map_multipliers", "multipliers_of",
-           "multipliers_of_maps", "max_modulus", "energy_map_slope"]
+__all__ = ["reduced_stride_jacobian", "return_map_jacobians", "return_map_jacobians_lanes", "return_map_multipliers",
+           "return_map_multipliers_lanes", "multipliers_of", "multipliers_of_maps", "max_modulus", "energy_map_slope"]
 
 
 def reduced_stride_jacobian(J: Any) -> Any:
@@ -54,14 +54,15 @@ def _numeric(J: Any) -> List[List[float]]:
 
 
 def _reduced_rows(J: List[List[Any]], symbolic: bool = False) -> List[List[Any]]:
-    """:func:`reduced_stride_jacobian` on the entries of ``J`` as nested lists (floats or CasADi scalars).
+    """:func:`reduced_stride_jacobian` on the entries of ``J`` as nested lists (floats, CasADi scalars, or
+    arrays of lanes: :func:`return_map_jacobians_lanes`).
 
     Numeric entries are computed in float arithmetic, the same operations in the same order as NumPy's
     elementwise arithmetic did (the same bits) without its per-element overhead (it runs in every
-    verification); all NaN where ``H_T`` is zero.
+    verification); all NaN where ``H_T`` is zero (for arrays of lanes, that is left to the caller).
     """
     H_T = J[3][3]
-    if not symbolic and H_T == 0.0:
+    if not symbolic and not isinstance(H_T, np.ndarray) and H_T == 0.0:
         return [[math.nan] * 3 for _ in range(3)]
     rows = []
     for i in range(3):
@@ -98,6 +99,33 @@ def _map_rows(J: Any) -> Tuple[List[List[float]], List[List[float]]]:
         M_reg = [[M_open[i][j] - a[i][0] * a[2][j + 1] / c for j in range(2)] for i in range(2)]
     else:
         M_reg = [[math.nan, math.nan], [math.nan, math.nan]]
+    return M_open, M_reg
+
+
+def return_map_jacobians_lanes(J: Any) -> Tuple[np.ndarray, np.ndarray]:
+    """:func:`return_map_jacobians` of ``n`` numeric gait Jacobians: ``(M_open, M_regulated)``, (n, 2, 2) each.
+
+    The entries of one Jacobian are here arrays of the lanes' entries, and the reduction is that of
+    :func:`return_map_jacobians` on them: the same operations in the same order as on
+    one Jacobian's floats, so each lane's maps are those of :func:`return_map_jacobians` bit for bit; NaN
+    where a lane's denominator is zero.
+
+    Parameters
+    ----------
+    J : array_like, shape (n, 4, 4)
+        The Jacobians of the gait residual in (tau, vx, vy, T_s), one a lane.
+    """
+    J = np.asarray(J, float)
+    if J.ndim != 3 or J.shape[1:] != (4, 4):
+        raise ParameterError(f"J must be n 4 x 4 Jacobians of the gait residual, got an array of shape {J.shape}")
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a = _reduced_rows([[J[:, i, j] for j in range(4)] for i in range(4)])
+        c = a[2][0]
+        M_open = np.array([a[0][1:3], a[1][1:3]]).transpose(2, 0, 1)
+        M_reg = np.array([[M_open[:, i, j] - a[i][0] * a[2][j + 1] / c for j in range(2)]
+                          for i in range(2)]).transpose(2, 0, 1)
+    M_open[J[:, 3, 3] == 0.0] = math.nan
+    M_reg[(J[:, 3, 3] == 0.0) | (c == 0.0)] = math.nan
     return M_open, M_reg
 
 
@@ -146,6 +174,27 @@ def return_map_multipliers(J: Any) -> Tuple[Tuple[Tuple[float, float], ...], Tup
     return tuple(multipliers_of(M) if ok else nan for M, ok in zip(maps, finite))  # type: ignore[return-value]
 
 
+def return_map_multipliers_lanes(J: Any) -> List[Tuple[Tuple[Tuple[float, float], ...], Tuple[Tuple[float, float], ...]]]:
+    """:func:`return_map_multipliers` of ``n`` gait Jacobians (the same values, bit for bit): the maps of
+    :func:`return_map_jacobians_lanes`, every finite one of every lane in one LAPACK call.
+
+    Parameters
+    ----------
+    J : array_like, shape (n, 4, 4)
+        The Jacobians of the gait residual, one a lane.
+    """
+    M_open, M_reg = return_map_jacobians_lanes(J)
+    n = len(M_open)
+    maps = np.empty((2 * n, 2, 2))
+    maps[0::2], maps[1::2] = M_open, M_reg  # lane i's open map at 2 i, its regulated at 2 i + 1
+    finite = np.isfinite(maps.reshape(2 * n, 4)).all(axis=1)
+    nan = ((math.nan, math.nan),) * 2
+    pairs: List[Any] = [nan] * (2 * n)
+    for k, m in zip(np.flatnonzero(finite).tolist(), _eigen_pairs(maps[finite])):
+        pairs[k] = m
+    return [(pairs[2 * i], pairs[2 * i + 1]) for i in range(n)]
+
+
 def multipliers_of(M: Any) -> Tuple[Tuple[float, float], ...]:
     """Eigenvalues of a 2x2 map Jacobian as (re, im) pairs, largest modulus first.
 
@@ -169,8 +218,16 @@ def multipliers_of_maps(*maps: Any) -> Tuple[Tuple[Tuple[float, float], ...], ..
     *maps : array_like, shape (2, 2)
         Return-map Jacobians, finite (LinAlgError otherwise).
     """
-    ev = np.linalg.eigvals(np.array(maps, float))
-    return tuple(tuple((z.real, z.imag) for z in sorted(row.tolist(), key=lambda z: (-abs(z), -z.imag)))
+    return tuple(_eigen_pairs(np.array(maps, float)))
+
+
+def _eigen_pairs(maps: np.ndarray) -> List[Tuple[Tuple[float, float], ...]]:
+    """The (re, im) eigenvalue pairs of each of a stack of finite 2x2 maps (k, 2, 2), largest modulus first: one
+    LAPACK call on the stack."""
+    if not len(maps):
+        return []
+    ev = np.linalg.eigvals(maps)
+    return list(tuple((z.real, z.imag) for z in sorted(row.tolist(), key=lambda z: (-abs(z), -z.imag)))
                  for row in ev)
 
 

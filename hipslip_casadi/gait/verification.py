@@ -44,12 +44,13 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Mapping, Optional, Protocol, Sequence, Tuple, Union, runtime_checkable
 
 import casadi as ca
 import numpy as np
 
 from ..exceptions import (
+    GaitNotFoundError,
     InvalidGaitError,
     ParameterError,
     ResidualNaNError,
@@ -61,7 +62,7 @@ from ..validation import check_int, check_real
 from .equations import UNKNOWNS, VERTICAL_FORCE, GaitEquations
 from .integration import BufferedFunction, stance_integrator
 from .result import GaitResult, ModelCheck
-from .return_map import energy_map_slope, max_modulus, return_map_multipliers
+from .return_map import energy_map_slope, max_modulus, return_map_multipliers, return_map_multipliers_lanes
 
 if TYPE_CHECKING:  # the protocol module imports this one
     from .backend import GaitBackend
@@ -88,6 +89,8 @@ __all__ = [
     "safeguarded_newton",
     "check_running",
     "verify",
+    "verify_lanes",
+    "LaneBackend",
 ]
 
 #: Default bound on the periodicity and speed residuals of the event-located stride (m/s).
@@ -832,6 +835,41 @@ def check_running(out: dict, r: Any) -> None:
         raise InvalidGaitError("the running gait ends here: liftoff below touchdown height", best_residual=best)
 
 
+@runtime_checkable
+class LaneBackend(Protocol):
+    """A backend that also evaluates and checks many candidates at once: what the verification in array form
+    (:func:`verify_lanes`) uses where a :class:`~hipslip_casadi.gait.GaitBackend` has it (any other backend is
+    verified lane by lane by its ``evaluate`` and ``model_check``). Each lane's
+    values must be those of the one-lane methods at that lane."""
+
+    def evaluate_lanes(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> List[Dict[str, Any]]:
+        """:meth:`hipslip_casadi.gait.GaitBackend.evaluate` with the Jacobian of ``n`` lanes: a dict a lane.
+
+        Parameters
+        ----------
+        W : ndarray
+            (n, 4): the lanes' unknowns.
+        P : ndarray
+            (n, model size): their parameter vectors (SI units).
+        S : ndarray
+            (n,): their target speeds (m/s).
+        """
+        ...
+
+    def model_check_lanes(self, params_list: Sequence[Parameters], speeds: np.ndarray, W: np.ndarray,
+                          outs: Sequence[Dict[str, Any]], P: np.ndarray) -> List[Any]:
+        """:meth:`hipslip_casadi.gait.GaitBackend.model_check` of ``n`` lanes: a lane's ModelCheck, or the GaitNotFoundError that
+        rejects it.
+
+        Parameters
+        ----------
+        params_list, speeds, W, outs, P
+            Each lane's parameters, target speed (m/s), candidate (n, 4), :meth:`evaluate_lanes` quantities and
+            parameter vector (n, model size).
+        """
+        ...
+
+
 def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarray, *, status: str = "unverified",
            iterations: Optional[int] = None, steps: int = 0, t_start: Optional[float] = None) -> GaitResult:
     """Verify a candidate gait solved by ``backend`` and build its :class:`GaitResult` (every backend's gaits).
@@ -866,34 +904,131 @@ def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarr
         return backend.equations.verify(backend, params, speed, w, status=status, iterations=iterations,
                                         steps=steps, t_start=t_start)
     t_start = time.perf_counter() if t_start is None else t_start
-    w = np.asarray(w, float).ravel()
-    if not np.isfinite(w).all():
-        raise ResidualNaNError("the candidate gait has non-finite unknowns")
-    if w[3] <= 0:
-        raise InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
+    result = verify_lanes(backend, [params], [speed], np.asarray(w, float).reshape(1, -1), statuses=[status],
+                          iterations=[iterations], steps=[steps], t_starts=[t_start])[0]
+    if isinstance(result, GaitNotFoundError):
+        raise result
+    return result
+
+
+def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], speeds: Sequence[float], W: Any, *,
+                 statuses: Optional[Sequence[str]] = None, iterations: Optional[Sequence[Optional[int]]] = None,
+                 steps: Optional[Sequence[int]] = None, t_starts: Optional[Sequence[float]] = None,
+                 vectors: Optional[np.ndarray] = None) -> List[Union[GaitResult, GaitNotFoundError]]:
+    """Verify ``n`` candidate gaits solved by ``backend`` at once: each lane's :class:`GaitResult`, or why it has none.
+
+    The verification of :func:`verify` (which is this function on one lane), in array form: the stride
+    quantities of every lane by one call of the backend's ``evaluate_lanes`` and the check under the model's
+    own rules by one of its ``model_check_lanes`` where it has them (a
+    :class:`LaneBackend`; else ``evaluate`` and ``model_check`` lane by lane), the Floquet multipliers of every lane by one LAPACK call
+    (:func:`~.return_map.return_map_multipliers_lanes`). Lane by lane, in this order and with the messages of
+    :func:`verify`: finite unknowns and a positive stance time, the gait equations within
+    ``residual_tolerance`` (:func:`own_residual_check`), the model check, a flight phase, finite multipliers.
+    A lane's result is the one :func:`verify` gives it alone, bit for bit (``tests/test_verification.py``).
+
+    Parameters
+    ----------
+    backend : GaitBackend
+        The backend that solved (as in :func:`verify`); its equations are stance-flight gait equations.
+    params_list : sequence of Parameters
+        Each lane's parameters.
+    speeds : sequence of float
+        Each lane's target speed (m/s; the energy, J, for equations with the energy given).
+    W : array_like
+        (n, 4): the candidates (tau N m, vx m/s, vy m/s, T_s s).
+    statuses, iterations, steps : sequence, optional
+        Each lane's solver status, iteration count and continuation steps, recorded as by :func:`verify`
+        (defaults ``"unverified"``, None, 0).
+    t_starts : sequence of float, optional
+        Each lane's :func:`time.perf_counter` at the start of its solve; a lane's ``solve_time`` is its time
+        before this call and its share of this call. Default: now.
+    vectors : ndarray, optional
+        (n, model size): the lanes' parameter vectors, where the caller has them (else from ``params_list``).
+
+    Returns
+    -------
+    list
+        A GaitResult or a GaitNotFoundError (ResidualNaNError, ResidualToleranceError, InvalidGaitError) a lane.
+    """
+    t0 = time.perf_counter()
+    n = len(params_list)
+    W = np.asarray(W, float).reshape(n, -1)
+    statuses = ["unverified"] * n if statuses is None else list(statuses)
+    iterations = [None] * n if iterations is None else list(iterations)
+    steps = [0] * n if steps is None else list(steps)
+    t_starts = [t0] * n if t_starts is None else list(t_starts)
+    results: List[Any] = [None] * n
+    for i, w in enumerate(W):
+        if not np.isfinite(w).all():
+            results[i] = ResidualNaNError("the candidate gait has non-finite unknowns")
+        elif w[3] <= 0:
+            results[i] = InvalidGaitError(f"stance time must be positive, got {w[3]:.3g} s")
     equations = backend.equations
-    p = equations.model.vector(params)
-    out = backend.evaluate(w, p, speed, jacobian=True)
-    rmax = own_residual_check(out["residual"], backend.options.residual_tolerance, equations.residual_names)
-    check = backend.model_check(params, speed, w, out)
-    _check_flight(out, rmax)
+    live = [i for i in range(n) if results[i] is None]
+    if not live:
+        return results
+    P = (np.array([equations.model.vector(params_list[i]) for i in live]) if vectors is None
+         else np.asarray(vectors, float)[live])
+    S = np.array([speeds[i] for i in live], float)
+    lanes = backend if len(live) > 1 and isinstance(backend, LaneBackend) else None
+    outs = (lanes.evaluate_lanes(W[live], P, S) if lanes is not None else
+            [backend.evaluate(W[i], p, s, jacobian=True) for i, p, s in zip(live, P, S.tolist())])
+    rmax: Dict[int, float] = {}
+    for i, out in zip(live, outs):
+        try:
+            rmax[i] = own_residual_check(out["residual"], backend.options.residual_tolerance,
+                                         equations.residual_names)
+        except GaitNotFoundError as err:
+            results[i] = err
+    checked = [(k, i, out) for k, (i, out) in enumerate(zip(live, outs)) if results[i] is None]
+    if lanes is not None and len(checked) > 1:
+        checks = lanes.model_check_lanes([params_list[i] for _, i, _ in checked], S[[k for k, _, _ in checked]],
+                                   W[[i for _, i, _ in checked]], [out for _, _, out in checked],
+                                   P[[k for k, _, _ in checked]])
+    else:
+        checks = [_model_check(backend, params_list[i], speeds[i], W[i], out) for _, i, out in checked]
+    kept = []
+    for (_, i, out), check in zip(checked, checks):
+        if isinstance(check, GaitNotFoundError):
+            results[i] = check
+            continue
+        try:
+            _check_flight(out, rmax[i])
+        except GaitNotFoundError as err:
+            results[i] = err
+            continue
+        kept.append((i, out, check))
     # the regulated map does not exist where the torque does not move the speed measure (e.g. a measure of the
     # touchdown velocity alone): its multipliers are then NaN, and the gait is not called regulated-stable
-    mult, mult_reg = return_map_multipliers(out["jacobian"])
-    if math.isnan(mult[0][0]):
-        raise ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
-                               best_residual=rmax)
-    # the solver's positive work where it is within WORK_TOLERANCE of the check's, relative to the work itself
-    # (the model check compared it, and the net work and the damper dissipation, where their integrands are
-    # smooth); else the check's, integrated piecewise between the sign changes of the hip power, where the
-    # solver's integration crossed a kink of max(P, 0)
-    W = float(out["positive_work"])
-    if not works_agree(W, check.positive_work, 0.0):
-        W = float(check.positive_work)
-    slope = (energy_map_slope(out["jacobian"]) if equations.given == "energy" and conserves_energy(out, params)
-             else None)
-    return _gait_result(backend, params, speed, w, out, check, W, (mult, mult_reg), rmax, status, iterations,
-                        steps, t_start, slope)
+    multipliers = (return_map_multipliers_lanes(np.array([out["jacobian"] for _, out, _ in kept])) if len(kept) > 1
+                   else [return_map_multipliers(out["jacobian"]) for _, out, _ in kept])
+    share = (time.perf_counter() - t0) / n
+    for (i, out, check), (mult, mult_reg) in zip(kept, multipliers):
+        if math.isnan(mult[0][0]):
+            results[i] = ResidualNaNError("the Floquet multipliers are not finite (singular liftoff condition)",
+                                          best_residual=rmax[i])
+            continue
+        # the solver's positive work where it is within WORK_TOLERANCE of the check's, relative to the work
+        # itself (the model check compared it, and the net work and the damper dissipation, where their
+        # integrands are smooth); else the check's, integrated piecewise between the sign changes of the hip
+        # power, where the solver's integration crossed a kink of max(P, 0)
+        work = float(out["positive_work"])
+        if not works_agree(work, check.positive_work, 0.0):
+            work = float(check.positive_work)
+        slope = (energy_map_slope(out["jacobian"])
+                 if equations.given == "energy" and conserves_energy(out, params_list[i]) else None)
+        results[i] = _gait_result(backend, params_list[i], speeds[i], W[i], out, check, work, (mult, mult_reg),
+                                  rmax[i], statuses[i], iterations[i], steps[i], t0 - t_starts[i] + share, slope)
+    return results
+
+
+def _model_check(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarray,
+                 out: Dict[str, Any]) -> Union[ModelCheck, GaitNotFoundError]:
+    """``backend.model_check`` of one lane, or the GaitNotFoundError it raised."""
+    try:
+        return backend.model_check(params, speed, w, out)
+    except GaitNotFoundError as err:
+        return err
 
 
 def _check_flight(out: Mapping[str, Any], rmax: float) -> None:
@@ -914,7 +1049,7 @@ def _check_flight(out: Mapping[str, Any], rmax: float) -> None:
 
 def _gait_result(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarray, out: Mapping[str, Any],
                  check: ModelCheck, W: float, multipliers: Tuple[Any, Any], rmax: float, status: str,
-                 iterations: Optional[int], steps: int, t_start: float, slope: Optional[float] = None) -> GaitResult:
+                 iterations: Optional[int], steps: int, solve_time: float, slope: Optional[float] = None) -> GaitResult:
     """The :class:`GaitResult` of a verified candidate (:func:`verify`), with positive work ``W`` (J)."""
     mult, mult_reg = multipliers
     vx, vy = float(w[1]), float(w[2])
@@ -956,5 +1091,5 @@ def _gait_result(backend: "GaitBackend", params: Parameters, speed: float, w: np
         iterations=None if iterations is None else int(iterations),
         continuation_steps=int(steps),
         verification=check,
-        solve_time=time.perf_counter() - t_start,
+        solve_time=solve_time,
     )

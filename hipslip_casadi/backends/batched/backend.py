@@ -13,7 +13,7 @@ verified as a compiled gait is; its results record ``solver == "batched"``.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar, Dict, Optional, Sequence, Tuple
+from typing import Any, ClassVar, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -23,7 +23,9 @@ from ...gait.liftoff import LiftoffSearch
 from ...model import GaitModel
 from ...parameters import Parameters
 from ...validation import check_instance, check_int
+from ...exceptions import GaitNotFoundError
 from ..compiled.backend import CompiledBackend, compiled_backend
+from ..compiled.check import step_doubling_of
 from ..compiled.options import FastOptions
 from .lanes import newton_lanes
 from .line import LineSolution
@@ -176,6 +178,62 @@ class BatchedBackend:
             As in :meth:`hipslip_casadi.gait.GaitBackend.evaluate`.
         """
         return self.compiled.evaluate(w, p, speed, jacobian=jacobian, residual_only=residual_only)
+
+    def evaluate_lanes(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> List[Dict[str, Any]]:
+        """:meth:`evaluate` with the Jacobian of ``n`` lanes (the verification's, :func:`~hipslip_casadi.gait.verify_lanes`):
+        every lane's stride quantities by one call of the mapped details (:meth:`~.mapped.MappedFunctions.details`),
+        each lane's dict that of the compiled backend's evaluation bit for bit (floats, new arrays, the Jacobian
+        4 x 4); lane by lane by the compiled backend where the lanes' verification is not built.
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            The lanes' unknowns (n, 4), parameter vectors (n, model size) and speeds (n,).
+        """
+        if not self.mapped.verifies:
+            return [self.evaluate(w, p, s, jacobian=True) for w, p, s in zip(W, P, np.asarray(S).tolist())]
+        arrays = self.mapped.details(W, P, S)
+        scalars = [name for name, a in arrays.items() if a.shape[1] == 1 and name != "jacobian"]
+        lists = {name: arrays[name][:, 0].tolist() for name in scalars}
+        jacobians = arrays["jacobian"].reshape(-1, 4, 4).transpose(0, 2, 1)  # column order, as the compiled one
+        rows = []
+        for i in range(len(W)):
+            out = {name: a[i].copy() for name, a in arrays.items()}
+            for name in scalars:
+                out[name] = lists[name][i]
+            out["jacobian"] = jacobians[i].copy()
+            rows.append(out)
+        return rows
+
+    def model_check_lanes(self, params_list: Sequence[Parameters], speeds: np.ndarray, W: np.ndarray,
+                          outs: Sequence[Dict[str, Any]], P: np.ndarray) -> List[Any]:
+        """:meth:`model_check` of ``n`` lanes (the verification's, :func:`~hipslip_casadi.gait.verify_lanes`): the
+        step doubling of every lane by one call of the mapped comparison
+        (:meth:`~.mapped.MappedFunctions.step_doubling`), then each lane decided as the compiled backend decides
+        it (:meth:`~hipslip_casadi.backends.compiled.CompiledBackend.model_check_from`: the comparison's
+        verdict, else the CVODES re-simulation); lane by lane by the compiled backend where the lanes'
+        verification is not built. A lane's ModelCheck, or the GaitNotFoundError that rejects it.
+
+        Parameters
+        ----------
+        params_list, speeds, W, outs, P
+            Each lane's parameters, target speed (m/s), candidate (n, 4), :meth:`evaluate_lanes` quantities and
+            parameter vector (n, model size).
+        """
+        if self.mapped.verifies:
+            D = self.mapped.step_doubling(
+                W, P, np.asarray(speeds, float), np.array([out["residual"][:3] for out in outs]),
+                np.array([out["node_liftoff_force"] for out in outs]),
+                np.array([p.mass * p.gravity for p in params_list]))
+            doublings = [step_doubling_of(row) for row in D]
+        checks: List[Any] = []
+        for i, (params, speed, w, out) in enumerate(zip(params_list, speeds, W, outs)):
+            try:
+                checks.append(self.compiled.model_check_from(params, speed, w, out, doublings[i])
+                              if self.mapped.verifies else self.compiled.model_check(params, speed, w, out))
+            except GaitNotFoundError as err:
+                checks.append(err)
+        return checks
 
     def polish(self, params: Parameters, speed: float, w: np.ndarray) -> Any:
         """The compiled backend's (None: a fixed-step stance has no integrator noise to polish away).

@@ -6,10 +6,11 @@ should it fail, the next point is, and so on. The rest of the line is cut into c
 points, each chunk solved by :func:`~.lanes.newton_lanes` with a lane per point, started from the predictor:
 the secant through the two verified points nearest before the chunk (one: that gait), extrapolated lane-wise
 to each point's place along the line (its projection on the secant, in the parameters and speed relative to
-their size). A chunk's converged lanes are each verified exactly as a single gait
-(:func:`~hipslip_casadi.gait.verify`, with the backend's evaluation and model check: the compiled step
-doubling, its dense first-zero check and the CVODES hand-over) before they count as neighbours of the next
-chunk; a lane that does not converge, or whose gait fails the verification, is a failure of its own point
+their size). A chunk's converged lanes are verified together, each exactly as a single gait
+(:func:`~hipslip_casadi.gait.verify_lanes`, the verification of :func:`~hipslip_casadi.gait.verify` in array
+form, with the backend's evaluation and model check on lanes: the compiled stride quantities and step
+doubling, its dense first-zero check, the CVODES hand-over lane by lane) before they count as neighbours of
+the next chunk; a lane that does not converge, or whose gait fails the verification, is a failure of its own point
 (:class:`LinePoint`), and the line goes on from the verified points.
 
 A sweep can hand a whole grid line to :func:`solve_line`, or many to :func:`solve_lines` (each round one
@@ -25,7 +26,7 @@ from typing import Any, Iterator, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ...exceptions import GaitNotFoundError, ParameterError
-from ...gait import GaitResult, verify
+from ...gait import GaitResult, verify_lanes
 from ...gait.backend import solve, solve_inputs
 from .lanes import newton_lanes
 
@@ -174,19 +175,30 @@ class _Walk:
         return chunk, line_predictor(None if a is None else self.X[a], wa, self.X[b], wb, self.X[chunk])
 
     def record(self, backend: Any, chunk: np.ndarray, sol: Any, rows: slice, share: float) -> None:
-        """Verify the chunk's converged lanes (rows ``rows`` of ``sol``) as single gaits; record the failures."""
+        """Verify the chunk's converged lanes (rows ``rows`` of ``sol``) as single gaits, in one array-form
+        verification (:func:`~hipslip_casadi.gait.verify_lanes`); record the failures. A lane's solve time is
+        ``share`` (its part of the Newton rounds) and its part of the verification."""
+        t_start = time.perf_counter() - share
         self.chunks, self.rounds = self.chunks + 1, self.rounds + sol.rounds
+        lanes = []
         for j, i in zip(range(rows.start, rows.stop), chunk):
             self.errors[i] = sol.errors[j]
-            if self.errors[i] is not None:
-                continue
-            try:  # as the one-gait solve verifies (its polish is the compiled backend's: none)
-                self.gaits[i] = verify(backend, self.params[i], float(self.speeds[i]), sol.w[j], status=sol.status[j],
-                                       iterations=int(sol.iterations[j]), steps=1,
-                                       t_start=time.perf_counter() - share)
-                self.verified.append((int(i), sol.w[j].copy()))
-            except GaitNotFoundError as rejected:
-                self.errors[i] = rejected
+            if self.errors[i] is None:
+                lanes.append((j, int(i)))
+        if not lanes:
+            return
+        js = [j for j, _ in lanes]
+        # as the one-gait solve verifies (its polish is the compiled backend's: none)
+        results = verify_lanes(backend, [self.params[i] for _, i in lanes], [float(self.speeds[i]) for _, i in lanes],
+                               sol.w[js], statuses=[sol.status[j] for j in js],
+                               iterations=[int(sol.iterations[j]) for j in js], steps=[1] * len(js),
+                               t_starts=[t_start] * len(js), vectors=self.X[[i for _, i in lanes], :-1])
+        for (j, i), result in zip(lanes, results):
+            if isinstance(result, GaitNotFoundError):
+                self.errors[i] = result
+            else:
+                self.gaits[i] = result
+                self.verified.append((i, sol.w[j].copy()))
 
     def solution(self) -> LineSolution:
         points = tuple(LinePoint(i, self.params[i], float(self.speeds[i]), self.gaits[i], self.errors[i])

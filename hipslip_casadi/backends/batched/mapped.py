@@ -38,7 +38,8 @@ from ...gait import GaitEquations
 from ..compiled.build import cache_dir, load_library
 from ..compiled.options import FastOptions
 from ..compiled.simd import SimdFunction, simd_functions
-from ..compiled.statement import function_suffix, symbolic_functions
+from ..compiled.check import step_doubling_function
+from ..compiled.statement import DETAIL_OUTPUTS, function_suffix, symbolic_functions
 
 __all__ = ["MappedFunctions", "mapped_functions", "lane_widths", "generate_mapped_source", "WIDEST"]
 
@@ -180,6 +181,57 @@ class MappedFunctions:
         self.calls[kind + " lanes"] += n
         return res
 
+    @property
+    def verifies(self) -> bool:
+        """Whether the lanes' verification runs here too (:meth:`details`, :meth:`step_doubling`): with the
+        vector library of an even step count; else the verification evaluates the compiled backend lane by lane."""
+        return self._simd is not None and "step_doubling" in self._simd
+
+    def details(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> Dict[str, np.ndarray]:
+        """Every stride quantity of :data:`~..compiled.statement.DETAIL_OUTPUTS` of ``n`` lanes, by name: (n, size)
+        arrays (the Jacobian's rows its 16 entries in column order), each lane's the compiled backend's
+        ``evaluate`` bit for bit; only where :attr:`verifies`.
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            As in :meth:`newton_step`.
+        """
+        f = self._lanes("details")
+        outputs = [np.empty((len(W), m)) for m in f.nnz_out]
+        f([np.ascontiguousarray(W, float), np.ascontiguousarray(P, float),
+           np.ascontiguousarray(S, float).reshape(-1, 1)], outputs)
+        return dict(zip(DETAIL_OUTPUTS, outputs))
+
+    def step_doubling(self, W: np.ndarray, P: np.ndarray, S: np.ndarray, R1: np.ndarray, F1: np.ndarray,
+                      weights: np.ndarray) -> np.ndarray:
+        """The step-doubling comparison (:func:`~..compiled.check.step_doubling_function`, twice the steps) of
+        ``n`` lanes: (n, 17), a row each (:func:`~..compiled.check.step_doubling_of` reads it), each lane's the
+        compiled backend's bit for bit; only where :attr:`verifies`.
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            As in :meth:`newton_step`.
+        R1 : ndarray
+            (n, 3): each lane's residual at these steps (periodicity and speed rows).
+        F1 : ndarray
+            (n, steps + 1): its ``node_liftoff_force`` (N).
+        weights : ndarray
+            (n,): m g (N).
+        """
+        f = self._lanes("step_doubling")
+        out = np.empty((len(W), f.nnz_out[0]))
+        f([np.ascontiguousarray(a, float).reshape(len(W), -1) for a in (W, P, S, R1, F1, weights)], [out])
+        return out
+
+    def _lanes(self, kind: str) -> "SimdFunction":
+        if self._simd is None or kind not in self._simd:
+            raise CompilationError(f"the batched backend's {kind} lanes need its vector library of an even step "
+                                   "count (MappedFunctions.verifies)")
+        self.calls[kind] += 1
+        return self._simd[kind]
+
     def newton_step(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Residuals (n, 4) and Newton steps ``dw = -J^-1 r`` (n, 4) of ``n`` lanes (new arrays; a lane's step is
         NaN or inf where its Jacobian is singular).
@@ -208,17 +260,21 @@ class MappedFunctions:
 def _mapped(equations, steps, folder, compiler, optimization, simd):
     t0 = time.perf_counter()
     if simd:
-        newton, _, residual, _ = symbolic_functions(equations, steps)
+        newton, details, residual, _ = symbolic_functions(equations, steps)
+        functions = {"newton": newton, "residual": residual, "details": details}
+        if steps % 2 == 0:  # the verification's step doubling against twice the steps (the compiled backend's)
+            functions["step_doubling"] = step_doubling_function(symbolic_functions(equations, 2 * steps)[3],
+                                                                2 * steps)
         try:
             library, built, vector = simd_functions(
-                [newton, residual], f"hipslip_simd_{function_suffix(equations, steps)}", equations, steps, folder,
-                compiler, optimization)
+                list(functions.values()), f"hipslip_simd_{function_suffix(equations, steps)}", equations, steps,
+                folder, compiler, optimization)
         except CompilationError as err:
             _log.warning("hipslip-casadi: the batched backend's lanes in SIMD registers are not available (%s); "
                          "using the scalar mapped code", str(err).splitlines()[0][:300])
         else:
             return MappedFunctions(equations, steps, (), library, built, time.perf_counter() - t0, {}, {},
-                                   {"newton": vector[newton.name()], "residual": vector[residual.name()]})
+                                   {kind: vector[f.name()] for kind, f in functions.items()})
     widths = lane_widths(WIDEST)
     try:
         source, newton_names, residual_names = generate_mapped_source(equations, steps, widths)

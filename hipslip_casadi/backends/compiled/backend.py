@@ -36,6 +36,7 @@ from ...validation import check_instance
 from ...gait.backend import EvaluationMemo
 from ...gait.liftoff import LiftoffSearch
 from .build import CompiledGaitFunctions, compiled_gait_functions
+from .check import StepDoubling
 from .newton import newton
 from .options import FastOptions
 
@@ -167,7 +168,29 @@ class CompiledBackend:
             a ResidualToleranceError then has the remedy ``"finer_steps"`` (the CVODES backend or more
             ``FastOptions.steps``).
         """
-        check = self._step_doubling_check(params, speed, w, out)
+        bw = params.mass * params.gravity
+        doubling = self.fine.step_doubling(w, self.equations.model.vector(params), speed, out["residual"],
+                                           out["node_liftoff_force"], bw)
+        return self.model_check_from(params, speed, w, out, doubling)
+
+    def model_check_from(self, params: Parameters, speed: float, w: np.ndarray, out: Dict[str, Any],
+                         doubling: StepDoubling) -> ModelCheck:
+        """:meth:`model_check` from the step-doubling comparison ``doubling`` already evaluated at ``w`` (by
+        :meth:`~.build.CompiledGaitFunctions.step_doubling` of :attr:`fine`, or the same code on lanes).
+
+        Parameters
+        ----------
+        params, speed, w, out
+            As in :meth:`model_check`.
+        doubling : StepDoubling
+            The comparison of ``out`` (these steps) with twice the steps at ``w``.
+
+        Raises
+        ------
+        InvalidGaitError, ResidualToleranceError, ResidualNaNError
+            As :meth:`model_check`.
+        """
+        check = self._step_doubling_check(params, w, out, doubling)
         if check is not None:
             return check
         # thin margin or large discretisation error: the CVODES re-simulation decides
@@ -180,12 +203,11 @@ class CompiledBackend:
             raise err.in_context(suffix=f"; the {o.steps}-step compiled stance is too coarse for these parameters",
                                  remedy=Remedy("finer_steps", "FastOptions.steps", o.steps)) from None
 
-    def _step_doubling_check(self, params, speed, w, out):
-        """The model check by step doubling in compiled code (see :func:`verify_gait_fast`); None if not conclusive."""
+    def _step_doubling_check(self, params, w, out, c):
+        """The model check by step doubling in compiled code (the comparison ``c``; see :func:`verify_gait_fast`);
+        None if not conclusive."""
         o = self.options
         bw = params.mass * params.gravity
-        c = self.fine.step_doubling(w, self.equations.model.vector(params), speed, out["residual"],
-                                    out["node_liftoff_force"], bw)
         if not (c.finite and c.first_force >= 0):
             return None
         if c.suspect or not c.last_rate < 0:

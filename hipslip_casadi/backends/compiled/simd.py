@@ -100,8 +100,9 @@ _LANE_BY_LANE = (
     ("casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}",
      "casadi_real casadi_sign(casadi_real x) { HIPSLIP_LANES(x.v[i]<0 ? -1 : x.v[i]>0 ? 1 : x.v[i]) }"),
 )
-#: An SX function's ``if_else_zero`` (``(c?x:0)``, C's truth of a double) and its lane-by-lane replacement.
-_IF_ELSE_ZERO = (re.compile(r"\((a\d+)\?([^():?;]+):0\)"), r"hipslip_if_else_zero(\1,\2)")
+#: ``if_else_zero`` (``(c?x:0)``, C's truth of a double; ``a`` an SX function's variable, ``w`` an MX
+#: function's work element) and its lane-by-lane replacement.
+_IF_ELSE_ZERO = (re.compile(r"\(([aw]\d+)\?([^():?;]+):0\)"), r"hipslip_if_else_zero(\1,\2)")
 _IF_ELSE_ZERO_HELPER = """
 static inline V_ hipslip_if_else_zero(V_ c, V_ x) { HIPSLIP_LANES(c.v[i] ? x.v[i] : 0) }
 """
