@@ -266,7 +266,6 @@ class GaitBackend(Protocol):
         ...
 
 
-
 def solve_inputs(params: Optional[Parameters], speed: Any,
                  equations: Optional[GaitEquations] = None) -> Tuple[Parameters, float]:
     """The parameters (default :class:`Parameters()`) and target of a solve, validated.
