@@ -2,6 +2,7 @@
 
 * :mod:`.cvodes` -- the reference: CVODES (adaptive, 1e-10) and Newton's method (or KINSOL, or IPOPT);
 * :mod:`.compiled` -- the fast path: a fixed-step Runge-Kutta stance in generated C and Newton's method.
+* :mod:`.batched` -- the compiled equations on many points at once: lines of gaits in lock step (a sweep's).
 
 A backend is built for one :class:`~hipslip_casadi.gait.GaitEquations`, damping
 model and option set. What it provides is small (the protocol,
@@ -21,7 +22,7 @@ their backend from it, so a new backend touches nothing above it.
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable, Dict, Optional, Tuple, TypeGuard, Union
+from typing import Any, Callable, Dict, Optional, Tuple, TypeGuard, Union, cast
 
 from ..exceptions import ParameterError
 from ..gait import GaitEquations, GaitOptions, GaitResult
@@ -38,8 +39,8 @@ from ..model import GaitModel
 from ..parameters import Parameters
 
 __all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS", "EVALUATION_CACHE_SIZE",
-           "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for", "backend_names", "solve_gait",
-           "verify_gait"]
+           "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for", "backend_names", "line_solver",
+           "solve_gait", "verify_gait"]
 
 #: The entry-point group under which another package registers a backend factory by name: the factory is called
 #: as ``factory(options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
@@ -48,9 +49,9 @@ ENTRY_POINT_GROUP = "hipslip_casadi.backends"
 _BUILT_IN = {"cvodes": ("hipslip_casadi.backends.cvodes", "cvodes_backend"),
              "compiled": ("hipslip_casadi.backends.compiled", "compiled_backend"),
              "batched": ("hipslip_casadi.backends.batched", "batched_backend")}
-#: The built-in backends' names, as the command line takes them: all but the batched backend, a first step
-#: offered through the Python API only (``backend_for("batched")``) until the sweep hands it whole lines.
-BACKENDS = tuple(name for name in _BUILT_IN if name != "batched")
+#: The built-in backends' names, as the command line takes them: the batched backend too (a sweep hands it
+#: each chain's runs of points as lines, :func:`hipslip_casadi.sweep.executors.solve_task`).
+BACKENDS = tuple(_BUILT_IN)
 
 #: What :func:`backend_for` takes.
 BackendSpec = Union[None, str, GaitOptions, GaitBackend, Callable[..., GaitBackend]]
@@ -150,6 +151,25 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
     if not _is_backend(backend):
         raise ParameterError(f"backend factory {spec!r} returned {type(backend).__name__}, not a GaitBackend")
     return backend
+
+
+def line_solver(spec: BackendSpec, *, equations: Optional[GaitEquations] = None) -> Optional[Callable[..., Any]]:
+    """The line solve of a backend that solves lines of gaits in lock step, else None (a sweep then solves its
+    points one by one).
+
+    The batched backend's :meth:`~hipslip_casadi.backends.batched.BatchedBackend.solve_line` (``(params_list,
+    speeds, start_guess) -> LineSolution``); a sweep hands it its chains' runs of points
+    (:func:`hipslip_casadi.sweep.executors.solve_task`).
+
+    Parameters
+    ----------
+    spec : str, GaitOptions, GaitBackend or callable
+        As for :func:`backend_for`.
+    equations : GaitEquations, optional
+        As for :func:`backend_for`.
+    """
+    backend = backend_for(spec, equations=equations)
+    return cast(Any, backend).solve_line if backend.name == "batched" else None
 
 
 def solve_gait(params: Optional[Parameters] = None, speed: Optional[float] = None, *, energy: Optional[float] = None,

@@ -58,6 +58,15 @@ def _solver(backend):
     return functools.partial(solve_gait, backend=backend)
 
 
+@functools.lru_cache(maxsize=None)
+def _line_solver(backend, equations):
+    """The line solve of the backend (:func:`hipslip_casadi.backends.line_solver`), or None; looked up once a
+    process (as :func:`_neighbour_failed_options`)."""
+    from ..backends import line_solver
+
+    return line_solver(backend, equations=equations)
+
+
 def _verifier(backend):
     """The verification of a candidate with a backend (:func:`hipslip_casadi.backends.verify_gait`): the check
     every solve of that backend ends with."""
@@ -184,6 +193,36 @@ def _check_result(gait, backend, equations):
         raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a {kind.__name__}")
 
 
+def _line_gaits(solve_line, equations, points, journaled, warm):
+    """``{point id: (its gait or None, seconds)}`` of the run of ``points`` up to the first journaled one, solved as
+    one line by ``solve_line`` (the batched backend's, :func:`hipslip_casadi.backends.line_solver`) from ``warm``;
+    empty (the points are then solved one by one) for a run of one point, without a warm gait, or where the
+    energy is given (a line takes speeds).
+
+    The warm gait's own point leads the line: the line's one-gait first solve is then that gait solved again from
+    itself, and every point of the run is a lane from the line's predictor. A point whose lane failed has None:
+    :func:`solve_task` solves it as the compiled path would (from the last verified gait before it, coarsely after
+    a failed predecessor), so the line loses no gait the point-by-point path finds.
+    """
+    run = []
+    for pt in points:
+        if pt[0] in journaled:
+            break
+        run.append(pt)
+    if len(run) < 2 or warm is None or equations.given != "speed":
+        return {}
+    t0 = time.perf_counter()
+    line = solve_line(
+        [warm.parameters] + [p for _, p, _ in run], [warm.target] + [v for _, _, v in run], start_guess=warm)
+    share = (time.perf_counter() - t0) / len(run)  # the line's wall time, shared equally over its points
+    out = {}
+    for (pid, _, _), pt in zip(run, line.points[1:]):
+        if pt.gait is None:
+            check_interrupted(str(pt.error))  # a signal during the line: nothing of the task is returned
+        out[pid] = (pt.gait, share)
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepTask:
     """What a worker needs to solve one run of grid points (pickled to worker processes and Dask workers).
@@ -232,11 +271,14 @@ def solve_task(task: SweepTask):
     :data:`NEIGHBOUR_FAILED_MIN_STEP` (its failure reason then says so). A journaled gait is verified
     again instead, at the sweep's parameters (``_reverified``): the journal is a cache of candidates,
     never of results; one that does not pass, and a journaled failure, is solved as if it were not
-    journaled, so a resumed sweep publishes what a fresh one would. Returns (entries, hand-overs) with one
-    entry (id, ok, seconds the task spent on it, its packed journal record, the record as a dict, its
-    :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict equals that packed record read
-    back; for a journaled gait verified again, or a journaled point solved again, the parent decides whether
-    the packed record replaces the journaled one), and the warm start (GaitResult or None,
+    journaled, so a resumed sweep publishes what a fresh one would. On a backend that solves lines (the
+    batched one, :func:`hipslip_casadi.backends.line_solver`) each run of points up to a journaled one is
+    solved first as one line (:func:`_line_gaits`), and only the points without a gait there are solved as
+    above; a point's seconds are then its share of the line's plus its own solve's. Returns (entries,
+    hand-overs) with one entry (id, ok, seconds the task spent on it, its packed journal record, the record as
+    a dict, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict equals that
+    packed record read back; for a journaled gait verified again, or a journaled point solved again, the
+    parent decides whether the packed record replaces the journaled one), and the warm start (GaitResult or None,
     its id or None) after each point of ``task.handover`` and after the last point,
     by point id (the points with successors outside the run). A
     GaitNotFoundError is a recorded failure, unless it was really an interrupt
@@ -249,12 +291,17 @@ def solve_task(task: SweepTask):
     pred_failed, journaled, delay, points = task.predecessor_failed, task.journaled, task.delay, task.points
     solve = _solver(backend)
     verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
+    solve_line = _line_solver(backend, equations)
     entries: list = []  # (id, ok, seconds, packed record or None, record, state) per point
     handed: dict = {}  # point id -> (GaitResult or None, its id or None)
+    lined: dict = {}  # point id -> (its gait from the line or None, its share of the line's seconds): _line_gaits
     with _SOLVE_LOCK:
-        for pid, params, speed in points:
-            t0 = time.perf_counter()
+        for k, (pid, params, speed) in enumerate(points):
             candidate = journaled.get(pid)
+            if solve_line is not None and candidate is None and pid not in lined:
+                lined = _line_gaits(solve_line, equations, points[k:], journaled, warm)
+            line_gait, line_seconds = lined.pop(pid, (None, 0.0))
+            t0 = time.perf_counter()
             gait = None if candidate is None else _reverified(verify, candidate, params, speed, equations)
             if gait is not None:
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
@@ -266,9 +313,11 @@ def solve_task(task: SweepTask):
                 continue
             if delay:
                 time.sleep(delay)
-            extra = _neighbour_failed_options(backend, equations) if pred_failed else {}
+            extra = _neighbour_failed_options(backend, equations) if pred_failed and line_gait is None else {}
             try:
-                gait = solve(params, speed, initial_guess=warm, equations=equations, **extra)
+                gait = line_gait
+                if gait is None:  # not solved in a line, or its lane failed there: solved alone
+                    gait = solve(params, speed, initial_guess=warm, equations=equations, **extra)
             except GaitNotFoundError as err:
                 check_interrupted(str(err))
                 rec = {"type": "point", "id": pid, "status": "failed", "failure_type": type(err).__name__,
@@ -279,7 +328,7 @@ def solve_task(task: SweepTask):
                 _check_result(gait, backend, equations)
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
-            rec["solve_time"] = time.perf_counter() - t0
+            rec["solve_time"] = line_seconds + time.perf_counter() - t0
             entries.append((pid, gait is not None, rec["solve_time"], pack_record(rec), rec,
                             SOLVED if candidate is None else REJECTED))
             if gait is not None:
