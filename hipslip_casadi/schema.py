@@ -847,7 +847,7 @@ define(
     F("stop_reason", "", "str", "Why the continuation stopped."),
     F("points", "", "int", "Number of points (verified gaits; of a sweep: grid points)."),
     F("rejected_steps", "", "int", "Continuation steps rejected by the step control."),
-    F("backend", "", "str", "The backend every point was solved and verified on: cvodes or compiled."),
+    F("backend", "", "str", "The backend every point was solved and verified on: cvodes, compiled or batched."),
     F("max_residual", "1", "float?", "Largest residual of the verified gaits (null when none)."),
     F("all_points_verified", "", "bool", "Every point is a verified gait: only verified gaits join a family, and "
                                          "each point's residual is re-checked against the residual tolerance "

@@ -114,7 +114,7 @@ def test_the_lookup(counting, registered):
     assert backend_for("cvodes") is cvodes_backend() and backend_for(None) is cvodes_backend()
     linear = HipSlip(damping_model="linear")
     assert backend_for(counting_factory, model=linear).equations.model == linear
-    with pytest.raises(ParameterError, match="backend must be one of cvodes, compiled, counting-test"):
+    with pytest.raises(ParameterError, match="backend must be one of cvodes, compiled, batched, counting-test"):
         backend_for("nope")
     with pytest.raises(ParameterError, match=r"built for hipslip, not hipslip \(linear damping\)"):
         backend_for(counting, model=linear)

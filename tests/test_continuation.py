@@ -268,7 +268,7 @@ def test_cli_follows_the_family_on_the_compiled_backend(capsys, tmp_path, monkey
     assert float(rows[-1]["torque"]) == pytest.approx(ref.torque, rel=1e-7)
     assert all("(80 and 160 steps)" in m for m in checks)  # the family's default --steps
     code, _, err = _run(capsys, "--parameter", "speed", "--to", "3.1", "--backend", "fast", "--out", "x")
-    assert code == 2 and "--backend must be one of cvodes, compiled, got 'fast'" in err
+    assert code == 2 and "--backend must be one of cvodes, compiled, batched, got 'fast'" in err
     code, _, err = _run(capsys, "--parameter", "speed", "--to", "3.1", "--steps", "40", "--out", "x")
     assert code == 2 and "--steps applies to the compiled backend only" in err
     assert not (tmp_path / "x").exists()

@@ -111,7 +111,7 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
     ----------
     spec : None, str, GaitOptions, GaitBackend or callable
         * None: the backend of ``options`` (the CVODES reference if ``options`` is None or not a backend's);
-        * a name: ``"cvodes"``, ``"compiled"`` or one registered under :data:`ENTRY_POINT_GROUP`;
+        * a name: ``"cvodes"``, ``"compiled"``, ``"batched"`` or one registered under :data:`ENTRY_POINT_GROUP`;
         * an options object: :class:`~hipslip_casadi.SolverOptions` selects CVODES,
           :class:`~hipslip_casadi.FastOptions` the compiled backend (with those options);
         * an object implementing :class:`GaitBackend`: itself (built for ``model``/``equations`` when given);
@@ -157,8 +157,8 @@ def line_solver(spec: BackendSpec, *, equations: Optional[GaitEquations] = None)
     """The line solve of a backend that solves lines of gaits in lock step, else None (a sweep then solves its
     points one by one).
 
-    The batched backend's :meth:`~hipslip_casadi.backends.batched.BatchedBackend.solve_line` (``(params_list,
-    speeds, start_guess) -> LineSolution``); a sweep hands it its chains' runs of points
+    The batched backend's :meth:`~hipslip_casadi.backends.batched.backend.BatchedBackend.solve_line`
+    (``(params_list, speeds, start_guess) -> LineSolution``); a sweep hands it its chains' runs of points
     (:func:`hipslip_casadi.sweep.executors.solve_task`).
 
     Parameters

@@ -287,8 +287,10 @@ def add_backend_argument(parser: argparse.ArgumentParser, default: Optional[str]
         The default in the help's words when ``default`` is None.
     """
     parser.add_argument("--backend", default=default, metavar="NAME",
-                        help=f"{' or '.join(BACKENDS)}: cvodes the reference, compiled generated C code (faster, "
-                             f"needs gcc; benchmarks/bench_continuation.py measures by how much), or the name of one "
+                        help=f"{', '.join(BACKENDS[:-1])} or {BACKENDS[-1]}: cvodes the reference, compiled "
+                             f"generated C code (faster, needs gcc; benchmarks/bench_continuation.py measures by how "
+                             f"much), batched that code on many points at once (a sweep's lines in lock step, "
+                             f"benchmarks/bench_sweep.py), or the name of one "
                              f"another package registers under the entry-point group hipslip_casadi.backends; "
                              f"default {what or default}")
 
@@ -310,8 +312,8 @@ def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = 
     """The options of ``--backend``'s backend from the flags that belong to one backend (the CLI's choices).
 
     ``--method`` (KINSOL, Newton, IPOPT) is the CVODES backend's, ``--steps`` (RK6 steps over the stance) the
-    compiled backend's; either given for another backend is a ParameterError. A registered backend has no
-    flags of its own here: its options are None (its own default).
+    compiled backend's and the batched one's; either given for another backend is a ParameterError. A
+    registered backend has no flags of its own here: its options are None (its own default).
 
     Parameters
     ----------
@@ -322,7 +324,7 @@ def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = 
     steps : str or int, optional
         ``--steps``'s value (None: not given), 4-1000.
     default_steps : int, optional
-        The compiled backend's steps when ``--steps`` is not given (None: ``FastOptions()``'s).
+        The compiled (and batched) backend's steps when ``--steps`` is not given (None: ``FastOptions()``'s).
     """
     if backend == "cvodes":
         from ..backends.cvodes import METHODS, SolverOptions
@@ -334,15 +336,20 @@ def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = 
         return SolverOptions(method=check_choice("--method", method, METHODS))
     if method is not None:
         raise ParameterError(f"--method applies to the cvodes backend only, not to {backend!r}")
-    if backend != "compiled":
+    if backend not in ("compiled", "batched"):
         if steps is not None:
-            raise ParameterError(f"--steps applies to the compiled backend only, not to {backend!r}")
+            raise ParameterError(f"--steps applies to the compiled and batched backends only, not to {backend!r}")
         return None
     from ..backends.compiled import FastOptions
 
+    kind = FastOptions
+    if backend == "batched":  # the compiled code's options, and the lanes of a batch (their default)
+        from ..backends.batched import BatchedOptions
+
+        kind = BatchedOptions
     if steps is None:
-        return FastOptions() if default_steps is None else FastOptions(steps=default_steps)
-    return FastOptions(steps=check_count("steps", steps, 4, 1000, text=True))
+        return kind() if default_steps is None else kind(steps=default_steps)
+    return kind(steps=check_count("steps", steps, 4, 1000, text=True))
 
 
 def add_json_argument(parser: argparse.ArgumentParser, kind: str) -> None:

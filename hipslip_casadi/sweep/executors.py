@@ -58,10 +58,8 @@ def _solver(backend):
     return functools.partial(solve_gait, backend=backend)
 
 
-@functools.lru_cache(maxsize=None)
 def _line_solver(backend, equations):
-    """The line solve of the backend (:func:`hipslip_casadi.backends.line_solver`), or None; looked up once a
-    process (as :func:`_neighbour_failed_options`)."""
+    """The line solve of the backend (:func:`hipslip_casadi.backends.line_solver`), or None (some 20 us a task)."""
     from ..backends import line_solver
 
     return line_solver(backend, equations=equations)
@@ -273,7 +271,7 @@ def solve_task(task: SweepTask):
     never of results; one that does not pass, and a journaled failure, is solved as if it were not
     journaled, so a resumed sweep publishes what a fresh one would. On a backend that solves lines (the
     batched one, :func:`hipslip_casadi.backends.line_solver`) each run of points up to a journaled one is
-    solved first as one line (:func:`_line_gaits`), and only the points without a gait there are solved as
+    solved first as one line (``_line_gaits``), and only the points without a gait there are solved as
     above; a point's seconds are then its share of the line's plus its own solve's. Returns (entries,
     hand-overs) with one entry (id, ok, seconds the task spent on it, its packed journal record, the record as
     a dict, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict equals that

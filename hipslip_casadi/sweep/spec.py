@@ -300,7 +300,8 @@ class SweepSpec:
         follows mass and gravity at every point (eq 6); with ``stiffness``, k is held.
     backend : str
         The name of the backend of every point (:func:`hipslip_casadi.backend_for`): ``"cvodes"`` (default,
-        the reference), ``"compiled"`` or one registered under the entry-point group
+        the reference), ``"compiled"``, ``"batched"`` (the compiled code on each chain's points as lines in
+        lock step, not for a walking model) or one registered under the entry-point group
         ``hipslip_casadi.backends`` (a name, not an object: the spec is journaled and the workers, other
         processes, find the backend by it).
     model : GaitModel, optional

@@ -1,0 +1,171 @@
+"""Sweeps on the batched backend: each chain's runs of points solved as lines, every lane that failed solved alone
+as on the compiled path; the same gaits as the compiled sweep; the command line offers it, not for walking."""
+
+import csv
+import dataclasses
+
+import pytest
+
+from hipslip_casadi import NonConvergenceError
+from hipslip_casadi.backends.batched import BatchedBackend
+from hipslip_casadi.cli import main
+from hipslip_casadi.sweep import SweepSpec, executors, parse_axis, run_sweep
+from hipslip_casadi.sweep.executors import NEIGHBOUR_FAILED_NOTE as NOTE
+from hipslip_casadi.sweep.executors import SOLVED, SweepTask, solve_task
+
+# lines of 9 along Krel; the 0.8 g0 ... 1.3 g0 spine; four points without a gait (no flight phase at high g, low Krel)
+GRID = ("gravity=0.8g0:1.3g0:4", "relative_stiffness=10:30:9")
+FIXED = {"damping": 20_000.0}
+RTOL = 1e-8
+
+
+@pytest.fixture(autouse=True)
+def _compiler(c_compiler):
+    """Every test here needs the compiled code (skipped, with the reason, where no C compiler works)."""
+
+
+def _spec(backend, grid=GRID):
+    return SweepSpec(tuple(parse_axis(g) for g in grid), FIXED, backend=backend)
+
+
+@pytest.fixture
+def lines(monkeypatch):
+    """The lines the batched backend solves, as (points, gaits found) of each call."""
+    seen = []
+    real = BatchedBackend.solve_line
+
+    def spy(self, params_list, speed=3.0, start_guess=None):
+        out = real(self, params_list, speed, start_guess)
+        seen.append((len(out), sum(g is not None for g in out.gaits)))
+        return out
+
+    monkeypatch.setattr(BatchedBackend, "solve_line", spy)
+    return seen
+
+
+def test_the_batched_sweep_finds_the_compiled_sweeps_gaits(tmp_path, lines):
+    compiled = run_sweep(_spec("compiled"), tmp_path / "compiled")
+    batched = run_sweep(_spec("batched"), tmp_path / "batched")
+    assert lines and max(n for n, _ in lines) >= 3 and sum(found for _, found in lines) > 0  # (tasks sized by time)
+    assert [r["status"] for r in batched.rows] == [r["status"] for r in compiled.rows]
+    assert sum(r["status"] != "verified" for r in batched.rows) == batched.failed == 4
+    for a, b in zip(compiled.rows, batched.rows):
+        assert b["failure_type"] == a["failure_type"]
+        if a["status"] == "verified":
+            assert b["torque"] == pytest.approx(a["torque"], rel=RTOL)
+            assert b["stance_time"] == pytest.approx(a["stance_time"], rel=RTOL)
+    records = [r for r in batched.records if r["status"] == "ok"]
+    assert {r["gait"]["solver"] for r in records} == {"batched"}
+    assert all(r["solve_time"] > 0 for r in batched.records)
+
+
+def _line_task(spec, first, n):
+    """A task of ``n`` points of the line along Krel at the first gravity, from ``first``, warm-started at the
+    point before it (solved here on the compiled backend)."""
+    from hipslip_casadi import solve_gait
+
+    points = tuple((k, *spec.point_inputs((0, k))) for k in range(first, first + n))
+    p, v = spec.point_inputs((0, first - 1))
+    warm = solve_gait(p, v, backend="compiled")
+    return SweepTask(points, warm, first - 1, spec.backend, spec.equations)
+
+
+def test_a_lane_that_fails_is_solved_alone_from_the_last_gait_before_it(monkeypatch):
+    """Two lanes made to fail in the line (points 3 and 4): each solved alone, as the compiled task solves it,
+    from the last verified gait before it (point 3's fallback gait for point 4); their records are verified
+    gaits, equal to the compiled task's."""
+    spec = _spec("batched")
+    failing = {3, 4}
+    real = BatchedBackend.solve_line
+
+    def failing_line(self, params_list, speed=3.0, start_guess=None):
+        out = real(self, params_list, speed, start_guess)
+        gone = NonConvergenceError("a lane made to fail (test)")  # the line: point 0 (the warm gait), 1 ... 5
+        points = tuple(dataclasses.replace(pt, gait=None, error=gone) if pt.index in failing else pt
+                       for pt in out.points)
+        return dataclasses.replace(out, points=points)
+
+    monkeypatch.setattr(BatchedBackend, "solve_line", failing_line)
+    alone = []
+    real_solver = executors._solver
+
+    def solver(backend):
+        solve = real_solver(backend)
+
+        def counted(params, speed, **kw):
+            alone.append((params.relative_stiffness, kw["initial_guess"].parameters.relative_stiffness))
+            return solve(params, speed, **kw)
+
+        return counted
+
+    monkeypatch.setattr(executors, "_solver", solver)
+    task = _line_task(spec, 1, 5)  # points 1 ... 5, warm at point 0; the line: point 0, then 1 ... 5
+    entries, handed = solve_task(task)
+    krel = [spec.point_inputs((0, k))[0].relative_stiffness for k in range(6)]
+    assert alone == [(krel[3], krel[2]), (krel[4], krel[3])]
+    assert [(e[0], e[1], e[5]) for e in entries] == [(k, True, SOLVED) for k in range(1, 6)]
+    assert [e[4]["warm_start"] for e in entries] == [0, 1, 2, 3, 4]
+    assert handed == {5: (handed[5][0], 5)} and handed[5][0].torque == entries[-1][4]["gait"]["torque"]
+    compiled, _ = solve_task(dataclasses.replace(task, backend="compiled"))
+    for a, b in zip(compiled, entries):
+        assert b[4]["gait"]["torque"] == pytest.approx(a[4]["gait"]["torque"], rel=RTOL)
+        assert b[4]["gait"]["solver"] == "batched"
+
+
+def test_a_journaled_point_splits_the_line_and_is_verified_again(lines):
+    """A task whose third point an earlier run journaled: the points before it are one line, it is verified
+    again (not solved), and the points after it are a line from its gait."""
+    from hipslip_casadi.sweep.executors import REVERIFIED, journal_candidate
+
+    spec = _spec("batched")
+    task = _line_task(spec, 1, 5)
+    compiled, _ = solve_task(dataclasses.replace(task, backend="compiled"))
+    task = dataclasses.replace(task, journaled={3: journal_candidate(compiled[2][4])})
+    entries, _ = solve_task(task)
+    assert lines == [(3, 3), (3, 3)]  # (the warm gait, points 1, 2), (point 3's gait, points 4, 5)
+    assert [(e[0], e[1], e[5]) for e in entries] == [(1, True, SOLVED), (2, True, SOLVED), (3, True, REVERIFIED),
+                                                    (4, True, SOLVED), (5, True, SOLVED)]
+    assert [e[4]["warm_start"] for e in entries] == [0, 1, 2, 3, 4]
+
+
+def test_a_point_the_line_and_its_own_solve_miss_has_its_own_solves_failure(lines):
+    """The Krel 10 line at 1.3 g0 (no flight phase from 1.13 g0 on at Krel 10) run from the gait at 0.8 g0 on the
+    spine: the failure record is the compiled task's (type and reason), the points after it as the compiled
+    task's too."""
+    spec = _spec("batched", ("relative_stiffness=10:12:2", "gravity=0.8g0:1.3g0:4"))
+    from hipslip_casadi import solve_gait
+
+    points = tuple((k, *spec.point_inputs((0, k))) for k in range(1, 4))
+    warm = solve_gait(*spec.point_inputs((0, 0)), backend="compiled")
+    task = SweepTask(points, warm, 0, "batched", spec.equations)
+    entries, _ = solve_task(task)
+    compiled, _ = solve_task(dataclasses.replace(task, backend="compiled"))
+    assert lines == [(4, lines[0][1])]
+    assert [e[1] for e in entries] == [e[1] for e in compiled] and not all(e[1] for e in entries)
+    for a, b in zip(compiled, entries):
+        assert (b[4]["failure_type"], b[4]["warm_start"]) == (a[4]["failure_type"], a[4]["warm_start"])
+        assert b[4]["failure_reason"].endswith(NOTE) == a[4]["failure_reason"].endswith(NOTE)
+    assert [e[4]["failure_reason"].endswith(NOTE) for e in entries] == [False, False, True]  # the coarse walk
+
+
+def test_the_command_line_sweeps_on_the_batched_backend(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["sweep", "--grid", "mass=1m0,1.2m0", "--grid", "relative_stiffness=15:25:3", "--backend", "batched",
+                 "--out", str(out), "--format", "png", "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    assert "6 points: 6 verified gaits, 0 without a gait" in capsys.readouterr().out
+    with open(out / "sweep.csv", newline="") as fh:
+        assert [r["status"] for r in csv.DictReader(fh)] == ["verified"] * 6
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--model", "spring-mass-walking", "--grid", "stiffness=14000", "--grid", "landing-angle-deg=69"],
+    ["solve", "--model", "spring-mass-walking"],
+])
+def test_a_walking_model_on_the_batched_backend_is_one_line_exit_2(argv, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main([*argv, "--backend", "batched", *(["--out", str(out)] if argv[0] == "sweep" else [])])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "backend 'batched' solves stance-flight gaits; spring-mass-walking states its own phases" in err
+    assert not out.exists()
