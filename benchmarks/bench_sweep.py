@@ -1,7 +1,7 @@
 """Speed of a 10,000-point sweep with two worker processes (a script, not a test).
 
     python3 benchmarks/bench_sweep.py [--backend compiled|cvodes] [--workers 2] [--no-split]
-                                      [--jax | --no-jax] [--jax-steps 10]
+                                      [--no-batched] [--rounds 1] [--jax | --no-jax] [--jax-steps 10]
 
 Runs ``hipslip sweep`` (``python -m hipslip_casadi``, a process of its own) over
 Krel 10-30 (25 values) x gravity 0.2-1.5 g0 (20) x mass 0.8-1.5 m0 (20),
@@ -16,6 +16,12 @@ libraries). Goal (issue 12): <= 3 s with --workers 2 on the
 compiled fast path, the independent verification included (the default backend
 when hipslip_casadi.backends.compiled is importable and its C code builds;
 otherwise the CVODES path is timed and said so).
+
+On the compiled path (unless --no-batched) the same sweep on the batched backend too (``--backend batched``:
+each chain's runs of points solved as lines in lock step, the lanes that fail solved alone), its whole
+process alternating with the compiled one's, ``--rounds`` times each (the medians printed): its wall and CPU
+time, its ratios to the compiled sweep's (and to JAX's, below, when it runs), and whether the two found the
+same set of verified gaits, with the largest torque difference on them.
 
 Then (unless --no-split) the same sweep once more in this process (one worker:
 the sum of what the workers do), with the time split by where it goes: the
@@ -198,6 +204,9 @@ def main():
     ap.add_argument("--backend", choices=["compiled", "cvodes"], default=None)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-split", action="store_true", help="only the end-to-end run")
+    ap.add_argument("--no-batched", action="store_true", help="no sweep on the batched backend")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="whole-process sweeps of each backend, alternating (the medians printed; default 1)")
     jax_opt = ap.add_mutually_exclusive_group()
     jax_opt.add_argument("--jax", action="store_true", default=None,
                          help="compare with the JAX competitor (default: when jax is importable)")
@@ -211,17 +220,14 @@ def main():
     jax = importlib.util.find_spec("jax") is not None
     if a.jax and not jax:
         raise SystemExit("--jax: jax is not importable (pip install 'hipslip-casadi[jax]')")
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "sweep"
-        argv = _argv(backend, a.workers, out)
-        wall, cpu, stdout = _whole_process([sys.executable, "-m", "hipslip_casadi", *argv])
-        summary = stdout.splitlines()[0]
-        rows = _package_rows(out / "sweep.csv")
-    said = re.search(r"([0-9]+) verified gaits", summary)
-    read = sum(ok for ok, _, _ in rows.values())
-    if said is None or int(said.group(1)) != read:  # the CSV read with another vocabulary than the sweep's
-        raise SystemExit(f"the sweep's CSV has {read} rows with status {VERIFIED!r}; its summary says: {summary}")
-    print(f"hipslip {' '.join(argv[:-2])}")
+    backends = [backend] + (["batched"] if backend == "compiled" and not a.no_batched else [])
+    runs = {b: [] for b in backends}
+    for _ in range(max(1, a.rounds)):  # alternating: the machine's load drifts alike over both
+        for b in backends:
+            runs[b].append(sweep_process(b, a.workers))
+    wall, cpu, summary, rows = _median(runs[backend])
+    batched = _median(runs["batched"]) if "batched" in runs else None
+    print(f"hipslip {' '.join(_argv(backend, a.workers, '')[:-2])}")
     print(f"  {summary}")
     verdict = ("met" if wall <= GOAL_S else "not met") if backend == "compiled" else "n/a"
     print(f"10,000-point sweep ({len(rows)} rows), backend {backend}, --workers {a.workers}: {wall:6.1f} s wall "
@@ -229,6 +235,8 @@ def main():
           f"{len(rows) / wall:6.0f} points/s  (goal <= {GOAL_S:g} s on 2 workers, compiled path, verification "
           f"included: {verdict})")
     report_whole_process(backend, wall, summary)
+    if batched is not None:
+        report_batched((wall, cpu, rows), batched, a.workers, len(runs[backend]))
     inline_split = None
     if not a.no_split:
         inline_split = report_split(backend)
@@ -237,7 +245,49 @@ def main():
     if not jax:
         print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
         return
-    compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps)
+    compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps,
+                None if batched is None else batched[:2])
+
+
+def sweep_process(backend, workers):
+    """(wall s, CPU s, summary line, CSV rows) of the sweep on ``backend`` as a whole process
+    (``python -m hipslip_casadi sweep``, :func:`_whole_process`), its CSV checked against its summary."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "sweep"
+        wall, cpu, stdout = _whole_process([sys.executable, "-m", "hipslip_casadi", *_argv(backend, workers, out)])
+        summary = stdout.splitlines()[0]
+        rows = _package_rows(out / "sweep.csv")
+    said = re.search(r"([0-9]+) verified gaits", summary)
+    read = sum(ok for ok, _, _ in rows.values())
+    if said is None or int(said.group(1)) != read:  # the CSV read with another vocabulary than the sweep's
+        raise SystemExit(f"the sweep's CSV has {read} rows with status {VERIFIED!r}; its summary says: {summary}")
+    return wall, cpu, summary, rows
+
+
+def _median(runs):
+    """The run of median wall time (the first of the two middle ones for an even count)."""
+    return sorted(runs, key=lambda r: r[0])[(len(runs) - 1) // 2]
+
+
+def report_batched(compiled, batched, workers, rounds):
+    """Print the batched backend's sweep (wall s, CPU s, summary, rows: :func:`sweep_process`) against the
+    compiled one's ((wall s, CPU s, rows)): times, ratios, the verified gaits of each and their torques."""
+    c_wall, c_cpu, c_rows = compiled
+    b_wall, b_cpu, summary, b_rows = batched
+    c_ok = {k for k, (ok, _, _) in c_rows.items() if ok}
+    b_ok = {k for k, (ok, _, _) in b_rows.items() if ok}
+    shared = c_ok & b_ok
+    d, rel = max(((abs(c_rows[k][1] - b_rows[k][1]), abs(c_rows[k][1] - b_rows[k][1]) / abs(c_rows[k][1]))
+                  for k in shared), default=(float("nan"), float("nan")))
+    print(f"  backend batched: {summary}")
+    runs = f"the medians of {rounds} alternating runs each" if rounds > 1 else "one run each, alternating"
+    print(f"10,000-point sweep, backend batched, --workers {workers}: {b_wall:6.1f} s wall (the whole process), "
+          f"{b_cpu:.1f} CPU-s, {len(b_rows) / b_wall:6.0f} points/s; batched / compiled: {b_wall / c_wall:.2f} in "
+          f"wall, {b_cpu / c_cpu:.2f} in CPU-s ({runs})")
+    same = "the same set" if b_ok == c_ok else (f"NOT the same set: compiled only {len(c_ok - b_ok)}, batched only "
+                                                 f"{len(b_ok - c_ok)}")
+    print(f"  verified gaits: compiled {len(c_ok):,}, batched {len(b_ok):,}: {same}; largest torque difference on "
+          f"the {len(shared):,} shared: {d:.2e} N m ({rel:.1e} relative)")
 
 
 def report_whole_process(backend, wall, summary):
@@ -413,10 +463,11 @@ def _jax_verdict(res, key):
     return ", ".join(reasons) or "?"
 
 
-def compare_jax(backend, workers, package, rows, inline_split, steps):
+def compare_jax(backend, workers, package, rows, inline_split, steps, batched=None):
     """Print the package's sweep (its whole process's (wall s, CPU s) and CSV rows, :func:`_package_rows`) against
     the JAX competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache
-    cold, then warm), and their results on the grid."""
+    cold, then warm), and their results on the grid; ``batched``: the batched backend's sweep's (wall s, CPU s)
+    too, or None."""
     import numpy as np
 
     pkg_wall, pkg_cpu = package
@@ -442,6 +493,9 @@ def compare_jax(backend, workers, package, rows, inline_split, steps):
     print(f"  {'':44s} {'whole process':>17s} {'compile':>16s} {'solve':>16s} {'us a point':>11s}")
     print(f"  {'hipslip sweep, backend ' + backend:44s} {pkg_wall:6.2f} s ({pkg_cpu:6.2f}) {'-':>16s} {'-':>16s} "
           f"{1e6 * pkg_wall / points:11.0f}")
+    if batched is not None:
+        print(f"  {'hipslip sweep, backend batched':44s} {batched[0]:6.2f} s ({batched[1]:6.2f}) {'-':>16s} "
+              f"{'-':>16s} {1e6 * batched[0] / points:11.0f}")
     for label, wall, cpu, i in ((f"JAX, RK8 x {steps}, Newton jacfwd, vmap", jax_wall, jax_cpu, info),
                                 ("JAX again, its compilation cache warm", warm_wall, warm_cpu, warm)):
         print(f"  {label:44s} {wall:6.2f} s ({cpu:6.2f}) {i['compile_s']:6.2f} s ({i['compile_cpu_s']:5.2f}) "
@@ -451,6 +505,9 @@ def compare_jax(backend, workers, package, rows, inline_split, steps):
           f"{warm['compile_s'] - warm['lower_s']:.2f} s (warm)")
     print(f"  whole process, package / JAX: {pkg_wall / jax_wall:.2f} (cache warm: {pkg_wall / warm_wall:.2f})  "
           f"(the goal of issue 22: <= 1); in CPU-s {pkg_cpu / jax_cpu:.2f} (cache warm: {pkg_cpu / warm_cpu:.2f})")
+    if batched is not None:
+        print(f"  whole process, batched / JAX: {batched[0] / jax_wall:.2f} (cache warm: {batched[0] / warm_wall:.2f}); "
+              f"in CPU-s {batched[1] / jax_cpu:.2f} (cache warm: {batched[1] / warm_cpu:.2f})")
     if inline_split is not None:
         solve, solve_cpu, n = inline_split
         per_worker = solve / workers
