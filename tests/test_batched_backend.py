@@ -147,6 +147,14 @@ def test_a_batch_of_one_is_the_compiled_gait(c_compiler):
     gc = solve_gait(Parameters(), 3.0, backend="compiled")
     assert isinstance(backend_for("batched"), BatchedBackend) and gb.solver == "batched"
     assert gb.torque == gc.torque and np.array_equal(gb.unknowns(), gc.unknowns())  # the same iterates, bit for bit
+    # the batched backend's single solve is the compiled Newton because a lane takes its iterates: one lane of the
+    # lanes' Newton from a neighbour's gait is the compiled Newton's solve, bit for bit
+    b = backend_for("batched")
+    p = b.equations.model.vector(Parameters.from_relative_stiffness(21.0, damping=20_000.0))
+    w, r, status, it = newton(b.compiled.funcs, gc.unknowns(), p, 3.0, b.options)
+    lane = newton_lanes(b.mapped, np.asarray(gc.unknowns())[None], p[None], [3.0], b.options)
+    assert it >= 2 and lane.iterations[0] == it and lane.status[0] == status
+    assert np.array_equal(lane.w[0], w) and np.array_equal(lane.r[0], r)
     assert gb.verification.method == gc.verification.method  # the compiled backend's verification
     assert gb.positive_work == pytest.approx(gc.positive_work, rel=1e-10, abs=0)
 

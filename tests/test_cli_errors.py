@@ -191,7 +191,7 @@ def _compiled_stance_too_coarse(monkeypatch):
     fake = types.SimpleNamespace(_step_doubling_check=lambda *a: None, equations=None,
                                  options=types.SimpleNamespace(steps=40, verify_points=1, model_tolerance=1e-9,
                                                                liftoff_tolerance=1e-9))
-    backend.CompiledBackend.model_check(fake, Parameters(), 3.0, np.zeros(4), {})
+    backend.CompiledBackend.model_check_from(fake, Parameters(), 3.0, np.zeros(4), {}, None)  # doubling inconclusive
 
 
 @pytest.mark.parametrize("provoke, kind, python, line", [

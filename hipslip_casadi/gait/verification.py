@@ -914,7 +914,8 @@ def verify(backend: "GaitBackend", params: Parameters, speed: float, w: np.ndarr
 def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], speeds: Sequence[float], W: Any, *,
                  statuses: Optional[Sequence[str]] = None, iterations: Optional[Sequence[Optional[int]]] = None,
                  steps: Optional[Sequence[int]] = None, t_starts: Optional[Sequence[float]] = None,
-                 vectors: Optional[np.ndarray] = None) -> List[Union[GaitResult, GaitNotFoundError]]:
+                 vectors: Optional[np.ndarray] = None, evaluations: Optional[Sequence[Dict[str, Any]]] = None
+                 ) -> List[Union[GaitResult, GaitNotFoundError]]:
     """Verify ``n`` candidate gaits solved by ``backend`` at once: each lane's :class:`GaitResult`, or why it has none.
 
     The verification of :func:`verify` (which is this function on one lane), in array form: the stride
@@ -944,6 +945,10 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
         before this call and its share of this call. Default: now.
     vectors : ndarray, optional
         (n, model size): the lanes' parameter vectors, where the caller has them (else from ``params_list``).
+    evaluations : sequence of dict, optional
+        Each lane's stride quantities with the Jacobian at its candidate, where the caller has them from the
+        backend (its ``evaluate`` or ``evaluate_lanes``; the solve's own check that a solution is a running
+        gait evaluates them); else evaluated here.
 
     Returns
     -------
@@ -971,8 +976,12 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
          else np.asarray(vectors, float)[live])
     S = np.array([speeds[i] for i in live], float)
     lanes = backend if len(live) > 1 and isinstance(backend, LaneBackend) else None
-    outs = (lanes.evaluate_lanes(W[live], P, S) if lanes is not None else
-            [backend.evaluate(W[i], p, s, jacobian=True) for i, p, s in zip(live, P, S.tolist())])
+    if evaluations is not None:
+        outs = [evaluations[i] for i in live]
+    elif lanes is not None:
+        outs = lanes.evaluate_lanes(W[live], P, S)
+    else:
+        outs = [backend.evaluate(W[i], p, s, jacobian=True) for i, p, s in zip(live, P, S.tolist())]
     rmax: Dict[int, float] = {}
     for i, out in zip(live, outs):
         try:

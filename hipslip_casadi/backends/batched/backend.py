@@ -1,9 +1,10 @@
 """The batched backend: the compiled backend's gait equations on many points at once, each gait verified as one.
 
 A batch of points (a chunk of a line, :func:`solve_line`) is solved by Newton's method on arrays
-(:mod:`.lanes`) over the compiled statement mapped over lanes (:mod:`.mapped`); a single gait is a batch of
-one (:meth:`BatchedBackend.solve`), so ``solve_gait(p, 3.0, backend="batched")`` runs the shared continuation
-and verification with a one-lane Newton. Everything else is the compiled backend's, of the same options
+(:mod:`.lanes`) over the compiled statement mapped over lanes (:mod:`.mapped`), and verified in array form
+(:meth:`BatchedBackend.evaluate_lanes`, :meth:`BatchedBackend.model_check_lanes`); a single gait is a batch of
+one, whose iterates are the compiled Newton's (:meth:`BatchedBackend.solve` runs that), so
+``solve_gait(p, 3.0, backend="batched")`` runs the shared continuation and verification on the compiled gait. Everything else is the compiled backend's, of the same options
 (:class:`~hipslip_casadi.backends.compiled.CompiledBackend`): the stride quantities of the verification, its
 check under the model's own rules (step doubling in compiled code, the dense first-zero check, the CVODES
 re-simulation for thin margins), the stance trajectory and the free liftoff. Every gait it returns is
@@ -27,7 +28,6 @@ from ...exceptions import GaitNotFoundError
 from ..compiled.backend import CompiledBackend, compiled_backend
 from ..compiled.check import step_doubling_of
 from ..compiled.options import FastOptions
-from .lanes import newton_lanes
 from .line import LineSolution
 from .line import solve_line as _solve_line
 from .line import solve_lines as _solve_lines
@@ -113,10 +113,14 @@ class BatchedBackend:
 
     def solve(self, w0: Any, p: Any, speed: float, check: bool = True, tolerance: Optional[float] = None
               ) -> Tuple[np.ndarray, np.ndarray, str, int]:
-        """One solve from ``w0``: a batch of one lane (:func:`~.lanes.newton_lanes`), ``(w, residual, status,
-        iterations)``.
+        """One solve from ``w0``: the compiled backend's Newton, ``(w, residual, status, iterations)``.
 
-        Raises the lane's NonConvergenceError or ResidualNaNError and, with ``check``, InvalidGaitError.
+        A lane of :func:`~.lanes.newton_lanes` takes the compiled Newton's iterates from the same start, bit for
+        bit (``tests/test_batched_backend.py``), so a batch of one is the compiled Newton's solve; that is run
+        here because one lane through the lanes' loop costs about three times as much (its array bookkeeping, a
+        SIMD register of four lanes for one).
+
+        Raises NonConvergenceError or ResidualNaNError and, with ``check``, InvalidGaitError.
 
         Parameters
         ----------
@@ -127,15 +131,7 @@ class BatchedBackend:
         tolerance : float, optional
             Ignored, as by the compiled backend (its Newton converges to ``options.newton_tolerance``).
         """
-        sol = newton_lanes(self.mapped, np.asarray(w0, float)[None, :], np.asarray(p, float)[None, :], [speed],
-                           self.options)
-        error = sol.errors[0]
-        if error is not None:
-            raise error
-        w, r = sol.w[0], sol.r[0]
-        if check:
-            check_running(self.compiled.funcs.evaluate(w, p, speed), r)
-        return w, r, sol.status[0], int(sol.iterations[0])
+        return self.compiled.solve(w0, p, speed, check=check, tolerance=tolerance)
 
     def solve_line(self, params_list: Sequence[Parameters], speed: Any = 3.0, start_guess: Any = None
                    ) -> LineSolution:

@@ -26,7 +26,7 @@ from typing import Any, Iterator, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ...exceptions import GaitNotFoundError, ParameterError
-from ...gait import GaitResult, verify_lanes
+from ...gait import GaitResult, check_running, verify_lanes
 from ...gait.backend import solve, solve_inputs
 from .lanes import newton_lanes
 
@@ -135,7 +135,7 @@ def _points(backend: Any, params_list: Sequence[Any], speed: Any) -> Tuple[List[
     if len(speeds) != len(params_list):
         raise ParameterError(f"speed must be one speed or one for each of the {len(params_list)} points, got "
                              f"{len(speeds)}")
-    checked = [solve_inputs(p, v) for p, v in zip(params_list, speeds)]
+    checked = [solve_inputs(p, v, backend.equations) for p, v in zip(params_list, speeds)]
     for p, _ in checked:
         backend.equations.model.check(p)
     return [p for p, _ in checked], np.array([v for _, v in checked], float)
@@ -187,12 +187,26 @@ class _Walk:
                 lanes.append((j, int(i)))
         if not lanes:
             return
+        # as the one-gait solve checks its solution (a running gait: check_running) and then verifies it (its
+        # polish is the compiled backend's: none), on the same evaluations
+        X = self.X[[i for _, i in lanes]]
+        outs = backend.evaluate_lanes(sol.w[[j for j, _ in lanes]], X[:, :-1], X[:, -1])
+        running = []
+        for (j, i), x, out in zip(lanes, X, outs):
+            try:
+                check_running(out, sol.r[j])
+                running.append((j, i, x, out))
+            except GaitNotFoundError as err:
+                self.errors[i] = err
+        if not running:
+            return
+        lanes = [(j, i) for j, i, _, _ in running]
         js = [j for j, _ in lanes]
-        # as the one-gait solve verifies (its polish is the compiled backend's: none)
         results = verify_lanes(backend, [self.params[i] for _, i in lanes], [float(self.speeds[i]) for _, i in lanes],
                                sol.w[js], statuses=[sol.status[j] for j in js],
                                iterations=[int(sol.iterations[j]) for j in js], steps=[1] * len(js),
-                               t_starts=[t_start] * len(js), vectors=self.X[[i for _, i in lanes], :-1])
+                               t_starts=[t_start] * len(js), vectors=np.array([x[:-1] for _, _, x, _ in running]),
+                               evaluations=[out for _, _, _, out in running])
         for (j, i), result in zip(lanes, results):
             if isinstance(result, GaitNotFoundError):
                 self.errors[i] = result
