@@ -169,3 +169,26 @@ def test_a_walking_model_on_the_batched_backend_is_one_line_exit_2(argv, tmp_pat
     assert code == 2 and err.count("\n") == 1
     assert "backend 'batched' solves stance-flight gaits; spring-mass-walking states its own phases" in err
     assert not out.exists()
+
+
+
+def test_an_energy_given_line_takes_energies():
+    """A line of the passive SLIP with its energy given checks its targets as energies (the sweep hands energy
+    lines to the batched backend too): the reference energy (over 100, out of range as a speed) is a target, and
+    the energy's own range is the one checked. (A whole
+    energy sweep on both backends, 21 points, agreed in status and to 1e-11 in speed when this was written; it
+    is not run here, for the ~8 s of building the passive model's vector library.)"""
+    import types
+
+    from hipslip_casadi import ParameterError
+    from hipslip_casadi.backends.batched import line
+    from hipslip_casadi.gait import GaitEquations
+    from hipslip_casadi.model import PassiveSlip
+
+    ref, energy, _ = PassiveSlip().reference_start("energy")
+    backend = types.SimpleNamespace(equations=GaitEquations(PassiveSlip(), given="energy"))
+    params, targets = line._points(backend, [ref, ref], energy)
+    assert list(targets) == [energy, energy] and params == [ref, ref]
+    assert energy > 100
+    with pytest.raises(ParameterError, match=r"energy must be in \(0, 1e\+07\) J, got -5"):
+        line._points(backend, [ref], -5.0)

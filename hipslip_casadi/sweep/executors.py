@@ -194,8 +194,7 @@ def _check_result(gait, backend, equations):
 def _line_gaits(solve_line, equations, points, journaled, warm):
     """``{point id: (its gait or None, seconds)}`` of the run of ``points`` up to the first journaled one, solved as
     one line by ``solve_line`` (the batched backend's, :func:`hipslip_casadi.backends.line_solver`) from ``warm``;
-    empty (the points are then solved one by one) for a run of one point, without a warm gait, or where the
-    energy is given (a line takes speeds).
+    empty (the points are then solved one by one) for a run of one point or without a warm gait.
 
     The warm gait's own point leads the line: the line's one-gait first solve is then that gait solved again from
     itself, and every point of the run is a lane from the line's predictor. A point whose lane failed has None:
@@ -207,7 +206,7 @@ def _line_gaits(solve_line, equations, points, journaled, warm):
         if pt[0] in journaled:
             break
         run.append(pt)
-    if len(run) < 2 or warm is None or equations.given != "speed":
+    if len(run) < 2 or warm is None:
         return {}
     t0 = time.perf_counter()
     line = solve_line(
