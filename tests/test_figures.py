@@ -647,6 +647,23 @@ def test_heatmap_tick_labels_of_a_stiffness_axis_are_whole_numbers_that_do_not_o
     assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
 
 
+def test_heatmap_tick_labels_of_a_100_cell_axis_do_not_overlap():
+    """A 100-cell Krel axis (10 to 30, labels such as 11.82): fewer ticks than on a short axis, none of their
+    labels overlapping once drawn (they ran into each other on the README's 10^6-point sweep)."""
+    krel = tuple(float(k) for k in np.linspace(10.0, 30.0, 100))
+    spec = SweepSpec(axes=(Axis("relative_stiffness", krel), Axis("gravity", (9.81, 12.0))),
+                     fixed=(("mass", 80.0), ("speed", 3.0)))
+    rows = [{"i_relative_stiffness": i, "i_gravity": j, "point": 2 * i + j, "percent_positive_work": 90.0 + i + j,
+             "max_multiplier": 0.5} for i in range(len(krel)) for j in range(2)]
+    fig = heatmap_figure(spec, rows, spec.reference_index(), "relative_stiffness", "gravity", "percent_positive_work")
+    FigureCanvasAgg(fig).draw()
+    labels = [t for t in fig.axes[0].get_xticklabels() if t.get_text()]
+    assert 5 <= len(labels) < 12
+    renderer = fig.canvas.get_renderer()
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+
+
 def test_a_one_axis_sweeps_labels_fit_in_the_figure(figures):
     fig = figures["line_max_multiplier"]
     renderer = fig.canvas.get_renderer()

@@ -457,6 +457,9 @@ def heatmap_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_ind
 
 #: Most cells of a heat-map axis that each get a tick; a longer axis ticks every n-th cell.
 _MAX_CELL_TICKS = 12
+#: The characters a heat map's x axis holds side by side (its width in the tick labels' font, with room between
+#: them): fewer ticks where their labels are longer (a 100-cell axis of 5-character labels ran them together).
+_X_TICK_CHARACTERS = 50
 
 
 def _tick_text(value):
@@ -469,8 +472,12 @@ def _tick_text(value):
 
 
 def _cell_ticks(axis, values):
-    """Ticks at the centres of the cells (every n-th cell on a long axis), labelled with the grid values."""
+    """Ticks at the centres of the cells (every n-th cell on a long axis), labelled with the grid values; on the
+    x axis at most as many as their labels fit side by side (:data:`_X_TICK_CHARACTERS`)."""
     step = max(1, math.ceil(len(values) / _MAX_CELL_TICKS))
+    if axis.axis_name == "x":
+        longest = max(len(_tick_text(v)) for v in values)
+        step = max(step, math.ceil(len(values) * (longest + 1) / _X_TICK_CHARACTERS))
     shown = list(values)[::step]
     axis.set_ticks(shown, [_tick_text(v) for v in shown])
     axis.set_ticks([], minor=True)
