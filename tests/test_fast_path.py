@@ -1,5 +1,6 @@
 """The compiled fast path: cross-validated against the CVODES path, its disk cache, its failure paths."""
 
+import dataclasses
 import json
 import math
 import os
@@ -157,10 +158,12 @@ def test_generated_code_loops_over_the_steps():
     assert "for (i=0;i<400;++i)" in long
 
 
-def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs):
+def test_disk_cache_is_reused_by_a_fresh_process(cache, funcs, options):
     assert funcs.built  # this module's cache folder started empty
     lib = funcs.library_path
     assert lib.parent == cache and lib.exists()
+    # the solve below verifies by step doubling: the library of twice the steps too (whatever ran before this test)
+    compiled_gait_functions(dataclasses.replace(options, steps=2 * options.steps))
     before = {p.name: p.stat().st_mtime_ns for p in cache.iterdir()}
     assert not [n for n in before if ".tmp" in n]  # built atomically: no temporary left behind
     code = (
