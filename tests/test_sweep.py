@@ -284,10 +284,20 @@ def test_the_figures_are_drawn_by_the_caller(serial, tmp_path):
     assert all(data[:4] == (b"\x89PNG" if name.endswith(".png") else b"%PDF") for name, data in lines.items())
 
 
-def test_two_workers_equal_serial(serial, tmp_path):
-    res, _ = serial
-    par = run_sweep(res.spec, tmp_path / "par", workers=2)
+def test_two_workers_equal_serial(serial, tmp_path, monkeypatch):
+    """Two worker processes give the serial rows; the figures, drawn by a worker while the parent writes the
+    rows, are the serial sweep's bytes."""
+    from hipslip_casadi.sweep import runner
+
+    res, out = serial
+    sent = []
+    real = runner._draw_elsewhere
+    monkeypatch.setattr(runner, "_draw_elsewhere", lambda *a: sent.append(real(*a)) or sent[-1])
+    par = run_sweep(res.spec, tmp_path / "par", workers=2, figures=sweep_figures)
     assert _comparable(par.rows) == _comparable(res.rows)
+    assert len(sent) == 1 and sent[0] is not None  # the figures went to a worker (a future of the pool)
+    drawn = sorted(p.name for p in out.iterdir() if p.suffix in (".png", ".pdf"))
+    assert drawn and all((tmp_path / "par" / name).read_bytes() == (out / name).read_bytes() for name in drawn)
 
 
 def test_dask_local_cluster_equals_serial(serial, tmp_path):

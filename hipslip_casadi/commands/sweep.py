@@ -221,14 +221,22 @@ def _preload_figures() -> None:
         pass
 
 
-def _figures(output):
+class _Figures:
     """The sweep's figures (:func:`hipslip_casadi.presentation.sweep_figures`) in the formats and dpi of
-    ``output``, drawn with its result set."""
-    def draw(spec, rows, ref_index, heatmap):
+    ``output``, drawn with its result set: a callable a worker can be sent (it pickles by name)."""
+
+    def __init__(self, output):
+        self.output = output
+
+    def __call__(self, spec, rows, ref_index, heatmap):
         from ..presentation.figures import sweep_figures
 
-        return sweep_figures(spec, rows, ref_index, heatmap, output)
-    return draw
+        return sweep_figures(spec, rows, ref_index, heatmap, self.output)
+
+
+def _figures(output):
+    """The :class:`_Figures` of ``output``."""
+    return _Figures(output)
 
 
 def run(args):

@@ -338,6 +338,13 @@ def solve_task(task: SweepTask):
     return entries, handed
 
 
+def draw_figures(job):
+    """``figures(spec, rows, ref_index, heatmap)`` of ``job`` (that tuple): a sweep's figures drawn by a worker
+    while the parent writes its rows (module-level: the pool and Dask pickle it by name)."""
+    figures, spec, rows, ref_index, heatmap = job
+    return dict(figures(spec, rows, ref_index, heatmap))
+
+
 @dataclasses.dataclass(frozen=True)
 class RetryTask:
     """Points without a gait to retry from other starts (the sweep's second pass; pickled like a SweepTask).
@@ -436,6 +443,8 @@ class _Inline:
     """Runs tasks in this process, synchronously (an interrupt propagates from :meth:`submit`)."""
 
     capacity = 1
+    #: its tasks run in this process (a pool's and a cluster's elsewhere, beside it)
+    in_process = True
 
     def submit(self, fn, arg):
         fut = concurrent.futures.Future()
@@ -607,6 +616,8 @@ class _Pool:
     running tasks.
     """
 
+    in_process = False
+
     def __init__(self, workers):
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
@@ -736,6 +747,8 @@ class _Dask:
     construction, within ``timeout`` seconds for an address; a client of
     ours that failed is closed before the error is raised.
     """
+
+    in_process = False
 
     def __init__(self, scheduler, timeout=None):
         try:

@@ -7,6 +7,7 @@ analysis imports nothing above it.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 
@@ -190,6 +191,40 @@ def sweep_rows(spec, plan, records, ref_index, inputs=None, retries=None):
 ROWS_CHUNK = 4096
 
 
+def figure_ids(spec, ref_index, hm):
+    """The point ids of the rows the figures show, in point order: the slice of the grid through the reference
+    point along the heatmap axes ``hm`` (every point of a one-axis sweep, or without heatmap axes).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    ref_index : tuple of int
+        Per-axis index of the reference point.
+    hm : (str, str) or None
+        The heatmap axes (:func:`heatmap_axes`).
+    """
+    names = spec.names
+    shown = range(len(names)) if hm is None else [names.index(spec.axis(n).name) for n in hm]
+    ranges = [range(n) if k in shown else [ref_index[k]] for k, n in enumerate(spec.shape)]
+    return [int(np.ravel_multi_index(index, spec.shape)) for index in itertools.product(*ranges)]
+
+
+def figure_rows(spec, plan, read, ref_index, hm, retries=None):
+    """The rows the figures show (:func:`figure_ids`), each the row :func:`write_rows` writes for its point:
+    what a sweep's figures are drawn from while its CSV is written (:func:`hipslip_casadi.sweep.run_sweep`).
+
+    Parameters
+    ----------
+    spec, plan, read, ref_index, hm, retries
+        As in :func:`write_rows`.
+    """
+    ids = figure_ids(spec, ref_index, hm)
+    w_ref = _reference_work(read(int(np.ravel_multi_index(ref_index, spec.shape))))
+    return [_row(spec, plan, pid, read(pid), params, speed, w_ref, retries)
+            for pid, (params, speed) in zip(ids, spec.grid_inputs([plan.index(q) for q in ids]))]
+
+
 class Tally:
     """What the summary, the report and the figures need of a sweep's rows, gathered row by row
     (:func:`write_rows`): counts, extremes, the reference row and the rows the figures show, not every row.
@@ -327,7 +362,7 @@ def heatmap_axes(spec, heatmap):
     return x, y
 
 
-def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=None):
+def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=None, drawn=None):
     """The result set of a sweep, ``{file name: text or figure bytes}``, rendered in memory (nothing written):
     ``summary.json``, ``report.md`` and the figures that ``figures`` draws (the report shows them); given the
     rows themselves, ``sweep.csv`` too. A sweep's rows are streamed to disk by :func:`write_rows`, which
@@ -355,6 +390,9 @@ def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=No
         (:func:`hipslip_casadi.presentation.sweep_figures` draws those of ``hipslip sweep``); ``rows`` are those
         the figures show (the ``figure_rows`` of the tally). Default None: no figure. The analysis draws nothing
         itself: the drawing belongs to the presentation above it.
+    drawn : dict, optional
+        The figures' files already drawn by ``figures`` (from :func:`figure_rows`, while the rows were
+        written); default None: ``figures`` draws them here.
     """
     from ..io import csv_text, json_text
 
@@ -400,7 +438,8 @@ def render(spec, tally, ref_index, hm, prov, resumed, computed, wall, figures=No
         "provenance": prov,
     }
     files["summary.json"] = json_text(summary)
-    drawn = dict(figures(spec, tally.figure_rows, ref_index, hm)) if figures is not None else {}
+    if drawn is None:
+        drawn = dict(figures(spec, tally.figure_rows, ref_index, hm)) if figures is not None else {}
     files.update(drawn)
     files["report.md"] = _report(spec, summary, tally, drawn)
     return files

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import pickle
 import queue
 import time
 from concurrent.futures.process import BrokenProcessPool
@@ -22,6 +23,7 @@ from .executors import (
     RetryTask,
     SweepTask,
     delay_from_environment,
+    draw_figures,
     journal_candidate,
     make_executor,
     prepare_backend,
@@ -39,7 +41,7 @@ from .journal import (
     remove_journal,
     replacement,
 )
-from .outputs import heatmap_axes, render, write_rows
+from .outputs import figure_rows, heatmap_axes, render, write_rows
 from .spec import SweepSpec
 
 # --------------------------------------------------------------------------- the plan
@@ -370,12 +372,16 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
             resumed, rejected = resumed + retries.reverified, rejected + retries.rejected
             computed = plan.size - resumed  # a recovery verified again was solved on its chain, not counted
             done = True
-            ex.release()  # every point is done: the workers exit while the results are rendered
+            # every point is done: a worker draws the figures while this process writes the rows, and the others
+            # exit (a figure function that cannot be sent, or the sweep in this process: drawn here after)
+            drawing = _draw_elsewhere(ex, figures, spec, plan, journal.read, ref_index, hm, retries.attempts)
+            ex.release()
             tally, kept = write_rows(rows_path, spec, plan, journal.read, ref_index, hm, retries.attempts, keep)
+            drawn = None if drawing is None else drawing.result()
         finally:
             journal.close()
         files = {"sweep.csv": rows_path, **render(spec, tally, ref_index, hm, provenance(command), resumed, computed,
-                                                   time.perf_counter() - t_start, figures)}
+                                                   time.perf_counter() - t_start, figures, drawn)}
         written = write_files(out_dir, files)  # carries the journal over; a kill before the next lines resumes
         _unlink(rows_path)
         remove_journal(journal.path)
@@ -385,6 +391,20 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
     return SweepResult(spec, records, tuple(row for _, row in kept) if keep else (), ref_index, tuple(written),
                        resumed, computed, state.failed, time.perf_counter() - t_start, rejected,
                        len(retries.attempts), sum(retries.attempts.values()), retries.recovered)
+
+
+def _draw_elsewhere(ex, figures, spec, plan, read, ref_index, hm, retries):
+    """The future of the figures drawn by a worker of ``ex`` from their rows (:func:`.outputs.figure_rows`), or
+    None: no figures, a sweep in this process (its one "worker" is this process), or a figure function that
+    cannot be pickled to a worker (it is then called here, on the tally's rows, as before)."""
+    if figures is None or ex.in_process:
+        return None
+    try:
+        pickle.dumps(figures)
+    except Exception:  # a closure or a lambda of the caller's: drawn in this process
+        return None
+    return ex.submit(draw_figures, (figures, spec, figure_rows(spec, plan, read, ref_index, hm, retries), ref_index,
+                                    hm))
 
 
 def _unlink(path):
