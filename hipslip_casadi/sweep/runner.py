@@ -377,7 +377,7 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
             drawing = _draw_elsewhere(ex, figures, spec, plan, journal.read, ref_index, hm, retries.attempts)
             ex.release()
             tally, kept = write_rows(rows_path, spec, plan, journal.read, ref_index, hm, retries.attempts, keep)
-            drawn = None if drawing is None else drawing.result()
+            drawn = _drawn(drawing)
         finally:
             journal.close()
         files = {"sweep.csv": rows_path, **render(spec, tally, ref_index, hm, provenance(command), resumed, computed,
@@ -405,6 +405,17 @@ def _draw_elsewhere(ex, figures, spec, plan, read, ref_index, hm, retries):
         return None
     return ex.submit(draw_figures, (figures, spec, figure_rows(spec, plan, read, ref_index, hm, retries), ref_index,
                                     hm))
+
+
+def _drawn(drawing):
+    """The figure files a worker drew, or None (then they are drawn here): no worker drew them, or the worker or
+    its cluster failed (a figure function's own error is raised again when it is called here)."""
+    if drawing is None:
+        return None
+    try:
+        return drawing.result()
+    except Exception:  # a lost worker or connection; an interrupt (BaseException) stays one
+        return None
 
 
 def _unlink(path):
