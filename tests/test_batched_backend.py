@@ -175,6 +175,18 @@ def test_a_line_agrees_with_point_by_point_solves(batched):
         assert pt.gait.stance_time == pytest.approx(prev.stance_time, rel=1e-8, abs=0)
 
 
+def test_a_line_continued_from_a_gait_before_it_is_the_line_that_gait_leads(batched):
+    """``before``: a line continued from a verified gait (a sweep's last gait on its chain) has, bit for bit, the
+    gaits of the line led by that gait's own point (solved again from itself); anything else is refused."""
+    line = _line(np.linspace(18.0, 21.0, 8))
+    led = batched.solve_line(line, 3.0, solve_gait(line[0], 3.0, backend="compiled"))
+    after = batched.solve_line(line[1:], 3.0, before=led[0].gait)
+    assert after.failures == () and len(after) == 7
+    assert np.array_equal([g.unknowns() for g in after.gaits], [g.unknowns() for g in led.gaits[1:]])
+    with pytest.raises(ParameterError, match="before must be a verified GaitResult of hipslip"):
+        batched.solve_line(line[1:], 3.0, before=led[0].gait.unknowns())
+
+
 def test_a_point_without_a_gait_fails_alone(batched):
     """A point whose Newton has no start (g = 200 m/s^2: the predicted stride never returns to touchdown height)
     and one whose Newton converges to a stride the verification rejects (c = 2e6 Ns/m^2: the liftoff force has

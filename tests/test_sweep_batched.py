@@ -34,8 +34,8 @@ def lines(monkeypatch):
     seen = []
     real = BatchedBackend.solve_line
 
-    def spy(self, params_list, speed=3.0, start_guess=None):
-        out = real(self, params_list, speed, start_guess)
+    def spy(self, params_list, speed=3.0, start_guess=None, before=None):
+        out = real(self, params_list, speed, start_guess, before)
         seen.append((len(out), sum(g is not None for g in out.gaits)))
         return out
 
@@ -75,12 +75,12 @@ def test_a_lane_that_fails_is_solved_alone_from_the_last_gait_before_it(monkeypa
     from the last verified gait before it (point 3's fallback gait for point 4); their records are verified
     gaits, equal to the compiled task's."""
     spec = _spec("batched")
-    failing = {3, 4}
+    failing = {2, 3}  # the line: points 1 ... 5 (from the warm gait at point 0), so points 3 and 4
     real = BatchedBackend.solve_line
 
-    def failing_line(self, params_list, speed=3.0, start_guess=None):
-        out = real(self, params_list, speed, start_guess)
-        gone = NonConvergenceError("a lane made to fail (test)")  # the line: point 0 (the warm gait), 1 ... 5
+    def failing_line(self, params_list, speed=3.0, start_guess=None, before=None):
+        out = real(self, params_list, speed, start_guess, before)
+        gone = NonConvergenceError("a lane made to fail (test)")
         points = tuple(dataclasses.replace(pt, gait=None, error=gone) if pt.index in failing else pt
                        for pt in out.points)
         return dataclasses.replace(out, points=points)
@@ -99,7 +99,7 @@ def test_a_lane_that_fails_is_solved_alone_from_the_last_gait_before_it(monkeypa
         return counted
 
     monkeypatch.setattr(executors, "_solver", solver)
-    task = _line_task(spec, 1, 5)  # points 1 ... 5, warm at point 0; the line: point 0, then 1 ... 5
+    task = _line_task(spec, 1, 5)  # points 1 ... 5, warm at point 0; the line: 1 ... 5 continued from point 0
     entries, handed = solve_task(task)
     krel = [spec.point_inputs((0, k))[0].relative_stiffness for k in range(6)]
     assert alone == [(krel[3], krel[2]), (krel[4], krel[3])]
@@ -122,7 +122,7 @@ def test_a_journaled_point_splits_the_line_and_is_verified_again(lines):
     compiled, _ = solve_task(dataclasses.replace(task, backend="compiled"))
     task = dataclasses.replace(task, journaled={3: journal_candidate(compiled[2][4])})
     entries, _ = solve_task(task)
-    assert lines == [(3, 3), (3, 3)]  # (the warm gait, points 1, 2), (point 3's gait, points 4, 5)
+    assert lines == [(2, 2), (2, 2)]  # (points 1, 2 from the warm gait), (points 4, 5 from point 3's gait)
     assert [(e[0], e[1], e[5]) for e in entries] == [(1, True, SOLVED), (2, True, SOLVED), (3, True, REVERIFIED),
                                                     (4, True, SOLVED), (5, True, SOLVED)]
     assert [e[4]["warm_start"] for e in entries] == [0, 1, 2, 3, 4]
@@ -140,7 +140,7 @@ def test_a_point_the_line_and_its_own_solve_miss_has_its_own_solves_failure(line
     task = SweepTask(points, warm, 0, "batched", spec.equations)
     entries, _ = solve_task(task)
     compiled, _ = solve_task(dataclasses.replace(task, backend="compiled"))
-    assert lines == [(4, lines[0][1])]
+    assert lines == [(3, lines[0][1])]  # points 1 ... 3, from the warm gait
     assert [e[1] for e in entries] == [e[1] for e in compiled] and not all(e[1] for e in entries)
     for a, b in zip(compiled, entries):
         assert (b[4]["failure_type"], b[4]["warm_start"]) == (a[4]["failure_type"], a[4]["warm_start"])

@@ -196,8 +196,8 @@ def _line_gaits(solve_line, equations, points, journaled, warm):
     one line by ``solve_line`` (the batched backend's, :func:`hipslip_casadi.backends.line_solver`) from ``warm``;
     empty (the points are then solved one by one) for a run of one point or without a warm gait.
 
-    The warm gait's own point leads the line: the line's one-gait first solve is then that gait solved again from
-    itself, and every point of the run is a lane from the line's predictor. A point whose lane failed has None:
+    The line continues from the warm gait (``before``: not solved again), so every point of the run is a lane
+    from the line's predictor. A point whose lane failed has None:
     :func:`solve_task` solves it as the compiled path would (from the last verified gait before it, coarsely after
     a failed predecessor), so the line loses no gait the point-by-point path finds.
     """
@@ -209,11 +209,10 @@ def _line_gaits(solve_line, equations, points, journaled, warm):
     if len(run) < 2 or warm is None:
         return {}
     t0 = time.perf_counter()
-    line = solve_line(
-        [warm.parameters] + [p for _, p, _ in run], [warm.target] + [v for _, _, v in run], start_guess=warm)
+    line = solve_line([p for _, p, _ in run], [v for _, _, v in run], before=warm)
     share = (time.perf_counter() - t0) / len(run)  # the line's wall time, shared equally over its points
     out = {}
-    for (pid, _, _), pt in zip(run, line.points[1:]):
+    for (pid, _, _), pt in zip(run, line.points):
         if pt.gait is None:
             check_interrupted(str(pt.error))  # a signal during the line: nothing of the task is returned
         out[pid] = (pt.gait, share)

@@ -18,7 +18,7 @@ from typing import Any, ClassVar, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ...gait import GaitEquations, ModelCheck, check_running
+from ...gait import GaitEquations, GaitResult, ModelCheck, check_running
 from ...gait.equations import equations_for
 from ...gait.liftoff import LiftoffSearch
 from ...model import GaitModel
@@ -133,8 +133,8 @@ class BatchedBackend:
         """
         return self.compiled.solve(w0, p, speed, check=check, tolerance=tolerance)
 
-    def solve_line(self, params_list: Sequence[Parameters], speed: Any = 3.0, start_guess: Any = None
-                   ) -> LineSolution:
+    def solve_line(self, params_list: Sequence[Parameters], speed: Any = 3.0, start_guess: Any = None,
+                   before: Optional[GaitResult] = None) -> LineSolution:
         """A line of gaits in lock step, each verified (:func:`~.line.solve_line`).
 
         Parameters
@@ -145,11 +145,13 @@ class BatchedBackend:
             The target speed (m/s) of every point, or one for each; default 3.
         start_guess : None, GaitResult or GaitGuess
             Where the first point's solve starts; default None: the model's reference gait.
+        before : GaitResult, optional
+            A verified gait just before the line, continued from (:func:`~.line.solve_line`); default None.
         """
-        return _solve_line(self, params_list, speed, start_guess)
+        return _solve_line(self, params_list, speed, start_guess, before)
 
-    def solve_lines(self, lines: Sequence[Sequence[Parameters]], speed: Any = 3.0, start_guess: Any = None
-                    ) -> Tuple[LineSolution, ...]:
+    def solve_lines(self, lines: Sequence[Sequence[Parameters]], speed: Any = 3.0, start_guess: Any = None,
+                    before: Optional[Sequence[Optional[GaitResult]]] = None) -> Tuple[LineSolution, ...]:
         """Several lines of gaits in lock step, each round one batch of every line's next chunk
         (:func:`~.line.solve_lines`).
 
@@ -161,8 +163,10 @@ class BatchedBackend:
             The target speed (m/s) of every point, or one for each point of a line; default 3.
         start_guess : None, GaitResult or GaitGuess
             Where each line's first solve starts; default None: the model's reference gait.
+        before : sequence of GaitResult or None, optional
+            Each line's verified gait just before it, or None (:func:`~.line.solve_lines`); default None.
         """
-        return _solve_lines(self, lines, speed, start_guess)
+        return _solve_lines(self, lines, speed, start_guess, before)
 
     def evaluate(self, w: Any, p: Any, speed: float, jacobian: bool = False, residual_only: bool = False
                  ) -> Dict[str, Any]:

@@ -2,7 +2,8 @@
 
 The first point of the line is solved by the shared one-gait solve
 (:func:`~hipslip_casadi.gait.backend.solve`: the continuation from the start guess, then the verification);
-should it fail, the next point is, and so on. The rest of the line is cut into chunks of ``lanes`` consecutive
+should it fail, the next point is, and so on; given a verified gait ``before`` the line, every point is a lane
+from the start. The rest of the line is cut into chunks of ``lanes`` consecutive
 points, each chunk solved by :func:`~.lanes.newton_lanes` with a lane per point, started from the predictor:
 the secant through the two verified points nearest before the chunk (one: that gait), extrapolated lane-wise
 to each point's place along the line (its projection on the secant, in the parameters and speed relative to
@@ -144,7 +145,8 @@ def _points(backend: Any, params_list: Sequence[Any], speed: Any) -> Tuple[List[
 class _Walk:
     """One line's walk: its points, what is known of them, and the next chunk."""
 
-    def __init__(self, backend: Any, params_list: Sequence[Any], speed: Any) -> None:
+    def __init__(self, backend: Any, params_list: Sequence[Any], speed: Any, before: Optional[GaitResult] = None
+                 ) -> None:
         self.params, self.speeds = _points(backend, params_list, speed)
         model = backend.equations.model
         self.X = np.array([np.append(model.vector(p), v) for p, v in zip(self.params, self.speeds)])
@@ -152,8 +154,19 @@ class _Walk:
         self.gaits: List[Optional[GaitResult]] = [None] * n
         self.errors: List[Optional[GaitNotFoundError]] = [None] * n
         self.verified: List[Tuple[int, np.ndarray]] = []  # (point, its unknowns) of the points with a gait, in order
+        self.before_x: Optional[np.ndarray] = None  # the place of ``before`` (point -1)
+        if before is not None:
+            if not isinstance(before, GaitResult) or before.equations != backend.equations:
+                raise ParameterError(f"before must be a verified GaitResult of {backend.equations.describe()}, got "
+                                     f"{type(before).__name__}")
+            self.before_x = np.append(model.vector(before.parameters), before.target)
+            self.verified.append((-1, np.asarray(before.unknowns(), float)))
         self.next = 0
         self.chunks = self.rounds = 0
+
+    def place(self, i: int) -> np.ndarray:
+        """The line place of point ``i`` (-1: the gait before the line)."""
+        return self.X[i] if i >= 0 else self.before_x  # type: ignore[return-value]
 
     def seed(self, backend: Any, start_guess: Any) -> None:
         """Solve the first points one by one (the shared solve from ``start_guess``) until one has a gait."""
@@ -172,7 +185,7 @@ class _Walk:
         self.next = int(chunk[-1]) + 1
         b, wb = self.verified[-1]
         a, wa = self.verified[-2] if len(self.verified) > 1 else (None, None)
-        return chunk, line_predictor(None if a is None else self.X[a], wa, self.X[b], wb, self.X[chunk])
+        return chunk, line_predictor(None if a is None else self.place(a), wa, self.place(b), wb, self.X[chunk])
 
     def record(self, backend: Any, chunk: np.ndarray, sol: Any, rows: slice, share: float) -> None:
         """Verify the chunk's converged lanes (rows ``rows`` of ``sol``) as single gaits, in one array-form
@@ -220,8 +233,8 @@ class _Walk:
         return LineSolution(points=points, chunks=self.chunks, rounds=self.rounds)
 
 
-def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, start_guess: Any = None
-                ) -> Tuple[LineSolution, ...]:
+def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, start_guess: Any = None,
+                before: Optional[Sequence[Optional[GaitResult]]] = None) -> Tuple[LineSolution, ...]:
     """Solve several lines of gaits in lock step: each round of chunks is one batch of every line's next chunk.
 
     Each line is walked as :func:`solve_line` walks it (its own first point, predictor and failures); the
@@ -239,13 +252,20 @@ def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, 
         length as each line); default 3.
     start_guess : None, GaitResult or GaitGuess
         Where each line's first solve starts; default None: the model's reference gait.
+    before : sequence of GaitResult or None, optional
+        For each line, the verified gait just before its first point, or None (as ``before`` of
+        :func:`solve_line`); default None: none.
 
     Raises
     ------
     ParameterError, CompilationError
         As :func:`solve_line` (every line is checked before any is solved).
     """
-    walks = [_Walk(backend, line, speed) for line in lines]
+    befores = [None] * len(lines) if before is None else list(before)
+    if len(befores) != len(lines):
+        raise ParameterError(f"before must hold one gait or None for each of the {len(lines)} lines, got "
+                             f"{len(befores)}")
+    walks = [_Walk(backend, line, speed, b) for line, b in zip(lines, befores)]
     for walk in walks:
         walk.seed(backend, start_guess)
     lanes = backend.options.lanes
@@ -266,7 +286,8 @@ def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, 
     return tuple(w.solution() for w in walks)
 
 
-def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start_guess: Any = None) -> LineSolution:
+def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start_guess: Any = None,
+               before: Optional[GaitResult] = None) -> LineSolution:
     """Solve a line of gaits in lock step (see the module docstring): :func:`solve_lines` of one line.
 
     Parameters
@@ -281,12 +302,17 @@ def solve_line(backend: Any, params_list: Sequence[Any], speed: Any = 3.0, start
     start_guess : None, GaitResult or GaitGuess
         Where the first point's solve starts (as ``initial_guess`` of :func:`hipslip_casadi.solve_gait`);
         default None: the model's reference gait.
+    before : GaitResult, optional
+        A verified gait of these equations just before the line (a sweep's last gait on its chain): the line
+        continues from it, every point a lane from the predictor, and no point is solved alone first
+        (``start_guess`` is then not used); it is not one of the line's points. Default None.
 
     Raises
     ------
     ParameterError
-        An invalid point or speed (nothing is solved then).
+        An invalid point or speed, or a ``before`` that is not a GaitResult of these equations (nothing is
+        solved then).
     CompilationError
         The generated code could not be built or loaded.
     """
-    return solve_lines(backend, [params_list], speed, start_guess)[0]
+    return solve_lines(backend, [params_list], speed, start_guess, None if before is None else [before])[0]
