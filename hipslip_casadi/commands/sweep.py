@@ -267,8 +267,9 @@ def run(args):
     spec, reference, heatmap = build_spec(args)
     check_new_output(args.out, force=args.force, resumable=KEPT_FOLDERS)
     bar = progress_bar(sys.stderr)
-    # the figures' modules (matplotlib) are imported while the points are solved, not after them
-    threading.Thread(target=_preload_figures, name="hipslip-sweep-figures", daemon=True).start()
+    if workers == 1 and args.scheduler is None:  # drawn here: the figures' modules (matplotlib) are imported while
+        # the points are solved, not after them (on workers, a worker draws them and this process never imports them)
+        threading.Thread(target=_preload_figures, name="hipslip-sweep-figures", daemon=True).start()
     try:
         with handle_signals():
             result = run_sweep(spec, args.out, workers=int(workers), scheduler=args.scheduler, reference=reference,

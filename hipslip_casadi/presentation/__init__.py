@@ -35,21 +35,42 @@ Drawing a new figure (a study's, a command's) in the package's style
   units, font sizes and that a setting has one colour in every figure.
 """
 
-from . import output, style
-from .figures import (
-    bifurcation_figure,
-    family_title,
-    force_figure,
-    heatmap_figure,
-    line_figure,
-    path_figure,
-    percent_work_figure,
-    speed_torque_figure,
-    sweep_figures,
-)
-from .output import DEFAULT_DPI, DEFAULT_FORMATS, FIGURE_FORMATS, FigureOutput, figure_bytes, figure_files, figure_names
-from .style import *  # noqa: F401,F403 -- the style API, listed in style.__all__
+import importlib
+from typing import TYPE_CHECKING, Any, List
 
-__all__ = ["percent_work_figure", "bifurcation_figure", "family_title", "heatmap_figure", "line_figure", "path_figure",
-           "force_figure", "speed_torque_figure", "sweep_figures", "FigureOutput", "figure_files", "figure_bytes",
-           "figure_names", "FIGURE_FORMATS", "DEFAULT_FORMATS", "DEFAULT_DPI", *style.__all__]
+from . import output
+from .output import DEFAULT_DPI, DEFAULT_FORMATS, FIGURE_FORMATS, FigureOutput, figure_bytes, figure_files, figure_names
+
+if TYPE_CHECKING:  # at run time the figures and the style come with their first use (see __getattr__)
+    from . import figures, style
+    from .figures import *  # noqa: F401,F403
+    from .style import *  # noqa: F401,F403
+
+#: The figures of :mod:`.figures` this package names (its other functions are the module's).
+_FIGURES = ("percent_work_figure", "bifurcation_figure", "family_title", "heatmap_figure", "line_figure",
+            "path_figure", "force_figure", "speed_torque_figure", "sweep_figures")
+_OUTPUT = ("FigureOutput", "figure_files", "figure_bytes", "figure_names", "FIGURE_FORMATS", "DEFAULT_FORMATS",
+           "DEFAULT_DPI")
+
+
+def __getattr__(name: str) -> Any:
+    """The figures and the style, imported on their first use: matplotlib is imported then, not with the package,
+    so a command that draws nothing (or whose figures a sweep's worker draws) never imports it; ``__all__`` too."""
+    if name.startswith("__") and name != "__all__":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    # import_module, not "from . import": its fromlist asks this package for the names, which would come here again
+    figures, style = (importlib.import_module(f"{__name__}.{m}") for m in ("figures", "style"))  # noqa: F811
+
+    if name == "__all__":
+        return [*_FIGURES, *_OUTPUT, *style.__all__]
+    if name in ("figures", "style"):
+        return figures if name == "figures" else style
+    if name in _FIGURES:
+        return getattr(figures, name)
+    if name in style.__all__:
+        return getattr(style, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> List[str]:
+    return sorted(set(globals()) | set(__getattr__("__all__")))
