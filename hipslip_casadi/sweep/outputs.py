@@ -222,7 +222,7 @@ def figure_rows(spec, plan, read, ref_index, hm, retries=None):
     ids = figure_ids(spec, ref_index, hm)
     w_ref = _reference_work(read(int(np.ravel_multi_index(ref_index, spec.shape))))
     return [_row(spec, plan, pid, read(pid), params, speed, w_ref, retries)
-            for pid, (params, speed) in zip(ids, spec.grid_inputs([plan.index(q) for q in ids]))]
+            for pid, (params, speed) in zip(ids, plan.inputs(ids))]
 
 
 class Tally:
@@ -300,7 +300,7 @@ def write_rows(path, spec, plan, read, ref_index, hm, retries=None, keep=False):
     spec : SweepSpec
         The sweep.
     plan
-        Its continuation plan (the runner's).
+        Its continuation plan (the runner's): ``index(id)``, ``line(id)`` and ``inputs(ids)``.
     read : callable
         ``read(point id)``: the point's journal record (:meth:`~hipslip_casadi.sweep.journal.Journal.read`).
     ref_index : tuple of int
@@ -323,7 +323,7 @@ def write_rows(path, spec, plan, read, ref_index, hm, retries=None, keep=False):
         for start in range(0, n, ROWS_CHUNK):
             ids = range(start, min(n, start + ROWS_CHUNK))
             rows = []
-            for pid, (params, speed) in zip(ids, spec.grid_inputs([plan.index(q) for q in ids])):
+            for pid, (params, speed) in zip(ids, plan.inputs(ids)):
                 rec = read(pid)
                 row = _row(spec, plan, pid, rec, params, speed, w_ref, retries)
                 tally.add(row)

@@ -93,6 +93,14 @@ class _Plan:
         self.shape = tuple(spec.shape)
         self.lead, self.n_last = self.shape[:-1], self.shape[-1]
         self.size = math.prod(self.shape)
+        self._inputs = None  # every point's (Parameters, target), kept by _validate_inputs for a small sweep
+
+    def inputs(self, ids):
+        """``(Parameters, target)`` of each point id in ``ids`` (:meth:`SweepSpec.grid_inputs`: the same objects'
+        values; kept from the check of every point's inputs where the sweep is small, else built again)."""
+        if self._inputs is not None:
+            return [self._inputs[q] for q in ids]
+        return self.spec.grid_inputs([self.index(q) for q in ids])
 
     def index(self, pid):
         """The per-axis index tuple of point ``pid``."""
@@ -154,9 +162,19 @@ INPUT_CHUNK = 4096
 
 def _validate_inputs(spec, plan):
     """ParameterError unless every point's inputs are valid (:meth:`SweepSpec.grid_inputs`), checked a chunk at
-    a time and not kept (they are built again where a task or a row needs them)."""
+    a time; kept in the plan for a sweep of at most :data:`KEEP_INPUTS_MAX` points (a task and a row take
+    them from there), else built again where a task or a row needs them (the parent's memory stays bounded)."""
+    kept = [] if plan.size <= KEEP_INPUTS_MAX else None
     for start in range(0, plan.size, INPUT_CHUNK):
-        spec.grid_inputs([plan.index(q) for q in range(start, min(plan.size, start + INPUT_CHUNK))])
+        chunk = spec.grid_inputs([plan.index(q) for q in range(start, min(plan.size, start + INPUT_CHUNK))])
+        if kept is not None:
+            kept += chunk
+    plan._inputs = kept
+
+
+#: The largest sweep whose points' inputs the parent keeps once checked (about 0.5 kB a point), instead of building
+#: them again for its tasks, rows and figures (some 25 us a point each time).
+KEEP_INPUTS_MAX = 50_000
 
 
 #: A point's state in :class:`_State`: not done yet, a verified gait, no gait.
@@ -451,7 +469,7 @@ class _CheckFor:
     def __call__(self, rec):
         pid = rec["id"]
         if pid < self.plan.size:  # one outside the grid: the journal's own message
-            check_record(rec, self.spec.point_inputs(self.plan.index(pid)), self.path)
+            check_record(rec, self.plan.inputs([pid])[0], self.path)
 
 
 #: A task solves consecutive points of one line, about this long (s), so that the parent's per-task
@@ -529,7 +547,7 @@ class _Tasks:
         for q in chain:  # an earlier run's gaits, read back: candidates verified again where the task runs
             if index.journaled[q] and index.ok[q] and q not in self.skip:
                 journaled[q] = journal_candidate(self.journal.read(q))
-        inputs = plan.spec.grid_inputs([plan.index(q) for q in chain])
+        inputs = plan.inputs(chain)
         return SweepTask(points=tuple((q, *x) for q, x in zip(chain, inputs)), warm=w_gait, warm_id=w_id,
                          backend=plan.spec.backend, equations=plan.spec.equations, delay=self.delay,
                          handover=handover,
@@ -804,7 +822,7 @@ def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_st
 def _retry_task(plan, chunk, journal, r, journaled):
     """The :class:`~hipslip_casadi.sweep.executors.RetryTask` of ``chunk`` ((id, start ids, attempts before) of
     each point): its inputs built and its starts' gaits read back from the journal now."""
-    inputs = plan.spec.grid_inputs([plan.index(q[0]) for q in chunk])
+    inputs = plan.inputs([q[0] for q in chunk])
     points = tuple((pid, *x, tuple((None, None) if n is None else (journal.read(n)["gait"], n) for n in starts),
                     before) for (pid, starts, before), x in zip(chunk, inputs))
     return RetryTask(points=points, backend=plan.spec.backend, equations=plan.spec.equations, round=r,
