@@ -630,38 +630,35 @@ def test_heatmap_ticks_sit_on_the_cells(figures):
     assert list(ax.get_yticks()) == pytest.approx(spec.axes[1].display_values)
 
 
+def _drawn_x_tick_labels(x, xs, y, ys):
+    """The x tick labels of a heat map over ``x`` (values ``xs``) by ``y`` (``ys``), drawn, with whether no two of
+    them overlap."""
+    spec = SweepSpec(axes=(Axis(x, xs), Axis(y, ys)), fixed=(("mass", 80.0), ("speed", 3.0)))
+    rows = [{f"i_{x}": i, f"i_{y}": j, "point": len(ys) * i + j, "percent_positive_work": 90.0 + i + j,
+             "max_multiplier": 0.5} for i in range(len(xs)) for j in range(len(ys))]
+    fig = heatmap_figure(spec, rows, spec.reference_index(), x, y, "percent_positive_work")
+    FigureCanvasAgg(fig).draw()
+    labels = [t for t in fig.axes[0].get_xticklabels() if t.get_text()]
+    boxes = [t.get_window_extent(fig.canvas.get_renderer()) for t in labels]
+    return [t.get_text() for t in labels], all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+
+
 def test_heatmap_tick_labels_of_a_stiffness_axis_are_whole_numbers_that_do_not_overlap():
     """15 stiffness cells from 8 to 22 kN/m: every second one labelled, written out (12000, not 1.2e+04), and no
     two labels overlapping once drawn."""
     ks = tuple(float(k) for k in range(8000, 22001, 1000))
-    spec = SweepSpec(axes=(Axis("stiffness", ks), Axis("landing_angle_deg", (68.0, 69.0, 70.0))),
-                     fixed=(("mass", 80.0), ("speed", 3.0)))
-    rows = [{"i_stiffness": i, "i_landing_angle_deg": j, "point": 3 * i + j, "percent_positive_work": 90.0 + i + j,
-             "max_multiplier": 0.5} for i in range(len(ks)) for j in range(3)]
-    fig = heatmap_figure(spec, rows, spec.reference_index(), "stiffness", "landing_angle_deg", "percent_positive_work")
-    FigureCanvasAgg(fig).draw()
-    labels = [t for t in fig.axes[0].get_xticklabels() if t.get_text()]
-    assert [t.get_text() for t in labels] == [f"{k:.0f}" for k in ks[::2]]
-    renderer = fig.canvas.get_renderer()
-    boxes = [t.get_window_extent(renderer) for t in labels]
-    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+    labels, apart = _drawn_x_tick_labels("stiffness", ks, "landing_angle_deg", (68.0, 69.0, 70.0))
+    assert labels == [f"{k:.0f}" for k in ks[::2]]
+    assert apart
 
 
 def test_heatmap_tick_labels_of_a_100_cell_axis_do_not_overlap():
     """A 100-cell Krel axis (10 to 30, labels such as 11.82): fewer ticks than on a short axis, none of their
     labels overlapping once drawn (they ran into each other on the README's 10^6-point sweep)."""
     krel = tuple(float(k) for k in np.linspace(10.0, 30.0, 100))
-    spec = SweepSpec(axes=(Axis("relative_stiffness", krel), Axis("gravity", (9.81, 12.0))),
-                     fixed=(("mass", 80.0), ("speed", 3.0)))
-    rows = [{"i_relative_stiffness": i, "i_gravity": j, "point": 2 * i + j, "percent_positive_work": 90.0 + i + j,
-             "max_multiplier": 0.5} for i in range(len(krel)) for j in range(2)]
-    fig = heatmap_figure(spec, rows, spec.reference_index(), "relative_stiffness", "gravity", "percent_positive_work")
-    FigureCanvasAgg(fig).draw()
-    labels = [t for t in fig.axes[0].get_xticklabels() if t.get_text()]
+    labels, apart = _drawn_x_tick_labels("relative_stiffness", krel, "gravity", (9.81, 12.0))
     assert 5 <= len(labels) < 12
-    renderer = fig.canvas.get_renderer()
-    boxes = [t.get_window_extent(renderer) for t in labels]
-    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+    assert apart
 
 
 def test_a_one_axis_sweeps_labels_fit_in_the_figure(figures):

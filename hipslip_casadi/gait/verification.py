@@ -925,7 +925,7 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
     (:func:`~.return_map.return_map_multipliers_lanes`). Lane by lane, in this order and with the messages of
     :func:`verify`: finite unknowns and a positive stance time, the gait equations within
     ``residual_tolerance`` (:func:`own_residual_check`), the model check, a flight phase, finite multipliers.
-    A lane's result is the one :func:`verify` gives it alone, bit for bit (``tests/test_verification.py``).
+    A lane's result is the one :func:`verify` gives it alone, bit for bit (``tests/test_batched_backend.py``).
 
     Parameters
     ----------
@@ -991,9 +991,9 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
             results[i] = err
     checked = [(k, i, out) for k, (i, out) in enumerate(zip(live, outs)) if results[i] is None]
     if lanes is not None and len(checked) > 1:
-        checks = lanes.model_check_lanes([params_list[i] for _, i, _ in checked], S[[k for k, _, _ in checked]],
-                                   W[[i for _, i, _ in checked]], [out for _, _, out in checked],
-                                   P[[k for k, _, _ in checked]])
+        ks = [k for k, _, _ in checked]
+        checks = lanes.model_check_lanes([params_list[i] for _, i, _ in checked], S[ks],
+                                         W[[i for _, i, _ in checked]], [out for _, _, out in checked], P[ks])
     else:
         checks = [_model_check(backend, params_list[i], speeds[i], W[i], out) for _, i, out in checked]
     kept = []

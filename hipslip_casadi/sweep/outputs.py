@@ -251,10 +251,7 @@ class Tally:
         self.lowest = self.highest = None  # the rows of the lowest and highest % positive work
         self.reference_row = None
         self.figure_rows = []
-        names = spec.names
-        self._ref_index, self._names = tuple(ref_index), [f"i_{n}" for n in names]
-        shown = () if hm is None else tuple(names.index(spec.axis(n).name) for n in hm)
-        self._fixed = () if keep or hm is None else tuple(k for k in range(len(names)) if k not in shown)
+        self._figure_ids = None if keep else frozenset(figure_ids(spec, ref_index, hm))  # None: every row
         self._tolerance = GaitOptions().residual_tolerance  # every backend's (the verification's): made once
         self._ref_id = int(np.ravel_multi_index(ref_index, spec.shape))
 
@@ -263,7 +260,7 @@ class Tally:
         self.points += 1
         if row["point"] == self._ref_id:
             self.reference_row = row
-        if all(row[self._names[k]] == self._ref_index[k] for k in self._fixed):
+        if self._figure_ids is None or row["point"] in self._figure_ids:
             self.figure_rows.append(row)
         self.retried += bool(row["retries"])
         self.attempts += row["retries"]

@@ -93,7 +93,18 @@ class _Plan:
         self.shape = tuple(spec.shape)
         self.lead, self.n_last = self.shape[:-1], self.shape[-1]
         self.size = math.prod(self.shape)
-        self._inputs = None  # every point's (Parameters, target), kept by _validate_inputs for a small sweep
+        self._inputs = None  # every point's (Parameters, target), kept by check_inputs for a small sweep
+
+    def check_inputs(self):
+        """ParameterError unless every point's inputs are valid (:meth:`SweepSpec.grid_inputs`), checked a chunk at
+        a time; kept for a sweep of at most :data:`KEEP_INPUTS_MAX` points (a task and a row take them from
+        :meth:`inputs`), else built again where a task or a row needs them (the parent's memory stays bounded)."""
+        kept = [] if self.size <= KEEP_INPUTS_MAX else None
+        for start in range(0, self.size, INPUT_CHUNK):
+            chunk = self.spec.grid_inputs([self.index(q) for q in range(start, min(self.size, start + INPUT_CHUNK))])
+            if kept is not None:
+                kept += chunk
+        self._inputs = kept
 
     def inputs(self, ids):
         """``(Parameters, target)`` of each point id in ``ids`` (:meth:`SweepSpec.grid_inputs`: the same objects'
@@ -158,18 +169,6 @@ def _plan(spec):
 
 #: Points whose inputs are built at a time (the up-front validation, a task's points, the rows).
 INPUT_CHUNK = 4096
-
-
-def _validate_inputs(spec, plan):
-    """ParameterError unless every point's inputs are valid (:meth:`SweepSpec.grid_inputs`), checked a chunk at
-    a time; kept in the plan for a sweep of at most :data:`KEEP_INPUTS_MAX` points (a task and a row take
-    them from there), else built again where a task or a row needs them (the parent's memory stays bounded)."""
-    kept = [] if plan.size <= KEEP_INPUTS_MAX else None
-    for start in range(0, plan.size, INPUT_CHUNK):
-        chunk = spec.grid_inputs([plan.index(q) for q in range(start, min(plan.size, start + INPUT_CHUNK))])
-        if kept is not None:
-            kept += chunk
-    plan._inputs = kept
 
 
 #: The largest sweep whose points' inputs the parent keeps once checked (about 0.5 kB a point), instead of building
@@ -368,7 +367,7 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
     out_dir = check_output_dir(out_dir)  # before any work: writable (a probe file), not "", not the current folder
     prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
     plan = _plan(spec)
-    _validate_inputs(spec, plan)  # every point, before any work
+    plan.check_inputs()  # every point, before any work
     command = command if command is not None else "hipslip sweep (Python API)"
     delay = delay_from_environment()
 

@@ -196,14 +196,9 @@ class BatchedBackend:
         scalars = [name for name, a in arrays.items() if a.shape[1] == 1 and name != "jacobian"]
         lists = {name: arrays[name][:, 0].tolist() for name in scalars}
         jacobians = arrays["jacobian"].reshape(-1, 4, 4).transpose(0, 2, 1)  # column order, as the compiled one
-        rows = []
-        for i in range(len(W)):
-            out = {name: a[i].copy() for name, a in arrays.items()}
-            for name in scalars:
-                out[name] = lists[name][i]
-            out["jacobian"] = jacobians[i].copy()
-            rows.append(out)
-        return rows
+        vectors = [name for name in arrays if name not in scalars and name != "jacobian"]
+        return [{**{name: arrays[name][i].copy() for name in vectors}, **{name: lists[name][i] for name in scalars},
+                 "jacobian": jacobians[i].copy()} for i in range(len(W))]
 
     def model_check_lanes(self, params_list: Sequence[Parameters], speeds: np.ndarray, W: np.ndarray,
                           outs: Sequence[Dict[str, Any]], P: np.ndarray) -> List[Any]:
@@ -220,6 +215,7 @@ class BatchedBackend:
             Each lane's parameters, target speed (m/s), candidate (n, 4), :meth:`evaluate_lanes` quantities and
             parameter vector (n, model size).
         """
+        doublings: List[Any] = [None] * len(W)  # None: the compiled backend's own step doubling, lane by lane
         if self.mapped.verifies:
             D = self.mapped.step_doubling(
                 W, P, np.asarray(speeds, float), np.array([out["residual"][:3] for out in outs]),
@@ -227,10 +223,10 @@ class BatchedBackend:
                 np.array([p.mass * p.gravity for p in params_list]))
             doublings = [step_doubling_of(row) for row in D]
         checks: List[Any] = []
-        for i, (params, speed, w, out) in enumerate(zip(params_list, speeds, W, outs)):
+        for params, speed, w, out, doubling in zip(params_list, speeds, W, outs, doublings):
             try:
-                checks.append(self.compiled.model_check_from(params, speed, w, out, doublings[i])
-                              if self.mapped.verifies else self.compiled.model_check(params, speed, w, out))
+                checks.append(self.compiled.model_check(params, speed, w, out) if doubling is None
+                              else self.compiled.model_check_from(params, speed, w, out, doubling))
             except GaitNotFoundError as err:
                 checks.append(err)
         return checks
