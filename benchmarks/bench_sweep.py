@@ -121,7 +121,7 @@ def split(backend):
     from hipslip_casadi.sweep import executors, runner, spec
 
     seconds, count = collections.Counter(), collections.Counter()
-    saved, handed, doublings = [], [], []
+    saved, handed, doublings, third = [], [], [], []
 
     def timed(owner, name, part, counted=False, seen=None, cpu=False):
         """Time owner.name into seconds[part] (and count its calls by name in ``count``; pass each result to
@@ -173,6 +173,8 @@ def split(backend):
         from hipslip_casadi.backends.compiled import build
 
         timed(compiled.CompiledBackend, "_step_doubling_check", "verify: compiled step doubling")
+        timed(compiled.CompiledBackend, "_three_level_check", "verify: third level (4N steps)",
+              seen=lambda check: third.append(check))
         # a hand-over's estimate is that of the step doubling just before it (the same gait)
         timed(compiled, "check_model_rules", "verify: CVODES hand-over",
               seen=lambda check: handed.append((doublings[-1].model_residual, check.model_residual)))
@@ -322,7 +324,7 @@ def report_split(backend):
         print(f"  {label:56s} {value:6.2f} s  {1e3 * value / max(n, 1):6.3f} ms a point")
     print(f"  {'(all points) continuation + Newton':56s} {solve:6.2f} s")
     print(f"  {'(all points) verification':56s} {verify:6.2f} s")
-    for part in ("verify: compiled step doubling", "verify: CVODES hand-over"):
+    for part in ("verify: compiled step doubling", "verify: third level (4N steps)", "verify: CVODES hand-over"):
         if part in seconds:
             print(f"  {'  ' + part:56s} {seconds[part]:6.2f} s")
     rest = ok + failed - solve - verify
@@ -354,6 +356,14 @@ def report_split(backend):
           f"verification or GaitResult Python and the workers' start-up; {GOAL_S:g} s leaves "
           f"{left:.2f} CPU-s ({1e6 * left / points:.0f} us a point) "
           f"for them, against {python - records:.2f} s now")
+    if third:
+        from hipslip_casadi.backends.compiled import FastOptions
+
+        tol = FastOptions().model_tolerance
+        decided = [c.model_residual / tol for c in third if c is not None]
+        print(f"the {len(third)} gaits the step doubling left to the third level (4N steps): {len(decided)} decided "
+              + (f"there (estimate {min(decided):.3f}-{max(decided):.3f} of model_tolerance)" if decided else "there")
+              + f", {len(third) - len(decided)} handed on to CVODES")
     if handed:
         from hipslip_casadi.backends.compiled import FastOptions
         from hipslip_casadi.backends.compiled.backend import STEP_DOUBLING_MARGIN
@@ -361,7 +371,7 @@ def report_split(backend):
         tol = FastOptions().model_tolerance
         est = [e for e, _ in handed]
         ratio = [m / e for e, m in handed]
-        print(f"the {len(handed)} gaits handed to the CVODES re-simulation (the step-doubling estimate of their model "
+        print(f"the {len(handed)} gaits handed to the CVODES re-simulation (the last comparison's estimate of their model "
               f"residual above {STEP_DOUBLING_MARGIN * tol:g} = {STEP_DOUBLING_MARGIN:g} of model_tolerance): "
               f"estimate {min(est) / tol:.3f}-"
               f"{max(est) / tol:.3f} of model_tolerance, the re-simulated model residual {min(ratio):.3f}-"

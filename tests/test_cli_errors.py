@@ -188,7 +188,8 @@ def _compiled_stance_too_coarse(monkeypatch):
                                      best_residual=2e-8)
 
     monkeypatch.setattr(backend, "check_model_rules", rejected)
-    fake = types.SimpleNamespace(_step_doubling_check=lambda *a: None, equations=None,
+    fake = types.SimpleNamespace(_step_doubling_check=lambda *a: None, _three_level_check=lambda *a: None,
+                                 equations=None,
                                  options=types.SimpleNamespace(steps=40, verify_points=1, model_tolerance=1e-9,
                                                                liftoff_tolerance=1e-9))
     backend.CompiledBackend.model_check_from(fake, Parameters(), 3.0, np.zeros(4), {}, None)  # doubling inconclusive
