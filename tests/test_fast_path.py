@@ -541,3 +541,46 @@ def test_compiled_work_that_disagrees_is_handed_over_and_then_a_failure(options)
     out["damper_dissipation"] += 3 * WORK_TOLERANCE * max(out["damper_dissipation"], scale)
     with pytest.raises(ResidualToleranceError, match="damper dissipation .* compiled stance is too coarse"):
         fb.model_check(params, 3.0, w, out)
+
+
+def test_a_thin_step_doubling_margin_is_decided_by_a_third_level(options, monkeypatch):
+    """A gait of the benchmark grid (Krel 15, 1.23 g0, 0.8 m0) whose step-doubling estimate is above
+    STEP_DOUBLING_MARGIN is decided by 4N steps, the three levels converging at 6th order; the CVODES
+    re-simulation (at its located liftoff) finds what the third level estimates; a comparison whose observed
+    order is not asymptotic is handed on to CVODES, and a thin margin with a hip-power sign change never reaches
+    the third level."""
+    from hipslip_casadi.backends.compiled import backend
+    from hipslip_casadi.backends.compiled import compiled_backend
+    from hipslip_casadi.gait import check_model_rules
+
+    fb = compiled_backend(options=options)
+    params = Parameters(mass=50.64, gravity=12.030157894736844, stiffness=9138.107936842107, damping=20000.0,
+                        landing_angle=math.radians(65))
+    # the sweep reaches it along its chain; one direct solve from near its gait here
+    g = solve_gait_fast(params, 3.0, options=options, initial_guess=GaitGuess(153.05, 3.266, -0.776, 0.2438))
+    w, p = g.unknowns(), params.vector()
+    out = dict(fb.evaluate(w, p, 3.0, jacobian=True))
+    c = fb.fine.step_doubling(w, p, 3.0, out["residual"], out["node_liftoff_force"], params.mass * params.gravity)
+    tol = fb.options.model_tolerance
+    assert backend.STEP_DOUBLING_MARGIN * tol < c.model_residual < backend.THREE_LEVEL_MARGIN * tol
+    assert fb._step_doubling_check(params, w, out, c) is None  # a thin margin for two levels
+    assert g.verification.method == "compiled RK6 step doubling (40, 80 and 160 steps), dense Hermite check"
+    third = g.verification
+    c4 = fb.finer.step_doubling(w, p, 3.0, np.asarray(c.residual), fb.fine.evaluate(w, p, 3.0)["node_liftoff_force"],
+                                params.mass * params.gravity)
+    d1 = max(abs(a - b) for a, b in zip(c.residual, out["residual"][:3]))
+    d2 = max(abs(a - b) for a, b in zip(c4.residual, c.residual))
+    assert 5.5 < math.log2(d1 / d2) < 6.5  # 6th order, measured
+    ref = check_model_rules(params, 3.0, w, equations=fb.equations, verify_points=fb.options.verify_points,
+                            model_tolerance=tol, liftoff_tolerance=fb.options.liftoff_tolerance, stride=out)
+    assert ref.method.startswith("CVODES")
+    assert 0.9 < ref.model_residual / third.model_residual < 1.1
+    assert abs(ref.liftoff_shift - third.liftoff_shift) < 1e-10
+    assert abs(ref.peak_vertical_force / third.peak_vertical_force - 1) < 1e-6
+    # an order outside the asymptotic range: CVODES decides (and accepts this gait)
+    monkeypatch.setattr(backend, "THREE_LEVEL_ORDERS", (6.5, 7.0))
+    assert fb._three_level_check(params, 3.0, w, out, c) is None
+    assert fb.model_check(params, 3.0, w, out).method.startswith("CVODES")
+    monkeypatch.undo()
+    assert fb._three_level_check(params, 3.0, w, out, c) is not None
+    assert fb._three_level_check(params, 3.0, w, out, c._replace(power_may_change_sign=True)) is None
