@@ -28,6 +28,7 @@ the compiled backend, ``-O2 -ffp-contract=off``: no fused multiply-add, plus ``-
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import functools
 import platform
@@ -160,10 +161,16 @@ def _has_avx2() -> bool:
 def _without_unused_helpers(source: str) -> str:
     """``source`` without the CasADi helpers it defines and never calls (the QR's rank checks, which branch on
     values, come with its solve)."""
+    calls = collections.Counter(_CALL.findall(source))  # each helper's name followed by "(": its definition too
     for m in list(re.finditer(r"^(?:void|int|casadi_int|casadi_real) (casadi_\w+)\(.*?^\}\n", source, re.M | re.S)):
-        if len(re.findall(rf"\b{m.group(1)}\(", source)) == 1:
+        if calls[m.group(1)] == 1:  # its definition alone
             source = source.replace(m.group(0), f"/* {m.group(1)}: not called, left out */\n")
+            calls.subtract(_CALL.findall(m.group(0)))  # the calls of the body left out are gone with it
     return source
+
+
+#: A call (or the definition) of a CasADi helper: its name followed by "(".
+_CALL = re.compile(r"\b(casadi_\w+)\(")
 
 
 def entry_name(function: Any) -> str:
