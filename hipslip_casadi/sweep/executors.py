@@ -244,6 +244,10 @@ class SweepTask:
         Whether the first point's predecessor failed (``warm`` is then an earlier success or None); default False.
     journaled : mapping
         ``{point id: journal_candidate(record)}`` of the points an earlier run journaled; default none.
+    line : bool
+        Whether a backend that solves lines solves this run as one (default True); False for a run of the
+        sweep's spine, whose points are then solved one by one: where the spine is cut into tasks depends on
+        the executor and the measured times, and its gaits (every line's warm start) must not.
     """
 
     points: Tuple[Tuple[int, Parameters, float], ...]
@@ -255,6 +259,7 @@ class SweepTask:
     handover: frozenset = frozenset()
     predecessor_failed: bool = False
     journaled: Mapping[int, object] = dataclasses.field(default_factory=dict)
+    line: bool = True
 
 
 def solve_task(task: SweepTask):
@@ -268,8 +273,8 @@ def solve_task(task: SweepTask):
     again instead, at the sweep's parameters (``_reverified``): the journal is a cache of candidates,
     never of results; one that does not pass, and a journaled failure, is solved as if it were not
     journaled, so a resumed sweep publishes what a fresh one would. On a backend that solves lines (the
-    batched one, :func:`hipslip_casadi.backends.line_solver`) each run of points up to a journaled one is
-    solved first as one line (``_line_gaits``), and only the points without a gait there are solved as
+    batched one, :func:`hipslip_casadi.backends.line_solver`) each run of points up to a journaled one of a
+    line task (``task.line``) is solved first as one line (``_line_gaits``), and only the points without a gait there are solved as
     above; a point's seconds are then its share of the line's plus its own solve's. Returns (entries,
     hand-overs) with one entry (id, ok, seconds the task spent on it, its packed journal record, the record as
     a dict, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per point (the dict equals that
@@ -287,7 +292,7 @@ def solve_task(task: SweepTask):
     pred_failed, journaled, delay, points = task.predecessor_failed, task.journaled, task.delay, task.points
     solve = _solver(backend)
     verify = _verifier(backend) if any(c is not None for c in journaled.values()) else None
-    solve_line = _line_solver(backend, equations)
+    solve_line = _line_solver(backend, equations) if task.line else None
     entries: list = []  # (id, ok, seconds, packed record or None, record, state) per point
     handed: dict = {}  # point id -> (GaitResult or None, its id or None)
     lined: dict = {}  # point id -> (its gait from the line or None, its share of the line's seconds): _line_gaits

@@ -487,7 +487,13 @@ class _Tasks:
     sized from the points' measured solve times, with the warm start handed on by the task before."""
 
     def __init__(self, plan, journal, skip, delay):
+        from ..backends import line_solver
+
         self.plan, self.journal, self.skip, self.delay = plan, journal, skip, delay
+        # a backend that solves lines gets each line whole (up to MAX_TASK_POINTS): its lanes' predictors and
+        # chunks follow the line, so a task cut by the measured times (run to run, worker count to worker count)
+        # would move the gaits in their last digits
+        self.whole_lines = line_solver(plan.spec.backend, equations=plan.spec.equations) is not None
         # id -> (GaitResult or None, its id or None): the last success on the chain up to and with id, handed on
         # by the task that ran id for each point with successors outside its task (a task is only started after
         # its first point's predecessor, so its warm start is here); dropped once every such successor's task
@@ -515,6 +521,8 @@ class _Tasks:
         # behind the line tasks in flight; inline (capacity 1) there is no queue, and a spine point stays a
         # task of its own
         size = 1 if n_timed == 0 else int(min(MAX_TASK_POINTS, max(1, TASK_SECONDS * n_timed / max(time_sum, 1e-9))))
+        if self.whole_lines and not self.plan.on_spine(pid):
+            size = MAX_TASK_POINTS
         if self.plan.on_spine(pid):
             size = max(1, size // SPINE_TASK_DIVISOR) if capacity > 1 else 1
         chain = [pid]
@@ -552,7 +560,7 @@ class _Tasks:
                          handover=handover,
                          # the warm start is not the predecessor: it failed
                          predecessor_failed=p is not None and w_id != p,
-                         journaled=journaled)
+                         journaled=journaled, line=not plan.on_spine(pid))
 
 
 def _lost_worker(err, chains, state, journal):
