@@ -111,9 +111,10 @@ def _argv(backend, workers, out):
 def split(backend):
     """The sweep inline in this process with its time split by where it goes.
 
-    Returns (wall s, seconds by part, calls and points by kind, hand-over evidence): the last is, for every
-    gait the compiled check handed to the CVODES re-simulation, (the step-doubling estimate of its model
-    residual, the re-simulation's model residual), empty on the CVODES path.
+    Returns (wall s, seconds by part, calls and points by kind, hand-over evidence, third levels): the fourth is,
+    for every gait the compiled check handed to the CVODES re-simulation, (the last comparison's estimate of its
+    model residual, the re-simulation's model residual), empty on the CVODES path; the last the ModelCheck (or
+    None: handed on) of every thin margin the third level (4N steps) was asked to decide.
     """
     import importlib
 
@@ -198,7 +199,7 @@ def split(backend):
             setattr(owner, name, real)
     if code != 0:
         raise SystemExit(f"hipslip sweep (inline) failed with exit code {code}")
-    return wall, seconds, count, handed
+    return wall, seconds, count, handed, third
 
 
 def main():
@@ -313,7 +314,7 @@ WORKER_START = ("import hipslip_casadi.cli; from hipslip_casadi.sweep import exe
 
 def report_split(backend):
     """Print where the time of the sweep inline goes; returns its (continuation + Newton wall s, its CPU s, points)."""
-    inline, seconds, count, handed = split(backend)
+    inline, seconds, count, handed, third = split(backend)
     print(f"where the time goes (the same sweep inline in this process, {inline:.1f} s wall, "
           f"{count['ok']} verified points, {count['failed']} without a gait):")
     ok, failed = seconds["verified points (whole solve)"], seconds["points without a gait (whole solve)"]

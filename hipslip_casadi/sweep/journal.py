@@ -368,31 +368,29 @@ def _int(v):
     return int(v) if math.isfinite(v) and v.is_integer() else v
 
 
-class _Numbers:
-    """The float64 numbers of a record, read in order."""
+_FEWER = "a record holds fewer numbers than its layout needs"
 
-    def __init__(self, values):
-        self.values, self.i = values, 0
 
-    def take(self, n):
-        if n < 0 or self.i + n > len(self.values):
-            raise _Corrupt("a record holds fewer numbers than its layout needs")
-        self.i += n
-        return self.values[self.i - n:self.i]
-
-    def one(self):
-        return self.take(1)[0]
-
-    def tuple(self):
-        n, width = self.take(2)
-        if not (n >= 0 and n.is_integer() and width in (1, 2)) or (n == 0 and width != 1):
-            raise _Corrupt("a record's tuple field has an impossible length or width")
-        v = self.take(int(n * width))
-        return list(v) if width == 1 else [list(v[k:k + 2]) for k in range(0, len(v), 2)]
+def _tuple_at(nums, i, n):
+    """(the tuple field at ``nums[i]`` (its length, width and values: :func:`_put_tuple`), the index after it)."""
+    if i + 2 > n:
+        raise _Corrupt(_FEWER)
+    count, width = nums[i], nums[i + 1]
+    if not (count >= 0 and count.is_integer() and width in (1, 2)) or (count == 0 and width != 1):
+        raise _Corrupt("a record's tuple field has an impossible length or width")
+    i += 2
+    j = i + int(count * width)
+    if j > n:
+        raise _Corrupt(_FEWER)
+    v = nums[i:j]
+    return (list(v) if width == 1 else [list(v[k:k + 2]) for k in range(0, len(v), 2)]), j
 
 
 def _unpack_record(buf, o):
-    """(record dict, whether it replaces the point's earlier record, offset after it) of the record at ``o``."""
+    """(record dict, whether it replaces the point's earlier record, offset after it) of the record at ``o``.
+
+    The numbers are read in the layout's order by one index into them (no object a record: the parent reads
+    every record of a sweep back for its rows)."""
     try:
         flags, n_nums, n_texts = _RECORD_HEAD.unpack_from(buf, o)
         o += _RECORD_HEAD.size
@@ -411,42 +409,67 @@ def _unpack_record(buf, o):
         o += n
     if flags & ~(_OK | _RETRY | _REPLACES | _WALKING):
         raise _Corrupt(f"a record has unknown flags {flags:#x}")
-    nums = _Numbers(values[n_texts:])
-    pid, warm, solve_time = nums.take(3)
+    nums = values[n_texts:]
+    n = len(nums)
+    if n < 3:
+        raise _Corrupt(_FEWER)
+    pid, warm, solve_time = nums[:3]
+    i = 3
     rec = {"type": "point", "id": _int(pid), "status": "ok" if flags & _OK else "failed",
            "failure_type": "", "failure_reason": "", "warm_start": None if math.isnan(warm) else _int(warm),
            "gait": None, "solve_time": solve_time}
     if flags & _RETRY:
-        r, attempts = nums.take(2)
+        if i + 2 > n:
+            raise _Corrupt(_FEWER)
+        r, attempts = nums[i:i + 2]
+        i += 2
         rec[RETRY_FIELD] = {"round": _int(r), "attempts": _int(attempts)}
     if flags & _OK:
         layout = _LAYOUTS[WalkingGait] if flags & _WALKING else _RUNNING_LAYOUT
         text = iter(texts)
-        p = dict(zip(_CORE_PARAMETERS, nums.take(len(_CORE_PARAMETERS))))
-        n_extra = _int(nums.one())
+        j = i + len(_CORE_PARAMETERS)
+        if j + 1 > n:
+            raise _Corrupt(_FEWER)
+        p = dict(zip(_CORE_PARAMETERS, nums[i:j]))
+        n_extra = _int(nums[j])
+        i = j + 1
         if not isinstance(n_extra, int) or n_extra < 0:
             raise _Corrupt("a record's count of model parameters is not a count")
-        extra = nums.take(n_extra)
+        if i + n_extra > n:
+            raise _Corrupt(_FEWER)
+        extra = nums[i:i + n_extra]
+        i += n_extra
         if len(texts) != layout.texts + n_extra:
             raise _Corrupt("a record holds another number of texts than its layout needs")
         g = {}
         for kind, name in layout.steps:
             if kind == "floats":
-                g.update(zip(name, nums.take(len(name))))
+                j = i + len(name)
+                if j > n:
+                    raise _Corrupt(_FEWER)
+                g.update(zip(name, nums[i:j]))
+                i = j
             elif kind == "str":
                 g[name] = next(text)
             elif kind == "tuple":
-                g[name] = nums.tuple()
+                g[name], i = _tuple_at(nums, i, n)
             elif kind == "Parameters":
                 g[name] = p
             elif kind == "check":
                 check = {"method": next(text)}
-                check.update(zip(layout.check_numbers, nums.take(len(layout.check_numbers))))
+                j = i + len(layout.check_numbers)
+                if j > n:
+                    raise _Corrupt(_FEWER)
+                check.update(zip(layout.check_numbers, nums[i:j]))
+                i = j
                 for k in layout.check_tuples:
-                    check[k] = nums.tuple()
+                    check[k], i = _tuple_at(nums, i, n)
                 g[name] = {k: check[k] for k in layout.check_fields}
             else:
-                v = nums.one()
+                if i >= n:
+                    raise _Corrupt(_FEWER)
+                v = nums[i]
+                i += 1
                 if kind == "bool":
                     v = bool(v) if v in (0.0, 1.0) else v
                 elif kind in ("int", "object"):
@@ -461,7 +484,7 @@ def _unpack_record(buf, o):
         if len(texts) != 2:
             raise _Corrupt("a failure's record does not hold its failure type and reason")
         rec["failure_type"], rec["failure_reason"] = texts
-    if nums.i != len(nums.values):
+    if i != n:
         raise _Corrupt("a record holds more numbers than its layout needs")
     return rec, bool(flags & _REPLACES), o
 
