@@ -233,6 +233,9 @@ def test_a_pool_broken_before_it_takes_a_task_is_a_lost_worker(tmp_path, monkeyp
             fut.set_result(fn(arg))
             return fut
 
+        def ready(self):
+            pass
+
         def release(self):
             pass
 
@@ -843,3 +846,15 @@ def test_a_sweep_with_some_failed_points_exits_0_and_says_how_many(tmp_path, cap
     assert captured.err == ""
     assert "2 points: 1 verified gaits, 1 without a gait" in captured.out
 
+
+
+def test_a_workers_warm_up_that_fails_is_left_to_its_first_task():
+    """A pool's worker loads the sweep's backend as it starts (executors.WarmUp); where that fails (here a backend
+    name no lookup knows), the warm-up returns and the first task's own call is the one that reports it."""
+    from hipslip_casadi.backends import backend_for
+    from hipslip_casadi.sweep.executors import WarmUp
+
+    spec = _spec(TINY_GRID)
+    assert WarmUp("no-such-backend", spec.equations)() is None
+    with pytest.raises(ParameterError, match="no-such-backend"):
+        backend_for("no-such-backend", equations=spec.equations)

@@ -458,6 +458,9 @@ class _Inline:
             fut.set_exception(err)
         return fut
 
+    def ready(self):
+        pass
+
     def release(self):
         pass
 
@@ -470,8 +473,9 @@ class _Inline:
 PARENT_CHECK_INTERVAL = 1.0
 
 
-def _worker_init(lifeline, parent_pid, semaphores=(), started=None):
-    """Set up a worker process: signals, and exit as soon as the sweep's parent is gone.
+def _worker_init(lifeline, parent_pid, semaphores=(), started=None, warm=None):
+    """Set up a worker process: signals, and exit as soon as the sweep's parent is gone; then ``warm()`` (a
+    :class:`WarmUp`: the backend's libraries loaded before the first task comes, while the parent prepares).
 
     Ctrl-C (SIGINT, sent to the whole process group by a terminal) is left to
     the parent, which stops the workers and keeps the journal consistent;
@@ -514,6 +518,35 @@ def _worker_init(lifeline, parent_pid, semaphores=(), started=None):
         os._exit(1)  # the parent is gone (or stopped us): nobody will read a result
 
     threading.Thread(target=watch, name="hipslip-sweep-lifeline", daemon=True).start()
+    if warm is not None:
+        warm()
+
+
+@dataclasses.dataclass(frozen=True)
+class WarmUp:
+    """What a pool's worker loads as it starts (:func:`_worker_init`): the sweep's backend for its equations
+    (``backend_for(...).prepare()``, the libraries of the solve and its checks), so a worker's start overlaps
+    the parent's own preparation instead of delaying its first task. A failure here is left to that first task
+    to report (the same call raises there).
+
+    Parameters
+    ----------
+    backend : str
+        The backend's name.
+    equations : GaitEquations or WalkingEquations
+        The sweep's gait equations.
+    """
+
+    backend: str
+    equations: Any
+
+    def __call__(self) -> None:
+        from ..backends import backend_for
+
+        try:
+            backend_for(self.backend, equations=self.equations).prepare()
+        except Exception:  # the first task's own call raises it, where the sweep reports it
+            pass
 
 
 def _semaphore_names(pool):
@@ -622,7 +655,7 @@ class _Pool:
 
     in_process = False
 
-    def __init__(self, workers):
+    def __init__(self, workers, warm=None):
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         self._lifeline_r, self._lifeline_w = ctx.Pipe(duplex=False)
@@ -631,9 +664,10 @@ class _Pool:
         try:
             self.pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers)))
+                initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers), warm))
             semaphores.extend(_semaphore_names(self.pool))
-            self._start_every_worker(workers)
+            self._probes = [self.pool.submit(int) for _ in range(workers)]  # every worker starts now
+            self._workers = workers
         except BaseException:
             for conn in (self._lifeline_r, self._lifeline_w, *self._started):
                 conn.close()
@@ -644,21 +678,21 @@ class _Pool:
     #: Seconds the pool waits for its workers to start before it takes tasks (then it goes on without).
     START_TIMEOUT = 120.0
 
-    def _start_every_worker(self, workers):
-        """Start every worker now and wait until each has run :func:`_worker_init` (its byte in the pipe).
+    def ready(self):
+        """Wait until every worker (all started with the pool) has run :func:`_worker_init`'s set-up (its byte
+        in the pipe; not its warm-up, which goes on while the parent prepares).
 
-        The pool starts a worker a submitted task while none is idle, so without this the second worker
-        would start only with the second task: a parent killed then, while that worker was starting,
+        The pool starts a worker a submitted task while none is idle, so without the pool's probes the second
+        worker would start only with the second task: a parent killed then, while that worker was starting,
         left its semaphore names to the resource tracker, which warned of them. After this, only a kill
         during the pool's own start can. A worker that fails to start ends the wait (the pool is broken:
         the first real task says so); where the pipe cannot be asked how many bytes it holds, no wait.
         """
-        probes = [self.pool.submit(int) for _ in range(workers)]
         if not hasattr(os, "fork"):  # pragma: no cover - not POSIX: no FIONREAD to ask the pipe
             return
         deadline = time.monotonic() + self.START_TIMEOUT
-        while _unread(self._started[0]) < workers and time.monotonic() < deadline:
-            if any(f.done() and f.exception() is not None for f in probes):
+        while _unread(self._started[0]) < self._workers and time.monotonic() < deadline:
+            if any(f.done() and f.exception() is not None for f in self._probes):
                 return
             time.sleep(0.005)
 
@@ -806,6 +840,9 @@ class _Dask:
         fut.add_done_callback(self.futures.discard)
         return fut
 
+    def ready(self):
+        pass
+
     def release(self):
         pass
 
@@ -827,8 +864,9 @@ class _Dask:
                 pass
 
 
-def make_executor(workers, scheduler, timeout=None):
-    """The executor of a sweep: a Dask client (connected and checked), a process pool or inline.
+def make_executor(workers, scheduler, timeout=None, warm=None):
+    """The executor of a sweep: a Dask client (connected and checked), a process pool (its workers started, the
+    wait for them in its ``ready()``) or inline.
 
     Parameters
     ----------
@@ -840,6 +878,8 @@ def make_executor(workers, scheduler, timeout=None):
     timeout : float, optional
         Seconds to connect to an address (its handshake gets twice that); default
         :data:`SCHEDULER_TIMEOUT` (5 s).
+    warm : WarmUp, optional
+        What each worker of a pool loads as it starts; default None: nothing.
 
     Raises
     ------
@@ -852,5 +892,5 @@ def make_executor(workers, scheduler, timeout=None):
     if scheduler is not None:
         return _Dask(scheduler, timeout)
     if workers > 1:
-        return _Pool(workers)
+        return _Pool(workers, warm)
     return _Inline()
