@@ -924,7 +924,7 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
     :class:`LaneBackend`; else ``evaluate`` and ``model_check`` lane by lane), the Floquet multipliers of every lane by one LAPACK call
     (:func:`~.return_map.return_map_multipliers_lanes`). Lane by lane, in this order and with the messages of
     :func:`verify`: finite unknowns and a positive stance time, the gait equations within
-    ``residual_tolerance`` (:func:`own_residual_check`), a flight phase, the model check, finite multipliers.
+    ``residual_tolerance`` (:func:`own_residual_check`), the model check, a flight phase, finite multipliers.
     A lane's result is the one :func:`verify` gives it alone, bit for bit (``tests/test_batched_backend.py``).
 
     Parameters
@@ -989,14 +989,6 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
                                          equations.residual_names)
         except GaitNotFoundError as err:
             results[i] = err
-    # a flight phase before the model check: a candidate without one (a converged solution past the end of the
-    # running family, the common failure of a sweep) is refused without the check's finer discretisations
-    for i, out in zip(live, outs):
-        if results[i] is None:
-            try:
-                _check_flight(out, rmax[i])
-            except GaitNotFoundError as err:
-                results[i] = err
     checked = [(k, i, out) for k, (i, out) in enumerate(zip(live, outs)) if results[i] is None]
     if lanes is not None and len(checked) > 1:
         ks = [k for k, _, _ in checked]
@@ -1008,6 +1000,11 @@ def verify_lanes(backend: "GaitBackend", params_list: Sequence[Parameters], spee
     for (_, i, out), check in zip(checked, checks):
         if isinstance(check, GaitNotFoundError):
             results[i] = check
+            continue
+        try:
+            _check_flight(out, rmax[i])
+        except GaitNotFoundError as err:
+            results[i] = err
             continue
         kept.append((i, out, check))
     # the regulated map does not exist where the torque does not move the speed measure (e.g. a measure of the
