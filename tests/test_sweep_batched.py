@@ -3,6 +3,7 @@ as on the compiled path; the same gaits as the compiled sweep; the command line 
 
 import csv
 import dataclasses
+import sys
 
 import pytest
 
@@ -201,3 +202,39 @@ def test_an_energy_given_line_takes_energies():
     assert energy > 100
     with pytest.raises(ParameterError, match=r"energy must be in \(0, 1e\+07\) J, got -5"):
         line._points(backend, [ref], -5.0)
+
+
+def test_failed_lanes_and_retries_solved_in_lock_step_are_those_solved_one_by_one(tmp_path, monkeypatch):
+    """The failed lanes after a failure on a line and a retry round's points are solved in lock step
+    (gait.lockstep.drive_lanes); the sweep's rows are those of solving each alone (drive_lanes replaced by a loop
+    of single drives), cell for cell but the solve times."""
+    from hipslip_casadi.gait import lockstep
+    from hipslip_casadi.gait.homotopy import drive
+
+    # lines from stiff to soft at high gravity: each runs into the end of the running gaits (11 points without one)
+    grid = ("gravity=1.2g0:1.5g0:3", "relative_stiffness=30:10:11")
+    calls = []
+    real = lockstep.drive_lanes
+
+    def counted(items):
+        calls.append((len(items), sys._getframe(1).f_code.co_name))
+        return real(items)
+
+    monkeypatch.setattr(lockstep, "drive_lanes", counted)
+    together = run_sweep(_spec("batched", grid), tmp_path / "together")
+    assert {name for n, name in calls if n >= 2} == {"_solved_ahead", "retry_task"}, calls
+
+    def one_by_one(items):
+        out = []
+        for steps in items:
+            try:
+                out.append(drive(steps))
+            except Exception as err:
+                out.append(err)
+        return out
+
+    monkeypatch.setattr(lockstep, "drive_lanes", one_by_one)
+    alone = run_sweep(_spec("batched", grid), tmp_path / "alone")
+    assert 0 < together.failed < len(together.rows)
+    for a, b in zip(alone.rows, together.rows):
+        assert {k: v for k, v in a.items() if k != "solve_time"} == {k: v for k, v in b.items() if k != "solve_time"}

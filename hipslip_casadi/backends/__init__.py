@@ -34,14 +34,16 @@ from ..gait.backend import (
     GaitBackend,
     solve,
     solve_inputs,
+    solve_steps,
     verify_candidate,
 )
+from ..gait.homotopy import Steps
 from ..model import GaitModel
 from ..parameters import Parameters
 
 __all__ = ["GaitBackend", "LaneBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS",
            "EVALUATION_CACHE_SIZE", "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for",
-           "backend_names", "line_solver", "solve_gait", "verify_gait"]
+           "backend_names", "line_solver", "solve_gait", "solve_gait_steps", "verify_gait"]
 
 #: The entry-point group under which another package registers a backend factory by name: the factory is called
 #: as ``factory(options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
@@ -232,6 +234,23 @@ def solve_gait(params: Optional[Parameters] = None, speed: Optional[float] = Non
     chosen = backend_for(backend, options=options, model=model, equations=equations)
     params, target = solve_inputs(params, 3.0 if speed is None else speed, chosen.equations)
     return solve(chosen, params, target, initial_guess)
+
+
+def solve_gait_steps(params: Optional[Parameters], speed: float, *, initial_guess: Any = None,
+                     options: Optional[GaitOptions] = None, equations: Optional[GaitEquations] = None,
+                     backend: BackendSpec = None) -> Steps:
+    """The steps of :func:`solve_gait` for a target of the equations (its inputs checked now, as it checks them):
+    run them alone (:func:`hipslip_casadi.gait.homotopy.drive`: then it is :func:`solve_gait`) or with many
+    others in lock step (:func:`hipslip_casadi.gait.lockstep.drive_lanes`: each gait as found alone).
+
+    Parameters
+    ----------
+    params, speed, initial_guess, options, equations, backend
+        As in :func:`solve_gait` (``speed`` the target of ``equations``: a speed, m/s, or their energy, J).
+    """
+    chosen = backend_for(backend, options=options, equations=equations)
+    params, target = solve_inputs(params, speed, chosen.equations)
+    return solve_steps(chosen, params, target, initial_guess)
 
 
 def verify_gait(params: Parameters, speed: float, unknowns: Any, *, options: Optional[GaitOptions] = None,

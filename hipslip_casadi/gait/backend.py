@@ -23,12 +23,13 @@ from ..exceptions import ResidualToleranceError
 from ..parameters import Parameters, check_speed
 from ..validation import check_instance
 from .equations import GaitEquations
-from .homotopy import find_unknowns
+from .homotopy import Call, Steps, drive, find_unknowns_steps
 from .liftoff import LiftoffSearch
 from .result import GaitResult, ModelCheck
 from .verification import check_unknowns, verify
 
-__all__ = ["GaitBackend", "solve", "solve_inputs", "verify_candidate", "EVALUATION_CACHE_SIZE", "EvaluationMemo"]
+__all__ = ["GaitBackend", "solve", "solve_steps", "solve_inputs", "verify_candidate", "EVALUATION_CACHE_SIZE",
+           "EvaluationMemo"]
 
 #: Full evaluations (stride quantities and Jacobian) a backend memoises, keyed by the exact point: the
 #: verification's evaluation of a gait is then the first Jacobian of a solve started from it.
@@ -286,7 +287,8 @@ def solve_inputs(params: Optional[Parameters], speed: Any,
 
 def solve(backend: GaitBackend, params: Parameters, speed: float, initial_guess: Any = None) -> GaitResult:
     """Find and verify a gait with ``backend``: continuation to the target, then :func:`~hipslip_casadi.gait.verify`
-    (after the backend's :meth:`~GaitBackend.polish` when the residual is above tolerance and it has one).
+    (after the backend's :meth:`~GaitBackend.polish` when the residual is above tolerance and it has one):
+    :func:`solve_steps` with each call made when asked (:func:`~hipslip_casadi.gait.homotopy.drive`).
 
     Parameters
     ----------
@@ -299,11 +301,25 @@ def solve(backend: GaitBackend, params: Parameters, speed: float, initial_guess:
     initial_guess : None, GaitResult or GaitGuess
         Where to start (:func:`hipslip_casadi.gait.find_unknowns`); default None: the model's reference gait.
     """
+    return drive(solve_steps(backend, params, speed, initial_guess))
+
+
+def solve_steps(backend: GaitBackend, params: Parameters, speed: float, initial_guess: Any = None) -> Steps:
+    """The steps of :func:`solve`, each backend call and the verification asked for as a
+    :class:`~hipslip_casadi.gait.homotopy.Call`: what :func:`hipslip_casadi.gait.lockstep.drive_lanes` runs for
+    many gaits at once, each as :func:`solve` finds it alone.
+
+    Parameters
+    ----------
+    backend, params, speed, initial_guess
+        As in :func:`solve`.
+    """
     t_start = time.perf_counter()
     backend.equations.model.check(params)
-    w, status, it, steps = find_unknowns(backend, params, speed, initial_guess)
+    w, status, it, steps = yield from find_unknowns_steps(backend, params, speed, initial_guess)
     try:
-        return verify(backend, params, speed, w, status=status, iterations=it, steps=steps, t_start=t_start)
+        return (yield Call("verify", backend, verify, (backend, params, speed, w),
+                           {"status": status, "iterations": it, "steps": steps, "t_start": t_start}))
     except ResidualToleranceError:
         polished = backend.polish(params, speed, w)
         if polished is None:

@@ -27,6 +27,12 @@ costs as much as the walk.
 The backend (see :mod:`hipslip_casadi.backends`) supplies ``solve(w0, p, speed,
 check)``: one rootfinder or Newton solve of the gait equations, and
 ``evaluate(w, p, speed, jacobian)``.
+
+The walk is stated once, as steps (:func:`find_unknowns_steps`): a generator that asks for each backend
+call as a :class:`Call` and is sent its result (or thrown its exception). :func:`drive` makes the calls one
+by one (:func:`find_unknowns` is that); :func:`hipslip_casadi.gait.lockstep.drive_lanes` makes the calls of
+many such walks together, one batch of each kind (a backend with lanes), so each walk takes the same steps
+as alone.
 """
 
 from __future__ import annotations
@@ -35,7 +41,8 @@ import logging
 import math
 import time
 import weakref
-from typing import TYPE_CHECKING, Any, Dict, Optional, Tuple
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable, Dict, Generator, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -49,8 +56,8 @@ from .walking import WalkingGait
 if TYPE_CHECKING:  # the protocol module imports this one
     from .backend import GaitBackend
 
-__all__ = ["find_unknowns", "check_continuation_limit", "PROGRESS_INTERVAL", "TANGENT_PREDICTOR",
-           "INTERMEDIATE_TOLERANCE", "forget_reference_gaits"]
+__all__ = ["find_unknowns", "find_unknowns_steps", "Call", "Steps", "drive", "check_continuation_limit",
+           "PROGRESS_INTERVAL", "TANGENT_PREDICTOR", "INTERMEDIATE_TOLERANCE", "forget_reference_gaits"]
 
 _log = logging.getLogger(__name__)
 #: Seconds between progress messages of a long continuation.
@@ -68,6 +75,57 @@ TANGENT_PREDICTOR = True
 _TANGENT_STEP = 1e-3
 #: The reference gait of each backend and start, solved once (a deterministic solve from a fixed guess).
 _REFERENCE: "weakref.WeakKeyDictionary[Any, Dict[Any, Any]]" = weakref.WeakKeyDictionary()
+
+
+@dataclass(frozen=True)
+class Call:
+    """A call the steps of a solve ask for: ``fn(*args, **kwargs)``, of the kind ``kind``, on ``backend``.
+
+    Parameters
+    ----------
+    kind : str
+        ``"solve"`` (``backend.solve``), ``"evaluate"`` (``backend.evaluate`` with the Jacobian),
+        ``"residual"`` (``backend.evaluate`` with ``residual_only``) or ``"verify"``
+        (:func:`hipslip_casadi.gait.verify` of a candidate ``backend`` solved): what a lock-step driver may make
+        for many solves at once.
+    backend : GaitBackend
+        The backend it is made with.
+    fn : callable
+        What makes it alone (:func:`drive`).
+    args : tuple
+    kwargs : mapping
+    """
+
+    kind: str
+    backend: Any
+    fn: Callable[..., Any]
+    args: Tuple[Any, ...]
+    kwargs: Mapping[str, Any]
+
+
+#: The steps of a solve: a generator yielding :class:`Call` objects, sent each one's result, returning its own.
+Steps = Generator[Call, Any, Any]
+
+
+def drive(steps: Steps) -> Any:
+    """Run ``steps``, making each :class:`Call` it asks for when it asks (a call's exception is thrown into it);
+    returns what the steps return, raises what they raise."""
+    value: Any = None
+    error: Optional[BaseException] = None
+    while True:
+        try:
+            call = steps.send(value) if error is None else steps.throw(error)
+        except StopIteration as stop:
+            return stop.value
+        value = error = None
+        try:
+            value = call.fn(*call.args, **call.kwargs)
+        except BaseException as err:  # handed to the steps, which catch it or let it propagate
+            error = err
+
+
+def _solve_call(backend: "GaitBackend", *args: Any, **kwargs: Any) -> Call:
+    return Call("solve", backend, backend.solve, args, kwargs)
 
 
 def check_continuation_limit(value: Any) -> int:
@@ -120,7 +178,7 @@ def _durations_positive(backend: "GaitBackend", w: np.ndarray) -> bool:
 
 
 def _tangent(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: np.ndarray, s0: np.ndarray,
-             s1: np.ndarray) -> Optional[np.ndarray]:
+             s1: np.ndarray) -> Steps:
     """``dw/dlambda`` at the start (lambda in [0, 1] from s0 to s1), or None where it cannot be had.
 
     ``dR/dlambda`` by a one-sided difference over a path step of :data:`_TANGENT_STEP` (a predictor
@@ -128,23 +186,24 @@ def _tangent(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: 
     """
     delta = _TANGENT_STEP / float(np.abs(s1 - s0).max())
     try:
-        start = backend.evaluate(w_from, p_from, v_from, jacobian=True)
+        start = yield Call("evaluate", backend, backend.evaluate, (w_from, p_from, v_from), {"jacobian": True})
         p_d, v_d = _from_path(backend.equations.model, s0 + delta * (s1 - s0))
-        rate = (np.asarray(backend.evaluate(w_from, p_d, v_d, residual_only=True)["residual"], float)
-                - start["residual"]) / delta
+        moved = yield Call("residual", backend, backend.evaluate, (w_from, p_d, v_d), {"residual_only": True})
+        rate = (np.asarray(moved["residual"], float) - start["residual"]) / delta
         t = -np.linalg.solve(np.asarray(start["jacobian"], float), rate)
     except (GaitNotFoundError, np.linalg.LinAlgError):
         return None
     return t if np.isfinite(t).all() else None
 
 
-def _direct(backend: "GaitBackend", w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndarray, v_to: float):
+def _direct(backend: "GaitBackend", w_from: np.ndarray, tangent: np.ndarray, p_to: np.ndarray,
+            v_to: float) -> Steps:
     """The one step to the target from the tangent predictor; (w, r, status, it) or None if rejected."""
     guess = np.asarray(w_from, float) + tangent
     if not _durations_positive(backend, guess):
         return None
     try:
-        w, r, status, it = backend.solve(guess, p_to, v_to, check=False)
+        w, r, status, it = yield _solve_call(backend, guess, p_to, v_to, check=False)
     except GaitNotFoundError:
         return None
     if not _durations_positive(backend, w) or _jump(w, guess, w_from, backend.equations.jump_scale) > 1.0:
@@ -157,7 +216,7 @@ def _direct(backend: "GaitBackend", w_from: np.ndarray, tangent: np.ndarray, p_t
 
 
 def _continue(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from: np.ndarray, p_to: np.ndarray,
-              v_to: float):
+              v_to: float) -> Steps:
     """Natural-parameter continuation: the first step from the tangent predictor, then a secant predictor.
 
     Returns (w, residual, status, iterations, steps).
@@ -166,20 +225,20 @@ def _continue(backend: "GaitBackend", p_from: np.ndarray, v_from: float, w_from:
     s0, s1 = _to_path(model, p_from, v_from), _to_path(model, p_to, v_to)
     dist = float(np.abs(s1 - s0).max())
     if dist == 0.0:
-        w, r, status, it = backend.solve(w_from, p_to, v_to, check=False)
+        w, r, status, it = yield _solve_call(backend, w_from, p_to, v_to, check=False)
         return w, r, status, it, 1
     h_max = min(1.0, backend.options.continuation_step / dist)
-    tangent = _tangent(backend, p_from, v_from, w_from, s0, s1) if TANGENT_PREDICTOR else None
+    tangent = (yield from _tangent(backend, p_from, v_from, w_from, s0, s1)) if TANGENT_PREDICTOR else None
     if tangent is not None and h_max == 1.0:
-        direct = _direct(backend, w_from, tangent, p_to, v_to)
+        direct = yield from _direct(backend, w_from, tangent, p_to, v_to)
         if direct is not None:
             return (*direct, 1)
         tangent = None  # rejected: the one step of before, from the start itself
-    return _walk(backend, s0, s1, w_from, p_to, v_to, h_max, tangent)
+    return (yield from _walk(backend, s0, s1, w_from, p_to, v_to, h_max, tangent))
 
 
 def _walk(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, w_from: np.ndarray, p_to: np.ndarray,
-          v_to: float, h_max: float, tangent: Optional[np.ndarray]):
+          v_to: float, h_max: float, tangent: Optional[np.ndarray]) -> Steps:
     """The walk from ``s0`` (the gait ``w_from``) to ``s1`` in path steps of at most ``h_max``, halved on a
     failure and grown by 1.5 on a success; returns (w, residual, status, iterations, steps)."""
     opts = backend.options
@@ -216,7 +275,7 @@ def _walk(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, w_from: np.nda
         if lam_try == 1.0:
             p_try, v_try = np.asarray(p_to, float), float(v_to)
         try:
-            w_new, r, status, it, matrix = _step(backend, guess, p_try, v_try, lam_try < 1.0, matrix)
+            w_new, r, status, it, matrix = yield from _step(backend, guess, p_try, v_try, lam_try < 1.0, matrix)
             if w_prev is not None and _jump(w_new, guess, w, backend.equations.jump_scale) > 1.0:
                 raise NonConvergenceError("continuation step jumped to another branch")
             if not _durations_positive(backend, w_new):
@@ -240,21 +299,23 @@ def _walk(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, w_from: np.nda
     return w, r, status, total_it, steps
 
 
-def _step(backend: "GaitBackend", guess: np.ndarray, p: np.ndarray, speed: float, intermediate: bool, matrix):
+def _step(backend: "GaitBackend", guess: np.ndarray, p: np.ndarray, speed: float, intermediate: bool,
+          matrix) -> Steps:
     """One point of a walk: (w, residual, status, iterations, the Newton matrix it leaves for the next).
 
     An intermediate point is a checked running gait, converged as far as a predictor needs
     (:data:`INTERMEDIATE_TOLERANCE`, from the last point's Newton matrix); the target is solved in full.
     """
     if not intermediate:
-        return (*backend.solve(guess, p, speed, check=False), matrix)
+        return (*(yield _solve_call(backend, guess, p, speed, check=False)), matrix)
     try:
         kw: Dict[str, Any] = {} if matrix is None else {"matrix": matrix}
-        w, r, status, it = backend.solve(guess, p, speed, check=True, tolerance=INTERMEDIATE_TOLERANCE, **kw)
+        w, r, status, it = yield _solve_call(backend, guess, p, speed, check=True, tolerance=INTERMEDIATE_TOLERANCE,
+                                             **kw)
     except (NonConvergenceError, InvalidGaitError):  # stalled or not running: the full solve decides
         if not backend.quick_intermediate:
             raise  # the backend's solve was the full one already
-        w, r, status, it = backend.solve(guess, p, speed, check=True)
+        w, r, status, it = yield _solve_call(backend, guess, p, speed, check=True)
     return w, r, status, it, backend.last_matrix
 
 
@@ -276,7 +337,21 @@ def _fold(backend: "GaitBackend", s0: np.ndarray, s1: np.ndarray, lam: float, la
 
 def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
                   initial_guess: Optional[Any]) -> Tuple[np.ndarray, str, Optional[int], int]:
-    """The unknowns (tau, vx, vy, T_s) of a gait, before verification (every backend).
+    """The unknowns (tau, vx, vy, T_s) of a gait, before verification (every backend): :func:`find_unknowns_steps`
+    with each backend call made when asked (:func:`drive`).
+
+    Parameters
+    ----------
+    backend, params, speed, initial_guess
+        As in :func:`find_unknowns_steps`.
+    """
+    return drive(find_unknowns_steps(backend, params, speed, initial_guess))
+
+
+def find_unknowns_steps(backend: "GaitBackend", params: Parameters, speed: float, initial_guess: Optional[Any]
+                        ) -> Steps:
+    """The steps of :func:`find_unknowns`: the unknowns (tau, vx, vy, T_s) of a gait, before verification, with
+    each backend call asked for as a :class:`Call` (see the module docstring).
 
     ``initial_guess``: None (continue from the model's reference gait), a
     :class:`GaitResult` (continue from it) or a :class:`GaitGuess` (one direct
@@ -298,7 +373,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
     model = equations.model
     p = model.vector(params)
     if isinstance(initial_guess, GaitGuess):
-        w, _, status, it = backend.solve(initial_guess.vector(), p, speed, check=False)
+        w, _, status, it = yield _solve_call(backend, initial_guess.vector(), p, speed, check=False)
         return w, status, it, 1
     if initial_guess is None:
         # a model of before the energy could be given overrides reference_start() without an argument
@@ -308,7 +383,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
         known = _REFERENCE.setdefault(backend, {})
         key = (p0.tobytes(), float(v0), tuple(float(v) for v in ref_guess))
         if key not in known:
-            known[key] = backend.solve(np.array(ref_guess, float), p0, v0)
+            known[key] = yield _solve_call(backend, np.array(ref_guess, float), p0, v0)
         w0, _, status, it0 = known[key]
     elif isinstance(initial_guess, (GaitResult, WalkingGait)):
         if initial_guess.equations != equations:
@@ -320,7 +395,7 @@ def find_unknowns(backend: "GaitBackend", params: Parameters, speed: float,
         raise ParameterError(
             f"initial_guess must be None, a GaitResult or a GaitGuess, got {type(initial_guess).__name__}"
         )
-    w, _, status, it, steps = _continue(backend, p0, v0, w0, p, speed)
+    w, _, status, it, steps = yield from _continue(backend, p0, v0, w0, p, speed)
     if it is not None and it0 is not None:
         it += int(it0)
     return w, status, it, steps

@@ -856,6 +856,32 @@ class LaneBackend(Protocol):
         """
         ...
 
+    def solve_lanes(self, W0: np.ndarray, P: np.ndarray, S: np.ndarray, check: bool = True,
+                    tolerance: Optional[float] = None) -> List[Any]:
+        """:meth:`hipslip_casadi.gait.GaitBackend.solve` from ``n`` starts (what
+        :func:`~hipslip_casadi.gait.lockstep.drive_lanes` batches): a lane's ``(w, residual, status, iterations)``,
+        or the GaitNotFoundError its solve raises alone.
+
+        Parameters
+        ----------
+        W0, P, S : ndarray
+            The lanes' starts (n, 4), parameter vectors (n, model size) and speeds (n,).
+        check, tolerance
+            As in :meth:`hipslip_casadi.gait.GaitBackend.solve`, for every lane.
+        """
+        ...
+
+    def residual_lanes(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """The residuals (n, 4) of :meth:`hipslip_casadi.gait.GaitBackend.evaluate` with ``residual_only`` at ``n``
+        lanes.
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            The lanes' unknowns (n, 4), parameter vectors (n, model size) and speeds (n,).
+        """
+        ...
+
     def model_check_lanes(self, params_list: Sequence[Parameters], speeds: np.ndarray, W: np.ndarray,
                           outs: Sequence[Dict[str, Any]], P: np.ndarray) -> List[Any]:
         """:meth:`hipslip_casadi.gait.GaitBackend.model_check` of ``n`` lanes: a lane's ModelCheck, or the GaitNotFoundError that

@@ -15,7 +15,7 @@ import multiprocessing
 import os
 import threading
 import time
-from typing import Mapping, Optional, Tuple, Union
+from typing import Any, Mapping, Optional, Tuple, Union
 
 from ..exceptions import GaitNotFoundError, ParameterError, SweepError
 from ..gait import GaitEquations, GaitResult, WalkingEquations, WalkingGait
@@ -219,6 +219,43 @@ def _line_gaits(solve_line, equations, points, journaled, warm):
     return out
 
 
+def _lanes(backend, equations):
+    """Whether the backend (its name) solves the equations' gaits in lanes too (a
+    :class:`~hipslip_casadi.gait.LaneBackend`: several solves' calls made together)."""
+    from ..backends import backend_for
+    from ..gait.verification import LaneBackend
+
+    return isinstance(backend_for(backend, equations=equations), LaneBackend)
+
+
+def _solved_ahead(backend, equations, points, lined, warm, extra):
+    """``{point id: (outcome, seconds)}`` of the run of ``points`` whose lanes failed in their line (the first, and
+    the next ones ``lined`` holds without a gait), each
+    solved alone from ``warm`` with ``extra`` as :func:`solve_task` solves it after a failed predecessor: all in
+    lock step on a backend with lanes (:func:`~hipslip_casadi.gait.lockstep.drive_lanes`, each outcome the solve's
+    alone: its gait, or the exception it raised); empty otherwise, or for a run of one.
+
+    The outcomes hold while every point before stays without a gait (then its successors are solved from the same
+    start, with the same options); :func:`solve_task` drops them at the first point that has one.
+    """
+    from ..backends import solve_gait_steps
+    from ..gait.lockstep import drive_lanes
+
+    run = [points[0]]  # its lane failed (the caller took it from lined)
+    for pid, params, speed in points[1:]:
+        if pid not in lined or lined[pid][0] is not None:
+            break
+        run.append((pid, params, speed))
+    if len(run) < 2 or not _lanes(backend, equations):
+        return {}
+    t0 = time.perf_counter()
+    steps = [solve_gait_steps(params, speed, initial_guess=warm, equations=equations, backend=backend, **extra)
+             for _, params, speed in run]
+    outcomes = drive_lanes(steps)
+    share = (time.perf_counter() - t0) / len(run)
+    return {pid: (outcome, share) for (pid, _, _), outcome in zip(run, outcomes)}
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepTask:
     """What a worker needs to solve one run of grid points (pickled to worker processes and Dask workers).
@@ -296,6 +333,7 @@ def solve_task(task: SweepTask):
     entries: list = []  # (id, ok, seconds, packed record or None, record, state) per point
     handed: dict = {}  # point id -> (GaitResult or None, its id or None)
     lined: dict = {}  # point id -> (its gait from the line or None, its share of the line's seconds): _line_gaits
+    ahead: dict = {}  # point id -> (its solve's outcome, its share of the seconds): _solved_ahead
     with _SOLVE_LOCK:
         for k, (pid, params, speed) in enumerate(points):
             candidate = journaled.get(pid)
@@ -315,9 +353,16 @@ def solve_task(task: SweepTask):
             if delay:
                 time.sleep(delay)
             extra = _neighbour_failed_options(backend, equations) if pred_failed and line_gait is None else {}
+            if extra and line_gait is None and pid not in ahead:  # failed lanes after a failure: solved together
+                ahead = _solved_ahead(backend, equations, points[k:], lined, warm, extra)
+            outcome, ahead_seconds = ahead.pop(pid, (None, 0.0))
             try:
                 gait = line_gait
-                if gait is None:  # not solved in a line, or its lane failed there: solved alone
+                if isinstance(outcome, BaseException):
+                    raise outcome
+                if outcome is not None:
+                    gait = outcome
+                elif gait is None:  # not solved in a line, or its lane failed there: solved alone
                     gait = solve(params, speed, initial_guess=warm, equations=equations, **extra)
             except GaitNotFoundError as err:
                 check_interrupted(str(err))
@@ -329,11 +374,12 @@ def solve_task(task: SweepTask):
                 _check_result(gait, backend, equations)
                 rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                        "warm_start": warm_id, "gait": gait_record(gait)}
-            rec["solve_time"] = line_seconds + time.perf_counter() - t0
+            rec["solve_time"] = line_seconds + ahead_seconds + time.perf_counter() - t0
             entries.append((pid, gait is not None, rec["solve_time"], pack_record(rec), rec,
                             SOLVED if candidate is None else REJECTED))
             if gait is not None:
                 warm, warm_id = gait, pid
+                ahead = {}  # solved from the warm start before this one: not what its successors are solved from
             pred_failed = gait is None
             if pid in handover:
                 handed[pid] = (warm, warm_id)
@@ -382,23 +428,30 @@ def retry_task(task: RetryTask):
     """Retry points without a gait, each from its starts in order: the first verified result wins.
 
     Each point is independent of the others (its starts were fixed by the parent before the round), so
-    the result does not depend on how the points are grouped into tasks or where they run. A point an
+    the result does not depend on how the points are grouped into tasks or where they run. On a backend with
+    lanes (:class:`~hipslip_casadi.gait.LaneBackend`, the batched one) the points' solves run in lock step
+    (:func:`~hipslip_casadi.gait.lockstep.drive_lanes`: each point's starts in turn, its gaits and failures those
+    of the solves alone), else one after the other. A point an
     earlier run journaled as recovered in this round is verified again (as in :func:`solve_task`); one
     that does not pass is retried. Returns one entry (id, ok, seconds, packed journal record or None (no
     gait), the record or None, attempts in all, its :data:`SOLVED`, :data:`REVERIFIED` or :data:`REJECTED` state) per
     point: a recovered point's record carries
     ``{"round", "attempts"}`` under :data:`~hipslip_casadi.sweep.journal.RETRY_FIELD` and its winning
     start as ``warm_start``; a point still without a gait has no record (its failure stays as journaled).
-    An interrupt is raised as in :func:`solve_task`.
+    An interrupt is raised as in :func:`solve_task`; a point's seconds are its share of the lock-step solves.
 
     Parameters
     ----------
     task : RetryTask
         The points, their starts and the round.
     """
-    solve = _solver(task.backend)
+    from ..backends import solve_gait_steps
+    from ..gait.homotopy import drive
+    from ..gait.lockstep import drive_lanes
+
     verify = _verifier(task.backend) if task.journaled else None
-    entries: list = []
+    entries: dict = {}
+    retried = []  # (pid, its attempts' steps, state)
     with _SOLVE_LOCK:
         for pid, params, speed, starts, before in task.points:
             t0 = time.perf_counter()
@@ -409,35 +462,58 @@ def retry_task(task: RetryTask):
                     again = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
                              "warm_start": jrec["warm_start"], "gait": gait_record(gait),
                              "solve_time": gait.solve_time, RETRY_FIELD: dict(jrec[RETRY_FIELD])}
-                    entries.append((pid, True, time.perf_counter() - t0, pack_record(again), again,
-                                    again[RETRY_FIELD]["attempts"], REVERIFIED))
+                    entries[pid] = (pid, True, time.perf_counter() - t0, pack_record(again), again,
+                                    again[RETRY_FIELD]["attempts"], REVERIFIED)
                     continue
             state = REJECTED if pid in task.journaled else SOLVED
-            attempts, rec = before, None
-            for start, start_id in starts:
-                attempts += 1
-                if start is None:  # the reference gait, from afar: walked to as after a failed predecessor
-                    warm = None
-                    extra = _neighbour_failed_options(task.backend, task.equations)
-                else:
-                    warm, extra = gait_from_record(start, task.equations), {}
+            retried.append((pid, _attempts(solve_gait_steps, task, pid, params, speed, starts, before), state))
+        t0 = time.perf_counter()
+        if _lanes(task.backend, task.equations) and len(retried) > 1:
+            outcomes = drive_lanes([steps for _, steps, _ in retried])
+        else:
+            outcomes = []
+            for _, steps, _ in retried:
                 try:
-                    gait = solve(params, speed, initial_guess=warm, equations=task.equations, **extra)
-                except GaitNotFoundError as err:
-                    check_interrupted(str(err))
-                    continue
-                _check_result(gait, task.backend, task.equations)
-                rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
-                       "warm_start": start_id, "gait": gait_record(gait),
-                       RETRY_FIELD: {"round": task.round, "attempts": attempts}}
-                break
-            t = time.perf_counter() - t0
+                    outcomes.append(drive(steps))
+                except Exception as err:  # raised below, in the points' order, as one after the other would
+                    outcomes.append(err)
+                    break
+        share = (time.perf_counter() - t0) / max(len(retried), 1)
+        for (pid, _, state), outcome in zip(retried, outcomes):
+            if isinstance(outcome, BaseException):
+                raise outcome
+            attempts, rec = outcome
             if rec is None:
-                entries.append((pid, False, t, None, None, attempts, state))
+                entries[pid] = (pid, False, share, None, None, attempts, state)
                 continue
-            rec["solve_time"] = t
-            entries.append((pid, True, t, pack_record(rec), rec, attempts, state))  # it replaces the failure's
-    return entries
+            rec["solve_time"] = share
+            entries[pid] = (pid, True, share, pack_record(rec), rec, attempts, state)  # it replaces the failure's
+    return [entries[pid] for pid, *_ in task.points]
+
+
+def _attempts(solve_gait_steps, task, pid, params, speed, starts, before):
+    """The steps of point ``pid``'s retry: a solve from each of its ``starts`` in turn until one is verified;
+    returns (attempts in all, the recovery's record or None)."""
+    attempts, rec = before, None
+    for start, start_id in starts:
+        attempts += 1
+        if start is None:  # the reference gait, from afar: walked to as after a failed predecessor
+            warm = None
+            extra = _neighbour_failed_options(task.backend, task.equations)
+        else:
+            warm, extra = gait_from_record(start, task.equations), {}
+        try:
+            gait = yield from solve_gait_steps(params, speed, initial_guess=warm, equations=task.equations,
+                                               backend=task.backend, **extra)
+        except GaitNotFoundError as err:
+            check_interrupted(str(err))
+            continue
+        _check_result(gait, task.backend, task.equations)
+        rec = {"type": "point", "id": pid, "status": "ok", "failure_type": "", "failure_reason": "",
+               "warm_start": start_id, "gait": gait_record(gait),
+               RETRY_FIELD: {"round": task.round, "attempts": attempts}}
+        break
+    return attempts, rec
 
 
 # --------------------------------------------------------------------------- executors
@@ -524,7 +600,7 @@ def _worker_init(lifeline, parent_pid, semaphores=(), started=None, warm=None):
 
 @dataclasses.dataclass(frozen=True)
 class WarmUp:
-    """What a pool's worker loads as it starts (:func:`_worker_init`): the sweep's backend for its equations
+    """What a pool's worker loads as it starts, once its set-up is done: the sweep's backend for its equations
     (``backend_for(...).prepare()``, the libraries of the solve and its checks), so a worker's start overlaps
     the parent's own preparation instead of delaying its first task. A failure here is left to that first task
     to report (the same call raises there).

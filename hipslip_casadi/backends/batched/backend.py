@@ -28,6 +28,7 @@ from ...exceptions import GaitNotFoundError
 from ..compiled.backend import CompiledBackend, compiled_backend
 from ..compiled.check import step_doubling_of
 from ..compiled.options import FastOptions
+from .lanes import newton_lanes
 from .line import LineSolution
 from .line import solve_line as _solve_line
 from .line import solve_lines as _solve_lines
@@ -178,6 +179,45 @@ class BatchedBackend:
             As in :meth:`hipslip_casadi.gait.GaitBackend.evaluate`.
         """
         return self.compiled.evaluate(w, p, speed, jacobian=jacobian, residual_only=residual_only)
+
+    def solve_lanes(self, W0: np.ndarray, P: np.ndarray, S: np.ndarray, check: bool = True,
+                    tolerance: Optional[float] = None) -> List[Any]:
+        """:meth:`solve` from ``n`` starts in lock step (:func:`~.lanes.newton_lanes`: each lane the compiled
+        Newton's iterates from its start, and its errors word for word; with ``check`` the converged lanes'
+        running-gait check on one mapped evaluation): a lane's ``(w, residual, status, iterations)`` or its
+        GaitNotFoundError, each what :meth:`solve` gives it alone.
+
+        Parameters
+        ----------
+        W0, P, S : ndarray
+            The lanes' starts (n, 4), parameter vectors (n, model size) and speeds (n,).
+        check, tolerance
+            As in :meth:`solve`.
+        """
+        P = np.asarray(P, float)
+        S = np.asarray(S, float)
+        sol = newton_lanes(self.mapped, W0, P, S, self.compiled.options, tried=False)
+        out: List[Any] = [err if err is not None else (sol.w[i].copy(), sol.r[i].copy(), sol.status[i],
+                                                       int(sol.iterations[i]))
+                          for i, err in enumerate(sol.errors)]
+        done = [i for i, err in enumerate(sol.errors) if err is None]
+        if check and done:
+            for i, ev in zip(done, self.evaluate_lanes(sol.w[done], P[done], S[done])):
+                try:
+                    check_running(ev, sol.r[i])
+                except GaitNotFoundError as err:
+                    out[i] = err
+        return out
+
+    def residual_lanes(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """The residuals (n, 4) of :meth:`evaluate` with ``residual_only`` at ``n`` lanes: one mapped call.
+
+        Parameters
+        ----------
+        W, P, S : ndarray
+            The lanes' unknowns (n, 4), parameter vectors (n, model size) and speeds (n,).
+        """
+        return self.mapped.residual(np.asarray(W, float), np.asarray(P, float), np.asarray(S, float))
 
     def evaluate_lanes(self, W: np.ndarray, P: np.ndarray, S: np.ndarray) -> List[Dict[str, Any]]:
         """:meth:`evaluate` with the Jacobian of ``n`` lanes (the verification's, :func:`~hipslip_casadi.gait.verify_lanes`):

@@ -65,15 +65,19 @@ class LaneSolution:
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
-    """Each row's sum of squares (NaN and inf propagate through it)."""
-    return np.einsum("ij,ij->i", a, a)
+    """Each row's sum of squares, its products added in order, as the compiled Newton's
+    (:func:`~hipslip_casadi.backends.compiled.newton.sum_of_squares`), bit for bit (NaN and inf propagate)."""
+    ss = a[:, 0] * a[:, 0]
+    for j in range(1, a.shape[1]):
+        ss = ss + a[:, j] * a[:, j]
+    return ss
 
 
 def _start(w0: np.ndarray) -> str:
     return "the batched Newton from (tau, vx, vy, T_s) = (" + ", ".join(f"{v:.6g}" for v in w0) + ")"
 
 
-def newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> LaneSolution:
+def newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions, tried: bool = True) -> LaneSolution:
     """Newton's method with backtracking on ``n`` lanes at once, each lane on its own (see the module docstring).
 
     Parameters
@@ -90,12 +94,15 @@ def newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> L
     options : FastOptions
         Its ``newton_tolerance`` (a lane has converged when its residual's max-norm is at most this),
         ``max_iter`` (Newton steps a lane) and ``residual_tolerance``.
+    tried : bool
+        Whether a lane's error names its start (default True); False: the compiled Newton's errors, word for
+        word (a lane that stands for one solve of it).
     """
     with np.errstate(over="ignore", invalid="ignore"):  # NaN and inf lanes fail by the tests below, not by warnings
-        return _newton_lanes(funcs, W0, P, S, options)
+        return _newton_lanes(funcs, W0, P, S, options, tried)
 
 
-def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> LaneSolution:
+def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions, tried: bool = True) -> LaneSolution:
     W0 = np.array(W0, float, ndmin=2)
     n = len(W0)
     P = np.array(P, float, ndmin=2)
@@ -112,7 +119,7 @@ def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> 
     active = np.ones(n, bool)
     for i in np.flatnonzero(~np.isfinite(ss)):
         errors[i] = ResidualNaNError("the residual is NaN at the starting point (the trial stride never returns to "
-                                     "touchdown height)", tried=_start(W0[i]))
+                                     "touchdown height)", tried=_start(W0[i]) if tried else "")
         active[i] = False
     for i in np.flatnonzero(active & (rmax <= options.newton_tolerance)):
         status[i] = CONVERGED
@@ -121,7 +128,8 @@ def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> 
     rounds = 0
 
     def fail(i: int, message: str, remedy: Optional[Remedy] = None) -> None:
-        errors[i] = NonConvergenceError(message, tried=_start(W0[i]), best_residual=float(best[i]), remedy=remedy)
+        errors[i] = NonConvergenceError(message, tried=_start(W0[i]) if tried else "", best_residual=float(best[i]),
+                                        remedy=remedy)
         active[i] = False
 
     while True:
@@ -129,7 +137,7 @@ def _newton_lanes(funcs: Any, W0: Any, P: Any, S: Any, options: FastOptions) -> 
         fresh[:] = False
         it[top] += 1
         lam[top] = 1.0
-        for i in top[~np.isfinite(dw[top]).all(axis=1)]:
+        for i in top[~np.isfinite(_rows(dw[top]))]:  # as the compiled Newton: its sum of squares is not finite
             fail(i, "the Jacobian of the gait equations is singular")
         lane = np.flatnonzero(active)
         if not lane.size:

@@ -25,7 +25,7 @@ import numpy as np
 from ...exceptions import NonConvergenceError, Remedy, ResidualNaNError
 from .options import FastOptions
 
-__all__ = ["newton"]
+__all__ = ["newton", "sum_of_squares"]
 
 _log = logging.getLogger(__name__)
 
@@ -63,12 +63,19 @@ def newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions) -> T
     return w, r, status, it
 
 
+def sum_of_squares(v: np.ndarray) -> float:
+    """The sum of squares of ``v``'s entries, added in order (NaN and inf propagate through it): the Newton's
+    measure of a residual, stated so that the lanes' Newton (:func:`hipslip_casadi.backends.batched.lanes`) adds
+    the same products in the same order, bit for bit (a BLAS dot product may add them in another)."""
+    return sum(x * x for x in v.tolist())
+
+
 def _newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions
             ) -> Tuple[np.ndarray, np.ndarray, str, int]:
     """:func:`newton`'s iterations (without its debug lines)."""
     w = np.array(w0, float)
     r, dw = funcs.newton_step(w, p, speed)
-    ss = float(r.dot(r))
+    ss = sum_of_squares(r)
     if not math.isfinite(ss):
         raise ResidualNaNError(
             "the residual is NaN at the starting point (the trial stride never returns to touchdown height)"
@@ -78,14 +85,14 @@ def _newton(funcs: Any, w0: Any, p: Any, speed: float, options: FastOptions
     if rmax <= options.newton_tolerance:
         return w, r, "converged", 0
     for it in range(1, options.max_iter + 1):
-        if not math.isfinite(float(dw.dot(dw))):
+        if not math.isfinite(sum_of_squares(dw)):
             raise NonConvergenceError("the Jacobian of the gait equations is singular", best_residual=best)
         lam = 1.0
         while True:
             wt = w + lam * dw
             if wt[3] > 0:
                 rt = funcs.residual(wt, p, speed)  # the residual alone: the Jacobian only if the trial is kept
-                sst = float(rt.dot(rt))
+                sst = sum_of_squares(rt)
                 if math.isfinite(sst) and sst <= (1.0 - 1e-4 * lam) ** 2 * ss:
                     break
             lam *= 0.5
