@@ -225,6 +225,9 @@ class _Figures:
     """The sweep's figures (:func:`hipslip_casadi.presentation.sweep_figures`) in the formats and dpi of
     ``output``, drawn with its result set: a callable a worker can be sent (it pickles by name)."""
 
+    #: the modules its figures import (a sweep's workers may have them imported before they start)
+    modules = ("hipslip_casadi.presentation.figures",)
+
     def __init__(self, output):
         self.output = output
 

@@ -731,9 +731,11 @@ class _Pool:
 
     in_process = False
 
-    def __init__(self, workers, warm=None):
+    def __init__(self, workers, warm=None, preload=()):
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        if preload and "forkserver" in methods:  # imported once by the forkserver, before it forks the workers
+            ctx.set_forkserver_preload(["__main__", *preload])
         self._lifeline_r, self._lifeline_w = ctx.Pipe(duplex=False)
         self._started = ctx.Pipe(duplex=False)  # each worker writes a byte once started (see _worker_init)
         semaphores = []  # filled below, before any worker starts (a worker gets its initargs when it starts)
@@ -940,7 +942,7 @@ class _Dask:
                 pass
 
 
-def make_executor(workers, scheduler, timeout=None, warm=None):
+def make_executor(workers, scheduler, timeout=None, warm=None, preload=()):
     """The executor of a sweep: a Dask client (connected and checked), a process pool (its workers started, the
     wait for them in its ``ready()``) or inline.
 
@@ -956,6 +958,9 @@ def make_executor(workers, scheduler, timeout=None, warm=None):
         :data:`SCHEDULER_TIMEOUT` (5 s).
     warm : WarmUp, optional
         What each worker of a pool loads as it starts; default None: nothing.
+    preload : sequence of str
+        Modules a pool's forkserver imports before it forks the workers (each then has them, e.g. the figures'
+        matplotlib for the worker that draws them), where the forkserver is started here; default none.
 
     Raises
     ------
@@ -968,5 +973,5 @@ def make_executor(workers, scheduler, timeout=None, warm=None):
     if scheduler is not None:
         return _Dask(scheduler, timeout)
     if workers > 1:
-        return _Pool(workers, warm)
+        return _Pool(workers, warm, preload)
     return _Inline()

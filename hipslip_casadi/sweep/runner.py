@@ -329,8 +329,11 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
         ``figures(spec, rows, ref_index, heatmap_axes)`` returns ``{file name: figure bytes}``, written with the
         result set; ``figures=hipslip_casadi.presentation.sweep_figures`` draws the heatmaps (or line plots)
         of ``hipslip sweep``. ``rows`` are those the figures show: every row of a one-axis sweep (or with the
-        rows kept), else the rows at the reference point's values of the axes other than the heatmap's.
-        Default None: the data alone (the rows, summary and report).
+        rows kept), else the rows at the reference point's values of the axes other than the heatmap's. On
+        workers a worker draws them while this process writes the rows; the modules named by the function's
+        ``modules`` attribute, where it has one, are imported by the pool's forkserver before it starts the
+        workers (the worker that draws has them then). Default None: the data alone (the rows, summary and
+        report).
     keep_rows : bool, optional
         Keep every record and row in the result (:attr:`SweepResult.rows`); default None: for sweeps of at most
         :data:`KEEP_ROWS_MAX` points.
@@ -373,7 +376,8 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
 
     # the scheduler is contacted and checked before the journal exists: a cluster failure writes nothing. A pool's
     # workers start (and load the backend) while this process prepares it
-    ex = make_executor(workers, scheduler, scheduler_timeout, WarmUp(spec.backend, spec.equations))
+    ex = make_executor(workers, scheduler, scheduler_timeout, WarmUp(spec.backend, spec.equations),
+                       getattr(figures, "modules", ()))
     done = False
     try:
         prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
