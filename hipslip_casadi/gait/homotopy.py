@@ -41,8 +41,7 @@ import logging
 import math
 import time
 import weakref
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Dict, Generator, Mapping, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Dict, Generator, Mapping, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -77,8 +76,7 @@ _TANGENT_STEP = 1e-3
 _REFERENCE: "weakref.WeakKeyDictionary[Any, Dict[Any, Any]]" = weakref.WeakKeyDictionary()
 
 
-@dataclass(frozen=True)
-class Call:
+class Call(NamedTuple):
     """A call the steps of a solve ask for: ``fn(*args, **kwargs)``, of the kind ``kind``, on ``backend``.
 
     Parameters
