@@ -284,6 +284,27 @@ def test_the_figures_are_drawn_by_the_caller(serial, tmp_path):
     assert all(data[:4] == (b"\x89PNG" if name.endswith(".png") else b"%PDF") for name, data in lines.items())
 
 
+def test_the_command_lines_figures_are_drawn_one_a_worker(serial, tmp_path):
+    """hipslip sweep's figure function splits into one a figure (parts: chosen without matplotlib), each drawing
+    only its own files; on two workers each part goes to a worker and the files are the serial sweep's bytes;
+    a figure the sweep does not draw is refused."""
+    from hipslip_casadi.commands.sweep import _Figures
+    from hipslip_casadi.presentation import FigureOutput
+
+    res, out = serial
+    hm = ("gravity", "relative_stiffness")
+    figures = _Figures(FigureOutput())
+    parts = figures.parts(res.spec, hm)
+    assert [p.only for p in parts] == [("percent_positive_work",), ("max_multiplier",)]
+    assert sorted(parts[1](res.spec, res.rows, res.reference, hm)) == ["max_multiplier.pdf", "max_multiplier.png"]
+    par = run_sweep(res.spec, tmp_path / "par", workers=2, figures=figures)
+    drawn = sorted(p.name for p in out.iterdir() if p.suffix in (".png", ".pdf"))
+    assert sorted(p.name for p in par.written if p.suffix in (".png", ".pdf")) == drawn
+    assert all((tmp_path / "par" / name).read_bytes() == (out / name).read_bytes() for name in drawn)
+    with pytest.raises(ParameterError, match="only must name figures of this sweep"):
+        sweep_figures(res.spec, res.rows, res.reference, hm, only=("speed",))
+
+
 def test_two_workers_equal_serial(serial, tmp_path, monkeypatch):
     """Two worker processes give the serial rows; the figures, drawn by a worker while the parent writes the
     rows, are the serial sweep's bytes."""

@@ -223,18 +223,27 @@ def _preload_figures() -> None:
 
 class _Figures:
     """The sweep's figures (:func:`hipslip_casadi.presentation.sweep_figures`) in the formats and dpi of
-    ``output``, drawn with its result set: a callable a worker can be sent (it pickles by name)."""
+    ``output`` (those of the file stems ``only``, default every one), drawn with its result set: a callable a
+    worker can be sent (it pickles by name), split by :meth:`parts` into one a figure."""
 
     #: the modules its figures import (a sweep's workers may have them imported before they start)
     modules = ("hipslip_casadi.presentation.figures",)
 
-    def __init__(self, output):
-        self.output = output
+    def __init__(self, output, only=None):
+        self.output, self.only = output, only
 
     def __call__(self, spec, rows, ref_index, heatmap):
         from ..presentation.figures import sweep_figures
 
-        return sweep_figures(spec, rows, ref_index, heatmap, self.output)
+        return sweep_figures(spec, rows, ref_index, heatmap, self.output, only=self.only)
+
+    def parts(self, spec, heatmap):
+        """One :class:`_Figures` a figure of the sweep, for the workers to draw side by side (chosen without
+        matplotlib: :func:`hipslip_casadi.presentation.sweep_plots.sweep_figure_quantities`)."""
+        from ..presentation.sweep_plots import sweep_figure_quantities
+
+        return [_Figures(self.output, (name,)) for name in sweep_figure_quantities(spec, heatmap)
+                if self.only is None or name in self.only]
 
 
 def _figures(output):

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from typing import TYPE_CHECKING, Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Collection, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -20,7 +20,9 @@ if TYPE_CHECKING:
     from ..simulation import Simulation
     from ..sweep.spec import Axis, SweepSpec
 
+from ..exceptions import ParameterError
 from .output import FigureOutput, figure_files
+from .sweep_plots import ENERGY_SWEEP_FIGURES, SWEEP_FIGURES, sweep_figure_quantities
 from .style import (
     EXPERIMENT_MARKER,
     EXTRAPOLATED_MARKER,
@@ -512,20 +514,14 @@ def line_figure(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], quantity: 
     return fig
 
 
-#: The figures of a sweep (:func:`sweep_figures`): file stem -> the quantity drawn.
-SWEEP_FIGURES = {"percent_positive_work": "percent_positive_work", "max_multiplier": "max_multiplier"}
-#: The figures of a sweep of given energy (the passive SLIP's): no work to compare, a neutral energy multiplier;
-#: the measured speed and the slope of the map at fixed energy instead.
-ENERGY_SWEEP_FIGURES = {"speed": "speed", "apex_map_slope": "apex_map_slope"}
-
-
 def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_index: Sequence[int],
-                  heatmap: Optional[Tuple[str, str]], output: Optional[FigureOutput] = None) -> Dict[str, bytes]:
+                  heatmap: Optional[Tuple[str, str]], output: Optional[FigureOutput] = None,
+                  only: Optional[Collection[str]] = None) -> Dict[str, bytes]:
     """The figures of a sweep as file bytes by file name: what ``hipslip sweep`` writes beside its tables.
 
     Heatmaps of % positive work and max |mu| over the ``heatmap`` axes (:func:`heatmap_figure`), or, for a
     one-axis sweep, line plots (:func:`line_figure`); none for more axes without ``heatmap``. A sweep of given
-    energy draws its measured speed and apex map slope instead (:data:`ENERGY_SWEEP_FIGURES`), a sweep of walking
+    energy draws its measured speed and apex map slope instead (:data:`.sweep_plots.ENERGY_SWEEP_FIGURES`), a sweep of walking
     steps (:attr:`SweepSpec.walking <hipslip_casadi.sweep.SweepSpec.walking>`) its mean speed only. Pass it as
     ``run_sweep(..., figures=sweep_figures)`` to write them with the sweep's result set, or call it on a
     result: ``sweep_figures(res.spec, res.rows, res.reference, heatmap)``.
@@ -543,10 +539,16 @@ def sweep_figures(spec: "SweepSpec", rows: Sequence[Mapping[str, Any]], ref_inde
         for a one-axis sweep.
     output : FigureOutput, optional
         Formats and dpi (default 300-dpi PNG and PDF).
+    only : sequence of str, optional
+        Only the figures of these file stems (of :func:`.sweep_plots.sweep_figure_quantities`: a sweep's workers
+        draw one each); default None: every one.
     """
-    which = ENERGY_SWEEP_FIGURES if spec.given == "energy" else SWEEP_FIGURES
-    if getattr(spec, "walking", False):  # a walking step's measured speed (no apex map slope; no eigenvalue figure yet)
-        which = {"speed": "speed"}
+    which = sweep_figure_quantities(spec, heatmap)
+    if only is not None:
+        unknown = sorted(set(only) - set(which))
+        if unknown:
+            raise ParameterError(f"only must name figures of this sweep ({', '.join(which) or 'none'}), got {unknown}")
+        which = {name: q for name, q in which.items() if name in only}
     if heatmap is not None:
         figs = {name: heatmap_figure(spec, rows, ref_index, heatmap[0], heatmap[1], q) for name, q in which.items()}
     elif len(spec.axes) == 1:

@@ -330,7 +330,9 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
         result set; ``figures=hipslip_casadi.presentation.sweep_figures`` draws the heatmaps (or line plots)
         of ``hipslip sweep``. ``rows`` are those the figures show: every row of a one-axis sweep (or with the
         rows kept), else the rows at the reference point's values of the axes other than the heatmap's. On
-        workers a worker draws them while this process writes the rows; the modules named by the function's
+        workers a worker draws them while this process writes the rows (a figure function with a
+        ``parts(spec, heatmap_axes)`` method returning figure functions of disjoint subsets of its files has each
+        part drawn by a worker of its own); the modules named by the function's
         ``modules`` attribute, where it has one, are imported by the pool's forkserver before it starts the
         workers (the worker that draws has them then). Default None: the data alone (the rows, summary and
         report).
@@ -418,28 +420,36 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
 
 
 def _draw_elsewhere(ex, figures, spec, plan, read, ref_index, hm, retries):
-    """The future of the figures drawn by a worker of ``ex`` from their rows (:func:`.outputs.figure_rows`), or
-    None: no figures, a sweep in this process (its one "worker" is this process), or a figure function that
-    cannot be pickled to a worker (it is then called here, on the tally's rows, as before)."""
+    """The futures of the figures drawn by the workers of ``ex`` from their rows (:func:`.outputs.figure_rows`):
+    one for each of ``figures.parts(spec, heatmap)`` where the figure function has ``parts`` (figure functions
+    of disjoint subsets of its files, drawn side by side), else one for ``figures``; or None: no figures, a sweep
+    in this process (its one "worker" is this process), or a figure function that cannot be pickled to a worker
+    (it is then called here, on the tally's rows, as before)."""
     if figures is None or ex.in_process:
         return None
+    parts = getattr(figures, "parts", None)
+    jobs = list(parts(spec, hm)) if callable(parts) else [figures]
     try:
-        pickle.dumps(figures)
+        pickle.dumps(jobs)
     except Exception:  # a closure or a lambda of the caller's: drawn in this process
         return None
-    return ex.submit(draw_figures, (figures, spec, figure_rows(spec, plan, read, ref_index, hm, retries), ref_index,
-                                    hm))
+    rows = figure_rows(spec, plan, read, ref_index, hm, retries)
+    return [ex.submit(draw_figures, (job, spec, rows, ref_index, hm)) for job in jobs]
 
 
 def _drawn(drawing):
-    """The figure files a worker drew, or None (then they are drawn here): no worker drew them, or the worker or
-    its cluster failed (a figure function's own error is raised again when it is called here)."""
+    """The figure files the workers drew (every part's, merged), or None (then they are all drawn here): no worker
+    drew them, or a worker or its cluster failed (a figure function's own error is raised again when it is called
+    here)."""
     if drawing is None:
         return None
+    files = {}
     try:
-        return drawing.result()
+        for fut in drawing:
+            files.update(fut.result())
     except Exception:  # a lost worker or connection; an interrupt (BaseException) stays one
         return None
+    return files
 
 
 def _unlink(path):
