@@ -146,6 +146,22 @@ def split(backend):
 
         setattr(owner, name, wrapper)
 
+    def timed_steps(owner, name, part):
+        """Time the steps owner.name returns (a generator: its backend calls are made by the driver between
+        its yields) from their first step to their end into seconds[part], its CPU time into seconds[part + " (CPU)"]."""
+        real = getattr(owner, name)
+        saved.append((owner, name, real))
+
+        def wrapper(*a, **kw):
+            t, c = time.perf_counter(), time.process_time()
+            try:
+                return (yield from real(*a, **kw))
+            finally:
+                seconds[part] += time.perf_counter() - t
+                seconds[part + " (CPU)"] += time.process_time() - c
+
+        setattr(owner, name, wrapper)
+
     real_solver = executors._solver
 
     def solver(name):
@@ -165,8 +181,26 @@ def split(backend):
 
         return point
 
+    doors = importlib.import_module("hipslip_casadi.backends")  # the retries' solves, as steps
+    real_steps = doors.solve_gait_steps
+
+    def point_steps(*a, **kw):
+        t = time.perf_counter()
+        try:
+            g = yield from real_steps(*a, **kw)
+        except GaitNotFoundError:
+            seconds["points without a gait (whole solve)"] += time.perf_counter() - t
+            count["failed"] += 1
+            raise
+        seconds["verified points (whole solve)"] += time.perf_counter() - t
+        count["ok"] += 1
+        return g
+
+    saved.append((doors, "solve_gait_steps", real_steps))
+    doors.solve_gait_steps = point_steps
+
     solving = importlib.import_module("hipslip_casadi.gait.backend")  # where a backend's solve calls them
-    timed(solving, "find_unknowns", "solve: continuation + Newton", cpu=True)
+    timed_steps(solving, "find_unknowns_steps", "solve: continuation + Newton")
     timed(solving, "verify", "verify: all")
     if backend == "compiled":
         from hipslip_casadi.backends.compiled import backend as compiled
