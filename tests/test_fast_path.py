@@ -584,3 +584,19 @@ def test_a_thin_step_doubling_margin_is_decided_by_a_third_level(options, monkey
     monkeypatch.undo()
     assert fb._three_level_check(params, 3.0, w, out, c) is not None
     assert fb._three_level_check(params, 3.0, w, out, c._replace(power_may_change_sign=True)) is None
+
+
+def test_the_checks_finer_steps_may_exceed_the_range_a_user_chooses_from(monkeypatch):
+    """FastOptions.steps is at most 1000, but the step doubling of 600 steps needs 1200 and its third level 2400:
+    the check's own options are not validated against the user's range (replace() refused them before)."""
+    from hipslip_casadi.backends.compiled import backend
+
+    built = []
+    monkeypatch.setattr(backend, "compiled_gait_functions",
+                        lambda options, equations=None: built.append(options) or options.steps)
+    b = object.__new__(backend.CompiledBackend)
+    b.options, b.equations, b._fine, b._finer = FastOptions(steps=600), None, None, None
+    assert (b.fine, b.finer) == (1200, 2400)
+    assert all(dataclasses.replace(o, steps=600) == b.options for o in built)  # nothing else changed
+    with pytest.raises(ParameterError, match=r"steps must be an integer in \[4, 1000\], got 1200"):
+        FastOptions(steps=1200)

@@ -17,7 +17,7 @@ is raised: nothing falls back silently to the CVODES backend.
 
 from __future__ import annotations
 
-from dataclasses import replace
+import copy
 from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
@@ -99,7 +99,7 @@ class CompiledBackend:
     def fine(self) -> CompiledGaitFunctions:
         """The functions with twice the steps, for the step-doubling check (built on first use)."""
         if self._fine is None:
-            self._fine = compiled_gait_functions(replace(self.options, steps=2 * self.options.steps),
+            self._fine = compiled_gait_functions(_with_steps(self.options, 2 * self.options.steps),
                                                  equations=self.equations)
         return self._fine
 
@@ -107,7 +107,7 @@ class CompiledBackend:
     def finer(self) -> CompiledGaitFunctions:
         """The functions with four times the steps, for the third level of a thin margin (built on first use)."""
         if self._finer is None:
-            self._finer = compiled_gait_functions(replace(self.options, steps=4 * self.options.steps),
+            self._finer = compiled_gait_functions(_with_steps(self.options, 4 * self.options.steps),
                                                   equations=self.equations)
         return self._finer
 
@@ -338,6 +338,14 @@ class CompiledBackend:
     def stride_function(self) -> Any:
         """The CVODES reference's differentiable stride (the generated C code has no symbolic derivatives)."""
         return self._reference().stride_function()
+
+
+def _with_steps(options: FastOptions, steps: int) -> FastOptions:
+    """``options`` with ``steps`` steps, for the check's finer discretisations (2N and 4N): they may exceed the range
+    of ``FastOptions.steps`` a user chooses from, which is not validated again here."""
+    finer = copy.copy(options)
+    object.__setattr__(finer, "steps", int(steps))  # a frozen dataclass: replace() would validate the range
+    return finer
 
 
 #: The backend whose continuous stance this one's fixed steps approximate (its trajectories and free liftoffs).
