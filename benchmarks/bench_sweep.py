@@ -33,9 +33,10 @@ the time in the compiled calls themselves, what the goal leaves for the
 points on two workers once the parent's serial work is done against what they
 take, the floor of this design (the parent's serial work plus half of the
 compiled calls, the CVODES hand-over and the journal records: what two workers
-would take with no other Python at all), and for the gaits the compiled check
-hands to the CVODES re-simulation how its step-doubling estimate compares with
-the model residual the re-simulation finds.
+would take with no other Python at all), how many thin step-doubling margins the
+third level (4N steps) decided, and for the gaits the compiled check still
+hands to the CVODES re-simulation how its estimate compares with the model
+residual the re-simulation finds.
 
 Then (by default when JAX is importable, ``--jax`` to insist, ``--no-jax`` to skip) the JAX competitor
 of issue 22 (``benchmarks/jax_competitor.py``: the same model and grid in JAX, fixed-step RK8, Newton
