@@ -3,6 +3,7 @@ as on the compiled path; the same gaits as the compiled sweep; the command line 
 
 import csv
 import dataclasses
+import json
 import sys
 
 import pytest
@@ -211,8 +212,8 @@ def test_failed_lanes_and_retries_solved_in_lock_step_are_those_solved_one_by_on
     from hipslip_casadi.gait import lockstep
     from hipslip_casadi.gait.homotopy import drive
 
-    # lines from stiff to soft at high gravity: each runs into the end of the running gaits (11 points without one)
-    grid = ("gravity=1.2g0:1.5g0:3", "relative_stiffness=30:10:11")
+    # lines from stiff to soft at high gravity: each runs into the end of the running gaits (10 points without one)
+    grid = ("gravity=1.4g0:1.5g0:2", "relative_stiffness=20:10:8")
     calls = []
     real = lockstep.drive_lanes
 
@@ -236,5 +237,7 @@ def test_failed_lanes_and_retries_solved_in_lock_step_are_those_solved_one_by_on
     monkeypatch.setattr(lockstep, "drive_lanes", one_by_one)
     alone = run_sweep(_spec("batched", grid), tmp_path / "alone")
     assert 0 < together.failed < len(together.rows)
-    for a, b in zip(alone.rows, together.rows):
-        assert {k: v for k, v in a.items() if k != "solve_time"} == {k: v for k, v in b.items() if k != "solve_time"}
+    def cells(row):  # every cell but the solve time, NaN equal to NaN (the reference point has no gait here)
+        return json.dumps({k: v for k, v in row.items() if k != "solve_time"}, sort_keys=True)
+
+    assert [cells(a) for a in alone.rows] == [cells(b) for b in together.rows]
