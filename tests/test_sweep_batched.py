@@ -32,16 +32,22 @@ def _spec(backend, grid=GRID):
 
 @pytest.fixture
 def lines(monkeypatch):
-    """The lines the batched backend solves, as (points, gaits found) of each call."""
+    """The lines the batched backend solves, alone or several together, as (points, gaits found) of each line."""
     seen = []
-    real = BatchedBackend.solve_line
+    real, real_lines = BatchedBackend.solve_line, BatchedBackend.solve_lines
 
     def spy(self, params_list, speed=3.0, start_guess=None, before=None):
         out = real(self, params_list, speed, start_guess, before)
         seen.append((len(out), sum(g is not None for g in out.gaits)))
         return out
 
+    def spy_lines(self, lines, speed=3.0, start_guess=None, before=None, speeds=None):
+        out = real_lines(self, lines, speed, start_guess, before, speeds)
+        seen.extend((len(line), sum(g is not None for g in line.gaits)) for line in out)
+        return out
+
     monkeypatch.setattr(BatchedBackend, "solve_line", spy)
+    monkeypatch.setattr(BatchedBackend, "solve_lines", spy_lines)
     return seen
 
 
@@ -241,3 +247,24 @@ def test_failed_lanes_and_retries_solved_in_lock_step_are_those_solved_one_by_on
         return json.dumps({k: v for k, v in row.items() if k != "solve_time"}, sort_keys=True)
 
     assert [cells(a) for a in alone.rows] == [cells(b) for b in together.rows]
+
+
+def test_line_tasks_solved_together_are_the_tasks_solved_alone():
+    """solve_tasks solves several line tasks' lines in lock step (one batch of every line's chunk a round):
+    every record is that of solving each task alone, but the timings; the entries come task after task."""
+    from hipslip_casadi.sweep.executors import solve_tasks
+
+    spec = _spec("batched")
+    tasks = (_line_task(spec, 1, 4), _line_task(spec, 5, 4))
+    together, handed = solve_tasks(tasks)
+    alone = [e for t in tasks for e in solve_task(t)[0]]
+
+    def untimed(entry):
+        rec = dict(entry[4], solve_time=None)
+        if rec["gait"] is not None:
+            rec["gait"] = dict(rec["gait"], solve_time=None)
+        return entry[0], entry[1], rec
+
+    assert [e[0] for e in together] == [1, 2, 3, 4, 5, 6, 7, 8]
+    assert [untimed(e) for e in together] == [untimed(e) for e in alone]
+    assert set(handed) == {4, 8}

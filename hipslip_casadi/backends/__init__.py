@@ -156,13 +156,17 @@ def backend_for(spec: BackendSpec = None, *, options: Optional[GaitOptions] = No
     return backend
 
 
-def line_solver(spec: BackendSpec, *, equations: Optional[GaitEquations] = None) -> Optional[Callable[..., Any]]:
+def line_solver(spec: BackendSpec, *, equations: Optional[GaitEquations] = None, several: bool = False
+                ) -> Optional[Callable[..., Any]]:
     """The line solve of a backend that solves lines of gaits in lock step, else None (a sweep then solves its
     points one by one).
 
     The batched backend's :meth:`~hipslip_casadi.backends.batched.backend.BatchedBackend.solve_line`
     (``(params_list, speeds, start_guess) -> LineSolution``); a sweep hands it its chains' runs of points
-    (:func:`hipslip_casadi.sweep.executors.solve_task`).
+    (:func:`hipslip_casadi.sweep.executors.solve_task`). With ``several``, its
+    :meth:`~hipslip_casadi.backends.batched.backend.BatchedBackend.solve_lines` (``(lines, before=, speeds=)``: a
+    LineSolution a line, each line's gaits those it has alone), for a sweep's task of several lines
+    (:func:`hipslip_casadi.sweep.executors.solve_tasks`).
 
     Parameters
     ----------
@@ -170,9 +174,13 @@ def line_solver(spec: BackendSpec, *, equations: Optional[GaitEquations] = None)
         As for :func:`backend_for`.
     equations : GaitEquations, optional
         As for :func:`backend_for`.
+    several : bool
+        The solve of several lines together; default False: of one line.
     """
     backend = backend_for(spec, equations=equations)
-    return cast(Any, backend).solve_line if backend.name == "batched" else None
+    if backend.name != "batched":
+        return None
+    return cast(Any, backend).solve_lines if several else cast(Any, backend).solve_line
 
 
 def solve_gait(params: Optional[Parameters] = None, speed: Optional[float] = None, *, energy: Optional[float] = None,

@@ -191,6 +191,27 @@ def _check_result(gait, backend, equations):
         raise SweepError(f"backend {backend!r} returned {type(gait).__name__}, not a {kind.__name__}")
 
 
+def _line_run(points, journaled, warm):
+    """The run of ``points`` up to the first journaled one that a line solves (empty for a run of one point or
+    without a warm gait: the points are then solved one by one)."""
+    run = []
+    for pt in points:
+        if pt[0] in journaled:
+            break
+        run.append(pt)
+    return run if len(run) >= 2 and warm is not None else []
+
+
+def _line_points(run, line, seconds):
+    """``{point id: (its gait or None, seconds)}`` of a run solved as ``line`` in ``seconds`` (shared equally)."""
+    out = {}
+    for (pid, _, _), pt in zip(run, line.points):
+        if pt.gait is None:
+            check_interrupted(str(pt.error))  # a signal during the line: nothing of the task is returned
+        out[pid] = (pt.gait, seconds / len(run))
+    return out
+
+
 def _line_gaits(solve_line, equations, points, journaled, warm):
     """``{point id: (its gait or None, seconds)}`` of the run of ``points`` up to the first journaled one, solved as
     one line by ``solve_line`` (the batched backend's, :func:`hipslip_casadi.backends.line_solver`) from ``warm``;
@@ -201,22 +222,48 @@ def _line_gaits(solve_line, equations, points, journaled, warm):
     :func:`solve_task` solves it as the compiled path would (from the last verified gait before it, coarsely after
     a failed predecessor), so the line loses no gait the point-by-point path finds.
     """
-    run = []
-    for pt in points:
-        if pt[0] in journaled:
-            break
-        run.append(pt)
-    if len(run) < 2 or warm is None:
+    run = _line_run(points, journaled, warm)
+    if not run:
         return {}
     t0 = time.perf_counter()
     line = solve_line([p for _, p, _ in run], [v for _, _, v in run], before=warm)
-    share = (time.perf_counter() - t0) / len(run)  # the line's wall time, shared equally over its points
-    out = {}
-    for (pid, _, _), pt in zip(run, line.points):
-        if pt.gait is None:
-            check_interrupted(str(pt.error))  # a signal during the line: nothing of the task is returned
-        out[pid] = (pt.gait, share)
-    return out
+    return _line_points(run, line, time.perf_counter() - t0)
+
+
+def solve_tasks(tasks):
+    """:func:`solve_task` of several line tasks (a tuple of :class:`SweepTask`), their first runs solved as lines
+    together (:func:`hipslip_casadi.backends.line_solver` with ``several``: each round one batch of every line's next chunk, each
+    line's gaits those it has alone); returns the tasks' entries one after the other and their hand-overs
+    (the shape of one task's result, its points those of the tasks in turn).
+
+    Parameters
+    ----------
+    tasks : tuple of SweepTask
+        Tasks of one backend and equations.
+    """
+    from ..backends import line_solver
+
+    first = tasks[0]
+    solve_lines = line_solver(first.backend, equations=first.equations, several=True)
+    lined = [None] * len(tasks)
+    if solve_lines is not None:
+        runs = [(i, _line_run(t.points, t.journaled, t.warm)) for i, t in enumerate(tasks) if t.line]
+        runs = [(i, run) for i, run in runs if run]
+        if runs:
+            with _SOLVE_LOCK:
+                t0 = time.perf_counter()
+                lines = solve_lines([[p for _, p, _ in run] for _, run in runs], before=[tasks[i].warm for i, _ in runs],
+                                    speeds=[[v for _, _, v in run] for _, run in runs])
+                elapsed = time.perf_counter() - t0
+            n = sum(len(run) for _, run in runs)
+            for (i, run), line in zip(runs, lines):  # the lines' time shared equally over their points
+                lined[i] = _line_points(run, line, elapsed * len(run) / n)
+    entries, handed = [], {}
+    for task, pre in zip(tasks, lined):
+        e, h = solve_task(task, pre)
+        entries += e
+        handed.update(h)
+    return entries, handed
 
 
 def _lanes(backend, equations):
@@ -299,7 +346,7 @@ class SweepTask:
     line: bool = True
 
 
-def solve_task(task: SweepTask):
+def solve_task(task: SweepTask, lined=None):
     """Solve a run of grid points along one continuation chain (in a worker process, a Dask worker or inline).
 
     ``task`` is a :class:`SweepTask`: its points are solved in order, each continued from the last
@@ -324,6 +371,14 @@ def solve_task(task: SweepTask):
     KeyboardInterrupt): then :class:`~hipslip_casadi.interrupts.Interrupted`
     is raised and nothing of the task is returned, so an interrupt is never
     journaled as a failure. Any other exception propagates and stops the sweep.
+
+    Parameters
+    ----------
+    task : SweepTask
+        The run of points.
+    lined : dict, optional
+        ``{point id: (gait or None, seconds)}`` of its first run already solved as a line (:func:`solve_tasks`,
+        with other tasks' lines); default None: solved here.
     """
     warm, warm_id, backend, equations, handover = task.warm, task.warm_id, task.backend, task.equations, task.handover
     pred_failed, journaled, delay, points = task.predecessor_failed, task.journaled, task.delay, task.points
@@ -332,7 +387,8 @@ def solve_task(task: SweepTask):
     solve_line = _line_solver(backend, equations) if task.line else None
     entries: list = []  # (id, ok, seconds, packed record or None, record, state) per point
     handed: dict = {}  # point id -> (GaitResult or None, its id or None)
-    lined: dict = {}  # point id -> (its gait from the line or None, its share of the line's seconds): _line_gaits
+    # point id -> (its gait from the line or None, its share of the line's seconds): _line_gaits, or solve_tasks'
+    lined = {} if lined is None else dict(lined)
     ahead: dict = {}  # point id -> (its solve's outcome, its share of the seconds): _solved_ahead
     with _SOLVE_LOCK:
         for k, (pid, params, speed) in enumerate(points):
@@ -744,8 +800,11 @@ class _Pool:
                 max_workers=workers, mp_context=ctx, initializer=_worker_init,
                 initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers), warm))
             semaphores.extend(_semaphore_names(self.pool))
-            self._probes = [self.pool.submit(int) for _ in range(workers)]  # every worker starts now
-            self._workers = workers
+            self._workers, self._probes = workers, []
+            # every worker starts now, from a thread: the first start waits for the forkserver's imports (its
+            # preload), which then go on beside this process's own preparation
+            self._probing = threading.Thread(target=self._probe, name="hipslip-sweep-pool-start", daemon=True)
+            self._probing.start()
         except BaseException:
             for conn in (self._lifeline_r, self._lifeline_w, *self._started):
                 conn.close()
@@ -755,6 +814,14 @@ class _Pool:
 
     #: Seconds the pool waits for its workers to start before it takes tasks (then it goes on without).
     START_TIMEOUT = 120.0
+
+    def _probe(self):
+        """Submit one no-op a worker (the pool starts a worker a task while none is idle)."""
+        try:
+            for _ in range(self._workers):
+                self._probes.append(self.pool.submit(int))
+        except Exception:  # the pool was shut down meanwhile (an error before the sweep began): nothing to start
+            pass
 
     def ready(self):
         """Wait until every worker (all started with the pool) has run :func:`_worker_init`'s set-up (its byte
@@ -766,6 +833,7 @@ class _Pool:
         during the pool's own start can. A worker that fails to start ends the wait (the pool is broken:
         the first real task says so); where the pipe cannot be asked how many bytes it holds, no wait.
         """
+        self._probing.join()
         if not hasattr(os, "fork"):  # pragma: no cover - not POSIX: no FIONREAD to ask the pipe
             return
         deadline = time.monotonic() + self.START_TIMEOUT
@@ -791,6 +859,7 @@ class _Pool:
             self.pool.shutdown(wait=False)
 
     def close(self, cancel=False):
+        self._probing.join()  # its submits are done (or refused) before the pool shuts down
         try:
             if cancel:  # stop the workers now: their running tasks are not journaled
                 try:

@@ -30,6 +30,7 @@ from .executors import (
     prepare_backend,
     retry_task,
     solve_task,
+    solve_tasks,
 )
 from .journal import (
     FSYNC_INTERVAL,
@@ -494,6 +495,9 @@ TASK_SECONDS = 0.05
 MAX_TASK_POINTS = 256
 #: A spine task is this many times shorter than a line task: its points release the lines behind it.
 SPINE_TASK_DIVISOR = 4
+#: Most lines a task on a backend that solves lines (ready lines taken together: their chunks share each round's
+#: batch, and the parent sends and receives one task for them).
+LINES_PER_TASK = 4
 #: The spine runs ahead of the lines by at most this many lines a task slot of the executor (each such line
 #: waits with its warm start held): the parent holds a few warm starts, not one a line of the grid.
 WAITING_LINES_PER_SLOT = 4
@@ -681,11 +685,19 @@ def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
     chain_failures = {}
     while spine or lines or in_flight:
         while (spine or lines) and len(in_flight) < ex.capacity:
-            _, pid = heapq.heappop(spine if spine and (len(tasks.warm) < max_waiting or not lines) else lines)
-            chain = tasks.chain(pid, state, n_timed, time_sum, ex.capacity)
+            from_spine = bool(spine and (len(tasks.warm) < max_waiting or not lines))
+            _, pid = heapq.heappop(spine if from_spine else lines)
+            chains = [tasks.chain(pid, state, n_timed, time_sum, ex.capacity)]
+            # a backend that solves lines takes several ready lines a task: one batch of all their chunks a round
+            while tasks.whole_lines and not from_spine and lines and len(chains) < LINES_PER_TASK:
+                chains.append(tasks.chain(heapq.heappop(lines)[1], state, n_timed, time_sum, ex.capacity))
             task_no += 1
-            in_flight[task_no] = chain
-            _submit(ex, solve_task, tasks.task(chain), task_no, done_q, in_flight, state, journal)
+            in_flight[task_no] = [q for c in chains for q in c]
+            if len(chains) == 1:
+                _submit(ex, solve_task, tasks.task(chains[0]), task_no, done_q, in_flight, state, journal)
+            else:
+                _submit(ex, solve_tasks, tuple(tasks.task(c) for c in chains), task_no, done_q, in_flight, state,
+                        journal)
         finished = _finished(done_q, journal)
         if finished is None:
             continue

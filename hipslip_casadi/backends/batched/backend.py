@@ -152,7 +152,8 @@ class BatchedBackend:
         return _solve_line(self, params_list, speed, start_guess, before)
 
     def solve_lines(self, lines: Sequence[Sequence[Parameters]], speed: Any = 3.0, start_guess: Any = None,
-                    before: Optional[Sequence[Optional[GaitResult]]] = None) -> Tuple[LineSolution, ...]:
+                    before: Optional[Sequence[Optional[GaitResult]]] = None,
+                    speeds: Optional[Sequence[Any]] = None) -> Tuple[LineSolution, ...]:
         """Several lines of gaits in lock step, each round one batch of every line's next chunk
         (:func:`~.line.solve_lines`).
 
@@ -166,8 +167,11 @@ class BatchedBackend:
             Where each line's first solve starts; default None: the model's reference gait.
         before : sequence of GaitResult or None, optional
             Each line's verified gait just before it, or None (:func:`~.line.solve_lines`); default None.
+        speeds : sequence, optional
+            Each line's speed (one, or one for each of its points) instead of ``speed`` (:func:`~.line.solve_lines`);
+            default None.
         """
-        return _solve_lines(self, lines, speed, start_guess, before)
+        return _solve_lines(self, lines, speed, start_guess, before, speeds)
 
     def evaluate(self, w: Any, p: Any, speed: float, jacobian: bool = False, residual_only: bool = False
                  ) -> Dict[str, Any]:

@@ -234,7 +234,8 @@ class _Walk:
 
 
 def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, start_guess: Any = None,
-                before: Optional[Sequence[Optional[GaitResult]]] = None) -> Tuple[LineSolution, ...]:
+                before: Optional[Sequence[Optional[GaitResult]]] = None,
+                speeds: Optional[Sequence[Any]] = None) -> Tuple[LineSolution, ...]:
     """Solve several lines of gaits in lock step: each round of chunks is one batch of every line's next chunk.
 
     Each line is walked as :func:`solve_line` walks it (its own first point, predictor and failures); the
@@ -255,6 +256,9 @@ def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, 
     before : sequence of GaitResult or None, optional
         For each line, the verified gait just before its first point, or None (as ``before`` of
         :func:`solve_line`); default None: none.
+    speeds : sequence, optional
+        For each line, its ``speed`` (one, or one for each of its points) instead of ``speed`` for all: lines of
+        different lengths or targets; default None.
 
     Raises
     ------
@@ -265,7 +269,11 @@ def solve_lines(backend: Any, lines: Sequence[Sequence[Any]], speed: Any = 3.0, 
     if len(befores) != len(lines):
         raise ParameterError(f"before must hold one gait or None for each of the {len(lines)} lines, got "
                              f"{len(befores)}")
-    walks = [_Walk(backend, line, speed, b) for line, b in zip(lines, befores)]
+    targets = [speed] * len(lines) if speeds is None else list(speeds)
+    if len(targets) != len(lines):
+        raise ParameterError(f"speeds must hold one speed (or one for each point) for each of the {len(lines)} "
+                             f"lines, got {len(targets)}")
+    walks = [_Walk(backend, line, v, b) for line, v, b in zip(lines, targets, befores)]
     for walk in walks:
         walk.seed(backend, start_guess)
     lanes = backend.options.lanes
