@@ -325,10 +325,10 @@ class CompiledBackend:
         return self._reference().locate_liftoff(tau, vx, vy, p, search)
 
     def prepare(self) -> None:
-        """Build (or load) the libraries of the step-doubling check and of its third level too (the solve's is built
-        with the backend)."""
+        """Build (or load) the library of the step-doubling check too (the solve's is built with the backend; the
+        third level's, needed by thin margins only, on first use: a process that builds it holds the cache folder's
+        lock, so another waits and loads it)."""
         self.fine
-        self.finer
 
     def residual_function(self) -> None:
         """None: the generated code has no symbolic derivatives (a family's ``dR/dlambda`` on this discrete map
