@@ -372,17 +372,17 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
     ref_index = spec.reference_index(reference)
     hm = heatmap_axes(spec, heatmap)
     out_dir = check_output_dir(out_dir)  # before any work: writable (a probe file), not "", not the current folder
+    plan = _plan(spec)
+    plan.check_inputs()  # every point, before any work
     command = command if command is not None else "hipslip sweep (Python API)"
     delay = delay_from_environment()
 
     # the scheduler is contacted and checked before the journal exists: a cluster failure writes nothing. A pool's
-    # workers start (and load the backend) while this process checks the points' inputs and prepares the backend
+    # workers start (and load the backend) while this process prepares it
     ex = make_executor(workers, scheduler, scheduler_timeout, WarmUp(spec.backend, spec.equations),
                        getattr(figures, "modules", ()))
     done = False
     try:
-        plan = _plan(spec)
-        plan.check_inputs()  # every point, before any work
         prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
         ex.ready()
         path = journal_path(out_dir)
