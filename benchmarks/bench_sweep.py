@@ -165,6 +165,12 @@ def split(backend):
 
     real_solver = executors._solver
 
+    def counted(ok, t):
+        """Count a point's whole solve, begun at ``t``: verified or without a gait."""
+        seconds["verified points (whole solve)" if ok else "points without a gait (whole solve)"] += \
+            time.perf_counter() - t
+        count["ok" if ok else "failed"] += 1
+
     def solver(name):
         solve = real_solver(name)
 
@@ -173,11 +179,9 @@ def split(backend):
             try:
                 g = solve(*a, **kw)
             except GaitNotFoundError:
-                seconds["points without a gait (whole solve)"] += time.perf_counter() - t
-                count["failed"] += 1
+                counted(False, t)
                 raise
-            seconds["verified points (whole solve)"] += time.perf_counter() - t
-            count["ok"] += 1
+            counted(True, t)
             return g
 
         return point
@@ -190,11 +194,9 @@ def split(backend):
         try:
             g = yield from real_steps(*a, **kw)
         except GaitNotFoundError:
-            seconds["points without a gait (whole solve)"] += time.perf_counter() - t
-            count["failed"] += 1
+            counted(False, t)
             raise
-        seconds["verified points (whole solve)"] += time.perf_counter() - t
-        count["ok"] += 1
+        counted(True, t)
         return g
 
     saved.append((doors, "solve_gait_steps", real_steps))

@@ -595,7 +595,7 @@ def test_the_checks_finer_steps_may_exceed_the_range_a_user_chooses_from(monkeyp
     monkeypatch.setattr(backend, "compiled_gait_functions",
                         lambda options, equations=None: built.append(options) or options.steps)
     b = object.__new__(backend.CompiledBackend)
-    b.options, b.equations, b._fine, b._finer = FastOptions(steps=600), None, None, None
+    b.options, b.equations, b._levels = FastOptions(steps=600), None, {}
     assert (b.fine, b.finer) == (1200, 2400)
     assert all(dataclasses.replace(o, steps=600) == b.options for o in built)  # nothing else changed
     with pytest.raises(ParameterError, match=r"steps must be an integer in \[4, 1000\], got 1200"):

@@ -246,11 +246,6 @@ class _Figures:
                 if self.only is None or name in self.only]
 
 
-def _figures(output):
-    """The :class:`_Figures` of ``output``."""
-    return _Figures(output)
-
-
 def run(args):
     """Run ``hipslip sweep``; returns the exit code (see :data:`EPILOG`), raises ParameterError/GaitNotFoundError.
 
@@ -286,7 +281,7 @@ def run(args):
         with handle_signals():
             result = run_sweep(spec, args.out, workers=int(workers), scheduler=args.scheduler, reference=reference,
                                heatmap=heatmap, progress=bar, command=command_line(args),
-                               figures=_figures(output), keep_rows=bool(args.json))
+                               figures=_Figures(output), keep_rows=bool(args.json))
     except KeyboardInterrupt as err:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C: the CLI's line and code,
         n = _journaled_points(args.out)  # with what the sweep kept (cli.exit_status reads err.note)
         err.note = (f"{n} finished point{'s' if n != 1 else ''} kept in {journal_path(args.out)}: "

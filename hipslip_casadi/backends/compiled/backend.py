@@ -91,25 +91,25 @@ class CompiledBackend:
         self.equations = equations
         self.options = options
         self.funcs: CompiledGaitFunctions = compiled_gait_functions(options, equations=equations)
-        self._fine: Optional[CompiledGaitFunctions] = None
-        self._finer: Optional[CompiledGaitFunctions] = None
+        self._levels: Dict[int, CompiledGaitFunctions] = {}  # the check's finer discretisations, by step factor
         self._memo = EvaluationMemo()
+
+    def _times_the_steps(self, factor: int) -> CompiledGaitFunctions:
+        """The functions with ``factor`` times the steps (built or loaded on first use)."""
+        if factor not in self._levels:
+            self._levels[factor] = compiled_gait_functions(_with_steps(self.options, factor * self.options.steps),
+                                                           equations=self.equations)
+        return self._levels[factor]
 
     @property
     def fine(self) -> CompiledGaitFunctions:
         """The functions with twice the steps, for the step-doubling check (built on first use)."""
-        if self._fine is None:
-            self._fine = compiled_gait_functions(_with_steps(self.options, 2 * self.options.steps),
-                                                 equations=self.equations)
-        return self._fine
+        return self._times_the_steps(2)
 
     @property
     def finer(self) -> CompiledGaitFunctions:
         """The functions with four times the steps, for the third level of a thin margin (built on first use)."""
-        if self._finer is None:
-            self._finer = compiled_gait_functions(_with_steps(self.options, 4 * self.options.steps),
-                                                  equations=self.equations)
-        return self._finer
+        return self._times_the_steps(4)
 
     def solve(self, w0, p, speed, check=True, tolerance=None):
         """One solve from ``w0`` by the compiled Newton: ``(w, residual, status, iterations)``.
