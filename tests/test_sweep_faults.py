@@ -225,13 +225,16 @@ def test_a_pool_broken_before_it_takes_a_task_is_a_lost_worker(tmp_path, monkeyp
         capacity = 1
         submitted = 0
 
-        def submit(self, fn, arg):
+        def submit(self, fn, arg, helped=False):
             Breaks.submitted += 1
             if Breaks.submitted == 3:
                 raise BrokenProcessPool("A child process terminated abruptly")
             fut = Future()
             fut.set_result(fn(arg))
             return fut
+
+        def started(self):
+            return True
 
         def ready(self):
             pass
@@ -858,3 +861,31 @@ def test_a_workers_warm_up_that_fails_is_left_to_its_first_task():
     assert WarmUp("no-such-backend", spec.equations)() is None
     with pytest.raises(ParameterError, match="no-such-backend"):
         backend_for("no-such-backend", equations=spec.equations)
+
+
+@pytest.mark.skipif(not LINUX_PROC, reason="asks /proc/self which process ran a task")
+def test_the_parent_solves_the_first_tasks_while_no_worker_is_warm():
+    """A pool's workers take about a second to start (the forkserver's imports, the backend's warm-up), in which
+    the parent runs the tasks a sweep lets it run itself (``helped``); once a worker is warm, they go to the
+    workers. Here the workers' warm-up waits for the test's word, so which process runs each task is certain."""
+    import multiprocessing
+
+    from hipslip_casadi.sweep.executors import make_executor
+
+    go_r, go_w = multiprocessing.get_context("forkserver").Pipe(duplex=False)
+    ex = make_executor(2, None, warm=go_r.recv_bytes)  # each worker's warm-up waits for one message
+    here = str(os.getpid())
+    try:
+        assert ex.submit(os.readlink, "/proc/self", helped=True).result() == here  # no worker started yet
+        ex.ready()
+        assert ex.started()
+        assert ex.submit(os.readlink, "/proc/self", helped=True).result() == here  # started, but none warm
+        unhelped = ex.submit(os.readlink, "/proc/self")  # not the parent's to run: waits for a warm worker
+        go_w.send_bytes(b"go")
+        go_w.send_bytes(b"go")
+        assert unhelped.result(timeout=60) != here
+        assert ex.submit(os.readlink, "/proc/self", helped=True).result(timeout=60) != here  # a worker is warm
+    finally:
+        ex.close()
+        go_r.close()
+        go_w.close()

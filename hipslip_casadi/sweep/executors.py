@@ -575,6 +575,16 @@ def _attempts(solve_gait_steps, task, pid, params, speed, starts, before):
 # --------------------------------------------------------------------------- executors
 
 
+def _run_here(fn, arg):
+    """``fn(arg)`` run in this process now, as a done Future (an interrupt propagates from here)."""
+    fut = concurrent.futures.Future()
+    try:
+        fut.set_result(fn(arg))
+    except Exception as err:  # handed to the caller through the future
+        fut.set_exception(err)
+    return fut
+
+
 class _Inline:
     """Runs tasks in this process, synchronously (an interrupt propagates from :meth:`submit`)."""
 
@@ -582,13 +592,11 @@ class _Inline:
     #: its tasks run in this process (a pool's and a cluster's elsewhere, beside it)
     in_process = True
 
-    def submit(self, fn, arg):
-        fut = concurrent.futures.Future()
-        try:
-            fut.set_result(fn(arg))
-        except Exception as err:  # handed to the caller through the future
-            fut.set_exception(err)
-        return fut
+    def submit(self, fn, arg, helped=False):
+        return _run_here(fn, arg)
+
+    def started(self):
+        return True
 
     def ready(self):
         pass
@@ -605,9 +613,11 @@ class _Inline:
 PARENT_CHECK_INTERVAL = 1.0
 
 
-def _worker_init(lifeline, parent_pid, semaphores=(), started=None, warm=None):
+def _worker_init(lifeline, parent_pid, semaphores=(), started=None, warm=None, warmed=None):
     """Set up a worker process: signals, and exit as soon as the sweep's parent is gone; then ``warm()`` (a
-    :class:`WarmUp`: the backend's libraries loaded before the first task comes, while the parent prepares).
+    :class:`WarmUp`: the backend's libraries loaded before the first task comes, while the parent prepares),
+    and a byte into the pipe ``warmed`` (a write end): how many bytes it holds is how many workers can take a
+    task at once (until then the parent solves the sweep's first tasks itself, see :meth:`_Pool.submit`).
 
     Ctrl-C (SIGINT, sent to the whole process group by a terminal) is left to
     the parent, which stops the workers and keeps the journal consistent;
@@ -652,6 +662,8 @@ def _worker_init(lifeline, parent_pid, semaphores=(), started=None, warm=None):
     threading.Thread(target=watch, name="hipslip-sweep-lifeline", daemon=True).start()
     if warm is not None:
         warm()
+    if warmed is not None:
+        os.write(warmed.fileno(), b"w")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -794,11 +806,13 @@ class _Pool:
             ctx.set_forkserver_preload(["__main__", *preload])
         self._lifeline_r, self._lifeline_w = ctx.Pipe(duplex=False)
         self._started = ctx.Pipe(duplex=False)  # each worker writes a byte once started (see _worker_init)
+        self._warmed = ctx.Pipe(duplex=False)  # and one once warm
         semaphores = []  # filled below, before any worker starts (a worker gets its initargs when it starts)
         try:
             self.pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers), warm))
+                initargs=(self._lifeline_r, os.getpid(), semaphores, (*self._started, workers), warm,
+                          self._warmed[1]))
             semaphores.extend(_semaphore_names(self.pool))
             self._workers, self._probes = workers, []
             # every worker starts now, from a thread: the first start waits for the forkserver's imports (its
@@ -806,7 +820,7 @@ class _Pool:
             self._probing = threading.Thread(target=self._probe, name="hipslip-sweep-pool-start", daemon=True)
             self._probing.start()
         except BaseException:
-            for conn in (self._lifeline_r, self._lifeline_w, *self._started):
+            for conn in (self._lifeline_r, self._lifeline_w, *self._started, *self._warmed):
                 conn.close()
             raise
         self.capacity = 2 * workers
@@ -842,7 +856,23 @@ class _Pool:
                 return
             time.sleep(0.005)
 
-    def submit(self, fn, arg):
+    def started(self):
+        """Whether every worker has run :func:`_worker_init`'s set-up (without waiting, as :meth:`ready` does;
+        True where the pipe cannot be asked)."""
+        return not hasattr(os, "fork") or _unread(self._started[0]) >= self._workers
+
+    def _helps(self):
+        """Whether this process runs a task itself: no worker is warm yet (and none failed to start)."""
+        if not hasattr(os, "fork") or _unread(self._warmed[0]) > 0:  # pragma: no branch - POSIX
+            return False
+        return not any(f.done() and f.exception() is not None for f in list(self._probes))
+
+    def submit(self, fn, arg, helped=False):
+        """Submit ``fn(arg)`` to the workers; with ``helped``, run it in this process instead while no worker is
+        warm yet (its start, the forkserver's imports and the warm-up, takes about a second, in which this
+        process would wait): a sweep's first tasks, whose results do not depend on where they run."""
+        if helped and self._helps():
+            return _run_here(fn, arg)
         return self.pool.submit(fn, arg)
 
     def release(self):
@@ -871,7 +901,7 @@ class _Pool:
             if self._manager is not None:  # released: wait for the workers now
                 self._manager.join()
         finally:
-            for conn in (self._lifeline_w, self._lifeline_r, *self._started):
+            for conn in (self._lifeline_w, self._lifeline_r, *self._started, *self._warmed):
                 conn.close()
 
 
@@ -981,11 +1011,14 @@ class _Dask:
                              "and code on every worker")
         self.capacity = 2 * max(threads, 1)
 
-    def submit(self, fn, arg):
+    def submit(self, fn, arg, helped=False):
         fut = self.client.submit(fn, arg, pure=False)
         self.futures.add(fut)
         fut.add_done_callback(self.futures.discard)
         return fut
+
+    def started(self):
+        return True
 
     def ready(self):
         pass
@@ -1013,7 +1046,8 @@ class _Dask:
 
 def make_executor(workers, scheduler, timeout=None, warm=None, preload=()):
     """The executor of a sweep: a Dask client (connected and checked), a process pool (its workers started, the
-    wait for them in its ``ready()``) or inline.
+    wait for them in its ``ready()``, whether they have started in its ``started()``; until one of them is warm,
+    a task submitted with ``helped=True`` runs in this process) or inline.
 
     Parameters
     ----------
@@ -1025,8 +1059,9 @@ def make_executor(workers, scheduler, timeout=None, warm=None, preload=()):
     timeout : float, optional
         Seconds to connect to an address (its handshake gets twice that); default
         :data:`SCHEDULER_TIMEOUT` (5 s).
-    warm : WarmUp, optional
-        What each worker of a pool loads as it starts; default None: nothing.
+    warm : WarmUp or callable, optional
+        What each worker of a pool loads as it starts (a picklable callable of no arguments); default None:
+        nothing.
     preload : sequence of str
         Modules a pool's forkserver imports before it forks the workers (each then has them, e.g. the figures'
         matplotlib for the worker that draws them), where the forkserver is started here; default none.

@@ -384,7 +384,6 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
     done = False
     try:
         prepare_backend(spec)  # fails early (and builds the compiled code once, for every worker)
-        ex.ready()
         path = journal_path(out_dir)
         journal = Journal(path, spec, command, check=_CheckFor(spec, plan, path))
         rows_path = journal.path.with_name(ROWS_FILE)
@@ -617,9 +616,11 @@ def _task_result(fut, chain, in_flight, state, journal, plan, retry=False):
 
 def _submit(ex, fn, task, n, done_q, in_flight, state, journal):
     """Submit ``fn(task)`` to ``ex`` as task number ``n`` (its points already in ``in_flight``): its future is
-    put on ``done_q`` when done; a pool whose worker died is a SweepError naming the points held."""
+    put on ``done_q`` when done; a pool whose worker died is a SweepError naming the points held. A pool whose
+    workers are not warm yet has this process solve the task (``helped``): a task's results do not depend on
+    where it runs."""
     try:
-        fut = ex.submit(fn, task)
+        fut = ex.submit(fn, task, helped=True)
     except BrokenProcessPool as err:  # a worker died before the pool took this task
         raise _lost_worker(err, in_flight.values(), state, journal) from err
     fut.add_done_callback(lambda f: done_q.put((n, f)))
@@ -683,44 +684,64 @@ def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
     in_flight = {}  # task number -> list of point ids
     resumed, rejected, task_no, n_timed, time_sum = 0, 0, 0, 0, 0.0  # n_timed points took time_sum s in tasks
     chain_failures = {}
-    while spine or lines or in_flight:
-        while (spine or lines) and len(in_flight) < ex.capacity:
-            from_spine = bool(spine and (len(tasks.warm) < max_waiting or not lines))
-            _, pid = heapq.heappop(spine if from_spine else lines)
-            chains = [tasks.chain(pid, state, n_timed, time_sum, ex.capacity)]
-            # a backend that solves lines takes several ready lines a task: one batch of all their chunks a round
-            while tasks.whole_lines and not from_spine and lines and len(chains) < LINES_PER_TASK:
-                chains.append(tasks.chain(heapq.heappop(lines)[1], state, n_timed, time_sum, ex.capacity))
-            task_no += 1
-            in_flight[task_no] = [q for c in chains for q in c]
-            if len(chains) == 1:
-                _submit(ex, solve_task, tasks.task(chains[0]), task_no, done_q, in_flight, state, journal)
-            else:
-                _submit(ex, solve_tasks, tuple(tasks.task(c) for c in chains), task_no, done_q, in_flight, state,
-                        journal)
-        finished = _finished(done_q, journal)
-        if finished is None:
-            continue
-        n, fut = finished
-        chain = in_flight.pop(n)
-        entries, handed = _task_result(fut, chain, in_flight, state, journal, plan)
-        _append_records(journal, entries)
-        for pid, success, t, _packed, rec, st in entries:
-            state.set(pid, success, rec["warm_start"])
-            if pid in skip and not success:
-                chain_failures[pid] = rec
-            resumed += st == REVERIFIED
-            rejected += st == REJECTED
-            n_timed += 1
-            time_sum += t
-        in_chain = set(chain)
-        for q, handed_warm in handed.items():  # the points of the run with successors outside it
-            successors = [c for c in plan.children(q) if not state.is_done(c) and c not in in_chain]
-            tasks.hand_on(q, handed_warm, len(successors))
-            for c in successors:
-                heapq.heappush(spine if plan.on_spine(c) else lines, (tasks.priority(c), c))
-        if progress is not None:
+    # the finished tasks' entries not journaled yet: while a pool's workers start, this process solves the first
+    # tasks itself (_submit), and journals them (and says the progress) once every worker has started, so a
+    # journaled point still means that the workers run (a parent killed after it leaves them nothing to clean up)
+    held = []
+
+    def settle():
+        settled = held[:]
+        held.clear()  # before the progress callback, which may raise (an interrupt): each is journaled once
+        for finished_entries in settled:
+            _append_records(journal, finished_entries)
+        if settled and progress is not None:
             progress(state.done, total, state.failed, time.perf_counter() - t_start)
+
+    try:
+        while spine or lines or in_flight:
+            while (spine or lines) and len(in_flight) < ex.capacity:
+                from_spine = bool(spine and (len(tasks.warm) < max_waiting or not lines))
+                _, pid = heapq.heappop(spine if from_spine else lines)
+                chains = [tasks.chain(pid, state, n_timed, time_sum, ex.capacity)]
+                # a backend that solves lines takes several ready lines a task: one batch of all their chunks a
+                # round
+                while tasks.whole_lines and not from_spine and lines and len(chains) < LINES_PER_TASK:
+                    chains.append(tasks.chain(heapq.heappop(lines)[1], state, n_timed, time_sum, ex.capacity))
+                task_no += 1
+                in_flight[task_no] = [q for c in chains for q in c]
+                if len(chains) == 1:
+                    _submit(ex, solve_task, tasks.task(chains[0]), task_no, done_q, in_flight, state, journal)
+                else:
+                    _submit(ex, solve_tasks, tuple(tasks.task(c) for c in chains), task_no, done_q, in_flight,
+                            state, journal)
+            finished = _finished(done_q, journal)
+            if finished is None:
+                continue
+            n, fut = finished
+            chain = in_flight.pop(n)
+            entries, handed = _task_result(fut, chain, in_flight, state, journal, plan)
+            held.append(entries)
+            for pid, success, t, _packed, rec, st in entries:
+                state.set(pid, success, rec["warm_start"])
+                if pid in skip and not success:
+                    chain_failures[pid] = rec
+                resumed += st == REVERIFIED
+                rejected += st == REJECTED
+                n_timed += 1
+                time_sum += t
+            in_chain = set(chain)
+            for q, handed_warm in handed.items():  # the points of the run with successors outside it
+                successors = [c for c in plan.children(q) if not state.is_done(c) and c not in in_chain]
+                tasks.hand_on(q, handed_warm, len(successors))
+                for c in successors:
+                    heapq.heappush(spine if plan.on_spine(c) else lines, (tasks.priority(c), c))
+            if ex.started():
+                settle()
+    except BaseException:
+        settle()  # this process is alive (an error, an interrupt): what it solved is kept, as the messages say
+        raise
+    ex.ready()
+    settle()
     return resumed, rejected, chain_failures
 
 
