@@ -50,6 +50,9 @@ gaits, up to 10 of the gaits JAX finds that the package does not verify); first 
 the JAX model agrees with ``solve_gait`` on the nominal gait (3 m/s, Table 1, k = 10 kN/m) to
 :data:`JAX_AGREEMENT` relative. The whole processes' ratios are printed in wall and in CPU seconds.
 Absolute times differ 2-4x between machines and with their load: the ratios in one run are what counts.
+Before anything is timed, the package's modules are compiled to bytecode, as ``pip install`` compiles an
+installed package's (and JAX's): a checkout run under ``PYTHONDONTWRITEBYTECODE=1`` would compile them again
+in every process.
 
 How to run the comparison (JAX is a benchmark-only extra, not a dependency of the package or its tests)::
 
@@ -256,6 +259,7 @@ def main():
     a = ap.parse_args()
     global SUBREAPER
     SUBREAPER = _subreaper()
+    _bytecode()
     backend = a.backend or default_backend()
     jax = importlib.util.find_spec("jax") is not None
     if a.jax and not jax:
@@ -287,6 +291,19 @@ def main():
         return
     compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps,
                 None if batched is None else batched[:2])
+
+
+def _bytecode():
+    """Compile the package's modules to bytecode (``__pycache__``) before anything is timed, as ``pip install``
+    does for an installed package (and for JAX, NumPy and matplotlib here): an editable checkout run under
+    ``PYTHONDONTWRITEBYTECODE=1`` would otherwise compile every module again in every process it starts."""
+    import compileall
+
+    import hipslip_casadi
+
+    folder = Path(hipslip_casadi.__file__).parent
+    if not compileall.compile_dir(str(folder), quiet=1):
+        print(f"could not compile {folder} to bytecode: the package's processes compile their modules as they start")
 
 
 def sweep_process(backend, workers):
