@@ -36,7 +36,10 @@ compiled calls, the CVODES hand-over and the journal records: what two workers
 would take with no other Python at all), how many thin step-doubling margins the
 third level (4N steps) decided, and for the gaits the compiled check still
 hands to the CVODES re-simulation how its estimate compares with the model
-residual the re-simulation finds.
+residual the re-simulation finds. With the batched sweep, that sweep inline too, its time split the same way
+(:func:`report_batched_split`): its continuation + Newton is the lines' lock-step Newton, the lock-step solves
+and residuals (retry rounds, failed lanes), the steps' Python between the lock-step calls and the solves made
+one by one, and it is what the batched solve's ratio to JAX's solve is measured with.
 
 Then (by default when JAX is importable, ``--jax`` to insist, ``--no-jax`` to skip) the JAX competitor
 of issue 22 (``benchmarks/jax_competitor.py``: the same model and grid in JAX, fixed-step RK8, Newton
@@ -150,13 +153,38 @@ def split(backend):
 
         setattr(owner, name, wrapper)
 
-    def timed_steps(owner, name, part):
-        """Time the steps owner.name returns (a generator: its backend calls are made by the driver between
-        its yields) from their first step to their end into seconds[part], its CPU time into seconds[part + " (CPU)"]."""
+    inside = collections.Counter()  # part -> calls of it running now (the batched split's outer calls only)
+
+    def timed_outer(owner, name, part):
+        """Time owner.name into seconds[part] (and its CPU time into seconds[part + " (CPU)"]) where no other call
+        timed into ``part`` is running: a part's entry points that call each other are counted once."""
         real = getattr(owner, name)
         saved.append((owner, name, real))
 
         def wrapper(*a, **kw):
+            if inside[part]:
+                return real(*a, **kw)
+            inside[part] += 1
+            t, c = time.perf_counter(), time.process_time()
+            try:
+                return real(*a, **kw)
+            finally:
+                inside[part] -= 1
+                seconds[part] += time.perf_counter() - t
+                seconds[part + " (CPU)"] += time.process_time() - c
+
+        setattr(owner, name, wrapper)
+
+    def timed_steps(owner, name, part):
+        """Time the steps owner.name returns (a generator: its backend calls are made by the driver between
+        its yields) from their first step to their end into seconds[part], its CPU time into seconds[part + " (CPU)"];
+        not those driven in lock step (their lives overlap: the batched split times their calls instead)."""
+        real = getattr(owner, name)
+        saved.append((owner, name, real))
+
+        def wrapper(*a, **kw):
+            if inside["lock step"]:
+                return (yield from real(*a, **kw))
             t, c = time.perf_counter(), time.process_time()
             try:
                 return (yield from real(*a, **kw))
@@ -207,7 +235,10 @@ def split(backend):
 
     solving = importlib.import_module("hipslip_casadi.gait.backend")  # where a backend's solve calls them
     timed_steps(solving, "find_unknowns_steps", "solve: continuation + Newton")
-    timed(solving, "verify", "verify: all")
+    if backend == "batched":
+        batched_parts(timed_outer, saved, seconds, inside)
+    else:
+        timed(solving, "verify", "verify: all")
     if backend == "compiled":
         from hipslip_casadi.backends.compiled import backend as compiled
 
@@ -240,6 +271,48 @@ def split(backend):
     if code != 0:
         raise SystemExit(f"hipslip sweep (inline) failed with exit code {code}")
     return wall, seconds, count, handed, third
+
+
+def batched_parts(timed_outer, saved, seconds, inside):
+    """The batched split's timers (see :func:`split`): the lines' lock-step Newton, the lock-step solves' and
+    residuals' calls and the steps' Python between the lock-step calls (all three continuation + Newton, with the
+    one-by-one solves' continuation), every entry point of the verification (counted once where they call each
+    other: the single and the lanes' verification, the lanes' evaluations), the tasks."""
+    from hipslip_casadi.backends.batched import line
+    from hipslip_casadi.backends.batched.backend import BatchedBackend
+    from hipslip_casadi.gait import backend as solving
+    from hipslip_casadi.gait import lockstep
+    from hipslip_casadi.sweep import runner
+
+    timed_outer(line, "newton_lanes", "solve: lines' lock-step Newton")
+    for owner, name in ((solving, "verify"), (line, "verify_lanes"), (lockstep, "verify_lanes"),
+                        (BatchedBackend, "evaluate_lanes")):
+        timed_outer(owner, name, "verify: all")
+    for name in ("solve_task", "solve_tasks", "retry_task"):  # inline: the runner calls them itself
+        timed_outer(runner, name, "tasks: all")
+    real_make, real_drive = lockstep._make, lockstep.drive_lanes
+    saved.extend([(lockstep, "_make", real_make), (lockstep, "drive_lanes", real_drive)])
+
+    def make(backend, kind, calls, ks):
+        t = time.perf_counter()
+        try:
+            return real_make(backend, kind, calls, ks)
+        finally:
+            dt = time.perf_counter() - t
+            seconds["lock step: the calls"] += dt
+            if (calls[0].kind if kind == "one" else kind) in ("solve", "residual"):
+                seconds["solve: lock-step solves and residuals"] += dt
+
+    def drive(items):
+        inside["lock step"] += 1
+        t = time.perf_counter()
+        try:
+            return real_drive(items)
+        finally:
+            inside["lock step"] -= 1
+            seconds["lock step: all"] += time.perf_counter() - t
+
+    lockstep._make, lockstep.drive_lanes = make, drive
 
 
 def main():
@@ -281,16 +354,18 @@ def main():
     report_whole_process(backend, wall, summary)
     if batched is not None:
         report_batched((wall, cpu, rows), batched, a.workers, len(runs[backend]))
-    inline_split = None
+    inline_split = batched_split = None
     if not a.no_split:
         inline_split = report_split(backend)
+        if batched is not None:
+            batched_split = report_batched_split()
     if a.jax is False:
         return
     if not jax:
         print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
         return
     compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps,
-                None if batched is None else batched[:2])
+                None if batched is None else batched[:2], batched_split)
 
 
 def _bytecode():
@@ -434,6 +509,35 @@ def report_split(backend):
     return result
 
 
+def report_batched_split():
+    """Print where the time of the batched sweep inline goes; returns its (continuation + Newton wall s, the same
+    as CPU s: one process, no waits, points)."""
+    inline, seconds, count, _, third = split("batched")
+    parts = (("the lines' lock-step Newton (each chain's line, a chunk a batch)", seconds["solve: lines' lock-step Newton"]),
+             ("the lock-step solves and residuals (retry rounds, failed lanes)",
+              seconds["solve: lock-step solves and residuals"]),
+             ("the steps' Python between the lock-step calls", seconds["lock step: all"] - seconds["lock step: the calls"]),
+             ("the solves one by one (continuation and Newton)", seconds["solve: continuation + Newton"]))
+    solve = sum(v for _, v in parts)
+    tasks, verify, records = seconds["tasks: all"], seconds["verify: all"], seconds["journal: records"]
+    points = 10_000
+    print(f"where the time goes, batched (the same sweep inline in this process, {inline:.1f} s wall):")
+    print(f"  {'the tasks (every point solved, verified and journaled)':66s} {tasks:6.2f} s  "
+          f"{1e6 * tasks / points:5.0f} us a point")
+    print(f"  {'(all points) continuation + Newton':66s} {solve:6.2f} s  {1e6 * solve / points:5.0f} us a point")
+    for label, value in parts:
+        print(f"  {'  ' + label:66s} {value:6.2f} s")
+    print(f"  {'(all points) verification (the evaluations in lanes included)':66s} {verify:6.2f} s")
+    print(f"  {'journal: records':66s} {records:6.2f} s")
+    print(f"  {'the rest of the tasks (inputs, set-up, the lines predictors, outcomes)':66s} "
+          f"{tasks - solve - verify - records:6.2f} s")
+    for part in ("parent: point inputs", "parent: CSV, heatmaps, report"):
+        print(f"  {part:66s} {seconds[part]:6.2f} s")
+    other = inline - tasks - seconds["parent: point inputs"] - seconds["parent: CSV, heatmaps, report"]
+    print(f"  {'other (plan, journal writes, start-up, the sweep loop)':66s} {other:6.2f} s")
+    return solve, solve, points
+
+
 def _package_rows(csv_path):
     """(i_relative_stiffness, i_gravity, i_mass) -> (verified?, torque, (Krel, g / g0, m / m0)) of a sweep's CSV."""
     rows = {}
@@ -528,11 +632,12 @@ def _jax_verdict(res, key):
     return ", ".join(reasons) or "?"
 
 
-def compare_jax(backend, workers, package, rows, inline_split, steps, batched=None):
+def compare_jax(backend, workers, package, rows, inline_split, steps, batched=None, batched_split=None):
     """Print the package's sweep (its whole process's (wall s, CPU s) and CSV rows, :func:`_package_rows`) against
     the JAX competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache
     cold, then warm), and their results on the grid; ``batched``: the batched backend's sweep's (wall s, CPU s)
-    too, or None."""
+    too, or None; ``inline_split`` and ``batched_split``: the solve's (wall s, CPU s, points) of each split
+    (:func:`report_split`, :func:`report_batched_split`), or None."""
     import numpy as np
 
     pkg_wall, pkg_cpu = package
@@ -581,6 +686,13 @@ def compare_jax(backend, workers, package, rows, inline_split, steps, batched=No
               f"solve; goal <= 2); in CPU-s {solve_cpu / info['solve_cpu_s']:.2f} (cache warm: "
               f"{solve_cpu / warm['solve_cpu_s']:.2f}; the package's {solve_cpu:.2f} CPU-s against JAX's on all its "
               f"devices)")
+    if batched_split is not None:
+        solve, solve_cpu, n = batched_split
+        per_worker = solve / workers
+        print(f"  solve, batched / JAX: {per_worker / solve_s:.2f}  (the batched sweep's continuation + Newton "
+              f"measured inline, {solve:.2f} s over its {n:,} points, / {workers} workers = {per_worker:.2f} s, "
+              f"against JAX's solve; goal <= 2); in CPU-s {solve_cpu / info['solve_cpu_s']:.2f} (cache warm: "
+              f"{solve_cpu / warm['solve_cpu_s']:.2f})")
     valid = res["valid"]
     torque = res["unknowns"][..., 0]
     both, jax_only, pkg_only = [], [], []
