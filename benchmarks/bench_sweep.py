@@ -45,8 +45,8 @@ Then (by default when JAX is importable, ``--jax`` to insist, ``--no-jax`` to sk
 of issue 22 (``benchmarks/jax_competitor.py``: the same model and grid in JAX, fixed-step RK8, Newton
 with jacfwd, vmap and scan, 2 CPU devices) against the package, in the same run: both as whole
 processes (``python -m hipslip_casadi sweep`` on the workers, ``python benchmarks/jax_competitor.py``:
-process start, imports and JAX's compilation count; JAX twice, its persistent compilation cache cold,
-then warm), JAX's compilation and solve apart (wall and CPU seconds), the ratios (the solve's with the
+process start, imports and JAX's compilation count; JAX once with its persistent compilation cache cold,
+then ``--rounds`` times warm, the median printed), JAX's compilation and solve apart (wall and CPU seconds), the ratios (the solve's with the
 package's continuation and Newton time of the split over the workers, when the split ran), and
 the results compared on the grid (the points each finds, the largest torque difference on the shared
 gaits, up to 10 of the gaits JAX finds that the package does not verify); first a cheap check that
@@ -65,7 +65,8 @@ How to run the comparison (JAX is a benchmark-only extra, not a dependency of th
 from the checkout (``benchmarks/`` on ``sys.path``: the script imports ``jax_competitor`` beside it). The
 competitor sets ``XLA_FLAGS=--xla_force_host_platform_device_count=<workers>``, float64 and
 ``JAX_PLATFORMS=cpu`` itself, in its own process. The whole run takes a few minutes on 2 cores (two
-package sweeps, one inline; JAX twice, its first compilation the longest part); run it on an otherwise
+package sweeps, one inline; JAX once cold and ``--rounds`` times warm, its first compilation the longest
+part); run it on an otherwise
 quiet machine, or read the CPU-s ratios. ``--no-split`` skips the inline sweep (then no solve ratio).
 """
 
@@ -365,7 +366,7 @@ def main():
         print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
         return
     compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps,
-                None if batched is None else batched[:2], batched_split)
+                None if batched is None else batched[:2], batched_split, a.rounds)
 
 
 def _bytecode():
@@ -632,12 +633,13 @@ def _jax_verdict(res, key):
     return ", ".join(reasons) or "?"
 
 
-def compare_jax(backend, workers, package, rows, inline_split, steps, batched=None, batched_split=None):
+def compare_jax(backend, workers, package, rows, inline_split, steps, batched=None, batched_split=None, rounds=1):
     """Print the package's sweep (its whole process's (wall s, CPU s) and CSV rows, :func:`_package_rows`) against
     the JAX competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache
     cold, then warm), and their results on the grid; ``batched``: the batched backend's sweep's (wall s, CPU s)
     too, or None; ``inline_split`` and ``batched_split``: the solve's (wall s, CPU s, points) of each split
-    (:func:`report_split`, :func:`report_batched_split`), or None."""
+    (:func:`report_split`, :func:`report_batched_split`), or None. JAX with its cache warm runs ``rounds`` times
+    (the median printed), as the package's sweeps do."""
     import numpy as np
 
     pkg_wall, pkg_cpu = package
@@ -649,13 +651,13 @@ def compare_jax(backend, workers, package, rows, inline_split, steps, batched=No
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
         npz = Path(tmp) / "jax.npz"
-        for _ in ("cold", "warm"):  # the second loads the compiled solve from JAX's persistent cache
+        for _ in range(1 + max(1, rounds)):  # the later ones load the compiled solve from JAX's persistent cache
             wall, cpu, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
                                                 str(workers), "--steps", str(steps), "--cache",
                                                 str(Path(tmp) / "cache")])
             runs.append((wall, cpu, json.loads(stdout.splitlines()[-1])))
         res = dict(np.load(npz))
-    (jax_wall, jax_cpu, info), (warm_wall, warm_cpu, warm) = runs
+    (jax_wall, jax_cpu, info), (warm_wall, warm_cpu, warm) = runs[0], _median(runs[1:])
     solve_s = info["solve_s"]
     points = len(rows)
     print(f"the package against the JAX competitor ({points:,} points, all whole processes in this run; "
@@ -667,7 +669,9 @@ def compare_jax(backend, workers, package, rows, inline_split, steps, batched=No
         print(f"  {'hipslip sweep, backend batched':44s} {batched[0]:6.2f} s ({batched[1]:6.2f}) {'-':>16s} "
               f"{'-':>16s} {1e6 * batched[0] / points:11.0f}")
     for label, wall, cpu, i in ((f"JAX, RK8 x {steps}, Newton jacfwd, vmap", jax_wall, jax_cpu, info),
-                                ("JAX again, its compilation cache warm", warm_wall, warm_cpu, warm)):
+                                ("JAX again, its compilation cache warm" + (f" ({len(runs) - 1} runs' median)"
+                                                                            if len(runs) > 2 else ""),
+                                 warm_wall, warm_cpu, warm)):
         print(f"  {label:44s} {wall:6.2f} s ({cpu:6.2f}) {i['compile_s']:6.2f} s ({i['compile_cpu_s']:5.2f}) "
               f"{i['solve_s']:6.2f} s ({i['solve_cpu_s']:5.2f}) {1e6 * i['solve_s'] / points:11.0f}")
     print(f"  JAX's compile: tracing and lowering {info['lower_s']:.2f} s, then XLA's compiler "
