@@ -872,8 +872,8 @@ def test_the_parent_solves_the_first_tasks_while_no_worker_is_warm():
 
     from hipslip_casadi.sweep.executors import make_executor
 
-    go_r, go_w = multiprocessing.get_context("forkserver").Pipe(duplex=False)
-    ex = make_executor(2, None, warm=go_r.recv_bytes)  # each worker's warm-up waits for one message
+    go = multiprocessing.get_context("forkserver").Event()
+    ex = make_executor(2, None, warm=go.wait)  # each worker's warm-up waits for the test's word
     here = str(os.getpid())
     try:
         assert ex.submit(os.readlink, "/proc/self", helped=True).result() == here  # no worker started yet
@@ -881,11 +881,9 @@ def test_the_parent_solves_the_first_tasks_while_no_worker_is_warm():
         assert ex.started()
         assert ex.submit(os.readlink, "/proc/self", helped=True).result() == here  # started, but none warm
         unhelped = ex.submit(os.readlink, "/proc/self")  # not the parent's to run: waits for a warm worker
-        go_w.send_bytes(b"go")
-        go_w.send_bytes(b"go")
+        go.set()
         assert unhelped.result(timeout=60) != here
         assert ex.submit(os.readlink, "/proc/self", helped=True).result(timeout=60) != here  # a worker is warm
     finally:
+        go.set()  # no worker left waiting (the pool's close waits for them)
         ex.close()
-        go_r.close()
-        go_w.close()
