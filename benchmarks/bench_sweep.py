@@ -45,8 +45,9 @@ Then (by default when JAX is importable, ``--jax`` to insist, ``--no-jax`` to sk
 of issue 22 (``benchmarks/jax_competitor.py``: the same model and grid in JAX, fixed-step RK8, Newton
 with jacfwd, vmap and scan, 2 CPU devices) against the package, in the same run: both as whole
 processes (``python -m hipslip_casadi sweep`` on the workers, ``python benchmarks/jax_competitor.py``:
-process start, imports and JAX's compilation count; JAX once with its persistent compilation cache cold,
-then ``--rounds`` times warm, the median printed), JAX's compilation and solve apart (wall and CPU seconds), the ratios (the solve's with the
+process start, imports and JAX's compilation count; JAX once with its persistent compilation cache cold
+before the package's sweeps, then warm once in each of their ``--rounds`` rounds, so that the machine's drift
+is shared, the median printed), JAX's compilation and solve apart (wall and CPU seconds), the ratios (the solve's with the
 package's continuation and Newton time of the split over the workers, when the split ran), and
 the results compared on the grid (the points each finds, the largest torque difference on the shared
 gaits, up to 10 of the gaits JAX finds that the package does not verify); first a cheap check that
@@ -340,9 +341,14 @@ def main():
         raise SystemExit("--jax: jax is not importable (pip install 'hipslip-casadi[jax]')")
     backends = [backend] + (["batched"] if backend == "compiled" and not a.no_batched else [])
     runs = {b: [] for b in backends}
-    for _ in range(max(1, a.rounds)):  # alternating: the machine's load drifts alike over both
+    competitor = JaxRuns(a.workers, a.jax_steps) if a.jax is not False and jax else None
+    if competitor is not None:
+        competitor.run()  # its compilation cache cold: the first run
+    for _ in range(max(1, a.rounds)):  # alternating: the machine's load drifts alike over all
         for b in backends:
             runs[b].append(sweep_process(b, a.workers))
+        if competitor is not None:
+            competitor.run()  # its compilation cache warm
     wall, cpu, summary, rows = _median(runs[backend])
     batched = _median(runs["batched"]) if "batched" in runs else None
     print(f"hipslip {' '.join(_argv(backend, a.workers, '')[:-2])}")
@@ -365,8 +371,38 @@ def main():
     if not jax:
         print("JAX competitor skipped: jax is not importable (pip install 'hipslip-casadi[jax]' to compare)")
         return
-    compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, a.jax_steps,
-                None if batched is None else batched[:2], batched_split, a.rounds)
+    try:
+        compare_jax(backend, a.workers, (wall, cpu), rows, inline_split, competitor,
+                    None if batched is None else batched[:2], batched_split)
+    finally:
+        competitor.close()
+
+
+class JaxRuns:
+    """The JAX competitor's whole processes (``python benchmarks/jax_competitor.py``) with one persistent
+    compilation cache and results file, in a temporary folder: the first :meth:`run` with the cache cold, the
+    others warm (run between the package's sweeps, so that the machine's drift is shared)."""
+
+    def __init__(self, workers, steps):
+        self.workers, self.steps = workers, steps
+        self._tmp = tempfile.TemporaryDirectory()
+        self.npz = Path(self._tmp.name) / "jax.npz"
+        self.runs = []  # (wall s, CPU s, its summary dict)
+
+    def run(self):
+        wall, cpu, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(self.npz), "--devices",
+                                            str(self.workers), "--steps", str(self.steps), "--cache",
+                                            str(Path(self._tmp.name) / "cache")])
+        self.runs.append((wall, cpu, json.loads(stdout.splitlines()[-1])))
+
+    def results(self):
+        """The arrays of the last run's results (the same grid every run)."""
+        import numpy as np
+
+        return dict(np.load(self.npz))
+
+    def close(self):
+        self._tmp.cleanup()
 
 
 def _bytecode():
@@ -633,30 +669,22 @@ def _jax_verdict(res, key):
     return ", ".join(reasons) or "?"
 
 
-def compare_jax(backend, workers, package, rows, inline_split, steps, batched=None, batched_split=None, rounds=1):
+def compare_jax(backend, workers, package, rows, inline_split, competitor, batched=None, batched_split=None):
     """Print the package's sweep (its whole process's (wall s, CPU s) and CSV rows, :func:`_package_rows`) against
-    the JAX competitor's (RK8 with ``steps`` steps), run here as a whole process too, twice (its compilation cache
-    cold, then warm), and their results on the grid; ``batched``: the batched backend's sweep's (wall s, CPU s)
-    too, or None; ``inline_split`` and ``batched_split``: the solve's (wall s, CPU s, points) of each split
-    (:func:`report_split`, :func:`report_batched_split`), or None. JAX with its cache warm runs ``rounds`` times
-    (the median printed), as the package's sweeps do."""
+    the JAX competitor's whole processes (``competitor``, a :class:`JaxRuns`: once with its compilation cache cold,
+    then warm between the package's sweeps, the median printed) and their results on the grid; ``batched``: the
+    batched backend's sweep's (wall s, CPU s) too, or None; ``inline_split`` and ``batched_split``: the solve's
+    (wall s, CPU s, points) of each split (:func:`report_split`, :func:`report_batched_split`), or None."""
     import numpy as np
 
     pkg_wall, pkg_cpu = package
+    runs, steps = competitor.runs, competitor.steps
 
     jt, pt, rel = check_jax_model(steps)
     verdict = "agrees" if rel <= JAX_AGREEMENT else "DOES NOT AGREE"
     print(f"JAX model check, nominal gait (Table 1, k = 10 kN/m, 3 m/s): torque {jt:.9f} N m (JAX, RK8 x {steps} "
           f"steps) vs {pt:.9f} N m (solve_gait), {rel:.1e} relative: {verdict} (<= {JAX_AGREEMENT:g})")
-    runs = []
-    with tempfile.TemporaryDirectory() as tmp:
-        npz = Path(tmp) / "jax.npz"
-        for _ in range(1 + max(1, rounds)):  # the later ones load the compiled solve from JAX's persistent cache
-            wall, cpu, stdout = _whole_process([sys.executable, str(JAX_SCRIPT), "--out", str(npz), "--devices",
-                                                str(workers), "--steps", str(steps), "--cache",
-                                                str(Path(tmp) / "cache")])
-            runs.append((wall, cpu, json.loads(stdout.splitlines()[-1])))
-        res = dict(np.load(npz))
+    res = competitor.results()
     (jax_wall, jax_cpu, info), (warm_wall, warm_cpu, warm) = runs[0], _median(runs[1:])
     solve_s = info["solve_s"]
     points = len(rows)
