@@ -66,13 +66,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
-from .backends import BackendSpec, backend_names, solve_gait
+from .backends import BackendSpec, check_backend_name, solve_gait
 from .exceptions import GaitNotFoundError, ParameterError, ReferenceFileError, ReferenceMismatchError
 from .gait import STRIDE_AVERAGE, VERTICAL_FORCE
 from .parameters import Parameters, check_speed
 from .vocabulary import ENERGY
 from .schema import describe_value, finite_number, parameters_from_record, schema
-from .validation import check_choice
 
 __all__ = ["DEFAULT_TOLERANCES", "GaitCheck", "check_gaits", "check_files", "raise_if_moved"]
 
@@ -446,7 +445,7 @@ def check_files(paths: Sequence[Union[str, "os.PathLike[str]"]], *, names: Optio
     from .io import atomic_write_text, json_text
 
     if isinstance(backend, str):
-        check_choice("backend", backend, backend_names())
+        check_backend_name("backend", backend)
     read = [(str(p), *_read(p)) for p in paths]  # every file read (and checked) before any solve
     if names is not None:
         known = {c.name for _, _, cases in read for c in cases}

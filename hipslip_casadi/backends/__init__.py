@@ -40,10 +40,11 @@ from ..gait.backend import (
 from ..gait.homotopy import Steps
 from ..model import GaitModel
 from ..parameters import Parameters
+from ..validation import check_choice
 
 __all__ = ["GaitBackend", "LaneBackend", "solve", "solve_inputs", "verify_candidate", "BACKENDS",
            "EVALUATION_CACHE_SIZE", "EvaluationMemo", "ENTRY_POINT_GROUP", "BackendSpec", "backend_for",
-           "backend_names", "line_solver", "solve_gait", "solve_gait_steps", "verify_gait"]
+           "backend_names", "check_backend_name", "line_solver", "solve_gait", "solve_gait_steps", "verify_gait"]
 
 #: The entry-point group under which another package registers a backend factory by name: the factory is called
 #: as ``factory(options, model=..., equations=...)`` and returns a :class:`GaitBackend`.
@@ -69,6 +70,23 @@ def _entry_points() -> Dict[str, Any]:
 def backend_names() -> Tuple[str, ...]:
     """The backends a name can select: the built-in ones, then those registered under :data:`ENTRY_POINT_GROUP`."""
     return BACKENDS + tuple(sorted(n for n in _entry_points() if n not in BACKENDS))
+
+
+def check_backend_name(name: str, value: Any) -> str:
+    """``value`` if it is one of :func:`backend_names`, else ParameterError naming the input ``name`` and the
+    choices. A built-in name is taken without asking the installed packages for their entry points (a scan of
+    every distribution's metadata, tens of milliseconds each time).
+
+    Parameters
+    ----------
+    name : str
+        The input's name, used in the message (``"backend"``, ``"--backend"``).
+    value : object
+        The backend's name.
+    """
+    if isinstance(value, str) and value in BACKENDS:
+        return value
+    return check_choice(name, value, backend_names())
 
 
 def _factory(name: str) -> Callable[..., GaitBackend]:

@@ -13,7 +13,7 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable, Dict, Iterator, List, Optional, TextIO, Tuple
 
-from ..backends import BACKENDS, backend_names
+from ..backends import BACKENDS, check_backend_name
 from ..exceptions import ParameterError
 from ..model import GaitModel, HipSlip, default_model, model_for
 from ..gait.homotopy import PROGRESS_INTERVAL  # seconds between two progress lines off a terminal: one interval
@@ -304,7 +304,7 @@ def backend_choice(value: str) -> str:
     value : str
         The option's text.
     """
-    return check_choice("--backend", value, backend_names())
+    return check_backend_name("--backend", value)
 
 
 def backend_options(backend: str, *, method: Optional[str] = None, steps: Any = None,

@@ -11,7 +11,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..backends import BACKENDS, backend_names  # noqa: F401 - BACKENDS re-exported by the sweep package
+from ..backends import BACKENDS, check_backend_name  # noqa: F401 - BACKENDS re-exported by the sweep package
 from ..exceptions import ParameterError
 from ..gait.equations import GaitEquations, Given, equations_for
 from ..model import GaitModel, check_model, stored_model
@@ -365,8 +365,7 @@ class SweepSpec:
             _check_walking(model, axes, clean)
         if len(targets) > 1:
             raise ParameterError("a sweep fixes the speed or the energy of its gaits (grid or fixed), not both")
-        if self.backend not in backend_names():
-            raise ParameterError(f"backend must be one of {', '.join(backend_names())}, got {self.backend!r}")
+        check_backend_name("backend", self.backend)
         n = 1
         for a in axes:
             n *= len(a.values)
