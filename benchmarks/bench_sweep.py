@@ -710,21 +710,16 @@ def compare_jax(backend, workers, package, rows, inline_split, competitor, batch
     if batched is not None:
         print(f"  whole process, batched / JAX: {batched[0] / jax_wall:.2f} (cache warm: {batched[0] / warm_wall:.2f}); "
               f"in CPU-s {batched[1] / jax_cpu:.2f} (cache warm: {batched[1] / warm_cpu:.2f})")
-    if inline_split is not None:
-        solve, solve_cpu, n = inline_split
+    for label, what, measured in (("package", "the package's continuation + Newton", inline_split),
+                                  ("batched", "the batched sweep's continuation + Newton", batched_split)):
+        if measured is None:
+            continue
+        solve, solve_cpu, n = measured
         per_worker = solve / workers
-        print(f"  solve, package / JAX: {per_worker / solve_s:.2f}  (the package's continuation + Newton measured "
-              f"inline, {solve:.2f} s over {n:,} points, / {workers} workers = {per_worker:.2f} s, against JAX's "
-              f"solve; goal <= 2); in CPU-s {solve_cpu / info['solve_cpu_s']:.2f} (cache warm: "
-              f"{solve_cpu / warm['solve_cpu_s']:.2f}; the package's {solve_cpu:.2f} CPU-s against JAX's on all its "
-              f"devices)")
-    if batched_split is not None:
-        solve, solve_cpu, n = batched_split
-        per_worker = solve / workers
-        print(f"  solve, batched / JAX: {per_worker / solve_s:.2f}  (the batched sweep's continuation + Newton "
-              f"measured inline, {solve:.2f} s over its {n:,} points, / {workers} workers = {per_worker:.2f} s, "
-              f"against JAX's solve; goal <= 2); in CPU-s {solve_cpu / info['solve_cpu_s']:.2f} (cache warm: "
-              f"{solve_cpu / warm['solve_cpu_s']:.2f})")
+        print(f"  solve, {label} / JAX: {per_worker / solve_s:.2f}  ({what} measured inline, {solve:.2f} s over "
+              f"{n:,} points, / {workers} workers = {per_worker:.2f} s, against JAX's solve; goal <= 2); in CPU-s "
+              f"{solve_cpu / info['solve_cpu_s']:.2f} (cache warm: {solve_cpu / warm['solve_cpu_s']:.2f}; "
+              f"{solve_cpu:.2f} CPU-s against JAX's on all its devices)")
     valid = res["valid"]
     torque = res["unknowns"][..., 0]
     both, jax_only, pkg_only = [], [], []
