@@ -310,15 +310,26 @@ def test_two_workers_equal_serial(serial, tmp_path, monkeypatch):
     rows, are the serial sweep's bytes."""
     from hipslip_casadi.sweep import runner
 
+    from hipslip_casadi.sweep import executors
+
     res, out = serial
-    sent = []
-    real = runner._draw_elsewhere
+    sent, here = [], []
+    real, run_here = runner._draw_elsewhere, executors._run_here
     monkeypatch.setattr(runner, "_draw_elsewhere", lambda *a: sent.append(real(*a)) or sent[-1])
-    par = run_sweep(res.spec, tmp_path / "par", workers=2, figures=sweep_figures)
+    monkeypatch.setattr(executors, "_run_here", lambda fn, arg: here.append(fn) or run_here(fn, arg))
+    par = run_sweep(res.spec, tmp_path / "par", workers=2, figures=sweep_figures, parent_helps=False)
+    assert not here  # every task went to the workers (none solved in this process while they started)
     assert _comparable(par.rows) == _comparable(res.rows)
     assert len(sent) == 1 and sent[0] is not None  # the figures went to a worker (a future of the pool)
     drawn = sorted(p.name for p in out.iterdir() if p.suffix in (".png", ".pdf"))
     assert drawn and all((tmp_path / "par" / name).read_bytes() == (out / name).read_bytes() for name in drawn)
+
+
+def test_parent_helps_must_be_a_bool(serial, tmp_path):
+    res, _ = serial
+    with pytest.raises(ParameterError, match="parent_helps must be a bool, got str"):
+        run_sweep(res.spec, tmp_path / "no", workers=2, parent_helps="yes")
+    assert not (tmp_path / "no").exists()  # refused before anything is written
 
 
 def test_dask_local_cluster_equals_serial(serial, tmp_path):

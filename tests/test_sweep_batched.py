@@ -71,7 +71,7 @@ def test_the_batched_sweep_does_not_depend_on_the_workers(tmp_path):
     """Its lines are whole (their lanes' predictors and chunks follow the line, not tasks cut by measured times)
     and its spine is solved point by point: on two workers every cell of every row is the inline sweep's."""
     inline = run_sweep(_spec("batched"), tmp_path / "inline")
-    pooled = run_sweep(_spec("batched"), tmp_path / "pooled", workers=2)
+    pooled = run_sweep(_spec("batched"), tmp_path / "pooled", workers=2, parent_helps=False)  # the workers solve
     assert (tmp_path / "inline" / "sweep.csv").read_bytes() == (tmp_path / "pooled" / "sweep.csv").read_bytes()
     assert sum(r["status"] == "verified" for r in pooled.rows) == len(pooled.rows) - 4
 

@@ -71,7 +71,7 @@ def test_the_sweep_finds_every_gait_a_direct_solve_finds(hard):
 
 def test_retries_are_the_same_on_two_workers(hard, tmp_path):
     res, _ = hard
-    two = run_sweep(res.spec, tmp_path / "two", workers=2)
+    two = run_sweep(res.spec, tmp_path / "two", workers=2, parent_helps=False)  # the workers solve and retry
     assert _comparable(two.rows) == _comparable(res.rows)
     assert (two.retried, two.retry_attempts, two.recovered) == (res.retried, res.retry_attempts, res.recovered)
 

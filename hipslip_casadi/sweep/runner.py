@@ -17,6 +17,7 @@ import numpy as np
 from ..exceptions import ParameterError, SweepError
 from ..frames import sweep_frame
 from ..io import PathLike, Row
+from ..validation import check_instance
 from .executors import (
     REJECTED,
     REVERIFIED,
@@ -290,7 +291,7 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
               scheduler_timeout: Optional[float] = None,
               figures: Optional[Callable[[SweepSpec, List[Row], Tuple[int, ...], Optional[Tuple[str, str]]],
                                          Mapping[str, bytes]]] = None,
-              keep_rows: Optional[bool] = None) -> SweepResult:
+              keep_rows: Optional[bool] = None, parent_helps: bool = True) -> SweepResult:
     """Solve every point of a sweep (resuming its journal) and write the results to ``out_dir``.
 
     Memory: the parent holds a few bytes a point (its state and where its record is in the journal), the warm
@@ -340,6 +341,10 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
     keep_rows : bool, optional
         Keep every record and row in the result (:attr:`SweepResult.rows`); default None: for sweeps of at most
         :data:`KEEP_ROWS_MAX` points.
+    parent_helps : bool
+        With ``workers`` > 1: this process solves the sweep's tasks itself until a worker is warm (the pool's
+        start, about a second in which it would wait), journaling them once every worker has started; False: every
+        task goes to the workers. The rows are the same either way. Default True.
 
     Returns
     -------
@@ -366,6 +371,7 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
 
     t_start = time.perf_counter()
     _check_run_arguments(spec, workers, scheduler, scheduler_timeout)
+    check_instance("parent_helps", parent_helps, bool)
     if keep_rows is not None and not isinstance(keep_rows, bool):
         raise ParameterError(f"keep_rows must be True, False or None, got {keep_rows!r}")
     keep = spec.size <= KEEP_ROWS_MAX if keep_rows is None else keep_rows
@@ -393,8 +399,8 @@ def run_sweep(spec: SweepSpec, out_dir: PathLike, *, workers: int = 1, scheduler
             # start for its successors), and its journaled gait is verified again in its retry round
             recovered_j = {pid: (journal_candidate(rec), rec) for pid, rec in journal.index.recovered.items()}
             resumed, rejected, chain_failures = _execute(plan, state, recovered_j, journal, ex, delay, progress,
-                                                         t_start)
-            retries = _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_start)
+                                                         t_start, parent_helps)
+            retries = _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_start, parent_helps)
             resumed, rejected = resumed + retries.reverified, rejected + retries.rejected
             computed = plan.size - resumed  # a recovery verified again was solved on its chain, not counted
             done = True
@@ -614,13 +620,13 @@ def _task_result(fut, chain, in_flight, state, journal, plan, retry=False):
     return result
 
 
-def _submit(ex, fn, task, n, done_q, in_flight, state, journal):
+def _submit(ex, fn, task, n, done_q, in_flight, state, journal, helped=False):
     """Submit ``fn(task)`` to ``ex`` as task number ``n`` (its points already in ``in_flight``): its future is
-    put on ``done_q`` when done; a pool whose worker died is a SweepError naming the points held. A pool whose
-    workers are not warm yet has this process solve the task (``helped``): a task's results do not depend on
-    where it runs."""
+    put on ``done_q`` when done; a pool whose worker died is a SweepError naming the points held. With
+    ``helped``, a pool whose workers are not warm yet has this process solve the task: a task's results do not
+    depend on where it runs."""
     try:
-        fut = ex.submit(fn, task, helped=True)
+        fut = ex.submit(fn, task, helped=helped)
     except BrokenProcessPool as err:  # a worker died before the pool took this task
         raise _lost_worker(err, in_flight.values(), state, journal) from err
     fut.add_done_callback(lambda f: done_q.put((n, f)))
@@ -660,13 +666,14 @@ def _append_records(journal, entries):
     journal.append(new)
 
 
-def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
+def _execute(plan, state, skip, journal, ex, delay, progress, t_start, helped=False):
     """Run every point in dependency order on executor ``ex``; journal each new one as its task finishes.
 
     ``state`` (every point to do on entry) gets every point's outcome; the journaled gaits of an earlier run
     (but those in ``skip``: recoveries of a retry, solved on their chain) are verified again where the point's
     task runs (a failure, or a gait that does not pass, is solved), and what it journaled is replaced only
-    where this run's outcome differs (:func:`_append_records`). ``delay`` is the test-only sleep per point (s).
+    where this run's outcome differs (:func:`_append_records`). ``delay`` is the test-only sleep per point (s);
+    ``helped``: this process may solve tasks while the executor's workers start (:func:`_submit`).
     Returns (journaled gaits verified again, journaled gaits that failed their verification, counted from the
     states the tasks return; the chain failures' records of the points in ``skip``, not journaled: the journal
     holds their recovery, verified again in its retry round).
@@ -710,10 +717,11 @@ def _execute(plan, state, skip, journal, ex, delay, progress, t_start):
                 task_no += 1
                 in_flight[task_no] = [q for c in chains for q in c]
                 if len(chains) == 1:
-                    _submit(ex, solve_task, tasks.task(chains[0]), task_no, done_q, in_flight, state, journal)
+                    _submit(ex, solve_task, tasks.task(chains[0]), task_no, done_q, in_flight, state, journal,
+                            helped)
                 else:
                     _submit(ex, solve_tasks, tuple(tasks.task(c) for c in chains), task_no, done_q, in_flight,
-                            state, journal)
+                            state, journal, helped)
             finished = _finished(done_q, journal)
             if finished is None:
                 continue
@@ -791,7 +799,7 @@ RETRY_TASKS_PER_SLOT = 2
 MAX_RETRY_TASK_POINTS = 64
 
 
-def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_start):
+def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_start, helped=False):
     """Retry every point the continuation left without a gait, in rounds, on executor ``ex``.
 
     Round 1 retries each such point from each of its verified grid neighbours (any axis, both directions; its
@@ -804,6 +812,7 @@ def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_st
     does not depend on the executor. ``recovered_j`` is ``{id: (journal candidate, record)}`` of the points an
     earlier run recovered: verified again in their round instead of solved; one that fails that verification
     and is not recovered again gets its chain failure (``chain_failures``, by id) journaled as a replacement.
+    ``helped``: as in :func:`_execute`.
     """
     failed = sorted((int(p) for p in np.flatnonzero(state.status == _FAILED)), key=plan.rank)
     tried = {pid: {state.warm(pid)} for pid in failed}
@@ -842,7 +851,7 @@ def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_st
                 chunk = chunks[k_next]
                 task = _retry_task(plan, chunk, journal, r, journaled)
                 in_flight[k_next] = [q[0] for q in chunk]
-                _submit(ex, retry_task, task, k_next, done_q, in_flight, state, journal)
+                _submit(ex, retry_task, task, k_next, done_q, in_flight, state, journal, helped)
                 k_next += 1
             finished = _finished(done_q, journal)
             if finished is None:
