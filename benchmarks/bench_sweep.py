@@ -675,8 +675,6 @@ def compare_jax(backend, workers, package, rows, inline_split, competitor, batch
     then warm between the package's sweeps, the median printed) and their results on the grid; ``batched``: the
     batched backend's sweep's (wall s, CPU s) too, or None; ``inline_split`` and ``batched_split``: the solve's
     (wall s, CPU s, points) of each split (:func:`report_split`, :func:`report_batched_split`), or None."""
-    import numpy as np
-
     pkg_wall, pkg_cpu = package
     runs, steps = competitor.runs, competitor.steps
 

@@ -848,11 +848,9 @@ class _Pool:
         the first real task says so); where the pipe cannot be asked how many bytes it holds, no wait.
         """
         self._probing.join()
-        if not hasattr(os, "fork"):  # pragma: no cover - not POSIX: no FIONREAD to ask the pipe
-            return
         deadline = time.monotonic() + self.START_TIMEOUT
-        while _unread(self._started[0]) < self._workers and time.monotonic() < deadline:
-            if any(f.done() and f.exception() is not None for f in self._probes):
+        while not self.started() and time.monotonic() < deadline:
+            if self._start_failed():
                 return
             time.sleep(0.005)
 
@@ -861,11 +859,14 @@ class _Pool:
         True where the pipe cannot be asked)."""
         return not hasattr(os, "fork") or _unread(self._started[0]) >= self._workers
 
+    def _start_failed(self):
+        """Whether a worker failed to start (its probe's future holds the pool's error)."""
+        return any(f.done() and f.exception() is not None for f in list(self._probes))
+
     def _helps(self):
-        """Whether this process runs a task itself: no worker is warm yet (and none failed to start)."""
-        if not hasattr(os, "fork") or _unread(self._warmed[0]) > 0:  # pragma: no branch - POSIX
-            return False
-        return not any(f.done() and f.exception() is not None for f in list(self._probes))
+        """Whether this process runs a task itself: no worker is warm yet (and none failed to start; never where
+        the pipe cannot be asked how many bytes it holds)."""
+        return hasattr(os, "fork") and _unread(self._warmed[0]) == 0 and not self._start_failed()
 
     def submit(self, fn, arg, helped=False):
         """Submit ``fn(arg)`` to the workers; with ``helped``, run it in this process instead while no worker is

@@ -818,7 +818,6 @@ def _retry(plan, state, recovered_j, chain_failures, journal, ex, progress, t_st
     tried = {pid: {state.warm(pid)} for pid in failed}
     attempts = {}
     recovered, reverified, rejected, r, total = 0, 0, 0, 0, plan.size
-    equations = plan.spec.equations
     while failed:
         r += 1
         points, journaled = [], {}
