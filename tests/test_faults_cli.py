@@ -10,6 +10,7 @@ script, as a user does, where only a separate process shows the behaviour.
 """
 
 import errno
+import functools
 import json
 import math
 import os
@@ -418,11 +419,28 @@ def test_undecodable_argument_of_a_real_command_line(tmp_path):
 # ------------------------------------------------------------------ output folders
 
 
+@functools.lru_cache(maxsize=None)
+def _import_the_package():
+    """Import every module of hipslip_casadi (but its ``__main__``), once a process: a module first imported while
+    :func:`_forbid_computing` patches ``solve_gait`` (a command's, loaded by the command line when first run)
+    would bind the patch for good, and every later test of the process that solves would fail with its message."""
+    import importlib
+    import pkgutil
+
+    import hipslip_casadi
+
+    for info in pkgutil.walk_packages(hipslip_casadi.__path__, "hipslip_casadi."):
+        if not info.name.endswith(".__main__"):
+            importlib.import_module(info.name)
+
+
 def _forbid_computing(monkeypatch):
     """Any solve fails the test: what is checked here must be checked before computing."""
     from hipslip_casadi import backends, study
     from hipslip_casadi.backends import cvodes
     from hipslip_casadi.commands import simulate
+
+    _import_the_package()
 
     def computing(*args, **kwargs):
         raise AssertionError("computed before the input was checked")
